@@ -1,0 +1,1 @@
+"""Ground station: learn subgoals from a demonstration and fly them over MAVLink."""

@@ -1,0 +1,1 @@
+"""Software-in-the-loop planar variable-pitch quadrotor, spoken to over MAVLink/UDP."""
