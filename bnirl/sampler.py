@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-from scipy.special import gammaln, logsumexp
+from scipy.special import gammaln
 
 _CHUNK_SWEEPS = 10
 
@@ -132,7 +132,10 @@ def gibbs_sample(
         raise ValueError("loglik must be finite")
     n, g = L.shape
     lp = _log_prior_or_uniform(log_prior, g)
-    marg = logsumexp(L + lp[None, :], axis=1)
+    # Per-row likelihoods relative to the row maximum, so the reassignment step needs no exp/log:
+    # weight of partition j = n_{-i,j} * E[i, g_j]; of a new one = eta * sum_g P(g) E[i, g].
+    E = np.exp(L - L.max(axis=1, keepdims=True))
+    marg_new = eta * (E @ np.exp(lp))
 
     cap = min(n, 64)
     z = np.full(n, -1, dtype=np.int64)
@@ -157,7 +160,7 @@ def gibbs_sample(
         block = min(_CHUNK_SWEEPS, sweeps - done)
         u = rng.random((block, 3, n))
         counts, sg, sums, act, free = _gibbs_block(
-            L, lp, marg, math.log(eta), const, z, counts, sg, sums, act, free, meta, u,
+            L, E, lp, marg_new, math.log(eta), const, z, counts, sg, sums, act, free, meta, u,
             done, trace_lp, trace_k, best, best_z, best_sg_of_obs, record_states, rec_z, rec_g,
         )
         done += block
@@ -189,40 +192,24 @@ def _canonical(slot_of_obs: np.ndarray, goal_of_obs: np.ndarray) -> tuple[np.nda
 
 
 @numba.njit(cache=True)
-def _categorical(logw: np.ndarray, n: int, u: float) -> int:
-    """Index drawn from unnormalised log weights ``logw[:n]`` using uniform ``u``."""
-    m = -np.inf
-    for r in range(n):
-        if logw[r] > m:
-            m = logw[r]
-    total = 0.0
-    for r in range(n):
-        total += math.exp(logw[r] - m)
-    target = u * total
-    acc = 0.0
-    for r in range(n):
-        acc += math.exp(logw[r] - m)
-        if acc >= target:
-            return r
-    return n - 1
-
-
-@numba.njit(cache=True)
-def _categorical_row(row: np.ndarray, lp: np.ndarray, u: float) -> int:
+def _categorical_row(row: np.ndarray, lp: np.ndarray, u: float, scratch: np.ndarray) -> int:
     """Index drawn from ``row + lp`` (unnormalised log weights) using uniform ``u``."""
     g = row.shape[0]
     m = -np.inf
     for k in range(g):
         v = row[k] + lp[k]
+        scratch[k] = v
         if v > m:
             m = v
     total = 0.0
     for k in range(g):
-        total += math.exp(row[k] + lp[k] - m)
+        w = math.exp(scratch[k] - m)
+        scratch[k] = w
+        total += w
     target = u * total
     acc = 0.0
     for k in range(g):
-        acc += math.exp(row[k] + lp[k] - m)
+        acc += scratch[k]
         if acc >= target:
             return k
     return g - 1
@@ -253,11 +240,12 @@ def _grow(counts, sg, sums, act, free, meta):
 
 @numba.njit(cache=True)
 def _gibbs_block(
-    L, lp, marg, log_eta, const, z, counts, sg, sums, act, free, meta, u,
+    L, E, lp, marg_new, log_eta, const, z, counts, sg, sums, act, free, meta, u,
     sweep0, trace_lp, trace_k, best, best_z, best_sg_of_obs, record, rec_z, rec_g,
 ):
     n, g = L.shape
-    logw = np.empty(counts.shape[0] + 1)
+    cum = np.empty(counts.shape[0] + 1)
+    scratch = np.empty(g)
     for b in range(u.shape[0]):
         # --- reassign every z_i over existing partitions + one new partition ---
         for i in range(n):
@@ -275,37 +263,49 @@ def _gibbs_block(
                     free[meta[1]] = k
                     meta[1] += 1
             n_act = meta[0]
+            total = 0.0
             for r in range(n_act):
                 j = act[r]
-                logw[r] = math.log(counts[j]) + L[i, sg[j]]
-            logw[n_act] = log_eta + marg[i]
-            r = _categorical(logw, n_act + 1, u[b, 0, i])
+                w = counts[j] * E[i, sg[j]]
+                total += w
+                cum[r] = total
+            total += marg_new[i]
+            target = u[b, 0, i] * total
+            r = 0
+            while r < n_act and cum[r] < target:
+                r += 1
             if r == n_act:
                 if meta[1] == 0:
                     counts, sg, sums, act, free = _grow(counts, sg, sums, act, free, meta)
-                    logw = np.empty(counts.shape[0] + 1)
+                    cum = np.empty(counts.shape[0] + 1)
                 meta[1] -= 1
                 slot = free[meta[1]]
-                sg[slot] = _categorical_row(L[i], lp, u[b, 1, i])
+                sg[slot] = _categorical_row(L[i], lp, u[b, 1, i], scratch)
                 counts[slot] = 1
-                sums[slot, :] = L[i, :]
+                for c in range(g):
+                    sums[slot, c] = L[i, c]
                 act[meta[0]] = slot
                 meta[0] += 1
                 if k >= 0 and k != slot and counts[k] > 0:
-                    sums[k, :] -= L[i, :]
+                    for c in range(g):
+                        sums[k, c] -= L[i, c]
             else:
                 slot = act[r]
                 counts[slot] += 1
                 if slot != k:
-                    sums[slot, :] += L[i, :]
                     if k >= 0 and counts[k] > 0:
-                        sums[k, :] -= L[i, :]
+                        for c in range(g):
+                            sums[slot, c] += L[i, c]
+                            sums[k, c] -= L[i, c]
+                    else:
+                        for c in range(g):
+                            sums[slot, c] += L[i, c]
             z[i] = slot
         # --- resample every partition's subgoal from prior x product of likelihoods ---
         n_act = meta[0]
         for r in range(n_act):
             j = act[r]
-            sg[j] = _categorical_row(sums[j], lp, u[b, 2, r])
+            sg[j] = _categorical_row(sums[j], lp, u[b, 2, r], scratch)
         # --- joint log posterior of the new state ---
         total = const + n_act * log_eta
         for r in range(n_act):

@@ -150,7 +150,7 @@ def linearize(x_eq: np.ndarray, u_eq: np.ndarray, p: VehicleParams = DEFAULT_PAR
     x = ca.SX.sym("x", N_STATE)
     u = ca.SX.sym("u", N_INPUT)
     f = dynamics_expr(x, u, p)
-    jac = ca.Function("jac", [x, u], [ca.jacobian(f, x), ca.jacobian(f, u)])
+    jac = ca.Function("planar_quad_jacobians", [x, u], [ca.jacobian(f, x), ca.jacobian(f, u)])
     a, b = jac(x_eq, u_eq)
     return np.asarray(a), np.asarray(b)
 
