@@ -1,0 +1,89 @@
+"""Carried mode: the disarmed vehicle follows a demonstration file, as if hand-carried under motion capture.
+
+The CSV needs a header row with ``t,y,z,theta`` (seconds, metres, radians;
+other columns are ignored). The pose is interpolated linearly in sim time
+(theta unwrapped first, so a flip is carried through, not jumped across).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from vehicle_sim.model import N_STATE
+
+REQUIRED = ("t", "y", "z", "theta")
+
+
+class CarryFileError(ValueError):
+    """A demonstration file that cannot be carried; the message names file, line and problem."""
+
+
+@dataclass(frozen=True)
+class CarryTrack:
+    """A demonstration as sample arrays, times starting at 0."""
+
+    t_s: np.ndarray
+    y_m: np.ndarray
+    z_m: np.ndarray
+    theta_rad: np.ndarray
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.t_s[-1])
+
+    def state_at(self, t_s: float) -> np.ndarray:
+        """Full state at ``t_s`` (clamped to the track): pose interpolated, rates by finite difference."""
+        t = min(max(t_s, 0.0), self.duration_s)
+        x = np.zeros(N_STATE)
+        x[0] = np.interp(t, self.t_s, self.y_m)
+        x[1] = np.interp(t, self.t_s, self.z_m)
+        x[2] = np.interp(t, self.t_s, self.theta_rad)
+        if len(self.t_s) > 1 and t_s < self.duration_s:
+            i = int(np.clip(np.searchsorted(self.t_s, t, side="right") - 1, 0, len(self.t_s) - 2))
+            dt = self.t_s[i + 1] - self.t_s[i]
+            x[3] = (self.y_m[i + 1] - self.y_m[i]) / dt
+            x[4] = (self.z_m[i + 1] - self.z_m[i]) / dt
+            x[5] = (self.theta_rad[i + 1] - self.theta_rad[i]) / dt
+        return x
+
+
+def load_track(path: str) -> CarryTrack:
+    """Read a demonstration CSV; CarryFileError naming file and line on any problem."""
+    try:
+        f = open(path, newline="")
+    except OSError as exc:
+        raise CarryFileError(f"{path}: cannot open: {exc.strerror}") from exc
+    with f:
+        reader = csv.reader(f)
+        try:
+            header = next(reader)
+        except StopIteration:
+            raise CarryFileError(f"{path}:1: empty file, expected a header with t,y,z,theta") from None
+        names = [h.strip() for h in header]
+        missing = [n for n in REQUIRED if n not in names]
+        if missing:
+            raise CarryFileError(f"{path}:1: header lacks column(s) {','.join(missing)} (need t,y,z,theta)")
+        idx = [names.index(n) for n in REQUIRED]
+        rows: list[tuple[float, float, float, float]] = []
+        for lineno, row in enumerate(reader, start=2):
+            if not row or all(not c.strip() for c in row):
+                continue
+            try:
+                vals = tuple(float(row[i]) for i in idx)
+            except IndexError:
+                raise CarryFileError(f"{path}:{lineno}: expected {len(names)} columns, got {len(row)}") from None
+            except ValueError:
+                raise CarryFileError(f"{path}:{lineno}: not a number in t,y,z,theta") from None
+            if not all(math.isfinite(v) for v in vals):
+                raise CarryFileError(f"{path}:{lineno}: non-finite value")
+            if rows and vals[0] <= rows[-1][0]:
+                raise CarryFileError(f"{path}:{lineno}: time {vals[0]} does not increase")
+            rows.append(vals)  # type: ignore[arg-type]
+    if len(rows) < 2:
+        raise CarryFileError(f"{path}: needs at least two samples")
+    a = np.array(rows)
+    return CarryTrack(a[:, 0] - a[0, 0], a[:, 1], a[:, 2], np.unwrap(a[:, 3]))

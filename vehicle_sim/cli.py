@@ -1,0 +1,115 @@
+"""``vehicle-sim``: run the planar-quadrotor SITL as a MAVLink vehicle over UDP."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import sys
+import tempfile
+
+from vehicle_sim.carry import CarryFileError, load_track
+from vehicle_sim.endpoint import LinkSpec
+from vehicle_sim.geo import parse_home
+
+
+def _speedup(text: str) -> float:
+    if text.strip().lower() == "max":
+        return math.inf
+    try:
+        k = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--speedup wants a positive number or 'max', got {text!r}") from None
+    if not (k > 0 and math.isfinite(k)):
+        raise argparse.ArgumentTypeError(f"--speedup must be > 0, got {text!r}")
+    return k
+
+
+def _param(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"--param wants NAME=VALUE, got {text!r}")
+    try:
+        return name.strip().upper(), float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--param {name}: value {value!r} is not a number") from None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="vehicle-sim", description=__doc__)
+    p.add_argument("--connect", action="append", metavar="URL",
+                   help="udpout:HOST:PORT (send there) or udpin:HOST:PORT (listen; PORT 0 = ephemeral); "
+                        "repeatable; default udpout:127.0.0.1:14550")
+    p.add_argument("--speedup", type=_speedup, default=1.0, metavar="K", help="sim time / wall time, or 'max' (default 1)")
+    p.add_argument("--home", default="42.3601,-71.0942,10", metavar="LAT,LON,ALT", help="home (deg, deg, m AMSL)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the telemetry noise (default 0)")
+    p.add_argument("--duration", type=float, default=None, metavar="SIM_S", help="exit after this much sim time")
+    p.add_argument("--carry", metavar="DEMO.csv", help="carried mode: follow this demonstration (t,y,z,theta) disarmed")
+    p.add_argument("--carry-loop", action="store_true", help="replay the carried demonstration forever")
+    p.add_argument("--param", action="append", type=_param, default=[], metavar="NAME=VALUE", help="set a parameter at boot")
+    p.add_argument("--port-file", metavar="PATH", help="write the bound local ports as JSON here (atomically)")
+    return p
+
+
+def _write_port_file(path: str, data: dict) -> None:
+    d = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".ports-", dir=d)
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(data, f)
+            f.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    urls = args.connect or ["udpout:127.0.0.1:14550"]
+    try:
+        links = [LinkSpec.parse(u) for u in urls]
+        home = parse_home(args.home)
+        if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
+            raise ValueError(f"--duration must be > 0, got {args.duration}")
+        carry = load_track(args.carry) if args.carry else None
+        if args.carry_loop and carry is None:
+            raise ValueError("--carry-loop needs --carry")
+    except (ValueError, CarryFileError) as exc:
+        print(f"vehicle-sim: error: {exc}", file=sys.stderr)
+        return 2
+    from vehicle_sim.sim import SimOptions, Vehicle  # heavy imports after argument checks
+
+    opts = SimOptions(links=links, speedup=args.speedup, home=home, seed=args.seed, duration_s=args.duration,
+                      carry=carry, carry_loop=args.carry_loop, params=dict(args.param))
+    try:
+        vehicle = Vehicle(opts)
+    except ValueError as exc:
+        print(f"vehicle-sim: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"vehicle-sim: error: cannot open socket: {exc}", file=sys.stderr)
+        return 1
+
+    def stop(signum, frame):  # noqa: ARG001
+        vehicle.running = False
+
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    ports = vehicle.endpoint.local_ports()
+    if args.port_file:
+        _write_port_file(args.port_file, {"ports": ports, "connect": urls, "pid": os.getpid()})
+    desc = ", ".join(f"{u} (local port {p})" for u, p in zip(urls, ports))
+    speed = "max" if math.isinf(args.speedup) else f"{args.speedup:g}"
+    print(f"vehicle-sim: ready sysid 1 compid 1 speedup {speed}: {desc}", file=sys.stderr, flush=True)
+    vehicle.run()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,107 @@
+"""The SITL's parameter set: small, self-consistent, ArduPilot names where ArduPilot has one.
+
+Served over the MAVLink parameter protocol with C-cast encoding (the value is the
+number itself in ``param_value``, integers included), as ArduPilot does.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
+INT8 = mavlink.MAV_PARAM_TYPE_INT8
+INT16 = mavlink.MAV_PARAM_TYPE_INT16
+
+
+@dataclass(frozen=True)
+class ParamDef:
+    """One parameter: name (<= 16 chars), default, inclusive range, MAVLink type, units, meaning."""
+
+    name: str
+    default: float
+    lo: float
+    hi: float
+    ptype: int
+    units: str
+    doc: str
+
+    @property
+    def is_integer(self) -> bool:
+        """Integer-typed parameters only take whole values."""
+        return self.ptype != REAL32
+
+
+PARAM_DEFS: tuple[ParamDef, ...] = (
+    ParamDef("AUTO_OPTIONS", 3, 0, 3, INT8, "bitmask", "bit 0: arming allowed in AUTO; bit 1: AUTO takes off without throttle raise"),
+    ParamDef("DISARM_DELAY", 10, 0, 127, INT8, "s", "auto-disarm after this long landed and armed (0 = never)"),
+    ParamDef("FENCE_ACTION", 1, 0, 2, INT8, "enum", "on breach: 0 report only, 1 RTL (LAND if at home), 2 LAND"),
+    ParamDef("FENCE_ALT_MAX", 6.0, 0.5, 100.0, REAL32, "m", "maximum height above home"),
+    ParamDef("FENCE_ENABLE", 1, 0, 1, INT8, "bool", "geofence enforced"),
+    ParamDef("FENCE_RADIUS", 10.0, 1.0, 1000.0, REAL32, "m", "maximum horizontal distance from home"),
+    ParamDef("FENCE_TYPE", 3, 0, 3, INT8, "bitmask", "bit 0: altitude maximum; bit 1: circle around home"),
+    ParamDef("FLIP_RATE", 900, 90, 1440, INT16, "deg/s", "roll rate of the reference during a flip between upright and inverted"),
+    ParamDef("LAND_SPEED", 50, 20, 200, INT16, "cm/s", "descent rate of the final landing"),
+    ParamDef("RTL_ALT", 150, 30, 10000, INT16, "cm", "minimum height for the return leg of RTL"),
+    ParamDef("SIM_NOISE_ATT", 0.1, 0.0, 10.0, REAL32, "deg", "std. dev. of the noise on the reported roll"),
+    ParamDef("SIM_NOISE_POS", 0.002, 0.0, 1.0, REAL32, "m", "std. dev. of the noise on the reported position"),
+    ParamDef("SIM_SPEEDUP", 1.0, 0.0, 100000.0, REAL32, "x", "simulation speed-up over real time (0 = as fast as possible)"),
+    ParamDef("WPNAV_RADIUS", 10, 1, 1000, INT16, "cm", "waypoint acceptance radius when an item's param2 is 0"),
+    ParamDef("WPNAV_SPEED", 150, 10, 500, INT16, "cm/s", "horizontal speed of waypoint navigation"),
+    ParamDef("WPNAV_SPEED_DN", 75, 10, 300, INT16, "cm/s", "descent speed of waypoint navigation"),
+    ParamDef("WPNAV_SPEED_UP", 100, 10, 300, INT16, "cm/s", "climb speed of waypoint navigation and takeoff"),
+)
+
+
+class ParamStore:
+    """Current parameter values, indexed by name and by protocol index (sorted by name)."""
+
+    def __init__(self, overrides: dict[str, float] | None = None) -> None:
+        self.defs = tuple(sorted(PARAM_DEFS, key=lambda d: d.name))
+        self._by_name = {d.name: d for d in self.defs}
+        self._values = {d.name: float(d.default) for d in self.defs}
+        for name, value in (overrides or {}).items():
+            ok, reason = self.set(name, value)
+            if not ok:
+                raise ValueError(reason)
+
+    def __len__(self) -> int:
+        return len(self.defs)
+
+    def __getitem__(self, name: str) -> float:
+        return self._values[name]
+
+    def index_of(self, name: str) -> int | None:
+        """Protocol index of ``name``, or None if unknown."""
+        d = self._by_name.get(name)
+        return None if d is None else self.defs.index(d)
+
+    def name_at(self, index: int) -> str | None:
+        """Name at protocol ``index``, or None when out of range."""
+        return self.defs[index].name if 0 <= index < len(self.defs) else None
+
+    def definition(self, name: str) -> ParamDef | None:
+        """Definition of ``name``, or None if unknown."""
+        return self._by_name.get(name)
+
+    def check(self, name: str, value: float) -> tuple[bool, str]:
+        """Whether ``value`` is acceptable for ``name``; the reason when not."""
+        d = self._by_name.get(name)
+        if d is None:
+            return False, f"unknown parameter {name}"
+        if not math.isfinite(value):
+            return False, f"{name}: value not finite"
+        if d.is_integer and value != round(value):
+            return False, f"{name}: must be a whole number"
+        if not (d.lo <= value <= d.hi):
+            return False, f"{name}: {value:g} outside [{d.lo:g}, {d.hi:g}]"
+        return True, ""
+
+    def set(self, name: str, value: float) -> tuple[bool, str]:
+        """Set ``name`` if the value is acceptable; returns (ok, reason)."""
+        ok, reason = self.check(name, value)
+        if ok:
+            self._values[name] = float(value)
+        return ok, reason
