@@ -63,6 +63,96 @@ class Progress:
             print(text, file=sys.stderr, flush=True)
 
 
+def _home(text: str):
+    from groundstation.geo import Home
+
+    parts = text.split(",")
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"expected LAT,LON,ALT, got {text!r}")
+    try:
+        return Home(*(float(p) for p in parts))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+# ---------------------------------------------------------------- missions
+
+
+def _add_mission_options(p: argparse.ArgumentParser, offline: bool) -> None:
+    from groundstation.mission import MissionOptions
+
+    d = MissionOptions()
+    g = p.add_argument_group("mission")
+    g.add_argument("--hold", type=float, default=d.hold_s, metavar="S",
+                   help="hold time at each subgoal (default %(default)s s)")
+    g.add_argument("--radius", type=_positive_float, default=d.acceptance_radius_m, metavar="M",
+                   help="waypoint acceptance radius (default %(default)s m)")
+    g.add_argument("--takeoff-alt", type=_positive_float, default=None, metavar="M",
+                   help="takeoff altitude (default: the first subgoal's, at least 0.5 m)")
+    g.add_argument("--speed", type=_positive_float, default=None, metavar="M/S",
+                   help="cruise speed (DO_CHANGE_SPEED; default: the vehicle's)")
+    g.add_argument("--attitude-threshold", type=float, default=math.degrees(d.attitude_threshold_rad), metavar="DEG",
+                   help="roll beyond which a subgoal gets NAV_ATTITUDE_TIME (default %(default)g deg)")
+    g.add_argument("--attitude-hold", type=float, default=d.attitude_hold_s, metavar="S",
+                   help="how long to hold a subgoal's roll (default %(default)s s)")
+    g.add_argument("--end", choices=("land", "hold", "rtl"), default="land",
+                   help="after the last subgoal: land there, hold there, or return to launch (default %(default)s)")
+    if offline:
+        g.add_argument("--home", type=_home, default=None, metavar="LAT,LON,ALT",
+                       help="home for the mission file (default 42.3601,-71.0942,10)")
+    g.add_argument("--fence-radius", type=_positive_float, default=None, metavar="M",
+                   help="arena: max horizontal distance from home (default: the vehicle's FENCE_RADIUS, "
+                        "or 10 m offline)")
+    g.add_argument("--fence-alt-max", type=_positive_float, default=None, metavar="M",
+                   help="arena: max height above home (default: the vehicle's FENCE_ALT_MAX, or 6 m offline)")
+
+
+OFFLINE_FENCE_RADIUS_M = 10.0
+OFFLINE_FENCE_ALT_MAX_M = 6.0
+
+
+def _mission_options(args: argparse.Namespace):
+    from groundstation.mission import MissionOptions
+
+    try:
+        return MissionOptions(
+            takeoff_alt_m=args.takeoff_alt,
+            hold_s=args.hold,
+            acceptance_radius_m=args.radius,
+            attitude_threshold_rad=math.radians(args.attitude_threshold),
+            attitude_hold_s=args.attitude_hold,
+            end_action=args.end,
+            cruise_speed_m_s=args.speed,
+        )
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def offline_limits(args: argparse.Namespace):
+    """Arena limits from the options, with the bundled vehicle's defaults."""
+    from groundstation.mission_validate import ArenaLimits
+
+    return ArenaLimits(
+        fence_radius_m=args.fence_radius or OFFLINE_FENCE_RADIUS_M,
+        alt_max_m=args.fence_alt_max or OFFLINE_FENCE_ALT_MAX_M,
+    )
+
+
+def build_mission(result, args: argparse.Namespace, home, limits):
+    """Subgoals -> validated mission; a mission outside the limits is refused (exit 2)."""
+    from groundstation.mission import subgoals_to_mission
+    from groundstation.mission_validate import MissionRejected, validate_mission
+
+    if not result.result.sequence:
+        raise UsageError(f"{result.demo.source}: no subgoal was visited long enough to make a mission")
+    mission = subgoals_to_mission(result.result.subgoals, result.result.sequence, home, _mission_options(args))
+    try:
+        validate_mission(mission, limits)
+    except MissionRejected as exc:
+        raise UsageError(str(exc)) from None
+    return mission
+
+
 # ---------------------------------------------------------------- learn
 
 
@@ -139,6 +229,16 @@ def cmd_learn(args: argparse.Namespace) -> int:
     progress = Progress(enabled=True)
     result = run_learning(args, progress)
     out: dict = result.as_json()
+    if args.out is not None:
+        from groundstation.geo import DEFAULT_HOME
+        from groundstation.mission_files import MissionFileError, write_mission
+
+        mission = build_mission(result, args, args.home or DEFAULT_HOME, offline_limits(args))
+        try:
+            write_mission(args.out, mission)
+        except MissionFileError as exc:
+            raise UsageError(str(exc)) from None
+        out["mission"] = {"path": str(args.out), "items": len(mission)}
     if args.rrd is not None:
         from groundstation.rerun_log import write_learn_recording
 
@@ -148,6 +248,8 @@ def cmd_learn(args: argparse.Namespace) -> int:
         print(json.dumps(out))
     else:
         print(format_learn_table(result))
+        if args.out is not None:
+            print(f"mission: {args.out} ({out['mission']['items']} items)")
         if args.rrd is not None:
             print(f"recording: {args.rrd}")
     return EXIT_OK
@@ -163,9 +265,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("learn", help="learn subgoals from a demonstration file")
     p.add_argument("demo", type=Path, metavar="DEMO", help="demonstration CSV (t,y,z,theta[,vy,vz,omega])")
+    p.add_argument("--out", type=Path, metavar="MISSION",
+                   help="write the mission: QGC WPL 110 (.waypoints, .txt) or QGroundControl .plan")
     p.add_argument("--rrd", type=Path, metavar="FILE", help="write a Rerun recording of the result")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     _add_learn_options(p)
+    _add_mission_options(p, offline=True)
     p.set_defaults(func=cmd_learn)
     return parser
 

@@ -171,3 +171,82 @@ def write_learn_recording(path: str | Path, result) -> None:  # result: groundst
         )
         log_subgoals(rec, result.result.subgoals)
         log_learning_trace(rec, result.posterior.trace_log_posterior, result.posterior.trace_partitions)
+
+
+# ---------------------------------------------------------------- flights
+
+
+def _time_columns(t_boot_s: np.ndarray, t_unix_s: np.ndarray) -> list[rr.TimeColumn]:
+    return [rr.TimeColumn("vehicle_time", duration=t_boot_s), rr.TimeColumn("gcs_time", timestamp=t_unix_s)]
+
+
+def log_mission(rec: rr.RecordingStream, waypoints: Sequence, entity: str = "/plane/mission") -> None:
+    """Mission waypoints (``PlanarItem``-like: seq, y_m, z_m, roll_rad) as a numbered route."""
+    if not waypoints:
+        return
+    pts = plane_points(np.array([w.y_m for w in waypoints]), np.array([w.z_m for w in waypoints]))
+    labels = [f"#{w.seq}" + (f" roll {math.degrees(w.roll_rad):.0f} deg" if w.roll_rad is not None else "")
+              for w in waypoints]
+    rec.log(entity, rr.Points2D(pts, radii=0.03, colors=[[255, 255, 255]], labels=labels), static=True)
+    rec.log(f"{entity}/route", rr.LineStrips2D([pts], radii=0.006, colors=[[200, 200, 200]]), static=True)
+
+
+def log_flight(rec: rr.RecordingStream, flight) -> None:  # flight: groundstation.flightlog.FlightLog
+    """Flown path, vehicle pose (body and thrust axis) and time series, on vehicle and GCS timelines."""
+    pos = flight.position
+    if pos.shape[0]:
+        pts = plane_points(pos[:, 2], pos[:, 3])
+        rec.log("/plane/flight/path", rr.LineStrips2D([pts], radii=0.006, colors=[[230, 60, 60]]), static=True)
+        rec.send_columns("/plane/flight/position", indexes=_time_columns(pos[:, 0], pos[:, 1]),
+                         columns=rr.Points2D.columns(positions=pts))
+        rec.send_columns("/telemetry/altitude_m", indexes=_time_columns(pos[:, 0], pos[:, 1]),
+                         columns=rr.Scalars.columns(scalars=pos[:, 3]))
+        rec.send_columns("/telemetry/speed_m_s/horizontal", indexes=_time_columns(pos[:, 0], pos[:, 1]),
+                         columns=rr.Scalars.columns(scalars=np.abs(pos[:, 4])))
+        rec.send_columns("/telemetry/speed_m_s/vertical", indexes=_time_columns(pos[:, 0], pos[:, 1]),
+                         columns=rr.Scalars.columns(scalars=pos[:, 5]))
+    att = flight.attitude
+    if att.shape[0]:
+        rec.send_columns("/telemetry/roll_deg", indexes=_time_columns(att[:, 0], att[:, 1]),
+                         columns=rr.Scalars.columns(scalars=np.degrees(att[:, 2])))
+        if pos.shape[0]:
+            # body pose at attitude rate: position interpolated to the attitude samples
+            y = np.interp(att[:, 0], pos[:, 0], pos[:, 2])
+            z = np.interp(att[:, 0], pos[:, 0], pos[:, 3])
+            centre = plane_points(y, z)
+            theta = att[:, 2]
+            half = 0.25
+            arm = plane_points(half * np.cos(theta), -half * np.sin(theta))
+            strips = np.stack([centre - arm, centre + arm], axis=1)
+            rec.send_columns("/plane/flight/body", indexes=_time_columns(att[:, 0], att[:, 1]),
+                             columns=rr.LineStrips2D.columns(strips=list(strips)))
+            rec.send_columns("/plane/flight/thrust_axis", indexes=_time_columns(att[:, 0], att[:, 1]),
+                             columns=rr.Arrows2D.columns(origins=centre, vectors=thrust_axis(theta, 0.2)))
+    mc = flight.mission_current
+    if mc.shape[0]:
+        rec.send_columns("/telemetry/mission_item", indexes=_time_columns(mc[:, 0], mc[:, 1]),
+                         columns=rr.Scalars.columns(scalars=mc[:, 2]))
+    for ev in flight.events:
+        rec.set_time("vehicle_time", duration=ev.t_boot_s)
+        rec.set_time("gcs_time", timestamp=ev.t_unix_s)
+        level = rr.TextLogLevel.WARN if ev.level == "WARN" else rr.TextLogLevel.INFO
+        rec.log("/events", rr.TextLog(ev.text, level=level))
+
+
+def flight_blueprint() -> rrb.Blueprint:
+    """The plane (demonstration, subgoals, mission, flight) on top; telemetry plots and events beneath."""
+    return rrb.Blueprint(
+        rrb.Vertical(
+            rrb.Spatial2DView(origin="/plane", name="Demonstration vs flight (y east, z up)"),
+            rrb.Horizontal(
+                rrb.TimeSeriesView(origin="/telemetry/altitude_m", name="Altitude [m]"),
+                rrb.TimeSeriesView(origin="/telemetry/speed_m_s", name="Speed [m/s]"),
+                rrb.TimeSeriesView(origin="/telemetry/roll_deg", name="Roll [deg]"),
+                rrb.TimeSeriesView(origin="/telemetry/mission_item", name="Mission item"),
+            ),
+            rrb.TextLogView(origin="/events", name="Events"),
+            row_shares=[4, 2, 1],
+        ),
+        rrb.TimePanel(expanded=True),
+        collapse_panels=True,
+    )
