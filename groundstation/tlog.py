@@ -1,0 +1,79 @@
+"""MAVLink telemetry logs (.tlog): 8-byte big-endian microseconds since the Unix epoch + raw packet, per record.
+
+This is the format MAVProxy, QGroundControl and pymavlink write and read. The writer records both directions,
+is safe to call from several threads and flushes every record, so a log survives a crash of the ground station.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+_TIMESTAMP = struct.Struct(">Q")
+
+
+def tlog_record(packet: bytes, t_s: float) -> bytes:
+    """One tlog record: timestamp (us since epoch, low 2 bits 0 = link 0, as pymavlink writes) + packet."""
+    usec = int(t_s * 1.0e6) & ~3
+    return _TIMESTAMP.pack(usec) + bytes(packet)
+
+
+class TlogWriter:
+    """Append MAVLink packets to a .tlog, one flushed record per packet, from any thread."""
+
+    def __init__(self, path: str | os.PathLike[str], append: bool = False) -> None:
+        self.path = Path(path)
+        self._lock = threading.Lock()
+        self._file = open(self.path, "ab" if append else "wb")  # noqa: SIM115 - closed in close()
+        self.records = 0
+
+    def write(self, packet: bytes, t_s: float | None = None) -> None:
+        """Record one raw MAVLink packet (sent or received) stamped with t_s (default: now)."""
+        record = tlog_record(packet, time.time() if t_s is None else t_s)
+        with self._lock:
+            if self._file.closed:
+                return
+            self._file.write(record)
+            self._file.flush()
+            self.records += 1
+
+    def close(self) -> None:
+        """Flush and close the log (further writes are ignored)."""
+        with self._lock:
+            if not self._file.closed:
+                self._file.flush()
+                os.fsync(self._file.fileno())
+                self._file.close()
+
+    def __enter__(self) -> TlogWriter:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+
+def read_tlog(path: str | os.PathLike[str]) -> Iterator[tuple[float, Any]]:
+    """Yield (t_s, message) for every decodable record of a tlog, skipping corrupt data (pymavlink's reader)."""
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+
+    if not Path(path).is_file():
+        raise FileNotFoundError(f"{path}: no such tlog")
+    log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega", robust_parsing=True)
+    try:
+        while True:
+            msg = log.recv_msg()
+            if msg is None:
+                break
+            if msg.get_type() == "BAD_DATA":
+                continue
+            yield float(msg._timestamp), msg
+    finally:
+        log.close()
