@@ -208,7 +208,7 @@ class Autopilot:
         if self.carried:
             self.say("PreArm: vehicle is carried (--carry)", mavlink.MAV_SEVERITY_CRITICAL)
             return FAILED
-        reason = self.prearm_failure()
+        reason = self.prearm_failure() if self.params["ARMING_CHECK"] else ""
         if reason and not force:
             self.say(reason, mavlink.MAV_SEVERITY_CRITICAL)
             return FAILED

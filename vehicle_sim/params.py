@@ -35,6 +35,7 @@ class ParamDef:
 
 
 PARAM_DEFS: tuple[ParamDef, ...] = (
+    ParamDef("ARMING_CHECK", 1, 0, 1, INT8, "bool", "pre-arm checks enforced (0 skips them; never in carried mode)"),
     ParamDef("AUTO_OPTIONS", 3, 0, 3, INT8, "bitmask", "bit 0: arming allowed in AUTO; bit 1: AUTO takes off without throttle raise"),
     ParamDef("DISARM_DELAY", 10, 0, 127, INT8, "s", "auto-disarm after this long landed and armed (0 = never)"),
     ParamDef("FENCE_ACTION", 1, 0, 2, INT8, "enum", "on breach: 0 report only, 1 RTL (LAND if at home), 2 LAND"),

@@ -194,7 +194,8 @@ class Vehicle:
         if msg_id == tm.ID_MISSION_CURRENT:
             return self.msg_mission_current()
         if msg_id == tm.ID_SYS_STATUS:
-            return tm.sys_status(not self.ap.prearm_failure() and not self.ap.carried, self.ap.armed)
+            return tm.sys_status(not self.ap.prearm_failure() and not self.ap.carried, self.ap.armed,
+                                 bool(self.params["FENCE_ENABLE"]), self.ap.fence_breached)
         if msg_id == tm.ID_EXTENDED_SYS_STATE:
             return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, self.ap.landed_state)
         if msg_id == tm.ID_HOME_POSITION:

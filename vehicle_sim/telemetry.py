@@ -212,10 +212,11 @@ def vfr_hud(p: Pose, home: Home, throttle_pct: int):
     return M.MAVLink_vfr_hud_message(speed, speed, 0, throttle_pct, home.alt_amsl_m + p.z_m, p.vz_m_s)
 
 
-def sys_status(prearm_ok: bool, armed: bool):
-    health = SENSORS | (M.MAV_SYS_STATUS_PREARM_CHECK if prearm_ok else 0)
-    present = SENSORS | M.MAV_SYS_STATUS_PREARM_CHECK
-    enabled = SENSORS | M.MAV_SYS_STATUS_PREARM_CHECK
+def sys_status(prearm_ok: bool, armed: bool, fence_enabled: bool, fence_breached: bool):
+    fence = M.MAV_SYS_STATUS_GEOFENCE
+    health = SENSORS | (M.MAV_SYS_STATUS_PREARM_CHECK if prearm_ok else 0) | (0 if fence_breached else fence)
+    present = SENSORS | M.MAV_SYS_STATUS_PREARM_CHECK | fence
+    enabled = SENSORS | M.MAV_SYS_STATUS_PREARM_CHECK | (fence if fence_enabled else 0)
     if not armed:
         enabled &= ~M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
     # No battery is simulated: voltage UINT16_MAX, current -1, remaining -1 mean "not measured".

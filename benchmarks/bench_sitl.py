@@ -1,0 +1,151 @@
+"""SITL benchmark: real-time factor at maximum speed-up, and flight accuracy. Prints one JSON object.
+
+Real-time factor: the SITL runs as a subprocess (one process = one core) flying
+a mission with the default telemetry, while this process drains the UDP stream
+with pymavlink (on the other core); the figure is sim time advanced over wall
+time between arming at SIM_SPEEDUP=0 (max) and MISSION_CURRENT COMPLETE.
+Also the in-process cost of one 20 ms tick (autopilot + 8 physics steps).
+
+Flight accuracy: the autopilot's guidance + inner loops + physics (the same
+code the SITL runs), from hover at the default speed limits: 1 m horizontal
+step, 1 m vertical step, and upright-to-inverted (NAV_ATTITUDE_TIME roll 180,
+altitude held).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+from vehicle_sim.geo import Home  # noqa: E402
+from vehicle_sim.guidance import ATT, POS, Goal, Guidance  # noqa: E402
+from vehicle_sim.model import hover_state  # noqa: E402
+from vehicle_sim.physics import Plant  # noqa: E402
+
+TOL_M = 0.05
+TOL_DEG = 5.0
+
+
+def settle_time(t: np.ndarray, err: np.ndarray, tol: float) -> float:
+    """First time after which |err| stays within tol."""
+    bad = np.nonzero(np.abs(err) > tol)[0]
+    return 0.0 if len(bad) == 0 else float(t[min(bad[-1] + 1, len(t) - 1)])
+
+
+def simulate(goal: Goal, x0: np.ndarray, seconds: float = 8.0) -> tuple[np.ndarray, np.ndarray]:
+    plant, g = Plant(x0), Guidance()
+    xs = []
+    for _ in range(int(round(seconds / 0.02))):
+        xs.append(plant.advance(g.update(goal, plant.state, 0.02)).copy())
+    return np.arange(1, len(xs) + 1) * 0.02, np.array(xs)
+
+
+def accuracy() -> dict:
+    speeds = dict(v_h_m_s=1.5, v_up_m_s=1.0, v_dn_m_s=0.75)
+    out = {}
+    t, xs = simulate(Goal(POS, y_m=1.0, z_m=2.0, **speeds), hover_state(0.0, 2.0))
+    out["step_1m_horizontal"] = {"overshoot_m": round(float(max(0.0, xs[:, 0].max() - 1.0)), 4),
+                                 "settling_s": round(settle_time(t, xs[:, 0] - 1.0, TOL_M), 3),
+                                 "max_alt_dev_m": round(float(np.abs(xs[:, 1] - 2.0).max()), 4)}
+    t, xs = simulate(Goal(POS, y_m=0.0, z_m=3.0, **speeds), hover_state(0.0, 2.0))
+    out["step_1m_vertical"] = {"overshoot_m": round(float(max(0.0, xs[:, 1].max() - 3.0)), 4),
+                               "settling_s": round(settle_time(t, xs[:, 1] - 3.0, TOL_M), 3)}
+    t, xs = simulate(Goal(ATT, z_m=2.0, roll_rad=math.pi, **speeds), hover_state(0.0, 2.0), 5.0)
+    roll_err = np.degrees(np.array([math.remainder(th - math.pi, 2 * math.pi) for th in xs[:, 2]]))
+    out["upright_to_inverted"] = {"roll_overshoot_deg": round(float(max(0.0, np.degrees(xs[:, 2].max() - math.pi))), 3),
+                                  "roll_settling_s": round(settle_time(t, roll_err, TOL_DEG), 3),
+                                  "altitude_lost_m": round(float(2.0 - xs[:, 1].min()), 4),
+                                  "alt_settling_s": round(settle_time(t, xs[:, 1] - 2.0, TOL_M), 3)}
+    return out
+
+
+def tick_cost_us() -> float:
+    """In-process cost of one tick (autopilot guidance + 8-step physics block), microseconds."""
+    from vehicle_sim.autopilot import Autopilot
+    from vehicle_sim.params import ParamStore
+
+    ap = Autopilot(ParamStore(), Home())
+    plant = Plant(hover_state(0.0, 0.0))
+    ap.set_mode(4)
+    ap.on_ground, ap.x = True, plant.state
+    ap.arm()
+    ap.takeoff(2.0)
+    n = 5000
+    t0 = time.perf_counter()
+    for k in range(n):
+        x = plant.state
+        plant.advance(ap.tick(k * 0.02, x, plant.on_ground, 0.02))
+    return (time.perf_counter() - t0) / n * 1e6
+
+
+def realtime_factor() -> dict:
+    home = Home()
+    gcs = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, source_component=190, dialect="ardupilotmega")
+    port = gcs.port.getsockname()[1]
+    proc = subprocess.Popen([sys.executable, "-m", "vehicle_sim", "--connect", f"udpout:127.0.0.1:{port}", "--speedup", "1",
+                             "--param", "DISARM_DELAY=0"], stderr=subprocess.DEVNULL)
+    try:
+        gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=20)
+        m = gcs.mav
+        lat = int(round(home.lat_deg * 1e7))
+
+        def it(seq, cmd, frame=6, p1=0.0, p2=0.0, y=None, z=0.0):
+            lon = 0 if y is None else int(round(home.lon_of_y(y) * 1e7))
+            return mavutil.mavlink.MAVLink_mission_item_int_message(1, 1, seq, frame, cmd, 0, 1, p1, p2, 0, 0,
+                                                                     lat if y is not None else 0, lon, z, 0)
+
+        items = [it(0, 16, 0, y=0.0, z=home.alt_amsl_m), it(1, 22, z=2.0), it(2, 16, y=2.0, z=2.0), it(3, 16, y=2.0, z=3.0),
+                 it(4, 16, y=-2.0, z=3.0), it(5, 16, y=-2.0, z=2.0), it(6, 42703, 2, p1=2.0, p2=180.0),
+                 it(7, 177, 2, p1=2, p2=8), it(8, 21)]
+        m.mission_count_send(1, 1, len(items), 0)
+        while True:
+            r = gcs.recv_match(type=["MISSION_REQUEST_INT", "MISSION_ACK"], blocking=True, timeout=10)
+            if r is None or r.get_type() == "MISSION_ACK":
+                break
+            m.send(items[r.seq])
+        m.command_long_send(1, 1, 176, 0, 1, 3, 0, 0, 0, 0, 0)
+        gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=10)
+        m.param_set_send(1, 1, b"SIM_SPEEDUP", 0.0, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+        gcs.recv_match(type="PARAM_VALUE", blocking=True, timeout=10)
+        m.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+        t_sim0 = None
+        n_msgs = 0
+        w0 = time.perf_counter()
+        while True:
+            msg = gcs.recv_match(blocking=True, timeout=30)
+            if msg is None:
+                raise RuntimeError("SITL went silent")
+            n_msgs += 1
+            if t_sim0 is None and hasattr(msg, "time_boot_ms"):
+                t_sim0, w0 = msg.time_boot_ms / 1000.0, time.perf_counter()
+            if msg.get_type() == "MISSION_CURRENT" and msg.mission_state == 5:
+                break
+            if hasattr(msg, "time_boot_ms"):
+                t_sim = msg.time_boot_ms / 1000.0
+        wall = time.perf_counter() - w0
+        sim = t_sim - t_sim0
+        return {"sim_s": round(sim, 2), "wall_s": round(wall, 3), "realtime_factor": round(sim / wall, 1),
+                "messages_received": n_msgs, "messages_per_sim_s": round(n_msgs / sim, 1)}
+    finally:
+        proc.terminate()
+        proc.wait(10)
+        gcs.close()
+
+
+def main() -> None:
+    out = {"realtime": realtime_factor(), "tick_cost_us": round(tick_cost_us(), 1), "accuracy": accuracy(),
+           "settling_tolerance": {"position_m": TOL_M, "roll_deg": TOL_DEG}}
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()
