@@ -6,7 +6,7 @@ import socket
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from conftest import command, drain, gcs_link, local_port, recv, set_param
+from conftest import command, drain, recv, set_param
 
 M = mavlink
 
@@ -145,13 +145,11 @@ def test_garbage_bad_crc_and_wrong_target_are_survived(sitl):
 def test_udpin_serves_two_ground_stations_and_replies_to_each(sitl):
     s = sitl("--connect", "udpin:127.0.0.1:0", connect_gcs=False)
     port = s.ports()[0]
-    a = gcs_link(sysid=255, compid=190)
-    b = gcs_link(sysid=254, compid=191)
     from pymavlink import mavutil
 
+    links = []
     try:
-        links = []
-        for g, sysid, compid in ((a, 255, 190), (b, 254, 191)):
+        for sysid, compid in ((255, 190), (254, 191)):
             out = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=sysid, source_component=compid)
             out.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
             links.append(out)
@@ -161,9 +159,6 @@ def test_udpin_serves_two_ground_stations_and_replies_to_each(sitl):
             out.mav.command_long_send(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0)
             ack = recv(out, "COMMAND_ACK")
             assert (ack.target_system, ack.target_component) == ids
+    finally:
         for out in links:
             out.close()
-    finally:
-        a.close()
-        b.close()
-    assert local_port is not None
