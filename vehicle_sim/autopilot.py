@@ -176,7 +176,9 @@ class Autopilot:
         if mode == AUTO and self.mission.n_flight == 0:
             self.say("Mode change to AUTO failed: no mission", mavlink.MAV_SEVERITY_WARNING)
             return FAILED
-        if self.carried and mode != self.mode and mode not in (LOITER, GUIDED):
+        if mode == self.mode:
+            return ACCEPTED  # re-selecting the current mode changes nothing (ArduCopter)
+        if self.carried and mode not in (LOITER, GUIDED):
             self.say("Mode change refused: vehicle is carried", mavlink.MAV_SEVERITY_WARNING)
             return FAILED
         self._enter_mode(mode)
