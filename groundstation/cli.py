@@ -255,6 +255,239 @@ def cmd_learn(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# ---------------------------------------------------------------- vehicle commands
+
+MISSION_SUFFIXES = (".waypoints", ".txt", ".plan")
+
+
+def _read_mission_file(path: Path):
+    from groundstation.mission_files import MissionFileError, read_mission
+
+    try:
+        return read_mission(path)
+    except MissionFileError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _open_link(args: argparse.Namespace, tlog, timeout_s: float = 15.0):
+    from groundstation.link import Link, LinkError
+
+    try:
+        return Link.connect(args.connect, tlog=tlog, timeout_s=timeout_s)
+    except ValueError as exc:
+        raise UsageError(f"--connect {args.connect}: {exc}") from None
+    except LinkError as exc:
+        raise RuntimeFailure(str(exc)) from None
+
+
+def _runtime_errors():
+    """Exceptions of the link and flight layers that mean exit status 1."""
+    from groundstation.flight import FlightFailed
+    from groundstation.link import LinkError
+    from groundstation.sitl_process import SitlError
+
+    return (LinkError, FlightFailed, SitlError, OSError)
+
+
+def cmd_fly(args: argparse.Namespace) -> int:
+    from groundstation import flight as F
+    from groundstation.flight_report import item_reports, path_deviation, subgoal_reports
+    from groundstation.mission_validate import MissionRejected
+    from groundstation.sitl_process import BundledSitl
+    from groundstation.tlog import TlogWriter
+
+    t_start = time.perf_counter()
+    progress = Progress(enabled=not args.quiet, after_s=0.0)
+    learned = None
+    mission_in = None
+    if args.input.suffix.lower() in MISSION_SUFFIXES:
+        mission_in = _read_mission_file(args.input)
+    else:
+        args.demo = args.input
+        learned = run_learning(args, Progress(enabled=not args.quiet))
+        progress(f"learned {len(learned.result.subgoals)} subgoals, visits {list(learned.result.sequence)}")
+    t_learned = time.perf_counter()
+    tlog_path = args.tlog or F.default_tlog_path(args.input.stem)
+    sitl = None
+    runtime = _runtime_errors()
+    try:
+        if args.connect is None:
+            sitl = BundledSitl(speedup=args.speedup, seed=args.seed)
+            args.connect = sitl.start()
+            progress(f"bundled SITL started (speedup {args.speedup:g}) on {args.connect}")
+        with TlogWriter(tlog_path) as tlog:
+            link = _open_link(args, tlog)
+            try:
+                t_connected = time.perf_counter()
+                F.request_streams(link)
+                home = link.request_home()
+                limits = F.read_limits(link, offline_limits(args))
+                mission = mission_in if mission_in is not None else build_mission(learned, args, home, limits)
+                try:
+                    result = F.fly_mission(link, mission, speedup=args.speedup if sitl else 1.0, progress=progress,
+                                           limits_fallback=offline_limits(args), timeout_s=args.timeout,
+                                           prepared=(home, limits))
+                except MissionRejected as exc:
+                    raise UsageError(str(exc)) from None
+            finally:
+                link.close()
+            result = F.finish_log(result, tlog)
+    except runtime as exc:
+        raise RuntimeFailure(f"{exc} (telemetry log: {tlog_path})") from None
+    finally:
+        if sitl is not None:
+            sitl.stop()
+    t_end = time.perf_counter()
+    items = item_reports(result.log, result.mission)
+    out: dict = {
+        "completed": result.completed,
+        "mission_items": len(result.mission),
+        "upload_s": result.upload.upload_s,
+        "verified": result.upload.verified,
+        "flight_s": result.flight_s,
+        "vehicle_flight_s": result.vehicle_flight_s,
+        "waypoints": [r.as_json() for r in items],
+        "all_reached": all(r.reached for r in items),
+        "timing_s": {"learn": t_learned - t_start, "connect": t_connected - t_learned,
+                     "total": t_end - t_start},
+        "files": {"tlog": str(tlog_path)},
+    }
+    if learned is not None:
+        radius = args.radius
+        out["learn"] = learned.as_json()
+        out["subgoals"] = subgoal_reports(result.log, learned.result.subgoals, radius,
+                                          math.radians(args.attitude_threshold))
+        out["path_deviation"] = path_deviation(result.log, learned.demo.pose, result.mission)
+    if args.rrd is not None:
+        from groundstation.review import write_flight_recording
+
+        write_flight_recording(args.rrd, result.log, result.mission, learned)
+        out["files"]["rrd"] = str(args.rrd)
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(format_fly_report(out))
+    return EXIT_OK
+
+
+def format_fly_report(out: dict) -> str:
+    """Human-readable flight report."""
+    lines = [f"flight {'completed' if out['completed'] else 'NOT completed'}: {out['mission_items']} items uploaded "
+             f"in {out['upload_s']:.3f} s (verified: {out['verified']}), flown in {out['flight_s']:.1f} s wall / "
+             f"{out['vehicle_flight_s']:.1f} s vehicle time",
+             "  seq  command                  reached  closest [m]"]
+    for w in out["waypoints"]:
+        closest = "" if w.get("closest_m") is None else f"{w['closest_m']:.3f}"
+        extra = "" if w.get("roll_error_deg") is None else f"  roll error {w['roll_error_deg']:.1f} deg"
+        lines.append(f"  {w['seq']:3d}  {w['command']:<24s} {'yes' if w['reached'] else 'NO ':>7s}  {closest:>10s}{extra}")
+    for s in out.get("subgoals", []):
+        roll = "" if s.get("roll_error_deg") is None else f", roll error {s['roll_error_deg']:.1f} deg"
+        lines.append(f"subgoal {s['subgoal']}: closest {s['closest_m']:.3f} m{roll}: "
+                     f"{'reached' if s['reached'] else 'NOT reached'}")
+    dev = out.get("path_deviation", {}).get("flight_to_demo")
+    if dev:
+        lines.append(f"flown path to demonstration: mean {dev['mean_m']:.3f} m, 95% {dev['p95_m']:.3f} m, "
+                     f"max {dev['max_m']:.3f} m")
+    lines.append(f"telemetry log: {out['files']['tlog']}")
+    if "rrd" in out["files"]:
+        lines.append(f"recording: {out['files']['rrd']}")
+    return "\n".join(lines)
+
+
+def cmd_upload(args: argparse.Namespace) -> int:
+    from groundstation.flight import read_limits
+    from groundstation.mission_client import upload
+    from groundstation.mission_validate import MissionRejected, validate_mission
+
+    mission = _read_mission_file(args.mission)
+    try:
+        link = _open_link(args, None)
+        try:
+            home = link.request_home()
+            try:
+                validate_mission(mission, read_limits(link, offline_limits(args)), home=home)
+            except MissionRejected as exc:
+                raise UsageError(f"{args.mission}: {exc}") from None
+            result = upload(link, mission, verify=not args.no_verify)
+        finally:
+            link.close()
+    except _runtime_errors() as exc:
+        raise RuntimeFailure(str(exc)) from None
+    out = {"items": result.items, "upload_s": result.upload_s, "verified": result.verified}
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"uploaded {result.items} items in {result.upload_s:.3f} s"
+              f"{', verified by download' if result.verified else ''}")
+    return EXIT_OK
+
+
+def cmd_download(args: argparse.Namespace) -> int:
+    from groundstation.mission_client import download
+    from groundstation.mission_files import MissionFileError, mission_format_for, write_mission
+
+    try:
+        mission_format_for(args.out)
+    except MissionFileError as exc:
+        raise UsageError(str(exc)) from None
+    try:
+        link = _open_link(args, None)
+        try:
+            result = download(link)
+        finally:
+            link.close()
+    except _runtime_errors() as exc:
+        raise RuntimeFailure(str(exc)) from None
+    try:
+        write_mission(args.out, result.mission)
+    except MissionFileError as exc:
+        raise RuntimeFailure(str(exc)) from None
+    out = {"items": len(result.mission), "download_s": result.download_s, "path": str(args.out)}
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"downloaded {len(result.mission)} items in {result.download_s:.3f} s to {args.out}")
+    return EXIT_OK
+
+
+def cmd_review(args: argparse.Namespace) -> int:
+    from groundstation.review import review_tlog
+
+    if not args.tlog.is_file():
+        raise UsageError(f"{args.tlog}: no such telemetry log")
+    summary = review_tlog(args.tlog, args.rrd, demo_path=args.demo)
+    if args.spawn or args.web:
+        from groundstation.rerun_log import open_viewer
+
+        open_viewer(args.rrd, web=args.web)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"{args.tlog}: {summary['positions']} positions, {summary['attitudes']} attitudes, "
+              f"{summary['events']} events, mission of {summary['mission_items']} items -> {args.rrd}")
+    return EXIT_OK
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    from groundstation.record import record_demonstration
+
+    try:
+        link = _open_link(args, None)
+        try:
+            summary = record_demonstration(link, args.out, duration_s=args.duration,
+                                           until_text=None if args.no_wait_finish else "carry: finished",
+                                           progress=Progress(enabled=not args.json, after_s=0.0))
+        finally:
+            link.close()
+    except _runtime_errors() as exc:
+        raise RuntimeFailure(str(exc)) from None
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"recorded {summary['samples']} samples ({summary['duration_s']:.1f} s) to {args.out}")
+    return EXIT_OK
+
+
 # ---------------------------------------------------------------- parser and main
 
 
@@ -272,6 +505,57 @@ def build_parser() -> argparse.ArgumentParser:
     _add_learn_options(p)
     _add_mission_options(p, offline=True)
     p.set_defaults(func=cmd_learn)
+
+    p = sub.add_parser("fly", help="learn (from a demonstration) or read a mission, upload, fly, land, report")
+    p.add_argument("input", type=Path, metavar="DEMO|MISSION",
+                   help="demonstration (.csv, .tlog) or mission (.waypoints, .txt, .plan)")
+    p.add_argument("--connect", metavar="URL", default=None,
+                   help="vehicle connection (pymavlink string: udpin:, udpout:, tcp:, serial); default: start the "
+                        "bundled SITL")
+    p.add_argument("--speedup", type=_positive_float, default=1.0, help="bundled SITL speed-up (default 1)")
+    p.add_argument("--tlog", type=Path, metavar="FILE", help="telemetry log (default <input>-<time>.tlog here)")
+    p.add_argument("--rrd", type=Path, metavar="FILE", help="write a Rerun recording of demonstration and flight")
+    p.add_argument("--timeout", type=_positive_float, default=None, metavar="S",
+                   help="give up if the flight is not done after this many wall seconds (default: from the mission)")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.add_argument("--json", action="store_true", help="print one JSON report on stdout")
+    _add_learn_options(p)
+    _add_mission_options(p, offline=False)
+    p.set_defaults(func=cmd_fly)
+
+    p = sub.add_parser("upload", help="upload a mission file to a vehicle and verify it")
+    p.add_argument("mission", type=Path, metavar="MISSION", help=".waypoints, .txt or .plan")
+    p.add_argument("--connect", metavar="URL", required=True, help="vehicle connection (pymavlink string)")
+    p.add_argument("--no-verify", action="store_true", help="do not read the mission back to compare")
+    p.add_argument("--fence-radius", type=_positive_float, default=None, metavar="M")
+    p.add_argument("--fence-alt-max", type=_positive_float, default=None, metavar="M")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_upload)
+
+    p = sub.add_parser("download", help="download the vehicle's mission to a file")
+    p.add_argument("--connect", metavar="URL", required=True, help="vehicle connection (pymavlink string)")
+    p.add_argument("--out", type=Path, metavar="FILE", required=True, help=".waypoints, .txt or .plan")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_download)
+
+    p = sub.add_parser("review", help="turn a telemetry log (ours or another GCS's) into a Rerun recording")
+    p.add_argument("tlog", type=Path, metavar="TLOG")
+    p.add_argument("--rrd", type=Path, metavar="FILE", required=True, help="recording to write")
+    p.add_argument("--demo", type=Path, metavar="DEMO", help="also show this demonstration and its subgoals")
+    p.add_argument("--spawn", action="store_true", help="open the Rerun viewer on the recording")
+    p.add_argument("--web", action="store_true", help="serve the recording in the Rerun web viewer")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_review)
+
+    p = sub.add_parser("record", help="record a demonstration from a vehicle's pose stream to CSV")
+    p.add_argument("--connect", metavar="URL", required=True, help="vehicle connection (pymavlink string)")
+    p.add_argument("--out", type=Path, metavar="DEMO.csv", required=True)
+    p.add_argument("--duration", type=_positive_float, default=None, metavar="S",
+                   help="stop after this many seconds of vehicle time")
+    p.add_argument("--no-wait-finish", action="store_true",
+                   help="do not stop on the SITL's 'carry: finished' message (use --duration or Ctrl-C)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_record)
     return parser
 
 

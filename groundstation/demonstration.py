@@ -1,10 +1,14 @@
-"""Demonstrations in: CSV files parsed, checked, resampled to the learning rate.
+"""Demonstrations in: CSV files or telemetry logs parsed, checked, resampled to the learning rate.
 
 CSV format: a header row naming the columns (any order, case-insensitive),
 ``t,y,z,theta`` required (seconds, metres, radians; theta wrapped or
 unwrapped), ``vy,vz,omega`` optional (all three or none). Lines starting with
 ``#`` and blank lines are ignored. Any sample rate and jittered time stamps are
 accepted; time must strictly increase.
+
+Telemetry logs (``.tlog``, as any ground station records them): poses from
+the vehicle's LOCAL_POSITION_NED with the roll of ATTITUDE, or from
+ATT_POS_MOCAP (see :mod:`groundstation.pose_stream`).
 
 Resampling: theta is unwrapped, the pose is put on a uniform grid at the
 source's median rate, smoothed with a Savitzky-Golay filter (quadratic, window
@@ -221,8 +225,49 @@ def _savgol_window(window_s: float, dt_s: float, n: int) -> int:
     return w
 
 
+def read_tlog(path: str | Path) -> RawSamples:
+    """Poses of the vehicle in a telemetry log; raise :class:`DemoFormatError` if there are none."""
+    from groundstation import tlog
+    from groundstation.link import is_vehicle_heartbeat
+    from groundstation.pose_stream import POSE_MESSAGES, PoseAssembler, samples_to_arrays
+
+    path = Path(path)
+    vehicle: int | None = None
+    local, mocap = PoseAssembler(), PoseAssembler()
+    local_samples, mocap_samples = [], []
+    try:
+        for _, msg in tlog.read_tlog(path):
+            kind = msg.get_type()
+            if vehicle is None and is_vehicle_heartbeat(msg):
+                vehicle = msg.get_srcSystem()
+            if kind not in POSE_MESSAGES:
+                continue
+            if kind == "ATT_POS_MOCAP":
+                mocap_samples.append(mocap.add(msg))
+            elif vehicle is None or msg.get_srcSystem() == vehicle:
+                sample = local.add(msg)
+                if sample is not None:
+                    local_samples.append(sample)
+    except (OSError, ValueError) as exc:
+        raise DemoFormatError(path, None, f"cannot read telemetry log: {exc}") from exc
+    samples = local_samples or mocap_samples
+    if not samples:
+        raise DemoFormatError(path, None, "no LOCAL_POSITION_NED + ATTITUDE or ATT_POS_MOCAP poses in this log")
+    t, pose, vel = samples_to_arrays(samples)
+    if t.shape[0] < MIN_SAMPLES:
+        raise DemoFormatError(path, None, f"only {t.shape[0]} poses; at least {MIN_SAMPLES} are needed")
+    return RawSamples(t_s=t, pose=pose, vel=vel, source=str(path))
+
+
+def read_raw(path: str | Path) -> RawSamples:
+    """Read a demonstration: ``.tlog`` as a telemetry log, anything else as CSV."""
+    if Path(path).suffix.lower() == ".tlog":
+        return read_tlog(path)
+    return read_csv(path)
+
+
 def load_demonstration(
     path: str | Path, rate_hz: float = DEFAULT_RATE_HZ, smooth_window_s: float = DEFAULT_SMOOTH_WINDOW_S
 ) -> Demonstration:
-    """Read a demonstration file (CSV) and resample it to ``rate_hz``."""
-    return resample(read_csv(path), rate_hz=rate_hz, smooth_window_s=smooth_window_s)
+    """Read a demonstration file (CSV or .tlog) and resample it to ``rate_hz``."""
+    return resample(read_raw(path), rate_hz=rate_hz, smooth_window_s=smooth_window_s)

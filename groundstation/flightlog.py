@@ -17,10 +17,10 @@ from typing import Any
 import numpy as np
 
 from groundstation.geo import Home
+from groundstation.link import is_vehicle_heartbeat
 from groundstation.mission import Mission, MissionItem
+from groundstation.mission_client import item_from_message
 
-MAV_TYPE_GCS = 6
-MAV_AUTOPILOT_INVALID = 8
 ARMED_FLAG = 128
 COPTER_MODES = {0: "STABILIZE", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 5: "LOITER", 6: "RTL", 9: "LAND",
                 16: "POSHOLD", 17: "BRAKE"}
@@ -65,23 +65,6 @@ class FlightLog:
         return {seq for _, _, seq in self.reached}
 
 
-def _is_vehicle_heartbeat(msg: Any) -> bool:
-    return msg.get_type() == "HEARTBEAT" and msg.type != MAV_TYPE_GCS and msg.autopilot != MAV_AUTOPILOT_INVALID
-
-
-def _mission_item(msg: Any) -> MissionItem:
-    if msg.get_type() == "MISSION_ITEM":  # legacy float form: degrees
-        x, y = int(round(msg.x * 1e7)), int(round(msg.y * 1e7))
-    else:
-        x, y = int(msg.x), int(msg.y)
-    return MissionItem(
-        seq=int(msg.seq), frame=int(msg.frame), command=int(msg.command), current=int(msg.current),
-        autocontinue=int(msg.autocontinue), param1=float(msg.param1), param2=float(msg.param2),
-        param3=float(msg.param3), param4=float(msg.param4), x=x, y=y, z=float(msg.z),
-        mission_type=int(getattr(msg, "mission_type", 0) or 0),
-    )
-
-
 class FlightLogBuilder:
     """Feed ``(t_unix_s, msg)`` pairs in time order; ``build()`` returns the :class:`FlightLog`."""
 
@@ -97,7 +80,7 @@ class FlightLogBuilder:
 
     def _from_vehicle(self, msg: Any) -> bool:
         if self.log.sysid is None:
-            if _is_vehicle_heartbeat(msg):
+            if is_vehicle_heartbeat(msg):
                 self.log.sysid, self.log.compid = msg.get_srcSystem(), msg.get_srcComponent()
             else:
                 return False
@@ -147,7 +130,7 @@ class FlightLogBuilder:
             self._count = int(msg.count)
             self._items = {}
             return
-        item = _mission_item(msg)
+        item = item_from_message(msg)
         self._items[item.seq] = item
         if self._count is not None and len(self._items) == self._count and set(self._items) == set(range(self._count)):
             try:

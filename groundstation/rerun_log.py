@@ -250,3 +250,14 @@ def flight_blueprint() -> rrb.Blueprint:
         rrb.TimePanel(expanded=True),
         collapse_panels=True,
     )
+
+
+def open_viewer(rrd: str | Path, web: bool = False) -> None:
+    """Open a recording in the native viewer (``rerun FILE``) or serve it to the web viewer."""
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "rerun", str(rrd)]
+    if web:
+        cmd.insert(3, "--web-viewer")
+    subprocess.Popen(cmd)
