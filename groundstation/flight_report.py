@@ -6,10 +6,13 @@ item's position while that item was current (MISSION_CURRENT), or over the
 whole flight if the log has no MISSION_CURRENT. For NAV_ATTITUDE_TIME items,
 the smallest roll error while current.
 
-Per subgoal: the closest approach of the whole flight (metres) and, for a
-subgoal that is not level, the smallest roll error within twice the
-acceptance radius; reached when the closest approach is within the acceptance
-radius (and the roll within ``roll_tolerance_rad``).
+Per subgoal: the closest approach of the whole flight (metres); reached when
+it is within the acceptance radius. For a subgoal that is not level the pose
+must be matched at one instant: reached when, at some attitude sample, the
+vehicle is within the acceptance radius (position interpolated) and within
+``roll_tolerance_rad`` of the subgoal's roll; the report also gives the
+smallest roll error while within the radius and the closest approach while
+at the roll.
 
 Path deviation (documented distance measure): for every flown position
 between the first subgoal waypoint becoming current and the landing, the
@@ -150,14 +153,21 @@ def subgoal_reports(flight: FlightLog, subgoals: Sequence[Subgoal], radius_m: fl
         entry["closest_m"] = float(np.min(d))
         ok = entry["closest_m"] <= radius_m
         if abs(float(wrap_angle(s.theta_rad))) > roll_threshold_rad:
-            near_t = pos[d <= 2 * radius_m, 0]
-            err = None
-            if att.shape[0] and near_t.size:
-                sel = (att[:, 0] >= near_t.min()) & (att[:, 0] <= near_t.max())
-                if sel.any():
-                    err = float(np.min(np.abs(wrap_angle(att[sel, 2] - s.theta_rad))))
-            entry["roll_error_deg"] = None if err is None else math.degrees(err)
-            ok = ok and err is not None and err <= roll_tolerance_rad
+            # the pose must be matched at one instant: position (interpolated) and roll together
+            entry["roll_error_deg"] = None
+            entry["closest_at_roll_m"] = None
+            ok = False
+            if att.shape[0]:
+                y = np.interp(att[:, 0], pos[:, 0], pos[:, 2])
+                z = np.interp(att[:, 0], pos[:, 0], pos[:, 3])
+                d_att = np.hypot(y - s.y_m, z - s.z_m)
+                err = np.abs(wrap_angle(att[:, 2] - s.theta_rad))
+                near, level_ok = d_att <= radius_m, err <= roll_tolerance_rad
+                if near.any():
+                    entry["roll_error_deg"] = math.degrees(float(np.min(err[near])))
+                if level_ok.any():
+                    entry["closest_at_roll_m"] = float(np.min(d_att[level_ok]))
+                ok = bool(np.any(near & level_ok))
         entry["reached"] = bool(ok)
         out.append(entry)
     return out

@@ -36,6 +36,8 @@ from vehicle_sim.params import ParamStore
 AUTO, GUIDED, LOITER, RTL, LAND = 3, 4, 5, 6, 9
 MODE_NAMES = {AUTO: "AUTO", GUIDED: "GUIDED", LOITER: "LOITER", RTL: "RTL", LAND: "LAND"}
 ARMABLE_MODES = frozenset({AUTO, GUIDED, LOITER})
+HOVERABLE_ROLL_RAD = math.radians(10.0)
+"""NAV_ATTITUDE_TIME with a roll this close to upright or inverted (and climb rate 0) holds position there."""
 AUTOPILOT_MODES = frozenset({AUTO, GUIDED, RTL, LAND})
 """Modes that set MAV_MODE_FLAG_GUIDED_ENABLED in the heartbeat, as ArduCopter does."""
 FORCE_MAGIC = (21196.0, 2989.0)
@@ -444,7 +446,13 @@ class Autopilot:
                 return self._mission_goal()
             h, up, dn = self._speeds()
             climb = float(item.x)
-            return gd.Goal(gd.ATT, z_m=run.start_z_m, roll_rad=math.radians(item.param2), hold_alt=climb == 0.0,
+            roll = math.radians(item.param2)
+            branch = math.pi if math.cos(roll) < 0 else 0.0
+            if climb == 0.0 and abs(math.remainder(roll - branch, 2 * math.pi)) <= HOVERABLE_ROLL_RAD:
+                # a roll the vehicle can hover at (upright or inverted): hold the entry point on that branch
+                return gd.Goal(gd.POS, y_m=run.start_y_m, z_m=run.start_z_m, branch_rad=branch,
+                               prefer_sign=1.0 if roll > 0 else -1.0, v_h_m_s=h, v_up_m_s=up, v_dn_m_s=dn)
+            return gd.Goal(gd.ATT, z_m=run.start_z_m, roll_rad=roll, hold_alt=climb == 0.0,
                            climb_m_s=climb, v_h_m_s=h, v_up_m_s=max(up, abs(climb)), v_dn_m_s=max(dn, abs(climb)))
         return self._hold_goal()
 

@@ -46,6 +46,8 @@ class Goal:
     """ATT: climb rate; LAND: descent rate (positive); VEL: vertical velocity."""
     vy_m_s: float = 0.0
     """VEL: horizontal velocity."""
+    prefer_sign: float = 0.0
+    """POS: if nonzero, the direction (+1 / -1) of a flip onto the goal's branch."""
     v_h_m_s: float = 1.5
     v_up_m_s: float = 1.0
     v_dn_m_s: float = 0.75
@@ -93,7 +95,7 @@ class Guidance:
             far = ATT_RAMP_RAD
         else:
             target = goal.branch_rad
-            prefer = -1.0 if theta > 0 else 1.0  # unwind a flip the way it came
+            prefer = goal.prefer_sign or (-1.0 if theta > 0 else 1.0)  # default: unwind a flip the way it came
             far = BRANCH_SWITCH_RAD
         off = abs(math.remainder(theta - target, 2.0 * math.pi))
         key = round(target, 9)

@@ -7,7 +7,10 @@ lat/lon (if given) and descends, disarming on touchdown; NAV_RETURN_TO_LAUNCH
 is RTL; NAV_LOITER_TIME holds ``param1`` s; NAV_LOITER_UNLIM holds forever;
 NAV_ATTITUDE_TIME (42703) holds roll ``param2`` deg exactly for ``param1`` s at
 climb rate ``x`` m/s (altitude held at entry if 0), horizontal position not
-controlled; DO_CHANGE_SPEED and DO_JUMP act at once. MISSION_ITEM_REACHED is
+controlled (ArduCopter semantics) - except that a roll within 10 deg of upright
+or inverted with climb rate 0 is a hover the vehicle can hold in place, so it
+holds the entry position on that branch (flipping there in the roll's
+direction) and the roll is what position hold needs, within a few degrees; DO_CHANGE_SPEED and DO_JUMP act at once. MISSION_ITEM_REACHED is
 sent when each item completes, the last one included.
 """
 

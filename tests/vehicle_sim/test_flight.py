@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from conftest import HOME_LAT, command, drain, home_item0, item, lon_of_y, recv, set_param, upload, wp
@@ -97,6 +99,7 @@ def test_mission_with_inverted_item_reaches_every_item(sitl):
     drain(m)
     assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == OK
     reached, inverted_seen, min_z_inverted = [], False, 10.0
+    inverted_now, last_inverted_pos = False, None
     while True:
         msg = recv(m, ["MISSION_ITEM_REACHED", "ATTITUDE", "LOCAL_POSITION_NED", "MISSION_CURRENT"], timeout=40)
         assert msg is not None, f"mission stalled after {reached}"
@@ -104,14 +107,20 @@ def test_mission_with_inverted_item_reaches_every_item(sitl):
         if t == "MISSION_ITEM_REACHED":
             if not reached or reached[-1] != msg.seq:
                 reached.append(msg.seq)
-        elif t == "ATTITUDE" and abs(abs(msg.roll) - 3.14159) < 0.05:
-            inverted_seen = True
+        elif t == "ATTITUDE":
+            inverted_now = abs(abs(msg.roll) - 3.14159) < 0.05
+            inverted_seen = inverted_seen or inverted_now
         elif t == "LOCAL_POSITION_NED" and inverted_seen and 3 not in reached:
             min_z_inverted = min(min_z_inverted, -msg.z)
+            if inverted_now:
+                last_inverted_pos = (msg.y, -msg.z)
         elif t == "MISSION_CURRENT" and msg.mission_state == M.MISSION_STATE_COMPLETE:
             break
     assert reached == [1, 2, 3, 4, 5, 6]
     assert inverted_seen and min_z_inverted > 1.0
+    # a hover-able roll (180 deg) holds the entry waypoint: back at (1, 2) inverted by the end of the hold
+    assert last_inverted_pos is not None
+    assert math.hypot(last_inverted_pos[0] - 1.0, last_inverted_pos[1] - 2.0) < 0.15
     assert recv(m, "HEARTBEAT", lambda h: not h.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED) is not None
     mc = recv(m, "MISSION_CURRENT")
     assert mc.mission_state == M.MISSION_STATE_COMPLETE and mc.seq == mc.total == 6
