@@ -180,8 +180,9 @@ class MissionOptions:
     """NAV_WAYPOINT param2: the subgoal counts as reached inside this sphere."""
     attitude_threshold_rad: float = math.radians(20.0)
     """A subgoal with |theta| above this gets a NAV_ATTITUDE_TIME item after its waypoint."""
-    attitude_hold_s: float = 1.0
-    """NAV_ATTITUDE_TIME param1: how long to hold the subgoal's roll."""
+    attitude_hold_s: float = 2.0
+    """NAV_ATTITUDE_TIME param1: how long to hold the subgoal's roll (the item's timer includes the flip onto it,
+    as ArduPilot's does; 2 s leaves the SITL about 1.3 s inverted back at the subgoal)."""
     end_action: EndAction = EndAction.LAND
     """land below the last subgoal (default), hold there (NAV_LOITER_UNLIM), or return to launch."""
     cruise_speed_m_s: float | None = None

@@ -58,20 +58,21 @@ def load_track(path: str) -> CarryTrack:
     except OSError as exc:
         raise CarryFileError(f"{path}: cannot open: {exc.strerror}") from exc
     with f:
-        reader = csv.reader(f)
+        # blank lines and '#' comment lines are skipped anywhere (the ground station's format allows them)
+        numbered = ((n, line) for n, line in enumerate(f, start=1) if line.strip() and not line.lstrip().startswith("#"))
         try:
-            header = next(reader)
+            header_line, header_text = next(numbered)
         except StopIteration:
             raise CarryFileError(f"{path}:1: empty file, expected a header with t,y,z,theta") from None
-        names = [h.strip() for h in header]
+        names = [h.strip().lower() for h in next(csv.reader([header_text]))]
         missing = [n for n in REQUIRED if n not in names]
         if missing:
-            raise CarryFileError(f"{path}:1: header lacks column(s) {','.join(missing)} (need t,y,z,theta)")
+            raise CarryFileError(
+                f"{path}:{header_line}: header lacks column(s) {','.join(missing)} (need t,y,z,theta)")
         idx = [names.index(n) for n in REQUIRED]
         rows: list[tuple[float, float, float, float]] = []
-        for lineno, row in enumerate(reader, start=2):
-            if not row or all(not c.strip() for c in row):
-                continue
+        for lineno, text in numbered:
+            row = next(csv.reader([text]))
             try:
                 vals = tuple(float(row[i]) for i in idx)
             except IndexError:
