@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from groundstation import mission_client as mc
 from groundstation.link import (
     BadConnectionString,
     CommandFailed,
@@ -17,6 +18,8 @@ from groundstation.link import (
     mavlink,
     parse_connection,
 )
+from groundstation.mission import subgoals_to_mission
+from groundstation.subgoals import Subgoal
 from groundstation.tlog import TlogWriter, read_tlog
 
 
@@ -127,3 +130,23 @@ def test_bad_connection_strings(url: str, tmp_path: Path) -> None:
     existing.write_bytes(b"")
     with pytest.raises(BadConnectionString, match="names a file"):
         parse_connection(str(existing))
+
+
+def test_guided_takeoff_climbs(sitl) -> None:  # noqa: ANN001
+    with Link.connect(sitl.url, timeout_s=20) as link:
+        link.set_mode("GUIDED", confirm_timeout_s=20)
+        link.arm(confirm_timeout_s=20)
+        link.takeoff(1.2)
+        climbed = link.recv({"GLOBAL_POSITION_INT"}, 60, predicate=lambda m: m.relative_alt > 1000)
+        assert climbed.relative_alt > 1000  # millimetres above home
+
+
+def test_mission_start_runs_the_uploaded_mission(sitl) -> None:  # noqa: ANN001
+    mission = subgoals_to_mission([Subgoal(0.5, 1.0, 0.0, 1.0)], [0])
+    with Link.connect(sitl.url, timeout_s=20) as link:
+        mc.upload(link, mission)
+        link.set_mode("GUIDED", confirm_timeout_s=20)
+        link.arm(confirm_timeout_s=20)
+        with link.subscribe({"MISSION_ITEM_REACHED"}, predicate=lambda m: m.seq == 2) as reached:
+            link.mission_start(1, len(mission) - 1)
+            assert reached.get(60) is not None  # the waypoint after takeoff
