@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
+import operator
 import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -98,7 +99,8 @@ class MissionItem:
             if isinstance(value, float):
                 if not value.is_integer():
                     raise ValueError(f"mission item {name} must be an integer, got {value}")
-                object.__setattr__(self, name, int(value))
+                value = int(value)
+            object.__setattr__(self, name, operator.index(value))  # plain int (numpy integers too)
 
     @property
     def has_location(self) -> bool:

@@ -140,11 +140,11 @@ class LossyRelay:
 
     Reordering: a packet chosen for it is held back a random 1..max_delay_s while later ones pass. `drop_if`
     (direction, packet) -> bool drops chosen packets deterministically; `cut()` drops everything.
-    Randomness comes only from the numpy Generator seeded by `seed`.
+    Randomness comes only from the numpy Generator `rng` (default: seeded by `seed`).
     """
 
     def __init__(self, vehicle_port: int, *, loss: float = 0.2, duplicate: float = 0.05, reorder: float = 0.05,
-                 max_delay_s: float = 0.02, seed: int = 0,
+                 max_delay_s: float = 0.02, seed: int = 0, rng: np.random.Generator | None = None,
                  drop_if: Callable[[str, bytes], bool] | None = None) -> None:
         self.vehicle = ("127.0.0.1", vehicle_port)
         self.loss = loss
@@ -152,7 +152,7 @@ class LossyRelay:
         self.reorder = reorder
         self.max_delay_s = max_delay_s
         self.drop_if = drop_if
-        self.rng = np.random.default_rng(seed)
+        self.rng = rng if rng is not None else np.random.default_rng(seed)
         self.stats = RelayStats()
         self.cut_up = False
         self.cut_down = False
