@@ -10,7 +10,8 @@
   (item 0 re-requested; the old mission is still intact); a COUNT or item from
   another ground station during a transfer is answered DENIED. Out-of-sequence
   items are dropped (the retry timer re-requests). The final item received
-  again after completion is re-ACKed.
+  again after completion is re-ACKed; a late duplicate of an earlier item of
+  that upload is ignored (it carries no error to report).
 * MISSION_ITEM (legacy, float) is accepted like MISSION_ITEM_INT; download
   answers MISSION_REQUEST and MISSION_REQUEST_INT for any seq in range with
   MISSION_ITEM_INT, seq 0 being the live home (ArduPilot convention).
@@ -154,6 +155,8 @@ class MissionServer:
             done = self._last_done
             if done is not None and done[0] == src and int(msg.seq) == done[1]:
                 self._ack(link, src, mavlink.MAV_MISSION_ACCEPTED, mt, done[2])  # our final ACK was lost
+            elif done is not None and done[0] == src and int(msg.seq) < done[1]:
+                return  # a late duplicate of the upload just completed (a lossy link): ignored, as PX4 does
             elif int(getattr(msg, "current", 0)) in (2, 3):
                 return  # ArduPilot's guided-goto item: handled by the vehicle, not the protocol
             else:

@@ -142,6 +142,11 @@ def test_staging_buffer_aborted_upload_and_retries(sitl):
     m.mav.send(new[-1])
     assert recv(m, "MISSION_ACK").type == ACC
     assert_same(download(m), new)
+    # A late duplicate of an earlier item of that upload (a lossy link) is ignored: no error ACK.
+    drain(m)
+    m.mav.send(new[2])
+    assert recv(m, "MISSION_ACK", timeout=0.5) is None
+    assert_same(download(m), new)
 
 
 def test_second_ground_station_is_denied_during_an_upload(sitl):
