@@ -26,11 +26,6 @@ def record_demonstration(link: Link, out: str | Path, *, duration_s: float | Non
     """Record pose samples from the vehicle until told to stop; returns a summary."""
     out = Path(out)
     part = out.with_name(out.name + ".part")
-    for msg_id in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE):
-        try:
-            link.set_message_interval(msg_id, POSE_RATE_HZ)
-        except Exception:  # noqa: BLE001 - a vehicle that streams at its own rate is still recordable
-            pass
     assembler = PoseAssembler()
     t0: float | None = None
     last_t = -1.0
@@ -41,6 +36,11 @@ def record_demonstration(link: Link, out: str | Path, *, duration_s: float | Non
             link.subscribe({"LOCAL_POSITION_NED", "ATTITUDE", "ATT_POS_MOCAP", "STATUSTEXT"}) as sub:
         fh.write(HEADER)
         fh.flush()
+        for msg_id in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE):
+            try:
+                link.set_message_interval(msg_id, POSE_RATE_HZ)
+            except Exception:  # noqa: BLE001 - a vehicle that streams at its own rate is still recordable
+                pass
         try:
             while True:
                 msg = sub.get(0.5)

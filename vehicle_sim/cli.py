@@ -48,6 +48,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=None, metavar="SIM_S", help="exit after this much sim time")
     p.add_argument("--carry", metavar="DEMO.csv", help="carried mode: follow this demonstration (t,y,z,theta) disarmed")
     p.add_argument("--carry-loop", action="store_true", help="replay the carried demonstration forever")
+    p.add_argument("--carry-delay", type=float, default=2.0, metavar="S",
+                   help="hold the first pose this long (sim s) after the first GCS heartbeat (default 2)")
     p.add_argument("--param", action="append", type=_param, default=[], metavar="NAME=VALUE", help="set a parameter at boot")
     p.add_argument("--port-file", metavar="PATH", help="write the bound local ports as JSON here (atomically)")
     return p
@@ -80,13 +82,16 @@ def main(argv: list[str] | None = None) -> int:
         carry = load_track(args.carry) if args.carry else None
         if args.carry_loop and carry is None:
             raise ValueError("--carry-loop needs --carry")
+        if not (args.carry_delay >= 0 and math.isfinite(args.carry_delay)):
+            raise ValueError(f"--carry-delay must be >= 0, got {args.carry_delay}")
     except (ValueError, CarryFileError) as exc:
         print(f"vehicle-sim: error: {exc}", file=sys.stderr)
         return 2
     from vehicle_sim.sim import SimOptions, Vehicle  # heavy imports after argument checks
 
     opts = SimOptions(links=links, speedup=args.speedup, home=home, seed=args.seed, duration_s=args.duration,
-                      carry=carry, carry_loop=args.carry_loop, params=dict(args.param))
+                      carry=carry, carry_loop=args.carry_loop, carry_delay_s=args.carry_delay,
+                      params=dict(args.param))
     try:
         vehicle = Vehicle(opts)
     except ValueError as exc:

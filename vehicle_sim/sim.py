@@ -49,6 +49,8 @@ class SimOptions:
     duration_s: float | None = None
     carry: CarryTrack | None = None
     carry_loop: bool = False
+    carry_delay_s: float = 2.0
+    """Sim seconds between the first ground-station heartbeat and the start of the carried playback."""
     params: dict[str, float] = field(default_factory=dict)
 
 
@@ -83,6 +85,7 @@ class Vehicle:
         self.ticks = 0
         self.running = True
         self.carry_t0: float | None = None
+        self.carry_started = False
         self.carry_done = False
         self._wall0 = time.monotonic()
         self._sim0 = 0.0
@@ -144,7 +147,10 @@ class Vehicle:
         track = self.opts.carry
         assert track is not None
         t = 0.0
-        if self.carry_t0 is not None:
+        if self.carry_t0 is not None and self.t_s >= self.carry_t0:
+            if not self.carry_started:
+                self.carry_started = True
+                self.ap.say("carry: started")
             t = self.t_s - self.carry_t0
             if t >= track.duration_s and not self.carry_done:
                 self.ap.say("carry: finished")
@@ -301,9 +307,9 @@ class Vehicle:
                 self.endpoint.send(M.MAVLink_timesync_message(int(self.t_s * 1e9), msg.ts1), link)
 
     def _gcs_heartbeat(self) -> None:
+        # like a person who holds still a moment before starting: the recorder has time to subscribe
         if self.opts.carry is not None and self.carry_t0 is None:
-            self.carry_t0 = self.t_s
-            self.ap.say("carry: started")
+            self.carry_t0 = self.t_s + self.opts.carry_delay_s
 
     def _param_set(self, name: str, value: float, link) -> None:
         if self.params.definition(name) is None:

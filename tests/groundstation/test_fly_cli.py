@@ -142,7 +142,8 @@ def test_record_a_carried_demonstration_and_learn_from_it(sitl_factory, tmp_path
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
     assert summary["stopped_by"] == "vehicle" and summary["samples"] > 300
-    assert summary["duration_s"] == pytest.approx(15.4, abs=0.6)
+    # the whole demonstration (15.4 s) plus part of the SITL's 2 s initial hold is recorded
+    assert 15.3 <= summary["duration_s"] <= 15.4 + 2.1
     assert not (tmp_path / "recorded.csv.part").exists()
     learned = gcs("learn", str(out), "--json")
     assert learned.returncode == 0, learned.stderr
