@@ -252,6 +252,7 @@ def cmd_learn(args: argparse.Namespace) -> int:
             print(f"mission: {args.out} ({out['mission']['items']} items)")
         if args.rrd is not None:
             print(f"recording: {args.rrd}")
+    _maybe_view(args, args.rrd)
     return EXIT_OK
 
 
@@ -367,6 +368,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
         print(json.dumps(out))
     else:
         print(format_fly_report(out))
+    _maybe_view(args, args.rrd)
     return EXIT_OK
 
 
@@ -456,16 +458,28 @@ def cmd_review(args: argparse.Namespace) -> int:
     if not args.tlog.is_file():
         raise UsageError(f"{args.tlog}: no such telemetry log")
     summary = review_tlog(args.tlog, args.rrd, demo_path=args.demo)
-    if args.spawn or args.web:
-        from groundstation.rerun_log import open_viewer
-
-        open_viewer(args.rrd, web=args.web)
     if args.json:
         print(json.dumps(summary))
     else:
         print(f"{args.tlog}: {summary['positions']} positions, {summary['attitudes']} attitudes, "
               f"{summary['events']} events, mission of {summary['mission_items']} items -> {args.rrd}")
+    _maybe_view(args, args.rrd)
     return EXIT_OK
+
+
+def _add_viewer_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--spawn", action="store_true", help="open the recording in the Rerun viewer")
+    g.add_argument("--web", action="store_true", help="serve the recording to the Rerun web viewer (Ctrl-C stops)")
+
+
+def _maybe_view(args: argparse.Namespace, rrd: Path | None) -> None:
+    if not (getattr(args, "spawn", False) or getattr(args, "web", False)) or rrd is None:
+        return
+    from groundstation.rerun_log import open_viewer
+
+    sys.stdout.flush()
+    open_viewer(rrd, web=args.web)
 
 
 def cmd_record(args: argparse.Namespace) -> int:
@@ -501,6 +515,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, metavar="MISSION",
                    help="write the mission: QGC WPL 110 (.waypoints, .txt) or QGroundControl .plan")
     p.add_argument("--rrd", type=Path, metavar="FILE", help="write a Rerun recording of the result")
+    _add_viewer_options(p)
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     _add_learn_options(p)
     _add_mission_options(p, offline=True)
@@ -515,6 +530,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--speedup", type=_positive_float, default=1.0, help="bundled SITL speed-up (default 1)")
     p.add_argument("--tlog", type=Path, metavar="FILE", help="telemetry log (default <input>-<time>.tlog here)")
     p.add_argument("--rrd", type=Path, metavar="FILE", help="write a Rerun recording of demonstration and flight")
+    _add_viewer_options(p)
     p.add_argument("--timeout", type=_positive_float, default=None, metavar="S",
                    help="give up if the flight is not done after this many wall seconds (default: from the mission)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
@@ -542,8 +558,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("tlog", type=Path, metavar="TLOG")
     p.add_argument("--rrd", type=Path, metavar="FILE", required=True, help="recording to write")
     p.add_argument("--demo", type=Path, metavar="DEMO", help="also show this demonstration and its subgoals")
-    p.add_argument("--spawn", action="store_true", help="open the Rerun viewer on the recording")
-    p.add_argument("--web", action="store_true", help="serve the recording in the Rerun web viewer")
+    _add_viewer_options(p)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_review)
 
@@ -564,6 +579,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
+        if (getattr(args, "spawn", False) or getattr(args, "web", False)) and getattr(args, "rrd", None) is None:
+            raise UsageError(f"gcs {args.command}: --spawn and --web need --rrd FILE")
         func: Callable[[argparse.Namespace], int] = args.func
         return func(args)
     except UsageError as exc:

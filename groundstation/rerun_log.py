@@ -253,11 +253,11 @@ def flight_blueprint() -> rrb.Blueprint:
 
 
 def open_viewer(rrd: str | Path, web: bool = False) -> None:
-    """Open a recording in the native viewer (``rerun FILE``) or serve it to the web viewer."""
+    """Show a recording: the native viewer in its own process, or (``web``) serve the web viewer until Ctrl-C."""
     import subprocess
     import sys
 
-    cmd = [sys.executable, "-m", "rerun", str(rrd)]
     if web:
-        cmd.insert(3, "--web-viewer")
-    subprocess.Popen(cmd)
+        subprocess.run([sys.executable, "-m", "rerun", "--serve-web", str(rrd)], check=False)
+    else:
+        subprocess.Popen([sys.executable, "-m", "rerun", str(rrd)], start_new_session=True)
