@@ -502,6 +502,12 @@ def cmd_record(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    from bnirl.experiments import fig3
+
+    return fig3.main(list(args.rest))
+
+
 # ---------------------------------------------------------------- parser and main
 
 
@@ -571,6 +577,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="do not stop on the SITL's 'carry: finished' message (use --duration or Ctrl-C)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_record)
+
+    p = sub.add_parser("bench", help="benchmarks of the method: `gcs bench gridworld --help` (the paper's Fig. 3)")
+    p.add_argument("suite", choices=("gridworld",))
+    p.add_argument("rest", nargs=argparse.REMAINDER, help="options of the suite")
+    p.set_defaults(func=cmd_bench)
     return parser
 
 
