@@ -243,8 +243,8 @@ def _feature_expectations_rtdp(world: GridWorld, start: int, horizon: int, feats
     """``mu(pi)`` for the greedy policy of RTDP values (outside values off the sample set)."""
     ff = far_field(world.p_success, world.gamma)
     pos = feats[w > 0]
-    posw = w[w > 0]
-    tg = (pos, posw, float(posw.max()) if posw.size else 0.0,
+    posw = w[w > 0] * ff.wall_factors(pos, world.width, world.height)  # as RTDP's outside rule
+    tg = (pos, posw, float(posw.max()) * ff.axis_excess if posw.size else 0.0,
           *build_index(pos, world.width, world.height))
     loc = np.full(world.n_states, -1, dtype=np.int32)
     loc[res.states] = np.arange(res.states.size, dtype=np.int32)
@@ -257,7 +257,8 @@ def _run_propagation(world, start, horizon, feats, policy, pw, loc, val, tg, ff)
         mu, dropped = _propagate(
             world.next_state, world.p_success, world.p_slip, world.gamma, world.width,
             start, horizon, pw.feat_of, feats.size, policy, DEFAULT_MASS_TOL,
-            loc, val, pw.vcache, tg, ff.ratio_table, ff.window, pw.d, pw.nd, pw.flag,
+            loc, val, pw.vcache, tg, ff.ratio_table, ff.window, ff.prefactor, pw.d, pw.nd,
+            pw.flag,
         )
     finally:
         pw.feat_of[feats] = -1
@@ -265,13 +266,13 @@ def _run_propagation(world, start, horizon, feats, policy, pw, loc, val, tg, ff)
 
 
 @numba.njit(cache=True)
-def _value_at(t, loc, val, vcache, touched, n_touched, tg, table, window, width):
+def _value_at(t, loc, val, vcache, touched, n_touched, tg, table, window, pref, width):
     """RTDP value of ``t``: on the sample set its value, elsewhere the outside estimate (cached)."""
     if loc.shape[0] > 0 and loc[t] >= 0:
         return val[loc[t]], n_touched
     v = vcache[t]
     if np.isnan(v):
-        v = _estimate(t, tg, table, window, width)
+        v = _estimate(t, tg, table, window, pref, width)
         vcache[t] = v
         touched[n_touched] = t
         n_touched += 1
@@ -279,19 +280,19 @@ def _value_at(t, loc, val, vcache, touched, n_touched, tg, table, window, width)
 
 
 @numba.njit(cache=True)
-def _estimate(t, tg, table, window, width):
+def _estimate(t, tg, table, window, pref, width):
     """Outside value of RTDP (``outside="estimate"``): best far-field estimate of the positive weights."""
     pos, posw, w_max, ptr, order, n_bx, n_by = tg
     if pos.shape[0] == 0:
         return 0.0
     if pos.shape[0] <= BRUTE_MAX:
-        return brute_best_estimate(t, pos, posw, width, table, window)
-    return best_estimate(t, pos, posw, w_max, width, ptr, order, n_bx, n_by, table, window)
+        return brute_best_estimate(t, pos, posw, width, table, window, pref)
+    return best_estimate(t, pos, posw, w_max, width, ptr, order, n_bx, n_by, table, window, pref)
 
 
 @numba.njit(cache=True)
 def _propagate(nxt, p, q, gamma, width, start, horizon, feat_of, n_feat, policy, mass_tol,
-               loc, val, vcache, tg, table, window, d, nd, flag):
+               loc, val, vcache, tg, table, window, pref, d, nd, flag):
     """Forward-propagate the state distribution ``horizon`` states long; returns ``(mu, dropped)``."""
     k_count = nxt.shape[1]
     mu = np.zeros(n_feat)
@@ -335,7 +336,7 @@ def _propagate(nxt, p, q, gamma, width, start, horizon, feat_of, n_feat, policy,
                 best_a = 0
                 for k in range(k_count):
                     v, n_touched = _value_at(nxt[s, k], loc, val, vcache, touched, n_touched, tg,
-                                             table, window, width)
+                                             table, window, pref, width)
                     if v > best_v:
                         best_v = v
                         best_a = k

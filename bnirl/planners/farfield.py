@@ -14,12 +14,14 @@ of reaching the subgoal). It is tabulated once per noise model as
 offsets (the grid's 8-fold symmetry).
 
 Near the subgoal the estimate is exact for an open grid: the values of a
-subgoal in the middle of a (2*64+1)^2 grid, solved once per noise model by
+subgoal in the middle of a (2*128+1)^2 grid, solved once per noise model by
 :func:`bnirl.planners.value_iteration.value_iteration`, tabulated for offsets up
-to ``WINDOW_RADIUS``. Beyond, the value at the window's edge in the same
-direction decays by ``exp(-delta phi)``: ``V* exp(phi)`` is constant along the
-axes (to ~1e-7) and drifts by well under 1 % per doubling of the distance
-elsewhere (checked against exact value iteration in the tests). Without noise
+to ``WINDOW_RADIUS``. Beyond, ``V* exp(phi)`` is constant along the axes (to
+~1e-7) but drifts slowly elsewhere (-0.5 % per unit of ``sqrt(r)`` on the
+diagonal), so the prefactor is fitted per direction as
+``ln(V* exp(phi)) = A + B sqrt(a)`` (``a`` the larger absolute offset) on
+distances 24..112 of the solved grid and extrapolated. Checked against exact
+value iteration to distance 200 in the tests (within about 1 %). Without noise
 the estimate is exact everywhere (``phi = ln(1/gamma) * chebyshev``).
 
 Walls. A subgoal next to a wall is worth more everywhere: slips into the wall
@@ -50,8 +52,12 @@ N_DIRECTIONS = 4096
 """Directions of k used to trace the boundary H(k) = 1."""
 WINDOW_RADIUS = 32
 """Half-width of the tabulated exact open-grid values around the subgoal."""
-SOLVE_RADIUS = 64
-"""Half-width of the open grid actually solved (walls far from the table)."""
+SOLVE_RADIUS = 128
+"""Half-width of the open grid actually solved (walls far from the table and the fit)."""
+FIT_RADII = (24, 112)
+"""King-move distances over which the far-field prefactor is fitted."""
+N_FIT = 257
+"""Directions (ratios b/a in [0, 1]) at which the prefactor is fitted."""
 WALL_RADIUS = 6
 """Subgoals this close to a wall get a wall factor; farther ones count as open."""
 WALL_MARGIN = 40
@@ -68,6 +74,11 @@ class FarField:
     """(N_RATIO,) ``f(r)`` on ``r = linspace(0, 1, N_RATIO)``."""
     window: np.ndarray
     """(2R+1, 2R+1) exact open-grid value per unit reward at offsets ``[dy + R, dx + R]``."""
+    prefactor: np.ndarray
+    """(2, N_FIT) ``(A, B)`` of ``ln(V exp(phi)) = A + B sqrt(a)`` per ratio ``b / a``."""
+    axis_excess: float
+    """Bound on ``estimate(a, b) / estimate(a, 0)`` (>= 1): how much an off-axis offset can
+    exceed the axis one at the same king-move distance (search pruning uses it)."""
     wall_factor: np.ndarray
     """(W+1, W+1) ``V*(g) / V_open(g)`` for a subgoal ``a < W`` cells from a vertical and
     ``b < W`` from a horizontal wall; index ``W`` (= WALL_RADIUS) means "far from that wall"
@@ -97,14 +108,14 @@ class FarField:
     def value(self, dx: np.ndarray, dy: np.ndarray, c: float = 1.0) -> np.ndarray:
         """Estimated open-grid value of offsets ``(dx, dy)`` from a subgoal with reward ``c``.
 
-        Inside the window the exact table; beyond it the far-field decay from
-        the window's edge along the same direction,
-        ``V(x_R) exp(-(phi(x) - phi(x_R)))`` with ``x_R = round(x R / |x|_inf)``,
-        so the estimate is continuous at the window's edge.
+        Inside the window the exact table; beyond it the far field
+        ``exp(A(t) + B(t) sqrt(a) - phi(x))`` with ``a >= b`` the absolute offsets
+        and ``t = b / a`` (module docstring).
         """
         dx, dy = np.broadcast_arrays(np.asarray(dx, dtype=np.int64), np.asarray(dy, dtype=np.int64))
         out = np.empty(dx.shape)
-        _estimate_many(dx.ravel(), dy.ravel(), self.ratio_table, self.window, out.reshape(-1))
+        _estimate_many(dx.ravel(), dy.ravel(), self.ratio_table, self.window, self.prefactor,
+                       out.reshape(-1))
         return c * out
 
 
@@ -126,15 +137,21 @@ def phi_offset(dx, dy, table):
 
 
 @numba.njit(cache=True, inline="always")
-def estimate_offset(dx, dy, table, window):
+def estimate_offset(dx, dy, table, window, pref):
     """Open-grid value estimate (per unit reward) of offset ``(dx, dy)``; see :meth:`FarField.value`."""
     rad = (window.shape[0] - 1) // 2
-    a = max(abs(dx), abs(dy))
+    ax = abs(dx)
+    ay = abs(dy)
+    a = max(ax, ay)
     if a <= rad:
         return window[dy + rad, dx + rad]
-    ex = int(np.rint(dx * rad / a))
-    ey = int(np.rint(dy * rad / a))
-    return window[ey + rad, ex + rad] * math.exp(phi_offset(ex, ey, table) - phi_offset(dx, dy, table))
+    b = min(ax, ay)
+    x = (b / a) * (pref.shape[1] - 1)
+    i = min(int(x), pref.shape[1] - 2)
+    f = x - i
+    ca = pref[0, i] + f * (pref[0, i + 1] - pref[0, i])
+    cb = pref[1, i] + f * (pref[1, i + 1] - pref[1, i])
+    return math.exp(ca + cb * math.sqrt(a) - phi_offset(dx, dy, table))
 
 
 @numba.njit(cache=True)
@@ -144,9 +161,9 @@ def _phi_many(dx, dy, table, out):
 
 
 @numba.njit(cache=True)
-def _estimate_many(dx, dy, table, window, out):
+def _estimate_many(dx, dy, table, window, pref, out):
     for i in range(dx.shape[0]):
-        out[i] = estimate_offset(dx[i], dy[i], table, window)
+        out[i] = estimate_offset(dx[i], dy[i], table, window, pref)
 
 
 def _hamiltonian(k: np.ndarray, p: float, q: float, gamma: float) -> np.ndarray:
@@ -189,6 +206,7 @@ def far_field(p_success: float, gamma: float) -> FarField:
     v = vi.values[:, 0].reshape(side, side)
     lo_i, hi_i = SOLVE_RADIUS - WINDOW_RADIUS, SOLVE_RADIUS + WINDOW_RADIUS + 1
     window = np.ascontiguousarray(v[lo_i:hi_i, lo_i:hi_i])
+    pref = _fit_prefactor(v, table)
     v_open = float(window[WINDOW_RADIUS, WINDOW_RADIUS])
     walls = np.ones((WALL_RADIUS + 1, WALL_RADIUS + 1))  # index WALL_RADIUS = "far from walls"
     for a in range(WALL_RADIUS + 1):
@@ -206,5 +224,47 @@ def far_field(p_success: float, gamma: float) -> FarField:
     table.setflags(write=False)
     window.setflags(write=False)
     walls.setflags(write=False)
+    pref.setflags(write=False)
+    excess = _axis_excess(table, window, pref)
     return FarField(p_success=p_success, gamma=gamma, ratio_table=table, window=window,
-                    wall_factor=walls)
+                    prefactor=pref, axis_excess=excess, wall_factor=walls)
+
+
+def _axis_excess(table: np.ndarray, window: np.ndarray, pref: np.ndarray) -> float:
+    """Largest ``estimate(a, b) / estimate(a, 0)`` over ``a`` up to 10^5 (geometric grid), 2 % margin."""
+    a = np.unique(np.concatenate([np.arange(0, 200), np.geomspace(200, 1e5, 400).astype(np.int64)]))
+    worst = 1.0
+    for t in np.linspace(0.0, 1.0, 4 * N_FIT + 1):
+        b = np.floor(t * a).astype(np.int64)
+        num = np.empty(a.size)
+        den = np.empty(a.size)
+        _estimate_many(a, b, table, window, pref, num)
+        _estimate_many(a, np.zeros_like(a), table, window, pref, den)
+        ok = den > 1e-250  # far beyond that both underflow
+        worst = max(worst, float(np.max(num[ok] / den[ok])))
+    return worst * 1.02
+
+
+def _fit_prefactor(v: np.ndarray, table: np.ndarray) -> np.ndarray:
+    """Least-squares ``ln(V exp(phi)) = A + B sqrt(a)`` along rays of the solved open grid."""
+    from scipy.ndimage import map_coordinates
+
+    c = (v.shape[0] - 1) // 2
+    radii = np.arange(FIT_RADII[0], FIT_RADII[1] + 1, dtype=np.float64)
+    design = np.stack([np.ones_like(radii), np.sqrt(radii)], axis=1)
+    ys_all, xs_all = np.mgrid[0:v.shape[0], 0:v.shape[1]]
+    phi = np.empty(v.size)
+    _phi_many((xs_all - c).ravel().astype(np.int64), (ys_all - c).ravel().astype(np.int64), table,
+              phi)
+    log_pref = np.log(v) + phi.reshape(v.shape)
+    out = np.empty((2, N_FIT))
+    for j, t in enumerate(np.linspace(0.0, 1.0, N_FIT)):
+        vals = map_coordinates(log_pref, [c + t * radii, c + radii], order=1)
+        coef = np.linalg.lstsq(design, vals, rcond=None)[0]
+        if coef[1] > 0.0:
+            # off the axis the prefactor only decays (B < 0 on the diagonal); a positive fitted
+            # slope (a few 1e-4 near b/a ~ 0.8) would let off-axis estimates overtake the axis
+            # ones far away, so fit a constant there instead
+            coef = np.array([vals.mean(), 0.0])
+        out[:, j] = coef
+    return out

@@ -69,8 +69,15 @@ DEFAULT_ROUND_TOL = None
 A looser one saves sweeps but costs an extra round (value iteration to ``tol`` and
 another check of the simulations); the values start close to their fixed point, so
 sweeps are cheap and rounds are not."""
-DEFAULT_SIM_TIE = 1e-2
-"""Relative value difference below which simulation actions count as ties."""
+DEFAULT_SIM_TIE = 2e-2
+"""Relative value difference below which simulation actions count as ties.
+
+About twice the worst error of the outside estimate (~1 %, :mod:`bnirl.planners.farfield`):
+a simulation leaves the sample set only where the outside looks better by more than the
+estimate can be wrong. With 1e-2 the simulations chase estimate error and the sample set
+grows two- to threefold on long diagonal demonstrations (10-50 ms instead of ~3 ms per
+candidate at 10^6 states) without changing a greedy action (checked against exact value
+iteration on such a demonstration)."""
 DEFAULT_SEED_RADIUS = 8
 """Cells within this king-move distance of a subgoal start in S~ (BNIRL's candidates)."""
 DEFAULT_MAX_ROUNDS = 10_000
@@ -173,9 +180,10 @@ def rtdp(
     ff = far_field(p, gamma)
     hscale, beta = heuristic_params(nxt, p, q, gamma, rs, rv)
     out = _rtdp_one(
-        nxt, p, q, gamma, width, rs, rv, ff.wall_factors(rs, width, s_count // width), st, qs,
+        nxt, p, q, gamma, width, rs, rv, ff.wall_factors(rs, width, s_count // width),
+            ff.axis_excess, st, qs,
         work.loc, work.reward, work.cache,
-        _mode(outside), ff.ratio_table, ff.window, hscale, beta,
+        _mode(outside), ff.ratio_table, ff.window, ff.prefactor, hscale, beta,
         tol, tol if round_tol is None else max(tol, round_tol), sim_tie, max_rounds,
         s_count if max_states is None else max_states, max_sim_steps, bounds, seed_radius,
     )
@@ -225,9 +233,10 @@ def rtdp_subgoal_q(
         rs = goals[i:i + 1]
         hscale, beta = heuristic_params(nxt, p, q, gamma, rs, rv)
         states, _, _, _, qv, rounds, sweeps, ok = _rtdp_one(
-            nxt, p, q, gamma, width, rs, rv, ff.wall_factors(rs, width, s_count // width), st, qs,
+            nxt, p, q, gamma, width, rs, rv, ff.wall_factors(rs, width, s_count // width),
+            ff.axis_excess, st, qs,
             work.loc, work.reward, work.cache,
-            mode, ff.ratio_table, ff.window, hscale, beta,
+            mode, ff.ratio_table, ff.window, ff.prefactor, hscale, beta,
             tol, tol if round_tol is None else max(tol, round_tol), DEFAULT_SIM_TIE,
             DEFAULT_MAX_ROUNDS,
             s_count, DEFAULT_MAX_SIM_STEPS, False, seed_radius,
@@ -279,24 +288,24 @@ def heuristic_params(next_state: np.ndarray, p: float, q: float, gamma: float,
 
 
 @numba.njit(cache=True, inline="always")
-def _outside(t, tg, mode, table, window, hscale, beta, width):
+def _outside(t, tg, mode, table, window, pref, hscale, beta, width):
     """Value of a state outside the sample set (module docstring)."""
     pos, posw, w_max, ptr, order, n_bx, n_by = tg
     if pos.shape[0] == 0:
         return 0.0
     if mode == 0:
         if pos.shape[0] <= BRUTE_MAX:
-            return brute_best_estimate(t, pos, posw, width, table, window)
-        return best_estimate(t, pos, posw, w_max, width, ptr, order, n_bx, n_by, table, window)
+            return brute_best_estimate(t, pos, posw, width, table, window, pref)
+        return best_estimate(t, pos, posw, w_max, width, ptr, order, n_bx, n_by, table, window, pref)
     return hscale * math.pow(beta, _nearest(t, tg, width)[0])
 
 
 @numba.njit(cache=True)
-def _outside_cached(t, cache, tg, mode, table, window, hscale, beta, width):
+def _outside_cached(t, cache, tg, mode, table, window, pref, hscale, beta, width):
     """:func:`_outside`, computed once per state and run (``cache`` is reset afterwards)."""
     v = cache[t]
     if np.isnan(v):
-        v = _outside(t, tg, mode, table, window, hscale, beta, width)
+        v = _outside(t, tg, mode, table, window, pref, hscale, beta, width)
         cache[t] = v
     return v
 
@@ -423,7 +432,7 @@ def _grow(arr, need):
 
 
 @numba.njit(cache=True)
-def _local_problem(lst, n, nxt, loc, rglob, cache, tg, mode, table, window, hscale, beta, width):
+def _local_problem(lst, n, nxt, loc, rglob, cache, tg, mode, table, window, pref, hscale, beta, width):
     """Successor table, outside values, rewards and distance order of the sample set."""
     k_count = nxt.shape[1]
     succ = np.empty((n, k_count), dtype=np.int32)
@@ -439,13 +448,13 @@ def _local_problem(lst, n, nxt, loc, rglob, cache, tg, mode, table, window, hsca
             j = loc[t]
             succ[i, k] = j
             if j < 0:
-                outv[i, k] = _outside_cached(t, cache, tg, mode, table, window, hscale, beta, width)
+                outv[i, k] = _outside_cached(t, cache, tg, mode, table, window, pref, hscale, beta, width)
     return succ, outv, rew, np.argsort(dist, kind="mergesort")
 
 
 @numba.njit(cache=True)
-def _rtdp_one(nxt, p, q, gamma, width, rs, rv, rkappa, starts, query, loc, rglob, cache,
-              mode, table, window, hscale, beta,
+def _rtdp_one(nxt, p, q, gamma, width, rs, rv, rkappa, excess, starts, query, loc, rglob, cache,
+              mode, table, window, pref, hscale, beta,
               tol, round_tol, tie, max_rounds, max_states, max_sim_steps, bounds, seed_radius):
     k_count = nxt.shape[1]
     a_coef = p - q
@@ -474,7 +483,7 @@ def _rtdp_one(nxt, p, q, gamma, width, rs, rv, rkappa, starts, query, loc, rglob
     posw = posw[:n_pos]
     w_max = 0.0
     for j in range(n_pos):
-        w_max = max(w_max, posw[j])
+        w_max = max(w_max, posw[j] * excess)
     ptr, order_t, n_bx, n_by = build_index(pos, width, nxt.shape[0] // width)
     tg = (pos, posw, w_max, ptr, order_t, n_bx, n_by)
     low_out = 0.0
@@ -496,7 +505,7 @@ def _rtdp_one(nxt, p, q, gamma, width, rs, rv, rkappa, starts, query, loc, rglob
         if loc[s] < 0:
             loc[s] = n
             lst[n] = s
-            val[n] = _outside_cached(s, cache, tg, mode, table, window, hscale, beta, width)
+            val[n] = _outside_cached(s, cache, tg, mode, table, window, pref, hscale, beta, width)
             n += 1
         if j >= rs.shape[0]:
             core = _grow(core, n + k_count + 1)
@@ -506,7 +515,7 @@ def _rtdp_one(nxt, p, q, gamma, width, rs, rv, rkappa, starts, query, loc, rglob
                 if loc[t] < 0:
                     loc[t] = n
                     lst[n] = t
-                    val[n] = _outside_cached(t, cache, tg, mode, table, window, hscale, beta, width)
+                    val[n] = _outside_cached(t, cache, tg, mode, table, window, pref, hscale, beta, width)
                     n += 1
     # the neighbourhood of every positive-reward state (walls near a subgoal)
     height = nxt.shape[0] // width
@@ -521,7 +530,7 @@ def _rtdp_one(nxt, p, q, gamma, width, rs, rv, rkappa, starts, query, loc, rglob
                 if loc[t] < 0:
                     loc[t] = n
                     lst[n] = t
-                    val[n] = _outside_cached(t, cache, tg, mode, table, window, hscale, beta, width)
+                    val[n] = _outside_cached(t, cache, tg, mode, table, window, pref, hscale, beta, width)
                     n += 1
 
     rounds = 0
@@ -535,7 +544,7 @@ def _rtdp_one(nxt, p, q, gamma, width, rs, rv, rkappa, starts, query, loc, rglob
     while rounds < max_rounds and n <= max_states:
         rounds += 1
         succ, outv, rew, order = _local_problem(lst, n, nxt, loc, rglob, cache, tg, mode, table,
-                                                window, hscale, beta, width)
+                                                window, pref, hscale, beta, width)
         this_tol = tol if final else round_tol
         sweeps += _gauss_seidel(order, succ, outv, val, rew, gamma, a_coef, q,
                                 this_tol * (1.0 - gamma) / gamma)
@@ -559,7 +568,7 @@ def _rtdp_one(nxt, p, q, gamma, width, rs, rv, rkappa, starts, query, loc, rglob
                     if loc[t] < 0:
                         loc[t] = n
                         lst[n] = t
-                        val[n] = _outside_cached(t, cache, tg, mode, table, window, hscale, beta, width)
+                        val[n] = _outside_cached(t, cache, tg, mode, table, window, pref, hscale, beta, width)
                         n += 1
                 stamp = _grow(stamp, n)
                 core = _grow(core, n)
@@ -584,12 +593,12 @@ def _rtdp_one(nxt, p, q, gamma, width, rs, rv, rkappa, starts, query, loc, rglob
         for k in range(k_count):
             t = nxt[s, k]
             j = loc[t]
-            base += val[j] if j >= 0 else _outside_cached(t, cache, tg, mode, table, window,
+            base += val[j] if j >= 0 else _outside_cached(t, cache, tg, mode, table, window, pref,
                                                           hscale, beta, width)
         for a in range(k_count):
             t = nxt[s, a]
             j = loc[t]
-            x = val[j] if j >= 0 else _outside_cached(t, cache, tg, mode, table, window, hscale,
+            x = val[j] if j >= 0 else _outside_cached(t, cache, tg, mode, table, window, pref, hscale,
                                                       beta, width)
             qv[r, a] = rglob[s] + gamma * (a_coef * x + q * base)
     _reset_cache(cache, lst, n, query, nxt)
@@ -598,11 +607,11 @@ def _rtdp_one(nxt, p, q, gamma, width, rs, rv, rkappa, starts, query, loc, rglob
     lower = np.empty(0)
     if bounds and converged:
         succ, outv, rew, order = _local_problem(lst, n, nxt, loc, rglob, cache, tg, 1, table,
-                                                window, hscale, beta, width)
+                                                window, pref, hscale, beta, width)
         _reset_cache(cache, lst, n, query, nxt)
         upper = np.empty(n)
         for i in range(n):
-            upper[i] = _outside(lst[i], tg, 1, table, window, hscale, beta, width)
+            upper[i] = _outside(lst[i], tg, 1, table, window, pref, hscale, beta, width)
         _gauss_seidel(order, succ, outv, upper, rew, gamma, a_coef, q, tol * (1.0 - gamma) / gamma)
         for i in range(n):
             for k in range(k_count):

@@ -83,8 +83,12 @@ def nearest(t, pos, width, ptr, order, n_bx, n_by):
 
 
 @numba.njit(cache=True)
-def best_estimate(t, pos, posw, w_max, width, ptr, order, n_bx, n_by, table, window):
-    """``max_j posw[j] * estimate(t - pos[j])`` (far-field values, see :mod:`bnirl.planners.farfield`)."""
+def best_estimate(t, pos, posw, w_max, width, ptr, order, n_bx, n_by, table, window, pref):
+    """``max_j posw[j] * estimate(t - pos[j])`` (far-field values, see :mod:`bnirl.planners.farfield`).
+
+    ``w_max`` must bound ``posw[j] * estimate(a, b) / estimate(a, 0)`` (the largest weight
+    times :attr:`FarField.axis_excess`) for the ring pruning to be exact.
+    """
     tx = t % width
     ty = t // width
     bx = tx // BUCKET
@@ -94,7 +98,7 @@ def best_estimate(t, pos, posw, w_max, width, ptr, order, n_bx, n_by, table, win
     for r in range(r_max + 1):
         d = _ring_min_distance(r)
         # the open-grid estimate is largest on an axis for a given king-move distance
-        if w_max * estimate_offset(d, 0, table, window) <= best:
+        if w_max * estimate_offset(d, 0, table, window, pref) <= best:
             break
         for cy in range(by - r, by + r + 1):
             if cy < 0 or cy >= n_by:
@@ -107,7 +111,7 @@ def best_estimate(t, pos, posw, w_max, width, ptr, order, n_bx, n_by, table, win
                     for q in range(ptr[b], ptr[b + 1]):
                         j = order[q]
                         g = pos[j]
-                        v = posw[j] * estimate_offset(tx - g % width, ty - g // width, table, window)
+                        v = posw[j] * estimate_offset(tx - g % width, ty - g // width, table, window, pref)
                         if v > best:
                             best = v
                 cx += step
@@ -131,12 +135,12 @@ def brute_nearest(t, pos, width):
 
 
 @numba.njit(cache=True, inline="always")
-def brute_best_estimate(t, pos, posw, width, table, window):
+def brute_best_estimate(t, pos, posw, width, table, window, pref):
     """Reference for :func:`best_estimate` (scan every target)."""
     best = 0.0
     for j in range(pos.shape[0]):
         g = pos[j]
-        v = posw[j] * estimate_offset(t % width - g % width, t // width - g // width, table, window)
+        v = posw[j] * estimate_offset(t % width - g % width, t // width - g // width, table, window, pref)
         best = max(best, v)
     return best
 

@@ -20,14 +20,14 @@ def _exact_open(n: int, p: float = 0.7, gamma: float = 0.99):
     return vi.values[:, 0].reshape(n, n), x, y
 
 
-def test_estimate_is_exact_in_the_window_and_within_two_percent_to_distance_100():
+def test_estimate_is_exact_in_the_window_and_within_half_a_percent_to_distance_100():
     ff = far_field(0.7, 0.99)
     v, x, y = _exact_open(241)
     est = ff.value(x, y)
     cheb = np.maximum(np.abs(x), np.abs(y))
     rel = est / v - 1.0
     assert np.max(np.abs(rel[cheb <= WINDOW_RADIUS])) < 1e-8
-    assert np.max(np.abs(rel[cheb <= 100])) < 0.025
+    assert np.max(np.abs(rel[cheb <= 100])) < 0.005
     axis = (y == 0) & (cheb <= 100)
     assert np.max(np.abs(rel[axis])) < 1e-4
 
@@ -55,3 +55,15 @@ def test_wall_factor_matches_exact_subgoals_on_walls_and_corners():
         assert np.max(np.abs(est[near] / vi.values[near, 0] - 1)) < 0.01
     assert ff.wall_factor[0, 0] > ff.wall_factor[0, 6] > 1.1
     assert abs(ff.wall_factor[6, 6] - 1.0) < 1e-3
+
+
+def test_off_axis_estimates_never_exceed_the_axis_by_more_than_the_stated_excess():
+    ff = far_field(0.7, 0.99)
+    a = np.arange(0, 5000, 3)
+    for t in np.linspace(0, 1, 97):
+        b = np.floor(t * a).astype(np.int64)
+        off = ff.value(a, b)
+        axis = ff.value(a, np.zeros_like(a))
+        ok = axis > 1e-250
+        assert np.all(off[ok] <= axis[ok] * ff.axis_excess)
+    assert np.all(np.diff(ff.value(a, np.zeros_like(a))) < 0)  # decreasing along the axis

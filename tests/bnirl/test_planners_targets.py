@@ -25,7 +25,8 @@ def test_index_queries_equal_brute_force():
         assert np.array_equal(np.sort(order), np.arange(n_targets))
         for t in rng.choice(width * height, 300):
             assert nearest(int(t), pos, width, ptr, order, nbx, nby) == brute_nearest(int(t), pos, width)
-            a = best_estimate(int(t), pos, posw, float(posw.max()), width, ptr, order, nbx, nby,
-                              ff.ratio_table, ff.window)
-            b = brute_best_estimate(int(t), pos, posw, width, ff.ratio_table, ff.window)
+            w_bound = float(posw.max()) * ff.axis_excess
+            a = best_estimate(int(t), pos, posw, w_bound, width, ptr, order, nbx, nby,
+                              ff.ratio_table, ff.window, ff.prefactor)
+            b = brute_best_estimate(int(t), pos, posw, width, ff.ratio_table, ff.window, ff.prefactor)
             assert a == b
