@@ -52,7 +52,7 @@ from bnirl.gridworld import GridWorld
 from bnirl.metrics import DEFAULT_TIE_TOL, policy_loss
 from bnirl.planners.farfield import far_field
 from bnirl.planners.rewards import linear_indicator_reward
-from bnirl.planners.rtdp import DEFAULT_RTDP_TOL, Workspace, rtdp
+from bnirl.planners.rtdp import DEFAULT_RTDP_TOL, RTDPResult, Workspace, rtdp
 from bnirl.planners.targets import BRUTE_MAX, best_estimate, brute_best_estimate, build_index
 from bnirl.planners.value_iteration import DEFAULT_TOL, q_values, value_iteration
 
@@ -67,7 +67,7 @@ UNKNOWN = -2
 
 @dataclass(frozen=True)
 class AbbeelResult:
-    """Learned reward weights, the chosen policy's Q at the observations, and the iteration trace."""
+    """Learned rewards, mixture, each component's Q at the observations, and the trace."""
 
     features: np.ndarray
     """(m,) feature states (the candidates)."""
@@ -106,7 +106,8 @@ class PropagationWorkspace:
         self.vcache = np.full(n_states, np.nan)
 
 
-def expert_feature_expectations(demo: Demonstration, features: np.ndarray, gamma: float) -> np.ndarray:
+def expert_feature_expectations(demo: Demonstration, features: np.ndarray,
+                                gamma: float) -> np.ndarray:
     """``mu_E = sum_t gamma^t phi(s_t)`` over the demonstration's states ``s_0 .. s_T``."""
     idx = np.searchsorted(features, demo.states)
     if np.any(features[np.minimum(idx, features.size - 1)] != demo.states):
@@ -217,7 +218,8 @@ def _plan_vi(world: GridWorld, feats: np.ndarray, w: np.ndarray, obs: np.ndarray
              ) -> tuple[np.ndarray, np.ndarray]:
     """Exact VI for ``R = w . phi``: Q at the observations and the greedy policy everywhere."""
     rewards = linear_indicator_reward(feats, w, world.n_states)
-    vi = value_iteration(world.next_state, world.outcome_prob, world.gamma, rewards, tol=DEFAULT_TOL)
+    vi = value_iteration(world.next_state, world.outcome_prob, world.gamma, rewards,
+                         tol=DEFAULT_TOL)
     if not vi.converged:
         raise RuntimeError("value iteration did not converge in Abbeel's inner loop")
     q = q_values(world.next_state, world.outcome_prob, world.gamma, rewards, vi.values, obs)[0]
@@ -239,7 +241,8 @@ def _feature_expectations(world: GridWorld, start: int, horizon: int, feats: np.
 
 
 def _feature_expectations_rtdp(world: GridWorld, start: int, horizon: int, feats: np.ndarray,
-                               w: np.ndarray, res, pw: PropagationWorkspace) -> tuple[np.ndarray, float]:
+                               w: np.ndarray, res: RTDPResult,
+                               pw: PropagationWorkspace) -> tuple[np.ndarray, float]:
     """``mu(pi)`` for the greedy policy of RTDP values (outside values off the sample set)."""
     ff = far_field(world.p_success, world.gamma)
     pos = feats[w > 0]
@@ -281,7 +284,7 @@ def _value_at(t, loc, val, vcache, touched, n_touched, tg, table, window, pref, 
 
 @numba.njit(cache=True)
 def _estimate(t, tg, table, window, pref, width):
-    """Outside value of RTDP (``outside="estimate"``): best far-field estimate of the positive weights."""
+    """RTDP's outside value (``outside="estimate"``): best estimate over the positive weights."""
     pos, posw, w_max, ptr, order, n_bx, n_by = tg
     if pos.shape[0] == 0:
         return 0.0
@@ -293,7 +296,7 @@ def _estimate(t, tg, table, window, pref, width):
 @numba.njit(cache=True)
 def _propagate(nxt, p, q, gamma, width, start, horizon, feat_of, n_feat, policy, mass_tol,
                loc, val, vcache, tg, table, window, pref, d, nd, flag):
-    """Forward-propagate the state distribution ``horizon`` states long; returns ``(mu, dropped)``."""
+    """Propagate the state distribution over ``horizon`` states; returns ``(mu, dropped)``."""
     k_count = nxt.shape[1]
     mu = np.zeros(n_feat)
     active = np.empty(64, dtype=np.int64)

@@ -1,4 +1,4 @@
-"""BNIRL on a Grid World demonstration: candidates, Q-value likelihood (eq. 8), sampler, learned policy.
+"""BNIRL on a Grid World demonstration: candidates, eq.-8 likelihood, sampler, learned policy.
 
 1. Candidates ``G`` = the unique states the demonstration visits, its final
    state included (the subgoals must be observed states, eq. 5).
@@ -15,8 +15,19 @@
 Defaults: ``c = 1``, ``alpha = 10`` (per unit of ``c``: a step of distance
 near a subgoal is worth ~0.9 in Q and far from it a few hundredths, so
 ``alpha = 10`` makes the demonstrated action decisive near a candidate and
-still informative tens of steps away), ``eta = 1`` (CRP concentration),
-200 Gibbs sweeps.
+still informative tens of steps away), ``eta = 0.1`` (CRP concentration),
+200 Gibbs sweeps. Mean 0-1 loss of the posterior mode over alpha x eta
+(RTDP Q-values; 12 / 8 / 6 random demonstrations)::
+
+                        a3/e.01 a3/e.1 a3/e1  a5/e.01 a5/e.1 a5/e1  a10/e.01 a10/e.1 a10/e1
+    32x32, 3 subgoals    0.212  0.163  0.151   0.117  0.085  0.081   0.042    0.039   0.035
+    100x100, 3 subgoals  0.345  0.234  0.218   0.158  0.117  0.123   0.087    0.063   0.057
+    10^6, 1 subgoal      0.001  0.001  0.001   0.000  0.002  0.012   0.000    0.007   0.026
+
+Multi-subgoal demonstrations need a high alpha; with a high alpha and eta = 1
+the Gibbs chain on long demonstrations (~1000 observations) stays far below the
+mode (e.g. log posterior -2400 against -1645 for "one partition, the true
+goal") and the loss rises with the grid; eta = 0.1 keeps both low.
 """
 
 from __future__ import annotations
@@ -34,7 +45,7 @@ from bnirl.parallel import CandidatePlanner, PlanOptions, SerialPlanner, WorldSp
 from bnirl.sampler import Posterior, gibbs_sample
 
 DEFAULT_ALPHA = 10.0
-DEFAULT_ETA = 1.0
+DEFAULT_ETA = 0.1
 DEFAULT_SWEEPS = 200
 
 

@@ -50,7 +50,8 @@ def greedy_sets(q: np.ndarray, tie_tol: float = DEFAULT_TIE_TOL) -> np.ndarray:
     return np.where(flat, first, sets)
 
 
-def policy_matches(q: np.ndarray, actions: np.ndarray, tie_tol: float = DEFAULT_TIE_TOL) -> np.ndarray:
+def policy_matches(q: np.ndarray, actions: np.ndarray,
+                   tie_tol: float = DEFAULT_TIE_TOL) -> np.ndarray:
     """(N,) True where the demonstrated action is among the learned policy's actions."""
     actions = np.asarray(actions, dtype=np.int64)
     sets = greedy_sets(q, tie_tol)
@@ -62,6 +63,6 @@ def policy_matches(q: np.ndarray, actions: np.ndarray, tie_tol: float = DEFAULT_
 
 
 def policy_loss(q: np.ndarray, actions: np.ndarray, tie_tol: float = DEFAULT_TIE_TOL) -> float:
-    """0-1 policy loss: fraction of observations whose demonstrated action is not greedy in ``q``."""
+    """0-1 policy loss: fraction of observations whose demonstrated action is not greedy."""
     m = policy_matches(q, actions, tie_tol)
     return float(1.0 - m.mean()) if m.size else 0.0

@@ -170,7 +170,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     try:
         sizes = [int(x) for x in args.sizes.split(",") if x.strip()]
     except ValueError as exc:
-        raise UsageError(f"--sizes: not a comma-separated list of integers: {args.sizes!r}") from exc
+        raise UsageError(f"--sizes: not a comma-separated list of integers: {args.sizes!r}"
+                         ) from exc
     if not sizes:
         raise UsageError("--sizes: no sizes given")
     args.shapes = [grid_shape(n) for n in sizes]
@@ -252,8 +253,12 @@ def demonstration_for(world: GridWorld, seed: int, size_index: int, repeat: int,
 
 def predicted_vi_seconds(method: str, world: GridWorld, n_candidates: int, iters: int,
                          cal: Calibration) -> float:
-    """Rough run time of a value-iteration method (sweeps ~ 1.5 (W + H), from measurements)."""
-    sweeps = max(200.0, 1.5 * (world.width + world.height))
+    """Rough run time of a value-iteration method.
+
+    Sweeps to the default tolerance grow with the grid's side (measured: 232 for
+    100 x 100, 575 for 316 x 316, 1499 for 1000 x 1000): ``100 + 1.4 max(W, H)``.
+    """
+    sweeps = 100.0 + 1.4 * max(world.width, world.height)
     columns = n_candidates if method == "bnirl-vi" else iters
     return sweeps * world.n_states * columns * cal.ns_per_update * 1e-9
 
@@ -331,10 +336,9 @@ def run_benchmark(args: argparse.Namespace, log: Callable[[str], None]) -> list[
                 cell.observations.append(demo.n_observations)
                 if method == "bnirl-rtdp" and subgoals is not None:
                     serial_subgoals[r] = subgoals
-                if method == "bnirl-rtdp-parallel" and r in serial_subgoals and subgoals is not None:
+                if (method == "bnirl-rtdp-parallel" and r in serial_subgoals
+                        and subgoals is not None):
                     identical.append(bool(np.array_equal(serial_subgoals[r], subgoals)))
-                if method in VI_METHODS:
-                    _calibrate(cals[method], method, world, n_cand, args.abbeel_iters, dt)
                 log(f"[{method}] states={n_states} repeat {r + 1}/{args.repeats}: "
                     f"{dt:.3f} s, loss {loss:.3f}, {n_cand} candidates, "
                     f"{demo.n_observations} observations (elapsed "
@@ -346,21 +350,23 @@ def run_benchmark(args: argparse.Namespace, log: Callable[[str], None]) -> list[
                     break
             if identical:
                 cell.extra["identical_to_serial"] = all(identical)
+            if method in VI_METHODS and cell.seconds:
+                _calibrate(cals[method], method, world, cell.candidates, args.abbeel_iters,
+                           cell.seconds)
         if planner_pool is not None:
             planner_pool.close()
     return cells
 
 
-def _calibrate(cal: Calibration, method: str, world: GridWorld, n_cand: int, iters: int,
-               seconds: float) -> None:
-    """Fold one measured run into the method's throughput (the slowest seen wins)."""
+def _calibrate(cal: Calibration, method: str, world: GridWorld, n_cands: list[int], iters: int,
+               seconds: list[float]) -> None:
+    """Throughput from the median run at the latest (largest) size, where the sweeps dominate."""
     unit = Calibration(ns_per_update=1.0)
-    per_ns = predicted_vi_seconds(method, world, n_cand, iters, unit)
-    if per_ns <= 0:
-        return
-    measured = seconds / per_ns
-    cal.ns_per_update = max(cal.ns_per_update, measured) if cal.measured else measured
-    cal.measured = True
+    per_ns = [predicted_vi_seconds(method, world, n, iters, unit) for n in n_cands]
+    rates = [s / p for s, p in zip(seconds, per_ns, strict=True) if p > 0]
+    if rates:
+        cal.ns_per_update = float(statistics.median(rates))
+        cal.measured = True
 
 
 def _run_one(method: str, world: GridWorld, demo: Demonstration, args: argparse.Namespace,

@@ -138,7 +138,7 @@ def phi_offset(dx, dy, table):
 
 @numba.njit(cache=True, inline="always")
 def estimate_offset(dx, dy, table, window, pref):
-    """Open-grid value estimate (per unit reward) of offset ``(dx, dy)``; see :meth:`FarField.value`."""
+    """Open-grid value estimate (per unit reward) of ``(dx, dy)``; see :meth:`FarField.value`."""
     rad = (window.shape[0] - 1) // 2
     ax = abs(dx)
     ay = abs(dy)
@@ -231,7 +231,7 @@ def far_field(p_success: float, gamma: float) -> FarField:
 
 
 def _axis_excess(table: np.ndarray, window: np.ndarray, pref: np.ndarray) -> float:
-    """Largest ``estimate(a, b) / estimate(a, 0)`` over ``a`` up to 10^5 (geometric grid), 2 % margin."""
+    """Largest ``estimate(a, b) / estimate(a, 0)`` for ``a`` up to 10^5, plus a 2 % margin."""
     a = np.unique(np.concatenate([np.arange(0, 200), np.geomspace(200, 1e5, 400).astype(np.int64)]))
     worst = 1.0
     for t in np.linspace(0.0, 1.0, 4 * N_FIT + 1):

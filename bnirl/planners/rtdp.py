@@ -1,4 +1,4 @@
-"""RTDP for BNIRL (ICRA 2013, section III-A): value iteration on a sample set grown from the demonstration.
+"""RTDP for BNIRL (ICRA 2013, III-A): value iteration on a sample set grown from the demonstration.
 
 For one state-reward function (``R(s) = w_j`` at a few states, 0 elsewhere) and
 a set of *start* states (the demonstration's states):
@@ -123,7 +123,8 @@ class Workspace:
 def _check_slip(outcome_prob: np.ndarray) -> tuple[float, float]:
     slip = is_slip_matrix(outcome_prob)
     if slip is None:
-        raise ValueError("RTDP kernels need the slip outcome model (p on the diagonal, q elsewhere)")
+        raise ValueError("RTDP kernels need the slip outcome model "
+                         "(p on the diagonal, q elsewhere)")
     return slip
 
 
@@ -288,24 +289,30 @@ def heuristic_params(next_state: np.ndarray, p: float, q: float, gamma: float,
 
 
 @numba.njit(cache=True, inline="always")
-def _outside(t, tg, mode, table, window, pref, hscale, beta, width):
-    """Value of a state outside the sample set (module docstring)."""
+def _outside(t, tg, ov):
+    """Value of a state outside the sample set (module docstring).
+
+    ``ov = (mode, table, window, prefactor, hscale, beta, width)``: the outside rule
+    (0 estimate, 1 admissible bound) and its tables.
+    """
+    mode, table, window, pref, hscale, beta, width = ov
     pos, posw, w_max, ptr, order, n_bx, n_by = tg
     if pos.shape[0] == 0:
         return 0.0
     if mode == 0:
         if pos.shape[0] <= BRUTE_MAX:
             return brute_best_estimate(t, pos, posw, width, table, window, pref)
-        return best_estimate(t, pos, posw, w_max, width, ptr, order, n_bx, n_by, table, window, pref)
+        return best_estimate(t, pos, posw, w_max, width, ptr, order, n_bx, n_by, table, window,
+                             pref)
     return hscale * math.pow(beta, _nearest(t, tg, width)[0])
 
 
 @numba.njit(cache=True)
-def _outside_cached(t, cache, tg, mode, table, window, pref, hscale, beta, width):
+def _outside_cached(t, cache, tg, ov):
     """:func:`_outside`, computed once per state and run (``cache`` is reset afterwards)."""
     v = cache[t]
     if np.isnan(v):
-        v = _outside(t, tg, mode, table, window, pref, hscale, beta, width)
+        v = _outside(t, tg, ov)
         cache[t] = v
     return v
 
@@ -432,13 +439,14 @@ def _grow(arr, need):
 
 
 @numba.njit(cache=True)
-def _local_problem(lst, n, nxt, loc, rglob, cache, tg, mode, table, window, pref, hscale, beta, width):
+def _local_problem(lst, n, nxt, loc, rglob, cache, tg, ov):
     """Successor table, outside values, rewards and distance order of the sample set."""
     k_count = nxt.shape[1]
     succ = np.empty((n, k_count), dtype=np.int32)
     outv = np.zeros((n, k_count))
     rew = np.empty(n)
     dist = np.empty(n, dtype=np.int64)
+    width = ov[6]
     for i in range(n):
         s = lst[i]
         rew[i] = rglob[s]
@@ -448,7 +456,7 @@ def _local_problem(lst, n, nxt, loc, rglob, cache, tg, mode, table, window, pref
             j = loc[t]
             succ[i, k] = j
             if j < 0:
-                outv[i, k] = _outside_cached(t, cache, tg, mode, table, window, pref, hscale, beta, width)
+                outv[i, k] = _outside_cached(t, cache, tg, ov)
     return succ, outv, rew, np.argsort(dist, kind="mergesort")
 
 
@@ -486,6 +494,8 @@ def _rtdp_one(nxt, p, q, gamma, width, rs, rv, rkappa, excess, starts, query, lo
         w_max = max(w_max, posw[j] * excess)
     ptr, order_t, n_bx, n_by = build_index(pos, width, nxt.shape[0] // width)
     tg = (pos, posw, w_max, ptr, order_t, n_bx, n_by)
+    ov = (mode, table, window, pref, hscale, beta, width)
+    ov_bound = (1, table, window, pref, hscale, beta, width)
     low_out = 0.0
     for j in range(rs.shape[0]):
         low_out = min(low_out, rglob[rs[j]])
@@ -505,7 +515,7 @@ def _rtdp_one(nxt, p, q, gamma, width, rs, rv, rkappa, excess, starts, query, lo
         if loc[s] < 0:
             loc[s] = n
             lst[n] = s
-            val[n] = _outside_cached(s, cache, tg, mode, table, window, pref, hscale, beta, width)
+            val[n] = _outside_cached(s, cache, tg, ov)
             n += 1
         if j >= rs.shape[0]:
             core = _grow(core, n + k_count + 1)
@@ -515,7 +525,7 @@ def _rtdp_one(nxt, p, q, gamma, width, rs, rv, rkappa, excess, starts, query, lo
                 if loc[t] < 0:
                     loc[t] = n
                     lst[n] = t
-                    val[n] = _outside_cached(t, cache, tg, mode, table, window, pref, hscale, beta, width)
+                    val[n] = _outside_cached(t, cache, tg, ov)
                     n += 1
     # the neighbourhood of every positive-reward state (walls near a subgoal)
     height = nxt.shape[0] // width
@@ -530,7 +540,7 @@ def _rtdp_one(nxt, p, q, gamma, width, rs, rv, rkappa, excess, starts, query, lo
                 if loc[t] < 0:
                     loc[t] = n
                     lst[n] = t
-                    val[n] = _outside_cached(t, cache, tg, mode, table, window, pref, hscale, beta, width)
+                    val[n] = _outside_cached(t, cache, tg, ov)
                     n += 1
 
     rounds = 0
@@ -543,8 +553,7 @@ def _rtdp_one(nxt, p, q, gamma, width, rs, rv, rkappa, excess, starts, query, lo
     order = np.empty(0, dtype=np.int64)
     while rounds < max_rounds and n <= max_states:
         rounds += 1
-        succ, outv, rew, order = _local_problem(lst, n, nxt, loc, rglob, cache, tg, mode, table,
-                                                window, pref, hscale, beta, width)
+        succ, outv, rew, order = _local_problem(lst, n, nxt, loc, rglob, cache, tg, ov)
         this_tol = tol if final else round_tol
         sweeps += _gauss_seidel(order, succ, outv, val, rew, gamma, a_coef, q,
                                 this_tol * (1.0 - gamma) / gamma)
@@ -568,7 +577,7 @@ def _rtdp_one(nxt, p, q, gamma, width, rs, rv, rkappa, excess, starts, query, lo
                     if loc[t] < 0:
                         loc[t] = n
                         lst[n] = t
-                        val[n] = _outside_cached(t, cache, tg, mode, table, window, pref, hscale, beta, width)
+                        val[n] = _outside_cached(t, cache, tg, ov)
                         n += 1
                 stamp = _grow(stamp, n)
                 core = _grow(core, n)
@@ -593,25 +602,22 @@ def _rtdp_one(nxt, p, q, gamma, width, rs, rv, rkappa, excess, starts, query, lo
         for k in range(k_count):
             t = nxt[s, k]
             j = loc[t]
-            base += val[j] if j >= 0 else _outside_cached(t, cache, tg, mode, table, window, pref,
-                                                          hscale, beta, width)
+            base += val[j] if j >= 0 else _outside_cached(t, cache, tg, ov)
         for a in range(k_count):
             t = nxt[s, a]
             j = loc[t]
-            x = val[j] if j >= 0 else _outside_cached(t, cache, tg, mode, table, window, pref, hscale,
-                                                      beta, width)
+            x = val[j] if j >= 0 else _outside_cached(t, cache, tg, ov)
             qv[r, a] = rglob[s] + gamma * (a_coef * x + q * base)
     _reset_cache(cache, lst, n, query, nxt)
     # certified bounds on the final sample set
     upper = np.empty(0)
     lower = np.empty(0)
     if bounds and converged:
-        succ, outv, rew, order = _local_problem(lst, n, nxt, loc, rglob, cache, tg, 1, table,
-                                                window, pref, hscale, beta, width)
+        succ, outv, rew, order = _local_problem(lst, n, nxt, loc, rglob, cache, tg, ov_bound)
         _reset_cache(cache, lst, n, query, nxt)
         upper = np.empty(n)
         for i in range(n):
-            upper[i] = _outside(lst[i], tg, 1, table, window, pref, hscale, beta, width)
+            upper[i] = _outside(lst[i], tg, ov_bound)
         _gauss_seidel(order, succ, outv, upper, rew, gamma, a_coef, q, tol * (1.0 - gamma) / gamma)
         for i in range(n):
             for k in range(k_count):

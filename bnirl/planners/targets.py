@@ -84,7 +84,7 @@ def nearest(t, pos, width, ptr, order, n_bx, n_by):
 
 @numba.njit(cache=True)
 def best_estimate(t, pos, posw, w_max, width, ptr, order, n_bx, n_by, table, window, pref):
-    """``max_j posw[j] * estimate(t - pos[j])`` (far-field values, see :mod:`bnirl.planners.farfield`).
+    """``max_j posw[j] * estimate(t - pos[j])`` (values of :mod:`bnirl.planners.farfield`).
 
     ``w_max`` must bound ``posw[j] * estimate(a, b) / estimate(a, 0)`` (the largest weight
     times :attr:`FarField.axis_excess`) for the ring pruning to be exact.
@@ -111,7 +111,8 @@ def best_estimate(t, pos, posw, w_max, width, ptr, order, n_bx, n_by, table, win
                     for q in range(ptr[b], ptr[b + 1]):
                         j = order[q]
                         g = pos[j]
-                        v = posw[j] * estimate_offset(tx - g % width, ty - g // width, table, window, pref)
+                        v = posw[j] * estimate_offset(tx - g % width, ty - g // width, table,
+                                                      window, pref)
                         if v > best:
                             best = v
                 cx += step
@@ -140,7 +141,8 @@ def brute_best_estimate(t, pos, posw, width, table, window, pref):
     best = 0.0
     for j in range(pos.shape[0]):
         g = pos[j]
-        v = posw[j] * estimate_offset(t % width - g % width, t // width - g // width, table, window, pref)
+        v = posw[j] * estimate_offset(t % width - g % width, t // width - g // width, table,
+                                      window, pref)
         best = max(best, v)
     return best
 

@@ -150,7 +150,8 @@ def value_iteration(
                     error_bound=float(col_bound.max(initial=0.0)), column_sweeps=col_sweeps)
 
 
-def _reward_subset(rewards: SparseRewards, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _reward_subset(rewards: SparseRewards,
+                   keep: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-state CSR of the rewards in ``keep``, columns renumbered in that order."""
     sub = SparseRewards(rewards.states[keep], rewards.values[keep], rewards.n_states)
     return sub.ptr, sub.col, sub.val
