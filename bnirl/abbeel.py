@@ -245,8 +245,8 @@ def _feature_expectations_rtdp(world: GridWorld, start: int, horizon: int, feats
                                pw: PropagationWorkspace) -> tuple[np.ndarray, float]:
     """``mu(pi)`` for the greedy policy of RTDP values (outside values off the sample set)."""
     ff = far_field(world.p_success, world.gamma)
-    pos = feats[w > 0]
-    posw = w[w > 0] * ff.wall_factors(pos, world.width, world.height)  # as RTDP's outside rule
+    pos = res.outside_states  # the outside rule RTDP ended with
+    posw = res.outside_weights
     tg = (pos, posw, float(posw.max()) * ff.axis_excess if posw.size else 0.0,
           *build_index(pos, world.width, world.height))
     loc = np.full(world.n_states, -1, dtype=np.int32)

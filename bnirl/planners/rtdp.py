@@ -21,8 +21,12 @@ Values outside ``S~`` (the documented rule, ``outside=``):
 * ``"estimate"`` (default): the open-grid value estimate of
   :mod:`bnirl.planners.farfield` times the subgoal's wall factor, for the best
   positive-reward state ``g`` (``max_j w_j kappa_j V_open(s - g_j)``): exact
-  near the subgoal in the open, the exact asymptotics far from it, within a
-  few percent of V* everywhere. Needed for accuracy far from the subgoal: the values in a thin
+  near the subgoal in the open, the exact asymptotics far from it, within
+  about 1 % of V* for a subgoal reward. With several positive-reward states
+  (Abbeel's linear rewards) a cluster of them is worth more than any one, so
+  each state's weight is then its own value on the sample set divided by the
+  open grid's value at a subgoal, iterated with the value iteration until it
+  no longer changes (relative 1e-6). Needed for accuracy far from the subgoal: the values in a thin
   sample set are set by its boundary, and any bound that is loose by a factor
   growing with distance makes the greedy action there wrong.
 * ``"bound"``: the admissible heuristic of :func:`heuristic_params`
@@ -81,6 +85,8 @@ iteration on such a demonstration)."""
 DEFAULT_SEED_RADIUS = 8
 """Cells within this king-move distance of a subgoal start in S~ (BNIRL's candidates)."""
 DEFAULT_MAX_ROUNDS = 10_000
+MAX_PREFACTOR_ITERATIONS = 50
+PREFACTOR_RTOL = 1e-6
 DEFAULT_MAX_SIM_STEPS = 1_000_000
 OUTSIDE_MODES = ("estimate", "bound")
 
@@ -103,6 +109,10 @@ class RTDPResult:
     """(n,) certified upper bound of V* on S~ (``bounds=True``)."""
     lower: np.ndarray | None = None
     """(n,) certified lower bound of V* on S~ (``bounds=True``)."""
+    outside_states: np.ndarray | None = None
+    """Positive-reward states that define the outside values."""
+    outside_weights: np.ndarray | None = None
+    """Their weights in the outside rule (``"estimate"``: value multiples of the open grid)."""
 
     def solved(self, tol: float) -> np.ndarray:
         """States of S~ whose certified bounds agree to within ``tol`` (needs ``bounds=True``)."""
@@ -188,10 +198,11 @@ def rtdp(
         tol, tol if round_tol is None else max(tol, round_tol), sim_tie, max_rounds,
         s_count if max_states is None else max_states, max_sim_steps, bounds, seed_radius,
     )
-    states, values, upper, lower, qv, rounds, sweeps, ok = out
+    states, values, upper, lower, qv, rounds, sweeps, ok, pos, posw = out
     return RTDPResult(states=states, values=values, q=qv, rounds=int(rounds), sweeps=int(sweeps),
                       converged=bool(ok), upper=upper if bounds else None,
-                      lower=lower if bounds else None)
+                      lower=lower if bounds else None, outside_states=pos,
+                      outside_weights=posw)
 
 
 def rtdp_subgoal_q(
@@ -233,7 +244,7 @@ def rtdp_subgoal_q(
     for i in range(goals.shape[0]):
         rs = goals[i:i + 1]
         hscale, beta = heuristic_params(nxt, p, q, gamma, rs, rv)
-        states, _, _, _, qv, rounds, sweeps, ok = _rtdp_one(
+        states, _, _, _, qv, rounds, sweeps, ok, _, _ = _rtdp_one(
             nxt, p, q, gamma, width, rs, rv, ff.wall_factors(rs, width, s_count // width),
             ff.axis_excess, st, qs,
             work.loc, work.reward, work.cache,
@@ -495,6 +506,7 @@ def _rtdp_one(nxt, p, q, gamma, width, rs, rv, rkappa, excess, starts, query, lo
     ptr, order_t, n_bx, n_by = build_index(pos, width, nxt.shape[0] // width)
     tg = (pos, posw, w_max, ptr, order_t, n_bx, n_by)
     ov = (mode, table, window, pref, hscale, beta, width)
+    v_open0 = window[(window.shape[0] - 1) // 2, (window.shape[0] - 1) // 2]
     ov_bound = (1, table, window, pref, hscale, beta, width)
     low_out = 0.0
     for j in range(rs.shape[0]):
@@ -557,6 +569,25 @@ def _rtdp_one(nxt, p, q, gamma, width, rs, rv, rkappa, excess, starts, query, lo
         this_tol = tol if final else round_tol
         sweeps += _gauss_seidel(order, succ, outv, val, rew, gamma, a_coef, q,
                                 this_tol * (1.0 - gamma) / gamma)
+        if mode == 0 and n_pos > 1:
+            # several positive states: each one's prefactor is its own value on the sample set
+            # (a cluster of rewarded states is worth more than any one of them), until consistent
+            for _ in range(MAX_PREFACTOR_ITERATIONS):
+                change = 0.0
+                for j in range(n_pos):
+                    nw = max(val[loc[pos[j]]], 0.0) / v_open0
+                    change = max(change, abs(nw - posw[j]) / max(nw, 1e-300))
+                    posw[j] = nw
+                if change < PREFACTOR_RTOL:
+                    break
+                w_max = 0.0
+                for j in range(n_pos):
+                    w_max = max(w_max, posw[j] * excess)
+                tg = (pos, posw, w_max, ptr, order_t, n_bx, n_by)
+                _reset_cache(cache, lst, n, query, nxt)
+                succ, outv, rew, order = _local_problem(lst, n, nxt, loc, rglob, cache, tg, ov)
+                sweeps += _gauss_seidel(order, succ, outv, val, rew, gamma, a_coef, q,
+                                        this_tol * (1.0 - gamma) / gamma)
         # greedy simulations from every start along the intended outcome
         n_before = n
         stamp = _grow(stamp, n)
@@ -636,4 +667,4 @@ def _rtdp_one(nxt, p, q, gamma, width, rs, rv, rkappa, excess, starts, query, lo
         loc[lst[i]] = -1
     for j in range(rs.shape[0]):
         rglob[rs[j]] = 0.0
-    return states, values, upper, lower, qv, rounds, sweeps, converged
+    return states, values, upper, lower, qv, rounds, sweeps, converged, pos, posw
