@@ -289,8 +289,9 @@ def _estimate(t, tg, table, window, pref, width):
     if pos.shape[0] == 0:
         return 0.0
     if pos.shape[0] <= BRUTE_MAX:
-        return brute_best_estimate(t, pos, posw, width, table, window, pref)
-    return best_estimate(t, pos, posw, w_max, width, ptr, order, n_bx, n_by, table, window, pref)
+        return brute_best_estimate(t, pos, posw, width, table, window, pref)[0]
+    return best_estimate(t, pos, posw, w_max, width, ptr, order, n_bx, n_by, table, window,
+                         pref)[0]
 
 
 @numba.njit(cache=True)

@@ -24,11 +24,12 @@ Values outside ``S~`` (the documented rule, ``outside=``):
   near the subgoal in the open, the exact asymptotics far from it, within
   about 1 % of V* for a subgoal reward. With several positive-reward states
   (Abbeel's linear rewards) a cluster of them is worth more than any one, so
-  each state's weight is then its own value on the sample set divided by the
-  open grid's value at a subgoal, iterated with the value iteration until it
-  no longer changes (relative 1e-6). Needed for accuracy far from the subgoal: the values in a thin
-  sample set are set by its boundary, and any bound that is loose by a factor
-  growing with distance makes the greedy action there wrong.
+  an outside state is worth ``V_open(s - g) / V_open(0)`` times the *current*
+  value of its best rewarded state ``g`` on the sample set; value iteration
+  solves that coupled system directly (the factor is below 1, so the update
+  stays a gamma-contraction). An accurate outside rule is needed far from the
+  subgoal: the values in a thin sample set are set by its boundary, and any
+  bound loose by a factor growing with distance makes the greedy action wrong.
 * ``"bound"``: the admissible heuristic of :func:`heuristic_params`
   (``h >= V*``; textbook RTDP). The values on ``S~`` are then upper bounds of V*;
   optimism makes the simulations explore much more of the grid.
@@ -85,8 +86,8 @@ iteration on such a demonstration)."""
 DEFAULT_SEED_RADIUS = 8
 """Cells within this king-move distance of a subgoal start in S~ (BNIRL's candidates)."""
 DEFAULT_MAX_ROUNDS = 10_000
-MAX_PREFACTOR_ITERATIONS = 50
-PREFACTOR_RTOL = 1e-6
+MAX_RELINK = 20
+RELINK_RTOL = 1e-4
 DEFAULT_MAX_SIM_STEPS = 1_000_000
 OUTSIDE_MODES = ("estimate", "bound")
 
@@ -311,11 +312,18 @@ def _outside(t, tg, ov):
     if pos.shape[0] == 0:
         return 0.0
     if mode == 0:
-        if pos.shape[0] <= BRUTE_MAX:
-            return brute_best_estimate(t, pos, posw, width, table, window, pref)
-        return best_estimate(t, pos, posw, w_max, width, ptr, order, n_bx, n_by, table, window,
-                             pref)
+        return _best(t, tg, ov)[0]
     return hscale * math.pow(beta, _nearest(t, tg, width)[0])
+
+
+@numba.njit(cache=True)
+def _best(t, tg, ov):
+    """``(value, j)`` of the best positive-reward state's open-grid estimate at ``t``."""
+    pos, posw, w_max, ptr, order, n_bx, n_by = tg
+    mode, table, window, pref, hscale, beta, width = ov
+    if pos.shape[0] <= BRUTE_MAX:
+        return brute_best_estimate(t, pos, posw, width, table, window, pref)
+    return best_estimate(t, pos, posw, w_max, width, ptr, order, n_bx, n_by, table, window, pref)
 
 
 @numba.njit(cache=True)
@@ -355,6 +363,10 @@ def _nearest(t, tg, width):
 def _backup(i, succ, outv, val, rew_i, gamma, a_coef, q):
     """Local update of state ``i`` with its self-transitions solved in closed form.
 
+    ``succ[i, k]``: the successor's index in the sample set, -1 for an outside
+    state of fixed value ``outv[i, k]``, or ``-2 - j`` for an outside state worth
+    ``outv[i, k]`` times the value of sample-set state ``j`` (several rewarded states).
+
     With ``K`` outcomes staying in place, ``S_o`` the sum and ``M_o`` the max of
     the other successors' values: a stay-like action gives
     ``(R + g q S_o) / (1 - g (p - q) - g q K)``, the best move
@@ -368,7 +380,12 @@ def _backup(i, succ, outv, val, rew_i, gamma, a_coef, q):
         if j == i:
             n_self += 1
         else:
-            x = val[j] if j >= 0 else outv[i, k]
+            if j >= 0:
+                x = val[j]
+            elif j == -1:
+                x = outv[i, k]
+            else:  # linked: a multiple of a rewarded state's current value
+                x = outv[i, k] * val[-2 - j]
             s_o += x
             if x > m_o:
                 m_o = x
@@ -458,16 +475,27 @@ def _local_problem(lst, n, nxt, loc, rglob, cache, tg, ov):
     rew = np.empty(n)
     dist = np.empty(n, dtype=np.int64)
     width = ov[6]
+    pos = tg[0]
+    posw = tg[1]
+    linked = ov[0] == 0 and pos.shape[0] > 1
+    v_open0 = ov[2][(ov[2].shape[0] - 1) // 2, (ov[2].shape[0] - 1) // 2]
     for i in range(n):
         s = lst[i]
         rew[i] = rglob[s]
-        dist[i] = _nearest(s, tg, width)[0] if tg[0].shape[0] > 0 else 0
+        dist[i] = _nearest(s, tg, width)[0] if pos.shape[0] > 0 else 0
         for k in range(k_count):
             t = nxt[s, k]
             j = loc[t]
             succ[i, k] = j
-            if j < 0:
-                outv[i, k] = _outside_cached(t, cache, tg, ov)
+            if j >= 0:
+                continue
+            if linked:
+                v, jt = _best(t, tg, ov)
+                if jt >= 0 and posw[jt] > 0 and loc[pos[jt]] >= 0:
+                    succ[i, k] = -2 - loc[pos[jt]]
+                    outv[i, k] = v / (posw[jt] * v_open0)
+                    continue
+            outv[i, k] = _outside_cached(t, cache, tg, ov)
     return succ, outv, rew, np.argsort(dist, kind="mergesort")
 
 
@@ -570,21 +598,21 @@ def _rtdp_one(nxt, p, q, gamma, width, rs, rv, rkappa, excess, starts, query, lo
         sweeps += _gauss_seidel(order, succ, outv, val, rew, gamma, a_coef, q,
                                 this_tol * (1.0 - gamma) / gamma)
         if mode == 0 and n_pos > 1:
-            # several positive states: each one's prefactor is its own value on the sample set
-            # (a cluster of rewarded states is worth more than any one of them), until consistent
-            for _ in range(MAX_PREFACTOR_ITERATIONS):
+            # several rewarded states: value iteration solved with each outside state linked to
+            # its best rewarded state's current value; then the links are re-chosen with the new
+            # values until the weights settle (usually two or three passes)
+            for _ in range(MAX_RELINK):
                 change = 0.0
+                w_max = 0.0
                 for j in range(n_pos):
                     nw = max(val[loc[pos[j]]], 0.0) / v_open0
                     change = max(change, abs(nw - posw[j]) / max(nw, 1e-300))
                     posw[j] = nw
-                if change < PREFACTOR_RTOL:
-                    break
-                w_max = 0.0
-                for j in range(n_pos):
-                    w_max = max(w_max, posw[j] * excess)
+                    w_max = max(w_max, nw * excess)
                 tg = (pos, posw, w_max, ptr, order_t, n_bx, n_by)
                 _reset_cache(cache, lst, n, query, nxt)
+                if change < RELINK_RTOL:
+                    break
                 succ, outv, rew, order = _local_problem(lst, n, nxt, loc, rglob, cache, tg, ov)
                 sweeps += _gauss_seidel(order, succ, outv, val, rew, gamma, a_coef, q,
                                         this_tol * (1.0 - gamma) / gamma)

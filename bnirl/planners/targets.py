@@ -87,13 +87,15 @@ def best_estimate(t, pos, posw, w_max, width, ptr, order, n_bx, n_by, table, win
     """``max_j posw[j] * estimate(t - pos[j])`` (values of :mod:`bnirl.planners.farfield`).
 
     ``w_max`` must bound ``posw[j] * estimate(a, b) / estimate(a, 0)`` (the largest weight
-    times :attr:`FarField.axis_excess`) for the ring pruning to be exact.
+    times :attr:`FarField.axis_excess`) for the ring pruning to be exact. Returns
+    ``(value, j)``, ``j = -1`` when no target contributes.
     """
     tx = t % width
     ty = t // width
     bx = tx // BUCKET
     by = ty // BUCKET
     best = 0.0
+    arg = -1
     r_max = max(n_bx, n_by)
     for r in range(r_max + 1):
         d = _ring_min_distance(r)
@@ -115,8 +117,9 @@ def best_estimate(t, pos, posw, w_max, width, ptr, order, n_bx, n_by, table, win
                                                       window, pref)
                         if v > best:
                             best = v
+                            arg = j
                 cx += step
-    return best
+    return best, arg
 
 
 @numba.njit(cache=True, inline="always")
@@ -137,12 +140,14 @@ def brute_nearest(t, pos, width):
 
 @numba.njit(cache=True, inline="always")
 def brute_best_estimate(t, pos, posw, width, table, window, pref):
-    """Reference for :func:`best_estimate` (scan every target)."""
+    """Reference for :func:`best_estimate` (scan every target); ``(value, j)``."""
     best = 0.0
+    arg = -1
     for j in range(pos.shape[0]):
         g = pos[j]
         v = posw[j] * estimate_offset(t % width - g % width, t // width - g // width, table,
                                       window, pref)
-        best = max(best, v)
-    return best
-
+        if v > best:
+            best = v
+            arg = j
+    return best, arg

@@ -114,3 +114,23 @@ def test_rtdp_rejects_non_slip_models_and_bad_states():
         rtdp(w.next_state, m, w.gamma, w.width, [0], [1.0], [3])
     with pytest.raises(ValueError):
         rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, [99], [1.0], [3])
+
+
+def test_linear_reward_over_many_states_agrees_with_exact_value_iteration():
+    """Abbeel's rewards: hundreds of weighted indicator states, mostly positive."""
+    from bnirl.planners.rewards import linear_indicator_reward
+
+    w = GridWorld(70, 50)
+    d = random_demonstration(w, np.random.default_rng(21))
+    feats = np.unique(d.states)
+    rng = np.random.default_rng(0)
+    weights = rng.random(feats.size) - 0.2
+    rewards = linear_indicator_reward(feats, weights, w.n_states)
+    vi = value_iteration(w.next_state, w.outcome_prob, w.gamma, rewards, tol=1e-7)
+    obs = d.observed_states
+    qe = q_values(w.next_state, w.outcome_prob, w.gamma, rewards, vi.values, obs)[0]
+    res = rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, feats, weights, d.states, obs)
+    assert res.converged and res.states.size < w.n_states
+    se = greedy_sets(qe)
+    assert se[np.arange(obs.size), res.q.argmax(axis=1)].mean() >= 0.98
+    assert np.max(np.abs(res.q - qe) / np.abs(qe).max(axis=1, keepdims=True)) < 0.03

@@ -29,4 +29,8 @@ def test_index_queries_equal_brute_force():
             a = best_estimate(int(t), pos, posw, w_bound, width, ptr, order, nbx, nby,
                               ff.ratio_table, ff.window, ff.prefactor)
             b = brute_best_estimate(int(t), pos, posw, width, ff.ratio_table, ff.window, ff.prefactor)
-            assert a == b
+            assert a[0] == b[0]
+            if b[1] >= 0:
+                g = pos[a[1]]
+                assert a[0] == posw[a[1]] * ff.value(int(t) % width - g % width,
+                                                     int(t) // width - g // width)
