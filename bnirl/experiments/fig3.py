@@ -410,15 +410,17 @@ def write_plot(cells: list[Cell], path: str, repeats: int) -> None:
 
     fig, (ax_t, ax_l) = plt.subplots(1, 2, figsize=(11, 4.2))
     markers = dict(zip(METHODS, ("o", "s", "^", "v", "D"), strict=True))
+    styles = dict(zip(METHODS, ("-", "-", "--", "--", ":"), strict=True))
+    sizes = dict(zip(METHODS, (9, 9, 7, 7, 5), strict=True))  # overlapping lines stay visible
     for method in METHODS:
         pts = [c for c in cells if c.method == method and c.seconds]
         if not pts:
             continue
         x = [c.states for c in pts]
-        ax_t.plot(x, [statistics.median(c.seconds) for c in pts], marker=markers[method],
+        kw = dict(marker=markers[method], linestyle=styles[method], markersize=sizes[method],
                   label=LABELS[method])
-        ax_l.plot(x, [max(float(np.mean(c.losses)), 1e-3) for c in pts], marker=markers[method],
-                  label=LABELS[method])
+        ax_t.plot(x, [statistics.median(c.seconds) for c in pts], **kw)
+        ax_l.plot(x, [max(float(np.mean(c.losses)), 1e-3) for c in pts], **kw)
     for ax, title, ylab in ((ax_t, "(a) CPU time per demonstration", "seconds (median)"),
                             (ax_l, "(b) 0-1 policy loss", "loss (mean; floored at 1e-3)")):
         ax.set_xscale("log")
@@ -435,6 +437,7 @@ def write_plot(cells: list[Cell], path: str, repeats: int) -> None:
     os.close(fd)
     try:
         fig.savefig(tmp, dpi=120)
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; a figure is for sharing
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

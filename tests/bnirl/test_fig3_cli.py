@@ -37,6 +37,7 @@ def test_json_run_with_plot(tmp_path: Path):
     assert all(r["policy_loss"] == serial[r["states"]] for r in par)
     assert "repeat 2/2" in proc.stderr and "[abbeel-rtdp]" in proc.stderr
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert plot.stat().st_mode & 0o044  # readable by others, like any written file
     assert not list(tmp_path.glob(".fig3-*"))  # no temp file left behind
 
 
