@@ -78,3 +78,18 @@ def test_grid_shapes_have_exactly_the_requested_states():
     for n in (100, 1000, 10_000, 100_000, 1_000_000):
         w, h = grid_shape(n)
         assert w * h == n and w >= h and w / h <= 16
+
+
+def test_parallel_method_on_a_dask_scheduler(capsys):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", scheduler_port=0,
+                                  dashboard_address=None) as cluster:
+        rc = main(["--sizes", "400", "--methods", "bnirl-rtdp,bnirl-rtdp-parallel", "--repeats", "2",
+                   "--scheduler", cluster.scheduler_address, "--json"])
+    assert rc == 0
+    res = {r["method"]: r for r in json.loads(capsys.readouterr().out)["results"]}
+    par = res["bnirl-rtdp-parallel"]
+    assert par["engine"] == "dask.distributed" and par["workers"] == 2
+    assert par["identical_to_serial"] is True
+    assert par["policy_loss"] == res["bnirl-rtdp"]["policy_loss"]
