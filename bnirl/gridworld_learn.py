@@ -25,9 +25,13 @@ still informative tens of steps away), ``eta = 0.1`` (CRP concentration),
     10^6, 1 subgoal      0.001  0.001  0.001   0.000  0.002  0.012   0.000    0.007   0.026
 
 Multi-subgoal demonstrations need a high alpha; with a high alpha and eta = 1
-the Gibbs chain on long demonstrations (~1000 observations) stays far below the
-mode (e.g. log posterior -2400 against -1645 for "one partition, the true
-goal") and the loss rises with the grid; eta = 0.1 keeps both low.
+a single Gibbs chain started by sequential seating on long demonstrations
+(~1000 observations) stays far below the mode (e.g. log posterior -2660
+against -1780 for "one partition, the true goal") and the loss rises with the
+grid; so two chains are run, one seated sequentially and one started from a
+single partition, and the better mode is kept (on four 10^6-state, 850-935
+observation demonstrations: loss 0.047-0.088 -> 0 at eta 1, 0.013-0.036 -> 0
+at eta 0.1). The table above was measured with the sequential chain only.
 """
 
 from __future__ import annotations
@@ -42,7 +46,7 @@ from bnirl.gridworld import GridWorld
 from bnirl.likelihood import q_value_loglik
 from bnirl.metrics import DEFAULT_TIE_TOL, policy_loss
 from bnirl.parallel import CandidatePlanner, PlanOptions, SerialPlanner, WorldSpec
-from bnirl.sampler import Posterior, gibbs_sample
+from bnirl.sampler import Posterior, best_of, gibbs_sample
 
 DEFAULT_ALPHA = 10.0
 DEFAULT_ETA = 0.1
@@ -101,7 +105,10 @@ def learn_bnirl(
     t1 = time.perf_counter()
     loglik = q_value_loglik(plan.q, demo.actions, alpha)
     t2 = time.perf_counter()
-    post = gibbs_sample(loglik, rng=rng, eta=eta, sweeps=sweeps)
+    # two chains, from a sequential seating and from one partition; the better mode is kept
+    # (single-site Gibbs merges large partitions slowly, see bnirl.sampler.gibbs_sample)
+    post = best_of([gibbs_sample(loglik, rng=rng, eta=eta, sweeps=sweeps, init=init)
+                    for init in ("sequential", "single")])
     t3 = time.perf_counter()
     goal_idx = post.subgoals[post.labels]
     learned_q = plan.q[goal_idx, np.arange(obs.shape[0]), :]

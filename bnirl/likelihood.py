@@ -18,7 +18,6 @@ Two forms from the papers, both computed once, up front, before sampling:
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import logsumexp
 
 
 def q_value_loglik(q_obs: np.ndarray, actions: np.ndarray, alpha: float) -> np.ndarray:
@@ -36,9 +35,13 @@ def q_value_loglik(q_obs: np.ndarray, actions: np.ndarray, alpha: float) -> np.n
         raise ValueError(f"actions must have shape ({n},), got {actions.shape}")
     if np.any((actions < 0) | (actions >= a)):
         raise ValueError(f"actions must be in [0, {a})")
-    scaled = alpha * q_obs
+    scaled = alpha * q_obs  # the one (G, N, A) temporary; everything below works in place
     chosen = scaled[:, np.arange(n), actions]  # (G, N)
-    return np.ascontiguousarray((chosen - logsumexp(scaled, axis=2)).T)
+    top = scaled.max(axis=2)
+    np.subtract(scaled, top[:, :, None], out=scaled)
+    np.exp(scaled, out=scaled)
+    log_norm = np.log(scaled.sum(axis=2)) + top
+    return np.ascontiguousarray((chosen - log_norm).T)
 
 
 def action_comparison_loglik(sq_dist: np.ndarray, alpha: float) -> np.ndarray:

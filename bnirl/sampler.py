@@ -25,7 +25,7 @@ gives identical results.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numba
@@ -113,11 +113,18 @@ def gibbs_sample(
     log_prior: np.ndarray | None = None,
     record_states: bool = False,
     progress: Callable[[int, int, float], None] | None = None,
+    init: str | np.ndarray = "sequential",
 ) -> Posterior:
     """Sample the BNIRL posterior and return its mode (highest joint among samples).
 
-    The chain starts empty and the first sweep seats observations one after
-    another (a sequential CRP pass), so no initial partition has to be chosen.
+    ``init`` chooses where the chain starts: ``"sequential"`` (default) starts
+    empty and the first sweep seats observations one after another (a
+    sequential CRP pass); ``"single"`` starts with every observation in one
+    partition; an ``(N,)`` integer array gives the starting partition. Started
+    from a partition, each partition's subgoal starts at the maximum of its
+    posterior. Single-site Gibbs moves merge large partitions slowly, so on long
+    demonstrations chains started from ``"single"`` and ``"sequential"`` can
+    find different modes: run both and keep the better (:func:`best_of`).
     ``progress(sweep, partitions, log_posterior)`` is called after every block
     of sweeps, for progress display.
     """
@@ -137,14 +144,7 @@ def gibbs_sample(
     E = np.exp(L - L.max(axis=1, keepdims=True))
     marg_new = eta * (E @ np.exp(lp))
 
-    cap = min(n, 64)
-    z = np.full(n, -1, dtype=np.int64)
-    counts = np.zeros(cap, dtype=np.int64)
-    sg = np.zeros(cap, dtype=np.int64)
-    sums = np.zeros((cap, g), dtype=np.float64)
-    act = np.zeros(cap, dtype=np.int64)
-    free = np.arange(cap - 1, -1, -1, dtype=np.int64)
-    meta = np.array([0, cap], dtype=np.int64)  # n_active, n_free
+    z, counts, sg, sums, act, free, meta = _initial_state(L, lp, init)
 
     trace_lp = np.empty(sweeps)
     trace_k = np.empty(sweeps, dtype=np.int64)
@@ -178,6 +178,45 @@ def gibbs_sample(
         state_labels=rec_z if record_states else None,
         state_subgoals=rec_g if record_states else None,
     )
+
+
+def _initial_state(L: np.ndarray, lp: np.ndarray, init: str | np.ndarray):
+    """Sampler state arrays (z, counts, subgoal, sums, active, free, meta) for an initialisation."""
+    n, g = L.shape
+    if isinstance(init, str):
+        if init == "sequential":
+            labels = None
+        elif init == "single":
+            labels = np.zeros(n, dtype=np.int64)
+        else:
+            raise ValueError(f"init must be 'sequential', 'single' or an array of labels, got {init!r}")
+    else:
+        labels = np.asarray(init)
+        if labels.shape != (n,) or not np.issubdtype(labels.dtype, np.integer) or labels.min() < 0:
+            raise ValueError(f"init labels must be {n} non-negative integers")
+        labels = np.unique(labels, return_inverse=True)[1].ravel().astype(np.int64)
+    k = 0 if labels is None else int(labels.max()) + 1
+    cap = max(min(n, 64), k)
+    z = np.full(n, -1, dtype=np.int64)
+    counts = np.zeros(cap, dtype=np.int64)
+    sg = np.zeros(cap, dtype=np.int64)
+    sums = np.zeros((cap, g), dtype=np.float64)
+    act = np.zeros(cap, dtype=np.int64)
+    if labels is not None:
+        z[:] = labels
+        counts[:k] = np.bincount(labels, minlength=k)
+        np.add.at(sums, labels, L)
+        sg[:k] = np.argmax(sums[:k] + lp[None, :], axis=1)
+        act[:k] = np.arange(k)
+    free = np.arange(cap - 1, k - 1, -1, dtype=np.int64)
+    free = np.concatenate([free, np.zeros(k, dtype=np.int64)])
+    meta = np.array([k, cap - k], dtype=np.int64)  # n_active, n_free
+    return z, counts, sg, sums, act, free, meta
+
+
+def best_of(posteriors: Sequence[Posterior]) -> Posterior:
+    """The posterior with the highest mode among several chains."""
+    return max(posteriors, key=lambda p: p.log_posterior)
 
 
 def _canonical(slot_of_obs: np.ndarray, goal_of_obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -10,7 +10,7 @@ import pytest
 from scipy import stats
 
 from bnirl.exact import exact_posterior, marginal_subgoal_of_observation, set_partitions
-from bnirl.sampler import _canonical, gibbs_sample, log_crp, log_joint
+from bnirl.sampler import _canonical, best_of, gibbs_sample, log_crp, log_joint
 
 SWEEPS = 60_000
 BURN_IN = 500
@@ -90,6 +90,33 @@ def test_long_run_frequencies_match_exact_posterior(n, g, eta, scale, seed, prio
     assert np.max(np.abs(emp - marginal_subgoal_of_observation(exact, n, g))) < 0.02
 
 
+@pytest.mark.parametrize("init", ["single", np.array([0, 1, 2, 0, 1])])
+def test_long_run_frequencies_do_not_depend_on_the_start(init):
+    rng = np.random.default_rng(7)
+    L = rng.normal(size=(5, 3)) * 1.5
+    exact = exact_posterior(L, 1.0)
+    post = gibbs_sample(L, rng=np.random.default_rng(8), eta=1.0, sweeps=SWEEPS, record_states=True, init=init)
+    assert chi_square_p(empirical_states(post), exact) > 1e-3
+
+
+def test_start_from_one_partition_escapes_a_many_partition_trap():
+    """Two well-separated groups; a sequential start seats them apart, one partition each; from one partition
+    the chain must split it, and from a planted wrong partition it must repair it."""
+    L = np.full((40, 3), -30.0)
+    L[:20, 0] = 0.0
+    L[20:, 2] = 0.0
+    for init in ("sequential", "single", np.arange(40) % 4):
+        post = gibbs_sample(L, rng=np.random.default_rng(0), eta=1.0, sweeps=10, init=init)
+        assert post.labels.tolist() == [0] * 20 + [1] * 20 and post.subgoals.tolist() == [0, 2]
+
+
+def test_best_of_keeps_the_highest_mode():
+    L = np.random.default_rng(4).normal(size=(50, 6)) * 2
+    chains = [gibbs_sample(L, rng=np.random.default_rng(s), sweeps=5, init=i)
+              for s, i in [(0, "sequential"), (1, "single")]]
+    assert best_of(chains).log_posterior == max(c.log_posterior for c in chains)
+
+
 def test_fit_statistic_rejects_a_wrong_posterior():
     """The exactness test has power: samples of one model are rejected against a different eta."""
     rng = np.random.default_rng(1)
@@ -150,6 +177,8 @@ def test_concentrated_likelihood_recovers_two_clusters():
         ({"loglik": np.zeros((3, 2)), "eta": 0.0}, "eta"),
         ({"loglik": np.zeros((3, 2)), "sweeps": 0}, "sweeps"),
         ({"loglik": np.zeros((3, 2)), "log_prior": np.zeros(3)}, "log_prior"),
+        ({"loglik": np.zeros((3, 2)), "init": "random"}, "init must be"),
+        ({"loglik": np.zeros((3, 2)), "init": np.array([0, 1])}, "init labels"),
     ],
 )
 def test_bad_arguments_are_refused(kwargs, match):
