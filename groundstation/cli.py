@@ -16,126 +16,23 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-EXIT_OK = 0
-EXIT_FAILURE = 1
-EXIT_USAGE = 2
-
-
-class UsageError(Exception):
-    """Bad usage or bad input: exit status 2."""
-
-
-class RuntimeFailure(Exception):
-    """The command could not complete (link timeout, vehicle refused...): exit status 1."""
-
-
-class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors and exit status 2."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        raise UsageError(f"{self.prog}: {message}")
-
-
-def _positive_float(text: str) -> float:
-    value = float(text)
-    if not value > 0 or not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return value
-
-
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
-    return value
-
-
-class Progress:
-    """Progress lines on stderr, shown only once an operation has run for ``after_s`` seconds."""
-
-    def __init__(self, enabled: bool = True, after_s: float = 1.0) -> None:
-        self.enabled = enabled
-        self.after_s = after_s
-        self.t0 = time.perf_counter()
-
-    def __call__(self, text: str) -> None:
-        if self.enabled and time.perf_counter() - self.t0 >= self.after_s:
-            print(text, file=sys.stderr, flush=True)
-
-
-def _home(text: str):
-    from groundstation.geo import Home
-
-    parts = text.split(",")
-    if len(parts) != 3:
-        raise argparse.ArgumentTypeError(f"expected LAT,LON,ALT, got {text!r}")
-    try:
-        return Home(*(float(p) for p in parts))
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-
-
-# ---------------------------------------------------------------- missions
-
-
-def _add_mission_options(p: argparse.ArgumentParser, offline: bool) -> None:
-    from groundstation.mission import MissionOptions
-
-    d = MissionOptions()
-    g = p.add_argument_group("mission")
-    g.add_argument("--hold", type=float, default=d.hold_s, metavar="S",
-                   help="hold time at each subgoal (default %(default)s s)")
-    g.add_argument("--radius", type=_positive_float, default=d.acceptance_radius_m, metavar="M",
-                   help="waypoint acceptance radius (default %(default)s m)")
-    g.add_argument("--takeoff-alt", type=_positive_float, default=None, metavar="M",
-                   help="takeoff altitude (default: the first subgoal's, at least 0.5 m)")
-    g.add_argument("--speed", type=_positive_float, default=None, metavar="M/S",
-                   help="cruise speed (DO_CHANGE_SPEED; default: the vehicle's)")
-    g.add_argument("--attitude-threshold", type=float, default=math.degrees(d.attitude_threshold_rad), metavar="DEG",
-                   help="roll beyond which a subgoal gets NAV_ATTITUDE_TIME (default %(default)g deg)")
-    g.add_argument("--attitude-hold", type=float, default=d.attitude_hold_s, metavar="S",
-                   help="how long to hold a subgoal's roll (default %(default)s s)")
-    g.add_argument("--end", choices=("land", "hold", "rtl"), default="land",
-                   help="after the last subgoal: land there, hold there, or return to launch (default %(default)s)")
-    if offline:
-        g.add_argument("--home", type=_home, default=None, metavar="LAT,LON,ALT",
-                       help="home for the mission file (default 42.3601,-71.0942,10)")
-    g.add_argument("--fence-radius", type=_positive_float, default=None, metavar="M",
-                   help="arena: max horizontal distance from home (default: the vehicle's FENCE_RADIUS, "
-                        "or 10 m offline)")
-    g.add_argument("--fence-alt-max", type=_positive_float, default=None, metavar="M",
-                   help="arena: max height above home (default: the vehicle's FENCE_ALT_MAX, or 6 m offline)")
-
-
-OFFLINE_FENCE_RADIUS_M = 10.0
-OFFLINE_FENCE_ALT_MAX_M = 6.0
-
-
-def _mission_options(args: argparse.Namespace):
-    from groundstation.mission import MissionOptions
-
-    try:
-        return MissionOptions(
-            takeoff_alt_m=args.takeoff_alt,
-            hold_s=args.hold,
-            acceptance_radius_m=args.radius,
-            attitude_threshold_rad=math.radians(args.attitude_threshold),
-            attitude_hold_s=args.attitude_hold,
-            end_action=args.end,
-            cruise_speed_m_s=args.speed,
-        )
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
-
-
-def offline_limits(args: argparse.Namespace):
-    """Arena limits from the options, with the bundled vehicle's defaults."""
-    from groundstation.mission_validate import ArenaLimits
-
-    return ArenaLimits(
-        fence_radius_m=args.fence_radius or OFFLINE_FENCE_RADIUS_M,
-        alt_max_m=args.fence_alt_max or OFFLINE_FENCE_ALT_MAX_M,
-    )
+from groundstation.cli_options import (
+    EXIT_FAILURE,
+    EXIT_OK,
+    EXIT_USAGE,
+    Parser,
+    Progress,
+    RuntimeFailure,
+    UsageError,
+    add_learn_options,
+    add_mission_options,
+    add_viewer_options,
+    learn_settings,
+    mission_options,
+    offline_limits,
+    positive_float,
+)
+from groundstation.report_text import format_fly_report, format_learn_table
 
 
 def build_mission(result, args: argparse.Namespace, home, limits):
@@ -145,7 +42,7 @@ def build_mission(result, args: argparse.Namespace, home, limits):
 
     if not result.result.sequence:
         raise UsageError(f"{result.demo.source}: no subgoal was visited long enough to make a mission")
-    mission = subgoals_to_mission(result.result.subgoals, result.result.sequence, home, _mission_options(args))
+    mission = subgoals_to_mission(result.result.subgoals, result.result.sequence, home, mission_options(args))
     try:
         validate_mission(mission, limits)
     except MissionRejected as exc:
@@ -156,48 +53,12 @@ def build_mission(result, args: argparse.Namespace, home, limits):
 # ---------------------------------------------------------------- learn
 
 
-def _add_learn_options(p: argparse.ArgumentParser) -> None:
-    from groundstation import learn as L
-    from groundstation.controller import CONTROLLERS
-
-    g = p.add_argument_group("learning")
-    g.add_argument("--alpha", type=_positive_float, default=None,
-                   help="likelihood confidence (default: per controller, %s)" %
-                   ", ".join(f"{k} {v:g}" for k, v in L.DEFAULT_ALPHA.items()))
-    g.add_argument("--eta", type=_positive_float, default=L.DEFAULT_ETA,
-                   help="CRP concentration (default %(default)s)")
-    g.add_argument("--sweeps", type=_positive_int, default=L.DEFAULT_SWEEPS,
-                   help="Gibbs sweeps (default %(default)s)")
-    g.add_argument("--seed", type=int, default=0, help="sampler seed (default %(default)s)")
-    g.add_argument("--controller", choices=CONTROLLERS, default="proportional",
-                   help="closed-loop controller for action comparison (default %(default)s)")
-    g.add_argument("--rate", type=_positive_float, default=L.DEFAULT_RATE_HZ, metavar="HZ",
-                   help="learning rate the demonstration is resampled to (default %(default)s Hz)")
-    g.add_argument("--backend", choices=("auto", "compiled", "vm"), default="auto",
-                   help="controller evaluation: compiled C (cached) or the CasADi VM (default %(default)s)")
-
-
-def _learn_settings(args: argparse.Namespace):
-    from groundstation.controller import ControllerSpec
-    from groundstation.learn import LearnSettings
-
-    return LearnSettings(
-        alpha=args.alpha,
-        eta=args.eta,
-        sweeps=args.sweeps,
-        seed=args.seed,
-        controller=ControllerSpec(name=args.controller),
-        rate_hz=args.rate,
-        backend=args.backend,
-    )
-
-
 def run_learning(args: argparse.Namespace, progress: Progress):
     """Learn from ``args.demo`` with the command's options; bad files raise UsageError."""
     from groundstation.demonstration import DemoFormatError
     from groundstation.learn import learn_file
 
-    settings = _learn_settings(args)
+    settings = learn_settings(args)
 
     def on_sweep(sweep: int, partitions: int, log_post: float) -> None:
         progress(f"sweep {sweep}/{settings.sweeps}: {partitions} partitions, log posterior {log_post:.1f}")
@@ -206,23 +67,6 @@ def run_learning(args: argparse.Namespace, progress: Progress):
         return learn_file(args.demo, settings, progress=on_sweep)
     except DemoFormatError as exc:
         raise UsageError(str(exc)) from exc
-
-
-def format_learn_table(result) -> str:
-    """Human-readable summary of a learning run."""
-    lines = [
-        f"{result.demo.source}: {result.demo.n} observations at {result.demo.rate_hz:g} Hz, "
-        f"{result.candidates.g} candidate subgoals, {len(result.result.subgoals)} subgoals learned "
-        f"in {result.timing_s['total']:.3f} s",
-        "   #    y [m]    z [m]  roll [deg]  support",
-    ]
-    for k, s in enumerate(result.result.subgoals):
-        lines.append(
-            f"  {k:2d}  {s.y_m:7.3f}  {s.z_m:7.3f}  {math.degrees(s.theta_rad):10.1f}  {s.support:7.1%}"
-        )
-    seq = " -> ".join(str(k) for k in result.result.sequence) or "(none)"
-    lines.append(f"visit sequence: {seq}")
-    return "\n".join(lines)
 
 
 def cmd_learn(args: argparse.Namespace) -> int:
@@ -292,7 +136,11 @@ def _runtime_errors():
 
 def cmd_fly(args: argparse.Namespace) -> int:
     from groundstation import flight as F
-    from groundstation.flight_report import item_reports, path_deviation, subgoal_reports
+    from groundstation.flight_report import (
+        item_reports,
+        path_deviation,
+        subgoal_reports,
+    )
     from groundstation.mission_validate import MissionRejected
     from groundstation.sitl_process import BundledSitl
     from groundstation.tlog import TlogWriter
@@ -372,30 +220,6 @@ def cmd_fly(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def format_fly_report(out: dict) -> str:
-    """Human-readable flight report."""
-    lines = [f"flight {'completed' if out['completed'] else 'NOT completed'}: {out['mission_items']} items uploaded "
-             f"in {out['upload_s']:.3f} s (verified: {out['verified']}), flown in {out['flight_s']:.1f} s wall / "
-             f"{out['vehicle_flight_s']:.1f} s vehicle time",
-             "  seq  command                  reached  closest [m]"]
-    for w in out["waypoints"]:
-        closest = "" if w.get("closest_m") is None else f"{w['closest_m']:.3f}"
-        extra = "" if w.get("roll_error_deg") is None else f"  roll error {w['roll_error_deg']:.1f} deg"
-        lines.append(f"  {w['seq']:3d}  {w['command']:<24s} {'yes' if w['reached'] else 'NO ':>7s}  {closest:>10s}{extra}")
-    for s in out.get("subgoals", []):
-        roll = "" if s.get("roll_error_deg") is None else f", roll error {s['roll_error_deg']:.1f} deg"
-        lines.append(f"subgoal {s['subgoal']}: closest {s['closest_m']:.3f} m{roll}: "
-                     f"{'reached' if s['reached'] else 'NOT reached'}")
-    dev = out.get("path_deviation", {}).get("flight_to_demo")
-    if dev:
-        lines.append(f"flown path to demonstration: mean {dev['mean_m']:.3f} m, 95% {dev['p95_m']:.3f} m, "
-                     f"max {dev['max_m']:.3f} m")
-    lines.append(f"telemetry log: {out['files']['tlog']}")
-    if "rrd" in out["files"]:
-        lines.append(f"recording: {out['files']['rrd']}")
-    return "\n".join(lines)
-
-
 def cmd_upload(args: argparse.Namespace) -> int:
     from groundstation.flight import read_limits
     from groundstation.mission_client import upload
@@ -426,7 +250,11 @@ def cmd_upload(args: argparse.Namespace) -> int:
 
 def cmd_download(args: argparse.Namespace) -> int:
     from groundstation.mission_client import download
-    from groundstation.mission_files import MissionFileError, mission_format_for, write_mission
+    from groundstation.mission_files import (
+        MissionFileError,
+        mission_format_for,
+        write_mission,
+    )
 
     try:
         mission_format_for(args.out)
@@ -465,12 +293,6 @@ def cmd_review(args: argparse.Namespace) -> int:
               f"{summary['events']} events, mission of {summary['mission_items']} items -> {args.rrd}")
     _maybe_view(args, args.rrd)
     return EXIT_OK
-
-
-def _add_viewer_options(p: argparse.ArgumentParser) -> None:
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--spawn", action="store_true", help="open the recording in the Rerun viewer")
-    g.add_argument("--web", action="store_true", help="serve the recording to the Rerun web viewer (Ctrl-C stops)")
 
 
 def _maybe_view(args: argparse.Namespace, rrd: Path | None) -> None:
@@ -512,8 +334,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="gcs", description="Learn subgoals from a demonstration and fly them over MAVLink.")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    parser = Parser(prog="gcs", description="Learn subgoals from a demonstration and fly them over MAVLink.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     sub.required = True
 
     p = sub.add_parser("learn", help="learn subgoals from a demonstration file")
@@ -521,10 +343,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, metavar="MISSION",
                    help="write the mission: QGC WPL 110 (.waypoints, .txt) or QGroundControl .plan")
     p.add_argument("--rrd", type=Path, metavar="FILE", help="write a Rerun recording of the result")
-    _add_viewer_options(p)
+    add_viewer_options(p)
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    _add_learn_options(p)
-    _add_mission_options(p, offline=True)
+    add_learn_options(p)
+    add_mission_options(p, offline=True)
     p.set_defaults(func=cmd_learn)
 
     p = sub.add_parser("fly", help="learn (from a demonstration) or read a mission, upload, fly, land, report")
@@ -533,24 +355,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--connect", metavar="URL", default=None,
                    help="vehicle connection (pymavlink string: udpin:, udpout:, tcp:, serial); default: start the "
                         "bundled SITL")
-    p.add_argument("--speedup", type=_positive_float, default=1.0, help="bundled SITL speed-up (default 1)")
+    p.add_argument("--speedup", type=positive_float, default=1.0, help="bundled SITL speed-up (default 1)")
     p.add_argument("--tlog", type=Path, metavar="FILE", help="telemetry log (default <input>-<time>.tlog here)")
     p.add_argument("--rrd", type=Path, metavar="FILE", help="write a Rerun recording of demonstration and flight")
-    _add_viewer_options(p)
-    p.add_argument("--timeout", type=_positive_float, default=None, metavar="S",
+    add_viewer_options(p)
+    p.add_argument("--timeout", type=positive_float, default=None, metavar="S",
                    help="give up if the flight is not done after this many wall seconds (default: from the mission)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.add_argument("--json", action="store_true", help="print one JSON report on stdout")
-    _add_learn_options(p)
-    _add_mission_options(p, offline=False)
+    add_learn_options(p)
+    add_mission_options(p, offline=False)
     p.set_defaults(func=cmd_fly)
 
     p = sub.add_parser("upload", help="upload a mission file to a vehicle and verify it")
     p.add_argument("mission", type=Path, metavar="MISSION", help=".waypoints, .txt or .plan")
     p.add_argument("--connect", metavar="URL", required=True, help="vehicle connection (pymavlink string)")
     p.add_argument("--no-verify", action="store_true", help="do not read the mission back to compare")
-    p.add_argument("--fence-radius", type=_positive_float, default=None, metavar="M")
-    p.add_argument("--fence-alt-max", type=_positive_float, default=None, metavar="M")
+    p.add_argument("--fence-radius", type=positive_float, default=None, metavar="M")
+    p.add_argument("--fence-alt-max", type=positive_float, default=None, metavar="M")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_upload)
 
@@ -564,14 +386,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("tlog", type=Path, metavar="TLOG")
     p.add_argument("--rrd", type=Path, metavar="FILE", required=True, help="recording to write")
     p.add_argument("--demo", type=Path, metavar="DEMO", help="also show this demonstration and its subgoals")
-    _add_viewer_options(p)
+    add_viewer_options(p)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_review)
 
     p = sub.add_parser("record", help="record a demonstration from a vehicle's pose stream to CSV")
     p.add_argument("--connect", metavar="URL", required=True, help="vehicle connection (pymavlink string)")
     p.add_argument("--out", type=Path, metavar="DEMO.csv", required=True)
-    p.add_argument("--duration", type=_positive_float, default=None, metavar="S",
+    p.add_argument("--duration", type=positive_float, default=None, metavar="S",
                    help="stop after this many seconds of vehicle time")
     p.add_argument("--no-wait-finish", action="store_true",
                    help="do not stop on the SITL's 'carry: finished' message (use --duration or Ctrl-C)")

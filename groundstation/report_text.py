@@ -1,0 +1,47 @@
+"""Human-readable summaries printed by ``gcs learn`` and ``gcs fly`` (``--json`` prints the data instead)."""
+
+from __future__ import annotations
+
+import math
+
+
+def format_learn_table(result) -> str:
+    """Human-readable summary of a learning run."""
+    lines = [
+        f"{result.demo.source}: {result.demo.n} observations at {result.demo.rate_hz:g} Hz, "
+        f"{result.candidates.g} candidate subgoals, {len(result.result.subgoals)} subgoals learned "
+        f"in {result.timing_s['total']:.3f} s",
+        "   #    y [m]    z [m]  roll [deg]  support",
+    ]
+    for k, s in enumerate(result.result.subgoals):
+        lines.append(
+            f"  {k:2d}  {s.y_m:7.3f}  {s.z_m:7.3f}  {math.degrees(s.theta_rad):10.1f}  {s.support:7.1%}"
+        )
+    seq = " -> ".join(str(k) for k in result.result.sequence) or "(none)"
+    lines.append(f"visit sequence: {seq}")
+    return "\n".join(lines)
+
+
+def format_fly_report(out: dict) -> str:
+    """Human-readable flight report."""
+    lines = [f"flight {'completed' if out['completed'] else 'NOT completed'}: {out['mission_items']} items uploaded "
+             f"in {out['upload_s']:.3f} s (verified: {out['verified']}), flown in {out['flight_s']:.1f} s wall / "
+             f"{out['vehicle_flight_s']:.1f} s vehicle time",
+             "  seq  command                  reached  closest [m]"]
+    for w in out["waypoints"]:
+        closest = "" if w.get("closest_m") is None else f"{w['closest_m']:.3f}"
+        extra = "" if w.get("roll_error_deg") is None else f"  roll error {w['roll_error_deg']:.1f} deg"
+        reached = "yes" if w["reached"] else "NO "
+        lines.append(f"  {w['seq']:3d}  {w['command']:<24s} {reached:>7s}  {closest:>10s}{extra}")
+    for s in out.get("subgoals", []):
+        roll = "" if s.get("roll_error_deg") is None else f", roll error {s['roll_error_deg']:.1f} deg"
+        lines.append(f"subgoal {s['subgoal']}: closest {s['closest_m']:.3f} m{roll}: "
+                     f"{'reached' if s['reached'] else 'NOT reached'}")
+    dev = out.get("path_deviation", {}).get("flight_to_demo")
+    if dev:
+        lines.append(f"flown path to demonstration: mean {dev['mean_m']:.3f} m, 95% {dev['p95_m']:.3f} m, "
+                     f"max {dev['max_m']:.3f} m")
+    lines.append(f"telemetry log: {out['files']['tlog']}")
+    if "rrd" in out["files"]:
+        lines.append(f"recording: {out['files']['rrd']}")
+    return "\n".join(lines)
