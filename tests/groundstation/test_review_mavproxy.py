@@ -32,9 +32,11 @@ def test_review_of_a_mavproxy_flight_log(sitl_factory, mavproxy, tmp_path: Path)
     proxy.wait_for("AUTO>")
     proxy.send("arm throttle")
     proxy.wait_for("DISARMED", timeout_s=60)  # the mission ends with a landing and an automatic disarm
-    time.sleep(0.5)
-    proxy.close()
     tlog = next(tmp_path.rglob("mav.tlog"))  # MAVProxy's own telemetry log in its state directory
+    deadline = time.monotonic() + 20  # MAVProxy writes its log from a thread: wait for the last item's report
+    while 6 not in flightlog_from_tlog(str(tlog)).reached_seqs and time.monotonic() < deadline:
+        time.sleep(0.5)
+    proxy.close()
     log = flightlog_from_tlog(str(tlog))
     assert log.sysid == 1 and log.position.shape[0] > 20
     rrd = tmp_path / "mavproxy.rrd"
