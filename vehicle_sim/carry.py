@@ -3,6 +3,9 @@
 The CSV needs a header row with ``t,y,z,theta`` (seconds, metres, radians;
 other columns are ignored). The pose is interpolated linearly in sim time
 (theta unwrapped first, so a flip is carried through, not jumped across).
+The reported rates are a central difference over +-``RATE_HALF_WINDOW_S``, the
+kind of smoothed velocity a vehicle's estimator reports, not the raw difference
+of consecutive (noisy) capture samples.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import numpy as np
 from vehicle_sim.model import N_STATE
 
 REQUIRED = ("t", "y", "z", "theta")
+RATE_HALF_WINDOW_S = 0.05
 
 
 class CarryFileError(ValueError):
@@ -35,19 +39,21 @@ class CarryTrack:
     def duration_s(self) -> float:
         return float(self.t_s[-1])
 
-    def state_at(self, t_s: float) -> np.ndarray:
-        """Full state at ``t_s`` (clamped to the track): pose interpolated, rates by finite difference."""
+    def pose_at(self, t_s: float) -> tuple[float, float, float]:
+        """Interpolated ``(y, z, theta)`` at ``t_s`` clamped to the track."""
         t = min(max(t_s, 0.0), self.duration_s)
+        return (float(np.interp(t, self.t_s, self.y_m)), float(np.interp(t, self.t_s, self.z_m)),
+                float(np.interp(t, self.t_s, self.theta_rad)))
+
+    def state_at(self, t_s: float) -> np.ndarray:
+        """Full state at ``t_s`` (clamped to the track): pose interpolated, rates by central difference."""
         x = np.zeros(N_STATE)
-        x[0] = np.interp(t, self.t_s, self.y_m)
-        x[1] = np.interp(t, self.t_s, self.z_m)
-        x[2] = np.interp(t, self.t_s, self.theta_rad)
+        x[0:3] = self.pose_at(t_s)
         if len(self.t_s) > 1 and t_s < self.duration_s:
-            i = int(np.clip(np.searchsorted(self.t_s, t, side="right") - 1, 0, len(self.t_s) - 2))
-            dt = self.t_s[i + 1] - self.t_s[i]
-            x[3] = (self.y_m[i + 1] - self.y_m[i]) / dt
-            x[4] = (self.z_m[i + 1] - self.z_m[i]) / dt
-            x[5] = (self.theta_rad[i + 1] - self.theta_rad[i]) / dt
+            lo = max(0.0, t_s - RATE_HALF_WINDOW_S)
+            hi = min(self.duration_s, t_s + RATE_HALF_WINDOW_S)
+            if hi > lo:
+                x[3:6] = (np.array(self.pose_at(hi)) - np.array(self.pose_at(lo))) / (hi - lo)
         return x
 
 
