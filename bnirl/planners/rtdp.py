@@ -337,6 +337,17 @@ def _outside_cached(t, cache, tg, ov):
 
 
 @numba.njit(cache=True)
+def _admit(t, n, loc, lst, val, cache, tg, ov):
+    """Add state ``t`` to the sample set (slot ``n``) with its outside value, unless it is in; new size."""
+    if loc[t] < 0:
+        loc[t] = n
+        lst[n] = t
+        val[n] = _outside_cached(t, cache, tg, ov)
+        n += 1
+    return n
+
+
+@numba.njit(cache=True)
 def _reset_cache(cache, lst, n, query, nxt):
     """Forget the cached outside values of the sample set, the queries and their successors."""
     for i in range(n):
@@ -552,21 +563,13 @@ def _rtdp_one(nxt, p, q, gamma, width, rs, rv, rkappa, excess, starts, query, lo
         s = seeds[j]
         lst = _grow(lst, n + k_count + 1)
         val = _grow(val, n + k_count + 1)
-        if loc[s] < 0:
-            loc[s] = n
-            lst[n] = s
-            val[n] = _outside_cached(s, cache, tg, ov)
-            n += 1
+        n = _admit(s, n, loc, lst, val, cache, tg, ov)
         if j >= rs.shape[0]:
             core = _grow(core, n + k_count + 1)
             core[loc[s]] = True
             for k in range(k_count):
                 t = nxt[s, k]
-                if loc[t] < 0:
-                    loc[t] = n
-                    lst[n] = t
-                    val[n] = _outside_cached(t, cache, tg, ov)
-                    n += 1
+                n = _admit(t, n, loc, lst, val, cache, tg, ov)
     # the neighbourhood of every positive-reward state (walls near a subgoal)
     height = nxt.shape[0] // width
     for j in range(pos.shape[0]):
@@ -577,11 +580,7 @@ def _rtdp_one(nxt, p, q, gamma, width, rs, rv, rkappa, excess, starts, query, lo
             val = _grow(val, n + 2 * seed_radius + 2)
             for x in range(max(0, gx - seed_radius), min(width, gx + seed_radius + 1)):
                 t = y * width + x
-                if loc[t] < 0:
-                    loc[t] = n
-                    lst[n] = t
-                    val[n] = _outside_cached(t, cache, tg, ov)
-                    n += 1
+                n = _admit(t, n, loc, lst, val, cache, tg, ov)
 
     rounds = 0
     sweeps = 0
@@ -633,11 +632,7 @@ def _rtdp_one(nxt, p, q, gamma, width, rs, rv, rkappa, excess, starts, query, lo
                 val = _grow(val, n + k_count)
                 for k in range(k_count):
                     t = nxt[s, k]
-                    if loc[t] < 0:
-                        loc[t] = n
-                        lst[n] = t
-                        val[n] = _outside_cached(t, cache, tg, ov)
-                        n += 1
+                    n = _admit(t, n, loc, lst, val, cache, tg, ov)
                 stamp = _grow(stamp, n)
                 core = _grow(core, n)
                 t = nxt[s, _sim_action(s, nxt, loc, val, core, tg, width, tie)]
