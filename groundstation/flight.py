@@ -111,6 +111,7 @@ class FlightMonitor:
         self._last_progress = 0.0
         self._last_vehicle_rx = time.monotonic()
         self._seen_airborne = False
+        self._disarmed_since: float | None = None
 
     def handle(self, msg) -> None:
         kind = msg.get_type()
@@ -166,9 +167,17 @@ class FlightMonitor:
     def silent_for_s(self) -> float:
         return time.monotonic() - self._last_vehicle_rx
 
-    def disarmed_in_air(self) -> bool:
-        return self._seen_airborne and not self.armed and self.landed_state not in (0, LANDED_STATE_ON_GROUND) \
-            and self.end not in (CMD_NAV_LAND, CMD_NAV_RETURN_TO_LAUNCH)
+    def disarmed_early(self, grace_s: float = 2.0) -> bool:
+        """Disarmed after take-off with the mission unfinished, for longer than ``grace_s`` (a reached
+        message may trail the heartbeat that reports the disarm at touchdown)."""
+        unfinished = self._seen_airborne and not self.armed and not self.done()
+        now = time.monotonic()
+        if not unfinished:
+            self._disarmed_since = None
+            return False
+        if self._disarmed_since is None:
+            self._disarmed_since = now
+        return now - self._disarmed_since > grace_s
 
 
 def estimate_flight_s(mission: Mission, speed_m_s: float = 0.5) -> float:
@@ -214,6 +223,9 @@ def fly_mission(link: Link, mission: Mission, *, speedup: float, progress: Calla
                 break
             if monitor.failure:
                 raise FlightFailed(monitor.failure)
+            if monitor.disarmed_early():
+                raise FlightFailed(f"vehicle disarmed at item {monitor.current}/{monitor.last_seq} before the "
+                                   f"mission was done")
             if monitor.silent_for_s() > 5.0:
                 raise FlightFailed(f"link lost: nothing from the vehicle for {monitor.silent_for_s():.1f} s")
             if time.monotonic() - t0 > timeout_s:

@@ -108,3 +108,26 @@ def test_jittered_and_irregular_time_stamps(tmp_path):
     np.testing.assert_allclose(demo.vel[3:-3, 0], 0.5, atol=1e-6)
     assert demo.rate_hz == 20.0
     assert demo.duration_s == pytest.approx(t[-1] - t[0], abs=0.05)
+
+
+def test_tlog_of_motion_capture_poses_is_a_demonstration(tmp_path):
+    """ATT_POS_MOCAP (NED position, attitude quaternion) in a tlog, as a mocap bridge would send it."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    from groundstation.tlog import TlogWriter
+
+    mav = mavlink.MAVLink(None, srcSystem=250, srcComponent=mavlink.MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY)
+    path = tmp_path / "mocap.tlog"
+    with TlogWriter(path) as log:
+        for k in range(300):  # 3 s at 100 Hz: y = 0.5 t, z = 1, roll = 0.8 t (through the quaternion)
+            t = k / 100.0
+            roll = 0.8 * t
+            q = [math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0]
+            msg = mav.att_pos_mocap_encode(int(t * 1e6), q, 0.0, 0.5 * t, -1.0)
+            log.write(msg.pack(mav), t_s=1_700_000_000 + t)
+    demo = load_demonstration(path)
+    inner = slice(3, -3)
+    np.testing.assert_allclose(demo.pose[inner, 0], 0.5 * demo.t_s[inner], atol=1e-4)
+    np.testing.assert_allclose(demo.pose[inner, 1], 1.0, atol=1e-6)
+    np.testing.assert_allclose(demo.pose[inner, 2], 0.8 * demo.t_s[inner], atol=1e-4)
+    np.testing.assert_allclose(demo.vel[inner], np.tile([0.5, 0.0, 0.8], (demo.n - 6, 1)), atol=1e-3)

@@ -168,3 +168,30 @@ def test_learn_from_a_telemetry_log(tmp_path):
     not_a_demo.write_bytes(b"")
     proc = gcs("learn", str(not_a_demo))
     assert proc.returncode == 2 and "no LOCAL_POSITION_NED" in proc.stderr
+
+
+def test_fly_fails_when_the_vehicle_is_disarmed_in_flight(sitl_factory, tmp_path):
+    """Another ground station force-disarms the vehicle mid-mission: gcs fly stops with exit 1, not a hang."""
+    from groundstation.link import Link, mavlink
+
+    sitl = sitl_factory(links=2, speedup="4")
+    fly = subprocess.Popen([sys.executable, "-m", "groundstation.cli", "fly", str(MISSIONS / "square.csv"),
+                            "--connect", sitl.url_for(0), "--tlog", str(tmp_path / "f.tlog")],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    try:
+        with Link.connect(sitl.url_for(1), timeout_s=20) as other:
+            with other.subscribe({"LOCAL_POSITION_NED"}) as sub:
+                deadline = time.monotonic() + 60
+                while time.monotonic() < deadline:
+                    msg = sub.get(1.0)
+                    if msg is not None and -msg.z > 0.8:
+                        break
+                else:
+                    pytest.fail("the vehicle never took off")
+            other.command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, [0, 21196])
+        _, err = fly.communicate(timeout=60)
+    finally:
+        fly.kill()
+    assert fly.returncode == 1
+    assert "disarmed" in last_line(err) and "before the mission was done" in last_line(err)
+    assert (tmp_path / "f.tlog").stat().st_size > 0  # what was recorded is kept
