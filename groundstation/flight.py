@@ -199,8 +199,9 @@ def fly_mission(link: Link, mission: Mission, *, speedup: float, progress: Calla
     up = upload(link, mission, verify=True)
     progress(f"uploaded and verified {up.items} items in {up.upload_s:.3f} s")
     result = FlightResult(mission=mission, home=home, limits=limits, upload=up)
-    if timeout_s is None:
-        timeout_s = estimate_flight_s(mission) / max(speedup, 1e-3) + 30.0
+    # Default budget in vehicle time (a busy machine slows a SITL down; that is not a stuck flight);
+    # an explicit timeout_s is wall time.
+    vehicle_budget_s = estimate_flight_s(mission)
     kinds = ("MISSION_ITEM_REACHED", "MISSION_CURRENT", "EXTENDED_SYS_STATE", "HEARTBEAT", "LOCAL_POSITION_NED",
              "STATUSTEXT")
     monitor = FlightMonitor(link, mission, progress)
@@ -228,9 +229,12 @@ def fly_mission(link: Link, mission: Mission, *, speedup: float, progress: Calla
                                    f"mission was done")
             if monitor.silent_for_s() > 5.0:
                 raise FlightFailed(f"link lost: nothing from the vehicle for {monitor.silent_for_s():.1f} s")
-            if time.monotonic() - t0 > timeout_s:
+            if timeout_s is not None and time.monotonic() - t0 > timeout_s:
                 raise FlightFailed(f"flight did not finish within {timeout_s:.0f} s (stuck at item "
                                    f"{monitor.current}/{monitor.last_seq})")
+            if timeout_s is None and boot0 is not None and monitor.t_boot_s - boot0 > vehicle_budget_s:
+                raise FlightFailed(f"flight did not finish within {vehicle_budget_s:.0f} s of vehicle time (stuck "
+                                   f"at item {monitor.current}/{monitor.last_seq})")
     monitor.report_progress(force=True)
     result.flight_s = time.monotonic() - t0
     result.vehicle_flight_s = monitor.t_boot_s - (boot0 or monitor.t_boot_s)

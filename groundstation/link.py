@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 import os
 import queue
+import socket
 import struct
 import threading
 import time
@@ -102,6 +103,21 @@ def parse_connection(url: str) -> tuple[str, int]:
     return device, baud
 
 
+RECEIVE_BUFFER_BYTES = 4 * 1024 * 1024
+"""Socket receive buffer asked for on UDP/TCP links (the kernel may cap it at net.core.rmem_max): a
+vehicle at a high speed-up, or a receiver thread starved by a busy machine, must not overflow 200 kB."""
+
+
+def _enlarge_receive_buffer(conn: Any) -> None:
+    """Best effort: a larger kernel receive buffer on the connection's socket, if it has one."""
+    sock = getattr(conn, "port", None)
+    if isinstance(sock, socket.socket):
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
+        except OSError:
+            pass
+
+
 @dataclass(frozen=True)
 class Vehicle:
     """The autopilot we talk to, as discovered from its HEARTBEAT."""
@@ -190,6 +206,7 @@ class Link:
                                                     autoreconnect=False, retries=1)
         except Exception as exc:  # pymavlink raises OSError, serial.SerialException, ValueError...
             raise LinkError(f"cannot open {url}: {exc}") from None
+        _enlarge_receive_buffer(self._conn)
         self.source_system = source_system
         self.source_component = source_component
         self._conn.mav.set_send_callback(self._on_sent)

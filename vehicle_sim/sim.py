@@ -4,6 +4,10 @@ Sim time advances in 20 ms ticks (8 physics steps at 400 Hz per tick, one
 CasADi call); the autopilot, the message handlers and telemetry run between
 ticks. ``speedup`` keeps sim time = speedup x wall time by sleeping (in
 ``select`` on the sockets) when ahead; ``math.inf`` runs as fast as the CPU allows.
+``speedup`` is a ceiling, not a promise: when the process falls more than
+``MAX_LAG_WALL_S`` behind (a busy machine), the clock is re-based instead of
+caught up, so the vehicle never bursts a backlog of ticks and their telemetry
+at a ground station.
 """
 
 from __future__ import annotations
@@ -27,6 +31,8 @@ from vehicle_sim.params import ParamStore
 from vehicle_sim.physics import Plant, PhysicsConfig
 
 SYSID, COMPID = 1, 1
+MAX_LAG_WALL_S = 0.05
+"""Largest wall-time backlog the loop catches up on; beyond it sim time slips (see module docstring)."""
 M = mavlink
 UNSUPPORTED = M.MAV_RESULT_UNSUPPORTED
 
@@ -114,6 +120,8 @@ class Vehicle:
                     if ahead_s > 0:
                         self.endpoint.wait(min(ahead_s, 0.05))
                         continue
+                    if ahead_s < -MAX_LAG_WALL_S:
+                        self._set_speedup(self._speedup)  # slip: re-base the clock, never burst
                 self.step()
                 if self.opts.duration_s is not None and self.t_s >= self.opts.duration_s - 1e-9:
                     break

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import subprocess
 import sys
 import time
@@ -22,6 +23,8 @@ WAIT_S = 15.0
 def gcs_link(port: int = 0, sysid: int = 255, compid: int = 190):
     """A pymavlink ground-station connection listening on an ephemeral loopback port."""
     m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=sysid, source_component=compid, dialect="ardupilotmega")
+    # a test process starved by a busy machine must not lose telemetry to a 200 kB default buffer
+    m.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
     return m
 
 
@@ -104,6 +107,45 @@ def command(m, cmd: int, *params: float, timeout: float = WAIT_S):
     p = list(params) + [0.0] * (7 - len(params))
     m.mav.command_long_send(1, 1, cmd, 0, *p)
     return recv(m, "COMMAND_ACK", lambda a: a.command == cmd, timeout)
+
+
+QUIET_STREAMS = (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+                 mavlink.MAVLINK_MSG_ID_GPS_RAW_INT, mavlink.MAVLINK_MSG_ID_VFR_HUD)
+"""Streams a test that reads the rest one message at a time turns off (fewer packets to fall behind on)."""
+
+
+def quiet_streams(m, ids=QUIET_STREAMS) -> None:
+    """Stop the streams a test does not read (SET_MESSAGE_INTERVAL -1), each acknowledged."""
+    for mid in ids:
+        ack = command(m, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mid, -1)
+        assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED, mid
+
+
+class MissionProgress:
+    """Which items a mission got through, from MISSION_ITEM_REACHED (one-shot, may be lost on UDP) and from
+    MISSION_CURRENT (streamed): an item counts as done when it was reported reached or when the current item
+    moved on from it to the next one."""
+
+    def __init__(self) -> None:
+        self.reached: list[int] = []
+        self.currents: list[int] = []
+        self.complete = False
+
+    def add(self, msg) -> None:
+        t = msg.get_type()
+        if t == "MISSION_ITEM_REACHED":
+            if not self.reached or self.reached[-1] != msg.seq:
+                self.reached.append(int(msg.seq))
+        elif t == "MISSION_CURRENT":
+            if not self.currents or self.currents[-1] != msg.seq:
+                self.currents.append(int(msg.seq))
+            self.complete = self.complete or msg.mission_state == mavlink.MISSION_STATE_COMPLETE
+
+    def done(self) -> set[int]:
+        passed = {a for a, b in zip(self.currents, self.currents[1:]) if b == a + 1 and a >= 1}  # 0 is home
+        if self.complete and self.currents:
+            passed.add(self.currents[-1])
+        return set(self.reached) | passed
 
 
 def set_param(m, name: str, value: float, ptype: int = mavlink.MAV_PARAM_TYPE_REAL32):

@@ -6,7 +6,8 @@ import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from conftest import HOME_LAT, command, drain, home_item0, item, lon_of_y, recv, set_param, upload, wp
+from conftest import (HOME_LAT, MissionProgress, command, drain, home_item0, item, lon_of_y, quiet_streams, recv, set_param,
+                      upload, wp)
 
 M = mavlink
 OK = M.MAV_RESULT_ACCEPTED
@@ -85,8 +86,9 @@ def test_rtl_and_fence_breach(sitl):
 
 
 def test_mission_with_inverted_item_reaches_every_item(sitl):
-    s = sitl("--param", "DISARM_DELAY=0", speedup="25")
+    s = sitl("--param", "DISARM_DELAY=0", speedup="10")
     m = s.gcs
+    quiet_streams(m)
     items = [home_item0(), item(1, 22, 6, z=2.0), wp(2, 1.0, 2.0, hold_s=0.5),
              item(3, 42703, 2, p1=2.0, p2=180.0), item(4, 178, 2, p1=1, p2=1.0),
              wp(5, 0.0, 1.5, hold_s=0.5), item(6, 21, 6)]
@@ -98,16 +100,15 @@ def test_mission_with_inverted_item_reaches_every_item(sitl):
     assert set_param(m, "AUTO_OPTIONS", 3, M.MAV_PARAM_TYPE_INT8).param_value == 3
     drain(m)
     assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == OK
-    reached, inverted_seen, min_z_inverted = [], False, 10.0
+    progress, inverted_seen, min_z_inverted = MissionProgress(), False, 10.0
     inverted_now, last_inverted_pos = False, None
     while True:
         msg = recv(m, ["MISSION_ITEM_REACHED", "ATTITUDE", "LOCAL_POSITION_NED", "MISSION_CURRENT"], timeout=40)
-        assert msg is not None, f"mission stalled after {reached}"
+        assert msg is not None, f"mission stalled after {progress.reached} / {progress.currents}"
         t = msg.get_type()
-        if t == "MISSION_ITEM_REACHED":
-            if not reached or reached[-1] != msg.seq:
-                reached.append(msg.seq)
-        elif t == "ATTITUDE":
+        progress.add(msg)
+        reached = progress.done()
+        if t == "ATTITUDE":
             inverted_now = abs(abs(msg.roll) - 3.14159) < 0.05
             inverted_seen = inverted_seen or inverted_now
         elif t == "LOCAL_POSITION_NED" and inverted_seen and 3 not in reached:
@@ -116,7 +117,8 @@ def test_mission_with_inverted_item_reaches_every_item(sitl):
                 last_inverted_pos = (msg.y, -msg.z)
         elif t == "MISSION_CURRENT" and msg.mission_state == M.MISSION_STATE_COMPLETE:
             break
-    assert reached == [1, 2, 3, 4, 5, 6]
+    assert progress.done() == {1, 2, 3, 4, 5, 6}
+    assert progress.reached == sorted(progress.reached)  # whatever arrived of MISSION_ITEM_REACHED came in order
     assert inverted_seen and min_z_inverted > 1.0
     # a hover-able roll (180 deg) holds the entry waypoint: back at (1, 2) inverted by the end of the hold
     assert last_inverted_pos is not None

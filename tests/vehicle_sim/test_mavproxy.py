@@ -11,7 +11,7 @@ import time
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from conftest import HOME_ALT, HOME_LAT, HOME_LON, lon_of_y, recv
+from conftest import HOME_ALT, HOME_LAT, HOME_LON, MissionProgress, lon_of_y, recv
 
 M = mavlink
 
@@ -76,13 +76,13 @@ def test_mavproxy_loads_and_flies_a_qgc_wpl_mission(sitl, tmp_path):
         send("arm throttle")
         assert wait_line(lines, "COMPONENT_ARM_DISARM: ACCEPTED", seen), seen
         # The pymavlink observer (a second GCS on the other link) sees every item reached, the last included.
-        reached = []
-        while 4 not in reached:
-            r = recv(observer, "MISSION_ITEM_REACHED", timeout=60)
-            assert r is not None, (reached, seen[-20:])
-            reached.append(r.seq)
-        assert sorted(set(reached)) == [1, 2, 3, 4]
-        assert recv(observer, "MISSION_CURRENT", lambda c: c.mission_state == M.MISSION_STATE_COMPLETE) is not None
+        # (MISSION_ITEM_REACHED is sent once per item and UDP may drop it; MISSION_CURRENT is streamed.)
+        progress = MissionProgress()
+        while not progress.complete:
+            r = recv(observer, ["MISSION_ITEM_REACHED", "MISSION_CURRENT"], timeout=60)
+            assert r is not None, (progress.reached, progress.currents, seen[-20:])
+            progress.add(r)
+        assert progress.done() == {1, 2, 3, 4}
         assert recv(observer, "HEARTBEAT", lambda h: not h.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED) is not None
         # MAVProxy downloads the same mission back ("wp list").
         send("wp list")
