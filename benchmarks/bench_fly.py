@@ -33,7 +33,7 @@ def main() -> None:
     for _ in range(args.repeats):
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
-            proc = subprocess.run([sys.executable, "-m", "groundstation.cli", "fly", args.demo, "--speedup",
+            proc = subprocess.run([sys.executable, "-m", "groundstation.cli.main", "fly", args.demo, "--speedup",
                                    args.speedup, "--json", "--quiet", "--tlog", str(Path(tmp) / "f.tlog")],
                                   capture_output=True, text=True, check=True, cwd=tmp)
             wall = time.perf_counter() - t0

@@ -1,7 +1,7 @@
 """Benchmark: learning time and memory from 500 to 20,000 samples, against a straightforward reference.
 
 Each size runs in a fresh subprocess (so peak memory is that size's own): a
-synthetic cluttered hand-held demonstration (groundstation.synthetic) is
+synthetic cluttered hand-held demonstration (groundstation.ingest.synthetic) is
 written as a 100 Hz CSV, then learned with the default settings: once cold
 (first call in the process: numba's start-up and the compiled-controller cache
 load are paid here) and ``--repeats`` times warm. Where it fits (N <= 2000 by
@@ -34,7 +34,7 @@ HERE = Path(__file__).resolve().parent
 
 def make_demo_csv(n_samples: int, path: Path, seed: int = 0) -> None:
     """A cluttered demonstration long enough for ``n_samples`` at 20 Hz, written at 100 Hz."""
-    from groundstation.synthetic import cluttered
+    from groundstation.ingest.synthetic import cluttered
 
     moves = max(2, round(n_samples / 62) + 2)
     data, _, _ = cluttered(np.random.default_rng(seed), moves=moves)
@@ -45,7 +45,7 @@ def make_demo_csv(n_samples: int, path: Path, seed: int = 0) -> None:
 def one_size(n: int, repeats: int, reference_max: int) -> dict:
     """Measure one size in this process."""
     t_import = time.perf_counter()
-    from groundstation.learn import LearnSettings, learn_file
+    from groundstation.learning.pipeline import LearnSettings, learn_file
 
     import_s = time.perf_counter() - t_import
     with tempfile.TemporaryDirectory() as tmp:

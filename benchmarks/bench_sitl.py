@@ -8,7 +8,7 @@ Also the in-process cost of one 20 ms tick (autopilot + 8 physics steps).
 
 Flight accuracy: the autopilot's guidance + inner loops + physics (the same
 code the SITL runs), from hover at the default speed limits: 1 m horizontal
-step, 1 m vertical step, and upright-to-inverted (NAV_ATTITUDE_TIME roll 180,
+step, 1 m vertical step, and upright-to-inverted (CMD_NAV_ATTITUDE_TIME roll 180,
 altitude held).
 """
 
@@ -26,10 +26,10 @@ import numpy as np
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
-from vehicle_sim.geo import Home  # noqa: E402
-from vehicle_sim.guidance import ATT, POS, Goal, Guidance  # noqa: E402
-from vehicle_sim.model import hover_state  # noqa: E402
-from vehicle_sim.physics import Plant  # noqa: E402
+from vehicle_sim.autopilot.guidance import ATT, POS, Goal, Guidance  # noqa: E402
+from vehicle_sim.model.geodesy import DEFAULT_HOME, east_to_lon_deg  # noqa: E402
+from vehicle_sim.model.planar import hover_state  # noqa: E402
+from vehicle_sim.plant.physics import Plant  # noqa: E402
 
 TOL_M = 0.05
 TOL_DEG = 5.0
@@ -70,10 +70,10 @@ def accuracy() -> dict:
 
 def tick_cost_us() -> float:
     """In-process cost of one tick (autopilot guidance + 8-step physics block), microseconds."""
-    from vehicle_sim.autopilot import Autopilot
-    from vehicle_sim.params import ParamStore
+    from vehicle_sim.autopilot.autopilot import Autopilot
+    from vehicle_sim.autopilot.params import ParamStore
 
-    ap = Autopilot(ParamStore(), Home())
+    ap = Autopilot(ParamStore(), DEFAULT_HOME)
     plant = Plant(hover_state(0.0, 0.0))
     ap.set_mode(4)
     ap.on_ground, ap.x = True, plant.state
@@ -88,7 +88,7 @@ def tick_cost_us() -> float:
 
 
 def realtime_factor() -> dict:
-    home = Home()
+    home = DEFAULT_HOME
     gcs = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, source_component=190, dialect="ardupilotmega")
     port = gcs.port.getsockname()[1]
     proc = subprocess.Popen([sys.executable, "-m", "vehicle_sim", "--connect", f"udpout:127.0.0.1:{port}", "--speedup", "1",
@@ -99,11 +99,11 @@ def realtime_factor() -> dict:
         lat = int(round(home.lat_deg * 1e7))
 
         def it(seq, cmd, frame=6, p1=0.0, p2=0.0, y=None, z=0.0):
-            lon = 0 if y is None else int(round(home.lon_of_y(y) * 1e7))
+            lon = 0 if y is None else int(round(east_to_lon_deg(y, home) * 1e7))
             return mavutil.mavlink.MAVLink_mission_item_int_message(1, 1, seq, frame, cmd, 0, 1, p1, p2, 0, 0,
                                                                      lat if y is not None else 0, lon, z, 0)
 
-        items = [it(0, 16, 0, y=0.0, z=home.alt_amsl_m), it(1, 22, z=2.0), it(2, 16, y=2.0, z=2.0), it(3, 16, y=2.0, z=3.0),
+        items = [it(0, 16, 0, y=0.0, z=home.alt_m), it(1, 22, z=2.0), it(2, 16, y=2.0, z=2.0), it(3, 16, y=2.0, z=3.0),
                  it(4, 16, y=-2.0, z=3.0), it(5, 16, y=-2.0, z=2.0), it(6, 42703, 2, p1=2.0, p2=180.0),
                  it(7, 177, 2, p1=2, p2=8), it(8, 21)]
         m.mission_count_send(1, 1, len(items), 0)

@@ -1,7 +1,7 @@
 """Benchmark: upload a 100-item mission over loopback, gcs vs MAVProxy `wp load`, side by side on one SITL.
 
 One `vehicle-sim` (real time by default: nothing flies, so telemetry runs at a real vehicle's rates) listens on
-two ports. `gcs` (groundstation.link + mission_client) uses one, MAVProxy (driven through its stdin, as a user
+two ports. `gcs` (groundstation.mavlink.link + mission_client) uses one, MAVProxy (driven through its stdin, as a user
 would) the other. Each client's traffic passes through an identical passive tap (a lossless UDP forwarder
 in this process) that timestamps the client's MISSION_COUNT and the vehicle's final MISSION_ACK: the same
 measurement for both ("observed"). Runs alternate gcs / MAVProxy `--repeats` times. Also reported: our own
@@ -29,11 +29,11 @@ import threading
 import time
 from pathlib import Path
 
-from groundstation import mission_client as mc
-from groundstation.link import Link
-from groundstation.mission import MissionOptions, subgoals_to_mission
-from groundstation.mission_files import read_mission, write_mission
-from groundstation.subgoals import Subgoal
+from groundstation.learning.subgoals import Subgoal
+from groundstation.mavlink import mission_client as mc
+from groundstation.mavlink.link import Link
+from groundstation.mission.files import read_mission, write_mission
+from groundstation.mission.items import MissionOptions, subgoals_to_mission
 
 MSG_MISSION_COUNT = 44
 MSG_MISSION_ACK = 47

@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from groundstation.controller import ActionScales, ProportionalGains
+from groundstation.learning.controller import ActionScales, ProportionalGains
 
 
 def eq10_sq_dist_all_pairs(pose: np.ndarray, vel: np.ndarray, scales: ActionScales,

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vehicle_sim.model import N_STATE
+from vehicle_sim.model.planar import N_STATE
 
 REQUIRED = ("t", "y", "z", "theta")
 RATE_HALF_WINDOW_S = 0.05

@@ -11,8 +11,8 @@ import sys
 import tempfile
 
 from vehicle_sim.carry import CarryFileError, load_track
-from vehicle_sim.endpoint import LinkSpec
-from vehicle_sim.geo import parse_home
+from vehicle_sim.mavlink.endpoint import LinkSpec
+from vehicle_sim.model.geodesy import parse_home
 
 
 def _speedup(text: str) -> float:
@@ -76,7 +76,10 @@ def main(argv: list[str] | None = None) -> int:
     urls = args.connect or ["udpout:127.0.0.1:14550"]
     try:
         links = [LinkSpec.parse(u) for u in urls]
-        home = parse_home(args.home)
+        try:
+            home = parse_home(args.home)
+        except ValueError as exc:
+            raise ValueError(f"--home: {exc}") from None
         if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
             raise ValueError(f"--duration must be > 0, got {args.duration}")
         carry = load_track(args.carry) if args.carry else None

@@ -19,16 +19,27 @@ from dataclasses import dataclass, field
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from vehicle_sim import telemetry as tm
-from vehicle_sim.autopilot import ACCEPTED, DENIED, FAILED, FORCE_MAGIC, GUIDED, Autopilot, ItemReached, MissionCurrentChanged, StatusText
+from vehicle_sim.autopilot.autopilot import (
+    ACCEPTED,
+    DENIED,
+    FAILED,
+    FORCE_MAGIC,
+    GUIDED,
+    Autopilot,
+    ItemReached,
+    MissionCurrentChanged,
+    StatusText,
+)
+from vehicle_sim.autopilot.mission_store import NORTH_TOLERANCE_M
+from vehicle_sim.autopilot.params import ParamStore
 from vehicle_sim.carry import CarryTrack
-from vehicle_sim.endpoint import Endpoint, LinkSpec
-from vehicle_sim.geo import Home
-from vehicle_sim.mission_server import MissionServer
-from vehicle_sim.mission_store import AMSL_FRAMES, GLOBAL_FRAMES, NORTH_TOLERANCE_M, MissionItem
-from vehicle_sim.model import DEFAULT_PARAMS, IZ, N_STATE
-from vehicle_sim.params import ParamStore
-from vehicle_sim.physics import Plant, PhysicsConfig
+from vehicle_sim.mavlink import telemetry as tm
+from vehicle_sim.mavlink.endpoint import Endpoint, LinkSpec
+from vehicle_sim.mavlink.mission_server import MissionServer
+from vehicle_sim.model.geodesy import DEFAULT_HOME, Home, lat_to_north_m, lon_to_east_m
+from vehicle_sim.model.mission_item import FRAMES_AMSL, FRAMES_GLOBAL, MissionItem
+from vehicle_sim.model.planar import DEFAULT_PARAMS, IZ, N_STATE
+from vehicle_sim.plant.physics import PhysicsConfig, Plant
 
 SYSID, COMPID = 1, 1
 MAX_LAG_WALL_S = 0.05
@@ -50,7 +61,7 @@ class SimOptions:
 
     links: list[LinkSpec] = field(default_factory=lambda: [LinkSpec("udpout", "127.0.0.1", 14550)])
     speedup: float = 1.0
-    home: Home = field(default_factory=Home)
+    home: Home = DEFAULT_HOME
     seed: int = 0
     duration_s: float | None = None
     carry: CarryTrack | None = None
@@ -345,19 +356,19 @@ class Vehicle:
         """(y, z) of a global position; None for an axis that cannot be used."""
         y = None
         if math.isfinite(lon_deg) and not (lat_deg == 0 and lon_deg == 0):
-            if abs(self.home.north_of_lat(lat_deg)) > NORTH_TOLERANCE_M:
+            if abs(lat_to_north_m(lat_deg, self.home)) > NORTH_TOLERANCE_M:
                 return None, None
-            y = self.home.y_of_lon(lon_deg)
+            y = lon_to_east_m(lon_deg, self.home)
         z = None
         if math.isfinite(alt_m):
-            z = alt_m - self.home.alt_amsl_m if frame in AMSL_FRAMES else alt_m
+            z = alt_m - self.home.alt_m if frame in FRAMES_AMSL else alt_m
         return y, z
 
     def _guided_item(self, msg, src, link) -> None:
         """ArduPilot's guided "goto" item (current = 2; 3 = altitude only), answered with MISSION_ACK."""
-        item = MissionItem.from_msg(msg)
+        item = MissionItem.from_message(msg)
         ok = False
-        if item.frame in GLOBAL_FRAMES:
+        if item.frame in FRAMES_GLOBAL:
             y, z = self._planar_of_global(item.lat_deg, item.lon_deg, item.z, item.frame)
             if int(msg.current) == 3:
                 y = None
@@ -386,7 +397,7 @@ class Vehicle:
     def _position_target_global(self, msg) -> None:
         mask = int(msg.type_mask)
         frame = int(msg.coordinate_frame)
-        if frame not in GLOBAL_FRAMES:
+        if frame not in FRAMES_GLOBAL:
             return
         if mask & 0b111 != 0b111:
             y, z = self._planar_of_global(msg.lat_int * 1e-7, msg.lon_int * 1e-7, float(msg.alt), frame)
@@ -416,8 +427,8 @@ class Vehicle:
                 result = DENIED
         elif command == c.MAV_CMD_NAV_TAKEOFF:
             alt = p[6]
-            if frame is not None and frame in AMSL_FRAMES:
-                alt -= self.home.alt_amsl_m
+            if frame is not None and frame in FRAMES_AMSL:
+                alt -= self.home.alt_m
             result = ap.takeoff(alt)
         elif command == c.MAV_CMD_NAV_LAND:
             result = ap.set_mode(9) if ap.flying else FAILED
@@ -467,7 +478,7 @@ class Vehicle:
             lat, lon, fr = p[4], p[5], M.MAV_FRAME_GLOBAL_RELATIVE_ALT
         else:
             lat, lon, fr = p[4] * 1e-7, p[5] * 1e-7, frame
-        if fr not in GLOBAL_FRAMES:
+        if fr not in FRAMES_GLOBAL:
             return DENIED
         y, z = self._planar_of_global(lat, lon, p[6], fr)
         if y is None and z is None:

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from conftest import command, recv
+from tests.vehicle_sim.peer import command, recv
 from vehicle_sim.carry import CarryFileError, load_track
 
 M = mavlink

@@ -6,8 +6,20 @@ import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from conftest import (HOME_LAT, MissionProgress, command, drain, home_item0, item, lon_of_y, quiet_streams, recv, set_param,
-                      upload, wp)
+from tests.vehicle_sim.peer import (
+    HOME_LAT,
+    MissionProgress,
+    command,
+    drain,
+    home_item0,
+    item,
+    lon_of_y,
+    quiet_streams,
+    recv,
+    set_param,
+    upload,
+    wp,
+)
 
 M = mavlink
 OK = M.MAV_RESULT_ACCEPTED

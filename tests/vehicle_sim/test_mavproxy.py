@@ -11,7 +11,7 @@ import time
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from conftest import HOME_ALT, HOME_LAT, HOME_LON, MissionProgress, lon_of_y, recv
+from tests.vehicle_sim.peer import HOME_ALT, HOME_LAT, HOME_LON, MissionProgress, lon_of_y, recv
 
 M = mavlink
 

@@ -1,0 +1,276 @@
+"""Per-candidate planning in parallel: serial, local worker processes, or a Dask cluster.
+
+BNIRL's candidate subgoals are known before sampling (the observed states), so
+the Q-values of every candidate can be computed independently and in any
+order (the paper's 25-core result). The work is split into contiguous chunks
+of candidates; each chunk is planned by :func:`plan_chunk` wherever it runs and
+the chunks are put back together in order. Every candidate's computation is
+deterministic, so serial, local-process and Dask runs give identical arrays.
+
+* :class:`SerialPlanner` -- in this process.
+* :class:`LocalPlanner` -- a ``concurrent.futures.ProcessPoolExecutor`` (spawned
+  workers, each building the world once in its initializer).
+* :class:`DaskPlanner` -- a ``dask.distributed`` cluster given its scheduler
+  address (``tcp://host:port``): users with a cluster use a real engine.
+
+Workers receive only the world's parameters and rebuild its neighbour table
+(cached per process), never the 36 MB table itself.
+"""
+
+from __future__ import annotations
+
+import functools
+import multiprocessing
+import os
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from bnirl.gridworld.mdp import GridWorld
+from bnirl.gridworld.planners.rewards import subgoal_rewards
+from bnirl.gridworld.planners.rtdp import (
+    DEFAULT_ROUND_TOL,
+    DEFAULT_RTDP_TOL,
+    DEFAULT_SEED_RADIUS,
+    Workspace,
+    rtdp_subgoal_q,
+)
+from bnirl.gridworld.planners.value_iteration import DEFAULT_TOL, q_values, value_iteration
+
+PLANNERS = ("vi", "rtdp")
+
+
+@dataclass(frozen=True)
+class WorldSpec:
+    """Parameters that rebuild a :class:`GridWorld` in any process."""
+
+    width: int
+    height: int
+    p_success: float = 0.7
+    gamma: float = 0.99
+
+    @classmethod
+    def of(cls, world: GridWorld) -> WorldSpec:
+        """The spec of an existing world."""
+        return cls(world.width, world.height, world.p_success, world.gamma)
+
+
+@dataclass(frozen=True)
+class PlanOptions:
+    """How each candidate's subgoal reward is planned."""
+
+    planner: str = "rtdp"
+    c: float = 1.0
+    tol: float | None = None
+    """Value tolerance; None = the planner's default (VI 1e-6, RTDP 1e-5)."""
+    round_tol: float | None = DEFAULT_ROUND_TOL
+    outside: str = "estimate"
+    seed_radius: int = DEFAULT_SEED_RADIUS
+
+    def __post_init__(self) -> None:
+        if self.planner not in PLANNERS:
+            raise ValueError(f"planner must be one of {PLANNERS}, got {self.planner!r}")
+
+    @property
+    def value_tol(self) -> float:
+        """The tolerance actually used."""
+        if self.tol is not None:
+            return self.tol
+        return DEFAULT_TOL if self.planner == "vi" else DEFAULT_RTDP_TOL
+
+
+@dataclass(frozen=True)
+class PlanTask:
+    """One chunk of candidates to plan."""
+
+    spec: WorldSpec
+    options: PlanOptions
+    goals: np.ndarray
+    starts: np.ndarray
+    query: np.ndarray
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """Q-values of a chunk at the query states and per-candidate planner statistics."""
+
+    q: np.ndarray
+    """(g, n_query, A)."""
+    stats: np.ndarray
+    """(g, 3): states touched, rounds, sweeps (VI: S, 1, sweeps)."""
+    worker_pid: int = field(default=0)
+
+
+@functools.lru_cache(maxsize=2)
+def world_for(spec: WorldSpec) -> GridWorld:
+    """The world of a spec, built once per process."""
+    return GridWorld(spec.width, spec.height, spec.p_success, spec.gamma)
+
+
+@functools.lru_cache(maxsize=2)
+def _workspace(spec: WorldSpec) -> Workspace:
+    return Workspace(spec.width * spec.height)
+
+
+def plan_chunk(task: PlanTask) -> PlanResult:
+    """Plan every goal of a chunk: Q at the query states under each goal's eq.-4 reward."""
+    world = world_for(task.spec)
+    opt = task.options
+    goals = np.asarray(task.goals, dtype=np.int64)
+    if goals.size == 0:
+        return PlanResult(np.empty((0, task.query.shape[0], 9)), np.empty((0, 3), np.int64),
+                          os.getpid())
+    if opt.planner == "vi":
+        rewards = subgoal_rewards(goals, world.n_states, opt.c)
+        vi = value_iteration(world.next_state, world.outcome_prob, world.gamma, rewards,
+                             tol=opt.value_tol)
+        if not vi.converged:
+            raise RuntimeError("value iteration did not converge")
+        q = q_values(world.next_state, world.outcome_prob, world.gamma, rewards, vi.values,
+                     task.query)
+        stats = np.zeros((goals.size, 3), dtype=np.int64)
+        stats[:, 0] = world.n_states
+        stats[:, 1] = 1
+        stats[:, 2] = vi.column_sweeps
+        return PlanResult(q, stats, os.getpid())
+    q, stats = rtdp_subgoal_q(
+        world.next_state, world.outcome_prob, world.gamma, world.width, goals, task.starts,
+        task.query, c=opt.c, outside=opt.outside, tol=opt.value_tol, round_tol=opt.round_tol,
+        seed_radius=opt.seed_radius, workspace=_workspace(task.spec),
+    )
+    return PlanResult(q, stats, os.getpid())
+
+
+def split_tasks(spec: WorldSpec, options: PlanOptions, goals: np.ndarray, starts: np.ndarray,
+                query: np.ndarray, n_chunks: int) -> list[PlanTask]:
+    """Contiguous, near-equal chunks of the candidate list."""
+    goals = np.asarray(goals, dtype=np.int64)
+    n_chunks = max(1, min(n_chunks, goals.size))
+    bounds = np.linspace(0, goals.size, n_chunks + 1).round().astype(int)
+    return [PlanTask(spec, options, goals[lo:hi], starts, query)
+            for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]
+
+
+def join_results(results: Sequence[PlanResult]) -> PlanResult:
+    """Concatenate chunk results in order."""
+    return PlanResult(np.concatenate([r.q for r in results]),
+                      np.concatenate([r.stats for r in results]))
+
+
+class CandidatePlanner(Protocol):
+    """Something that plans all candidates and returns them in order."""
+
+    n_workers: int
+
+    def plan(self, spec: WorldSpec, options: PlanOptions, goals: np.ndarray, starts: np.ndarray,
+             query: np.ndarray) -> PlanResult: ...
+
+    def close(self) -> None: ...
+
+
+class SerialPlanner:
+    """All candidates in this process, one after another."""
+
+    n_workers = 1
+
+    def plan(self, spec: WorldSpec, options: PlanOptions, goals: np.ndarray, starts: np.ndarray,
+             query: np.ndarray) -> PlanResult:
+        """Plan every candidate here."""
+        return plan_chunk(PlanTask(spec, options, np.asarray(goals, dtype=np.int64), starts, query))
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+
+def _init_worker(spec: WorldSpec | None) -> None:
+    """Build the world and compile the kernels before the first task arrives."""
+    if spec is not None:
+        warm_up(spec)
+
+
+def warm_up(spec: WorldSpec) -> None:
+    """Build the world, its far-field table and compile the planning kernels in this process."""
+    world = world_for(spec)
+    s = np.array([0], dtype=np.int64)
+    goal = np.array([min(1, world.n_states - 1)], dtype=np.int64)
+    plan_chunk(PlanTask(spec, PlanOptions("rtdp"), goal, s, s))
+
+
+class LocalPlanner:
+    """A pool of local worker processes (spawned), the embedded default for parallel BNIRL."""
+
+    def __init__(self, n_workers: int | None = None, spec: WorldSpec | None = None,
+                 chunks_per_worker: int = 4) -> None:
+        self.n_workers = max(1, n_workers or os.cpu_count() or 1)
+        self.chunks_per_worker = chunks_per_worker
+        self._spec = spec
+        self._pool = ProcessPoolExecutor(
+            max_workers=self.n_workers, mp_context=multiprocessing.get_context("spawn"),
+            initializer=_init_worker, initargs=(spec,),
+        )
+        if spec is not None:  # make every worker start (and warm up) now
+            list(self._pool.map(_noop, range(self.n_workers)))
+
+    def plan(self, spec: WorldSpec, options: PlanOptions, goals: np.ndarray, starts: np.ndarray,
+             query: np.ndarray) -> PlanResult:
+        """Plan the candidates in chunks across the worker processes."""
+        tasks = split_tasks(spec, options, goals, starts, query,
+                            self.n_workers * self.chunks_per_worker)
+        return join_results(list(self._pool.map(plan_chunk, tasks)))
+
+    def worker_pids(self) -> list[int]:
+        """Process ids of the running workers (for memory accounting)."""
+        return sorted(int(pid) for pid in getattr(self._pool, "_processes", {}) or {})
+
+    def close(self) -> None:
+        """Stop the worker processes."""
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+    def __enter__(self) -> LocalPlanner:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _noop(i: int) -> int:
+    return i
+
+
+class DaskPlanner:
+    """Candidates planned on a ``dask.distributed`` cluster at ``address``."""
+
+    def __init__(self, address: str, chunks_per_worker: int = 4, timeout_s: float = 30.0) -> None:
+        from distributed import Client
+
+        self._client = Client(address, timeout=timeout_s, set_as_default=False)
+        workers = self._client.scheduler_info().get("workers", {})
+        threads = sum(int(w.get("nthreads", 1)) for w in workers.values())
+        self.n_workers = max(1, threads)
+        self.chunks_per_worker = chunks_per_worker
+
+    def warm_up(self, spec: WorldSpec) -> None:
+        """Build the world and compile the kernels on every worker."""
+        self._client.run(warm_up, spec)
+
+    def plan(self, spec: WorldSpec, options: PlanOptions, goals: np.ndarray, starts: np.ndarray,
+             query: np.ndarray) -> PlanResult:
+        """Plan the candidates in chunks on the cluster."""
+        tasks = split_tasks(spec, options, goals, starts, query,
+                            self.n_workers * self.chunks_per_worker)
+        futures = self._client.map(plan_chunk, tasks, pure=False)
+        return join_results(self._client.gather(futures))
+
+    def close(self) -> None:
+        """Disconnect from the scheduler (the cluster keeps running)."""
+        self._client.close()
+
+    def __enter__(self) -> DaskPlanner:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+

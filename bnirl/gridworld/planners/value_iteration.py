@@ -1,0 +1,304 @@
+"""Exact value iteration on a neighbour-table MDP, many reward functions at once.
+
+Values are stored as ``V[s, g]`` (S, G): one column per reward function (one per
+candidate subgoal in BNIRL), so a sweep gathers the nine successor *rows* of a
+state and updates all G columns with contiguous, SIMD-friendly loops.
+
+Bellman backup for state rewards (see :mod:`bnirl.gridworld.mdp`)::
+
+    Q(s, a) = R(s) + gamma * sum_k outcome_prob[a, k] * V(next_state[s, k])
+    V(s)    = max_a Q(s, a)
+
+For the grid world's slip noise (chosen outcome ``p``, every other ``q``) the
+backup collapses to ``R(s) + gamma * ((p - q) max_k V(n_k) + q sum_k V(n_k))``,
+18 operations per state and reward instead of 81; other outcome matrices use
+the general kernel.
+
+Stopping rule (stated and tested): synchronous sweeps until a proven bound on
+``max |V - V*|`` is ``<= tol`` (see :func:`value_iteration`: MacQueen's bounds
+by default, the classical ``max |T V - V| (gamma/(1-gamma))`` on request). The
+Q-values computed from the result are then within ``gamma * tol`` of Q*.
+
+Kernels are single-threaded on purpose: the benchmark compares serial methods
+with the explicitly parallel one (:mod:`bnirl.gridworld.parallel`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from bnirl.gridworld.planners.rewards import SparseRewards
+
+DEFAULT_TOL = 1e-6
+"""Default bound on max |V - V*| (in reward units)."""
+
+
+@dataclass(frozen=True)
+class VIResult:
+    """Values of G reward functions with the sweep count and the final residual."""
+
+    values: np.ndarray
+    """(S, G) value of every state under every reward."""
+    sweeps: int
+    residual: float
+    """max |V_k - V_{k-1}| of the last sweep."""
+    converged: bool
+    """True when the stopping rule was met (so max |V - V*| <= tol)."""
+    tol: float
+    error_bound: float
+    """Proven bound on max |V - V*| at return (the worst column)."""
+    column_sweeps: np.ndarray | None = None
+    """(G,) sweeps each column needed (columns stop independently)."""
+
+
+def is_slip_matrix(outcome_prob: np.ndarray) -> tuple[float, float] | None:
+    """``(p, q)`` if ``outcome_prob`` is ``p`` on the diagonal and ``q`` elsewhere, else None."""
+    m = np.asarray(outcome_prob, dtype=np.float64)
+    if m.ndim != 2 or m.shape[0] != m.shape[1] or m.shape[0] < 2:
+        return None
+    p = float(m[0, 0])
+    q = float(m[0, 1])
+    expect = np.full(m.shape, q)
+    np.fill_diagonal(expect, p)
+    return (p, q) if np.array_equal(m, expect) else None
+
+
+def value_iteration(
+    next_state: np.ndarray,
+    outcome_prob: np.ndarray,
+    gamma: float,
+    rewards: SparseRewards,
+    *,
+    tol: float = DEFAULT_TOL,
+    max_sweeps: int = 100_000,
+    extrapolate: bool = True,
+) -> VIResult:
+    """Solve ``G`` state-reward MDPs that share the transitions, to within ``tol`` of V*.
+
+    Synchronous (Jacobi) sweeps from ``V = 0``. With ``extrapolate`` (default)
+    the stopping rule uses MacQueen's bounds, per reward column::
+
+        T V + gamma/(1-gamma) min(T V - V) <= V* <= T V + gamma/(1-gamma) max(T V - V)
+
+    stopping when half the gap is ``<= tol`` and returning the midpoint. The
+    slowest error mode of discounted VI is (nearly) constant over the states, so
+    the span ``max - min`` shrinks long before ``max |T V - V|`` does. Without
+    ``extrapolate`` it is the classical rule ``max |T V - V| < tol (1-gamma)/gamma``
+    returning ``T V``. Either way ``max |V - V*| <= tol`` on return. Each column
+    stops as soon as its own bound holds, so a reward's values do not depend on
+    which other rewards are solved with it (chunked parallel runs are exact).
+    """
+    nxt = np.ascontiguousarray(next_state, dtype=np.int32)
+    s_count, k_count = nxt.shape
+    m = np.ascontiguousarray(outcome_prob, dtype=np.float64)
+    if m.shape[1] != k_count:
+        raise ValueError(f"outcome_prob has {m.shape[1]} outcomes, next_state {k_count}")
+    if rewards.n_states != s_count:
+        raise ValueError(f"rewards are for {rewards.n_states} states, MDP has {s_count}")
+    if not 0.0 < gamma < 1.0:
+        raise ValueError(f"gamma must be in (0, 1), got {gamma}")
+    if tol <= 0:
+        raise ValueError(f"tol must be positive, got {tol}")
+    g_count = rewards.n_rewards
+    factor = gamma / (1.0 - gamma)
+    slip = is_slip_matrix(m)
+    out = np.zeros((s_count, g_count))
+    col_sweeps = np.zeros(g_count, dtype=np.int64)
+    col_bound = np.full(g_count, math.inf)
+    col_resid = np.full(g_count, math.inf)
+    active = np.arange(g_count)
+    # every column stops on its own, so a column's result does not depend on the others
+    ptr, col, val = rewards.ptr, rewards.col, rewards.val
+    v = np.zeros((s_count, g_count))
+    w = np.empty_like(v)
+    sweeps = 0
+    while active.size and sweeps < max_sweeps:
+        dmin = np.empty(active.size)
+        dmax = np.empty(active.size)
+        if slip is not None:
+            _sweep_slip(v, w, nxt, ptr, col, val, gamma, slip[0] - slip[1], slip[1], dmin, dmax)
+        else:
+            _sweep_general(v, w, nxt, m, ptr, col, val, gamma, dmin, dmax)
+        sweeps += 1
+        resid = np.maximum(dmax, -dmin)
+        bound = factor * (dmax - dmin) / 2.0 if extrapolate else factor * resid
+        done = bound <= tol
+        col_sweeps[active] = sweeps
+        col_bound[active] = bound
+        col_resid[active] = resid
+        if np.any(done):
+            shift = factor * (dmin[done] + dmax[done]) / 2.0 if extrapolate else 0.0
+            out[:, active[done]] = w[:, done] + shift
+            keep = ~done
+            active = active[keep]
+            if active.size:
+                v = np.ascontiguousarray(w[:, keep])
+                w = np.empty_like(v)
+                # column indices of the remaining rewards, renumbered 0..len(active)-1
+                ptr, col, val = _reward_subset(rewards, active)
+        else:
+            v, w = w, v
+    if active.size:
+        out[:, active] = v
+    return VIResult(values=out, sweeps=int(col_sweeps.max(initial=0)),
+                    residual=float(col_resid.max(initial=0.0)),
+                    converged=bool(np.all(col_bound <= tol)), tol=tol,
+                    error_bound=float(col_bound.max(initial=0.0)), column_sweeps=col_sweeps)
+
+
+def _reward_subset(rewards: SparseRewards,
+                   keep: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-state CSR of the rewards in ``keep``, columns renumbered in that order."""
+    sub = SparseRewards(rewards.states[keep], rewards.values[keep], rewards.n_states)
+    return sub.ptr, sub.col, sub.val
+
+
+def q_values(
+    next_state: np.ndarray,
+    outcome_prob: np.ndarray,
+    gamma: float,
+    rewards: SparseRewards,
+    values: np.ndarray,
+    states: np.ndarray,
+) -> np.ndarray:
+    """(G, n, A) Q-values at ``states`` from values ``V[s, g]`` (one Bellman backup)."""
+    states = np.asarray(states, dtype=np.int64)
+    succ = np.asarray(next_state)[states]  # (n, K)
+    vn = values[succ]  # (n, K, G)
+    q = gamma * np.einsum("ak,nkg->gna", np.asarray(outcome_prob), vn)
+    q += rewards.at(states).T[:, :, None]
+    return q
+
+
+def greedy_policy(next_state: np.ndarray, outcome_prob: np.ndarray, gamma: float,
+                  rewards: SparseRewards, values: np.ndarray) -> np.ndarray:
+    """(S, G) greedy action (lowest index among ties) of every state for every reward."""
+    s_count = np.asarray(next_state).shape[0]
+    out = np.empty((s_count, values.shape[1]), dtype=np.int64)
+    step = 65536
+    for lo in range(0, s_count, step):
+        idx = np.arange(lo, min(lo + step, s_count))
+        out[idx] = np.argmax(q_values(next_state, outcome_prob, gamma, rewards, values, idx),
+                             axis=2).T
+    return out
+
+
+@numba.njit(cache=True)
+def _sweep_slip(v, w, nxt, ptr, col, val, gamma, a_coef, b_coef, dmin, dmax):
+    """One synchronous slip-noise backup ``w = T v``; per-column min/max of ``w - v``."""
+    s_count, g_count = v.shape
+    k_count = nxt.shape[1]
+    mx = np.empty(g_count)
+    sm = np.empty(g_count)
+    for g in range(g_count):
+        dmin[g] = np.inf
+        dmax[g] = -np.inf
+    for s in range(s_count):
+        t = nxt[s, 0]
+        for g in range(g_count):
+            x = v[t, g]
+            mx[g] = x
+            sm[g] = x
+        for k in range(1, k_count):
+            t = nxt[s, k]
+            for g in range(g_count):
+                x = v[t, g]
+                mx[g] = max(mx[g], x)
+                sm[g] += x
+        for g in range(g_count):
+            mx[g] = gamma * (a_coef * mx[g] + b_coef * sm[g])
+        for j in range(ptr[s], ptr[s + 1]):
+            mx[col[j]] += val[j]
+        for g in range(g_count):
+            d = mx[g] - v[s, g]
+            dmin[g] = min(dmin[g], d)
+            dmax[g] = max(dmax[g], d)
+            w[s, g] = mx[g]
+
+
+@numba.njit(cache=True)
+def _sweep_general(v, w, nxt, m, ptr, col, val, gamma, dmin, dmax):
+    """One synchronous general backup ``w = max_a sum_k m[a, k] v(n_k)``."""
+    s_count, g_count = v.shape
+    a_count, k_count = m.shape
+    vn = np.empty((k_count, g_count))
+    best = np.empty(g_count)
+    for g in range(g_count):
+        dmin[g] = np.inf
+        dmax[g] = -np.inf
+    for s in range(s_count):
+        for k in range(k_count):
+            t = nxt[s, k]
+            for g in range(g_count):
+                vn[k, g] = v[t, g]
+        for g in range(g_count):
+            best[g] = -np.inf
+        for a in range(a_count):
+            for g in range(g_count):
+                acc = 0.0
+                for k in range(k_count):
+                    acc += m[a, k] * vn[k, g]
+                best[g] = max(best[g], acc)
+        for g in range(g_count):
+            best[g] *= gamma
+        for j in range(ptr[s], ptr[s + 1]):
+            best[col[j]] += val[j]
+        for g in range(g_count):
+            d = best[g] - v[s, g]
+            dmin[g] = min(dmin[g], d)
+            dmax[g] = max(dmax[g], d)
+            w[s, g] = best[g]
+
+
+def dense_value_iteration(
+    transitions: np.ndarray,
+    reward: np.ndarray,
+    gamma: float,
+    *,
+    tol: float = DEFAULT_TOL,
+    max_sweeps: int = 1_000_000,
+    stop: str = "bound",
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Reference VI on a dense MDP: ``transitions`` (A, S, S), ``reward`` (S,) or (S, A).
+
+    ``stop="bound"``: the same MacQueen rule and midpoint as :func:`value_iteration`
+    (``max |V - V*| <= tol``). ``stop="span"``: pymdptoolbox's rule (Puterman
+    6.6), stop when ``span(V_k - V_{k-1}) < tol (1 - gamma) / gamma`` and return
+    ``V_k`` itself. Returns ``(V, greedy policy, sweeps)``.
+    """
+    if stop not in ("bound", "span"):
+        raise ValueError(f"stop must be 'bound' or 'span', got {stop!r}")
+    p = np.asarray(transitions, dtype=np.float64)
+    a_count, s_count, _ = p.shape
+    r = np.asarray(reward, dtype=np.float64)
+    r_sa = np.repeat(r[:, None], a_count, axis=1) if r.ndim == 1 else r
+    factor = gamma / (1.0 - gamma)
+    v = np.zeros(s_count)
+    sweep = 0
+    for sweep in range(1, max_sweeps + 1):
+        nv = (r_sa + gamma * np.einsum("ast,t->sa", p, v)).max(axis=1)
+        d = nv - v
+        v = nv
+        if stop == "span" and d.max() - d.min() < tol / factor:
+            break
+        if stop == "bound" and factor * (d.max() - d.min()) / 2.0 <= tol:
+            v = v + factor * (d.max() + d.min()) / 2.0
+            break
+    q = r_sa + gamma * np.einsum("ast,t->sa", p, v)
+    return v, np.argmax(q, axis=1), sweep
+
+
+def dense_policy_values(transitions: np.ndarray, reward: np.ndarray, gamma: float,
+                        policy: np.ndarray) -> np.ndarray:
+    """Exact values of a fixed policy: solve ``(I - gamma P_pi) V = R_pi``."""
+    p = np.asarray(transitions, dtype=np.float64)
+    s_count = p.shape[1]
+    pol = np.asarray(policy, dtype=np.int64)
+    p_pi = p[pol, np.arange(s_count), :]
+    r = np.asarray(reward, dtype=np.float64)
+    r_pi = r if r.ndim == 1 else r[np.arange(s_count), pol]
+    return np.linalg.solve(np.eye(s_count) - gamma * p_pi, r_pi)

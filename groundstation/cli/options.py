@@ -1,0 +1,168 @@
+"""Options and conventions shared by the ``gcs`` commands: errors and exit codes, argument types,
+progress lines, and the learning, mission and viewer option groups."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+
+EXIT_OK = 0
+EXIT_FAILURE = 1
+EXIT_USAGE = 2
+
+
+class UsageError(Exception):
+    """Bad usage or bad input: exit status 2."""
+
+
+class RuntimeFailure(Exception):
+    """The command could not complete (link timeout, vehicle refused...): exit status 1."""
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors and exit status 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise UsageError(f"{self.prog}: {message}")
+
+
+def positive_float(text: str) -> float:
+    value = float(text)
+    if not value > 0 or not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return value
+
+
+def positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return value
+
+
+class Progress:
+    """Progress lines on stderr, shown only once an operation has run for ``after_s`` seconds."""
+
+    def __init__(self, enabled: bool = True, after_s: float = 1.0) -> None:
+        self.enabled = enabled
+        self.after_s = after_s
+        self.t0 = time.perf_counter()
+
+    def __call__(self, text: str) -> None:
+        if self.enabled and time.perf_counter() - self.t0 >= self.after_s:
+            print(text, file=sys.stderr, flush=True)
+
+
+def home_argument(text: str):
+    """argparse type of --home: LAT,LON,ALT."""
+    from vehicle_sim.model.geodesy import parse_home
+
+    try:
+        return parse_home(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_mission_options(p: argparse.ArgumentParser, offline: bool) -> None:
+    from groundstation.mission.items import MissionOptions
+
+    d = MissionOptions()
+    g = p.add_argument_group("mission")
+    g.add_argument("--hold", type=float, default=d.hold_s, metavar="S",
+                   help="hold time at each subgoal (default %(default)s s)")
+    g.add_argument("--radius", type=positive_float, default=d.acceptance_radius_m, metavar="M",
+                   help="waypoint acceptance radius (default %(default)s m)")
+    g.add_argument("--takeoff-alt", type=positive_float, default=None, metavar="M",
+                   help="takeoff altitude (default: the first subgoal's, at least 0.5 m)")
+    g.add_argument("--speed", type=positive_float, default=None, metavar="M/S",
+                   help="cruise speed (DO_CHANGE_SPEED; default: the vehicle's)")
+    g.add_argument("--attitude-threshold", type=float, default=math.degrees(d.attitude_threshold_rad), metavar="DEG",
+                   help="roll beyond which a subgoal gets NAV_ATTITUDE_TIME (default %(default)g deg)")
+    g.add_argument("--attitude-hold", type=float, default=d.attitude_hold_s, metavar="S",
+                   help="how long to hold a subgoal's roll (default %(default)s s)")
+    g.add_argument("--end", choices=("land", "hold", "rtl"), default="land",
+                   help="after the last subgoal: land there, hold there, or return to launch (default %(default)s)")
+    if offline:
+        g.add_argument("--home", type=home_argument, default=None, metavar="LAT,LON,ALT",
+                       help="home for the mission file (default 42.3601,-71.0942,10)")
+    g.add_argument("--fence-radius", type=positive_float, default=None, metavar="M",
+                   help="arena: max horizontal distance from home (default: the vehicle's FENCE_RADIUS, "
+                        "or 10 m offline)")
+    g.add_argument("--fence-alt-max", type=positive_float, default=None, metavar="M",
+                   help="arena: max height above home (default: the vehicle's FENCE_ALT_MAX, or 6 m offline)")
+
+
+OFFLINE_FENCE_RADIUS_M = 10.0
+OFFLINE_FENCE_ALT_MAX_M = 6.0
+
+
+def mission_options(args: argparse.Namespace):
+    from groundstation.mission.items import MissionOptions
+
+    try:
+        return MissionOptions(
+            takeoff_alt_m=args.takeoff_alt,
+            hold_s=args.hold,
+            acceptance_radius_m=args.radius,
+            attitude_threshold_rad=math.radians(args.attitude_threshold),
+            attitude_hold_s=args.attitude_hold,
+            end_action=args.end,
+            cruise_speed_m_s=args.speed,
+        )
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def offline_limits(args: argparse.Namespace):
+    """Arena limits from the options, with the bundled vehicle's defaults."""
+    from groundstation.mission.validate import ArenaLimits
+
+    return ArenaLimits(
+        fence_radius_m=args.fence_radius or OFFLINE_FENCE_RADIUS_M,
+        alt_max_m=args.fence_alt_max or OFFLINE_FENCE_ALT_MAX_M,
+    )
+
+
+
+def add_learn_options(p: argparse.ArgumentParser) -> None:
+    from groundstation.learning import pipeline as L
+    from groundstation.learning.controller import CONTROLLERS
+
+    g = p.add_argument_group("learning")
+    g.add_argument("--alpha", type=positive_float, default=None,
+                   help="likelihood confidence (default: per controller, %s)" %
+                   ", ".join(f"{k} {v:g}" for k, v in L.DEFAULT_ALPHA.items()))
+    g.add_argument("--eta", type=positive_float, default=L.DEFAULT_ETA,
+                   help="CRP concentration (default %(default)s)")
+    g.add_argument("--sweeps", type=positive_int, default=L.DEFAULT_SWEEPS,
+                   help="Gibbs sweeps (default %(default)s)")
+    g.add_argument("--seed", type=int, default=0, help="sampler seed (default %(default)s)")
+    g.add_argument("--controller", choices=CONTROLLERS, default="proportional",
+                   help="closed-loop controller for action comparison (default %(default)s)")
+    g.add_argument("--rate", type=positive_float, default=L.DEFAULT_RATE_HZ, metavar="HZ",
+                   help="learning rate the demonstration is resampled to (default %(default)s Hz)")
+    g.add_argument("--backend", choices=("auto", "compiled", "vm"), default="auto",
+                   help="controller evaluation: compiled C (cached) or the CasADi VM (default %(default)s)")
+
+
+def learn_settings(args: argparse.Namespace):
+    from groundstation.learning.controller import ControllerSpec
+    from groundstation.learning.pipeline import LearnSettings
+
+    return LearnSettings(
+        alpha=args.alpha,
+        eta=args.eta,
+        sweeps=args.sweeps,
+        seed=args.seed,
+        controller=ControllerSpec(name=args.controller),
+        rate_hz=args.rate,
+        backend=args.backend,
+    )
+
+
+def add_viewer_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--spawn", action="store_true", help="open the recording in the Rerun viewer")
+    g.add_argument("--web", action="store_true", help="serve the recording to the Rerun web viewer (Ctrl-C stops)")

@@ -1,0 +1,162 @@
+"""A flight as plain arrays, from a telemetry log (ours, MAVProxy's, or any autopilot's).
+
+Only the vehicle's own messages are used: the first heartbeat from a system
+that is not a ground station (autopilot != INVALID) identifies it. Messages
+this module does not know are skipped; ones that are missing leave their
+arrays empty. Times: ``t_boot_s`` from the vehicle's ``time_boot_ms`` where the
+message has it; events without a boot time get the latest boot time seen.
+Positions are planar: ``y`` = LOCAL_POSITION_NED east, ``z`` = -down.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from groundstation.mavlink.link import is_vehicle_heartbeat
+from groundstation.mission.items import Mission
+from vehicle_sim.model.geodesy import Home
+from vehicle_sim.model.mission_item import MissionItem
+
+ARMED_FLAG = 128
+COPTER_MODES = {0: "STABILIZE", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 5: "LOITER", 6: "RTL", 9: "LAND",
+                16: "POSHOLD", 17: "BRAKE"}
+
+
+@dataclass(frozen=True)
+class Event:
+    """Something that happened, for the event log of a review."""
+
+    t_boot_s: float
+    t_unix_s: float
+    text: str
+    level: str = "INFO"
+
+
+@dataclass
+class FlightLog:
+    """Vehicle telemetry of one flight, column-wise."""
+
+    sysid: int | None = None
+    compid: int | None = None
+    home: Home | None = None
+    position: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    """(n, 6): t_boot_s, t_unix_s, y_m, z_m, vy_m_s, vz_m_s from LOCAL_POSITION_NED."""
+    attitude: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
+    """(n, 4): t_boot_s, t_unix_s, roll_rad, rollspeed_rad_s from ATTITUDE."""
+    global_position: np.ndarray = field(default_factory=lambda: np.zeros((0, 5)))
+    """(n, 5): t_boot_s, t_unix_s, lat_deg, lon_deg, relative_alt_m from GLOBAL_POSITION_INT."""
+    hud: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
+    """(n, 4): t_boot_s, t_unix_s, groundspeed_m_s, climb_m_s from VFR_HUD."""
+    mission_current: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
+    """(n, 4): t_boot_s, t_unix_s, seq, mission_state from MISSION_CURRENT."""
+    reached: list[tuple[float, float, int]] = field(default_factory=list)
+    """(t_boot_s, t_unix_s, seq) of every MISSION_ITEM_REACHED."""
+    events: list[Event] = field(default_factory=list)
+    mission: Mission | None = None
+    """The last complete mission seen on the link (uploaded or downloaded), if any."""
+
+    @property
+    def reached_seqs(self) -> set[int]:
+        """Mission items the vehicle reported reached."""
+        return {seq for _, _, seq in self.reached}
+
+
+class FlightLogBuilder:
+    """Feed ``(t_unix_s, msg)`` pairs in time order; ``build()`` returns the :class:`FlightLog`."""
+
+    def __init__(self, vehicle_sysid: int | None = None) -> None:
+        self.log = FlightLog(sysid=vehicle_sysid)
+        self._rows: dict[str, list[tuple[float, ...]]] = {k: [] for k in
+                                                         ("position", "attitude", "global_position", "hud",
+                                                          "mission_current")}
+        self._t_boot = 0.0
+        self._mode: tuple[int, bool] | None = None
+        self._items: dict[int, MissionItem] = {}
+        self._count: int | None = None
+
+    def _from_vehicle(self, msg: Any) -> bool:
+        if self.log.sysid is None:
+            if is_vehicle_heartbeat(msg):
+                self.log.sysid, self.log.compid = msg.get_srcSystem(), msg.get_srcComponent()
+            else:
+                return False
+        return msg.get_srcSystem() == self.log.sysid
+
+    def add(self, t_unix_s: float, msg: Any) -> None:
+        """Take one message (sent or received) of the log."""
+        kind = msg.get_type()
+        if kind in ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM"):
+            self._mission_traffic(kind, msg)  # both directions: uploads and downloads
+            return
+        if not self._from_vehicle(msg):
+            return
+        boot_ms = getattr(msg, "time_boot_ms", None)
+        if boot_ms is not None:
+            self._t_boot = boot_ms / 1000.0
+        t = self._t_boot
+        if kind == "LOCAL_POSITION_NED":
+            self._rows["position"].append((t, t_unix_s, msg.y, -msg.z, msg.vy, -msg.vz))
+        elif kind == "ATTITUDE":
+            self._rows["attitude"].append((t, t_unix_s, msg.roll, msg.rollspeed))
+        elif kind == "GLOBAL_POSITION_INT":
+            self._rows["global_position"].append((t, t_unix_s, msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1000))
+        elif kind == "VFR_HUD":
+            self._rows["hud"].append((t, t_unix_s, msg.groundspeed, msg.climb))
+        elif kind == "MISSION_CURRENT":
+            self._rows["mission_current"].append((t, t_unix_s, msg.seq, getattr(msg, "mission_state", 0) or 0))
+        elif kind == "MISSION_ITEM_REACHED":
+            self.log.reached.append((t, t_unix_s, int(msg.seq)))
+            self.log.events.append(Event(t, t_unix_s, f"reached mission item {msg.seq}"))
+        elif kind == "HOME_POSITION":
+            self.log.home = Home(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
+        elif kind == "STATUSTEXT":
+            level = "WARN" if msg.severity <= 4 else "INFO"
+            self.log.events.append(Event(t, t_unix_s, str(msg.text).rstrip("\x00"), level))
+        elif kind == "HEARTBEAT" and msg.get_srcComponent() == self.log.compid:
+            mode = (int(msg.custom_mode), bool(msg.base_mode & ARMED_FLAG))
+            if mode != self._mode:
+                name = COPTER_MODES.get(mode[0], f"mode {mode[0]}")
+                self.log.events.append(Event(t, t_unix_s, f"{name}, {'armed' if mode[1] else 'disarmed'}"))
+                self._mode = mode
+
+    def _mission_traffic(self, kind: str, msg: Any) -> None:
+        if getattr(msg, "mission_type", 0):
+            return
+        if kind == "MISSION_COUNT":
+            self._count = int(msg.count)
+            self._items = {}
+            return
+        item = MissionItem.from_message(msg)
+        self._items[item.seq] = item
+        if self._count is not None and len(self._items) == self._count and set(self._items) == set(range(self._count)):
+            try:
+                self.log.mission = Mission(tuple(self._items[k] for k in range(self._count)))
+            except ValueError:
+                pass
+
+    def build(self) -> FlightLog:
+        """The flight log of everything added so far."""
+        for name, rows in self._rows.items():
+            width = getattr(self.log, name).shape[1]
+            setattr(self.log, name, np.array(rows, dtype=np.float64).reshape(-1, width))
+        return self.log
+
+
+def flightlog_from_messages(messages: Iterable[tuple[float, Any]]) -> FlightLog:
+    """Build a :class:`FlightLog` from ``(t_unix_s, msg)`` pairs."""
+    builder = FlightLogBuilder()
+    for t, msg in messages:
+        builder.add(t, msg)
+    return builder.build()
+
+
+def flightlog_from_tlog(path: str) -> FlightLog:
+    """Read a .tlog file into a :class:`FlightLog`."""
+    from groundstation.mavlink.tlog import read_tlog
+
+    return flightlog_from_messages(read_tlog(path))
+

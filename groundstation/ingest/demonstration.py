@@ -1,0 +1,273 @@
+"""Demonstrations in: CSV files or telemetry logs parsed, checked, resampled to the learning rate.
+
+CSV format: a header row naming the columns (any order, case-insensitive),
+``t,y,z,theta`` required (seconds, metres, radians; theta wrapped or
+unwrapped), ``vy,vz,omega`` optional (all three or none). Lines starting with
+``#`` and blank lines are ignored. Any sample rate and jittered time stamps are
+accepted; time must strictly increase.
+
+Telemetry logs (``.tlog``, as any ground station records them): poses from
+the vehicle's LOCAL_POSITION_NED with the roll of ATTITUDE, or from
+ATT_POS_MOCAP (see :mod:`groundstation.mavlink.telemetry`).
+
+Resampling: theta is unwrapped, the pose is put on a uniform grid at the
+source's median rate, smoothed with a Savitzky-Golay filter (quadratic, window
+``smooth_window_s``), differentiated by the same filter when velocities are
+absent, and sampled at the learning rate (20 Hz by default, as in the paper).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+REQUIRED_COLUMNS = ("t", "y", "z", "theta")
+VELOCITY_COLUMNS = ("vy", "vz", "omega")
+MIN_SAMPLES = 10
+DEFAULT_RATE_HZ = 20.0
+DEFAULT_SMOOTH_WINDOW_S = 0.25
+
+
+class DemoFormatError(ValueError):
+    """A demonstration file that cannot be used; the message names file and line."""
+
+    def __init__(self, path: str | Path, line: int | None, problem: str) -> None:
+        where = f"{path}:{line}" if line is not None else f"{path}"
+        super().__init__(f"{where}: {problem}")
+        self.path = str(path)
+        self.line = line
+        self.problem = problem
+
+
+@dataclass(frozen=True)
+class Demonstration:
+    """Poses and actions of a demonstration on a uniform time grid."""
+
+    t_s: np.ndarray
+    """(N,) sample times, seconds, uniform at ``rate_hz``."""
+    pose: np.ndarray
+    """(N, 3) ``(y_m, z_m, theta_rad)``; theta unwrapped (continuous)."""
+    vel: np.ndarray
+    """(N, 3) ``(vy_m_s, vz_m_s, omega_rad_s)``, the demonstrated actions."""
+    rate_hz: float
+    """Sample rate of this demonstration."""
+    source: str = ""
+    """Where it came from (file path), for messages and reports."""
+
+    def __post_init__(self) -> None:
+        n = self.t_s.shape[0]
+        if self.pose.shape != (n, 3) or self.vel.shape != (n, 3):
+            raise ValueError(f"pose and vel must be ({n}, 3); got {self.pose.shape}, {self.vel.shape}")
+
+    @property
+    def n(self) -> int:
+        """Number of samples (observations)."""
+        return int(self.t_s.shape[0])
+
+    @property
+    def duration_s(self) -> float:
+        """Time from first to last sample."""
+        return float(self.t_s[-1] - self.t_s[0]) if self.n else 0.0
+
+
+@dataclass(frozen=True)
+class RawSamples:
+    """Samples as read from a file, before resampling."""
+
+    t_s: np.ndarray
+    pose: np.ndarray
+    vel: np.ndarray | None
+    source: str
+
+
+def read_csv(path: str | Path) -> RawSamples:
+    """Parse and check a demonstration CSV; raise :class:`DemoFormatError` on any problem."""
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise DemoFormatError(path, None, f"cannot read file: {exc.strerror or exc}") from exc
+    if not data.strip():
+        raise DemoFormatError(path, None, "file is empty")
+    if b"\x00" in data[:65536]:
+        raise DemoFormatError(path, None, "binary file, not a CSV demonstration")
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise DemoFormatError(path, line, "not UTF-8 text (binary file?)") from exc
+    return parse_csv_text(text, str(path))
+
+
+def parse_csv_text(text: str, source: str) -> RawSamples:
+    """Parse demonstration CSV text; ``source`` names it in error messages."""
+    header: list[str] | None = None
+    header_line = 0
+    rows: list[list[str]] = []
+    line_numbers: list[int] = []
+    for number, raw in enumerate(text.splitlines(), start=1):
+        line = raw.strip()
+        if not line or line.startswith("#"):
+            continue
+        fields = [f.strip() for f in line.split(",")]
+        if header is None:
+            header = [f.lower() for f in fields]
+            header_line = number
+            _check_header(header, source, number)
+            continue
+        if len(fields) != len(header):
+            raise DemoFormatError(source, number, f"expected {len(header)} fields, found {len(fields)}")
+        rows.append(fields)
+        line_numbers.append(number)
+    if header is None:
+        raise DemoFormatError(source, None, "file is empty")
+    if len(rows) < MIN_SAMPLES:
+        raise DemoFormatError(
+            source, header_line, f"only {len(rows)} samples; at least {MIN_SAMPLES} are needed"
+        )
+    values = _to_floats(rows, line_numbers, header, source)
+    bad = ~np.isfinite(values)
+    if bad.any():
+        r, c = np.argwhere(bad)[0]
+        raise DemoFormatError(source, line_numbers[r], f"non-finite value {rows[r][c]!r} in column {header[c]!r}")
+    col = {name: values[:, header.index(name)] for name in header if name in REQUIRED_COLUMNS + VELOCITY_COLUMNS}
+    t = col["t"]
+    dt = np.diff(t)
+    if np.any(dt <= 0):
+        r = int(np.argmax(dt <= 0)) + 1
+        raise DemoFormatError(
+            source, line_numbers[r], f"time does not increase ({t[r - 1]:g} s then {t[r]:g} s)"
+        )
+    pose = np.column_stack([col["y"], col["z"], col["theta"]])
+    vel = np.column_stack([col[c] for c in VELOCITY_COLUMNS]) if "vy" in col else None
+    return RawSamples(t_s=t, pose=pose, vel=vel, source=source)
+
+
+def _check_header(header: list[str], source: str, line: int) -> None:
+    missing = [c for c in REQUIRED_COLUMNS if c not in header]
+    if missing:
+        raise DemoFormatError(
+            source, line, f"missing column(s) {', '.join(missing)}; header must name t,y,z,theta"
+        )
+    present = [c for c in VELOCITY_COLUMNS if c in header]
+    if present and len(present) != len(VELOCITY_COLUMNS):
+        raise DemoFormatError(source, line, "columns vy,vz,omega must be given together (or not at all)")
+    dupes = sorted({c for c in header if header.count(c) > 1})
+    if dupes:
+        raise DemoFormatError(source, line, f"duplicate column(s) {', '.join(dupes)}")
+
+
+def _to_floats(rows: list[list[str]], line_numbers: list[int], header: list[str], source: str) -> np.ndarray:
+    try:
+        return np.array(rows, dtype=np.float64)
+    except ValueError:
+        pass
+    for r, fields in enumerate(rows):
+        for c, value in enumerate(fields):
+            try:
+                float(value)
+            except ValueError:
+                raise DemoFormatError(
+                    source, line_numbers[r], f"non-numeric value {value!r} in column {header[c]!r}"
+                ) from None
+    raise AssertionError("unreachable: numpy rejected values that Python accepts")
+
+
+def resample(
+    raw: RawSamples,
+    rate_hz: float = DEFAULT_RATE_HZ,
+    smooth_window_s: float = DEFAULT_SMOOTH_WINDOW_S,
+) -> Demonstration:
+    """Smooth, differentiate (if needed) and resample raw samples to ``rate_hz``."""
+    if rate_hz <= 0:
+        raise ValueError(f"rate must be positive, got {rate_hz}")
+    t = raw.t_s
+    pose = raw.pose.copy()
+    pose[:, 2] = np.unwrap(pose[:, 2])
+    src_dt = float(np.median(np.diff(t)))
+    n_src = int(math.floor((t[-1] - t[0]) / src_dt)) + 1
+    t_src = t[0] + src_dt * np.arange(n_src)
+    pose_u = np.column_stack([np.interp(t_src, t, pose[:, k]) for k in range(3)])
+    window = _savgol_window(smooth_window_s, src_dt, n_src)
+    if window >= 5:
+        pose_s = savgol_filter(pose_u, window, 2, axis=0, mode="interp")
+    else:
+        pose_s = pose_u
+    if raw.vel is None:
+        if window >= 5:
+            vel_s = savgol_filter(pose_u, window, 2, deriv=1, delta=src_dt, axis=0, mode="interp")
+        else:
+            vel_s = np.gradient(pose_u, src_dt, axis=0)
+    else:
+        vel_s = np.column_stack([np.interp(t_src, t, raw.vel[:, k]) for k in range(3)])
+    n_out = int(math.floor((t_src[-1] - t_src[0]) * rate_hz + 1e-9)) + 1
+    t_out = t_src[0] + np.arange(n_out) / rate_hz
+    pose_o = np.column_stack([np.interp(t_out, t_src, pose_s[:, k]) for k in range(3)])
+    vel_o = np.column_stack([np.interp(t_out, t_src, vel_s[:, k]) for k in range(3)])
+    if n_out < MIN_SAMPLES:
+        raise DemoFormatError(
+            raw.source, None, f"{t[-1] - t[0]:.3g} s of data gives only {n_out} samples at {rate_hz:g} Hz"
+        )
+    return Demonstration(t_s=t_out - t_out[0], pose=pose_o, vel=vel_o, rate_hz=rate_hz, source=raw.source)
+
+
+def _savgol_window(window_s: float, dt_s: float, n: int) -> int:
+    w = int(round(window_s / dt_s))
+    w = max(w, 5)
+    if w % 2 == 0:
+        w += 1
+    while w > n:
+        w -= 2
+    return w
+
+
+def read_tlog(path: str | Path) -> RawSamples:
+    """Poses of the vehicle in a telemetry log; raise :class:`DemoFormatError` if there are none."""
+    from groundstation.mavlink import tlog
+    from groundstation.mavlink.link import is_vehicle_heartbeat
+    from groundstation.mavlink.telemetry import POSE_MESSAGES, PoseAssembler, samples_to_arrays
+
+    path = Path(path)
+    vehicle: int | None = None
+    local, mocap = PoseAssembler(), PoseAssembler()
+    local_samples, mocap_samples = [], []
+    try:
+        for _, msg in tlog.read_tlog(path):
+            kind = msg.get_type()
+            if vehicle is None and is_vehicle_heartbeat(msg):
+                vehicle = msg.get_srcSystem()
+            if kind not in POSE_MESSAGES:
+                continue
+            if kind == "ATT_POS_MOCAP":
+                mocap_samples.append(mocap.add(msg))
+            elif vehicle is None or msg.get_srcSystem() == vehicle:
+                sample = local.add(msg)
+                if sample is not None:
+                    local_samples.append(sample)
+    except (OSError, ValueError) as exc:
+        raise DemoFormatError(path, None, f"cannot read telemetry log: {exc}") from exc
+    samples = local_samples or mocap_samples
+    if not samples:
+        raise DemoFormatError(path, None, "no LOCAL_POSITION_NED + ATTITUDE or ATT_POS_MOCAP poses in this log")
+    t, pose, vel = samples_to_arrays(samples)
+    if t.shape[0] < MIN_SAMPLES:
+        raise DemoFormatError(path, None, f"only {t.shape[0]} poses; at least {MIN_SAMPLES} are needed")
+    return RawSamples(t_s=t, pose=pose, vel=vel, source=str(path))
+
+
+def read_raw(path: str | Path) -> RawSamples:
+    """Read a demonstration: ``.tlog`` as a telemetry log, anything else as CSV."""
+    if Path(path).suffix.lower() == ".tlog":
+        return read_tlog(path)
+    return read_csv(path)
+
+
+def load_demonstration(
+    path: str | Path, rate_hz: float = DEFAULT_RATE_HZ, smooth_window_s: float = DEFAULT_SMOOTH_WINDOW_S
+) -> Demonstration:
+    """Read a demonstration file (CSV or .tlog) and resample it to ``rate_hz``."""
+    return resample(read_raw(path), rate_hz=rate_hz, smooth_window_s=smooth_window_s)

@@ -1,0 +1,81 @@
+"""``gcs record``: capture a live demonstration from a vehicle's pose stream into the demonstration CSV.
+
+Rows are written as they arrive, flushed one by one into ``OUT.part`` (so
+nothing recorded is lost if the ground station dies), and the file is renamed
+to ``OUT`` when the recording ends: at the SITL's "carry: finished" message,
+after ``duration_s`` of vehicle time, or on Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from groundstation.mavlink.link import Link, LinkTimeout, mavlink
+from groundstation.mavlink.telemetry import PoseAssembler
+
+HEADER = "t,y,z,theta,vy,vz,omega\n"
+POSE_RATE_HZ = 50.0
+
+
+def record_demonstration(link: Link, out: str | Path, *, duration_s: float | None = None,
+                         until_text: str | None = "carry: finished", progress: Callable[[str], None] = print,
+                         silence_timeout_s: float = 5.0) -> dict:
+    """Record pose samples from the vehicle until told to stop; returns a summary."""
+    out = Path(out)
+    part = out.with_name(out.name + ".part")
+    assembler = PoseAssembler()
+    t0: float | None = None
+    last_t = -1.0
+    samples = 0
+    last_rx = time.monotonic()
+    stopped_by = "interrupt"
+    with open(part, "w", encoding="utf-8") as fh, \
+            link.subscribe({"LOCAL_POSITION_NED", "ATTITUDE", "ATT_POS_MOCAP", "STATUSTEXT"}) as sub:
+        fh.write(HEADER)
+        fh.flush()
+        for msg_id in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE):
+            try:
+                link.set_message_interval(msg_id, POSE_RATE_HZ)
+            except Exception:  # noqa: BLE001 - a vehicle that streams at its own rate is still recordable
+                pass
+        try:
+            while True:
+                msg = sub.get(0.5)
+                if msg is None:
+                    if time.monotonic() - last_rx > silence_timeout_s:
+                        raise LinkTimeout(f"no pose from the vehicle for {silence_timeout_s:g} s "
+                                          f"(recorded so far: {part})")
+                    continue
+                last_rx = time.monotonic()
+                if msg.get_type() == "STATUSTEXT":
+                    text = str(msg.text).rstrip("\x00")
+                    if until_text is not None and text.strip() == until_text and samples:
+                        stopped_by = "vehicle"
+                        break
+                    continue
+                sample = assembler.add(msg)
+                if sample is None:
+                    continue
+                if t0 is None:
+                    t0 = sample.t_s
+                t = sample.t_s - t0
+                if t <= last_t:
+                    continue
+                last_t = t
+                fh.write(f"{t:.4f},{sample.y_m:.5f},{sample.z_m:.5f},{sample.theta_rad:.5f},"
+                         f"{sample.vy_m_s:.5f},{sample.vz_m_s:.5f},{sample.omega_rad_s:.5f}\n")
+                fh.flush()
+                samples += 1
+                if samples % 100 == 0:
+                    progress(f"recording: {samples} samples, {t:.1f} s")
+                if duration_s is not None and t >= duration_s:
+                    stopped_by = "duration"
+                    break
+        except KeyboardInterrupt:
+            stopped_by = "interrupt"
+        os.fsync(fh.fileno())
+    os.replace(part, out)
+    return {"path": str(out), "samples": samples, "duration_s": max(last_t, 0.0), "stopped_by": stopped_by}

@@ -1,0 +1,245 @@
+"""Closed-loop controllers a_CL(s, g) for BNIRL action comparison (ICRA 2013 eq. 9-10).
+
+Each controller is a CasADi function of a pose ``s = (y, z, theta)`` and a
+candidate subgoal ``g = (y, z, theta)`` returning the action
+``a_CL = (vy, vz, omega)`` the controller would take from ``s`` toward ``g``.
+The likelihood needs the weighted squared distance between the demonstrated
+action and ``a_CL``; that distance is built into the same CasADi function so
+the batch evaluation returns ``(N, G)`` numbers and nothing larger.
+
+* ``proportional`` (eq. 10): velocity toward the subgoal, ``a_CL = k (g - s)``
+  with the translational part saturated in norm at ``speed_max`` and the turn
+  rate at ``turn_rate_max``, so a far subgoal does not win by distance alone.
+* ``lqr``: model based. From the observed state (pose ``s`` and velocity
+  ``v``, rotors at the hover thrust of the pose's attitude branch), the CasADi
+  vehicle model of :mod:`vehicle_sim.model.planar` is flown for ``horizon_s`` under an
+  LQR designed on the model's linearisation at the upright or inverted hover
+  (the branch nearest the subgoal's roll), with the position error saturated so
+  that the LQR's cruise speed equals the demonstration's speed scale; ``a_CL``
+  is the translational velocity at the end of the horizon with the roll rate
+  of eq. 10 (a hand-carried demonstration does not tilt to accelerate the way
+  the vehicle must, so the model's roll rate is not compared). A demonstrated action is likely
+  under a subgoal when the controller flying toward it would not have to change
+  that action much.
+
+Roll errors are always wrapped, so theta = pi and theta = -pi + 0.01 are close.
+The action error is normalised per component by the demonstration's own speed
+and turn-rate scales (:class:`ActionScales`), which makes ``alpha``
+dimensionless and the defaults work across demonstrations without tuning.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+import scipy.linalg
+
+from groundstation.learning.casadi_batch import PairEvaluator
+from vehicle_sim.model import planar as vm
+from vehicle_sim.model.angles import wrap_angle_sx
+
+CONTROLLERS = ("proportional", "lqr")
+
+
+@dataclass(frozen=True)
+class ActionScales:
+    """Normalisation of the action error: typical demonstrated speed and turn rate."""
+
+    speed_m_s: float
+    turn_rad_s: float
+
+    @staticmethod
+    def from_velocities(vel: np.ndarray, quantile: float = 0.9) -> ActionScales:
+        """Scales from a demonstration's velocities ``(N, 3)``: a high quantile, floored."""
+        speed = np.hypot(vel[:, 0], vel[:, 1])
+        return ActionScales(
+            speed_m_s=max(0.1, float(np.quantile(speed, quantile))),
+            turn_rad_s=max(0.5, float(np.quantile(np.abs(vel[:, 2]), quantile))),
+        )
+
+
+@dataclass(frozen=True)
+class ProportionalGains:
+    """Gains of the eq. 10 controller; saturation limits come from :class:`ActionScales`."""
+
+    position_gain_1_s: float = 4.0
+    roll_gain_1_s: float = 3.0
+
+
+@dataclass(frozen=True)
+class LqrSettings:
+    """Horizon, step and weights of the model-based LQR controller."""
+
+    horizon_s: float = 0.5
+    step_s: float = 0.025
+    position_weight_m: float = 0.3
+    roll_weight_rad: float = 0.5
+    speed_weight_m_s: float = 1.0
+    rate_weight_rad_s: float = 4.0
+    thrust_weight_n: float = 4.0
+
+
+def _normalised_sq_error(a_obs: ca.SX, a_cl: ca.SX, speed_scale: ca.SX, turn_scale: ca.SX) -> ca.SX:
+    return (
+        ((a_obs[0] - a_cl[0]) / speed_scale) ** 2
+        + ((a_obs[1] - a_cl[1]) / speed_scale) ** 2
+        + ((a_obs[2] - a_cl[2]) / turn_scale) ** 2
+    )
+
+
+@lru_cache(maxsize=4)
+def proportional_functions() -> tuple[ca.Function, ca.Function]:
+    """``(action(s, v, g, p), pair(s, a, g, p))`` with ``p = (k_pos, k_roll, speed, turn)``."""
+    s = ca.SX.sym("s", 3)
+    v0 = ca.SX.sym("v", 3)
+    g = ca.SX.sym("g", 3)
+    a = ca.SX.sym("a", 3)
+    p = ca.SX.sym("p", 4)
+    k_pos, k_roll, speed, turn = p[0], p[1], p[2], p[3]
+    d = g[:2] - s[:2]
+    dist = ca.sqrt(ca.sumsqr(d) + 1e-18)
+    v = d * ca.fmin(k_pos, speed / dist)
+    omega = ca.fmin(ca.fmax(k_roll * wrap_angle_sx(g[2] - s[2]), -turn), turn)
+    a_cl = ca.vertcat(v, omega)
+    action = ca.Function("p_action", [s, v0, g, p], [a_cl], ["s", "v", "g", "p"], ["a_cl"])
+    pair = ca.Function(
+        "p_pair", [s, a, g, p], [_normalised_sq_error(a, a_cl, speed, turn)], ["s", "a", "g", "p"], ["d2"]
+    )
+    return action, pair
+
+
+def lqr_gain(inverted: bool, settings: LqrSettings, params: vm.VehicleParams) -> np.ndarray:
+    """LQR gain (2 x 8) from the CasADi linearisation at the upright or inverted hover."""
+    x_eq = vm.hover_state(0.0, 0.0, inverted=inverted, p=params)
+    u_eq = x_eq[vm.IT1 : vm.IT2 + 1].copy()
+    a_mat, b_mat = vm.linearize(x_eq, u_eq, params)
+    q = np.diag(
+        1.0
+        / np.array(
+            [
+                settings.position_weight_m,
+                settings.position_weight_m,
+                settings.roll_weight_rad,
+                settings.speed_weight_m_s,
+                settings.speed_weight_m_s,
+                settings.rate_weight_rad_s,
+                settings.thrust_weight_n,
+                settings.thrust_weight_n,
+            ]
+        )
+        ** 2
+    )
+    r = np.diag(1.0 / np.array([settings.thrust_weight_n, settings.thrust_weight_n]) ** 2)
+    p_mat = scipy.linalg.solve_continuous_are(a_mat, b_mat, q, r)
+    return np.linalg.solve(r, b_mat.T @ p_mat)
+
+
+@lru_cache(maxsize=4)
+def lqr_functions(
+    settings: LqrSettings = LqrSettings(), params: vm.VehicleParams = vm.DEFAULT_PARAMS
+) -> tuple[ca.Function, ca.Function]:
+    """``(action(s, v, g, p), pair(s, a, g, p))`` with ``p = (unused, k_roll, speed, turn)``."""
+    s = ca.SX.sym("s", 3)
+    g = ca.SX.sym("g", 3)
+    a = ca.SX.sym("a", 3)
+    p = ca.SX.sym("p", 4)
+    gain_up = lqr_gain(False, settings, params)
+    k_up = ca.DM(gain_up)
+    k_inv = ca.DM(lqr_gain(True, settings, params))
+    # steady cruise speed of the LQR is (position gain / speed gain) x position error
+    carrot = p[2] * abs(gain_up[0, 3] / gain_up[0, 0])
+    hover = params.hover_thrust_n / 2.0
+    goal_inverted = ca.cos(g[2]) < 0
+    gain = ca.if_else(goal_inverted, k_inv, k_up)
+    theta_ref = ca.if_else(goal_inverted, math.pi, 0.0)
+    thrust_ref = ca.if_else(goal_inverted, -hover, hover)
+    thrust0 = ca.if_else(ca.cos(s[2]) < 0, -hover, hover)
+    x = ca.vertcat(s[0], s[1], s[2], a[0], a[1], a[2], thrust0, thrust0)
+    n_steps = max(1, round(settings.horizon_s / settings.step_s))
+    dt = settings.horizon_s / n_steps
+    for _ in range(n_steps):
+        e_pos = x[0:2] - g[0:2]
+        e_norm = ca.sqrt(ca.sumsqr(e_pos) + 1e-18)
+        e_pos = e_pos * ca.fmin(1.0, carrot / e_norm)
+        err = ca.vertcat(
+            e_pos,
+            wrap_angle_sx(x[2] - theta_ref),
+            x[3],
+            x[4],
+            x[5],
+            x[6] - thrust_ref,
+            x[7] - thrust_ref,
+        )
+        u = ca.vertcat(thrust_ref, thrust_ref) - ca.mtimes(gain, err)
+        x = vm.rk4_expr(x, u, params, dt)
+    # A hand-carried demonstration does not tilt to accelerate as the vehicle must, so the
+    # roll rate the model needs for translation is not compared; roll follows eq. 10.
+    omega = ca.fmin(ca.fmax(p[1] * wrap_angle_sx(g[2] - s[2]), -p[3]), p[3])
+    a_cl = ca.vertcat(x[vm.IVY], x[vm.IVZ], omega)
+    action = ca.Function("l_action", [s, a, g, p], [a_cl], ["s", "v", "g", "p"], ["a_cl"])
+    pair = ca.Function(
+        "l_pair", [s, a, g, p], [_normalised_sq_error(a, a_cl, p[2], p[3])], ["s", "a", "g", "p"], ["d2"]
+    )
+    return action, pair
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """Which controller, with which gains; enough to rebuild it anywhere."""
+
+    name: str = "proportional"
+    gains: ProportionalGains = ProportionalGains()
+    lqr: LqrSettings = LqrSettings()
+
+    def __post_init__(self) -> None:
+        if self.name not in CONTROLLERS:
+            raise ValueError(f"unknown controller {self.name!r}; choose one of {', '.join(CONTROLLERS)}")
+
+    def functions(self) -> tuple[ca.Function, ca.Function]:
+        """CasADi ``(action, pair)`` functions of this controller."""
+        if self.name == "proportional":
+            return proportional_functions()
+        return lqr_functions(self.lqr)
+
+    def parameters(self, scales: ActionScales) -> np.ndarray:
+        """Numeric parameter vector ``p`` for the CasADi functions."""
+        return np.array(
+            [self.gains.position_gain_1_s, self.gains.roll_gain_1_s, scales.speed_m_s, scales.turn_rad_s]
+        )
+
+
+@lru_cache(maxsize=8)
+def _evaluator(spec: ControllerSpec, backend: str) -> PairEvaluator:
+    return PairEvaluator(spec.functions()[1], backend=backend)
+
+
+def action_sq_distances(
+    spec: ControllerSpec,
+    poses: np.ndarray,
+    actions: np.ndarray,
+    candidates: np.ndarray,
+    scales: ActionScales,
+    backend: str = "auto",
+    chunk_rows: int = 4096,
+) -> np.ndarray:
+    """``d2[i, k]`` = normalised ``||a_i - a_CL(s_i, g_k)||^2`` for all pairs, shape ``(N, G)``."""
+    evaluator = _evaluator(spec, backend)
+    p = spec.parameters(scales)
+    n = poses.shape[0]
+    out = np.empty((n, candidates.shape[0]))
+    for start in range(0, n, chunk_rows):
+        stop = min(n, start + chunk_rows)
+        out[start:stop] = evaluator(poses[start:stop], actions[start:stop], candidates, p)
+    return out
+
+
+def controller_action(
+    spec: ControllerSpec, pose: np.ndarray, vel: np.ndarray, goal: np.ndarray, scales: ActionScales
+) -> np.ndarray:
+    """``a_CL(s, g)`` from pose ``s`` moving at ``vel``, as a numpy ``(3,)`` array (tests, plots)."""
+    action = spec.functions()[0]
+    return np.asarray(action(pose, vel, goal, spec.parameters(scales))).ravel()

@@ -1,0 +1,62 @@
+"""Candidate reduction and post-processing of the posterior mode."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from groundstation.learning.candidates import reduce_candidates
+from groundstation.learning.subgoals import SubgoalSettings, postprocess
+
+
+def test_candidates_are_observed_poses_one_per_cell():
+    rng = np.random.default_rng(0)
+    pose = np.column_stack([rng.uniform(-1, 1, 3000), rng.uniform(0, 2, 3000), rng.uniform(-4, 4, 3000)])
+    c = reduce_candidates(pose, position_res_m=0.25, roll_res_rad=math.pi / 2, max_candidates=10_000)
+    np.testing.assert_allclose(c.pose[:, :2], pose[c.index, :2])
+    np.testing.assert_allclose(np.cos(c.pose[:, 2]), np.cos(pose[c.index, 2]), atol=1e-12)
+    assert np.all(np.abs(c.pose[:, 2]) <= math.pi)
+    cells = {(math.floor(p[0] / 0.25), math.floor(p[1] / 0.25), math.floor((p[2] + math.pi) / (math.pi / 2)))
+             for p in c.pose}
+    assert len(cells) == c.g  # one representative per occupied cell
+    assert c.g <= 8 * 8 * 4
+
+
+def test_candidate_count_is_bounded_by_coarsening():
+    rng = np.random.default_rng(1)
+    pose = np.column_stack([rng.uniform(-5, 5, 20000), rng.uniform(0, 5, 20000), np.zeros(20000)])
+    c = reduce_candidates(pose, max_candidates=300)
+    assert c.g <= 300
+    assert c.position_res_m > 0.05
+
+
+def _labels(runs):
+    return np.concatenate([np.full(n, lab) for lab, n in runs])
+
+
+def test_postprocess_merges_drops_orders_and_ignores_flicker():
+    cand = np.array([[0.0, 1.0, 0.0], [1.0, 1.0, 0.0], [0.05, 1.02, 0.1], [3.0, 3.0, 0.0], [1.0, 1.0, math.pi]])
+    # partitions 0..4 with subgoals 1, 0, 2, 3, 4 (partition 2 ~ partition 1's subgoal: merge)
+    part_cand = np.array([1, 0, 2, 3, 4])
+    labels = _labels([(1, 40), (0, 40), (3, 2), (2, 30), (0, 5), (4, 30), (1, 40)])
+    res = postprocess(labels, part_cand, cand, rate_hz=20.0,
+                      settings=SubgoalSettings(min_support=0.03, min_visit_s=0.5))
+    # partition 3 (support 2/187) is dropped; partition 2 merges into partition 1 (subgoal A);
+    # the 5-sample run of partition 0 (subgoal B) is flicker and not a visit
+    poses = [(round(s.y_m, 2), round(s.z_m, 2), round(s.theta_rad, 2)) for s in res.subgoals]
+    assert poses == [(0.0, 1.0, 0.0), (1.0, 1.0, 0.0), (1.0, 1.0, round(math.pi, 2))]  # (-pi, pi]
+    assert res.sequence == (0, 1, 0, 2, 0)
+    assert res.observation_subgoal[80] == -1
+    assert res.observation_subgoal[90] == 0
+    assert sum(s.support for s in res.subgoals) == pytest.approx(1 - 2 / len(labels))
+    assert res.subgoals[0].support == pytest.approx(110 / len(labels))
+    assert res.subgoals[1].support == pytest.approx(45 / len(labels))
+
+
+def test_inverted_subgoals_near_plus_and_minus_pi_merge():
+    cand = np.array([[0.0, 2.0, math.pi - 0.05], [0.0, 2.0, -math.pi + 0.05]])
+    res = postprocess(_labels([(0, 20), (1, 20)]), np.array([0, 1]), cand, rate_hz=20.0)
+    assert len(res.subgoals) == 1
+    assert res.sequence == (0,)

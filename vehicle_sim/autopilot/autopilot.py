@@ -1,0 +1,593 @@
+"""The SITL autopilot: ArduCopter-numbered flight modes, arming, fence, mission execution.
+
+Runs at 50 Hz of sim time between physics blocks and produces the inner
+loops' setpoint (through :class:`vehicle_sim.autopilot.guidance.Guidance`). It talks to
+the MAVLink side only through method calls that return MAV_RESULT values and
+through ``events`` (status texts, reached items, mission-current changes) the
+endpoint drains and broadcasts.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from vehicle_sim.autopilot import guidance as gd
+from vehicle_sim.autopilot import mission_exec as mx
+from vehicle_sim.autopilot.params import ParamStore
+from vehicle_sim.model.angles import wrap_angle
+from vehicle_sim.model.geodesy import Home
+from vehicle_sim.model.mission_item import (
+    CMD_DO_CHANGE_SPEED,
+    CMD_DO_JUMP,
+    CMD_NAV_ATTITUDE_TIME,
+    CMD_NAV_LAND,
+    CMD_NAV_LOITER_TIME,
+    CMD_NAV_LOITER_UNLIM,
+    CMD_NAV_RETURN_TO_LAUNCH,
+    CMD_NAV_TAKEOFF,
+    CMD_NAV_WAYPOINT,
+    MissionItem,
+)
+from vehicle_sim.model.planar import ITHETA, IVY, IVZ, IY, IZ
+
+AUTO, GUIDED, LOITER, RTL, LAND = 3, 4, 5, 6, 9
+MODE_NAMES = {AUTO: "AUTO", GUIDED: "GUIDED", LOITER: "LOITER", RTL: "RTL", LAND: "LAND"}
+ARMABLE_MODES = frozenset({AUTO, GUIDED, LOITER})
+HOVERABLE_ROLL_RAD = math.radians(10.0)
+"""CMD_NAV_ATTITUDE_TIME with a roll this close to upright or inverted (and climb rate 0) holds position there."""
+AUTOPILOT_MODES = frozenset({AUTO, GUIDED, RTL, LAND})
+"""Modes that set MAV_MODE_FLAG_GUIDED_ENABLED in the heartbeat, as ArduCopter does."""
+FORCE_MAGIC = (21196.0, 2989.0)
+"""COMPONENT_ARM_DISARM param2 values that force (MAVLink spec / ArduPilot)."""
+
+ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
+DENIED = mavlink.MAV_RESULT_DENIED
+FAILED = mavlink.MAV_RESULT_FAILED
+TEMPORARILY_REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+
+TOUCHDOWN_S = 0.3
+"""Time on the floor during a landing before touchdown is declared (then disarm)."""
+GUIDED_VEL_TIMEOUT_S = 3.0
+"""A GUIDED velocity target expires after this long without a new one (ArduCopter: 3 s)."""
+LEVEL_LIMIT_RAD = math.radians(30.0)
+
+
+@dataclass(frozen=True)
+class StatusText:
+    """A STATUSTEXT to broadcast."""
+
+    severity: int
+    text: str
+
+
+@dataclass(frozen=True)
+class ItemReached:
+    """A MISSION_ITEM_REACHED to broadcast."""
+
+    seq: int
+
+
+@dataclass(frozen=True)
+class MissionCurrentChanged:
+    """MISSION_CURRENT should be broadcast now."""
+
+
+class Autopilot:
+    """Flight modes, arming, fence and the mission executor; outputs the setpoint vector."""
+
+    def __init__(self, params: ParamStore, home: Home, carried: bool = False) -> None:
+        self.params = params
+        self.home = home
+        self.carried = carried
+        self.mode = LOITER
+        self.armed = False
+        self.mission = mx.Mission()
+        self.events: list[object] = []
+        self.guidance = gd.Guidance(math.radians(params["FLIP_RATE"]))
+        self.t_s = 0.0
+        self.x = np.zeros(8)
+        self.on_ground = True
+        self._ground_since: float | None = 0.0
+        self._armed_landed_since: float | None = None
+        self.hold_y = 0.0
+        self.hold_z = 0.0
+        self.taking_off_to: float | None = None
+        self.guided_vel: tuple[float, float, float] | None = None  # vy, vz, expiry
+        self.rtl_phase = ""
+        self.rtl_z = 0.0
+        self.land_y = 0.0
+        self.speed_h_m_s: float | None = None  # CMD_DO_CHANGE_SPEED overrides
+        self.speed_up_m_s: float | None = None
+        self.speed_dn_m_s: float | None = None
+        self.run: mx.ItemRun | None = None
+        self.fence_breached = False
+        self.landed_state = mavlink.MAV_LANDED_STATE_ON_GROUND
+        self.collective_n = 0.0
+
+    # ----- helpers -------------------------------------------------------------------------
+    def say(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> None:
+        """Queue a STATUSTEXT (truncated to the 50-character field)."""
+        self.events.append(StatusText(severity, text[:50]))
+
+    def _mc_changed(self) -> None:
+        self.events.append(MissionCurrentChanged())
+
+    @property
+    def wp_radius_m(self) -> float:
+        return self.params["WPNAV_RADIUS"] / 100.0
+
+    def _speeds(self) -> tuple[float, float, float]:
+        h = self.speed_h_m_s if self.speed_h_m_s is not None else self.params["WPNAV_SPEED"] / 100.0
+        up = self.speed_up_m_s if self.speed_up_m_s is not None else self.params["WPNAV_SPEED_UP"] / 100.0
+        dn = self.speed_dn_m_s if self.speed_dn_m_s is not None else self.params["WPNAV_SPEED_DN"] / 100.0
+        return h, up, dn
+
+    def _pos(self, y: float, z: float, branch: float = 0.0) -> gd.Goal:
+        h, up, dn = self._speeds()
+        return gd.Goal(gd.POS, y_m=y, z_m=z, branch_rad=branch, v_h_m_s=h, v_up_m_s=up, v_dn_m_s=dn)
+
+    def _land_goal(self, y: float) -> gd.Goal:
+        h, up, dn = self._speeds()
+        rate = self.params["LAND_SPEED"] / 100.0
+        return gd.Goal(gd.LAND, y_m=y, climb_m_s=rate, v_h_m_s=h, v_up_m_s=up, v_dn_m_s=rate)
+
+    def _capture_hold(self) -> None:
+        self.hold_y, self.hold_z = float(self.x[IY]), float(self.x[IZ])
+
+    @property
+    def flying(self) -> bool:
+        return self.armed and not self.on_ground
+
+    def fence_violation(self) -> str:
+        """Which fence the vehicle is outside ("" if inside or the fence is off)."""
+        if not self.params["FENCE_ENABLE"]:
+            return ""
+        ftype = int(self.params["FENCE_TYPE"])
+        if ftype & 1 and self.x[IZ] > self.params["FENCE_ALT_MAX"]:
+            return "altitude"
+        if ftype & 2 and abs(self.x[IY]) > self.params["FENCE_RADIUS"]:
+            return "circle"
+        return ""
+
+    def prearm_failure(self) -> str:
+        """The first failing pre-arm check, or "" when the vehicle may arm."""
+        if self.mode not in ARMABLE_MODES:
+            return f"Arm: Mode {MODE_NAMES.get(self.mode, self.mode)} not armable"
+        if self.mode == AUTO and not int(self.params["AUTO_OPTIONS"]) & 1:
+            return "Arm: Mode AUTO not armable (AUTO_OPTIONS)"
+        if self.mode == AUTO and self.mission.n_flight == 0:
+            return "PreArm: Mission empty"
+        if not self.on_ground:
+            return "Arm: not landed"
+        if abs(float(wrap_angle(self.x[ITHETA]))) > LEVEL_LIMIT_RAD:
+            return "PreArm: not level"
+        fence = self.fence_violation()
+        if fence:
+            return f"PreArm: outside {fence} fence"
+        return ""
+
+    # ----- commands from the ground station ------------------------------------------------
+    def set_mode(self, mode: int) -> int:
+        """Switch flight mode (DO_SET_MODE / SET_MODE); MAV_RESULT."""
+        if mode not in MODE_NAMES:
+            self.say(f"Unknown mode {mode}", mavlink.MAV_SEVERITY_WARNING)
+            return DENIED
+        if mode == AUTO and self.mission.n_flight == 0:
+            self.say("Mode change to AUTO failed: no mission", mavlink.MAV_SEVERITY_WARNING)
+            return FAILED
+        if mode == self.mode:
+            return ACCEPTED  # re-selecting the current mode changes nothing (ArduCopter)
+        if self.carried and mode not in (LOITER, GUIDED):
+            self.say("Mode change refused: vehicle is carried", mavlink.MAV_SEVERITY_WARNING)
+            return FAILED
+        self._enter_mode(mode)
+        return ACCEPTED
+
+    def _enter_mode(self, mode: int) -> None:
+        old = self.mode
+        if old == AUTO and mode != AUTO and self.mission.state == mx.ACTIVE:
+            self.mission.state = mx.PAUSED
+            self._mc_changed()
+        self.mode = mode
+        self.taking_off_to = None if mode != GUIDED else self.taking_off_to
+        self.guided_vel = None
+        self._capture_hold()
+        if mode == RTL:
+            self.rtl_phase = "climb"
+            self.rtl_z = max(float(self.x[IZ]), self.params["RTL_ALT"] / 100.0)
+        elif mode == LAND:
+            self.land_y = float(self.x[IY])
+        elif mode == AUTO and self.armed:
+            self._mission_start_or_resume()
+        if mode != old:
+            self.say(f"Mode {MODE_NAMES[mode]}")
+
+    def arm(self, force: bool = False) -> int:
+        """COMPONENT_ARM_DISARM p1 = 1; MAV_RESULT (pre-arm failures are explained in a STATUSTEXT)."""
+        if self.armed:
+            return ACCEPTED
+        if self.carried:
+            self.say("PreArm: vehicle is carried (--carry)", mavlink.MAV_SEVERITY_CRITICAL)
+            return FAILED
+        reason = self.prearm_failure() if self.params["ARMING_CHECK"] else ""
+        if reason and not force:
+            self.say(reason, mavlink.MAV_SEVERITY_CRITICAL)
+            return FAILED
+        self.armed = True
+        self._armed_landed_since = self.t_s
+        self._capture_hold()
+        self.say("Arming motors")
+        if self.mode == AUTO and int(self.params["AUTO_OPTIONS"]) & 2:
+            self._mission_start_or_resume()
+        return ACCEPTED
+
+    def disarm(self, force: bool = False, reason: str = "") -> int:
+        """COMPONENT_ARM_DISARM p1 = 0; refused in the air unless forced."""
+        if not self.armed:
+            return ACCEPTED
+        if not self.on_ground and not force:
+            self.say("Disarm refused: in the air (use force)", mavlink.MAV_SEVERITY_WARNING)
+            return FAILED
+        self.armed = False
+        self.taking_off_to = None
+        self.say(f"Disarming motors{': ' + reason if reason else ''}")
+        if self.mission.state == mx.ACTIVE:
+            self.mission.state = mx.PAUSED if self.mission.current <= self.mission.n_flight else mx.COMPLETE
+            self._mc_changed()
+        return ACCEPTED
+
+    def takeoff(self, alt_m: float) -> int:
+        """MAV_CMD_NAV_TAKEOFF as a command: GUIDED, armed, landed; climb to ``alt_m`` above home."""
+        if not math.isfinite(alt_m) or alt_m <= 0.0:
+            return DENIED
+        if self.params["FENCE_ENABLE"] and int(self.params["FENCE_TYPE"]) & 1 and alt_m > self.params["FENCE_ALT_MAX"]:
+            self.say("Takeoff: altitude above fence", mavlink.MAV_SEVERITY_WARNING)
+            return DENIED
+        if self.mode != GUIDED or not self.armed or not self.on_ground:
+            self.say("Takeoff: needs GUIDED, armed, landed", mavlink.MAV_SEVERITY_WARNING)
+            return FAILED
+        self.taking_off_to = alt_m
+        self.hold_y, self.hold_z = float(self.x[IY]), alt_m
+        return ACCEPTED
+
+    def guided_position(self, y_m: float | None, z_m: float | None) -> bool:
+        """A GUIDED position target (None keeps that axis); only in GUIDED and flying."""
+        if self.mode != GUIDED or not self.flying:
+            return False
+        if y_m is not None:
+            self.hold_y = y_m
+        if z_m is not None:
+            self.hold_z = z_m
+        self.taking_off_to = None
+        self.guided_vel = None
+        return True
+
+    def guided_velocity(self, vy_m_s: float, vz_m_s: float) -> bool:
+        """A GUIDED velocity target, held for GUIDED_VEL_TIMEOUT_S."""
+        if self.mode != GUIDED or not self.flying:
+            return False
+        self.guided_vel = (vy_m_s, vz_m_s, self.t_s + GUIDED_VEL_TIMEOUT_S)
+        self.taking_off_to = None
+        return True
+
+    def change_speed(self, speed_type: float, speed_m_s: float) -> int:
+        """CMD_DO_CHANGE_SPEED: p1 type (0/1 horizontal, 2 climb, 3 descent), p2 m/s (-1 keep, -2 default)."""
+        kind = int(speed_type) if math.isfinite(speed_type) else 1
+        if kind not in (0, 1, 2, 3) or not math.isfinite(speed_m_s):
+            return DENIED
+        if speed_m_s == -1.0:
+            return ACCEPTED
+        value = None if speed_m_s == -2.0 else speed_m_s
+        if value is not None and value <= 0.0:
+            return DENIED
+        if value is not None:
+            value = min(value, 5.0)
+        if kind in (0, 1):
+            self.speed_h_m_s = value
+        elif kind == 2:
+            self.speed_up_m_s = value
+        else:
+            self.speed_dn_m_s = value
+        return ACCEPTED
+
+    def mission_start(self, first: int) -> int:
+        """MAV_CMD_MISSION_START: AUTO from ``first`` (0 = current), starts now if armed."""
+        if self.mission.n_flight == 0:
+            self.say("Mission start failed: no mission", mavlink.MAV_SEVERITY_WARNING)
+            return FAILED
+        if first > self.mission.n_flight or first < 0:
+            return DENIED
+        if self.mode != AUTO:
+            result = self.set_mode(AUTO)
+            if result != ACCEPTED:
+                return result
+        if first >= 1:
+            self.mission.current = first
+        if self.mission.state == mx.COMPLETE:
+            self.mission.current = first if first >= 1 else 1
+            self.mission.state = mx.NOT_STARTED
+        if self.armed:
+            self._begin_item(self.mission.current)
+            self.mission.state = mx.ACTIVE
+        self._mc_changed()
+        return ACCEPTED
+
+    def set_current(self, seq: int, reset: bool = False) -> bool:
+        """DO_SET_MISSION_CURRENT / MISSION_SET_CURRENT; does not change mode."""
+        m = self.mission
+        if m.n_flight == 0 or seq > m.n_flight or seq < -1:
+            self.say(f"Set current: no item {seq}", mavlink.MAV_SEVERITY_WARNING)
+            return False
+        if reset:
+            m.reset_jumps()
+        if seq >= 0:
+            m.current = max(1, seq)
+        if m.state == mx.COMPLETE:
+            m.state = mx.NOT_STARTED
+        if self.mode == AUTO and self.armed:
+            m.state = mx.ACTIVE
+            self._begin_item(m.current)
+        self._mc_changed()
+        return True
+
+    def new_mission(self, items: tuple[MissionItem, ...], plan_id: int) -> None:
+        """A mission upload was accepted (or the mission cleared): swap it in."""
+        running = self.mode == AUTO and self.armed and self.mission.state == mx.ACTIVE
+        self.mission.replace(items, plan_id)
+        self.run = None
+        if running and self.mission.n_flight > 0:
+            self.mission.state = mx.ACTIVE
+            self._begin_item(1)
+        elif running:
+            self._enter_mode(LOITER)
+        self._mc_changed()
+
+    def can_clear_mission(self) -> bool:
+        """ArduPilot refuses to clear the mission while flying it in AUTO."""
+        return not (self.mode == AUTO and self.armed and self.mission.state == mx.ACTIVE)
+
+    # ----- mission execution ---------------------------------------------------------------
+    def _mission_start_or_resume(self) -> None:
+        m = self.mission
+        if m.n_flight == 0:
+            return
+        if m.state == mx.COMPLETE:
+            m.current = 1
+            m.reset_jumps()
+        m.current = max(1, m.current)
+        m.state = mx.ACTIVE
+        self._begin_item(m.current)
+        self._mc_changed()
+
+    def _begin_item(self, seq: int) -> None:
+        item = self.mission.items[seq]
+        self.run = mx.start_item(item, self.t_s, float(self.x[IY]), float(self.x[IZ]), self.home)
+        if item.command == CMD_NAV_RETURN_TO_LAUNCH:
+            self.rtl_phase = "climb"
+            self.rtl_z = max(float(self.x[IZ]), self.params["RTL_ALT"] / 100.0)
+
+    def _complete_item(self) -> None:
+        """Report the current item reached and move on (running DO items at once)."""
+        m = self.mission
+        self.events.append(ItemReached(m.current))
+        self.say(f"Reached command #{m.current}")
+        self._advance(m.current + 1)
+
+    def _advance(self, seq: int) -> None:
+        m = self.mission
+        guard = 0
+        while seq <= m.n_flight and guard < 4 * (m.n_flight + 1):
+            guard += 1
+            item = m.items[seq]
+            if item.command == CMD_DO_CHANGE_SPEED:
+                self.change_speed(item.param1, item.param2)
+            elif item.command == CMD_DO_JUMP:
+                left = m.jumps_left.get(seq, 0)
+                if left != 0:
+                    if left > 0:
+                        m.jumps_left[seq] = left - 1
+                    m.current = seq
+                    self.events.append(ItemReached(seq))
+                    seq = int(item.param1)
+                    continue
+            else:
+                m.current = seq
+                if not self.armed:
+                    m.state = mx.PAUSED
+                else:
+                    self._begin_item(seq)
+                self._mc_changed()
+                return
+            m.current = seq
+            self.events.append(ItemReached(seq))
+            seq += 1
+        m.current = m.n_flight
+        m.state = mx.COMPLETE
+        self.run = None
+        self._capture_hold()
+        self.say("Mission complete")
+        self._mc_changed()
+
+    def _mission_goal(self) -> gd.Goal:
+        m, run = self.mission, self.run
+        if m.state != mx.ACTIVE or run is None:
+            return self._hold_goal()
+        item = m.items[m.current]
+        y, z = float(self.x[IY]), float(self.x[IZ])
+        cmd = item.command
+        if cmd in (CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME, CMD_NAV_LOITER_UNLIM):
+            radius = mx.acceptance_radius_m(item, self.wp_radius_m)
+            if run.reached_t_s is None and math.hypot(run.y_m - y, run.z_m - z) <= radius:
+                run.reached_t_s = self.t_s
+            if cmd != CMD_NAV_LOITER_UNLIM and run.reached_t_s is not None and self.t_s - run.reached_t_s >= mx.hold_time_s(item) - 1e-9:
+                self._complete_item()
+                return self._mission_goal()
+            return self._pos(run.y_m, run.z_m)
+        if cmd == CMD_NAV_TAKEOFF:
+            if z >= run.z_m - self.wp_radius_m:
+                self._complete_item()
+                return self._mission_goal()
+            return self._pos(run.start_y_m, run.z_m)
+        if cmd == CMD_NAV_LAND:
+            if run.phase == "approach":
+                if abs(run.y_m - y) <= self.wp_radius_m:
+                    run.phase = "descend"
+                else:
+                    return self._pos(run.y_m, run.start_z_m)
+            return self._land_goal(run.y_m)
+        if cmd == CMD_NAV_RETURN_TO_LAUNCH:
+            return self._rtl_goal()
+        if cmd == CMD_NAV_ATTITUDE_TIME:
+            if self.t_s - run.start_t_s >= mx.hold_time_s(item) - 1e-9:
+                self._complete_item()
+                return self._mission_goal()
+            h, up, dn = self._speeds()
+            climb = float(item.x)
+            roll = math.radians(item.param2)
+            branch = math.pi if math.cos(roll) < 0 else 0.0
+            if climb == 0.0 and abs(math.remainder(roll - branch, 2 * math.pi)) <= HOVERABLE_ROLL_RAD:
+                # a roll the vehicle can hover at (upright or inverted): hold the entry point on that branch
+                return gd.Goal(gd.POS, y_m=run.start_y_m, z_m=run.start_z_m, branch_rad=branch,
+                               prefer_sign=1.0 if roll > 0 else -1.0, v_h_m_s=h, v_up_m_s=up, v_dn_m_s=dn)
+            return gd.Goal(gd.ATT, z_m=run.start_z_m, roll_rad=roll, hold_alt=climb == 0.0,
+                           climb_m_s=climb, v_h_m_s=h, v_up_m_s=max(up, abs(climb)), v_dn_m_s=max(dn, abs(climb)))
+        return self._hold_goal()
+
+    # ----- modes ---------------------------------------------------------------------------
+    def _hold_goal(self) -> gd.Goal:
+        if self.on_ground and self.taking_off_to is None:
+            return gd.Goal(gd.IDLE)
+        return self._pos(self.hold_y, self.hold_z)
+
+    def _rtl_goal(self) -> gd.Goal:
+        y, z = float(self.x[IY]), float(self.x[IZ])
+        if self.rtl_phase == "climb":
+            if z >= self.rtl_z - self.wp_radius_m:
+                self.rtl_phase = "return"
+            else:
+                return self._pos(self.hold_y, self.rtl_z)
+        if self.rtl_phase == "return":
+            if abs(y) <= self.wp_radius_m:
+                self.rtl_phase = "land"
+            else:
+                return self._pos(0.0, self.rtl_z)
+        return self._land_goal(0.0)
+
+    def _mode_goal(self) -> gd.Goal:
+        if self.mode == GUIDED:
+            if self.taking_off_to is not None and self.x[IZ] >= self.taking_off_to - self.wp_radius_m:
+                self.taking_off_to = None
+            if self.guided_vel is not None:
+                vy, vz, expiry = self.guided_vel
+                if self.t_s <= expiry:
+                    h, up, dn = self._speeds()
+                    return gd.Goal(gd.VEL, vy_m_s=vy, climb_m_s=vz, v_h_m_s=max(h, abs(vy)), v_up_m_s=max(up, vz), v_dn_m_s=max(dn, -vz))
+                self.guided_vel = None
+                self._capture_hold()
+            return self._hold_goal()
+        if self.mode == LOITER:
+            return self._hold_goal()
+        if self.mode == RTL:
+            if self.on_ground and self.rtl_phase == "climb":
+                return gd.Goal(gd.IDLE)
+            return self._rtl_goal()
+        if self.mode == LAND:
+            return self._land_goal(self.land_y)
+        return self._mission_goal()
+
+    def _is_landing(self) -> bool:
+        if self.mode == LAND or (self.mode == RTL and self.rtl_phase == "land"):
+            return True
+        if self.mode == RTL and self.on_ground:
+            return True
+        if self.mode == AUTO and self.mission.state == mx.ACTIVE and self.run is not None:
+            cmd = self.mission.items[self.mission.current].command
+            return (cmd == CMD_NAV_LAND and self.run.phase == "descend") or (cmd == CMD_NAV_RETURN_TO_LAUNCH and self.rtl_phase == "land")
+        return False
+
+    # ----- the 50 Hz tick ------------------------------------------------------------------
+    def tick(self, t_s: float, x: np.ndarray, on_ground: bool, dt_s: float) -> np.ndarray:
+        """Advance the autopilot to ``t_s`` with state ``x``; returns the setpoint for the next block."""
+        self.t_s, self.x, self.on_ground = t_s, x, on_ground
+        if on_ground:
+            if self._ground_since is None:
+                self._ground_since = t_s
+        else:
+            self._ground_since = None
+            self._armed_landed_since = None
+        self.guidance.flip_rate_rad_s = math.radians(self.params["FLIP_RATE"])
+        if self.armed:
+            self._safety_checks()
+        if not self.armed:
+            goal = gd.Goal(gd.IDLE)
+        else:
+            goal = self._mode_goal()
+        self._update_landed_state(goal)
+        return self.guidance.update(goal, x, dt_s)
+
+    def _safety_checks(self) -> None:
+        landed_for = 0.0 if self._ground_since is None else self.t_s - self._ground_since
+        if self._is_landing() and self.on_ground and landed_for >= TOUCHDOWN_S:
+            landing_item = self.mode == AUTO and self.mission.state == mx.ACTIVE
+            self.say("Land complete")
+            self.disarm(reason="landed")
+            if landing_item:
+                self.mission.state = mx.ACTIVE
+                self._complete_item()
+                if self.mission.state == mx.ACTIVE:
+                    self.mission.state = mx.PAUSED
+            return
+        idle = self.on_ground and self.taking_off_to is None and not (self.mode == AUTO and self.mission.state == mx.ACTIVE)
+        if idle:
+            if self._armed_landed_since is None:
+                self._armed_landed_since = self.t_s
+            delay = self.params["DISARM_DELAY"]
+            if delay > 0 and self.t_s - self._armed_landed_since >= delay:
+                self.disarm(reason="auto disarm")
+                return
+        else:
+            self._armed_landed_since = None
+        fence = self.fence_violation() if not self.on_ground else ""
+        if fence and not self.fence_breached:
+            self.fence_breached = True
+            action = int(self.params["FENCE_ACTION"])
+            if action == 0:
+                self.say(f"Fence breach: {fence}", mavlink.MAV_SEVERITY_CRITICAL)
+            elif action == 1 and self.mode not in (RTL, LAND):
+                self.say(f"Fence breach: {fence}, RTL", mavlink.MAV_SEVERITY_CRITICAL)
+                self._enter_mode(RTL)
+            elif self.mode != LAND:
+                self.say(f"Fence breach: {fence}, LAND", mavlink.MAV_SEVERITY_CRITICAL)
+                self._enter_mode(LAND)
+        elif not fence:
+            self.fence_breached = False
+
+    def _update_landed_state(self, goal: gd.Goal) -> None:
+        if not self.armed or (self.on_ground and goal.kind == gd.IDLE):
+            self.landed_state = mavlink.MAV_LANDED_STATE_ON_GROUND
+        elif self._is_landing():
+            self.landed_state = mavlink.MAV_LANDED_STATE_LANDING
+        elif self.on_ground or (self.taking_off_to is not None) or (
+            self.mode == AUTO and self.run is not None and self.mission.state == mx.ACTIVE
+            and self.mission.items[self.mission.current].command == CMD_NAV_TAKEOFF
+        ):
+            self.landed_state = mavlink.MAV_LANDED_STATE_TAKEOFF
+        else:
+            self.landed_state = mavlink.MAV_LANDED_STATE_IN_AIR
+
+    # ----- reporting -----------------------------------------------------------------------
+    def base_mode(self) -> int:
+        """HEARTBEAT base_mode as ArduCopter builds it."""
+        bm = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED | mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        if self.mode in AUTOPILOT_MODES:
+            bm |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+        if self.armed:
+            bm |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        return bm
+
+    def velocity(self) -> tuple[float, float]:
+        return float(self.x[IVY]), float(self.x[IVZ])

@@ -1,0 +1,125 @@
+"""Mission executor: runs the stored items in AUTO, one at a time, and reports progress.
+
+Semantics (see docs/vehicle_sim.md): CMD_NAV_WAYPOINT flies upright to the point,
+completes after holding ``param1`` s inside the acceptance radius (``param2``,
+0 -> WPNAV_RADIUS); CMD_NAV_TAKEOFF climbs vertically to ``z``; CMD_NAV_LAND flies to
+lat/lon (if given) and descends, disarming on touchdown; CMD_NAV_RETURN_TO_LAUNCH
+is RTL; CMD_NAV_LOITER_TIME holds ``param1`` s; CMD_NAV_LOITER_UNLIM holds forever;
+CMD_NAV_ATTITUDE_TIME (42703) holds roll ``param2`` deg exactly for ``param1`` s at
+climb rate ``x`` m/s (altitude held at entry if 0), horizontal position not
+controlled (ArduCopter semantics) - except that a roll within 10 deg of upright
+or inverted with climb rate 0 is a hover the vehicle can hold in place, so it
+holds the entry position on that branch (flipping there in the roll's
+direction) and the roll is what position hold needs, within a few degrees; CMD_DO_CHANGE_SPEED and CMD_DO_JUMP act at once. MISSION_ITEM_REACHED is
+sent when each item completes, the last one included.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from vehicle_sim.autopilot.mission_store import item_target
+from vehicle_sim.model.geodesy import Home
+from vehicle_sim.model.mission_item import (
+    CMD_DO_CHANGE_SPEED,
+    CMD_DO_JUMP,
+    CMD_NAV_ATTITUDE_TIME,
+    CMD_NAV_LAND,
+    CMD_NAV_LOITER_TIME,
+    CMD_NAV_LOITER_UNLIM,
+    CMD_NAV_RETURN_TO_LAUNCH,
+    CMD_NAV_TAKEOFF,
+    CMD_NAV_WAYPOINT,
+    MissionItem,
+)
+
+NO_MISSION = mavlink.MISSION_STATE_NO_MISSION
+NOT_STARTED = mavlink.MISSION_STATE_NOT_STARTED
+ACTIVE = mavlink.MISSION_STATE_ACTIVE
+PAUSED = mavlink.MISSION_STATE_PAUSED
+COMPLETE = mavlink.MISSION_STATE_COMPLETE
+
+
+@dataclass
+class ItemRun:
+    """Progress of the item being executed."""
+
+    seq: int
+    start_t_s: float
+    start_y_m: float
+    start_z_m: float
+    y_m: float = 0.0
+    z_m: float = 0.0
+    reached_t_s: float | None = None
+    phase: str = ""
+
+
+@dataclass
+class Mission:
+    """The stored mission and where the executor is in it."""
+
+    items: tuple[MissionItem, ...] = ()
+    """All items, home at seq 0 (as uploaded; the live home replaces it on download)."""
+    current: int = 0
+    state: int = NO_MISSION
+    plan_id: int = 0
+    jumps_left: dict[int, int] = field(default_factory=dict)
+
+    @property
+    def n_flight(self) -> int:
+        """Number of flight items (excluding home)."""
+        return max(0, len(self.items) - 1)
+
+    @property
+    def total(self) -> int:
+        """MISSION_CURRENT.total: items excluding home, UINT16_MAX when there is no mission."""
+        return self.n_flight if self.n_flight > 0 else 65535
+
+    def replace(self, items: tuple[MissionItem, ...], plan_id: int) -> None:
+        """Swap in a newly accepted mission (or clear it with ``()``)."""
+        self.items = items
+        self.plan_id = plan_id if len(items) > 1 else 0
+        self.current = 1 if len(items) > 1 else 0
+        self.state = NOT_STARTED if len(items) > 1 else NO_MISSION
+        self.reset_jumps()
+
+    def reset_jumps(self) -> None:
+        """Reload every CMD_DO_JUMP repeat counter from its item."""
+        self.jumps_left = {it.seq: int(it.param2) for it in self.items[1:] if it.command == CMD_DO_JUMP}
+
+
+def hold_time_s(item: MissionItem) -> float:
+    """Hold / loiter time of an item, seconds."""
+    if item.command in (CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME, CMD_NAV_ATTITUDE_TIME):
+        return max(0.0, item.param1) if math.isfinite(item.param1) else 0.0
+    return 0.0
+
+
+def acceptance_radius_m(item: MissionItem, default_m: float) -> float:
+    """CMD_NAV_WAYPOINT param2 if positive, else the parameter default."""
+    if item.command == CMD_NAV_WAYPOINT and math.isfinite(item.param2) and item.param2 > 0:
+        return float(item.param2)
+    return default_m
+
+
+def start_item(item: MissionItem, t_s: float, y_m: float, z_m: float, home: Home) -> ItemRun:
+    """Begin executing ``item`` from the current position."""
+    run = ItemRun(item.seq, t_s, y_m, z_m, y_m, z_m)
+    if item.command in (CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME, CMD_NAV_LOITER_UNLIM, CMD_NAV_LAND):
+        tgt = item_target(item, home)
+        run.y_m = y_m if tgt.y_m is None else tgt.y_m
+        run.z_m = z_m if tgt.z_m is None else tgt.z_m
+    elif item.command == CMD_NAV_TAKEOFF:
+        tgt = item_target(item, home)
+        run.z_m = z_m if tgt.z_m is None else tgt.z_m
+    if item.command == CMD_NAV_LAND:
+        far = abs(run.y_m - y_m) > 0.05
+        run.phase = "approach" if far else "descend"
+    return run
+
+
+DO_COMMANDS = frozenset({CMD_DO_JUMP, CMD_DO_CHANGE_SPEED})
+NAV_COMMANDS = frozenset({CMD_NAV_WAYPOINT, CMD_NAV_TAKEOFF, CMD_NAV_LAND, CMD_NAV_RETURN_TO_LAUNCH, CMD_NAV_LOITER_TIME, CMD_NAV_LOITER_UNLIM, CMD_NAV_ATTITUDE_TIME})

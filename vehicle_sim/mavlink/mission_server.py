@@ -1,0 +1,263 @@
+"""Vehicle side of the MAVLink mission protocol (upload, download, clear), per the spec.
+
+* Upload goes into a staging buffer that replaces the mission only when the last
+  item has been received and checked (then MISSION_ACK ACCEPTED with the plan's
+  opaque id); any error ACK, a cancel or a timeout leaves the old mission as it was.
+* Items are requested with MISSION_REQUEST_INT, re-requested after
+  ``RETRY_S`` of wall time without progress, and the transfer is cancelled
+  (MISSION_ACK OPERATION_CANCELLED) after ``GIVE_UP_S`` of silence.
+* A duplicate MISSION_COUNT from the transfer partner restarts the transfer
+  (item 0 re-requested; the old mission is still intact); a COUNT or item from
+  another ground station during a transfer is answered DENIED. Out-of-sequence
+  items are dropped (the retry timer re-requests). The final item received
+  again after completion is re-ACKed; a late duplicate of an earlier item of
+  that upload is ignored (it carries no error to report).
+* MISSION_ITEM (legacy, float) is accepted like MISSION_ITEM_INT; download
+  answers MISSION_REQUEST and MISSION_REQUEST_INT for any seq in range with
+  MISSION_ITEM_INT, seq 0 being the live home (ArduPilot convention).
+* mission_type FENCE and RALLY: nothing is stored (the geofence is the
+  FENCE_* parameters): downloads report 0 items, uploads of items are
+  refused MAV_MISSION_UNSUPPORTED, an empty upload / clear is accepted.
+
+All replies are addressed to the sender's sysid/compid and sent back on the
+link (peer address) the request came from.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from vehicle_sim.autopilot.mission_store import MAX_ITEMS, mission_id, validate_item
+from vehicle_sim.model.mission_item import home_item
+from vehicle_sim.model.geodesy import Home
+from vehicle_sim.model.mission_item import MissionItem
+
+RETRY_S = 0.25
+"""Re-request an item after this much wall time without it (spec: 250 ms for plan items)."""
+GIVE_UP_S = 5.0
+"""Cancel an upload after this much wall time without progress."""
+
+MT_MISSION = mavlink.MAV_MISSION_TYPE_MISSION
+MT_FENCE = mavlink.MAV_MISSION_TYPE_FENCE
+MT_RALLY = mavlink.MAV_MISSION_TYPE_RALLY
+MT_ALL = mavlink.MAV_MISSION_TYPE_ALL
+
+
+@dataclass
+class Upload:
+    """An upload in progress."""
+
+    partner: tuple[int, int]
+    link: object
+    count: int
+    next_seq: int = 0
+    items: list[MissionItem] = field(default_factory=list)
+    last_activity_s: float = 0.0
+    last_request_s: float = 0.0
+
+
+class MissionServer:
+    """Mission protocol state machine; calls back into the vehicle to read or swap the mission."""
+
+    def __init__(
+        self,
+        send: Callable[[object, object], None],
+        home: Callable[[], Home],
+        current_items: Callable[[], tuple[MissionItem, ...]],
+        current_plan_id: Callable[[], int],
+        accept: Callable[[tuple[MissionItem, ...], int], None],
+        may_clear: Callable[[], bool],
+        say: Callable[[str], None],
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self._send = send  # send(msg, link)
+        self._home = home
+        self._items = current_items
+        self._plan_id = current_plan_id
+        self._accept = accept
+        self._may_clear = may_clear
+        self._say = say
+        self._clock = clock
+        self.upload: Upload | None = None
+        self._last_done: tuple[tuple[int, int], int, int] | None = None  # partner, last seq, plan id
+
+    # ----- replies -------------------------------------------------------------------------
+    def _ack(self, link, src: tuple[int, int], result: int, mission_type: int = MT_MISSION, opaque_id: int = 0) -> None:
+        # This pymavlink's MISSION_ACK has no opaque_id extension: the plan id is kept internally only.
+        self._send(mavlink.MAVLink_mission_ack_message(src[0], src[1], result, mission_type), link)
+
+    def _request(self, up: Upload) -> None:
+        up.last_request_s = self._clock()
+        self._send(mavlink.MAVLink_mission_request_int_message(up.partner[0], up.partner[1], up.next_seq, MT_MISSION), up.link)
+
+    # ----- dispatch ------------------------------------------------------------------------
+    def handle(self, msg, link) -> bool:
+        """Handle a mission-protocol message; False if ``msg`` is not one."""
+        t = msg.get_type()
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        mt = int(getattr(msg, "mission_type", 0) or 0)
+        if t == "MISSION_COUNT":
+            self._on_count(msg, link, src, mt)
+        elif t in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+            self._on_item(msg, link, src, mt)
+        elif t == "MISSION_REQUEST_LIST":
+            self._on_request_list(link, src, mt)
+        elif t in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            self._on_request(msg, link, src, mt)
+        elif t == "MISSION_CLEAR_ALL":
+            self._on_clear(link, src, mt)
+        elif t == "MISSION_ACK":
+            self._on_ack(msg, src)
+        elif t in ("MISSION_WRITE_PARTIAL_LIST", "MISSION_REQUEST_PARTIAL_LIST"):
+            self._ack(link, src, mavlink.MAV_MISSION_UNSUPPORTED, mt)
+        else:
+            return False
+        return True
+
+    def _on_count(self, msg, link, src, mt: int) -> None:
+        count = int(msg.count)
+        if mt in (MT_FENCE, MT_RALLY):
+            self._ack(link, src, mavlink.MAV_MISSION_ACCEPTED if count == 0 else mavlink.MAV_MISSION_UNSUPPORTED, mt)
+            return
+        if mt != MT_MISSION:
+            self._ack(link, src, mavlink.MAV_MISSION_UNSUPPORTED, mt)
+            return
+        up = self.upload
+        if up is not None and up.partner != src:
+            self._ack(link, src, mavlink.MAV_MISSION_DENIED, mt)
+            return
+        if count == 0:
+            self.upload = None
+            if not self._may_clear():
+                self._say("Mission: cannot clear while flying it in AUTO")
+                self._ack(link, src, mavlink.MAV_MISSION_DENIED, mt)
+                return
+            self._accept((), 0)
+            self._ack(link, src, mavlink.MAV_MISSION_ACCEPTED, mt)
+            return
+        if count > MAX_ITEMS:
+            self.upload = None
+            self._ack(link, src, mavlink.MAV_MISSION_NO_SPACE, mt)
+            return
+        # New transfer, or the partner's duplicate / restarted COUNT: (re)start from item 0.
+        now = self._clock()
+        self.upload = Upload(src, link, count, last_activity_s=now)
+        self._request(self.upload)
+
+    def _on_item(self, msg, link, src, mt: int) -> None:
+        up = self.upload
+        if mt != MT_MISSION:
+            self._ack(link, src, mavlink.MAV_MISSION_UNSUPPORTED, mt)
+            return
+        if up is None:
+            done = self._last_done
+            if done is not None and done[0] == src and int(msg.seq) == done[1]:
+                self._ack(link, src, mavlink.MAV_MISSION_ACCEPTED, mt, done[2])  # our final ACK was lost
+            elif done is not None and done[0] == src and int(msg.seq) < done[1]:
+                return  # a late duplicate of the upload just completed (a lossy link): ignored, as PX4 does
+            elif int(getattr(msg, "current", 0)) in (2, 3):
+                return  # ArduPilot's guided-goto item: handled by the vehicle, not the protocol
+            else:
+                self._ack(link, src, mavlink.MAV_MISSION_ERROR, mt)
+            return
+        if src != up.partner:
+            self._ack(link, src, mavlink.MAV_MISSION_DENIED, mt)
+            return
+        seq = int(msg.seq)
+        if seq != up.next_seq:
+            return  # out of sequence: dropped; the retry timer re-requests the expected item
+        item = MissionItem.from_message(msg)
+        result, reason = validate_item(item, up.count, self._home())
+        if result != mavlink.MAV_MISSION_ACCEPTED:
+            self.upload = None
+            self._say(f"Mission rejected: {reason}")
+            self._ack(link, src, result, mt)
+            return
+        up.items.append(item)
+        up.next_seq += 1
+        up.last_activity_s = self._clock()
+        if up.next_seq < up.count:
+            self._request(up)
+            return
+        items = tuple(up.items)
+        plan = mission_id(items) if len(items) > 1 else 0
+        self.upload = None
+        self._accept(items, plan)
+        self._last_done = (src, up.count - 1, plan)
+        self._ack(link, src, mavlink.MAV_MISSION_ACCEPTED, mt, plan)
+
+    def _on_request_list(self, link, src, mt: int) -> None:
+        if self.upload is not None:
+            self._ack(link, src, mavlink.MAV_MISSION_DENIED, mt)
+            return
+        if mt in (MT_FENCE, MT_RALLY):
+            self._send(mavlink.MAVLink_mission_count_message(src[0], src[1], 0, mt), link)
+            return
+        if mt != MT_MISSION:
+            self._ack(link, src, mavlink.MAV_MISSION_UNSUPPORTED, mt)
+            return
+        count = max(1, len(self._items()))
+        self._send(mavlink.MAVLink_mission_count_message(src[0], src[1], count, mt), link)
+
+    def _on_request(self, msg, link, src, mt: int) -> None:
+        if mt != MT_MISSION:
+            self._ack(link, src, mavlink.MAV_MISSION_INVALID_SEQUENCE, mt)
+            return
+        if self.upload is not None and src == self.upload.partner:
+            return  # a request during our own upload from this partner makes no sense: ignore
+        items = self._items()
+        seq = int(msg.seq)
+        n = max(1, len(items))
+        if not 0 <= seq < n:
+            self._ack(link, src, mavlink.MAV_MISSION_INVALID_SEQUENCE, mt)
+            return
+        it = home_item(self._home()) if seq == 0 else items[seq]
+        self._send(
+            mavlink.MAVLink_mission_item_int_message(
+                src[0], src[1], it.seq, it.frame, it.command, 1 if seq == 0 else 0, it.autocontinue,
+                it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, MT_MISSION,
+            ),
+            link,
+        )
+
+    def _on_clear(self, link, src, mt: int) -> None:
+        if mt in (MT_FENCE, MT_RALLY):
+            self._ack(link, src, mavlink.MAV_MISSION_ACCEPTED, mt)
+            return
+        if mt not in (MT_MISSION, MT_ALL):
+            self._ack(link, src, mavlink.MAV_MISSION_UNSUPPORTED, mt)
+            return
+        if self.upload is not None:
+            self._ack(link, src, mavlink.MAV_MISSION_DENIED, mt)
+            return
+        if not self._may_clear():
+            self._say("Mission: cannot clear while flying it in AUTO")
+            self._ack(link, src, mavlink.MAV_MISSION_DENIED, mt)
+            return
+        self._accept((), 0)
+        self._ack(link, src, mavlink.MAV_MISSION_ACCEPTED, mt)
+
+    def _on_ack(self, msg, src) -> None:
+        up = self.upload
+        if up is not None and src == up.partner and int(msg.type) != mavlink.MAV_MISSION_ACCEPTED:
+            self.upload = None  # the partner cancelled / failed the upload: old mission stays
+            self._say("Mission upload cancelled by ground station")
+
+    # ----- timers --------------------------------------------------------------------------
+    def poll(self) -> None:
+        """Re-request on timeout, give up after GIVE_UP_S (wall time: these are about the link)."""
+        up = self.upload
+        if up is None:
+            return
+        now = self._clock()
+        if now - up.last_activity_s >= GIVE_UP_S:
+            self.upload = None
+            self._say("Mission upload timed out")
+            self._ack(up.link, up.partner, mavlink.MAV_MISSION_OPERATION_CANCELLED)
+            return
+        if now - up.last_request_s >= RETRY_S:
+            self._request(up)

@@ -1,0 +1,25 @@
+"""Angle wrapping, one convention for the whole project: (-pi, pi], the range of atan2 and so of the roll an
+autopilot reports (ArduPilot and PX4 derive Euler angles with atan2)."""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+
+def wrap_angle(theta_rad: np.ndarray | float) -> np.ndarray | float:
+    """Wrap angles to (-pi, pi]; a float in, a float out; angles already inside come back bit for bit."""
+    if isinstance(theta_rad, (float, int)) and not isinstance(theta_rad, bool):
+        a = float(theta_rad)
+        return a if -math.pi < a <= math.pi else math.pi - (math.pi - a) % (2.0 * math.pi)
+    a = np.asarray(theta_rad, dtype=np.float64)
+    inside = (a > -np.pi) & (a <= np.pi)
+    return np.where(inside, a, np.pi - np.mod(np.pi - a, 2.0 * np.pi))
+
+
+def wrap_angle_sx(theta: ca.SX | ca.MX) -> ca.SX | ca.MX:
+    """The same wrap for CasADi expressions, as atan2(sin, cos): smooth, so it differentiates and code-generates
+    (at exactly +-pi, floating point may give either end of the range)."""
+    return ca.atan2(ca.sin(theta), ca.cos(theta))
