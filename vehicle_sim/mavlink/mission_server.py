@@ -32,9 +32,8 @@ from typing import Callable
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from vehicle_sim.autopilot.mission_store import MAX_ITEMS, mission_id, validate_item
-from vehicle_sim.model.mission_item import home_item
 from vehicle_sim.model.geodesy import Home
-from vehicle_sim.model.mission_item import MissionItem
+from vehicle_sim.model.mission_item import MissionItem, home_item
 
 RETRY_S = 0.25
 """Re-request an item after this much wall time without it (spec: 250 ms for plan items)."""
