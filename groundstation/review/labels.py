@@ -1,0 +1,94 @@
+"""Labels of the top view: short ones to read at a glance, the detail for hover text.
+
+A mission item that sits on a learned subgoal (within :data:`COINCIDE_M`) shares the subgoal's label,
+``g1 / #3``, instead of printing its own on top of it; items elsewhere (takeoff, land) get their own
+with the command's name, ``#6 land``. The long forms (pose, roll, support, command) go into the entities' hover text.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+from groundstation.learning.subgoals import Subgoal
+
+COINCIDE_M = 0.1
+"""A mission item this close to a subgoal (in position) is labelled with it."""
+COMMAND_NAMES = {16: "waypoint", 22: "takeoff", 21: "land", 20: "return to launch", 19: "loiter"}
+"""Short names of the positional MAVLink commands a mission of ours holds."""
+
+
+class PlanarItemLike(Protocol):
+    """What the labels need of a mission item in the plane (``groundstation.mission.items.PlanarItem``)."""
+
+    seq: int
+    command: int
+    y_m: float
+    z_m: float
+    roll_rad: float | None
+
+
+@dataclass(frozen=True)
+class PlaneLabel:
+    """One short label of the top view, at a planar position, in the colour of what it names."""
+
+    y_m: float
+    z_m: float
+    text: str
+    subgoal: int | None
+    """Index of the subgoal it names, or None for a mission item alone."""
+
+
+def subgoal_of_item(item: PlanarItemLike, subgoals: Sequence[Subgoal], radius_m: float = COINCIDE_M) -> int | None:
+    """Index of the subgoal ``item`` sits on (the nearest within ``radius_m``), or None."""
+    best, best_d = None, radius_m
+    for k, s in enumerate(subgoals):
+        d = math.hypot(item.y_m - s.y_m, item.z_m - s.z_m)
+        if d <= best_d:
+            best, best_d = k, d
+    return best
+
+
+def item_name(item: PlanarItemLike) -> str:
+    """``#N`` with its command's short name where it is not a plain waypoint (``#1 takeoff``)."""
+    name = COMMAND_NAMES.get(item.command, f"command {item.command}")
+    return f"#{item.seq}" if name == "waypoint" else f"#{item.seq} {name}"
+
+
+def short_labels(subgoals: Sequence[Subgoal], items: Sequence[PlanarItemLike]) -> list[PlaneLabel]:
+    """One label per subgoal (``g0 / #2 #6``, numbers only, with the items on it) and one per item elsewhere
+    (``#7 land``)."""
+    on_subgoal: dict[int, list[str]] = {k: [] for k in range(len(subgoals))}
+    alone = []
+    for item in items:
+        k = subgoal_of_item(item, subgoals)
+        if k is None:
+            alone.append(item)
+        else:
+            on_subgoal[k].append(f"#{item.seq}")
+    out = [PlaneLabel(s.y_m, s.z_m, " / ".join([f"g{k}", " ".join(on_subgoal[k])] if on_subgoal[k] else [f"g{k}"]), k)
+           for k, s in enumerate(subgoals)]
+    return out + [PlaneLabel(i.y_m, i.z_m, item_name(i), None) for i in alone]
+
+
+def subgoal_details(subgoals: Sequence[Subgoal]) -> list[str]:
+    """Hover text of each subgoal: pose, roll and the share of the demonstration it explains."""
+    return [f"subgoal g{k}: y {s.y_m:.2f} m, z {s.z_m:.2f} m, roll {math.degrees(s.theta_rad):.0f} deg, "
+            f"explains {s.support:.0%} of the demonstration" for k, s in enumerate(subgoals)]
+
+
+def item_details(items: Sequence[PlanarItemLike], subgoals: Sequence[Subgoal]) -> list[str]:
+    """Hover text of each mission item: command, position, the subgoal it flies to and a held roll."""
+    out = []
+    for item in items:
+        k = subgoal_of_item(item, subgoals)
+        text = (f"mission item #{item.seq} {COMMAND_NAMES.get(item.command, item.command)}: "
+                f"y {item.y_m:.2f} m, z {item.z_m:.2f} m")
+        if k is not None:
+            text += f", at subgoal g{k}"
+        if item.roll_rad is not None:
+            text += f", then holds roll {math.degrees(item.roll_rad):.0f} deg (item #{item.seq + 1})"
+        out.append(text)
+    return out
