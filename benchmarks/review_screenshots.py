@@ -68,20 +68,21 @@ def make_recording(name: str, workdir: Path) -> Path:
     cmd = [sys.executable, "-m", "groundstation.cli.main", *RECORDINGS[name], "--rrd", str(rrd)]
     if RECORDINGS[name][0] == "fly":
         cmd += ["--tlog", str(workdir / f"{name}.tlog")]
-    subprocess.run(cmd, check=True, cwd=workdir, stdout=subprocess.DEVNULL)
+    with open(workdir / f"{name}.gcs.log", "wb") as log:
+        subprocess.run(cmd, check=True, cwd=workdir, stdout=log, stderr=subprocess.STDOUT)
     return rrd
 
 
-def wait_for_http(url: str, timeout_s: float) -> None:
-    """Block until ``url`` answers (a server we just started), or raise."""
+def wait_for_port(port: int, timeout_s: float) -> None:
+    """Block until something accepts TCP connections on ``port`` (a server we just started), or raise."""
     deadline = time.monotonic() + timeout_s
     while True:
         try:
-            with urllib.request.urlopen(url, timeout=2):
+            with socket.create_connection(("127.0.0.1", port), timeout=2):
                 return
         except OSError:
             if time.monotonic() > deadline:
-                raise RuntimeError(f"{url} did not answer within {timeout_s:.0f} s") from None
+                raise RuntimeError(f"nothing listens on port {port} after {timeout_s:.0f} s") from None
             time.sleep(0.3)
 
 
@@ -109,7 +110,8 @@ def served(rrd: Path, workdir: Path) -> Iterator[str]:
     rerun = shutil.which("rerun", path=str(Path(sys.executable).parent)) or "rerun"
     cmd = [rerun, "--serve-web", "--web-viewer-port", str(web), "--port", str(grpc), str(rrd)]
     with started(cmd, workdir / f"{rrd.stem}.serve.log"):
-        wait_for_http(f"http://127.0.0.1:{web}/", 60)
+        wait_for_port(web, 60)
+        wait_for_port(grpc, 60)  # the viewer shows its welcome page if it connects before the gRPC server is up
         yield f"http://127.0.0.1:{web}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}%2Fproxy"
 
 
@@ -165,14 +167,23 @@ def chromium(width_px: int, height_px: int, workdir: Path) -> Iterator[DevTools]
             client.close()
 
 
+SETTLED_CAPTURES = 3
+"""The page counts as drawn when this many captures in a row are identical."""
+
+
 def capture_when_settled(client: DevTools, min_wait_s: float, max_wait_s: float, every_s: float) -> bytes:
-    """PNG of the page once two captures ``every_s`` apart are identical (after at least ``min_wait_s``)."""
+    """PNG of the page once :data:`SETTLED_CAPTURES` captures ``every_s`` apart are identical (after at
+    least ``min_wait_s``; after ``max_wait_s`` the last capture, with a warning)."""
     start = time.monotonic()
     time.sleep(min_wait_s)
-    last = b""
+    same, last = 0, b""
     while True:
         png = base64.b64decode(client.call("Page.captureScreenshot", format="png")["data"])
-        if png == last or time.monotonic() - start > max_wait_s:
+        same = same + 1 if png == last else 1
+        if same >= SETTLED_CAPTURES:
+            return png
+        if time.monotonic() - start > max_wait_s:
+            print(f"warning: the page did not settle within {max_wait_s:.0f} s", file=sys.stderr)
             return png
         last = png
         time.sleep(every_s)
@@ -200,7 +211,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--width", type=int, default=1600)
     p.add_argument("--height", type=int, default=1000)
     p.add_argument("--min-wait-s", type=float, default=30.0, help="real time before the first capture")
-    p.add_argument("--max-wait-s", type=float, default=150.0, help="capture anyway after this long")
+    p.add_argument("--max-wait-s", type=float, default=240.0, help="capture anyway after this long")
     p.add_argument("--every-s", type=float, default=5.0, help="real time between captures")
     p.add_argument("--keep", type=Path, help="keep the recordings and logs in this folder")
     return p.parse_args(argv)

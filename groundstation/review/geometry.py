@@ -86,12 +86,31 @@ def tick_values(lo_m: float, hi_m: float, step_m: float) -> np.ndarray:
     return np.arange(first, last + 1) * step_m
 
 
-def label_anchors(points_yz: np.ndarray, centre_yz: np.ndarray, offset_m: float, near_m: float) -> np.ndarray:
+LABEL_HALF_BOX_M = (0.3, 0.08)
+"""Rough half width and half height of a short label at the default zoom, planar metres."""
+SIDES = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+"""Right, up, left, down: where a label may go beside its point, in order of preference."""
+
+
+def clearest_side(point_yz: np.ndarray, drawn_yz: np.ndarray, offset_m: float,
+                  half_box_m: tuple[float, float] = LABEL_HALF_BOX_M) -> np.ndarray:
+    """The anchor ``offset_m`` right, up, left or down of ``point_yz`` whose label box covers the fewest
+    ``drawn_yz`` (n, 2) points (the first of equals), so a label does not sit on a path."""
+    drawn = np.asarray(drawn_yz, dtype=np.float64).reshape(-1, 2)
+    anchors = np.asarray(point_yz, dtype=np.float64) + offset_m * SIDES
+    inside = [(np.abs(drawn - a) <= np.asarray(half_box_m)).all(axis=1).sum() for a in anchors]
+    return anchors[int(np.argmin(inside))]
+
+
+def label_anchors(points_yz: np.ndarray, centre_yz: np.ndarray, offset_m: float, near_m: float,
+                  drawn_yz: np.ndarray) -> np.ndarray:
     """Where to put labels of ``points_yz`` (n, 2) so they clear the drawings: ``offset_m`` away from the
-    ``centre_yz`` of the group; a point within ``near_m`` of the centre (no clear "away") gets its label
-    below it (the viewer centres a label on its anchor)."""
+    ``centre_yz`` of the group; a point within ``near_m`` of the centre (no clear "away") gets its label on
+    its :func:`clearest_side` among ``drawn_yz`` (the viewer centres a label on its anchor)."""
     pts = np.asarray(points_yz, dtype=np.float64).reshape(-1, 2)
     away = pts - np.asarray(centre_yz, dtype=np.float64)
-    norm = np.linalg.norm(away, axis=1, keepdims=True)
-    radial = offset_m * away / np.maximum(norm, 1e-12)
-    return pts + np.where(norm > near_m, radial, np.array([0.0, -offset_m]))
+    norm = np.linalg.norm(away, axis=1)
+    out = pts + offset_m * away / np.maximum(norm, 1e-12)[:, None]
+    for i in np.flatnonzero(norm <= near_m):
+        out[i] = clearest_side(pts[i], drawn_yz, offset_m)
+    return out

@@ -19,7 +19,7 @@ from groundstation.review.labels import PlanarItemLike, PlaneLabel, short_labels
 LABEL_OFFSET_M = 0.4
 """Labels sit this far out from the group's centre, clear of the vehicle drawn at a subgoal."""
 NEAR_CENTRE_M = 0.25
-"""A labelled point this close to the group's centre has its label put below it instead."""
+"""A labelled point this close to the group's centre has its label put on its clearest side instead."""
 LEGEND_GAP_M = 1.0
 """Space between the drawings and the legend on their right."""
 LEGEND_WIDTH_M = 1.5
@@ -50,7 +50,8 @@ def plan_top_view(drawn_yz: Sequence[np.ndarray], subgoals: Sequence[Subgoal], i
     labels = short_labels(subgoals, items)
     at = np.array([[lb.y_m, lb.z_m] for lb in labels]).reshape(-1, 2)
     centre = at.mean(axis=0) if at.shape[0] else np.zeros(2)
-    anchors = label_anchors(at, centre, LABEL_OFFSET_M, NEAR_CENTRE_M)
+    drawn = np.concatenate([np.asarray(a, dtype=np.float64).reshape(-1, 2) for a in drawn_yz] + [np.zeros((0, 2))])
+    anchors = label_anchors(at, centre, LABEL_OFFSET_M, NEAR_CENTRE_M, drawn)
     extent = Extent.of(*drawn_yz, at)
     around = Extent.of(*drawn_yz, at, anchors)
     legend_y = around.y_max_m + LEGEND_GAP_M

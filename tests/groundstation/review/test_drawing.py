@@ -58,11 +58,14 @@ def test_a_held_roll_is_in_the_items_hover_text() -> None:
 
 def test_labels_are_placed_away_from_the_group_and_clear_of_the_vehicle_drawing() -> None:
     pts = np.array([[-0.5, 1.0], [0.5, 1.0], [0.5, 2.0], [-0.5, 2.0], [0.0, 1.5]])
-    anchors = label_anchors(pts, pts.mean(axis=0), offset_m=0.4, near_m=0.25)
+    # a path runs up through the centre point and on to the right of it: its label goes left, clear of both
+    drawn = np.vstack([np.column_stack([np.zeros(21), np.linspace(1.0, 2.0, 21)]),
+                       np.column_stack([np.linspace(0.0, 1.0, 21), np.full(21, 1.5)])])
+    anchors = label_anchors(pts, pts.mean(axis=0), offset_m=0.4, near_m=0.25, drawn_yz=drawn)
     np.testing.assert_allclose(np.linalg.norm(anchors - pts, axis=1), 0.4)
     outward = (anchors[:4] - pts.mean(axis=0)) / np.linalg.norm(anchors[:4] - pts.mean(axis=0), axis=1)[:, None]
     assert np.all(np.sum(outward * (pts[:4] - pts.mean(axis=0)), axis=1) > 0)
-    np.testing.assert_allclose(anchors[4], [0.0, 1.1])  # the one at the centre: below it
+    np.testing.assert_allclose(anchors[4], [-0.4, 1.5])
 
 
 def test_scale_ticks_and_extent() -> None:
