@@ -28,7 +28,9 @@ from __future__ import annotations
 import argparse
 import base64
 import json
+import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -88,19 +90,35 @@ def wait_for_port(port: int, timeout_s: float) -> None:
 
 @contextmanager
 def started(cmd: list[str], log: Path) -> Iterator[subprocess.Popen]:
-    """A niced child process in its own session, stopped (by its pid) on exit."""
+    """A niced child process in its own session, stopped on exit with its whole process group (the
+    ``rerun`` script runs the viewer binary as a child, Chromium starts helpers)."""
     with open(log, "wb") as out:
         proc = subprocess.Popen(["nice", "-n", "10", *cmd], stdout=out, stderr=subprocess.STDOUT,
                                 start_new_session=True)
     try:
         yield proc
     finally:
-        proc.terminate()
+        stop_group(proc)
+
+
+def stop_group(proc: subprocess.Popen) -> None:
+    """SIGTERM the process group led by ``proc`` (its own session), then SIGKILL what is left after 10 s."""
+    for sig, wait_s in ((signal.SIGTERM, 10.0), (signal.SIGKILL, 5.0)):
         try:
-            proc.wait(timeout=10)
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            return
+        try:
+            proc.wait(timeout=wait_s)
         except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+            continue
+        deadline = time.monotonic() + wait_s
+        while time.monotonic() < deadline:  # the leader is gone; wait for the rest of its group
+            try:
+                os.killpg(proc.pid, 0)
+            except ProcessLookupError:
+                return
+            time.sleep(0.1)
 
 
 @contextmanager

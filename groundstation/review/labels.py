@@ -57,6 +57,15 @@ def item_name(item: PlanarItemLike) -> str:
     return f"#{item.seq}" if name == "waypoint" else f"#{item.seq} {name}"
 
 
+INVERTED_RAD = math.pi / 2
+"""A subgoal rolled further than this from level is upside down, and its label says so."""
+
+
+def subgoal_name(k: int, subgoal: Subgoal) -> str:
+    """``g1``, or ``g1 inverted`` for a subgoal held upside down (the one fact worth a word at a glance)."""
+    return f"g{k} inverted" if abs(subgoal.theta_rad) > INVERTED_RAD else f"g{k}"
+
+
 def short_labels(subgoals: Sequence[Subgoal], items: Sequence[PlanarItemLike]) -> list[PlaneLabel]:
     """One label per subgoal (``g0 / #2 #6``, numbers only, with the items on it) and one per item elsewhere
     (``#7 land``)."""
@@ -68,8 +77,10 @@ def short_labels(subgoals: Sequence[Subgoal], items: Sequence[PlanarItemLike]) -
             alone.append(item)
         else:
             on_subgoal[k].append(f"#{item.seq}")
-    out = [PlaneLabel(s.y_m, s.z_m, " / ".join([f"g{k}", " ".join(on_subgoal[k])] if on_subgoal[k] else [f"g{k}"]), k)
-           for k, s in enumerate(subgoals)]
+    out = []
+    for k, s in enumerate(subgoals):
+        parts = [subgoal_name(k, s)] + ([" ".join(on_subgoal[k])] if on_subgoal[k] else [])
+        out.append(PlaneLabel(s.y_m, s.z_m, " / ".join(parts), k))
     return out + [PlaneLabel(i.y_m, i.z_m, item_name(i), None) for i in alone]
 
 

@@ -38,7 +38,11 @@ from vehicle_sim.model.angles import wrap_angle
 
 APPLICATION_ID = "bnirl-gcs"
 BODY_RADIUS_M = 0.012
-"""Line half-width of the vehicle drawings (vehicle, subgoal poses, demonstration pose)."""
+"""Line half-width of the vehicle drawings' arm (vehicle, subgoal poses, demonstration pose)."""
+ROTOR_RADIUS_M = 0.022
+"""Line half-width of the drawn rotors: the top side stands out, so an inverted pose reads at a glance."""
+STRIP_RADII_M = np.array([BODY_RADIUS_M, ROTOR_RADIUS_M, ROTOR_RADIUS_M])
+"""Half-widths of the three strips of one vehicle drawing (arm, left rotor, right rotor)."""
 FLOWN_PATH_RADIUS_M = 0.014
 """Line half-width of the flown path: the thickest line in the view, it is what was flown."""
 LEVEL_DEG = 30.0
@@ -130,11 +134,11 @@ def log_body(rec: rr.RecordingStream, entity: str, clock: Clock, pose: np.ndarra
     """The vehicle drawing (arm, rotors on top, thrust arrow) of a pose (n, 3: y, z, theta) per row."""
     strips = body_strips(pose[:, 0], pose[:, 1], pose[:, 2])
     n = strips.shape[0]
-    rec.log(entity, rr.LineStrips2D.from_fields(colors=[rgb], radii=[BODY_RADIUS_M], draw_order=draw_order),
-            static=True)
+    rec.log(entity, rr.LineStrips2D.from_fields(colors=[rgb], draw_order=draw_order), static=True)
     rec.flush()  # as in log_series
     rec.send_columns(entity, indexes=clock.columns(),
-                     columns=rr.LineStrips2D.columns(strips=list(strips.reshape(n * 3, 4, 2))).partition([3] * n))
+                     columns=rr.LineStrips2D.columns(strips=list(strips.reshape(n * 3, 4, 2)),
+                                                     radii=np.tile(STRIP_RADII_M, n)).partition([3] * n))
     rec.log(f"{entity}/thrust", rr.Arrows2D.from_fields(colors=[rgb], radii=[BODY_RADIUS_M * 0.8],
                                                         draw_order=draw_order), static=True)
     rec.flush()  # as in log_series
@@ -149,7 +153,8 @@ def log_static_bodies(rec: rr.RecordingStream, entity: str, pose: np.ndarray, rg
         return
     strips = body_strips(pose[:, 0], pose[:, 1], pose[:, 2])
     colors = np.repeat(np.asarray(rgba, dtype=np.uint8).reshape(pose.shape[0], -1), 3, axis=0)
-    rec.log(entity, rr.LineStrips2D(list(strips.reshape(-1, 4, 2)), colors=colors, radii=BODY_RADIUS_M,
+    rec.log(entity, rr.LineStrips2D(list(strips.reshape(-1, 4, 2)), colors=colors,
+                                    radii=np.tile(STRIP_RADII_M, pose.shape[0]),
                                     draw_order=ORDER_SUBGOAL), static=True)
     rec.log(f"{entity}/thrust", rr.Arrows2D(origins=plane_points(pose[:, 0], pose[:, 1]),
                                             vectors=thrust_axis(pose[:, 2]), colors=colors[::3],

@@ -51,6 +51,11 @@ def test_items_on_a_subgoal_share_its_label_and_the_others_keep_their_own() -> N
     assert "support" not in texts[0] and "32%" in subgoal_details([Subgoal(0, 1, 0, 0.32)])[0]
 
 
+def test_an_inverted_subgoal_says_so_in_its_label() -> None:
+    labels = short_labels([Subgoal(0.0, 1.0, 0.05, 0.5), Subgoal(0.0, 2.0, -3.1, 0.5)], [item(3, 16, 0.0, 2.0)])
+    assert [lb.text for lb in labels] == ["g0", "g1 inverted / #3"]
+
+
 def test_a_held_roll_is_in_the_items_hover_text() -> None:
     (detail,) = item_details([item(3, 16, 0.0, 2.0, roll=-3.1)], [Subgoal(0.0, 2.0, -3.1, 0.4)])
     assert "holds roll -178 deg (item #4)" in detail

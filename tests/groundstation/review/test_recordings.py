@@ -92,7 +92,7 @@ def test_top_view_colours_labels_and_the_inverted_subgoal(flip_rrd: Path, learne
     assert path_radius > max(rec["/plane/mission/route"]["LineStrips2D:radii"][0][0],
                              rec["/plane/demo/path"]["LineStrips2D:radii"][0][0])
     labels = rec["/plane/labels"]["Points2D:labels"][0]
-    assert "g1 / #3" in labels and "#6 land" in labels and any(lb.startswith("g0 / ") for lb in labels)
+    assert "g1 inverted / #3" in labels and "#6 land" in labels and any(lb.startswith("g0 / ") for lb in labels)
     assert rec["/plane/subgoals"]["Points2D:show_labels"][0] == [False]  # the detail is hover text
     # the subgoal held inverted is drawn with its rotors below its arm
     k = int(np.argmax([abs(s.theta_rad) for s in learned_flip.result.subgoals]))
