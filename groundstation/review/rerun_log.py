@@ -44,7 +44,7 @@ ROTOR_RADIUS_M = 0.022
 STRIP_RADII_M = np.array([BODY_RADIUS_M, ROTOR_RADIUS_M, ROTOR_RADIUS_M])
 """Half-widths of the three strips of one vehicle drawing (arm, left rotor, right rotor)."""
 FLOWN_PATH_RADIUS_M = 0.014
-"""Line half-width of the flown path: the thickest line in the view, it is what was flown."""
+"""Line half-width of the flown path: thicker than the demonstrated path and the mission route."""
 LEVEL_DEG = 30.0
 """The vehicle is drawn at a reached mission item only where its roll was further than this from level."""
 # draw orders, higher on top: paths beneath, then the demonstration's dots (visible on the flown path),
@@ -109,8 +109,10 @@ def log_series(rec: rr.RecordingStream, entity: str, clock: Clock, values: np.nd
                *, step: bool = False, width_px: float = 2.0) -> None:
     """One named, coloured plot series (``step``: held until the next value, as a mission item is)."""
     mode = rr.components.InterpolationMode.StepAfter if step else None
-    rec.log(entity, rr.SeriesLines(names=[name], colors=[rgb], widths=[width_px], interpolation_mode=mode),
-            static=True)
+    # a step series is not averaged when zoomed out: an item number between two items means nothing
+    aggregation = rr.components.AggregationPolicy.Off if step else None
+    rec.log(entity, rr.SeriesLines(names=[name], colors=[rgb], widths=[width_px], interpolation_mode=mode,
+                                   aggregation_policy=aggregation), static=True)
     rec.flush()  # style first in the file, the data after it (readers that keep one chunk per entity get the data)
     rec.send_columns(entity, indexes=clock.columns(),
                      columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)))

@@ -75,6 +75,7 @@ def test_series_have_distinct_colours_and_the_mission_item_is_drawn_as_steps(fli
                  ("/telemetry/altitude_m", "/demo/altitude_m"), ("/telemetry/roll_deg", "/demo/roll_deg")]:
         assert colour[a] != colour[b] and names[a] != names[b], (a, b)
     assert rec["/telemetry/mission_item"]["SeriesLines:interpolation_mode"][0] == [2]  # StepAfter
+    assert rec["/telemetry/mission_item"]["SeriesLines:aggregation_policy"][0] == [1]  # Off: no half items
     assert "SeriesLines:interpolation_mode" not in rec["/telemetry/altitude_m"] or \
         rec["/telemetry/altitude_m"]["SeriesLines:interpolation_mode"][0] in (None, [])
 
