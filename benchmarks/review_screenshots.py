@@ -19,6 +19,7 @@ Usage (from the repository root, in the project's venv with the ``docs`` extra):
     python benchmarks/review_screenshots.py                  # -> docs/images/{square,flip,learn}.png
     python benchmarks/review_screenshots.py --out docs/images/before --dark
     python benchmarks/review_screenshots.py --rrd square=/tmp/square.rrd --only square
+    python benchmarks/review_screenshots.py --only square --hover square=394,369   # + square-hover.png
 
 Chromium and the viewer's server run under ``nice -n 10`` and are stopped when a capture is done.
 """
@@ -207,15 +208,28 @@ def capture_when_settled(client: DevTools, min_wait_s: float, max_wait_s: float,
         time.sleep(every_s)
 
 
-def screenshot(url: str, out: Path, args: argparse.Namespace, workdir: Path, dark: bool) -> None:
-    """Open ``url`` in a fresh headless Chromium and save the settled page as ``out``."""
+def hover(client: DevTools, x_px: float, y_px: float, settle_s: float = 3.0) -> bytes:
+    """PNG of the page with the mouse resting at ``(x_px, y_px)`` (the viewer's hover text shown)."""
+    for dx in (0.0, 1.0, 0.0):  # a small move, so the viewer sees the pointer arrive and rest
+        client.call("Input.dispatchMouseEvent", type="mouseMoved", x=x_px + dx, y=y_px)
+        time.sleep(settle_s)
+    return base64.b64decode(client.call("Page.captureScreenshot", format="png")["data"])
+
+
+def screenshot(url: str, out: Path, args: argparse.Namespace, workdir: Path, dark: bool,
+               hover_at: tuple[float, float] | None = None) -> None:
+    """Open ``url`` in a fresh headless Chromium and save the settled page as ``out`` (and, with
+    ``hover_at``, the page with the mouse resting there as ``out`` with ``-hover`` added)."""
     with chromium(args.width, args.height, workdir) as client:
         scheme = "dark" if dark else "light"
         client.call("Emulation.setEmulatedMedia", features=[{"name": "prefers-color-scheme", "value": scheme}])
         client.call("Page.navigate", url=url)
-        png = capture_when_settled(client, args.min_wait_s, args.max_wait_s, args.every_s)
-    out.write_bytes(png)
-    print(f"{out}: {len(png) / 1024:.0f} kB", file=sys.stderr)
+        pngs = {out: capture_when_settled(client, args.min_wait_s, args.max_wait_s, args.every_s)}
+        if hover_at is not None:
+            pngs[out.with_name(f"{out.stem}-hover.png")] = hover(client, *hover_at)
+    for path, png in pngs.items():
+        path.write_bytes(png)
+        print(f"{path}: {len(png) / 1024:.0f} kB", file=sys.stderr)
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -232,6 +246,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--max-wait-s", type=float, default=240.0, help="capture anyway after this long")
     p.add_argument("--every-s", type=float, default=5.0, help="real time between captures")
     p.add_argument("--keep", type=Path, help="keep the recordings and logs in this folder")
+    p.add_argument("--hover", action="append", default=[], metavar="NAME=X,Y",
+                   help="also save NAME-hover.png with the mouse resting at pixel X,Y (e.g. on a subgoal)")
     return p.parse_args(argv)
 
 
@@ -239,6 +255,7 @@ def main(argv: list[str] | None = None) -> int:
     """Make (or take) the recordings, serve each, and save its screenshots."""
     args = parse_args(argv)
     given = dict(item.split("=", 1) for item in args.rrd)
+    hovers = {name: tuple(float(v) for v in at.split(",")) for name, at in (h.split("=", 1) for h in args.hover)}
     args.out.mkdir(parents=True, exist_ok=True)
     workdir = args.keep or Path(tempfile.mkdtemp(prefix="review-shots-"))
     workdir.mkdir(parents=True, exist_ok=True)
@@ -246,7 +263,7 @@ def main(argv: list[str] | None = None) -> int:
         for name in args.only:
             rrd = Path(given[name]).resolve() if name in given else make_recording(name, workdir)
             with served(rrd, workdir) as url:
-                screenshot(url, args.out / f"{name}.png", args, workdir, dark=False)
+                screenshot(url, args.out / f"{name}.png", args, workdir, dark=False, hover_at=hovers.get(name))
                 if args.dark:
                     screenshot(url, args.out / f"{name}-dark.png", args, workdir, dark=True)
     finally:

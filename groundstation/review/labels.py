@@ -85,21 +85,21 @@ def short_labels(subgoals: Sequence[Subgoal], items: Sequence[PlanarItemLike]) -
 
 
 def subgoal_details(subgoals: Sequence[Subgoal]) -> list[str]:
-    """Hover text of each subgoal: pose, roll and the share of the demonstration it explains."""
-    return [f"subgoal g{k}: y {s.y_m:.2f} m, z {s.z_m:.2f} m, roll {math.degrees(s.theta_rad):.0f} deg, "
-            f"explains {s.support:.0%} of the demonstration" for k, s in enumerate(subgoals)]
+    """Hover text of each subgoal: roll and the share of the demonstration it explains first (the viewer
+    cuts long hover lines), then its position."""
+    return [f"subgoal g{k}: roll {math.degrees(s.theta_rad):.0f} deg, explains {s.support:.0%} of the "
+            f"demonstration, at y {s.y_m:.2f} m, z {s.z_m:.2f} m" for k, s in enumerate(subgoals)]
 
 
 def item_details(items: Sequence[PlanarItemLike], subgoals: Sequence[Subgoal]) -> list[str]:
-    """Hover text of each mission item: command, position, the subgoal it flies to and a held roll."""
+    """Hover text of each mission item: command, the subgoal it flies to, a held roll, then its position."""
     out = []
     for item in items:
         k = subgoal_of_item(item, subgoals)
-        text = (f"mission item #{item.seq} {COMMAND_NAMES.get(item.command, item.command)}: "
-                f"y {item.y_m:.2f} m, z {item.z_m:.2f} m")
+        text = f"mission item #{item.seq} {COMMAND_NAMES.get(item.command, item.command)}"
         if k is not None:
-            text += f", at subgoal g{k}"
+            text += f" at subgoal g{k}"
         if item.roll_rad is not None:
             text += f", then holds roll {math.degrees(item.roll_rad):.0f} deg (item #{item.seq + 1})"
-        out.append(text)
+        out.append(f"{text}, y {item.y_m:.2f} m, z {item.z_m:.2f} m")
     return out
