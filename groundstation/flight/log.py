@@ -16,14 +16,25 @@ from typing import Any
 
 import numpy as np
 
-from groundstation.mavlink.link import is_vehicle_heartbeat
+from groundstation.mavlink.telemetry import (
+    Attitude,
+    GlobalPosition,
+    HomePosition,
+    Hud,
+    ItemReached,
+    LocalPosition,
+    MissionCurrent,
+    Status,
+    StatusText,
+    StatusTextAssembler,
+    Telemetry,
+    decode,
+    is_vehicle_heartbeat,
+)
+from groundstation.mission import provenance
 from groundstation.mission.items import Mission
 from vehicle_sim.model.geodesy import Home
 from vehicle_sim.model.mission_item import MissionItem
-
-ARMED_FLAG = 128
-COPTER_MODES = {0: "STABILIZE", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 5: "LOITER", 6: "RTL", 9: "LAND",
-                16: "POSHOLD", 17: "BRAKE"}
 
 
 @dataclass(frozen=True)
@@ -58,6 +69,9 @@ class FlightLog:
     events: list[Event] = field(default_factory=list)
     mission: Mission | None = None
     """The last complete mission seen on the link (uploaded or downloaded), if any."""
+    provenance: dict | None = None
+    """How the flown mission was learned (demonstration, learning settings), as ``gcs fly`` notes it in its tlog
+    (see :mod:`groundstation.mission.provenance`); None when the log has no such note."""
 
     @property
     def reached_seqs(self) -> set[int]:
@@ -74,9 +88,10 @@ class FlightLogBuilder:
                                                          ("position", "attitude", "global_position", "hud",
                                                           "mission_current")}
         self._t_boot = 0.0
-        self._mode: tuple[int, bool] | None = None
+        self._status: Status | None = None
         self._items: dict[int, MissionItem] = {}
         self._count: int | None = None
+        self._texts = StatusTextAssembler()
 
     def _from_vehicle(self, msg: Any) -> bool:
         if self.log.sysid is None:
@@ -92,36 +107,44 @@ class FlightLogBuilder:
         if kind in ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM"):
             self._mission_traffic(kind, msg)  # both directions: uploads and downloads
             return
+        if kind == "STATUSTEXT":
+            record = provenance.from_text(self._texts.add(msg) or "")
+            if record is not None:  # the ground station's note of how the mission was learned
+                self.log.provenance = record
+                return
         if not self._from_vehicle(msg):
             return
         boot_ms = getattr(msg, "time_boot_ms", None)
         if boot_ms is not None:
             self._t_boot = boot_ms / 1000.0
-        t = self._t_boot
-        if kind == "LOCAL_POSITION_NED":
-            self._rows["position"].append((t, t_unix_s, msg.y, -msg.z, msg.vy, -msg.vz))
-        elif kind == "ATTITUDE":
-            self._rows["attitude"].append((t, t_unix_s, msg.roll, msg.rollspeed))
-        elif kind == "GLOBAL_POSITION_INT":
-            self._rows["global_position"].append((t, t_unix_s, msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1000))
-        elif kind == "VFR_HUD":
-            self._rows["hud"].append((t, t_unix_s, msg.groundspeed, msg.climb))
-        elif kind == "MISSION_CURRENT":
-            self._rows["mission_current"].append((t, t_unix_s, msg.seq, getattr(msg, "mission_state", 0) or 0))
-        elif kind == "MISSION_ITEM_REACHED":
-            self.log.reached.append((t, t_unix_s, int(msg.seq)))
-            self.log.events.append(Event(t, t_unix_s, f"reached mission item {msg.seq}"))
-        elif kind == "HOME_POSITION":
-            self.log.home = Home(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
-        elif kind == "STATUSTEXT":
-            level = "WARN" if msg.severity <= 4 else "INFO"
-            self.log.events.append(Event(t, t_unix_s, str(msg.text).rstrip("\x00"), level))
-        elif kind == "HEARTBEAT" and msg.get_srcComponent() == self.log.compid:
-            mode = (int(msg.custom_mode), bool(msg.base_mode & ARMED_FLAG))
-            if mode != self._mode:
-                name = COPTER_MODES.get(mode[0], f"mode {mode[0]}")
-                self.log.events.append(Event(t, t_unix_s, f"{name}, {'armed' if mode[1] else 'disarmed'}"))
-                self._mode = mode
+        if kind != "HEARTBEAT" or msg.get_srcComponent() == self.log.compid:
+            self._add_value(self._t_boot, t_unix_s, decode(msg))
+
+    def _add_value(self, t: float, t_unix_s: float, value: Telemetry | None) -> None:
+        if isinstance(value, LocalPosition):
+            self._rows["position"].append((t, t_unix_s, value.y_m, value.z_m, value.vy_m_s, value.vz_m_s))
+        elif isinstance(value, Attitude):
+            self._rows["attitude"].append((t, t_unix_s, value.roll_rad, value.rollspeed_rad_s))
+        elif isinstance(value, GlobalPosition):
+            self._rows["global_position"].append((t, t_unix_s, value.lat_deg, value.lon_deg, value.relative_alt_m))
+        elif isinstance(value, Hud):
+            self._rows["hud"].append((t, t_unix_s, value.groundspeed_m_s, value.climb_m_s))
+        elif isinstance(value, MissionCurrent):
+            self._rows["mission_current"].append((t, t_unix_s, value.seq, value.state))
+        elif isinstance(value, ItemReached):
+            self.log.reached.append((t, t_unix_s, value.seq))
+            self.log.events.append(Event(t, t_unix_s, f"reached mission item {value.seq}"))
+        elif isinstance(value, HomePosition):
+            self.log.home = value.home
+        elif isinstance(value, StatusText):
+            self.log.events.append(Event(t, t_unix_s, value.text, "WARN" if value.is_warning else "INFO"))
+        elif isinstance(value, Status) and (value.custom_mode, value.armed) != self._mode_key:
+            self.log.events.append(Event(t, t_unix_s, f"{value.mode}, {'armed' if value.armed else 'disarmed'}"))
+            self._status = value
+
+    @property
+    def _mode_key(self) -> tuple[int, bool] | None:
+        return None if self._status is None else (self._status.custom_mode, self._status.armed)
 
     def _mission_traffic(self, kind: str, msg: Any) -> None:
         if getattr(msg, "mission_type", 0):

@@ -228,8 +228,7 @@ def _savgol_window(window_s: float, dt_s: float, n: int) -> int:
 def read_tlog(path: str | Path) -> RawSamples:
     """Poses of the vehicle in a telemetry log; raise :class:`DemoFormatError` if there are none."""
     from groundstation.mavlink import tlog
-    from groundstation.mavlink.link import is_vehicle_heartbeat
-    from groundstation.mavlink.telemetry import POSE_MESSAGES, PoseAssembler, samples_to_arrays
+    from groundstation.mavlink.telemetry import POSE_MESSAGES, PoseAssembler, is_vehicle_heartbeat, samples_to_arrays
 
     path = Path(path)
     vehicle: int | None = None

@@ -1,6 +1,7 @@
 """MAVLink link from the ground station to one vehicle: connection, discovery, 1 Hz GCS heartbeat, a receiver
 thread that records every packet (both directions) to a tlog and fans messages out to subscriptions, commands
-with COMMAND_ACK and retries, parameters and home position. Nothing here depends on a particular vehicle.
+with COMMAND_ACK and retries, parameters and home position, optional MAVLink 2 signing, and re-opening the
+connection after a drop (:meth:`Link.reopen`). Nothing here depends on a particular vehicle.
 """
 
 from __future__ import annotations
@@ -17,16 +18,11 @@ from dataclasses import dataclass
 from types import TracebackType
 from typing import Any
 
-os.environ["MAVLINK20"] = "1"  # must precede the first import of pymavlink.mavutil: MAVLink 2 framing
-
-from pymavlink import mavutil  # noqa: E402
-
-from groundstation.mavlink.tlog import TlogWriter  # noqa: E402
-from vehicle_sim.model.geodesy import Home  # noqa: E402
-
-mavutil.set_dialect("ardupilotmega")
-mavlink = mavutil.mavlink
-"""The pymavlink ardupilotmega MAVLink 2 dialect module used for every message we build."""
+from groundstation.mavlink import signing as sign
+from groundstation.mavlink.dialect import enum_name, mavlink, mavutil
+from groundstation.mavlink.telemetry import is_vehicle_heartbeat, known_modes, mode_number
+from groundstation.mavlink.tlog import TlogWriter
+from vehicle_sim.model.geodesy import Home
 
 GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = mavlink.MAV_COMP_ID_MISSIONPLANNER  # 190
@@ -67,10 +63,8 @@ class ParamError(LinkError):
     """A parameter could not be read or set."""
 
 
-def enum_name(enum: str, value: int) -> str:
-    """Name of a MAVLink enum value (e.g. MAV_RESULT 3 -> 'MAV_RESULT_UNSUPPORTED'), or the number."""
-    entry = mavlink.enums.get(enum, {}).get(value)
-    return entry.name if entry is not None else f"{enum}_{value}"
+class HomeUnavailable(LinkTimeout):
+    """The vehicle gave no HOME_POSITION by any of the ways asked; the message lists what was tried."""
 
 
 def parse_connection(url: str) -> tuple[str, int]:
@@ -138,18 +132,6 @@ class Vehicle:
         return self.autopilot == mavlink.MAV_AUTOPILOT_PX4
 
 
-def is_vehicle_heartbeat(msg: Any) -> bool:
-    """True for a HEARTBEAT from a vehicle (not a GCS, gimbal, ADS-B or onboard computer, autopilot valid)."""
-    if msg.get_type() != "HEARTBEAT" or msg.get_srcSystem() == 0:
-        return False
-    if msg.get_srcComponent() == mavlink.MAV_COMP_ID_GIMBAL:
-        return False
-    if msg.type in (mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_GIMBAL, mavlink.MAV_TYPE_ADSB,
-                    mavlink.MAV_TYPE_ONBOARD_CONTROLLER):
-        return False
-    return msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID
-
-
 class Subscription:
     """A queue of received messages of some types (optionally from one source) for one consumer thread."""
 
@@ -192,25 +174,25 @@ class Subscription:
         self.close()
 
 
+MAX_SOURCES = 64
+"""Heartbeats of at most this many (sysid, compid) sources are kept for discovery (a flood of spoofed sources
+must not grow memory without bound)."""
+
+
 class Link:
     """One MAVLink connection (sysid 255, compid 190, MAVLink 2, ardupilotmega) to one vehicle."""
 
     def __init__(self, url: str, *, tlog: TlogWriter | None = None, source_system: int = GCS_SYSTEM_ID,
-                 source_component: int = GCS_COMPONENT_ID, heartbeat_hz: float = 1.0) -> None:
-        device, baud = parse_connection(url)
+                 source_component: int = GCS_COMPONENT_ID, heartbeat_hz: float = 1.0,
+                 signing: sign.SigningConfig | None = None) -> None:
+        self._device, self._baud = parse_connection(url)
         self.url = url
         self.tlog = tlog
-        try:
-            self._conn = mavutil.mavlink_connection(device, baud=baud, source_system=source_system,
-                                                    source_component=source_component, dialect="ardupilotmega",
-                                                    autoreconnect=False, retries=1)
-        except Exception as exc:  # pymavlink raises OSError, serial.SerialException, ValueError...
-            raise LinkError(f"cannot open {url}: {exc}") from None
-        _enlarge_receive_buffer(self._conn)
         self.source_system = source_system
         self.source_component = source_component
-        self._conn.mav.set_send_callback(self._on_sent)
+        self.signing = signing
         self._send_lock = threading.Lock()
+        self._conn = self._open()
         self._subs_lock = threading.Lock()
         self._subs: list[Subscription] = []
         self._heartbeats: dict[tuple[int, int], Any] = {}
@@ -219,7 +201,11 @@ class Link:
         self.rx_packets = 0
         self.rx_from_vehicle = 0
         """Packets received from the discovered vehicle (a liveness counter for retry logic)."""
+        self.last_vehicle_rx_s = time.monotonic()
+        """Monotonic time of the last packet from the vehicle (of discovery, before any)."""
         self.tx_packets = 0
+        self.reopens = 0
+        """How often the connection was re-opened after a drop."""
         self._closed = False
         self._stop = threading.Event()
         self._rx_thread = threading.Thread(target=self._rx_loop, name=f"mavlink-rx {url}", daemon=True)
@@ -229,6 +215,19 @@ class Link:
             self._hb_thread = threading.Thread(target=self._heartbeat_loop, args=(1.0 / heartbeat_hz,),
                                                name=f"mavlink-hb {url}", daemon=True)
             self._hb_thread.start()
+
+    def _open(self) -> Any:
+        try:
+            conn = mavutil.mavlink_connection(self._device, baud=self._baud, source_system=self.source_system,
+                                              source_component=self.source_component, dialect="ardupilotmega",
+                                              autoreconnect=False, retries=1)
+        except Exception as exc:  # pymavlink raises OSError, serial.SerialException, ValueError...
+            raise LinkError(f"cannot open {self.url}: {exc}") from None
+        _enlarge_receive_buffer(conn)
+        conn.mav.set_send_callback(self._on_sent)
+        if self.signing is not None:
+            sign.apply(conn.mav, self.signing)
+        return conn
 
     # ------------------------------------------------------------------------------------------ lifecycle
 
@@ -243,6 +242,26 @@ class Link:
             link.close()
             raise
         return link
+
+    def reopen(self) -> None:
+        """Close and re-open the connection (same URL, same signing streams, same targets), for a link that went
+        silent: a TCP peer that dropped us, a serial adapter that came back, a UDP socket in an error state.
+        LinkError if it cannot be opened now (the old connection stays closed; try again later)."""
+        with self._send_lock:
+            if self._closed:
+                raise LinkError(f"link {self.url} is closed")
+            old = self._conn
+            try:
+                old.close()
+            except Exception:  # noqa: BLE001 - a dead port may fail to close; the new one matters
+                pass
+            new = self._open()
+            new.mav.seq = old.mav.seq
+            if self.signing is not None:
+                new.mav.signing = old.mav.signing  # keeps the replay protection of the streams seen so far
+            new.target_system, new.target_component = old.target_system, old.target_component
+            self._conn = new
+            self.reopens += 1
 
     def close(self) -> None:
         """Stop the threads and close the connection (the tlog stays open: its owner closes it)."""
@@ -274,20 +293,26 @@ class Link:
         return self._conn.mav
 
     def send(self, msg: Any) -> None:
-        """Send one message (thread-safe); it is recorded in the tlog."""
+        """Send one message (thread-safe, signed if signing is on); it is recorded in the tlog."""
         with self._send_lock:
             if self._closed:
                 raise LinkError(f"link {self.url} is closed")
+            if self.signing is not None:
+                sign.advance(self._conn.mav, self.signing)
             self._conn.mav.send(msg)
             self.tx_packets += 1
+
+    def signing_stats(self) -> dict[str, int] | None:
+        """Counters of received signed / rejected packets (None when signing is off)."""
+        return None if self.signing is None else sign.stats(self._conn.mav)
 
     def _on_sent(self, msg: Any) -> None:
         if self.tlog is not None:
             self.tlog.write(bytes(msg.get_msgbuf()))
 
     def _rx_loop(self) -> None:
-        conn = self._conn
         while not self._stop.is_set():
+            conn = self._conn
             try:
                 msg = conn.recv_msg()
                 if msg is None:
@@ -298,10 +323,13 @@ class Link:
                     return
                 time.sleep(0.05)
                 continue
-            self._on_received(msg)
+            try:
+                self._on_received(msg)
+            except Exception:  # noqa: BLE001 - a hostile packet must never stop the receiver
+                continue
 
     def _on_received(self, msg: Any) -> None:
-        if msg.get_type() == "BAD_DATA":
+        if msg.get_type() in ("BAD_DATA", "UNKNOWN"):
             return
         if self.tlog is not None:
             self.tlog.write(bytes(msg.get_msgbuf()))
@@ -310,8 +338,9 @@ class Link:
         vehicle = self.vehicle
         if vehicle is not None and source == (vehicle.system_id, vehicle.component_id):
             self.rx_from_vehicle += 1
+            self.last_vehicle_rx_s = time.monotonic()
             self._latest[msg.get_type()] = msg
-        if msg.get_type() == "HEARTBEAT":
+        if msg.get_type() == "HEARTBEAT" and (source in self._heartbeats or len(self._heartbeats) < MAX_SOURCES):
             self._heartbeats[source] = msg
         with self._subs_lock:
             subs = list(self._subs)
@@ -414,8 +443,11 @@ class Link:
     # ------------------------------------------------------------------------------------------ commands
 
     def command_long(self, command: int, params: Sequence[float] = (), *, timeout_s: float = DEFAULT_TIMEOUT_S,
-                     retries: int = DEFAULT_RETRIES, in_progress_timeout_s: float = 10.0) -> Any:
-        """COMMAND_LONG until an ACCEPTED COMMAND_ACK (resent with confirmation+1 on timeout)."""
+                     retries: int = DEFAULT_RETRIES, in_progress_timeout_s: float = 10.0,
+                     answer_types: Iterable[str] = ()) -> Any:
+        """COMMAND_LONG until an ACCEPTED COMMAND_ACK (resent with confirmation+1 on timeout). A message of one of
+        ``answer_types`` (the reply a command asks for, which some vehicles send without an ACK) also ends the
+        wait and is returned instead of the ACK."""
         values = [float(p) for p in params] + [0.0] * (7 - len(params))
         if len(values) != 7:
             raise ValueError("COMMAND_LONG takes at most 7 params")
@@ -423,26 +455,16 @@ class Link:
         def build(attempt: int) -> Any:
             return self.mav.command_long_encode(self.target_system, self.target_component, command,
                                                 min(attempt, 255), *values)
-        return self._command(command, build, timeout_s, retries, in_progress_timeout_s)
-
-    def command_int(self, command: int, params: Sequence[float] = (), x: int = 0, y: int = 0, z: float = 0.0, *,
-                    frame: int = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, timeout_s: float = DEFAULT_TIMEOUT_S,
-                    retries: int = DEFAULT_RETRIES, in_progress_timeout_s: float = 10.0) -> Any:
-        """COMMAND_INT (params 1-4, x/y integers, z float) until an ACCEPTED COMMAND_ACK, with retries."""
-        values = [float(p) for p in params] + [0.0] * (4 - len(params))
-        if len(values) != 4:
-            raise ValueError("COMMAND_INT takes at most 4 params besides x, y, z")
-
-        def build(attempt: int) -> Any:
-            del attempt  # COMMAND_INT has no confirmation field
-            return self.mav.command_int_encode(self.target_system, self.target_component, frame, command, 0, 0,
-                                               *values, int(x), int(y), float(z))
-        return self._command(command, build, timeout_s, retries, in_progress_timeout_s)
+        return self._command(command, build, timeout_s, retries, in_progress_timeout_s, frozenset(answer_types))
 
     def _command(self, command: int, build: Callable[[int], Any], timeout_s: float, retries: int,
-                 in_progress_timeout_s: float) -> Any:
+                 in_progress_timeout_s: float, answer_types: frozenset[str]) -> Any:
         name = enum_name("MAV_CMD", command)
-        with self.subscribe({"COMMAND_ACK"}, predicate=lambda m: m.command == command) as sub:
+
+        def relevant(msg: Any) -> bool:
+            return msg.get_type() != "COMMAND_ACK" or msg.command == command
+
+        with self.subscribe({"COMMAND_ACK", *answer_types}, predicate=relevant) as sub:
             for attempt in range(retries + 1):
                 self.send(build(attempt))
                 deadline = time.monotonic() + timeout_s
@@ -450,6 +472,8 @@ class Link:
                     ack = sub.get(deadline - time.monotonic())
                     if ack is None:
                         break
+                    if ack.get_type() in answer_types:
+                        return ack
                     if not self.is_for_us(ack):
                         continue
                     if ack.result == mavlink.MAV_RESULT_IN_PROGRESS:
@@ -467,11 +491,11 @@ class Link:
             return mode
         if self.vehicle is None:
             raise LinkError("mode names need a discovered vehicle")
-        mapping = mavutil.mode_mapping_byname(self.vehicle.mav_type) or {}
-        if mode.upper() not in mapping:
-            known = ", ".join(sorted(mapping)) or "none"
+        number = mode_number(self.vehicle.mav_type, mode)
+        if number is None:
+            known = ", ".join(known_modes(self.vehicle.mav_type)) or "none"
             raise LinkError(f"unknown mode '{mode}' for vehicle type {self.vehicle.mav_type} (known: {known})")
-        return int(mapping[mode.upper()])
+        return number
 
     def set_mode(self, mode: str | int, *, confirm_timeout_s: float | None = None) -> None:
         """MAV_CMD_DO_SET_MODE (ArduPilot: custom mode number; PX4: main/sub mode); optionally wait for the
@@ -580,25 +604,52 @@ class Link:
 
     def request_message(self, msg_id: int, msg_type: str, *, timeout_s: float = DEFAULT_TIMEOUT_S,
                         retries: int = DEFAULT_RETRIES) -> Any:
-        """MAV_CMD_REQUEST_MESSAGE and wait for the message itself (which may arrive before the ACK)."""
+        """MAV_CMD_REQUEST_MESSAGE and wait for the message itself (which may arrive before, or without, the ACK)."""
         with self.subscribe({msg_type}) as sub:
-            self.command_long(mavlink.MAV_CMD_REQUEST_MESSAGE, (msg_id,), timeout_s=timeout_s, retries=retries)
+            self.command_long(mavlink.MAV_CMD_REQUEST_MESSAGE, (msg_id,), timeout_s=timeout_s, retries=retries,
+                              answer_types={msg_type})
             msg = sub.get(timeout_s)
         if msg is None:
             raise LinkTimeout(f"{msg_type} requested but not received within {timeout_s:g} s")
         return msg
 
-    def request_home(self, *, timeout_s: float = DEFAULT_TIMEOUT_S, retries: int = DEFAULT_RETRIES) -> Home:
-        """The vehicle's home (HOME_POSITION via REQUEST_MESSAGE, falling back to MAV_CMD_GET_HOME_POSITION)."""
-        with self.subscribe({"HOME_POSITION"}) as sub:
-            try:
-                self.command_long(mavlink.MAV_CMD_REQUEST_MESSAGE, (mavlink.MAVLINK_MSG_ID_HOME_POSITION,),
-                                  timeout_s=timeout_s, retries=retries)
-            except CommandFailed as exc:
-                if exc.result not in (mavlink.MAV_RESULT_UNSUPPORTED, mavlink.MAV_RESULT_DENIED):
-                    raise
-                self.command_long(mavlink.MAV_CMD_GET_HOME_POSITION, timeout_s=timeout_s, retries=retries)
-            msg = sub.get(timeout_s)
-        if msg is None:
-            raise LinkTimeout(f"HOME_POSITION not received within {timeout_s:g} s of the request")
-        return Home(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
+    def request_home(self, *, timeout_s: float = DEFAULT_TIMEOUT_S, retries: int = 2,
+                     stream_wait_s: float = 3.0) -> Home:
+        """The vehicle's home from HOME_POSITION, asked for the ways vehicles answer: MAV_CMD_REQUEST_MESSAGE, then
+        MAV_CMD_GET_HOME_POSITION (older autopilots), then waiting ``stream_wait_s`` for a streamed one. A reply
+        to any of them ends the search. HomeUnavailable, naming each attempt's outcome, if none comes."""
+        tried: list[str] = []
+        with self.subscribe({"HOME_POSITION"}, predicate=_plausible_home) as sub:
+            for command, params in ((mavlink.MAV_CMD_REQUEST_MESSAGE, (mavlink.MAVLINK_MSG_ID_HOME_POSITION,)),
+                                    (mavlink.MAV_CMD_GET_HOME_POSITION, ())):
+                name = enum_name("MAV_CMD", command)
+                try:
+                    self.command_long(command, params, timeout_s=timeout_s, retries=retries,
+                                      answer_types={"HOME_POSITION"})
+                except CommandFailed as exc:
+                    tried.append(f"{name} refused ({enum_name('MAV_RESULT', exc.result)})")
+                    continue
+                except LinkTimeout:
+                    tried.append(f"{name} unanswered after {retries + 1} attempts")
+                    continue
+                msg = sub.get(timeout_s)
+                if msg is not None:
+                    return _home_of(msg)
+                tried.append(f"{name} accepted but no HOME_POSITION followed")
+            msg = sub.get(stream_wait_s)
+        if msg is not None:
+            return _home_of(msg)
+        raise HomeUnavailable("no HOME_POSITION from the vehicle: " + "; ".join(tried)
+                              + f"; none streamed within {stream_wait_s:g} s")
+
+
+def _plausible_home(msg: Any) -> bool:
+    try:
+        _home_of(msg)
+    except ValueError:
+        return False
+    return True
+
+
+def _home_of(msg: Any) -> Home:
+    return Home(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)

@@ -77,3 +77,20 @@ def read_tlog(path: str | os.PathLike[str]) -> Iterator[tuple[float, Any]]:
             yield float(msg._timestamp), msg
     finally:
         log.close()
+
+
+def write_note(tlog: TlogWriter, text: str, *, system: int, component: int, text_id: int) -> int:
+    """Record ``text`` in the log as a long STATUSTEXT from (system, component), chunked per MAVLink 2 (``id``,
+    ``chunk_seq``, the last chunk shorter than 50 characters). The note is for the log only: it is never sent on a
+    link. Returns the number of chunks written."""
+    from groundstation.mavlink.dialect import mavlink
+
+    packer = mavlink.MAVLink(None, srcSystem=system, srcComponent=component)
+    data = text.encode("utf-8")
+    chunks = [data[i:i + 50] for i in range(0, len(data), 50)]
+    if not chunks or len(chunks[-1]) == 50:
+        chunks.append(b"")  # the spec's end marker: a chunk with a NUL in it
+    for seq, chunk in enumerate(chunks):
+        msg = mavlink.MAVLink_statustext_message(mavlink.MAV_SEVERITY_INFO, chunk, text_id, seq)
+        tlog.write(bytes(msg.pack(packer)))
+    return len(chunks)

@@ -17,14 +17,19 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from groundstation.mission import provenance
 from groundstation.mission.items import Mission
 from vehicle_sim.model.geodesy import E7, INT32_MAX, INT32_MIN
 from vehicle_sim.model.mission_item import (
     CMD_DO_CHANGE_SPEED,
+    CMD_DO_JUMP,
     CMD_NAV_WAYPOINT,
     FRAME_GLOBAL,
     FRAME_MISSION,
     FRAMES_AMSL,
+    FRAMES_LOCAL_1E4,
     MISSION_TYPE_MISSION,
     MissionItem,
     command_has_location,
@@ -34,16 +39,13 @@ WPL_HEADER = "QGC WPL 110"
 WPL_EXTENSIONS = frozenset({".waypoints", ".txt"})
 PLAN_EXTENSIONS = frozenset({".plan"})
 
-CMD_DO_JUMP = 177
-MAV_AUTOPILOT_ARDUPILOTMEGA = 3
-MAV_TYPE_QUADROTOR = 2
 QGC_ALTITUDE_MODE_RELATIVE = 1
 QGC_ALTITUDE_MODE_ABSOLUTE = 2
 QGC_DEFAULT_CRUISE_SPEED_M_S = 15.0
 QGC_DEFAULT_HOVER_SPEED_M_S = 5.0
 GROUND_STATION_NAME = "bnirl-gcs"
-
-_FRAMES_LOCAL_1E4 = frozenset({1, 4, 7, 8, 9, 12, 20, 21})
+PLAN_PROVENANCE_KEY = "bnirl"
+"""Top-level .plan key of the provenance record (QGroundControl ignores keys it does not know)."""
 
 
 class MissionFileError(Exception):
@@ -70,7 +72,7 @@ def _scale_xy(frame: int, command: int, fmt: str) -> int | None:
             return None
     elif frame == FRAME_MISSION:
         return None
-    return 10_000 if frame in _FRAMES_LOCAL_1E4 else E7
+    return 10_000 if frame in FRAMES_LOCAL_1E4 else E7
 
 
 def _format_scaled(value: int, scale: int) -> str:
@@ -122,6 +124,8 @@ def _atomic_write_text(path: Path, text: str) -> None:
 def format_wpl(mission: Mission) -> str:
     """Text of a QGC WPL 110 file: tab-separated, 12 columns, one line per item including home at seq 0."""
     lines = [WPL_HEADER]
+    if mission.provenance is not None:
+        lines.append("# " + provenance.to_text(mission.provenance))
     for item in mission.items:
         scale = _scale_xy(item.frame, item.command, "wpl")
         if scale is None:
@@ -165,9 +169,13 @@ def parse_wpl(text: str, path: Path) -> Mission:
     if header != WPL_HEADER:
         raise MissionFileError(path, header_index + 1, f"unsupported header '{header[:40]}' (expected '{WPL_HEADER}')")
     items: list[MissionItem] = []
+    record = None
     for line_no, raw in enumerate(lines[header_index + 1:], start=header_index + 2):
         line = raw.strip()
-        if not line or line.startswith("#"):
+        if line.startswith("#"):
+            record = record or provenance.from_text(line[1:].strip())
+            continue
+        if not line:
             continue
         fields = line.split()
         if len(fields) != 12:
@@ -189,7 +197,7 @@ def parse_wpl(text: str, path: Path) -> Mission:
         items.append(MissionItem(seq, frame, command, current, autocontinue, *params, x, y, z, MISSION_TYPE_MISSION))
     if not items:
         raise MissionFileError(path, len(lines), "no mission items after the header")
-    return Mission(tuple(items))
+    return Mission(tuple(items), provenance=record)
 
 
 def _xy_to_int(path: Path, line: int | None, frame: int, command: int, x_value: float, y_value: float,
@@ -283,17 +291,19 @@ def format_plan(mission: Mission) -> str:
         "groundStation": GROUND_STATION_NAME,
         "mission": {
             "cruiseSpeed": cruise_speed,
-            "firmwareType": MAV_AUTOPILOT_ARDUPILOTMEGA,
+            "firmwareType": mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
             "globalPlanAltitudeMode": QGC_ALTITUDE_MODE_RELATIVE,
             "hoverSpeed": QGC_DEFAULT_HOVER_SPEED_M_S,
             "items": items,
             "plannedHomePosition": [home.x / E7, home.y / E7, home.z],
-            "vehicleType": MAV_TYPE_QUADROTOR,
+            "vehicleType": mavlink.MAV_TYPE_QUADROTOR,
             "version": 2,
         },
         "rallyPoints": {"points": [], "version": 2},
         "version": 1,
     }
+    if mission.provenance is not None:
+        document[PLAN_PROVENANCE_KEY] = mission.provenance
     return json.dumps(document, indent=4, allow_nan=False) + "\n"
 
 
@@ -338,7 +348,8 @@ def parse_plan(text: str, path: Path) -> Mission:
             items[i] = MissionItem(item.seq, item.frame, item.command, item.current, item.autocontinue,
                                    float(target), item.param2, item.param3, item.param4, item.x, item.y, item.z,
                                    item.mission_type)
-    return Mission(tuple(items))
+    record = doc.get(PLAN_PROVENANCE_KEY)
+    return Mission(tuple(items), provenance=record if provenance.is_record(record) else None)
 
 
 def _plan_item(path: Path, index: int, raw: Any, seq: int, jump_ids: dict[int, int]) -> MissionItem:

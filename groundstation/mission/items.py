@@ -57,6 +57,9 @@ class Mission:
     """A whole mission as the vehicle stores it: item 0 is home (ArduPilot convention), seq == index."""
 
     items: tuple[MissionItem, ...]
+    provenance: dict | None = dataclasses.field(default=None, compare=False)
+    """How the mission was learned (:mod:`groundstation.mission.provenance`), when it was; not part of what the
+    vehicle stores, so not compared."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "items", tuple(self.items))
