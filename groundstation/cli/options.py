@@ -1,64 +1,21 @@
-"""Options and conventions shared by the ``gcs`` commands: errors and exit codes, argument types,
-progress lines, and the learning, mission and viewer option groups."""
+"""The learning and mission option groups of ``gcs learn`` and ``gcs fly``, and the settings they make."""
 
 from __future__ import annotations
 
 import argparse
 import math
-import sys
-import time
 
-EXIT_OK = 0
-EXIT_FAILURE = 1
-EXIT_USAGE = 2
-
-
-class UsageError(Exception):
-    """Bad usage or bad input: exit status 2."""
-
-
-class RuntimeFailure(Exception):
-    """The command could not complete (link timeout, vehicle refused...): exit status 1."""
-
-
-class Parser(argparse.ArgumentParser):
-    """argparse with one-line errors and exit status 2."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        raise UsageError(f"{self.prog}: {message}")
-
-
-def positive_float(text: str) -> float:
-    value = float(text)
-    if not value > 0 or not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return value
-
-
-def positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
-    return value
-
-
-class Progress:
-    """Progress lines on stderr, shown only once an operation has run for ``after_s`` seconds."""
-
-    def __init__(self, enabled: bool = True, after_s: float = 1.0) -> None:
-        self.enabled = enabled
-        self.after_s = after_s
-        self.t0 = time.perf_counter()
-
-    def __call__(self, text: str) -> None:
-        if self.enabled and time.perf_counter() - self.t0 >= self.after_s:
-            print(text, file=sys.stderr, flush=True)
+from groundstation.cli.common import UsageError, positive_float, positive_int
+from groundstation.learning import pipeline as L
+from groundstation.learning.controller import CONTROLLERS, ControllerSpec
+from groundstation.learning.pipeline import LearnSettings
+from groundstation.mission.items import MissionOptions
+from groundstation.mission.validate import ArenaLimits
+from vehicle_sim.model.geodesy import parse_home
 
 
 def home_argument(text: str):
     """argparse type of --home: LAT,LON,ALT."""
-    from vehicle_sim.model.geodesy import parse_home
-
     try:
         return parse_home(text)
     except ValueError as exc:
@@ -66,8 +23,7 @@ def home_argument(text: str):
 
 
 def add_mission_options(p: argparse.ArgumentParser, offline: bool) -> None:
-    from groundstation.mission.items import MissionOptions
-
+    """How subgoals become mission items, and the arena the mission is checked against."""
     d = MissionOptions()
     g = p.add_argument_group("mission")
     g.add_argument("--hold", type=float, default=d.hold_s, metavar="S",
@@ -98,9 +54,8 @@ OFFLINE_FENCE_RADIUS_M = 10.0
 OFFLINE_FENCE_ALT_MAX_M = 6.0
 
 
-def mission_options(args: argparse.Namespace):
-    from groundstation.mission.items import MissionOptions
-
+def mission_options(args: argparse.Namespace) -> MissionOptions:
+    """The MissionOptions of the command's options (UsageError if they contradict each other)."""
     try:
         return MissionOptions(
             takeoff_alt_m=args.takeoff_alt,
@@ -115,21 +70,16 @@ def mission_options(args: argparse.Namespace):
         raise UsageError(str(exc)) from None
 
 
-def offline_limits(args: argparse.Namespace):
+def offline_limits(args: argparse.Namespace) -> ArenaLimits:
     """Arena limits from the options, with the bundled vehicle's defaults."""
-    from groundstation.mission.validate import ArenaLimits
-
     return ArenaLimits(
         fence_radius_m=args.fence_radius or OFFLINE_FENCE_RADIUS_M,
         alt_max_m=args.fence_alt_max or OFFLINE_FENCE_ALT_MAX_M,
     )
 
 
-
 def add_learn_options(p: argparse.ArgumentParser) -> None:
-    from groundstation.learning import pipeline as L
-    from groundstation.learning.controller import CONTROLLERS
-
+    """The learning settings (alpha, eta, sweeps, seed, controller, rate, back end)."""
     g = p.add_argument_group("learning")
     g.add_argument("--alpha", type=positive_float, default=None,
                    help="likelihood confidence (default: per controller, %s)" %
@@ -147,10 +97,8 @@ def add_learn_options(p: argparse.ArgumentParser) -> None:
                    help="controller evaluation: compiled C (cached) or the CasADi VM (default %(default)s)")
 
 
-def learn_settings(args: argparse.Namespace):
-    from groundstation.learning.controller import ControllerSpec
-    from groundstation.learning.pipeline import LearnSettings
-
+def learn_settings(args: argparse.Namespace) -> LearnSettings:
+    """The LearnSettings of the command's options."""
     return LearnSettings(
         alpha=args.alpha,
         eta=args.eta,
@@ -160,9 +108,3 @@ def learn_settings(args: argparse.Namespace):
         rate_hz=args.rate,
         backend=args.backend,
     )
-
-
-def add_viewer_options(p: argparse.ArgumentParser) -> None:
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--spawn", action="store_true", help="open the recording in the Rerun viewer")
-    g.add_argument("--web", action="store_true", help="serve the recording to the Rerun web viewer (Ctrl-C stops)")

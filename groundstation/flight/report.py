@@ -30,11 +30,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from groundstation.flight.fly import FlightResult
 from groundstation.flight.log import FlightLog
 from groundstation.learning.subgoals import Subgoal
 from groundstation.mission.items import Mission, mission_to_planar
 from vehicle_sim.model.angles import wrap_angle
-from vehicle_sim.model.mission_item import CMD_NAV_ATTITUDE_TIME, CMD_NAV_LAND, command_name
+from vehicle_sim.model.mission_item import CMD_NAV_ATTITUDE_TIME, CMD_NAV_LAND, CMD_NAV_WAYPOINT, command_name
 
 
 def point_to_polyline_m(points: np.ndarray, line: np.ndarray, chunk: int = 2048) -> np.ndarray:
@@ -181,7 +182,7 @@ def path_deviation(flight: FlightLog, demo_pose: np.ndarray, mission: Mission) -
         return {"flight_to_demo": None, "demo_to_flight": None}
     windows = current_windows(flight)
     planar = mission_to_planar(mission)
-    waypoint_seqs = [p.seq for p in planar if p.command == 16]
+    waypoint_seqs = [p.seq for p in planar if p.command == CMD_NAV_WAYPOINT]
     land_seqs = [p.seq for p in planar if p.command == CMD_NAV_LAND]
     t = pos[:, 0]
     sel = np.ones(t.shape[0], dtype=bool)
@@ -195,3 +196,66 @@ def path_deviation(flight: FlightLog, demo_pose: np.ndarray, mission: Mission) -
         "flight_to_demo": _stats(point_to_polyline_m(flown, demo)),
         "demo_to_flight": _stats(point_to_polyline_m(demo, flown)),
     }
+
+
+@dataclass(frozen=True)
+class FlightReport:
+    """The ``gcs fly`` report: per-item results from the recorded log, timings, files, and for a learned mission
+    the learning result, per-subgoal results and path deviation. :meth:`as_json` is the ``--json`` object."""
+
+    result: FlightResult
+    items: tuple[ItemReport, ...]
+    timing_s: dict[str, float]
+    files: dict[str, str]
+    learn: dict | None = None
+    subgoals: tuple[dict, ...] | None = None
+    path_deviation: dict | None = None
+    link: dict | None = None
+    """Link facts: gaps, re-opened connections, the link timeout, signing counters."""
+
+    @property
+    def all_reached(self) -> bool:
+        """Every item after home was reported reached."""
+        return all(r.reached for r in self.items)
+
+    def as_json(self) -> dict:
+        """The JSON object of ``gcs fly --json``."""
+        r = self.result
+        out: dict = {
+            "completed": r.completed,
+            "mission_items": len(r.mission),
+            "upload_s": None if r.upload is None else r.upload.upload_s,
+            "verified": None if r.upload is None else r.upload.verified,
+            "flight_s": r.flight_s,
+            "vehicle_flight_s": r.vehicle_flight_s,
+            "waypoints": [item.as_json() for item in self.items],
+            "all_reached": self.all_reached,
+            "timing_s": dict(self.timing_s),
+            "files": dict(self.files),
+            "failure": r.failure,
+            "events": list(r.events),
+            "resumed": r.resumed,
+            "interrupted": r.interrupted,
+            "link": self.link or {},
+        }
+        if self.learn is not None:
+            out["learn"] = self.learn
+        if self.subgoals is not None:
+            out["subgoals"] = list(self.subgoals)
+        if self.path_deviation is not None:
+            out["path_deviation"] = self.path_deviation
+        return out
+
+
+def flight_report(result: FlightResult, *, timing_s: dict[str, float], files: dict[str, str], learned=None,
+                  radius_m: float = 0.15, roll_threshold_rad: float = math.radians(20.0),
+                  link: dict | None = None) -> FlightReport:
+    """The report of a flight whose recorded log is in ``result.log`` (``learned``: the LearnResult, if any)."""
+    flight = result.log if result.log is not None else FlightLog()
+    learn = subgoals = deviation = None
+    if learned is not None:
+        learn = learned.as_json()
+        subgoals = tuple(subgoal_reports(flight, learned.result.subgoals, radius_m, roll_threshold_rad))
+        deviation = path_deviation(flight, learned.demo.pose, result.mission)
+    return FlightReport(result, tuple(item_reports(flight, result.mission)), timing_s, files, learn, subgoals,
+                        deviation, link)

@@ -13,8 +13,9 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from groundstation.mavlink.link import Link, LinkTimeout, mavlink
-from groundstation.mavlink.telemetry import PoseAssembler
+from groundstation.mavlink.dialect import mavlink
+from groundstation.mavlink.link import Link, LinkError, LinkTimeout
+from groundstation.mavlink.telemetry import PoseAssembler, statustext_of
 
 HEADER = "t,y,z,theta,vy,vz,omega\n"
 POSE_RATE_HZ = 50.0
@@ -39,7 +40,7 @@ def record_demonstration(link: Link, out: str | Path, *, duration_s: float | Non
         for msg_id in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE):
             try:
                 link.set_message_interval(msg_id, POSE_RATE_HZ)
-            except Exception:  # noqa: BLE001 - a vehicle that streams at its own rate is still recordable
+            except LinkError:  # a vehicle that streams at its own rate is still recordable
                 pass
         try:
             while True:
@@ -51,7 +52,7 @@ def record_demonstration(link: Link, out: str | Path, *, duration_s: float | Non
                     continue
                 last_rx = time.monotonic()
                 if msg.get_type() == "STATUSTEXT":
-                    text = str(msg.text).rstrip("\x00")
+                    text = statustext_of(msg)
                     if until_text is not None and text.strip() == until_text and samples:
                         stopped_by = "vehicle"
                         break

@@ -37,9 +37,14 @@ def review_tlog(tlog: str | Path, rrd: str | Path, demo_path: str | Path | None 
     flight = flightlog_from_tlog(str(tlog))
     learned = None
     if demo_path is not None:
-        from groundstation.learning.pipeline import learn_file
+        from groundstation.learning.pipeline import LearnSettings, learn_file
+        from groundstation.mission.provenance import ProvenanceError, settings_from_record
 
-        learned = learn_file(demo_path)
+        try:  # re-learn as the flown mission was learned (its settings are noted in the tlog by gcs fly)
+            settings = settings_from_record(flight.provenance) if flight.provenance else LearnSettings()
+        except ProvenanceError:
+            settings = LearnSettings()
+        learned = learn_file(demo_path, settings)
     write_flight_recording(rrd, flight, flight.mission, learned)
     return {
         "tlog": str(tlog),

@@ -1,0 +1,171 @@
+"""``gcs fly DEMO|MISSION``: learn (from a demonstration) or read a mission, upload, fly, land, report.
+
+Exit status 0 when the flight completed; 1 when it failed after the start (the report is still printed, then
+the reason as the last line on stderr); 130 when interrupted (Ctrl-C, SIGTERM) after the vehicle was told what
+``--on-interrupt`` says. ``--resume`` attaches to a vehicle already flying a mission. See docs/groundstation.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from groundstation.cli.common import (
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    Progress,
+    RuntimeFailure,
+    UsageError,
+    add_viewer_options,
+    maybe_view,
+    positive_float,
+)
+from groundstation.cli.learn import build_mission, run_learning
+from groundstation.cli.options import add_learn_options, add_mission_options, learn_settings, offline_limits
+from groundstation.cli.report_text import format_fly_report
+from groundstation.cli.session import VehicleSession, add_connection_options, interrupts_raised, vehicle_session
+from groundstation.flight import fly as F
+from groundstation.flight.report import FlightReport, flight_report
+from groundstation.learning.pipeline import LearnResult
+from groundstation.mavlink.mission_client import vehicle_home
+from groundstation.mavlink.tlog import write_note
+from groundstation.mission import provenance
+from groundstation.mission.files import MissionFileError, read_mission
+from groundstation.mission.items import Mission, mission_differences
+
+MISSION_SUFFIXES = (".waypoints", ".txt", ".plan")
+PROVENANCE_TEXT_ID = 0xB1
+"""STATUSTEXT id of the provenance note in the tlog."""
+
+
+def configure(name: str, p: argparse.ArgumentParser) -> None:
+    """Arguments of ``gcs fly``."""
+    p.add_argument("input", type=Path, metavar="DEMO|MISSION", nargs="?", default=None,
+                   help="demonstration (.csv, .tlog) or mission (.waypoints, .txt, .plan); optional with --resume")
+    add_connection_options(p, bundled=True)
+    p.add_argument("--tlog", type=Path, metavar="FILE", help="telemetry log (default <input>-<time>.tlog here)")
+    p.add_argument("--rrd", type=Path, metavar="FILE", help="write a Rerun recording of demonstration and flight")
+    add_viewer_options(p)
+    p.add_argument("--timeout", type=positive_float, default=None, metavar="S",
+                   help="give up if the flight is not done after this many wall seconds (default: from the mission)")
+    p.add_argument("--link-timeout", type=positive_float, default=F.DEFAULT_LINK_TIMEOUT_S, metavar="S",
+                   help="a silent link fails the flight after this many wall seconds (default %(default)g); "
+                        "shorter silences are reported as gaps and the link is re-opened")
+    p.add_argument("--on-interrupt", choices=F.INTERRUPT_ACTIONS, default="loiter",
+                   help="what the vehicle does on Ctrl-C or SIGTERM (default %(default)s); gcs then exits 130")
+    p.add_argument("--resume", action="store_true",
+                   help="attach to a vehicle already flying a mission (needs --connect): no upload, follow it to "
+                        "the end and report")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.add_argument("--json", action="store_true", help="print one JSON report on stdout")
+    add_learn_options(p)
+    add_mission_options(p, offline=False)
+    p.set_defaults(func=run)
+
+
+@dataclass
+class Plan:
+    """What is to be flown: a mission file, or a demonstration learned into one once home and arena are known."""
+
+    mission: Mission | None = None
+    learned: LearnResult | None = None
+    record: dict | None = None
+    """Provenance to note in the tlog."""
+
+
+def _plan(args: argparse.Namespace) -> Plan:
+    if args.input is None:
+        if not args.resume:
+            raise UsageError("gcs fly: the following arguments are required: DEMO|MISSION")
+        return Plan()
+    if args.input.suffix.lower() in MISSION_SUFFIXES:
+        try:
+            mission = read_mission(args.input)
+        except MissionFileError as exc:
+            raise UsageError(str(exc)) from None
+        return Plan(mission=mission, record=mission.provenance)
+    if args.resume:
+        raise UsageError("gcs fly --resume: give a mission file (or nothing), not a demonstration")
+    settings = learn_settings(args)
+    learned = run_learning(args.input, settings, Progress(enabled=not args.quiet))
+    return Plan(learned=learned, record=provenance.provenance_record(settings, args.input))
+
+
+def _fly(session: VehicleSession, args: argparse.Namespace, plan: Plan, options: F.FollowOptions) -> F.FlightResult:
+    link = session.link
+    F.request_streams(link)
+    if args.resume:
+        result = F.resume_mission(link, options=options)
+        if plan.mission is not None and mission_differences(plan.mission, result.mission):
+            result.events.append(f"the vehicle's mission differs from {args.input}; followed the vehicle's")
+        return result
+    home = vehicle_home(link)
+    limits = F.read_limits(link, offline_limits(args))
+    mission = plan.mission
+    if mission is None:
+        assert plan.learned is not None
+        mission = build_mission(plan.learned, args, home, limits, learn_settings(args))
+    return F.fly_mission(link, mission, home=home, limits=limits, options=options)
+
+
+def _link_facts(session: VehicleSession, result: F.FlightResult, args: argparse.Namespace) -> dict:
+    return {"gaps": [g.as_json() for g in result.gaps], "reopens": result.reopens, "timeout_s": args.link_timeout,
+            "signing": session.link.signing_stats()}
+
+
+def run(args: argparse.Namespace) -> int:
+    """``gcs fly``."""
+    if args.resume and args.connect is None:
+        raise UsageError("gcs fly --resume needs --connect (a bundled SITL starts on the ground)")
+    t_start = time.perf_counter()
+    progress = Progress(enabled=not args.quiet, after_s=0.0)
+    with interrupts_raised():
+        plan = _plan(args)
+        if plan.learned is not None:
+            progress(f"learned {len(plan.learned.result.subgoals)} subgoals, visits "
+                     f"{list(plan.learned.result.sequence)}")
+        t_learned = time.perf_counter()
+        tlog_path = args.tlog or F.default_tlog_path(args.input.stem if args.input else "resume")
+        options = F.FollowOptions(progress=progress, timeout_s=args.timeout, link_timeout_s=args.link_timeout,
+                                  on_interrupt=args.on_interrupt)
+        with vehicle_session(args, tlog_path=tlog_path, progress=progress) as session:
+            if plan.record is not None and session.tlog is not None:
+                write_note(session.tlog, provenance.to_text(plan.record), system=session.link.source_system,
+                           component=session.link.source_component, text_id=PROVENANCE_TEXT_ID)
+            t_connected = time.perf_counter()
+            result = _fly(session, args, plan, options)
+            link = _link_facts(session, result, args)
+            result = F.finish_log(result, session.tlog)
+            bundled, url = session.bundled, session.url
+    files = {"tlog": str(tlog_path)}
+    if args.rrd is not None:
+        from groundstation.review.flight import write_flight_recording  # only with --rrd: rerun is slow to import
+
+        write_flight_recording(args.rrd, result.log, result.mission, plan.learned)
+        files["rrd"] = str(args.rrd)
+    timing = {"learn": t_learned - t_start, "connect": t_connected - t_learned, "total": time.perf_counter() - t_start}
+    report = flight_report(result, timing_s=timing, files=files, learned=plan.learned, radius_m=args.radius,
+                           roll_threshold_rad=math.radians(args.attitude_threshold), link=link)
+    print(json.dumps(report.as_json()) if args.json else format_fly_report(report.as_json()))
+    maybe_view(args, args.rrd)
+    return _outcome(report, args, bundled, url)
+
+
+def _outcome(report: FlightReport, args: argparse.Namespace, bundled: bool, url: str) -> int:
+    """Exit status of a finished, failed or interrupted flight (the report is already printed)."""
+    result = report.result
+    if result.interrupted is not None:
+        if bundled:
+            hint = "the bundled SITL stopped with gcs"
+        else:
+            hint = f"resume with: gcs fly --resume --connect {url}"
+        print(f"gcs: {result.failure}; {hint} (telemetry log: {report.files['tlog']})", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if result.failure is not None:
+        raise RuntimeFailure(f"{result.failure} (telemetry log: {report.files['tlog']})")
+    return EXIT_OK

@@ -1,0 +1,132 @@
+"""The vehicle session every ``gcs`` command that talks to a vehicle runs in: the bundled SITL started and
+stopped when there is no ``--connect``, the tlog, the link (signed with ``--signing-key``), and the mapping of
+errors to exit statuses (bad usage or input: 2; link, vehicle or SITL failures: 1). Written once here, used by
+``fly``, ``upload``, ``download`` and ``record``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import signal
+import sys
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from types import FrameType
+
+from groundstation.cli.common import Progress, RuntimeFailure, UsageError, positive_float
+from groundstation.flight.fly import FlightFailed, Interrupted
+from groundstation.flight.sitl import BundledSitl, SitlError
+from groundstation.mavlink.link import Link, LinkError
+from groundstation.mavlink.signing import SigningConfig, SigningKeyError, parse_signing_key
+from groundstation.mavlink.tlog import TlogWriter
+from groundstation.mission.validate import MissionRejected
+
+CONNECT_TIMEOUT_S = 15.0
+RUNTIME_ERRORS = (LinkError, FlightFailed, SitlError, OSError)
+"""Exceptions that mean exit status 1."""
+
+
+def add_connection_options(p: argparse.ArgumentParser, *, bundled: bool) -> None:
+    """--connect (required unless the command can start the bundled SITL), --signing-key, and --speedup of the
+    bundled SITL."""
+    if bundled:
+        p.add_argument("--connect", metavar="URL", default=None,
+                       help="vehicle connection (pymavlink string: udpin:, udpout:, tcp:, serial); default: start "
+                            "the bundled SITL")
+        p.add_argument("--speedup", type=positive_float, default=1.0, help="bundled SITL speed-up (default 1)")
+    else:
+        p.add_argument("--connect", metavar="URL", required=True, help="vehicle connection (pymavlink string)")
+    p.add_argument("--signing-key", metavar="PASSPHRASE|@KEYFILE", default=None,
+                   help="sign the link with MAVLink 2 signing: the key is SHA-256 of the passphrase (as MAVProxy's "
+                        "'signing setup'), or read from a key file written by 'gcs signing-key'; unsigned packets "
+                        "from the vehicle are then dropped")
+
+
+def signing_config(args: argparse.Namespace) -> SigningConfig | None:
+    """The signing of the command's link, or None (UsageError for a bad passphrase or key file)."""
+    value = getattr(args, "signing_key", None)
+    if value is None:
+        return None
+    try:
+        return SigningConfig(parse_signing_key(value))
+    except SigningKeyError as exc:
+        raise UsageError(f"--signing-key: {exc}") from None
+
+
+@dataclass
+class VehicleSession:
+    """What a command has while it talks to the vehicle."""
+
+    link: Link
+    url: str
+    sitl: BundledSitl | None
+    tlog: TlogWriter | None
+
+    @property
+    def bundled(self) -> bool:
+        """The vehicle is the bundled SITL (it stops when the command ends)."""
+        return self.sitl is not None
+
+
+def _open_link(url: str, tlog: TlogWriter | None, signing: SigningConfig | None, timeout_s: float) -> Link:
+    try:
+        return Link.connect(url, tlog=tlog, timeout_s=timeout_s, signing=signing)
+    except ValueError as exc:
+        raise UsageError(f"--connect {url}: {exc}") from None
+
+
+@contextlib.contextmanager
+def vehicle_session(args: argparse.Namespace, *, tlog_path: Path | None = None,
+                    progress: Callable[[str], None] = Progress(enabled=False),
+                    connect_timeout_s: float = CONNECT_TIMEOUT_S) -> Iterator[VehicleSession]:
+    """Start the bundled SITL if ``args.connect`` is None, open the tlog (if a path is given) and the link; close
+    them all however the block ends. Link, flight and SITL errors leave it as RuntimeFailure (exit 1, the tlog
+    named), a mission the vehicle's arena refuses as UsageError (exit 2)."""
+    signing = signing_config(args)
+    suffix = f" (telemetry log: {tlog_path})" if tlog_path is not None else ""
+    sitl: BundledSitl | None = None
+    tlog: TlogWriter | None = None
+    link: Link | None = None
+    try:
+        url = args.connect
+        if url is None:
+            extra = ("--signing-key", args.signing_key) if signing is not None else ()
+            sitl = BundledSitl(speedup=args.speedup, seed=getattr(args, "seed", 0), extra_args=extra)
+            url = sitl.start()
+            progress(f"bundled SITL started (speedup {args.speedup:g}) on {url}")
+        if tlog_path is not None:
+            tlog = TlogWriter(tlog_path)
+        link = _open_link(url, tlog, signing, connect_timeout_s)
+        yield VehicleSession(link, url, sitl, tlog)
+    except MissionRejected as exc:
+        raise UsageError(str(exc)) from None
+    except RUNTIME_ERRORS as exc:
+        raise RuntimeFailure(f"{exc}{suffix}") from None
+    finally:
+        if link is not None:
+            link.close()
+        if tlog is not None:
+            tlog.close()
+        if sitl is not None:
+            sitl.stop()
+
+
+@contextlib.contextmanager
+def interrupts_raised() -> Iterator[None]:
+    """While inside: SIGINT and SIGTERM raise :class:`Interrupted` (with the signal's name) in the main thread,
+    so a flight can be brought to a safe state, the tlog closed and the command ended with status 130."""
+    if sys.platform == "win32":  # pragma: no cover - SIGTERM cannot be caught there
+        yield
+        return
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        raise Interrupted(signal.Signals(signum).name)
+
+    previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, old in previous.items():
+            signal.signal(s, old)
