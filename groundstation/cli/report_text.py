@@ -23,11 +23,16 @@ def format_learn_table(result) -> str:
 
 
 def format_fly_report(out: dict) -> str:
-    """Human-readable flight report."""
-    lines = [f"flight {'completed' if out['completed'] else 'NOT completed'}: {out['mission_items']} items uploaded "
-             f"in {out['upload_s']:.3f} s (verified: {out['verified']}), flown in {out['flight_s']:.1f} s wall / "
-             f"{out['vehicle_flight_s']:.1f} s vehicle time",
-             "  seq  command                  reached  closest [m]"]
+    """Human-readable flight report (of the ``gcs fly --json`` object)."""
+    if out["upload_s"] is None:
+        uploaded = f"{out['mission_items']} items followed (resumed: nothing uploaded)"
+    else:
+        uploaded = f"{out['mission_items']} items uploaded in {out['upload_s']:.3f} s (verified: {out['verified']})"
+    lines = [f"flight {'completed' if out['completed'] else 'NOT completed'}: {uploaded}, flown in "
+             f"{out['flight_s']:.1f} s wall / {out['vehicle_flight_s']:.1f} s vehicle time"]
+    if out.get("failure"):
+        lines.append(f"  why: {out['failure']}")
+    lines.append("  seq  command                  reached  closest [m]")
     for w in out["waypoints"]:
         closest = "" if w.get("closest_m") is None else f"{w['closest_m']:.3f}"
         extra = "" if w.get("roll_error_deg") is None else f"  roll error {w['roll_error_deg']:.1f} deg"
@@ -35,12 +40,16 @@ def format_fly_report(out: dict) -> str:
         lines.append(f"  {w['seq']:3d}  {w['command']:<24s} {reached:>7s}  {closest:>10s}{extra}")
     for s in out.get("subgoals", []):
         roll = "" if s.get("roll_error_deg") is None else f", roll error {s['roll_error_deg']:.1f} deg"
-        lines.append(f"subgoal {s['subgoal']}: closest {s['closest_m']:.3f} m{roll}: "
-                     f"{'reached' if s['reached'] else 'NOT reached'}")
-    dev = out.get("path_deviation", {}).get("flight_to_demo")
+        closest = "?" if s.get("closest_m") is None else f"{s['closest_m']:.3f} m"
+        lines.append(f"subgoal {s['subgoal']}: closest {closest}{roll}: {'reached' if s['reached'] else 'NOT reached'}")
+    dev = (out.get("path_deviation") or {}).get("flight_to_demo")
     if dev:
         lines.append(f"flown path to demonstration: mean {dev['mean_m']:.3f} m, 95% {dev['p95_m']:.3f} m, "
                      f"max {dev['max_m']:.3f} m")
+    gaps = out.get("link", {}).get("gaps", [])
+    if gaps:
+        lines.append(f"link gaps: {len(gaps)}, longest {max(g['duration_s'] for g in gaps):.1f} s")
+    lines.extend(f"event: {text}" for text in out.get("events", []))
     lines.append(f"telemetry log: {out['files']['tlog']}")
     if "rrd" in out["files"]:
         lines.append(f"recording: {out['files']['rrd']}")

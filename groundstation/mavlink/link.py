@@ -6,9 +6,11 @@ connection after a drop (:meth:`Link.reopen`). Nothing here depends on a particu
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import queue
+import select
 import socket
 import struct
 import threading
@@ -120,6 +122,9 @@ class Vehicle:
     component_id: int
     mav_type: int
     autopilot: int
+    address: tuple[str, int] | None = None
+    """The UDP address its heartbeat came from (None on serial and TCP links): packets claiming its ids from
+    anywhere else are dropped."""
 
     @property
     def is_ardupilot(self) -> bool:
@@ -174,6 +179,8 @@ class Subscription:
         self.close()
 
 
+REBIND_AFTER_S = 3.0
+"""Silence from the vehicle's address after which its heartbeat from a new address is believed."""
 MAX_SOURCES = 64
 """Heartbeats of at most this many (sysid, compid) sources are kept for discovery (a flood of spoofed sources
 must not grow memory without bound)."""
@@ -204,6 +211,13 @@ class Link:
         self.last_vehicle_rx_s = time.monotonic()
         """Monotonic time of the last packet from the vehicle (of discovery, before any)."""
         self.tx_packets = 0
+        self.rx_bad = 0
+        """Datagrams or frames that were not valid MAVLink (bad CRC, truncated, bad or missing signature)."""
+        self.rx_spoofed = 0
+        """Packets with the vehicle's ids from another address (dropped)."""
+        self.rx_errors = 0
+        """Exceptions the receiver thread caught (port errors; a hostile packet that raised would count here)."""
+        self.last_rx_error: str | None = None
         self.reopens = 0
         """How often the connection was re-opened after a drop."""
         self._closed = False
@@ -314,38 +328,84 @@ class Link:
         while not self._stop.is_set():
             conn = self._conn
             try:
+                if isinstance(conn, mavutil.mavudp):
+                    self._receive_datagram(conn)
+                    continue
                 msg = conn.recv_msg()
                 if msg is None:
                     conn.select(0.05)
                     continue
-            except Exception:  # noqa: BLE001 - a port error must not kill the receiver silently mid-flight
+                self._on_received(msg, None)
+            except Exception as exc:  # noqa: BLE001 - a port error or a hostile packet must never stop the receiver
                 if self._stop.is_set():
                     return
-                time.sleep(0.05)
-                continue
-            try:
-                self._on_received(msg)
-            except Exception:  # noqa: BLE001 - a hostile packet must never stop the receiver
-                continue
+                self.rx_errors += 1
+                self.last_rx_error = f"{type(exc).__name__}: {exc}"
+                time.sleep(0.01)
 
-    def _on_received(self, msg: Any) -> None:
-        if msg.get_type() in ("BAD_DATA", "UNKNOWN"):
+    def _receive_datagram(self, conn: Any) -> None:
+        """One UDP datagram, parsed on its own: a truncated or garbled frame from one sender is dropped with its
+        datagram instead of corrupting the next sender's packet, and every message keeps its sender address."""
+        sock: socket.socket = conn.port
+        if not select.select([sock], [], [], 0.05)[0]:
             return
+        try:
+            data, address = sock.recvfrom(65535)
+        except (BlockingIOError, ConnectionRefusedError):
+            return  # nothing after all, or an ICMP "port unreachable" for one of our sends
+        mav = conn.mav
+        messages = mav.parse_buffer(data) or []
+        if mav.buf_len():  # an incomplete frame at the datagram's end: drop it (pymavlink would keep it)
+            mav.buf, mav.buf_index, mav.expected_length = bytearray(), 0, mavlink.HEADER_LEN_V1 + 2
+        for msg in messages:
+            self._on_received(msg, address)
+
+    def _on_received(self, msg: Any, address: tuple[str, int] | None) -> None:
+        kind = msg.get_type()
+        if kind in ("BAD_DATA", "UNKNOWN"):
+            self.rx_bad += 1
+            return
+        source = (msg.get_srcSystem(), msg.get_srcComponent())
+        vehicle = self.vehicle
+        from_vehicle = vehicle is not None and source == (vehicle.system_id, vehicle.component_id)
+        if from_vehicle and not self._from_vehicle_address(msg, address):
+            self.rx_spoofed += 1
+            return
+        msg._link_address = address
         if self.tlog is not None:
             self.tlog.write(bytes(msg.get_msgbuf()))
         self.rx_packets += 1
-        source = (msg.get_srcSystem(), msg.get_srcComponent())
-        vehicle = self.vehicle
-        if vehicle is not None and source == (vehicle.system_id, vehicle.component_id):
+        if from_vehicle:
             self.rx_from_vehicle += 1
             self.last_vehicle_rx_s = time.monotonic()
-            self._latest[msg.get_type()] = msg
-        if msg.get_type() == "HEARTBEAT" and (source in self._heartbeats or len(self._heartbeats) < MAX_SOURCES):
+            self._latest[kind] = msg
+        if kind == "HEARTBEAT" and (source in self._heartbeats or len(self._heartbeats) < MAX_SOURCES):
             self._heartbeats[source] = msg
         with self._subs_lock:
             subs = list(self._subs)
         for sub in subs:
             sub.offer(msg)
+
+    def _from_vehicle_address(self, msg: Any, address: tuple[str, int] | None) -> bool:
+        """Whether a packet with the vehicle's ids really comes from the vehicle's UDP address. A vehicle that
+        moved (restarted on a new port) is followed when its HEARTBEAT arrives from the new address after
+        REBIND_AFTER_S of silence from the old one; anything else with its ids is a spoof, dropped."""
+        vehicle = self.vehicle
+        if address is None or vehicle is None or vehicle.address is None or address == vehicle.address:
+            return True
+        silent = time.monotonic() - self.last_vehicle_rx_s > REBIND_AFTER_S
+        if silent and msg.get_type() == "HEARTBEAT" and is_vehicle_heartbeat(msg):
+            self.vehicle = dataclasses.replace(vehicle, address=address)
+            self._direct_replies(address)
+            return True
+        return False
+
+    def _direct_replies(self, address: tuple[str, int] | None) -> None:
+        """A listening (udpin) link sends to the vehicle's address only, not to every sender pymavlink saw."""
+        conn = self._conn
+        if address is not None and isinstance(conn, mavutil.mavudp) and conn.udp_server:
+            conn.clients = {address}
+            conn.clients_last_alive = {address: time.time()}
 
     def _heartbeat_loop(self, period_s: float) -> None:
         while not self._stop.is_set():
@@ -434,7 +494,10 @@ class Link:
         chosen = chosen or fallback
         if chosen is None:
             raise LinkTimeout(f"no vehicle heartbeat on {self.url} within {timeout_s:g} s")
-        self.vehicle = Vehicle(chosen.get_srcSystem(), chosen.get_srcComponent(), chosen.type, chosen.autopilot)
+        address = getattr(chosen, "_link_address", None)
+        self.vehicle = Vehicle(chosen.get_srcSystem(), chosen.get_srcComponent(), chosen.type, chosen.autopilot,
+                               address)
+        self._direct_replies(address)
         self._latest["HEARTBEAT"] = chosen
         self._conn.target_system = self.vehicle.system_id
         self._conn.target_component = self.vehicle.component_id

@@ -447,12 +447,12 @@ def download(link: Link, *, home: Home | None = None, home_in_mission: bool | No
     return DownloadResult(Mission.from_items(items), elapsed)
 
 
-def vehicle_home(link: Link) -> Home:
-    """The vehicle's home: HOME_POSITION however the vehicle gives it (:meth:`Link.request_home`), else, on
-    ArduPilot (which keeps home as mission item 0), item 0 of its mission. HomeUnavailable naming every way
-    tried when none answers."""
+def vehicle_home(link: Link, **request: float) -> Home:
+    """The vehicle's home: HOME_POSITION however the vehicle gives it (:meth:`Link.request_home`, which takes
+    ``request``'s timeouts), else, on ArduPilot (which keeps home as mission item 0), item 0 of its mission.
+    HomeUnavailable naming every way tried when none answers."""
     try:
-        return link.request_home()
+        return link.request_home(**request)  # type: ignore[arg-type]
     except HomeUnavailable as exc:
         reason = str(exc)
     if link.vehicle is None or not link.vehicle.is_ardupilot:

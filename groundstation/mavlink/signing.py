@@ -3,7 +3,8 @@
 * ``--signing-key PASSPHRASE``: the 32-byte secret key is SHA-256 of the passphrase, as MAVProxy's
   ``signing setup PASSPHRASE`` derives it (``sha256(passphrase.encode("ascii"))``; a passphrase outside ASCII,
   which MAVProxy cannot take, is hashed as UTF-8), so both ends can be given the same words.
-* ``--signing-key @KEYFILE``: the key read from a file holding it as 64 hexadecimal digits (one line).
+* ``--signing-key @KEYFILE``: the key read from a file holding it as 64 hexadecimal digits (one line), or holding
+  a passphrase (hashed as above), the two forms ``vehicle-sim --signing-key @KEYFILE`` reads too.
   ``gcs signing-key PASSPHRASE --out KEYFILE`` writes one: created atomically with permissions 0600. A key file
   that others may read (group or world permission bits) is refused, as ssh refuses such private keys.
 * On the link (:func:`apply`): every packet we send is signed (pymavlink's ``mav.signing``) with link id
@@ -56,7 +57,8 @@ def key_from_passphrase(passphrase: str) -> bytes:
 
 
 def read_key_file(path: str | os.PathLike[str]) -> bytes:
-    """The key in a key file (64 hex digits); SigningKeyError if unreadable, malformed or readable by others."""
+    """The key in a key file (64 hex digits, or a passphrase); SigningKeyError if unreadable, empty or readable by
+    others."""
     source = Path(path)
     try:
         mode = source.stat().st_mode
@@ -66,14 +68,15 @@ def read_key_file(path: str | os.PathLike[str]) -> bytes:
     if mode & (stat.S_IRWXG | stat.S_IRWXO):
         raise SigningKeyError(f"{source}: permissions {stat.S_IMODE(mode):04o} are too open for a signing key "
                               f"(chmod 600 {source})")
-    digits = text.strip()
-    try:
-        key = bytes.fromhex(digits)
-    except ValueError:
-        key = b""
-    if len(key) != KEY_BYTES:
-        raise SigningKeyError(f"{source}:1: expected a key of {KEY_BYTES * 2} hexadecimal digits")
-    return key
+    content = text.strip()
+    if not content:
+        raise SigningKeyError(f"{source}:1: key file is empty")
+    if len(content) == KEY_BYTES * 2:
+        try:
+            return bytes.fromhex(content)
+        except ValueError:
+            pass
+    return key_from_passphrase(content)
 
 
 def write_key_file(path: str | os.PathLike[str], key: bytes) -> None:

@@ -85,10 +85,10 @@ class Vehicle:
         self.parser = mavlink.MAVLink(None)
         self.parser.robust_parsing = True
         home = Mission((home_item,)).home
-        self.server = MissionServer(send=lambda msg, link: self.channel.put("down", msg.pack(self.packer)),
-                                    home=lambda: home, current_items=lambda: self.stored,
-                                    current_plan_id=lambda: 0, accept=self._accept, may_clear=lambda: True,
-                                    say=self.said.append, clock=clock)
+        # positional: send, home, current items, current plan id, accept, may clear, say, clock
+        self.server = MissionServer(lambda msg, link: self.channel.put("down", msg.pack(self.packer)),
+                                    lambda: home, lambda: self.stored, lambda: 0, self._accept, lambda: True,
+                                    self.said.append, clock)
 
     def _accept(self, items: tuple[MissionItem, ...], plan_id: int) -> None:
         self.stored = items

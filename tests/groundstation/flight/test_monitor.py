@@ -1,0 +1,123 @@
+"""The flight monitor and the flight report in-process: vehicle messages built with pymavlink, time injected."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from groundstation.cli.report_text import format_fly_report
+from groundstation.flight.fly import GAP_S, FlightFailed, FlightMonitor, FlightResult, estimate_flight_s
+from groundstation.flight.log import FlightLog
+from groundstation.flight.report import flight_report
+from groundstation.learning.subgoals import Subgoal
+from groundstation.mavlink.telemetry import VehicleState, decode, mode_name
+from groundstation.mission.items import MissionOptions, subgoals_to_mission
+
+ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED | mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+AUTO = 3
+
+
+def from_vehicle(msg, system: int = 1, component: int = 1):  # noqa: ANN001, ANN201
+    """The message as a receiver sees it (packed by the vehicle, parsed back)."""
+    packed = msg.pack(mavlink.MAVLink(None, srcSystem=system, srcComponent=component))
+    return mavlink.MAVLink(None).parse_buffer(packed)[0]
+
+
+def heartbeat(armed: bool, mode: int = AUTO):  # noqa: ANN201
+    return from_vehicle(mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR,
+                                                          mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                                          ARMED if armed else 1, mode, 4, 3))
+
+
+def position(t_s: float, y_m: float, z_m: float):  # noqa: ANN201
+    return from_vehicle(mavlink.MAVLink_local_position_ned_message(int(t_s * 1000), 0, y_m, -z_m, 0, 0, 0))
+
+
+def reached(seq: int):  # noqa: ANN201
+    return from_vehicle(mavlink.MAVLink_mission_item_reached_message(seq))
+
+
+@pytest.fixture
+def mission():  # noqa: ANN201
+    return subgoals_to_mission([Subgoal(0.5, 1.0, 0.0, 1.0), Subgoal(-0.5, 1.5, 0.0, 1.0)], [0, 1],
+                               options=MissionOptions())
+
+
+def test_a_landing_is_done_only_when_the_last_item_is_reached_and_the_vehicle_disarmed(mission) -> None:  # noqa: ANN001
+    monitor = FlightMonitor(mission, now=0.0)
+    for seq in range(1, len(mission)):
+        monitor.handle(reached(seq), 1.0)
+    monitor.handle(heartbeat(armed=True), 1.0)
+    assert not monitor.check(1.0)
+    monitor.handle(heartbeat(armed=False), 1.1)
+    assert monitor.check(1.1)
+
+
+def test_silence_is_a_gap_when_packets_return_and_a_failure_after_the_link_timeout(mission) -> None:  # noqa: ANN001
+    monitor = FlightMonitor(mission, now=10.0, link_timeout_s=8.0)
+    assert monitor.handle(position(1.0, 0.0, 0.5), 10.1) is None
+    gap = monitor.handle(position(1.1, 0.0, 0.6), 10.1 + GAP_S + 0.5)
+    assert gap is not None and gap.duration_s == pytest.approx(GAP_S + 0.5) and gap.start_s == pytest.approx(0.1)
+    assert gap.t_boot_s == pytest.approx(1.0)
+    assert monitor.gaps == [gap]
+    assert not monitor.check(20.0)  # 7.9 s of silence: still waiting
+    with pytest.raises(FlightFailed, match=r"link lost: nothing from the vehicle for 8\.4 s \(link timeout 8 s\)"):
+        monitor.check(20.5)
+
+
+def test_disarm_in_the_air_fails_after_the_grace_and_errors_fail_at_once(mission) -> None:  # noqa: ANN001
+    monitor = FlightMonitor(mission, now=0.0)
+    monitor.handle(position(1.0, 0.0, 1.0), 0.1)  # airborne
+    monitor.handle(heartbeat(armed=False), 0.2)
+    assert not monitor.check(0.3)
+    with pytest.raises(FlightFailed, match="vehicle disarmed at item 0/"):
+        monitor.handle(heartbeat(armed=False), 3.0)
+        monitor.check(3.0)
+    other = FlightMonitor(mission, now=0.0)
+    other.handle(from_vehicle(mavlink.MAVLink_statustext_message(mavlink.MAV_SEVERITY_CRITICAL, b"Crash: motors", 0,
+                                                                 0)), 0.1)
+    with pytest.raises(FlightFailed, match="vehicle: Crash: motors"):
+        other.check(0.1)
+
+
+def test_the_vehicle_time_budget_counts_vehicle_time_not_wall_time(mission) -> None:  # noqa: ANN001
+    budget = estimate_flight_s(mission)
+    monitor = FlightMonitor(mission, now=0.0)
+    monitor.handle(position(100.0, 0.0, 1.0), 0.0)
+    monitor.handle(position(100.0 + budget - 1, 0.0, 1.0), 1000.0 - 1)
+    monitor.last_rx = 1000.0
+    assert not monitor.check(1000.0)  # wall time far beyond, vehicle time within
+    monitor.handle(position(100.0 + budget + 1, 0.0, 1.0), 1000.1)
+    with pytest.raises(FlightFailed, match="s of vehicle time"):
+        monitor.check(1000.1)
+
+
+def test_decoder_modes_come_from_pymavlinks_table_and_poses_are_planar() -> None:
+    assert mode_name(mavlink.MAV_TYPE_QUADROTOR, 4) == "GUIDED" and mode_name(mavlink.MAV_TYPE_QUADROTOR, 9) == "LAND"
+    assert mode_name(mavlink.MAV_TYPE_QUADROTOR, 99) == "mode 99"
+    state = VehicleState()
+    state.update(heartbeat(armed=True, mode=5))
+    state.update(position(2.0, 0.25, 1.5))
+    assert (state.armed, state.mode, state.position, state.t_boot_s) == (True, "LOITER", (0.25, 1.5), 2.0)
+    gcs_heartbeat = from_vehicle(mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS,
+                                                                   mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 4, 3), 255, 190)
+    assert decode(gcs_heartbeat) is None  # a ground station's heartbeat says nothing about the vehicle
+    q = [math.cos(0.3), math.sin(0.3), 0.0, 0.0]  # 0.6 rad roll about north
+    mocap = decode(from_vehicle(mavlink.MAVLink_att_pos_mocap_message(5_000_000, q, 0.0, 0.5, -2.0)))
+    assert (mocap.t_s, mocap.y_m, mocap.z_m) == (5.0, 0.5, 2.0) and mocap.theta_rad == pytest.approx(0.6)
+
+
+def test_report_of_a_flight_that_did_not_complete(mission) -> None:  # noqa: ANN001
+    result = FlightResult(mission=mission, home=mission.home, limits=None, upload=None, completed=False,
+                          failure="link lost: nothing from the vehicle for 30.2 s", events=["link back after 2.0 s"],
+                          log=FlightLog())
+    report = flight_report(result, timing_s={"learn": 0.0, "connect": 0.1, "total": 1.0}, files={"tlog": "f.tlog"})
+    out = report.as_json()
+    assert out["completed"] is False and out["failure"].startswith("link lost") and out["all_reached"] is False
+    assert out["events"] == ["link back after 2.0 s"] and len(out["waypoints"]) == len(mission) - 1
+    text = format_fly_report(out)
+    assert text.startswith("flight NOT completed")
+    assert "why: link lost" in text and "event: link back after 2.0 s" in text
+    assert text.count(" NO ") == len(mission) - 1
