@@ -30,7 +30,6 @@ import struct
 import threading
 import time
 from collections import Counter
-from collections.abc import Iterator
 
 import numpy as np
 

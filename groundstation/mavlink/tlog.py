@@ -60,18 +60,24 @@ class TlogWriter:
 
 
 def read_tlog(path: str | os.PathLike[str]) -> Iterator[tuple[float, Any]]:
-    """Yield (t_s, message) for every decodable record of a tlog, skipping corrupt data (pymavlink's reader)."""
-    os.environ.setdefault("MAVLINK20", "1")
-    from pymavlink import mavutil
+    """Yield (t_s, message) for every decodable record of a tlog, skipping corrupt data.
+
+    Reads with pymavlink's sequential log reader (robust parsing: it resynchronises after garbage). Its
+    memory-mapped reader, which ``mavlink_connection`` would pick, fails on some corrupt files; and a reader error
+    on a damaged tail ends the log there instead of escaping as a traceback."""
+    from groundstation.mavlink.dialect import mavutil
 
     if not Path(path).is_file():
         raise FileNotFoundError(f"{path}: no such tlog")
-    log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega", robust_parsing=True)
+    log = mavutil.mavlogfile(str(path), robust_parsing=True)
     try:
         while True:
-            msg = log.recv_msg()
+            try:
+                msg = log.recv_msg()
+            except Exception:  # noqa: BLE001 - pymavlink on a damaged record: the readable part is the log
+                return
             if msg is None:
-                break
+                return
             if msg.get_type() == "BAD_DATA":
                 continue
             yield float(msg._timestamp), msg

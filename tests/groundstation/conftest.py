@@ -2,6 +2,9 @@
 a lossy UDP relay between a ground station and a vehicle, and MAVProxy as a real second ground station.
 
 Nothing here looks inside the SITL: it is started through its command line and spoken to over MAVLink.
+A test that uses the ``sitl``, ``sitl_factory`` or ``mavproxy`` fixture starts a subprocess and is marked
+``slow`` here (CI runs slow tests too; ``pytest -m "not slow"`` is the quick in-process loop). Tests that start
+the bundled SITL through ``gcs fly`` carry the mark themselves.
 """
 
 from __future__ import annotations
@@ -22,6 +25,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+SUBPROCESS_FIXTURES = frozenset({"sitl", "sitl_factory", "mavproxy"})
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Mark the ground-station tests that start a SITL or MAVProxy subprocess as slow."""
+    here = Path(__file__).resolve().parent
+    for item in items:
+        if SUBPROCESS_FIXTURES & set(getattr(item, "fixturenames", ())) and here in item.path.resolve().parents:
+            item.add_marker(pytest.mark.slow)
+
 
 STARTUP_S = 60.0
 """Wall-clock bound for a subprocess to come up on two loaded cores."""

@@ -29,6 +29,7 @@ def chunks(rrd: Path) -> dict:
     return {c.entity_path: c.to_record_batch() for c in RrdReader(rrd).stream()}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["square", "cluttered", "flip"])
 def test_fly_a_demonstration_reaches_every_subgoal(tmp_path, name):
     tlog, rrd = tmp_path / "flight.tlog", tmp_path / "flight.rrd"
@@ -60,6 +61,7 @@ def test_fly_a_demonstration_reaches_every_subgoal(tmp_path, name):
         assert np.max(np.abs(rolls)) > 170  # the flip is in the recording
 
 
+@pytest.mark.slow
 def test_fly_a_mission_file_and_the_human_report(tmp_path):
     mission = tmp_path / "square.waypoints"
     assert gcs("learn", str(MISSIONS / "square.csv"), "--out", str(mission)).returncode == 0
@@ -76,6 +78,7 @@ def last_line(text: str) -> str:
     return text.strip().splitlines()[-1]
 
 
+@pytest.mark.slow
 def test_fly_refuses_a_mission_outside_the_vehicles_fence(tmp_path):
     """The vehicle's FENCE_ALT_MAX (6 m) is read before upload; an 8 m takeoff is refused, nothing uploaded."""
     proc = gcs("fly", str(MISSIONS / "square.csv"), "--speedup", "40", "--takeoff-alt", "8", cwd=tmp_path)
@@ -110,6 +113,7 @@ def test_upload_download_and_review_of_our_own_tlog(sitl, tmp_path):
     assert [(i.command, i.x, i.y) for i in sent.items[1:]] == [(i.command, i.x, i.y) for i in got.items[1:]]
 
 
+@pytest.mark.slow
 def test_review_of_a_flight_tlog_and_of_garbage(tmp_path):
     tlog = tmp_path / "f.tlog"
     assert gcs("fly", str(MISSIONS / "flip.csv"), "--speedup", "40", "--tlog", str(tlog), "--quiet",
@@ -154,6 +158,7 @@ def test_record_a_carried_demonstration_and_learn_from_it(sitl_factory, tmp_path
         assert math.hypot(sg["y"] - st["y"], sg["z"] - st["z"]) < 0.05
 
 
+@pytest.mark.slow
 def test_learn_from_a_telemetry_log(tmp_path):
     tlog = tmp_path / "carried.tlog"
     # the flight's own telemetry, read back as a demonstration: the flown subgoals are learned again

@@ -253,3 +253,40 @@ def test_stale_ack_and_requests_of_an_earlier_transfer_are_ignored() -> None:
     assert up.state is mc.TransferState.STARTING
     first = up.on_message(from_vehicle(mavlink.MAVLink_mission_request_int_message(*GCS, 0, 0)), clock())
     assert [m.seq for m in first] == [0] and up.state is mc.TransferState.TRANSFERRING
+
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+U8, U16 = st.integers(0, 255), st.integers(0, 65535)
+HOSTILE = st.one_of(
+    st.builds(mavlink.MAVLink_mission_request_int_message, U8, U8, U16, U8),
+    st.builds(mavlink.MAVLink_mission_request_message, U8, U8, U16, U8),
+    st.builds(mavlink.MAVLink_mission_ack_message, U8, U8, U8, U8),
+    st.builds(mavlink.MAVLink_mission_count_message, U8, U8, U16, U8),
+    st.builds(lambda ts, tc, seq, frame, cmd, p, x, y, z, mt: mavlink.MAVLink_mission_item_int_message(
+        ts, tc, seq, frame, cmd, 0, 1, *p, x, y, z, mt), U8, U8, U16, U8, U16,
+        st.tuples(*[st.floats(width=32)] * 4), st.integers(-2**31, 2**31 - 1), st.integers(-2**31, 2**31 - 1),
+        st.floats(width=32), U8),
+)
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(messages=st.lists(st.tuples(HOSTILE, st.booleans()), max_size=40))
+def test_transfers_take_any_message_sequence_without_raising(messages: list) -> None:
+    """Whatever a vehicle (or an attacker with its ids) sends, the transfers only ever return messages to send."""
+    mission = mission_of(3)
+    transfers = [mc.UploadTransfer(mission.items, VEHICLE, GCS, tolerate_invalid_sequence=True),
+                 mc.DownloadTransfer(VEHICLE, GCS)]
+    for transfer in transfers:
+        transfer.start(0.0)
+        for k, (msg, timeout) in enumerate(messages):
+            parsed = mavlink.MAVLink(None).parse_buffer(msg.pack(mavlink.MAVLink(None, srcSystem=1, srcComponent=1)))
+            if timeout:
+                out = transfer.on_timeout(float(k), vehicle_alive=True)
+            else:
+                out = transfer.on_message(parsed[0], float(k)) if msg.get_type() in transfer.MESSAGE_TYPES else []
+            assert all(hasattr(m, "pack") for m in out)
+        assert transfer.state in mc.TransferState
+        if transfer.state is mc.TransferState.FAILED:
+            assert isinstance(transfer.error, mc.MissionTransferError) and "\n" not in str(transfer.error)
