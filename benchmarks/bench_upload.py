@@ -175,66 +175,75 @@ def summary(values: list[float]) -> dict[str, float | list[float]]:
             "all": [round(v, 5) for v in values]}
 
 
+def alternate(link: Link, direct: Link, proxy: MavProxy, gcs_tap: Tap, mavproxy_tap: Tap, mission, path: Path,  # noqa: ANN001
+              repeats: int) -> dict[str, list[float]]:
+    """Alternate gcs and MAVProxy uploads of the same file, ``repeats`` times; every timing of both."""
+    runs: dict[str, list[float]] = {"gcs_tap": [], "gcs_self_tap": [], "gcs_direct": [], "mavproxy_tap": [],
+                                    "mavproxy_self": []}
+    mc.upload(direct, mission, verify=False)  # warm-up (first-call imports, caches)
+    for _ in range(repeats):
+        runs["gcs_self_tap"].append(mc.upload(link, mission, verify=False).upload_s)
+        runs["gcs_tap"].append(gcs_tap.next_exchange_s())
+        runs["gcs_direct"].append(mc.upload(direct, mission, verify=False).upload_s)
+        proxy.send(f"wp load {path}")
+        loaded = proxy.wait_for(rf"Loaded {len(mission)} waypoints in ([0-9.]+)s")
+        runs["mavproxy_self"].append(float(loaded.group(1)))
+        runs["mavproxy_tap"].append(mavproxy_tap.next_exchange_s())
+        proxy.wait_for(r"MISSION_ACK: TYPE_MISSION: ACCEPTED")
+    return runs
+
+
+def measure(args: argparse.Namespace, tmp: Path):  # noqa: ANN201
+    """Start the SITL, MAVProxy and the taps; (mission, timings, verified upload)."""
+    path = tmp / "mission.waypoints"
+    write_mission(path, hundred_item_mission(args.items))
+    mission = read_mission(path)  # both clients upload this very file
+    sitl, ports = start_sitl(tmp, args.speedup)
+    gcs_tap, mavproxy_tap = Tap(ports[0]), Tap(ports[1])
+    proxy = None
+    try:
+        proxy = MavProxy(mavproxy_tap.url, tmp)
+        proxy.wait_for(r"online system 1")
+        try:  # let MAVProxy finish its start-up parameter download first
+            proxy.wait_for(r"Received \d+ parameters", timeout_s=20)
+        except RuntimeError:
+            pass
+        with Link.connect(gcs_tap.url, timeout_s=20) as link, \
+                Link.connect(f"udpout:127.0.0.1:{ports[0]}", timeout_s=20) as direct:
+            runs = alternate(link, direct, proxy, gcs_tap, mavproxy_tap, mission, path, args.repeats)
+            verified = mc.upload(direct, mission)
+    finally:
+        if proxy is not None:
+            proxy.close()
+        gcs_tap.close()
+        mavproxy_tap.close()
+        sitl.terminate()
+        sitl.wait(10)
+    return mission, runs, verified
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--items", type=int, default=100)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--speedup", default="1")
     args = parser.parse_args()
-
     with tempfile.TemporaryDirectory() as tmp_name:
-        tmp = Path(tmp_name)
-        path = tmp / "mission.waypoints"
-        write_mission(path, hundred_item_mission(args.items))
-        mission = read_mission(path)  # both clients upload this very file
-        sitl, ports = start_sitl(tmp, args.speedup)
-        gcs_tap, mavproxy_tap = Tap(ports[0]), Tap(ports[1])
-        direct_url = f"udpout:127.0.0.1:{ports[0]}"
-        proxy = None
-        try:
-            proxy = MavProxy(mavproxy_tap.url, tmp)
-            proxy.wait_for(r"online system 1")
-            try:  # let MAVProxy finish its start-up parameter download first
-                proxy.wait_for(r"Received \d+ parameters", timeout_s=20)
-            except RuntimeError:
-                pass
-            ours_tap, ours_self_tap, ours_direct, theirs_tap, theirs_self = [], [], [], [], []
-            with Link.connect(gcs_tap.url, timeout_s=20) as link, \
-                    Link.connect(direct_url, timeout_s=20) as direct:
-                mc.upload(direct, mission, verify=False)  # warm-up (first-call imports, caches)
-                for _ in range(args.repeats):
-                    result = mc.upload(link, mission, verify=False)
-                    ours_self_tap.append(result.upload_s)
-                    ours_tap.append(gcs_tap.next_exchange_s())
-                    ours_direct.append(mc.upload(direct, mission, verify=False).upload_s)
-                    proxy.send(f"wp load {path}")
-                    loaded = proxy.wait_for(rf"Loaded {len(mission)} waypoints in ([0-9.]+)s")
-                    theirs_self.append(float(loaded.group(1)))
-                    theirs_tap.append(mavproxy_tap.next_exchange_s())
-                    proxy.wait_for(r"MISSION_ACK: TYPE_MISSION: ACCEPTED")
-                verified = mc.upload(direct, mission)
-        finally:
-            if proxy is not None:
-                proxy.close()
-            gcs_tap.close()
-            mavproxy_tap.close()
-            sitl.terminate()
-            sitl.wait(10)
-
-    ours_med, theirs_med = statistics.median(ours_tap), statistics.median(theirs_tap)
+        mission, runs, verified = measure(args, Path(tmp_name))
+    ours_med, theirs_med = statistics.median(runs["gcs_tap"]), statistics.median(runs["mavproxy_tap"])
     print(json.dumps({
         "benchmark": "upload",
         "items": len(mission),
         "speedup": args.speedup,
         "repeats": args.repeats,
-        "observed_exchange_s": {"gcs": summary(ours_tap), "mavproxy": summary(theirs_tap),
+        "observed_exchange_s": {"gcs": summary(runs["gcs_tap"]), "mavproxy": summary(runs["mavproxy_tap"]),
                                 "ratio_gcs_over_mavproxy": ours_med / theirs_med},
-        "gcs_upload_s": {"direct": summary(ours_direct), "through_tap": summary(ours_self_tap)},
-        "mavproxy_self_reported_s": summary(theirs_self),
+        "gcs_upload_s": {"direct": summary(runs["gcs_direct"]), "through_tap": summary(runs["gcs_self_tap"])},
+        "mavproxy_self_reported_s": summary(runs["mavproxy_self"]),
         "gcs_verified_upload": {"upload_s": verified.upload_s, "verify_s": verified.verify_s,
                                 "verified": verified.verified},
         "budget_s": 1.0,
-        "within_budget": statistics.median(ours_direct) < 1.0 and ours_med < 1.0,
+        "within_budget": statistics.median(runs["gcs_direct"]) < 1.0 and ours_med < 1.0,
         "no_slower_than_mavproxy": ours_med <= theirs_med,
         "python": sys.version.split()[0],
         "cpus": os.cpu_count(),

@@ -665,17 +665,6 @@ class Link:
                     return self._param_value(msg)
         raise ParamError(f"parameter {name}: set not acknowledged after {retries + 1} attempts")
 
-    def request_message(self, msg_id: int, msg_type: str, *, timeout_s: float = DEFAULT_TIMEOUT_S,
-                        retries: int = DEFAULT_RETRIES) -> Any:
-        """MAV_CMD_REQUEST_MESSAGE and wait for the message itself (which may arrive before, or without, the ACK)."""
-        with self.subscribe({msg_type}) as sub:
-            self.command_long(mavlink.MAV_CMD_REQUEST_MESSAGE, (msg_id,), timeout_s=timeout_s, retries=retries,
-                              answer_types={msg_type})
-            msg = sub.get(timeout_s)
-        if msg is None:
-            raise LinkTimeout(f"{msg_type} requested but not received within {timeout_s:g} s")
-        return msg
-
     def request_home(self, *, timeout_s: float = DEFAULT_TIMEOUT_S, retries: int = 2,
                      stream_wait_s: float = 3.0) -> Home:
         """The vehicle's home from HOME_POSITION, asked for the ways vehicles answer: MAV_CMD_REQUEST_MESSAGE, then

@@ -24,12 +24,12 @@ from __future__ import annotations
 import hashlib
 import os
 import stat
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from groundstation.atomic_file import atomic_write_text
 from groundstation.mavlink.dialect import mavlink
 
 KEY_BYTES = 32
@@ -83,21 +83,7 @@ def write_key_file(path: str | os.PathLike[str], key: bytes) -> None:
     """Write a key file atomically with permissions 0600 (the key as 64 hex digits and a newline)."""
     if len(key) != KEY_BYTES:
         raise SigningKeyError(f"a signing key has {KEY_BYTES} bytes, not {len(key)}")
-    target = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent or Path("."))
-    try:
-        os.fchmod(fd, 0o600)
-        with os.fdopen(fd, "w", encoding="ascii") as fh:
-            fh.write(key.hex() + "\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    atomic_write_text(path, key.hex() + "\n", mode=0o600, encoding="ascii")
 
 
 def parse_signing_key(value: str) -> bytes:

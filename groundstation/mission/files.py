@@ -13,12 +13,12 @@ import json.decoder
 import json.scanner
 import math
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from groundstation.atomic_file import atomic_write_text
 from groundstation.mission import provenance
 from groundstation.mission.items import Mission
 from vehicle_sim.model.geodesy import E7, INT32_MAX, INT32_MIN
@@ -100,23 +100,6 @@ def _check_int32(path: str | os.PathLike[str], line: int | None, name: str, valu
     if not INT32_MIN <= value <= INT32_MAX:
         raise MissionFileError(path, line, f"{name} {value} does not fit MISSION_ITEM_INT (int32)")
     return value
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    directory = path.parent if str(path.parent) else Path(".")
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp_name, path)
-    except BaseException:
-        try:
-            os.unlink(tmp_name)
-        except FileNotFoundError:
-            pass
-        raise
 
 
 # ---------------------------------------------------------------------------------------------- QGC WPL 110
@@ -415,7 +398,7 @@ def write_mission(path: str | os.PathLike[str], mission: Mission) -> None:
     except ValueError as exc:
         raise MissionFileError(target, None, str(exc)) from None
     try:
-        _atomic_write_text(target, text)
+        atomic_write_text(target, text)
     except OSError as exc:
         raise MissionFileError(target, None, f"cannot write: {exc.strerror or exc}") from None
 

@@ -16,17 +16,9 @@ from pymavlink import mavutil
 
 from groundstation.mavlink.dialect import mavlink
 from groundstation.mavlink.link import Link
+from tests.groundstation.waiting import eventually
 
 ROOT = Path(__file__).resolve().parents[3]
-
-
-def eventually(condition, timeout_s: float = 20.0) -> bool:  # noqa: ANN001
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.05)
-    return True
 
 
 class Beacon:

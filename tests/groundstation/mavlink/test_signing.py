@@ -28,6 +28,7 @@ from groundstation.mavlink.signing import (
     read_key_file,
     write_key_file,
 )
+from tests.groundstation.waiting import eventually
 
 PASSPHRASE = "correct horse battery staple"
 
@@ -82,16 +83,6 @@ def peers():  # noqa: ANN201
     yield make
     for p in made:
         p.close()
-
-
-def eventually(condition, timeout_s: float = 20.0) -> bool:  # noqa: ANN001
-    """Poll a condition (the receiver thread may be slow on a loaded machine)."""
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.05)
-    return True
 
 
 def signing_timestamp(packet: bytes) -> int:
