@@ -321,8 +321,9 @@ def _followed(link: Link, result: FlightResult, options: FollowOptions, start: C
         monitor.handle(link.heartbeat, now)
     try:
         with link.subscribe(FOLLOWED) as sub:  # before the start: no early MISSION_ITEM_REACHED is missed
+            monitor.t0 = options.clock()  # wall and vehicle time both count from here (boot0: first message)
             start()
-            monitor.t0 = monitor.last_rx = options.clock()
+            monitor.last_rx = options.clock()
             _follow(link, sub, monitor, result, options)
         result.completed = True
     except FlightFailed as exc:

@@ -80,3 +80,45 @@ def test_seeded_fuzz_campaign_against_the_sitl() -> None:
     assert out["exceptions_escaping"] == 0, out
     assert out["uploads"] >= 1 and out["upload_verified"], out
     assert out["link"]["rx_spoofed"] > 0 and out["link"]["rx_bad"] > 0
+
+
+def test_a_listening_link_answers_the_vehicle_only() -> None:
+    """udpin: the vehicle sends to us first; our commands go to it and not to another sender on the port."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    link = Link(f"udpin:127.0.0.1:{port}")
+    vehicle = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1,
+                                         dialect="ardupilotmega")
+    stranger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    stranger.bind(("127.0.0.1", 0))
+    stranger.settimeout(0.2)
+    stop = threading.Event()
+    commands: list[int] = []
+
+    def serve() -> None:
+        while not stop.is_set():
+            vehicle.mav.heartbeat_send(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 4, 4)
+            msg = vehicle.recv_match(type="COMMAND_LONG", blocking=True, timeout=0.1)
+            if msg is not None:
+                commands.append(msg.command)
+                vehicle.mav.command_ack_send(msg.command, mavlink.MAV_RESULT_ACCEPTED, 0, 0, 255, 190)
+
+    server = threading.Thread(target=serve, daemon=True)
+    server.start()
+    try:
+        stranger.sendto(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(mavlink.MAVLink(None, 9, 9)),
+                        ("127.0.0.1", port))
+        link.discover(timeout_s=10)
+        link.command_long(mavlink.MAV_CMD_REQUEST_MESSAGE, (mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,))
+        assert commands == [mavlink.MAV_CMD_REQUEST_MESSAGE]
+        with pytest.raises(socket.timeout):
+            while True:  # nothing of ours reaches the stranger
+                data = stranger.recv(65535)
+                assert data is None
+    finally:
+        stop.set()
+        server.join(2)
+        link.close()
+        vehicle.close()
+        stranger.close()
