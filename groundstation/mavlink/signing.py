@@ -142,9 +142,9 @@ def _guard_stream_timestamps(mav: Any) -> None:
     future timestamp would make every genuine packet of that stream look like a replay. Undo the record when
     the signature turns out bad."""
     check = mav.check_signature
-    streams = mav.signing.stream_timestamps
 
     def check_signature(msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+        streams = mav.signing.stream_timestamps  # looked up now: a re-opened link hands its signing state on
         key = (msgbuf[-13], src_system, src_component)
         before = streams.get(key)
         if check(msgbuf, src_system, src_component):
