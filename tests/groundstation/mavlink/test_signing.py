@@ -181,3 +181,17 @@ def test_replayed_and_forged_packets_are_dropped_and_do_not_lock_the_stream(peer
         n = link.rx_from_vehicle
         assert eventually(lambda: link.rx_from_vehicle > n)
         link.command_long(mavlink.MAV_CMD_REQUEST_MESSAGE, (mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,))
+
+
+def test_a_reopened_signed_link_keeps_signing_and_its_replay_protection(peers) -> None:  # noqa: ANN001
+    key = key_from_passphrase(PASSPHRASE)
+    peer = peers(key)
+    with Link.connect(peer.url, timeout_s=10, signing=SigningConfig(key)) as link:
+        streams_before = dict(link.mav.signing.stream_timestamps)
+        link.reopen()
+        assert link.reopens == 1
+        assert set(streams_before) <= set(link.mav.signing.stream_timestamps)  # the streams seen are kept
+        link.command_long(mavlink.MAV_CMD_REQUEST_MESSAGE, (mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,))
+        n = link.rx_from_vehicle
+        assert eventually(lambda: link.rx_from_vehicle > n + 2)
+    assert peer.conn.mav.signing.reject_count == 0
