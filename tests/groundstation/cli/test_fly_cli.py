@@ -194,9 +194,10 @@ def test_fly_fails_when_the_vehicle_is_disarmed_in_flight(sitl_factory, tmp_path
                 else:
                     pytest.fail("the vehicle never took off")
             other.command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, [0, 21196])
-        _, err = fly.communicate(timeout=60)
+        out, err = fly.communicate(timeout=60)
     finally:
         fly.kill()
     assert fly.returncode == 1
     assert "disarmed" in last_line(err) and "before the mission was done" in last_line(err)
+    assert out.startswith("flight NOT completed") and "why: vehicle disarmed at item" in out  # the report still
     assert (tmp_path / "f.tlog").stat().st_size > 0  # what was recorded is kept

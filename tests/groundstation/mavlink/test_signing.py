@@ -166,7 +166,11 @@ def test_replayed_and_forged_packets_are_dropped_and_do_not_lock_the_stream(peer
     peer = peers(key)
     with Link.connect(peer.url, timeout_s=10, signing=SigningConfig(key)) as link:
         own_port = link._conn.port.getsockname()[1]
-        old_heartbeat = next(p for p in peer.sent if p[7] == 0)  # msg id 0: HEARTBEAT
+        def heartbeats() -> list[bytes]:
+            return [p for p in list(peer.sent) if p[7] | p[8] << 8 | p[9] << 16 == mavlink.MAVLINK_MSG_ID_HEARTBEAT]
+
+        assert eventually(lambda: len(heartbeats()) >= 2)
+        old_heartbeat = heartbeats()[0]
         forged = bytearray(peer.sent[-1])
         far_future = signing_timestamp(bytes(forged)) + 10**12
         forged[-12:-6] = struct.pack("<IH", far_future & 0xFFFFFFFF, far_future >> 32)
