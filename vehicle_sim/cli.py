@@ -12,6 +12,8 @@ import tempfile
 
 from vehicle_sim.carry import CarryFileError, load_track
 from vehicle_sim.mavlink.endpoint import LinkSpec
+from vehicle_sim.mavlink.peers import DEFAULT_MAX_PEERS
+from vehicle_sim.mavlink.signing import SigningKeyError, load_key
 from vehicle_sim.model.geodesy import parse_home
 
 
@@ -52,6 +54,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="hold the first pose this long (sim s) after the first GCS heartbeat (default 2)")
     p.add_argument("--param", action="append", type=_param, default=[], metavar="NAME=VALUE", help="set a parameter at boot")
     p.add_argument("--port-file", metavar="PATH", help="write the bound local ports as JSON here (atomically)")
+    p.add_argument("--max-peers", type=int, default=DEFAULT_MAX_PEERS, metavar="N",
+                   help=f"ground stations (GCS heartbeat senders) served telemetry at once (default {DEFAULT_MAX_PEERS})")
+    p.add_argument("--signing-key", metavar="PASSPHRASE|@KEYFILE",
+                   help="MAVLink 2 signing: key = SHA-256 of the passphrase (MAVProxy 'signing setup'); "
+                        "@KEYFILE holds 64 hex digits (the key) or a passphrase; unsigned packets are then refused")
     return p
 
 
@@ -87,14 +94,17 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError("--carry-loop needs --carry")
         if not (args.carry_delay >= 0 and math.isfinite(args.carry_delay)):
             raise ValueError(f"--carry-delay must be >= 0, got {args.carry_delay}")
-    except (ValueError, CarryFileError) as exc:
+        if args.max_peers < 1:
+            raise ValueError(f"--max-peers must be >= 1, got {args.max_peers}")
+        key = load_key(args.signing_key) if args.signing_key is not None else None
+    except (ValueError, CarryFileError, SigningKeyError) as exc:
         print(f"vehicle-sim: error: {exc}", file=sys.stderr)
         return 2
     from vehicle_sim.sim import SimOptions, Vehicle  # heavy imports after argument checks
 
     opts = SimOptions(links=links, speedup=args.speedup, home=home, seed=args.seed, duration_s=args.duration,
                       carry=carry, carry_loop=args.carry_loop, carry_delay_s=args.carry_delay,
-                      params=dict(args.param))
+                      params=dict(args.param), max_peers=args.max_peers, signing_key=key)
     try:
         vehicle = Vehicle(opts)
     except ValueError as exc:
@@ -114,7 +124,8 @@ def main(argv: list[str] | None = None) -> int:
         _write_port_file(args.port_file, {"ports": ports, "connect": urls, "pid": os.getpid()})
     desc = ", ".join(f"{u} (local port {p})" for u, p in zip(urls, ports))
     speed = "max" if math.isinf(args.speedup) else f"{args.speedup:g}"
-    print(f"vehicle-sim: ready sysid 1 compid 1 speedup {speed}: {desc}", file=sys.stderr, flush=True)
+    signed = ", signed" if key is not None else ""
+    print(f"vehicle-sim: ready sysid 1 compid 1 speedup {speed}{signed}: {desc}", file=sys.stderr, flush=True)
     vehicle.run()
     return 0
 

@@ -7,6 +7,7 @@ import os
 import socket
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass
 
@@ -18,12 +19,69 @@ WAIT_S = 15.0
 """Generous wall-clock bound for any single expected message (2 loaded cores)."""
 
 
-def gcs_link(port: int = 0, sysid: int = 255, compid: int = 190):
-    """A pymavlink ground-station connection listening on an ephemeral loopback port."""
+class Heartbeat:
+    """A GCS HEARTBEAT every ``period_s`` from a pymavlink connection (in a daemon thread), as every real ground
+    station sends: the SITL streams telemetry only to addresses that heartbeat, and its GCS failsafe watches them."""
+
+    def __init__(self, m, period_s: float = 1.0) -> None:
+        self.m = m
+        self.period_s = period_s
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self.m.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE)
+            except (OSError, AttributeError):
+                pass
+            self._stop.wait(self.period_s)
+
+    def stop(self) -> None:
+        """Stop heartbeating (the ground station "goes away" for the vehicle)."""
+        self._stop.set()
+        self._thread.join(2.0)
+
+
+_HEARTBEATS: dict[int, Heartbeat] = {}
+
+
+def _with_heartbeat(m, heartbeat: bool):
+    if heartbeat:
+        _HEARTBEATS[id(m)] = Heartbeat(m)
+        close = m.close
+
+        def close_and_stop() -> None:
+            stop_heartbeat(m)
+            close()
+
+        m.close = close_and_stop
+    return m
+
+
+def stop_heartbeat(m) -> None:
+    """Stop the heartbeat thread of a connection made by gcs_link / gcs_peer (if any)."""
+    hb = _HEARTBEATS.pop(id(m), None)
+    if hb is not None:
+        hb.stop()
+
+
+def gcs_link(port: int = 0, sysid: int = 255, compid: int = 190, heartbeat: bool = True):
+    """A pymavlink ground-station connection listening on an ephemeral loopback port, heartbeating at 1 Hz
+    (to whoever it last heard from) unless ``heartbeat`` is False."""
     m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=sysid, source_component=compid, dialect="ardupilotmega")
     # a test process starved by a busy machine must not lose telemetry to a 200 kB default buffer
     m.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
-    return m
+    return _with_heartbeat(m, heartbeat)
+
+
+def gcs_peer(port: int, sysid: int = 255, compid: int = 190, heartbeat: bool = True):
+    """A pymavlink ground station sending to the SITL's ``udpin`` port, heartbeating at 1 Hz unless told not to."""
+    m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=sysid, source_component=compid,
+                                   dialect="ardupilotmega")
+    m.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
+    return _with_heartbeat(m, heartbeat)
 
 
 def local_port(m) -> int:

@@ -87,7 +87,12 @@ def test_rtl_and_fence_breach(sitl):
     assert command(m, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 1.0).result == OK
     assert wait_pose(m, lambda y, z: z > 0.9) is not None
     drain(m)
+    # A destination outside the fence is refused (ArduCopter), explained to the sender, and not flown.
     m.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b110111111000, 0, 4.0, -1.0, 0, 0, 0, 0, 0, 0, 0, 0)
+    assert recv(m, "STATUSTEXT", lambda t: "refused" in t.text and "fence" in t.text) is not None
+    assert abs(pose(m)[0]) < 0.2
+    # A velocity target is not a destination: flying east at 1 m/s breaches the 2 m circle and the fence acts.
+    m.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b110111000111, 0, 0, 0, 0, 1.0, 0, 0, 0, 0, 0, 0)
     assert recv(m, "STATUSTEXT", lambda t: "Fence breach" in t.text and "RTL" in t.text, 30) is not None
     assert recv(m, "HEARTBEAT", lambda h: h.custom_mode == RTL) is not None
     # RTL flies home (at >= RTL_ALT, 1.5 m) and lands and disarms there.

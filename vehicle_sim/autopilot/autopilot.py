@@ -15,8 +15,11 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from vehicle_sim.autopilot import failsafe as fs
 from vehicle_sim.autopilot import guidance as gd
 from vehicle_sim.autopilot import mission_exec as mx
+from vehicle_sim.autopilot.fence import ALTITUDE, fence_breach
+from vehicle_sim.autopilot.modes import AUTO, FLOWN, GUIDED, LAND, LOITER, RTL, mode_name
 from vehicle_sim.autopilot.params import ParamStore
 from vehicle_sim.model.angles import wrap_angle
 from vehicle_sim.model.geodesy import Home
@@ -32,10 +35,8 @@ from vehicle_sim.model.mission_item import (
     CMD_NAV_WAYPOINT,
     MissionItem,
 )
-from vehicle_sim.model.planar import ITHETA, IVY, IVZ, IY, IZ
+from vehicle_sim.model.planar import ITHETA, IY, IZ
 
-AUTO, GUIDED, LOITER, RTL, LAND = 3, 4, 5, 6, 9
-MODE_NAMES = {AUTO: "AUTO", GUIDED: "GUIDED", LOITER: "LOITER", RTL: "RTL", LAND: "LAND"}
 ARMABLE_MODES = frozenset({AUTO, GUIDED, LOITER})
 HOVERABLE_ROLL_RAD = math.radians(10.0)
 """CMD_NAV_ATTITUDE_TIME with a roll this close to upright or inverted (and climb rate 0) holds position there."""
@@ -47,13 +48,15 @@ FORCE_MAGIC = (21196.0, 2989.0)
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 DENIED = mavlink.MAV_RESULT_DENIED
 FAILED = mavlink.MAV_RESULT_FAILED
-TEMPORARILY_REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
 
 TOUCHDOWN_S = 0.3
 """Time on the floor during a landing before touchdown is declared (then disarm)."""
 GUIDED_VEL_TIMEOUT_S = 3.0
 """A GUIDED velocity target expires after this long without a new one (ArduCopter: 3 s)."""
 LEVEL_LIMIT_RAD = math.radians(30.0)
+"""Pre-arm check: the vehicle must be within this of upright."""
+MAX_GUIDED_SPEED_M_S = 5.0
+"""Largest GUIDED velocity target per axis (the top of WPNAV_SPEED's range); larger requests are clamped."""
 
 
 @dataclass(frozen=True)
@@ -106,7 +109,8 @@ class Autopilot:
         self.run: mx.ItemRun | None = None
         self.fence_breached = False
         self.landed_state = mavlink.MAV_LANDED_STATE_ON_GROUND
-        self.collective_n = 0.0
+        self.failsafe_active = False
+        """True from a GCS failsafe until the ground station's heartbeats return."""
 
     # ----- helpers -------------------------------------------------------------------------
     def say(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> None:
@@ -144,19 +148,12 @@ class Autopilot:
 
     def fence_violation(self) -> str:
         """Which fence the vehicle is outside ("" if inside or the fence is off)."""
-        if not self.params["FENCE_ENABLE"]:
-            return ""
-        ftype = int(self.params["FENCE_TYPE"])
-        if ftype & 1 and self.x[IZ] > self.params["FENCE_ALT_MAX"]:
-            return "altitude"
-        if ftype & 2 and abs(self.x[IY]) > self.params["FENCE_RADIUS"]:
-            return "circle"
-        return ""
+        return fence_breach(self.params, float(self.x[IY]), float(self.x[IZ]))
 
     def prearm_failure(self) -> str:
         """The first failing pre-arm check, or "" when the vehicle may arm."""
         if self.mode not in ARMABLE_MODES:
-            return f"Arm: Mode {MODE_NAMES.get(self.mode, self.mode)} not armable"
+            return f"Arm: Mode {mode_name(self.mode)} not armable"
         if self.mode == AUTO and not int(self.params["AUTO_OPTIONS"]) & 1:
             return "Arm: Mode AUTO not armable (AUTO_OPTIONS)"
         if self.mode == AUTO and self.mission.n_flight == 0:
@@ -173,7 +170,7 @@ class Autopilot:
     # ----- commands from the ground station ------------------------------------------------
     def set_mode(self, mode: int) -> int:
         """Switch flight mode (DO_SET_MODE / SET_MODE); MAV_RESULT."""
-        if mode not in MODE_NAMES:
+        if mode not in FLOWN:
             self.say(f"Unknown mode {mode}", mavlink.MAV_SEVERITY_WARNING)
             return DENIED
         if mode == AUTO and self.mission.n_flight == 0:
@@ -204,7 +201,7 @@ class Autopilot:
         elif mode == AUTO and self.armed:
             self._mission_start_or_resume()
         if mode != old:
-            self.say(f"Mode {MODE_NAMES[mode]}")
+            self.say(f"Mode {mode_name(mode)}")
 
     def arm(self, force: bool = False) -> int:
         """COMPONENT_ARM_DISARM p1 = 1; MAV_RESULT (pre-arm failures are explained in a STATUSTEXT)."""
@@ -244,7 +241,7 @@ class Autopilot:
         """MAV_CMD_NAV_TAKEOFF as a command: GUIDED, armed, landed; climb to ``alt_m`` above home."""
         if not math.isfinite(alt_m) or alt_m <= 0.0:
             return DENIED
-        if self.params["FENCE_ENABLE"] and int(self.params["FENCE_TYPE"]) & 1 and alt_m > self.params["FENCE_ALT_MAX"]:
+        if fence_breach(self.params, float(self.x[IY]), alt_m) == ALTITUDE:
             self.say("Takeoff: altitude above fence", mavlink.MAV_SEVERITY_WARNING)
             return DENIED
         if self.mode != GUIDED or not self.armed or not self.on_ground:
@@ -254,25 +251,69 @@ class Autopilot:
         self.hold_y, self.hold_z = float(self.x[IY]), alt_m
         return ACCEPTED
 
-    def guided_position(self, y_m: float | None, z_m: float | None) -> bool:
-        """A GUIDED position target (None keeps that axis); only in GUIDED and flying."""
-        if self.mode != GUIDED or not self.flying:
-            return False
-        if y_m is not None:
-            self.hold_y = y_m
-        if z_m is not None:
-            self.hold_z = z_m
+    def destination_refusal(self, y_m: float, z_m: float) -> str:
+        """Why a destination may not be flown to ("" if it may): below the floor, or outside an enabled fence
+        (ArduCopter refuses a guided destination outside the fence)."""
+        if z_m < 0.0:
+            return "below home"
+        breach = fence_breach(self.params, y_m, z_m)
+        return f"outside the {breach} fence" if breach else ""
+
+    def _guided_refusal(self) -> str:
+        if self.mode != GUIDED:
+            return "not in GUIDED"
+        if not self.flying:
+            return "not flying"
+        return ""
+
+    def guided_position(self, y_m: float | None, z_m: float | None) -> str:
+        """A GUIDED position target (None keeps that axis), in GUIDED while flying and inside the fence;
+        "" if taken, else why not (nothing is changed then)."""
+        y = self.hold_y if y_m is None else y_m
+        z = self.hold_z if z_m is None else z_m
+        refusal = self._guided_refusal() or self.destination_refusal(y, z)
+        if refusal:
+            return refusal
+        self.hold_y, self.hold_z = y, z
         self.taking_off_to = None
         self.guided_vel = None
-        return True
+        return ""
 
-    def guided_velocity(self, vy_m_s: float, vz_m_s: float) -> bool:
-        """A GUIDED velocity target, held for GUIDED_VEL_TIMEOUT_S."""
-        if self.mode != GUIDED or not self.flying:
-            return False
-        self.guided_vel = (vy_m_s, vz_m_s, self.t_s + GUIDED_VEL_TIMEOUT_S)
+    def guided_velocity(self, vy_m_s: float, vz_m_s: float) -> str:
+        """A GUIDED velocity target (each axis clamped to MAX_GUIDED_SPEED_M_S), held for GUIDED_VEL_TIMEOUT_S;
+        "" if taken, else why not."""
+        refusal = self._guided_refusal()
+        if refusal:
+            return refusal
+        vy = max(-MAX_GUIDED_SPEED_M_S, min(MAX_GUIDED_SPEED_M_S, vy_m_s))
+        vz = max(-MAX_GUIDED_SPEED_M_S, min(MAX_GUIDED_SPEED_M_S, vz_m_s))
+        self.guided_vel = (vy, vz, self.t_s + GUIDED_VEL_TIMEOUT_S)
         self.taking_off_to = None
-        return True
+        return ""
+
+    def gcs_failsafe(self, action: int) -> None:
+        """The ground station's heartbeats stopped (FS_GCS_ENABLE = ``action``): as ArduCopter, disarm if landed,
+        go on with a mission in AUTO for action 2, keep landing in LAND, else RTL or LAND (see failsafe.py)."""
+        self.failsafe_active = True
+        if not self.armed:
+            self.say("GCS Failsafe", mavlink.MAV_SEVERITY_WARNING)
+        elif self.on_ground and self.taking_off_to is None and not (self.mode == AUTO and self.mission.state == mx.ACTIVE):
+            self.say("GCS Failsafe - Disarming", mavlink.MAV_SEVERITY_CRITICAL)
+            self.disarm(force=True, reason="GCS failsafe")
+        elif action == fs.CONTINUE_IN_AUTO and self.mode == AUTO:
+            self.say("GCS Failsafe - Continuing Auto Mode", mavlink.MAV_SEVERITY_WARNING)
+        elif self.mode == LAND:
+            self.say("GCS Failsafe - Continuing Landing", mavlink.MAV_SEVERITY_WARNING)
+        else:
+            target = fs.ACTION_MODE.get(action, RTL)
+            self.say(f"GCS Failsafe: {mode_name(target)}", mavlink.MAV_SEVERITY_CRITICAL)
+            if self.mode != target:
+                self._enter_mode(target)
+
+    def gcs_failsafe_cleared(self) -> None:
+        """The ground station's heartbeats are back (the mode stays what the failsafe chose, as ArduCopter)."""
+        self.failsafe_active = False
+        self.say("GCS Failsafe Cleared", mavlink.MAV_SEVERITY_WARNING)
 
     def change_speed(self, speed_type: float, speed_m_s: float) -> int:
         """CMD_DO_CHANGE_SPEED: p1 type (0/1 horizontal, 2 climb, 3 descent), p2 m/s (-1 keep, -2 default)."""
@@ -589,5 +630,3 @@ class Autopilot:
             bm |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
         return bm
 
-    def velocity(self) -> tuple[float, float]:
-        return float(self.x[IVY]), float(self.x[IVZ])

@@ -63,11 +63,6 @@ class Guidance:
         self._att_target_key: float | None = None
         self.sp = np.zeros(N_SETPOINT)
 
-    @property
-    def flipping(self) -> bool:
-        """True while a flip / attitude ramp is being flown."""
-        return self.ramp_target is not None
-
     def _ramp_target_for(self, theta: float, target: float, prefer_sign: float) -> float:
         """Unwrapped end angle of the ramp from ``theta`` to the attitude ``target``."""
         delta = math.remainder(target - theta, 2.0 * math.pi)

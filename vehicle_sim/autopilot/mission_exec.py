@@ -24,13 +24,11 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from vehicle_sim.autopilot.mission_store import item_target
 from vehicle_sim.model.geodesy import Home
 from vehicle_sim.model.mission_item import (
-    CMD_DO_CHANGE_SPEED,
     CMD_DO_JUMP,
     CMD_NAV_ATTITUDE_TIME,
     CMD_NAV_LAND,
     CMD_NAV_LOITER_TIME,
     CMD_NAV_LOITER_UNLIM,
-    CMD_NAV_RETURN_TO_LAUNCH,
     CMD_NAV_TAKEOFF,
     CMD_NAV_WAYPOINT,
     MissionItem,
@@ -79,16 +77,24 @@ class Mission:
         return self.n_flight if self.n_flight > 0 else 65535
 
     def replace(self, items: tuple[MissionItem, ...], plan_id: int) -> None:
-        """Swap in a newly accepted mission (or clear it with ``()``)."""
+        """Swap in a newly accepted mission (or clear it with ``()``); nothing here can fail half-way."""
+        jumps = jump_counters(items)
         self.items = items
         self.plan_id = plan_id if len(items) > 1 else 0
         self.current = 1 if len(items) > 1 else 0
         self.state = NOT_STARTED if len(items) > 1 else NO_MISSION
-        self.reset_jumps()
+        self.jumps_left = jumps
 
     def reset_jumps(self) -> None:
         """Reload every CMD_DO_JUMP repeat counter from its item."""
-        self.jumps_left = {it.seq: int(it.param2) for it in self.items[1:] if it.command == CMD_DO_JUMP}
+        self.jumps_left = jump_counters(self.items)
+
+
+def jump_counters(items: tuple[MissionItem, ...]) -> dict[int, int]:
+    """Repeat counter of every CMD_DO_JUMP (-1 = forever); a count that is not a number (refused at upload
+    anyway) counts as 0, never raises."""
+    return {it.seq: int(it.param2) if math.isfinite(it.param2) else 0
+            for it in items[1:] if it.command == CMD_DO_JUMP}
 
 
 def hold_time_s(item: MissionItem) -> float:
@@ -120,6 +126,3 @@ def start_item(item: MissionItem, t_s: float, y_m: float, z_m: float, home: Home
         run.phase = "approach" if far else "descend"
     return run
 
-
-DO_COMMANDS = frozenset({CMD_DO_JUMP, CMD_DO_CHANGE_SPEED})
-NAV_COMMANDS = frozenset({CMD_NAV_WAYPOINT, CMD_NAV_TAKEOFF, CMD_NAV_LAND, CMD_NAV_RETURN_TO_LAUNCH, CMD_NAV_LOITER_TIME, CMD_NAV_LOITER_UNLIM, CMD_NAV_ATTITUDE_TIME})

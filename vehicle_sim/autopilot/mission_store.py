@@ -63,52 +63,106 @@ def item_target(item: MissionItem, home: Home) -> Target:
     return Target(y, z)
 
 
+@dataclass(frozen=True)
+class ParamRule:
+    """A parameter an item needs: finite and within [lo, hi] (``integer``: a whole number), else INVALID_PARAMn."""
+
+    index: int
+    """1-4: param1..param4; 5: x; 7: z."""
+    lo: float
+    hi: float
+    what: str
+    integer: bool = False
+    unset_ok: bool = False
+    """NaN means "unset / default" (MAVLink) and is accepted."""
+
+
+_INVALID = {1: mavlink.MAV_MISSION_INVALID_PARAM1, 2: mavlink.MAV_MISSION_INVALID_PARAM2,
+            3: mavlink.MAV_MISSION_INVALID_PARAM3, 4: mavlink.MAV_MISSION_INVALID_PARAM4,
+            5: mavlink.MAV_MISSION_INVALID_PARAM5_X, 6: mavlink.MAV_MISSION_INVALID_PARAM6_Y,
+            7: mavlink.MAV_MISSION_INVALID_PARAM7}
+MAX_HOLD_S = 65535.0
+"""Longest hold / loiter / attitude time (ArduPilot stores these in 16 bits)."""
+MAX_CLIMB_M_S = 5.0
+"""Largest NAV_ATTITUDE_TIME climb rate (x); the vehicle's thrust-to-weight is 1.9."""
+ALT_LIMIT_M = 100_000.0
+"""Any altitude beyond this is nonsense for this vehicle (the fence stops it far lower)."""
+
+PARAM_RULES: dict[int, tuple[ParamRule, ...]] = {
+    CMD_NAV_WAYPOINT: (ParamRule(1, 0.0, MAX_HOLD_S, "hold time"), ParamRule(2, 0.0, 1e6, "acceptance radius"),
+                       ParamRule(7, -ALT_LIMIT_M, ALT_LIMIT_M, "altitude")),
+    CMD_NAV_LOITER_TIME: (ParamRule(1, 0.0, MAX_HOLD_S, "loiter time"), ParamRule(7, -ALT_LIMIT_M, ALT_LIMIT_M, "altitude")),
+    CMD_NAV_LOITER_UNLIM: (ParamRule(7, -ALT_LIMIT_M, ALT_LIMIT_M, "altitude"),),
+    CMD_NAV_TAKEOFF: (ParamRule(7, -ALT_LIMIT_M, ALT_LIMIT_M, "altitude"),),
+    CMD_NAV_LAND: (ParamRule(7, -ALT_LIMIT_M, ALT_LIMIT_M, "altitude"),),
+    CMD_NAV_ATTITUDE_TIME: (ParamRule(1, 0.0, MAX_HOLD_S, "time"), ParamRule(2, -180.0, 180.0, "roll"),
+                            ParamRule(3, 0.0, 0.0, "pitch (a planar vehicle cannot pitch)", unset_ok=True),
+                            ParamRule(5, -MAX_CLIMB_M_S, MAX_CLIMB_M_S, "climb rate")),
+    CMD_DO_JUMP: (ParamRule(2, -1.0, 32767.0, "repeat count", integer=True),),
+    CMD_DO_CHANGE_SPEED: (ParamRule(1, 0.0, 3.0, "speed type", integer=True),),
+}
+"""What each supported command needs of its parameters (checked before its own special rules)."""
+
+
+def _param(item: MissionItem, index: int) -> float:
+    return float((item.param1, item.param2, item.param3, item.param4, item.x, item.y, item.z)[index - 1])
+
+
+def check_rule(item: MissionItem, rule: ParamRule) -> tuple[int, str] | None:
+    """The refusal (MAV_MISSION_INVALID_PARAMn, reason) if ``item`` breaks ``rule``, else None."""
+    v = _param(item, rule.index)
+    if math.isnan(v) and rule.unset_ok:
+        return None
+    if not math.isfinite(v):
+        return _INVALID[rule.index], f"item {item.seq}: {rule.what} not finite"
+    if not rule.lo <= v <= rule.hi or (rule.integer and v != int(v)):
+        kind = "a whole number in" if rule.integer else "in"
+        return _INVALID[rule.index], f"item {item.seq}: {rule.what} {v:g} not {kind} [{rule.lo:g}, {rule.hi:g}]"
+    return None
+
+
+def _check_position(item: MissionItem, home: Home) -> tuple[int, str] | None:
+    if not -90.0 <= item.lat_deg <= 90.0:
+        return mavlink.MAV_MISSION_INVALID_PARAM5_X, f"item {item.seq}: latitude out of range"
+    if not -180.0 <= item.lon_deg <= 180.0:
+        return mavlink.MAV_MISSION_INVALID_PARAM6_Y, f"item {item.seq}: longitude out of range"
+    north = lat_to_north_m(item.lat_deg, home)
+    if abs(north) > NORTH_TOLERANCE_M:
+        return mavlink.MAV_MISSION_INVALID_PARAM5_X, f"item {item.seq}: {north:.1f} m off the flight line"
+    return None
+
+
 def validate_item(item: MissionItem, count: int, home: Home) -> tuple[int, str]:
     """MAV_MISSION_RESULT for one uploaded item of a ``count``-item mission, and a reason.
 
     Seq 0 (home) is accepted as is. Unknown commands -> UNSUPPORTED; location
     commands in a frame other than 0/3/5/6 (or non-location commands in a frame
-    other than those and MISSION) -> UNSUPPORTED_FRAME; out-of-range or
-    unflyable parameters -> the matching INVALID_PARAMn.
+    other than those and MISSION) -> UNSUPPORTED_FRAME; a needed parameter that is
+    non-finite or out of range (:data:`PARAM_RULES`), a position off the flight
+    line, a jump to nowhere -> the matching INVALID_PARAMn.
     """
     ok = mavlink.MAV_MISSION_ACCEPTED, ""
     if item.seq == 0:
         return ok
     if item.command not in SUPPORTED_COMMANDS:
         return mavlink.MAV_MISSION_UNSUPPORTED, f"item {item.seq}: command {item.command} not supported"
-    if item.command in LOCATION_COMMANDS:
-        if item.frame not in FRAMES_GLOBAL:
-            return mavlink.MAV_MISSION_UNSUPPORTED_FRAME, f"item {item.seq}: frame {item.frame} not supported"
-        if item.has_position:
-            if not -90.0 <= item.lat_deg <= 90.0:
-                return mavlink.MAV_MISSION_INVALID_PARAM5_X, f"item {item.seq}: latitude out of range"
-            if not -180.0 <= item.lon_deg <= 180.0:
-                return mavlink.MAV_MISSION_INVALID_PARAM6_Y, f"item {item.seq}: longitude out of range"
-            north = lat_to_north_m(item.lat_deg, home)
-            if abs(north) > NORTH_TOLERANCE_M:
-                return mavlink.MAV_MISSION_INVALID_PARAM5_X, f"item {item.seq}: {north:.1f} m off the flight line"
-        if not math.isfinite(item.z):
-            return mavlink.MAV_MISSION_INVALID_PARAM7, f"item {item.seq}: altitude not finite"
-        if item.command in (CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME) and not (math.isfinite(item.param1) and item.param1 >= 0):
-            return mavlink.MAV_MISSION_INVALID_PARAM1, f"item {item.seq}: hold time must be >= 0"
-        if item.command == CMD_NAV_WAYPOINT and not (math.isfinite(item.param2) and item.param2 >= 0):
-            return mavlink.MAV_MISSION_INVALID_PARAM2, f"item {item.seq}: acceptance radius must be >= 0"
-        return ok
-    if item.frame not in NON_LOCATION_FRAMES:
+    frames = FRAMES_GLOBAL if item.command in LOCATION_COMMANDS else NON_LOCATION_FRAMES
+    if item.frame not in frames:
         return mavlink.MAV_MISSION_UNSUPPORTED_FRAME, f"item {item.seq}: frame {item.frame} not supported"
-    if item.command == CMD_NAV_ATTITUDE_TIME:
-        if not (math.isfinite(item.param1) and item.param1 >= 0):
-            return mavlink.MAV_MISSION_INVALID_PARAM1, f"item {item.seq}: time must be >= 0"
-        if not (math.isfinite(item.param2) and abs(item.param2) <= 180.0):
-            return mavlink.MAV_MISSION_INVALID_PARAM2, f"item {item.seq}: roll must be in [-180, 180]"
-        if math.isfinite(item.param3) and item.param3 != 0.0:
-            return mavlink.MAV_MISSION_INVALID_PARAM3, f"item {item.seq}: a planar vehicle cannot pitch"
-    elif item.command == CMD_DO_JUMP:
-        if not (math.isfinite(item.param1) and 1 <= item.param1 < count and item.param1 != item.seq):
-            return mavlink.MAV_MISSION_INVALID_PARAM1, f"item {item.seq}: jump target out of range"
-    elif item.command == CMD_DO_CHANGE_SPEED:
-        if not math.isfinite(item.param2) or (item.param2 < 0 and item.param2 not in (-1.0, -2.0)):
-            return mavlink.MAV_MISSION_INVALID_PARAM2, f"item {item.seq}: bad speed"
+    if item.command in LOCATION_COMMANDS and item.has_position:
+        bad = _check_position(item, home)
+        if bad is not None:
+            return bad
+    if item.command == CMD_DO_JUMP and not (math.isfinite(item.param1) and 1 <= item.param1 < count
+                                            and item.param1 == int(item.param1) and item.param1 != item.seq):
+        return mavlink.MAV_MISSION_INVALID_PARAM1, f"item {item.seq}: jump target out of range"
+    for rule in PARAM_RULES.get(item.command, ()):
+        bad = check_rule(item, rule)
+        if bad is not None:
+            return bad
+    if item.command == CMD_DO_CHANGE_SPEED and (not math.isfinite(item.param2)
+                                                or (item.param2 < 0 and item.param2 not in (-1.0, -2.0))):
+        return mavlink.MAV_MISSION_INVALID_PARAM2, f"item {item.seq}: bad speed"
     return ok
 
 

@@ -1,11 +1,13 @@
-"""UDP side of the vehicle: sockets, peers, one robust MAVLink parser per peer, fan-out sending.
+"""UDP side of the vehicle: sockets, the parser, stream peers, rate limits, signing, fan-out sending.
 
-``udpout:HOST:PORT`` sends to HOST:PORT from an ephemeral local socket (and
-answers what comes back); ``udpin:HOST:PORT`` binds (PORT 0 = ephemeral) and
-answers whoever talks to it. Every peer that sends a valid MAVLink packet is
-learned and receives telemetry too, so several ground stations can be served
-at once. Garbage, bad CRCs and unknown messages are dropped by the parser and
-never reach the vehicle.
+``udpout:HOST:PORT`` sends to HOST:PORT from an ephemeral local socket (and answers what comes back): a fixed
+output, which always receives the telemetry streams. ``udpin:HOST:PORT`` binds (PORT 0 = ephemeral) and
+answers whoever talks to it. Who receives what (:mod:`vehicle_sim.mavlink.peers`): replies go to the address
+that asked; streams and broadcasts go to the fixed outputs and to the stream peers, the addresses that keep
+sending a GCS heartbeat (at most ``max_peers``). Every datagram is rate limited per source address, then
+parsed on its own by one parser (so no per-address parser state exists to leak: garbage from any number of
+addresses leaves nothing behind); garbage, bad CRCs, unknown message ids and, with signing on, packets
+without a valid signature are dropped and counted, never reaching the vehicle.
 """
 
 from __future__ import annotations
@@ -13,12 +15,22 @@ from __future__ import annotations
 import select
 import socket
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-PEER_TIMEOUT_S = 30.0
-"""A learned peer silent this long (wall time) stops receiving telemetry."""
+from vehicle_sim.mavlink.peers import DEFAULT_MAX_PEERS, PEER_TIMEOUT_S, PeerTable, RateLimiter, is_gcs_heartbeat
+from vehicle_sim.mavlink.signing import Signing, VerifyingParser
+
+Link = tuple[int, tuple]
+"""Where a packet came from / a reply goes: (index of the socket, remote address)."""
+RECEIVE_BUFFER_BYTES = 4 * 1024 * 1024
+"""Kernel receive buffer asked for on each socket, so a burst from many sources is not dropped before it is read."""
+MAX_DATAGRAMS_PER_POLL = 1024
+"""Datagrams read from one socket per poll (the rest wait for the next poll, 20 ms of sim time later at most)."""
+DESTINATIONS_REFRESH_S = 0.5
+"""How often (wall) the cached list of stream destinations is re-checked for expired peers."""
 
 
 @dataclass(frozen=True)
@@ -46,72 +58,105 @@ class LinkSpec:
         return cls(parts[0], parts[1], port)
 
 
+@dataclass
+class EndpointStats:
+    """Counters of what the endpoint received and dropped."""
+
+    datagrams: int = 0
+    messages: int = 0
+    bad: int = 0
+    """Garbage, bad CRC, truncated, unknown id, or a signature refused."""
+
+
 class _Sink:
     """File-like target for the encoder: sends each packet to the chosen destinations."""
 
     def __init__(self, endpoint: Endpoint) -> None:
         self.endpoint = endpoint
-        self.dests: list[tuple[socket.socket, tuple]] | None = None
+        self.dests: list[Link] = []
 
     def write(self, buf: bytes) -> None:
-        for sock, addr in self.endpoint.destinations() if self.dests is None else self.dests:
+        socks = self.endpoint.sockets
+        for i, addr in self.dests:
             try:
-                sock.sendto(buf, addr)
+                socks[i].sendto(buf, addr)
             except OSError:
                 pass  # nobody listening there (ICMP refused) or a transient error: UDP is lossy
 
 
-class Endpoint:
-    """All sockets of the vehicle and the peers learned on them."""
+def _open_socket(spec: LinkSpec) -> tuple[socket.socket, tuple | None]:
+    """A non-blocking UDP socket for one --connect, and its fixed destination (udpout) or None (udpin)."""
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 0)
+    try:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
+    except OSError:
+        pass  # the kernel caps it at net.core.rmem_max; best effort
+    dest = None
+    if spec.kind == "udpin":
+        s.bind((spec.host, spec.port))
+    else:
+        dest = socket.getaddrinfo(spec.host, spec.port, socket.AF_INET, socket.SOCK_DGRAM)[0][4]
+        s.bind(("127.0.0.1" if dest[0].startswith("127.") else "0.0.0.0", 0))
+    s.setblocking(False)
+    return s, dest
 
-    def __init__(self, specs: list[LinkSpec], sysid: int = 1, compid: int = 1) -> None:
+
+class Endpoint:
+    """All sockets of the vehicle, its stream peers and its one parser (wall-clock timers read ``now``)."""
+
+    def __init__(self, specs: list[LinkSpec], sysid: int = 1, compid: int = 1, *,
+                 max_peers: int = DEFAULT_MAX_PEERS, peer_timeout_s: float = PEER_TIMEOUT_S,
+                 signing: Signing | None = None, limiter: RateLimiter | None = None,
+                 now: Callable[[], float] = time.monotonic) -> None:
         self.specs = specs
         self.sockets: list[socket.socket] = []
-        self.fixed: list[tuple[socket.socket, tuple]] = []
-        for spec in specs:
-            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 0)
-            if spec.kind == "udpin":
-                s.bind((spec.host, spec.port))
-            else:
-                addr = socket.getaddrinfo(spec.host, spec.port, socket.AF_INET, socket.SOCK_DGRAM)[0][4]
-                s.bind(("127.0.0.1" if addr[0].startswith("127.") else "0.0.0.0", 0))
-                self.fixed.append((s, addr))
-            s.setblocking(False)
-            self.sockets.append(s)
-        self.peers: dict[tuple[int, tuple], float] = {}  # (socket index, addr) -> last heard (wall)
-        self._parsers: dict[tuple[int, tuple], mavlink.MAVLink] = {}
+        self.fixed: list[Link] = []
+        self.peers = PeerTable(max_peers, peer_timeout_s, now)
+        self.limiter = limiter if limiter is not None else RateLimiter(now=now)
+        self.signing = signing if signing is not None else Signing()
+        self.stats = EndpointStats()
+        self._now = now
+        for i, spec in enumerate(specs):
+            sock, dest = _open_socket(spec)
+            self.sockets.append(sock)
+            if dest is not None:
+                self.fixed.append((i, dest))
+        self._parser = VerifyingParser(self.signing)
         self._sink = _Sink(self)
         self.mav = mavlink.MAVLink(self._sink, srcSystem=sysid, srcComponent=compid)
-        self.bad_packets = 0
+        self.signing.install(self.mav)
+        self._dests: list[Link] = list(self.fixed)
+        self._dests_version = -1
+        self._dests_checked_s = -1e18
 
     def local_ports(self) -> list[int]:
         """The bound local port of each --connect, in order."""
         return [s.getsockname()[1] for s in self.sockets]
 
-    def destinations(self) -> list[tuple[socket.socket, tuple]]:
-        """Fixed outputs plus learned peers (deduplicated)."""
-        now = time.monotonic()
-        out = list(self.fixed)
-        stale = []
-        for (i, addr), heard in self.peers.items():
-            if now - heard > PEER_TIMEOUT_S:
-                stale.append((i, addr))
-                continue
-            d = (self.sockets[i], addr)
-            if d not in out:
-                out.append(d)
-        for k in stale:
-            self.peers.pop(k, None)
-        return out
+    def destinations(self) -> list[Link]:
+        """Fixed outputs plus live stream peers, deduplicated (cached; expiry re-checked every 0.5 s)."""
+        now = self._now()
+        if now - self._dests_checked_s >= DESTINATIONS_REFRESH_S:
+            self._dests_checked_s = now
+            self.peers.expire()
+        if self._dests_version != self.peers.version:
+            self._dests_version = self.peers.version
+            out = list(self.fixed)
+            out.extend(p for p in self.peers.active() if p not in out)
+            self._dests = out
+        return self._dests
 
-    def send(self, msg, link: tuple[socket.socket, tuple] | None = None) -> None:
-        """Send ``msg`` to one link (a reply) or, with ``link=None``, to every destination."""
-        self._sink.dests = None if link is None else [link]
-        try:
-            self.mav.send(msg)
-        finally:
-            self._sink.dests = None
+    def send(self, msg, link: Link | None = None) -> None:
+        """Send ``msg`` to one link (a reply) or, with ``link=None``, to every stream destination."""
+        self._sink.dests = self.destinations() if link is None else [link]
+        self.mav.send(msg)
+
+    def broadcast(self, msg, also: Link | None = None) -> None:
+        """Send ``msg`` to every stream destination and to ``also`` (the requester) if it is not one of them."""
+        dests = self.destinations()
+        self._sink.dests = dests if also is None or also in dests else [*dests, also]
+        self.mav.send(msg)
 
     def wait(self, timeout_s: float) -> None:
         """Block until a socket is readable or ``timeout_s`` passes."""
@@ -122,9 +167,10 @@ class Endpoint:
         except (OSError, ValueError):
             time.sleep(timeout_s)
 
-    def receive(self, max_packets: int = 256) -> list[tuple[object, tuple[socket.socket, tuple]]]:
-        """Drain readable sockets; (message, reply link) for every valid message."""
-        out = []
+    def receive(self, max_packets: int = MAX_DATAGRAMS_PER_POLL) -> list[tuple[object, Link]]:
+        """Drain readable sockets; (message, reply link) for every valid message that passed the rate limit."""
+        out: list[tuple[object, Link]] = []
+        self.signing.keep_time()
         for i, s in enumerate(self.sockets):
             for _ in range(max_packets):
                 try:
@@ -133,28 +179,29 @@ class Endpoint:
                     break
                 except OSError:
                     break  # e.g. ICMP port unreachable reported on a udpout socket
-                key = (i, addr)
-                parser = self._parsers.get(key)
-                if parser is None:
-                    parser = mavlink.MAVLink(None)
-                    parser.robust_parsing = True
-                    self._parsers[key] = parser
-                try:
-                    msgs = parser.parse_buffer(data) or []
-                except Exception:  # noqa: BLE001 - a malformed packet must never stop the vehicle
-                    self.bad_packets += 1
-                    parser.buf = bytearray()
-                    parser.buf_index = 0
-                    continue
-                for m in msgs:
-                    if m.get_type() in ("BAD_DATA", "UNKNOWN") or m.get_msgId() < 0:
-                        self.bad_packets += 1
-                        continue
-                    self.peers[key] = time.monotonic()
-                    out.append((m, (s, addr)))
+                self.stats.datagrams += 1
+                link = (i, addr)
+                if self.limiter.allow(link):
+                    self._parse(data, link, out)
         return out
 
+    def _parse(self, data: bytes, link: Link, out: list[tuple[object, Link]]) -> None:
+        try:
+            msgs = self._parser.parse_datagram(data)
+        except Exception:  # noqa: BLE001 - a malformed packet must never stop the vehicle
+            self.stats.bad += 1
+            return
+        for m in msgs:
+            if m.get_type() in ("BAD_DATA", "UNKNOWN") or m.get_msgId() < 0:
+                self.stats.bad += 1
+                continue
+            self.stats.messages += 1
+            if is_gcs_heartbeat(m):
+                self.peers.heartbeat(link)
+            out.append((m, link))
+
     def close(self) -> None:
+        """Close every socket."""
         for s in self.sockets:
             try:
                 s.close()

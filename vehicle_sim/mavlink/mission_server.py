@@ -6,35 +6,42 @@
 * Items are requested with MISSION_REQUEST_INT, re-requested after
   ``RETRY_S`` of wall time without progress, and the transfer is cancelled
   (MISSION_ACK OPERATION_CANCELLED) after ``GIVE_UP_S`` of silence.
-* A duplicate MISSION_COUNT from the transfer partner restarts the transfer
-  (item 0 re-requested; the old mission is still intact); a COUNT or item from
-  another ground station during a transfer is answered DENIED. Out-of-sequence
+* The transfer partner is the (link address, sysid, compid) that sent MISSION_COUNT:
+  a duplicate MISSION_COUNT from it restarts the transfer (item 0 re-requested; the
+  old mission is still intact); a COUNT or item from anyone else during a transfer,
+  even a second ground station with the same ids on another address (255/190 is
+  also QGroundControl's default), is answered DENIED. Out-of-sequence
   items are dropped (the retry timer re-requests). The final item received
   again after completion is re-ACKed; a late duplicate of an earlier item of
   that upload is ignored (it carries no error to report).
 * MISSION_ITEM (legacy, float) is accepted like MISSION_ITEM_INT; download
-  answers MISSION_REQUEST and MISSION_REQUEST_INT for any seq in range with
-  MISSION_ITEM_INT, seq 0 being the live home (ArduPilot convention).
+  answers MISSION_REQUEST_INT with MISSION_ITEM_INT and the legacy MISSION_REQUEST
+  with MISSION_ITEM (float), as ArduPilot and PX4 do, for any seq in range, seq 0
+  being the live home (ArduPilot convention).
+* An item is checked completely before it is staged (non-finite or out-of-range
+  parameters -> the matching INVALID_PARAMn), so accepting a mission cannot fail
+  half-way: the stored mission is replaced whole, or not at all.
 * mission_type FENCE and RALLY: nothing is stored (the geofence is the
   FENCE_* parameters): downloads report 0 items, uploads of items are
   refused MAV_MISSION_UNSUPPORTED, an empty upload / clear is accepted.
 
 All replies are addressed to the sender's sysid/compid and sent back on the
-link (peer address) the request came from.
+link (peer address) the request came from. Timers read the injected ``now``
+(wall seconds; ``time.monotonic`` by default).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Hashable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from vehicle_sim.autopilot.mission_store import MAX_ITEMS, mission_id, validate_item
-from vehicle_sim.model.mission_item import home_item
 from vehicle_sim.model.geodesy import Home
-from vehicle_sim.model.mission_item import MissionItem
+from vehicle_sim.model.mission_item import MissionItem, home_item
 
 RETRY_S = 0.25
 """Re-request an item after this much wall time without it (spec: 250 ms for plan items)."""
@@ -52,7 +59,7 @@ class Upload:
     """An upload in progress."""
 
     partner: tuple[int, int]
-    link: object
+    link: Hashable
     count: int
     next_seq: int = 0
     items: list[MissionItem] = field(default_factory=list)
@@ -72,7 +79,7 @@ class MissionServer:
         accept: Callable[[tuple[MissionItem, ...], int], None],
         may_clear: Callable[[], bool],
         say: Callable[[str], None],
-        clock: Callable[[], float] = time.monotonic,
+        now: Callable[[], float] = time.monotonic,
     ) -> None:
         self._send = send  # send(msg, link)
         self._home = home
@@ -81,9 +88,9 @@ class MissionServer:
         self._accept = accept
         self._may_clear = may_clear
         self._say = say
-        self._clock = clock
+        self._now = now
         self.upload: Upload | None = None
-        self._last_done: tuple[tuple[int, int], int, int] | None = None  # partner, last seq, plan id
+        self._last_done: tuple[Hashable, tuple[int, int], int, int] | None = None  # link, partner, last seq, plan
 
     # ----- replies -------------------------------------------------------------------------
     def _ack(self, link, src: tuple[int, int], result: int, mission_type: int = MT_MISSION, opaque_id: int = 0) -> None:
@@ -91,7 +98,7 @@ class MissionServer:
         self._send(mavlink.MAVLink_mission_ack_message(src[0], src[1], result, mission_type), link)
 
     def _request(self, up: Upload) -> None:
-        up.last_request_s = self._clock()
+        up.last_request_s = self._now()
         self._send(mavlink.MAVLink_mission_request_int_message(up.partner[0], up.partner[1], up.next_seq, MT_MISSION), up.link)
 
     # ----- dispatch ------------------------------------------------------------------------
@@ -111,7 +118,7 @@ class MissionServer:
         elif t == "MISSION_CLEAR_ALL":
             self._on_clear(link, src, mt)
         elif t == "MISSION_ACK":
-            self._on_ack(msg, src)
+            self._on_ack(msg, link, src)
         elif t in ("MISSION_WRITE_PARTIAL_LIST", "MISSION_REQUEST_PARTIAL_LIST"):
             self._ack(link, src, mavlink.MAV_MISSION_UNSUPPORTED, mt)
         else:
@@ -127,7 +134,7 @@ class MissionServer:
             self._ack(link, src, mavlink.MAV_MISSION_UNSUPPORTED, mt)
             return
         up = self.upload
-        if up is not None and up.partner != src:
+        if up is not None and not _is_partner(up, link, src):
             self._ack(link, src, mavlink.MAV_MISSION_DENIED, mt)
             return
         if count == 0:
@@ -144,8 +151,7 @@ class MissionServer:
             self._ack(link, src, mavlink.MAV_MISSION_NO_SPACE, mt)
             return
         # New transfer, or the partner's duplicate / restarted COUNT: (re)start from item 0.
-        now = self._clock()
-        self.upload = Upload(src, link, count, last_activity_s=now)
+        self.upload = Upload(src, link, count, last_activity_s=self._now())
         self._request(self.upload)
 
     def _on_item(self, msg, link, src, mt: int) -> None:
@@ -155,16 +161,17 @@ class MissionServer:
             return
         if up is None:
             done = self._last_done
-            if done is not None and done[0] == src and int(msg.seq) == done[1]:
-                self._ack(link, src, mavlink.MAV_MISSION_ACCEPTED, mt, done[2])  # our final ACK was lost
-            elif done is not None and done[0] == src and int(msg.seq) < done[1]:
+            same = done is not None and done[0] == link and done[1] == src
+            if same and int(msg.seq) == done[2]:
+                self._ack(link, src, mavlink.MAV_MISSION_ACCEPTED, mt, done[3])  # our final ACK was lost
+            elif same and int(msg.seq) < done[2]:
                 return  # a late duplicate of the upload just completed (a lossy link): ignored, as PX4 does
             elif int(getattr(msg, "current", 0)) in (2, 3):
                 return  # ArduPilot's guided-goto item: handled by the vehicle, not the protocol
             else:
                 self._ack(link, src, mavlink.MAV_MISSION_ERROR, mt)
             return
-        if src != up.partner:
+        if not _is_partner(up, link, src):
             self._ack(link, src, mavlink.MAV_MISSION_DENIED, mt)
             return
         seq = int(msg.seq)
@@ -179,7 +186,7 @@ class MissionServer:
             return
         up.items.append(item)
         up.next_seq += 1
-        up.last_activity_s = self._clock()
+        up.last_activity_s = self._now()
         if up.next_seq < up.count:
             self._request(up)
             return
@@ -187,7 +194,7 @@ class MissionServer:
         plan = mission_id(items) if len(items) > 1 else 0
         self.upload = None
         self._accept(items, plan)
-        self._last_done = (src, up.count - 1, plan)
+        self._last_done = (link, src, up.count - 1, plan)
         self._ack(link, src, mavlink.MAV_MISSION_ACCEPTED, mt, plan)
 
     def _on_request_list(self, link, src, mt: int) -> None:
@@ -207,7 +214,7 @@ class MissionServer:
         if mt != MT_MISSION:
             self._ack(link, src, mavlink.MAV_MISSION_INVALID_SEQUENCE, mt)
             return
-        if self.upload is not None and src == self.upload.partner:
+        if self.upload is not None and _is_partner(self.upload, link, src):
             return  # a request during our own upload from this partner makes no sense: ignore
         items = self._items()
         seq = int(msg.seq)
@@ -215,14 +222,10 @@ class MissionServer:
         if not 0 <= seq < n:
             self._ack(link, src, mavlink.MAV_MISSION_INVALID_SEQUENCE, mt)
             return
-        it = home_item(self._home()) if seq == 0 else items[seq]
-        self._send(
-            mavlink.MAVLink_mission_item_int_message(
-                src[0], src[1], it.seq, it.frame, it.command, 1 if seq == 0 else 0, it.autocontinue,
-                it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, MT_MISSION,
-            ),
-            link,
-        )
+        it = dataclasses.replace(home_item(self._home()) if seq == 0 else items[seq], current=1 if seq == 0 else 0,
+                                 mission_type=MT_MISSION)
+        legacy = msg.get_type() == "MISSION_REQUEST"
+        self._send(it.to_float_message(src[0], src[1]) if legacy else it.to_message(src[0], src[1]), link)
 
     def _on_clear(self, link, src, mt: int) -> None:
         if mt in (MT_FENCE, MT_RALLY):
@@ -241,9 +244,9 @@ class MissionServer:
         self._accept((), 0)
         self._ack(link, src, mavlink.MAV_MISSION_ACCEPTED, mt)
 
-    def _on_ack(self, msg, src) -> None:
+    def _on_ack(self, msg, link, src) -> None:
         up = self.upload
-        if up is not None and src == up.partner and int(msg.type) != mavlink.MAV_MISSION_ACCEPTED:
+        if up is not None and _is_partner(up, link, src) and int(msg.type) != mavlink.MAV_MISSION_ACCEPTED:
             self.upload = None  # the partner cancelled / failed the upload: old mission stays
             self._say("Mission upload cancelled by ground station")
 
@@ -253,7 +256,7 @@ class MissionServer:
         up = self.upload
         if up is None:
             return
-        now = self._clock()
+        now = self._now()
         if now - up.last_activity_s >= GIVE_UP_S:
             self.upload = None
             self._say("Mission upload timed out")
@@ -261,3 +264,8 @@ class MissionServer:
             return
         if now - up.last_request_s >= RETRY_S:
             self._request(up)
+
+
+def _is_partner(up: Upload, link: Hashable, src: tuple[int, int]) -> bool:
+    """The transfer partner is one ground station: same link address and same sysid/compid."""
+    return up.link == link and up.partner == src

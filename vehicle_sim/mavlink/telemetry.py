@@ -20,6 +20,7 @@ from vehicle_sim.model.planar import IOMEGA, ITHETA, IVY, IVZ, IY, IZ
 M = mavlink
 ID_HEARTBEAT = M.MAVLINK_MSG_ID_HEARTBEAT
 ID_SYS_STATUS = M.MAVLINK_MSG_ID_SYS_STATUS
+ID_SYSTEM_TIME = M.MAVLINK_MSG_ID_SYSTEM_TIME
 ID_GPS_RAW_INT = M.MAVLINK_MSG_ID_GPS_RAW_INT
 ID_ATTITUDE = M.MAVLINK_MSG_ID_ATTITUDE
 ID_ATTITUDE_QUATERNION = M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION
@@ -34,6 +35,7 @@ ID_AUTOPILOT_VERSION = M.MAVLINK_MSG_ID_AUTOPILOT_VERSION
 DEFAULT_RATES_HZ: dict[int, float] = {
     ID_HEARTBEAT: 1.0,
     ID_SYS_STATUS: 1.0,
+    ID_SYSTEM_TIME: 1.0,
     ID_GPS_RAW_INT: 1.0,
     ID_ATTITUDE: 10.0,
     ID_ATTITUDE_QUATERNION: 10.0,
@@ -53,7 +55,7 @@ STREAM_GROUPS: dict[int, tuple[int, ...]] = {
     M.MAV_DATA_STREAM_POSITION: (ID_GLOBAL_POSITION_INT, ID_LOCAL_POSITION_NED),
     M.MAV_DATA_STREAM_EXTRA1: (ID_ATTITUDE, ID_ATTITUDE_QUATERNION),
     M.MAV_DATA_STREAM_EXTRA2: (ID_VFR_HUD,),
-    M.MAV_DATA_STREAM_EXTRA3: (ID_EXTENDED_SYS_STATE,),
+    M.MAV_DATA_STREAM_EXTRA3: (ID_EXTENDED_SYS_STATE, ID_SYSTEM_TIME),
 }
 """ArduPilot-style REQUEST_DATA_STREAM groups (MAV_DATA_STREAM_ALL = every group)."""
 
@@ -222,6 +224,11 @@ def sys_status(prearm_ok: bool, armed: bool, fence_enabled: bool, fence_breached
         enabled &= ~M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
     # No battery is simulated: voltage UINT16_MAX, current -1, remaining -1 mean "not measured".
     return M.MAVLink_sys_status_message(present, enabled, health, 0, 65535, -1, -1, 0, 0, 0, 0, 0, 0)
+
+
+def system_time(unix_us: int, t_ms: int):
+    """SYSTEM_TIME: the wall clock at boot plus sim time (what a GPS would give), and the time since boot."""
+    return M.MAVLink_system_time_message(unix_us, t_ms)
 
 
 def home_position(home: Home, t_us: int):

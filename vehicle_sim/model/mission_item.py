@@ -133,6 +133,17 @@ class MissionItem:
             self.current, self.autocontinue, self.param1, self.param2, self.param3, self.param4, self.x, self.y,
             self.z, self.mission_type)
 
+    def to_float_message(self, target_system: int, target_component: int) -> Any:
+        """Legacy MISSION_ITEM (float x/y) carrying this item: the inverse of :meth:`from_message`'s scaling
+        (degrees for a position in a global frame, metres in a local one, the raw value otherwise)."""
+        scale = 1.0
+        if self.has_location:
+            scale = 1e7 if self.frame in FRAMES_GLOBAL else 1e4 if self.frame in FRAMES_LOCAL_1E4 else 1.0
+        return mavlink.MAVLink_mission_item_message(
+            target_system, target_component, self.seq, self.frame, self.command, self.current, self.autocontinue,
+            self.param1, self.param2, self.param3, self.param4, self.x / scale, self.y / scale, self.z,
+            self.mission_type)
+
     @property
     def has_location(self) -> bool:
         """Whether x/y/z are a position (not frame MISSION, and a positional command per the XML)."""

@@ -6,7 +6,7 @@ import socket
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from tests.vehicle_sim.peer import command, drain, recv, set_param
+from tests.vehicle_sim.peer import command, drain, gcs_peer, recv, set_param
 
 M = mavlink
 
@@ -145,14 +145,10 @@ def test_garbage_bad_crc_and_wrong_target_are_survived(sitl):
 def test_udpin_serves_two_ground_stations_and_replies_to_each(sitl):
     s = sitl("--connect", "udpin:127.0.0.1:0", connect_gcs=False)
     port = s.ports()[0]
-    from pymavlink import mavutil
-
     links = []
     try:
         for sysid, compid in ((255, 190), (254, 191)):
-            out = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=sysid, source_component=compid)
-            out.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-            links.append(out)
+            links.append(gcs_peer(port, sysid, compid))
         for out in links:
             assert recv(out, "HEARTBEAT") is not None  # both learned as peers
         for out, ids in ((links[0], (255, 190)), (links[1], (254, 191))):

@@ -5,7 +5,6 @@ from __future__ import annotations
 import struct
 import time
 
-from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from tests.vehicle_sim.peer import (
@@ -15,6 +14,7 @@ from tests.vehicle_sim.peer import (
     command,
     download,
     drain,
+    gcs_peer,
     home_item0,
     item,
     recv,
@@ -164,9 +164,8 @@ def test_staging_buffer_aborted_upload_and_retries(sitl):
 def test_second_ground_station_is_denied_during_an_upload(sitl):
     s = sitl("--connect", "udpin:127.0.0.1:0")
     m = s.gcs
-    other = mavutil.mavlink_connection(f"udpout:127.0.0.1:{s.ports()[1]}", source_system=254, source_component=191)
+    other = gcs_peer(s.ports()[1], 254, 191)
     try:
-        other.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         assert recv(other, "HEARTBEAT") is not None
         new = mission_a()
         m.mav.mission_count_send(1, 1, len(new), 0)
@@ -202,7 +201,7 @@ def test_set_current_and_download_requests(sitl):
     drain(m)
     m.mav.mission_request_int_send(1, 1, 4, 0)
     assert recv(m, "MISSION_ITEM_INT").seq == 4
-    m.mav.mission_request_send(1, 1, 2, 0)  # legacy request answered with MISSION_ITEM_INT
-    assert recv(m, "MISSION_ITEM_INT").seq == 2
+    m.mav.mission_request_send(1, 1, 2, 0)  # legacy request answered with the legacy (float) MISSION_ITEM
+    assert recv(m, "MISSION_ITEM").seq == 2
     m.mav.mission_request_int_send(1, 1, 50, 0)
     assert recv(m, "MISSION_ACK").type == M.MAV_MISSION_INVALID_SEQUENCE

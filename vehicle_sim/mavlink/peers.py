@@ -1,0 +1,150 @@
+"""Who the vehicle streams to, and how much it reads from each source: bounded tables with expiry.
+
+* **Stream peers.** A source address becomes a stream peer (it receives the telemetry streams and the
+  broadcasts: STATUSTEXT, MISSION_CURRENT, MISSION_ITEM_REACHED, PARAM_VALUE after a set) only by sending a
+  ground-station HEARTBEAT (type MAV_TYPE_GCS, or autopilot MAV_AUTOPILOT_INVALID as MAVProxy and QGroundControl
+  send), and stays one while it keeps heartbeating: ``timeout_s`` of wall time without one and it is dropped.
+  At most ``max_peers`` are admitted; while the table is full a newcomer is not admitted (its requests are still
+  answered) until a slot expires, so a flood of one-heartbeat sources can never push out a ground station that
+  keeps heartbeating, and can take at most ``max_peers`` - 1 slots for ``timeout_s``.
+* **Replies** (COMMAND_ACK, mission protocol, PARAM_VALUE lists, ...) go only to the address that asked, peer or
+  not; nothing else is ever sent to a source that has not heartbeated.
+* **Rate limiting.** :class:`RateLimiter` is a token bucket per source address, checked before a datagram is
+  parsed, so a flood from one address costs one dictionary lookup per datagram and cannot slow the others.
+  Its table is bounded too: when it holds ``max_sources`` addresses, the idle ones (bucket full again) are
+  forgotten, and if none is idle the newcomers share one overflow bucket.
+
+A UDP source address can be spoofed: a forged GCS heartbeat can still make the vehicle stream to the forged
+address (at most ``max_peers`` - 1 of them, for ``timeout_s`` per heartbeat). MAVLink 2 signing
+(``--signing-key``) closes that: unsigned heartbeats are then rejected before they reach this table.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Hashable
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+DEFAULT_MAX_PEERS = 8
+"""Stream peers served at once (``--max-peers``); ArduPilot has a handful of MAVLink channels too."""
+PEER_TIMEOUT_S = 10.0
+"""Wall seconds without a GCS heartbeat after which a peer stops receiving streams (ten missed 1 Hz beats)."""
+DEFAULT_RATE_HZ = 1000.0
+"""Sustained datagrams per second read from one source address (a 1000-item upload runs at about this rate)."""
+DEFAULT_BURST = 2000.0
+"""Datagrams one source may send at once before its rate applies."""
+DEFAULT_MAX_SOURCES = 1024
+"""Source addresses the rate limiter keeps a bucket for."""
+SCAN_INTERVAL_S = 0.1
+"""A full rate-limiter table is searched for idle sources at most this often (newcomers share a bucket meanwhile)."""
+
+
+def is_gcs_heartbeat(msg) -> bool:
+    """A HEARTBEAT from a ground station (type GCS, or autopilot INVALID), the only thing that admits a peer."""
+    return msg.get_type() == "HEARTBEAT" and (msg.type == mavlink.MAV_TYPE_GCS
+                                              or msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID)
+
+
+class PeerTable:
+    """Stream peers admitted by a GCS heartbeat, at most ``max_peers``, each expiring ``timeout_s`` after its last."""
+
+    def __init__(self, max_peers: int = DEFAULT_MAX_PEERS, timeout_s: float = PEER_TIMEOUT_S,
+                 now: Callable[[], float] = time.monotonic) -> None:
+        if max_peers < 1:
+            raise ValueError(f"--max-peers must be >= 1, got {max_peers}")
+        self.max_peers = max_peers
+        self.timeout_s = timeout_s
+        self._now = now
+        self._heard: dict[Hashable, float] = {}  # link -> wall time of its last GCS heartbeat
+        self.refused = 0
+        """GCS heartbeats from newcomers not admitted because the table was full."""
+        self.version = 0
+        """Bumped whenever the set of peers changes (lets a sender cache its destination list)."""
+
+    def __len__(self) -> int:
+        return len(self._heard)
+
+    def heartbeat(self, link: Hashable) -> bool:
+        """A GCS heartbeat from ``link``: refresh or admit it; False if the table is full of live peers."""
+        now = self._now()
+        if link in self._heard:
+            self._heard[link] = now
+            return True
+        self.expire()
+        if len(self._heard) >= self.max_peers:
+            self.refused += 1
+            return False
+        self._heard[link] = now
+        self.version += 1
+        return True
+
+    def expire(self) -> None:
+        """Drop the peers whose last heartbeat is older than ``timeout_s``."""
+        now = self._now()
+        stale = [k for k, t in self._heard.items() if now - t > self.timeout_s]
+        for k in stale:
+            del self._heard[k]
+        if stale:
+            self.version += 1
+
+    def active(self) -> list[Hashable]:
+        """The live peers (expired ones dropped first)."""
+        self.expire()
+        return list(self._heard)
+
+
+@dataclass
+class _Bucket:
+    tokens: float
+    last_s: float
+
+
+@dataclass
+class RateLimiter:
+    """Token bucket per source: ``rate_hz`` sustained, ``burst`` at once; at most ``max_sources`` buckets."""
+
+    rate_hz: float = DEFAULT_RATE_HZ
+    burst: float = DEFAULT_BURST
+    max_sources: int = DEFAULT_MAX_SOURCES
+    now: Callable[[], float] = time.monotonic
+    dropped: int = 0
+    """Datagrams refused so far."""
+    _buckets: dict[Hashable, _Bucket] = field(default_factory=dict)
+    _overflow: _Bucket | None = None
+    _last_scan_s: float = -1e18
+
+    def __len__(self) -> int:
+        return len(self._buckets)
+
+    def allow(self, source: Hashable) -> bool:
+        """Take one token from ``source``'s bucket; False (and counted) if it is empty."""
+        now = self.now()
+        bucket = self._buckets.get(source)
+        if bucket is None:
+            bucket = self._new_bucket(source, now)
+        bucket.tokens = min(self.burst, bucket.tokens + (now - bucket.last_s) * self.rate_hz)
+        bucket.last_s = now
+        if bucket.tokens < 1.0:
+            self.dropped += 1
+            return False
+        bucket.tokens -= 1.0
+        return True
+
+    def _new_bucket(self, source: Hashable, now: float) -> _Bucket:
+        if len(self._buckets) >= self.max_sources and now - self._last_scan_s >= SCAN_INTERVAL_S:
+            self._last_scan_s = now
+            self._forget_idle(now)
+        if len(self._buckets) < self.max_sources:
+            bucket = self._buckets[source] = _Bucket(self.burst, now)
+            return bucket
+        if self._overflow is None:  # every slot busy: newcomers share one bucket until slots free up
+            self._overflow = _Bucket(self.burst, now)
+        return self._overflow
+
+    def _forget_idle(self, now: float) -> None:
+        """Forget sources whose bucket has refilled (they have been quiet for burst / rate seconds)."""
+        idle = [k for k, b in self._buckets.items() if b.tokens + (now - b.last_s) * self.rate_hz >= self.burst]
+        for k in idle:
+            del self._buckets[k]
