@@ -12,7 +12,7 @@ import tempfile
 
 from vehicle_sim.carry import CarryFileError, load_track
 from vehicle_sim.mavlink.endpoint import LinkSpec
-from vehicle_sim.mavlink.peers import DEFAULT_MAX_PEERS
+from vehicle_sim.mavlink.peers import DEFAULT_MAX_PEERS, PEER_TIMEOUT_S
 from vehicle_sim.mavlink.signing import SigningKeyError, load_key
 from vehicle_sim.model.geodesy import parse_home
 
@@ -56,6 +56,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--port-file", metavar="PATH", help="write the bound local ports as JSON here (atomically)")
     p.add_argument("--max-peers", type=int, default=DEFAULT_MAX_PEERS, metavar="N",
                    help=f"ground stations (GCS heartbeat senders) served telemetry at once (default {DEFAULT_MAX_PEERS})")
+    p.add_argument("--peer-timeout", type=float, default=PEER_TIMEOUT_S, metavar="S",
+                   help=f"wall seconds without a GCS heartbeat before a peer stops receiving telemetry "
+                        f"(default {PEER_TIMEOUT_S:g})")
     p.add_argument("--signing-key", metavar="PASSPHRASE|@KEYFILE",
                    help="MAVLink 2 signing: key = SHA-256 of the passphrase (MAVProxy 'signing setup'); "
                         "@KEYFILE holds 64 hex digits (the key) or a passphrase; unsigned packets are then refused")
@@ -96,6 +99,8 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--carry-delay must be >= 0, got {args.carry_delay}")
         if args.max_peers < 1:
             raise ValueError(f"--max-peers must be >= 1, got {args.max_peers}")
+        if not (args.peer_timeout > 0 and math.isfinite(args.peer_timeout)):
+            raise ValueError(f"--peer-timeout must be > 0, got {args.peer_timeout}")
         key = load_key(args.signing_key) if args.signing_key is not None else None
     except (ValueError, CarryFileError, SigningKeyError) as exc:
         print(f"vehicle-sim: error: {exc}", file=sys.stderr)
@@ -104,7 +109,8 @@ def main(argv: list[str] | None = None) -> int:
 
     opts = SimOptions(links=links, speedup=args.speedup, home=home, seed=args.seed, duration_s=args.duration,
                       carry=carry, carry_loop=args.carry_loop, carry_delay_s=args.carry_delay,
-                      params=dict(args.param), max_peers=args.max_peers, signing_key=key)
+                      params=dict(args.param), max_peers=args.max_peers,
+                      peer_timeout_s=args.peer_timeout, signing_key=key)
     try:
         vehicle = Vehicle(opts)
     except ValueError as exc:

@@ -36,7 +36,7 @@ from vehicle_sim.mavlink.dispatch import COMPID, SYSID, Dispatcher
 from vehicle_sim.mavlink.endpoint import Endpoint, LinkSpec
 from vehicle_sim.mavlink.guided import PlanarFrame
 from vehicle_sim.mavlink.mission_server import MissionServer
-from vehicle_sim.mavlink.peers import DEFAULT_MAX_PEERS
+from vehicle_sim.mavlink.peers import DEFAULT_MAX_PEERS, PEER_TIMEOUT_S
 from vehicle_sim.mavlink.reports import Reporter
 from vehicle_sim.mavlink.signing import Signing
 from vehicle_sim.model.geodesy import DEFAULT_HOME, Home
@@ -63,6 +63,7 @@ class SimOptions:
     """Sim seconds between the first ground-station heartbeat and the start of the carried playback."""
     params: dict[str, float] = field(default_factory=dict)
     max_peers: int = DEFAULT_MAX_PEERS
+    peer_timeout_s: float = PEER_TIMEOUT_S
     signing_key: bytes | None = None
 
 
@@ -80,7 +81,7 @@ class Vehicle:
         self.ap = Autopilot(self.params, self.home, carried=opts.carry is not None)
         self.frame = PlanarFrame(self.home)
         self.failsafe = GcsFailsafe()
-        self.endpoint = Endpoint(opts.links, SYSID, COMPID, max_peers=opts.max_peers,
+        self.endpoint = Endpoint(opts.links, SYSID, COMPID, max_peers=opts.max_peers, peer_timeout_s=opts.peer_timeout_s,
                                  signing=Signing(opts.signing_key))
         self.mission = MissionServer(
             send=lambda msg, link: self.endpoint.send(msg, link),

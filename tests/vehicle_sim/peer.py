@@ -165,6 +165,15 @@ def command(m, cmd: int, *params: float, timeout: float = WAIT_S):
     return recv(m, "COMMAND_ACK", lambda a: a.command == cmd, timeout)
 
 
+def command_retrying(m, cmd: int, *params: float, attempts: int = 5, timeout: float = 3.0):
+    """command() as a ground station sends it: resent until a COMMAND_ACK comes (UDP may drop either way)."""
+    for _ in range(attempts):
+        ack = command(m, cmd, *params, timeout=timeout)
+        if ack is not None:
+            return ack
+    return None
+
+
 QUIET_STREAMS = (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
                  mavlink.MAVLINK_MSG_ID_GPS_RAW_INT, mavlink.MAVLINK_MSG_ID_VFR_HUD)
 """Streams a test that reads the rest one message at a time turns off (fewer packets to fall behind on)."""
@@ -267,3 +276,27 @@ def download(m, mission_type: int = 0, timeout: float = WAIT_S):
         out.append(it)
     m.mav.mission_ack_send(1, 1, 0, mission_type)
     return out
+
+
+def raw_spoofing_socket():
+    """A raw IPv4 socket that can forge UDP datagrams from any loopback port, or None without the privilege."""
+    try:
+        return socket.socket(socket.AF_INET, socket.SOCK_RAW, socket.IPPROTO_RAW)
+    except OSError:
+        return None
+
+
+def send_spoofed(raw, payload: bytes, src_port: int, dst_port: int) -> None:
+    """One UDP datagram 127.0.0.1:src_port -> 127.0.0.1:dst_port that ``src_port`` never sent (a forged source)."""
+    import struct
+
+    udp = struct.pack("!HHHH", src_port, dst_port, 8 + len(payload), 0) + payload  # checksum 0: none (IPv4)
+    lo = socket.inet_aton("127.0.0.1")
+    # version/IHL, TOS, total length, id, flags/fragment, TTL, protocol UDP, checksum (kernel fills it), src, dst
+    ip = struct.pack("!BBHHHBBH4s4s", 0x45, 0, 20 + len(udp), 0, 0, 64, socket.IPPROTO_UDP, 0, lo, lo)
+    raw.sendto(ip + udp, ("127.0.0.1", 0))
+
+
+def packet(msg, sysid: int = 255, compid: int = 190) -> bytes:
+    """The MAVLink 2 bytes of ``msg`` from sysid/compid."""
+    return msg.pack(mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid))

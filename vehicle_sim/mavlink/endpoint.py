@@ -196,7 +196,7 @@ class Endpoint:
                 self.stats.bad += 1
                 continue
             self.stats.messages += 1
-            if is_gcs_heartbeat(m):
+            if is_gcs_heartbeat(m) and link not in self.fixed:  # a fixed output is always served, it takes no slot
                 self.peers.heartbeat(link)
             out.append((m, link))
 
