@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -36,7 +37,7 @@ from vehicle_sim.mavlink.dispatch import COMPID, SYSID, Dispatcher
 from vehicle_sim.mavlink.endpoint import Endpoint, LinkSpec
 from vehicle_sim.mavlink.guided import PlanarFrame
 from vehicle_sim.mavlink.mission_server import MissionServer
-from vehicle_sim.mavlink.peers import DEFAULT_MAX_PEERS, PEER_TIMEOUT_S
+from vehicle_sim.mavlink.peers import DEFAULT_MAX_PEERS, PEER_TIMEOUT_S, RateLimiter
 from vehicle_sim.mavlink.reports import Reporter
 from vehicle_sim.mavlink.signing import Signing
 from vehicle_sim.model.geodesy import DEFAULT_HOME, Home
@@ -70,7 +71,9 @@ class SimOptions:
 class Vehicle:
     """The whole SITL vehicle; :meth:`run` is its main loop."""
 
-    def __init__(self, opts: SimOptions) -> None:
+    def __init__(self, opts: SimOptions, now: Callable[[], float] = time.monotonic) -> None:
+        """``now``: the wall clock of the link timers (peer expiry, rate limits, mission retries, GCS failsafe);
+        tests inject a fake one. Sim time is ``ticks``, advanced by :meth:`step`."""
         self.opts = opts
         self.home = opts.home
         overrides = dict(opts.params)
@@ -80,9 +83,9 @@ class Vehicle:
         self.plant = Plant(np.zeros(N_STATE), self.cfg, DEFAULT_PARAMS)
         self.ap = Autopilot(self.params, self.home, carried=opts.carry is not None)
         self.frame = PlanarFrame(self.home)
-        self.failsafe = GcsFailsafe()
+        self.failsafe = GcsFailsafe(now)
         self.endpoint = Endpoint(opts.links, SYSID, COMPID, max_peers=opts.max_peers, peer_timeout_s=opts.peer_timeout_s,
-                                 signing=Signing(opts.signing_key))
+                                 signing=Signing(opts.signing_key), limiter=RateLimiter(now=now), now=now)
         self.mission = MissionServer(
             send=lambda msg, link: self.endpoint.send(msg, link),
             home=lambda: self.home,
@@ -91,6 +94,7 @@ class Vehicle:
             accept=self.ap.new_mission,
             may_clear=self.ap.can_clear_mission,
             say=lambda text: self.ap.say(text),
+            now=now,
         )
         rates = dict(tm.DEFAULT_RATES_HZ)
         if opts.carry is not None:

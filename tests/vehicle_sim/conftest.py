@@ -1,9 +1,11 @@
-"""Fixtures for the vehicle_sim tests: the real SITL as a subprocess, real pymavlink peers over loopback."""
+"""Fixtures for the vehicle_sim tests: the real SITL as a subprocess, real pymavlink peers over loopback, and the
+real Vehicle in process with a fake wall clock."""
 
 from __future__ import annotations
 
 import pytest
 
+from tests.vehicle_sim.harness import InProcessVehicle
 from tests.vehicle_sim.peer import Sitl, start_sitl
 
 
@@ -20,3 +22,18 @@ def sitl(tmp_path):
     yield make
     for s in started:
         s.stop()
+
+
+@pytest.fixture
+def vehicle():
+    """Factory: vehicle(params={...}, **SimOptions) -> an InProcessVehicle; closed afterwards."""
+    made: list[InProcessVehicle] = []
+
+    def make(**kwargs) -> InProcessVehicle:
+        v = InProcessVehicle(**kwargs)
+        made.append(v)
+        return v
+
+    yield make
+    for v in made:
+        v.close()

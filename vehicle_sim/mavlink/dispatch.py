@@ -116,7 +116,10 @@ class Dispatcher:
             self.v.endpoint.send(M.MAVLink_timesync_message(int(self.v.t_s * 1e9), msg.ts1), link)
 
     def _setup_signing(self, msg, link: Link) -> None:
-        self.v.ap.say(self.v.endpoint.signing.setup_signing(msg))
+        signing = self.v.endpoint.signing
+        text = signing.setup_signing_effect(msg).encode()
+        self.v.endpoint.broadcast(M.MAVLink_statustext_message(M.MAV_SEVERITY_NOTICE, text, 0, 0), also=link)
+        signing.setup_signing(msg)
 
     # ----- commands and modes --------------------------------------------------------------
     def _ack(self, command: int, result: int, msg, link: Link) -> None:

@@ -181,7 +181,7 @@ class Endpoint:
                     break  # e.g. ICMP port unreachable reported on a udpout socket
                 self.stats.datagrams += 1
                 link = (i, addr)
-                if self.limiter.allow(link):
+                if self.limiter.allow(link, known=link in self.peers or link in self.fixed):
                     self._parse(data, link, out)
         return out
 

@@ -12,7 +12,8 @@
 * **Rate limiting.** :class:`RateLimiter` is a token bucket per source address, checked before a datagram is
   parsed, so a flood from one address costs one dictionary lookup per datagram and cannot slow the others.
   Its table is bounded too: when it holds ``max_sources`` addresses, the idle ones (bucket full again) are
-  forgotten, and if none is idle the newcomers share one overflow bucket.
+  forgotten, and if none is idle the newcomers share one overflow bucket, except the stream peers and fixed
+  outputs, which always get their own (so a flood from many addresses cannot starve a ground station either).
 
 A UDP source address can be spoofed: a forged GCS heartbeat can still make the vehicle stream to the forged
 address (at most ``max_peers`` - 1 of them, for ``timeout_s`` per heartbeat). MAVLink 2 signing
@@ -66,6 +67,9 @@ class PeerTable:
     def __len__(self) -> int:
         return len(self._heard)
 
+    def __contains__(self, link: Hashable) -> bool:
+        return link in self._heard
+
     def heartbeat(self, link: Hashable) -> bool:
         """A GCS heartbeat from ``link``: refresh or admit it; False if the table is full of live peers."""
         now = self._now()
@@ -118,12 +122,13 @@ class RateLimiter:
     def __len__(self) -> int:
         return len(self._buckets)
 
-    def allow(self, source: Hashable) -> bool:
-        """Take one token from ``source``'s bucket; False (and counted) if it is empty."""
+    def allow(self, source: Hashable, known: bool = False) -> bool:
+        """Take one token from ``source``'s bucket; False (and counted) if it is empty. A ``known`` source (a
+        stream peer or fixed output, at most max_peers of them) always gets its own bucket, never the overflow."""
         now = self.now()
         bucket = self._buckets.get(source)
         if bucket is None:
-            bucket = self._new_bucket(source, now)
+            bucket = self._new_bucket(source, now, known)
         bucket.tokens = min(self.burst, bucket.tokens + (now - bucket.last_s) * self.rate_hz)
         bucket.last_s = now
         if bucket.tokens < 1.0:
@@ -132,11 +137,11 @@ class RateLimiter:
         bucket.tokens -= 1.0
         return True
 
-    def _new_bucket(self, source: Hashable, now: float) -> _Bucket:
+    def _new_bucket(self, source: Hashable, now: float, known: bool) -> _Bucket:
         if len(self._buckets) >= self.max_sources and now - self._last_scan_s >= SCAN_INTERVAL_S:
             self._last_scan_s = now
             self._forget_idle(now)
-        if len(self._buckets) < self.max_sources:
+        if len(self._buckets) < self.max_sources or known:
             bucket = self._buckets[source] = _Bucket(self.burst, now)
             return bucket
         if self._overflow is None:  # every slot busy: newcomers share one bucket until slots free up

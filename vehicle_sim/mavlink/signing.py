@@ -114,10 +114,16 @@ class Signing:
         self.state.sign_outgoing = True
         self.state.timestamp = max(self.state.timestamp, int(initial_timestamp), timestamp_now(self._unix_now()))
 
-    def setup_signing(self, msg) -> str:
-        """Handle SETUP_SIGNING; a line saying what happened."""
+    @staticmethod
+    def setup_signing_effect(msg) -> str:
+        """What a SETUP_SIGNING will do: "Signing enabled" or "Signing disabled" (announced before it is applied,
+        so the ground stations on the old key or on none can still read it)."""
+        off = not any(msg.secret_key) and int(msg.initial_timestamp) == 0
+        return "Signing disabled" if off else "Signing enabled"
+
+    def setup_signing(self, msg) -> None:
+        """Handle SETUP_SIGNING: install its key and initial timestamp (all zero: signing off)."""
         self.set_key(bytes(msg.secret_key), int(msg.initial_timestamp))
-        return "Signing enabled" if self.enabled else "Signing disabled"
 
     def keep_time(self) -> None:
         """Outgoing timestamps follow the wall clock (pymavlink only counts one per packet sent)."""
