@@ -6,6 +6,12 @@ with pymavlink (on the other core); the figure is sim time advanced over wall
 time between arming at SIM_SPEEDUP=0 (max) and MISSION_CURRENT COMPLETE.
 Also the in-process cost of one 20 ms tick (autopilot + 8 physics steps).
 
+``--peer-flood [--compare-with CHECKOUT]``: instead, the SITL at speed-up 1 on one udpin port, a heartbeating pymavlink GCS measuring
+its ATTITUDE rate and the real-time ratio for 5 s, then 1,500 one-heartbeat sources (distinct ports, kept open)
+and 2,000 garbage datagrams from distinct ports, then the same 5 s measurement ("before" / "after", plus the
+SITL's resident memory). Without the peer table's bound and expiry, every one of those sources got the full
+telemetry stream.
+
 Flight accuracy: the autopilot's guidance + inner loops + physics (the same
 code the SITL runs), from hover at the default speed limits: 1 m horizontal
 step, 1 m vertical step, and upright-to-inverted (CMD_NAV_ATTITUDE_TIME roll 180,
@@ -141,7 +147,113 @@ def realtime_factor() -> dict:
         gcs.close()
 
 
+def _window(gcs, seconds: float, speedup: float, sources: list) -> dict:
+    """A well-behaved GCS's view over ``seconds`` of wall time (ATTITUDE rate; sim time / wall time / speed-up),
+    and how many datagrams the flood's sources received meanwhile (none of them should get a stream)."""
+    while gcs.recv_match(blocking=False) is not None:  # what queued up before the window does not count
+        pass
+    for s in sources:
+        _drain_socket(s)
+    first = last = None
+    n = 0
+    t_end = time.perf_counter() + seconds
+    while time.perf_counter() < t_end:
+        msg = gcs.recv_match(type="ATTITUDE", blocking=True, timeout=0.2)
+        if msg is None:
+            continue
+        now = time.perf_counter()
+        n += 1
+        first = first or (now, msg.time_boot_ms)
+        last = (now, msg.time_boot_ms)
+    ratio = None if first is None or last is first else (last[1] - first[1]) / 1000.0 / (last[0] - first[0]) / speedup
+    got = [_drain_socket(s) for s in sources]
+    return {"attitude_hz": round(n / seconds, 2), "realtime_ratio": None if ratio is None else round(ratio, 3),
+            "flood_sources_receiving": sum(1 for g in got if g), "datagrams_to_flood_sources": sum(got)}
+
+
+def _drain_socket(s) -> int:
+    n = 0
+    while True:
+        try:
+            s.recv(65535)
+        except BlockingIOError:
+            return n
+        n += 1
+
+
+def _rss_kb(pid: int) -> int:
+    with open(f"/proc/{pid}/status") as f:
+        return next(int(line.split()[1]) for line in f if line.startswith("VmRSS"))
+
+
+def peer_flood(n_sources: int = 1500, n_garbage: int = 2000, window_s: float = 5.0, speedup: float = 1.0,
+               tree: str | None = None) -> dict:
+    """Real-time ratio and a heartbeating GCS's ATTITUDE rate (10 Hz x speed-up nominal) before and after
+    ``n_sources`` sockets (distinct ports, kept open and read) each send one GCS heartbeat and ``n_garbage``
+    datagrams of garbage come from distinct ports; the SITL on one udpin port (``tree``: that checkout's code)."""
+    import socket
+    import tempfile
+    import threading
+
+    work = tempfile.mkdtemp(prefix="bench-flood-")
+    port_file = os.path.join(work, "ports.json")
+    env = dict(os.environ, PYTHONPATH=tree) if tree else None
+    proc = subprocess.Popen([sys.executable, "-m", "vehicle_sim", "--connect", "udpin:127.0.0.1:0", "--speedup",
+                             str(speedup), "--port-file", port_file], stderr=subprocess.DEVNULL, env=env,
+                            cwd=tree)  # "python -m" puts the working directory first on the path
+    sources: list[socket.socket] = []
+    stop = threading.Event()
+    try:
+        while not os.path.exists(port_file):
+            time.sleep(0.05)
+        with open(port_file) as f:
+            port = json.load(f)["ports"][0]
+        gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, source_component=190,
+                                         dialect="ardupilotmega")
+        gcs.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
+
+        def beat() -> None:
+            while not stop.is_set():
+                gcs.mav.heartbeat_send(6, 8, 0, 0, 4)
+                stop.wait(1.0)
+
+        threading.Thread(target=beat, daemon=True).start()
+        gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=20)
+        before = _window(gcs, window_s, speedup, []) | {"rss_kb": _rss_kb(proc.pid)}
+        hb = mavutil.mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(
+            mavutil.mavlink.MAVLink(None, srcSystem=200, srcComponent=190))
+        t0 = time.perf_counter()
+        for _ in range(n_sources):
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            s.setblocking(False)
+            s.sendto(hb, ("127.0.0.1", port))
+            sources.append(s)
+        for _ in range(n_garbage):
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as g:
+                g.sendto(b"\xfd\x09garbage, not MAVLink", ("127.0.0.1", port))
+        sent_s = time.perf_counter() - t0
+        after = _window(gcs, window_s, speedup, sources) | {"rss_kb": _rss_kb(proc.pid)}
+        return {"speedup": speedup, "one_heartbeat_sources": n_sources, "garbage_datagrams": n_garbage,
+                "send_wall_s": round(sent_s, 3), "window_s": window_s, "before": before, "after": after}
+    finally:
+        stop.set()
+        proc.terminate()
+        proc.wait(10)
+        for s in sources:
+            s.close()
+
+
 def main() -> None:
+    args = sys.argv[1:]
+    if "--peer-flood" in args:
+        tree = args[args.index("--compare-with") + 1] if "--compare-with" in args else None
+        out = {}
+        for k in (1.0, 10.0):
+            out[f"speedup_{k:g}"] = {"this": peer_flood(speedup=k)}
+            if tree:  # the same measurement on another checkout (e.g. main), in the same run
+                out[f"speedup_{k:g}"][os.path.basename(os.path.normpath(tree))] = peer_flood(speedup=k, tree=tree)
+        print(json.dumps({"peer_flood": out}))
+        return
     out = {"realtime": realtime_factor(), "tick_cost_us": round(tick_cost_us(), 1), "accuracy": accuracy(),
            "settling_tolerance": {"position_m": TOL_M, "roll_deg": TOL_DEG}}
     print(json.dumps(out))

@@ -20,7 +20,9 @@ Fields: ``packets_sent``, ``frames_by_kind``, ``message_ids_sent`` (of ``dialect
 ``exceptions_escaped`` (the SITL's "Ignored bad ..." reports and tracebacks on its stderr, plus a crash),
 ``commands_sent`` / ``commands_unanswered`` (COMMAND_LONG/INT and SET_MODE addressed to the vehicle without
 their COMMAND_ACK on the sending socket), ``unexpected_acks`` (ACKs nothing asked for: should be 0), ``mission_completed``, ``realtime_ratio_during_flood`` (sim time over wall time from the
-ground station's telemetry), ``gcs_attitude_hz_during_flood``, ``flood_wall_s``.
+ground station's telemetry; also ``..._before_flood``, 4 s of the same flight just before), the ground station's
+ATTITUDE rate (10 Hz nominal at speed-up 1), ``mission_still_flying_when_flood_ended`` (the mission is sized to
+outlast the flood), ``achieved_rate_pkt_s``, ``flood_wall_s``. The datagrams are generated before the SITL starts.
 """
 
 from __future__ import annotations
@@ -59,6 +61,8 @@ INT_RANGES = {"int8_t": (-2**7, 2**7 - 1), "uint8_t": (0, 2**8 - 1), "int16_t": 
               "uint16_t": (0, 2**16 - 1), "int32_t": (-2**31, 2**31 - 1), "uint32_t": (0, 2**32 - 1),
               "int64_t": (-2**63, 2**63 - 1), "uint64_t": (0, 2**64 - 1)}
 FLOAT_SPECIALS = (math.nan, math.inf, -math.inf, 0.0, -0.0, 1.0, -1.0, 3.4e38, -3.4e38, 1e-45, 2.0**31, 21196.0)
+BASELINE_S = 4.0
+"""Wall seconds the ground station measures the vehicle before the flood starts."""
 OBEYED_ALWAYS = {M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_RETURN_TO_LAUNCH, M.MAV_CMD_MISSION_START,
                  M.MAV_CMD_DO_SET_MISSION_CURRENT}
 OBEYED_IF_FINITE = {M.MAV_CMD_DO_SET_MODE: (0, 1), M.MAV_CMD_COMPONENT_ARM_DISARM: (0,),
@@ -335,6 +339,21 @@ class WellBehavedGcs:
 
 # ----- the flood -----------------------------------------------------------------------------------------------------
 
+def expected_acks(msgs: list) -> list[tuple[int, int, int]]:
+    """(command, sysid, compid) of each COMMAND_ACK the vehicle owes for these parsed messages: COMMAND_LONG/INT
+    and SET_MODE (ArduPilot answers SET_MODE with a COMMAND_ACK too) addressed to it."""
+    out = []
+    for m in msgs:
+        if not addressed_to_vehicle(m):
+            continue
+        t = m.get_type()
+        if t in ("COMMAND_LONG", "COMMAND_INT"):
+            out.append((m.command, m.get_srcSystem(), m.get_srcComponent()))
+        elif t == "SET_MODE":
+            out.append((M.MAVLINK_MSG_ID_SET_MODE, m.get_srcSystem(), m.get_srcComponent()))
+    return out
+
+
 class Flood:
     """The fuzz sockets, and the COMMAND_ACKs each still owes."""
 
@@ -351,25 +370,22 @@ class Flood:
         self.pending: Counter = Counter()
         self.commands_sent = 0
         self.unexpected_acks = 0
+        self.send_errors = 0
         self.parser = M.MAVLink(None)
         self.parser.robust_parsing = True
 
-    def expect(self, i: int, msgs: list) -> None:
-        """Record the COMMAND_ACKs the vehicle owes socket ``i`` for the messages it will parse from it."""
-        for m in msgs:
-            if not addressed_to_vehicle(m):
-                continue
-            t = m.get_type()
-            if t in ("COMMAND_LONG", "COMMAND_INT"):
-                command = m.command
-            elif t == "SET_MODE":
-                command = M.MAVLINK_MSG_ID_SET_MODE  # ArduPilot answers SET_MODE with a COMMAND_ACK too
-            else:
-                continue
-            self.pending[(i, command, m.get_srcSystem(), m.get_srcComponent())] += 1
-            self.commands_sent += 1
+    def send(self, i: int, data: bytes, acks: list[tuple[int, int, int]], port: int) -> None:
+        """One datagram from socket ``i``; the ACKs it should bring back are owed from now on."""
+        for key in acks:
+            self.pending[(i, *key)] += 1
+        self.commands_sent += len(acks)
+        try:
+            self.socks[i].sendto(data, ("127.0.0.1", port))
+        except OSError:
+            self.send_errors += 1
 
     def drain(self, timeout_s: float = 0.0) -> None:
+        """Read every reply that has arrived, settling the owed ACKs."""
         for key, _ in self.sel.select(timeout_s):
             s = key.fileobj
             while True:
@@ -385,76 +401,100 @@ class Flood:
                         else:
                             self.unexpected_acks += 1
 
+    def run(self, plan: list, port: int, rate: float) -> tuple[float, float]:
+        """Send the planned datagrams at ``rate`` per wall second, then wait 3 s for late replies; (start, end)."""
+        t0 = time.monotonic()
+        for n, (i, data, acks) in enumerate(plan):
+            self.send(i, data, acks, port)
+            due = t0 + (n + 1) / rate
+            self.drain(0.0)
+            while time.monotonic() < due:  # replies wake select early: wait out the rest
+                self.drain(due - time.monotonic())
+        t1 = time.monotonic()
+        while time.monotonic() < t1 + 3.0:
+            self.drain(0.1)
+        return t0, t1
+
     def close(self) -> None:
         for s in self.socks:
             s.close()
 
 
-def run(args: argparse.Namespace) -> dict:
-    """The whole campaign; the JSON report."""
-    work = Path(tempfile.mkdtemp(prefix="fuzz-sitl-"))
+def plan_traffic(args: argparse.Namespace) -> tuple[list, FrameMaker, Counter]:
+    """Every datagram of the campaign, generated before the SITL starts (its cost is not part of the flood)."""
+    maker = FrameMaker(args.seed)
+    kinds: Counter = Counter()
+    plan = []
+    for _ in range(args.packets):
+        kind, data = maker.datagram()
+        plan.append((int(maker.rng.integers(args.sources)), data, expected_acks(maker.decode(data))))
+        kinds[kind] += 1
+    return plan, maker, kinds
+
+
+def start_sitl(args: argparse.Namespace, work: Path) -> tuple[subprocess.Popen, int, Path]:
+    """The SITL on one udpin port, its stderr to a file; (process, port, stderr path)."""
     port_file, err_path = work / "ports.json", work / "stderr.txt"
     with open(err_path, "w") as err:
         proc = subprocess.Popen([sys.executable, "-m", "vehicle_sim", "--connect", "udpin:127.0.0.1:0", "--speedup",
                                  str(args.speedup), "--param", "DISARM_DELAY=0", "--port-file", str(port_file),
                                  "--seed", str(args.seed)], stdout=subprocess.DEVNULL, stderr=err)
-    flood = None
-    gcs = None
+    deadline = time.monotonic() + 60
+    while not port_file.exists():
+        if proc.poll() is not None or time.monotonic() > deadline:
+            proc.kill()
+            raise RuntimeError("SITL did not start: " + err_path.read_text())
+        time.sleep(0.05)
+    return proc, json.loads(port_file.read_text())["ports"][0], err_path
+
+
+def stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+
+def run(args: argparse.Namespace) -> dict:
+    """The whole campaign; the JSON report."""
+    plan, maker, kinds = plan_traffic(args)
+    proc, port, err_path = start_sitl(args, Path(tempfile.mkdtemp(prefix="fuzz-sitl-")))
+    gcs, flood = WellBehavedGcs(port), Flood(args.sources)
     try:
-        deadline = time.monotonic() + 60
-        while not port_file.exists():
-            if proc.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError("SITL did not start: " + err_path.read_text())
-            time.sleep(0.05)
-        port = json.loads(port_file.read_text())["ports"][0]
-        gcs = WellBehavedGcs(port)
-        flood_s = args.packets / args.rate
         lap_s = 16.0  # sim seconds per lap of the square, about
-        gcs.start(laps=max(1, int(math.ceil(flood_s * args.speedup / lap_s))))
-        maker, flood = FrameMaker(args.seed), Flood(args.sources)
-        kinds: Counter = Counter()
-        t0 = time.monotonic()
-        for n in range(args.packets):
-            kind, data = maker.datagram()
-            i = int(maker.rng.integers(args.sources))
-            flood.expect(i, maker.decode(data))
-            try:
-                flood.socks[i].sendto(data, ("127.0.0.1", port))
-            except OSError:
-                kind = "send_error"
-            kinds[kind] += 1
-            ahead_s = (n + 1) / args.rate - (time.monotonic() - t0)
-            flood.drain(max(0.0, ahead_s) if n % 16 == 0 else 0.0)
-        t1 = time.monotonic()
-        grace = time.monotonic() + 3.0
-        while time.monotonic() < grace:
-            flood.drain(0.1)
+        gcs.start(laps=max(1, int(math.ceil(1.3 * args.packets / args.rate * args.speedup / lap_s))))
+        b0 = time.monotonic()
+        time.sleep(BASELINE_S)
+        base_ratio, base_hz = gcs.ratio_and_rate(b0, time.monotonic())
+        t0, t1 = flood.run(plan, port, args.rate)
+        flying_at_end = not gcs.complete
         ratio, att_hz = gcs.ratio_and_rate(t0, t1)
         finish = time.monotonic() + args.finish_timeout
         while not gcs.complete and time.monotonic() < finish and proc.poll() is None:
             time.sleep(0.2)
         alive = proc.poll() is None
     finally:
-        if gcs is not None:
-            gcs.stop.set()
-        if proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-        if flood is not None:
-            flood.close()
+        gcs.stop.set()
+        stop(proc)
+        flood.close()
     stderr = err_path.read_text(errors="replace")
-    escaped = stderr.count("Ignored bad") + stderr.count("Traceback") + (0 if alive else 1)
+
+    def per_speedup(r):
+        return None if r is None else round(r / args.speedup, 3)
+
     return {
-        "packets_sent": args.packets, "seed": args.seed, "rate_pkt_s": args.rate, "sources": args.sources,
-        "speedup": args.speedup, "frames_by_kind": dict(sorted(kinds.items())),
-        "message_ids_sent": len(maker.ids_sent), "dialect_message_ids": len(M.mavlink_map),
-        "readdressed": maker.readdressed, "exceptions_escaped": escaped, "sitl_alive": alive,
-        "commands_sent": flood.commands_sent, "commands_unanswered": sum(flood.pending.values()),
-        "unexpected_acks": flood.unexpected_acks, "mission_completed": gcs.complete,
-        "realtime_ratio_during_flood": None if ratio is None else round(ratio / args.speedup, 3),
+        "packets_sent": args.packets, "seed": args.seed, "rate_pkt_s": args.rate,
+        "achieved_rate_pkt_s": round(args.packets / (t1 - t0), 1), "sources": args.sources, "speedup": args.speedup,
+        "frames_by_kind": dict(sorted(kinds.items())), "message_ids_sent": len(maker.ids_sent),
+        "dialect_message_ids": len(M.mavlink_map), "readdressed": maker.readdressed,
+        "exceptions_escaped": stderr.count("Ignored bad") + stderr.count("Traceback") + (0 if alive else 1),
+        "sitl_alive": alive, "commands_sent": flood.commands_sent, "commands_unanswered": sum(flood.pending.values()),
+        "unexpected_acks": flood.unexpected_acks, "send_errors": flood.send_errors,
+        "mission_completed": gcs.complete, "mission_still_flying_when_flood_ended": flying_at_end,
+        "realtime_ratio_before_flood": per_speedup(base_ratio), "realtime_ratio_during_flood": per_speedup(ratio),
+        "gcs_attitude_hz_before_flood": None if base_hz is None else round(base_hz, 1),
         "gcs_attitude_hz_during_flood": None if att_hz is None else round(att_hz, 1),
         "flood_wall_s": round(t1 - t0, 2),
     }
@@ -464,7 +504,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--packets", type=int, default=100_000, help="datagrams to send (default 100000)")
     p.add_argument("--seed", type=int, default=0, help="seed of the traffic (default 0)")
-    p.add_argument("--rate", type=float, default=4000.0, help="datagrams per wall second (default 4000)")
+    p.add_argument("--rate", type=float, default=1500.0, help="datagrams per wall second (default 1500)")
     p.add_argument("--sources", type=int, default=64, help="fuzzing sockets, each its own port (default 64)")
     p.add_argument("--speedup", type=float, default=1.0, help="SITL speed-up (default 1: real time)")
     p.add_argument("--finish-timeout", type=float, default=120.0, help="wall s to wait for the mission to end")

@@ -5,7 +5,12 @@ The SITL flies five of ArduCopter's modes; every other ArduCopter mode number is
 
 from __future__ import annotations
 
-from pymavlink import mavutil
+import os
+
+# mavutil loads a default dialect at import: make it the one the SITL already uses (MAVLink 2 ardupilotmega)
+os.environ.setdefault("MAVLINK20", "1")
+os.environ.setdefault("MAVLINK_DIALECT", "ardupilotmega")
+from pymavlink import mavutil  # noqa: E402
 
 _NUMBER_OF = {name: number for number, name in mavutil.mode_mapping_acm.items()}
 

@@ -4,7 +4,8 @@
 output, which always receives the telemetry streams. ``udpin:HOST:PORT`` binds (PORT 0 = ephemeral) and
 answers whoever talks to it. Who receives what (:mod:`vehicle_sim.mavlink.peers`): replies go to the address
 that asked; streams and broadcasts go to the fixed outputs and to the stream peers, the addresses that keep
-sending a GCS heartbeat (at most ``max_peers``). Every datagram is rate limited per source address, then
+sending a GCS heartbeat (at most ``max_peers``). Every datagram is rate limited per source address (and the
+addresses that are not peers share one more budget), then
 parsed on its own by one parser (so no per-address parser state exists to leak: garbage from any number of
 addresses leaves nothing behind); garbage, bad CRCs, unknown message ids and, with signing on, packets
 without a valid signature are dropped and counted, never reaching the vehicle.
@@ -20,7 +21,15 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from vehicle_sim.mavlink.peers import DEFAULT_MAX_PEERS, PEER_TIMEOUT_S, PeerTable, RateLimiter, is_gcs_heartbeat
+from vehicle_sim.mavlink.peers import (
+    DEFAULT_MAX_PEERS,
+    PEER_TIMEOUT_S,
+    STRANGER_RATE_HZ,
+    PeerTable,
+    RateLimiter,
+    TokenBucket,
+    is_gcs_heartbeat,
+)
 from vehicle_sim.mavlink.signing import Signing, VerifyingParser
 
 Link = tuple[int, tuple]
@@ -63,6 +72,8 @@ class EndpointStats:
     """Counters of what the endpoint received and dropped."""
 
     datagrams: int = 0
+    dropped: int = 0
+    """Not parsed: over its source's rate, or over the strangers' shared budget."""
     messages: int = 0
     bad: int = 0
     """Garbage, bad CRC, truncated, unknown id, or a signature refused."""
@@ -114,6 +125,7 @@ class Endpoint:
         self.fixed: list[Link] = []
         self.peers = PeerTable(max_peers, peer_timeout_s, now)
         self.limiter = limiter if limiter is not None else RateLimiter(now=now)
+        self.strangers = TokenBucket(STRANGER_RATE_HZ, STRANGER_RATE_HZ)
         self.signing = signing if signing is not None else Signing()
         self.stats = EndpointStats()
         self._now = now
@@ -181,9 +193,19 @@ class Endpoint:
                     break  # e.g. ICMP port unreachable reported on a udpout socket
                 self.stats.datagrams += 1
                 link = (i, addr)
-                if self.limiter.allow(link, known=link in self.peers or link in self.fixed):
+                if self._admit(link):
                     self._parse(data, link, out)
+                else:
+                    self.stats.dropped += 1
         return out
+
+    def _admit(self, link: Link) -> bool:
+        """Whether a datagram from ``link`` is parsed: within its own rate, and (for a stranger) within the
+        strangers' shared budget."""
+        known = link in self.peers or link in self.fixed
+        if not self.limiter.allow(link, known=known):
+            return False
+        return known or self.strangers.take(self._now())
 
     def _parse(self, data: bytes, link: Link, out: list[tuple[object, Link]]) -> None:
         try:

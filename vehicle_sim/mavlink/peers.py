@@ -10,7 +10,9 @@
 * **Replies** (COMMAND_ACK, mission protocol, PARAM_VALUE lists, ...) go only to the address that asked, peer or
   not; nothing else is ever sent to a source that has not heartbeated.
 * **Rate limiting.** :class:`RateLimiter` is a token bucket per source address, checked before a datagram is
-  parsed, so a flood from one address costs one dictionary lookup per datagram and cannot slow the others.
+  parsed, so a flood from one address costs one dictionary lookup per datagram and cannot slow the others; and
+  all addresses that are not peers share one more bucket (``STRANGER_RATE_HZ``), so a flood from many addresses
+  cannot either (parsing a MAVLink packet in Python costs ~0.1 ms: unbounded, a flood would stop the clock).
   Its table is bounded too: when it holds ``max_sources`` addresses, the idle ones (bucket full again) are
   forgotten, and if none is idle the newcomers share one overflow bucket, except the stream peers and fixed
   outputs, which always get their own (so a flood from many addresses cannot starve a ground station either).
@@ -38,6 +40,10 @@ DEFAULT_BURST = 2000.0
 """Datagrams one source may send at once before its rate applies."""
 DEFAULT_MAX_SOURCES = 1024
 """Source addresses the rate limiter keeps a bucket for."""
+STRANGER_RATE_HZ = 2000.0
+"""Datagrams per second parsed, all together, from addresses that are neither stream peers nor fixed outputs: a
+flood from many addresses costs at most this much parsing (about a third of a core), so the vehicle keeps real
+time and its ground stations keep being served; beyond it, strangers' datagrams are dropped unparsed."""
 SCAN_INTERVAL_S = 0.1
 """A full rate-limiter table is searched for idle sources at most this often (newcomers share a bucket meanwhile)."""
 
@@ -100,9 +106,28 @@ class PeerTable:
 
 
 @dataclass
-class _Bucket:
-    tokens: float
-    last_s: float
+class TokenBucket:
+    """``rate_hz`` tokens a second up to ``burst``; :meth:`take` spends one if there is one."""
+
+    rate_hz: float
+    burst: float
+    tokens: float = -1.0
+    """Starts full (a negative value means "full")."""
+    last_s: float | None = None
+
+    def level(self, now_s: float) -> float:
+        """Tokens available at ``now_s``."""
+        if self.last_s is None or self.tokens < 0:
+            return self.burst
+        return min(self.burst, self.tokens + (now_s - self.last_s) * self.rate_hz)
+
+    def take(self, now_s: float) -> bool:
+        """Spend one token at ``now_s``; False if the bucket is empty."""
+        self.tokens, self.last_s = self.level(now_s), now_s
+        if self.tokens < 1.0:
+            return False
+        self.tokens -= 1.0
+        return True
 
 
 @dataclass
@@ -115,8 +140,8 @@ class RateLimiter:
     now: Callable[[], float] = time.monotonic
     dropped: int = 0
     """Datagrams refused so far."""
-    _buckets: dict[Hashable, _Bucket] = field(default_factory=dict)
-    _overflow: _Bucket | None = None
+    _buckets: dict[Hashable, TokenBucket] = field(default_factory=dict)
+    _overflow: TokenBucket | None = None
     _last_scan_s: float = -1e18
 
     def __len__(self) -> int:
@@ -129,27 +154,24 @@ class RateLimiter:
         bucket = self._buckets.get(source)
         if bucket is None:
             bucket = self._new_bucket(source, now, known)
-        bucket.tokens = min(self.burst, bucket.tokens + (now - bucket.last_s) * self.rate_hz)
-        bucket.last_s = now
-        if bucket.tokens < 1.0:
-            self.dropped += 1
-            return False
-        bucket.tokens -= 1.0
-        return True
+        if bucket.take(now):
+            return True
+        self.dropped += 1
+        return False
 
-    def _new_bucket(self, source: Hashable, now: float, known: bool) -> _Bucket:
+    def _new_bucket(self, source: Hashable, now: float, known: bool) -> TokenBucket:
         if len(self._buckets) >= self.max_sources and now - self._last_scan_s >= SCAN_INTERVAL_S:
             self._last_scan_s = now
             self._forget_idle(now)
         if len(self._buckets) < self.max_sources or known:
-            bucket = self._buckets[source] = _Bucket(self.burst, now)
+            bucket = self._buckets[source] = TokenBucket(self.rate_hz, self.burst)
             return bucket
         if self._overflow is None:  # every slot busy: newcomers share one bucket until slots free up
-            self._overflow = _Bucket(self.burst, now)
+            self._overflow = TokenBucket(self.rate_hz, self.burst)
         return self._overflow
 
     def _forget_idle(self, now: float) -> None:
         """Forget sources whose bucket has refilled (they have been quiet for burst / rate seconds)."""
-        idle = [k for k, b in self._buckets.items() if b.tokens + (now - b.last_s) * self.rate_hz >= self.burst]
+        idle = [k for k, b in self._buckets.items() if b.level(now) >= self.burst]
         for k in idle:
             del self._buckets[k]
