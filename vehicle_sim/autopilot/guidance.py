@@ -74,7 +74,6 @@ class Guidance:
         """Setpoint vector for the next block."""
         sp = self.sp
         sp[:] = 0.0
-        theta = float(x[ITHETA])
         sp[SP["v_max_h_m_s"]] = goal.v_h_m_s
         sp[SP["v_max_up_m_s"]] = goal.v_up_m_s
         sp[SP["v_max_dn_m_s"]] = goal.v_dn_m_s
@@ -84,7 +83,21 @@ class Guidance:
             sp[SP["y_sp_m"]], sp[SP["z_sp_m"]] = x[IY], x[IZ]
             return sp
         sp[SP["enable"]] = 1.0
-        # Which attitude the goal wants, and whether a ramp is needed to get there.
+        ramping = self._step_ramp(goal, float(x[ITHETA]), dt_s)
+        _translational(sp, goal)
+        if ramping:
+            sp[SP["theta_ref_rad"]] = self.theta_ref
+            sp[SP["att_hold"]] = 1.0
+        elif goal.kind == ATT:
+            sp[SP["theta_ref_rad"]] = self.theta_ref
+            sp[SP["att_hold"]] = 1.0
+            sp[SP["coll_vertical"]] = 1.0
+        else:
+            sp[SP["theta_ref_rad"]] = goal.branch_rad
+        return sp
+
+    def _step_ramp(self, goal: Goal, theta: float, dt_s: float) -> bool:
+        """Start, retarget, advance or finish the attitude ramp the goal needs; True while ramping."""
         if goal.kind == ATT:
             target, prefer = goal.roll_rad, (1.0 if goal.roll_rad > 0 else -1.0 if goal.roll_rad < 0 else 0.0)
             far = ATT_RAMP_RAD
@@ -102,46 +115,38 @@ class Guidance:
             # The goal changed mid-ramp: ramp from here to the new target.
             self.ramp_target = self._ramp_target_for(theta, target, prefer)
             self.theta_ref = theta
-        ramping = False
-        if self.ramp_target is not None:
-            step = self.flip_rate_rad_s * dt_s
-            d = self.ramp_target - self.theta_ref
-            self.theta_ref = self.ramp_target if abs(d) <= step else self.theta_ref + math.copysign(step, d)
-            if self.theta_ref == self.ramp_target and abs(math.remainder(theta - target, 2.0 * math.pi)) < math.radians(20.0):
-                self.ramp_target = None
-                self._att_target_key = key if goal.kind == ATT else None
-                if goal.kind == ATT:
-                    self.theta_ref = target + 2.0 * math.pi * round((theta - target) / (2.0 * math.pi))
-            else:
-                ramping = True
-        elif goal.kind == ATT:
-            self._att_target_key = key
-        # Translational loops.
-        if goal.kind == POS:
-            sp[SP["y_sp_m"]], sp[SP["z_sp_m"]] = goal.y_m, goal.z_m
-            sp[SP["pos_y_on"]] = sp[SP["pos_z_on"]] = sp[SP["vel_y_on"]] = 1.0
-        elif goal.kind == VEL:
-            sp[SP["vy_ff_m_s"]], sp[SP["vz_ff_m_s"]] = goal.vy_m_s, goal.climb_m_s
-            sp[SP["vel_y_on"]] = 1.0
-        elif goal.kind == LAND:
-            sp[SP["y_sp_m"]] = goal.y_m
-            sp[SP["pos_y_on"]] = sp[SP["vel_y_on"]] = 1.0
-            sp[SP["vz_ff_m_s"]] = -goal.climb_m_s
-            sp[SP["v_max_dn_m_s"]] = goal.climb_m_s
-        elif goal.kind == ATT:
-            sp[SP["vel_y_on"]] = 0.0
-            if goal.hold_alt:
-                sp[SP["z_sp_m"]], sp[SP["pos_z_on"]] = goal.z_m, 1.0
-            else:
-                sp[SP["vz_ff_m_s"]] = goal.climb_m_s
-        # Attitude.
-        if ramping:
-            sp[SP["theta_ref_rad"]] = self.theta_ref
-            sp[SP["att_hold"]] = 1.0
-        elif goal.kind == ATT:
-            sp[SP["theta_ref_rad"]] = self.theta_ref
-            sp[SP["att_hold"]] = 1.0
-            sp[SP["coll_vertical"]] = 1.0
+        if self.ramp_target is None:
+            if goal.kind == ATT:
+                self._att_target_key = key
+            return False
+        step = self.flip_rate_rad_s * dt_s
+        d = self.ramp_target - self.theta_ref
+        self.theta_ref = self.ramp_target if abs(d) <= step else self.theta_ref + math.copysign(step, d)
+        if self.theta_ref == self.ramp_target and abs(math.remainder(theta - target, 2.0 * math.pi)) < math.radians(20.0):
+            self.ramp_target = None
+            self._att_target_key = key if goal.kind == ATT else None
+            if goal.kind == ATT:
+                self.theta_ref = target + 2.0 * math.pi * round((theta - target) / (2.0 * math.pi))
+            return False
+        return True
+
+
+def _translational(sp: np.ndarray, goal: Goal) -> None:
+    """The position / velocity / climb loop settings of ``goal`` in the setpoint vector."""
+    if goal.kind == POS:
+        sp[SP["y_sp_m"]], sp[SP["z_sp_m"]] = goal.y_m, goal.z_m
+        sp[SP["pos_y_on"]] = sp[SP["pos_z_on"]] = sp[SP["vel_y_on"]] = 1.0
+    elif goal.kind == VEL:
+        sp[SP["vy_ff_m_s"]], sp[SP["vz_ff_m_s"]] = goal.vy_m_s, goal.climb_m_s
+        sp[SP["vel_y_on"]] = 1.0
+    elif goal.kind == LAND:
+        sp[SP["y_sp_m"]] = goal.y_m
+        sp[SP["pos_y_on"]] = sp[SP["vel_y_on"]] = 1.0
+        sp[SP["vz_ff_m_s"]] = -goal.climb_m_s
+        sp[SP["v_max_dn_m_s"]] = goal.climb_m_s
+    elif goal.kind == ATT:
+        sp[SP["vel_y_on"]] = 0.0
+        if goal.hold_alt:
+            sp[SP["z_sp_m"]], sp[SP["pos_z_on"]] = goal.z_m, 1.0
         else:
-            sp[SP["theta_ref_rad"]] = goal.branch_rad
-        return sp
+            sp[SP["vz_ff_m_s"]] = goal.climb_m_s
