@@ -37,6 +37,7 @@ class CarryTrack:
 
     @property
     def duration_s(self) -> float:
+        """Length of the track in seconds."""
         return float(self.t_s[-1])
 
     def pose_at(self, t_s: float) -> tuple[float, float, float]:

@@ -40,6 +40,7 @@ def _param(text: str) -> tuple[str, float]:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``vehicle-sim`` argument parser."""
     p = argparse.ArgumentParser(prog="vehicle-sim", description=__doc__)
     p.add_argument("--connect", action="append", metavar="URL",
                    help="udpout:HOST:PORT (send there) or udpin:HOST:PORT (listen; PORT 0 = ephemeral); "
@@ -82,6 +83,7 @@ def _write_port_file(path: str, data: dict) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the SITL until a signal or ``--duration``; exit status 0, 1 (socket) or 2 (bad usage)."""
     args = build_parser().parse_args(argv)
     urls = args.connect or ["udpout:127.0.0.1:14550"]
     try:

@@ -122,6 +122,7 @@ class Autopilot:
 
     @property
     def wp_radius_m(self) -> float:
+        """Default waypoint acceptance radius (WPNAV_RADIUS, metres)."""
         return self.params["WPNAV_RADIUS"] / 100.0
 
     def _speeds(self) -> tuple[float, float, float]:
@@ -144,6 +145,7 @@ class Autopilot:
 
     @property
     def flying(self) -> bool:
+        """Armed and off the ground."""
         return self.armed and not self.on_ground
 
     def fence_violation(self) -> str:

@@ -82,7 +82,8 @@ class CommandContext(Protocol):
     schedule: tm.Schedule
     t_s: float
 
-    def build(self, msg_id: int) -> object | None: ...
+    def build(self, msg_id: int) -> object | None:
+        """Message ``msg_id`` from the current state (for a follow-up reply)."""
 
 
 Handler = Callable[[CommandContext, CommandArgs], Reply]

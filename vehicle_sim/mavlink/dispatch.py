@@ -42,15 +42,20 @@ class VehicleServices(Protocol):
     failsafe: GcsFailsafe
     t_s: float
 
-    def build(self, msg_id: int) -> object | None: ...
+    def build(self, msg_id: int) -> object | None:
+        """Message ``msg_id`` from the current state."""
 
-    def here(self) -> tuple[float, float]: ...
+    def here(self) -> tuple[float, float]:
+        """Current planar position (y, z)."""
 
-    def set_speedup(self, k: float) -> None: ...
+    def set_speedup(self, k: float) -> None:
+        """SIM_SPEEDUP changed (0 = as fast as possible)."""
 
-    def gcs_heartbeat(self) -> None: ...
+    def gcs_heartbeat(self) -> None:
+        """A ground-station heartbeat arrived."""
 
-    def report_bad(self, text: str) -> None: ...
+    def report_bad(self, text: str) -> None:
+        """Input made a handler raise: say so."""
 
 
 def param_name(raw) -> str:

@@ -87,6 +87,7 @@ class _Sink:
         self.dests: list[Link] = []
 
     def write(self, buf: bytes) -> None:
+        """Send one packed packet to every chosen destination (errors ignored: UDP is lossy)."""
         socks = self.endpoint.sockets
         for i, addr in self.dests:
             try:

@@ -24,6 +24,7 @@ location, lat = lon = 0 or relative altitude 0, which ArduCopter's ``Location::s
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -96,34 +97,31 @@ def _check(refusal: str) -> None:
         raise TargetRefused(refusal)
 
 
-def position_target_local(ap, frame: PlanarFrame, msg, here: tuple[float, float]) -> None:
-    """SET_POSITION_TARGET_LOCAL_NED to the autopilot; TargetRefused (nothing applied) when it cannot be flown."""
+def _position_or_velocity(ap, msg, position: Callable[[], tuple[float, float]], frames: frozenset[int]) -> None:
+    """The part of a SET_POSITION_TARGET_* its type mask uses: the position (from ``position()``), else the
+    velocity (in one of ``frames``); TargetRefused when neither is usable or the autopilot refuses it."""
     mask = int(msg.type_mask)
-    coordinate_frame = int(msg.coordinate_frame)
     if not mask & POS_IGNORE:
-        y, z = frame.from_local(coordinate_frame, (float(msg.x), float(msg.y), float(msg.z)), here)
-        _check(ap.guided_position(y, z))
+        _check(ap.guided_position(*position()))
     elif not mask & VEL_IGNORE:
-        if coordinate_frame not in LOCAL_FRAMES:
-            raise TargetRefused(f"frame {coordinate_frame} not supported")
+        if int(msg.coordinate_frame) not in frames:
+            raise TargetRefused(f"frame {int(msg.coordinate_frame)} not supported")
         _check(ap.guided_velocity(*velocity_of((float(msg.vx), float(msg.vy), float(msg.vz)))))
     else:
         raise TargetRefused("only position or velocity targets are supported")
+
+
+def position_target_local(ap, frame: PlanarFrame, msg, here: tuple[float, float]) -> None:
+    """SET_POSITION_TARGET_LOCAL_NED to the autopilot; TargetRefused (nothing applied) when it cannot be flown."""
+    _position_or_velocity(ap, msg, lambda: frame.from_local(int(msg.coordinate_frame),
+                                                            (float(msg.x), float(msg.y), float(msg.z)), here),
+                          LOCAL_FRAMES)
 
 
 def position_target_global(ap, frame: PlanarFrame, msg) -> None:
     """SET_POSITION_TARGET_GLOBAL_INT to the autopilot; TargetRefused (nothing applied) when it cannot be flown."""
-    mask = int(msg.type_mask)
-    coordinate_frame = int(msg.coordinate_frame)
-    if not mask & POS_IGNORE:
-        y, z = frame.from_global(msg.lat_int * 1e-7, msg.lon_int * 1e-7, float(msg.alt), coordinate_frame)
-        _check(ap.guided_position(y, z))
-    elif not mask & VEL_IGNORE:
-        if coordinate_frame not in FRAMES_GLOBAL:
-            raise TargetRefused(f"frame {coordinate_frame} not supported")
-        _check(ap.guided_velocity(*velocity_of((float(msg.vx), float(msg.vy), float(msg.vz)))))
-    else:
-        raise TargetRefused("only position or velocity targets are supported")
+    _position_or_velocity(ap, msg, lambda: frame.from_global(msg.lat_int * 1e-7, msg.lon_int * 1e-7, float(msg.alt),
+                                                             int(msg.coordinate_frame)), FRAMES_GLOBAL)
 
 
 def guided_item(ap, frame: PlanarFrame, msg) -> None:

@@ -174,19 +174,23 @@ def reported_pose(x: np.ndarray, noise: tuple[float, float, float]) -> Pose:
 
 
 def attitude(t_ms: int, p: Pose):
+    """ATTITUDE: roll = theta, pitch = yaw = 0 (the planar frame of docs/architecture.md)."""
     return M.MAVLink_attitude_message(t_ms, p.theta_rad, 0.0, 0.0, p.omega_rad_s, 0.0, 0.0)
 
 
 def attitude_quaternion(t_ms: int, p: Pose):
+    """ATTITUDE_QUATERNION: a rotation by theta about the north axis."""
     h = 0.5 * p.theta_rad
     return M.MAVLink_attitude_quaternion_message(t_ms, math.cos(h), math.sin(h), 0.0, 0.0, p.omega_rad_s, 0.0, 0.0, [0.0] * 4)
 
 
 def local_position_ned(t_ms: int, p: Pose):
+    """LOCAL_POSITION_NED: north 0, east y, down -z (and the same for the velocity)."""
     return M.MAVLink_local_position_ned_message(t_ms, 0.0, p.y_m, -p.z_m, 0.0, p.vy_m_s, -p.vz_m_s)
 
 
 def global_position_int(t_ms: int, p: Pose, home: Home):
+    """GLOBAL_POSITION_INT: home latitude, longitude east of home by y, altitude home + z (mm)."""
     return M.MAVLink_global_position_int_message(
         t_ms,
         int(round(home.lat_deg * 1e7)),
@@ -201,6 +205,7 @@ def global_position_int(t_ms: int, p: Pose, home: Home):
 
 
 def gps_raw_int(t_us: int, p: Pose, home: Home):
+    """GPS_RAW_INT: a 3D fix at the reported position, course east or west."""
     speed = abs(p.vy_m_s)
     cog = 65535 if speed < 0.05 else (9000 if p.vy_m_s > 0 else 27000)
     return M.MAVLink_gps_raw_int_message(
@@ -211,11 +216,13 @@ def gps_raw_int(t_us: int, p: Pose, home: Home):
 
 
 def vfr_hud(p: Pose, home: Home, throttle_pct: int):
+    """VFR_HUD: ground speed, altitude AMSL, climb rate, throttle percent."""
     speed = abs(p.vy_m_s)
     return M.MAVLink_vfr_hud_message(speed, speed, 0, throttle_pct, home.alt_m + p.z_m, p.vz_m_s)
 
 
 def sys_status(prearm_ok: bool, armed: bool, fence_enabled: bool, fence_breached: bool):
+    """SYS_STATUS: sensor bits (PREARM_CHECK healthy when the checks pass, GEOFENCE), no battery simulated."""
     fence = M.MAV_SYS_STATUS_GEOFENCE
     health = SENSORS | (M.MAV_SYS_STATUS_PREARM_CHECK if prearm_ok else 0) | (0 if fence_breached else fence)
     present = SENSORS | M.MAV_SYS_STATUS_PREARM_CHECK | fence
@@ -232,6 +239,7 @@ def system_time(unix_us: int, t_ms: int):
 
 
 def home_position(home: Home, t_us: int):
+    """HOME_POSITION at the configured home (the planar origin, on the floor)."""
     return M.MAVLink_home_position_message(
         int(round(home.lat_deg * 1e7)), int(round(home.lon_deg * 1e7)), int(round(home.alt_m * 1000.0)),
         0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, t_us,
@@ -239,6 +247,7 @@ def home_position(home: Home, t_us: int):
 
 
 def autopilot_version():
+    """AUTOPILOT_VERSION with the capabilities this vehicle really implements."""
     return M.MAVLink_autopilot_version_message(
         CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, list(b"vehsim01"), [0] * 8, [0] * 8, 0, 0, 0x5653494D00000001, [0] * 18,
     )
