@@ -99,7 +99,8 @@ class Dispatcher:
             return
         if not for_us(msg):
             return
-        if t in ("MISSION_ITEM_INT", "MISSION_ITEM") and int(msg.current) in (2, 3) and self.v.mission.upload is None:
+        if t in ("MISSION_ITEM_INT", "MISSION_ITEM") and int(msg.current) in guided.GUIDED_ITEM_CURRENT \
+                and self.v.mission.upload is None:
             self._guided_item(msg, src, link)
             return
         if self.v.mission.handle(msg, link):

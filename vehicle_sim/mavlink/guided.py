@@ -39,6 +39,9 @@ POS_IGNORE = M.POSITION_TARGET_TYPEMASK_X_IGNORE | M.POSITION_TARGET_TYPEMASK_Y_
 VEL_IGNORE = M.POSITION_TARGET_TYPEMASK_VX_IGNORE | M.POSITION_TARGET_TYPEMASK_VY_IGNORE | M.POSITION_TARGET_TYPEMASK_VZ_IGNORE
 LOCAL_FRAMES = frozenset({M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_OFFSET_NED, M.MAV_FRAME_BODY_OFFSET_NED})
 """Local frames a position target may use (the vehicle never yaws, so body offsets are local offsets)."""
+GUIDED_GOTO, GUIDED_ALTITUDE = 2, 3
+"""MISSION_ITEM(_INT).current values ArduPilot reads as a guided goto / an altitude change (GCS_Common.cpp)."""
+GUIDED_ITEM_CURRENT = frozenset({GUIDED_GOTO, GUIDED_ALTITUDE})
 NORTH_SPEED_TOLERANCE_M_S = 0.05
 """A velocity target's north component must be within this of zero."""
 
@@ -127,7 +130,7 @@ def position_target_global(ap, frame: PlanarFrame, msg) -> None:
 def guided_item(ap, frame: PlanarFrame, msg) -> None:
     """ArduPilot's guided goto (current = 2) or altitude change (current = 3); TargetRefused when refused."""
     item = MissionItem.from_message(msg)
-    if int(msg.current) == 3:
+    if int(msg.current) == GUIDED_ALTITUDE:
         if item.frame not in FRAMES_GLOBAL or not math.isfinite(item.z):
             raise TargetRefused("altitude not usable")
         _check(ap.guided_position(None, item.z - frame.home.alt_m if item.frame in FRAMES_AMSL else item.z))

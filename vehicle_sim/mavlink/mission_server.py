@@ -40,6 +40,7 @@ from typing import Callable, Hashable
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from vehicle_sim.autopilot.mission_store import MAX_ITEMS, mission_id, validate_item
+from vehicle_sim.mavlink.guided import GUIDED_ITEM_CURRENT
 from vehicle_sim.model.geodesy import Home
 from vehicle_sim.model.mission_item import MissionItem, home_item
 
@@ -166,7 +167,7 @@ class MissionServer:
                 self._ack(link, src, mavlink.MAV_MISSION_ACCEPTED, mt, done[3])  # our final ACK was lost
             elif same and int(msg.seq) < done[2]:
                 return  # a late duplicate of the upload just completed (a lossy link): ignored, as PX4 does
-            elif int(getattr(msg, "current", 0)) in (2, 3):
+            elif int(getattr(msg, "current", 0)) in GUIDED_ITEM_CURRENT:
                 return  # ArduPilot's guided-goto item: handled by the vehicle, not the protocol
             else:
                 self._ack(link, src, mavlink.MAV_MISSION_ERROR, mt)

@@ -162,7 +162,7 @@ class Pose:
 
 
 def reported_pose(x: np.ndarray, noise: tuple[float, float, float]) -> Pose:
-    """Pose with noise added; theta wrapped to [-pi, pi)."""
+    """Pose with noise added; theta wrapped to (-pi, pi]."""
     return Pose(
         float(x[IY]) + noise[0],
         float(x[IZ]) + noise[1],
