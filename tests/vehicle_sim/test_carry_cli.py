@@ -29,6 +29,7 @@ def write_demo(path, n=41, dur=2.0):
     return t, y, z, theta
 
 
+@pytest.mark.slow
 def test_carry_streams_the_demo_and_refuses_arming(sitl, tmp_path):
     demo = tmp_path / "demo.csv"
     t, y, z, theta = write_demo(demo)
@@ -86,8 +87,12 @@ def test_carry_file_errors_name_file_and_line(tmp_path):
         (["--param", "NO_SUCH=1"], "unknown parameter"),
         (["--param", "FENCE_RADIUS=-1"], "FENCE_RADIUS"),
         (["--carry", "/nonexistent/demo.csv"], "demo.csv"),
+        (["--max-peers", "0"], "--max-peers"),
+        (["--peer-timeout", "nan"], "--peer-timeout"),
+        (["--signing-key", "@/nonexistent/key"], "/nonexistent/key"),
     ],
 )
+@pytest.mark.slow
 def test_bad_usage_exits_2_with_one_line(args, needle):
     r = subprocess.run([sys.executable, "-m", "vehicle_sim", "--duration", "1", *args], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
@@ -96,6 +101,7 @@ def test_bad_usage_exits_2_with_one_line(args, needle):
     assert "Traceback" not in r.stderr
 
 
+@pytest.mark.slow
 def test_port_file_duration_and_clean_exit(tmp_path):
     pf = tmp_path / "ports.json"
     r = subprocess.run([sys.executable, "-m", "vehicle_sim", "--connect", "udpin:127.0.0.1:0", "--connect", "udpin:127.0.0.1:0",
@@ -106,6 +112,7 @@ def test_port_file_duration_and_clean_exit(tmp_path):
     assert "ready" in r.stderr.splitlines()[0]
 
 
+@pytest.mark.slow
 def test_sigterm_exits_cleanly(tmp_path):
     import signal
     import time

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from tests.vehicle_sim.peer import (
@@ -20,6 +21,8 @@ from tests.vehicle_sim.peer import (
     upload,
     wp,
 )
+
+pytestmark = pytest.mark.slow
 
 M = mavlink
 OK = M.MAV_RESULT_ACCEPTED

@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import socket
 
+import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from tests.vehicle_sim.peer import command, drain, gcs_peer, recv, set_param
+
+pytestmark = pytest.mark.slow
 
 M = mavlink
 

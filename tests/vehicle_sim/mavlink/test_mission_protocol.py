@@ -5,6 +5,7 @@ from __future__ import annotations
 import struct
 import time
 
+import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from tests.vehicle_sim.peer import (
@@ -21,6 +22,8 @@ from tests.vehicle_sim.peer import (
     upload,
     wp,
 )
+
+pytestmark = pytest.mark.slow
 
 M = mavlink
 ACC = M.MAV_MISSION_ACCEPTED
