@@ -132,6 +132,7 @@ def takes_over(msg) -> bool:
 
 
 def command_params(msg) -> tuple[float, ...]:
+    """param1..7 of a COMMAND_LONG / COMMAND_INT (x, y as numbers)."""
     if msg.get_type() == "COMMAND_INT":
         return (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
     return (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
@@ -449,6 +450,7 @@ def start_sitl(args: argparse.Namespace, work: Path) -> tuple[subprocess.Popen, 
 
 
 def stop(proc: subprocess.Popen) -> None:
+    """Terminate the SITL (kill it if it lingers)."""
     if proc.poll() is None:
         proc.terminate()
         try:
@@ -501,6 +503,7 @@ def run(args: argparse.Namespace) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Command line; prints the JSON report; exit 2 on bad usage."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--packets", type=int, default=100_000, help="datagrams to send (default 100000)")
     p.add_argument("--seed", type=int, default=0, help="seed of the traffic (default 0)")
