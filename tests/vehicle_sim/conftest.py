@@ -22,6 +22,9 @@ def sitl(tmp_path):
     yield make
     for s in started:
         s.stop()
+    for s in started:  # whatever the test did, no input may have made the vehicle's handlers raise
+        escaped = [line for line in s.stderr_lines if "Ignored bad" in line or "Traceback" in line]
+        assert not escaped, escaped
 
 
 @pytest.fixture

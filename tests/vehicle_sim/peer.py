@@ -9,7 +9,7 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
@@ -95,6 +95,13 @@ class Sitl:
     proc: subprocess.Popen
     gcs: object
     port_file: str
+    stderr_lines: list[str] = field(default_factory=list)
+    stderr_reader: threading.Thread | None = None
+
+    def collect_stderr(self) -> None:
+        """Keep the SITL's stderr lines (its "Ignored bad ..." reports of input that made a handler raise)."""
+        for line in self.proc.stderr:
+            self.stderr_lines.append(line.rstrip())
 
     def ports(self) -> list[int]:
         with open(self.port_file) as f:
@@ -112,6 +119,8 @@ class Sitl:
             self.gcs.close()
         except Exception:  # noqa: BLE001
             pass
+        if self.stderr_reader is not None:
+            self.stderr_reader.join(5.0)
         return self.proc.returncode
 
 
@@ -129,6 +138,8 @@ def start_sitl(tmp_path, *extra: str, speedup: str = "10", connect_gcs: bool = T
         proc.kill()
         raise RuntimeError(f"SITL did not start: {line}{proc.stderr.read()}")
     s = Sitl(proc, gcs, port_file)
+    s.stderr_reader = threading.Thread(target=s.collect_stderr, daemon=True)  # a full pipe would block the SITL
+    s.stderr_reader.start()
     if connect_gcs:
         hb = recv(gcs, "HEARTBEAT")
         assert hb is not None, "no heartbeat from the SITL"

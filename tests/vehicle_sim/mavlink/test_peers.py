@@ -46,10 +46,14 @@ def test_rate_limiter_burst_refill_and_bounded_table():
     assert all(full.allow("peer", known=True) for _ in range(10))  # ...a known peer keeps a bucket of its own
 
 
-def _udp(payload: bytes, port: int, n: int) -> None:
+def _udp(payload: bytes, port: int, n: int) -> list[int]:
+    """``payload`` from ``n`` new sockets (the kernel may hand a closed one's port out again); their ports."""
+    ports = []
     for _ in range(n):
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             s.sendto(payload, ("127.0.0.1", port))
+            ports.append(s.getsockname()[1])
+    return ports
 
 
 def _drain(ep: Endpoint) -> list:
@@ -68,16 +72,20 @@ def test_garbage_and_one_heartbeat_sources_from_many_ports_leave_bounded_tables(
     try:
         port = ep.local_ports()[0]
         hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
-        msgs = []
-        for payload, n in ((b"\xfd\x09\x00\x00garbage-not-mavlink", 2000),
-                           (hb.pack(M.MAVLink(None, srcSystem=200, srcComponent=190)), 1500)):
+        msgs, hb_ports = [], []
+        for payload, n, is_heartbeat in ((b"\xfd\x09\x00\x00garbage-not-mavlink", 2000, False),
+                                         (hb.pack(M.MAVLink(None, srcSystem=200, srcComponent=190)), 1500, True)):
             for _ in range(n // 250):  # 250 new ports every 0.1 s of (fake) wall time
-                _udp(payload, port, 250)
+                sent = _udp(payload, port, 250)
+                if is_heartbeat:
+                    hb_ports += sent
                 msgs += _drain(ep)
                 clock.advance(0.1)
                 assert len(ep.limiter) <= 256
         assert ep.stats.datagrams == 3500 and ep.stats.bad >= 2000 and len(msgs) == 1500
-        assert len(ep.peers) == 4 and ep.peers.refused == 1496  # at most max_peers streamed to
+        admitted = list(dict.fromkeys(hb_ports))[:4]  # the first four addresses that heartbeated
+        assert sorted(ep.peers.active()) == sorted((0, ("127.0.0.1", p)) for p in admitted)
+        assert ep.peers.refused == sum(1 for p in hb_ports if p not in admitted)  # at most max_peers streamed to
         assert len(ep.limiter) <= 256
         clock.advance(11.0)
         assert ep.destinations() == []  # none of them kept heartbeating
