@@ -7,8 +7,9 @@ import os
 import socket
 import subprocess
 import sys
+import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
@@ -18,12 +19,69 @@ WAIT_S = 15.0
 """Generous wall-clock bound for any single expected message (2 loaded cores)."""
 
 
-def gcs_link(port: int = 0, sysid: int = 255, compid: int = 190):
-    """A pymavlink ground-station connection listening on an ephemeral loopback port."""
+class Heartbeat:
+    """A GCS HEARTBEAT every ``period_s`` from a pymavlink connection (in a daemon thread), as every real ground
+    station sends: the SITL streams telemetry only to addresses that heartbeat, and its GCS failsafe watches them."""
+
+    def __init__(self, m, period_s: float = 1.0) -> None:
+        self.m = m
+        self.period_s = period_s
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self.m.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE)
+            except (OSError, AttributeError):
+                pass
+            self._stop.wait(self.period_s)
+
+    def stop(self) -> None:
+        """Stop heartbeating (the ground station "goes away" for the vehicle)."""
+        self._stop.set()
+        self._thread.join(2.0)
+
+
+_HEARTBEATS: dict[int, Heartbeat] = {}
+
+
+def _with_heartbeat(m, heartbeat: bool):
+    if heartbeat:
+        _HEARTBEATS[id(m)] = Heartbeat(m)
+        close = m.close
+
+        def close_and_stop() -> None:
+            stop_heartbeat(m)
+            close()
+
+        m.close = close_and_stop
+    return m
+
+
+def stop_heartbeat(m) -> None:
+    """Stop the heartbeat thread of a connection made by gcs_link / gcs_peer (if any)."""
+    hb = _HEARTBEATS.pop(id(m), None)
+    if hb is not None:
+        hb.stop()
+
+
+def gcs_link(port: int = 0, sysid: int = 255, compid: int = 190, heartbeat: bool = True):
+    """A pymavlink ground-station connection listening on an ephemeral loopback port, heartbeating at 1 Hz
+    (to whoever it last heard from) unless ``heartbeat`` is False."""
     m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=sysid, source_component=compid, dialect="ardupilotmega")
     # a test process starved by a busy machine must not lose telemetry to a 200 kB default buffer
     m.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
-    return m
+    return _with_heartbeat(m, heartbeat)
+
+
+def gcs_peer(port: int, sysid: int = 255, compid: int = 190, heartbeat: bool = True):
+    """A pymavlink ground station sending to the SITL's ``udpin`` port, heartbeating at 1 Hz unless told not to."""
+    m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=sysid, source_component=compid,
+                                   dialect="ardupilotmega")
+    m.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
+    return _with_heartbeat(m, heartbeat)
 
 
 def local_port(m) -> int:
@@ -37,6 +95,13 @@ class Sitl:
     proc: subprocess.Popen
     gcs: object
     port_file: str
+    stderr_lines: list[str] = field(default_factory=list)
+    stderr_reader: threading.Thread | None = None
+
+    def collect_stderr(self) -> None:
+        """Keep the SITL's stderr lines (its "Ignored bad ..." reports of input that made a handler raise)."""
+        for line in self.proc.stderr:
+            self.stderr_lines.append(line.rstrip())
 
     def ports(self) -> list[int]:
         with open(self.port_file) as f:
@@ -54,6 +119,8 @@ class Sitl:
             self.gcs.close()
         except Exception:  # noqa: BLE001
             pass
+        if self.stderr_reader is not None:
+            self.stderr_reader.join(5.0)
         return self.proc.returncode
 
 
@@ -71,6 +138,8 @@ def start_sitl(tmp_path, *extra: str, speedup: str = "10", connect_gcs: bool = T
         proc.kill()
         raise RuntimeError(f"SITL did not start: {line}{proc.stderr.read()}")
     s = Sitl(proc, gcs, port_file)
+    s.stderr_reader = threading.Thread(target=s.collect_stderr, daemon=True)  # a full pipe would block the SITL
+    s.stderr_reader.start()
     if connect_gcs:
         hb = recv(gcs, "HEARTBEAT")
         assert hb is not None, "no heartbeat from the SITL"
@@ -105,6 +174,15 @@ def command(m, cmd: int, *params: float, timeout: float = WAIT_S):
     p = list(params) + [0.0] * (7 - len(params))
     m.mav.command_long_send(1, 1, cmd, 0, *p)
     return recv(m, "COMMAND_ACK", lambda a: a.command == cmd, timeout)
+
+
+def command_retrying(m, cmd: int, *params: float, attempts: int = 5, timeout: float = 3.0):
+    """command() as a ground station sends it: resent until a COMMAND_ACK comes (UDP may drop either way)."""
+    for _ in range(attempts):
+        ack = command(m, cmd, *params, timeout=timeout)
+        if ack is not None:
+            return ack
+    return None
 
 
 QUIET_STREAMS = (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
@@ -209,3 +287,27 @@ def download(m, mission_type: int = 0, timeout: float = WAIT_S):
         out.append(it)
     m.mav.mission_ack_send(1, 1, 0, mission_type)
     return out
+
+
+def raw_spoofing_socket():
+    """A raw IPv4 socket that can forge UDP datagrams from any loopback port, or None without the privilege."""
+    try:
+        return socket.socket(socket.AF_INET, socket.SOCK_RAW, socket.IPPROTO_RAW)
+    except OSError:
+        return None
+
+
+def send_spoofed(raw, payload: bytes, src_port: int, dst_port: int) -> None:
+    """One UDP datagram 127.0.0.1:src_port -> 127.0.0.1:dst_port that ``src_port`` never sent (a forged source)."""
+    import struct
+
+    udp = struct.pack("!HHHH", src_port, dst_port, 8 + len(payload), 0) + payload  # checksum 0: none (IPv4)
+    lo = socket.inet_aton("127.0.0.1")
+    # version/IHL, TOS, total length, id, flags/fragment, TTL, protocol UDP, checksum (kernel fills it), src, dst
+    ip = struct.pack("!BBHHHBBH4s4s", 0x45, 0, 20 + len(udp), 0, 0, 64, socket.IPPROTO_UDP, 0, lo, lo)
+    raw.sendto(ip + udp, ("127.0.0.1", 0))
+
+
+def packet(msg, sysid: int = 255, compid: int = 190) -> bytes:
+    """The MAVLink 2 bytes of ``msg`` from sysid/compid."""
+    return msg.pack(mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid))
