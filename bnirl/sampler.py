@@ -1,4 +1,4 @@
-"""Gibbs sampler for the BNIRL posterior (Michini & How 2012, Algorithm 1).
+"""Sampler for the BNIRL posterior (Michini & How 2012, Algorithm 1), with optional split-merge moves.
 
 Model. Observations ``i = 0..N-1`` carry a partition label ``z_i``; partition
 ``j`` has a subgoal ``g_j`` drawn from a finite candidate set ``0..G-1`` with
@@ -12,14 +12,21 @@ new partition. Because ``G`` is finite, the new partition's weight is the exact
 marginal ``eta * sum_g P(g) P(O_i | g)`` and, when chosen, its subgoal is drawn
 from ``P(g) P(O_i | g)`` normalised: this is Neal's (2000) Algorithm 2 with the
 new table's parameter integrated out exactly, so no auxiliary draw and no
-singleton special case is needed. Then every partition's subgoal is resampled
-from ``P(g) * prod_{i in j} P(O_i | g)`` (a product of likelihoods, i.e. a sum
-of log-likelihoods). Per-partition sums of log-likelihood rows are kept up to
-date incrementally, so a sweep costs ``O(N K + K G + moves * G)``.
+singleton special case is needed. With ``split_merge=M``, M merge-split
+proposals follow (:mod:`bnirl.split_merge`): they merge two partitions that
+hold the same subgoal, which single-site moves almost never do. Then every
+partition's subgoal is resampled from ``P(g) * prod_{i in j} P(O_i | g)`` (a
+product of likelihoods, i.e. a sum of log-likelihoods). Per-partition sums of
+log-likelihood rows are kept up to date incrementally, so a Gibbs sweep costs
+``O(N K + K G + moves * G)``. The compiled kernels are in
+:mod:`bnirl.gibbs_kernels`, :mod:`bnirl.split_merge` and :mod:`bnirl.sweeps`,
+imported on the first call (numba's import is the slow part of a cold start).
 
 Randomness comes only from the ``numpy.random.Generator`` passed in: uniforms
-are drawn from it in blocks and handed to the compiled kernel, so a fixed seed
-gives identical results.
+are drawn from it in blocks and handed to the compiled kernel (and, with
+split-merge moves, a seed for numba's generator per block), so a fixed seed
+gives identical results. Without split-merge moves the random stream is the
+one of earlier versions, so their results are reproduced bit for bit.
 """
 
 from __future__ import annotations
@@ -28,11 +35,11 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-import numba
 import numpy as np
-from scipy.special import gammaln
 
 _CHUNK_SWEEPS = 10
+DEFAULT_NEIGHBOUR_NATS = 4.0
+"""Targeted split-merge pairs: ``j``'s best candidate explains ``i`` within this many nats of ``i``'s best."""
 
 
 @dataclass(frozen=True)
@@ -55,6 +62,8 @@ class Posterior:
     """(sweeps, N) raw partition slot of each observation per sweep, if recorded."""
     state_subgoals: np.ndarray | None = None
     """(sweeps, N) subgoal of each observation's partition per sweep, if recorded."""
+    split_merge_stats: tuple[int, int, int] = (0, 0, 0)
+    """Split-merge proposals made, splits accepted, merges accepted (all zero without split-merge)."""
 
     @property
     def n_partitions(self) -> int:
@@ -67,7 +76,8 @@ def log_crp(labels: np.ndarray, eta: float) -> float:
     _, counts = np.unique(labels, return_counts=True)
     n = labels.shape[0]
     return float(
-        counts.shape[0] * math.log(eta) + gammaln(eta) - gammaln(eta + n) + np.sum(gammaln(counts))
+        counts.shape[0] * math.log(eta) + math.lgamma(eta) - math.lgamma(eta + n)
+        + sum(math.lgamma(c) for c in counts.tolist())
     )
 
 
@@ -114,6 +124,8 @@ def gibbs_sample(
     record_states: bool = False,
     progress: Callable[[int, int, float], None] | None = None,
     init: str | np.ndarray = "sequential",
+    split_merge: int = 0,
+    neighbour_nats: float = DEFAULT_NEIGHBOUR_NATS,
 ) -> Posterior:
     """Sample the BNIRL posterior and return its mode (highest joint among samples).
 
@@ -122,9 +134,11 @@ def gibbs_sample(
     sequential CRP pass); ``"single"`` starts with every observation in one
     partition; an ``(N,)`` integer array gives the starting partition. Started
     from a partition, each partition's subgoal starts at the maximum of its
-    posterior. Single-site Gibbs moves merge large partitions slowly, so on long
-    demonstrations chains started from ``"single"`` and ``"sequential"`` can
-    find different modes: run both and keep the better (:func:`best_of`).
+    posterior. ``split_merge`` is the number of merge-split proposals per sweep
+    (0: plain Gibbs, as in earlier versions); without them single-site moves
+    merge large partitions slowly, so chains from different starts can find
+    different modes (:func:`best_of` keeps the better). ``neighbour_nats`` sets
+    the targeted pairs of the split-merge moves (:mod:`bnirl.split_merge`).
     ``progress(sweep, partitions, log_posterior)`` is called after every block
     of sweeps, for progress display.
     """
@@ -132,20 +146,24 @@ def gibbs_sample(
         raise ValueError(f"eta must be positive, got {eta}")
     if sweeps < 1:
         raise ValueError(f"sweeps must be at least 1, got {sweeps}")
+    if split_merge < 0:
+        raise ValueError(f"split_merge must be non-negative, got {split_merge}")
     L = np.ascontiguousarray(loglik, dtype=np.float64)
     if L.ndim != 2 or L.shape[0] < 1 or L.shape[1] < 1:
         raise ValueError(f"loglik must be a non-empty (N, G) matrix, got shape {L.shape}")
     if not np.all(np.isfinite(L)):
         raise ValueError("loglik must be finite")
+    from bnirl.sweeps import run_block  # numba: imported where it is used
+
     n, g = L.shape
     lp = _log_prior_or_uniform(log_prior, g)
     # Per-row likelihoods relative to the row maximum, so the reassignment step needs no exp/log:
     # weight of partition j = n_{-i,j} * E[i, g_j]; of a new one = eta * sum_g P(g) E[i, g].
-    E = np.exp(L - L.max(axis=1, keepdims=True))
+    rowmax = L.max(axis=1)
+    E = np.exp(L - rowmax[:, None])
     marg_new = eta * (E @ np.exp(lp))
-
-    z, counts, sg, sums, act, free, meta = _initial_state(L, lp, init)
-
+    data = (L, E, lp, marg_new, rowmax, math.log(eta), math.lgamma(eta) - math.lgamma(eta + n))
+    state = _initial_state(L, lp, init)
     trace_lp = np.empty(sweeps)
     trace_k = np.empty(sweeps, dtype=np.int64)
     best_z = np.zeros(n, dtype=np.int64)
@@ -153,16 +171,19 @@ def gibbs_sample(
     best = np.array([-np.inf, -1.0])  # log posterior, sweep
     rec_z = np.zeros((sweeps if record_states else 0, n), dtype=np.int64)
     rec_g = np.zeros((sweeps if record_states else 0, n), dtype=np.int64)
-    const = math.lgamma(eta) - math.lgamma(eta + n)
+    trace = (trace_lp, trace_k, best, best_z, best_sg_of_obs, record_states, rec_z, rec_g)
+    sm = _split_merge_settings(L, rowmax, split_merge, neighbour_nats)
+    stats = np.zeros(3, dtype=np.int64)
 
     done = 0
     while done < sweeps:
         block = min(_CHUNK_SWEEPS, sweeps - done)
         u = rng.random((block, 3, n))
-        counts, sg, sums, act, free = _gibbs_block(
-            L, E, lp, marg_new, math.log(eta), const, z, counts, sg, sums, act, free, meta, u,
-            done, trace_lp, trace_k, best, best_z, best_sg_of_obs, record_states, rec_z, rec_g,
-        )
+        if split_merge:
+            from bnirl.split_merge import seed
+
+            seed(int(rng.integers(2**31)))
+        state = run_block(data, state, u, done, trace, sm, stats)
         done += block
         if progress is not None:
             progress(done, int(trace_k[done - 1]), float(trace_lp[done - 1]))
@@ -177,7 +198,37 @@ def gibbs_sample(
         trace_partitions=trace_k,
         state_labels=rec_z if record_states else None,
         state_subgoals=rec_g if record_states else None,
+        split_merge_stats=(int(stats[0]), int(stats[1]), int(stats[2])),
     )
+
+
+def _split_merge_settings(L: np.ndarray, rowmax: np.ndarray, moves: int, neighbour_nats: float) -> tuple:
+    """(moves, best_start, best_obs, neighbour_nats, work arrays) for :func:`bnirl.sweeps.run_block`.
+
+    ``best_obs[best_start[g]:best_start[g + 1]]`` are the observations whose best candidate is ``g``.
+    """
+    n, g = L.shape
+    if moves:
+        best = np.argmax(L, axis=1)
+        best_obs = np.argsort(best, kind="stable").astype(np.int64)
+        best_start = np.concatenate([[0], np.cumsum(np.bincount(best, minlength=g))]).astype(np.int64)
+        m, sides = n, g
+    else:
+        best_obs = np.zeros(0, dtype=np.int64)
+        best_start = np.zeros(g + 1, dtype=np.int64)
+        m, sides = 0, 0
+    work = (
+        np.zeros(m, dtype=np.int64),  # members of the two partitions
+        np.zeros(m, dtype=np.int64),  # side of each member
+        np.zeros((2, sides)),  # each side's sum of log-likelihood rows
+        np.zeros(2),  # each side's best log weight
+        np.zeros((2, sides), dtype=np.int64),  # each side's supported candidates
+        np.zeros(2, dtype=np.int64),  # how many
+        np.zeros((2, sides)),  # their weights
+        np.zeros(2),  # log of each side's total weight
+        np.zeros(2, dtype=np.int64),  # each side's size
+    )
+    return moves, best_start, best_obs, float(neighbour_nats), work
 
 
 def _initial_state(L: np.ndarray, lp: np.ndarray, init: str | np.ndarray):
@@ -230,137 +281,3 @@ def _canonical(slot_of_obs: np.ndarray, goal_of_obs: np.ndarray) -> tuple[np.nda
     return labels.astype(np.int64), subgoals.astype(np.int64)
 
 
-@numba.njit(cache=True)
-def _categorical_row(row: np.ndarray, lp: np.ndarray, u: float, scratch: np.ndarray) -> int:
-    """Index drawn from ``row + lp`` (unnormalised log weights) using uniform ``u``."""
-    g = row.shape[0]
-    m = -np.inf
-    for k in range(g):
-        v = row[k] + lp[k]
-        scratch[k] = v
-        if v > m:
-            m = v
-    total = 0.0
-    for k in range(g):
-        w = math.exp(scratch[k] - m)
-        scratch[k] = w
-        total += w
-    target = u * total
-    acc = 0.0
-    for k in range(g):
-        acc += scratch[k]
-        if acc >= target:
-            return k
-    return g - 1
-
-
-@numba.njit(cache=True)
-def _grow(counts, sg, sums, act, free, meta):
-    """Double the partition capacity; new slots go on the free stack."""
-    cap = counts.shape[0]
-    new_cap = 2 * cap
-    counts2 = np.zeros(new_cap, dtype=np.int64)
-    sg2 = np.zeros(new_cap, dtype=np.int64)
-    sums2 = np.zeros((new_cap, sums.shape[1]), dtype=np.float64)
-    act2 = np.zeros(new_cap, dtype=np.int64)
-    free2 = np.zeros(new_cap, dtype=np.int64)
-    counts2[:cap] = counts
-    sg2[:cap] = sg
-    sums2[:cap] = sums
-    act2[:cap] = act
-    n_free = meta[1]
-    free2[:n_free] = free[:n_free]
-    for s in range(new_cap - 1, cap - 1, -1):
-        free2[n_free] = s
-        n_free += 1
-    meta[1] = n_free
-    return counts2, sg2, sums2, act2, free2
-
-
-@numba.njit(cache=True)
-def _gibbs_block(
-    L, E, lp, marg_new, log_eta, const, z, counts, sg, sums, act, free, meta, u,
-    sweep0, trace_lp, trace_k, best, best_z, best_sg_of_obs, record, rec_z, rec_g,
-):
-    n, g = L.shape
-    cum = np.empty(counts.shape[0] + 1)
-    scratch = np.empty(g)
-    for b in range(u.shape[0]):
-        # --- reassign every z_i over existing partitions + one new partition ---
-        for i in range(n):
-            k = z[i]
-            if k >= 0:
-                counts[k] -= 1
-                if counts[k] == 0:
-                    # partition k vanishes: swap-remove from the active list
-                    n_act = meta[0]
-                    for r in range(n_act):
-                        if act[r] == k:
-                            act[r] = act[n_act - 1]
-                            break
-                    meta[0] = n_act - 1
-                    free[meta[1]] = k
-                    meta[1] += 1
-            n_act = meta[0]
-            total = 0.0
-            for r in range(n_act):
-                j = act[r]
-                w = counts[j] * E[i, sg[j]]
-                total += w
-                cum[r] = total
-            total += marg_new[i]
-            target = u[b, 0, i] * total
-            r = 0
-            while r < n_act and cum[r] < target:
-                r += 1
-            if r == n_act:
-                if meta[1] == 0:
-                    counts, sg, sums, act, free = _grow(counts, sg, sums, act, free, meta)
-                    cum = np.empty(counts.shape[0] + 1)
-                meta[1] -= 1
-                slot = free[meta[1]]
-                sg[slot] = _categorical_row(L[i], lp, u[b, 1, i], scratch)
-                counts[slot] = 1
-                for c in range(g):
-                    sums[slot, c] = L[i, c]
-                act[meta[0]] = slot
-                meta[0] += 1
-                if k >= 0 and k != slot and counts[k] > 0:
-                    for c in range(g):
-                        sums[k, c] -= L[i, c]
-            else:
-                slot = act[r]
-                counts[slot] += 1
-                if slot != k:
-                    if k >= 0 and counts[k] > 0:
-                        for c in range(g):
-                            sums[slot, c] += L[i, c]
-                            sums[k, c] -= L[i, c]
-                    else:
-                        for c in range(g):
-                            sums[slot, c] += L[i, c]
-            z[i] = slot
-        # --- resample every partition's subgoal from prior x product of likelihoods ---
-        n_act = meta[0]
-        for r in range(n_act):
-            j = act[r]
-            sg[j] = _categorical_row(sums[j], lp, u[b, 2, r], scratch)
-        # --- joint log posterior of the new state ---
-        total = const + n_act * log_eta
-        for r in range(n_act):
-            j = act[r]
-            total += math.lgamma(counts[j]) + lp[sg[j]] + sums[j, sg[j]]
-        s = sweep0 + b
-        trace_lp[s] = total
-        trace_k[s] = n_act
-        if total > best[0]:
-            best[0] = total
-            best[1] = s
-            for i in range(n):
-                best_z[i] = z[i]
-                best_sg_of_obs[i] = sg[z[i]]
-        if record:
-            for i in range(n):
-                rec_z[s, i] = z[i]
-                rec_g[s, i] = sg[z[i]]
-    return counts, sg, sums, act, free
