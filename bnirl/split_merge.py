@@ -30,8 +30,9 @@ Costs: a merge whose ratio cannot reach the uniform even with the best
 possible proposal probability (1) is rejected after ``O(G)`` work; otherwise a
 move costs ``O(|S| G)`` for the ``|S|`` observations of the two partitions.
 Each side's predictive uses only the candidates within ``SUPPORT_NATS`` of its
-best (the others weigh less than ``e^-80``), with an exact fallback when an
-observation is explained by none of them.
+best (the others weigh less than ``e^-40`` each), with an exact sum over all
+candidates whenever the neglected ones could matter to more than ``e^-15`` of
+the result (an observation none of the supported candidates explains).
 
 Randomness: numba's generator, seeded by the caller from its
 ``numpy.random.Generator`` (so runs stay reproducible).
@@ -46,7 +47,10 @@ import numpy as np
 
 from bnirl.gibbs_kernels import categorical_log, release_slot
 
-SUPPORT_NATS = 80.0
+SUPPORT_NATS = 40.0
+"""Candidates within this many nats of a side's best make up its support."""
+EXACT_MARGIN_NATS = 15.0
+"""The support's sum must exceed the neglected candidates' bound by this much, else the sum is exact."""
 SKIPPED, REJECTED, SPLIT, MERGED = -1, 0, 1, 2
 
 
@@ -102,7 +106,7 @@ def _log_predictive(k, h, L, E, rowmax, lp, hs, hm, supp, ns, w, logz) -> float:
         g = supp[h, t]
         a += w[h, g] * E[k, g]
     g_n = lp.shape[0]
-    if a > g_n * math.exp(30.0 - SUPPORT_NATS):
+    if a > g_n * math.exp(EXACT_MARGIN_NATS - SUPPORT_NATS):
         return math.log(a) - logz[h]
     # no supported candidate explains O_k: the neglected ones might; sum over all of them exactly
     m = -np.inf

@@ -25,7 +25,17 @@ the batch evaluation returns ``(N, G)`` numbers and nothing larger.
 Roll errors are always wrapped, so theta = pi and theta = -pi + 0.01 are close.
 The action error is normalised per component by the demonstration's own speed
 and turn-rate scales (:class:`ActionScales`), which makes ``alpha``
-dimensionless and the defaults work across demonstrations without tuning.
+dimensionless, and weighted by how precisely a hand controls each part of it
+(:class:`ErrorWeights`, the evidence is in ``docs/learning.md``):
+
+* translation: the error along the direction to the subgoal (speed) counts
+  once, the error across it (direction) twice. People head straight for where
+  they are going, but their speed follows their own profile (minimum-jerk
+  accelerations, slower and faster legs) that no controller predicts well;
+* roll: 0.03 of the translational weight. Wobble (0.5-3 deg at 0.2-2 Hz) and
+  the bank people add toward the motion make roll rates as large as the
+  deliberate ones; at full weight they are explained by extra subgoals a
+  few degrees apart (duplicates at every station, strays in transit).
 """
 
 from __future__ import annotations
@@ -43,6 +53,8 @@ from vehicle_sim.model import planar as vm
 from vehicle_sim.model.angles import wrap_angle_sx
 
 CONTROLLERS = ("proportional", "lqr")
+N_PARAMS = 6
+"""Length of the controllers' parameter vector ``p`` (:meth:`ControllerSpec.parameters`)."""
 
 
 @dataclass(frozen=True)
@@ -71,6 +83,20 @@ class ProportionalGains:
 
 
 @dataclass(frozen=True)
+class ErrorWeights:
+    """Weights of the parts of the normalised action error (module docstring)."""
+
+    cross_track: float = 2.0
+    """Translational error across the direction to the subgoal, relative to the error along it."""
+    roll: float = 0.03
+    """Roll-rate error relative to the translational error along the direction to the subgoal."""
+
+
+DIRECTION_SOFTENING_M = 0.01
+"""Within about this distance of the subgoal the along/across split fades (the direction is undefined there)."""
+
+
+@dataclass(frozen=True)
 class LqrSettings:
     """Horizon, step and weights of the model-based LQR controller."""
 
@@ -83,22 +109,27 @@ class LqrSettings:
     thrust_weight_n: float = 4.0
 
 
-def _normalised_sq_error(a_obs: ca.SX, a_cl: ca.SX, speed_scale: ca.SX, turn_scale: ca.SX) -> ca.SX:
-    return (
-        ((a_obs[0] - a_cl[0]) / speed_scale) ** 2
-        + ((a_obs[1] - a_cl[1]) / speed_scale) ** 2
-        + ((a_obs[2] - a_cl[2]) / turn_scale) ** 2
-    )
+def _weighted_sq_error(s: ca.SX, a_obs: ca.SX, g: ca.SX, a_cl: ca.SX, p: ca.SX) -> ca.SX:
+    """Normalised, weighted ``||a_obs - a_cl||^2``: along + cross-track translation, then roll.
+
+    ``p = (k_pos, k_roll, speed, turn, w_cross, w_roll)``.
+    """
+    d = g[:2] - s[:2]
+    u = d / ca.sqrt(ca.sumsqr(d) + DIRECTION_SOFTENING_M**2)
+    e = (a_obs[:2] - a_cl[:2]) / p[2]
+    along = ca.dot(e, u)
+    cross_sq = ca.sumsqr(e) - along**2
+    return along**2 + p[4] * cross_sq + p[5] * ((a_obs[2] - a_cl[2]) / p[3]) ** 2
 
 
 @lru_cache(maxsize=4)
 def proportional_functions() -> tuple[ca.Function, ca.Function]:
-    """``(action(s, v, g, p), pair(s, a, g, p))`` with ``p = (k_pos, k_roll, speed, turn)``."""
+    """``(action(s, v, g, p), pair(s, a, g, p))`` with ``p = (k_pos, k_roll, speed, turn, w_cross, w_roll)``."""
     s = ca.SX.sym("s", 3)
     v0 = ca.SX.sym("v", 3)
     g = ca.SX.sym("g", 3)
     a = ca.SX.sym("a", 3)
-    p = ca.SX.sym("p", 4)
+    p = ca.SX.sym("p", N_PARAMS)
     k_pos, k_roll, speed, turn = p[0], p[1], p[2], p[3]
     d = g[:2] - s[:2]
     dist = ca.sqrt(ca.sumsqr(d) + 1e-18)
@@ -106,9 +137,7 @@ def proportional_functions() -> tuple[ca.Function, ca.Function]:
     omega = ca.fmin(ca.fmax(k_roll * wrap_angle_sx(g[2] - s[2]), -turn), turn)
     a_cl = ca.vertcat(v, omega)
     action = ca.Function("p_action", [s, v0, g, p], [a_cl], ["s", "v", "g", "p"], ["a_cl"])
-    pair = ca.Function(
-        "p_pair", [s, a, g, p], [_normalised_sq_error(a, a_cl, speed, turn)], ["s", "a", "g", "p"], ["d2"]
-    )
+    pair = ca.Function("p_pair", [s, a, g, p], [_weighted_sq_error(s, a, g, a_cl, p)], ["s", "a", "g", "p"], ["d2"])
     return action, pair
 
 
@@ -142,11 +171,11 @@ def lqr_gain(inverted: bool, settings: LqrSettings, params: vm.VehicleParams) ->
 def lqr_functions(
     settings: LqrSettings = LqrSettings(), params: vm.VehicleParams = vm.DEFAULT_PARAMS
 ) -> tuple[ca.Function, ca.Function]:
-    """``(action(s, v, g, p), pair(s, a, g, p))`` with ``p = (unused, k_roll, speed, turn)``."""
+    """``(action(s, v, g, p), pair(s, a, g, p))`` with ``p = (unused, k_roll, speed, turn, w_cross, w_roll)``."""
     s = ca.SX.sym("s", 3)
     g = ca.SX.sym("g", 3)
     a = ca.SX.sym("a", 3)
-    p = ca.SX.sym("p", 4)
+    p = ca.SX.sym("p", N_PARAMS)
     gain_up = lqr_gain(False, settings, params)
     k_up = ca.DM(gain_up)
     k_inv = ca.DM(lqr_gain(True, settings, params))
@@ -181,9 +210,7 @@ def lqr_functions(
     omega = ca.fmin(ca.fmax(p[1] * wrap_angle_sx(g[2] - s[2]), -p[3]), p[3])
     a_cl = ca.vertcat(x[vm.IVY], x[vm.IVZ], omega)
     action = ca.Function("l_action", [s, a, g, p], [a_cl], ["s", "v", "g", "p"], ["a_cl"])
-    pair = ca.Function(
-        "l_pair", [s, a, g, p], [_normalised_sq_error(a, a_cl, p[2], p[3])], ["s", "a", "g", "p"], ["d2"]
-    )
+    pair = ca.Function("l_pair", [s, a, g, p], [_weighted_sq_error(s, a, g, a_cl, p)], ["s", "a", "g", "p"], ["d2"])
     return action, pair
 
 
@@ -194,6 +221,7 @@ class ControllerSpec:
     name: str = "proportional"
     gains: ProportionalGains = ProportionalGains()
     lqr: LqrSettings = LqrSettings()
+    weights: ErrorWeights = ErrorWeights()
 
     def __post_init__(self) -> None:
         if self.name not in CONTROLLERS:
@@ -207,9 +235,8 @@ class ControllerSpec:
 
     def parameters(self, scales: ActionScales) -> np.ndarray:
         """Numeric parameter vector ``p`` for the CasADi functions."""
-        return np.array(
-            [self.gains.position_gain_1_s, self.gains.roll_gain_1_s, scales.speed_m_s, scales.turn_rad_s]
-        )
+        return np.array([self.gains.position_gain_1_s, self.gains.roll_gain_1_s, scales.speed_m_s,
+                         scales.turn_rad_s, self.weights.cross_track, self.weights.roll])
 
 
 @lru_cache(maxsize=8)

@@ -22,11 +22,12 @@ from groundstation.learning import candidates as cand
 from groundstation.learning.controller import ActionScales, ControllerSpec, action_sq_distances
 from groundstation.learning.subgoals import SubgoalResult, SubgoalSettings, postprocess
 
-DEFAULT_ALPHA = {"proportional": 12.0, "lqr": 4.0}
-"""Default confidence per controller, chosen on the sample demonstrations and 8 re-synthesised
-sets of them (proportional recovers all 24 within 4 cm for alpha 12-20, eta 0.1-10)."""
-DEFAULT_ETA = 1.0
+DEFAULT_ALPHA = {"proportional": 6.0, "lqr": 4.0}
+"""Default confidence per controller. Proportional: chosen with ``DEFAULT_ETA`` on the tuning seeds of
+:mod:`groundstation.ingest.handheld` (see docs/learning.md); lqr: not re-tuned since the sample demonstrations."""
+DEFAULT_ETA = 0.1
 DEFAULT_SWEEPS = 50
+DEFAULT_SPLIT_MERGE = 2
 
 
 @dataclass(frozen=True)
@@ -42,6 +43,8 @@ class LearnSettings:
     """Gibbs sweeps over all observations."""
     seed: int = 0
     """Seed of the sampler's random generator."""
+    split_merge: int = DEFAULT_SPLIT_MERGE
+    """Merge-split proposals per Gibbs sweep (:mod:`bnirl.split_merge`); 0 for plain Gibbs."""
     controller: ControllerSpec = field(default_factory=ControllerSpec)
     """Closed-loop controller used for action comparison."""
     rate_hz: float = DEFAULT_RATE_HZ
@@ -117,8 +120,10 @@ def learn_demonstration(
         eta=settings.eta,
         sweeps=settings.sweeps,
         progress=progress,
+        split_merge=settings.split_merge,
     )
-    result = postprocess(posterior.labels, posterior.subgoals, cands.pose, demo.rate_hz, settings.subgoals)
+    result = postprocess(posterior.labels, posterior.subgoals, cands.pose, demo.rate_hz, settings.subgoals,
+                         positions=demo.pose)
     t2 = time.perf_counter()
     timing = {
         "ingest": ingest_s,
