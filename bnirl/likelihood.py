@@ -44,11 +44,14 @@ def q_value_loglik(q_obs: np.ndarray, actions: np.ndarray, alpha: float) -> np.n
     return np.ascontiguousarray((chosen - log_norm).T)
 
 
-def action_comparison_loglik(sq_dist: np.ndarray, alpha: float) -> np.ndarray:
-    """Eq. 9 log-likelihood ``-alpha * ||a_i - a_CL(s_i, g)||^2`` from squared distances ``(N, G)``."""
+def action_comparison_loglik(sq_dist: np.ndarray, alpha: float, out: np.ndarray | None = None) -> np.ndarray:
+    """Eq. 9 log-likelihood ``-alpha * ||a_i - a_CL(s_i, g)||^2`` from squared distances ``(N, G)``.
+
+    ``out`` (may be ``sq_dist`` itself) receives the result, so long demonstrations need one N x G array.
+    """
     sq_dist = np.asarray(sq_dist, dtype=np.float64)
     if sq_dist.ndim != 2:
         raise ValueError(f"sq_dist must be (N, G), got shape {sq_dist.shape}")
     if alpha <= 0:
         raise ValueError(f"alpha must be positive, got {alpha}")
-    return -alpha * sq_dist
+    return np.multiply(sq_dist, -alpha, out=out)

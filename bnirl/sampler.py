@@ -160,7 +160,8 @@ def gibbs_sample(
     # Per-row likelihoods relative to the row maximum, so the reassignment step needs no exp/log:
     # weight of partition j = n_{-i,j} * E[i, g_j]; of a new one = eta * sum_g P(g) E[i, g].
     rowmax = L.max(axis=1)
-    E = np.exp(L - rowmax[:, None])
+    E = np.subtract(L, rowmax[:, None])
+    np.exp(E, out=E)
     marg_new = eta * (E @ np.exp(lp))
     data = (L, E, lp, marg_new, rowmax, math.log(eta), math.lgamma(eta) - math.lgamma(eta + n))
     state = _initial_state(L, lp, init)

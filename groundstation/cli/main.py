@@ -61,7 +61,7 @@ def run_learning(args: argparse.Namespace, progress: Progress):
     settings = learn_settings(args)
 
     def on_sweep(sweep: int, partitions: int, log_post: float) -> None:
-        progress(f"sweep {sweep}/{settings.sweeps}: {partitions} partitions, log posterior {log_post:.1f}")
+        progress(f"sweep {sweep}/{settings.sweeps or 'auto'}: {partitions} partitions, log posterior {log_post:.1f}")
 
     try:
         return learn_file(args.demo, settings, progress=on_sweep)

@@ -136,8 +136,8 @@ def add_learn_options(p: argparse.ArgumentParser) -> None:
                    ", ".join(f"{k} {v:g}" for k, v in L.DEFAULT_ALPHA.items()))
     g.add_argument("--eta", type=positive_float, default=L.DEFAULT_ETA,
                    help="CRP concentration (default %(default)s)")
-    g.add_argument("--sweeps", type=positive_int, default=L.DEFAULT_SWEEPS,
-                   help="Gibbs sweeps (default %(default)s)")
+    g.add_argument("--sweeps", type=positive_int, default=None,
+                   help=f"Gibbs sweeps (default {L.DEFAULT_SWEEPS}, fewer for long demonstrations)")
     g.add_argument("--seed", type=int, default=0, help="sampler seed (default %(default)s)")
     g.add_argument("--controller", choices=CONTROLLERS, default="proportional",
                    help="closed-loop controller for action comparison (default %(default)s)")
@@ -145,11 +145,14 @@ def add_learn_options(p: argparse.ArgumentParser) -> None:
                    help="learning rate the demonstration is resampled to (default %(default)s Hz)")
     g.add_argument("--backend", choices=("auto", "compiled", "vm"), default="auto",
                    help="controller evaluation: compiled C (cached) or the CasADi VM (default %(default)s)")
+    g.add_argument("--raw", action="store_true",
+                   help="subgoals of the posterior mode as sampled, without merging or dropping any")
 
 
 def learn_settings(args: argparse.Namespace):
     from groundstation.learning.controller import ControllerSpec
     from groundstation.learning.pipeline import LearnSettings
+    from groundstation.learning.subgoals import RAW, SubgoalSettings
 
     return LearnSettings(
         alpha=args.alpha,
@@ -159,6 +162,7 @@ def learn_settings(args: argparse.Namespace):
         controller=ControllerSpec(name=args.controller),
         rate_hz=args.rate,
         backend=args.backend,
+        subgoals=RAW if args.raw else SubgoalSettings(),
     )
 
 

@@ -23,7 +23,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.signal import savgol_filter
+
+from groundstation.ingest.savgol import savgol
 
 REQUIRED_COLUMNS = ("t", "y", "z", "theta")
 VELOCITY_COLUMNS = ("vy", "vz", "omega")
@@ -194,12 +195,12 @@ def resample(
     pose_u = np.column_stack([np.interp(t_src, t, pose[:, k]) for k in range(3)])
     window = _savgol_window(smooth_window_s, src_dt, n_src)
     if window >= 5:
-        pose_s = savgol_filter(pose_u, window, 2, axis=0, mode="interp")
+        pose_s = savgol(pose_u, window, 2)
     else:
         pose_s = pose_u
     if raw.vel is None:
         if window >= 5:
-            vel_s = savgol_filter(pose_u, window, 2, deriv=1, delta=src_dt, axis=0, mode="interp")
+            vel_s = savgol(pose_u, window, 2, deriv=1, delta=src_dt)
         else:
             vel_s = np.gradient(pose_u, src_dt, axis=0)
     else:

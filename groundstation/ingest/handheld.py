@@ -46,7 +46,7 @@ CLEARANCE_M = 0.15
 PASS_TURN_DEG = (45.0, 110.0)
 """Pass-through corners only where the path turns by this much: more needs a stop (a reversal), less is not a
 corner anyone would see (a station passed straight through looks like transit)."""
-PASS_ONSET = (0.75, 0.9)
+PASS_ONSET = (0.8, 0.9)
 """At a pass-through corner the next leg starts at this fraction of the current leg (the corner is cut by a
 few centimetres)."""
 ARENA_Y_M = (-1.6, 1.6)
@@ -399,16 +399,30 @@ def _plan(task: Task, person: Person, rng: np.random.Generator):
 
 
 def _evaluate(motion: _Motion, first: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Intended pose ``(y, z, theta)`` at times ``t`` (the sum of all submovements)."""
+    """Intended pose ``(y, z, theta)`` at the uniform times ``t`` (the sum of all submovements).
+
+    Each submovement is evaluated over its own duration only; its net displacement is added to everything
+    after it through one cumulative sum, so an hour of motion costs no more than its submovements.
+    """
     out = np.tile(first.astype(float), (t.shape[0], 1))
+    after = np.zeros((t.shape[0] + 1, 3))
+
+    def span(t0: float, dur: float) -> tuple[int, int]:
+        return int(np.searchsorted(t, t0, "left")), int(np.searchsorted(t, t0 + dur, "right"))
+
     for t0, dur, delta, warp in motion.moves:
-        out[:, :2] += _profile((t - t0) / dur, warp)[:, None] * delta[None, :]
+        i0, i1 = span(t0, dur)
+        out[i0:i1, :2] += _profile((t[i0:i1] - t0) / dur, warp)[:, None] * delta[None, :]
+        after[i1, :2] += delta
     for t0, dur, normal in motion.bows:
-        tau = np.clip((t - t0) / dur, 0.0, 1.0)
-        out[:, :2] += (16 * tau**2 * (1 - tau) ** 2)[:, None] * normal[None, :]
+        i0, i1 = span(t0, dur)
+        tau = np.clip((t[i0:i1] - t0) / dur, 0.0, 1.0)
+        out[i0:i1, :2] += (16 * tau**2 * (1 - tau) ** 2)[:, None] * normal[None, :]
     for t0, dur, d_roll, warp in motion.roll_moves:
-        out[:, 2] += _profile((t - t0) / dur, warp) * d_roll
-    return out
+        i0, i1 = span(t0, dur)
+        out[i0:i1, 2] += _profile((t[i0:i1] - t0) / dur, warp) * d_roll
+        after[i1, 2] += d_roll
+    return out + np.cumsum(after[:-1], axis=0)
 
 
 def _band_noise(rng: np.random.Generator, n: int, rate_hz: float, lo_hz: float, hi_hz: float,
@@ -451,10 +465,12 @@ def _capture_times(t0: float, t1: float, cap: Capture, rng: np.random.Generator)
     return t[np.concatenate([[True], np.diff(t) > 1e-6])]
 
 
-def generate(seed: int) -> HandheldDemo:
-    """The demonstration of ``seed``: task, person and capture drawn, motion made and sampled."""
+def generate(seed: int, task: Task | None = None, capture: Capture | None = None) -> HandheldDemo:
+    """The demonstration of ``seed``: task, person and capture drawn (or given), motion made and sampled."""
     rng = np.random.default_rng(seed)
-    task, person, cap = draw_task(rng), draw_person(rng), draw_capture(rng)
+    drawn_task, person, drawn_capture = draw_task(rng), draw_person(rng), draw_capture(rng)
+    task = task if task is not None else drawn_task
+    cap = capture if capture is not None else drawn_capture
     motion, first, t_rec0, t_end, times = _plan(task, person, rng)
     t_dense = np.arange(0.0, t_end + 2.0 / DENSE_HZ, 1.0 / DENSE_HZ)
     pose = _evaluate(motion, first, t_dense)
@@ -470,6 +486,24 @@ def generate(seed: int) -> HandheldDemo:
     samples[:, 2] += rng.normal(0, cap.noise_rad, t.shape[0])
     return HandheldDemo(seed=seed, samples=np.column_stack([t - t[0], samples]), task=task, person=person,
                         capture=cap, visit_times_s=times - t[0])
+
+
+def long_task(rng: np.random.Generator, n_stations: int, n_visits: int) -> Task:
+    """Scattered level stations, every pair joined by a clear leg, visited ``n_visits`` times in random
+    order (long demonstrations)."""
+    while True:
+        xy = _scatter(rng, n_stations)
+        stations = np.column_stack([xy, np.zeros(n_stations)])
+        pairs = [(a, b) for a in range(n_stations) for b in range(a + 1, n_stations)]
+        if all(_legs_clear(stations, [stations[a], stations[b]], [a, b]) for a, b in pairs):
+            break
+    visits = [int(rng.integers(n_stations))]
+    while len(visits) < n_visits:
+        nxt = int(rng.integers(n_stations))
+        if nxt != visits[-1]:
+            visits.append(nxt)
+    return Task(stations=stations, visits=tuple(visits), dwell_s=tuple(rng.uniform(0.3, 3.0, n_visits)),
+                start=None, end=None, layout="scatter", order="random")
 
 
 EVALUATION_SEEDS = range(1_000_000, 1_000_240)

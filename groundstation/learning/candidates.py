@@ -44,20 +44,20 @@ class Candidates:
 
 def _representatives(pose: np.ndarray, pos_res: float, roll_res: float) -> np.ndarray:
     roll = wrap_angle(pose[:, 2])
-    keys = np.column_stack(
-        [
-            np.floor(pose[:, 0] / pos_res),
-            np.floor(pose[:, 1] / pos_res),
-            np.floor((roll + math.pi) / roll_res),
-        ]
-    ).astype(np.int64)
-    _, cell, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
-    cell = cell.ravel()
+    digits = [
+        np.floor(pose[:, 0] / pos_res).astype(np.int64),
+        np.floor(pose[:, 1] / pos_res).astype(np.int64),
+        np.floor((roll + math.pi) / roll_res).astype(np.int64),
+    ]
+    key = np.zeros(pose.shape[0], dtype=np.int64)
+    for d in digits:  # one mixed-radix integer per cell, ordered as the (y, z, roll) cells
+        d = d - d.min()
+        key = key * (int(d.max()) + 1) + d
+    _, cell, counts = np.unique(key, return_inverse=True, return_counts=True)
     n_cells = counts.shape[0]
     # Mean pose of each cell (roll as a unit vector so the mean respects wrapping).
     feats = np.column_stack([pose[:, 0], pose[:, 1], np.cos(roll), np.sin(roll)])
-    sums = np.zeros((n_cells, 4))
-    np.add.at(sums, cell, feats)
+    sums = np.column_stack([np.bincount(cell, weights=feats[:, k], minlength=n_cells) for k in range(4)])
     means = sums / counts[:, None]
     scale = np.array([1.0 / pos_res, 1.0 / pos_res, 1.0 / roll_res, 1.0 / roll_res])
     dist = np.sum(((feats - means[cell]) * scale) ** 2, axis=1)

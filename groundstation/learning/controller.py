@@ -46,7 +46,6 @@ from functools import lru_cache
 
 import casadi as ca
 import numpy as np
-import scipy.linalg
 
 from groundstation.learning.casadi_batch import PairEvaluator
 from vehicle_sim.model import planar as vm
@@ -118,8 +117,8 @@ def _weighted_sq_error(s: ca.SX, a_obs: ca.SX, g: ca.SX, a_cl: ca.SX, p: ca.SX) 
     u = d / ca.sqrt(ca.sumsqr(d) + DIRECTION_SOFTENING_M**2)
     e = (a_obs[:2] - a_cl[:2]) / p[2]
     along = ca.dot(e, u)
-    cross_sq = ca.sumsqr(e) - along**2
-    return along**2 + p[4] * cross_sq + p[5] * ((a_obs[2] - a_cl[2]) / p[3]) ** 2
+    across = e - along * u
+    return along**2 + p[4] * ca.sumsqr(across) + p[5] * ((a_obs[2] - a_cl[2]) / p[3]) ** 2
 
 
 @lru_cache(maxsize=4)
@@ -163,6 +162,8 @@ def lqr_gain(inverted: bool, settings: LqrSettings, params: vm.VehicleParams) ->
         ** 2
     )
     r = np.diag(1.0 / np.array([settings.thrust_weight_n, settings.thrust_weight_n]) ** 2)
+    import scipy.linalg  # only the lqr controller needs it (0.3-0.8 s to import)
+
     p_mat = scipy.linalg.solve_continuous_are(a_mat, b_mat, q, r)
     return np.linalg.solve(r, b_mat.T @ p_mat)
 

@@ -27,6 +27,11 @@ DEFAULT_ALPHA = {"proportional": 6.0, "lqr": 4.0}
 :mod:`groundstation.ingest.handheld` (see docs/learning.md); lqr: not re-tuned since the sample demonstrations."""
 DEFAULT_ETA = 0.1
 DEFAULT_SWEEPS = 50
+MIN_SWEEPS = 15
+SWEEP_BUDGET = 300_000
+"""Default sweeps: ``DEFAULT_SWEEPS``, fewer for long demonstrations (``SWEEP_BUDGET / N``, at least
+``MIN_SWEEPS``): with tens of thousands of observations each sweep moves many of them and the mode is
+reached within a few sweeps."""
 DEFAULT_SPLIT_MERGE = 2
 
 
@@ -39,8 +44,8 @@ class LearnSettings:
     None means the controller's default (:data:`DEFAULT_ALPHA`)."""
     eta: float = DEFAULT_ETA
     """Concentration of the Chinese restaurant process prior (eq. 7)."""
-    sweeps: int = DEFAULT_SWEEPS
-    """Gibbs sweeps over all observations."""
+    sweeps: int | None = None
+    """Gibbs sweeps over all observations; None: :func:`default_sweeps` of the demonstration's length."""
     seed: int = 0
     """Seed of the sampler's random generator."""
     split_merge: int = DEFAULT_SPLIT_MERGE
@@ -63,13 +68,18 @@ class LearnSettings:
             raise ValueError(f"alpha must be positive, got {self.alpha}")
         if not self.eta > 0 or not math.isfinite(self.eta):
             raise ValueError(f"eta must be positive, got {self.eta}")
-        if self.sweeps < 1:
+        if self.sweeps is not None and self.sweeps < 1:
             raise ValueError(f"sweeps must be at least 1, got {self.sweeps}")
 
     @property
     def effective_alpha(self) -> float:
         """``alpha``, or the controller's default when it is None."""
         return self.alpha if self.alpha is not None else DEFAULT_ALPHA[self.controller.name]
+
+
+def default_sweeps(n_observations: int) -> int:
+    """Sweeps used when none are given (see :data:`SWEEP_BUDGET`)."""
+    return max(MIN_SWEEPS, min(DEFAULT_SWEEPS, SWEEP_BUDGET // max(n_observations, 1)))
 
 
 @dataclass(frozen=True)
@@ -84,17 +94,78 @@ class LearnResult:
     timing_s: dict[str, float]
 
     def as_json(self) -> dict:
-        """The ``gcs learn --json`` object of the design brief."""
+        """The ``gcs learn --json`` object of the design brief, plus ``raw_partitions``: the number of
+        partitions in the posterior mode as sampled (``subgoals`` has them merged and filtered, unless
+        ``--raw``)."""
         return {
             "observations": self.demo.n,
             "candidates": self.candidates.g,
             "subgoals": [s.as_json() for s in self.result.subgoals],
             "sequence": list(self.result.sequence),
+            "raw_partitions": self.posterior.n_partitions,
             "timing_s": self.timing_s,
         }
 
 
 ProgressFn = Callable[[int, int, float], None]
+
+
+@dataclass(frozen=True)
+class ActionDistances:
+    """What the likelihood is made of before ``alpha``: candidates, scales and ``d2[N, G]``."""
+
+    candidates: cand.Candidates
+    scales: ActionScales
+    sq_dist: np.ndarray
+    """(N, G) weighted, normalised squared action errors (:func:`action_sq_distances`)."""
+    elapsed_s: float
+
+
+def action_distances(demo: Demonstration, settings: LearnSettings = LearnSettings()) -> ActionDistances:
+    """Candidates, scales and all-pairs action errors of a demonstration (independent of alpha and eta)."""
+    t0 = time.perf_counter()
+    cands = cand.reduce_candidates(
+        demo.pose, settings.position_res_m, settings.roll_res_rad, settings.max_candidates
+    )
+    scales = ActionScales.from_velocities(demo.vel)
+    d2 = action_sq_distances(
+        settings.controller, demo.pose, demo.vel, cands.pose, scales, backend=settings.backend
+    )
+    return ActionDistances(candidates=cands, scales=scales, sq_dist=d2, elapsed_s=time.perf_counter() - t0)
+
+
+def learn_from_distances(
+    demo: Demonstration,
+    dist: ActionDistances,
+    settings: LearnSettings = LearnSettings(),
+    progress: ProgressFn | None = None,
+    ingest_s: float = 0.0,
+    reuse: bool = False,
+) -> LearnResult:
+    """Sample the posterior from precomputed distances and make the subgoals; ``reuse=False`` turns
+    ``dist.sq_dist`` into the log-likelihood in place (one N x G array for long demonstrations)."""
+    t0 = time.perf_counter()
+    loglik = action_comparison_loglik(dist.sq_dist, settings.effective_alpha, out=None if reuse else dist.sq_dist)
+    t1 = time.perf_counter()
+    posterior = gibbs_sample(
+        loglik,
+        rng=np.random.default_rng(settings.seed),
+        eta=settings.eta,
+        sweeps=settings.sweeps if settings.sweeps is not None else default_sweeps(demo.n),
+        progress=progress,
+        split_merge=settings.split_merge,
+    )
+    result = postprocess(posterior.labels, posterior.subgoals, dist.candidates.pose, demo.rate_hz,
+                         settings.subgoals, positions=demo.pose)
+    t2 = time.perf_counter()
+    timing = {
+        "ingest": ingest_s,
+        "likelihood": dist.elapsed_s + (t1 - t0),
+        "sampling": t2 - t1,
+        "total": ingest_s + dist.elapsed_s + (t2 - t0),
+    }
+    return LearnResult(demo=demo, candidates=dist.candidates, scales=dist.scales, posterior=posterior,
+                       result=result, timing_s=timing)
 
 
 def learn_demonstration(
@@ -104,36 +175,7 @@ def learn_demonstration(
     ingest_s: float = 0.0,
 ) -> LearnResult:
     """Learn subgoals from an already loaded demonstration."""
-    t0 = time.perf_counter()
-    cands = cand.reduce_candidates(
-        demo.pose, settings.position_res_m, settings.roll_res_rad, settings.max_candidates
-    )
-    scales = ActionScales.from_velocities(demo.vel)
-    d2 = action_sq_distances(
-        settings.controller, demo.pose, demo.vel, cands.pose, scales, backend=settings.backend
-    )
-    loglik = action_comparison_loglik(d2, settings.effective_alpha)
-    t1 = time.perf_counter()
-    posterior = gibbs_sample(
-        loglik,
-        rng=np.random.default_rng(settings.seed),
-        eta=settings.eta,
-        sweeps=settings.sweeps,
-        progress=progress,
-        split_merge=settings.split_merge,
-    )
-    result = postprocess(posterior.labels, posterior.subgoals, cands.pose, demo.rate_hz, settings.subgoals,
-                         positions=demo.pose)
-    t2 = time.perf_counter()
-    timing = {
-        "ingest": ingest_s,
-        "likelihood": t1 - t0,
-        "sampling": t2 - t1,
-        "total": ingest_s + (t2 - t0),
-    }
-    return LearnResult(
-        demo=demo, candidates=cands, scales=scales, posterior=posterior, result=result, timing_s=timing
-    )
+    return learn_from_distances(demo, action_distances(demo, settings), settings, progress, ingest_s)
 
 
 def learn_file(

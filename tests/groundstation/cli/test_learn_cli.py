@@ -54,13 +54,25 @@ def test_sample_demonstrations_recover_the_papers_subgoals(name):
     proc = gcs("learn", str(MISSIONS / f"{name}.csv"), "--json")
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
-    assert set(out) == {"observations", "candidates", "subgoals", "sequence", "timing_s"}
+    assert set(out) == {"observations", "candidates", "subgoals", "sequence", "raw_partitions", "timing_s"}
     assert set(out["timing_s"]) == {"ingest", "likelihood", "sampling", "total"}
     assert out["candidates"] <= out["observations"]
     truth = json.loads((MISSIONS / f"{name}.truth.json").read_text())
     check_recovered(out, truth, name)
     if name == "flip":
         assert abs(out["subgoals"][1]["theta"]) > math.radians(170)  # the top one is inverted
+    # the posterior mode itself holds the paper's subgoals: nothing left for post-processing to merge or drop
+    assert out["raw_partitions"] == EXPECTED_SUBGOALS[name]
+
+
+@pytest.mark.parametrize("name", ["square", "cluttered", "flip"])
+def test_raw_shows_the_posterior_mode_as_sampled(name):
+    proc = gcs("learn", str(MISSIONS / f"{name}.csv"), "--json", "--raw")
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert len(out["subgoals"]) == out["raw_partitions"] == EXPECTED_SUBGOALS[name]
+    assert sum(s["support"] for s in out["subgoals"]) == pytest.approx(1.0)  # nothing dropped
+    check_recovered(out, json.loads((MISSIONS / f"{name}.truth.json").read_text()), name)
 
 
 @pytest.mark.parametrize(("name", "seed"), [("square", 101), ("cluttered", 102), ("flip", 103)])

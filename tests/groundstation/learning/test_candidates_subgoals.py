@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from groundstation.learning.candidates import reduce_candidates
-from groundstation.learning.subgoals import SubgoalSettings, postprocess
+from groundstation.learning.subgoals import RAW, SubgoalSettings, postprocess
 
 
 def test_candidates_are_observed_poses_one_per_cell():
@@ -60,3 +60,35 @@ def test_inverted_subgoals_near_plus_and_minus_pi_merge():
     res = postprocess(_labels([(0, 20), (1, 20)]), np.array([0, 1]), cand, rate_hz=20.0)
     assert len(res.subgoals) == 1
     assert res.sequence == (0,)
+
+
+def test_raw_settings_keep_every_partition_of_the_mode():
+    cand = np.array([[0.0, 1.0, 0.0], [0.05, 1.0, 0.0], [1.0, 1.0, 0.0]])
+    labels = _labels([(0, 40), (1, 2), (2, 40)])
+    res = postprocess(labels, np.array([0, 1, 2]), cand, rate_hz=20.0, settings=RAW)
+    assert len(res.subgoals) == 3  # the 2-sample partition 5 cm from partition 0 is kept, unmerged
+    assert sum(s.support for s in res.subgoals) == pytest.approx(1.0)
+    default = postprocess(labels, np.array([0, 1, 2]), cand, rate_hz=20.0)
+    assert len(default.subgoals) == 2
+
+
+def test_support_floor_is_in_seconds_so_long_demonstrations_keep_rare_stations():
+    cand = np.array([[0.0, 1.0, 0.0], [1.0, 1.0, 0.0]])
+    labels = _labels([(0, 20_000), (1, 10)])  # 0.5 s of a 1000 s demonstration: 0.05 % support
+    res = postprocess(labels, np.array([0, 1]), cand, rate_hz=20.0)
+    assert len(res.subgoals) == 2
+    res = postprocess(labels, np.array([0, 1]), cand, rate_hz=20.0, settings=SubgoalSettings(min_support_s=1.0))
+    assert len(res.subgoals) == 1
+
+
+def test_a_visit_is_a_run_that_reaches_its_subgoal():
+    """Transit labelled with a subgoal further along the same line is not a visit to it."""
+    cand = np.array([[0.0, 1.0, 0.0], [1.0, 1.0, 0.0], [2.0, 1.0, 0.0]])
+    # dwell at 0, move toward 1 (first half labelled 2, the subgoal beyond it), dwell at 1, move to 2, dwell
+    y = np.concatenate([np.zeros(20), np.linspace(0, 1, 20), np.ones(20), np.linspace(1, 2, 20), np.full(20, 2.0)])
+    positions = np.column_stack([y, np.ones_like(y)])
+    labels = _labels([(0, 20), (2, 10), (1, 30), (2, 40)])
+    res = postprocess(labels, np.array([0, 1, 2]), cand, rate_hz=20.0, positions=positions)
+    assert res.sequence == (0, 1, 2)
+    # without positions every run counts: the transit run reads as a visit to the far subgoal, numbered 1
+    assert postprocess(labels, np.array([0, 1, 2]), cand, rate_hz=20.0).sequence == (0, 1, 2, 1)  # 2 first

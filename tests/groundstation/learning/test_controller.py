@@ -10,8 +10,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from groundstation.learning.controller import (
+    DIRECTION_SOFTENING_M,
     ActionScales,
     ControllerSpec,
+    ErrorWeights,
     LqrSettings,
     action_sq_distances,
     controller_action,
@@ -63,11 +65,35 @@ def test_compiled_and_vm_back_ends_agree(name):
     compiled = action_sq_distances(spec, s, a, g, SCALES, backend="compiled")
     vm_out = action_sq_distances(spec, s, a, g, SCALES, backend="vm")
     np.testing.assert_allclose(compiled, vm_out, rtol=1e-12, atol=1e-12)
-    # and each entry is the normalised squared action error of the single-pair action
+    # and each entry is the weighted, normalised squared action error of the single-pair action
     for i, k in [(0, 0), (5, 3), (36, 10)]:
         a_cl = controller_action(spec, s[i], a[i], g[k], SCALES)
-        err = (a[i] - a_cl) / np.array([SCALES.speed_m_s, SCALES.speed_m_s, SCALES.turn_rad_s])
-        assert compiled[i, k] == pytest.approx(float(err @ err), rel=1e-10)
+        assert compiled[i, k] == pytest.approx(weighted_error(s[i], a[i], g[k], a_cl, spec.weights), rel=1e-10)
+
+
+def weighted_error(s, a, g, a_cl, w: ErrorWeights) -> float:
+    """The controller module's error, written out: translation split along/across the direction to the
+    subgoal (softened within a centimetre of it), roll separately."""
+    d = g[:2] - s[:2]
+    u = d / math.sqrt(d @ d + DIRECTION_SOFTENING_M**2)
+    e = (a[:2] - a_cl[:2]) / SCALES.speed_m_s
+    along = e @ u
+    across = e - along * u
+    return float(along**2 + w.cross_track * across @ across + w.roll * ((a[2] - a_cl[2]) / SCALES.turn_rad_s) ** 2)
+
+
+def test_an_error_across_the_direction_to_the_subgoal_costs_the_cross_track_weight_more():
+    spec = ControllerSpec()
+    s = np.array([0.0, 1.0, 0.0])
+    g = np.array([0.0, 3.0, 0.0])  # straight up, far: a_CL = (0, speed, 0)
+    a_cl = controller_action(spec, s, np.zeros(3), g, SCALES)
+    along = a_cl + np.array([0.0, 0.2, 0.0])
+    across = a_cl + np.array([0.2, 0.0, 0.0])
+    roll = a_cl + np.array([0.0, 0.0, 0.2])
+    d = action_sq_distances(spec, np.array([s, s, s]), np.array([along, across, roll]), g[None, :], SCALES)[:, 0]
+    assert d[0] == pytest.approx((0.2 / SCALES.speed_m_s) ** 2, rel=1e-4)  # 2 m away: softening ~1e-5
+    assert d[1] == pytest.approx(spec.weights.cross_track * d[0], rel=1e-4)
+    assert d[2] == pytest.approx(spec.weights.roll * (0.2 / SCALES.turn_rad_s) ** 2, rel=1e-6)
 
 
 def test_lqr_gain_solves_the_riccati_equation_of_the_linearisation():

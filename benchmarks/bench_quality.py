@@ -1,0 +1,193 @@
+"""Benchmark: how well the defaults learn hand-held demonstrations we did not make (issue 10).
+
+Runs the fixed evaluation set of :mod:`groundstation.ingest.handheld`
+(``EVALUATION_SEEDS``, never tuned on; tuning used seeds 0-199 of ``TUNING_SEEDS``)
+with the default settings, on ``--workers`` processes, and scores each run with
+:mod:`groundstation.learning.quality`: exact subgoal count (after the default
+post-processing and from the raw posterior mode), position and roll error of
+the matched subgoals, visit-sequence exactness and similarity. Also learns the
+three ``missions/`` demonstrations (raw-mode partitions), and sweeps ``alpha``
+and ``eta`` on the first ``--sweep-seeds`` evaluation demonstrations (the
+action errors are computed once per demonstration; only the sampler reruns).
+
+Usage: ``python benchmarks/bench_quality.py [--seeds 1000000:1000240] [--workers 2] [--sweep-seeds 80]``
+Prints one JSON object; writes ``benchmarks/results/quality_eval.json``,
+``quality_sweep.json`` and the plot ``quality_sweep.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import os
+import statistics
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+SWEEP_ALPHA = (3.0, 4.5, 6.0, 9.0, 12.0)
+SWEEP_ETA = (0.01, 0.1, 1.0, 10.0)
+
+
+def _learned(result) -> np.ndarray:
+    return np.array([[s.y_m, s.z_m, s.theta_rad] for s in result.result.subgoals]).reshape(-1, 3)
+
+
+def run_seed(seed: int, sweep: bool) -> dict:
+    """Learn one evaluation demonstration with the defaults (and the sweep's settings if asked)."""
+    from dataclasses import replace
+
+    from groundstation.ingest.demonstration import RawSamples, resample
+    from groundstation.ingest.handheld import generate
+    from groundstation.learning.pipeline import LearnSettings, action_distances, learn_from_distances
+    from groundstation.learning.quality import score_run
+
+    demo_truth = generate(seed)
+    samples = demo_truth.samples
+    demo = resample(RawSamples(t_s=samples[:, 0], pose=samples[:, 1:4], vel=None, source=f"seed {seed}"))
+    settings = LearnSettings()
+    t0 = time.perf_counter()
+    dist = action_distances(demo, settings)
+    result = learn_from_distances(demo, dist, settings, reuse=True)
+    elapsed = time.perf_counter() - t0
+
+    def score(res) -> dict:
+        return score_run(_learned(res), res.result.sequence, res.posterior.n_partitions,
+                         demo_truth.task.stations, demo_truth.task.visits)
+
+    out = {"seed": seed, "observations": demo.n, "learn_s": elapsed, "families": demo_truth.families,
+           **score(result)}
+    if sweep:
+        out["sweep"] = {f"{a:g},{e:g}": score(learn_from_distances(demo, dist, replace(settings, alpha=a, eta=e),
+                                                                   reuse=True))
+                        for a in SWEEP_ALPHA for e in SWEEP_ETA}
+    return out
+
+
+def missions_raw() -> dict:
+    """Raw-mode partitions and subgoals of the three sample demonstrations."""
+    from groundstation.learning.pipeline import learn_file
+
+    out = {}
+    for name in ("square", "cluttered", "flip"):
+        res = learn_file(ROOT / "missions" / f"{name}.csv")
+        out[name] = {"raw_partitions": res.posterior.n_partitions, "subgoals": len(res.result.subgoals)}
+    return out
+
+
+def failures(runs: list[dict]) -> tuple[list[dict], dict]:
+    """Runs that miss the count (either way) or the sequence, and how many per family label."""
+    bad = [r for r in runs if not (r["count_ok"] and r["raw_count_ok"] and r["sequence_exact"])]
+    listed = [{k: r[k] for k in ("seed", "expected", "learned", "raw_partitions", "sequence_exact", "families")}
+              for r in bad]
+    by_family: collections.Counter = collections.Counter()
+    for r in bad:
+        for key, value in r["families"].items():
+            by_family[f"{key}={value}"] += 1
+    return listed, dict(by_family.most_common())
+
+
+def sweep_table(runs: list[dict]) -> dict:
+    """Exact-count rates (post-processed and raw) over the alpha x eta grid."""
+    from groundstation.learning.quality import summarise
+
+    with_sweep = [r for r in runs if "sweep" in r]
+    post = [[0.0] * len(SWEEP_ETA) for _ in SWEEP_ALPHA]
+    raw = [[0.0] * len(SWEEP_ETA) for _ in SWEEP_ALPHA]
+    seq = [[0.0] * len(SWEEP_ETA) for _ in SWEEP_ALPHA]
+    for i, a in enumerate(SWEEP_ALPHA):
+        for j, e in enumerate(SWEEP_ETA):
+            s = summarise([r["sweep"][f"{a:g},{e:g}"] for r in with_sweep])
+            post[i][j], raw[i][j], seq[i][j] = s["exact_count_rate"], s["raw_count_rate"], s["sequence_exact_rate"]
+    return {"seeds": [r["seed"] for r in with_sweep], "alpha": list(SWEEP_ALPHA), "eta": list(SWEEP_ETA),
+            "exact_count_rate": post, "raw_count_rate": raw, "sequence_exact_rate": seq}
+
+
+def plot_sweep(table: dict, path: Path) -> None:
+    """Exact-count rate against alpha, one line per eta, post-processed and raw side by side."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4), sharey=True)
+    for ax, key, title in zip(axes, ("exact_count_rate", "raw_count_rate", "sequence_exact_rate"),
+                              ("exact count (post-processed)", "exact count (raw mode)", "visit sequence exact"),
+                              strict=True):
+        for j, eta in enumerate(table["eta"]):
+            ax.plot(table["alpha"], [row[j] for row in table[key]], marker="o", label=f"eta {eta:g}")
+        ax.set_xscale("log")
+        ax.set_xlabel("alpha")
+        ax.set_title(title)
+        ax.grid(True, alpha=0.3)
+    axes[0].set_ylabel(f"fraction of {len(table['seeds'])} evaluation demonstrations")
+    axes[0].legend()
+    fig.tight_layout()
+    tmp = path.with_suffix(".tmp.png")
+    fig.savefig(tmp, dpi=110)
+    os.replace(tmp, path)
+
+
+def write_json(path: Path, obj: dict) -> None:
+    """Atomic JSON write."""
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(obj, indent=1) + "\n")
+    os.replace(tmp, path)
+
+
+def main() -> None:
+    from groundstation.ingest.handheld import EVALUATION_SEEDS
+    from groundstation.learning import pipeline
+    from groundstation.learning.quality import summarise
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", default=f"{EVALUATION_SEEDS.start}:{EVALUATION_SEEDS.stop}")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--sweep-seeds", type=int, default=80)
+    parser.add_argument("--no-write", action="store_true", help="do not write benchmarks/results/")
+    args = parser.parse_args()
+    lo, hi = (int(x) for x in args.seeds.split(":"))
+    seeds = list(range(lo, hi))
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(args.workers) as pool:
+        futures = [pool.submit(run_seed, s, k < args.sweep_seeds) for k, s in enumerate(seeds)]
+        missions = pool.submit(missions_raw)
+        runs = [f.result() for f in futures]
+        mission_counts = missions.result()
+    listed, by_family = failures(runs)
+    learn_s = [r["learn_s"] for r in runs]
+    out = {
+        "benchmark": "quality",
+        "evaluation_seeds": f"{lo}-{hi - 1}",
+        "defaults": {"alpha": pipeline.DEFAULT_ALPHA["proportional"], "eta": pipeline.DEFAULT_ETA,
+                     "sweeps": pipeline.DEFAULT_SWEEPS, "split_merge": pipeline.DEFAULT_SPLIT_MERGE},
+        **summarise(runs),
+        "missions_raw": mission_counts,
+        "learn_s": {"median": statistics.median(learn_s), "max": max(learn_s)},
+        "failures": listed,
+        "failures_by_family": by_family,
+        "wall_s": time.perf_counter() - t0,
+        "cpu_count": os.cpu_count(),
+    }
+    table = sweep_table(runs) if args.sweep_seeds else None
+    if table is not None:
+        out["sweep"] = table
+    if not args.no_write:
+        RESULTS.mkdir(parents=True, exist_ok=True)
+        write_json(RESULTS / "quality_eval.json", {**out, "runs": [{k: v for k, v in r.items() if k != "sweep"}
+                                                                    for r in runs]})
+        if table is not None:
+            write_json(RESULTS / "quality_sweep.json", table)
+            plot_sweep(table, RESULTS / "quality_sweep.png")
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(ROOT))
+    main()
