@@ -1,16 +1,22 @@
-"""Benchmark: learning time and memory from 500 to 20,000 samples, against a straightforward reference.
+"""Benchmark: learning time and memory from 500 to 72,000 samples, against a straightforward reference.
 
-Each size runs in a fresh subprocess (so peak memory is that size's own): a
-synthetic cluttered hand-held demonstration (groundstation.ingest.synthetic) is
-written as a 100 Hz CSV, then learned with the default settings: once cold
-(first call in the process: numba's start-up and the compiled-controller cache
-load are paid here) and ``--repeats`` times warm. Where it fits (N <= 2000 by
-default), benchmarks/reference_bnirl.py runs on the same demonstration in the
-same process, and the ratio of the two (likelihood + sampling, warm) is reported.
-``peak_rss_mb`` is the process's peak resident memory after our runs, before
-the reference runs (the whole Python process: numpy, CasADi, numba included).
+For each size a hand-held demonstration of 8 scattered stations visited in
+random order (:func:`groundstation.ingest.handheld.long_task`; 72,000 samples
+is an hour at 20 Hz, the stations visited about 860 times) is written as a
+20 Hz CSV. Then, each in a fresh process:
 
-Usage: ``python benchmarks/bench_learn.py [--sizes 500,1000,2000,5000,10000,20000] [--repeats 3]``
+* ``cli``: ``gcs learn FILE --json`` as a user runs it, whole-process wall time
+  and peak resident memory (``os.wait4``), and whether every station was found
+  (a learned subgoal within 5 cm);
+* in-process: learned once cold (numba's start-up and the compiled-controller
+  cache load are paid here) and ``--repeats`` times warm; where it fits
+  (N <= 2000 by default), benchmarks/reference_bnirl.py runs on the same
+  demonstration in the same process, and the ratio of the two (likelihood +
+  sampling, warm) is reported.
+
+``growth`` is each size's warm and whole-process time over the smallest size's.
+
+Usage: ``python benchmarks/bench_learn.py [--sizes 500,1000,2000,5000,10000,20000,72000] [--repeats 3]``
 Prints one JSON object.
 """
 
@@ -32,14 +38,39 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 
 
-def make_demo_csv(n_samples: int, path: Path, seed: int = 0) -> None:
-    """A cluttered demonstration long enough for ``n_samples`` at 20 Hz, written at 100 Hz."""
-    from groundstation.ingest.synthetic import cluttered
+RATE_HZ = 20.0
+STATIONS = 8
 
-    moves = max(2, round(n_samples / 62) + 2)
-    data, _, _ = cluttered(np.random.default_rng(seed), moves=moves)
-    data = data[data[:, 0] <= (n_samples - 1) / 20.0 + 1e-6]
+
+def make_demo_csv(n_samples: int, path: Path, seed: int = 0) -> np.ndarray:
+    """An 8-station random-order demonstration of ``n_samples`` at 20 Hz; returns its stations."""
+    from groundstation.ingest.handheld import Capture, generate, long_task
+
+    capture = Capture(rate_hz=RATE_HZ, jitter=0.05, noise_m=0.0005, noise_rad=0.003, drop_fraction=0.0, dropouts=0)
+    visits = max(4, round(n_samples / RATE_HZ / 4.2) + 4)  # about 4.2 s per visit
+    task = long_task(np.random.default_rng(seed), STATIONS, visits)
+    demo = generate(seed, task=task, capture=capture)
+    data = demo.samples[:n_samples]
     path.write_text("t,y,z,theta\n" + "\n".join(f"{r[0]:.4f},{r[1]:.5f},{r[2]:.5f},{r[3]:.5f}" for r in data) + "\n")
+    reached = [v for v, (arrive, _) in zip(task.visits, demo.visit_times_s, strict=True) if arrive <= data[-1, 0]]
+    return task.stations[sorted(set(reached))]
+
+
+def run_cli(path: Path, stations: np.ndarray) -> dict:
+    """``gcs learn FILE --json`` in a fresh process: wall time, peak memory, stations found."""
+    t0 = time.perf_counter()
+    proc = subprocess.Popen([sys.executable, "-m", "groundstation.cli.main", "learn", str(path), "--json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    stdout = proc.stdout.read()
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    out = json.loads(stdout)
+    learned = np.array([[s["y"], s["z"]] for s in out["subgoals"]]).reshape(-1, 2)
+    found = [bool(learned.size and np.min(np.hypot(*(learned - st[:2]).T)) < 0.05) for st in stations]
+    return {"wall_s": wall, "peak_rss_mb": usage.ru_maxrss / 1024.0, "subgoals": len(out["subgoals"]),
+            "raw_partitions": out["raw_partitions"], "stations_found": f"{sum(found)}/{len(found)}",
+            "timing_s": out["timing_s"]}
 
 
 def one_size(n: int, repeats: int, reference_max: int) -> dict:
@@ -50,12 +81,14 @@ def one_size(n: int, repeats: int, reference_max: int) -> dict:
     import_s = time.perf_counter() - t_import
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "demo.csv"
-        make_demo_csv(n, path)
+        stations = make_demo_csv(n, path)
+        cli = run_cli(path, stations)
         settings = LearnSettings()
         cold = learn_file(path, settings)
         warm = [learn_file(path, settings) for _ in range(repeats)]
         out = {
             "samples": cold.demo.n,
+            "cli": cli,
             "candidates": cold.candidates.g,
             "subgoals": len(cold.result.subgoals),
             "import_s": import_s,
@@ -68,7 +101,7 @@ def one_size(n: int, repeats: int, reference_max: int) -> dict:
             from reference_bnirl import learn_reference
 
             ref = learn_reference(cold.demo.pose, cold.demo.vel, settings.effective_alpha, settings.eta,
-                                  settings.sweeps)
+                                  cold.posterior.trace_log_posterior.shape[0])
             out["reference_s"] = ref
             out["speedup_vs_reference"] = ref["total"] / (out["warm_s"]["total"] - out["warm_s"]["ingest"])
             out["reference_peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
@@ -77,7 +110,7 @@ def one_size(n: int, repeats: int, reference_max: int) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", default="500,1000,2000,5000,10000,20000")
+    parser.add_argument("--sizes", default="500,1000,2000,5000,10000,20000,72000")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--reference-max", type=int, default=2000)
     parser.add_argument("--one", type=int, help=argparse.SUPPRESS)
@@ -94,7 +127,11 @@ def main() -> None:
             capture_output=True, text=True, check=True, env={**os.environ, "PYTHONHASHSEED": "0"},
         )
         results.append(json.loads(proc.stdout))
-    print(json.dumps({"benchmark": "learn", "cpu_count": os.cpu_count(), "results": results}, indent=1))
+    base = results[0]
+    growth = [{"samples": r["samples"], "warm_total": r["warm_s"]["total"] / base["warm_s"]["total"],
+               "cli_wall": r["cli"]["wall_s"] / base["cli"]["wall_s"]} for r in results]
+    print(json.dumps({"benchmark": "learn", "cpu_count": os.cpu_count(), "results": results, "growth": growth},
+                     indent=1))
 
 
 if __name__ == "__main__":

@@ -183,3 +183,61 @@ def record_sweep(s, total, z, sg, n_act, trace_lp, trace_k, best, best_z, best_s
         for i in range(n):
             rec_z[s, i] = z[i]
             rec_g[s, i] = sg[z[i]]
+
+
+@numba.njit(cache=True)
+def _best_seat(i, L, lp, log_eta, counts, sg, act, n_act):
+    """Most probable seat for ``i``: (position in ``act`` or ``n_act`` for new, subgoal of a new partition)."""
+    best_r, best_v = n_act, -np.inf
+    for r in range(n_act):
+        j = act[r]
+        v = math.log(counts[j]) + L[i, sg[j]]
+        if v > best_v:
+            best_r, best_v = r, v
+    g_new, v_new = 0, -np.inf
+    for c in range(L.shape[1]):
+        v = lp[c] + L[i, c]
+        if v > v_new:
+            g_new, v_new = c, v
+    if log_eta + v_new > best_v:
+        return n_act, g_new
+    return best_r, g_new
+
+
+@numba.njit(cache=True)
+def icm_sweep(L, lp, log_eta, z, counts, sg, sums, act, free, meta):
+    """One sweep of iterated conditional modes: each ``z_i`` to its most probable seat, then each subgoal
+    to its most probable candidate. Never lowers the joint. Returns (moves, arrays)."""
+    moves = 0
+    for i in range(z.shape[0]):
+        k = z[i]
+        counts[k] -= 1
+        alive = counts[k] > 0
+        if not alive:
+            release_slot(k, act, free, meta)
+        r, g_new = _best_seat(i, L, lp, log_eta, counts, sg, act, meta[0])
+        if r == meta[0]:
+            slot, counts, sg, sums, act, free = take_slot(counts, sg, sums, act, free, meta)
+            sg[slot] = g_new
+            counts[slot] = 1
+            sums[slot, :] = L[i]
+            if alive:
+                for c in range(L.shape[1]):
+                    sums[k, c] -= L[i, c]
+                moves += 1
+        else:
+            slot = act[r]
+            counts[slot] += 1
+            if slot != k:
+                move_row(sums, k, slot, L[i], alive)
+                moves += 1
+        z[i] = slot
+    for r in range(meta[0]):
+        j = act[r]
+        best_c, best_v = 0, -np.inf
+        for c in range(L.shape[1]):
+            v = lp[c] + sums[j, c]
+            if v > best_v:
+                best_c, best_v = c, v
+        sg[j] = best_c
+    return moves, counts, sg, sums, act, free

@@ -64,6 +64,8 @@ class Posterior:
     """(sweeps, N) subgoal of each observation's partition per sweep, if recorded."""
     split_merge_stats: tuple[int, int, int] = (0, 0, 0)
     """Split-merge proposals made, splits accepted, merges accepted (all zero without split-merge)."""
+    sampled_partitions: int = -1
+    """Partitions of the best sample before ``polish`` (equal to :attr:`n_partitions` without it)."""
 
     @property
     def n_partitions(self) -> int:
@@ -126,6 +128,7 @@ def gibbs_sample(
     init: str | np.ndarray = "sequential",
     split_merge: int = 0,
     neighbour_nats: float = DEFAULT_NEIGHBOUR_NATS,
+    polish: int = 0,
 ) -> Posterior:
     """Sample the BNIRL posterior and return its mode (highest joint among samples).
 
@@ -139,15 +142,19 @@ def gibbs_sample(
     merge large partitions slowly, so chains from different starts can find
     different modes (:func:`best_of` keeps the better). ``neighbour_nats`` sets
     the targeted pairs of the split-merge moves (:mod:`bnirl.split_merge`).
-    ``progress(sweep, partitions, log_posterior)`` is called after every block
-    of sweeps, for progress display.
+    ``polish`` sweeps of iterated conditional modes then climb from the best
+    sample to the nearest local maximum of the joint, which is the mode
+    returned if it is higher (0: the best sample itself, as in earlier
+    versions): a sample almost always holds a few observations the sweep has
+    just seated alone, which the mode would not. ``progress(sweep, partitions,
+    log_posterior)`` is called after every block of sweeps, for progress display.
     """
     if eta <= 0:
         raise ValueError(f"eta must be positive, got {eta}")
     if sweeps < 1:
         raise ValueError(f"sweeps must be at least 1, got {sweeps}")
-    if split_merge < 0:
-        raise ValueError(f"split_merge must be non-negative, got {split_merge}")
+    if split_merge < 0 or polish < 0:
+        raise ValueError(f"split_merge and polish must be non-negative, got {split_merge}, {polish}")
     L = np.ascontiguousarray(loglik, dtype=np.float64)
     if L.ndim != 2 or L.shape[0] < 1 or L.shape[1] < 1:
         raise ValueError(f"loglik must be a non-empty (N, G) matrix, got shape {L.shape}")
@@ -190,6 +197,14 @@ def gibbs_sample(
             progress(done, int(trace_k[done - 1]), float(trace_lp[done - 1]))
 
     labels, subgoals = _canonical(best_z, best_sg_of_obs)
+    sampled_partitions = int(subgoals.shape[0])
+    if polish:
+        from bnirl.sweeps import polish as climb
+
+        state, total, _ = climb(data, _initial_state(L, lp, labels), polish)
+        if total > best[0]:
+            z = state[0]
+            labels, subgoals = _canonical(z, state[2][z])
     return Posterior(
         labels=labels,
         subgoals=subgoals,
@@ -200,6 +215,7 @@ def gibbs_sample(
         state_labels=rec_z if record_states else None,
         state_subgoals=rec_g if record_states else None,
         split_merge_stats=(int(stats[0]), int(stats[1]), int(stats[2])),
+        sampled_partitions=sampled_partitions,
     )
 
 

@@ -8,6 +8,9 @@ One sweep (:func:`run_block` runs several):
 3. every partition's subgoal is resampled;
 4. the joint log posterior is traced and the best state kept.
 
+:func:`polish` then climbs from the best state to the nearest local maximum of
+the joint (iterated conditional modes), if asked.
+
 Arguments are grouped in tuples (data, chain state, trace, split-merge
 settings) to keep the signature readable; the chain state comes back because
 growing the partition capacity reallocates its arrays.
@@ -18,7 +21,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from bnirl.gibbs_kernels import grow, log_joint_state, reassign, record_sweep, resample_subgoals
+from bnirl.gibbs_kernels import grow, icm_sweep, log_joint_state, reassign, record_sweep, resample_subgoals
 from bnirl.split_merge import SKIPPED, propose_pair, split_merge_move
 
 
@@ -67,3 +70,19 @@ def run_block(data, state, u, sweep0, trace, sm, stats):
         record_sweep(sweep0 + b, total, z, sg, meta[0], trace_lp, trace_k, best, best_z, best_sg_of_obs,
                      record, rec_z, rec_g)
     return state
+
+
+@numba.njit(cache=True)
+def polish(data, state, max_sweeps):
+    """Iterated conditional modes from ``state`` until nothing moves (at most ``max_sweeps``): the nearest
+    local maximum of the joint. Returns (state, log joint, sweeps run)."""
+    L, E, lp, marg_new, rowmax, log_eta, const = data
+    z, counts, sg, sums, act, free, meta = state
+    done = 0
+    while done < max_sweeps:
+        moves, counts, sg, sums, act, free = icm_sweep(L, lp, log_eta, z, counts, sg, sums, act, free, meta)
+        done += 1
+        if moves == 0:
+            break
+    total = log_joint_state(const, log_eta, lp, counts, sg, sums, act, meta[0])
+    return (z, counts, sg, sums, act, free, meta), total, done

@@ -13,7 +13,8 @@ seed, to test learning on data we did not shape. A seed fixes three things:
   station or away from any, mid-leg (the recording starts on the way to the
   first station and stops shortly after leaving the last);
 * the **person** (:class:`Person`): leg speeds 0.3-1.5 m/s; minimum-jerk legs
-  or sloppier ones (asymmetric profiles, a hesitation part-way, an overshoot
+  or sloppier ones (asymmetric profiles, a hesitation part-way that dips the
+  speed without stopping, an overshoot
   and a corrective move, a sideways bow); a bank of up to 12 deg toward the
   motion while carrying, following the lateral velocity or, flight-like, the
   lateral acceleration, with a lag; postural sway, tremor, roll wobble and a
@@ -41,6 +42,9 @@ from groundstation.ingest.synthetic import min_jerk
 DENSE_HZ = 500.0
 """Rate of the underlying continuous motion, before the capture samples it."""
 MIN_SEPARATION_M = 0.35
+HESITATION_ONSET = (0.5, 0.8)
+"""A hesitation part-way: the second submovement starts at this fraction of the first (a stop would be a
+subgoal by any account)."""
 CLEARANCE_M = 0.15
 """Legs keep at least this far from the stations they do not visit."""
 PASS_TURN_DEG = (45.0, 110.0)
@@ -347,7 +351,8 @@ def _leg(motion: _Motion, t0: float, a: np.ndarray, b: np.ndarray, person: Perso
     if sloppy and rng.random() < 0.3 and dist > 0.3:  # hesitation part-way: two overlapping submovements
         f = rng.uniform(0.35, 0.65)
         motion.moves.append((t0, dur * f, d * f, warp))
-        motion.moves.append((t0 + dur * f * rng.uniform(0.7, 1.0), dur * (1 - f) * 1.2, d * (1 - f), 1.0))
+        # the second starts while the first still moves at 40 % or more of its peak speed: a dip, not a stop
+        motion.moves.append((t0 + dur * f * rng.uniform(*HESITATION_ONSET), dur * (1 - f) * 1.2, d * (1 - f), 1.0))
         dur = dur * f * 0.85 + dur * (1 - f) * 1.2
     elif sloppy and rng.random() < 0.5 and dist > 0.2:  # overshoot (or miss) and a corrective move
         miss = d / dist * rng.uniform(0.01, 0.04) + rng.normal(0, 0.01, 2)

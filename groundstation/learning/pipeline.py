@@ -33,6 +33,7 @@ SWEEP_BUDGET = 300_000
 ``MIN_SWEEPS``): with tens of thousands of observations each sweep moves many of them and the mode is
 reached within a few sweeps."""
 DEFAULT_SPLIT_MERGE = 2
+DEFAULT_POLISH = 10
 
 
 @dataclass(frozen=True)
@@ -50,6 +51,8 @@ class LearnSettings:
     """Seed of the sampler's random generator."""
     split_merge: int = DEFAULT_SPLIT_MERGE
     """Merge-split proposals per Gibbs sweep (:mod:`bnirl.split_merge`); 0 for plain Gibbs."""
+    polish: int = DEFAULT_POLISH
+    """At most this many sweeps of iterated conditional modes from the best sample to the mode (0: none)."""
     controller: ControllerSpec = field(default_factory=ControllerSpec)
     """Closed-loop controller used for action comparison."""
     rate_hz: float = DEFAULT_RATE_HZ
@@ -154,6 +157,7 @@ def learn_from_distances(
         sweeps=settings.sweeps if settings.sweeps is not None else default_sweeps(demo.n),
         progress=progress,
         split_merge=settings.split_merge,
+        polish=settings.polish,
     )
     result = postprocess(posterior.labels, posterior.subgoals, dist.candidates.pose, demo.rate_hz,
                          settings.subgoals, positions=demo.pose)

@@ -184,3 +184,23 @@ def test_concentrated_likelihood_recovers_two_clusters():
 def test_bad_arguments_are_refused(kwargs, match):
     with pytest.raises(ValueError, match=match):
         gibbs_sample(rng=np.random.default_rng(0), **kwargs)
+
+
+def test_polish_climbs_to_a_mode_without_the_sweeps_stray_singletons():
+    """Two clear groups with weak, broad likelihoods: samples keep seating a few observations alone; the
+    polished mode has the two groups, its joint is at least the best sample's and a local maximum."""
+    rng = np.random.default_rng(5)
+    L = np.full((300, 40), -3.0) + rng.normal(0, 0.5, (300, 40))
+    L[:150, 0] += 3.0
+    L[150:, 1] += 3.0
+    raw = gibbs_sample(L, rng=np.random.default_rng(0), eta=5.0, sweeps=30)
+    polished = gibbs_sample(L, rng=np.random.default_rng(0), eta=5.0, sweeps=30, polish=10)
+    assert raw.n_partitions > 2 and polished.sampled_partitions == raw.n_partitions
+    assert polished.n_partitions == 2 and sorted(polished.subgoals.tolist()) == [0, 1]
+    assert polished.log_posterior >= raw.log_posterior
+    assert polished.log_posterior == pytest.approx(log_joint(polished.labels, polished.subgoals, L, 5.0))
+    # a local maximum: moving any one observation to the other partition lowers the joint
+    for i in range(0, 300, 37):
+        moved = polished.labels.copy()
+        moved[i] = 1 - moved[i]
+        assert log_joint(moved, polished.subgoals, L, 5.0) < polished.log_posterior
