@@ -4,11 +4,16 @@ Runs the fixed evaluation set of :mod:`groundstation.ingest.handheld`
 (``EVALUATION_SEEDS``, never tuned on; tuning used seeds 0-199 of ``TUNING_SEEDS``)
 with the default settings, on ``--workers`` processes, and scores each run with
 :mod:`groundstation.learning.quality`: exact subgoal count (after the default
-post-processing and from the raw posterior mode), position and roll error of
-the matched subgoals, visit-sequence exactness and similarity. Also learns the
+post-processing, ``exact_count_rate``; from the raw posterior mode,
+``raw_count_rate``; and from the best sample before the polishing climb,
+``sampled_count_rate``), position and roll error of the matched subgoals,
+visit-sequence exactness and similarity. Also learns the
 three ``missions/`` demonstrations (raw-mode partitions), and sweeps ``alpha``
 and ``eta`` on the first ``--sweep-seeds`` evaluation demonstrations (the
 action errors are computed once per demonstration; only the sampler reruns).
+
+``--evidence [SEED]`` instead prints the log-likelihood comparison on banked
+transit behind the model change (docs/learning.md), before and after it.
 
 Usage: ``python benchmarks/bench_quality.py [--seeds 1000000:1000240] [--workers 2] [--sweep-seeds 80]``
 Prints one JSON object; writes ``benchmarks/results/quality_eval.json``,
@@ -63,11 +68,101 @@ def run_seed(seed: int, sweep: bool) -> dict:
 
     out = {"seed": seed, "observations": demo.n, "learn_s": elapsed, "families": demo_truth.families,
            **score(result)}
+    out["sampled_count_ok"] = result.posterior.sampled_partitions == out["expected"]
     if sweep:
         out["sweep"] = {f"{a:g},{e:g}": score(learn_from_distances(demo, dist, replace(settings, alpha=a, eta=e),
                                                                    reuse=True))
                         for a in SWEEP_ALPHA for e in SWEEP_ETA}
     return out
+
+
+EVIDENCE_MODELS = {"before": {"alpha": 12.0, "eta": 1.0, "cross_track": 1.0, "roll": 1.0},
+                   "after": None}
+"""The likelihood before issue 10 (equal weights, alpha 12, eta 1) and the defaults."""
+
+
+def _component_errors(spec, pose, vel, goal, scales) -> np.ndarray:
+    """(along, across, roll) parts of the normalised squared action error of one pair, unweighted."""
+    from groundstation.learning.controller import DIRECTION_SOFTENING_M, controller_action
+
+    a_cl = controller_action(spec, pose, vel, goal, scales)
+    d = goal[:2] - pose[:2]
+    u = d / np.sqrt(d @ d + DIRECTION_SOFTENING_M**2)
+    e = (vel[:2] - a_cl[:2]) / scales.speed_m_s
+    along = float(e @ u)
+    across = e - along * u
+    return np.array([along**2, float(across @ across), ((vel[2] - a_cl[2]) / scales.turn_rad_s) ** 2])
+
+
+def evidence(seed: int) -> dict:
+    """Why banked transit was explained by extra subgoals: for every transit observation of a banked
+    demonstration, the log-likelihood gap between the best off-station candidate and the next station's,
+    split into its parts, before and after the change of model; and the learned counts of both."""
+    from dataclasses import replace
+
+    from groundstation.ingest.demonstration import RawSamples, resample
+    from groundstation.ingest.handheld import generate
+    from groundstation.learning.controller import ControllerSpec, ErrorWeights
+    from groundstation.learning.pipeline import LearnSettings, action_distances, learn_from_distances
+
+    truth = generate(seed)
+    demo = resample(RawSamples(t_s=truth.samples[:, 0], pose=truth.samples[:, 1:4], vel=None, source=str(seed)))
+    stations = truth.task.stations
+    out: dict = {"seed": seed, "families": truth.families, "bank_max_deg": float(np.degrees(truth.person.bank_max_rad)),
+                 "expected_subgoals": truth.expected_subgoals}
+    heading = np.array([next((truth.task.visits[k] for k, (_, leave) in enumerate(truth.visit_times_s)
+                              if t <= leave), truth.task.visits[-1]) for t in demo.t_s])
+    for name, model in EVIDENCE_MODELS.items():
+        settings = LearnSettings()
+        if model is not None:
+            spec = ControllerSpec(weights=ErrorWeights(cross_track=model["cross_track"], roll=model["roll"]))
+            settings = replace(settings, alpha=model["alpha"], eta=model["eta"], controller=spec)
+        dist = action_distances(demo, settings)
+        cand = dist.candidates.pose
+        off = np.min(np.hypot(cand[:, None, 0] - stations[None, :, 0], cand[:, None, 1] - stations[None, :, 1]),
+                     axis=1) > 0.1
+        near_station = np.array([int(np.argmin(np.hypot(cand[:, 0] - st[0], cand[:, 1] - st[1]))) for st in stations])
+        speed = np.hypot(demo.vel[:, 0], demo.vel[:, 1])
+        dist_st = np.min(np.hypot(demo.pose[:, None, 0] - stations[None, :, 0],
+                                  demo.pose[:, None, 1] - stations[None, :, 1]), axis=1)
+        transit = np.flatnonzero((speed > 0.2) & (dist_st > 0.15))
+        alpha = settings.effective_alpha
+        w = np.array([1.0, settings.controller.weights.cross_track, settings.controller.weights.roll])
+        gaps, parts = [], []
+        for i in transit:
+            g_next = near_station[heading[i]]
+            row = -alpha * dist.sq_dist[i]
+            g_off = int(np.flatnonzero(off)[np.argmax(row[off])])
+            gaps.append(row[g_off] - row[g_next])
+            parts.append(alpha * w * (_component_errors(settings.controller, demo.pose[i], demo.vel[i], cand[g_next],
+                                                        dist.scales)
+                                      - _component_errors(settings.controller, demo.pose[i], demo.vel[i], cand[g_off],
+                                                          dist.scales)))
+        gaps, parts = np.array(gaps), np.array(parts)
+        res = learn_from_distances(demo, dist, settings, reuse=True)
+        out[name] = {
+            "alpha": alpha, "eta": settings.eta, "weights": {"cross_track": float(w[1]), "roll": float(w[2])},
+            "transit_observations": int(transit.size),
+            "off_station_better_by_5_nats": float(np.mean(gaps > 5.0)),
+            "median_gap_nats": float(np.median(gaps)),
+            "mean_gap_parts_nats": {"along": float(parts[:, 0].mean()), "across": float(parts[:, 1].mean()),
+                                    "roll": float(parts[:, 2].mean())},
+            "raw_partitions": res.posterior.n_partitions, "subgoals": len(res.result.subgoals),
+        }
+    return out
+
+
+def first_banked_seed() -> int:
+    """First tuning seed whose demonstrator banks with velocity by 8 deg or more, stations level."""
+    from groundstation.ingest.handheld import TUNING_SEEDS, generate
+
+    for seed in TUNING_SEEDS:
+        d = generate(seed)
+        fam = d.families
+        if fam["bank"] == "velocity" and d.person.bank_max_rad >= np.radians(8) and fam["roll"] == "level" and (
+                fam["pass_through"] == "no" and fam["profile"] == "minjerk"):
+            return seed
+    raise RuntimeError("no banked demonstration among the tuning seeds")
 
 
 def missions_raw() -> dict:
@@ -151,7 +246,13 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--sweep-seeds", type=int, default=80)
     parser.add_argument("--no-write", action="store_true", help="do not write benchmarks/results/")
+    parser.add_argument("--evidence", type=int, metavar="SEED", nargs="?", const=-1,
+                        help="print the banked-transit log-likelihood evidence for SEED (default: the first tuning "
+                             "seed with a level, velocity-banked demonstration) and exit")
     args = parser.parse_args()
+    if args.evidence is not None:
+        print(json.dumps(evidence(args.evidence if args.evidence >= 0 else first_banked_seed())))
+        return
     lo, hi = (int(x) for x in args.seeds.split(":"))
     seeds = list(range(lo, hi))
     t0 = time.perf_counter()
@@ -168,6 +269,7 @@ def main() -> None:
         "defaults": {"alpha": pipeline.DEFAULT_ALPHA["proportional"], "eta": pipeline.DEFAULT_ETA,
                      "sweeps": pipeline.DEFAULT_SWEEPS, "split_merge": pipeline.DEFAULT_SPLIT_MERGE},
         **summarise(runs),
+        "sampled_count_rate": sum(r["sampled_count_ok"] for r in runs) / len(runs),
         "missions_raw": mission_counts,
         "learn_s": {"median": statistics.median(learn_s), "max": max(learn_s)},
         "failures": listed,

@@ -16,20 +16,25 @@ import time
 
 import numpy as np
 
-from groundstation.learning.controller import ActionScales, ProportionalGains
+from groundstation.learning.controller import DIRECTION_SOFTENING_M, ActionScales, ErrorWeights, ProportionalGains
 
 
 def eq10_sq_dist_all_pairs(pose: np.ndarray, vel: np.ndarray, scales: ActionScales,
-                           gains: ProportionalGains = ProportionalGains()) -> np.ndarray:
-    """Normalised ||a_i - a_CL(s_i, s_k)||^2 for every pair of observations, (N, N)."""
+                           gains: ProportionalGains = ProportionalGains(),
+                           weights: ErrorWeights = ErrorWeights()) -> np.ndarray:
+    """Weighted, normalised ||a_i - a_CL(s_i, s_k)||^2 for every pair of observations, (N, N)."""
     d = pose[None, :, :2] - pose[:, None, :2]
     dist = np.sqrt(np.sum(d**2, axis=2) + 1e-18)
     v = d * np.minimum(gains.position_gain_1_s, scales.speed_m_s / dist)[:, :, None]
     e = (pose[None, :, 2] - pose[:, None, 2] + math.pi) % (2 * math.pi) - math.pi
-    w = np.clip(gains.roll_gain_1_s * e, -scales.turn_rad_s, scales.turn_rad_s)
-    return (((vel[:, None, 0] - v[:, :, 0]) / scales.speed_m_s) ** 2
-            + ((vel[:, None, 1] - v[:, :, 1]) / scales.speed_m_s) ** 2
-            + ((vel[:, None, 2] - w) / scales.turn_rad_s) ** 2)
+    limit = gains.roll_rate_limit * scales.turn_rad_s
+    w = np.clip(gains.roll_gain_1_s * e, -limit, limit)
+    u = d / np.sqrt(np.sum(d**2, axis=2) + DIRECTION_SOFTENING_M**2)[:, :, None]
+    err = (vel[:, None, :2] - v) / scales.speed_m_s
+    along = np.sum(err * u, axis=2)
+    across = err - along[:, :, None] * u
+    return (along**2 + weights.cross_track * np.sum(across**2, axis=2)
+            + weights.roll * ((vel[:, None, 2] - w) / scales.turn_rad_s) ** 2)
 
 
 def gibbs_reference(loglik: np.ndarray, eta: float, sweeps: int, rng: np.random.Generator) -> tuple[np.ndarray, dict]:

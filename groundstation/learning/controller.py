@@ -52,7 +52,7 @@ from vehicle_sim.model import planar as vm
 from vehicle_sim.model.angles import wrap_angle_sx
 
 CONTROLLERS = ("proportional", "lqr")
-N_PARAMS = 6
+N_PARAMS = 7
 """Length of the controllers' parameter vector ``p`` (:meth:`ControllerSpec.parameters`)."""
 
 
@@ -79,6 +79,8 @@ class ProportionalGains:
 
     position_gain_1_s: float = 4.0
     roll_gain_1_s: float = 3.0
+    roll_rate_limit: float = 1.0
+    """The commanded roll rate saturates at this multiple of the demonstration's turn-rate scale."""
 
 
 @dataclass(frozen=True)
@@ -111,7 +113,7 @@ class LqrSettings:
 def _weighted_sq_error(s: ca.SX, a_obs: ca.SX, g: ca.SX, a_cl: ca.SX, p: ca.SX) -> ca.SX:
     """Normalised, weighted ``||a_obs - a_cl||^2``: along + cross-track translation, then roll.
 
-    ``p = (k_pos, k_roll, speed, turn, w_cross, w_roll)``.
+    ``p = (k_pos, k_roll, speed, turn, w_cross, w_roll, roll_limit)``.
     """
     d = g[:2] - s[:2]
     u = d / ca.sqrt(ca.sumsqr(d) + DIRECTION_SOFTENING_M**2)
@@ -123,7 +125,7 @@ def _weighted_sq_error(s: ca.SX, a_obs: ca.SX, g: ca.SX, a_cl: ca.SX, p: ca.SX) 
 
 @lru_cache(maxsize=4)
 def proportional_functions() -> tuple[ca.Function, ca.Function]:
-    """``(action(s, v, g, p), pair(s, a, g, p))`` with ``p = (k_pos, k_roll, speed, turn, w_cross, w_roll)``."""
+    """``(action(s, v, g, p), pair(s, a, g, p))`` with ``p = (k_pos, k_roll, speed, turn, w_cross, w_roll, roll_limit)``."""
     s = ca.SX.sym("s", 3)
     v0 = ca.SX.sym("v", 3)
     g = ca.SX.sym("g", 3)
@@ -133,7 +135,7 @@ def proportional_functions() -> tuple[ca.Function, ca.Function]:
     d = g[:2] - s[:2]
     dist = ca.sqrt(ca.sumsqr(d) + 1e-18)
     v = d * ca.fmin(k_pos, speed / dist)
-    omega = ca.fmin(ca.fmax(k_roll * wrap_angle_sx(g[2] - s[2]), -turn), turn)
+    omega = ca.fmin(ca.fmax(k_roll * wrap_angle_sx(g[2] - s[2]), -p[6] * turn), p[6] * turn)
     a_cl = ca.vertcat(v, omega)
     action = ca.Function("p_action", [s, v0, g, p], [a_cl], ["s", "v", "g", "p"], ["a_cl"])
     pair = ca.Function("p_pair", [s, a, g, p], [_weighted_sq_error(s, a, g, a_cl, p)], ["s", "a", "g", "p"], ["d2"])
@@ -172,7 +174,7 @@ def lqr_gain(inverted: bool, settings: LqrSettings, params: vm.VehicleParams) ->
 def lqr_functions(
     settings: LqrSettings = LqrSettings(), params: vm.VehicleParams = vm.DEFAULT_PARAMS
 ) -> tuple[ca.Function, ca.Function]:
-    """``(action(s, v, g, p), pair(s, a, g, p))`` with ``p = (unused, k_roll, speed, turn, w_cross, w_roll)``."""
+    """``(action(s, v, g, p), pair(s, a, g, p))`` with ``p = (unused, k_roll, speed, turn, w_cross, w_roll, roll_limit)``."""
     s = ca.SX.sym("s", 3)
     g = ca.SX.sym("g", 3)
     a = ca.SX.sym("a", 3)
@@ -208,7 +210,7 @@ def lqr_functions(
         x = vm.rk4_expr(x, u, params, dt)
     # A hand-carried demonstration does not tilt to accelerate as the vehicle must, so the
     # roll rate the model needs for translation is not compared; roll follows eq. 10.
-    omega = ca.fmin(ca.fmax(p[1] * wrap_angle_sx(g[2] - s[2]), -p[3]), p[3])
+    omega = ca.fmin(ca.fmax(p[1] * wrap_angle_sx(g[2] - s[2]), -p[6] * p[3]), p[6] * p[3])
     a_cl = ca.vertcat(x[vm.IVY], x[vm.IVZ], omega)
     action = ca.Function("l_action", [s, a, g, p], [a_cl], ["s", "v", "g", "p"], ["a_cl"])
     pair = ca.Function("l_pair", [s, a, g, p], [_weighted_sq_error(s, a, g, a_cl, p)], ["s", "a", "g", "p"], ["d2"])
@@ -237,7 +239,8 @@ class ControllerSpec:
     def parameters(self, scales: ActionScales) -> np.ndarray:
         """Numeric parameter vector ``p`` for the CasADi functions."""
         return np.array([self.gains.position_gain_1_s, self.gains.roll_gain_1_s, scales.speed_m_s,
-                         scales.turn_rad_s, self.weights.cross_track, self.weights.roll])
+                         scales.turn_rad_s, self.weights.cross_track, self.weights.roll,
+                         self.gains.roll_rate_limit])
 
 
 @lru_cache(maxsize=8)
