@@ -1,13 +1,16 @@
 """MAVLink link from the ground station to one vehicle: connection, discovery, 1 Hz GCS heartbeat, a receiver
 thread that records every packet (both directions) to a tlog and fans messages out to subscriptions, commands
-with COMMAND_ACK and retries, parameters and home position. Nothing here depends on a particular vehicle.
+with COMMAND_ACK and retries, parameters and home position, optional MAVLink 2 signing, and re-opening the
+connection after a drop (:meth:`Link.reopen`). Nothing here depends on a particular vehicle.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import queue
+import select
 import socket
 import struct
 import threading
@@ -17,16 +20,11 @@ from dataclasses import dataclass
 from types import TracebackType
 from typing import Any
 
-os.environ["MAVLINK20"] = "1"  # must precede the first import of pymavlink.mavutil: MAVLink 2 framing
-
-from pymavlink import mavutil  # noqa: E402
-
-from groundstation.mavlink.tlog import TlogWriter  # noqa: E402
-from vehicle_sim.model.geodesy import Home  # noqa: E402
-
-mavutil.set_dialect("ardupilotmega")
-mavlink = mavutil.mavlink
-"""The pymavlink ardupilotmega MAVLink 2 dialect module used for every message we build."""
+from groundstation.mavlink import signing as sign
+from groundstation.mavlink.dialect import enum_name, mavlink, mavutil
+from groundstation.mavlink.telemetry import is_vehicle_heartbeat, known_modes, mode_number
+from groundstation.mavlink.tlog import TlogWriter
+from vehicle_sim.model.geodesy import Home
 
 GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = mavlink.MAV_COMP_ID_MISSIONPLANNER  # 190
@@ -67,10 +65,8 @@ class ParamError(LinkError):
     """A parameter could not be read or set."""
 
 
-def enum_name(enum: str, value: int) -> str:
-    """Name of a MAVLink enum value (e.g. MAV_RESULT 3 -> 'MAV_RESULT_UNSUPPORTED'), or the number."""
-    entry = mavlink.enums.get(enum, {}).get(value)
-    return entry.name if entry is not None else f"{enum}_{value}"
+class HomeUnavailable(LinkTimeout):
+    """The vehicle gave no HOME_POSITION by any of the ways asked; the message lists what was tried."""
 
 
 def parse_connection(url: str) -> tuple[str, int]:
@@ -126,6 +122,9 @@ class Vehicle:
     component_id: int
     mav_type: int
     autopilot: int
+    address: tuple[str, int] | None = None
+    """The UDP address its heartbeat came from (None on serial and TCP links): packets claiming its ids from
+    anywhere else are dropped."""
 
     @property
     def is_ardupilot(self) -> bool:
@@ -136,18 +135,6 @@ class Vehicle:
     def is_px4(self) -> bool:
         """PX4 conventions apply (main/sub custom modes, bytewise integer params)."""
         return self.autopilot == mavlink.MAV_AUTOPILOT_PX4
-
-
-def is_vehicle_heartbeat(msg: Any) -> bool:
-    """True for a HEARTBEAT from a vehicle (not a GCS, gimbal, ADS-B or onboard computer, autopilot valid)."""
-    if msg.get_type() != "HEARTBEAT" or msg.get_srcSystem() == 0:
-        return False
-    if msg.get_srcComponent() == mavlink.MAV_COMP_ID_GIMBAL:
-        return False
-    if msg.type in (mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_GIMBAL, mavlink.MAV_TYPE_ADSB,
-                    mavlink.MAV_TYPE_ONBOARD_CONTROLLER):
-        return False
-    return msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID
 
 
 class Subscription:
@@ -192,25 +179,27 @@ class Subscription:
         self.close()
 
 
+REBIND_AFTER_S = 3.0
+"""Silence from the vehicle's address after which its heartbeat from a new address is believed."""
+MAX_SOURCES = 64
+"""Heartbeats of at most this many (sysid, compid) sources are kept for discovery (a flood of spoofed sources
+must not grow memory without bound)."""
+
+
 class Link:
     """One MAVLink connection (sysid 255, compid 190, MAVLink 2, ardupilotmega) to one vehicle."""
 
     def __init__(self, url: str, *, tlog: TlogWriter | None = None, source_system: int = GCS_SYSTEM_ID,
-                 source_component: int = GCS_COMPONENT_ID, heartbeat_hz: float = 1.0) -> None:
-        device, baud = parse_connection(url)
+                 source_component: int = GCS_COMPONENT_ID, heartbeat_hz: float = 1.0,
+                 signing: sign.SigningConfig | None = None) -> None:
+        self._device, self._baud = parse_connection(url)
         self.url = url
         self.tlog = tlog
-        try:
-            self._conn = mavutil.mavlink_connection(device, baud=baud, source_system=source_system,
-                                                    source_component=source_component, dialect="ardupilotmega",
-                                                    autoreconnect=False, retries=1)
-        except Exception as exc:  # pymavlink raises OSError, serial.SerialException, ValueError...
-            raise LinkError(f"cannot open {url}: {exc}") from None
-        _enlarge_receive_buffer(self._conn)
         self.source_system = source_system
         self.source_component = source_component
-        self._conn.mav.set_send_callback(self._on_sent)
+        self.signing = signing
         self._send_lock = threading.Lock()
+        self._conn = self._open()
         self._subs_lock = threading.Lock()
         self._subs: list[Subscription] = []
         self._heartbeats: dict[tuple[int, int], Any] = {}
@@ -219,7 +208,18 @@ class Link:
         self.rx_packets = 0
         self.rx_from_vehicle = 0
         """Packets received from the discovered vehicle (a liveness counter for retry logic)."""
+        self.last_vehicle_rx_s = time.monotonic()
+        """Monotonic time of the last packet from the vehicle (of discovery, before any)."""
         self.tx_packets = 0
+        self.rx_bad = 0
+        """Datagrams or frames that were not valid MAVLink (bad CRC, truncated, bad or missing signature)."""
+        self.rx_spoofed = 0
+        """Packets with the vehicle's ids from another address (dropped)."""
+        self.rx_errors = 0
+        """Exceptions the receiver thread caught (port errors; a hostile packet that raised would count here)."""
+        self.last_rx_error: str | None = None
+        self.reopens = 0
+        """How often the connection was re-opened after a drop."""
         self._closed = False
         self._stop = threading.Event()
         self._rx_thread = threading.Thread(target=self._rx_loop, name=f"mavlink-rx {url}", daemon=True)
@@ -229,6 +229,19 @@ class Link:
             self._hb_thread = threading.Thread(target=self._heartbeat_loop, args=(1.0 / heartbeat_hz,),
                                                name=f"mavlink-hb {url}", daemon=True)
             self._hb_thread.start()
+
+    def _open(self) -> Any:
+        try:
+            conn = mavutil.mavlink_connection(self._device, baud=self._baud, source_system=self.source_system,
+                                              source_component=self.source_component, dialect="ardupilotmega",
+                                              autoreconnect=False, retries=1)
+        except Exception as exc:  # pymavlink raises OSError, serial.SerialException, ValueError...
+            raise LinkError(f"cannot open {self.url}: {exc}") from None
+        _enlarge_receive_buffer(conn)
+        conn.mav.set_send_callback(self._on_sent)
+        if self.signing is not None:
+            sign.apply(conn.mav, self.signing)
+        return conn
 
     # ------------------------------------------------------------------------------------------ lifecycle
 
@@ -243,6 +256,26 @@ class Link:
             link.close()
             raise
         return link
+
+    def reopen(self) -> None:
+        """Close and re-open the connection (same URL, same signing streams, same targets), for a link that went
+        silent: a TCP peer that dropped us, a serial adapter that came back, a UDP socket in an error state.
+        LinkError if it cannot be opened now (the old connection stays closed; try again later)."""
+        with self._send_lock:
+            if self._closed:
+                raise LinkError(f"link {self.url} is closed")
+            old = self._conn
+            try:
+                old.close()
+            except Exception:  # noqa: BLE001 - a dead port may fail to close; the new one matters
+                pass
+            new = self._open()
+            new.mav.seq = old.mav.seq
+            if self.signing is not None:
+                new.mav.signing = old.mav.signing  # keeps the replay protection of the streams seen so far
+            new.target_system, new.target_component = old.target_system, old.target_component
+            self._conn = new
+            self.reopens += 1
 
     def close(self) -> None:
         """Stop the threads and close the connection (the tlog stays open: its owner closes it)."""
@@ -274,49 +307,105 @@ class Link:
         return self._conn.mav
 
     def send(self, msg: Any) -> None:
-        """Send one message (thread-safe); it is recorded in the tlog."""
+        """Send one message (thread-safe, signed if signing is on); it is recorded in the tlog."""
         with self._send_lock:
             if self._closed:
                 raise LinkError(f"link {self.url} is closed")
+            if self.signing is not None:
+                sign.advance(self._conn.mav, self.signing)
             self._conn.mav.send(msg)
             self.tx_packets += 1
+
+    def signing_stats(self) -> dict[str, int] | None:
+        """Counters of received signed / rejected packets (None when signing is off)."""
+        return None if self.signing is None else sign.stats(self._conn.mav)
 
     def _on_sent(self, msg: Any) -> None:
         if self.tlog is not None:
             self.tlog.write(bytes(msg.get_msgbuf()))
 
     def _rx_loop(self) -> None:
-        conn = self._conn
         while not self._stop.is_set():
+            conn = self._conn
             try:
+                if isinstance(conn, mavutil.mavudp):
+                    self._receive_datagram(conn)
+                    continue
                 msg = conn.recv_msg()
                 if msg is None:
                     conn.select(0.05)
                     continue
-            except Exception:  # noqa: BLE001 - a port error must not kill the receiver silently mid-flight
+                self._on_received(msg, None)
+            except Exception as exc:  # noqa: BLE001 - a port error or a hostile packet must never stop the receiver
                 if self._stop.is_set():
                     return
-                time.sleep(0.05)
-                continue
-            self._on_received(msg)
+                self.rx_errors += 1
+                self.last_rx_error = f"{type(exc).__name__}: {exc}"
+                time.sleep(0.01)
 
-    def _on_received(self, msg: Any) -> None:
-        if msg.get_type() == "BAD_DATA":
+    def _receive_datagram(self, conn: Any) -> None:
+        """One UDP datagram, parsed on its own: a truncated or garbled frame from one sender is dropped with its
+        datagram instead of corrupting the next sender's packet, and every message keeps its sender address."""
+        sock: socket.socket = conn.port
+        if not select.select([sock], [], [], 0.05)[0]:
             return
+        try:
+            data, address = sock.recvfrom(65535)
+        except (BlockingIOError, ConnectionRefusedError):
+            return  # nothing after all, or an ICMP "port unreachable" for one of our sends
+        mav = conn.mav
+        messages = mav.parse_buffer(data) or []
+        if mav.buf_len():  # an incomplete frame at the datagram's end: drop it (pymavlink would keep it)
+            mav.buf, mav.buf_index, mav.expected_length = bytearray(), 0, mavlink.HEADER_LEN_V1 + 2
+        for msg in messages:
+            self._on_received(msg, address)
+
+    def _on_received(self, msg: Any, address: tuple[str, int] | None) -> None:
+        kind = msg.get_type()
+        if kind in ("BAD_DATA", "UNKNOWN"):
+            self.rx_bad += 1
+            return
+        source = (msg.get_srcSystem(), msg.get_srcComponent())
+        vehicle = self.vehicle
+        from_vehicle = vehicle is not None and source == (vehicle.system_id, vehicle.component_id)
+        if from_vehicle and not self._from_vehicle_address(msg, address):
+            self.rx_spoofed += 1
+            return
+        msg._link_address = address
         if self.tlog is not None:
             self.tlog.write(bytes(msg.get_msgbuf()))
         self.rx_packets += 1
-        source = (msg.get_srcSystem(), msg.get_srcComponent())
-        vehicle = self.vehicle
-        if vehicle is not None and source == (vehicle.system_id, vehicle.component_id):
+        if from_vehicle:
             self.rx_from_vehicle += 1
-            self._latest[msg.get_type()] = msg
-        if msg.get_type() == "HEARTBEAT":
+            self.last_vehicle_rx_s = time.monotonic()
+            self._latest[kind] = msg
+        if kind == "HEARTBEAT" and (source in self._heartbeats or len(self._heartbeats) < MAX_SOURCES):
             self._heartbeats[source] = msg
         with self._subs_lock:
             subs = list(self._subs)
         for sub in subs:
             sub.offer(msg)
+
+    def _from_vehicle_address(self, msg: Any, address: tuple[str, int] | None) -> bool:
+        """Whether a packet with the vehicle's ids really comes from the vehicle's UDP address. A vehicle that
+        moved (restarted on a new port) is followed when its HEARTBEAT arrives from the new address after
+        REBIND_AFTER_S of silence from the old one; anything else with its ids is a spoof, dropped."""
+        vehicle = self.vehicle
+        if address is None or vehicle is None or vehicle.address is None or address == vehicle.address:
+            return True
+        silent = time.monotonic() - self.last_vehicle_rx_s > REBIND_AFTER_S
+        if silent and msg.get_type() == "HEARTBEAT" and is_vehicle_heartbeat(msg):
+            self.vehicle = dataclasses.replace(vehicle, address=address)
+            self._direct_replies(address)
+            return True
+        return False
+
+    def _direct_replies(self, address: tuple[str, int] | None) -> None:
+        """A listening (udpin) link sends to the vehicle's address only, not to every sender pymavlink saw."""
+        conn = self._conn
+        if address is not None and isinstance(conn, mavutil.mavudp) and conn.udp_server:
+            conn.clients = {address}
+            conn.clients_last_alive = {address: time.time()}
 
     def _heartbeat_loop(self, period_s: float) -> None:
         while not self._stop.is_set():
@@ -405,7 +494,10 @@ class Link:
         chosen = chosen or fallback
         if chosen is None:
             raise LinkTimeout(f"no vehicle heartbeat on {self.url} within {timeout_s:g} s")
-        self.vehicle = Vehicle(chosen.get_srcSystem(), chosen.get_srcComponent(), chosen.type, chosen.autopilot)
+        address = getattr(chosen, "_link_address", None)
+        self.vehicle = Vehicle(chosen.get_srcSystem(), chosen.get_srcComponent(), chosen.type, chosen.autopilot,
+                               address)
+        self._direct_replies(address)
         self._latest["HEARTBEAT"] = chosen
         self._conn.target_system = self.vehicle.system_id
         self._conn.target_component = self.vehicle.component_id
@@ -414,8 +506,11 @@ class Link:
     # ------------------------------------------------------------------------------------------ commands
 
     def command_long(self, command: int, params: Sequence[float] = (), *, timeout_s: float = DEFAULT_TIMEOUT_S,
-                     retries: int = DEFAULT_RETRIES, in_progress_timeout_s: float = 10.0) -> Any:
-        """COMMAND_LONG until an ACCEPTED COMMAND_ACK (resent with confirmation+1 on timeout)."""
+                     retries: int = DEFAULT_RETRIES, in_progress_timeout_s: float = 10.0,
+                     answer_types: Iterable[str] = ()) -> Any:
+        """COMMAND_LONG until an ACCEPTED COMMAND_ACK (resent with confirmation+1 on timeout). A message of one of
+        ``answer_types`` (the reply a command asks for, which some vehicles send without an ACK) also ends the
+        wait and is returned instead of the ACK."""
         values = [float(p) for p in params] + [0.0] * (7 - len(params))
         if len(values) != 7:
             raise ValueError("COMMAND_LONG takes at most 7 params")
@@ -423,26 +518,16 @@ class Link:
         def build(attempt: int) -> Any:
             return self.mav.command_long_encode(self.target_system, self.target_component, command,
                                                 min(attempt, 255), *values)
-        return self._command(command, build, timeout_s, retries, in_progress_timeout_s)
-
-    def command_int(self, command: int, params: Sequence[float] = (), x: int = 0, y: int = 0, z: float = 0.0, *,
-                    frame: int = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, timeout_s: float = DEFAULT_TIMEOUT_S,
-                    retries: int = DEFAULT_RETRIES, in_progress_timeout_s: float = 10.0) -> Any:
-        """COMMAND_INT (params 1-4, x/y integers, z float) until an ACCEPTED COMMAND_ACK, with retries."""
-        values = [float(p) for p in params] + [0.0] * (4 - len(params))
-        if len(values) != 4:
-            raise ValueError("COMMAND_INT takes at most 4 params besides x, y, z")
-
-        def build(attempt: int) -> Any:
-            del attempt  # COMMAND_INT has no confirmation field
-            return self.mav.command_int_encode(self.target_system, self.target_component, frame, command, 0, 0,
-                                               *values, int(x), int(y), float(z))
-        return self._command(command, build, timeout_s, retries, in_progress_timeout_s)
+        return self._command(command, build, timeout_s, retries, in_progress_timeout_s, frozenset(answer_types))
 
     def _command(self, command: int, build: Callable[[int], Any], timeout_s: float, retries: int,
-                 in_progress_timeout_s: float) -> Any:
+                 in_progress_timeout_s: float, answer_types: frozenset[str]) -> Any:
         name = enum_name("MAV_CMD", command)
-        with self.subscribe({"COMMAND_ACK"}, predicate=lambda m: m.command == command) as sub:
+
+        def relevant(msg: Any) -> bool:
+            return msg.get_type() != "COMMAND_ACK" or msg.command == command
+
+        with self.subscribe({"COMMAND_ACK", *answer_types}, predicate=relevant) as sub:
             for attempt in range(retries + 1):
                 self.send(build(attempt))
                 deadline = time.monotonic() + timeout_s
@@ -450,6 +535,8 @@ class Link:
                     ack = sub.get(deadline - time.monotonic())
                     if ack is None:
                         break
+                    if ack.get_type() in answer_types:
+                        return ack
                     if not self.is_for_us(ack):
                         continue
                     if ack.result == mavlink.MAV_RESULT_IN_PROGRESS:
@@ -467,11 +554,11 @@ class Link:
             return mode
         if self.vehicle is None:
             raise LinkError("mode names need a discovered vehicle")
-        mapping = mavutil.mode_mapping_byname(self.vehicle.mav_type) or {}
-        if mode.upper() not in mapping:
-            known = ", ".join(sorted(mapping)) or "none"
+        number = mode_number(self.vehicle.mav_type, mode)
+        if number is None:
+            known = ", ".join(known_modes(self.vehicle.mav_type)) or "none"
             raise LinkError(f"unknown mode '{mode}' for vehicle type {self.vehicle.mav_type} (known: {known})")
-        return int(mapping[mode.upper()])
+        return number
 
     def set_mode(self, mode: str | int, *, confirm_timeout_s: float | None = None) -> None:
         """MAV_CMD_DO_SET_MODE (ArduPilot: custom mode number; PX4: main/sub mode); optionally wait for the
@@ -578,27 +665,43 @@ class Link:
                     return self._param_value(msg)
         raise ParamError(f"parameter {name}: set not acknowledged after {retries + 1} attempts")
 
-    def request_message(self, msg_id: int, msg_type: str, *, timeout_s: float = DEFAULT_TIMEOUT_S,
-                        retries: int = DEFAULT_RETRIES) -> Any:
-        """MAV_CMD_REQUEST_MESSAGE and wait for the message itself (which may arrive before the ACK)."""
-        with self.subscribe({msg_type}) as sub:
-            self.command_long(mavlink.MAV_CMD_REQUEST_MESSAGE, (msg_id,), timeout_s=timeout_s, retries=retries)
-            msg = sub.get(timeout_s)
-        if msg is None:
-            raise LinkTimeout(f"{msg_type} requested but not received within {timeout_s:g} s")
-        return msg
+    def request_home(self, *, timeout_s: float = DEFAULT_TIMEOUT_S, retries: int = 2,
+                     stream_wait_s: float = 3.0) -> Home:
+        """The vehicle's home from HOME_POSITION, asked for the ways vehicles answer: MAV_CMD_REQUEST_MESSAGE, then
+        MAV_CMD_GET_HOME_POSITION (older autopilots), then waiting ``stream_wait_s`` for a streamed one. A reply
+        to any of them ends the search. HomeUnavailable, naming each attempt's outcome, if none comes."""
+        tried: list[str] = []
+        with self.subscribe({"HOME_POSITION"}, predicate=_plausible_home) as sub:
+            for command, params in ((mavlink.MAV_CMD_REQUEST_MESSAGE, (mavlink.MAVLINK_MSG_ID_HOME_POSITION,)),
+                                    (mavlink.MAV_CMD_GET_HOME_POSITION, ())):
+                name = enum_name("MAV_CMD", command)
+                try:
+                    self.command_long(command, params, timeout_s=timeout_s, retries=retries,
+                                      answer_types={"HOME_POSITION"})
+                except CommandFailed as exc:
+                    tried.append(f"{name} refused ({enum_name('MAV_RESULT', exc.result)})")
+                    continue
+                except LinkTimeout:
+                    tried.append(f"{name} unanswered after {retries + 1} attempts")
+                    continue
+                msg = sub.get(timeout_s)
+                if msg is not None:
+                    return _home_of(msg)
+                tried.append(f"{name} accepted but no HOME_POSITION followed")
+            msg = sub.get(stream_wait_s)
+        if msg is not None:
+            return _home_of(msg)
+        raise HomeUnavailable("no HOME_POSITION from the vehicle: " + "; ".join(tried)
+                              + f"; none streamed within {stream_wait_s:g} s")
 
-    def request_home(self, *, timeout_s: float = DEFAULT_TIMEOUT_S, retries: int = DEFAULT_RETRIES) -> Home:
-        """The vehicle's home (HOME_POSITION via REQUEST_MESSAGE, falling back to MAV_CMD_GET_HOME_POSITION)."""
-        with self.subscribe({"HOME_POSITION"}) as sub:
-            try:
-                self.command_long(mavlink.MAV_CMD_REQUEST_MESSAGE, (mavlink.MAVLINK_MSG_ID_HOME_POSITION,),
-                                  timeout_s=timeout_s, retries=retries)
-            except CommandFailed as exc:
-                if exc.result not in (mavlink.MAV_RESULT_UNSUPPORTED, mavlink.MAV_RESULT_DENIED):
-                    raise
-                self.command_long(mavlink.MAV_CMD_GET_HOME_POSITION, timeout_s=timeout_s, retries=retries)
-            msg = sub.get(timeout_s)
-        if msg is None:
-            raise LinkTimeout(f"HOME_POSITION not received within {timeout_s:g} s of the request")
-        return Home(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
+
+def _plausible_home(msg: Any) -> bool:
+    try:
+        _home_of(msg)
+    except ValueError:
+        return False
+    return True
+
+
+def _home_of(msg: Any) -> Home:
+    return Home(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)

@@ -60,20 +60,43 @@ class TlogWriter:
 
 
 def read_tlog(path: str | os.PathLike[str]) -> Iterator[tuple[float, Any]]:
-    """Yield (t_s, message) for every decodable record of a tlog, skipping corrupt data (pymavlink's reader)."""
-    os.environ.setdefault("MAVLINK20", "1")
-    from pymavlink import mavutil
+    """Yield (t_s, message) for every decodable record of a tlog, skipping corrupt data.
+
+    Reads with pymavlink's sequential log reader (robust parsing: it resynchronises after garbage). Its
+    memory-mapped reader, which ``mavlink_connection`` would pick, fails on some corrupt files; and a reader error
+    on a damaged tail ends the log there instead of escaping as a traceback."""
+    from groundstation.mavlink.dialect import mavutil
 
     if not Path(path).is_file():
         raise FileNotFoundError(f"{path}: no such tlog")
-    log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega", robust_parsing=True)
+    log = mavutil.mavlogfile(str(path), robust_parsing=True)
     try:
         while True:
-            msg = log.recv_msg()
+            try:
+                msg = log.recv_msg()
+            except Exception:  # noqa: BLE001 - pymavlink on a damaged record: the readable part is the log
+                return
             if msg is None:
-                break
+                return
             if msg.get_type() == "BAD_DATA":
                 continue
             yield float(msg._timestamp), msg
     finally:
         log.close()
+
+
+def write_note(tlog: TlogWriter, text: str, *, system: int, component: int, text_id: int) -> int:
+    """Record ``text`` in the log as a long STATUSTEXT from (system, component), chunked per MAVLink 2 (``id``,
+    ``chunk_seq``, the last chunk shorter than 50 characters). The note is for the log only: it is never sent on a
+    link. Returns the number of chunks written."""
+    from groundstation.mavlink.dialect import mavlink
+
+    packer = mavlink.MAVLink(None, srcSystem=system, srcComponent=component)
+    data = text.encode("utf-8")
+    chunks = [data[i:i + 50] for i in range(0, len(data), 50)]
+    if not chunks or len(chunks[-1]) == 50:
+        chunks.append(b"")  # the spec's end marker: a chunk with a NUL in it
+    for seq, chunk in enumerate(chunks):
+        msg = mavlink.MAVLink_statustext_message(mavlink.MAV_SEVERITY_INFO, chunk, text_id, seq)
+        tlog.write(bytes(msg.pack(packer)))
+    return len(chunks)
