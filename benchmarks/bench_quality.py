@@ -218,6 +218,8 @@ def plot_sweep(table: dict, path: Path) -> None:
         for j, eta in enumerate(table["eta"]):
             ax.plot(table["alpha"], [row[j] for row in table[key]], marker="o", label=f"eta {eta:g}")
         ax.set_xscale("log")
+        ax.set_xticks(table["alpha"], [f"{a:g}" for a in table["alpha"]])
+        ax.minorticks_off()
         ax.set_xlabel("alpha")
         ax.set_title(title)
         ax.grid(True, alpha=0.3)

@@ -149,62 +149,20 @@ def gibbs_sample(
     just seated alone, which the mode would not. ``progress(sweep, partitions,
     log_posterior)`` is called after every block of sweeps, for progress display.
     """
-    if eta <= 0:
-        raise ValueError(f"eta must be positive, got {eta}")
-    if sweeps < 1:
-        raise ValueError(f"sweeps must be at least 1, got {sweeps}")
-    if split_merge < 0 or polish < 0:
-        raise ValueError(f"split_merge and polish must be non-negative, got {split_merge}, {polish}")
-    L = np.ascontiguousarray(loglik, dtype=np.float64)
-    if L.ndim != 2 or L.shape[0] < 1 or L.shape[1] < 1:
-        raise ValueError(f"loglik must be a non-empty (N, G) matrix, got shape {L.shape}")
-    if not np.all(np.isfinite(L)):
-        raise ValueError("loglik must be finite")
-    from bnirl.sweeps import run_block  # numba: imported where it is used
-
+    L = _checked(loglik, eta, sweeps, split_merge, polish)
     n, g = L.shape
     lp = _log_prior_or_uniform(log_prior, g)
-    # Per-row likelihoods relative to the row maximum, so the reassignment step needs no exp/log:
-    # weight of partition j = n_{-i,j} * E[i, g_j]; of a new one = eta * sum_g P(g) E[i, g].
-    rowmax = L.max(axis=1)
-    E = np.subtract(L, rowmax[:, None])
-    np.exp(E, out=E)
-    marg_new = eta * (E @ np.exp(lp))
-    data = (L, E, lp, marg_new, rowmax, math.log(eta), math.lgamma(eta) - math.lgamma(eta + n))
+    data = _chain_data(L, lp, eta)
     state = _initial_state(L, lp, init)
-    trace_lp = np.empty(sweeps)
-    trace_k = np.empty(sweeps, dtype=np.int64)
-    best_z = np.zeros(n, dtype=np.int64)
-    best_sg_of_obs = np.zeros(n, dtype=np.int64)
-    best = np.array([-np.inf, -1.0])  # log posterior, sweep
-    rec_z = np.zeros((sweeps if record_states else 0, n), dtype=np.int64)
-    rec_g = np.zeros((sweeps if record_states else 0, n), dtype=np.int64)
-    trace = (trace_lp, trace_k, best, best_z, best_sg_of_obs, record_states, rec_z, rec_g)
-    sm = _split_merge_settings(L, rowmax, split_merge, neighbour_nats)
+    trace = _empty_trace(sweeps, n, record_states)
+    sm = _split_merge_settings(L, data[4], split_merge, neighbour_nats)
     stats = np.zeros(3, dtype=np.int64)
-
-    done = 0
-    while done < sweeps:
-        block = min(_CHUNK_SWEEPS, sweeps - done)
-        u = rng.random((block, 3, n))
-        if split_merge:
-            from bnirl.split_merge import seed
-
-            seed(int(rng.integers(2**31)))
-        state = run_block(data, state, u, done, trace, sm, stats)
-        done += block
-        if progress is not None:
-            progress(done, int(trace_k[done - 1]), float(trace_lp[done - 1]))
-
+    _run_sweeps(data, state, trace, sm, stats, rng, sweeps, progress)
+    trace_lp, trace_k, best, best_z, best_sg_of_obs, _, rec_z, rec_g = trace
     labels, subgoals = _canonical(best_z, best_sg_of_obs)
     sampled_partitions = int(subgoals.shape[0])
     if polish:
-        from bnirl.sweeps import polish as climb
-
-        state, total, _ = climb(data, _initial_state(L, lp, labels), polish)
-        if total > best[0]:
-            z = state[0]
-            labels, subgoals = _canonical(z, state[2][z])
+        labels, subgoals = _polished(data, L, lp, labels, subgoals, float(best[0]), polish)
     return Posterior(
         labels=labels,
         subgoals=subgoals,
@@ -217,6 +175,74 @@ def gibbs_sample(
         split_merge_stats=(int(stats[0]), int(stats[1]), int(stats[2])),
         sampled_partitions=sampled_partitions,
     )
+
+
+def _checked(loglik: np.ndarray, eta: float, sweeps: int, split_merge: int, polish: int) -> np.ndarray:
+    """The log-likelihood matrix as a C-contiguous float64 array, after checking every argument."""
+    if eta <= 0:
+        raise ValueError(f"eta must be positive, got {eta}")
+    if sweeps < 1:
+        raise ValueError(f"sweeps must be at least 1, got {sweeps}")
+    if split_merge < 0 or polish < 0:
+        raise ValueError(f"split_merge and polish must be non-negative, got {split_merge}, {polish}")
+    L = np.ascontiguousarray(loglik, dtype=np.float64)
+    if L.ndim != 2 or L.shape[0] < 1 or L.shape[1] < 1:
+        raise ValueError(f"loglik must be a non-empty (N, G) matrix, got shape {L.shape}")
+    if not np.all(np.isfinite(L)):
+        raise ValueError("loglik must be finite")
+    return L
+
+
+def _chain_data(L: np.ndarray, lp: np.ndarray, eta: float) -> tuple:
+    """(L, E, lp, new-partition weights, row maxima, log eta, CRP constant) for the kernels.
+
+    ``E`` holds the likelihoods relative to each row's maximum, so the reassignment needs no exp or log:
+    the weight of partition j is ``n_{-i,j} E[i, g_j]``, of a new one ``eta sum_g P(g) E[i, g]``.
+    """
+    n = L.shape[0]
+    rowmax = L.max(axis=1)
+    E = np.subtract(L, rowmax[:, None])
+    np.exp(E, out=E)
+    marg_new = eta * (E @ np.exp(lp))
+    return L, E, lp, marg_new, rowmax, math.log(eta), math.lgamma(eta) - math.lgamma(eta + n)
+
+
+def _empty_trace(sweeps: int, n: int, record_states: bool) -> tuple:
+    """(log posterior and partitions per sweep, best [log posterior, sweep], best state, record flag, records)."""
+    rows = sweeps if record_states else 0
+    return (np.empty(sweeps), np.empty(sweeps, dtype=np.int64), np.array([-np.inf, -1.0]),
+            np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64), record_states,
+            np.zeros((rows, n), dtype=np.int64), np.zeros((rows, n), dtype=np.int64))
+
+
+def _run_sweeps(data, state, trace, sm, stats, rng: np.random.Generator, sweeps: int, progress) -> None:
+    """All sweeps, in blocks of uniforms drawn from ``rng`` (and a seed for the split-merge moves)."""
+    from bnirl.sweeps import run_block  # numba: imported where it is used
+
+    n = data[0].shape[0]
+    done = 0
+    while done < sweeps:
+        block = min(_CHUNK_SWEEPS, sweeps - done)
+        u = rng.random((block, 3, n))
+        if sm[0]:
+            from bnirl.split_merge import seed
+
+            seed(int(rng.integers(2**31)))
+        state = run_block(data, state, u, done, trace, sm, stats)
+        done += block
+        if progress is not None:
+            progress(done, int(trace[1][done - 1]), float(trace[0][done - 1]))
+
+
+def _polished(data, L, lp, labels, subgoals, best_log_posterior: float, max_sweeps: int):
+    """Labels and subgoals after climbing from the best sample (kept if the climb is higher)."""
+    from bnirl.sweeps import polish as climb
+
+    state, total, _ = climb(data, _initial_state(L, lp, labels), max_sweeps)
+    if total > best_log_posterior:
+        z = state[0]
+        return _canonical(z, state[2][z])
+    return labels, subgoals
 
 
 def _split_merge_settings(L: np.ndarray, rowmax: np.ndarray, moves: int, neighbour_nats: float) -> tuple:
