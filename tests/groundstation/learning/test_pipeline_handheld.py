@@ -1,0 +1,31 @@
+"""The default pipeline against the generator's truth on demonstrations of different families (tuning seeds)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from groundstation.ingest.demonstration import RawSamples, resample
+from groundstation.ingest.handheld import generate
+from groundstation.learning.pipeline import LearnSettings, learn_demonstration
+from groundstation.learning.quality import score_run
+from groundstation.learning.subgoals import RAW
+
+
+@pytest.mark.parametrize("seed", [14, 3, 4, 10, 41])
+def test_defaults_recover_the_truth_in_the_raw_mode(seed):
+    """14: banked level polygon; 3: flips, ends away; 4: pass-through corners; 10: partial rolls; 41: flips
+    and pass-through corners, flight-like bank."""
+    truth = generate(seed)
+    demo = resample(RawSamples(t_s=truth.samples[:, 0], pose=truth.samples[:, 1:4], vel=None, source=str(seed)))
+    for settings in (LearnSettings(), LearnSettings(subgoals=RAW)):
+        res = learn_demonstration(demo, settings)
+        learned = np.array([[s.y_m, s.z_m, s.theta_rad] for s in res.result.subgoals])
+        s = score_run(learned, res.result.sequence, res.posterior.n_partitions, truth.task.stations,
+                      truth.task.visits)
+        assert s["raw_count_ok"] and s["count_ok"], s
+        assert s["sequence_exact"]
+        assert max(s["position_err_m"]) < 0.05
+        assert max(s["roll_err_rad"]) < math.radians(10)
