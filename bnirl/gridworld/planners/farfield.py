@@ -32,14 +32,15 @@ four on; 0.7 / 0.3 noise, gamma 0.99), so the estimate is multiplied by a
 *wall factor* that depends only on the subgoal's distances to the nearest
 vertical and horizontal walls, solved once per noise model on small grids.
 Otherwise walls are ignored (a relaxation), and the estimate is not a bound;
-:mod:`bnirl.gridworld.planners.rtdp` documents where it is used.
+:mod:`bnirl.gridworld.planners.rtdp_farfield` documents where it is used.
 """
 
 from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 
 import numba
 import numpy as np
@@ -83,6 +84,8 @@ class FarField:
     """(W+1, W+1) ``V*(g) / V_open(g)`` for a subgoal ``a < W`` cells from a vertical and
     ``b < W`` from a horizontal wall; index ``W`` (= WALL_RADIUS) means "far from that wall"
     (``[W, W]`` is exactly 1)."""
+    build_seconds: float = field(default=0.0, compare=False)
+    """Wall time :func:`far_field` took to build this table (a fresh run pays it once)."""
 
     def phi(self, dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
         """Decay exponent ``phi`` of offsets ``(dx, dy)``."""
@@ -173,7 +176,8 @@ def _hamiltonian(k: np.ndarray, p: float, q: float, gamma: float) -> np.ndarray:
 
 @functools.lru_cache(maxsize=8)
 def far_field(p_success: float, gamma: float) -> FarField:
-    """Tabulate the far-field estimate for a noise model (cached per process)."""
+    """Tabulate the far-field estimate for a noise model (cached per process; ``build_seconds``)."""
+    t_start = time.perf_counter()
     m = slip_outcome_matrix(p_success)
     p, q = float(m[0, 0]), float(m[0, 1])
     psi = np.linspace(0.0, 2.0 * np.pi, N_DIRECTIONS, endpoint=False)
@@ -227,7 +231,8 @@ def far_field(p_success: float, gamma: float) -> FarField:
     pref.setflags(write=False)
     excess = _axis_excess(table, window, pref)
     return FarField(p_success=p_success, gamma=gamma, ratio_table=table, window=window,
-                    prefactor=pref, axis_excess=excess, wall_factor=walls)
+                    prefactor=pref, axis_excess=excess, wall_factor=walls,
+                    build_seconds=time.perf_counter() - t_start)
 
 
 def _axis_excess(table: np.ndarray, window: np.ndarray, pref: np.ndarray) -> float:

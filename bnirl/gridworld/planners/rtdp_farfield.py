@@ -1,27 +1,34 @@
-"""RTDP for BNIRL (ICRA 2013, III-A): value iteration on a sample set grown from the demonstration.
+"""Far-field RTDP: our planner beyond the paper, RTDP with an open-grid value estimate outside.
 
-For one state-reward function (``R(s) = w_j`` at a few states, 0 elsewhere) and
-a set of *start* states (the demonstration's states):
+The paper's RTDP (:mod:`bnirl.gridworld.planners.rtdp`) values every state
+outside the sample set at 0. This planner replaces that by a near-exact value
+and by deterministic simulations from every demonstration state, which keeps
+the sample set thin and the Q-values at the demonstration close to V*'s. For
+one state reward (``R(s) = w_j`` at a few states, 0 elsewhere) and the
+demonstration's states (*starts*):
 
-1. ``S~`` = the reward states, the start states and their one-step successors.
-2. Value iteration on ``S~`` with the values of states outside ``S~`` fixed by
-   the outside rule below.
-3. From every start state, simulate the greedy policy along the most likely
-   outcome of each action (the intended move); every visited state and its
-   successors join ``S~``. A simulation ends where the greedy action keeps the
-   state in place (the subgoal, where staying is optimal), at a state already
-   visited this round (simulations are deterministic, so the rest of its path
-   is known) or after ``max_sim_steps``.
+1. **Seed.** ``S~`` = the reward states, the start states and their one-step
+   successors, and every cell within ``seed_radius`` king moves of a
+   positive-reward state (walls near a subgoal).
+2. **Solve.** Value iteration on ``S~`` with the values of states outside
+   ``S~`` fixed by the outside rule below.
+3. **Grow.** From every start state, simulate the greedy policy along the most
+   likely outcome of each action (the intended move); every visited state and
+   its successors join ``S~``. A simulation ends where the greedy action keeps
+   the state in place (the subgoal, where staying is optimal), at a state
+   already visited this round (simulations are deterministic, so the rest of
+   its path is known) or after ``max_sim_steps``. Actions within ``sim_tie``
+   of the best count as ties (see :func:`_sim_action`).
 4. Repeat 2-3 until a round adds no state (with a looser ``round_tol`` for the
    intermediate rounds, value iteration is then run once more to ``tol`` and
    the simulations are checked again).
 
-Values outside ``S~`` (the documented rule, ``outside=``):
+Values outside ``S~`` (``FarFieldConfig.outside``):
 
 * ``"estimate"`` (default): the open-grid value estimate of
-  :mod:`bnirl.gridworld.planners.farfield` times the subgoal's wall factor, for the best
-  positive-reward state ``g`` (``max_j w_j kappa_j V_open(s - g_j)``): exact
-  near the subgoal in the open, the exact asymptotics far from it, within
+  :mod:`bnirl.gridworld.planners.farfield` times the subgoal's wall factor, for
+  the best positive-reward state ``g`` (``max_j w_j kappa_j V_open(s - g_j)``):
+  exact near the subgoal in the open, the exact asymptotics far from it, within
   about 1 % of V* for a subgoal reward. With several positive-reward states
   (Abbeel's linear rewards) a cluster of them is worth more than any one, so
   an outside state is worth ``V_open(s - g) / V_open(0)`` times the *current*
@@ -39,35 +46,43 @@ admissible heuristic outside (upper bound) and with ``min(0, min_j w_j) / (1 -
 gamma)`` outside (lower bound): ``lower <= V* <= upper`` on ``S~``, and states
 where they agree to within ``tol`` are certified solved (bounded RTDP).
 
-Value iteration on ``S~`` is Gauss-Seidel in order of increasing king-move
-distance to the reward, each state's self-transitions solved in closed form
-(:func:`_backup`). That update is a gamma-contraction, so stopping at
-``max |V_{k+1} - V_k| < tol (1 - gamma) / gamma`` leaves the values within
-``tol`` of the sample-set fixed point. The kernels assume the slip outcome
-model of :mod:`bnirl.gridworld.mdp` and are single-threaded.
+The estimate needs the far-field table of the noise model
+(:func:`bnirl.gridworld.planners.farfield.far_field`, built once per process,
+about 2 s); a fresh run pays it, and the benchmark counts it
+(``FarField.build_seconds``). Value iteration on ``S~`` is the Gauss-Seidel
+solve of :mod:`bnirl.gridworld.planners.sample_set`.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numba
 import numpy as np
 
-from bnirl.gridworld.planners.farfield import far_field
-from bnirl.gridworld.planners.targets import (
-    BRUTE_MAX,
-    best_estimate,
-    brute_best_estimate,
-    brute_nearest,
-    build_index,
-    nearest,
+from bnirl.gridworld.planners.farfield import FarField, far_field
+from bnirl.gridworld.planners.rtdp import RTDPResult
+from bnirl.gridworld.planners.sample_set import (
+    Model,
+    Targets,
+    Workspace,
+    check_states,
+    gauss_seidel,
+    load_rewards,
+    make_targets,
+    nearest_target,
+    distance_order,
+    positive_states,
+    q_from_successors,
+    release,
+    slip_model,
 )
-from bnirl.gridworld.planners.value_iteration import is_slip_matrix
+from bnirl.gridworld.planners.targets import BRUTE_MAX, best_estimate, brute_best_estimate
 
-DEFAULT_RTDP_TOL = 1e-5
-"""Default bound on the distance of RTDP's values from the sample-set fixed point."""
+DEFAULT_FARFIELD_TOL = 1e-5
+"""Default bound on the distance of the values from the sample-set fixed point."""
 DEFAULT_ROUND_TOL = None
 """Tolerance of the intermediate value iterations; None = ``tol`` (one tolerance throughout).
 
@@ -77,35 +92,117 @@ sweeps are cheap and rounds are not."""
 DEFAULT_SIM_TIE = 2e-2
 """Relative value difference below which simulation actions count as ties.
 
-About twice the worst error of the outside estimate (~1 %, :mod:`bnirl.gridworld.planners.farfield`):
-a simulation leaves the sample set only where the outside looks better by more than the
-estimate can be wrong. With 1e-2 the simulations chase estimate error and the sample set
-grows two- to threefold on long diagonal demonstrations (10-50 ms instead of ~3 ms per
-candidate at 10^6 states) without changing a greedy action (checked against exact value
-iteration on such a demonstration)."""
+About twice the worst error of the outside estimate (~1 %,
+:mod:`bnirl.gridworld.planners.farfield`): a simulation leaves the sample set only where
+the outside looks better by more than the estimate can be wrong. With 1e-2 the
+simulations chase estimate error and the sample set grows two- to threefold on long
+diagonal demonstrations (10-50 ms instead of ~3 ms per candidate at 10^6 states) without
+changing a greedy action (checked against exact value iteration on such a
+demonstration)."""
 DEFAULT_SEED_RADIUS = 8
 """Cells within this king-move distance of a subgoal start in S~ (BNIRL's candidates)."""
 DEFAULT_MAX_ROUNDS = 10_000
-MAX_RELINK = 20
-RELINK_RTOL = 1e-4
 DEFAULT_MAX_SIM_STEPS = 1_000_000
+MAX_RELINK = 20
+"""Passes re-choosing the linked outside values (several rewarded states)."""
+RELINK_RTOL = 1e-4
+"""Relative change of the link weights below which the linked system counts as settled."""
 OUTSIDE_MODES = ("estimate", "bound")
 
 
 @dataclass(frozen=True)
-class RTDPResult:
-    """The sample set, its values and how the run went."""
+class FarFieldConfig:
+    """Options of the far-field RTDP planner."""
+
+    outside: str = "estimate"
+    """Outside rule: ``"estimate"`` (open-grid estimate) or ``"bound"`` (admissible)."""
+    tol: float = DEFAULT_FARFIELD_TOL
+    round_tol: float | None = DEFAULT_ROUND_TOL
+    sim_tie: float = DEFAULT_SIM_TIE
+    max_rounds: int = DEFAULT_MAX_ROUNDS
+    max_states: int | None = None
+    """Stop (unconverged) once the sample set is larger; None = no limit."""
+    max_sim_steps: int = DEFAULT_MAX_SIM_STEPS
+    seed_radius: int = DEFAULT_SEED_RADIUS
+    bounds: bool = False
+    """Also certify lower and upper bounds of V* on the final sample set."""
+
+    def __post_init__(self) -> None:
+        if self.outside not in OUTSIDE_MODES:
+            raise ValueError(f"outside must be one of {OUTSIDE_MODES}, got {self.outside!r}")
+        if self.seed_radius < 0:
+            raise ValueError(f"seed_radius must be >= 0, got {self.seed_radius}")
+        if self.tol <= 0:
+            raise ValueError(f"tol must be positive, got {self.tol}")
+
+    def limits(self, n_states: int) -> Limits:
+        """The kernel's view of these options for a world of ``n_states``."""
+        round_tol = self.tol if self.round_tol is None else max(self.tol, self.round_tol)
+        return Limits(float(self.tol), float(round_tol), float(self.sim_tie), int(self.max_rounds),
+                      n_states if self.max_states is None else int(self.max_states),
+                      int(self.max_sim_steps), int(self.seed_radius), bool(self.bounds))
+
+
+class Limits(NamedTuple):
+    """Kernel mirror of :class:`FarFieldConfig`."""
+
+    tol: float
+    round_tol: float
+    sim_tie: float
+    max_rounds: int
+    max_states: int
+    max_sim_steps: int
+    seed_radius: int
+    bounds: bool
+
+
+class Outside(NamedTuple):
+    """The outside rule as the kernels see it."""
+
+    mode: int
+    """0: far-field estimate, 1: admissible bound."""
+    table: np.ndarray
+    """``FarField.ratio_table``."""
+    window: np.ndarray
+    """``FarField.window``."""
+    prefactor: np.ndarray
+    """``FarField.prefactor``."""
+    hscale: float
+    """Admissible bound ``hscale * beta ** d`` (:func:`heuristic_params`)."""
+    beta: float
+    width: int
+
+
+class RewardSpec(NamedTuple):
+    """One reward for the kernel: its states, values and per-state wall factors."""
 
     states: np.ndarray
-    """(n,) the sample set S~."""
     values: np.ndarray
-    """(n,) values on S~ (within tol of the sample-set fixed point)."""
+    wall_factor: np.ndarray
+    """(m,) the far-field wall factor of each reward state (1 in the open)."""
+    excess: float
+    """``FarField.axis_excess``."""
+
+
+class FarFieldOutput(NamedTuple):
+    """What one kernel run returns (see :class:`FarFieldResult`)."""
+
+    states: np.ndarray
+    values: np.ndarray
+    upper: np.ndarray
+    lower: np.ndarray
     q: np.ndarray
-    """(len(query), A) Q-values at the query states."""
     rounds: int
     sweeps: int
     converged: bool
-    """False if ``max_rounds`` or ``max_states`` stopped it early."""
+    pos: np.ndarray
+    posw: np.ndarray
+
+
+@dataclass(frozen=True)
+class FarFieldResult(RTDPResult):
+    """The paper RTDP's result plus certified bounds and the outside rule it ended with."""
+
     upper: np.ndarray | None = None
     """(n,) certified upper bound of V* on S~ (``bounds=True``)."""
     lower: np.ndarray | None = None
@@ -118,39 +215,11 @@ class RTDPResult:
     def solved(self, tol: float) -> np.ndarray:
         """States of S~ whose certified bounds agree to within ``tol`` (needs ``bounds=True``)."""
         if self.upper is None or self.lower is None:
-            raise ValueError("run rtdp(..., bounds=True) to certify solved states")
+            raise ValueError("run farfield_rtdp with FarFieldConfig(bounds=True) to certify states")
         return self.states[self.upper - self.lower <= tol]
 
 
-class Workspace:
-    """Per-process scratch arrays over all states (reset after every run, never reallocated)."""
-
-    def __init__(self, n_states: int) -> None:
-        self.loc = np.full(n_states, -1, dtype=np.int32)
-        self.reward = np.zeros(n_states)
-        self.cache = np.full(n_states, np.nan)
-
-
-def _check_slip(outcome_prob: np.ndarray) -> tuple[float, float]:
-    slip = is_slip_matrix(outcome_prob)
-    if slip is None:
-        raise ValueError("RTDP kernels need the slip outcome model "
-                         "(p on the diagonal, q elsewhere)")
-    return slip
-
-
-def _check_states(arr: np.ndarray, n: int, name: str) -> None:
-    if arr.size and (arr.min() < 0 or arr.max() >= n):
-        raise ValueError(f"{name} must be in [0, {n})")
-
-
-def _mode(outside: str) -> int:
-    if outside not in OUTSIDE_MODES:
-        raise ValueError(f"outside must be one of {OUTSIDE_MODES}, got {outside!r}")
-    return OUTSIDE_MODES.index(outside)
-
-
-def rtdp(
+def farfield_rtdp(
     next_state: np.ndarray,
     outcome_prob: np.ndarray,
     gamma: float,
@@ -160,53 +229,31 @@ def rtdp(
     starts: np.ndarray,
     query: np.ndarray | None = None,
     *,
-    outside: str = "estimate",
-    tol: float = DEFAULT_RTDP_TOL,
-    round_tol: float | None = DEFAULT_ROUND_TOL,
-    sim_tie: float = DEFAULT_SIM_TIE,
-    max_rounds: int = DEFAULT_MAX_ROUNDS,
-    max_states: int | None = None,
-    max_sim_steps: int = DEFAULT_MAX_SIM_STEPS,
-    bounds: bool = False,
-    seed_radius: int = 1,
+    config: FarFieldConfig = FarFieldConfig(seed_radius=1),
     workspace: Workspace | None = None,
-) -> RTDPResult:
-    """Run RTDP for one reward from the given start states; Q at ``query`` (default: starts)."""
-    p, q = _check_slip(outcome_prob)
-    nxt = np.ascontiguousarray(next_state, dtype=np.int32)
-    s_count = nxt.shape[0]
-    if seed_radius < 0:
-        raise ValueError(f"seed_radius must be >= 0, got {seed_radius}")
-    if s_count % width:
-        raise ValueError(f"{s_count} states do not form rows of width {width}")
-    rs = np.ascontiguousarray(reward_states, dtype=np.int64).ravel()
+) -> FarFieldResult:
+    """Run far-field RTDP for one reward from the given start states; Q at ``query`` (default: starts)."""
+    model = slip_model(next_state, outcome_prob, gamma, width)
+    s_count = model.next_state.shape[0]
+    rs = check_states(reward_states, s_count, "reward states")
     rv = np.ascontiguousarray(reward_values, dtype=np.float64).ravel()
     if rs.shape != rv.shape:
         raise ValueError("reward_states and reward_values must have the same length")
-    st = np.ascontiguousarray(starts, dtype=np.int64).ravel()
-    qs = st if query is None else np.ascontiguousarray(query, dtype=np.int64).ravel()
-    _check_states(rs, s_count, "reward states")
-    _check_states(st, s_count, "start states")
-    _check_states(qs, s_count, "query states")
+    st = check_states(starts, s_count, "start states")
+    qs = st if query is None else check_states(query, s_count, "query states")
     work = workspace if workspace is not None else Workspace(s_count)
-    ff = far_field(p, gamma)
-    hscale, beta = heuristic_params(nxt, p, q, gamma, rs, rv)
-    out = _rtdp_one(
-        nxt, p, q, gamma, width, rs, rv, ff.wall_factors(rs, width, s_count // width),
-            ff.axis_excess, st, qs,
-        work.loc, work.reward, work.cache,
-        _mode(outside), ff.ratio_table, ff.window, ff.prefactor, hscale, beta,
-        tol, tol if round_tol is None else max(tol, round_tol), sim_tie, max_rounds,
-        s_count if max_states is None else max_states, max_sim_steps, bounds, seed_radius,
-    )
-    states, values, upper, lower, qv, rounds, sweeps, ok, pos, posw = out
-    return RTDPResult(states=states, values=values, q=qv, rounds=int(rounds), sweeps=int(sweeps),
-                      converged=bool(ok), upper=upper if bounds else None,
-                      lower=lower if bounds else None, outside_states=pos,
-                      outside_weights=posw)
+    ff = far_field(model.p, gamma)
+    out = _run(model, work.arrays, _reward_spec(ff, model, rs, rv), st, qs,
+               _outside_rule(ff, model, config.outside, rs, rv), config.limits(s_count))
+    bounded = config.bounds and bool(out.converged)
+    return FarFieldResult(states=out.states, values=out.values, q=out.q, rounds=int(out.rounds),
+                          sweeps=int(out.sweeps), converged=bool(out.converged),
+                          upper=out.upper if bounded else None,
+                          lower=out.lower if bounded else None,
+                          outside_states=out.pos, outside_weights=out.posw)
 
 
-def rtdp_subgoal_q(
+def farfield_subgoal_q(
     next_state: np.ndarray,
     outcome_prob: np.ndarray,
     gamma: float,
@@ -216,49 +263,46 @@ def rtdp_subgoal_q(
     query: np.ndarray,
     *,
     c: float = 1.0,
-    outside: str = "estimate",
-    tol: float = DEFAULT_RTDP_TOL,
-    round_tol: float | None = DEFAULT_ROUND_TOL,
-    seed_radius: int = DEFAULT_SEED_RADIUS,
+    config: FarFieldConfig = FarFieldConfig(),
     workspace: Workspace | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(G, len(query), A) Q-values of each goal's eq.-4 reward by RTDP, and (G, 3) stats.
+    """(G, len(query), A) Q-values of each goal's eq.-4 reward by far-field RTDP, and (G, 3) stats.
 
-    Stats per goal: sample-set size, rounds, sweeps. This is BNIRL's
-    per-candidate work; candidates are independent, so chunks of ``goals`` can
-    run on different workers with identical results.
+    Stats per goal: sample-set size, rounds, sweeps. Candidates are independent,
+    so chunks of ``goals`` can run on different workers with identical results.
     """
-    p, q = _check_slip(outcome_prob)
-    nxt = np.ascontiguousarray(next_state, dtype=np.int32)
-    s_count = nxt.shape[0]
-    goals = np.ascontiguousarray(goals, dtype=np.int64).ravel()
-    st = np.ascontiguousarray(starts, dtype=np.int64).ravel()
-    qs = np.ascontiguousarray(query, dtype=np.int64).ravel()
-    for arr, name in ((goals, "goals"), (st, "start states"), (qs, "query states")):
-        _check_states(arr, s_count, name)
+    model = slip_model(next_state, outcome_prob, gamma, width)
+    s_count = model.next_state.shape[0]
+    goals = check_states(goals, s_count, "goals")
+    st = check_states(starts, s_count, "start states")
+    qs = check_states(query, s_count, "query states")
     work = workspace if workspace is not None else Workspace(s_count)
-    ff = far_field(p, gamma)
-    mode = _mode(outside)
-    qout = np.empty((goals.shape[0], qs.shape[0], nxt.shape[1]))
+    ff = far_field(model.p, gamma)
+    limits = config.limits(s_count)
+    qout = np.empty((goals.shape[0], qs.shape[0], model.next_state.shape[1]))
     stats = np.empty((goals.shape[0], 3), dtype=np.int64)
     rv = np.array([float(c)])
     for i in range(goals.shape[0]):
         rs = goals[i:i + 1]
-        hscale, beta = heuristic_params(nxt, p, q, gamma, rs, rv)
-        states, _, _, _, qv, rounds, sweeps, ok, _, _ = _rtdp_one(
-            nxt, p, q, gamma, width, rs, rv, ff.wall_factors(rs, width, s_count // width),
-            ff.axis_excess, st, qs,
-            work.loc, work.reward, work.cache,
-            mode, ff.ratio_table, ff.window, ff.prefactor, hscale, beta,
-            tol, tol if round_tol is None else max(tol, round_tol), DEFAULT_SIM_TIE,
-            DEFAULT_MAX_ROUNDS,
-            s_count, DEFAULT_MAX_SIM_STEPS, False, seed_radius,
-        )
-        if not ok:
-            raise RuntimeError(f"RTDP did not converge for goal state {int(goals[i])}")
-        qout[i] = qv
-        stats[i] = (states.shape[0], rounds, sweeps)
+        out = _run(model, work.arrays, _reward_spec(ff, model, rs, rv), st, qs,
+                   _outside_rule(ff, model, config.outside, rs, rv), limits)
+        if not out.converged:
+            raise RuntimeError(f"far-field RTDP did not converge for goal state {int(goals[i])}")
+        qout[i] = out.q
+        stats[i] = (out.states.shape[0], out.rounds, out.sweeps)
     return qout, stats
+
+
+def _reward_spec(ff: FarField, model: Model, rs: np.ndarray, rv: np.ndarray) -> RewardSpec:
+    height = model.next_state.shape[0] // model.width
+    return RewardSpec(rs, rv, ff.wall_factors(rs, model.width, height), float(ff.axis_excess))
+
+
+def _outside_rule(ff: FarField, model: Model, outside: str, rs: np.ndarray,
+                  rv: np.ndarray) -> Outside:
+    hscale, beta = heuristic_params(model.next_state, model.p, model.q, model.gamma, rs, rv)
+    return Outside(OUTSIDE_MODES.index(outside), ff.ratio_table, ff.window, ff.prefactor,
+                   float(hscale), float(beta), model.width)
 
 
 def heuristic_params(next_state: np.ndarray, p: float, q: float, gamma: float,
@@ -300,132 +344,180 @@ def heuristic_params(next_state: np.ndarray, p: float, q: float, gamma: float,
 # --------------------------------------------------------------------------- kernels
 
 
-@numba.njit(cache=True, inline="always")
-def _outside(t, tg, ov):
-    """Value of a state outside the sample set (module docstring).
-
-    ``ov = (mode, table, window, prefactor, hscale, beta, width)``: the outside rule
-    (0 estimate, 1 admissible bound) and its tables.
-    """
-    mode, table, window, pref, hscale, beta, width = ov
-    pos, posw, w_max, ptr, order, n_bx, n_by = tg
-    if pos.shape[0] == 0:
-        return 0.0
-    if mode == 0:
-        return _best(t, tg, ov)[0]
-    return hscale * math.pow(beta, _nearest(t, tg, width)[0])
-
-
 @numba.njit(cache=True)
-def _best(t, tg, ov):
+def _best(t, targets, outside):
     """``(value, j)`` of the best positive-reward state's open-grid estimate at ``t``."""
-    pos, posw, w_max, ptr, order, n_bx, n_by = tg
-    mode, table, window, pref, hscale, beta, width = ov
-    if pos.shape[0] <= BRUTE_MAX:
-        return brute_best_estimate(t, pos, posw, width, table, window, pref)
-    return best_estimate(t, pos, posw, w_max, width, ptr, order, n_bx, n_by, table, window, pref)
+    if targets.pos.shape[0] <= BRUTE_MAX:
+        return brute_best_estimate(t, targets.pos, targets.posw, outside.width, outside.table,
+                                   outside.window, outside.prefactor)
+    return best_estimate(t, targets.pos, targets.posw, targets.w_max, outside.width,
+                         targets.ptr, targets.order, targets.n_bx, targets.n_by, outside.table,
+                         outside.window, outside.prefactor)
 
 
 @numba.njit(cache=True)
-def _outside_cached(t, cache, tg, ov):
-    """:func:`_outside`, computed once per state and run (``cache`` is reset afterwards)."""
-    v = cache[t]
+def _outside(t, targets, outside):
+    """Value of a state outside the sample set under the outside rule (module docstring)."""
+    if targets.pos.shape[0] == 0:
+        return 0.0
+    if outside.mode == 0:
+        return _best(t, targets, outside)[0]
+    return outside.hscale * math.pow(outside.beta, nearest_target(t, targets, outside.width)[0])
+
+
+@numba.njit(cache=True)
+def _outside_cached(t, arrays, targets, outside):
+    """:func:`_outside`, computed once per state and run (the cache is reset afterwards)."""
+    v = arrays.cache[t]
     if np.isnan(v):
-        v = _outside(t, tg, ov)
-        cache[t] = v
+        v = _outside(t, targets, outside)
+        arrays.cache[t] = v
     return v
 
 
 @numba.njit(cache=True)
-def _admit(t, n, loc, lst, val, cache, tg, ov):
-    """Add state ``t`` to the sample set (slot ``n``) with its outside value, unless it is in; new size."""
-    if loc[t] < 0:
-        loc[t] = n
-        lst[n] = t
-        val[n] = _outside_cached(t, cache, tg, ov)
+def _admit(t, n, arrays, targets, outside):
+    """Add state ``t`` (slot ``n``) with its outside value unless it is in; new size."""
+    if arrays.loc[t] < 0:
+        arrays.loc[t] = n
+        arrays.states[n] = t
+        arrays.values[n] = _outside_cached(t, arrays, targets, outside)
         n += 1
     return n
 
 
 @numba.njit(cache=True)
-def _reset_cache(cache, lst, n, query, nxt):
+def _reset_cache(arrays, n, query, nxt):
     """Forget the cached outside values of the sample set, the queries and their successors."""
     for i in range(n):
-        s = lst[i]
-        cache[s] = np.nan
+        s = arrays.states[i]
+        arrays.cache[s] = np.nan
         for k in range(nxt.shape[1]):
-            cache[nxt[s, k]] = np.nan
+            arrays.cache[nxt[s, k]] = np.nan
     for r in range(query.shape[0]):
         s = query[r]
-        cache[s] = np.nan
+        arrays.cache[s] = np.nan
         for k in range(nxt.shape[1]):
-            cache[nxt[s, k]] = np.nan
+            arrays.cache[nxt[s, k]] = np.nan
 
 
 @numba.njit(cache=True)
-def _nearest(t, tg, width):
-    pos, posw, w_max, ptr, order, n_bx, n_by = tg
-    if pos.shape[0] <= BRUTE_MAX:
-        return brute_nearest(t, pos, width)
-    return nearest(t, pos, width, ptr, order, n_bx, n_by)
+def _value_or_outside(t, arrays, targets, outside):
+    """Current value of ``t``: its slot's, or the outside rule's."""
+    j = arrays.loc[t]
+    return arrays.values[j] if j >= 0 else _outside_cached(t, arrays, targets, outside)
 
 
-@numba.njit(cache=True, inline="always")
-def _backup(i, succ, outv, val, rew_i, gamma, a_coef, q):
-    """Local update of state ``i`` with its self-transitions solved in closed form.
+@numba.njit(cache=True)
+def _targets(model, arrays, reward, mode):
+    """Positive-reward states with their outside weights (wall factor under the estimate)."""
+    pos, net = positive_states(arrays, reward.states)
+    posw = net.copy()
+    if mode == 0:
+        for r in range(pos.shape[0]):
+            for j in range(reward.states.shape[0]):
+                if reward.states[j] == pos[r]:
+                    posw[r] = net[r] * reward.wall_factor[j]
+                    break
+    w_max = 0.0
+    for r in range(pos.shape[0]):
+        w_max = max(w_max, posw[r] * reward.excess)
+    return make_targets(pos, posw, w_max, model.width, model.next_state.shape[0] // model.width)
 
-    ``succ[i, k]``: the successor's index in the sample set, -1 for an outside
-    state of fixed value ``outv[i, k]``, or ``-2 - j`` for an outside state worth
-    ``outv[i, k]`` times the value of sample-set state ``j`` (several rewarded states).
 
-    With ``K`` outcomes staying in place, ``S_o`` the sum and ``M_o`` the max of
-    the other successors' values: a stay-like action gives
-    ``(R + g q S_o) / (1 - g (p - q) - g q K)``, the best move
-    ``(R + g (p - q) M_o + g q S_o) / (1 - g q K)``; the state's value is the larger.
-    """
-    n_self = 0
-    s_o = 0.0
-    m_o = -np.inf
-    for k in range(succ.shape[1]):
-        j = succ[i, k]
-        if j == i:
-            n_self += 1
-        else:
+@numba.njit(cache=True)
+def _local_problem(model, arrays, n, targets, outside):
+    """Successor table, outside values (or links), rewards and sweep order of the sample set."""
+    nxt = model.next_state
+    k_count = nxt.shape[1]
+    succ = np.empty((n, k_count), dtype=np.int32)
+    outv = np.zeros((n, k_count))
+    rew = np.empty(n)
+    linked = outside.mode == 0 and targets.pos.shape[0] > 1
+    rad = (outside.window.shape[0] - 1) // 2
+    v_open0 = outside.window[rad, rad]
+    for i in range(n):
+        s = arrays.states[i]
+        rew[i] = arrays.reward[s]
+        for k in range(k_count):
+            t = nxt[s, k]
+            j = arrays.loc[t]
+            succ[i, k] = j
             if j >= 0:
-                x = val[j]
-            elif j == -1:
-                x = outv[i, k]
-            else:  # linked: a multiple of a rewarded state's current value
-                x = outv[i, k] * val[-2 - j]
-            s_o += x
-            if x > m_o:
-                m_o = x
-    stay = (rew_i + gamma * q * s_o) / (1.0 - gamma * a_coef - gamma * q * n_self)
-    if m_o == -np.inf:
-        return stay
-    move = (rew_i + gamma * a_coef * m_o + gamma * q * s_o) / (1.0 - gamma * q * n_self)
-    return max(stay, move)
+                continue
+            if linked:
+                v, jt = _best(t, targets, outside)
+                g_slot = arrays.loc[targets.pos[jt]] if jt >= 0 else -1
+                if jt >= 0 and targets.posw[jt] > 0 and g_slot >= 0:
+                    succ[i, k] = -2 - g_slot
+                    outv[i, k] = v / (targets.posw[jt] * v_open0)
+                    continue
+            outv[i, k] = _outside_cached(t, arrays, targets, outside)
+    return succ, outv, rew, distance_order(arrays, n, targets, model.width)
 
 
 @numba.njit(cache=True)
-def _gauss_seidel(order, succ, outv, val, rew, gamma, a_coef, q, threshold):
-    sweeps = 0
-    while True:
-        diff = 0.0
-        for idx in range(order.shape[0]):
-            i = order[idx]
-            nv = _backup(i, succ, outv, val, rew[i], gamma, a_coef, q)
-            d = abs(nv - val[i])
-            if d > diff:
-                diff = d
-            val[i] = nv
-        sweeps += 1
-        if diff < threshold:
-            return sweeps
+def _seed(model, arrays, reward, starts, targets, outside, seed_radius):
+    """Reward states, starts and their successors, and boxes around the positive rewards; size."""
+    nxt = model.next_state
+    n = 0
+    for j in range(reward.states.shape[0]):
+        n = _admit(reward.states[j], n, arrays, targets, outside)
+    for j in range(starts.shape[0]):
+        s = starts[j]
+        n = _admit(s, n, arrays, targets, outside)
+        arrays.core[arrays.loc[s]] = True
+        for k in range(nxt.shape[1]):
+            n = _admit(nxt[s, k], n, arrays, targets, outside)
+    width = model.width
+    height = nxt.shape[0] // width
+    for j in range(targets.pos.shape[0]):
+        gx = targets.pos[j] % width
+        gy = targets.pos[j] // width
+        for y in range(max(0, gy - seed_radius), min(height, gy + seed_radius + 1)):
+            for x in range(max(0, gx - seed_radius), min(width, gx + seed_radius + 1)):
+                n = _admit(y * width + x, n, arrays, targets, outside)
+    return n
 
 
 @numba.njit(cache=True)
-def _sim_action(s, nxt, loc, val, core, tg, width, tie):
+def _relink(arrays, targets, v_open0, excess):
+    """Re-weight the outside links by the rewarded states' current values; (targets, change)."""
+    change = 0.0
+    w_max = 0.0
+    for j in range(targets.pos.shape[0]):
+        nw = max(arrays.values[arrays.loc[targets.pos[j]]], 0.0) / v_open0
+        change = max(change, abs(nw - targets.posw[j]) / max(nw, 1e-300))
+        targets.posw[j] = nw
+        w_max = max(w_max, nw * excess)
+    new = Targets(targets.pos, targets.posw, w_max, targets.ptr, targets.order, targets.n_bx,
+                  targets.n_by)
+    return new, change
+
+
+@numba.njit(cache=True)
+def _solve(model, arrays, n, targets, outside, tol, query, excess):
+    """Value iteration on the sample set (relinking several rewarded states); (sweeps, targets)."""
+    succ, outv, rew, order = _local_problem(model, arrays, n, targets, outside)
+    sweeps = gauss_seidel(order, succ, outv, arrays.values, rew, model, tol)
+    if outside.mode != 0 or targets.pos.shape[0] <= 1:
+        return sweeps, targets
+    # several rewarded states: each outside state is linked to its best rewarded state's current
+    # value; re-choose the links with the new values until the weights settle (two or three passes)
+    rad = (outside.window.shape[0] - 1) // 2
+    v_open0 = outside.window[rad, rad]
+    for _ in range(MAX_RELINK):
+        targets, change = _relink(arrays, targets, v_open0, excess)
+        _reset_cache(arrays, n, query, model.next_state)
+        if change < RELINK_RTOL:
+            break
+        succ, outv, rew, order = _local_problem(model, arrays, n, targets, outside)
+        sweeps += gauss_seidel(order, succ, outv, arrays.values, rew, model, tol)
+    return sweeps, targets
+
+
+@numba.njit(cache=True)
+def _sim_action(s, model, arrays, targets, tie):
     """Greedy action of a simulation: argmax_a V(intended cell of a) (slip noise).
 
     Actions within ``tie * |max|`` of the best count as equally good; among
@@ -435,259 +527,129 @@ def _sim_action(s, nxt, loc, val, core, tg, width, tie):
     many equally short paths; without this the simulations from every
     demonstration state would fan out over all of them.
     """
-    k_count = nxt.shape[1]
+    nxt = model.next_state
     best_v = -np.inf
-    for a in range(k_count):
-        x = val[loc[nxt[s, a]]]
-        if x > best_v:
-            best_v = x
+    for a in range(nxt.shape[1]):
+        best_v = max(best_v, arrays.values[arrays.loc[nxt[s, a]]])
     cut = best_v - tie * abs(best_v)
     best_a = -1
-    best_o = 0
-    best_c = 0
-    best_e = 0
-    for a in range(k_count):
+    best_key = (0, 0, 0)
+    for a in range(nxt.shape[1]):
         t = nxt[s, a]
-        i = loc[t]
-        if val[i] < cut:
+        i = arrays.loc[t]
+        if arrays.values[i] < cut:
             continue
-        o = 0 if core[i] else 1
-        c = 0
-        e = 0
-        if tg[0].shape[0] > 0:
-            c, e = _nearest(t, tg, width)
-        if (best_a < 0 or o < best_o or (o == best_o and c < best_c)
-                or (o == best_o and c == best_c and e < best_e)):
+        c, e = (0, 0)
+        if targets.pos.shape[0] > 0:
+            c, e = nearest_target(t, targets, model.width)
+        key = (0 if arrays.core[i] else 1, c, e)
+        if best_a < 0 or key < best_key:
             best_a = a
-            best_o = o
-            best_c = c
-            best_e = e
+            best_key = key
     return best_a
 
 
 @numba.njit(cache=True)
-def _grow(arr, need):
-    if need <= arr.shape[0]:
-        return arr
-    cap = arr.shape[0]
-    while cap < need:
-        cap *= 2
-    out = np.zeros(cap, dtype=arr.dtype)
-    out[: arr.shape[0]] = arr
-    return out
+def _simulate(model, arrays, n, starts, round_no, targets, outside, limits):
+    """Deterministic greedy simulations from every start, admitting what they touch; new size."""
+    nxt = model.next_state
+    for j in range(starts.shape[0]):
+        s = starts[j]
+        for _ in range(limits.max_sim_steps):
+            i = arrays.loc[s]
+            if arrays.stamp[i] == round_no:
+                break  # visited this round: the rest of the path is known
+            arrays.stamp[i] = round_no
+            arrays.core[i] = True
+            for k in range(nxt.shape[1]):
+                n = _admit(nxt[s, k], n, arrays, targets, outside)
+            t = nxt[s, _sim_action(s, model, arrays, targets, limits.sim_tie)]
+            if t == s:
+                break
+            s = t
+    return n
 
 
 @numba.njit(cache=True)
-def _local_problem(lst, n, nxt, loc, rglob, cache, tg, ov):
-    """Successor table, outside values, rewards and distance order of the sample set."""
+def _query(model, arrays, query, targets, outside):
+    """(len(query), A) Q-values at the query states (sample-set values, else the outside rule)."""
+    nxt = model.next_state
     k_count = nxt.shape[1]
-    succ = np.empty((n, k_count), dtype=np.int32)
-    outv = np.zeros((n, k_count))
-    rew = np.empty(n)
-    dist = np.empty(n, dtype=np.int64)
-    width = ov[6]
-    pos = tg[0]
-    posw = tg[1]
-    linked = ov[0] == 0 and pos.shape[0] > 1
-    v_open0 = ov[2][(ov[2].shape[0] - 1) // 2, (ov[2].shape[0] - 1) // 2]
-    for i in range(n):
-        s = lst[i]
-        rew[i] = rglob[s]
-        dist[i] = _nearest(s, tg, width)[0] if pos.shape[0] > 0 else 0
+    qv = np.empty((query.shape[0], k_count))
+    xs = np.empty(k_count)
+    for r in range(query.shape[0]):
+        s = query[r]
         for k in range(k_count):
-            t = nxt[s, k]
-            j = loc[t]
-            succ[i, k] = j
-            if j >= 0:
-                continue
-            if linked:
-                v, jt = _best(t, tg, ov)
-                if jt >= 0 and posw[jt] > 0 and loc[pos[jt]] >= 0:
-                    succ[i, k] = -2 - loc[pos[jt]]
-                    outv[i, k] = v / (posw[jt] * v_open0)
-                    continue
-            outv[i, k] = _outside_cached(t, cache, tg, ov)
-    return succ, outv, rew, np.argsort(dist, kind="mergesort")
+            xs[k] = _value_or_outside(nxt[s, k], arrays, targets, outside)
+        q_from_successors(arrays.reward[s], xs, model, qv[r])
+    return qv
 
 
 @numba.njit(cache=True)
-def _rtdp_one(nxt, p, q, gamma, width, rs, rv, rkappa, excess, starts, query, loc, rglob, cache,
-              mode, table, window, pref, hscale, beta,
-              tol, round_tol, tie, max_rounds, max_states, max_sim_steps, bounds, seed_radius):
-    k_count = nxt.shape[1]
-    a_coef = p - q
-    for j in range(rs.shape[0]):
-        rglob[rs[j]] += rv[j]
-    # positive-reward states (net reward per state) steer the outside values
-    n_pos = 0
-    for j in range(rs.shape[0]):
-        if rglob[rs[j]] > 0:
-            n_pos += 1
-    pos = np.empty(n_pos, dtype=np.int64)
-    posw = np.empty(n_pos)
-    n_pos = 0
-    for j in range(rs.shape[0]):
-        s = rs[j]
-        if rglob[s] > 0:
-            dup = False
-            for r in range(n_pos):
-                if pos[r] == s:
-                    dup = True
-            if not dup:
-                pos[n_pos] = s
-                posw[n_pos] = rglob[s] * (rkappa[j] if mode == 0 else 1.0)
-                n_pos += 1
-    pos = pos[:n_pos]
-    posw = posw[:n_pos]
-    w_max = 0.0
-    for j in range(n_pos):
-        w_max = max(w_max, posw[j] * excess)
-    ptr, order_t, n_bx, n_by = build_index(pos, width, nxt.shape[0] // width)
-    tg = (pos, posw, w_max, ptr, order_t, n_bx, n_by)
-    ov = (mode, table, window, pref, hscale, beta, width)
-    v_open0 = window[(window.shape[0] - 1) // 2, (window.shape[0] - 1) // 2]
-    ov_bound = (1, table, window, pref, hscale, beta, width)
+def _certify(model, arrays, n, reward, targets, outside, tol, query):
+    """Certified ``(upper, lower)`` bounds of V* on the sample set (bounded RTDP)."""
+    bound = Outside(1, outside.table, outside.window, outside.prefactor, outside.hscale,
+                    outside.beta, outside.width)
+    succ, outv, rew, order = _local_problem(model, arrays, n, targets, bound)
+    _reset_cache(arrays, n, query, model.next_state)
     low_out = 0.0
-    for j in range(rs.shape[0]):
-        low_out = min(low_out, rglob[rs[j]])
-    low_out = low_out / (1.0 - gamma)
+    for j in range(reward.states.shape[0]):
+        low_out = min(low_out, arrays.reward[reward.states[j]])
+    low_out = low_out / (1.0 - model.gamma)
+    upper = np.empty(n)
+    for i in range(n):
+        upper[i] = _outside(arrays.states[i], targets, bound)
+    gauss_seidel(order, succ, outv, upper, rew, model, tol)
+    for i in range(n):
+        for k in range(succ.shape[1]):
+            if succ[i, k] < 0:
+                outv[i, k] = low_out
+    lower = np.full(n, low_out)
+    gauss_seidel(order, succ, outv, lower, rew, model, tol)
+    # values within tol of each fixed point: widen by tol to keep the bounds certified
+    return upper + tol, lower - tol
 
-    cap = max(64, 16 * (starts.shape[0] + rs.shape[0]))
-    lst = np.empty(cap, dtype=np.int64)
-    val = np.empty(cap)
-    stamp = np.zeros(cap, dtype=np.int64)
-    core = np.zeros(cap, dtype=np.bool_)
-    n = 0
-    seeds = np.concatenate((rs, starts))
-    for j in range(seeds.shape[0]):
-        s = seeds[j]
-        lst = _grow(lst, n + k_count + 1)
-        val = _grow(val, n + k_count + 1)
-        n = _admit(s, n, loc, lst, val, cache, tg, ov)
-        if j >= rs.shape[0]:
-            core = _grow(core, n + k_count + 1)
-            core[loc[s]] = True
-            for k in range(k_count):
-                t = nxt[s, k]
-                n = _admit(t, n, loc, lst, val, cache, tg, ov)
-    # the neighbourhood of every positive-reward state (walls near a subgoal)
-    height = nxt.shape[0] // width
-    for j in range(pos.shape[0]):
-        gx = pos[j] % width
-        gy = pos[j] // width
-        for y in range(max(0, gy - seed_radius), min(height, gy + seed_radius + 1)):
-            lst = _grow(lst, n + 2 * seed_radius + 2)
-            val = _grow(val, n + 2 * seed_radius + 2)
-            for x in range(max(0, gx - seed_radius), min(width, gx + seed_radius + 1)):
-                t = y * width + x
-                n = _admit(t, n, loc, lst, val, cache, tg, ov)
 
+@numba.njit(cache=True)
+def _rounds(model, arrays, n, starts, query, targets, outside, limits, excess):
+    """Solve and grow until a round adds nothing; ``(n, rounds, sweeps, converged, targets)``."""
     rounds = 0
     sweeps = 0
-    converged = False
     final = False
-    succ = np.empty((0, k_count), dtype=np.int32)
-    outv = np.empty((0, k_count))
-    rew = np.empty(0)
-    order = np.empty(0, dtype=np.int64)
-    while rounds < max_rounds and n <= max_states:
+    while rounds < limits.max_rounds and n <= limits.max_states:
         rounds += 1
-        succ, outv, rew, order = _local_problem(lst, n, nxt, loc, rglob, cache, tg, ov)
-        this_tol = tol if final else round_tol
-        sweeps += _gauss_seidel(order, succ, outv, val, rew, gamma, a_coef, q,
-                                this_tol * (1.0 - gamma) / gamma)
-        if mode == 0 and n_pos > 1:
-            # several rewarded states: value iteration solved with each outside state linked to
-            # its best rewarded state's current value; then the links are re-chosen with the new
-            # values until the weights settle (usually two or three passes)
-            for _ in range(MAX_RELINK):
-                change = 0.0
-                w_max = 0.0
-                for j in range(n_pos):
-                    nw = max(val[loc[pos[j]]], 0.0) / v_open0
-                    change = max(change, abs(nw - posw[j]) / max(nw, 1e-300))
-                    posw[j] = nw
-                    w_max = max(w_max, nw * excess)
-                tg = (pos, posw, w_max, ptr, order_t, n_bx, n_by)
-                _reset_cache(cache, lst, n, query, nxt)
-                if change < RELINK_RTOL:
-                    break
-                succ, outv, rew, order = _local_problem(lst, n, nxt, loc, rglob, cache, tg, ov)
-                sweeps += _gauss_seidel(order, succ, outv, val, rew, gamma, a_coef, q,
-                                        this_tol * (1.0 - gamma) / gamma)
-        # greedy simulations from every start along the intended outcome
+        this_tol = limits.tol if final else limits.round_tol
+        done, targets = _solve(model, arrays, n, targets, outside, this_tol, query, excess)
+        sweeps += done
         n_before = n
-        stamp = _grow(stamp, n)
-        core = _grow(core, n)
-        for j in range(starts.shape[0]):
-            s = starts[j]
-            steps = 0
-            while steps < max_sim_steps:
-                i = loc[s]
-                if stamp[i] == rounds:
-                    break
-                stamp[i] = rounds
-                core[i] = True
-                lst = _grow(lst, n + k_count)
-                val = _grow(val, n + k_count)
-                for k in range(k_count):
-                    t = nxt[s, k]
-                    n = _admit(t, n, loc, lst, val, cache, tg, ov)
-                stamp = _grow(stamp, n)
-                core = _grow(core, n)
-                t = nxt[s, _sim_action(s, nxt, loc, val, core, tg, width, tie)]
-                if t == s:
-                    break
-                s = t
-                steps += 1
+        n = _simulate(model, arrays, n, starts, rounds, targets, outside, limits)
         if n == n_before:
-            if final or this_tol <= tol:
-                converged = True
-                break
+            if final or this_tol <= limits.tol:
+                return n, rounds, sweeps, True, targets
             final = True
         else:
             final = False
+    return n, rounds, sweeps, False, targets
 
-    # Q at the query states
-    qv = np.empty((query.shape[0], k_count))
-    for r in range(query.shape[0]):
-        s = query[r]
-        base = 0.0
-        for k in range(k_count):
-            t = nxt[s, k]
-            j = loc[t]
-            base += val[j] if j >= 0 else _outside_cached(t, cache, tg, ov)
-        for a in range(k_count):
-            t = nxt[s, a]
-            j = loc[t]
-            x = val[j] if j >= 0 else _outside_cached(t, cache, tg, ov)
-            qv[r, a] = rglob[s] + gamma * (a_coef * x + q * base)
-    _reset_cache(cache, lst, n, query, nxt)
-    # certified bounds on the final sample set
+
+@numba.njit(cache=True)
+def _run(model, arrays, reward, starts, query, outside, limits):
+    """Seed, rounds, query (and bounds); leaves the workspace clean."""
+    load_rewards(arrays, reward.states, reward.values)
+    targets = _targets(model, arrays, reward, outside.mode)
+    n = _seed(model, arrays, reward, starts, targets, outside, limits.seed_radius)
+    n, rounds, sweeps, converged, targets = _rounds(model, arrays, n, starts, query, targets,
+                                                    outside, limits, reward.excess)
+    qv = _query(model, arrays, query, targets, outside)
+    _reset_cache(arrays, n, query, model.next_state)
     upper = np.empty(0)
     lower = np.empty(0)
-    if bounds and converged:
-        succ, outv, rew, order = _local_problem(lst, n, nxt, loc, rglob, cache, tg, ov_bound)
-        _reset_cache(cache, lst, n, query, nxt)
-        upper = np.empty(n)
-        for i in range(n):
-            upper[i] = _outside(lst[i], tg, ov_bound)
-        _gauss_seidel(order, succ, outv, upper, rew, gamma, a_coef, q, tol * (1.0 - gamma) / gamma)
-        for i in range(n):
-            for k in range(k_count):
-                if succ[i, k] < 0:
-                    outv[i, k] = low_out
-        lower = np.full(n, low_out)
-        _gauss_seidel(order, succ, outv, lower, rew, gamma, a_coef, q, tol * (1.0 - gamma) / gamma)
-        # values within tol of each fixed point: widen by tol to keep the bounds certified
-        for i in range(n):
-            upper[i] += tol
-            lower[i] -= tol
-    states = lst[:n].copy()
-    values = val[:n].copy()
-    # reset the shared scratch arrays
+    if limits.bounds and converged:
+        upper, lower = _certify(model, arrays, n, reward, targets, outside, limits.tol, query)
+    out = FarFieldOutput(arrays.states[:n].copy(), arrays.values[:n].copy(), upper, lower, qv,
+                         rounds, sweeps, converged, targets.pos, targets.posw.copy())
     for i in range(n):
-        loc[lst[i]] = -1
-    for j in range(rs.shape[0]):
-        rglob[rs[j]] = 0.0
-    return states, values, upper, lower, qv, rounds, sweeps, converged, pos, posw
+        arrays.core[i] = False
+        arrays.stamp[i] = 0
+    release(arrays, n, reward.states)
+    return out

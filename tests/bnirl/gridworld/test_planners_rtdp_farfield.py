@@ -1,4 +1,4 @@
-"""RTDP: exact where it must be, certified bounds, agreement with exact value iteration."""
+"""Far-field RTDP: exact where it must be, certified bounds, agreement with exact value iteration."""
 
 from __future__ import annotations
 
@@ -9,7 +9,13 @@ from bnirl.gridworld.demos import random_demonstration
 from bnirl.gridworld.mdp import GridWorld
 from bnirl.gridworld.metrics import greedy_sets
 from bnirl.gridworld.planners.rewards import subgoal_rewards
-from bnirl.gridworld.planners.rtdp import Workspace, heuristic_params, rtdp, rtdp_subgoal_q
+from bnirl.gridworld.planners.rtdp_farfield import (
+    FarFieldConfig,
+    farfield_rtdp,
+    farfield_subgoal_q,
+    heuristic_params,
+)
+from bnirl.gridworld.planners.sample_set import Workspace
 from bnirl.gridworld.planners.value_iteration import q_values, value_iteration
 
 
@@ -24,8 +30,8 @@ def test_without_noise_rtdp_values_are_the_closed_form(outside):
     w = GridWorld(40, 30, p_success=1.0)
     d = random_demonstration(w, np.random.default_rng(2))
     g = int(d.states[-1])
-    res = rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, [g], [1.0], d.states, outside=outside,
-               tol=1e-9)
+    res = farfield_rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, [g], [1.0], d.states,
+                        config=FarFieldConfig(outside=outside, tol=1e-9, seed_radius=1))
     assert res.converged
     closed = w.gamma ** w.chebyshev(res.states, g) / (1 - w.gamma)
     assert np.max(np.abs(res.values - closed)) <= 1e-8
@@ -34,7 +40,8 @@ def test_without_noise_rtdp_values_are_the_closed_form(outside):
 def test_sample_set_contains_the_demonstration_and_its_neighbours():
     w = GridWorld(50, 50)
     d = random_demonstration(w, np.random.default_rng(4))
-    res = rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, [int(d.states[5])], [1.0], d.states)
+    res = farfield_rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, [int(d.states[5])], [1.0],
+                        d.states)
     need = np.unique(np.concatenate([d.states, w.next_state[d.states].ravel()]))
     assert np.isin(need, res.states).all()
     assert res.states.size < w.n_states  # it does not solve the whole grid
@@ -58,8 +65,8 @@ def test_certified_bounds_contain_the_exact_values_and_solved_states_agree():
     w = GridWorld(30, 30)
     d = random_demonstration(w, np.random.default_rng(7))
     g = int(d.states[-1])
-    res = rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, [g], [1.0], d.states, bounds=True,
-               seed_radius=8)
+    res = farfield_rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, [g], [1.0], d.states,
+                        config=FarFieldConfig(bounds=True, seed_radius=8))
     _, v = _exact(w, [g])
     exact = v[res.states, 0]
     assert np.all(res.lower <= exact + 1e-9) and np.all(exact <= res.upper + 1e-9)
@@ -80,8 +87,8 @@ def test_rtdp_q_agrees_with_exact_value_iteration_on_the_demonstration():
         obs = d.observed_states
         rewards, v = _exact(w, goals, tol=1e-7)
         qe = q_values(w.next_state, w.outcome_prob, w.gamma, rewards, v, obs)
-        qr, stats = rtdp_subgoal_q(w.next_state, w.outcome_prob, w.gamma, w.width, goals, d.states,
-                                   obs, workspace=work)
+        qr, stats = farfield_subgoal_q(w.next_state, w.outcome_prob, w.gamma, w.width, goals,
+                                       d.states, obs, workspace=work)
         assert np.all(stats[:, 0] < w.n_states)
         a = qe.shape[2]
         se = greedy_sets(qe.reshape(-1, a))
@@ -90,7 +97,7 @@ def test_rtdp_q_agrees_with_exact_value_iteration_on_the_demonstration():
         rel = np.abs(qr - qe) / np.abs(qe).max(axis=2, keepdims=True)
         assert np.median(rel) < 1e-3
     assert min(agree) >= 0.98
-    assert np.all(work.loc == -1) and np.all(work.reward == 0) and np.all(np.isnan(work.cache))
+    assert work.is_clean()
 
 
 def test_whole_grid_sample_set_reproduces_value_iteration():
@@ -100,8 +107,8 @@ def test_whole_grid_sample_set_reproduces_value_iteration():
     obs = d.observed_states
     rewards, v = _exact(w, goals, tol=1e-9)
     qe = q_values(w.next_state, w.outcome_prob, w.gamma, rewards, v, obs)
-    qr, stats = rtdp_subgoal_q(w.next_state, w.outcome_prob, w.gamma, w.width, goals, d.states, obs,
-                               tol=1e-9, seed_radius=8)
+    qr, stats = farfield_subgoal_q(w.next_state, w.outcome_prob, w.gamma, w.width, goals, d.states,
+                                   obs, config=FarFieldConfig(tol=1e-9, seed_radius=8))
     assert np.all(stats[:, 0] == w.n_states)
     assert np.max(np.abs(qr - qe)) <= 1e-7
 
@@ -111,9 +118,9 @@ def test_rtdp_rejects_non_slip_models_and_bad_states():
     m = np.full((9, 9), 1 / 9)
     m[0] = np.eye(9)[0]
     with pytest.raises(ValueError, match="slip"):
-        rtdp(w.next_state, m, w.gamma, w.width, [0], [1.0], [3])
+        farfield_rtdp(w.next_state, m, w.gamma, w.width, [0], [1.0], [3])
     with pytest.raises(ValueError):
-        rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, [99], [1.0], [3])
+        farfield_rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, [99], [1.0], [3])
 
 
 def test_linear_reward_over_many_states_agrees_with_exact_value_iteration():
@@ -129,7 +136,8 @@ def test_linear_reward_over_many_states_agrees_with_exact_value_iteration():
     vi = value_iteration(w.next_state, w.outcome_prob, w.gamma, rewards, tol=1e-7)
     obs = d.observed_states
     qe = q_values(w.next_state, w.outcome_prob, w.gamma, rewards, vi.values, obs)[0]
-    res = rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, feats, weights, d.states, obs)
+    res = farfield_rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, feats, weights, d.states,
+                        obs)
     assert res.converged and res.states.size < w.n_states
     se = greedy_sets(qe)
     assert se[np.arange(obs.size), res.q.argmax(axis=1)].mean() >= 0.98

@@ -1,0 +1,286 @@
+"""Value iteration on a sample set of states: the inner solve shared by both RTDP planners.
+
+A *sample set* ``S~`` is a list of states ``arrays.states[:n]`` (insertion
+order) with values ``arrays.values[:n]``; ``arrays.loc[s]`` is the slot of state
+``s`` in that list, -1 for a state outside. The arrays span all states and live
+in a per-process :class:`Workspace`, allocated once and left clean (``loc == -1``,
+``reward == 0``, ``cache`` NaN) after every run, so a run costs what its sample
+set costs and never touches all ``S`` states.
+
+The local problem of ``S~`` (:func:`local_problem`) maps each successor to its
+slot, or marks it as outside (``-1``, a fixed outside value ``outv``) or as
+*linked* (``-2 - j``: ``outv`` times the current value of slot ``j``; the
+far-field planner's rule for several rewarded states). :func:`gauss_seidel`
+solves it in place in a given order, each state's self-transitions in closed
+form (:func:`backup`); the update is a gamma-contraction, so stopping at
+``max |V_{k+1} - V_k| < tol (1 - gamma) / gamma`` leaves the values within
+``tol`` of the sample-set fixed point.
+
+Kernels assume the slip outcome model of :mod:`bnirl.gridworld.mdp` (the chosen
+outcome with ``p``, each other one with ``q``) and are single-threaded.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from bnirl.gridworld.planners.targets import BRUTE_MAX, brute_nearest, build_index, nearest
+from bnirl.gridworld.planners.value_iteration import is_slip_matrix
+
+
+class Model(NamedTuple):
+    """The grid MDP as the kernels see it (slip noise, state rewards, discount)."""
+
+    next_state: np.ndarray
+    """(S, K) int32 successor of each outcome."""
+    p: float
+    """Probability of the chosen outcome."""
+    q: float
+    """Probability of each other outcome."""
+    gamma: float
+    width: int
+    """Cells per row (states are ``y * width + x``)."""
+
+
+class SampleArrays(NamedTuple):
+    """Scratch arrays over all ``S`` states (see the module docstring)."""
+
+    loc: np.ndarray
+    """(S,) int32 slot of each state in the sample set, -1 outside."""
+    states: np.ndarray
+    """(S,) int64 the sample set in insertion order (first ``n`` entries used)."""
+    values: np.ndarray
+    """(S,) float64 value of each slot."""
+    reward: np.ndarray
+    """(S,) float64 the loaded reward ``R(s)`` (0 elsewhere)."""
+    stamp: np.ndarray
+    """(S,) int64 per slot: round of the last simulation visit (far-field planner)."""
+    core: np.ndarray
+    """(S,) bool per slot: on the demonstration or a simulated path (far-field planner)."""
+    cache: np.ndarray
+    """(S,) float64 cached outside value of each state, NaN when not computed."""
+
+
+class Targets(NamedTuple):
+    """Positive-reward states, their outside weights and a bucket index over them."""
+
+    pos: np.ndarray
+    """(m,) int64 states with positive net reward."""
+    posw: np.ndarray
+    """(m,) float64 weight of each in the outside rule (far-field planner; else the reward)."""
+    w_max: float
+    """Bound on ``posw * estimate(a, b) / estimate(a, 0)`` (the far-field index's pruning)."""
+    ptr: np.ndarray
+    order: np.ndarray
+    n_bx: int
+    n_by: int
+
+
+class Workspace:
+    """Per-process scratch arrays over all states (reset after every run, never reallocated)."""
+
+    def __init__(self, n_states: int) -> None:
+        self.arrays = SampleArrays(
+            loc=np.full(n_states, -1, dtype=np.int32),
+            states=np.empty(n_states, dtype=np.int64),
+            values=np.empty(n_states),
+            reward=np.zeros(n_states),
+            stamp=np.zeros(n_states, dtype=np.int64),
+            core=np.zeros(n_states, dtype=np.bool_),
+            cache=np.full(n_states, np.nan),
+        )
+
+    @property
+    def n_states(self) -> int:
+        """Number of states S the arrays span."""
+        return int(self.arrays.loc.shape[0])
+
+    def is_clean(self) -> bool:
+        """True when no run left state behind (tests)."""
+        a = self.arrays
+        return bool(np.all(a.loc == -1) and not a.reward.any() and np.all(np.isnan(a.cache)))
+
+
+def slip_model(next_state: np.ndarray, outcome_prob: np.ndarray, gamma: float,
+               width: int) -> Model:
+    """The kernels' view of a grid MDP; raises if the outcome model is not slip noise."""
+    slip = is_slip_matrix(outcome_prob)
+    if slip is None:
+        raise ValueError("RTDP kernels need the slip outcome model (p on the diagonal, q elsewhere)")
+    nxt = np.ascontiguousarray(next_state, dtype=np.int32)
+    if nxt.shape[0] % width:
+        raise ValueError(f"{nxt.shape[0]} states do not form rows of width {width}")
+    if not 0.0 < gamma < 1.0:
+        raise ValueError(f"gamma must be in (0, 1), got {gamma}")
+    return Model(nxt, float(slip[0]), float(slip[1]), float(gamma), int(width))
+
+
+def check_states(arr: np.ndarray, n: int, name: str) -> np.ndarray:
+    """``arr`` as contiguous int64 states, raising unless every entry is in ``[0, n)``."""
+    out = np.ascontiguousarray(arr, dtype=np.int64).ravel()
+    if out.size and (out.min() < 0 or out.max() >= n):
+        raise ValueError(f"{name} must be in [0, {n})")
+    return out
+
+
+# --------------------------------------------------------------------------- kernels
+
+
+@numba.njit(cache=True)
+def load_rewards(arrays, rs, rv):
+    """Add the reward entries ``rv`` at states ``rs`` into ``arrays.reward`` (net per state)."""
+    for j in range(rs.shape[0]):
+        arrays.reward[rs[j]] += rv[j]
+
+
+@numba.njit(cache=True)
+def release(arrays, n, rs):
+    """Leave the workspace clean: forget the sample set's slots and the loaded reward."""
+    for i in range(n):
+        arrays.loc[arrays.states[i]] = -1
+    for j in range(rs.shape[0]):
+        arrays.reward[rs[j]] = 0.0
+
+
+@numba.njit(cache=True)
+def positive_states(arrays, rs):
+    """Unique states of ``rs`` whose net loaded reward is positive, and those rewards."""
+    pos = np.empty(rs.shape[0], dtype=np.int64)
+    w = np.empty(rs.shape[0])
+    m = 0
+    for j in range(rs.shape[0]):
+        s = rs[j]
+        if arrays.reward[s] <= 0:
+            continue
+        dup = False
+        for r in range(m):
+            if pos[r] == s:
+                dup = True
+        if not dup:
+            pos[m] = s
+            w[m] = arrays.reward[s]
+            m += 1
+    return pos[:m], w[:m]
+
+
+@numba.njit(cache=True)
+def make_targets(pos, posw, w_max, width, height):
+    """:class:`Targets` over ``pos`` with a fresh bucket index."""
+    ptr, order, n_bx, n_by = build_index(pos, width, height)
+    return Targets(pos, posw, w_max, ptr, order, n_bx, n_by)
+
+
+@numba.njit(cache=True)
+def nearest_target(t, targets, width):
+    """``(chebyshev, squared euclidean)`` distance from ``t`` to the nearest target."""
+    if targets.pos.shape[0] <= BRUTE_MAX:
+        return brute_nearest(t, targets.pos, width)
+    return nearest(t, targets.pos, width, targets.ptr, targets.order, targets.n_bx, targets.n_by)
+
+
+@numba.njit(cache=True)
+def distance_order(arrays, n, targets, width):
+    """Slots ``0..n-1`` by increasing king-move distance to the nearest target (stable)."""
+    dist = np.zeros(n, dtype=np.int64)
+    if targets.pos.shape[0] > 0:
+        for i in range(n):
+            dist[i] = nearest_target(arrays.states[i], targets, width)[0]
+    return np.argsort(dist, kind="mergesort")
+
+
+@numba.njit(cache=True)
+def admit(t, n, arrays, value):
+    """Add state ``t`` to the sample set at slot ``n`` with ``value`` unless it is in; new size."""
+    if arrays.loc[t] < 0:
+        arrays.loc[t] = n
+        arrays.states[n] = t
+        arrays.values[n] = value
+        n += 1
+    return n
+
+
+@numba.njit(cache=True)
+def local_problem(model, arrays, n):
+    """Successor slots (-1 outside), zero outside values and rewards of the sample set."""
+    nxt = model.next_state
+    k_count = nxt.shape[1]
+    succ = np.empty((n, k_count), dtype=np.int32)
+    rew = np.empty(n)
+    for i in range(n):
+        s = arrays.states[i]
+        rew[i] = arrays.reward[s]
+        for k in range(k_count):
+            succ[i, k] = arrays.loc[nxt[s, k]]
+    return succ, np.zeros((n, k_count)), rew
+
+
+@numba.njit(cache=True, inline="always")
+def backup(i, succ, outv, val, rew_i, gamma, a_coef, q):
+    """Local update of slot ``i`` with its self-transitions solved in closed form.
+
+    ``succ[i, k]``: the successor's slot, -1 for an outside state of fixed value
+    ``outv[i, k]``, or ``-2 - j`` for an outside state worth ``outv[i, k]`` times
+    the value of slot ``j``. With ``K`` outcomes staying in place, ``S_o`` the sum
+    and ``M_o`` the max of the other successors' values: a stay-like action gives
+    ``(R + g q S_o) / (1 - g (p - q) - g q K)``, the best move
+    ``(R + g (p - q) M_o + g q S_o) / (1 - g q K)``; the state's value is the larger.
+    """
+    n_self = 0
+    s_o = 0.0
+    m_o = -np.inf
+    for k in range(succ.shape[1]):
+        j = succ[i, k]
+        if j == i:
+            n_self += 1
+        else:
+            if j >= 0:
+                x = val[j]
+            elif j == -1:
+                x = outv[i, k]
+            else:  # linked: a multiple of a rewarded state's current value
+                x = outv[i, k] * val[-2 - j]
+            s_o += x
+            if x > m_o:
+                m_o = x
+    stay = (rew_i + gamma * q * s_o) / (1.0 - gamma * a_coef - gamma * q * n_self)
+    if m_o == -np.inf:
+        return stay
+    move = (rew_i + gamma * a_coef * m_o + gamma * q * s_o) / (1.0 - gamma * q * n_self)
+    return max(stay, move)
+
+
+@numba.njit(cache=True)
+def gauss_seidel(order, succ, outv, val, rew, model, tol):
+    """Sweep the local problem in ``order`` until its values are within ``tol`` of the fixed point.
+
+    Returns the number of sweeps.
+    """
+    gamma = model.gamma
+    a_coef = model.p - model.q
+    threshold = tol * (1.0 - gamma) / gamma
+    sweeps = 0
+    while True:
+        diff = 0.0
+        for idx in range(order.shape[0]):
+            i = order[idx]
+            nv = backup(i, succ, outv, val, rew[i], gamma, a_coef, model.q)
+            d = abs(nv - val[i])
+            if d > diff:
+                diff = d
+            val[i] = nv
+        sweeps += 1
+        if diff < threshold:
+            return sweeps
+
+
+@numba.njit(cache=True)
+def q_from_successors(reward_s, xs, model, out):
+    """``out[a] = R(s) + gamma * (p - q) * xs[a] + gamma * q * sum(xs)`` (``xs``: successor values)."""
+    base = 0.0
+    for k in range(xs.shape[0]):
+        base += xs[k]
+    for a in range(xs.shape[0]):
+        out[a] = reward_s + model.gamma * ((model.p - model.q) * xs[a] + model.q * base)
