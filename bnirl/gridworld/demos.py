@@ -7,7 +7,7 @@ Euclidean distance and then by the lowest action index. The executed step
 follows the world's slip noise (sampled from the passed generator). Under the
 paper's noise model this controller is optimal for the target's subgoal reward
 up to near-ties far below the policy loss's tie tolerance (checked against
-exact value iteration in ``tests/bnirl/test_gridworld_demos.py``): with the
+exact value iteration in ``tests/bnirl/gridworld/test_demos.py``): with the
 slip spread evenly, ``argmax_a Q(s, a) = argmax_a V(next_state[s, a])`` and the
 optimal value falls off with Chebyshev distance first.
 
@@ -26,8 +26,12 @@ from bnirl.gridworld.mdp import N_ACTIONS, GridWorld
 
 
 @dataclass(frozen=True)
-class Demonstration:
-    """Visited states, actions and the targets the demonstrator pursued."""
+class GridDemonstration:
+    """A Grid World demonstration: visited states, actions and the targets pursued.
+
+    (The ground station's continuous demonstrations are
+    ``groundstation.ingest.demonstration.Demonstration``.)
+    """
 
     states: np.ndarray
     """(T+1,) visited states, ``states[-1]`` the final target."""
@@ -66,7 +70,7 @@ def demonstrate(
     rng: np.random.Generator,
     *,
     max_steps: int | None = None,
-) -> Demonstration:
+) -> GridDemonstration:
     """Run the greedy controller from ``start`` through ``targets`` in turn, with slip noise."""
     targets = np.asarray(targets, dtype=np.int64).ravel()
     if targets.size == 0:
@@ -99,7 +103,7 @@ def demonstrate(
             leg.append(j)
             s = int(world.next_state[s, k])
             states.append(s)
-    return Demonstration(
+    return GridDemonstration(
         states=np.array(states, dtype=np.int64),
         actions=np.array(actions, dtype=np.int64),
         targets=targets.copy(),
@@ -138,7 +142,7 @@ def random_demonstration(
     *,
     n_subgoals: int = 1,
     distance: int | None = None,
-) -> Demonstration:
+) -> GridDemonstration:
     """From a random start through ``n_subgoals`` random targets in turn (the paper's demos).
 
     ``distance`` fixes the king-move distance of every leg (for length sweeps);

@@ -1,26 +1,31 @@
-"""Benchmark driver reproducing the ICRA 2013 paper's Fig. 3 on the Grid World.
+"""``gcs bench gridworld``: the ICRA 2013 paper's Fig. 3 (and Fig. 1) on the Grid World.
 
-CPU time (3a) and 0-1 policy loss (3b) of BNIRL and Abbeel IRL, each with exact
-value iteration and with RTDP, and BNIRL with parallel RTDP, for grids of
-10^2 .. 10^6 states, averaged over repeated random demonstrations. Every
-method sees the same demonstrations (seeded per size and repeat); the time of
-a run is the wall time of learning from one demonstration (planning,
-likelihood and sampling for BNIRL; the whole projection loop for Abbeel), not
-world construction, demonstration generation or worker start-up.
+CPU time (3a) and 0-1 policy loss (3b) of BNIRL and Abbeel IRL, each with
+exact value iteration and with the paper's RTDP, BNIRL with parallel RTDP, and
+our far-field RTDP for both learners, for grids of 10^2 .. 10^6 states, over
+``--repeats`` random demonstrations per size (the paper's 30 by default).
+Protocol and timing: :mod:`bnirl.gridworld.benchmark`; the full write-up is
+``docs/gridworld.md``.
 
-Usage (the lead wires ``gcs bench gridworld`` to :func:`main`)::
+Usage::
 
-    python -m bnirl.gridworld.fig3 --sizes 100,10000,1000000 \\
-        --methods bnirl-vi,abbeel-vi,bnirl-rtdp,abbeel-rtdp,bnirl-rtdp-parallel \\
-        --repeats 5 [--seed S] [--scheduler tcp://host:port] [--plot fig3.png] [--json]
+    gcs bench gridworld --sizes 100,10000,1000000 [--methods M1,M2,...] [--repeats 30]
+        [--seed S] [--scheduler tcp://host:port] [--plot fig3.png] [--json]
+    gcs bench gridworld --figure1 fig1.png [--seed S] [--json]
 
 With ``--json`` exactly one JSON object goes to stdout:
-``{"results": [{"method", "states", "repeats", "seconds" (median), "policy_loss"
-(mean), "peak_mb", ...}, ...], "config": {...}}``; a method that cannot run at a
-size has ``"skipped": true`` and a ``"reason"``. Progress goes to stderr.
-Peak memory is the peak resident set size of the process during the run
-(Linux ``/proc`` high-water mark, reset before each run), plus that of the
-local worker processes for the parallel method.
+``{"results": [{"method", "states", "grid", "repeats", "seconds", "seconds_ci95",
+"seconds_median", "seconds_min", "seconds_max", "run_seconds", "setup_seconds",
+"policy_loss", "policy_loss_ci95", "policy_loss_median", "policy_loss_min",
+"policy_loss_max", "policy_loss_count", "policy_loss_count_ci95", "peak_mb",
+"candidates_mean", "observations_mean", ...}], "config": {...}}``; RTDP methods
+add ``rounds_mean``, ``sample_states_mean`` and ``grew_fraction``, Abbeel adds
+``policy_loss_mixture`` (+ CI, count); a method that cannot run at a size has
+``"skipped": true`` and a ``"reason"``. ``--figure1`` prints
+``{"figure1": {...}}`` instead. Progress goes to stderr. Peak memory is the
+peak resident set size of the process during a run (Linux ``/proc``
+high-water mark, reset before each run), plus that of the local worker
+processes for the parallel method.
 """
 
 from __future__ import annotations
@@ -29,95 +34,38 @@ import argparse
 import json
 import math
 import os
-import statistics
 import sys
-import tempfile
-import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
 
-import numpy as np
+from bnirl.gridworld.benchmark import METHODS, BenchConfig, SweepOutcome, run_benchmark
+from bnirl.gridworld.figure1 import figure1_data
+from bnirl.gridworld.learn import DEFAULT_ALPHA, DEFAULT_ETA, DEFAULT_SWEEPS
+from bnirl.gridworld.metrics import DEFAULT_TIE_TOL
+from bnirl.gridworld.planners.value_iteration import DEFAULT_CHUNK_MB
+from bnirl.gridworld.plots import write_fig3, write_figure1
 
-from bnirl.gridworld.abbeel import learn_abbeel
-from bnirl.gridworld.demos import Demonstration, random_demonstration
-from bnirl.gridworld.learn import DEFAULT_ALPHA, DEFAULT_ETA, DEFAULT_SWEEPS, learn_bnirl
-from bnirl.gridworld.mdp import GridWorld
-from bnirl.gridworld.parallel import (
-    CandidatePlanner,
-    DaskPlanner,
-    LocalPlanner,
-    WorldSpec,
-    warm_up,
-    world_for,
-)
-
-METHODS = ("bnirl-vi", "abbeel-vi", "bnirl-rtdp", "abbeel-rtdp", "bnirl-rtdp-parallel")
-LABELS = {
-    "bnirl-vi": "BNIRL, value iteration",
-    "abbeel-vi": "Abbeel IRL, value iteration",
-    "bnirl-rtdp": "BNIRL, RTDP",
-    "abbeel-rtdp": "Abbeel IRL, RTDP",
-    "bnirl-rtdp-parallel": "BNIRL, parallel RTDP",
-}
-VI_METHODS = ("bnirl-vi", "abbeel-vi")
-DEFAULT_BUDGET_S = 120.0
-DEFAULT_MAX_MEMORY_MB = 2000.0
-VI_NS_PER_UPDATE = 4.0
-"""Assumed cost of one state x reward backup before any run has calibrated it."""
+DEFAULT_METHODS = ("bnirl-vi", "abbeel-vi", "bnirl-rtdp", "abbeel-rtdp", "bnirl-rtdp-parallel",
+                   "bnirl-rtdp-farfield", "abbeel-rtdp-farfield")
+DEFAULT_REPEATS = 30
+"""The paper's "averaged over 30 samples"."""
 MAX_ASPECT = 16
+PROTOCOL = {
+    "loss": "0-1 loss over the demonstration's observed state-action pairs: count of pairs whose "
+            "action the learned policy does not take (policy_loss_count) and that count over the "
+            "number of pairs (policy_loss)",
+    "tie_tol": "an action counts as the learned policy's if its Q is within tie_tol of the "
+               "state's Q range from the best",
+    "abbeel_policy": "policy_loss: the component pi_i with the smallest ||mu_E - mu_i|| (one "
+                     "policy, as a user takes it); policy_loss_mixture: the mixture's expected loss",
+    "rtdp": "paper RTDP: seed = demonstration states + one-step successors, 0 outside the sample "
+            "set, one greedy simulation per round from a random demonstration state with "
+            "outcomes sampled from the 0.7/0.3 model, stop when a simulation adds no state",
+    "seconds": "per demonstration, mean with Student-t 95% CI; includes setup_seconds (far-field "
+               "table, worker-pool start); kernel warm-up is separate (jit_warmup_seconds)",
+}
 
 
 class UsageError(ValueError):
     """Bad command-line input (exit status 2)."""
-
-
-@dataclass
-class Calibration:
-    """Measured VI throughput, used to predict whether bigger runs fit the budget."""
-
-    ns_per_update: float = VI_NS_PER_UPDATE
-    measured: bool = False
-
-
-@dataclass
-class Cell:
-    """Accumulated runs of one method at one size."""
-
-    method: str
-    states: int
-    grid: str
-    seconds: list[float] = field(default_factory=list)
-    losses: list[float] = field(default_factory=list)
-    peaks_mb: list[float] = field(default_factory=list)
-    candidates: list[int] = field(default_factory=list)
-    observations: list[int] = field(default_factory=list)
-    extra: dict[str, object] = field(default_factory=dict)
-    skipped: str | None = None
-
-    def as_json(self) -> dict[str, object]:
-        """The result object of this cell."""
-        base: dict[str, object] = {"method": self.method, "states": self.states, "grid": self.grid}
-        if self.skipped is not None and not self.seconds:
-            base.update({"skipped": True, "reason": self.skipped, "repeats": 0})
-            return base
-        base.update({
-            "repeats": len(self.seconds),
-            "seconds": statistics.median(self.seconds),
-            "seconds_min": min(self.seconds),
-            "seconds_max": max(self.seconds),
-            "policy_loss": float(np.mean(self.losses)),
-            "policy_loss_std": float(np.std(self.losses)),
-            "peak_mb": max(self.peaks_mb),
-            "candidates_mean": float(np.mean(self.candidates)),
-            "observations_mean": float(np.mean(self.observations)),
-        })
-        if self.skipped is not None:
-            base["note"] = self.skipped
-        base.update(self.extra)
-        return base
-
-
-# ----------------------------------------------------------------------------- arguments
 
 
 def grid_shape(states: int) -> tuple[int, int]:
@@ -134,317 +82,167 @@ def grid_shape(states: int) -> tuple[int, int]:
     return h, w  # wider than tall
 
 
-def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    """Parse and validate the command line (raises UsageError, or SystemExit(2) from argparse)."""
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``gcs bench gridworld``."""
     ap = argparse.ArgumentParser(
         prog="gcs bench gridworld",
-        description="Reproduce Fig. 3 of Michini, Cutler & How (ICRA 2013) on the Grid World.",
-    )
-    ap.add_argument("--sizes", default="100,10000,1000000",
-                    help="comma-separated numbers of states (default: %(default)s)")
-    ap.add_argument("--methods", default=",".join(METHODS),
-                    help=f"comma-separated subset of {', '.join(METHODS)}")
-    ap.add_argument("--repeats", type=int, default=5, help="demonstrations per size (default 5)")
-    ap.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
-    ap.add_argument("--scheduler", default=None,
-                    help="dask.distributed scheduler address for bnirl-rtdp-parallel "
-                         "(default: local worker processes)")
-    ap.add_argument("--workers", type=int, default=None,
-                    help="local worker processes for bnirl-rtdp-parallel (default: CPU count)")
-    ap.add_argument("--plot", default=None, help="write the log-log figure to this PNG file")
-    ap.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    ap.add_argument("--demo-length", type=int, default=None,
-                    help="king-move distance of every demonstration leg (default: random end)")
-    ap.add_argument("--subgoals", type=int, default=1,
-                    help="states the demonstrator visits in turn (default 1)")
-    ap.add_argument("--alpha", type=float, default=DEFAULT_ALPHA, help="BNIRL confidence alpha")
-    ap.add_argument("--eta", type=float, default=DEFAULT_ETA, help="BNIRL CRP concentration eta")
-    ap.add_argument("--sweeps", type=int, default=DEFAULT_SWEEPS, help="Gibbs sweeps")
-    ap.add_argument("--abbeel-iters", type=int, default=20, help="projection-method iterations")
-    ap.add_argument("--budget-s", type=float, default=DEFAULT_BUDGET_S,
-                    help="skip a method at a size if one run is predicted (or measured) to take "
-                         "longer than this (default %(default)s s)")
-    ap.add_argument("--max-memory-mb", type=float, default=DEFAULT_MAX_MEMORY_MB,
-                    help="skip value iteration where its value table alone would exceed this")
-    args = ap.parse_args(argv)
+        description="Reproduce Fig. 3 (and Fig. 1) of Michini, Cutler & How (ICRA 2013).")
+    add = ap.add_argument
+    add("--sizes", default="100,10000,1000000",
+        help="comma-separated numbers of states (default: %(default)s)")
+    add("--methods", default=",".join(DEFAULT_METHODS),
+        help=f"comma-separated subset of {', '.join(METHODS)}")
+    add("--repeats", type=int, default=DEFAULT_REPEATS,
+        help="demonstrations per size (default %(default)s, the paper's)")
+    add("--seed", type=int, default=0, help="base seed (default 0)")
+    add("--scheduler", default=None, help="dask.distributed scheduler address for "
+                                          "bnirl-rtdp-parallel (default: local worker processes)")
+    add("--workers", type=int, default=None,
+        help="local worker processes for bnirl-rtdp-parallel (default: CPU count)")
+    add("--plot", default=None, help="write Fig. 3 (log-log, 95%% CIs) to this PNG file")
+    add("--figure1", default=None, metavar="OUT.png",
+        help="instead of Fig. 3, draw Fig. 1 (RTDP's sample-set growth on a 40 x 40 demonstration)")
+    add("--json", action="store_true", help="print one JSON object on stdout")
+    add("--demo-length", type=int, default=None,
+        help="king-move distance of every demonstration leg (default: random end)")
+    add("--subgoals", type=int, default=1, help="states the demonstrator visits in turn (default 1)")
+    add("--alpha", type=float, default=DEFAULT_ALPHA, help="BNIRL confidence alpha")
+    add("--eta", type=float, default=DEFAULT_ETA, help="BNIRL CRP concentration eta")
+    add("--sweeps", type=int, default=DEFAULT_SWEEPS, help="Gibbs sweeps")
+    add("--abbeel-iters", type=int, default=20, help="projection-method iterations")
+    add("--tie-tol", type=float, default=DEFAULT_TIE_TOL,
+        help="0-1 loss tie tolerance, a fraction of a state's Q range (default %(default)s)")
+    add("--budget-s", type=float, default=120.0,
+        help="skip a method at a size if one run is predicted (or measured) to take longer than "
+             "this (default %(default)s s)")
+    add("--max-memory-mb", type=float, default=2000.0,
+        help="skip value iteration where its tables would exceed this (default %(default)s)")
+    add("--vi-chunk-mb", type=float, default=DEFAULT_CHUNK_MB,
+        help="BNIRL value iteration: memory for one chunk of reward columns (default %(default)s)")
+    return ap
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    """Parse and validate the command line (raises UsageError, or SystemExit(2) from argparse)."""
+    args = build_parser().parse_args(argv)
     try:
-        sizes = [int(x) for x in args.sizes.split(",") if x.strip()]
+        args.size_list = [int(x) for x in args.sizes.split(",") if x.strip()]
     except ValueError as exc:
         raise UsageError(f"--sizes: not a comma-separated list of integers: {args.sizes!r}"
                          ) from exc
-    if not sizes:
+    if not args.size_list:
         raise UsageError("--sizes: no sizes given")
-    args.shapes = [grid_shape(n) for n in sizes]
-    args.size_list = sizes
+    args.shapes = [grid_shape(n) for n in args.size_list]
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     bad = [m for m in methods if m not in METHODS]
     if bad or not methods:
         raise UsageError(f"--methods: unknown method(s) {', '.join(bad) or '(none given)'}; "
                          f"choose from {', '.join(METHODS)}")
     args.method_list = list(dict.fromkeys(methods))
+    _check_numbers(args)
+    for flag, path in (("--plot", args.plot), ("--figure1", args.figure1)):
+        _check_png(flag, path)
+    return args
+
+
+def _check_numbers(args: argparse.Namespace) -> None:
     if args.repeats < 1:
         raise UsageError(f"--repeats must be >= 1, got {args.repeats}")
     if args.subgoals < 1:
         raise UsageError(f"--subgoals must be >= 1, got {args.subgoals}")
-    if args.demo_length is not None and args.demo_length < 1:
-        raise UsageError(f"--demo-length must be >= 1, got {args.demo_length}")
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers must be >= 1, got {args.workers}")
     if args.alpha <= 0 or args.eta <= 0 or args.sweeps < 1 or args.abbeel_iters < 1:
         raise UsageError("--alpha and --eta must be positive, --sweeps and --abbeel-iters >= 1")
-    if args.budget_s <= 0 or args.max_memory_mb <= 0:
-        raise UsageError("--budget-s and --max-memory-mb must be positive")
-    if args.plot is not None and not args.plot.lower().endswith(".png"):
-        raise UsageError(f"--plot: {args.plot}: the figure is written as PNG; use a .png name")
-    if args.plot is not None:
-        parent = os.path.dirname(os.path.abspath(args.plot))
-        if not os.path.isdir(parent):
-            raise UsageError(f"--plot: {args.plot}: directory {parent} does not exist")
+    if args.budget_s <= 0 or args.max_memory_mb <= 0 or args.vi_chunk_mb <= 0:
+        raise UsageError("--budget-s, --max-memory-mb and --vi-chunk-mb must be positive")
+    if not 0.0 <= args.tie_tol < 1.0:
+        raise UsageError(f"--tie-tol must be in [0, 1), got {args.tie_tol}")
     if args.demo_length is not None:
-        for (w, h), n in zip(args.shapes, sizes, strict=True):
+        if args.demo_length < 1:
+            raise UsageError(f"--demo-length must be >= 1, got {args.demo_length}")
+        for (w, h), n in zip(args.shapes, args.size_list, strict=True):
             if args.demo_length > max(w, h) - 1:
                 raise UsageError(f"--demo-length {args.demo_length} does not fit a {w} x {h} grid "
                                  f"({n} states)")
-    return args
 
 
-# ----------------------------------------------------------------------------- memory
+def _check_png(flag: str, path: str | None) -> None:
+    if path is None:
+        return
+    if not path.lower().endswith(".png"):
+        raise UsageError(f"{flag}: {path}: the figure is written as PNG; use a .png name")
+    parent = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(parent):
+        raise UsageError(f"{flag}: {path}: directory {parent} does not exist")
 
 
-def _pids_rss_reset(pids: list[int]) -> bool:
-    """Reset the peak-RSS high-water mark of the given processes (Linux); False if impossible."""
-    ok = True
-    for pid in pids:
-        try:
-            with open(f"/proc/{pid}/clear_refs", "w") as fh:
-                fh.write("5")
-        except OSError:
-            ok = False
-    return ok
+def bench_config(args: argparse.Namespace) -> BenchConfig:
+    """The sweep's configuration record from the parsed command line."""
+    return BenchConfig(
+        shapes=args.shapes, methods=args.method_list, repeats=args.repeats, seed=args.seed,
+        subgoals=args.subgoals, demo_length=args.demo_length, alpha=args.alpha, eta=args.eta,
+        sweeps=args.sweeps, abbeel_iters=args.abbeel_iters, scheduler=args.scheduler,
+        workers=args.workers, budget_s=args.budget_s, max_memory_mb=args.max_memory_mb,
+        vi_chunk_mb=args.vi_chunk_mb, tie_tol=args.tie_tol)
 
 
-def _pids_peak_mb(pids: list[int]) -> float:
-    """Sum of the peak RSS (VmHWM) of the given processes, in MB."""
-    total = 0.0
-    for pid in pids:
-        try:
-            with open(f"/proc/{pid}/status") as fh:
-                for line in fh:
-                    if line.startswith("VmHWM:"):
-                        total += float(line.split()[1]) / 1024.0
-                        break
-        except OSError:
-            if pid == os.getpid():
-                import resource
-
-                total += resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    return total
+def _fmt_ci(mean: float, ci: list[float] | None, digits: int) -> str:
+    half = 0.0 if ci is None else (ci[1] - ci[0]) / 2.0
+    return f"{mean:.{digits}f}+-{half:.{digits}f}"
 
 
-# ----------------------------------------------------------------------------- runs
-
-
-def demonstration_for(world: GridWorld, seed: int, size_index: int, repeat: int,
-                      subgoals: int, distance: int | None) -> Demonstration:
-    """The demonstration every method sees for this size and repeat."""
-    rng = np.random.default_rng([seed, size_index, repeat, 0])
-    return random_demonstration(world, rng, n_subgoals=subgoals, distance=distance)
-
-
-def predicted_vi_seconds(method: str, world: GridWorld, n_candidates: int, iters: int,
-                         cal: Calibration) -> float:
-    """Rough run time of a value-iteration method.
-
-    Sweeps to the default tolerance grow with the grid's side (measured: 232 for
-    100 x 100, 575 for 316 x 316, 1499 for 1000 x 1000): ``100 + 1.4 max(W, H)``.
-    """
-    sweeps = 100.0 + 1.4 * max(world.width, world.height)
-    columns = n_candidates if method == "bnirl-vi" else iters
-    return sweeps * world.n_states * columns * cal.ns_per_update * 1e-9
-
-
-def vi_memory_mb(method: str, world: GridWorld, n_candidates: int) -> float:
-    """Memory of the value tables (two S x G float64 arrays) of a value-iteration method."""
-    columns = n_candidates if method == "bnirl-vi" else 1
-    return 2.0 * world.n_states * columns * 8 / 2**20
-
-
-def run_benchmark(args: argparse.Namespace, log: Callable[[str], None]) -> list[Cell]:
-    """Run every method at every size; returns one cell per (method, size)."""
-    cells: list[Cell] = []
-    cals = {m: Calibration() for m in VI_METHODS}
-    t_begin = time.perf_counter()
-    for size_index, (n_states, (width, height)) in enumerate(zip(args.size_list, args.shapes,
-                                                                 strict=True)):
-        log(f"building {width} x {height} grid ({n_states} states)")
-        spec = WorldSpec(width, height)
-        world = world_for(spec)
-        demos = [demonstration_for(world, args.seed, size_index, r, args.subgoals, args.demo_length)
-                 for r in range(args.repeats)]
-        g_max = max(int(np.unique(d.states).size) for d in demos)
-        warm_up(spec)
-        planner_pool: CandidatePlanner | None = None
-        serial_subgoals: dict[int, np.ndarray] = {}
-        grid = f"{width}x{height}"
-        for method in args.method_list:
-            cell = Cell(method, n_states, grid)
-            cells.append(cell)
-            if method in VI_METHODS:
-                need_mb = vi_memory_mb(method, world, g_max)
-                if need_mb > args.max_memory_mb:
-                    cols = g_max if method == "bnirl-vi" else 1
-                    cell.skipped = (f"too large: the value table needs {need_mb:.3g} MB "
-                                    f"(2 x {n_states} states x {cols} rewards x 8 B) "
-                                    f"> --max-memory-mb {args.max_memory_mb:g}")
-                    log(f"[{method}] states={n_states} skipped: {cell.skipped}")
-                    continue
-                cal = cals[method]
-                est = predicted_vi_seconds(method, world, g_max, args.abbeel_iters, cal)
-                if est > args.budget_s:
-                    cell.skipped = (f"too slow: predicted {est:.0f} s per run "
-                                    f"({'calibrated' if cal.measured else 'assumed'} "
-                                    f"{cal.ns_per_update:.1f} ns per state-reward backup) "
-                                    f"> --budget-s {args.budget_s:g}")
-                    log(f"[{method}] states={n_states} skipped: {cell.skipped}")
-                    continue
-            extra_pids: list[int] = []
-            if method == "bnirl-rtdp-parallel" and planner_pool is None:
-                t0 = time.perf_counter()
-                if args.scheduler:
-                    dp = DaskPlanner(args.scheduler)
-                    dp.warm_up(spec)
-                    planner_pool = dp
-                else:
-                    planner_pool = LocalPlanner(args.workers, spec)
-                cell.extra["setup_s"] = time.perf_counter() - t0
-                cell.extra["workers"] = planner_pool.n_workers
-                cell.extra["engine"] = "dask.distributed" if args.scheduler else "local processes"
-            if method == "bnirl-rtdp-parallel" and isinstance(planner_pool, LocalPlanner):
-                extra_pids = planner_pool.worker_pids()
-            identical: list[bool] = []
-            for r, demo in enumerate(demos):
-                pids = [os.getpid(), *extra_pids]
-                _pids_rss_reset(pids)
-                t0 = time.perf_counter()
-                loss, n_cand, subgoals = _run_one(method, world, demo, args, size_index, r,
-                                                  planner_pool)
-                dt = time.perf_counter() - t0
-                cell.seconds.append(dt)
-                cell.losses.append(loss)
-                cell.peaks_mb.append(_pids_peak_mb(pids))
-                cell.candidates.append(n_cand)
-                cell.observations.append(demo.n_observations)
-                if method == "bnirl-rtdp" and subgoals is not None:
-                    serial_subgoals[r] = subgoals
-                if (method == "bnirl-rtdp-parallel" and r in serial_subgoals
-                        and subgoals is not None):
-                    identical.append(bool(np.array_equal(serial_subgoals[r], subgoals)))
-                log(f"[{method}] states={n_states} repeat {r + 1}/{args.repeats}: "
-                    f"{dt:.3f} s, loss {loss:.3f}, {n_cand} candidates, "
-                    f"{demo.n_observations} observations (elapsed "
-                    f"{time.perf_counter() - t_begin:.1f} s)")
-                if dt > args.budget_s and r + 1 < len(demos):
-                    cell.skipped = (f"stopped after {r + 1} repeat(s): {dt:.0f} s per run "
-                                    f"> --budget-s {args.budget_s:g}")
-                    log(f"[{method}] states={n_states}: {cell.skipped}")
-                    break
-            if identical:
-                cell.extra["identical_to_serial"] = all(identical)
-            if method in VI_METHODS and cell.seconds:
-                _calibrate(cals[method], method, world, cell.candidates, args.abbeel_iters,
-                           cell.seconds)
-        if planner_pool is not None:
-            planner_pool.close()
-    return cells
-
-
-def _calibrate(cal: Calibration, method: str, world: GridWorld, n_cands: list[int], iters: int,
-               seconds: list[float]) -> None:
-    """Throughput from the median run at the latest (largest) size, where the sweeps dominate."""
-    unit = Calibration(ns_per_update=1.0)
-    per_ns = [predicted_vi_seconds(method, world, n, iters, unit) for n in n_cands]
-    rates = [s / p for s, p in zip(seconds, per_ns, strict=True) if p > 0]
-    if rates:
-        cal.ns_per_update = float(statistics.median(rates))
-        cal.measured = True
-
-
-def _run_one(method: str, world: GridWorld, demo: Demonstration, args: argparse.Namespace,
-             size_index: int, repeat: int, pool: CandidatePlanner | None
-             ) -> tuple[float, int, np.ndarray | None]:
-    """One learning run: ``(policy loss, candidates, per-observation subgoals or None)``."""
-    rng = np.random.default_rng([args.seed, size_index, repeat, 1])
-    if method.startswith("bnirl"):
-        planner = "vi" if method == "bnirl-vi" else "rtdp"
-        res = learn_bnirl(world, demo, rng, planner=planner, alpha=args.alpha, eta=args.eta,
-                          sweeps=args.sweeps,
-                          executor=pool if method == "bnirl-rtdp-parallel" else None)
-        return res.policy_loss, int(res.candidates.size), res.subgoal_of_observation
-    planner = "vi" if method == "abbeel-vi" else "rtdp"
-    ab = learn_abbeel(world, demo, planner=planner, max_iter=args.abbeel_iters)
-    return ab.policy_loss, int(ab.features.size), None
-
-
-# ----------------------------------------------------------------------------- output
-
-
-def format_table(cells: list[Cell]) -> str:
-    """Human-readable results table."""
-    lines = [f"{'method':<22}{'states':>10}{'repeats':>8}{'seconds':>11}{'loss':>8}{'peak MB':>9}"]
-    for c in cells:
-        j = c.as_json()
-        if j.get("skipped"):
-            lines.append(f"{c.method:<22}{c.states:>10}   skipped: {j['reason']}")
-        else:
-            lines.append(f"{c.method:<22}{c.states:>10}{j['repeats']:>8}{j['seconds']:>11.3f}"
-                         f"{j['policy_loss']:>8.3f}{j['peak_mb']:>9.0f}")
+def format_table(results: list[dict]) -> str:
+    """Human-readable results table (means +- half the 95 % CI)."""
+    head = (f"{'method':<22}{'states':>9}{'n':>4}{'seconds':>17}{'setup':>8}{'loss':>15}"
+            f"{'count':>15}{'rounds':>8}{'states~':>9}{'MB':>6}")
+    lines = [head]
+    for r in results:
+        if r.get("skipped"):
+            lines.append(f"{r['method']:<22}{r['states']:>9}   skipped: {r['reason']}")
+            continue
+        rounds = f"{r['rounds_mean']:.1f}" if "rounds_mean" in r else "-"
+        sample = f"{r['sample_states_mean']:.0f}" if "sample_states_mean" in r else "-"
+        lines.append(
+            f"{r['method']:<22}{r['states']:>9}{r['repeats']:>4}"
+            f"{_fmt_ci(r['seconds'], r['seconds_ci95'], 3):>17}{r['setup_seconds']:>8.2f}"
+            f"{_fmt_ci(r['policy_loss'], r['policy_loss_ci95'], 3):>15}"
+            f"{_fmt_ci(r['policy_loss_count'], r['policy_loss_count_ci95'], 1):>15}"
+            f"{rounds:>8}{sample:>9}{r['peak_mb']:>6.0f}")
     return "\n".join(lines)
 
 
-def write_plot(cells: list[Cell], path: str, repeats: int) -> None:
-    """Fig. 3a (time) and 3b (0-1 loss) versus states, log-log, written atomically."""
-    import matplotlib
+def sweep_config(args: argparse.Namespace, outcome: SweepOutcome) -> dict[str, object]:
+    """The ``config`` object of the JSON output: options, protocol and one-off costs."""
+    return {
+        "sizes": args.size_list, "methods": args.method_list, "repeats": args.repeats,
+        "seed": args.seed, "subgoals": args.subgoals, "demo_length": args.demo_length,
+        "alpha": args.alpha, "eta": args.eta, "sweeps": args.sweeps,
+        "abbeel_iters": args.abbeel_iters, "scheduler": args.scheduler, "tie_tol": args.tie_tol,
+        "budget_s": args.budget_s, "max_memory_mb": args.max_memory_mb,
+        "vi_chunk_mb": args.vi_chunk_mb, "cpu_count": os.cpu_count(),
+        "jit_warmup_seconds": outcome.jit_warmup_seconds,
+        "farfield_table_seconds": outcome.farfield_table_seconds,
+        "world_seconds": {str(k): v for k, v in outcome.world_seconds.items()},
+        "wall_seconds": outcome.wall_seconds, "load_average": list(os.getloadavg()),
+        "protocol": PROTOCOL,
+    }
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    fig, (ax_t, ax_l) = plt.subplots(1, 2, figsize=(11, 4.2))
-    markers = dict(zip(METHODS, ("o", "s", "^", "v", "D"), strict=True))
-    styles = dict(zip(METHODS, ("-", "-", "--", "--", ":"), strict=True))
-    sizes = dict(zip(METHODS, (9, 9, 7, 7, 5), strict=True))  # overlapping lines stay visible
-    for method in METHODS:
-        pts = [c for c in cells if c.method == method and c.seconds]
-        if not pts:
-            continue
-        x = [c.states for c in pts]
-        kw = dict(marker=markers[method], linestyle=styles[method], markersize=sizes[method],
-                  label=LABELS[method])
-        ax_t.plot(x, [statistics.median(c.seconds) for c in pts], **kw)
-        ax_l.plot(x, [max(float(np.mean(c.losses)), 1e-3) for c in pts], **kw)
-    for ax, title, ylab in ((ax_t, "(a) CPU time per demonstration", "seconds (median)"),
-                            (ax_l, "(b) 0-1 policy loss", "loss (mean; floored at 1e-3)")):
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("number of states")
-        ax.set_ylabel(ylab)
-        ax.set_title(title)
-        ax.grid(True, which="both", alpha=0.3)
-    ax_t.legend(fontsize=8)
-    fig.suptitle(f"Grid World, {repeats} random demonstrations per size")
-    fig.tight_layout()
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".fig3-", suffix=".png", dir=directory)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=120)
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; a figure is for sharing
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    finally:
-        plt.close(fig)
+def _run(args: argparse.Namespace, log) -> dict[str, object]:
+    if args.figure1:
+        data = figure1_data(seed=args.seed, subgoals=args.subgoals)
+        write_figure1(data, args.figure1)
+        log(f"wrote {args.figure1}: {data.result.rounds} rounds, sizes {data.result.sizes.tolist()}")
+        return {"figure1": {**data.as_json(), "png": args.figure1}}
+    outcome = run_benchmark(bench_config(args), log)
+    results = [c.as_json() for c in outcome.cells]
+    if args.plot:
+        labels = {m: METHODS[m].label for m in args.method_list}
+        write_fig3(results, labels, args.plot,
+                   f"Grid World, {args.repeats} random demonstrations per size")
+        log(f"wrote {args.plot}")
+    return {"results": results, "config": sweep_config(args, outcome)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -461,25 +259,16 @@ def main(argv: list[str] | None = None) -> int:
         print(msg, file=sys.stderr, flush=True)
 
     try:
-        cells = run_benchmark(args, log)
-        if args.plot:
-            write_plot(cells, args.plot, args.repeats)
-            log(f"wrote {args.plot}")
+        out = _run(args, log)
     except (OSError, RuntimeError, ValueError, TimeoutError) as exc:
         print(f"gcs bench gridworld: error: {exc}", file=sys.stderr)
         return 1
-    config = {
-        "sizes": args.size_list, "methods": args.method_list, "repeats": args.repeats,
-        "seed": args.seed, "subgoals": args.subgoals, "demo_length": args.demo_length,
-        "alpha": args.alpha, "eta": args.eta, "sweeps": args.sweeps,
-        "abbeel_iters": args.abbeel_iters, "scheduler": args.scheduler,
-        "budget_s": args.budget_s, "max_memory_mb": args.max_memory_mb,
-        "cpu_count": os.cpu_count(),
-    }
     if args.json:
-        print(json.dumps({"results": [c.as_json() for c in cells], "config": config}))
+        print(json.dumps(out))
+    elif "results" in out:
+        print(format_table(out["results"]))
     else:
-        print(format_table(cells))
+        print(json.dumps(out["figure1"]))
     return 0
 
 

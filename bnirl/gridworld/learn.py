@@ -3,8 +3,11 @@
 1. Candidates ``G`` = the unique states the demonstration visits, its final
    state included (the subgoals must be observed states, eq. 5).
 2. For every candidate ``g``, ``Q*(s_i, a; R_g)`` at every observed state under
-   the eq.-4 reward ``R_g`` (``c`` at ``g``), by exact value iteration or RTDP,
-   serially or in parallel (:mod:`bnirl.gridworld.parallel`); independent per candidate.
+   the eq.-4 reward ``R_g`` (``c`` at ``g``), by exact value iteration, the
+   paper's RTDP or far-field RTDP (``planner="vi" | "rtdp" | "rtdp-farfield"``),
+   serially or in parallel (:mod:`bnirl.gridworld.parallel`); independent per
+   candidate. The paper RTDP's simulations are seeded by the first draw from
+   the generator passed in (unless ``options`` carries its own seed).
 3. ``loglik = q_value_loglik(q, actions, alpha)`` (eq. 8) and the Gibbs sampler
    (:func:`bnirl.sampler.gibbs_sample`) give the posterior mode.
 4. The learned policy at observation ``i`` is greedy in the Q of the subgoal of
@@ -31,7 +34,8 @@ against -1780 for "one partition, the true goal") and the loss rises with the
 grid; so two chains are run, one seated sequentially and one started from a
 single partition, and the better mode is kept (on four 10^6-state, 850-935
 observation demonstrations: loss 0.047-0.088 -> 0 at eta 1, 0.013-0.036 -> 0
-at eta 0.1). The table above was measured with the sequential chain only.
+at eta 0.1). The table above was measured with the sequential chain only, with the
+far-field RTDP planner.
 """
 
 from __future__ import annotations
@@ -41,10 +45,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bnirl.gridworld.demos import Demonstration
+from bnirl.gridworld.demos import GridDemonstration
 from bnirl.gridworld.mdp import GridWorld
-from bnirl.gridworld.metrics import DEFAULT_TIE_TOL, policy_loss
+from bnirl.gridworld.metrics import DEFAULT_TIE_TOL, policy_loss, policy_mismatches
 from bnirl.gridworld.parallel import CandidatePlanner, PlanOptions, SerialPlanner, WorldSpec
+from bnirl.gridworld.planners.rtdp import RTDPConfig
 from bnirl.likelihood import q_value_loglik
 from bnirl.sampler import Posterior, best_of, gibbs_sample
 
@@ -67,19 +72,22 @@ class BNIRLGridResult:
     learned_q: np.ndarray
     """(N, A) Q-values of each observation's subgoal at its state."""
     policy_loss: float
+    """0-1 loss as a fraction of the observations."""
+    policy_loss_count: int
+    """0-1 loss as the paper counts it: observations whose action the learned policy does not take."""
     timing_s: dict[str, float]
     planner_stats: np.ndarray
-    """(G, 3) per candidate: states touched, rounds, sweeps."""
+    """(G, 3) per candidate: sample-set size (VI: S), rounds (VI: 1), sweeps."""
 
 
-def candidate_states(demo: Demonstration) -> np.ndarray:
+def candidate_states(demo: GridDemonstration) -> np.ndarray:
     """The unique states of the demonstration (sorted), the BNIRL candidate subgoals."""
     return np.unique(demo.states)
 
 
 def learn_bnirl(
     world: GridWorld,
-    demo: Demonstration,
+    demo: GridDemonstration,
     rng: np.random.Generator,
     *,
     planner: str = "rtdp",
@@ -96,7 +104,9 @@ def learn_bnirl(
         raise ValueError("the demonstration has no state-action pairs")
     if alpha <= 0:
         raise ValueError(f"alpha must be positive, got {alpha}")
-    opts = options if options is not None else PlanOptions(planner=planner, c=c)
+    sim_seed = int(rng.integers(2**32))  # drawn whatever the planner: same Gibbs stream for all
+    opts = options if options is not None else PlanOptions(
+        planner=planner, c=c, rtdp=RTDPConfig(seed=sim_seed))
     runner = executor if executor is not None else SerialPlanner()
     t0 = time.perf_counter()
     cands = candidate_states(demo)
@@ -112,14 +122,14 @@ def learn_bnirl(
     t3 = time.perf_counter()
     goal_idx = post.subgoals[post.labels]
     learned_q = plan.q[goal_idx, np.arange(obs.shape[0]), :]
-    loss = policy_loss(learned_q, demo.actions, tie_tol)
     return BNIRLGridResult(
         candidates=cands,
         posterior=post,
         subgoal_states=cands[post.subgoals],
         subgoal_of_observation=cands[goal_idx],
         learned_q=learned_q,
-        policy_loss=loss,
+        policy_loss=policy_loss(learned_q, demo.actions, tie_tol),
+        policy_loss_count=policy_mismatches(learned_q, demo.actions, tie_tol),
         timing_s={"planning": t1 - t0, "likelihood": t2 - t1, "sampling": t3 - t2,
                   "total": t3 - t0},
         planner_stats=plan.stats,

@@ -1,7 +1,9 @@
 """The 0-1 policy loss of the ICRA 2013 paper (Fig. 3b), with documented tie handling.
 
-Definition: over the observed state-action pairs ``(s_i, a_i)``, the fraction
-where the learned policy's action differs from the demonstrator's. The learned
+Definition: over the observed state-action pairs ``(s_i, a_i)``, the number
+where the learned policy's action differs from the demonstrator's (the paper's
+count, :func:`policy_mismatches`) and that number divided by the number of
+pairs (:func:`policy_loss`, comparable across demonstration lengths). The learned
 policy at ``s_i`` is greedy in the learned Q-values ``q[i, :]`` (for BNIRL the Q
 of the subgoal of observation i's partition in the posterior mode; for Abbeel
 the Q of the learned reward).
@@ -66,3 +68,9 @@ def policy_loss(q: np.ndarray, actions: np.ndarray, tie_tol: float = DEFAULT_TIE
     """0-1 policy loss: fraction of observations whose demonstrated action is not greedy."""
     m = policy_matches(q, actions, tie_tol)
     return float(1.0 - m.mean()) if m.size else 0.0
+
+
+def policy_mismatches(q: np.ndarray, actions: np.ndarray,
+                      tie_tol: float = DEFAULT_TIE_TOL) -> int:
+    """0-1 policy loss as the paper counts it: observations whose demonstrated action is not greedy."""
+    return int(np.count_nonzero(~policy_matches(q, actions, tie_tol)))

@@ -5,7 +5,9 @@ the Q-values of every candidate can be computed independently and in any
 order (the paper's 25-core result). The work is split into contiguous chunks
 of candidates; each chunk is planned by :func:`plan_chunk` wherever it runs and
 the chunks are put back together in order. Every candidate's computation is
-deterministic, so serial, local-process and Dask runs give identical arrays.
+deterministic (the paper RTDP's simulations draw from a generator seeded by the
+run's seed and the candidate's state), so serial, local-process and Dask runs
+give identical arrays.
 
 * :class:`SerialPlanner` -- in this process.
 * :class:`LocalPlanner` -- a ``concurrent.futures.ProcessPoolExecutor`` (spawned
@@ -30,17 +32,13 @@ from typing import Protocol
 import numpy as np
 
 from bnirl.gridworld.mdp import GridWorld
-from bnirl.gridworld.planners.rewards import subgoal_rewards
-from bnirl.gridworld.planners.rtdp import (
-    DEFAULT_ROUND_TOL,
-    DEFAULT_RTDP_TOL,
-    DEFAULT_SEED_RADIUS,
-    Workspace,
-    rtdp_subgoal_q,
-)
-from bnirl.gridworld.planners.value_iteration import DEFAULT_TOL, q_values, value_iteration
+from bnirl.gridworld.planners.rtdp import RTDPConfig, rtdp_subgoal_q
+from bnirl.gridworld.planners.rtdp_farfield import FarFieldConfig, farfield_subgoal_q
+from bnirl.gridworld.planners.sample_set import Workspace
+from bnirl.gridworld.planners.value_iteration import DEFAULT_CHUNK_MB, DEFAULT_TOL, subgoal_q_streamed
 
-PLANNERS = ("vi", "rtdp")
+PLANNERS = ("vi", "rtdp", "rtdp-farfield")
+"""Exact value iteration, the paper's RTDP, and far-field RTDP (ours)."""
 
 
 @dataclass(frozen=True)
@@ -60,26 +58,23 @@ class WorldSpec:
 
 @dataclass(frozen=True)
 class PlanOptions:
-    """How each candidate's subgoal reward is planned."""
+    """How each candidate's subgoal reward is planned (one record per planner)."""
 
     planner: str = "rtdp"
     c: float = 1.0
-    tol: float | None = None
-    """Value tolerance; None = the planner's default (VI 1e-6, RTDP 1e-5)."""
-    round_tol: float | None = DEFAULT_ROUND_TOL
-    outside: str = "estimate"
-    seed_radius: int = DEFAULT_SEED_RADIUS
+    """Subgoal reward (eq. 4)."""
+    vi_tol: float = DEFAULT_TOL
+    """Exact value iteration: proven bound on max |V - V*|."""
+    vi_chunk_mb: float = DEFAULT_CHUNK_MB
+    """Exact value iteration: working-set budget of one chunk of reward columns."""
+    rtdp: RTDPConfig = field(default_factory=RTDPConfig)
+    """The paper's RTDP (its ``seed`` makes the simulations reproducible)."""
+    farfield: FarFieldConfig = field(default_factory=FarFieldConfig)
+    """Far-field RTDP."""
 
     def __post_init__(self) -> None:
         if self.planner not in PLANNERS:
             raise ValueError(f"planner must be one of {PLANNERS}, got {self.planner!r}")
-
-    @property
-    def value_tol(self) -> float:
-        """The tolerance actually used."""
-        if self.tol is not None:
-            return self.tol
-        return DEFAULT_TOL if self.planner == "vi" else DEFAULT_RTDP_TOL
 
 
 @dataclass(frozen=True)
@@ -100,8 +95,7 @@ class PlanResult:
     q: np.ndarray
     """(g, n_query, A)."""
     stats: np.ndarray
-    """(g, 3): states touched, rounds, sweeps (VI: S, 1, sweeps)."""
-    worker_pid: int = field(default=0)
+    """(g, 3): sample-set size, rounds, sweeps (VI: S, 1, sweeps)."""
 
 
 @functools.lru_cache(maxsize=2)
@@ -120,28 +114,23 @@ def plan_chunk(task: PlanTask) -> PlanResult:
     world = world_for(task.spec)
     opt = task.options
     goals = np.asarray(task.goals, dtype=np.int64)
+    stats = np.zeros((goals.size, 3), dtype=np.int64)
     if goals.size == 0:
-        return PlanResult(np.empty((0, task.query.shape[0], 9)), np.empty((0, 3), np.int64),
-                          os.getpid())
+        return PlanResult(np.empty((0, task.query.shape[0], 9)), stats)
     if opt.planner == "vi":
-        rewards = subgoal_rewards(goals, world.n_states, opt.c)
-        vi = value_iteration(world.next_state, world.outcome_prob, world.gamma, rewards,
-                             tol=opt.value_tol)
-        if not vi.converged:
-            raise RuntimeError("value iteration did not converge")
-        q = q_values(world.next_state, world.outcome_prob, world.gamma, rewards, vi.values,
-                     task.query)
-        stats = np.zeros((goals.size, 3), dtype=np.int64)
+        q, sweeps = subgoal_q_streamed(world.next_state, world.outcome_prob, world.gamma, goals,
+                                       task.query, c=opt.c, tol=opt.vi_tol,
+                                       chunk_mb=opt.vi_chunk_mb)
         stats[:, 0] = world.n_states
         stats[:, 1] = 1
-        stats[:, 2] = vi.column_sweeps
-        return PlanResult(q, stats, os.getpid())
-    q, stats = rtdp_subgoal_q(
-        world.next_state, world.outcome_prob, world.gamma, world.width, goals, task.starts,
-        task.query, c=opt.c, outside=opt.outside, tol=opt.value_tol, round_tol=opt.round_tol,
-        seed_radius=opt.seed_radius, workspace=_workspace(task.spec),
-    )
-    return PlanResult(q, stats, os.getpid())
+        stats[:, 2] = sweeps
+        return PlanResult(q, stats)
+    plan = rtdp_subgoal_q if opt.planner == "rtdp" else farfield_subgoal_q
+    config = opt.rtdp if opt.planner == "rtdp" else opt.farfield
+    q, stats = plan(world.next_state, world.outcome_prob, world.gamma, world.width, goals,
+                    task.starts, task.query, c=opt.c, config=config,
+                    workspace=_workspace(task.spec))
+    return PlanResult(q, stats)
 
 
 def split_tasks(spec: WorldSpec, options: PlanOptions, goals: np.ndarray, starts: np.ndarray,
@@ -185,31 +174,35 @@ class SerialPlanner:
         """Nothing to release."""
 
 
-def _init_worker(spec: WorldSpec | None) -> None:
-    """Build the world and compile the kernels before the first task arrives."""
+def _init_worker(spec: WorldSpec | None, planner: str) -> None:
+    """Build the world and load or compile the kernels before the first task arrives."""
     if spec is not None:
-        warm_up(spec)
+        warm_up(spec, planner)
 
 
-def warm_up(spec: WorldSpec) -> None:
-    """Build the world, its far-field table and compile the planning kernels in this process."""
+def warm_up(spec: WorldSpec, planner: str = "rtdp") -> None:
+    """Build the world (and the far-field table if the planner needs it); load the kernels."""
     world = world_for(spec)
     s = np.array([0], dtype=np.int64)
     goal = np.array([min(1, world.n_states - 1)], dtype=np.int64)
-    plan_chunk(PlanTask(spec, PlanOptions("rtdp"), goal, s, s))
+    plan_chunk(PlanTask(spec, PlanOptions(planner), goal, s, s))
 
 
 class LocalPlanner:
-    """A pool of local worker processes (spawned), the embedded default for parallel BNIRL."""
+    """A pool of local worker processes (spawned), the embedded default for parallel BNIRL.
+
+    Given ``spec``, every worker starts now and warms up for ``planner``
+    (world, kernels, tables), so the pool's construction time is its whole
+    set-up cost.
+    """
 
     def __init__(self, n_workers: int | None = None, spec: WorldSpec | None = None,
-                 chunks_per_worker: int = 4) -> None:
+                 chunks_per_worker: int = 4, planner: str = "rtdp") -> None:
         self.n_workers = max(1, n_workers or os.cpu_count() or 1)
         self.chunks_per_worker = chunks_per_worker
-        self._spec = spec
         self._pool = ProcessPoolExecutor(
             max_workers=self.n_workers, mp_context=multiprocessing.get_context("spawn"),
-            initializer=_init_worker, initargs=(spec,),
+            initializer=_init_worker, initargs=(spec, planner),
         )
         if spec is not None:  # make every worker start (and warm up) now
             list(self._pool.map(_noop, range(self.n_workers)))
@@ -220,10 +213,6 @@ class LocalPlanner:
         tasks = split_tasks(spec, options, goals, starts, query,
                             self.n_workers * self.chunks_per_worker)
         return join_results(list(self._pool.map(plan_chunk, tasks)))
-
-    def worker_pids(self) -> list[int]:
-        """Process ids of the running workers (for memory accounting)."""
-        return sorted(int(pid) for pid in getattr(self._pool, "_processes", {}) or {})
 
     def close(self) -> None:
         """Stop the worker processes."""
@@ -252,9 +241,9 @@ class DaskPlanner:
         self.n_workers = max(1, threads)
         self.chunks_per_worker = chunks_per_worker
 
-    def warm_up(self, spec: WorldSpec) -> None:
-        """Build the world and compile the kernels on every worker."""
-        self._client.run(warm_up, spec)
+    def warm_up(self, spec: WorldSpec, planner: str = "rtdp") -> None:
+        """Build the world and load the kernels (and tables) on every worker."""
+        self._client.run(warm_up, spec, planner)
 
     def plan(self, spec: WorldSpec, options: PlanOptions, goals: np.ndarray, starts: np.ndarray,
              query: np.ndarray) -> PlanResult:

@@ -325,7 +325,7 @@ def cmd_record(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from bnirl.experiments import fig3
+    from bnirl.gridworld import fig3
 
     return fig3.main(list(args.rest))
 

@@ -169,6 +169,13 @@ def _estimate_many(dx, dy, table, window, pref, out):
         out[i] = estimate_offset(dx[i], dy[i], table, window, pref)
 
 
+def compile_table_kernels() -> None:
+    """Compile (or load) the kernels :func:`far_field` uses, without building a table."""
+    one = np.zeros(1, dtype=np.int64)
+    _phi_many(one, one, np.zeros(3), np.empty(1))
+    _estimate_many(one, one, np.zeros(3), np.zeros((3, 3)), np.zeros((2, 3)), np.empty(1))
+
+
 def _hamiltonian(k: np.ndarray, p: float, q: float, gamma: float) -> np.ndarray:
     e = np.exp(-(k[..., None, :] * DISPLACEMENTS.astype(np.float64)).sum(-1))
     return gamma * ((p - q) * e.max(-1) + q * e.sum(-1))

@@ -9,10 +9,11 @@ demonstration's states ``s_0 .. s_T`` (*starts*):
 2. **Solve.** Value iteration on ``S~`` only. A state outside ``S~`` is worth
    **0** (:data:`OUTSIDE_VALUE`): the paper's implicit choice, a stand-in for
    "not yet sampled", not an estimate of its true value (which is positive for
-   a subgoal reward). Solved by Gauss-Seidel sweeps in order of king-move
-   distance to the rewarded states, warm-started from the previous round, to
-   within ``tol`` of the sample-set fixed point
-   (:mod:`bnirl.gridworld.planners.sample_set`).
+   a subgoal reward). Solved to within ``tol`` of the sample-set fixed point,
+   warm-started from the previous round (new states start at 0), by
+   Gauss-Seidel sweeps in order of king-move distance to the rewarded states
+   with extrapolation of the slow mode a subgoal creates
+   (:func:`bnirl.gridworld.planners.sample_set.accelerated_gauss_seidel`).
 3. **Grow.** Pick a demonstration state uniformly at random (the list
    ``s_0 .. s_T`` as recorded, so a state visited twice is twice as likely) and
    simulate the greedy policy on the current values from it. Transitions are
@@ -54,12 +55,11 @@ import numpy as np
 
 from bnirl.gridworld.mdp import STAY
 from bnirl.gridworld.planners.sample_set import (
-    Model,
     Workspace,
+    accelerated_gauss_seidel,
     admit,
     check_states,
     distance_order,
-    gauss_seidel,
     load_rewards,
     local_problem,
     make_targets,
@@ -296,7 +296,7 @@ def _solve(model, arrays, n, targets, tol):
     """Value iteration on the first ``n`` slots, outside worth 0; returns the sweeps."""
     succ, outv, rew = local_problem(model, arrays, n)
     order = distance_order(arrays, n, targets, model.width)
-    return gauss_seidel(order, succ, outv, arrays.values, rew, model, tol)
+    return accelerated_gauss_seidel(order, succ, outv, arrays.values, rew, model, tol, arrays.delta)
 
 
 @numba.njit(cache=True)

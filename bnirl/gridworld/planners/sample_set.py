@@ -14,7 +14,9 @@ far-field planner's rule for several rewarded states). :func:`gauss_seidel`
 solves it in place in a given order, each state's self-transitions in closed
 form (:func:`backup`); the update is a gamma-contraction, so stopping at
 ``max |V_{k+1} - V_k| < tol (1 - gamma) / gamma`` leaves the values within
-``tol`` of the sample-set fixed point.
+``tol`` of the sample-set fixed point. :func:`accelerated_gauss_seidel` meets
+the same rule in fewer sweeps by extrapolating the slow mode a subgoal's
+neighbourhood creates.
 
 Kernels assume the slip outcome model of :mod:`bnirl.gridworld.mdp` (the chosen
 outcome with ``p``, each other one with ``q``) and are single-threaded.
@@ -62,6 +64,8 @@ class SampleArrays(NamedTuple):
     """(S,) bool per slot: on the demonstration or a simulated path (far-field planner)."""
     cache: np.ndarray
     """(S,) float64 cached outside value of each state, NaN when not computed."""
+    delta: np.ndarray
+    """(S,) float64 per slot: the last sweep's change (:func:`accelerated_gauss_seidel`)."""
 
 
 class Targets(NamedTuple):
@@ -91,6 +95,7 @@ class Workspace:
             stamp=np.zeros(n_states, dtype=np.int64),
             core=np.zeros(n_states, dtype=np.bool_),
             cache=np.full(n_states, np.nan),
+            delta=np.zeros(n_states),
         )
 
     @property
@@ -274,6 +279,63 @@ def gauss_seidel(order, succ, outv, val, rew, model, tol):
         sweeps += 1
         if diff < threshold:
             return sweeps
+
+
+EXTRAPOLATE_STABLE = 0.05
+"""Ratio settling of :func:`accelerated_gauss_seidel`: successive ratios within this fraction of
+``1 - r`` of each other, twice in a row, before an extrapolation."""
+
+
+@numba.njit(cache=True)
+def accelerated_gauss_seidel(order, succ, outv, val, rew, model, tol, delta):
+    """:func:`gauss_seidel` with extrapolation of the slowest mode; same fixed point and stopping rule.
+
+    Near a subgoal the greedy policy keeps the agent there, so the sample set's
+    values converge like a nearly recurrent chain: one error mode of one sign,
+    shrinking by a ratio ``r`` close to 1 per sweep (0.94 measured on a
+    10^6-state demonstration). Once the per-sweep changes ``delta`` (``(n,)``
+    scratch) all have one sign and the ratio of their largest magnitudes has
+    settled, the remaining error of that mode is ``delta * r / (1 - r)`` and is
+    added at once (Lyusternik's extrapolation). The stopping rule is the plain
+    sweep's, ``max |V_{k+1} - V_k| < tol (1 - gamma) / gamma``, checked on
+    sweeps only, so the ``tol`` bound holds whatever the extrapolations did.
+    Returns the number of sweeps.
+    """
+    gamma = model.gamma
+    a_coef = model.p - model.q
+    threshold = tol * (1.0 - gamma) / gamma
+    n = order.shape[0]
+    sweeps = 0
+    prev_m = 0.0
+    prev_r = -1.0
+    streak = 0
+    while True:
+        diff = 0.0
+        lo = np.inf
+        hi = -np.inf
+        for idx in range(n):
+            i = order[idx]
+            nv = backup(i, succ, outv, val, rew[i], gamma, a_coef, model.q)
+            d = nv - val[i]
+            delta[i] = d
+            diff = max(diff, abs(d))
+            lo = min(lo, d)
+            hi = max(hi, d)
+            val[i] = nv
+        sweeps += 1
+        if diff < threshold:
+            return sweeps
+        m = hi if lo >= 0.0 else (lo if hi <= 0.0 else 0.0)  # 0: changes of both signs
+        r = m / prev_m if prev_m != 0.0 else -1.0
+        streak = streak + 1 if 0.0 < r < 1.0 and abs(r - prev_r) < EXTRAPOLATE_STABLE * (1.0 - r) else 0
+        if streak >= 2:
+            f = r / (1.0 - r)
+            for i in range(n):
+                val[i] += delta[i] * f
+            streak = 0
+            m = 0.0
+        prev_m = m
+        prev_r = r
 
 
 @numba.njit(cache=True)

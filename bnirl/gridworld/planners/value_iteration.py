@@ -31,10 +31,15 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from bnirl.gridworld.planners.rewards import SparseRewards
+from bnirl.gridworld.planners.rewards import SparseRewards, subgoal_rewards
 
 DEFAULT_TOL = 1e-6
 """Default bound on max |V - V*| (in reward units)."""
+DEFAULT_CHUNK_MB = 512.0
+"""Working-set budget of :func:`subgoal_q_streamed` (value tables of one chunk of rewards)."""
+ARRAYS_PER_COLUMN = 5
+"""(S,) float64 arrays :func:`value_iteration` holds per reward column at its peak
+(result, two sweep buffers, and the compacted pair when some columns stop)."""
 
 
 @dataclass(frozen=True)
@@ -148,6 +153,50 @@ def value_iteration(
                     residual=float(col_resid.max(initial=0.0)),
                     converged=bool(np.all(col_bound <= tol)), tol=tol,
                     error_bound=float(col_bound.max(initial=0.0)), column_sweeps=col_sweeps)
+
+
+def chunk_columns(n_states: int, chunk_mb: float = DEFAULT_CHUNK_MB) -> int:
+    """Reward columns per chunk so that one chunk's value tables fit ``chunk_mb``."""
+    per_column = ARRAYS_PER_COLUMN * n_states * 8
+    return max(1, int(chunk_mb * 2**20 // per_column))
+
+
+def subgoal_q_streamed(
+    next_state: np.ndarray,
+    outcome_prob: np.ndarray,
+    gamma: float,
+    goals: np.ndarray,
+    query: np.ndarray,
+    *,
+    c: float = 1.0,
+    tol: float = DEFAULT_TOL,
+    chunk_mb: float = DEFAULT_CHUNK_MB,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(G, n, A) Q-values at ``query`` of each goal's eq.-4 reward by exact VI, and (G,) sweeps.
+
+    Streams the rewards: solves :func:`chunk_columns` of them at a time, keeps
+    only their Q-values at the query states (what the likelihood needs) and
+    drops their value tables, so memory stays within ``chunk_mb`` plus the
+    neighbour table whatever the number of candidates (10^6 states x 600
+    candidates would be 4.8 GB per value table). Each column stops on its own
+    (:func:`value_iteration`), so the result does not depend on the chunking.
+    """
+    goals = np.asarray(goals, dtype=np.int64).ravel()
+    query = np.asarray(query, dtype=np.int64).ravel()
+    s_count, k_count = np.asarray(next_state).shape
+    cols = chunk_columns(s_count, chunk_mb)
+    q = np.empty((goals.size, query.size, k_count))
+    sweeps = np.zeros(goals.size, dtype=np.int64)
+    for lo in range(0, goals.size, cols):
+        hi = min(goals.size, lo + cols)
+        rewards = subgoal_rewards(goals[lo:hi], s_count, c)
+        vi = value_iteration(next_state, outcome_prob, gamma, rewards, tol=tol)
+        if not vi.converged:
+            raise RuntimeError("value iteration did not converge")
+        q[lo:hi] = q_values(next_state, outcome_prob, gamma, rewards, vi.values, query)
+        sweeps[lo:hi] = vi.column_sweeps
+        del vi  # the chunk's value tables go before the next chunk's are made
+    return q, sweeps
 
 
 def _reward_subset(rewards: SparseRewards,

@@ -8,12 +8,13 @@ import pytest
 from bnirl.gridworld.abbeel import (
     UNIFORM,
     PropagationWorkspace,
-    _feature_expectations,
     expert_feature_expectations,
+    feature_expectations,
     learn_abbeel,
 )
 from bnirl.gridworld.demos import demonstrate, random_demonstration
 from bnirl.gridworld.mdp import GridWorld
+from bnirl.gridworld.metrics import policy_mismatches
 
 
 def test_expert_feature_expectations_are_discounted_visit_counts():
@@ -33,7 +34,7 @@ def test_propagated_feature_expectations_match_a_dense_forward_pass():
     feats = np.sort(rng.choice(w.n_states, 8, replace=False))
     start, horizon = 10, 25
     pw = PropagationWorkspace(w.n_states)
-    mu, dropped = _feature_expectations(w, start, horizon, feats, policy, pw)
+    mu, dropped = feature_expectations(w, start, horizon, feats, policy, workspace=pw)
     d = np.zeros(w.n_states)
     d[start] = 1.0
     expect = np.zeros(feats.size)
@@ -43,8 +44,8 @@ def test_propagated_feature_expectations_match_a_dense_forward_pass():
         d = d @ p_pi
     assert np.allclose(mu, expect, atol=1e-8 + dropped)
     # uniformly random policy: average of the nine actions
-    mu_u, _ = _feature_expectations(w, start, horizon, feats,
-                                    np.full(w.n_states, UNIFORM, np.int8), pw)
+    mu_u, _ = feature_expectations(w, start, horizon, feats, np.full(w.n_states, UNIFORM, np.int8),
+                                   workspace=pw)
     d = np.zeros(w.n_states)
     d[start] = 1.0
     p_u = p.mean(axis=0)
@@ -53,11 +54,12 @@ def test_propagated_feature_expectations_match_a_dense_forward_pass():
         expect += w.gamma ** t * d[feats]
         d = d @ p_u
     assert np.allclose(mu_u, expect, atol=1e-8)
-    assert not pw.d.any() and not pw.nd.any() and (pw.feat_of == -1).all()
+    a = pw.arrays
+    assert not a.d.any() and not a.nd.any() and (a.feat_of == -1).all()
 
 
-@pytest.mark.parametrize("planner", ["vi", "rtdp"])
-def test_projection_invariants(planner):
+@pytest.mark.parametrize("planner", ["vi", "rtdp", "rtdp-farfield"])
+def test_projection_invariants_and_the_output_policy(planner):
     w = GridWorld(30, 30)
     d = random_demonstration(w, np.random.default_rng(3))
     res = learn_abbeel(w, d, planner=planner, max_iter=12)
@@ -65,7 +67,12 @@ def test_projection_invariants(planner):
     assert res.mixture.sum() == pytest.approx(1.0) and np.all(res.mixture >= 0)
     assert np.all(np.diff(res.margins) <= 1e-12)  # ||mu_E - mu_bar|| never grows
     assert res.component_losses[0] == pytest.approx(8 / 9)
-    assert res.policy_loss == pytest.approx(res.mixture @ res.component_losses)
-    assert 0.0 <= res.loss_closest <= 1.0
+    assert res.policy_loss_mixture == pytest.approx(res.mixture @ res.component_losses)
+    # the output policy is the component closest to mu_E, its loss counted and as a fraction
+    assert res.output_component == 1 + int(np.argmin(res.distances))
+    out_q = res.learned_q[res.output_component - 1]
+    assert res.policy_loss_count == policy_mismatches(out_q, d.actions)
+    assert res.policy_loss == pytest.approx(res.policy_loss_count / d.n_observations)
     assert res.learned_q.shape == (res.iterations, d.n_observations, 9)
+    assert np.all(res.planner_stats[:, 0] <= w.n_states) and np.all(res.planner_stats[:, 1] >= 1)
 

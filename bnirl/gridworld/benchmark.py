@@ -1,0 +1,401 @@
+"""Fig. 3 runs: every method on the same demonstrations, timed the way a user pays for them.
+
+Protocol (the paper's "averaged over 30 samples"): per size, ``repeats``
+random demonstrations (seeded by size and repeat), the same for every method.
+A run is one learning problem: planning, likelihood and Gibbs sampling for
+BNIRL, the whole projection loop for Abbeel & Ng.
+
+Timing. Before anything is timed every numba kernel is loaded or compiled by
+running every method on a tiny world (:mod:`bnirl.gridworld.warmup`); that
+cost is paid once per process and reported once (``jit_warmup_seconds``).
+What a fresh run of one method pays on top is its *set-up*
+(``setup_seconds``): the far-field table for the far-field methods
+(``FarField.build_seconds``), the start of the worker pool for the parallel
+method (spawn, kernel loading and world building in every worker), nothing
+for the others. ``seconds`` and its statistics are per demonstration and
+*include* the set-up (``run_seconds`` is the mean without it). Building the
+Grid World itself (the problem, the same for every method) is reported per
+size (``world_seconds``), not charged to any method.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bnirl.gridworld.abbeel import AbbeelOptions, learn_abbeel
+from bnirl.gridworld.demos import GridDemonstration, random_demonstration
+from bnirl.gridworld.learn import learn_bnirl
+from bnirl.gridworld.mdp import GridWorld
+from bnirl.gridworld.memory import peak_mb, process_tree, reset_peak
+from bnirl.gridworld.metrics import DEFAULT_TIE_TOL
+from bnirl.gridworld.parallel import CandidatePlanner, DaskPlanner, LocalPlanner, WorldSpec, world_for
+from bnirl.gridworld.planners.rtdp import RTDPConfig
+from bnirl.gridworld.planners.value_iteration import ARRAYS_PER_COLUMN, DEFAULT_CHUNK_MB, chunk_columns
+from bnirl.gridworld.stats import summarize
+from bnirl.gridworld.warmup import compile_kernels, far_field_setup
+
+VI_NS_PER_UPDATE = 4.0
+"""Assumed cost of one state x reward backup before any run has calibrated it."""
+
+
+@dataclass(frozen=True)
+class Method:
+    """One curve of Fig. 3: a learner with a planner, serial or parallel."""
+
+    name: str
+    label: str
+    learner: str
+    """``"bnirl"`` or ``"abbeel"``."""
+    planner: str
+    """``"vi"``, ``"rtdp"`` (the paper's) or ``"rtdp-farfield"`` (ours)."""
+    parallel: bool = False
+
+    @property
+    def uses_rtdp(self) -> bool:
+        """True for the RTDP planners (they report rounds and sample-set sizes)."""
+        return self.planner != "vi"
+
+
+METHODS: dict[str, Method] = {m.name: m for m in (
+    Method("bnirl-vi", "BNIRL, value iteration", "bnirl", "vi"),
+    Method("abbeel-vi", "Abbeel IRL, value iteration", "abbeel", "vi"),
+    Method("bnirl-rtdp", "BNIRL, RTDP (paper)", "bnirl", "rtdp"),
+    Method("abbeel-rtdp", "Abbeel IRL, RTDP (paper)", "abbeel", "rtdp"),
+    Method("bnirl-rtdp-parallel", "BNIRL, parallel RTDP (paper)", "bnirl", "rtdp", parallel=True),
+    Method("bnirl-rtdp-farfield", "BNIRL, far-field RTDP (ours)", "bnirl", "rtdp-farfield"),
+    Method("abbeel-rtdp-farfield", "Abbeel IRL, far-field RTDP (ours)", "abbeel", "rtdp-farfield"),
+)}
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    """Everything a sweep needs (built from the command line by :mod:`bnirl.gridworld.fig3`)."""
+
+    shapes: list[tuple[int, int]]
+    """``(width, height)`` of each size, in order."""
+    methods: list[str]
+    repeats: int = 30
+    seed: int = 0
+    subgoals: int = 1
+    demo_length: int | None = None
+    alpha: float = 10.0
+    eta: float = 0.1
+    sweeps: int = 200
+    abbeel_iters: int = 20
+    scheduler: str | None = None
+    workers: int | None = None
+    budget_s: float = 120.0
+    max_memory_mb: float = 2000.0
+    vi_chunk_mb: float = DEFAULT_CHUNK_MB
+    tie_tol: float = DEFAULT_TIE_TOL
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One method on one demonstration."""
+
+    seconds: float
+    """Wall time of the run, set-up excluded."""
+    loss: float
+    """0-1 loss of the output policy, as a fraction of the observations."""
+    loss_count: float
+    """The same as a count of mismatched observations (the paper's form)."""
+    candidates: int
+    observations: int
+    peak_mb: float
+    rounds: float | None = None
+    """RTDP: mean rounds per planner run (candidates / projection iterations)."""
+    sample_states: float | None = None
+    """RTDP: mean final sample-set size per planner run."""
+    grew: float | None = None
+    """RTDP: fraction of planner runs with more than one round."""
+    loss_mixture: float | None = None
+    """Abbeel: the mixture's expected loss (fraction)."""
+    loss_count_mixture: float | None = None
+    subgoals: np.ndarray | None = None
+    """BNIRL: subgoal state of each observation (serial vs parallel check)."""
+
+
+@dataclass
+class Cell:
+    """Accumulated runs of one method at one size."""
+
+    method: Method
+    states: int
+    grid: str
+    setup_seconds: float = 0.0
+    runs: list[RunRecord] = field(default_factory=list)
+    extra: dict[str, object] = field(default_factory=dict)
+    skipped: str | None = None
+
+    def as_json(self) -> dict[str, object]:
+        """The result object of this cell (field meanings: module docstring, ``docs/gridworld.md``)."""
+        base: dict[str, object] = {"method": self.method.name, "states": self.states,
+                                   "grid": self.grid}
+        if not self.runs:
+            base.update({"skipped": True, "reason": self.skipped or "not run", "repeats": 0})
+            return base
+        base.update(_time_fields(self))
+        base.update(_loss_fields("policy_loss", [r.loss for r in self.runs],
+                                 [r.loss_count for r in self.runs]))
+        base["peak_mb"] = max(r.peak_mb for r in self.runs)
+        base["candidates_mean"] = float(np.mean([r.candidates for r in self.runs]))
+        base["observations_mean"] = float(np.mean([r.observations for r in self.runs]))
+        if self.method.uses_rtdp:
+            base["rounds_mean"] = float(np.mean([r.rounds for r in self.runs]))
+            base["sample_states_mean"] = float(np.mean([r.sample_states for r in self.runs]))
+            base["grew_fraction"] = float(np.mean([r.grew for r in self.runs]))
+        if self.method.learner == "abbeel":
+            mix = _loss_fields("policy_loss_mixture", [r.loss_mixture for r in self.runs],
+                               [r.loss_count_mixture for r in self.runs])
+            base.update({k: v for k, v in mix.items() if not k.endswith(("_median", "_min", "_max"))})
+        if self.skipped is not None:
+            base["note"] = self.skipped
+        base.update(self.extra)
+        return base
+
+
+def _time_fields(cell: Cell) -> dict[str, object]:
+    run = summarize([r.seconds for r in cell.runs], lower=0.0)
+    t = run.shifted(cell.setup_seconds)
+    return {"repeats": t.n, "seconds": t.mean, "seconds_ci95": _ci(t.ci95),
+            "seconds_median": t.median, "seconds_min": t.min, "seconds_max": t.max,
+            "run_seconds": run.mean, "setup_seconds": cell.setup_seconds}
+
+
+def _loss_fields(name: str, fractions: list, counts: list) -> dict[str, object]:
+    frac = summarize(fractions, lower=0.0, upper=1.0)
+    cnt = summarize(counts, lower=0.0)
+    count_name = name.replace("policy_loss", "policy_loss_count")
+    return {name: frac.mean, f"{name}_ci95": _ci(frac.ci95), f"{name}_median": frac.median,
+            f"{name}_min": frac.min, f"{name}_max": frac.max,
+            count_name: cnt.mean, f"{count_name}_ci95": _ci(cnt.ci95)}
+
+
+def _ci(ci: tuple[float, float] | None) -> list[float] | None:
+    return None if ci is None else [ci[0], ci[1]]
+
+
+@dataclass
+class Calibration:
+    """Measured VI throughput, used to predict whether bigger runs fit the budget."""
+
+    ns_per_update: float = VI_NS_PER_UPDATE
+    measured: bool = False
+
+
+@dataclass(frozen=True)
+class SweepOutcome:
+    """Cells of a sweep and the one-off costs measured on the way."""
+
+    cells: list[Cell]
+    jit_warmup_seconds: float
+    farfield_table_seconds: float | None
+    world_seconds: dict[int, float]
+    wall_seconds: float
+
+
+# ----------------------------------------------------------------------------- runs
+
+
+def demonstration_for(world: GridWorld, seed: int, repeat: int, subgoals: int,
+                      distance: int | None) -> GridDemonstration:
+    """The demonstration every method sees for this size and repeat.
+
+    Seeded by the number of states (not the size's position on the command line),
+    so sizes run in separate invocations see the same demonstrations.
+    """
+    rng = np.random.default_rng([seed, world.n_states, repeat, 0])
+    return random_demonstration(world, rng, n_subgoals=subgoals, distance=distance)
+
+
+def predicted_vi_seconds(method: Method, world: GridWorld, n_candidates: int, iters: int,
+                         cal: Calibration) -> float:
+    """Rough run time of a value-iteration method.
+
+    Sweeps to the default tolerance grow with the grid's side (measured: 232 for
+    100 x 100, 575 for 316 x 316, 1499 for 1000 x 1000): ``100 + 1.4 max(W, H)``.
+    """
+    sweeps = 100.0 + 1.4 * max(world.width, world.height)
+    columns = n_candidates if method.learner == "bnirl" else iters
+    return sweeps * world.n_states * columns * cal.ns_per_update * 1e-9
+
+
+def vi_memory_mb(method: Method, world: GridWorld, n_candidates: int, chunk_mb: float) -> float:
+    """Peak memory of the value tables of a value-iteration method, plus the neighbour table.
+
+    BNIRL streams its reward columns in chunks (:func:`chunk_columns`); Abbeel
+    solves one reward per iteration.
+    """
+    columns = min(n_candidates, chunk_columns(world.n_states, chunk_mb))
+    if method.learner == "abbeel":
+        columns = 1
+    tables = ARRAYS_PER_COLUMN * world.n_states * columns * 8
+    return (tables + world.next_state.nbytes) / 2**20
+
+
+def vi_skip_reason(method: Method, world: GridWorld, g_max: int, cfg: BenchConfig,
+                   cal: Calibration) -> str | None:
+    """Why a value-iteration method cannot run at this size (memory or predicted time), or None."""
+    need_mb = vi_memory_mb(method, world, g_max, cfg.vi_chunk_mb)
+    if need_mb > cfg.max_memory_mb:
+        return (f"too large: value tables and neighbour table need {need_mb:.3g} MB "
+                f"> --max-memory-mb {cfg.max_memory_mb:g}")
+    est = predicted_vi_seconds(method, world, g_max, cfg.abbeel_iters, cal)
+    if est > cfg.budget_s:
+        return (f"too slow: predicted {est:.0f} s per run "
+                f"({'calibrated' if cal.measured else 'assumed'} {cal.ns_per_update:.1f} ns per "
+                f"state-reward backup) > --budget-s {cfg.budget_s:g}")
+    return None
+
+
+def run_once(method: Method, world: GridWorld, demo: GridDemonstration, cfg: BenchConfig,
+             repeat: int, pool: CandidatePlanner | None) -> RunRecord:
+    """One learning run of ``method`` on ``demo``, timed and with its peak memory."""
+    pids = process_tree()
+    reset_peak(pids)
+    t0 = time.perf_counter()
+    if method.learner == "bnirl":
+        rng = np.random.default_rng([cfg.seed, world.n_states, repeat, 1])
+        res = learn_bnirl(world, demo, rng, planner=method.planner, alpha=cfg.alpha, eta=cfg.eta,
+                          sweeps=cfg.sweeps, executor=pool if method.parallel else None,
+                          tie_tol=cfg.tie_tol)
+        seconds = time.perf_counter() - t0
+        return RunRecord(seconds, res.policy_loss, float(res.policy_loss_count),
+                         int(res.candidates.size), demo.n_observations, peak_mb(pids),
+                         subgoals=res.subgoal_of_observation,
+                         **_planner_fields(method, res.planner_stats))
+    sim_seed = int(np.random.SeedSequence([cfg.seed, world.n_states, repeat, 2]).generate_state(1)[0])
+    ab = learn_abbeel(world, demo, options=AbbeelOptions(
+        planner=method.planner, max_iter=cfg.abbeel_iters, tie_tol=cfg.tie_tol,
+        rtdp=RTDPConfig(seed=sim_seed)))
+    seconds = time.perf_counter() - t0
+    return RunRecord(seconds, ab.policy_loss, float(ab.policy_loss_count), int(ab.features.size),
+                     demo.n_observations, peak_mb(pids), loss_mixture=ab.policy_loss_mixture,
+                     loss_count_mixture=ab.policy_loss_count_mixture,
+                     **_planner_fields(method, ab.planner_stats))
+
+
+def _planner_fields(method: Method, stats: np.ndarray) -> dict[str, float]:
+    """Rounds, sample-set size and growth of an RTDP method's planner runs."""
+    if not method.uses_rtdp:
+        return {}
+    return {"rounds": float(np.mean(stats[:, 1])), "sample_states": float(np.mean(stats[:, 0])),
+            "grew": float(np.mean(stats[:, 1] > 1))}
+
+
+def start_pool(cfg: BenchConfig, spec: WorldSpec) -> tuple[CandidatePlanner, dict[str, object]]:
+    """The parallel method's planner pool, warmed up for ``spec``; with its description."""
+    if cfg.scheduler:
+        dp = DaskPlanner(cfg.scheduler)
+        dp.warm_up(spec)
+        return dp, {"workers": dp.n_workers, "engine": "dask.distributed"}
+    pool = LocalPlanner(cfg.workers, spec)
+    return pool, {"workers": pool.n_workers, "engine": "local processes"}
+
+
+def run_cell(cell: Cell, world: GridWorld, demos: list[GridDemonstration], cfg: BenchConfig,
+             pool: CandidatePlanner | None, log: Callable[[str], None]) -> None:
+    """Run ``cell``'s method on every demonstration (stopping early past the time budget)."""
+    for r, demo in enumerate(demos):
+        rec = run_once(cell.method, world, demo, cfg, r, pool)
+        cell.runs.append(rec)
+        log(f"[{cell.method.name}] states={cell.states} repeat {r + 1}/{len(demos)}: "
+            f"{rec.seconds:.3f} s, loss {rec.loss:.3f} ({rec.loss_count:g} of "
+            f"{rec.observations}), {rec.candidates} candidates")
+        if rec.seconds > cfg.budget_s and r + 1 < len(demos):
+            cell.skipped = (f"stopped after {r + 1} repeat(s): {rec.seconds:.0f} s per run "
+                            f"> --budget-s {cfg.budget_s:g}")
+            log(f"[{cell.method.name}] states={cell.states}: {cell.skipped}")
+            return
+
+
+def _identical(par: Cell, serial: Cell | None) -> bool | None:
+    """Whether the parallel runs learned exactly the serial runs' subgoals (None: no serial)."""
+    if serial is None or not serial.runs:
+        return None
+    pairs = list(zip(serial.runs, par.runs, strict=False))
+    return all(np.array_equal(a.subgoals, b.subgoals) for a, b in pairs)
+
+
+def run_size(shape: tuple[int, int], cfg: BenchConfig, cals: dict[str, Calibration],
+             farfield_s: float | None, log: Callable[[str], None]) -> tuple[list[Cell], float]:
+    """Every method at one size; returns the cells and the world's build time."""
+    width, height = shape
+    t0 = time.perf_counter()
+    spec = WorldSpec(width, height)
+    world = world_for(spec)
+    world_s = time.perf_counter() - t0
+    demos = [demonstration_for(world, cfg.seed, r, cfg.subgoals, cfg.demo_length)
+             for r in range(cfg.repeats)]
+    g_max = max(int(np.unique(d.states).size) for d in demos)
+    log(f"{width} x {height} grid ({world.n_states} states, built in {world_s:.2f} s)")
+    cells: list[Cell] = []
+    for name in cfg.methods:
+        method = METHODS[name]
+        cell = Cell(method, world.n_states, f"{width}x{height}")
+        cells.append(cell)
+        if method.planner == "vi":
+            cell.skipped = vi_skip_reason(method, world, g_max, cfg, cals[name])
+            if cell.skipped:
+                log(f"[{name}] states={world.n_states} skipped: {cell.skipped}")
+                continue
+        if method.planner == "rtdp-farfield":
+            cell.setup_seconds = float(farfield_s or 0.0)
+        _run_method(cell, world, demos, cfg, spec, log)
+        if method.parallel:
+            serial = next((c for c in cells if c.method.name == "bnirl-rtdp"), None)
+            same = _identical(cell, serial)
+            if same is not None:
+                cell.extra["identical_to_serial"] = same
+        if method.planner == "vi" and cell.runs:
+            _calibrate(cals[name], method, world, cell, cfg.abbeel_iters)
+    return cells, world_s
+
+
+def _run_method(cell: Cell, world: GridWorld, demos: list[GridDemonstration], cfg: BenchConfig,
+                spec: WorldSpec, log: Callable[[str], None]) -> None:
+    """Run a cell, starting (and timing) the parallel method's pool as its set-up."""
+    if not cell.method.parallel:
+        run_cell(cell, world, demos, cfg, None, log)
+        return
+    t0 = time.perf_counter()
+    pool, info = start_pool(cfg, spec)
+    cell.setup_seconds = time.perf_counter() - t0
+    cell.extra.update(info)
+    try:
+        run_cell(cell, world, demos, cfg, pool, log)
+    finally:
+        pool.close()
+
+
+def _calibrate(cal: Calibration, method: Method, world: GridWorld, cell: Cell, iters: int) -> None:
+    """Throughput from the runs at the latest (largest) size, where the sweeps dominate."""
+    unit = Calibration(ns_per_update=1.0)
+    rates = [r.seconds / p for r in cell.runs
+             if (p := predicted_vi_seconds(method, world, r.candidates, iters, unit)) > 0]
+    if rates:
+        cal.ns_per_update = float(np.median(rates))
+        cal.measured = True
+
+
+def run_benchmark(cfg: BenchConfig, log: Callable[[str], None]) -> SweepOutcome:
+    """Warm up, then every method at every size (module docstring)."""
+    t_begin = time.perf_counter()
+    farfield = any(METHODS[m].planner == "rtdp-farfield" for m in cfg.methods)
+    jit_s = compile_kernels(farfield=farfield)
+    farfield_s = far_field_setup().build_seconds if farfield else None
+    log(f"kernels ready in {jit_s:.2f} s" + (f"; far-field table {farfield_s:.2f} s"
+                                              if farfield_s is not None else ""))
+    cals = {m: Calibration() for m in cfg.methods if METHODS[m].planner == "vi"}
+    cells: list[Cell] = []
+    world_s: dict[int, float] = {}
+    for shape in cfg.shapes:
+        size_cells, seconds = run_size(shape, cfg, cals, farfield_s, log)
+        cells.extend(size_cells)
+        world_s[shape[0] * shape[1]] = seconds
+    return SweepOutcome(cells, jit_s, farfield_s, world_s, time.perf_counter() - t_begin)

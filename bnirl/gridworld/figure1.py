@@ -1,0 +1,66 @@
+"""Fig. 1 of the paper: how RTDP's sample set and value function grow over the rounds.
+
+One random demonstration on a 40 x 40 grid (seeded), the candidate subgoal
+its final state, the paper's RTDP (:mod:`bnirl.gridworld.planners.rtdp`).
+The run records the sample-set size solved in each round; the values shown
+for a round are the solve step's values on that round's sample set (the
+first ``sizes[r]`` states, re-solved by
+:func:`bnirl.gridworld.planners.rtdp.solve_sample_set`, equal to the run's to
+within the tolerance). Panels (a)-(c): the first round, a middle one and the
+last; (d): the size per round.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from bnirl.gridworld.demos import GridDemonstration, random_demonstration
+from bnirl.gridworld.mdp import GridWorld
+from bnirl.gridworld.planners.rtdp import RTDPConfig, RTDPResult, rtdp, solve_sample_set
+
+FIGURE1_SIDE = 40
+"""The paper's Fig. 1 grid."""
+
+
+@dataclass(frozen=True)
+class Figure1Data:
+    """A demonstration, one RTDP run on its final state, and snapshots of three rounds."""
+
+    world: GridWorld
+    demo: GridDemonstration
+    goal: int
+    result: RTDPResult
+    snapshots: list[tuple[int, np.ndarray, np.ndarray]]
+    """``(round index, sample-set states, their values)`` for the rounds shown."""
+
+    def as_json(self) -> dict[str, object]:
+        """What the figure shows, as numbers."""
+        return {"grid": f"{self.world.width}x{self.world.height}",
+                "observations": self.demo.n_observations, "goal": self.goal,
+                "rounds": self.result.rounds, "converged": self.result.converged,
+                "sizes": self.result.sizes.tolist(),
+                "snapshot_rounds": [r + 1 for r, _, _ in self.snapshots]}
+
+
+def shown_rounds(rounds: int) -> list[int]:
+    """Round indices of panels (a)-(c): first, middle, last (fewer if there are fewer rounds)."""
+    return sorted({0, (rounds - 1) // 2, rounds - 1})
+
+
+def figure1_data(*, seed: int = 0, subgoals: int = 1, side: int = FIGURE1_SIDE) -> Figure1Data:
+    """Run the paper's RTDP on a seeded ``side`` x ``side`` demonstration and snapshot it."""
+    world = GridWorld(side, side)
+    demo = random_demonstration(world, np.random.default_rng([seed, 1]), n_subgoals=subgoals)
+    goal = int(demo.states[-1])
+    config = RTDPConfig(seed=seed)
+    res = rtdp(world.next_state, world.outcome_prob, world.gamma, world.width, [goal], [1.0],
+               demo.states, demo.observed_states, config=config)
+    snaps = []
+    for r in shown_rounds(res.rounds):
+        states = res.states[: res.sizes[r]]
+        values = solve_sample_set(world.next_state, world.outcome_prob, world.gamma, world.width,
+                                  [goal], [1.0], states, tol=config.tol)
+        snaps.append((r, states, values))
+    return Figure1Data(world, demo, goal, res, snaps)
