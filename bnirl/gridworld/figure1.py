@@ -1,7 +1,11 @@
 """Fig. 1 of the paper: how RTDP's sample set and value function grow over the rounds.
 
-One random demonstration on a 40 x 40 grid (seeded), the candidate subgoal
-its final state, the paper's RTDP (:mod:`bnirl.gridworld.planners.rtdp`).
+One random demonstration on a 40 x 40 grid, the candidate subgoal its final
+state, the paper's RTDP (:mod:`bnirl.gridworld.planners.rtdp`). The figure
+shows growth over rounds, so it takes the first demonstration seed from
+``seed`` on whose run has at least ``min_rounds`` rounds (three distinct
+rounds to show) and says how many seeds it tried (``tried``); how often the
+sample set grows at all is the benchmark's ``grew_fraction``.
 The run records the sample-set size solved in each round; the values shown
 for a round are the solve step's values on that round's sample set (the
 first ``sizes[r]`` states, re-solved by
@@ -22,6 +26,8 @@ from bnirl.gridworld.planners.rtdp import RTDPConfig, RTDPResult, rtdp, solve_sa
 
 FIGURE1_SIDE = 40
 """The paper's Fig. 1 grid."""
+MIN_ROUNDS = 3
+MAX_TRIES = 50
 
 
 @dataclass(frozen=True)
@@ -34,6 +40,10 @@ class Figure1Data:
     result: RTDPResult
     snapshots: list[tuple[int, np.ndarray, np.ndarray]]
     """``(round index, sample-set states, their values)`` for the rounds shown."""
+    seed: int
+    """The demonstration seed shown."""
+    tried: int
+    """Seeds tried to find one with ``min_rounds`` rounds."""
 
     def as_json(self) -> dict[str, object]:
         """What the figure shows, as numbers."""
@@ -41,7 +51,8 @@ class Figure1Data:
                 "observations": self.demo.n_observations, "goal": self.goal,
                 "rounds": self.result.rounds, "converged": self.result.converged,
                 "sizes": self.result.sizes.tolist(),
-                "snapshot_rounds": [r + 1 for r, _, _ in self.snapshots]}
+                "snapshot_rounds": [r + 1 for r, _, _ in self.snapshots], "seed": self.seed,
+                "seeds_tried": self.tried}
 
 
 def shown_rounds(rounds: int) -> list[int]:
@@ -49,18 +60,23 @@ def shown_rounds(rounds: int) -> list[int]:
     return sorted({0, (rounds - 1) // 2, rounds - 1})
 
 
-def figure1_data(*, seed: int = 0, subgoals: int = 1, side: int = FIGURE1_SIDE) -> Figure1Data:
+def figure1_data(*, seed: int = 0, subgoals: int = 1, side: int = FIGURE1_SIDE,
+                 min_rounds: int = MIN_ROUNDS) -> Figure1Data:
     """Run the paper's RTDP on a seeded ``side`` x ``side`` demonstration and snapshot it."""
     world = GridWorld(side, side)
-    demo = random_demonstration(world, np.random.default_rng([seed, 1]), n_subgoals=subgoals)
-    goal = int(demo.states[-1])
-    config = RTDPConfig(seed=seed)
-    res = rtdp(world.next_state, world.outcome_prob, world.gamma, world.width, [goal], [1.0],
-               demo.states, demo.observed_states, config=config)
+    for tried in range(1, MAX_TRIES + 1):
+        s = seed + tried - 1
+        demo = random_demonstration(world, np.random.default_rng([s, 1]), n_subgoals=subgoals)
+        goal = int(demo.states[-1])
+        config = RTDPConfig(seed=s)
+        res = rtdp(world.next_state, world.outcome_prob, world.gamma, world.width, [goal], [1.0],
+                   demo.states, demo.observed_states, config=config)
+        if res.rounds >= min_rounds:
+            break
     snaps = []
     for r in shown_rounds(res.rounds):
         states = res.states[: res.sizes[r]]
         values = solve_sample_set(world.next_state, world.outcome_prob, world.gamma, world.width,
                                   [goal], [1.0], states, tol=config.tol)
         snaps.append((r, states, values))
-    return Figure1Data(world, demo, goal, res, snaps)
+    return Figure1Data(world, demo, goal, res, snaps, s, tried)

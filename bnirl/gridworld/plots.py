@@ -108,7 +108,9 @@ def write_figure1(data: Figure1Data, path: str) -> None:
     xs, ys = world.coords(data.demo.states)
     gx, gy = world.coords(data.goal)
     image = None
-    for ax, (rnd, states, values) in zip(axes[:3], data.snapshots, strict=True):
+    for ax in axes[len(data.snapshots):3]:
+        ax.axis("off")  # fewer than three distinct rounds
+    for ax, (rnd, states, values) in zip(axes[:3], data.snapshots, strict=False):
         grid = np.full(world.n_states, np.nan)
         grid[states] = values
         image = ax.imshow(grid.reshape(world.height, world.width), origin="upper", cmap="viridis",
@@ -128,7 +130,7 @@ def write_figure1(data: Figure1Data, path: str) -> None:
     axes[3].set_title(f"growth ({data.result.rounds} rounds)")
     axes[3].grid(True, alpha=0.3)
     fig.suptitle(f"Paper RTDP on a {world.width} x {world.height} demonstration "
-                 f"({data.demo.n_observations} steps), candidate = its final state")
+                 f"({data.demo.n_observations} steps, seed {data.seed}), candidate = its final state")
     try:
         save_atomic(fig, path)
     finally:

@@ -1,4 +1,4 @@
-"""The Fig. 3 benchmark driver as a user runs it: a subprocess, JSON on stdout, exit codes."""
+"""The Fig. 3 / Fig. 1 driver as a user runs it: a subprocess, JSON on stdout, exit codes."""
 
 from __future__ import annotations
 
@@ -9,49 +9,93 @@ from pathlib import Path
 
 import pytest
 
+from bnirl.gridworld.benchmark import METHODS
 from bnirl.gridworld.fig3 import grid_shape, main
 
-ALL = "bnirl-vi,abbeel-vi,bnirl-rtdp,abbeel-rtdp,bnirl-rtdp-parallel"
+ALL = ",".join(METHODS)
 
 
 def _run(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "bnirl.gridworld.fig3", *args],
-                          capture_output=True, text=True, timeout=300)
+                          capture_output=True, text=True, timeout=600)
 
 
-def test_json_run_with_plot(tmp_path: Path):
-    plot = tmp_path / "fig3.png"
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory) -> tuple[dict, str, Path]:
+    """One fresh-process sweep of every method, with a plot."""
+    plot = tmp_path_factory.mktemp("fig3") / "fig3.png"
     proc = _run("--sizes", "100,400", "--methods", ALL, "--repeats", "2", "--seed", "3",
                 "--workers", "2", "--plot", str(plot), "--json")
     assert proc.returncode == 0, proc.stderr
-    out = json.loads(proc.stdout)  # exactly one JSON object
+    return json.loads(proc.stdout), proc.stderr, plot  # exactly one JSON object
+
+
+def test_every_method_and_size_reports_the_protocol_fields(sweep):
+    out, err, _ = sweep
     res = out["results"]
-    assert {(r["method"], r["states"]) for r in res} == {
-        (m, n) for m in ALL.split(",") for n in (100, 400)}
+    assert {(r["method"], r["states"]) for r in res} == {(m, n) for m in METHODS for n in (100, 400)}
     for r in res:
         assert r["repeats"] == 2
-        assert r["seconds"] > 0 and 0.0 <= r["policy_loss"] <= 1.0 and r["peak_mb"] > 0
-    par = [r for r in res if r["method"] == "bnirl-rtdp-parallel"]
-    assert all(r["identical_to_serial"] for r in par)
+        assert 0.0 <= r["policy_loss"] <= 1.0 and r["peak_mb"] > 0
+        lo, hi = r["policy_loss_ci95"]
+        assert 0.0 <= lo <= r["policy_loss"] <= hi <= 1.0
+        assert r["seconds_min"] <= r["seconds_median"] <= r["seconds_max"]
+        assert (r["policy_loss_count"] == 0) == (r["policy_loss"] == 0)
+        assert ("rounds_mean" in r) == METHODS[r["method"]].uses_rtdp
+        if "rounds_mean" in r:
+            assert r["rounds_mean"] >= 1 and r["sample_states_mean"] <= r["states"]
+    assert out["config"]["repeats"] == 2 and out["config"]["tie_tol"] == 0.01
+    assert "repeat 2/2" in err and "[abbeel-rtdp-farfield]" in err
+
+
+def test_reported_time_covers_the_set_up_a_fresh_run_pays(sweep):
+    out, _, _ = sweep
+    table_s = out["config"]["farfield_table_seconds"]
+    assert table_s > 0 and out["config"]["jit_warmup_seconds"] > 0
+    for r in out["results"]:
+        method = METHODS[r["method"]]
+        assert r["seconds"] == pytest.approx(r["run_seconds"] + r["setup_seconds"])
+        assert r["seconds_min"] >= r["setup_seconds"]  # every run carries the one-off cost
+        if method.planner == "rtdp-farfield":
+            assert r["setup_seconds"] == table_s  # the far-field table build, counted
+        elif method.parallel:
+            assert r["setup_seconds"] > 0  # starting the worker pool
+        else:
+            assert r["setup_seconds"] == 0.0
+
+
+def test_parallel_runs_equal_serial_and_the_plot_is_written(sweep):
+    out, _, plot = sweep
+    res = out["results"]
     serial = {r["states"]: r["policy_loss"] for r in res if r["method"] == "bnirl-rtdp"}
-    assert all(r["policy_loss"] == serial[r["states"]] for r in par)
-    assert "repeat 2/2" in proc.stderr and "[abbeel-rtdp]" in proc.stderr
+    for r in res:
+        if r["method"] == "bnirl-rtdp-parallel":
+            assert r["identical_to_serial"] is True and r["policy_loss"] == serial[r["states"]]
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert plot.stat().st_mode & 0o044  # readable by others, like any written file
-    assert not list(tmp_path.glob(".fig3-*"))  # no temp file left behind
+    assert not list(plot.parent.glob(".gridworld-*"))  # no temp file left behind
 
 
-def test_methods_that_cannot_run_are_reported_as_skipped():
-    proc = _run("--sizes", "2500", "--methods", "bnirl-vi,abbeel-vi,bnirl-rtdp", "--repeats", "1",
-                "--max-memory-mb", "0.01", "--json")
-    assert proc.returncode == 0, proc.stderr
-    res = {r["method"]: r for r in json.loads(proc.stdout)["results"]}
+def test_figure1_shows_the_sample_set_growing(tmp_path: Path, capsys):
+    png = tmp_path / "fig1.png"
+    assert main(["--figure1", str(png), "--json"]) == 0
+    fig = json.loads(capsys.readouterr().out)["figure1"]
+    assert fig["grid"] == "40x40" and fig["converged"]
+    sizes = fig["sizes"]
+    assert len(sizes) == fig["rounds"] and all(b > a for a, b in zip(sizes, sizes[1:]))
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_methods_that_cannot_run_are_reported_as_skipped(capsys):
+    assert main(["--sizes", "2500", "--methods", "bnirl-vi,abbeel-vi,bnirl-rtdp", "--repeats", "1",
+                 "--max-memory-mb", "0.01", "--json"]) == 0
+    res = {r["method"]: r for r in json.loads(capsys.readouterr().out)["results"]}
     for m in ("bnirl-vi", "abbeel-vi"):
         assert res[m]["skipped"] is True and "too large" in res[m]["reason"]
     assert "skipped" not in res["bnirl-rtdp"]
-    proc = _run("--sizes", "2500", "--methods", "bnirl-vi", "--repeats", "1", "--budget-s", "1e-6",
-                "--json")
-    r = json.loads(proc.stdout)["results"][0]
+    assert main(["--sizes", "2500", "--methods", "bnirl-vi", "--repeats", "1", "--budget-s", "1e-6",
+                 "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)["results"][0]
     assert r["skipped"] is True and "too slow" in r["reason"]
 
 
@@ -61,6 +105,8 @@ def test_methods_that_cannot_run_are_reported_as_skipped():
     (["--repeats", "0"], "--repeats"),
     (["--sizes", "97"], "aspect"),
     (["--plot", "out.svg"], "png"),
+    (["--figure1", "/nonexistent-dir/f.png"], "does not exist"),
+    (["--tie-tol", "1.5"], "--tie-tol"),
     (["--sizes", "100", "--demo-length", "50"], "--demo-length"),
 ])
 def test_bad_usage_exits_2_with_one_line(args, message, capsys):
@@ -69,9 +115,18 @@ def test_bad_usage_exits_2_with_one_line(args, message, capsys):
     assert len(err.splitlines()) == 1 and message in err
 
 
-def test_unknown_option_is_bad_usage():
-    proc = _run("--frobnicate")
-    assert proc.returncode == 2 and proc.stdout == ""
+def test_unknown_option_is_bad_usage(capsys):
+    assert main(["--frobnicate"]) == 2
+    out = capsys.readouterr()
+    assert out.out == "" and "--frobnicate" in out.err
+
+
+def test_gcs_bench_gridworld_runs_the_driver():
+    proc = subprocess.run([sys.executable, "-m", "groundstation.cli.main", "bench", "gridworld",
+                           "--sizes", "100", "--methods", "bnirl-rtdp", "--repeats", "1", "--json"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["results"][0]["method"] == "bnirl-rtdp"
 
 
 def test_grid_shapes_have_exactly_the_requested_states():

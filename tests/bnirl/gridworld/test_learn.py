@@ -8,7 +8,7 @@ import pytest
 from bnirl.gridworld.demos import demonstrate, random_demonstration
 from bnirl.gridworld.learn import candidate_states, learn_bnirl
 from bnirl.gridworld.mdp import GridWorld
-from bnirl.gridworld.metrics import policy_loss
+from bnirl.gridworld.metrics import policy_loss, policy_mismatches
 from bnirl.gridworld.planners.rewards import subgoal_rewards
 from bnirl.gridworld.planners.value_iteration import q_values, value_iteration
 from bnirl.likelihood import q_value_loglik
@@ -60,16 +60,39 @@ def test_learned_q_and_loss_follow_from_the_posterior_and_exact_q():
     assert np.isfinite(ll).all()
 
 
-def test_rtdp_and_value_iteration_learn_the_same_subgoals():
+def test_far_field_rtdp_and_value_iteration_learn_the_same_subgoals():
     w = GridWorld(40, 40)
     same = 0
     for seed in range(4):
         d = random_demonstration(w, np.random.default_rng(10 + seed), n_subgoals=2)
         a = learn_bnirl(w, d, np.random.default_rng(seed), planner="vi")
-        b = learn_bnirl(w, d, np.random.default_rng(seed), planner="rtdp")
+        b = learn_bnirl(w, d, np.random.default_rng(seed), planner="rtdp-farfield")
         same += int(np.array_equal(a.subgoal_of_observation, b.subgoal_of_observation))
         assert abs(a.policy_loss - b.policy_loss) <= 0.05
     assert same >= 3
+
+
+def test_paper_rtdp_learns_what_value_iteration_learns_where_its_sample_set_is_the_grid():
+    """A demonstration whose one-step neighbourhood covers the grid: the paper's RTDP is exact."""
+    w = GridWorld(10, 8)
+    targets = np.array([int(w.state(9, 1)), int(w.state(0, 4)), int(w.state(9, 6))])
+    d = demonstrate(w, int(w.state(0, 1)), targets, np.random.default_rng(9))
+    covered = set(d.states.tolist()) | set(w.next_state[d.states].ravel().tolist())
+    assert len(covered) == w.n_states
+    a = learn_bnirl(w, d, np.random.default_rng(3), planner="vi")
+    b = learn_bnirl(w, d, np.random.default_rng(3), planner="rtdp")
+    assert np.allclose(a.learned_q, b.learned_q, atol=1e-4)
+    assert np.array_equal(a.subgoal_of_observation, b.subgoal_of_observation)
+    assert a.policy_loss_count == b.policy_loss_count
+    assert np.all(b.planner_stats[:, 0] == w.n_states) and np.all(b.planner_stats[:, 1] == 1)
+
+
+def test_count_form_loss_is_the_fraction_times_the_observations():
+    w = GridWorld(30, 30)
+    d = random_demonstration(w, np.random.default_rng(8), n_subgoals=2)
+    res = learn_bnirl(w, d, np.random.default_rng(1), planner="rtdp")
+    assert res.policy_loss_count == policy_mismatches(res.learned_q, d.actions)
+    assert res.policy_loss == pytest.approx(res.policy_loss_count / d.n_observations)
 
 
 def test_bad_arguments():

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bnirl.gridworld.metrics import greedy_sets, policy_loss, policy_matches
+from bnirl.gridworld.metrics import greedy_sets, policy_loss, policy_matches, policy_mismatches
 
 
 def test_loss_counts_demonstrated_actions_outside_the_greedy_set():
@@ -17,6 +17,21 @@ def test_loss_counts_demonstrated_actions_outside_the_greedy_set():
     actions = np.array([1, 2, 0])
     assert policy_matches(q, actions).tolist() == [True, True, False]
     assert policy_loss(q, actions) == pytest.approx(1 / 3)
+
+
+def test_count_form_on_a_hand_checked_demonstration():
+    """Five observations, checked by hand: mismatches at 1 (worse action) and 3 (flat Q, not action 0)."""
+    q = np.array([
+        [0.0, 3.0, 1.0],   # a=1 best: match
+        [2.0, 1.0, 0.0],   # a=2, best 0 with range 2: mismatch
+        [1.0, 1.0, 0.0],   # a=0 ties exactly with 1: match
+        [4.0, 4.0, 4.0],   # flat: the learned policy is action 0, a=2: mismatch
+        [0.0, 10.0, 9.95],  # a=2 within 1 % of the range (10): match
+    ])
+    actions = np.array([1, 2, 0, 2, 2])
+    assert policy_mismatches(q, actions) == 2
+    assert policy_loss(q, actions) == pytest.approx(2 / 5)
+    assert policy_mismatches(q, actions, tie_tol=0.0) == 3  # the last one no longer ties
 
 
 def test_tie_tolerance_is_a_fraction_of_the_range():

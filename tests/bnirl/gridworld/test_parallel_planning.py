@@ -1,14 +1,16 @@
-"""Per-candidate planning in parallel gives exactly the serial results (local processes and Dask)."""
+"""Per-candidate planning in worker processes gives exactly the serial results, for every planner."""
 
 from __future__ import annotations
+
+import multiprocessing
 
 import numpy as np
 import pytest
 
 from bnirl.gridworld.demos import random_demonstration
-from bnirl.gridworld.learn import candidate_states, learn_bnirl
+from bnirl.gridworld.learn import candidate_states
 from bnirl.gridworld.parallel import (
-    DaskPlanner,
+    PLANNERS,
     LocalPlanner,
     PlanOptions,
     SerialPlanner,
@@ -16,6 +18,7 @@ from bnirl.gridworld.parallel import (
     split_tasks,
     world_for,
 )
+from bnirl.gridworld.planners.rtdp import RTDPConfig
 
 SPEC = WorldSpec(36, 30)
 
@@ -32,31 +35,21 @@ def test_chunks_cover_the_candidates_in_order(demo):
     assert len(tasks) == 7
 
 
-@pytest.mark.parametrize("planner", ["rtdp", "vi"])
-def test_local_processes_equal_serial(demo, planner):
+def test_local_processes_equal_serial_for_every_planner(demo):
     goals = candidate_states(demo)
-    opts = PlanOptions(planner)
-    serial = SerialPlanner().plan(SPEC, opts, goals, demo.states, demo.observed_states)
+    before = {p.pid for p in multiprocessing.active_children()}
     with LocalPlanner(2, SPEC) as pool:
-        par = pool.plan(SPEC, opts, goals, demo.states, demo.observed_states)
-        assert len(pool.worker_pids()) == 2
-    assert np.array_equal(par.q, serial.q)
-    assert np.array_equal(par.stats, serial.stats)
+        workers = {p.pid for p in multiprocessing.active_children()} - before
+        assert len(workers) == 2  # started (and warmed up) at construction
+        for planner in PLANNERS:
+            opts = PlanOptions(planner, rtdp=RTDPConfig(seed=4))
+            serial = SerialPlanner().plan(SPEC, opts, goals, demo.states, demo.observed_states)
+            par = pool.plan(SPEC, opts, goals, demo.states, demo.observed_states)
+            assert np.array_equal(par.q, serial.q), planner
+            assert np.array_equal(par.stats, serial.stats), planner
+    assert not ({p.pid for p in multiprocessing.active_children()} & workers)
 
 
-def test_dask_local_cluster_on_loopback_equals_serial(demo):
-    distributed = pytest.importorskip("distributed")
-    world = world_for(SPEC)
-    serial = learn_bnirl(world, demo, np.random.default_rng(5))
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", scheduler_port=0, dashboard_address=None,
-                                  ) as cluster:
-        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
-        with DaskPlanner(cluster.scheduler_address) as dp:
-            assert dp.n_workers == 2
-            dp.warm_up(SPEC)
-            par = learn_bnirl(world, demo, np.random.default_rng(5), executor=dp)
-    assert np.array_equal(par.posterior.labels, serial.posterior.labels)
-    assert np.array_equal(par.subgoal_states, serial.subgoal_states)
-    assert np.array_equal(par.learned_q, serial.learned_q)
-    assert par.policy_loss == serial.policy_loss
+def test_unknown_planner_is_rejected():
+    with pytest.raises(ValueError, match="planner"):
+        PlanOptions("magic")

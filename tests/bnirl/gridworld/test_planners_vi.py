@@ -8,11 +8,13 @@ import pytest
 from bnirl.gridworld.mdp import GridWorld, slip_outcome_matrix
 from bnirl.gridworld.planners.rewards import SparseRewards, linear_indicator_reward, subgoal_rewards
 from bnirl.gridworld.planners.value_iteration import (
+    chunk_columns,
     dense_policy_values,
     dense_value_iteration,
     greedy_policy,
     is_slip_matrix,
     q_values,
+    subgoal_q_streamed,
     value_iteration,
 )
 
@@ -133,3 +135,19 @@ def test_slip_matrix_detection_and_linear_rewards():
     with pytest.raises(ValueError):
         value_iteration(np.zeros((4, 9), np.int32), slip_outcome_matrix(0.7), 1.0,
                         subgoal_rewards([0], 4))
+
+
+def test_streamed_columns_give_the_one_shot_q_values_within_their_memory():
+    w = GridWorld(14, 11)
+    goals = np.array([0, 17, 60, 61, 100, 153])
+    query = np.array([3, 40, 77, 120])
+    rewards = subgoal_rewards(goals, w.n_states)
+    whole = value_iteration(w.next_state, w.outcome_prob, w.gamma, rewards)
+    expect = q_values(w.next_state, w.outcome_prob, w.gamma, rewards, whole.values, query)
+    tiny_mb = 2.5 * 5 * w.n_states * 8 / 2**20  # room for two columns per chunk
+    assert chunk_columns(w.n_states, tiny_mb) == 2
+    q, sweeps = subgoal_q_streamed(w.next_state, w.outcome_prob, w.gamma, goals, query,
+                                   chunk_mb=tiny_mb)
+    assert np.array_equal(q, expect)  # columns stop on their own: chunking changes nothing
+    assert np.array_equal(sweeps, whole.column_sweeps)
+    assert chunk_columns(10**6, 512.0) * 5 * 10**6 * 8 <= 512 * 2**20
