@@ -97,6 +97,36 @@ def value_iteration(
     stops as soon as its own bound holds, so a reward's values do not depend on
     which other rewards are solved with it (chunked parallel runs are exact).
     """
+    nxt, m = _checked_mdp(next_state, outcome_prob, gamma, rewards, tol)
+    slip = is_slip_matrix(m)
+    factor = gamma / (1.0 - gamma)
+    cols = _Columns(rewards)
+    v = np.zeros((nxt.shape[0], rewards.n_rewards))
+    w = np.empty_like(v)
+    sweeps = 0
+    while cols.active.size and sweeps < max_sweeps:
+        dmin = np.empty(cols.active.size)
+        dmax = np.empty(cols.active.size)
+        if slip is not None:
+            _sweep_slip(v, w, nxt, cols.ptr, cols.col, cols.val, gamma, slip[0] - slip[1], slip[1],
+                        dmin, dmax)
+        else:
+            _sweep_general(v, w, nxt, m, cols.ptr, cols.col, cols.val, gamma, dmin, dmax)
+        sweeps += 1
+        resid = np.maximum(dmax, -dmin)
+        bound = factor * (dmax - dmin) / 2.0 if extrapolate else factor * resid
+        done = cols.record(sweeps, resid, bound, tol)
+        if np.any(done):
+            shift = factor * (dmin[done] + dmax[done]) / 2.0 if extrapolate else 0.0
+            v, w = cols.retire(done, w, shift)
+        else:
+            v, w = w, v
+    return cols.result(v, tol)
+
+
+def _checked_mdp(next_state: np.ndarray, outcome_prob: np.ndarray, gamma: float,
+                 rewards: SparseRewards, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Contiguous ``(next_state, outcome_prob)``, raising on inconsistent shapes or parameters."""
     nxt = np.ascontiguousarray(next_state, dtype=np.int32)
     s_count, k_count = nxt.shape
     m = np.ascontiguousarray(outcome_prob, dtype=np.float64)
@@ -108,51 +138,53 @@ def value_iteration(
         raise ValueError(f"gamma must be in (0, 1), got {gamma}")
     if tol <= 0:
         raise ValueError(f"tol must be positive, got {tol}")
-    g_count = rewards.n_rewards
-    factor = gamma / (1.0 - gamma)
-    slip = is_slip_matrix(m)
-    out = np.zeros((s_count, g_count))
-    col_sweeps = np.zeros(g_count, dtype=np.int64)
-    col_bound = np.full(g_count, math.inf)
-    col_resid = np.full(g_count, math.inf)
-    active = np.arange(g_count)
-    # every column stops on its own, so a column's result does not depend on the others
-    ptr, col, val = rewards.ptr, rewards.col, rewards.val
-    v = np.zeros((s_count, g_count))
-    w = np.empty_like(v)
-    sweeps = 0
-    while active.size and sweeps < max_sweeps:
-        dmin = np.empty(active.size)
-        dmax = np.empty(active.size)
-        if slip is not None:
-            _sweep_slip(v, w, nxt, ptr, col, val, gamma, slip[0] - slip[1], slip[1], dmin, dmax)
-        else:
-            _sweep_general(v, w, nxt, m, ptr, col, val, gamma, dmin, dmax)
-        sweeps += 1
-        resid = np.maximum(dmax, -dmin)
-        bound = factor * (dmax - dmin) / 2.0 if extrapolate else factor * resid
-        done = bound <= tol
-        col_sweeps[active] = sweeps
-        col_bound[active] = bound
-        col_resid[active] = resid
-        if np.any(done):
-            shift = factor * (dmin[done] + dmax[done]) / 2.0 if extrapolate else 0.0
-            out[:, active[done]] = w[:, done] + shift
-            keep = ~done
-            active = active[keep]
-            if active.size:
-                v = np.ascontiguousarray(w[:, keep])
-                w = np.empty_like(v)
-                # column indices of the remaining rewards, renumbered 0..len(active)-1
-                ptr, col, val = _reward_subset(rewards, active)
-        else:
-            v, w = w, v
-    if active.size:
-        out[:, active] = v
-    return VIResult(values=out, sweeps=int(col_sweeps.max(initial=0)),
-                    residual=float(col_resid.max(initial=0.0)),
-                    converged=bool(np.all(col_bound <= tol)), tol=tol,
-                    error_bound=float(col_bound.max(initial=0.0)), column_sweeps=col_sweeps)
+    return nxt, m
+
+
+class _Columns:
+    """Reward columns still being swept, and the results of those that stopped.
+
+    Every column stops on its own, so a column's result does not depend on the others.
+    """
+
+    def __init__(self, rewards: SparseRewards) -> None:
+        g_count = rewards.n_rewards
+        self.rewards = rewards
+        self.out = np.zeros((rewards.n_states, g_count))
+        self.sweeps = np.zeros(g_count, dtype=np.int64)
+        self.bound = np.full(g_count, math.inf)
+        self.resid = np.full(g_count, math.inf)
+        self.active = np.arange(g_count)
+        self.ptr, self.col, self.val = rewards.ptr, rewards.col, rewards.val
+
+    def record(self, sweeps: int, resid: np.ndarray, bound: np.ndarray, tol: float) -> np.ndarray:
+        """Note a sweep of the active columns; which of them now meet the stopping rule."""
+        self.sweeps[self.active] = sweeps
+        self.bound[self.active] = bound
+        self.resid[self.active] = resid
+        return bound <= tol
+
+    def retire(self, done: np.ndarray, w: np.ndarray,
+               shift: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+        """Store the finished columns (``w`` plus ``shift``); sweep buffers for the rest."""
+        self.out[:, self.active[done]] = w[:, done] + shift
+        keep = ~done
+        self.active = self.active[keep]
+        if not self.active.size:
+            return w, w
+        v = np.ascontiguousarray(w[:, keep])
+        # column indices of the remaining rewards, renumbered 0..len(active)-1
+        self.ptr, self.col, self.val = _reward_subset(self.rewards, self.active)
+        return v, np.empty_like(v)
+
+    def result(self, v: np.ndarray, tol: float) -> VIResult:
+        """The values (unfinished columns as they stand) and the stopping record."""
+        if self.active.size:
+            self.out[:, self.active] = v
+        return VIResult(values=self.out, sweeps=int(self.sweeps.max(initial=0)),
+                        residual=float(self.resid.max(initial=0.0)),
+                        converged=bool(np.all(self.bound <= tol)), tol=tol,
+                        error_bound=float(self.bound.max(initial=0.0)), column_sweeps=self.sweeps)
 
 
 def chunk_columns(n_states: int, chunk_mb: float = DEFAULT_CHUNK_MB) -> int:
