@@ -3,18 +3,126 @@
 Same code and options as ``gcs bench gridworld`` (:func:`bnirl.gridworld.fig3.main`);
 prints one JSON object on stdout (``--json`` is implied), progress on stderr::
 
-    python benchmarks/bench_gridworld.py --sizes 100,1000,10000,100000,1000000 --repeats 5 \\
-        --plot benchmarks/fig3.png
+    python benchmarks/bench_gridworld.py --sizes 100,1000,10000,100000,1000000 --repeats 30 \\
+        --plot benchmarks/results/gridworld_fig3.png
+
+Long sweeps can run size by size (demonstrations are seeded by size, so separate
+invocations see the same ones) and be put back together::
+
+    python benchmarks/bench_gridworld.py --merge A.json B.json ... [--plot fig3.png]
+
+``--merge`` prints one JSON object ``{"results": [...], "config": {...},
+"parts": [...]}``: the results of every part in order of states, the first
+part's ``config`` with the union of sizes and methods and the summed wall time,
+and each part's own ``config`` under ``parts``.
+
+Where the planners lose accuracy, on the same demonstrations
+(:mod:`bnirl.gridworld.diagnostics`)::
+
+    python benchmarks/bench_gridworld.py --gap --sizes 1000,10000,100000 --repeats 30
+
+prints ``{"gap": [{"states", "planner", "repeats", "oracle_loss", "oracle_loss_ci95",
+"mismatches", "geometric_tie_fraction"}, ...]}``. Bad input: one line on stderr,
+exit status 2.
 """
 
 from __future__ import annotations
 
+import argparse
+import json
 import sys
 
-from bnirl.gridworld.fig3 import main
+from bnirl.gridworld.benchmark import METHODS, demonstration_for
+from bnirl.gridworld.diagnostics import oracle_loss
+from bnirl.gridworld.fig3 import UsageError, grid_shape, main
+from bnirl.gridworld.parallel import PLANNERS, WorldSpec, world_for
+from bnirl.gridworld.plots import write_fig3
+from bnirl.gridworld.stats import summarize
+
+
+def merge(parts: list[dict]) -> dict:
+    """One result object from the JSON outputs of several invocations (module docstring)."""
+    results = sorted((r for p in parts for r in p["results"]),
+                     key=lambda r: (r["states"], list(METHODS).index(r["method"])))
+    seen = [(r["method"], r["states"]) for r in results]
+    if len(set(seen)) != len(seen):
+        raise ValueError("the parts overlap: a method appears twice at one size")
+    configs = [p["config"] for p in parts]
+    config = dict(configs[0])
+    config["sizes"] = sorted({n for c in configs for n in c["sizes"]})
+    config["methods"] = [m for m in METHODS if any(m in c["methods"] for c in configs)]
+    config["wall_seconds"] = sum(c["wall_seconds"] for c in configs)
+    return {"results": results, "config": config, "parts": configs}
+
+
+def _merge_main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog="bench_gridworld.py --merge")
+    ap.add_argument("--merge", nargs="+", required=True, metavar="JSON")
+    ap.add_argument("--plot", default=None)
+    args = ap.parse_args(argv)
+    try:
+        parts = []
+        for path in args.merge:
+            with open(path) as fh:
+                parts.append(json.load(fh))
+        out = merge(parts)
+    except (OSError, ValueError, KeyError) as exc:
+        print(f"bench_gridworld.py: error: {exc}", file=sys.stderr)
+        return 2
+    if args.plot:
+        repeats = max(r.get("repeats", 0) for r in out["results"])
+        write_fig3(out["results"], {m: METHODS[m].label for m in out["config"]["methods"]},
+                   args.plot, f"Grid World, {repeats} random demonstrations per size")
+    print(json.dumps(out))
+    return 0
+
+
+def gap(sizes: list[int], repeats: int, seed: int) -> list[dict]:
+    """Oracle loss of every planner on the Fig. 3 demonstrations of each size."""
+    rows = []
+    for n in sizes:
+        world = world_for(WorldSpec(*grid_shape(n)))
+        demos = [demonstration_for(world, seed, r, 1, None) for r in range(repeats)]
+        for planner in PLANNERS:
+            recs = [oracle_loss(world, d, planner, seed=r) for r, d in enumerate(demos)]
+            loss = summarize([r.loss for r in recs], lower=0.0, upper=1.0)
+            wrong = sum(r.mismatches for r in recs)
+            rows.append({"states": n, "planner": planner, "repeats": repeats,
+                         "oracle_loss": loss.mean,
+                         "oracle_loss_ci95": None if loss.ci95 is None else list(loss.ci95),
+                         "mismatches": wrong, "observations": sum(r.observations for r in recs),
+                         "geometric_tie_fraction": (sum(r.geometric_ties for r in recs) / wrong
+                                                    if wrong else None)})
+            print(f"gap: {n} states, {planner}: oracle loss {loss.mean:.3f}", file=sys.stderr)
+    return rows
+
+
+def _gap_main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog="bench_gridworld.py --gap")
+    ap.add_argument("--gap", action="store_true", required=True)
+    ap.add_argument("--sizes", default="1000,10000,100000")
+    ap.add_argument("--repeats", type=int, default=30)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    try:
+        sizes = [int(x) for x in args.sizes.split(",") if x.strip()]
+        if not sizes or args.repeats < 1:
+            raise UsageError("--sizes must list sizes and --repeats be >= 1")
+        for n in sizes:
+            grid_shape(n)
+    except ValueError as exc:
+        print(f"bench_gridworld.py: error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps({"gap": gap(sizes, args.repeats, args.seed)}))
+    return 0
+
 
 if __name__ == "__main__":
     argv = sys.argv[1:]
+    if "--merge" in argv:
+        sys.exit(_merge_main(argv))
+    if "--gap" in argv:
+        sys.exit(_gap_main(argv))
     if "--json" not in argv:
         argv.append("--json")
     sys.exit(main(argv))
