@@ -55,18 +55,20 @@ import numpy as np
 
 from bnirl.gridworld.mdp import STAY
 from bnirl.gridworld.planners.sample_set import (
+    RunStats,
     Workspace,
     accelerated_gauss_seidel,
     admit,
-    check_states,
+    checked_goal_inputs,
+    checked_inputs,
     distance_order,
     load_rewards,
     local_problem,
     make_targets,
+    per_goal,
     positive_states,
     q_from_successors,
     release,
-    slip_model,
 )
 
 DEFAULT_RTDP_TOL = 1e-5
@@ -159,19 +161,11 @@ def rtdp(
     Q-values at ``query`` (default: the starts); ``rng`` defaults to
     ``default_rng(config.seed)``.
     """
-    model = slip_model(next_state, outcome_prob, gamma, width)
-    s_count = model.next_state.shape[0]
-    rs = check_states(reward_states, s_count, "reward states")
-    rv = np.ascontiguousarray(reward_values, dtype=np.float64).ravel()
-    if rs.shape != rv.shape:
-        raise ValueError("reward_states and reward_values must have the same length")
-    st = check_states(starts, s_count, "start states")
-    if st.size == 0:
-        raise ValueError("RTDP needs at least one start state")
-    qs = st if query is None else check_states(query, s_count, "query states")
-    work = workspace if workspace is not None else Workspace(s_count)
+    inp = checked_inputs(next_state, outcome_prob, gamma, width, reward_states, reward_values,
+                         starts, query, workspace)
     gen = rng if rng is not None else np.random.default_rng(config.seed)
-    out = _run(model, work.arrays, rs, rv, st, qs, gen, config.limits())
+    out = _run(inp.model, inp.workspace.arrays, inp.reward_states, inp.reward_values, inp.starts,
+               inp.query, gen, config.limits())
     return RTDPResult(states=out.states, values=out.values, q=out.q, rounds=int(out.rounds),
                       sweeps=int(out.sweeps), converged=bool(out.converged), sizes=out.sizes)
 
@@ -195,24 +189,18 @@ def rtdp_subgoal_q(
     simulations draw from ``default_rng([config.seed, g])``, so any split of
     ``goals`` over workers gives identical results.
     """
-    model = slip_model(next_state, outcome_prob, gamma, width)
-    s_count = model.next_state.shape[0]
-    goals = check_states(goals, s_count, "goals")
-    st = check_states(starts, s_count, "start states")
-    qs = check_states(query, s_count, "query states")
-    if st.size == 0:
-        raise ValueError("RTDP needs at least one start state")
-    work = workspace if workspace is not None else Workspace(s_count)
+    inp = checked_goal_inputs(next_state, outcome_prob, gamma, width, goals, c, starts, query,
+                              workspace)
     limits = config.limits()
-    qout = np.empty((goals.shape[0], qs.shape[0], model.next_state.shape[1]))
-    stats = np.empty((goals.shape[0], 3), dtype=np.int64)
-    rv = np.array([float(c)])
-    for i in range(goals.shape[0]):
-        rng = np.random.default_rng([config.seed, int(goals[i])])
-        out = _run(model, work.arrays, goals[i:i + 1], rv, st, qs, rng, limits)
-        qout[i] = out.q
-        stats[i] = (out.states.shape[0], out.rounds, out.sweeps)
-    return qout, stats
+
+    def run(i: int) -> RunStats:
+        g = inp.reward_states[i:i + 1]
+        rng = np.random.default_rng([config.seed, int(g[0])])
+        out = _run(inp.model, inp.workspace.arrays, g, inp.reward_values[i:i + 1], inp.starts,
+                   inp.query, rng, limits)
+        return RunStats(out.states, out.q, out.rounds, out.sweeps)
+
+    return per_goal(inp, run)
 
 
 def solve_sample_set(
@@ -232,15 +220,12 @@ def solve_sample_set(
     Re-solves a round recorded by :attr:`RTDPResult.sizes` (Fig. 1), or the
     whole grid (where it is exact value iteration).
     """
-    model = slip_model(next_state, outcome_prob, gamma, width)
-    s_count = model.next_state.shape[0]
-    rs = check_states(reward_states, s_count, "reward states")
-    rv = np.ascontiguousarray(reward_values, dtype=np.float64).ravel()
-    st = np.unique(check_states(states, s_count, "states"))
-    work = workspace if workspace is not None else Workspace(s_count)
-    vals = _solve_given(model, work.arrays, rs, rv, st, tol)
-    order = np.searchsorted(st, check_states(states, s_count, "states"))
-    return vals[order]
+    inp = checked_inputs(next_state, outcome_prob, gamma, width, reward_states, reward_values,
+                         states, None, workspace)
+    st = np.unique(inp.starts)
+    vals = _solve_given(inp.model, inp.workspace.arrays, inp.reward_states, inp.reward_values, st,
+                        tol)
+    return vals[np.searchsorted(st, inp.starts)]
 
 
 # --------------------------------------------------------------------------- kernels

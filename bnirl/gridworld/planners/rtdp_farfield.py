@@ -66,18 +66,20 @@ from bnirl.gridworld.planners.farfield import FarField, far_field
 from bnirl.gridworld.planners.rtdp import RTDPResult
 from bnirl.gridworld.planners.sample_set import (
     Model,
+    RunStats,
     Targets,
     Workspace,
-    check_states,
+    checked_goal_inputs,
+    checked_inputs,
     distance_order,
     gauss_seidel,
     load_rewards,
     make_targets,
     nearest_target,
+    per_goal,
     positive_states,
     q_from_successors,
     release,
-    slip_model,
 )
 from bnirl.gridworld.planners.targets import BRUTE_MAX, best_estimate, brute_best_estimate
 
@@ -233,18 +235,13 @@ def farfield_rtdp(
     workspace: Workspace | None = None,
 ) -> FarFieldResult:
     """Run far-field RTDP for one reward from the given start states; Q at ``query`` (default: starts)."""
-    model = slip_model(next_state, outcome_prob, gamma, width)
-    s_count = model.next_state.shape[0]
-    rs = check_states(reward_states, s_count, "reward states")
-    rv = np.ascontiguousarray(reward_values, dtype=np.float64).ravel()
-    if rs.shape != rv.shape:
-        raise ValueError("reward_states and reward_values must have the same length")
-    st = check_states(starts, s_count, "start states")
-    qs = st if query is None else check_states(query, s_count, "query states")
-    work = workspace if workspace is not None else Workspace(s_count)
+    inp = checked_inputs(next_state, outcome_prob, gamma, width, reward_states, reward_values,
+                         starts, query, workspace)
+    model, rs, rv = inp.model, inp.reward_states, inp.reward_values
     ff = far_field(model.p, gamma)
-    out = _run(model, work.arrays, _reward_spec(ff, model, rs, rv), st, qs,
-               _outside_rule(ff, model, config.outside, rs, rv), config.limits(s_count))
+    out = _run(model, inp.workspace.arrays, _reward_spec(ff, model, rs, rv), inp.starts, inp.query,
+               _outside_rule(ff, model, config.outside, rs, rv),
+               config.limits(model.next_state.shape[0]))
     bounded = config.bounds and bool(out.converged)
     return FarFieldResult(states=out.states, values=out.values, q=out.q, rounds=int(out.rounds),
                           sweeps=int(out.sweeps), converged=bool(out.converged),
@@ -271,26 +268,21 @@ def farfield_subgoal_q(
     Stats per goal: sample-set size, rounds, sweeps. Candidates are independent,
     so chunks of ``goals`` can run on different workers with identical results.
     """
-    model = slip_model(next_state, outcome_prob, gamma, width)
-    s_count = model.next_state.shape[0]
-    goals = check_states(goals, s_count, "goals")
-    st = check_states(starts, s_count, "start states")
-    qs = check_states(query, s_count, "query states")
-    work = workspace if workspace is not None else Workspace(s_count)
+    inp = checked_goal_inputs(next_state, outcome_prob, gamma, width, goals, c, starts, query,
+                              workspace)
+    model = inp.model
     ff = far_field(model.p, gamma)
-    limits = config.limits(s_count)
-    qout = np.empty((goals.shape[0], qs.shape[0], model.next_state.shape[1]))
-    stats = np.empty((goals.shape[0], 3), dtype=np.int64)
-    rv = np.array([float(c)])
-    for i in range(goals.shape[0]):
-        rs = goals[i:i + 1]
-        out = _run(model, work.arrays, _reward_spec(ff, model, rs, rv), st, qs,
-                   _outside_rule(ff, model, config.outside, rs, rv), limits)
+    limits = config.limits(model.next_state.shape[0])
+
+    def run(i: int) -> RunStats:
+        rs, rv = inp.reward_states[i:i + 1], inp.reward_values[i:i + 1]
+        out = _run(model, inp.workspace.arrays, _reward_spec(ff, model, rs, rv), inp.starts,
+                   inp.query, _outside_rule(ff, model, config.outside, rs, rv), limits)
         if not out.converged:
-            raise RuntimeError(f"far-field RTDP did not converge for goal state {int(goals[i])}")
-        qout[i] = out.q
-        stats[i] = (out.states.shape[0], out.rounds, out.sweeps)
-    return qout, stats
+            raise RuntimeError(f"far-field RTDP did not converge for goal state {int(rs[0])}")
+        return RunStats(out.states, out.q, out.rounds, out.sweeps)
+
+    return per_goal(inp, run)
 
 
 def _reward_spec(ff: FarField, model: Model, rs: np.ndarray, rv: np.ndarray) -> RewardSpec:

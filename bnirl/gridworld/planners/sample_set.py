@@ -24,6 +24,7 @@ outcome with ``p``, each other one with ``q``) and are single-threaded.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numba
@@ -129,6 +130,67 @@ def check_states(arr: np.ndarray, n: int, name: str) -> np.ndarray:
     if out.size and (out.min() < 0 or out.max() >= n):
         raise ValueError(f"{name} must be in [0, {n})")
     return out
+
+
+class Inputs(NamedTuple):
+    """Checked inputs of one planner call (one reward, or one subgoal reward per goal)."""
+
+    model: Model
+    reward_states: np.ndarray
+    """int64 states carrying reward (the goals, for per-goal calls)."""
+    reward_values: np.ndarray
+    starts: np.ndarray
+    query: np.ndarray
+    workspace: Workspace
+
+
+def checked_inputs(next_state: np.ndarray, outcome_prob: np.ndarray, gamma: float, width: int,
+                   reward_states: np.ndarray, reward_values: np.ndarray, starts: np.ndarray,
+                   query: np.ndarray | None, workspace: Workspace | None) -> Inputs:
+    """Validate a planner call: slip model, states in range, at least one start (query: starts)."""
+    model = slip_model(next_state, outcome_prob, gamma, width)
+    s_count = model.next_state.shape[0]
+    rs = check_states(reward_states, s_count, "reward states")
+    rv = np.ascontiguousarray(reward_values, dtype=np.float64).ravel()
+    if rs.shape != rv.shape:
+        raise ValueError("reward_states and reward_values must have the same length")
+    st = check_states(starts, s_count, "start states")
+    if st.size == 0:
+        raise ValueError("RTDP needs at least one start state")
+    qs = st if query is None else check_states(query, s_count, "query states")
+    work = workspace if workspace is not None else Workspace(s_count)
+    return Inputs(model, rs, rv, st, qs, work)
+
+
+def checked_goal_inputs(next_state: np.ndarray, outcome_prob: np.ndarray, gamma: float, width: int,
+                        goals: np.ndarray, c: float, starts: np.ndarray, query: np.ndarray,
+                        workspace: Workspace | None) -> Inputs:
+    """:func:`checked_inputs` for per-goal calls: one eq.-4 reward ``c`` per goal state."""
+    goals = np.asarray(goals).ravel()
+    return checked_inputs(next_state, outcome_prob, gamma, width, goals,
+                          np.full(goals.shape, float(c)), starts, query, workspace)
+
+
+class RunStats(NamedTuple):
+    """What :func:`per_goal` needs from one planner run."""
+
+    states: np.ndarray
+    q: np.ndarray
+    rounds: int
+    sweeps: int
+
+
+def per_goal(inputs: Inputs, run: Callable[[int], RunStats]) -> tuple[np.ndarray, np.ndarray]:
+    """(G, n_query, A) Q-values and (G, 3) statistics (sample-set size, rounds, sweeps) of
+    ``run(i)`` for each goal ``inputs.reward_states[i]``."""
+    g_count = inputs.reward_states.shape[0]
+    qout = np.empty((g_count, inputs.query.shape[0], inputs.model.next_state.shape[1]))
+    stats = np.empty((g_count, 3), dtype=np.int64)
+    for i in range(g_count):
+        out = run(i)
+        qout[i] = out.q
+        stats[i] = (out.states.shape[0], out.rounds, out.sweeps)
+    return qout, stats
 
 
 # --------------------------------------------------------------------------- kernels
