@@ -35,10 +35,6 @@ class Summary:
         return Summary(self.n, self.mean + offset, ci, self.median + offset, self.min + offset,
                        self.max + offset)
 
-    def half_width(self) -> float:
-        """Half the CI's width (0 without an interval)."""
-        return 0.0 if self.ci95 is None else (self.ci95[1] - self.ci95[0]) / 2.0
-
 
 def summarize(values: Sequence[float], *, lower: float = -math.inf,
               upper: float = math.inf) -> Summary:

@@ -233,9 +233,9 @@ def solve_sample_set(
 
 @numba.njit(cache=True)
 def _value(arrays, t):
-    """Current value of state ``t``: its slot's value, or 0 outside the sample set."""
+    """Current value of state ``t``: its slot's value, or ``OUTSIDE_VALUE`` (0) outside the set."""
     j = arrays.loc[t]
-    return arrays.values[j] if j >= 0 else 0.0
+    return arrays.values[j] if j >= 0 else OUTSIDE_VALUE
 
 
 @numba.njit(cache=True)
@@ -270,9 +270,9 @@ def _seed(model, arrays, starts):
     n = 0
     for j in range(starts.shape[0]):
         s = starts[j]
-        n = admit(s, n, arrays, 0.0)
+        n = admit(s, n, arrays, OUTSIDE_VALUE)
         for k in range(nxt.shape[1]):
-            n = admit(nxt[s, k], n, arrays, 0.0)
+            n = admit(nxt[s, k], n, arrays, OUTSIDE_VALUE)
     return n
 
 
@@ -307,9 +307,9 @@ def _admit_path(model, arrays, n, path, m):
     nxt = model.next_state
     for r in range(m):
         s = path[r]
-        n = admit(s, n, arrays, 0.0)
+        n = admit(s, n, arrays, OUTSIDE_VALUE)
         for k in range(nxt.shape[1]):
-            n = admit(nxt[s, k], n, arrays, 0.0)
+            n = admit(nxt[s, k], n, arrays, OUTSIDE_VALUE)
     return n
 
 
@@ -377,7 +377,7 @@ def _solve_given(model, arrays, rs, rv, states, tol):
     targets = _targets(model, arrays, rs)
     n = 0
     for j in range(states.shape[0]):
-        n = admit(states[j], n, arrays, 0.0)
+        n = admit(states[j], n, arrays, OUTSIDE_VALUE)
     _solve(model, arrays, n, targets, tol)
     vals = arrays.values[:n].copy()
     release(arrays, n, rs)

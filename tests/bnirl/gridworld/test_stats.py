@@ -15,7 +15,6 @@ def test_t_interval_of_four_values_by_hand():
     half = 3.182446305284263 * np.sqrt(5.0 / 3.0) / 2.0
     assert s.mean == 2.5 and s.median == 2.5 and (s.min, s.max) == (1.0, 4.0)
     assert s.ci95 == pytest.approx((2.5 - half, 2.5 + half))
-    assert s.half_width() == pytest.approx(half)
 
 
 def test_interval_is_clipped_to_the_range_and_absent_for_one_value():
