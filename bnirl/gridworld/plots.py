@@ -76,11 +76,15 @@ def write_fig3(results: Sequence[dict[str, Any]], labels: dict[str, str], path: 
         x = np.array([r["states"] for r in pts], dtype=float)
         kw = dict(marker=marker, linestyle=line, markersize=6, capsize=3, label=label)
         t = np.array([r["seconds"] for r in pts])
-        ax_t.errorbar(x, t, yerr=_errors(t, [r["seconds_ci95"] for r in pts], 0.0), **kw)
+        line_t = ax_t.errorbar(x, t, yerr=_errors(t, [r["seconds_ci95"] for r in pts], 0.0), **kw)
+        if any(r["setup_seconds"] > 0 for r in pts):  # the same runs without the one-off set-up
+            ax_t.plot(x, [r["run_seconds"] for r in pts], marker=marker, linestyle=":",
+                      linewidth=0.8, markerfacecolor="none", color=line_t.lines[0].get_color())
         loss = np.array([r["policy_loss"] for r in pts])
         ax_l.errorbar(x, np.maximum(loss, LOSS_FLOOR),
                       yerr=_errors(loss, [r["policy_loss_ci95"] for r in pts], LOSS_FLOOR), **kw)
-    for ax, sub, ylab in ((ax_t, "(a) time per demonstration, set-up included", "seconds (mean)"),
+    for ax, sub, ylab in ((ax_t, "(a) time per demonstration, set-up included (hollow: without)",
+                           "seconds (mean)"),
                           (ax_l, "(b) 0-1 policy loss", f"loss fraction (mean; 0 drawn at "
                                                         f"{LOSS_FLOOR:g})")):
         ax.set_xscale("log")
