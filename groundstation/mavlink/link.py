@@ -320,6 +320,16 @@ class Link:
         """Counters of received signed / rejected packets (None when signing is off)."""
         return None if self.signing is None else sign.stats(self._conn.mav)
 
+    def _silence_hint(self) -> str:
+        """Why a vehicle may not have been heard, from what the link did receive (for the discovery error)."""
+        stats = self.signing_stats()
+        if stats is not None and stats["bad"]:
+            return (f" ({stats['bad']} packets had signatures that do not match our key: is --signing-key the "
+                    "vehicle's?)")
+        if stats is None:
+            return " (is a vehicle there? one that signs its link ignores unsigned ground stations: does it need --signing-key?)"
+        return " (is a vehicle there? one that signs its link ignores signatures it cannot check: do the keys match?)"
+
     def _on_sent(self, msg: Any) -> None:
         if self.tlog is not None:
             self.tlog.write(bytes(msg.get_msgbuf()))
@@ -493,7 +503,7 @@ class Link:
                     deadline = min(deadline, time.monotonic() + 1.5)
         chosen = chosen or fallback
         if chosen is None:
-            raise LinkTimeout(f"no vehicle heartbeat on {self.url} within {timeout_s:g} s")
+            raise LinkTimeout(f"no vehicle heartbeat on {self.url} within {timeout_s:g} s{self._silence_hint()}")
         address = getattr(chosen, "_link_address", None)
         self.vehicle = Vehicle(chosen.get_srcSystem(), chosen.get_srcComponent(), chosen.type, chosen.autopilot,
                                address)
