@@ -138,14 +138,9 @@ class MissionServer:
         if up is not None and not _is_partner(up, link, src):
             self._ack(link, src, mavlink.MAV_MISSION_DENIED, mt)
             return
-        if count == 0:
+        if count == 0:  # an empty upload clears the mission, as MISSION_CLEAR_ALL does
             self.upload = None
-            if not self._may_clear():
-                self._say("Mission: cannot clear while flying it in AUTO")
-                self._ack(link, src, mavlink.MAV_MISSION_DENIED, mt)
-                return
-            self._accept((), 0)
-            self._ack(link, src, mavlink.MAV_MISSION_ACCEPTED, mt)
+            self._clear(link, src, mt)
             return
         if count > MAX_ITEMS:
             self.upload = None
@@ -238,6 +233,10 @@ class MissionServer:
         if self.upload is not None:
             self._ack(link, src, mavlink.MAV_MISSION_DENIED, mt)
             return
+        self._clear(link, src, mt)
+
+    def _clear(self, link, src, mt: int) -> None:
+        """Clear the stored mission, unless it is being flown in AUTO; ACK either way."""
         if not self._may_clear():
             self._say("Mission: cannot clear while flying it in AUTO")
             self._ack(link, src, mavlink.MAV_MISSION_DENIED, mt)
