@@ -1,7 +1,8 @@
 """Evaluate a CasADi pair function over every (observation, candidate) pair in one call.
 
 The controllers of :mod:`groundstation.learning.controller` are CasADi functions
-``f(s[3], a[3], g[3], p[P]) -> scalar``. For action comparison they must be
+``f(s[3], a[3], g[3], p[P]) -> scalar`` (the 3-D ones of :mod:`groundstation.learning.controller3d` take
+4-vectors; the dimensions are read from the function). For action comparison they must be
 evaluated for all N x G pairs. Two back ends, same numbers:
 
 * ``compiled``: CasADi generates C for ``f``; a few lines of C loop over the
@@ -46,9 +47,9 @@ void bnirl_pairs(long long n_obs, long long n_cand, const double* s, const doubl
 #pragma omp for schedule(static)
     for (i = 0; i < n_obs; ++i) {
       for (k = 0; k < n_cand; ++k) {
-        arg[0] = s + 3 * i;
-        arg[1] = a + 3 * i;
-        arg[2] = g + 3 * k;
+        arg[0] = s + %(ns)d * i;
+        arg[1] = a + %(na)d * i;
+        arg[2] = g + %(ng)d * k;
         arg[3] = p;
         res[0] = out + i * n_cand + k;
         %(name)s(arg, res, iw, w, 0);
@@ -80,6 +81,8 @@ class PairEvaluator:
         if backend not in ("auto", "compiled", "vm"):
             raise ValueError(f"unknown backend {backend!r}")
         self.fn = fn
+        self.dims = (fn.nnz_in(0), fn.nnz_in(1), fn.nnz_in(2))
+        """Lengths of ``s``, ``a`` and ``g`` (3, 3, 3 for the planar controllers)."""
         self._lib_fn = None
         self.backend = "vm"
         if backend in ("auto", "compiled"):
@@ -100,6 +103,9 @@ class PairEvaluator:
             "sz_arg": self.fn.sz_arg(),
             "sz_res": self.fn.sz_res(),
             "name": self.fn.name(),
+            "ns": self.dims[0],
+            "na": self.dims[1],
+            "ng": self.dims[2],
         }
         return cg.dump() + driver
 
@@ -134,14 +140,15 @@ class PairEvaluator:
         return fn
 
     def __call__(self, s: np.ndarray, a: np.ndarray, g: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """``out[i, k] = f(s[i], a[i], g[k], p)`` for ``s, a: (N, 3)``, ``g: (G, 3)``."""
+        """``out[i, k] = f(s[i], a[i], g[k], p)`` for ``s: (N, ns)``, ``a: (N, na)``, ``g: (G, ng)``."""
         s = np.ascontiguousarray(s, dtype=np.float64)
         a = np.ascontiguousarray(a, dtype=np.float64)
         g = np.ascontiguousarray(g, dtype=np.float64)
         p = np.ascontiguousarray(p, dtype=np.float64).ravel()
         n, m = s.shape[0], g.shape[0]
-        if s.shape != (n, 3) or a.shape != (n, 3) or g.shape != (m, 3):
-            raise ValueError(f"expected s, a (N,3) and g (G,3); got {s.shape}, {a.shape}, {g.shape}")
+        ns, na, ng = self.dims
+        if s.shape != (n, ns) or a.shape != (n, na) or g.shape != (m, ng):
+            raise ValueError(f"expected s (N,{ns}), a (N,{na}) and g (G,{ng}); got {s.shape}, {a.shape}, {g.shape}")
         if self._lib_fn is not None:
             out = np.empty((n, m), dtype=np.float64)
             if n and m:
