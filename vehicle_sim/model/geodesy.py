@@ -11,6 +11,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 WGS84_A_M = 6378137.0
 """WGS-84 semi-major axis, metres."""
 WGS84_E2 = 6.69437999014e-3
@@ -122,3 +124,19 @@ def deg_to_e7(deg: float) -> int:
 def e7_to_deg(value: int) -> float:
     """MAVLink degrees x 1e7 integer -> degrees."""
     return value / E7
+
+
+def offsets_from_home_m(lat_deg, lon_deg, home: Home) -> tuple[np.ndarray, np.ndarray]:
+    """(north_m, east_m) of points (arrays or floats) from home on the local tangent plane; the vectorised form
+    of :func:`horizontal_offset_m`."""
+    d_lon = np.mod(np.asarray(lon_deg, dtype=np.float64) - home.lon_deg + 180.0, 360.0) - 180.0
+    north = np.radians(np.asarray(lat_deg, dtype=np.float64) - home.lat_deg) * meridian_radius_m(home.lat_deg)
+    return north, np.radians(d_lon) * east_radius_m(home)
+
+
+def global_from_offsets(north_m, east_m, home: Home) -> tuple[np.ndarray, np.ndarray]:
+    """(lat_deg, lon_deg) of points ``north_m``, ``east_m`` from home on the tangent plane (inverse of
+    :func:`offsets_from_home_m`; longitudes wrapped to [-180, 180))."""
+    lat = home.lat_deg + np.degrees(np.asarray(north_m, dtype=np.float64) / meridian_radius_m(home.lat_deg))
+    lon = home.lon_deg + np.degrees(np.asarray(east_m, dtype=np.float64) / east_radius_m(home))
+    return lat, np.mod(lon + 180.0, 360.0) - 180.0

@@ -1,0 +1,318 @@
+"""From what a flight log holds to the flights worth learning from: the messy-log handling shared by the readers.
+
+A reader (:mod:`~groundstation.ingest.tlog3d`, :mod:`~groundstation.ingest.dataflash3d`,
+:mod:`~groundstation.ingest.ulog3d`) turns a file into :class:`LogStreams`: positions, velocities, attitudes,
+arming states and homes, each stamped with the vehicle's boot time and a boot number, invalid samples already
+dropped. :func:`split_flights` then, for each boot,
+
+1. orders every stream by time and drops repeated time stamps (the same message received over two links);
+2. splits the boot into flights at arming: each armed interval is one flight, numbered 1, 2, ... through the
+   whole log (a log without arming information is one flight per boot);
+3. takes the flight's home from the log (the first home message during the flight, else the last before it),
+   or, failing that, the first position of the flight ("arming position", ArduPilot's own rule);
+4. expresses positions in metres north, east, up of that home;
+5. drops the parts on the ground: only the samples from the first to the last one more than
+   ``takeoff_height_m`` above the ground level at arming are kept;
+6. refuses, with a reason, flights too short or too small to hold anything to learn.
+
+Boots are numbered by the readers with :func:`boot_numbers` from the message times in file order: a time that
+goes back by more than ``REBOOT_BACKSTEP_S`` starts a new boot (the autopilot restarted; its clock began again).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from groundstation.ingest.track3d import RawTrack3D
+from vehicle_sim.model.angles import wrap_angle
+from vehicle_sim.model.geodesy import Home, offsets_from_home_m
+
+REBOOT_BACKSTEP_S = 1.0
+"""A message time this much earlier than the latest one seen means the autopilot rebooted. Messages of one boot
+arriving out of order over two links are a few hundred milliseconds apart at most."""
+
+GLOBAL = "global"
+"""Position columns ``(lat_deg, lon_deg, alt_m above mean sea level, alt_m above home or NaN)``."""
+LOCAL = "local"
+"""Position columns ``(north_m, east_m, up_m, NaN)`` of the autopilot's local origin."""
+
+
+@dataclass(frozen=True)
+class Stream:
+    """Time-stamped samples of one quantity, in file order."""
+
+    t_s: np.ndarray
+    """(M,) vehicle boot time, seconds."""
+    values: np.ndarray
+    """(M, C) the samples."""
+    boot: np.ndarray
+    """(M,) boot number of each sample (see :func:`boot_numbers`)."""
+
+    @staticmethod
+    def empty(columns: int) -> Stream:
+        """A stream without samples."""
+        return Stream(np.empty(0), np.empty((0, columns)), np.empty(0, dtype=np.int64))
+
+    @property
+    def n(self) -> int:
+        """Number of samples."""
+        return int(self.t_s.shape[0])
+
+
+@dataclass(frozen=True)
+class HomeFix:
+    """A home the log states, with the boot time it was stated at."""
+
+    t_s: float
+    boot: int
+    home: Home
+    local_neu_m: tuple[float, float, float] | None = None
+    """Home in the autopilot's local frame (north, east, up), when the message gives it."""
+
+
+@dataclass(frozen=True)
+class LogStreams:
+    """Everything the 3-D ingest needs from one log file, as a reader found it."""
+
+    source: str
+    position_frame: str
+    """:data:`GLOBAL` or :data:`LOCAL`."""
+    position: Stream
+    """(M, 4) see :data:`GLOBAL` / :data:`LOCAL`."""
+    attitude: Stream
+    """(K, 3) roll, pitch, yaw, radians."""
+    velocity: Stream | None = None
+    """(V, 3) north, east, up, metres per second, when the log has them."""
+    armed: Stream | None = None
+    """(J, 1) 1.0 armed, 0.0 disarmed: states (heartbeats) or events; None when the log has no arming data."""
+    homes: tuple[HomeFix, ...] = ()
+    notes: tuple[str, ...] = ()
+    """What the reader dropped or noticed, one short sentence each."""
+
+
+@dataclass(frozen=True)
+class FlightSettings:
+    """Tolerances of flight splitting; see the module docstring."""
+
+    takeoff_height_m: float = 1.0
+    """Height above the ground level at arming that counts as airborne (GPS/baro noise is well below this)."""
+    min_airborne_s: float = 10.0
+    """Shorter flights are refused."""
+    min_extent_m: float = 5.0
+    """Flights whose airborne track spans less than this (diagonal of its bounding box) are refused: a take-off,
+    hover and landing in place holds nothing beyond take-off and landing."""
+
+
+@dataclass(frozen=True)
+class RawFlight:
+    """One flight of a log: its airborne track in metres of its home."""
+
+    index: int
+    """1-based number of the flight in the log."""
+    track: RawTrack3D
+    home: Home | None
+    home_source: str
+    boot: int
+    armed_s: tuple[float, float]
+    """Boot times of arming and disarming (+-inf when the log starts or ends armed)."""
+
+
+@dataclass(frozen=True)
+class SkippedFlight:
+    """A flight that holds nothing to learn, and why."""
+
+    index: int
+    reason: str
+
+
+@dataclass(frozen=True)
+class FlightLog:
+    """The flights found in one log."""
+
+    source: str
+    flights: tuple[RawFlight, ...]
+    skipped: tuple[SkippedFlight, ...]
+    notes: tuple[str, ...] = field(default=())
+
+    def refusal(self) -> str:
+        """One line saying why no flight of this log can be learned from."""
+        if not self.skipped:
+            return "no flight found (no positions while armed)"
+        parts = [f"flight {s.index}: {s.reason}" for s in self.skipped]
+        return "nothing to learn: " + "; ".join(parts)
+
+
+def boot_numbers(t_file_order_s: np.ndarray, backstep_s: float = REBOOT_BACKSTEP_S) -> np.ndarray:
+    """Boot number of each message from its time in file order: +1 whenever time goes back by ``backstep_s``."""
+    t = np.asarray(t_file_order_s, dtype=np.float64)
+    if t.size == 0:
+        return np.empty(0, dtype=np.int64)
+    boots = np.zeros(t.shape[0], dtype=np.int64)
+    latest, boot = t[0], 0
+    for i in range(1, t.shape[0]):  # sequential by nature: the latest time depends on the boot so far
+        if t[i] < latest - backstep_s:
+            boot += 1
+            latest = t[i]
+        else:
+            latest = max(latest, t[i])
+        boots[i] = boot
+    return boots
+
+
+def in_boot(stream: Stream, boot: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """``(t_s, values, duplicates)`` of one boot: time-ordered, repeated time stamps dropped (first kept)."""
+    sel = stream.boot == boot
+    t, v = stream.t_s[sel], stream.values[sel]
+    order = np.argsort(t, kind="stable")
+    t, v = t[order], v[order]
+    keep = np.concatenate([[True], np.diff(t) > 0]) if t.size else np.zeros(0, dtype=bool)
+    return t[keep], v[keep], int(np.count_nonzero(~keep))
+
+
+def armed_intervals(t_s: np.ndarray, armed: np.ndarray) -> list[tuple[float, float]]:
+    """Intervals ``(start, end)`` of consecutive armed samples; +-inf when the record starts or ends armed."""
+    intervals: list[tuple[float, float]] = []
+    start: float | None = None
+    for k in range(t_s.shape[0]):
+        if armed[k] and start is None:
+            start = -math.inf if k == 0 else float(t_s[k])
+        elif not armed[k] and start is not None:
+            intervals.append((start, float(t_s[k])))
+            start = None
+    if start is not None:
+        intervals.append((start, math.inf))
+    return intervals
+
+
+def choose_home(homes: tuple[HomeFix, ...], boot: int, start: float, end: float) -> HomeFix | None:
+    """The first home stated during ``[start, end]`` of ``boot``, else the last stated before it."""
+    fixes = [h for h in homes if h.boot == boot]
+    during = [h for h in fixes if start <= h.t_s <= end]
+    if during:
+        return min(during, key=lambda h: h.t_s)
+    before = [h for h in fixes if h.t_s < start]
+    return max(before, key=lambda h: h.t_s) if before else None
+
+
+def to_home_frame(
+    frame: str, values: np.ndarray, fix: HomeFix | None
+) -> tuple[np.ndarray, Home | None, str]:
+    """Positions ``(M, 3)`` north, east, up of the flight's home, that home, and where it came from."""
+    if frame == GLOBAL:
+        if fix is not None:
+            home, source = fix.home, "log"
+        else:
+            home, source = Home(float(values[0, 0]), float(values[0, 1]), float(values[0, 2])), "arming position"
+        north, east = offsets_from_home_m(values[:, 0], values[:, 1], home)
+        up = values[:, 2] - home.alt_m
+        if fix is not None:  # the autopilot's own height above its home is the better altitude when logged
+            up = np.where(np.isfinite(values[:, 3]), values[:, 3], up)
+        return np.column_stack([north, east, up]), home, source
+    if fix is not None and fix.local_neu_m is not None:
+        return values[:, :3] - np.array(fix.local_neu_m), fix.home, "log"
+    return values[:, :3] - values[0, :3], None, "arming position (local frame, no latitude/longitude)"
+
+
+def airborne_span(up_m: np.ndarray, t_s: np.ndarray, arm_s: float, takeoff_height_m: float) -> tuple[int, int]:
+    """``[first, last + 1)`` of the samples above the ground level at arming by more than ``takeoff_height_m``.
+
+    The ground level is the median height over the first second after arming, or home level (0) when the log
+    begins already in the air. ``(0, 0)`` when the vehicle never left the ground.
+    """
+    first_second = (t_s <= (t_s[0] if not math.isfinite(arm_s) else arm_s) + 1.0)
+    ground = float(np.median(up_m[first_second])) if first_second.any() else 0.0
+    if ground > takeoff_height_m:
+        ground = 0.0
+    above = np.flatnonzero(up_m - ground > takeoff_height_m)
+    if above.size == 0:
+        return 0, 0
+    return int(above[0]), int(above[-1]) + 1
+
+
+def interpolate_columns(t_to: np.ndarray, t_from: np.ndarray, values: np.ndarray, angle_cols: tuple[int, ...] = ()):
+    """Linear interpolation of ``values (K, C)`` onto ``t_to``; angle columns unwrapped first and wrapped after."""
+    out = np.empty((t_to.shape[0], values.shape[1]))
+    for c in range(values.shape[1]):
+        col = np.unwrap(values[:, c]) if c in angle_cols else values[:, c]
+        out[:, c] = np.interp(t_to, t_from, col)
+        if c in angle_cols:
+            out[:, c] = wrap_angle(out[:, c])
+    return out
+
+
+def _flight_track(streams: LogStreams, boot: int, t: np.ndarray, pos: np.ndarray) -> RawTrack3D | str:
+    """The raw track of one flight's airborne samples, or the reason there is none."""
+    t_att, att, _ = in_boot(streams.attitude, boot)
+    if t_att.size < 2:
+        return "no attitude (heading) samples"
+    vel = None
+    if streams.velocity is not None:
+        t_vel, v, _ = in_boot(streams.velocity, boot)
+        if t_vel.size >= 2 and t_vel[0] <= t[0] + 1.0 and t_vel[-1] >= t[-1] - 1.0:
+            vel = interpolate_columns(t, t_vel, v)
+    rpy = interpolate_columns(t, t_att, att, angle_cols=(0, 1, 2))
+    return RawTrack3D(
+        t_s=t, pose=np.column_stack([pos, rpy[:, 2]]), source=streams.source, vel_m_s=vel,
+        roll_pitch_rad=rpy[:, :2],
+    )
+
+
+def _one_flight(
+    streams: LogStreams, boot: int, index: int, interval: tuple[float, float], t_pos: np.ndarray,
+    pos_values: np.ndarray, settings: FlightSettings,
+) -> RawFlight | SkippedFlight:
+    start, end = interval
+    sel = (t_pos >= start) & (t_pos <= end)
+    if np.count_nonzero(sel) < 2:
+        return SkippedFlight(index, "no valid position while armed (no GPS or other position fix)")
+    t, values = t_pos[sel], pos_values[sel]
+    fix = choose_home(streams.homes, boot, start, end)
+    pos, home, home_source = to_home_frame(streams.position_frame, values, fix)
+    a, b = airborne_span(pos[:, 2], t, start, settings.takeoff_height_m)
+    if b - a < 2:
+        return SkippedFlight(index, f"never rose {settings.takeoff_height_m:g} m above the ground "
+                                    f"({t[-1] - t[0]:.0f} s armed)")
+    t, pos = t[a:b], pos[a:b]
+    airborne_s = float(t[-1] - t[0])
+    horizontal = float(math.hypot(np.ptp(pos[:, 0]), np.ptp(pos[:, 1])))
+    vertical = float(np.ptp(pos[:, 2]))
+    if airborne_s < settings.min_airborne_s:
+        return SkippedFlight(index, f"only {airborne_s:.1f} s in the air (at least {settings.min_airborne_s:g} s)")
+    if math.hypot(horizontal, vertical) < settings.min_extent_m:
+        return SkippedFlight(index, f"moved only {horizontal:.2f} m horizontally and {vertical:.1f} m vertically in "
+                                    f"{airborne_s:.0f} s in the air: a take-off, hover and landing in place")
+    track = _flight_track(streams, boot, t, pos)
+    if isinstance(track, str):
+        return SkippedFlight(index, track)
+    return RawFlight(index=index, track=track, home=home, home_source=home_source, boot=boot, armed_s=interval)
+
+
+def split_flights(streams: LogStreams, settings: FlightSettings = FlightSettings()) -> FlightLog:
+    """The flights of a log (see the module docstring); refused ones come back in ``skipped`` with a reason."""
+    flights: list[RawFlight] = []
+    skipped: list[SkippedFlight] = []
+    notes = list(streams.notes)
+    boots = np.unique(streams.position.boot)
+    if boots.size > 1:
+        notes.append(f"{boots.size - 1} reboot(s): the autopilot's clock went back")
+    duplicates = 0
+    index = 0
+    for boot in boots:
+        t_pos, pos_values, dup = in_boot(streams.position, int(boot))
+        duplicates += dup
+        if streams.armed is not None and np.any(streams.armed.boot == boot):
+            t_arm, armed, _ = in_boot(streams.armed, int(boot))
+            intervals = armed_intervals(t_arm, armed[:, 0] > 0.5)
+        else:
+            intervals = [(-math.inf, math.inf)]
+            notes.append("no arming information: each boot is one flight")
+        for interval in intervals:
+            index += 1
+            result = _one_flight(streams, int(boot), index, interval, t_pos, pos_values, settings)
+            (flights if isinstance(result, RawFlight) else skipped).append(result)
+    if duplicates:
+        notes.append(f"{duplicates} repeated position sample(s) dropped (the same message over two links)")
+    return FlightLog(source=streams.source, flights=tuple(flights), skipped=tuple(skipped), notes=tuple(notes))

@@ -1,0 +1,120 @@
+"""Candidate 3-D subgoals: a bounded set of observed poses (ICRA 2013 eq. 5), at outdoor resolutions.
+
+Poses are binned on a grid of ``horizontal_res_m`` north and east, ``vertical_res_m`` up and ``yaw_res_rad`` in
+wrapped yaw; each occupied cell contributes the observed pose nearest the mean of its poses (so every candidate
+is an observed state). Defaults suit metre-scale outdoor flight: 2 m horizontally (a GPS track's wander),
+1 m vertically (barometric altitude is steadier), 30 degrees of heading. While more than ``max_candidates``
+cells are occupied, the horizontal resolution is coarsened by 1.5, the vertical one too but no further than
+``max_vertical_res_m`` (2 m: a waypoint must be matched within 3 m vertically), and the heading only once the
+horizontal cells are 4 times their initial size (a leg flies at one heading, so headings add few cells), so
+memory stays ``O(N * max_candidates)`` however long the flight is.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from vehicle_sim.model.angles import wrap_angle
+
+DEFAULT_HORIZONTAL_RES_M = 2.0
+DEFAULT_VERTICAL_RES_M = 1.0
+DEFAULT_YAW_RES_RAD = math.radians(30.0)
+DEFAULT_MAX_CANDIDATES_3D = 300
+
+
+@dataclass(frozen=True)
+class Candidates3D:
+    """Candidate subgoals chosen among the observations."""
+
+    index: np.ndarray
+    """(G,) observation index of each candidate, increasing."""
+    pose: np.ndarray
+    """(G, 4) candidate poses ``(north, east, up, yaw)`` with yaw wrapped."""
+    resolution: tuple[float, float, float]
+    """Grid finally used: horizontal metres, vertical metres, yaw radians."""
+
+    @property
+    def g(self) -> int:
+        """Number of candidates."""
+        return int(self.index.shape[0])
+
+
+def cell_representatives(features: np.ndarray, keys: np.ndarray) -> np.ndarray:
+    """For each distinct row of ``keys`` (N, K), the index of the row of ``features`` (N, F) nearest the cell mean.
+
+    Indices come back sorted. ``features`` should be scaled so that a unit means one cell.
+    """
+    _, cell, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    cell = cell.ravel()
+    sums = np.zeros((counts.shape[0], features.shape[1]))
+    np.add.at(sums, cell, features)
+    dist = np.sum((features - sums[cell] / counts[cell, None]) ** 2, axis=1)
+    order = np.lexsort((dist, cell))
+    first = np.ones(order.shape[0], dtype=bool)
+    first[1:] = cell[order[1:]] != cell[order[:-1]]
+    return np.sort(order[first])
+
+
+def turning_points(
+    vel: np.ndarray, segment: np.ndarray, rate_hz: float, window_s: float = 2.0,
+    turn_rad: float = math.radians(15.0), stop_m_s: float = 0.5,
+) -> np.ndarray:
+    """(N,) mask of the samples where the motion changes: where the mean velocity over the ``window_s`` after a
+    sample points more than ``turn_rad`` away from the mean over the ``window_s`` before it (a corner, the top of
+    a climb), where the vehicle is slower than ``stop_m_s`` (a hover, a stop), and the first and last sample of
+    each segment."""
+    n = vel.shape[0]
+    w = max(1, int(round(window_s * rate_hz)))
+    v = vel[:, :3]
+    csum = np.vstack([np.zeros((1, 3)), np.cumsum(v, axis=0)])
+    idx = np.arange(n)
+    seg_start = np.searchsorted(segment, segment, side="left")
+    seg_stop = np.searchsorted(segment, segment, side="right")
+    lo, hi = np.maximum(idx - w, seg_start), np.minimum(idx + w, seg_stop)
+    before = (csum[idx + 1] - csum[lo]) / (idx + 1 - lo)[:, None]
+    after = (csum[hi] - csum[idx]) / (hi - idx)[:, None]
+    norms = np.linalg.norm(before, axis=1) * np.linalg.norm(after, axis=1)
+    cos = np.sum(before * after, axis=1) / np.maximum(norms, 1e-12)
+    mask = (cos < math.cos(turn_rad)) | (np.linalg.norm(v, axis=1) < stop_m_s)
+    mask[seg_start == idx] = True
+    mask[seg_stop - 1 == idx] = True
+    return mask
+
+
+def reduce_candidates_3d(
+    pose: np.ndarray,
+    horizontal_res_m: float = DEFAULT_HORIZONTAL_RES_M,
+    vertical_res_m: float = DEFAULT_VERTICAL_RES_M,
+    yaw_res_rad: float = DEFAULT_YAW_RES_RAD,
+    max_candidates: int = DEFAULT_MAX_CANDIDATES_3D,
+    max_vertical_res_m: float = 2.0,
+    mask: np.ndarray | None = None,
+) -> Candidates3D:
+    """Choose at most ``max_candidates`` observed poses ``(N, 4)`` covering the flight (see module docstring);
+    only among ``mask`` (e.g. :func:`turning_points`) when given."""
+    if min(horizontal_res_m, vertical_res_m, yaw_res_rad) <= 0:
+        raise ValueError("candidate resolutions must be positive")
+    if max_candidates < 1:
+        raise ValueError("max_candidates must be at least 1")
+    among = np.flatnonzero(mask) if mask is not None else np.arange(pose.shape[0])
+    pose_all, pose = pose, pose[among]
+    yaw = wrap_angle(pose[:, 3])
+    h, v, r = horizontal_res_m, vertical_res_m, yaw_res_rad
+    while True:
+        keys = np.floor(np.column_stack([pose[:, 0] / h, pose[:, 1] / h, pose[:, 2] / v, (yaw + math.pi) / r]))
+        # yaw as a unit vector, so the mean of a cell respects wrapping
+        features = np.column_stack([pose[:, 0] / h, pose[:, 1] / h, pose[:, 2] / v, np.cos(yaw) / r,
+                                    np.sin(yaw) / r])
+        idx = cell_representatives(features, keys.astype(np.int64))
+        if idx.shape[0] <= max_candidates:
+            break
+        h, v = h * 1.5, min(v * 1.5, max(vertical_res_m, max_vertical_res_m))
+        if h > 4.0 * horizontal_res_m:
+            r = min(r * 1.5, 2 * math.pi)
+    cand = pose[idx].copy()
+    cand[:, 3] = wrap_angle(cand[:, 3])
+    del pose_all
+    return Candidates3D(index=among[idx], pose=cand, resolution=(h, v, r))

@@ -1,0 +1,119 @@
+"""3-D subgoals a user can fly: the posterior mode merged, filtered and ordered.
+
+As for the planar learner (:mod:`groundstation.learning.subgoals`), at outdoor tolerances:
+
+1. partitions whose subgoals lie within ``merge_horizontal_m`` horizontally, ``merge_vertical_m`` vertically
+   and ``merge_yaw_rad`` in wrapped yaw of each other (transitively) are merged; the merged subgoal is the pose
+   of its best-supported member, so it stays an observed pose;
+2. merged subgoals explaining less than ``min_support`` of the observations are dropped;
+3. the flight is read in time order as runs of subgoal labels; runs shorter than ``min_visit_s`` are flicker;
+   the rest, consecutive repeats collapsed, are the visit ``sequence`` (the planar learner's rule, reused);
+4. subgoals are numbered in order of first visit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse.csgraph import connected_components
+
+from groundstation.learning.subgoals import _visit_sequence
+from vehicle_sim.model.angles import wrap_angle
+from vehicle_sim.model.geodesy import Home, global_from_offsets
+
+
+@dataclass(frozen=True)
+class Subgoal3D:
+    """One learned subgoal: metres north, east, up of home, heading, its share of the flight; global if known."""
+
+    north_m: float
+    east_m: float
+    up_m: float
+    yaw_rad: float
+    """Heading from north toward east, wrapped to (-pi, pi]."""
+    support: float
+    """Fraction of the observations explained by this subgoal."""
+    lat_deg: float | None = None
+    lon_deg: float | None = None
+
+    def as_json(self) -> dict[str, float]:
+        """The output contract: ``x, y, z`` (north, east, up m), ``yaw``, ``support``, and ``lat, lon, alt_m``
+        (degrees, metres above home) when the flight's home is known."""
+        out = {"x": self.north_m, "y": self.east_m, "z": self.up_m, "yaw": self.yaw_rad, "support": self.support}
+        if self.lat_deg is not None and self.lon_deg is not None:
+            out.update(lat=self.lat_deg, lon=self.lon_deg, alt_m=self.up_m)
+        return out
+
+
+@dataclass(frozen=True)
+class Subgoal3DSettings:
+    """Tolerances of the post-processing (module docstring)."""
+
+    merge_horizontal_m: float = 8.0
+    merge_vertical_m: float = 2.5
+    merge_yaw_rad: float = math.pi
+    min_support: float = 0.01
+    min_visit_s: float = 2.0
+
+
+@dataclass(frozen=True)
+class Subgoal3DResult:
+    """Subgoals with the visit sequence and each observation's subgoal."""
+
+    subgoals: tuple[Subgoal3D, ...]
+    sequence: tuple[int, ...]
+    observation_subgoal: np.ndarray
+    """(N,) subgoal index of each observation, -1 where its partition was dropped."""
+
+
+def merge_groups_3d(poses: np.ndarray, settings: Subgoal3DSettings) -> np.ndarray:
+    """Group id of each partition's subgoal pose ``(K, 4)``: connected components of 'within tolerance'."""
+    dh = np.hypot(poses[:, None, 0] - poses[None, :, 0], poses[:, None, 1] - poses[None, :, 1])
+    dv = np.abs(poses[:, None, 2] - poses[None, :, 2])
+    dyaw = np.abs(wrap_angle(poses[:, None, 3] - poses[None, :, 3]))
+    close = (dh <= settings.merge_horizontal_m) & (dv <= settings.merge_vertical_m) & (dyaw <= settings.merge_yaw_rad)
+    return connected_components(close, directed=False)[1]
+
+
+def postprocess_3d(
+    labels: np.ndarray,
+    partition_candidate: np.ndarray,
+    candidate_pose: np.ndarray,
+    rate_hz: float,
+    home: Home | None = None,
+    settings: Subgoal3DSettings = Subgoal3DSettings(),
+) -> Subgoal3DResult:
+    """Merge, filter and order the posterior mode's 3-D subgoals (see the module docstring)."""
+    n, k = labels.shape[0], partition_candidate.shape[0]
+    poses = candidate_pose[partition_candidate]
+    counts = np.bincount(labels, minlength=k).astype(float)
+    group = merge_groups_3d(poses, settings)
+    support = np.bincount(group, weights=counts) / n
+    kept = support >= settings.min_support
+    part_group = np.where(kept[group], group, -1)
+    obs_group = part_group[labels]
+    seq_groups = _visit_sequence(obs_group, rate_hz, settings.min_visit_s)
+    # number by first visit; kept groups never visited long enough go last, by first appearance
+    order = list(dict.fromkeys(seq_groups))
+    first_seen = {int(gr): int(np.argmax(obs_group == gr)) for gr in np.flatnonzero(kept)}
+    order += sorted((gr for gr in first_seen if gr not in order), key=first_seen.__getitem__)
+    subgoals = []
+    for gr in order:
+        members = np.flatnonzero(group == gr)
+        pose = poses[members[np.argmax(counts[members])]]
+        lat = lon = None
+        if home is not None:
+            lat_a, lon_a = global_from_offsets(pose[0], pose[1], home)
+            lat, lon = float(lat_a), float(lon_a)
+        subgoals.append(Subgoal3D(float(pose[0]), float(pose[1]), float(pose[2]), float(wrap_angle(pose[3])),
+                                  float(support[gr]), lat, lon))
+    index_of = np.full(max(k, 1), -1, dtype=np.int64)
+    for i, gr in enumerate(order):
+        index_of[group == gr] = i
+    return Subgoal3DResult(
+        subgoals=tuple(subgoals),
+        sequence=tuple(order.index(gr) for gr in seq_groups),
+        observation_subgoal=index_of[labels] if k else np.full(n, -1, dtype=np.int64),
+    )
