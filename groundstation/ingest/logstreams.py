@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from groundstation.ingest.demonstration import DemoFormatError
 from groundstation.ingest.track3d import RawTrack3D
 from vehicle_sim.model.angles import wrap_angle
 from vehicle_sim.model.geodesy import Home, offsets_from_home_m
@@ -60,6 +61,22 @@ class Stream:
     def n(self) -> int:
         """Number of samples."""
         return int(self.t_s.shape[0])
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One sample taken from one log message, before streams are assembled.
+
+    ``kind`` is ``"global"`` (lat_deg, lon_deg, alt_amsl_m, alt_above_home_m or NaN), ``"local"`` (north_m,
+    east_m, up_m, NaN), ``"velocity_global"`` / ``"velocity_local"`` (north, east, up m/s, going with the
+    position of that frame), ``"attitude"`` (roll, pitch, yaw rad), ``"armed"`` (1.0 or 0.0), ``"home"``
+    (lat_deg, lon_deg, alt_amsl_m, then north_m, east_m, up_m in the local frame or NaN) or ``"no_fix"`` (a
+    position message without a position).
+    """
+
+    kind: str
+    t_s: float
+    values: tuple[float, ...]
 
 
 @dataclass(frozen=True)
@@ -117,7 +134,7 @@ class RawFlight:
     home_source: str
     boot: int
     armed_s: tuple[float, float]
-    """Boot times of arming and disarming (+-inf when the log starts or ends armed)."""
+    """Boot times of arming and disarming (+inf when the log ends armed)."""
 
 
 @dataclass(frozen=True)
@@ -162,6 +179,51 @@ def boot_numbers(t_file_order_s: np.ndarray, backstep_s: float = REBOOT_BACKSTEP
     return boots
 
 
+def streams_from_samples(samples: list[Sample], kinds: tuple[str, ...]) -> dict[str, Stream]:
+    """One :class:`Stream` per kind; boots numbered over all ``samples`` in file order (so that a reboot numbers
+    every stream alike)."""
+    boots = boot_numbers(np.array([s.t_s for s in samples]))
+    out: dict[str, Stream] = {}
+    for kind in kinds:
+        pick = [i for i, s in enumerate(samples) if s.kind == kind]
+        width = len(samples[pick[0]].values) if pick else 1
+        out[kind] = Stream(
+            t_s=np.array([samples[i].t_s for i in pick]),
+            values=np.array([samples[i].values for i in pick], dtype=np.float64).reshape(-1, width),
+            boot=boots[pick] if pick else np.empty(0, dtype=np.int64),
+        )
+    return out
+
+
+def assemble_streams(source: str, samples: list[Sample], notes: list[str], position_names: str,
+                     attitude_names: str, no_fix_reason: str) -> LogStreams:
+    """:class:`LogStreams` from a reader's samples: global positions when there are any, else local ones.
+
+    Raises :class:`~groundstation.ingest.demonstration.DemoFormatError` naming the messages (``position_names``,
+    ``attitude_names``) when the log has no position (saying ``no_fix_reason`` when it has only positions
+    without a fix) or no attitude.
+    """
+    kinds_seen = {s.kind for s in samples}
+    frame, vel_kind = (GLOBAL, "velocity_global") if GLOBAL in kinds_seen else (LOCAL, "velocity_local")
+    if frame not in kinds_seen:
+        raise DemoFormatError(source, None, f"no {position_names} with a position in this log"
+                              + (f" ({no_fix_reason})" if "no_fix" in kinds_seen else ""))
+    if "attitude" not in kinds_seen:
+        raise DemoFormatError(source, None, f"no {attitude_names}: the heading is unknown")
+    streams = streams_from_samples(samples, (frame, vel_kind, "attitude", "armed", "home"))
+    home = streams["home"]
+    homes = tuple(
+        HomeFix(t_s=float(t), boot=int(b), home=Home(float(v[0]), float(v[1]), float(v[2])),
+                local_neu_m=(v[3], v[4], v[5]) if np.all(np.isfinite(v[3:6])) else None)
+        for t, v, b in zip(home.t_s, home.values, home.boot, strict=True)
+    )
+    return LogStreams(
+        source=source, position_frame=frame, position=streams[frame], attitude=streams["attitude"],
+        velocity=streams[vel_kind] if streams[vel_kind].n else None,
+        armed=streams["armed"] if streams["armed"].n else None, homes=homes, notes=tuple(notes),
+    )
+
+
 def in_boot(stream: Stream, boot: int) -> tuple[np.ndarray, np.ndarray, int]:
     """``(t_s, values, duplicates)`` of one boot: time-ordered, repeated time stamps dropped (first kept)."""
     sel = stream.boot == boot
@@ -173,12 +235,14 @@ def in_boot(stream: Stream, boot: int) -> tuple[np.ndarray, np.ndarray, int]:
 
 
 def armed_intervals(t_s: np.ndarray, armed: np.ndarray) -> list[tuple[float, float]]:
-    """Intervals ``(start, end)`` of consecutive armed samples; +-inf when the record starts or ends armed."""
+    """Intervals ``(start, end)`` from the first of consecutive armed samples to the next disarmed one (+inf when
+    the record ends armed). A record that starts armed starts its first flight at its first arming sample (a
+    heartbeat comes every second, an arming event at arming)."""
     intervals: list[tuple[float, float]] = []
     start: float | None = None
     for k in range(t_s.shape[0]):
         if armed[k] and start is None:
-            start = -math.inf if k == 0 else float(t_s[k])
+            start = float(t_s[k])
         elif not armed[k] and start is not None:
             intervals.append((start, float(t_s[k])))
             start = None
@@ -216,11 +280,14 @@ def to_home_frame(
     return values[:, :3] - values[0, :3], None, "arming position (local frame, no latitude/longitude)"
 
 
-def airborne_span(up_m: np.ndarray, t_s: np.ndarray, arm_s: float, takeoff_height_m: float) -> tuple[int, int]:
-    """``[first, last + 1)`` of the samples above the ground level at arming by more than ``takeoff_height_m``.
+def airborne_span(
+    up_m: np.ndarray, t_s: np.ndarray, arm_s: float, takeoff_height_m: float
+) -> tuple[int, int, float]:
+    """``(first, last + 1, ground_m)``: the samples above the ground level at arming by more than
+    ``takeoff_height_m``, and that ground level.
 
     The ground level is the median height over the first second after arming, or home level (0) when the log
-    begins already in the air. ``(0, 0)`` when the vehicle never left the ground.
+    begins already in the air. ``first == last + 1 == 0`` when the vehicle never left the ground.
     """
     first_second = (t_s <= (t_s[0] if not math.isfinite(arm_s) else arm_s) + 1.0)
     ground = float(np.median(up_m[first_second])) if first_second.any() else 0.0
@@ -228,8 +295,8 @@ def airborne_span(up_m: np.ndarray, t_s: np.ndarray, arm_s: float, takeoff_heigh
         ground = 0.0
     above = np.flatnonzero(up_m - ground > takeoff_height_m)
     if above.size == 0:
-        return 0, 0
-    return int(above[0]), int(above[-1]) + 1
+        return 0, 0, ground
+    return int(above[0]), int(above[-1]) + 1, ground
 
 
 def interpolate_columns(t_to: np.ndarray, t_from: np.ndarray, values: np.ndarray, angle_cols: tuple[int, ...] = ()):
@@ -271,7 +338,7 @@ def _one_flight(
     t, values = t_pos[sel], pos_values[sel]
     fix = choose_home(streams.homes, boot, start, end)
     pos, home, home_source = to_home_frame(streams.position_frame, values, fix)
-    a, b = airborne_span(pos[:, 2], t, start, settings.takeoff_height_m)
+    a, b, ground = airborne_span(pos[:, 2], t, start, settings.takeoff_height_m)
     if b - a < 2:
         return SkippedFlight(index, f"never rose {settings.takeoff_height_m:g} m above the ground "
                                     f"({t[-1] - t[0]:.0f} s armed)")
@@ -279,11 +346,12 @@ def _one_flight(
     airborne_s = float(t[-1] - t[0])
     horizontal = float(math.hypot(np.ptp(pos[:, 0]), np.ptp(pos[:, 1])))
     vertical = float(np.ptp(pos[:, 2]))
+    rise = float(pos[:, 2].max() - ground)
+    if math.hypot(horizontal, vertical) < settings.min_extent_m:
+        return SkippedFlight(index, f"moved only {horizontal:.2f} m horizontally and rose {rise:.1f} m in "
+                                    f"{airborne_s:.0f} s in the air: a take-off, hover and landing in place")
     if airborne_s < settings.min_airborne_s:
         return SkippedFlight(index, f"only {airborne_s:.1f} s in the air (at least {settings.min_airborne_s:g} s)")
-    if math.hypot(horizontal, vertical) < settings.min_extent_m:
-        return SkippedFlight(index, f"moved only {horizontal:.2f} m horizontally and {vertical:.1f} m vertically in "
-                                    f"{airborne_s:.0f} s in the air: a take-off, hover and landing in place")
     track = _flight_track(streams, boot, t, pos)
     if isinstance(track, str):
         return SkippedFlight(index, track)

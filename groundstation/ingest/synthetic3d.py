@@ -4,8 +4,8 @@ A copter flies a waypoint mission the way ArduCopter's AUTO mode does with its d
 legs at ``WPNAV_SPEED`` 5 m/s horizontally, climbing at ``WPNAV_SPEED_UP`` 2.5 m/s and descending at
 ``WPNAV_SPEED_DN`` 1.5 m/s (a leg's speed is scaled so that neither limit is exceeded, so it stays straight),
 accelerating at ``WPNAV_ACCEL`` 2.5 m/s^2, turning toward the next waypoint 2-10 m before reaching the current
-one (the corner cut of the S-curve navigator; the copter reports the waypoint reached there; at most 3 m into
-or out of a vertical leg, whose 90-degree corner the navigator hardly cuts) after slowing to the speed the
+one (the corner cut of the S-curve navigator; the copter reports the waypoint reached there; into or out of a
+vertical leg, whose corner is not blended, within ``WPNAV_RADIUS`` 2 m) after slowing to the speed the
 corner's blend arc allows at that acceleration, facing the
 waypoint it flies to (``WP_YAW_BEHAVIOR`` 2). Each flight: a few seconds armed on the ground, a vertical take-off
 to ``takeoff_alt_m``, the mission ``laps`` times, then RTL (to 15 m, home, descent, 0.5 m/s below 10 m as
@@ -44,6 +44,8 @@ class CopterLimits:
     land_speed_m_s: float = 0.5
     land_alt_low_m: float = 10.0
     rtl_alt_m: float = 15.0
+    wp_radius_m: float = 2.0
+    """WPNAV_RADIUS: a waypoint whose corner is not blended (into or out of a vertical leg) is reached this close."""
     yaw_rate_rad_s: float = math.radians(90.0)
     velocity_gain_1_s: float = 2.0
     """Bandwidth of the velocity loop that rejects gusts."""
@@ -120,7 +122,12 @@ def random_mission(rng: np.random.Generator, n_waypoints: int = 5, size_m: float
 
 
 class _Copter:
-    """Kinematic copter under ArduCopter-like position and velocity control (plain floats: it runs per step)."""
+    """Kinematic copter under ArduCopter-like position and velocity control (plain floats: it runs per step).
+
+    The navigator moves along the straight line to its target at a path speed that ramps at the acceleration
+    limit (so the velocity points along the line while it accelerates, as ArduCopter's S-curves keep it); the
+    velocity loop follows it, and its acceleration limit rounds the corners.
+    """
 
     def __init__(self, limits: CopterLimits) -> None:
         self.lim = limits
@@ -128,26 +135,32 @@ class _Copter:
         self.v = [0.0, 0.0, 0.0]
         self.a = [0.0, 0.0, 0.0]
         self.yaw = 0.0
+        self.speed = 0.0
 
-    def desired_velocity(self, target: tuple[float, float, float], cut_m: float, corner_m_s: float) -> list[float]:
-        """Straight toward ``target``, scaled so neither the horizontal nor the vertical limit is exceeded, and
-        slowed (at 60 % of the acceleration limit) to reach the corner-cut point at ``corner_m_s`` (0: stop)."""
+    def desired_velocity(
+        self, target: tuple[float, float, float], cut_m: float, corner_m_s: float, dt: float
+    ) -> list[float]:
+        """Straight toward ``target`` at the path speed: within the horizontal and vertical limits (scaled, so
+        the line stays straight), slowed at 60 % of the acceleration limit to reach the corner-cut point at
+        ``corner_m_s`` (0: stop), and changed at most at the acceleration limit along the line."""
         lim = self.lim
         d = [target[k] - self.p[k] for k in range(3)]
         dh = math.hypot(d[0], d[1])
         dist = math.sqrt(dh * dh + d[2] * d[2])
         if dist < 1e-6:
             return [0.0, 0.0, 0.0]
-        scale = 1e9
-        if dh > 1e-6:
-            scale = min(scale, lim.speed_m_s / dh)
-        if d[2] > 1e-6:
-            scale = min(scale, lim.climb_m_s / d[2])
-        elif d[2] < -1e-6:
-            scale = min(scale, lim.descent_m_s / -d[2])
-        accel = lim.accel_z_m_s2 if dh < 0.1 * dist else lim.accel_m_s2
+        u = [c / dist for c in d]
+        uh = dh / dist
+        limit = lim.speed_m_s / uh if uh > 1e-6 else 1e9
+        if u[2] > 1e-6:
+            limit = min(limit, lim.climb_m_s / u[2])
+        elif u[2] < -1e-6:
+            limit = min(limit, lim.descent_m_s / -u[2])
+        accel = min(lim.accel_m_s2 / max(uh, 1e-6), lim.accel_z_m_s2 / max(abs(u[2]), 1e-6))
         profile = math.sqrt(corner_m_s**2 + 2.0 * 0.6 * accel * max(dist - cut_m, 0.0))
-        return [d[k] * min(scale, profile / dist) for k in range(3)]
+        wanted = min(limit, profile)
+        self.speed = min(wanted, self.speed + accel * dt) if wanted > self.speed else max(wanted, self.speed - accel * dt)
+        return [c * self.speed for c in u]
 
     def step(self, v_des: list[float], gust: tuple[float, float, float], yaw_target: float | None, dt: float) -> None:
         """Velocity loop (acceleration-limited), gusts, heading toward ``yaw_target`` at a limited rate."""
@@ -198,7 +211,7 @@ def _legs(plan: FlightPlan, rng: np.random.Generator) -> list[Leg]:
             before = wps[w - 1] if (lap, w) != (0, 0) else takeoff
             after = wps[(w + 1) % len(wps)]
             if min(np.hypot(*(wp[:2] - before[:2])), np.hypot(*(after[:2] - wp[:2]))) < 1.0:
-                cut = min(cut, 3.0)  # into or out of a vertical leg: a 90-degree corner is hardly cut
+                cut = min(cut, lim.wp_radius_m)  # a vertical leg's corner is not blended: reached at WPNAV_RADIUS
             legs.append((tuple(float(c) for c in wp), cut, _corner_speed(lim, before, wp, after, cut), w))
     last = legs[-1][0]
     rtl_alt = max(lim.rtl_alt_m, last[2])
@@ -249,7 +262,7 @@ def _fly(plan: FlightPlan, rng: np.random.Generator, gust: np.ndarray, t0: float
             yaw_target = math.atan2(target[1] - cop.p[1], target[0] - cop.p[0]) \
                 if math.hypot(target[0] - cop.p[0], target[1] - cop.p[1]) > 2.0 else None
             g = gust[k % gust.shape[0]]
-            cop.step(cop.desired_velocity(target, cut, corner_m_s), (g[0], g[1], 0.2 * g[2]), yaw_target, dt)
+            cop.step(cop.desired_velocity(target, cut, corner_m_s, dt), (g[0], g[1], 0.2 * g[2]), yaw_target, dt)
             record(True)
         if wp >= 0:
             out["reached"].append((t, wp))

@@ -47,6 +47,8 @@ class LogFaults:
     """Every message is recorded a second time, 50 ms later, as if received over a second link."""
     gaps: tuple[tuple[float, float], ...] = ()
     """``(start_s, length_s)`` spans of lost telemetry (times since power-up)."""
+    no_home: bool = False
+    """The log states no home (no HOME_POSITION, no ORGN home): the reader must take the arming position."""
 
 
 def boot_times(rows: LogRows, faults: LogFaults) -> np.ndarray:
@@ -115,7 +117,7 @@ def _tlog_messages(rows: LogRows, faults: LogFaults, mav) -> Iterator[tuple[floa
             yield t, mav.MAVLink_vfr_hud_message(0.0, math.hypot(vn, ve), round(math.degrees(yaw) % 360),
                                                  45 if flying else 0, u, vu), 1
         home_sent |= armed
-        if home_sent and fix and i % 50 == 0:
+        if home_sent and fix and i % 50 == 0 and not faults.no_home:
             h = rows.home
             x, y, z = -origin[0], -origin[1], origin[2]
             yield t, mav.MAVLink_home_position_message(round(h.lat_deg * 1e7), round(h.lon_deg * 1e7),
@@ -243,9 +245,10 @@ def write_dataflash(rows: LogRows, path: str | Path, faults: LogFaults = LogFaul
             if armed != was_armed:
                 w.write("EV", us, EV_ARMED if armed else EV_DISARMED)
                 w.write("ARM", us, int(armed), 0, 0, 0)
-                if armed:
+                if armed and not faults.no_home:
                     h: Home = rows.home
                     w.write("ORGN", us, 1, h.lat_deg, h.lon_deg, h.alt_m)
+                if armed:
                     w.write("MODE", us, 3, 3, 1)
                 was_armed = armed
             _write_dataflash_row(w, rows, int(i), us, fix, geo)

@@ -24,62 +24,50 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from groundstation.ingest.demonstration import DemoFormatError
-from groundstation.ingest.logstreams import GLOBAL, LOCAL, HomeFix, LogStreams, Stream, boot_numbers
+from groundstation.ingest.logstreams import LogStreams, Sample, assemble_streams
 from groundstation.mavlink.link import is_vehicle_heartbeat
-from vehicle_sim.model.geodesy import Home
+from vehicle_sim.model.geodesy import e7_to_deg
 
 WANTED = ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "ATTITUDE", "HEARTBEAT", "HOME_POSITION")
 
 
-@dataclass(frozen=True)
-class TelemetrySample:
-    """One sample taken from a MAVLink message.
+def samples_from_message(msg: Any, mavlink: Any, latest_boot_s: float | None) -> tuple[Sample, ...]:
+    """The 3-D samples (:class:`~groundstation.ingest.logstreams.Sample`) in one decoded MAVLink message.
 
-    ``kind`` is ``"global"`` (lat_deg, lon_deg, alt_amsl_m, alt_above_home_m), ``"local"`` (north_m, east_m,
-    up_m, NaN), ``"velocity_global"`` / ``"velocity_local"`` (north, east, up m/s), ``"attitude"`` (roll, pitch,
-    yaw rad), ``"armed"`` (1.0 or 0.0), ``"home"`` (lat_deg, lon_deg, alt_amsl_m, north_m, east_m, up_m local)
-    or ``"no_fix"`` (a position message without a position).
+    ``mavlink`` is the pymavlink dialect module (for its enums); ``latest_boot_s`` the vehicle's boot time of the
+    last time-stamped message, for messages without a time of their own.
     """
-
-    kind: str
-    t_s: float
-    values: tuple[float, ...]
-
-
-def samples_from_message(msg: Any, mavlink: Any, latest_boot_s: float | None) -> tuple[TelemetrySample, ...]:
-    """The 3-D samples in one decoded MAVLink message (``mavlink``: the pymavlink dialect module, for enums)."""
     kind = msg.get_type()
     if kind == "GLOBAL_POSITION_INT":
         t = msg.time_boot_ms / 1000.0
         if msg.lat == 0 and msg.lon == 0:
-            return (TelemetrySample("no_fix", t, ()),)
+            return (Sample("no_fix", t, ()),)
         return (
-            TelemetrySample("global", t, (msg.lat * 1e-7, msg.lon * 1e-7, msg.alt / 1000.0, msg.relative_alt / 1000.0)),
-            TelemetrySample("velocity_global", t, (msg.vx / 100.0, msg.vy / 100.0, -msg.vz / 100.0)),
+            Sample("global", t, (e7_to_deg(msg.lat), e7_to_deg(msg.lon), msg.alt / 1000.0, msg.relative_alt / 1000.0)),
+            Sample("velocity_global", t, (msg.vx / 100.0, msg.vy / 100.0, -msg.vz / 100.0)),
         )
     if kind == "LOCAL_POSITION_NED":
         t = msg.time_boot_ms / 1000.0
         return (
-            TelemetrySample("local", t, (float(msg.x), float(msg.y), -float(msg.z), math.nan)),
-            TelemetrySample("velocity_local", t, (float(msg.vx), float(msg.vy), -float(msg.vz))),
+            Sample("local", t, (float(msg.x), float(msg.y), -float(msg.z), math.nan)),
+            Sample("velocity_local", t, (float(msg.vx), float(msg.vy), -float(msg.vz))),
         )
     if kind == "ATTITUDE":
-        return (TelemetrySample("attitude", msg.time_boot_ms / 1000.0, (msg.roll, msg.pitch, msg.yaw)),)
+        return (Sample("attitude", msg.time_boot_ms / 1000.0, (msg.roll, msg.pitch, msg.yaw)),)
     if latest_boot_s is None:
         return ()
     if kind == "HEARTBEAT":
         armed = 1.0 if msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED else 0.0
-        return (TelemetrySample("armed", latest_boot_s, (armed,)),)
+        return (Sample("armed", latest_boot_s, (armed,)),)
     if kind == "HOME_POSITION" and not (msg.latitude == 0 and msg.longitude == 0):
-        values = (msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude / 1000.0, msg.x, msg.y, -msg.z)
-        return (TelemetrySample("home", latest_boot_s, tuple(float(v) for v in values)),)
+        values = (e7_to_deg(msg.latitude), e7_to_deg(msg.longitude), msg.altitude / 1000.0, msg.x, msg.y, -msg.z)
+        return (Sample("home", latest_boot_s, tuple(float(v) for v in values)),)
     return ()
 
 
@@ -90,55 +78,66 @@ def _mavlink():
     return mavutil
 
 
-def _records(path: Path) -> tuple[list[tuple[int, int]], Any]:
-    """File offsets of the wanted records in file order, and the mapped log (pymavlink's index)."""
+def _records(log: Any, names: tuple[str, ...]) -> np.ndarray:
+    """File offsets of the records of the named messages, in file order (from pymavlink's index)."""
     mavutil = _mavlink()
-    log = mavutil.mavmmaplog(str(path))
-    ids = [getattr(mavutil.mavlink, f"MAVLINK_MSG_ID_{name}") for name in WANTED]
     offsets = getattr(log, "offsets", {})
-    merged = sorted((ofs, mid) for mid in ids for ofs in offsets.get(mid, ()))
-    return merged, log
+    ids = [getattr(mavutil.mavlink, f"MAVLINK_MSG_ID_{name}") for name in names]
+    found = [np.asarray(offsets[i], dtype=np.int64) for i in ids if i in offsets]
+    return np.sort(np.concatenate(found)) if found else np.empty(0, dtype=np.int64)
 
 
-def _decode(path: Path) -> tuple[list[TelemetrySample], list[str]]:
-    """The vehicle's samples in file order, plus notes on what was skipped."""
-    mavutil = _mavlink()
-    merged, log = _records(path)
+def _decode_records(log: Any, offsets: np.ndarray, mavutil: Any) -> tuple[list[Sample], tuple[int, ...]]:
+    """Decode the records at ``offsets``; the vehicle's samples and (corrupt, foreign, repeated) counts."""
     parser = mavutil.mavlink.MAVLink(None)
     data = log.data_map
-    samples: list[TelemetrySample] = []
+    samples: list[Sample] = []
     vehicle: int | None = None
     latest: float | None = None
     corrupt = foreign = repeated = 0
     recent: dict[bytes, int] = {}  # packets of the last records, to skip one received twice (two links)
+    for k, ofs in enumerate(offsets.tolist()):
+        header = ofs + 8
+        length = data[header + 1] + (12 if data[header] == 0xFD else 8)
+        if data[header] == 0xFD and data[header + 2] & 0x01:
+            length += 13  # signed MAVLink 2 packet
+        packet = data[header : header + length]
+        if recent.get(packet, -1_000) > k - 64:
+            repeated += 1
+            continue
+        recent[packet] = k
+        if len(recent) > 4096:
+            recent = {p: j for p, j in recent.items() if j > k - 64}
+        try:
+            msg = parser.decode(bytearray(packet))
+        except Exception:  # noqa: BLE001 - pymavlink raises bare MAVError/struct errors on bad records
+            corrupt += 1
+            continue
+        if vehicle is None and is_vehicle_heartbeat(msg):
+            vehicle = msg.get_srcSystem()
+        if vehicle is not None and msg.get_srcSystem() != vehicle:
+            foreign += 1
+            continue
+        samples.extend(samples_from_message(msg, mavutil.mavlink, latest))
+        if hasattr(msg, "time_boot_ms"):
+            latest = msg.time_boot_ms / 1000.0
+    return samples, (corrupt, foreign, repeated)
+
+
+def _decode(path: Path) -> tuple[list[Sample], list[str]]:
+    """The vehicle's samples in file order, plus notes on what was skipped.
+
+    LOCAL_POSITION_NED is decoded only when GLOBAL_POSITION_INT gives no position (it is not used otherwise).
+    """
+    mavutil = _mavlink()
+    log = mavutil.mavmmaplog(str(path))
     try:
-        for k, (ofs, _) in enumerate(merged):
-            header = ofs + 8
-            length = data[header + 1] + (12 if data[header] == 0xFD else 8)
-            if data[header] == 0xFD and data[header + 2] & 0x01:
-                length += 13  # signed MAVLink 2 packet
-            packet = data[header : header + length]
-            if recent.get(packet, -1_000) > k - 64:
-                repeated += 1
-                continue
-            recent[packet] = k
-            if len(recent) > 4096:
-                recent = {p: j for p, j in recent.items() if j > k - 64}
-            try:
-                msg = parser.decode(bytearray(packet))
-            except Exception:  # noqa: BLE001 - pymavlink raises bare MAVError/struct errors on bad records
-                corrupt += 1
-                continue
-            if vehicle is None and is_vehicle_heartbeat(msg):
-                vehicle = msg.get_srcSystem()
-            if vehicle is not None and msg.get_srcSystem() != vehicle:
-                foreign += 1
-                continue
-            samples.extend(samples_from_message(msg, mavutil.mavlink, latest))
-            if hasattr(msg, "time_boot_ms"):
-                latest = msg.time_boot_ms / 1000.0
+        samples, counts = _decode_records(log, _records(log, WANTED[:1] + WANTED[2:]), mavutil)
+        if not any(s.kind == "global" for s in samples):
+            samples, counts = _decode_records(log, _records(log, WANTED), mavutil)
     finally:
         log.close()
+    corrupt, foreign, repeated = counts
     notes = []
     if repeated:
         notes.append(f"{repeated} record(s) received twice (the same packet over two links) skipped")
@@ -152,22 +151,6 @@ def _decode(path: Path) -> tuple[list[TelemetrySample], list[str]]:
     return samples, notes
 
 
-def _streams(samples: list[TelemetrySample], kinds: tuple[str, ...]) -> dict[str, Stream]:
-    """One :class:`Stream` per kind; boots numbered over all samples in file order, so a reboot numbers all
-    streams alike."""
-    boots = boot_numbers(np.array([s.t_s for s in samples]))
-    out: dict[str, Stream] = {}
-    for kind in kinds:
-        pick = [i for i, s in enumerate(samples) if s.kind == kind]
-        width = len(samples[pick[0]].values) if pick else 1
-        out[kind] = Stream(
-            t_s=np.array([samples[i].t_s for i in pick]),
-            values=np.array([samples[i].values for i in pick], dtype=np.float64).reshape(-1, width),
-            boot=boots[pick] if pick else np.empty(0, dtype=np.int64),
-        )
-    return out
-
-
 def read_tlog3d(path: str | Path) -> LogStreams:
     """Read the 3-D streams of a telemetry log; :class:`DemoFormatError` when it has no usable poses."""
     path = Path(path)
@@ -176,26 +159,5 @@ def read_tlog3d(path: str | Path) -> LogStreams:
     if path.stat().st_size == 0:
         raise DemoFormatError(path, None, "file is empty")
     samples, notes = _decode(path)
-    kinds_seen = {s.kind for s in samples}
-    frame, vel_kind = (GLOBAL, "velocity_global") if "global" in kinds_seen else (LOCAL, "velocity_local")
-    if frame not in kinds_seen:
-        raise DemoFormatError(path, None, "no GLOBAL_POSITION_INT or LOCAL_POSITION_NED with a position in this log"
-                              + (" (only positions before a GPS fix)" if "no_fix" in kinds_seen else ""))
-    if "attitude" not in kinds_seen:
-        raise DemoFormatError(path, None, "no ATTITUDE messages: the heading is unknown")
-    streams = _streams(samples, (frame, vel_kind, "attitude", "armed", "home"))
-    homes = tuple(
-        HomeFix(t_s=float(t), boot=int(b), home=Home(*v[:3]), local_neu_m=(v[3], v[4], v[5]))
-        for t, v, b in zip(streams["home"].t_s, streams["home"].values, streams["home"].boot, strict=True)
-    )
-    armed = streams["armed"]
-    return LogStreams(
-        source=str(path),
-        position_frame=frame,
-        position=streams[frame],
-        attitude=streams["attitude"],
-        velocity=streams[vel_kind] if streams[vel_kind].n else None,
-        armed=armed if armed.n else None,
-        homes=homes,
-        notes=tuple(notes),
-    )
+    return assemble_streams(str(path), samples, notes, "GLOBAL_POSITION_INT or LOCAL_POSITION_NED",
+                            "ATTITUDE messages", "latitude = longitude = 0 throughout: never a GPS fix")

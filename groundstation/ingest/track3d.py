@@ -81,7 +81,9 @@ class Demonstration3D:
     home: Home | None = None
     """The log's home (the origin of ``pose``), when the log holds one."""
     home_source: str = ""
-    """Where ``home`` came from, e.g. ``"HOME_POSITION"`` or ``"arming position"``."""
+    """Where ``home`` came from: ``"log"`` (a home message) or ``"arming position"``."""
+    t0_s: float = 0.0
+    """Source time of the first sample (the autopilot's boot time for a log), to line the flight up with it."""
 
     def __post_init__(self) -> None:
         n = self.t_s.shape[0]
@@ -128,7 +130,7 @@ def _resample_segment(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One gap-free segment: ``cols`` (M, C) smoothed, their rates (measured where finite, else derived)."""
     dt = float(np.median(np.diff(t)))
-    n_src = int(math.floor((t[-1] - t[0]) / dt)) + 1
+    n_src = int(math.floor((t[-1] - t[0]) / dt + 1e-6)) + 1
     t_src = t[0] + dt * np.arange(n_src)
     grid = np.column_stack([np.interp(t_src, t, c) for c in cols.T])
     window = _savgol_window(smooth_window_s, dt, n_src)
@@ -183,6 +185,7 @@ def resample_track(
     rates = np.vstack([p[2] for p in pieces])
     segment = np.concatenate([np.full(p[0].shape[0], k) for k, p in enumerate(pieces)])
     return Demonstration3D(
+        t0_s=float(t_out[0]),
         t_s=t_out - t_out[0],
         pose=values[:, :4],
         vel=rates[:, :4],

@@ -27,7 +27,7 @@ from groundstation.learning import candidates3d as cand
 from groundstation.learning.controller3d import ActionScales3D, Controller3DSpec, action_sq_distances_3d
 from groundstation.learning.subgoals3d import Subgoal3D, Subgoal3DSettings, postprocess_3d
 
-DEFAULT_ALPHA_3D = {"proportional": 40.0, "lqr": 40.0}
+DEFAULT_ALPHA_3D = {"proportional": 30.0, "lqr": 30.0}
 """Confidence per controller, chosen on generated mission flights (docs/learning3d.md)."""
 DEFAULT_ETA_3D = 1.0
 DEFAULT_SWEEPS_3D = 20
@@ -126,7 +126,8 @@ def learn_3d(
     labels, goals = posterior.labels, posterior.subgoals
     if settings.merge:
         labels, goals, _ = merge_partitions(labels, loglik, settings.eta)
-    result = postprocess_3d(labels, goals, cands.pose, demo.rate_hz, demo.home, settings.subgoals)
+    result = postprocess_3d(labels, cands.pose[goals], demo.pose, demo.vel, demo.rate_hz, demo.home,
+                            settings.subgoals)
     t2 = time.perf_counter()
     timing = {"ingest": ingest_s, "likelihood": t1 - t0, "sampling": t2 - t1, "total": ingest_s + (t2 - t0)}
     return Result3D(demo=demo, candidates=cands, scales=scales, posterior=posterior, subgoals=result.subgoals,

@@ -1,6 +1,7 @@
 """3-D subgoals a user can fly: the posterior mode merged, filtered and ordered.
 
-As for the planar learner (:mod:`groundstation.learning.subgoals`), at outdoor tolerances:
+As for the planar learner (:mod:`groundstation.learning.subgoals`), at outdoor tolerances, after one step of
+its own (:func:`split_unreached`: a visit that turns away before reaching its subgoal gets one where it ended):
 
 1. partitions whose subgoals lie within ``merge_horizontal_m`` horizontally, ``merge_vertical_m`` vertically
    and ``merge_yaw_rad`` in wrapped yaw of each other (transitively) are merged; the merged subgoal is the pose
@@ -56,6 +57,9 @@ class Subgoal3DSettings:
     merge_yaw_rad: float = math.pi
     min_support: float = 0.01
     min_visit_s: float = 2.0
+    reach_horizontal_m: float = 15.0
+    """A visit ending farther than this from its subgoal did not reach it (corners are cut up to ~10 m early)."""
+    reach_vertical_m: float = 5.0
 
 
 @dataclass(frozen=True)
@@ -77,17 +81,57 @@ def merge_groups_3d(poses: np.ndarray, settings: Subgoal3DSettings) -> np.ndarra
     return connected_components(close, directed=False)[1]
 
 
+def split_unreached(
+    labels: np.ndarray, partition_pose: np.ndarray, obs_pose: np.ndarray, obs_vel: np.ndarray, rate_hz: float,
+    settings: Subgoal3DSettings,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Give every visit that turns away before reaching its subgoal a subgoal of its own, where it ended.
+
+    A visit is a run of consecutive observations of one partition lasting at least ``min_visit_s``. Under
+    action comparison a point beyond a waypoint, on the same line, explains the leg to it as well as the
+    waypoint does (another leg may pass there later); but a subgoal is a state the demonstrator reaches. A run
+    that ends more than ``reach_horizontal_m`` or ``reach_vertical_m`` from its subgoal and after which, within
+    ``min_visit_s``, the vehicle moves more than 60 degrees away from the subgoal's direction, is relabelled
+    with a new partition whose subgoal is the run's last pose. Returns the new labels and partition poses.
+    """
+    n = labels.shape[0]
+    min_len = max(1, int(math.ceil(settings.min_visit_s * rate_hz - 1e-9)))
+    cuts = np.flatnonzero(np.diff(labels)) + 1
+    starts, ends = np.concatenate([[0], cuts]), np.concatenate([cuts, [n]])
+    out = labels.copy()
+    poses = list(partition_pose)
+    for start, end in zip(starts, ends, strict=True):
+        goal, last = partition_pose[labels[start]], obs_pose[end - 1]
+        far = math.hypot(last[0] - goal[0], last[1] - goal[1]) > settings.reach_horizontal_m or \
+            abs(last[2] - goal[2]) > settings.reach_vertical_m
+        if end - start < min_len or not far:
+            continue
+        after = min(n - 1, end - 1 + min_len)
+        to_goal, vel = goal[:3] - obs_pose[after, :3], obs_vel[after, :3]
+        cos = float(np.dot(to_goal, vel) / max(np.linalg.norm(to_goal) * np.linalg.norm(vel), 1e-9))
+        if end == n or cos < 0.5:
+            poses.append(last)
+            out[start:end] = len(poses) - 1
+    return out, np.array(poses).reshape(-1, 4)
+
+
 def postprocess_3d(
     labels: np.ndarray,
-    partition_candidate: np.ndarray,
-    candidate_pose: np.ndarray,
+    partition_pose: np.ndarray,
+    obs_pose: np.ndarray,
+    obs_vel: np.ndarray,
     rate_hz: float,
     home: Home | None = None,
     settings: Subgoal3DSettings = Subgoal3DSettings(),
 ) -> Subgoal3DResult:
-    """Merge, filter and order the posterior mode's 3-D subgoals (see the module docstring)."""
-    n, k = labels.shape[0], partition_candidate.shape[0]
-    poses = candidate_pose[partition_candidate]
+    """Split unreached visits, merge, filter and order the posterior mode's subgoals (module docstring).
+
+    ``partition_pose`` (K, 4) is each partition's subgoal pose, ``obs_pose`` and ``obs_vel`` (N, 4) the
+    observations' poses and velocities.
+    """
+    n = labels.shape[0]
+    labels, poses = split_unreached(labels, partition_pose, obs_pose, obs_vel, rate_hz, settings)
+    k = poses.shape[0]
     counts = np.bincount(labels, minlength=k).astype(float)
     group = merge_groups_3d(poses, settings)
     support = np.bincount(group, weights=counts) / n
