@@ -39,8 +39,9 @@ from vehicle_sim.model import quad3d as qm
 from vehicle_sim.model.angles import wrap_angle_sx
 
 CONTROLLERS_3D = ("proportional", "lqr")
-N_PARAMS = 9
-"""Parameter vector ``p = (k_pos, k_yaw, v_horizontal, v_up, v_down, turn, yaw_weight, floor, observed)``."""
+N_PARAMS = 10
+"""Parameter vector ``p = (k_pos, k_yaw, v_horizontal, v_up, v_down, turn, yaw_weight, floor, observed,
+per_axis)``."""
 
 
 @dataclass(frozen=True)
@@ -90,10 +91,15 @@ class Gains3D:
     demonstration's speed scales): see :func:`_limits`."""
     floor: float = 0.25
     """Floor of the observed limits, as a fraction of the demonstration's scales."""
+    saturation: str = "axes"
+    """``"axes"``: horizontal, climb and descent limits saturate separately (direction kept); ``"norm"``: the
+    planar learner's rule, the speed saturated at the horizontal limit (for comparison only)."""
 
     def __post_init__(self) -> None:
         if self.limits not in ("observed", "scale"):
             raise ValueError(f"limits must be 'observed' or 'scale', got {self.limits!r}")
+        if self.saturation not in ("axes", "norm"):
+            raise ValueError(f"saturation must be 'axes' or 'norm', got {self.saturation!r}")
 
 
 @dataclass(frozen=True)
@@ -126,12 +132,18 @@ def _limits(a: ca.SX, p: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
     return h, up, down, turn
 
 
-def _saturated_direction(d: ca.SX, limit_h: ca.SX, limit_up: ca.SX, limit_down: ca.SX, gain: ca.SX) -> ca.SX:
-    """``d`` scaled by ``min(gain, limit_h/|d_h|, limit_v/|d_u|)``: each limit saturates, the direction is kept."""
+def _saturated_direction(
+    d: ca.SX, limit_h: ca.SX, limit_up: ca.SX, limit_down: ca.SX, gain: ca.SX, per_axis: ca.SX | float = 1.0
+) -> ca.SX:
+    """``d`` scaled by ``min(gain, limit_h/|d_h|, limit_v/|d_u|)``: each limit saturates, the direction is kept.
+
+    With ``per_axis = 0``, the planar learner's rule instead: the norm saturated at ``limit_h`` alone (kept for
+    the comparison in docs/learning3d.md; a climb is then predicted at the horizontal speed)."""
     dist_h = ca.sqrt(d[0] ** 2 + d[1] ** 2 + 1e-12)
     limit_v = ca.if_else(d[2] > 0, limit_up, limit_down)
-    scale = ca.fmin(gain, ca.fmin(limit_h / dist_h, limit_v / (ca.fabs(d[2]) + 1e-9)))
-    return d * scale
+    axes = ca.fmin(gain, ca.fmin(limit_h / dist_h, limit_v / (ca.fabs(d[2]) + 1e-9)))
+    norm = ca.fmin(gain, limit_h / ca.sqrt(ca.sumsqr(d) + 1e-12))
+    return d * (per_axis * axes + (1 - per_axis) * norm)
 
 
 def _yaw_rate(s: ca.SX, g: ca.SX, p: ca.SX, turn: ca.SX) -> ca.SX:
@@ -159,7 +171,7 @@ def proportional3d_functions() -> tuple[ca.Function, ca.Function]:
     s, a, g = ca.SX.sym("s", 4), ca.SX.sym("a", 4), ca.SX.sym("g", 4)
     p = ca.SX.sym("p", N_PARAMS)
     limit_h, limit_up, limit_down, turn = _limits(a, p)
-    v = _saturated_direction(g[:3] - s[:3], limit_h, limit_up, limit_down, p[0])
+    v = _saturated_direction(g[:3] - s[:3], limit_h, limit_up, limit_down, p[0], p[9])
     return _functions("p3", s, a, g, p, ca.vertcat(v, _yaw_rate(s, g, p, turn)))
 
 
@@ -216,7 +228,7 @@ def lqr3d_functions(
     dt = settings.horizon_s / n_steps
     for _ in range(n_steps):
         err = qm.tangent_error_expr(x, x_ref)
-        e_pos = -_saturated_direction(-err[0:3], limit_h / m_h, limit_up / m_v, limit_down / m_v, 1.0)
+        e_pos = -_saturated_direction(-err[0:3], limit_h / m_h, limit_up / m_v, limit_down / m_v, 1.0, p[9])
         e_vel = err[3:6]
 
         def heading_frame(v: ca.SX) -> ca.SX:
@@ -250,7 +262,7 @@ class Controller3DSpec:
         g = self.gains
         return np.array([g.position_gain_1_s, g.yaw_gain_1_s, scales.horizontal_m_s, scales.up_m_s,
                          scales.down_m_s, scales.turn_rad_s, g.yaw_weight, g.floor,
-                         1.0 if g.limits == "observed" else 0.0])
+                         1.0 if g.limits == "observed" else 0.0, 1.0 if g.saturation == "axes" else 0.0])
 
 
 @lru_cache(maxsize=8)

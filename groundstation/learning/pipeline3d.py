@@ -52,6 +52,8 @@ class Learn3DSettings:
     max_candidates: int = cand.DEFAULT_MAX_CANDIDATES_3D
     turning_candidates: bool = True
     """Candidates only where the motion changes (:func:`~groundstation.learning.candidates3d.turning_points`)."""
+    locality_per_m: float = 0.01
+    """Log-likelihood lost per metre between an observation and a subgoal (:func:`subgoal_distances_m`)."""
     merge: bool = True
     """Refine the sampler's mode by greedy merges that raise the joint posterior (:mod:`bnirl.refine`)."""
     subgoals: Subgoal3DSettings = field(default_factory=Subgoal3DSettings)
@@ -107,26 +109,40 @@ class Result3D:
 ProgressFn = Callable[[int, int, float], None]
 
 
+def subgoal_distances_m(poses: np.ndarray, candidates: np.ndarray) -> np.ndarray:
+    """``(N, G)`` distances in metres from each observation to each candidate subgoal.
+
+    The pull of a subgoal decays with distance (``-locality_per_m`` times this in the log-likelihood): action
+    comparison alone cannot tell a waypoint from any point beyond it on the same line (a later leg, home), which
+    explain the leg to it as well; the nearest of them, the waypoint, is the one the demonstrator reached.
+    """
+    d = poses[:, None, :3] - candidates[None, :, :3]
+    return np.sqrt(np.einsum("ngk,ngk->ng", d, d))
+
+
 def learn_3d(
     demo: Demonstration3D, settings: Learn3DSettings = Learn3DSettings(), progress: ProgressFn | None = None,
     ingest_s: float = 0.0,
 ) -> Result3D:
     """Learn the subgoals of one 3-D flight."""
     t0 = time.perf_counter()
-    mask = cand.turning_points(demo.vel, demo.segment, demo.rate_hz) if settings.turning_candidates else None
+    turning = cand.turning_points(demo.vel, demo.segment, demo.rate_hz)
     cands = cand.reduce_candidates_3d(demo.pose, settings.horizontal_res_m, settings.vertical_res_m,
-                                      settings.yaw_res_rad, settings.max_candidates, mask=mask)
+                                      settings.yaw_res_rad, settings.max_candidates,
+                                      mask=turning if settings.turning_candidates else None)
     scales = ActionScales3D.from_velocities(demo.vel)
     d2 = action_sq_distances_3d(settings.controller, demo.pose, demo.vel, cands.pose, scales, backend=settings.backend)
     loglik = action_comparison_loglik(d2, settings.effective_alpha)
     del d2
+    if settings.locality_per_m > 0:
+        loglik -= settings.locality_per_m * subgoal_distances_m(demo.pose, cands.pose)
     t1 = time.perf_counter()
     posterior = gibbs_sample(loglik, rng=np.random.default_rng(settings.seed), eta=settings.eta,
                              sweeps=settings.sweeps, progress=progress)
     labels, goals = posterior.labels, posterior.subgoals
     if settings.merge:
         labels, goals, _ = merge_partitions(labels, loglik, settings.eta)
-    result = postprocess_3d(labels, cands.pose[goals], demo.pose, demo.vel, demo.rate_hz, demo.home,
+    result = postprocess_3d(labels, cands.pose[goals], demo.pose, turning, demo.rate_hz, demo.home,
                             settings.subgoals)
     t2 = time.perf_counter()
     timing = {"ingest": ingest_s, "likelihood": t1 - t0, "sampling": t2 - t1, "total": ingest_s + (t2 - t0)}

@@ -82,17 +82,18 @@ def merge_groups_3d(poses: np.ndarray, settings: Subgoal3DSettings) -> np.ndarra
 
 
 def split_unreached(
-    labels: np.ndarray, partition_pose: np.ndarray, obs_pose: np.ndarray, obs_vel: np.ndarray, rate_hz: float,
+    labels: np.ndarray, partition_pose: np.ndarray, obs_pose: np.ndarray, turning: np.ndarray, rate_hz: float,
     settings: Subgoal3DSettings,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Give every visit that turns away before reaching its subgoal a subgoal of its own, where it ended.
+    """Give every visit that turns away before reaching its subgoal a subgoal of its own, where it turned.
 
     A visit is a run of consecutive observations of one partition lasting at least ``min_visit_s``. Under
     action comparison a point beyond a waypoint, on the same line, explains the leg to it as well as the
     waypoint does (another leg may pass there later); but a subgoal is a state the demonstrator reaches. A run
-    that ends more than ``reach_horizontal_m`` or ``reach_vertical_m`` from its subgoal and after which, within
-    ``min_visit_s``, the vehicle moves more than 60 degrees away from the subgoal's direction, is relabelled
-    with a new partition whose subgoal is the run's last pose. Returns the new labels and partition poses.
+    that ends more than ``reach_horizontal_m`` or ``reach_vertical_m`` from its subgoal, at a turning point
+    (``turning``, e.g. :func:`~groundstation.learning.candidates3d.turning_points`, within ``min_visit_s``) or at
+    the end of the flight, is relabelled with a new partition whose subgoal is the run's last pose. A run that
+    merely hands over to another partition mid-leg is left alone. Returns the new labels and partition poses.
     """
     n = labels.shape[0]
     min_len = max(1, int(math.ceil(settings.min_visit_s * rate_hz - 1e-9)))
@@ -104,12 +105,8 @@ def split_unreached(
         goal, last = partition_pose[labels[start]], obs_pose[end - 1]
         far = math.hypot(last[0] - goal[0], last[1] - goal[1]) > settings.reach_horizontal_m or \
             abs(last[2] - goal[2]) > settings.reach_vertical_m
-        if end - start < min_len or not far:
-            continue
-        after = min(n - 1, end - 1 + min_len)
-        to_goal, vel = goal[:3] - obs_pose[after, :3], obs_vel[after, :3]
-        cos = float(np.dot(to_goal, vel) / max(np.linalg.norm(to_goal) * np.linalg.norm(vel), 1e-9))
-        if end == n or cos < 0.5:
+        turned = end == n or turning[max(0, end - 1 - min_len) : end + min_len].any()
+        if end - start >= min_len and far and turned:
             poses.append(last)
             out[start:end] = len(poses) - 1
     return out, np.array(poses).reshape(-1, 4)
@@ -119,18 +116,18 @@ def postprocess_3d(
     labels: np.ndarray,
     partition_pose: np.ndarray,
     obs_pose: np.ndarray,
-    obs_vel: np.ndarray,
+    turning: np.ndarray,
     rate_hz: float,
     home: Home | None = None,
     settings: Subgoal3DSettings = Subgoal3DSettings(),
 ) -> Subgoal3DResult:
     """Split unreached visits, merge, filter and order the posterior mode's subgoals (module docstring).
 
-    ``partition_pose`` (K, 4) is each partition's subgoal pose, ``obs_pose`` and ``obs_vel`` (N, 4) the
-    observations' poses and velocities.
+    ``partition_pose`` (K, 4) is each partition's subgoal pose, ``obs_pose`` (N, 4) the observations' poses and
+    ``turning`` (N,) where the motion changes (see :func:`split_unreached`).
     """
     n = labels.shape[0]
-    labels, poses = split_unreached(labels, partition_pose, obs_pose, obs_vel, rate_hz, settings)
+    labels, poses = split_unreached(labels, partition_pose, obs_pose, turning, rate_hz, settings)
     k = poses.shape[0]
     counts = np.bincount(labels, minlength=k).astype(float)
     group = merge_groups_3d(poses, settings)
