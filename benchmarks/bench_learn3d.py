@@ -121,11 +121,13 @@ def pool(tmp: Path, logs: int, distinct: int) -> dict:
             "logs_per_min": round(60.0 * logs / wall, 1), "flights_per_min": round(60.0 * flights / wall, 1)}
 
 
-def accuracy(tmp: Path, missions: int) -> dict:
+def accuracy(tmp: Path, missions: int, settings=None) -> dict:
     """Waypoints matched (10 m horizontally, 3 m vertically) and extra subgoals per generated flight."""
     from groundstation.ingest import synthetic3d as s3
     from groundstation.ingest import synthetic3d_files as f3
-    from groundstation.learning.pipeline3d import learn_file_3d
+    from groundstation.learning.pipeline3d import Learn3DSettings, learn_file_3d
+
+    settings = settings or Learn3DSettings()
 
     matched, total, beyond, unmatched, errors_h, errors_v = 0, 0, [], [], [], []
     for seed in range(missions):
@@ -133,7 +135,7 @@ def accuracy(tmp: Path, missions: int) -> dict:
         wps = s3.random_mission(rng)
         rows = s3.simulate_log(s3.FlightPlan(waypoints=wps, laps=2, flights=2), rng)
         faults = f3.LogFaults(no_fix_s=20.0, duplicate_link=seed % 2 == 1, reboot_before=(2,) if seed % 3 == 0 else ())
-        for result in learn_file_3d(f3.write_tlog(rows, tmp / f"acc{seed}.tlog", faults)):
+        for result in learn_file_3d(f3.write_tlog(rows, tmp / f"acc{seed}.tlog", faults), settings):
             sg = np.array([[s.north_m, s.east_m, s.up_m] for s in result.subgoals])
             dh = np.hypot(sg[:, None, 0] - wps[None, :, 0], sg[:, None, 1] - wps[None, :, 1])
             dv = np.abs(sg[:, None, 2] - wps[None, :, 2])

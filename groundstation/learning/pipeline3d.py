@@ -52,7 +52,7 @@ class Learn3DSettings:
     max_candidates: int = cand.DEFAULT_MAX_CANDIDATES_3D
     turning_candidates: bool = True
     """Candidates only where the motion changes (:func:`~groundstation.learning.candidates3d.turning_points`)."""
-    locality_per_m: float = 0.01
+    locality_per_m: float = 0.02
     """Log-likelihood lost per metre between an observation and a subgoal (:func:`subgoal_distances_m`)."""
     merge: bool = True
     """Refine the sampler's mode by greedy merges that raise the joint posterior (:mod:`bnirl.refine`)."""

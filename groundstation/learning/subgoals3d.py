@@ -1,7 +1,8 @@
 """3-D subgoals a user can fly: the posterior mode merged, filtered and ordered.
 
-As for the planar learner (:mod:`groundstation.learning.subgoals`), at outdoor tolerances, after one step of
-its own (:func:`split_unreached`: a visit that turns away before reaching its subgoal gets one where it ended):
+As for the planar learner (:mod:`groundstation.learning.subgoals`), at outdoor tolerances, after an optional step
+of its own (:func:`split_unreached`, off by default: a visit that turns away before reaching its subgoal gets one
+where it turned):
 
 1. partitions whose subgoals lie within ``merge_horizontal_m`` horizontally, ``merge_vertical_m`` vertically
    and ``merge_yaw_rad`` in wrapped yaw of each other (transitively) are merged; the merged subgoal is the pose
@@ -57,9 +58,10 @@ class Subgoal3DSettings:
     merge_yaw_rad: float = math.pi
     min_support: float = 0.01
     min_visit_s: float = 2.0
-    reach_horizontal_m: float = 15.0
-    """A visit ending farther than this from its subgoal did not reach it (corners are cut up to ~10 m early)."""
-    reach_vertical_m: float = 5.0
+    reach_horizontal_m: float = math.inf
+    """A visit ending farther than this from its subgoal, at a turn, did not reach it (:func:`split_unreached`;
+    off by default: with the locality term it only adds subgoals, see docs/learning3d.md; 15 m to try it)."""
+    reach_vertical_m: float = math.inf
 
 
 @dataclass(frozen=True)

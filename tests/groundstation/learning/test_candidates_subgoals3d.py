@@ -99,7 +99,7 @@ def test_a_visit_turning_away_before_its_subgoal_gets_one_where_it_ended():
     labels[200:] = 1
     # the first leg is explained by a point 100 m beyond the corner, on its line: not reached
     partition_pose = np.array([[300.0, 0.0, 20.0, 0.0], [200.0, 200.0, 20.0, math.pi / 2]])
-    s = Subgoal3DSettings()
+    s = Subgoal3DSettings(reach_horizontal_m=15.0, reach_vertical_m=5.0)
     new_labels, poses = split_unreached(labels, partition_pose, pose, turning, 5.0, s)
     assert poses.shape[0] == 3 and np.all(new_labels[:200] == 2) and np.all(new_labels[200:] == 1)
     np.testing.assert_allclose(poses[2], pose[199])
