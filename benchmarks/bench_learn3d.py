@@ -43,10 +43,12 @@ def thirty_minute_rows(seed: int, minutes: float = 30.0):
 
     rng = np.random.default_rng(seed)
     wps = s3.random_mission(rng)
-    one = s3.simulate_log(s3.FlightPlan(waypoints=wps, laps=1), np.random.default_rng(seed + 1000))
-    lap_s = one.t_s[-1] - 60.0
-    laps = max(1, int(np.ceil((minutes * 60.0 - 60.0) / lap_s)))
-    rows = s3.simulate_log(s3.FlightPlan(waypoints=wps, laps=laps), rng)
+    laps = 8
+    while True:
+        rows = s3.simulate_log(s3.FlightPlan(waypoints=wps, laps=laps), np.random.default_rng(seed))
+        if rows.t_s[-1] >= minutes * 60.0:
+            break
+        laps = int(np.ceil(laps * minutes * 60.0 / rows.t_s[-1])) + 1
     keep = rows.t_s < minutes * 60.0  # trimmed to length: the log ends in flight, as one cut by a full card would
     return dataclasses.replace(rows, **{k: getattr(rows, k)[keep] for k in
                                         ("t_s", "armed", "pose", "vel", "roll_pitch", "flight")})
