@@ -16,7 +16,6 @@ starts again), every message arriving over two links, telemetry gaps.
 from __future__ import annotations
 
 import math
-import os
 import struct
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -127,8 +126,7 @@ def _tlog_messages(rows: LogRows, faults: LogFaults, mav) -> Iterator[tuple[floa
 
 def write_tlog(rows: LogRows, path: str | Path, faults: LogFaults = LogFaults()) -> Path:
     """Write the rows as a MAVLink 2 telemetry log (see the module docstring); returns the path."""
-    os.environ.setdefault("MAVLINK20", "1")
-    from pymavlink.dialects.v20 import ardupilotmega as mav
+    from groundstation.mavlink.dialect import mavlink as mav
 
     senders = {1: mav.MAVLink(None, srcSystem=1, srcComponent=1), 255: mav.MAVLink(None, srcSystem=255,
                                                                                   srcComponent=190)}

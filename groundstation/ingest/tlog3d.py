@@ -23,7 +23,6 @@ before decoding; records that fail to decode are counted and skipped.
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 from typing import Any
 
@@ -31,17 +30,18 @@ import numpy as np
 
 from groundstation.ingest.demonstration import DemoFormatError
 from groundstation.ingest.logstreams import LogStreams, Sample, assemble_streams
-from groundstation.mavlink.link import is_vehicle_heartbeat
+from groundstation.mavlink.dialect import mavlink, mavutil
+from groundstation.mavlink.telemetry import is_vehicle_heartbeat
 from vehicle_sim.model.geodesy import e7_to_deg
 
 WANTED = ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "ATTITUDE", "HEARTBEAT", "HOME_POSITION")
 
 
-def samples_from_message(msg: Any, mavlink: Any, latest_boot_s: float | None) -> tuple[Sample, ...]:
+def samples_from_message(msg: Any, latest_boot_s: float | None) -> tuple[Sample, ...]:
     """The 3-D samples (:class:`~groundstation.ingest.logstreams.Sample`) in one decoded MAVLink message.
 
-    ``mavlink`` is the pymavlink dialect module (for its enums); ``latest_boot_s`` the vehicle's boot time of the
-    last time-stamped message, for messages without a time of their own.
+    ``latest_boot_s`` is the vehicle's boot time of the last time-stamped message, for messages without a time of
+    their own.
     """
     kind = msg.get_type()
     if kind == "GLOBAL_POSITION_INT":
@@ -71,25 +71,17 @@ def samples_from_message(msg: Any, mavlink: Any, latest_boot_s: float | None) ->
     return ()
 
 
-def _mavlink():
-    os.environ.setdefault("MAVLINK20", "1")
-    from pymavlink import mavutil
-
-    return mavutil
-
-
 def _records(log: Any, names: tuple[str, ...]) -> np.ndarray:
     """File offsets of the records of the named messages, in file order (from pymavlink's index)."""
-    mavutil = _mavlink()
     offsets = getattr(log, "offsets", {})
-    ids = [getattr(mavutil.mavlink, f"MAVLINK_MSG_ID_{name}") for name in names]
+    ids = [getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in names]
     found = [np.asarray(offsets[i], dtype=np.int64) for i in ids if i in offsets]
     return np.sort(np.concatenate(found)) if found else np.empty(0, dtype=np.int64)
 
 
-def _decode_records(log: Any, offsets: np.ndarray, mavutil: Any) -> tuple[list[Sample], tuple[int, ...]]:
+def _decode_records(log: Any, offsets: np.ndarray) -> tuple[list[Sample], tuple[int, ...]]:
     """Decode the records at ``offsets``; the vehicle's samples and (corrupt, foreign, repeated) counts."""
-    parser = mavutil.mavlink.MAVLink(None)
+    parser = mavlink.MAVLink(None)
     data = log.data_map
     samples: list[Sample] = []
     vehicle: int | None = None
@@ -118,7 +110,7 @@ def _decode_records(log: Any, offsets: np.ndarray, mavutil: Any) -> tuple[list[S
         if vehicle is not None and msg.get_srcSystem() != vehicle:
             foreign += 1
             continue
-        samples.extend(samples_from_message(msg, mavutil.mavlink, latest))
+        samples.extend(samples_from_message(msg, latest))
         if hasattr(msg, "time_boot_ms"):
             latest = msg.time_boot_ms / 1000.0
     return samples, (corrupt, foreign, repeated)
@@ -129,12 +121,11 @@ def _decode(path: Path) -> tuple[list[Sample], list[str]]:
 
     LOCAL_POSITION_NED is decoded only when GLOBAL_POSITION_INT gives no position (it is not used otherwise).
     """
-    mavutil = _mavlink()
     log = mavutil.mavmmaplog(str(path))
     try:
-        samples, counts = _decode_records(log, _records(log, WANTED[:1] + WANTED[2:]), mavutil)
+        samples, counts = _decode_records(log, _records(log, WANTED[:1] + WANTED[2:]))
         if not any(s.kind == "global" for s in samples):
-            samples, counts = _decode_records(log, _records(log, WANTED), mavutil)
+            samples, counts = _decode_records(log, _records(log, WANTED))
     finally:
         log.close()
     corrupt, foreign, repeated = counts

@@ -156,9 +156,7 @@ def test_a_log_without_a_fix_or_without_attitude_is_refused(rows, tmp_path):
     never = f3.write_tlog(rows, tmp_path / "nofix.tlog", f3.LogFaults(no_fix_s=1e9))
     with pytest.raises(DemoFormatError, match="nofix.tlog: .*latitude = longitude = 0 throughout"):
         load_flights_3d(never)
-    os.environ.setdefault("MAVLINK20", "1")
-    from pymavlink.dialects.v20 import ardupilotmega as mav
-
+    from groundstation.mavlink.dialect import mavlink as mav
     from groundstation.mavlink.tlog import tlog_record
 
     link = mav.MAVLink(None, srcSystem=1, srcComponent=1)
