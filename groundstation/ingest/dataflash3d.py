@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from groundstation.ingest.demonstration import DemoFormatError
-from groundstation.ingest.logstreams import LogStreams, Sample, assemble_streams
+from groundstation.ingest.logstreams import LogStreams, Sample, assemble_streams, require_file
 
 WANTED = ("POS", "XKF1", "NKF1", "ATT", "EV", "ARM", "ORGN")
 EV_ARMED, EV_DISARMED = 10, 11
@@ -53,10 +53,7 @@ def read_dataflash3d(path: str | Path) -> LogStreams:
     from pymavlink import DFReader
 
     path = Path(path)
-    if not path.is_file():
-        raise DemoFormatError(path, None, "no such file")
-    if path.stat().st_size == 0:
-        raise DemoFormatError(path, None, "file is empty")
+    require_file(path)
     samples: list[Sample] = []
     try:
         log = DFReader.DFReader_binary(str(path), zero_time_base=True)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -160,6 +161,14 @@ class FlightLog:
             return "no flight found (no positions while armed)"
         parts = [f"flight {s.index}: {s.reason}" for s in self.skipped]
         return "nothing to learn: " + "; ".join(parts)
+
+
+def require_file(path: Path) -> None:
+    """:class:`DemoFormatError` unless ``path`` is a non-empty file."""
+    if not path.is_file():
+        raise DemoFormatError(path, None, "no such file")
+    if path.stat().st_size == 0:
+        raise DemoFormatError(path, None, "file is empty")
 
 
 def boot_numbers(t_file_order_s: np.ndarray, backstep_s: float = REBOOT_BACKSTEP_S) -> np.ndarray:

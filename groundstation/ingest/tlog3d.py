@@ -28,8 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from groundstation.ingest.demonstration import DemoFormatError
-from groundstation.ingest.logstreams import LogStreams, Sample, assemble_streams
+from groundstation.ingest.logstreams import LogStreams, Sample, assemble_streams, require_file
 from groundstation.mavlink.dialect import mavlink, mavutil
 from groundstation.mavlink.telemetry import is_vehicle_heartbeat
 from vehicle_sim.model.geodesy import e7_to_deg
@@ -145,10 +144,7 @@ def _decode(path: Path) -> tuple[list[Sample], list[str]]:
 def read_tlog3d(path: str | Path) -> LogStreams:
     """Read the 3-D streams of a telemetry log; :class:`DemoFormatError` when it has no usable poses."""
     path = Path(path)
-    if not path.is_file():
-        raise DemoFormatError(path, None, "no such file")
-    if path.stat().st_size == 0:
-        raise DemoFormatError(path, None, "file is empty")
+    require_file(path)
     samples, notes = _decode(path)
     return assemble_streams(str(path), samples, notes, "GLOBAL_POSITION_INT or LOCAL_POSITION_NED",
                             "ATTITUDE messages", "latitude = longitude = 0 throughout: never a GPS fix")

@@ -98,11 +98,6 @@ class Demonstration3D:
         """Number of samples (observations)."""
         return int(self.t_s.shape[0])
 
-    @property
-    def duration_s(self) -> float:
-        """Time from first to last sample, gaps included."""
-        return float(self.t_s[-1] - self.t_s[0]) if self.n else 0.0
-
 
 def segment_bounds(t_s: np.ndarray, max_gap_s: float) -> list[tuple[int, int]]:
     """``[(start, stop), ...]`` index ranges of ``t_s`` between gaps longer than ``max_gap_s``."""

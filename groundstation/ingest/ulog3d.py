@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from groundstation.ingest.demonstration import DemoFormatError
-from groundstation.ingest.logstreams import LogStreams, Sample, assemble_streams
+from groundstation.ingest.logstreams import LogStreams, Sample, assemble_streams, require_file
 from vehicle_sim.model.rotation import euler_from_quaternion
 
 TOPICS = ("vehicle_local_position", "vehicle_attitude", "vehicle_status", "home_position")
@@ -74,8 +74,7 @@ def read_ulog3d(path: str | Path) -> LogStreams:
     from pyulog import ULog
 
     path = Path(path)
-    if not path.is_file():
-        raise DemoFormatError(path, None, "no such file")
+    require_file(path)
     try:
         ulog = ULog(str(path), message_name_filter_list=list(TOPICS), disable_str_exceptions=True)
     except Exception as exc:  # noqa: BLE001 - pyulog raises bare Exceptions on malformed files

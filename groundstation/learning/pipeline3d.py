@@ -61,17 +61,15 @@ class Learn3DSettings:
     """Controller evaluation back end: auto, compiled or vm."""
 
     def __post_init__(self) -> None:
-        if self.alpha is not None and (not self.alpha > 0 or not math.isfinite(self.alpha)):
-            raise ValueError(f"alpha must be positive, got {self.alpha}")
-        if not self.eta > 0 or not math.isfinite(self.eta):
-            raise ValueError(f"eta must be positive, got {self.eta}")
-        if self.sweeps < 1:
-            raise ValueError(f"sweeps must be at least 1, got {self.sweeps}")
+        for name, value, floor in (("alpha", self.effective_alpha, 0.0), ("eta", self.eta, 0.0),
+                                   ("sweeps", self.sweeps, 0.0), ("locality_per_m", self.locality_per_m, -1e-300)):
+            if not (value > floor and math.isfinite(value)):
+                raise ValueError(f"{name} must be {'positive' if floor == 0 else 'non-negative'}, got {value}")
 
     @property
     def effective_alpha(self) -> float:
-        """``alpha``, or the controller's default when it is None."""
-        return self.alpha if self.alpha is not None else DEFAULT_ALPHA_3D[self.controller.name]
+        """The confidence used: ``alpha``, or the controller's default (:data:`DEFAULT_ALPHA_3D`) when None."""
+        return DEFAULT_ALPHA_3D[self.controller.name] if self.alpha is None else self.alpha
 
 
 @dataclass(frozen=True)

@@ -1,16 +1,11 @@
 """3-D subgoals a user can fly: the posterior mode merged, filtered and ordered.
 
-As for the planar learner (:mod:`groundstation.learning.subgoals`), at outdoor tolerances, after an optional step
-of its own (:func:`split_unreached`, off by default: a visit that turns away before reaching its subgoal gets one
-where it turned):
-
-1. partitions whose subgoals lie within ``merge_horizontal_m`` horizontally, ``merge_vertical_m`` vertically
-   and ``merge_yaw_rad`` in wrapped yaw of each other (transitively) are merged; the merged subgoal is the pose
-   of its best-supported member, so it stays an observed pose;
-2. merged subgoals explaining less than ``min_support`` of the observations are dropped;
-3. the flight is read in time order as runs of subgoal labels; runs shorter than ``min_visit_s`` are flicker;
-   the rest, consecutive repeats collapsed, are the visit ``sequence`` (the planar learner's rule, reused);
-4. subgoals are numbered in order of first visit.
+The planar learner's post-processing (:mod:`groundstation.learning.subgoals`: merge nearby subgoals, drop
+weakly supported ones, read the visit sequence, number by first visit), with 3-D tolerances: subgoals within
+``merge_horizontal_m`` horizontally and ``merge_vertical_m`` vertically (and ``merge_yaw_rad``; any heading by
+default) merge transitively, keeping the best-supported member's pose (an observed pose); the visit sequence
+is read by the planar learner's own function. :func:`split_unreached` is an optional first step (off by
+default, see docs/learning3d.md).
 """
 
 from __future__ import annotations

@@ -183,10 +183,7 @@ def hover_state(
 
 def linearize(x_eq: np.ndarray, u_eq: np.ndarray, p: Quad3DParams = DEFAULT_PARAMS) -> tuple[np.ndarray, np.ndarray]:
     """Jacobians ``(A 17x17, B 17x4)`` of :func:`dynamics_expr` at ``(x_eq, u_eq)``, by CasADi AD."""
-    x = ca.SX.sym("x", N_STATE)
-    u = ca.SX.sym("u", N_INPUT)
-    f = dynamics_expr(x, u, p)
-    jac = ca.Function("quad3d_jacobians", [x, u], [ca.jacobian(f, x), ca.jacobian(f, u)])
+    jac = dynamics_function(p).factory("quad3d_jacobians", ["x", "u"], ["jac:xdot:x", "jac:xdot:u"])
     a, b = jac(x_eq, u_eq)
     return np.asarray(a), np.asarray(b)
 

@@ -122,4 +122,4 @@ def test_a_csv_is_one_flight_with_no_home(tmp_path):
     np.testing.assert_allclose(demo.vel[5:-5, 0], 3.0, atol=1e-9)
     with pytest.raises(DemoFormatError, match="a CSV holds one flight; there is no flight 2"):
         load_flights_3d(path, flight=2)
-    assert math.isclose(demo.duration_s, 29.8, abs_tol=0.21)
+    assert math.isclose(demo.t_s[-1], 29.8, abs_tol=0.21)
