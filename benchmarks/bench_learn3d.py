@@ -162,6 +162,7 @@ def accuracy(tmp: Path, missions: int, settings=None) -> dict:
 
 
 def main() -> None:
+    """Run the parts asked for and print one JSON object."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--logs", type=int, default=100)
     parser.add_argument("--distinct", type=int, default=10)

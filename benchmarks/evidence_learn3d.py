@@ -94,6 +94,7 @@ def figure(out_dir: Path, settings: Learn3DSettings, name: str, seed: int = 1) -
 
 
 def main() -> None:
+    """Evaluate every variant (and draw the figures) and print one JSON object."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--missions", type=int, default=8)
     parser.add_argument("--figures", type=Path, default=None, help="directory for the two figures")

@@ -221,6 +221,10 @@ def lqr3d_functions(
     hover = ca.DM(qm.hover_input(params))
     # the LQR was designed heading north: work in the frame of the goal's heading (rotation about up)
     c, sn = ca.cos(g[3]), ca.sin(g[3])
+
+    def heading_frame(v: ca.SX) -> ca.SX:
+        return ca.vertcat(c * v[0] + sn * v[1], -sn * v[0] + c * v[1], v[2])
+
     x = ca.vertcat(s[0:3], a[0:3], ca.cos(s[3] / 2), 0, 0, ca.sin(s[3] / 2), ca.DM.zeros(3), hover)
     x_ref = ca.vertcat(g[0:3], ca.DM.zeros(3), ca.cos(g[3] / 2), 0, 0, ca.sin(g[3] / 2), ca.DM.zeros(3), hover)
     limit_h, limit_up, limit_down, turn = _limits(a, p)
@@ -230,10 +234,6 @@ def lqr3d_functions(
         err = qm.tangent_error_expr(x, x_ref)
         e_pos = -_saturated_direction(-err[0:3], limit_h / m_h, limit_up / m_v, limit_down / m_v, 1.0, p[9])
         e_vel = err[3:6]
-
-        def heading_frame(v: ca.SX) -> ca.SX:
-            return ca.vertcat(c * v[0] + sn * v[1], -sn * v[0] + c * v[1], v[2])
-
         e_att = ca.vertcat(err[6:8], ca.fmin(ca.fmax(err[8], -0.5), 0.5))
         err = ca.vertcat(heading_frame(e_pos), heading_frame(e_vel), e_att, err[9:])
         u = hover - ca.mtimes(k_mat, err)
