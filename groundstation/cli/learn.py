@@ -42,7 +42,7 @@ def configure(name: str, p: argparse.ArgumentParser) -> None:
 def run_learning(demo: Path, settings: LearnSettings, progress: Progress) -> LearnResult:
     """Learn from ``demo`` with these settings; bad files raise UsageError."""
     def on_sweep(sweep: int, partitions: int, log_post: float) -> None:
-        progress(f"sweep {sweep}/{settings.sweeps}: {partitions} partitions, log posterior {log_post:.1f}")
+        progress(f"sweep {sweep}/{settings.sweeps or 'auto'}: {partitions} partitions, log posterior {log_post:.1f}")
 
     try:
         return learn_file(demo, settings, progress=on_sweep)

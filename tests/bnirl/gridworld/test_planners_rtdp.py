@@ -1,4 +1,4 @@
-"""RTDP: exact where it must be, certified bounds, agreement with exact value iteration."""
+"""The paper's RTDP (section III-A): exact where it covers the grid, a lower bound elsewhere, growth."""
 
 from __future__ import annotations
 
@@ -7,106 +7,157 @@ import pytest
 
 from bnirl.gridworld.demos import random_demonstration
 from bnirl.gridworld.mdp import GridWorld
-from bnirl.gridworld.metrics import greedy_sets
-from bnirl.gridworld.planners.rewards import subgoal_rewards
-from bnirl.gridworld.planners.rtdp import Workspace, heuristic_params, rtdp, rtdp_subgoal_q
+from bnirl.gridworld.planners.rewards import linear_indicator_reward, subgoal_rewards
+from bnirl.gridworld.planners.rtdp import (
+    RTDPConfig,
+    rtdp,
+    rtdp_subgoal_q,
+    sample_outcome,
+    solve_sample_set,
+)
+from bnirl.gridworld.planners.sample_set import Workspace
 from bnirl.gridworld.planners.value_iteration import q_values, value_iteration
 
 
-def _exact(w: GridWorld, goals, c: float = 1.0, tol: float = 1e-9):
-    rewards = subgoal_rewards(goals, w.n_states, c)
-    vi = value_iteration(w.next_state, w.outcome_prob, w.gamma, rewards, tol=tol)
-    return rewards, vi.values
+def _snake(w: GridWorld) -> np.ndarray:
+    """A demonstration path through every cell, row by row, alternating direction."""
+    cells = [(x if y % 2 == 0 else w.width - 1 - x, y) for y in range(w.height) for x in range(w.width)]
+    return np.array([int(w.state(x, y)) for x, y in cells])
 
 
-@pytest.mark.parametrize("outside", ["estimate", "bound"])
-def test_without_noise_rtdp_values_are_the_closed_form(outside):
-    w = GridWorld(40, 30, p_success=1.0)
-    d = random_demonstration(w, np.random.default_rng(2))
-    g = int(d.states[-1])
-    res = rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, [g], [1.0], d.states, outside=outside,
-               tol=1e-9)
-    assert res.converged
-    closed = w.gamma ** w.chebyshev(res.states, g) / (1 - w.gamma)
-    assert np.max(np.abs(res.values - closed)) <= 1e-8
+def _initial_set(w: GridWorld, states: np.ndarray) -> set[int]:
+    return set(np.asarray(states).tolist()) | set(w.next_state[states].ravel().tolist())
 
 
-def test_sample_set_contains_the_demonstration_and_its_neighbours():
-    w = GridWorld(50, 50)
-    d = random_demonstration(w, np.random.default_rng(4))
-    res = rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, [int(d.states[5])], [1.0], d.states)
-    need = np.unique(np.concatenate([d.states, w.next_state[d.states].ravel()]))
-    assert np.isin(need, res.states).all()
-    assert res.states.size < w.n_states  # it does not solve the whole grid
+def test_a_demonstration_covering_the_grid_gives_exact_value_iteration():
+    w = GridWorld(7, 6)
+    demo = _snake(w)
+    goals = np.array([int(w.state(0, 0)), int(w.state(3, 2)), int(w.state(6, 5))])
+    rewards = subgoal_rewards(goals, w.n_states)
+    exact = value_iteration(w.next_state, w.outcome_prob, w.gamma, rewards, tol=1e-10)
+    everywhere = np.arange(w.n_states)
+    qe = q_values(w.next_state, w.outcome_prob, w.gamma, rewards, exact.values, everywhere)
+    qr, stats = rtdp_subgoal_q(w.next_state, w.outcome_prob, w.gamma, w.width, goals, demo,
+                               everywhere, config=RTDPConfig(tol=1e-9))
+    assert np.all(stats[:, 0] == w.n_states)  # the seed set is already the whole grid
+    assert np.all(stats[:, 1] == 1)  # so the first simulation adds nothing
+    assert np.max(np.abs(qr - qe)) <= 1e-8
 
 
-@pytest.mark.parametrize("goal_xy", [(12, 12), (0, 0), (24, 3)])
-def test_admissible_heuristic_is_a_super_solution(goal_xy):
-    w = GridWorld(25, 25)
-    g = int(w.state(*goal_xy))
-    scale, beta = heuristic_params(w.next_state, w.p_success, w.p_slip, w.gamma, [g], [1.0])
-    h = scale * beta ** w.chebyshev(np.arange(w.n_states), g)
-    _, v = _exact(w, [g])
-    assert np.all(h >= v[:, 0] - 1e-9)
-    # T h <= h: one Bellman backup cannot raise the heuristic (which is why h >= V*)
-    th = q_values(w.next_state, w.outcome_prob, w.gamma, subgoal_rewards([g], w.n_states),
-                  h[:, None], np.arange(w.n_states))[0].max(axis=1)
-    assert np.all(th <= h + 1e-9)
+def test_neighbours_of_every_other_row_cover_the_grid_too():
+    w = GridWorld(8, 7)
+    rows = [1, 4, 6]  # every cell is within one king move of these rows
+    demo = np.array([int(w.state(x if i % 2 == 0 else 7 - x, y))
+                     for i, y in enumerate(rows) for x in range(8)])
+    g = int(w.state(5, 4))
+    res = rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, [g], [2.0], demo,
+               config=RTDPConfig(tol=1e-9))
+    exact = value_iteration(w.next_state, w.outcome_prob, w.gamma,
+                            subgoal_rewards([g], w.n_states, 2.0), tol=1e-10)
+    assert res.converged and res.states.size == w.n_states
+    assert np.max(np.abs(res.values - exact.values[res.states, 0])) <= 1e-8
 
 
-def test_certified_bounds_contain_the_exact_values_and_solved_states_agree():
+def test_zero_outside_makes_sample_set_values_lower_bounds_of_v_star():
     w = GridWorld(30, 30)
-    d = random_demonstration(w, np.random.default_rng(7))
+    d = random_demonstration(w, np.random.default_rng(4))
     g = int(d.states[-1])
-    res = rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, [g], [1.0], d.states, bounds=True,
-               seed_radius=8)
-    _, v = _exact(w, [g])
-    exact = v[res.states, 0]
-    assert np.all(res.lower <= exact + 1e-9) and np.all(exact <= res.upper + 1e-9)
-    # the box around the subgoal is certified to a few thousandths of ~66
-    solved = res.solved(0.05)
-    assert g in solved and solved.size >= 9
-    idx = np.isin(res.states, solved)
-    assert np.max(np.abs(res.values[idx] - exact[idx])) <= 0.05
+    res = rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, [g], [1.0], d.states,
+               config=RTDPConfig(tol=1e-8))
+    exact = value_iteration(w.next_state, w.outcome_prob, w.gamma, subgoal_rewards([g], w.n_states),
+                            tol=1e-9).values[res.states, 0]
+    assert np.all(res.values <= exact + 1e-7)
+    assert np.any(res.values < exact - 1e-3)  # and below V* somewhere: 0 is not an estimate
+    # the warm-started rounds end at the fixed point of the final sample set
+    again = solve_sample_set(w.next_state, w.outcome_prob, w.gamma, w.width, [g], [1.0], res.states,
+                             tol=1e-9)
+    assert np.max(np.abs(again - res.values)) <= 2e-8
 
 
-def test_rtdp_q_agrees_with_exact_value_iteration_on_the_demonstration():
-    w = GridWorld(60, 45)
-    work = Workspace(w.n_states)
-    agree = []
-    for seed in range(4):
-        d = random_demonstration(w, np.random.default_rng(seed), n_subgoals=2)
-        goals = np.unique(d.states)
-        obs = d.observed_states
-        rewards, v = _exact(w, goals, tol=1e-7)
-        qe = q_values(w.next_state, w.outcome_prob, w.gamma, rewards, v, obs)
-        qr, stats = rtdp_subgoal_q(w.next_state, w.outcome_prob, w.gamma, w.width, goals, d.states,
-                                   obs, workspace=work)
-        assert np.all(stats[:, 0] < w.n_states)
-        a = qe.shape[2]
-        se = greedy_sets(qe.reshape(-1, a))
-        best = qr.reshape(-1, a).argmax(axis=1)
-        agree.append(se[np.arange(best.size), best].mean())
-        rel = np.abs(qr - qe) / np.abs(qe).max(axis=2, keepdims=True)
-        assert np.median(rel) < 1e-3
-    assert min(agree) >= 0.98
-    assert np.all(work.loc == -1) and np.all(work.reward == 0) and np.all(np.isnan(work.cache))
+def test_seed_set_is_the_demonstration_and_its_one_step_successors():
+    w = GridWorld(25, 25)
+    d = random_demonstration(w, np.random.default_rng(9))
+    res = rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, [int(d.states[-1])], [1.0],
+               d.states)
+    seed = _initial_set(w, d.states)
+    assert res.sizes[0] == len(seed)
+    assert set(res.states[: res.sizes[0]].tolist()) == seed  # kept in insertion order
 
 
-def test_whole_grid_sample_set_reproduces_value_iteration():
-    w = GridWorld(9, 8)
-    d = random_demonstration(w, np.random.default_rng(1))
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_reward_off_the_demonstration_pulls_every_simulation_out_of_the_seed_set(seed):
+    """The greedy simulation must leave the seed set: it heads for a rewarded cell beside the path.
+
+    Demonstration along row 3; reward at (4, 4), one step off it, so (4, 4) is in the seed set but
+    its neighbours on row 5 are not. Whatever demonstration state a simulation starts from, the
+    greedy policy walks to (4, 4) and rests there, so the first round must add row 5's cells.
+    """
+    w = GridWorld(9, 9)
+    demo = np.array([int(w.state(x, 3)) for x in range(9)])
+    r = int(w.state(4, 4))
+    res = rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, [r], [1.0], demo,
+               config=RTDPConfig(seed=seed))
+    seed_set = _initial_set(w, demo)
+    assert res.converged and res.rounds >= 2
+    assert res.sizes[0] == len(seed_set) and np.all(np.diff(res.sizes) > 0)
+    assert {int(w.state(x, 5)) for x in (3, 4, 5)} <= set(res.states.tolist())
+
+
+def test_simulations_are_seeded_and_candidates_independent_of_their_split():
+    w = GridWorld(40, 40)
+    d = random_demonstration(w, np.random.default_rng(12), n_subgoals=2)
     goals = np.unique(d.states)
     obs = d.observed_states
-    rewards, v = _exact(w, goals, tol=1e-9)
-    qe = q_values(w.next_state, w.outcome_prob, w.gamma, rewards, v, obs)
-    qr, stats = rtdp_subgoal_q(w.next_state, w.outcome_prob, w.gamma, w.width, goals, d.states, obs,
-                               tol=1e-9, seed_radius=8)
-    assert np.all(stats[:, 0] == w.n_states)
-    assert np.max(np.abs(qr - qe)) <= 1e-7
+    work = Workspace(w.n_states)
+    q1, s1 = rtdp_subgoal_q(w.next_state, w.outcome_prob, w.gamma, w.width, goals, d.states, obs,
+                            config=RTDPConfig(seed=5), workspace=work)
+    half = goals.size // 2
+    qa, sa = rtdp_subgoal_q(w.next_state, w.outcome_prob, w.gamma, w.width, goals[half:], d.states,
+                            obs, config=RTDPConfig(seed=5), workspace=work)
+    assert np.array_equal(q1[half:], qa) and np.array_equal(s1[half:], sa)
+    _, s2 = rtdp_subgoal_q(w.next_state, w.outcome_prob, w.gamma, w.width, goals, d.states, obs,
+                           config=RTDPConfig(seed=6), workspace=work)
+    assert not np.array_equal(s1, s2)  # another seed, other simulations
+    assert work.is_clean()
+    # the sample set grows beyond the seed set for most candidates
+    assert np.mean(s1[:, 1] > 1) > 0.5
 
 
-def test_rtdp_rejects_non_slip_models_and_bad_states():
+def test_outcome_sampling_follows_the_slip_model():
+    p, q = 0.7, 0.3 / 8
+    u = (np.arange(200_000) + 0.5) / 200_000  # evenly spread draws
+    for a in (0, 4, 8):
+        k = np.array([sample_outcome(a, x, p, q, 9) for x in u[::10]])
+        freq = np.bincount(k, minlength=9) / k.size
+        expect = np.full(9, q)
+        expect[a] = p
+        assert np.allclose(freq, expect, atol=2e-4)
+
+
+def test_linear_reward_with_negative_weights_runs_and_bounds_hold():
+    w = GridWorld(20, 20)
+    d = random_demonstration(w, np.random.default_rng(21))
+    feats = np.unique(d.states)
+    weights = np.random.default_rng(0).random(feats.size) - 0.3
+    res = rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, feats, weights, d.states,
+               d.observed_states)
+    assert res.converged and res.q.shape == (d.n_observations, 9)
+    rewards = linear_indicator_reward(feats, weights, w.n_states)
+    again = solve_sample_set(w.next_state, w.outcome_prob, w.gamma, w.width, feats, weights,
+                             res.states)
+    expect = q_values(w.next_state, w.outcome_prob, w.gamma, rewards,
+                      _on_grid(w, res.states, again), d.observed_states)[0]
+    assert np.max(np.abs(res.q - expect)) <= 1e-4
+
+
+def _on_grid(w: GridWorld, states: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """(S, 1) values with 0 off the sample set (the outside rule)."""
+    full = np.zeros((w.n_states, 1))
+    full[states, 0] = values
+    return full
+
+
+def test_bad_input():
     w = GridWorld(5, 5)
     m = np.full((9, 9), 1 / 9)
     m[0] = np.eye(9)[0]
@@ -114,23 +165,7 @@ def test_rtdp_rejects_non_slip_models_and_bad_states():
         rtdp(w.next_state, m, w.gamma, w.width, [0], [1.0], [3])
     with pytest.raises(ValueError):
         rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, [99], [1.0], [3])
-
-
-def test_linear_reward_over_many_states_agrees_with_exact_value_iteration():
-    """Abbeel's rewards: hundreds of weighted indicator states, mostly positive."""
-    from bnirl.gridworld.planners.rewards import linear_indicator_reward
-
-    w = GridWorld(70, 50)
-    d = random_demonstration(w, np.random.default_rng(21))
-    feats = np.unique(d.states)
-    rng = np.random.default_rng(0)
-    weights = rng.random(feats.size) - 0.2
-    rewards = linear_indicator_reward(feats, weights, w.n_states)
-    vi = value_iteration(w.next_state, w.outcome_prob, w.gamma, rewards, tol=1e-7)
-    obs = d.observed_states
-    qe = q_values(w.next_state, w.outcome_prob, w.gamma, rewards, vi.values, obs)[0]
-    res = rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, feats, weights, d.states, obs)
-    assert res.converged and res.states.size < w.n_states
-    se = greedy_sets(qe)
-    assert se[np.arange(obs.size), res.q.argmax(axis=1)].mean() >= 0.98
-    assert np.max(np.abs(res.q - qe) / np.abs(qe).max(axis=1, keepdims=True)) < 0.03
+    with pytest.raises(ValueError):
+        rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, [0], [1.0], [])
+    with pytest.raises(ValueError):
+        RTDPConfig(tol=0.0)
