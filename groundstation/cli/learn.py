@@ -1,14 +1,42 @@
-"""``gcs learn DEMO [--out MISSION] [--rrd FILE] [--json]``: subgoals from a demonstration, optionally as a
-mission file (carrying the learning settings, see :mod:`groundstation.mission.provenance`) and a recording."""
+"""``gcs learn DEMO... [--frame planar|3d] [--flight N] [--json | --jsonl] [--out MISSION] [--rrd FILE]``.
+
+Subgoals from demonstrations: a planar CSV (``t,y,z,theta``) or a planar vehicle's ``.tlog`` as before, and 3-D
+flight logs (``.tlog``, DataFlash ``.bin``, PX4 ``.ulg``) or 3-D CSVs (``t,x,y,z,yaw``: metres north, east, up
+of home, yaw radians from north toward east). ``DEMO`` may be several files and directories (every ``.csv``,
+``.tlog``, ``.bin``, ``.ulg`` directly in a directory). Without ``--frame`` each file's frame is chosen by
+:mod:`groundstation.ingest.frame` (a log whose horizontal motion does not stay on one line is 3-D).
+
+Output: ``--json`` one JSON object (one flight: one file and, for a log of several flights, ``--flight N``);
+``--jsonl`` one object per flight, one a line, for every flight of every file, in the order given (3-D objects:
+``frame, file, flight, observations, candidates, raw_partitions, home, subgoals [x, y, z, yaw, support, and
+lat, lon, alt_m when the log holds a home], sequence, timing_s``; planar lines are the planar ``--json`` object
+with ``frame: "planar"``, ``file``, ``flight: 1``). Without either, a table per flight. Files are learned in
+``--workers`` local processes (default: one per core, up to the number of files) or, with ``--scheduler
+tcp://HOST:PORT``, on that Dask cluster; each finished file is reported on stderr. A file that cannot be
+learned gives one line on stderr naming it and the reason; the batch goes on, and the exit status is then 2.
+``--out`` and ``--rrd`` take one flight. A mission (``--out``) is written from planar results.
+"""
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
 import json
+import math
+import os
+import sys
 from pathlib import Path
 
-from groundstation.cli.common import EXIT_OK, Progress, UsageError, add_viewer_options, maybe_view
+from groundstation.cli.common import (
+    EXIT_OK,
+    EXIT_USAGE,
+    Progress,
+    RuntimeFailure,
+    UsageError,
+    add_viewer_options,
+    maybe_view,
+    positive_int,
+)
 from groundstation.cli.options import (
     add_learn_options,
     add_mission_options,
@@ -18,6 +46,8 @@ from groundstation.cli.options import (
 )
 from groundstation.cli.report_text import format_learn_table
 from groundstation.ingest.demonstration import DemoFormatError
+from groundstation.ingest.frame import FRAMES, PLANAR
+from groundstation.learning.batch import FileOutcome, Learned, LearnJob, expand_inputs, learn_any, run_jobs
 from groundstation.learning.pipeline import LearnResult, LearnSettings, learn_file
 from groundstation.mission.files import MissionFileError, write_mission
 from groundstation.mission.items import Mission, subgoals_to_mission
@@ -28,15 +58,49 @@ from vehicle_sim.model.geodesy import DEFAULT_HOME, Home
 
 def configure(name: str, p: argparse.ArgumentParser) -> None:
     """Arguments of ``gcs learn``."""
-    p.add_argument("demo", type=Path, metavar="DEMO", help="demonstration CSV (t,y,z,theta[,vy,vz,omega])")
+    p.add_argument("demo", type=Path, nargs="+", metavar="DEMO",
+                   help="demonstration files or directories: planar CSV (t,y,z,theta[,vy,vz,omega]), 3-D CSV "
+                        "(t,x,y,z,yaw[,roll,pitch][,vx,vy,vz,yaw_rate]), .tlog, DataFlash .bin, PX4 .ulg")
+    p.add_argument("--frame", choices=FRAMES, default=None,
+                   help="learn in the planar (east, up, roll) or 3-D (north, east, up, yaw) frame (default: per "
+                        "file; a log whose horizontal motion does not stay on one line is 3-D)")
+    p.add_argument("--flight", type=positive_int, default=None, metavar="N",
+                   help="learn only flight N (1-based, flights split by arming) of each log (default: every flight)")
     p.add_argument("--out", type=Path, metavar="MISSION",
                    help="write the mission: QGC WPL 110 (.waypoints, .txt) or QGroundControl .plan")
     p.add_argument("--rrd", type=Path, metavar="FILE", help="write a Rerun recording of the result")
     add_viewer_options(p)
-    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    out = p.add_mutually_exclusive_group()
+    out.add_argument("--json", action="store_true", help="print one JSON object on stdout (one flight)")
+    out.add_argument("--jsonl", action="store_true", help="print one JSON object per flight, one a line")
+    p.add_argument("--workers", type=positive_int, default=None, metavar="N",
+                   help="local processes for several files (default: one per core, at most one per file)")
+    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                   help="run the files on this Dask (dask.distributed) scheduler instead of local processes")
     add_learn_options(p)
+    p.set_defaults(rate=None)  # planar: 20 Hz, 3-D: 5 Hz (learn3d_settings)
     add_mission_options(p, offline=True)
     p.set_defaults(func=run)
+
+
+def planar_settings(args: argparse.Namespace) -> LearnSettings:
+    """The planar LearnSettings of the options (``--rate`` defaulting to the planar rate)."""
+    from groundstation.learning.pipeline import DEFAULT_RATE_HZ
+
+    return learn_settings(argparse.Namespace(**{**vars(args), "rate": args.rate or DEFAULT_RATE_HZ}))
+
+
+def learn3d_settings(args: argparse.Namespace):
+    """The Learn3DSettings of the options (``--sweeps``, ``--rate`` default to the 3-D learner's)."""
+    from groundstation.ingest.flights3d import Ingest3DSettings
+    from groundstation.learning.controller3d import Controller3DSpec
+    from groundstation.learning.pipeline3d import DEFAULT_SWEEPS_3D, Learn3DSettings
+    from groundstation.learning.subgoals3d import RAW_3D, Subgoal3DSettings
+
+    ingest = Ingest3DSettings() if args.rate is None else Ingest3DSettings(rate_hz=args.rate)
+    return Learn3DSettings(alpha=args.alpha, eta=args.eta, sweeps=args.sweeps or DEFAULT_SWEEPS_3D, seed=args.seed,
+                           controller=Controller3DSpec(name=args.controller), ingest=ingest, backend=args.backend,
+                           merge=not args.raw, subgoals=RAW_3D if args.raw else Subgoal3DSettings())
 
 
 def run_learning(demo: Path, settings: LearnSettings, progress: Progress) -> LearnResult:
@@ -63,10 +127,104 @@ def build_mission(learned: LearnResult, args: argparse.Namespace, home: Home, li
     return dataclasses.replace(mission, provenance=provenance_record(settings, learned.demo.source))
 
 
+def format_3d_table(result) -> str:
+    """Human-readable summary of one 3-D flight's result."""
+    demo = result.demo
+    lines = [f"{demo.source} flight {demo.flight}: {demo.n} observations at {demo.rate_hz:g} Hz, "
+             f"{result.candidates.g} candidate subgoals, {len(result.subgoals)} subgoals learned "
+             f"in {result.timing_s['total']:.3f} s (3-D, metres north/east/up of home)",
+             "   #    north    east      up  yaw [deg]  support"]
+    for k, s in enumerate(result.subgoals):
+        where = f"  {s.lat_deg:.7f}, {s.lon_deg:.7f}" if s.lat_deg is not None else ""
+        lines.append(f"  {k:2d}  {s.north_m:7.1f} {s.east_m:7.1f} {s.up_m:7.1f}  {math.degrees(s.yaw_rad):9.0f}"
+                     f"  {s.support:7.1%}{where}")
+    lines.append(f"visit sequence: {' -> '.join(str(k) for k in result.sequence) or '(none)'}")
+    return "\n".join(lines)
+
+
 def run(args: argparse.Namespace) -> int:
-    """``gcs learn``."""
-    settings = learn_settings(args)
-    result = run_learning(args.demo, settings, Progress(enabled=True))
+    """``gcs learn``: one file in this process (with --out, --rrd), or a batch of jobs (module docstring)."""
+    files, refused = expand_inputs(args.demo)
+    several = len(args.demo) > 1 or any(p.is_dir() for p in args.demo)
+    if several and (args.json or args.out is not None or args.rrd is not None):
+        raise UsageError("--json, --out and --rrd take one file; use --jsonl for several")
+    if several or args.jsonl or args.scheduler is not None:
+        return run_batch(args, files, refused)
+    if refused:
+        raise UsageError(refused[0])
+    return run_one(args, files[0])
+
+
+def job_of(args: argparse.Namespace, path: Path) -> LearnJob:
+    """The LearnJob of one file under the command's options."""
+    return LearnJob(str(path), frame=args.frame, flight=args.flight, planar=planar_settings(args),
+                    learn3d=learn3d_settings(args))
+
+
+def run_batch(args: argparse.Namespace, files: list[Path], refused: list[str]) -> int:
+    """Every flight of every file as JSON lines (or tables), progress and refusals on stderr; exit 2 if any
+    file was refused."""
+    for line in refused:
+        print(f"gcs: error: {line}", file=sys.stderr, flush=True)
+    jobs = [job_of(args, f) for f in files]
+    workers = args.workers or max(1, min(len(jobs), os.cpu_count() or 1))
+    count = {"done": 0}
+    pending: dict[int, FileOutcome] = {}
+
+    def on_done(index: int, outcome: FileOutcome) -> None:
+        count["done"] += 1
+        status = outcome.refusal and "refused" or f"{len(outcome.lines)} flight(s), {outcome.observations} observations"
+        print(f"learn: [{count['done']}/{len(jobs)}] {outcome.path}: {status} ({outcome.wall_s:.1f} s)",
+              file=sys.stderr, flush=True)
+        pending[index] = outcome
+        while count.setdefault("printed", 0) in pending:  # stdout in the order given, as soon as it can be
+            emit(args, pending.pop(count["printed"]))
+            count["printed"] += 1
+
+    try:
+        outcomes = run_jobs(jobs, workers=workers, scheduler=args.scheduler, on_done=on_done)
+    except OSError as exc:
+        raise RuntimeFailure(str(exc)) from None
+    bad = len(refused) + sum(o.refusal is not None for o in outcomes)
+    if bad:
+        print(f"learn: {bad} of {len(refused) + len(jobs)} file(s) refused", file=sys.stderr, flush=True)
+    return EXIT_USAGE if bad else EXIT_OK
+
+
+def emit(args: argparse.Namespace, outcome: FileOutcome) -> None:
+    """One file's flights on stdout (JSON lines, or a short table each), or its refusal on stderr."""
+    if outcome.refusal is not None:
+        print(f"gcs: error: {outcome.refusal}", file=sys.stderr, flush=True)
+        return
+    for line in outcome.lines:
+        if args.jsonl:
+            print(json.dumps(line), flush=True)
+        else:
+            subgoals = " ".join(f"({s['x']:.1f}, {s['y']:.1f}, {s['z']:.1f})" if "x" in s else
+                                f"({s['y']:.2f}, {s['z']:.2f})" for s in line["subgoals"])
+            print(f"{line['file']} flight {line['flight']} [{line['frame']}]: {len(line['subgoals'])} subgoals "
+                  f"{subgoals}; visits {' -> '.join(map(str, line['sequence'])) or '(none)'}")
+
+
+def run_one(args: argparse.Namespace, path: Path) -> int:
+    """One file learned in this process; one flight (or a table per flight) with the mission and recording."""
+    job = job_of(args, path)
+    progress = Progress(enabled=True)
+
+    def on_sweep(sweep: int, partitions: int, log_post: float) -> None:
+        progress(f"sweep {sweep}: {partitions} partitions, log posterior {log_post:.1f}")
+
+    try:
+        learned = learn_any(job, progress=on_sweep)
+    except DemoFormatError as exc:
+        raise UsageError(str(exc)) from exc
+    if learned.frame == PLANAR:
+        return finish_planar(args, learned.results[0], job.planar)
+    return finish_3d(args, learned)
+
+
+def finish_planar(args: argparse.Namespace, result: LearnResult, settings: LearnSettings) -> int:
+    """The planar result as before: JSON or table, the mission and the recording."""
     out: dict = result.as_json()
     if args.out is not None:
         mission = build_mission(result, args, args.home or DEFAULT_HOME, offline_limits(args), settings)
@@ -86,6 +244,31 @@ def run(args: argparse.Namespace) -> int:
         print(format_learn_table(result))
         if args.out is not None:
             print(f"mission: {args.out} ({out['mission']['items']} items)")
+        if args.rrd is not None:
+            print(f"recording: {args.rrd}")
+    maybe_view(args, args.rrd)
+    return EXIT_OK
+
+
+def finish_3d(args: argparse.Namespace, learned: Learned) -> int:
+    """3-D results: one JSON object (one flight) or a table per flight, and the recording of one flight."""
+    results = learned.results
+    if (args.json or args.rrd is not None) and len(results) > 1:
+        raise UsageError(f"{results[0].demo.source}: {len(results)} flights; --json and --rrd take one "
+                         "(--flight N), --jsonl gives them all")
+    if args.out is not None:
+        raise UsageError(f"{results[0].demo.source}: --out writes missions of planar results only "
+                         "(3-D mission encoding is not part of gcs learn yet)")
+    out = results[0].as_json()
+    if args.rrd is not None:
+        from groundstation.review.learn3d import write_learn3d_recording  # rerun is slow to import
+
+        write_learn3d_recording(args.rrd, results[0])
+        out["rrd"] = str(args.rrd)
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print("\n".join(format_3d_table(r) for r in results))
         if args.rrd is not None:
             print(f"recording: {args.rrd}")
     maybe_view(args, args.rrd)

@@ -86,16 +86,27 @@ def load_flights_3d(
     Raises :class:`DemoFormatError`, one line naming the file and the reason, when nothing can be learned.
     """
     path = Path(path)
-    resample = {"rate_hz": settings.rate_hz, "smooth_window_s": settings.smooth_window_s,
-                "max_gap_s": settings.max_gap_s, "min_segment_s": settings.min_segment_s}
     kind = log_kind(path)
     if kind == "csv":
         from groundstation.ingest.csv3d import read_csv3d
 
         if flight not in (None, 1):
             raise DemoFormatError(path, None, f"a CSV holds one flight; there is no flight {flight}")
-        return [resample_track(read_csv3d(path), flight=1, **resample)]
-    log = split_flights(read_log_streams(path, kind), settings.flights)
+        return [resample_track(read_csv3d(path), flight=1, **_resample_options(settings))]
+    return flights_from_streams(path, read_log_streams(path, kind), settings, flight)
+
+
+def _resample_options(settings: Ingest3DSettings) -> dict[str, float]:
+    return {"rate_hz": settings.rate_hz, "smooth_window_s": settings.smooth_window_s,
+            "max_gap_s": settings.max_gap_s, "min_segment_s": settings.min_segment_s}
+
+
+def flights_from_streams(
+    path: Path, streams: LogStreams, settings: Ingest3DSettings = Ingest3DSettings(), flight: int | None = None
+) -> list[Demonstration3D]:
+    """:func:`load_flights_3d` of a log whose streams are already read (the frame choice reads them first)."""
+    resample = _resample_options(settings)
+    log = split_flights(streams, settings.flights)
     chosen = [f for f in log.flights if flight is None or f.index == flight]
     if not chosen:
         if flight is not None:

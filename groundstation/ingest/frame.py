@@ -1,0 +1,109 @@
+"""Which learner a demonstration file is for: ``"planar"`` (east, up, roll) or ``"3d"`` (north, east, up, yaw).
+
+Without a choice (``gcs learn`` without ``--frame``):
+
+* a CSV is planar when its header names ``theta`` (``t,y,z,theta``, the planar format, learned exactly as
+  before), else 3-D (``t,x,y,z,yaw``);
+* a DataFlash ``.bin`` or a PX4 ``.ulg`` is 3-D (the planar learner reads only CSV and ``.tlog``);
+* a ``.tlog`` is 3-D when its horizontal track does not stay on one line: the cross-track spread of all its
+  positions (the smaller singular value of the centred north/east track, as an RMS) is more than
+  :data:`LINE_RATIO` of the along-track spread. A planar vehicle's log (north always 0) stays on its line and
+  is learned planar, as before. A ``.tlog`` the 3-D reader cannot read (no position messages it knows, e.g.
+  a motion-capture ``ATT_POS_MOCAP`` recording) is left to the planar reader, as before.
+
+The streams read for the decision are kept in the :class:`FrameChoice`, so a 3-D log is read once.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from groundstation.ingest.demonstration import DemoFormatError
+from groundstation.ingest.flights3d import log_kind, read_log_streams
+from groundstation.ingest.logstreams import GLOBAL, LogStreams
+from vehicle_sim.model.geodesy import Home, offsets_from_home_m
+
+PLANAR = "planar"
+FRAME_3D = "3d"
+FRAMES = (PLANAR, FRAME_3D)
+LINE_RATIO = 0.05
+"""Cross-track over along-track RMS spread under which a horizontal track "stays on one line"."""
+KIND_NAMES = {"dataflash": "a DataFlash log", "ulog": "a PX4 ULog"}
+
+
+@dataclass(frozen=True)
+class FrameChoice:
+    """The learner chosen for one file, its format, and the 3-D streams when they were read to decide."""
+
+    frame: str
+    kind: str
+    streams: LogStreams | None = None
+    refusal_3d: DemoFormatError | None = None
+    """Why the 3-D reader could not read a ``.tlog`` left to the planar one (reported if that fails too)."""
+
+
+def horizontal_spread_m(north_east_m: np.ndarray) -> tuple[float, float]:
+    """RMS spread of a horizontal track along its principal axis and across it (metres)."""
+    ne = north_east_m[np.all(np.isfinite(north_east_m), axis=1)]
+    if ne.shape[0] < 2:
+        return 0.0, 0.0
+    sv = np.linalg.svd(ne - ne.mean(axis=0), compute_uv=False) / math.sqrt(ne.shape[0])
+    return float(sv[0]), float(sv[1])
+
+
+def stays_on_a_line(north_east_m: np.ndarray, ratio: float = LINE_RATIO) -> bool:
+    """True when the horizontal track's cross-track spread is at most ``ratio`` of its along-track spread."""
+    along, across = horizontal_spread_m(north_east_m)
+    return across <= ratio * along
+
+
+def streams_north_east_m(streams: LogStreams) -> np.ndarray:
+    """(M, 2) north, east metres of every position sample of a log (global ones about the first)."""
+    v = streams.position.values
+    if v.shape[0] == 0:
+        return np.empty((0, 2))
+    if streams.position_frame != GLOBAL:
+        return v[:, :2]
+    north, east = offsets_from_home_m(v[:, 0], v[:, 1], Home(float(v[0, 0]), float(v[0, 1]), float(v[0, 2])))
+    return np.column_stack([north, east])
+
+
+def csv_is_planar(path: Path) -> bool:
+    """True when a CSV's header names ``theta`` (the planar ``t,y,z,theta`` format)."""
+    try:
+        with open(path, encoding="utf-8", errors="replace") as f:
+            for line in f:
+                text = line.strip()
+                if text and not text.startswith("#"):
+                    return "theta" in (c.strip().lower() for c in text.split(","))
+    except OSError as exc:
+        raise DemoFormatError(path, None, f"cannot read file: {exc.strerror or exc}") from exc
+    return True  # empty: the planar reader says so, as before
+
+
+def choose_frame(path: str | Path, requested: str | None = None) -> FrameChoice:
+    """The learner for ``path``: ``requested`` if given (checked against the format), else the module's rule."""
+    path = Path(path)
+    kind = log_kind(path)
+    if requested is not None and requested not in FRAMES:
+        raise ValueError(f"frame must be one of {FRAMES}, got {requested!r}")
+    if kind in KIND_NAMES:
+        if requested == PLANAR:
+            raise DemoFormatError(path, None, f"{KIND_NAMES[kind]} is learned in 3-D only "
+                                  "(--frame planar reads a planar CSV t,y,z,theta or a .tlog)")
+        return FrameChoice(FRAME_3D, kind)
+    if requested is not None:
+        return FrameChoice(requested, kind)
+    if kind == "csv":
+        return FrameChoice(PLANAR if csv_is_planar(path) else FRAME_3D, kind)
+    try:
+        streams = read_log_streams(path, kind)
+    except DemoFormatError as exc:
+        return FrameChoice(PLANAR, kind, refusal_3d=exc)
+    if stays_on_a_line(streams_north_east_m(streams)):
+        return FrameChoice(PLANAR, kind)
+    return FrameChoice(FRAME_3D, kind, streams)

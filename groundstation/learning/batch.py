@@ -1,0 +1,184 @@
+"""Learning from many demonstration files at once: one job per file, run here, on local processes or on a Dask
+cluster, one JSON object per flight.
+
+* :func:`expand_inputs` turns the files and directories given into the files to learn (a directory gives every
+  ``.csv``, ``.tlog``, ``.bin`` and ``.ulg`` directly in it, sorted) and the ones refused up front;
+* :func:`learn_any` learns one file in the frame :func:`~groundstation.ingest.frame.choose_frame` picks
+  (planar: :func:`~groundstation.learning.pipeline.learn_file`, unchanged; 3-D:
+  :mod:`~groundstation.learning.pipeline3d`), every flight or one;
+* :func:`learn_job` is the same as a plain picklable function of a :class:`LearnJob` returning a
+  :class:`FileOutcome` (the JSON lines, or the file's one-line refusal): what a worker process or a Dask
+  worker runs;
+* :func:`run_jobs` runs jobs serially, on a local process pool or on the Dask scheduler at an address, calls
+  back as each file is done, and returns the outcomes in the order of the jobs (so a batch's output does not
+  depend on how it was run).
+
+A file is one job (its flights are learned one after the other by that job): a log is read once.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+
+from groundstation.ingest.demonstration import DemoFormatError
+from groundstation.ingest.flights3d import flights_from_streams
+from groundstation.ingest.frame import PLANAR, choose_frame
+from groundstation.learning.pipeline import LearnResult, LearnSettings, learn_file
+from groundstation.learning.pipeline3d import Learn3DSettings, Result3D, learn_3d, learn_file_3d
+
+LOG_SUFFIXES = (".csv", ".tlog", ".bin", ".ulg")
+"""Files a directory given to ``gcs learn`` contributes."""
+
+ProgressFn = Callable[[int, int, float], None]
+
+
+@dataclass(frozen=True)
+class LearnJob:
+    """One file to learn, with everything that determines the result (picklable, sent to workers as is)."""
+
+    path: str
+    frame: str | None = None
+    """``"planar"``, ``"3d"`` or None (chosen per file, :mod:`groundstation.ingest.frame`)."""
+    flight: int | None = None
+    """1-based flight to learn, None for every flight."""
+    planar: LearnSettings = field(default_factory=LearnSettings)
+    learn3d: Learn3DSettings = field(default_factory=Learn3DSettings)
+
+
+@dataclass(frozen=True)
+class FileOutcome:
+    """What one job gave: one JSON object per flight learned, or the file's one-line refusal."""
+
+    path: str
+    lines: tuple[dict, ...] = ()
+    refusal: str | None = None
+    wall_s: float = 0.0
+
+    @property
+    def observations(self) -> int:
+        """Observations learned from, over the file's flights."""
+        return sum(int(line["observations"]) for line in self.lines)
+
+
+@dataclass(frozen=True)
+class Learned:
+    """The results of one file in-process (for ``--rrd`` and ``--out``, which need more than the JSON)."""
+
+    frame: str
+    results: tuple[LearnResult | Result3D, ...]
+
+
+def expand_inputs(paths: Iterable[str | Path]) -> tuple[list[Path], list[str]]:
+    """Files to learn from the files and directories given, and one-line refusals for those that give none."""
+    files: list[Path] = []
+    refused: list[str] = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            found = sorted(f for f in p.iterdir() if f.is_file() and f.suffix.lower() in LOG_SUFFIXES)
+            if not found:
+                refused.append(f"{p}: no {', '.join(LOG_SUFFIXES)} files in this directory")
+            files += found
+        elif p.is_file():
+            files.append(p)
+        else:
+            refused.append(f"{p}: no such file or directory")
+    return files, refused
+
+
+def result_line(frame: str, path: str | Path, result: LearnResult | Result3D) -> dict:
+    """The ``--jsonl`` object of one flight: the result's ``--json`` object, naming ``frame``, ``file``,
+    ``flight`` (a planar demonstration is flight 1 of its file)."""
+    if frame == PLANAR:
+        return {"frame": PLANAR, "file": str(path), "flight": 1, **result.as_json()}
+    return result.as_json()
+
+
+def learn_any(job: LearnJob, progress: ProgressFn | None = None) -> Learned:
+    """Learn one file in its frame (module docstring); :class:`DemoFormatError` when it cannot be learned."""
+    path = Path(job.path)
+    t0 = time.perf_counter()
+    choice = choose_frame(path, job.frame)
+    if choice.frame == PLANAR:
+        if job.flight not in (None, 1):
+            raise DemoFormatError(path, None, f"a planar demonstration is one flight; there is no flight {job.flight}")
+        try:
+            return Learned(PLANAR, (learn_file(path, job.planar, progress=progress),))
+        except DemoFormatError:
+            if choice.refusal_3d is not None:  # the 3-D reader's reason says more about a flight log
+                raise choice.refusal_3d from None
+            raise
+    if choice.streams is None:
+        return Learned(choice.frame, tuple(learn_file_3d(path, job.learn3d, flight=job.flight, progress=progress)))
+    demos = flights_from_streams(path, choice.streams, job.learn3d.ingest, job.flight)
+    ingest_s = (time.perf_counter() - t0) / len(demos)
+    return Learned(choice.frame, tuple(learn_3d(d, job.learn3d, progress=progress, ingest_s=ingest_s)
+                                       for d in demos))
+
+
+def learn_job(job: LearnJob) -> FileOutcome:
+    """:func:`learn_any` as JSON lines, a refusal caught as the outcome's one line (what workers run)."""
+    t0 = time.perf_counter()
+    try:
+        learned = learn_any(job)
+    except DemoFormatError as exc:
+        return FileOutcome(job.path, refusal=str(exc), wall_s=time.perf_counter() - t0)
+    lines = tuple(result_line(learned.frame, job.path, r) for r in learned.results)
+    return FileOutcome(job.path, lines=lines, wall_s=time.perf_counter() - t0)
+
+
+def _single_threaded_worker() -> None:
+    """Pool initialiser: one OpenMP thread per worker process (the workers already use the cores)."""
+    os.environ["OMP_NUM_THREADS"] = "1"
+
+
+DoneFn = Callable[[int, FileOutcome], None]
+
+
+def run_jobs(jobs: Sequence[LearnJob], workers: int = 1, scheduler: str | None = None,
+             on_done: DoneFn | None = None) -> list[FileOutcome]:
+    """Run ``jobs`` (serially, on ``workers`` local processes, or on the Dask scheduler at ``scheduler``),
+    calling ``on_done(index, outcome)`` as each finishes; the outcomes in the order of ``jobs``.
+
+    A scheduler that cannot be reached raises :class:`OSError` (``gcs learn``: exit 1)."""
+    done: dict[int, FileOutcome] = {}
+
+    def finish(index: int, outcome: FileOutcome) -> None:
+        done[index] = outcome
+        if on_done is not None:
+            on_done(index, outcome)
+
+    if scheduler is not None:
+        _run_on_dask(jobs, scheduler, finish)
+    elif workers <= 1 or len(jobs) <= 1:
+        for k, job in enumerate(jobs):
+            finish(k, learn_job(job))
+    else:
+        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=get_context("spawn"),
+                                 initializer=_single_threaded_worker) as pool:
+            futures = {pool.submit(learn_job, job): k for k, job in enumerate(jobs)}
+            for fut in as_completed(futures):
+                finish(futures[fut], fut.result())
+    return [done[k] for k in range(len(jobs))]
+
+
+def _run_on_dask(jobs: Sequence[LearnJob], address: str, finish: Callable[[int, FileOutcome], None],
+                 timeout_s: float = 10.0) -> None:
+    """The jobs as tasks on a ``dask.distributed`` cluster (each job one task; ``pure=False``: always run)."""
+    from distributed import Client
+    from distributed import as_completed as dask_completed
+
+    try:
+        client = Client(address, timeout=timeout_s)
+    except (OSError, TimeoutError) as exc:
+        raise OSError(f"cannot reach the Dask scheduler at {address}: {exc}") from exc
+    with client:
+        futures = client.map(learn_job, list(jobs), pure=False)
+        index = {fut.key: k for k, fut in enumerate(futures)}
+        for fut in dask_completed(futures):
+            finish(index[fut.key], fut.result())
