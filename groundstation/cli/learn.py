@@ -78,27 +78,28 @@ def configure(name: str, p: argparse.ArgumentParser) -> None:
     p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                    help="run the files on this Dask (dask.distributed) scheduler instead of local processes")
     add_learn_options(p)
-    p.set_defaults(rate=None)  # planar: 20 Hz, 3-D: 5 Hz (learn3d_settings)
+    p.set_defaults(rate=None, eta=None)  # each frame's own defaults (planar_settings, learn3d_settings)
     add_mission_options(p, offline=True)
     p.set_defaults(func=run)
 
 
 def planar_settings(args: argparse.Namespace) -> LearnSettings:
-    """The planar LearnSettings of the options (``--rate`` defaulting to the planar rate)."""
-    from groundstation.learning.pipeline import DEFAULT_RATE_HZ
+    """The planar LearnSettings of the options (``--rate``, ``--eta`` defaulting to the planar learner's)."""
+    from groundstation.learning.pipeline import DEFAULT_ETA, DEFAULT_RATE_HZ
 
-    return learn_settings(argparse.Namespace(**{**vars(args), "rate": args.rate or DEFAULT_RATE_HZ}))
+    return learn_settings(argparse.Namespace(**{**vars(args), "rate": args.rate or DEFAULT_RATE_HZ,
+                                                "eta": args.eta or DEFAULT_ETA}))
 
 
 def learn3d_settings(args: argparse.Namespace):
-    """The Learn3DSettings of the options (``--sweeps``, ``--rate`` default to the 3-D learner's)."""
+    """The Learn3DSettings of the options (``--sweeps``, ``--rate``, ``--eta`` default to the 3-D learner's)."""
     from groundstation.ingest.flights3d import Ingest3DSettings
     from groundstation.learning.controller3d import Controller3DSpec
-    from groundstation.learning.pipeline3d import DEFAULT_SWEEPS_3D, Learn3DSettings
+    from groundstation.learning.pipeline3d import DEFAULT_ETA_3D, DEFAULT_SWEEPS_3D, Learn3DSettings
     from groundstation.learning.subgoals3d import RAW_3D, Subgoal3DSettings
 
     ingest = Ingest3DSettings() if args.rate is None else Ingest3DSettings(rate_hz=args.rate)
-    return Learn3DSettings(alpha=args.alpha, eta=args.eta, sweeps=args.sweeps or DEFAULT_SWEEPS_3D, seed=args.seed,
+    return Learn3DSettings(alpha=args.alpha, eta=args.eta or DEFAULT_ETA_3D, sweeps=args.sweeps or DEFAULT_SWEEPS_3D, seed=args.seed,
                            controller=Controller3DSpec(name=args.controller), ingest=ingest, backend=args.backend,
                            merge=not args.raw, subgoals=RAW_3D if args.raw else Subgoal3DSettings())
 

@@ -1,5 +1,11 @@
-"""``gcs review TLOG --rrd FILE [--demo DEMO]``: a telemetry log (ours or another ground station's) as a Rerun
-recording; with --demo, the demonstration re-learned with the settings the flown mission was learned with."""
+"""``gcs review LOG --rrd FILE [--demo DEMO]``: a telemetry log (ours or another ground station's) as a Rerun
+recording; with --demo, the demonstration re-learned with the settings the flown mission was learned with.
+
+A 3-D log (a ``.tlog`` whose horizontal track leaves its line, a DataFlash ``.bin``, a PX4 ``.ulg``; see
+:mod:`groundstation.ingest.frame`, ``--frame`` to choose) is shown in 3-D instead: every flight of it learned
+with the default 3-D settings, its path coloured by subgoal, the subgoals labelled, the vehicle's pose over
+time and the home (:mod:`groundstation.review.learn3d`). ``--json`` then prints ``frame: "3d"``, ``file``,
+``rrd`` and ``flights``: the ``gcs learn --jsonl`` object of each flight."""
 
 from __future__ import annotations
 
@@ -13,7 +19,9 @@ from groundstation.review.flight import review_tlog
 
 def configure(name: str, p: argparse.ArgumentParser) -> None:
     """Arguments of ``gcs review``."""
-    p.add_argument("tlog", type=Path, metavar="TLOG")
+    p.add_argument("tlog", type=Path, metavar="LOG", help="telemetry log (.tlog), or a 3-D .bin / .ulg")
+    p.add_argument("--frame", choices=("planar", "3d"), default=None,
+                   help="show the log in the planar or the 3-D view (default: by the log's horizontal motion)")
     p.add_argument("--rrd", type=Path, metavar="FILE", required=True, help="recording to write")
     p.add_argument("--demo", type=Path, metavar="DEMO", help="also show this demonstration and its subgoals")
     add_viewer_options(p)
@@ -25,11 +33,42 @@ def run(args: argparse.Namespace) -> int:
     """``gcs review``."""
     if not args.tlog.is_file():
         raise UsageError(f"{args.tlog}: no such telemetry log")
+    from groundstation.ingest.demonstration import DemoFormatError
+    from groundstation.ingest.frame import PLANAR, choose_frame
+
+    try:
+        frame = choose_frame(args.tlog, args.frame).frame
+    except DemoFormatError as exc:
+        raise UsageError(str(exc)) from None
+    if frame != PLANAR:
+        return run_3d(args)
     summary = review_tlog(args.tlog, args.rrd, demo_path=args.demo)
     if args.json:
         print(json.dumps(summary))
     else:
         print(f"{args.tlog}: {summary['positions']} positions, {summary['attitudes']} attitudes, "
               f"{summary['events']} events, mission of {summary['mission_items']} items -> {args.rrd}")
+    maybe_view(args, args.rrd)
+    return EXIT_OK
+
+
+def run_3d(args: argparse.Namespace) -> int:
+    """``gcs review`` of a 3-D log: its flights learned and drawn in 3-D."""
+    from groundstation.ingest.demonstration import DemoFormatError
+    from groundstation.learning.batch import LearnJob, learn_any
+    from groundstation.review.learn3d import write_review3d_recording
+
+    if args.demo is not None:
+        raise UsageError(f"{args.tlog}: --demo is for planar flights (a 3-D log is learned from itself)")
+    try:
+        learned = learn_any(LearnJob(str(args.tlog), frame="3d"))
+    except DemoFormatError as exc:
+        raise UsageError(str(exc)) from None
+    summary = write_review3d_recording(args.rrd, learned.results, str(args.tlog))
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"{args.tlog}: {len(learned.results)} flight(s) in 3-D, "
+              f"{sum(len(r.subgoals) for r in learned.results)} subgoals learned -> {args.rrd}")
     maybe_view(args, args.rrd)
     return EXIT_OK

@@ -95,3 +95,43 @@ def learn_blueprint(bounds: Extent) -> rrb.Blueprint:
         rrb.TimePanel(state="collapsed", timeline="sweep"),
         collapse_panels=True,
     )
+
+
+VIEW_3D = {
+    "learn": "What did the flight aim at? (3-D: x east, y north, z up, m of home)",
+    "flight": "Where did it fly? (3-D: x east, y north, z up, m of home)",
+    "height": "Height above home (m)",
+}
+
+
+def view_3d(name: str) -> rrb.Spatial3DView:
+    """The 3-D view of everything under ``/world`` (east, north, up; right-handed, z up)."""
+    return rrb.Spatial3DView(origin="/world", name=name, contents=["$origin/**"])
+
+
+def learn3d_blueprint(height_entities: list[str]) -> rrb.Blueprint:
+    """3-D view on the left; on the right the sampler's two traces (active tab) or the height over time."""
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            view_3d(VIEW_3D["learn"]),
+            rrb.Tabs(
+                rrb.Vertical(plot(LEARN_PLOTS["log_posterior"], ["/learn/log_posterior"]),
+                             plot(LEARN_PLOTS["partitions"], ["/learn/partitions"]),
+                             name="Sampler (timeline sweep)"),
+                plot(VIEW_3D["height"], height_entities),
+                active_tab=0,
+            ),
+            column_shares=[3, 2],
+        ),
+        rrb.TimePanel(state="collapsed", timeline="sweep"),
+        collapse_panels=True,
+    )
+
+
+def flight3d_blueprint(height_entities: list[str]) -> rrb.Blueprint:
+    """3-D view of the log's flights on the left, their height on the vehicle's clock on the right."""
+    return rrb.Blueprint(
+        rrb.Horizontal(view_3d(VIEW_3D["flight"]), plot(VIEW_3D["height"], height_entities), column_shares=[3, 1]),
+        rrb.TimePanel(state="collapsed", timeline="vehicle_time"),
+        collapse_panels=True,
+    )

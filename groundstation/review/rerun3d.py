@@ -1,0 +1,117 @@
+"""The 3-D half of the Rerun adapter: 3-D flights and their learned subgoals in a 3-D view.
+
+Everything 3-D is under ``/world``, drawn east, north, up (``x`` east, ``y`` north, ``z`` up: Rerun's
+right-handed z-up view; the learner's north, east, up triad is left-handed, so its first two axes swap), in
+metres of the flight's home, which is drawn at the origin. Per flight ``k`` (1-based, the log's numbering):
+
+* ``/world/flight{k}/path``: the track as line strips, one strip per run of observations explained by one
+  subgoal, in that subgoal's colour (grey: unexplained); ``.../observations`` the samples as small points;
+* ``/world/flight{k}/subgoals``: the learned subgoals, labelled ``g0``, ``g1``, ... (flight ``k`` of a log with
+  several: ``k:g0``), their detail (position, heading, share, latitude/longitude) as hover text;
+* ``/world/flight{k}/vehicle``: the vehicle's pose as a ``Transform3D`` over time (position and attitude:
+  heading, and roll and pitch where the log has them), with a static drawing beneath it in the body frame
+  (front-left-up): an X of two arms and an arrow forward, at :data:`DRAWN_ARM_M`, large enough to see at
+  outdoor scale;
+* ``/world/home``: the home, labelled with its latitude, longitude and altitude when known;
+* ``/flight{k}/altitude_m``: the height above home as a series.
+
+Times are on ``demo_time`` (seconds from the flight's first sample) and, for a log, ``vehicle_time`` (the
+autopilot's boot clock, as in the planar flight review).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import rerun as rr
+from scipy.spatial.transform import Rotation
+
+from groundstation.review import style
+from groundstation.review.rerun_log import Clock, log_series
+
+DRAWN_ARM_M = 3.0
+"""Half-length of the drawn vehicle's arms (an Iris is 0.25 m; drawn larger so that it shows at 100 m)."""
+NED_TO_ENU = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+FLU_TO_FRD = np.diag([1.0, -1.0, -1.0])
+
+
+def enu_points(north_east_up_m: np.ndarray) -> np.ndarray:
+    """(N, 3) drawn positions ``(east, north, up)`` of points ``(north, east, up)``."""
+    p = np.asarray(north_east_up_m, dtype=np.float64)
+    return np.column_stack([p[:, 1], p[:, 0], p[:, 2]])
+
+
+def body_quaternions_xyzw(yaw_rad: np.ndarray, roll_pitch_rad: np.ndarray | None = None) -> np.ndarray:
+    """(N, 4) quaternions ``(x, y, z, w)`` rotating the body's front-left-up axes into the drawn east-north-up
+    axes, for ZYX Euler angles (MAVLink ATTITUDE's) ``yaw`` and, if given, ``roll, pitch``."""
+    yaw = np.asarray(yaw_rad, dtype=np.float64)
+    rp = np.zeros((yaw.shape[0], 2)) if roll_pitch_rad is None else np.asarray(roll_pitch_rad, dtype=np.float64)
+    ned_frd = Rotation.from_euler("ZYX", np.column_stack([yaw, rp[:, 1], rp[:, 0]])).as_matrix()
+    return Rotation.from_matrix(NED_TO_ENU @ ned_frd @ FLU_TO_FRD).as_quat()
+
+
+def subgoal_runs(labels: np.ndarray, segment: np.ndarray) -> list[tuple[int, int]]:
+    """``[(start, stop), ...]``: runs of equal labels within a segment; each run's strip also takes the next
+    sample of its segment, so that the coloured strips join into one path."""
+    cuts = np.flatnonzero((np.diff(labels) != 0) | (np.diff(segment) != 0)) + 1
+    edges = np.concatenate([[0], cuts, [labels.shape[0]]])
+    runs = []
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        stop = b + 1 if b < labels.shape[0] and segment[b] == segment[a] else b
+        runs.append((int(a), int(stop)))
+    return runs
+
+
+def log_world_frame(rec: rr.RecordingStream, home) -> None:  # home: vehicle_sim.model.geodesy.Home | None
+    """The view's axes (east, north, up) and the home at the origin."""
+    rec.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    text = "home" if home is None else f"home {home.lat_deg:.6f}, {home.lon_deg:.6f}, {home.alt_m:.1f} m"
+    rec.log("/world/home", rr.Points3D([[0.0, 0.0, 0.0]], radii=1.0, colors=[style.REFERENCE], labels=[text],
+                                       show_labels=True), static=True)
+
+
+def subgoal_texts(subgoals: Sequence, prefix: str = "") -> tuple[list[str], list[str]]:
+    """Short labels (``g0``...) and hover details of 3-D subgoals (``Subgoal3D``)."""
+    short = [f"{prefix}g{k}" for k in range(len(subgoals))]
+    detail = []
+    for name, s in zip(short, subgoals, strict=True):
+        where = f", {s.lat_deg:.6f}, {s.lon_deg:.6f}" if s.lat_deg is not None else ""
+        detail.append(f"{name}: north {s.north_m:.1f} m, east {s.east_m:.1f} m, up {s.up_m:.1f} m, "
+                      f"heading {np.degrees(s.yaw_rad) % 360:.0f} deg, {s.support:.0%} of the flight{where}")
+    return short, detail
+
+
+def log_flight_3d(rec: rr.RecordingStream, entity: str, result, clock: Clock, prefix: str = "") -> None:
+    """One learned 3-D flight (``pipeline3d.Result3D``): path coloured by subgoal, subgoals, the vehicle's pose
+    over time and the height series (module docstring)."""
+    demo, labels = result.demo, np.asarray(result.observation_subgoal)
+    pts = enu_points(demo.pose[:, :3])
+    runs = subgoal_runs(labels, demo.segment)
+    rec.log(f"/world/{entity}/path", rr.LineStrips3D([pts[a:b] for a, b in runs], radii=0.25,
+                                                     colors=style.subgoal_colors(labels[[a for a, _ in runs]])),
+            static=True)
+    rec.log(f"/world/{entity}/observations", rr.Points3D(pts, radii=0.35, colors=style.subgoal_colors(labels),
+                                                         class_ids=labels), static=True)
+    if result.subgoals:
+        sg = np.array([[s.north_m, s.east_m, s.up_m] for s in result.subgoals])
+        short, detail = subgoal_texts(result.subgoals, prefix)
+        rec.log(f"/world/{entity}/subgoals", rr.Points3D(enu_points(sg), radii=2.0, labels=short, show_labels=True,
+                                                         colors=style.subgoal_colors(np.arange(len(sg)))),
+                static=True)
+        rec.log(f"/world/{entity}/subgoals/detail", rr.TextDocument("\n".join(detail)), static=True)
+    log_vehicle_pose(rec, f"/world/{entity}/vehicle", clock, demo.pose, demo.roll_pitch)
+    log_series(rec, f"/{entity}/altitude_m", clock, demo.pose[:, 2], f"{prefix}height above home", style.FLIGHT)
+
+
+def log_vehicle_pose(rec: rr.RecordingStream, entity: str, clock: Clock, pose: np.ndarray,
+                     roll_pitch: np.ndarray | None) -> None:
+    """The vehicle as a transform over time (position, attitude) and its drawing in the body frame."""
+    rec.send_columns(entity, indexes=clock.columns(),
+                     columns=rr.Transform3D.columns(translation=enu_points(pose[:, :3]),
+                                                    quaternion=body_quaternions_xyzw(pose[:, 3], roll_pitch)))
+    a = DRAWN_ARM_M / np.sqrt(2.0)
+    rec.log(f"{entity}/body", rr.LineStrips3D([[[a, a, 0.0], [-a, -a, 0.0]], [[a, -a, 0.0], [-a, a, 0.0]]],
+                                              radii=0.2, colors=[style.FLIGHT]), static=True)
+    rec.log(f"{entity}/body/front", rr.Arrows3D(vectors=[[2.0 * DRAWN_ARM_M, 0.0, 0.0]], radii=0.25,
+                                                colors=[style.FLIGHT]), static=True)
