@@ -2,11 +2,12 @@
 
 * ``single``: a 30-minute ArduCopter-like log at 10 Hz (18,000 rows: a mission flown lap after lap, from
   :mod:`groundstation.ingest.synthetic3d`), written as a ``.tlog``, a DataFlash ``.bin`` and a 3-D CSV; each is
-  learned by a fresh ``python`` process (imports, reading, learning: the whole process), timed from outside
-  (wall and CPU) with its peak resident memory. The on-disk caches (the compiled controller, numba's sampler)
+  learned by a fresh ``gcs learn FILE --jsonl`` process (imports, reading, learning: the whole process), timed
+  from outside (wall and CPU) with its peak resident memory. The on-disk caches (the compiled controller, numba's sampler)
   are warm, as after the first run on a machine; ``cold_cache_s`` is that first run, in a fresh cache dir.
-* ``pool``: ``--logs`` such logs learned on a local 2-process pool (each worker single-threaded), throughput in
-  logs and flights per minute; ``--distinct`` different logs are generated and cycled through.
+* ``pool``: ``--logs`` such logs learned on a local 2-process pool (each worker single-threaded) by
+  :func:`groundstation.learning.batch.run_jobs`, what ``gcs learn DIR --workers 2`` runs; throughput in logs and
+  samples (log rows) per second; ``--distinct`` different logs are generated and cycled through.
 * ``accuracy``: ``--missions`` generated missions (5 waypoints and a vertical leg), 2 flights of 2 laps each,
   wind gusts, GPS wander, corner cuts; per flight, the waypoints matched by a learned subgoal within 10 m
   horizontally and 3 m vertically, the subgoals beyond the waypoints, and those matching no waypoint.
@@ -26,15 +27,11 @@ import subprocess
 import sys
 import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
-LEARN_ONE = (
-    "import sys, json; from groundstation.learning.pipeline3d import learn_file_3d; "
-    "r = learn_file_3d(sys.argv[1]); print(json.dumps([x.as_json() for x in r]))"
-)
+GCS_LEARN = [sys.executable, "-m", "groundstation.cli.main", "learn", "--jsonl"]
 
 
 def thirty_minute_rows(seed: int, minutes: float = 30.0):
@@ -58,11 +55,10 @@ def timed_process(path: Path, env: dict[str, str]) -> dict:
     """Learn one file in a fresh process; wall, CPU and peak RSS from outside, the JSON from inside."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-c", LEARN_ONE, str(path)], capture_output=True, text=True, env=env,
-                          check=True)
+    proc = subprocess.run([*GCS_LEARN, str(path)], capture_output=True, text=True, env=env, check=True)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    results = json.loads(proc.stdout)
+    results = [json.loads(line) for line in proc.stdout.splitlines()]
     return {
         "wall_s": round(wall, 3),
         "cpu_s": round((after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime), 3),
@@ -93,34 +89,24 @@ def single(tmp: Path) -> dict:
     return out
 
 
-def _learn_in_worker(path: str) -> int:
-    os.environ["OMP_NUM_THREADS"] = "1"
-    from groundstation.learning.pipeline3d import learn_file_3d
-
-    return len(learn_file_3d(path))
-
-
 def pool(tmp: Path, logs: int, distinct: int) -> dict:
-    """``logs`` 30-minute logs on a 2-process pool."""
+    """``logs`` 30-minute logs on a 2-process pool (``gcs learn``'s batch runner)."""
     from groundstation.ingest import synthetic3d_files as f3
+    from groundstation.learning.batch import LearnJob, run_jobs
 
-    paths = [str(f3.write_tlog(thirty_minute_rows(100 + k), tmp / f"pool{k}.tlog")) for k in range(distinct)]
-    work = [paths[k % distinct] for k in range(logs)]
-    env_before = os.environ.get("OMP_NUM_THREADS")
-    os.environ["OMP_NUM_THREADS"] = "1"
-    try:
-        with ProcessPoolExecutor(max_workers=2) as ex:
-            list(ex.map(_learn_in_worker, paths[:2]))  # start-up and caches, not timed
-            t0 = time.perf_counter()
-            flights = sum(ex.map(_learn_in_worker, work))
-            wall = time.perf_counter() - t0
-    finally:
-        if env_before is None:
-            os.environ.pop("OMP_NUM_THREADS", None)
-        else:
-            os.environ["OMP_NUM_THREADS"] = env_before
-    return {"logs": logs, "distinct_logs": distinct, "flights": flights, "processes": 2, "wall_s": round(wall, 2),
-            "logs_per_min": round(60.0 * logs / wall, 1), "flights_per_min": round(60.0 * flights / wall, 1)}
+    made = [(thirty_minute_rows(100 + k), tmp / f"pool{k}.tlog") for k in range(distinct)]
+    rows_per_log = [int(rows.t_s.shape[0]) for rows, _ in made]
+    paths = [str(f3.write_tlog(rows, path)) for rows, path in made]
+    jobs = [LearnJob(paths[k % distinct]) for k in range(logs)]
+    run_jobs(jobs[:2], workers=2)  # caches warm (a separate pool: start-up is timed below)
+    t0 = time.perf_counter()
+    outcomes = run_jobs(jobs, workers=2)
+    wall = time.perf_counter() - t0
+    samples = sum(rows_per_log[k % distinct] for k in range(logs))
+    return {"logs": logs, "distinct_logs": distinct, "flights": sum(len(o.lines) for o in outcomes),
+            "refused": sum(o.refusal is not None for o in outcomes), "processes": 2,
+            "wall_s_with_pool_start": round(wall, 2), "log_rows": samples,
+            "logs_per_s": round(logs / wall, 3), "samples_per_s": round(samples / wall, 0)}
 
 
 def accuracy(tmp: Path, missions: int, settings=None) -> dict:
