@@ -52,7 +52,10 @@ def main() -> None:
              "seed": args.seed,
              "waypoints": [{"x": float(n), "y": float(e), "z": float(u), "lat": float(la), "lon": float(lo)}
                            for (n, e, u), la, lo in zip(WAYPOINTS_NEU_M, np.atleast_1d(lat), np.atleast_1d(lon))]}
-    (args.out / "survey3d.truth.json").write_text(json.dumps(truth, indent=1) + "\n")
+    fd, tmp = tempfile.mkstemp(dir=args.out, prefix=".survey3d.", suffix=".json")
+    with os.fdopen(fd, "w") as fh:
+        fh.write(json.dumps(truth, indent=1) + "\n")
+    os.replace(tmp, args.out / "survey3d.truth.json")
     print(f"{log}: {log.stat().st_size / 1e3:.0f} kB, {rows.t_s.shape[0]} rows, {rows.t_s[-1]:.0f} s")
 
 

@@ -17,9 +17,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import savgol_filter
 
 from groundstation.ingest.demonstration import MIN_SAMPLES, DemoFormatError
+from groundstation.ingest.savgol import savgol
 from vehicle_sim.model.geodesy import Home
 
 DEFAULT_RATE_HZ_3D = 5.0
@@ -116,7 +116,7 @@ def _savgol_window(window_s: float, dt_s: float, n: int) -> int:
 
 def _smooth(values: np.ndarray, window: int, dt_s: float, deriv: int) -> np.ndarray:
     if window:
-        return savgol_filter(values, window, 2, deriv=deriv, delta=dt_s, axis=0, mode="interp")
+        return savgol(values, window, 2, deriv=deriv, delta=dt_s)  # scipy.signal's, without its 2-3 s import
     return np.gradient(values, dt_s, axis=0) if deriv else values
 
 

@@ -32,7 +32,6 @@ from functools import lru_cache
 
 import casadi as ca
 import numpy as np
-import scipy.linalg
 
 from groundstation.learning.casadi_batch import PairEvaluator
 from vehicle_sim.model import quad3d as qm
@@ -186,6 +185,8 @@ def lqr3d_gain(settings: Lqr3DSettings, params: qm.Quad3DParams) -> np.ndarray:
     ])
     q_mat = np.diag(1.0 / q**2)
     r_mat = np.diag(np.full(4, 1.0 / st.thrust_weight_n**2))
+    import scipy.linalg  # only the lqr controller needs it (0.3-0.8 s to import)
+
     p_mat = scipy.linalg.solve_continuous_are(a_mat, b_mat, q_mat, r_mat)
     return np.linalg.solve(r_mat, b_mat.T @ p_mat)
 
