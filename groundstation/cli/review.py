@@ -43,11 +43,13 @@ def run(args: argparse.Namespace) -> int:
     if frame != PLANAR:
         return run_3d(args)
     summary = review_tlog(args.tlog, args.rrd, demo_path=args.demo)
-    if args.json:
-        print(json.dumps(summary))
-    else:
-        print(f"{args.tlog}: {summary['positions']} positions, {summary['attitudes']} attitudes, "
-              f"{summary['events']} events, mission of {summary['mission_items']} items -> {args.rrd}")
+    return report(args, summary, f"{args.tlog}: {summary['positions']} positions, {summary['attitudes']} attitudes, "
+                  f"{summary['events']} events, mission of {summary['mission_items']} items -> {args.rrd}")
+
+
+def report(args: argparse.Namespace, summary: dict, text: str) -> int:
+    """The summary as JSON (--json) or ``text``, then the viewer if asked for."""
+    print(json.dumps(summary) if args.json else text)
     maybe_view(args, args.rrd)
     return EXIT_OK
 
@@ -65,10 +67,5 @@ def run_3d(args: argparse.Namespace) -> int:
     except DemoFormatError as exc:
         raise UsageError(str(exc)) from None
     summary = write_review3d_recording(args.rrd, learned.results, str(args.tlog))
-    if args.json:
-        print(json.dumps(summary))
-    else:
-        print(f"{args.tlog}: {len(learned.results)} flight(s) in 3-D, "
-              f"{sum(len(r.subgoals) for r in learned.results)} subgoals learned -> {args.rrd}")
-    maybe_view(args, args.rrd)
-    return EXIT_OK
+    return report(args, summary, f"{args.tlog}: {len(learned.results)} flight(s) in 3-D, "
+                  f"{sum(len(r.subgoals) for r in learned.results)} subgoals learned -> {args.rrd}")
