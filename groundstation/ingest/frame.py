@@ -9,7 +9,8 @@ Without a choice (``gcs learn`` without ``--frame``):
   positions (the smaller singular value of the centred north/east track, as an RMS) is more than
   :data:`LINE_RATIO` of the along-track spread. A planar vehicle's log (north always 0) stays on its line and
   is learned planar, as before. A ``.tlog`` the 3-D reader cannot read (no position messages it knows, e.g.
-  a motion-capture ``ATT_POS_MOCAP`` recording) is left to the planar reader, as before.
+  a motion-capture ``ATT_POS_MOCAP`` recording) is left to the planar reader, as before (if that refuses it too,
+  its reason is given first and the 3-D reader's after it).
 
 The streams read for the decision are kept in the :class:`FrameChoice`, so a 3-D log is read once.
 """

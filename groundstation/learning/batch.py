@@ -109,10 +109,12 @@ def learn_any(job: LearnJob, progress: ProgressFn | None = None) -> Learned:
             raise DemoFormatError(path, None, f"a planar demonstration is one flight; there is no flight {job.flight}")
         try:
             return Learned(PLANAR, (learn_file(path, job.planar, progress=progress),))
-        except DemoFormatError:
-            if choice.refusal_3d is not None:  # the 3-D reader's reason says more about a flight log
-                raise choice.refusal_3d from None
-            raise
+        except DemoFormatError as exc:
+            if choice.refusal_3d is None:
+                raise
+            # the planar reader's reason first, as before; the 3-D reader's says more about a flight log
+            raise DemoFormatError(path, exc.line, f"{exc.problem} (read as a 3-D log: {choice.refusal_3d.problem})"
+                                  ) from None
     if choice.streams is None:
         return Learned(choice.frame, tuple(learn_file_3d(path, job.learn3d, flight=job.flight, progress=progress)))
     demos = flights_from_streams(path, choice.streams, job.learn3d.ingest, job.flight)

@@ -189,3 +189,12 @@ def test_the_bundled_sample_is_what_its_generator_makes(tmp_path):
     assert (tmp_path / "survey3d.tlog").read_bytes() == (MISSIONS / "survey3d.tlog").read_bytes()
     assert json.loads((tmp_path / "survey3d.truth.json").read_text()) == json.loads(
         (MISSIONS / "survey3d.truth.json").read_text())
+
+
+def test_a_tlog_neither_reader_can_read_gives_both_reasons_on_one_line(tmp_path):
+    empty = tmp_path / "empty.tlog"
+    empty.write_bytes(b"")
+    proc = gcs("learn", str(empty))
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1
+    assert proc.stderr.startswith(f"gcs: error: {empty}: no LOCAL_POSITION_NED")  # the planar reader's, as before
+    assert "(read as a 3-D log: file is empty)" in proc.stderr
