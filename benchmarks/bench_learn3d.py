@@ -3,8 +3,8 @@
 * ``single``: a 30-minute ArduCopter-like log at 10 Hz (18,000 rows: a mission flown lap after lap, from
   :mod:`groundstation.ingest.synthetic3d`), written as a ``.tlog``, a DataFlash ``.bin`` and a 3-D CSV; each is
   learned by a fresh ``gcs learn FILE --jsonl`` process (imports, reading, learning: the whole process), timed
-  from outside (wall and CPU) with its peak resident memory. The on-disk caches (the compiled controller, numba's sampler)
-  are warm, as after the first run on a machine; ``cold_cache_s`` is that first run, in a fresh cache dir.
+  from outside (wall and CPU) with its peak resident memory. The on-disk caches (the compiled controller, numba's
+  sampler) are warm, as after the first run on a machine; ``cold_cache_s`` is that first run, in a fresh cache dir.
 * ``pool``: ``--logs`` such logs learned on a local 2-process pool (each worker single-threaded) by
   :func:`groundstation.learning.batch.run_jobs`, what ``gcs learn DIR --workers 2`` runs; throughput in logs and
   samples (log rows) per second; ``--distinct`` different logs are generated and cycled through.

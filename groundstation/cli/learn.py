@@ -99,8 +99,8 @@ def learn3d_settings(args: argparse.Namespace):
     from groundstation.learning.subgoals3d import RAW_3D, Subgoal3DSettings
 
     ingest = Ingest3DSettings() if args.rate is None else Ingest3DSettings(rate_hz=args.rate)
-    return Learn3DSettings(alpha=args.alpha, eta=args.eta or DEFAULT_ETA_3D, sweeps=args.sweeps or DEFAULT_SWEEPS_3D, seed=args.seed,
-                           controller=Controller3DSpec(name=args.controller), ingest=ingest, backend=args.backend,
+    return Learn3DSettings(alpha=args.alpha, eta=args.eta or DEFAULT_ETA_3D, sweeps=args.sweeps or DEFAULT_SWEEPS_3D,
+                           seed=args.seed, controller=Controller3DSpec(name=args.controller), ingest=ingest, backend=args.backend,
                            merge=not args.raw, subgoals=RAW_3D if args.raw else Subgoal3DSettings())
 
 

@@ -2,13 +2,14 @@
 
 Without a choice (``gcs learn`` without ``--frame``):
 
-* a CSV is planar when its header names ``theta`` (``t,y,z,theta``, the planar format, learned exactly as
-  before), else 3-D (``t,x,y,z,yaw``);
+* a CSV is 3-D when its header names ``x`` and ``yaw`` (``t,x,y,z,yaw``), else planar (``t,y,z,theta``, the
+  planar format, learned exactly as before);
 * a DataFlash ``.bin`` or a PX4 ``.ulg`` is 3-D (the planar learner reads only CSV and ``.tlog``);
 * a ``.tlog`` is 3-D when its horizontal track does not stay on one line: the cross-track spread of all its
   positions (the smaller singular value of the centred north/east track, as an RMS) is more than
   :data:`LINE_RATIO` of the along-track spread. A planar vehicle's log (north always 0) stays on its line and
-  is learned planar, as before. A ``.tlog`` the 3-D reader cannot read (no position messages it knows, e.g.
+  is learned planar, as before. The cross-track spread must also exceed :data:`ACROSS_MIN_M`, more than a GPS
+  track wanders about a line. A ``.tlog`` the 3-D reader cannot read (no position messages it knows, e.g.
   a motion-capture ``ATT_POS_MOCAP`` recording) is left to the planar reader, as before (if that refuses it too,
   its reason is given first and the 3-D reader's after it).
 
@@ -33,6 +34,8 @@ FRAME_3D = "3d"
 FRAMES = (PLANAR, FRAME_3D)
 LINE_RATIO = 0.05
 """Cross-track over along-track RMS spread under which a horizontal track "stays on one line"."""
+ACROSS_MIN_M = 2.5
+"""... or a cross-track RMS spread under this (a GPS track wanders about a metre)."""
 KIND_NAMES = {"dataflash": "a DataFlash log", "ulog": "a PX4 ULog"}
 
 
@@ -56,10 +59,11 @@ def horizontal_spread_m(north_east_m: np.ndarray) -> tuple[float, float]:
     return float(sv[0]), float(sv[1])
 
 
-def stays_on_a_line(north_east_m: np.ndarray, ratio: float = LINE_RATIO) -> bool:
-    """True when the horizontal track's cross-track spread is at most ``ratio`` of its along-track spread."""
+def stays_on_a_line(north_east_m: np.ndarray, ratio: float = LINE_RATIO, across_min_m: float = ACROSS_MIN_M) -> bool:
+    """True when the horizontal track's cross-track spread is at most ``ratio`` of its along-track spread or at
+    most ``across_min_m``."""
     along, across = horizontal_spread_m(north_east_m)
-    return across <= ratio * along
+    return across <= ratio * along or across <= across_min_m
 
 
 def streams_north_east_m(streams: LogStreams) -> np.ndarray:
@@ -74,13 +78,14 @@ def streams_north_east_m(streams: LogStreams) -> np.ndarray:
 
 
 def csv_is_planar(path: Path) -> bool:
-    """True when a CSV's header names ``theta`` (the planar ``t,y,z,theta`` format)."""
+    """True unless a CSV's header names ``x`` and ``yaw`` (the 3-D ``t,x,y,z,yaw`` format)."""
     try:
         with open(path, encoding="utf-8", errors="replace") as f:
             for line in f:
                 text = line.strip()
                 if text and not text.startswith("#"):
-                    return "theta" in (c.strip().lower() for c in text.split(","))
+                    names = {c.strip().lower() for c in text.split(",")}
+                    return not {"x", "yaw"} <= names
     except OSError as exc:
         raise DemoFormatError(path, None, f"cannot read file: {exc.strerror or exc}") from exc
     return True  # empty: the planar reader says so, as before

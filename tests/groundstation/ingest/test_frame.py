@@ -18,19 +18,21 @@ MISSIONS = Path(__file__).resolve().parents[3] / "missions"
 
 
 def test_spread_of_a_rectangle_of_points_is_its_half_sides():
-    a, b, angle = 30.0, 2.0, 0.7  # four corners (+-a, +-b), rotated: RMS spread a along, b across
+    a, b, angle = 60.0, 4.0, 0.7  # four corners (+-a, +-b), rotated: RMS spread a along, b across
     corners = np.array([[a, b], [a, -b], [-a, b], [-a, -b]])
     rot = np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
     along, across = horizontal_spread_m(corners @ rot.T + [100.0, -50.0])
     assert along == pytest.approx(a) and across == pytest.approx(b)
     assert stays_on_a_line(corners, ratio=0.07) and not stays_on_a_line(corners, ratio=0.06)
+    assert stays_on_a_line(corners, ratio=0.06, across_min_m=4.1)  # a GPS-sized wander across is still a line
 
 
 def test_a_track_on_a_line_and_a_circle():
     s = np.linspace(0.0, 50.0, 200)
     assert stays_on_a_line(np.column_stack([3.0 * s, -2.0 * s]))  # any direction
     theta = np.linspace(0.0, 2 * math.pi, 200)
-    assert not stays_on_a_line(np.column_stack([np.cos(theta), np.sin(theta)]))
+    assert not stays_on_a_line(np.column_stack([50.0 * np.cos(theta), 50.0 * np.sin(theta)]))
+    assert stays_on_a_line(np.column_stack([np.cos(theta), np.sin(theta)]))  # 1 m: GPS wander, not a turn
     assert stays_on_a_line(np.zeros((5, 2)))  # not moving at all is planar (nothing leaves the line)
 
 
