@@ -120,7 +120,10 @@ def _decode(path: Path) -> tuple[list[Sample], list[str]]:
 
     LOCAL_POSITION_NED is decoded only when GLOBAL_POSITION_INT gives no position (it is not used otherwise).
     """
-    log = mavutil.mavmmaplog(str(path))
+    try:
+        log = mavutil.mavmmaplog(str(path))
+    except Exception as exc:  # noqa: BLE001 - pymavlink's indexer fails on some garbage (a record it cannot decode)
+        return [], [f"the file could not be indexed as a telemetry log ({type(exc).__name__})"]
     try:
         samples, counts = _decode_records(log, _records(log, WANTED[:1] + WANTED[2:]))
         if not any(s.kind == "global" for s in samples):

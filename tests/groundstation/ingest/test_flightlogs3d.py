@@ -3,7 +3,6 @@ real logs, and the two real PX4 ULogs, which must be read and refused with a cle
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -139,9 +138,10 @@ def test_truncated_and_corrupted_logs(logs, tmp_path):
     log = read_flight_log(bad)
     assert any("corrupt record" in n for n in log.notes) and len(log.flights) == 2
     garbage = tmp_path / "garbage.tlog"
-    garbage.write_bytes(os.urandom(5000))
-    with pytest.raises(DemoFormatError, match="garbage.tlog: no GLOBAL_POSITION_INT or LOCAL_POSITION_NED"):
-        load_flights_3d(garbage)
+    for seed in range(40):  # random bytes, some of which pymavlink's own indexer cannot get through
+        garbage.write_bytes(np.random.default_rng(seed).bytes(5000))
+        with pytest.raises(DemoFormatError, match="garbage.tlog: no GLOBAL_POSITION_INT or LOCAL_POSITION_NED"):
+            load_flights_3d(garbage)
     empty = tmp_path / "empty.tlog"
     empty.write_bytes(b"")
     with pytest.raises(DemoFormatError, match="empty.tlog: file is empty"):
