@@ -19,9 +19,9 @@ from vehicle_sim.autopilot import failsafe as fs
 from vehicle_sim.autopilot import guidance as gd
 from vehicle_sim.autopilot import mission_exec as mx
 from vehicle_sim.autopilot.fence import ALTITUDE, fence_breach
+from vehicle_sim.autopilot.kinematics import PLANAR, Kinematics
 from vehicle_sim.autopilot.modes import AUTO, FLOWN, GUIDED, LAND, LOITER, RTL, mode_name
 from vehicle_sim.autopilot.params import ParamStore
-from vehicle_sim.model.angles import wrap_angle
 from vehicle_sim.model.geodesy import Home
 from vehicle_sim.model.mission_item import (
     CMD_DO_CHANGE_SPEED,
@@ -35,7 +35,6 @@ from vehicle_sim.model.mission_item import (
     CMD_NAV_WAYPOINT,
     MissionItem,
 )
-from vehicle_sim.model.planar import ITHETA, IY, IZ
 
 ARMABLE_MODES = frozenset({AUTO, GUIDED, LOITER})
 HOVERABLE_ROLL_RAD = math.radians(10.0)
@@ -82,26 +81,34 @@ class MissionCurrentChanged:
 class Autopilot:
     """Flight modes, arming, fence and the mission executor; outputs the setpoint vector."""
 
-    def __init__(self, params: ParamStore, home: Home, carried: bool = False) -> None:
+    def __init__(self, params: ParamStore, home: Home, carried: bool = False, kinematics: Kinematics = PLANAR,
+                 guidance=None) -> None:
+        """``kinematics`` reads the model's state (planar by default); ``guidance`` turns goals into that model's
+        setpoint vector (``update(goal, x, dt_s)``; default the planar :class:`~vehicle_sim.autopilot.guidance.Guidance`)."""
         self.params = params
         self.home = home
         self.carried = carried
+        self.kin = kinematics
         self.mode = LOITER
         self.armed = False
         self.mission = mx.Mission()
         self.events: list[object] = []
-        self.guidance = gd.Guidance(math.radians(params["FLIP_RATE"]))
+        self.guidance = guidance if guidance is not None else gd.Guidance(math.radians(params["FLIP_RATE"]))
         self.t_s = 0.0
         self.x = np.zeros(8)
+        self.n, self.y, self.z = 0.0, 0.0, 0.0
+        """Position (metres north, east, up of home) at the last tick."""
         self.on_ground = True
         self._ground_since: float | None = 0.0
         self._armed_landed_since: float | None = None
+        self.hold_n = 0.0
         self.hold_y = 0.0
         self.hold_z = 0.0
         self.taking_off_to: float | None = None
         self.guided_vel: tuple[float, float, float] | None = None  # vy, vz, expiry
         self.rtl_phase = ""
         self.rtl_z = 0.0
+        self.land_n = 0.0
         self.land_y = 0.0
         self.speed_h_m_s: float | None = None  # CMD_DO_CHANGE_SPEED overrides
         self.speed_up_m_s: float | None = None
@@ -131,17 +138,21 @@ class Autopilot:
         dn = self.speed_dn_m_s if self.speed_dn_m_s is not None else self.params["WPNAV_SPEED_DN"] / 100.0
         return h, up, dn
 
-    def _pos(self, y: float, z: float, branch: float = 0.0) -> gd.Goal:
+    def _pos(self, n: float, y: float, z: float, yaw: float = math.nan) -> gd.Goal:
         h, up, dn = self._speeds()
-        return gd.Goal(gd.POS, y_m=y, z_m=z, branch_rad=branch, v_h_m_s=h, v_up_m_s=up, v_dn_m_s=dn)
+        return gd.Goal(gd.POS, n_m=n, y_m=y, z_m=z, yaw_rad=yaw, v_h_m_s=h, v_up_m_s=up, v_dn_m_s=dn)
 
-    def _land_goal(self, y: float) -> gd.Goal:
+    def _land_goal(self, n: float, y: float) -> gd.Goal:
         h, up, dn = self._speeds()
         rate = self.params["LAND_SPEED"] / 100.0
-        return gd.Goal(gd.LAND, y_m=y, climb_m_s=rate, v_h_m_s=h, v_up_m_s=up, v_dn_m_s=rate)
+        return gd.Goal(gd.LAND, n_m=n, y_m=y, climb_m_s=rate, v_h_m_s=h, v_up_m_s=up, v_dn_m_s=rate)
 
     def _capture_hold(self) -> None:
-        self.hold_y, self.hold_z = float(self.x[IY]), float(self.x[IZ])
+        self.hold_n, self.hold_y, self.hold_z = self.n, self.y, self.z
+
+    def _horizontal_m(self, n: float, y: float) -> float:
+        """Horizontal distance from the vehicle to (n, y)."""
+        return math.hypot(n - self.n, y - self.y)
 
     @property
     def flying(self) -> bool:
@@ -150,7 +161,7 @@ class Autopilot:
 
     def fence_violation(self) -> str:
         """Which fence the vehicle is outside ("" if inside or the fence is off)."""
-        return fence_breach(self.params, float(self.x[IY]), float(self.x[IZ]))
+        return fence_breach(self.params, self.y, self.z, self.n)
 
     def prearm_failure(self) -> str:
         """The first failing pre-arm check, or "" when the vehicle may arm."""
@@ -162,7 +173,7 @@ class Autopilot:
             return "PreArm: Mission empty"
         if not self.on_ground:
             return "Arm: not landed"
-        if abs(float(wrap_angle(self.x[ITHETA]))) > LEVEL_LIMIT_RAD:
+        if self.kin.tilt_rad(self.x) > LEVEL_LIMIT_RAD:
             return "PreArm: not level"
         fence = self.fence_violation()
         if fence:
@@ -197,9 +208,9 @@ class Autopilot:
         self._capture_hold()
         if mode == RTL:
             self.rtl_phase = "climb"
-            self.rtl_z = max(float(self.x[IZ]), self.params["RTL_ALT"] / 100.0)
+            self.rtl_z = max(self.z, self.params["RTL_ALT"] / 100.0)
         elif mode == LAND:
-            self.land_y = float(self.x[IY])
+            self.land_n, self.land_y = self.n, self.y
         elif mode == AUTO and self.armed:
             self._mission_start_or_resume()
         if mode != old:
@@ -243,14 +254,14 @@ class Autopilot:
         """MAV_CMD_NAV_TAKEOFF as a command: GUIDED, armed, landed; climb to ``alt_m`` above home."""
         if not math.isfinite(alt_m) or alt_m <= 0.0:
             return DENIED
-        if fence_breach(self.params, float(self.x[IY]), alt_m) == ALTITUDE:
+        if fence_breach(self.params, self.y, alt_m, self.n) == ALTITUDE:
             self.say("Takeoff: altitude above fence", mavlink.MAV_SEVERITY_WARNING)
             return DENIED
         if self.mode != GUIDED or not self.armed or not self.on_ground:
             self.say("Takeoff: needs GUIDED, armed, landed", mavlink.MAV_SEVERITY_WARNING)
             return FAILED
         self.taking_off_to = alt_m
-        self.hold_y, self.hold_z = float(self.x[IY]), alt_m
+        self.hold_n, self.hold_y, self.hold_z = self.n, self.y, alt_m
         return ACCEPTED
 
     def destination_refusal(self, y_m: float, z_m: float) -> str:
@@ -258,7 +269,7 @@ class Autopilot:
         (ArduCopter refuses a guided destination outside the fence)."""
         if z_m < 0.0:
             return "below home"
-        breach = fence_breach(self.params, y_m, z_m)
+        breach = fence_breach(self.params, y_m, z_m, self.hold_n)
         return f"outside the {breach} fence" if breach else ""
 
     def _guided_refusal(self) -> str:
@@ -408,10 +419,12 @@ class Autopilot:
 
     def _begin_item(self, seq: int) -> None:
         item = self.mission.items[seq]
-        self.run = mx.start_item(item, self.t_s, float(self.x[IY]), float(self.x[IZ]), self.home)
+        self.run = mx.start_item(item, self.t_s, (self.n, self.y, self.z), self.home)
+        if self.kin.planar:
+            self.run.n_m = 0.0  # the planar vehicle flies the item's east/up (validated to lie on its axis)
         if item.command == CMD_NAV_RETURN_TO_LAUNCH:
             self.rtl_phase = "climb"
-            self.rtl_z = max(float(self.x[IZ]), self.params["RTL_ALT"] / 100.0)
+            self.rtl_z = max(self.z, self.params["RTL_ALT"] / 100.0)
 
     def _complete_item(self) -> None:
         """Report the current item reached and move on (running DO items at once)."""
@@ -460,28 +473,28 @@ class Autopilot:
         if m.state != mx.ACTIVE or run is None:
             return self._hold_goal()
         item = m.items[m.current]
-        y, z = float(self.x[IY]), float(self.x[IZ])
+        z = self.z
         cmd = item.command
         if cmd in (CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME, CMD_NAV_LOITER_UNLIM):
             radius = mx.acceptance_radius_m(item, self.wp_radius_m)
-            if run.reached_t_s is None and math.hypot(run.y_m - y, run.z_m - z) <= radius:
+            if run.reached_t_s is None and math.hypot(self._horizontal_m(run.n_m, run.y_m), run.z_m - z) <= radius:
                 run.reached_t_s = self.t_s
             if cmd != CMD_NAV_LOITER_UNLIM and run.reached_t_s is not None and self.t_s - run.reached_t_s >= mx.hold_time_s(item) - 1e-9:
                 self._complete_item()
                 return self._mission_goal()
-            return self._pos(run.y_m, run.z_m)
+            return self._pos(run.n_m, run.y_m, run.z_m, run.yaw_rad)
         if cmd == CMD_NAV_TAKEOFF:
             if z >= run.z_m - self.wp_radius_m:
                 self._complete_item()
                 return self._mission_goal()
-            return self._pos(run.start_y_m, run.z_m)
+            return self._pos(run.start_n_m, run.start_y_m, run.z_m)
         if cmd == CMD_NAV_LAND:
             if run.phase == "approach":
-                if abs(run.y_m - y) <= self.wp_radius_m:
+                if self._horizontal_m(run.n_m, run.y_m) <= self.wp_radius_m:
                     run.phase = "descend"
                 else:
-                    return self._pos(run.y_m, run.start_z_m)
-            return self._land_goal(run.y_m)
+                    return self._pos(run.n_m, run.y_m, run.start_z_m)
+            return self._land_goal(run.n_m, run.y_m)
         if cmd == CMD_NAV_RETURN_TO_LAUNCH:
             return self._rtl_goal()
         if cmd == CMD_NAV_ATTITUDE_TIME:
@@ -494,7 +507,7 @@ class Autopilot:
             branch = math.pi if math.cos(roll) < 0 else 0.0
             if climb == 0.0 and abs(math.remainder(roll - branch, 2 * math.pi)) <= HOVERABLE_ROLL_RAD:
                 # a roll the vehicle can hover at (upright or inverted): hold the entry point on that branch
-                return gd.Goal(gd.POS, y_m=run.start_y_m, z_m=run.start_z_m, branch_rad=branch,
+                return gd.Goal(gd.POS, n_m=run.start_n_m, y_m=run.start_y_m, z_m=run.start_z_m, branch_rad=branch,
                                prefer_sign=1.0 if roll > 0 else -1.0, v_h_m_s=h, v_up_m_s=up, v_dn_m_s=dn)
             return gd.Goal(gd.ATT, z_m=run.start_z_m, roll_rad=roll, hold_alt=climb == 0.0,
                            climb_m_s=climb, v_h_m_s=h, v_up_m_s=max(up, abs(climb)), v_dn_m_s=max(dn, abs(climb)))
@@ -504,25 +517,24 @@ class Autopilot:
     def _hold_goal(self) -> gd.Goal:
         if self.on_ground and self.taking_off_to is None:
             return gd.Goal(gd.IDLE)
-        return self._pos(self.hold_y, self.hold_z)
+        return self._pos(self.hold_n, self.hold_y, self.hold_z)
 
     def _rtl_goal(self) -> gd.Goal:
-        y, z = float(self.x[IY]), float(self.x[IZ])
         if self.rtl_phase == "climb":
-            if z >= self.rtl_z - self.wp_radius_m:
+            if self.z >= self.rtl_z - self.wp_radius_m:
                 self.rtl_phase = "return"
             else:
-                return self._pos(self.hold_y, self.rtl_z)
+                return self._pos(self.hold_n, self.hold_y, self.rtl_z)
         if self.rtl_phase == "return":
-            if abs(y) <= self.wp_radius_m:
+            if self._horizontal_m(0.0, 0.0) <= self.wp_radius_m:
                 self.rtl_phase = "land"
             else:
-                return self._pos(0.0, self.rtl_z)
-        return self._land_goal(0.0)
+                return self._pos(0.0, 0.0, self.rtl_z)
+        return self._land_goal(0.0, 0.0)
 
     def _mode_goal(self) -> gd.Goal:
         if self.mode == GUIDED:
-            if self.taking_off_to is not None and self.x[IZ] >= self.taking_off_to - self.wp_radius_m:
+            if self.taking_off_to is not None and self.z >= self.taking_off_to - self.wp_radius_m:
                 self.taking_off_to = None
             if self.guided_vel is not None:
                 vy, vz, expiry = self.guided_vel
@@ -539,7 +551,7 @@ class Autopilot:
                 return gd.Goal(gd.IDLE)
             return self._rtl_goal()
         if self.mode == LAND:
-            return self._land_goal(self.land_y)
+            return self._land_goal(self.land_n, self.land_y)
         return self._mission_goal()
 
     def _is_landing(self) -> bool:
@@ -556,13 +568,15 @@ class Autopilot:
     def tick(self, t_s: float, x: np.ndarray, on_ground: bool, dt_s: float) -> np.ndarray:
         """Advance the autopilot to ``t_s`` with state ``x``; returns the setpoint for the next block."""
         self.t_s, self.x, self.on_ground = t_s, x, on_ground
+        self.n, self.y, self.z = self.kin.position(x)
         if on_ground:
             if self._ground_since is None:
                 self._ground_since = t_s
         else:
             self._ground_since = None
             self._armed_landed_since = None
-        self.guidance.flip_rate_rad_s = math.radians(self.params["FLIP_RATE"])
+        if isinstance(self.guidance, gd.Guidance):
+            self.guidance.flip_rate_rad_s = math.radians(self.params["FLIP_RATE"])
         if self.armed:
             self._safety_checks()
         if not self.armed:

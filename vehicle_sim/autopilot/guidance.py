@@ -31,11 +31,15 @@ AMBIGUOUS_RAD = math.radians(170.0)
 
 @dataclass(frozen=True)
 class Goal:
-    """What to fly now (planar frame, SI units)."""
+    """What to fly now (metres of home, SI units)."""
 
     kind: str = IDLE
     y_m: float = 0.0
     z_m: float = 0.0
+    n_m: float = 0.0
+    """North of home: the 3-D vehicle's (the planar one lives at north 0 and ignores it)."""
+    yaw_rad: float = math.nan
+    """POS: heading to hold (3-D vehicle); NaN: face the direction of travel."""
     branch_rad: float = 0.0
     """POS / VEL / LAND: attitude branch, 0 upright or pi inverted."""
     roll_rad: float = 0.0

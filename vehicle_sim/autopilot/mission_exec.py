@@ -51,6 +51,10 @@ class ItemRun:
     start_z_m: float
     y_m: float = 0.0
     z_m: float = 0.0
+    start_n_m: float = 0.0
+    n_m: float = 0.0
+    yaw_rad: float = math.nan
+    """Heading to hold at a waypoint (param4); NaN: face the direction of travel."""
     reached_t_s: float | None = None
     phase: str = ""
 
@@ -111,18 +115,22 @@ def acceptance_radius_m(item: MissionItem, default_m: float) -> float:
     return default_m
 
 
-def start_item(item: MissionItem, t_s: float, y_m: float, z_m: float, home: Home) -> ItemRun:
-    """Begin executing ``item`` from the current position."""
-    run = ItemRun(item.seq, t_s, y_m, z_m, y_m, z_m)
+def start_item(item: MissionItem, t_s: float, here_m: tuple[float, float, float], home: Home) -> ItemRun:
+    """Begin executing ``item`` from the current position ``here_m`` (north, east, up of home)."""
+    n_m, y_m, z_m = here_m
+    run = ItemRun(item.seq, t_s, y_m, z_m, y_m, z_m, start_n_m=n_m, n_m=n_m)
     if item.command in (CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME, CMD_NAV_LOITER_UNLIM, CMD_NAV_LAND):
         tgt = item_target(item, home)
-        run.y_m = y_m if tgt.y_m is None else tgt.y_m
+        if tgt.y_m is not None:
+            run.n_m, run.y_m = tgt.n_m, tgt.y_m
         run.z_m = z_m if tgt.z_m is None else tgt.z_m
     elif item.command == CMD_NAV_TAKEOFF:
         tgt = item_target(item, home)
         run.z_m = z_m if tgt.z_m is None else tgt.z_m
+    if item.command == CMD_NAV_WAYPOINT and math.isfinite(item.param4):
+        run.yaw_rad = math.radians(item.param4)
     if item.command == CMD_NAV_LAND:
-        far = abs(run.y_m - y_m) > 0.05
+        far = math.hypot(run.n_m - n_m, run.y_m - y_m) > 0.05
         run.phase = "approach" if far else "descend"
     return run
 

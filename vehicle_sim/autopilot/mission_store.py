@@ -45,22 +45,24 @@ NORTH_TOLERANCE_M = 1.0
 
 @dataclass(frozen=True)
 class Target:
-    """Where a location item points, in the planar frame (None: keep the current value)."""
+    """Where a location item points (None: keep the current value); ``n_m`` is 0 without a position."""
 
     y_m: float | None
     z_m: float | None
+    n_m: float = 0.0
 
 
 def item_target(item: MissionItem, home: Home) -> Target:
-    """Planar target of a location item: east offset from lon, height above home from alt."""
+    """Target of a location item: north and east offsets from lat, lon; height above home from alt."""
     y = lon_to_east_m(item.lon_deg, home) if item.has_position else None
+    n = lat_to_north_m(item.lat_deg, home) if item.has_position else 0.0
     if math.isnan(item.z):
         z = None
     elif item.frame in FRAMES_AMSL:
         z = item.z - home.alt_m
     else:
         z = item.z
-    return Target(y, z)
+    return Target(y, z, n)
 
 
 @dataclass(frozen=True)
@@ -121,25 +123,26 @@ def check_rule(item: MissionItem, rule: ParamRule) -> tuple[int, str] | None:
     return None
 
 
-def _check_position(item: MissionItem, home: Home) -> tuple[int, str] | None:
+def _check_position(item: MissionItem, home: Home, planar: bool) -> tuple[int, str] | None:
     if not -90.0 <= item.lat_deg <= 90.0:
         return mavlink.MAV_MISSION_INVALID_PARAM5_X, f"item {item.seq}: latitude out of range"
     if not -180.0 <= item.lon_deg <= 180.0:
         return mavlink.MAV_MISSION_INVALID_PARAM6_Y, f"item {item.seq}: longitude out of range"
     north = lat_to_north_m(item.lat_deg, home)
-    if abs(north) > NORTH_TOLERANCE_M:
+    if planar and abs(north) > NORTH_TOLERANCE_M:
         return mavlink.MAV_MISSION_INVALID_PARAM5_X, f"item {item.seq}: {north:.1f} m off the flight line"
     return None
 
 
-def validate_item(item: MissionItem, count: int, home: Home) -> tuple[int, str]:
+def validate_item(item: MissionItem, count: int, home: Home, planar: bool = True) -> tuple[int, str]:
     """MAV_MISSION_RESULT for one uploaded item of a ``count``-item mission, and a reason.
 
     Seq 0 (home) is accepted as is. Unknown commands -> UNSUPPORTED; location
     commands in a frame other than 0/3/5/6 (or non-location commands in a frame
     other than those and MISSION) -> UNSUPPORTED_FRAME; a needed parameter that is
     non-finite or out of range (:data:`PARAM_RULES`), a position off the flight
-    line, a jump to nowhere -> the matching INVALID_PARAMn.
+    line (``planar``: the planar vehicle's east axis through home), a jump to nowhere -> the matching
+    INVALID_PARAMn.
     """
     ok = mavlink.MAV_MISSION_ACCEPTED, ""
     if item.seq == 0:
@@ -150,7 +153,7 @@ def validate_item(item: MissionItem, count: int, home: Home) -> tuple[int, str]:
     if item.frame not in frames:
         return mavlink.MAV_MISSION_UNSUPPORTED_FRAME, f"item {item.seq}: frame {item.frame} not supported"
     if item.command in LOCATION_COMMANDS and item.has_position:
-        bad = _check_position(item, home)
+        bad = _check_position(item, home, planar)
         if bad is not None:
             return bad
     if item.command == CMD_DO_JUMP and not (math.isfinite(item.param1) and 1 <= item.param1 < count

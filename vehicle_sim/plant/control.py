@@ -209,11 +209,17 @@ def closed_loop_block_function(
     function, so a block costs one CasADi call instead of ``n_steps``.
     ``thrust_mean`` is the mean actual rotor thrust over the block (for telemetry).
     """
-    acc = step_function(dt_s, p, g).mapaccum("cl_block_acc", n_steps)
-    x0 = ca.MX.sym("x0", N_STATE)
-    c = ca.MX.sym("c", N_SETPOINT)
+    return expand_block(step_function(dt_s, p, g), N_STATE, N_SETPOINT, n_steps, slice(6, 8))
+
+
+def expand_block(step: ca.Function, n_state: int, n_setpoint: int, n_steps: int, thrusts: slice) -> ca.Function:
+    """``block(x, c) -> (x_end, thrust_mean)``: ``step(x, c)`` applied ``n_steps`` times with ``c`` held
+    (``Function.mapaccum``, expanded to one SX function); ``thrust_mean`` averages the state rows ``thrusts``."""
+    acc = step.mapaccum("cl_block_acc", n_steps)
+    x0 = ca.MX.sym("x0", n_state)
+    c = ca.MX.sym("c", n_setpoint)
     traj = acc(x0, ca.repmat(c, 1, n_steps))
-    thrust_mean = ca.sum2(traj[6:8, :]) / n_steps
+    thrust_mean = ca.sum2(traj[thrusts, :]) / n_steps
     f = ca.Function("cl_block_mx", [x0, c], [traj[:, n_steps - 1], thrust_mean])
     return f.expand("cl_block", {"cse": True}) if _supports_cse() else f.expand()
 

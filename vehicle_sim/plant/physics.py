@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vehicle_sim.model.planar import DEFAULT_PARAMS, IZ, N_STATE, VehicleParams
-from vehicle_sim.plant.control import DEFAULT_GAINS, N_SETPOINT, ControllerGains, closed_loop_block_function
+from vehicle_sim.plant.control import DEFAULT_GAINS, ControllerGains, closed_loop_block_function
 
 PHYSICS_RATE_HZ = 400
 """Fixed integration rate of the physics (and of the inner control loops)."""
@@ -39,24 +39,21 @@ class PhysicsConfig:
         return self.steps_per_block / self.rate_hz
 
 
-class Plant:
-    """The simulated vehicle: state vector plus the compiled closed-loop block."""
+class BlockPlant:
+    """A state vector plus a compiled closed-loop block ``block(x, c) -> (x_end, thrust_mean)``.
 
-    def __init__(
-        self,
-        x0: np.ndarray,
-        config: PhysicsConfig = PhysicsConfig(),
-        params: VehicleParams = DEFAULT_PARAMS,
-        gains: ControllerGains = DEFAULT_GAINS,
-    ) -> None:
+    ``up_index`` is the state row of the height (ground contact holds it at exactly 0 on the floor).
+    """
+
+    def __init__(self, fn, x0: np.ndarray, config: PhysicsConfig, up_index: int) -> None:
         self.config = config
-        self.params = params
-        self._fn = closed_loop_block_function(config.dt_s, config.steps_per_block, params, gains)
-        self._x_in = np.array(x0, dtype=float).reshape(N_STATE)
-        self._c_in = np.zeros(N_SETPOINT)
-        self._x_out = np.zeros(N_STATE)
-        self._thrust_out = np.zeros(2)
-        self.thrust_mean_n = np.zeros(2)
+        self._fn = fn
+        self._up = up_index
+        self._x_in = np.array(x0, dtype=float).reshape(fn.size1_in(0))
+        self._c_in = np.zeros(fn.size1_in(1))
+        self._x_out = np.zeros(fn.size1_out(0))
+        self._thrust_out = np.zeros(fn.size1_out(1))
+        self.thrust_mean_n = np.zeros(fn.size1_out(1))
         self._trigger = None
         try:
             buf, trigger = self._fn.buffer()
@@ -70,7 +67,7 @@ class Plant:
 
     @property
     def state(self) -> np.ndarray:
-        """Current state ``(y, z, theta, vy, vz, omega, t1, t2)`` (a copy)."""
+        """Current state (a copy)."""
         return self._x_in.copy()
 
     def set_state(self, x: np.ndarray) -> None:
@@ -92,5 +89,20 @@ class Plant:
 
     @property
     def on_ground(self) -> bool:
-        """True when resting on the floor (ground contact holds z at exactly 0)."""
-        return bool(self._x_in[IZ] <= 1e-9)
+        """True when resting on the floor (ground contact holds the height at exactly 0)."""
+        return bool(self._x_in[self._up] <= 1e-9)
+
+
+class Plant(BlockPlant):
+    """The planar vehicle: state ``(y, z, theta, vy, vz, omega, t1, t2)`` and the planar inner loops."""
+
+    def __init__(
+        self,
+        x0: np.ndarray,
+        config: PhysicsConfig = PhysicsConfig(),
+        params: VehicleParams = DEFAULT_PARAMS,
+        gains: ControllerGains = DEFAULT_GAINS,
+    ) -> None:
+        self.params = params
+        super().__init__(closed_loop_block_function(config.dt_s, config.steps_per_block, params, gains),
+                         np.asarray(x0, float).reshape(N_STATE), config, IZ)
