@@ -1,4 +1,6 @@
-"""``vehicle-sim``: run the planar-quadrotor SITL as a MAVLink vehicle over UDP."""
+"""``vehicle-sim``: run the SITL as a MAVLink vehicle over UDP: the planar quadrotor (default) or, with
+``--model quad3d``, a multirotor in three dimensions (wind, gusts and GPS noise with ``--wind-mps``,
+``--gust-mps``, ``--gps-noise-m``, seeded by ``--seed``)."""
 
 from __future__ import annotations
 
@@ -63,7 +65,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--signing-key", metavar="PASSPHRASE|@KEYFILE",
                    help="MAVLink 2 signing: key = SHA-256 of the passphrase (MAVProxy 'signing setup'); "
                         "@KEYFILE holds 64 hex digits (the key) or a passphrase; unsigned packets are then refused")
+    p.add_argument("--model", choices=("planar", "quad3d"), default="planar",
+                   help="vehicle model: planar (default) or quad3d (3-D multirotor, ArduCopter-like defaults)")
+    p.add_argument("--wind-mps", type=float, default=0.0, metavar="M_S", help="quad3d: steady wind speed (default 0)")
+    p.add_argument("--gust-mps", type=float, default=0.0, metavar="M_S", help="quad3d: gust standard deviation (default 0)")
+    p.add_argument("--gps-noise-m", type=float, default=0.0, metavar="M",
+                   help="quad3d: wandering GPS error, horizontal standard deviation (default 0)")
     return p
+
+
+def _check_disturbances(args: argparse.Namespace) -> None:
+    for name in ("wind_mps", "gust_mps", "gps_noise_m"):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and value >= 0.0):
+            raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {value}")
+        if value > 0.0 and args.model != "quad3d":
+            raise ValueError(f"--{name.replace('_', '-')} needs --model quad3d")
 
 
 def _write_port_file(path: str, data: dict) -> None:
@@ -104,6 +121,7 @@ def main(argv: list[str] | None = None) -> int:
         if not (args.peer_timeout > 0 and math.isfinite(args.peer_timeout)):
             raise ValueError(f"--peer-timeout must be > 0, got {args.peer_timeout}")
         key = load_key(args.signing_key) if args.signing_key is not None else None
+        _check_disturbances(args)
     except (ValueError, CarryFileError, SigningKeyError) as exc:
         print(f"vehicle-sim: error: {exc}", file=sys.stderr)
         return 2
@@ -112,7 +130,8 @@ def main(argv: list[str] | None = None) -> int:
     opts = SimOptions(links=links, speedup=args.speedup, home=home, seed=args.seed, duration_s=args.duration,
                       carry=carry, carry_loop=args.carry_loop, carry_delay_s=args.carry_delay,
                       params=dict(args.param), max_peers=args.max_peers,
-                      peer_timeout_s=args.peer_timeout, signing_key=key)
+                      peer_timeout_s=args.peer_timeout, signing_key=key, model=args.model,
+                      wind_m_s=args.wind_mps, gust_m_s=args.gust_mps, gps_noise_m=args.gps_noise_m)
     try:
         vehicle = Vehicle(opts)
     except ValueError as exc:
@@ -133,7 +152,8 @@ def main(argv: list[str] | None = None) -> int:
     desc = ", ".join(f"{u} (local port {p})" for u, p in zip(urls, ports))
     speed = "max" if math.isinf(args.speedup) else f"{args.speedup:g}"
     signed = ", signed" if key is not None else ""
-    print(f"vehicle-sim: ready sysid 1 compid 1 speedup {speed}{signed}: {desc}", file=sys.stderr, flush=True)
+    model = "" if args.model == "planar" else f" model {args.model}"
+    print(f"vehicle-sim: ready sysid 1 compid 1{model} speedup {speed}{signed}: {desc}", file=sys.stderr, flush=True)
     vehicle.run()
     return 0
 

@@ -9,7 +9,9 @@ ticks. ``speedup`` keeps sim time = speedup x wall time by sleeping (in
 caught up, so the vehicle never bursts a backlog of ticks and their telemetry
 at a ground station.
 
-The parts, each in its own module: :class:`~vehicle_sim.plant.physics.Plant` (planar physics),
+The parts, each in its own module: :class:`~vehicle_sim.plant.physics.Plant` (planar physics) or
+:class:`~vehicle_sim.plant.physics3d.Plant3D` (``model="quad3d"``, with its
+:class:`~vehicle_sim.autopilot.guidance3d.Guidance3D`, wind and :class:`~vehicle_sim.mavlink.reports3d.Reporter3D`),
 :class:`~vehicle_sim.autopilot.autopilot.Autopilot` (modes, arming, missions, fence, failsafe),
 :class:`~vehicle_sim.mavlink.endpoint.Endpoint` (sockets, peers, signing),
 :class:`~vehicle_sim.mavlink.dispatch.Dispatcher` (message handlers),
@@ -30,7 +32,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from vehicle_sim.autopilot.autopilot import Autopilot, ItemReached, MissionCurrentChanged, StatusText
 from vehicle_sim.autopilot.failsafe import LOST, REGAINED, GcsFailsafe
-from vehicle_sim.autopilot.params import ParamStore
+from vehicle_sim.autopilot.guidance3d import Guidance3D
+from vehicle_sim.autopilot.kinematics import QUAD3D
+from vehicle_sim.autopilot.params import QUAD3D_DEFAULTS, ParamStore
 from vehicle_sim.carry import CarryTrack
 from vehicle_sim.mavlink import telemetry as tm
 from vehicle_sim.mavlink.dispatch import COMPID, SYSID, Dispatcher
@@ -39,10 +43,14 @@ from vehicle_sim.mavlink.guided import PlanarFrame
 from vehicle_sim.mavlink.mission_server import MissionServer
 from vehicle_sim.mavlink.peers import DEFAULT_MAX_PEERS, PEER_TIMEOUT_S, RateLimiter
 from vehicle_sim.mavlink.reports import Reporter
+from vehicle_sim.mavlink.reports3d import Reporter3D
 from vehicle_sim.mavlink.signing import Signing
 from vehicle_sim.model.geodesy import DEFAULT_HOME, Home
-from vehicle_sim.model.planar import DEFAULT_PARAMS, IY, IZ, N_STATE
-from vehicle_sim.plant.physics import PhysicsConfig, Plant
+from vehicle_sim.model.planar import DEFAULT_PARAMS, IZ, N_STATE
+from vehicle_sim.plant.control3d import SP3
+from vehicle_sim.plant.disturbance import GpsError, Wind
+from vehicle_sim.plant.physics import BlockPlant, PhysicsConfig, Plant
+from vehicle_sim.plant.physics3d import Plant3D
 
 MAX_LAG_WALL_S = 0.05
 """Largest wall-time backlog the loop catches up on; beyond it sim time slips (see module docstring)."""
@@ -66,6 +74,17 @@ class SimOptions:
     max_peers: int = DEFAULT_MAX_PEERS
     peer_timeout_s: float = PEER_TIMEOUT_S
     signing_key: bytes | None = None
+    model: str = "planar"
+    """``planar`` (the default) or ``quad3d`` (the 3-D multirotor of :mod:`vehicle_sim.model.quad3d`)."""
+    wind_m_s: float = 0.0
+    """quad3d: steady wind speed (direction drawn from ``seed``)."""
+    gust_m_s: float = 0.0
+    """quad3d: standard deviation of the gusts."""
+    gps_noise_m: float = 0.0
+    """quad3d: standard deviation of the wandering GPS error, horizontal (1.5x vertical)."""
+
+
+MODELS = ("planar", "quad3d")
 
 
 class Vehicle:
@@ -76,12 +95,24 @@ class Vehicle:
         tests inject a fake one. Sim time is ``ticks``, advanced by :meth:`step`."""
         self.opts = opts
         self.home = opts.home
-        overrides = dict(opts.params)
+        if opts.model not in MODELS:
+            raise ValueError(f"unknown model {opts.model!r} (choose from {', '.join(MODELS)})")
+        three_d = opts.model == "quad3d"
+        if three_d and opts.carry is not None:
+            raise ValueError("--carry is a planar-vehicle mode (not with --model quad3d)")
+        overrides = {**QUAD3D_DEFAULTS, **opts.params} if three_d else dict(opts.params)
         overrides.setdefault("SIM_SPEEDUP", 0.0 if math.isinf(opts.speedup) else opts.speedup)
         self.params = ParamStore(overrides)
         self.cfg = PhysicsConfig()
-        self.plant = Plant(np.zeros(N_STATE), self.cfg, DEFAULT_PARAMS)
-        self.ap = Autopilot(self.params, self.home, carried=opts.carry is not None)
+        rng = np.random.default_rng(opts.seed)
+        self.wind = Wind(opts.wind_m_s, opts.gust_m_s, rng) if three_d else None
+        if three_d:
+            self.plant: BlockPlant = Plant3D(self.cfg)
+            self.ap = Autopilot(self.params, self.home, kinematics=QUAD3D, guidance=Guidance3D())
+        else:
+            self.plant = Plant(np.zeros(N_STATE), self.cfg, DEFAULT_PARAMS)
+            self.ap = Autopilot(self.params, self.home, carried=opts.carry is not None)
+        self.ap.x = self.plant.state  # the state the autopilot judges arming by until its first tick
         self.frame = PlanarFrame(self.home)
         self.failsafe = GcsFailsafe(now)
         self.endpoint = Endpoint(opts.links, SYSID, COMPID, max_peers=opts.max_peers, peer_timeout_s=opts.peer_timeout_s,
@@ -95,14 +126,17 @@ class Vehicle:
             may_clear=self.ap.can_clear_mission,
             say=lambda text: self.ap.say(text),
             now=now,
+            planar=not three_d,
         )
         rates = dict(tm.DEFAULT_RATES_HZ)
         if opts.carry is not None:
             for k in (tm.ID_ATTITUDE, tm.ID_LOCAL_POSITION_NED, tm.ID_GLOBAL_POSITION_INT):
                 rates[k] = tm.CARRY_POSE_RATE_HZ
         self.schedule = tm.Schedule(rates)
-        self.reporter = Reporter(self.ap, self.plant, self.params, self.home, tm.Noise(np.random.default_rng(opts.seed)),
-                                 lambda: self.t_s, time.time())
+        reporter_args = (self.ap, self.plant, self.params, self.home, tm.Noise(np.random.default_rng(opts.seed)),
+                         lambda: self.t_s, time.time())
+        self.reporter = (Reporter3D(*reporter_args, gps=GpsError(opts.gps_noise_m, rng), rng=rng) if three_d
+                         else Reporter(*reporter_args))
         self.dispatcher = Dispatcher(self)
         self.ticks = 0
         self.running = True
@@ -172,6 +206,8 @@ class Vehicle:
         else:
             x = self.plant.state
             sp = self.ap.tick(self.t_s, x, self.plant.on_ground, dt)
+            if self.wind is not None:
+                sp[SP3["wind_n_m_s"]:SP3["wind_u_m_s"] + 1] = self.wind.step(dt)
             self.plant.advance(sp)
         self.ticks += 1
         for msg in self.reporter.messages(self.schedule.due(self.t_s)):
@@ -205,9 +241,8 @@ class Vehicle:
         return self.reporter.build(msg_id)
 
     def here(self) -> tuple[float, float]:
-        """Current planar position (y, z)."""
-        x = self.plant.state
-        return float(x[IY]), float(x[IZ])
+        """Current position (east y, up z) as of the last tick (GUIDED offsets are taken from it)."""
+        return self.ap.y, self.ap.z
 
     def gcs_heartbeat(self) -> None:
         """A ground station heartbeat: in carried mode, start the playback (once) after ``carry_delay_s``."""

@@ -144,7 +144,9 @@ class Autopilot:
 
     def _land_goal(self, n: float, y: float) -> gd.Goal:
         h, up, dn = self._speeds()
-        rate = self.params["LAND_SPEED"] / 100.0
+        # as ArduCopter's LAND: the descent speed (WPNAV_SPEED_DN) above LAND_ALT_LOW, LAND_SPEED below
+        low = self.z <= self.params["LAND_ALT_LOW"] / 100.0
+        rate = self.params["LAND_SPEED"] / 100.0 if low else max(dn, self.params["LAND_SPEED"] / 100.0)
         return gd.Goal(gd.LAND, n_m=n, y_m=y, climb_m_s=rate, v_h_m_s=h, v_up_m_s=up, v_dn_m_s=rate)
 
     def _capture_hold(self) -> None:

@@ -81,7 +81,10 @@ class MissionServer:
         may_clear: Callable[[], bool],
         say: Callable[[str], None],
         now: Callable[[], float] = time.monotonic,
+        planar: bool = True,
     ) -> None:
+        """``planar``: locations must lie on the planar vehicle's east axis (False for the 3-D vehicle)."""
+        self._planar = planar
         self._send = send  # send(msg, link)
         self._home = home
         self._items = current_items
@@ -179,7 +182,7 @@ class MissionServer:
         if seq != up.next_seq:
             return  # out of sequence: dropped; the retry timer re-requests the expected item
         item = MissionItem.from_message(msg)
-        result, reason = validate_item(item, up.count, self._home())
+        result, reason = validate_item(item, up.count, self._home(), self._planar)
         if result != mavlink.MAV_MISSION_ACCEPTED:
             self.upload = None
             self._say(f"Mission rejected: {reason}")

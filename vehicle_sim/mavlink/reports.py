@@ -16,7 +16,7 @@ from vehicle_sim.autopilot.params import ParamStore
 from vehicle_sim.mavlink import telemetry as tm
 from vehicle_sim.model.geodesy import Home
 from vehicle_sim.model.planar import DEFAULT_PARAMS
-from vehicle_sim.plant.physics import Plant
+from vehicle_sim.plant.physics import BlockPlant
 
 M = mavlink
 POSE_MESSAGES = frozenset({tm.ID_ATTITUDE, tm.ID_ATTITUDE_QUATERNION, tm.ID_LOCAL_POSITION_NED,
@@ -29,7 +29,7 @@ MISSION_MODE_IN_AUTO, MISSION_MODE_SUSPENDED = 1, 2
 class Reporter:
     """Builds HEARTBEAT, MISSION_CURRENT and the other streams from the state at sim time ``t_s()``."""
 
-    def __init__(self, ap: Autopilot, plant: Plant, params: ParamStore, home: Home, noise: tm.Noise,
+    def __init__(self, ap: Autopilot, plant: BlockPlant, params: ParamStore, home: Home, noise: tm.Noise,
                  t_s: Callable[[], float], boot_unix_s: float) -> None:
         self.ap, self.plant, self.params, self.home, self.noise = ap, plant, params, home, noise
         self._t_s = t_s
@@ -86,8 +86,17 @@ class Reporter:
             return tm.global_position_int(t_ms, p, self.home)
         if msg_id == tm.ID_GPS_RAW_INT:
             return tm.gps_raw_int(int(t_s * 1e6), p, self.home)
-        thr = abs(float(self.plant.thrust_mean_n.sum())) / (2.0 * DEFAULT_PARAMS.thrust_max_n) * 100.0
-        return tm.vfr_hud(p, self.home, int(round(min(100.0, thr))))
+        return tm.vfr_hud(p, self.home, self.throttle_pct())
+
+    def throttle_pct(self) -> int:
+        """VFR_HUD throttle: the mean rotor thrust over the block as a percentage of the maximum."""
+        thr = abs(float(self.plant.thrust_mean_n.sum())) / (len(self.plant.thrust_mean_n) * self.thrust_max_n) * 100.0
+        return int(round(min(100.0, thr)))
+
+    @property
+    def thrust_max_n(self) -> float:
+        """One rotor's maximum thrust."""
+        return DEFAULT_PARAMS.thrust_max_n
 
     def build(self, msg_id: int, pose: tm.Pose | None = None):
         """Message ``msg_id`` from the current state (None if this vehicle cannot produce it)."""
