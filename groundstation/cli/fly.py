@@ -1,5 +1,13 @@
 """``gcs fly DEMO|MISSION``: learn (from a demonstration) or read a mission, upload, fly, land, report.
 
+Planar or 3-D (``--frame auto``, the default, decides by the input: :mod:`groundstation.flight.frame`): 3-D data
+(a ``t,x,y,z,yaw`` CSV, a tlog whose track leaves a line, a ``.bin`` / ``.ulg``, a mission off the planar
+vehicle's axis) is learned with :func:`groundstation.learning.pipeline3d.learn_file_3d` (``--flight N``: which
+flight of a log, default the first learnable one), encoded by
+:func:`groundstation.mission.items3d.subgoals3d_to_mission` and flown on ``vehicle-sim --model quad3d``
+(``--wind-mps``, ``--gust-mps``, ``--gps-noise-m`` pass on to it); the report has the same keys, its subgoals
+``x, y, z, yaw`` (metres north, east, up of home; radians).
+
 Exit status 0 when the flight completed; 1 when it failed after the start (the report is still printed, then
 the reason as the last line on stderr); 130 when interrupted (Ctrl-C, SIGTERM) after the vehicle was told what
 ``--on-interrupt`` says. ``--resume`` attaches to a vehicle already flying a mission. See docs/groundstation.md.
@@ -26,17 +34,31 @@ from groundstation.cli.common import (
     positive_float,
 )
 from groundstation.cli.learn import build_mission, run_learning
-from groundstation.cli.options import add_learn_options, add_mission_options, learn_settings, offline_limits
+from groundstation.cli.options import (
+    acceptance_radius_m,
+    add_learn_options,
+    add_mission_options,
+    learn_settings,
+    learn_settings_3d,
+    mission_options,
+    offline_limits,
+)
 from groundstation.cli.report_text import format_fly_report
 from groundstation.cli.session import VehicleSession, add_connection_options, interrupts_raised, vehicle_session
 from groundstation.flight import fly as F
+from groundstation.flight.frame import FRAMES, PLANAR, THREE_D, demo_frame, mission_frame
 from groundstation.flight.report import FlightReport, flight_report
+from groundstation.ingest.demonstration import DemoFormatError
 from groundstation.learning.pipeline import LearnResult
+from groundstation.learning.pipeline3d import Result3D, learn_file_3d
 from groundstation.mavlink.mission_client import vehicle_home
 from groundstation.mavlink.tlog import write_note
 from groundstation.mission import provenance
 from groundstation.mission.files import MissionFileError, read_mission
 from groundstation.mission.items import Mission, mission_differences
+from groundstation.mission.items3d import subgoals3d_to_mission
+from groundstation.mission.validate import ArenaLimits, MissionRejected, validate_mission
+from vehicle_sim.model.geodesy import Home
 
 MISSION_SUFFIXES = (".waypoints", ".txt", ".plan")
 PROVENANCE_TEXT_ID = 0xB1
@@ -65,6 +87,14 @@ def configure(name: str, p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON report on stdout")
     add_learn_options(p)
     add_mission_options(p, offline=False)
+    g = p.add_argument_group("3-D")
+    g.add_argument("--frame", choices=("auto", *FRAMES), default="auto",
+                   help="planar or 3-D learning and vehicle (default auto: by the input, see gcs fly's docs)")
+    g.add_argument("--flight", type=int, default=None, metavar="N",
+                   help="3-D log: learn flight N (1-based; default the first learnable one)")
+    for flag, what in (("--wind-mps", "steady wind speed"), ("--gust-mps", "gust standard deviation"),
+                       ("--gps-noise-m", "wandering GPS error, horizontal std")):
+        g.add_argument(flag, type=float, default=0.0, metavar="X", help=f"bundled 3-D SITL: {what} (default 0)")
     p.set_defaults(func=run)
 
 
@@ -76,6 +106,44 @@ class Plan:
     learned: LearnResult | None = None
     record: dict | None = None
     """Provenance to note in the tlog."""
+    frame: str = PLANAR
+    learned3d: Result3D | None = None
+
+
+def _learn_3d(args: argparse.Namespace) -> Result3D:
+    """The 3-D learning result of the chosen flight (bad files: UsageError)."""
+    if args.flight is not None and args.flight < 1:
+        raise UsageError(f"--flight must be >= 1, got {args.flight}")
+    try:
+        results = learn_file_3d(args.input, learn_settings_3d(args), flight=args.flight)
+    except DemoFormatError as exc:
+        raise UsageError(str(exc)) from exc
+    return results[0]
+
+
+def _sitl_args(args: argparse.Namespace, frame: str) -> tuple[str, ...]:
+    """The bundled SITL's model and disturbance options for this frame."""
+    disturbances = (("--wind-mps", args.wind_mps), ("--gust-mps", args.gust_mps), ("--gps-noise-m", args.gps_noise_m))
+    for flag, value in disturbances:
+        if not (math.isfinite(value) and value >= 0):
+            raise UsageError(f"{flag} must be >= 0, got {value}")
+        if value > 0 and frame != THREE_D:
+            raise UsageError(f"{flag} is an option of the 3-D SITL (the input is planar; --frame 3d forces 3-D)")
+    if frame != THREE_D:
+        return ()
+    return ("--model", "quad3d", *(str(v) for pair in disturbances for v in pair))
+
+
+def build_mission_3d(learned: Result3D, args: argparse.Namespace, home: Home, limits: ArenaLimits) -> Mission:
+    """3-D subgoals -> validated mission noting how it was learned; outside the limits: UsageError (exit 2)."""
+    if not learned.sequence:
+        raise UsageError(f"{learned.demo.source}: no subgoal was visited long enough to make a mission")
+    mission = subgoals3d_to_mission(learned.subgoals, learned.sequence, home, mission_options(args, three_d=True))
+    try:
+        validate_mission(mission, limits)
+    except MissionRejected as exc:
+        raise UsageError(str(exc)) from None
+    return mission
 
 
 def _plan(args: argparse.Namespace) -> Plan:
@@ -88,9 +156,15 @@ def _plan(args: argparse.Namespace) -> Plan:
             mission = read_mission(args.input)
         except MissionFileError as exc:
             raise UsageError(str(exc)) from None
-        return Plan(mission=mission, record=mission.provenance)
+        frame = mission_frame(mission) if args.frame == "auto" else args.frame
+        return Plan(mission=mission, record=mission.provenance, frame=frame)
     if args.resume:
         raise UsageError("gcs fly --resume: give a mission file (or nothing), not a demonstration")
+    frame = demo_frame(args.input) if args.frame == "auto" else args.frame
+    if frame == THREE_D:
+        learned3d = _learn_3d(args)
+        # no provenance note for 3-D yet: the planar review re-learns from it with LearnSettings
+        return Plan(learned3d=learned3d, frame=frame)
     settings = learn_settings(args)
     learned = run_learning(args.input, settings, Progress(enabled=not args.quiet))
     return Plan(learned=learned, record=provenance.provenance_record(settings, args.input))
@@ -107,6 +181,8 @@ def _fly(session: VehicleSession, args: argparse.Namespace, plan: Plan, options:
     home = vehicle_home(link)
     limits = F.read_limits(link, offline_limits(args))
     mission = plan.mission
+    if mission is None and plan.learned3d is not None:
+        mission = build_mission_3d(plan.learned3d, args, home, limits)
     if mission is None:
         assert plan.learned is not None
         mission = build_mission(plan.learned, args, home, limits, learn_settings(args))
@@ -126,9 +202,11 @@ def run(args: argparse.Namespace) -> int:
     progress = Progress(enabled=not args.quiet, after_s=0.0)
     with interrupts_raised():
         plan = _plan(args)
-        if plan.learned is not None:
-            progress(f"learned {len(plan.learned.result.subgoals)} subgoals, visits "
-                     f"{list(plan.learned.result.sequence)}")
+        args.sitl_args = _sitl_args(args, plan.frame)
+        learned_result = plan.learned.result if plan.learned is not None else plan.learned3d
+        if learned_result is not None:
+            progress(f"learned {len(learned_result.subgoals)} {plan.frame} subgoals, visits "
+                     f"{list(learned_result.sequence)}")
         t_learned = time.perf_counter()
         tlog_path = args.tlog or F.default_tlog_path(args.input.stem if args.input else "resume")
         options = F.FollowOptions(progress=progress, timeout_s=args.timeout, link_timeout_s=args.link_timeout,
@@ -146,10 +224,11 @@ def run(args: argparse.Namespace) -> int:
     if args.rrd is not None:
         from groundstation.review.flight import write_flight_recording  # only with --rrd: rerun is slow to import
 
-        write_flight_recording(args.rrd, result.log, result.mission, plan.learned)
+        write_flight_recording(args.rrd, result.log, result.mission, plan.learned)  # 3-D: flight and mission only
         files["rrd"] = str(args.rrd)
     timing = {"learn": t_learned - t_start, "connect": t_connected - t_learned, "total": time.perf_counter() - t_start}
-    report = flight_report(result, timing_s=timing, files=files, learned=plan.learned, radius_m=args.radius,
+    report = flight_report(result, timing_s=timing, files=files, learned=plan.learned or plan.learned3d,
+                           radius_m=acceptance_radius_m(args, plan.frame == THREE_D),
                            roll_threshold_rad=math.radians(args.attitude_threshold), link=link)
     print(json.dumps(report.as_json()) if args.json else format_fly_report(report.as_json()))
     maybe_view(args, args.rrd)

@@ -9,6 +9,7 @@ from groundstation.cli.common import UsageError, positive_float, positive_int
 from groundstation.learning import pipeline as L
 from groundstation.learning.controller import CONTROLLERS, ControllerSpec
 from groundstation.learning.pipeline import LearnSettings
+from groundstation.learning.pipeline3d import DEFAULT_ETA_3D, Learn3DSettings
 from groundstation.mission.items import MissionOptions
 from groundstation.mission.validate import ArenaLimits
 from vehicle_sim.model.geodesy import parse_home
@@ -28,8 +29,9 @@ def add_mission_options(p: argparse.ArgumentParser, offline: bool) -> None:
     g = p.add_argument_group("mission")
     g.add_argument("--hold", type=float, default=d.hold_s, metavar="S",
                    help="hold time at each subgoal (default %(default)s s)")
-    g.add_argument("--radius", type=positive_float, default=d.acceptance_radius_m, metavar="M",
-                   help="waypoint acceptance radius (default %(default)s m)")
+    g.add_argument("--radius", type=positive_float, default=None, metavar="M",
+                   help=f"waypoint acceptance radius (default {d.acceptance_radius_m:g} m; "
+                        f"3-D missions {ACCEPTANCE_RADIUS_3D_M:g} m, ArduCopter's WPNAV_RADIUS)")
     g.add_argument("--takeoff-alt", type=positive_float, default=None, metavar="M",
                    help="takeoff altitude (default: the first subgoal's, at least 0.5 m)")
     g.add_argument("--speed", type=positive_float, default=None, metavar="M/S",
@@ -50,17 +52,26 @@ def add_mission_options(p: argparse.ArgumentParser, offline: bool) -> None:
                    help="arena: max height above home (default: the vehicle's FENCE_ALT_MAX, or 6 m offline)")
 
 
+ACCEPTANCE_RADIUS_3D_M = 2.0
+"""Default waypoint acceptance radius of a 3-D mission (outdoor metres; ArduCopter's WPNAV_RADIUS default)."""
 OFFLINE_FENCE_RADIUS_M = 10.0
 OFFLINE_FENCE_ALT_MAX_M = 6.0
 
 
-def mission_options(args: argparse.Namespace) -> MissionOptions:
+def acceptance_radius_m(args: argparse.Namespace, three_d: bool = False) -> float:
+    """``--radius``, or the default of the mission's kind."""
+    if args.radius is not None:
+        return args.radius
+    return ACCEPTANCE_RADIUS_3D_M if three_d else MissionOptions().acceptance_radius_m
+
+
+def mission_options(args: argparse.Namespace, three_d: bool = False) -> MissionOptions:
     """The MissionOptions of the command's options (UsageError if they contradict each other)."""
     try:
         return MissionOptions(
             takeoff_alt_m=args.takeoff_alt,
             hold_s=args.hold,
-            acceptance_radius_m=args.radius,
+            acceptance_radius_m=acceptance_radius_m(args, three_d),
             attitude_threshold_rad=math.radians(args.attitude_threshold),
             attitude_hold_s=args.attitude_hold,
             end_action=args.end,
@@ -84,8 +95,8 @@ def add_learn_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--alpha", type=positive_float, default=None,
                    help="likelihood confidence (default: per controller, %s)" %
                    ", ".join(f"{k} {v:g}" for k, v in L.DEFAULT_ALPHA.items()))
-    g.add_argument("--eta", type=positive_float, default=L.DEFAULT_ETA,
-                   help="CRP concentration (default %(default)s)")
+    g.add_argument("--eta", type=positive_float, default=None,
+                   help=f"CRP concentration (default {L.DEFAULT_ETA:g}; 3-D {DEFAULT_ETA_3D:g})")
     g.add_argument("--sweeps", type=positive_int, default=None,
                    help=f"Gibbs sweeps (default {L.DEFAULT_SWEEPS}, fewer for long demonstrations)")
     g.add_argument("--seed", type=int, default=0, help="sampler seed (default %(default)s)")
@@ -105,7 +116,7 @@ def learn_settings(args: argparse.Namespace) -> LearnSettings:
 
     return LearnSettings(
         alpha=args.alpha,
-        eta=args.eta,
+        eta=L.DEFAULT_ETA if args.eta is None else args.eta,
         sweeps=args.sweeps,
         seed=args.seed,
         controller=ControllerSpec(name=args.controller),
@@ -113,3 +124,13 @@ def learn_settings(args: argparse.Namespace) -> LearnSettings:
         backend=args.backend,
         subgoals=RAW if args.raw else SubgoalSettings(),
     )
+
+
+def learn_settings_3d(args: argparse.Namespace) -> Learn3DSettings:
+    """The Learn3DSettings of the command's options (3-D defaults where an option is not given)."""
+    from groundstation.learning.controller3d import Controller3DSpec
+    from groundstation.learning.pipeline3d import DEFAULT_SWEEPS_3D
+
+    return Learn3DSettings(alpha=args.alpha, eta=DEFAULT_ETA_3D if args.eta is None else args.eta,
+                           sweeps=args.sweeps or DEFAULT_SWEEPS_3D, seed=args.seed,
+                           controller=Controller3DSpec(name=args.controller), backend=args.backend)

@@ -93,6 +93,7 @@ def vehicle_session(args: argparse.Namespace, *, tlog_path: Path | None = None,
         url = args.connect
         if url is None:
             extra = ("--signing-key", args.signing_key) if signing is not None else ()
+            extra += tuple(getattr(args, "sitl_args", ()))  # e.g. gcs fly's --model quad3d for 3-D data
             sitl = BundledSitl(speedup=args.speedup, seed=getattr(args, "seed", 0), extra_args=extra)
             url = sitl.start()
             progress(f"bundled SITL started (speedup {args.speedup:g}) on {url}")

@@ -145,7 +145,8 @@ def read_limits(link: Link, fallback: ArenaLimits) -> ArenaLimits:
 def estimate_flight_s(mission: Mission, speed_m_s: float = 0.5) -> float:
     """Generous vehicle-time budget: path length at a slow speed, holds, takeoff and landing."""
     planar = mission_to_planar(mission)
-    path = sum(math.hypot(b.y_m - a.y_m, b.z_m - a.z_m) for a, b in zip(planar, planar[1:], strict=False))
+    path = sum(math.hypot(b.north_m - a.north_m, b.y_m - a.y_m, b.z_m - a.z_m)
+               for a, b in zip(planar, planar[1:], strict=False))
     holds = sum(max(0.0, it.param1) for it in mission.items[1:] if it.command in HOLD_COMMANDS)
     top = max((p.z_m for p in planar), default=1.0)
     return 60.0 + path / speed_m_s + holds + 2 * top / 0.3
@@ -175,6 +176,8 @@ class FlightMonitor:
         self.last_rx = now
         self._planar = {p.seq: p for p in mission_to_planar(mission)}
         self._disarmed_since: float | None = None
+        self.north_m = 0.0
+        """LOCAL_POSITION_NED north of the latest position (the planar vehicle's is 0)."""
 
     def handle(self, msg: Any, now: float) -> LinkGap | None:
         """Take one vehicle message; returns the gap it ends, if the vehicle had been silent for over GAP_S."""
@@ -183,6 +186,8 @@ class FlightMonitor:
             gap = LinkGap(self.last_rx - self.t0, now - self.last_rx, self.state.t_boot_s)
             self.gaps.append(gap)
         self.last_rx = now
+        if msg.get_type() == "LOCAL_POSITION_NED":
+            self.north_m = float(msg.x)
         value = self.state.update(msg)
         if self.boot0 is None and hasattr(msg, "time_boot_ms"):
             self.boot0 = self.state.t_boot_s
@@ -216,11 +221,11 @@ class FlightMonitor:
         return item.param2 if item.param2 > 0 else 0.15
 
     def distance_to_current_m(self) -> float | None:
-        """Planar distance from the vehicle to the current item's position (None if either is unknown)."""
+        """Distance from the vehicle to the current item's position (None if either is unknown)."""
         p = self._planar.get(self.current)
         if p is None or self.state.position is None:
             return None
-        return math.hypot(self.state.position[0] - p.y_m, self.state.position[1] - p.z_m)
+        return math.hypot(self.north_m - p.north_m, self.state.position[0] - p.y_m, self.state.position[1] - p.z_m)
 
     def silent_for_s(self, now: float) -> float:
         """Wall seconds since the last vehicle message."""

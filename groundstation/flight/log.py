@@ -5,7 +5,8 @@ that is not a ground station (autopilot != INVALID) identifies it. Messages
 this module does not know are skipped; ones that are missing leave their
 arrays empty. Times: ``t_boot_s`` from the vehicle's ``time_boot_ms`` where the
 message has it; events without a boot time get the latest boot time seen.
-Positions are planar: ``y`` = LOCAL_POSITION_NED east, ``z`` = -down.
+Positions are planar: ``y`` = LOCAL_POSITION_NED east, ``z`` = -down; ``north_m`` keeps LOCAL_POSITION_NED
+north alongside (0 for the planar vehicle) for 3-D flights.
 """
 
 from __future__ import annotations
@@ -56,6 +57,8 @@ class FlightLog:
     home: Home | None = None
     position: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
     """(n, 6): t_boot_s, t_unix_s, y_m, z_m, vy_m_s, vz_m_s from LOCAL_POSITION_NED."""
+    north_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """(n,): LOCAL_POSITION_NED north (x) of each ``position`` row."""
     attitude: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
     """(n, 4): t_boot_s, t_unix_s, roll_rad, rollspeed_rad_s from ATTITUDE."""
     global_position: np.ndarray = field(default_factory=lambda: np.zeros((0, 5)))
@@ -92,6 +95,7 @@ class FlightLogBuilder:
         self._items: dict[int, MissionItem] = {}
         self._count: int | None = None
         self._texts = StatusTextAssembler()
+        self._north: list[float] = []
 
     def _from_vehicle(self, msg: Any) -> bool:
         if self.log.sysid is None:
@@ -118,7 +122,10 @@ class FlightLogBuilder:
         if boot_ms is not None:
             self._t_boot = boot_ms / 1000.0
         if kind != "HEARTBEAT" or msg.get_srcComponent() == self.log.compid:
-            self._add_value(self._t_boot, t_unix_s, decode(msg))
+            value = decode(msg)
+            if isinstance(value, LocalPosition):
+                self._north.append(float(msg.x))
+            self._add_value(self._t_boot, t_unix_s, value)
 
     def _add_value(self, t: float, t_unix_s: float, value: Telemetry | None) -> None:
         if isinstance(value, LocalPosition):
@@ -166,6 +173,7 @@ class FlightLogBuilder:
         for name, rows in self._rows.items():
             width = getattr(self.log, name).shape[1]
             setattr(self.log, name, np.array(rows, dtype=np.float64).reshape(-1, width))
+        self.log.north_m = np.array(self._north, dtype=np.float64)
         return self.log
 
 

@@ -32,16 +32,19 @@ import numpy as np
 
 from groundstation.flight.fly import FlightResult
 from groundstation.flight.log import FlightLog
+from groundstation.learning.pipeline3d import Result3D
 from groundstation.learning.subgoals import Subgoal
+from groundstation.learning.subgoals3d import Subgoal3D
 from groundstation.mission.items import Mission, mission_to_planar
 from vehicle_sim.model.angles import wrap_angle
 from vehicle_sim.model.mission_item import CMD_NAV_ATTITUDE_TIME, CMD_NAV_LAND, CMD_NAV_WAYPOINT, command_name
 
 
 def point_to_polyline_m(points: np.ndarray, line: np.ndarray, chunk: int = 2048) -> np.ndarray:
-    """Distance from each point ``(n, 2)`` to the polyline through ``line`` ``(m, 2)``."""
-    points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    line = np.asarray(line, dtype=np.float64).reshape(-1, 2)
+    """Distance from each point ``(n, d)`` to the polyline through ``line`` ``(m, d)`` (d = 2 planar, 3 in 3-D)."""
+    dim = np.asarray(line).shape[-1] if np.asarray(line).ndim == 2 else 2
+    points = np.asarray(points, dtype=np.float64).reshape(-1, dim)
+    line = np.asarray(line, dtype=np.float64).reshape(-1, dim)
     if line.shape[0] == 0:
         return np.full(points.shape[0], np.inf)
     if line.shape[0] == 1:
@@ -100,6 +103,8 @@ class ItemReport:
     z_m: float | None = None
     roll_deg: float | None = None
     roll_error_deg: float | None = None
+    north_m: float | None = None
+    """3-D missions: the item's offset north of home (the planar ones lie on the east axis)."""
 
     def as_json(self) -> dict:
         """JSON form (None fields omitted)."""
@@ -114,6 +119,8 @@ def item_reports(flight: FlightLog, mission: Mission) -> list[ItemReport]:
     reached = flight.reached_seqs
     out: list[ItemReport] = []
     planar = {p.seq: p for p in mission_to_planar(mission)}
+    three_d = any(abs(p.north_m) > 1.0 for p in planar.values())
+    north = flight_north_m(flight)
     for item in mission.items[1:]:
         win = windows.get(item.seq)
         if item.command == CMD_NAV_ATTITUDE_TIME:
@@ -133,10 +140,12 @@ def item_reports(flight: FlightLog, mission: Mission) -> list[ItemReport]:
             if not sel.any():
                 sel = np.ones(pos.shape[0], dtype=bool)
             z_target = 0.0 if item.command == CMD_NAV_LAND else p.z_m
-            d = np.hypot(pos[sel, 2] - p.y_m, pos[sel, 3] - z_target)
+            north_err = north[sel] - (p.north_m if three_d else 0.0)
+            d = np.sqrt(north_err ** 2 + (pos[sel, 2] - p.y_m) ** 2 + (pos[sel, 3] - z_target) ** 2)
             closest = float(np.min(d))
         out.append(ItemReport(item.seq, command_name(item.command), item.seq in reached, closest,
-                              y_m=p.y_m if p else None, z_m=p.z_m if p else None))
+                              y_m=p.y_m if p else None, z_m=p.z_m if p else None,
+                              north_m=p.north_m if p and three_d else None))
     return out
 
 
@@ -175,7 +184,35 @@ def subgoal_reports(flight: FlightLog, subgoals: Sequence[Subgoal], radius_m: fl
     return out
 
 
-def path_deviation(flight: FlightLog, demo_pose: np.ndarray, mission: Mission) -> dict:
+def flight_north_m(flight: FlightLog) -> np.ndarray:
+    """North of each position row (zeros when the log has none, e.g. a log built before north was kept)."""
+    if flight.north_m.shape[0] == flight.position.shape[0]:
+        return flight.north_m
+    return np.zeros(flight.position.shape[0])
+
+
+def flown_neu_m(flight: FlightLog) -> np.ndarray:
+    """``(n, 3)`` flown positions north, east, up of home."""
+    return np.column_stack([flight_north_m(flight), flight.position[:, 2], flight.position[:, 3]])
+
+
+def subgoal_reports_3d(flight: FlightLog, subgoals: Sequence[Subgoal3D], radius_m: float) -> list[dict]:
+    """Per 3-D subgoal: ``x, y, z, yaw`` (the learner's contract), closest approach of the flight, reached within
+    ``radius_m``."""
+    flown = flown_neu_m(flight)
+    out = []
+    for k, s in enumerate(subgoals):
+        entry: dict = {"subgoal": k, "x": s.north_m, "y": s.east_m, "z": s.up_m, "yaw": s.yaw_rad}
+        if flown.shape[0] == 0:
+            entry.update(closest_m=None, reached=False)
+        else:
+            closest = float(np.min(np.linalg.norm(flown - np.array([s.north_m, s.east_m, s.up_m]), axis=1)))
+            entry.update(closest_m=closest, reached=closest <= radius_m)
+        out.append(entry)
+    return out
+
+
+def path_deviation(flight: FlightLog, demo_pose: np.ndarray, mission: Mission, three_d: bool = False) -> dict:
     """Flown path vs demonstrated path, both directions (see module docstring)."""
     pos = flight.position
     if pos.shape[0] == 0:
@@ -190,8 +227,8 @@ def path_deviation(flight: FlightLog, demo_pose: np.ndarray, mission: Mission) -
         sel &= t >= windows[waypoint_seqs[0]][0][0]
     if land_seqs and windows.get(land_seqs[-1]):
         sel &= t <= windows[land_seqs[-1]][0][0]
-    flown = pos[sel][:, 2:4]
-    demo = demo_pose[:, :2]
+    flown = flown_neu_m(flight)[sel] if three_d else pos[sel][:, 2:4]
+    demo = demo_pose[:, :3] if three_d else demo_pose[:, :2]
     return {
         "flight_to_demo": _stats(point_to_polyline_m(flown, demo)),
         "demo_to_flight": _stats(point_to_polyline_m(demo, flown)),
@@ -250,10 +287,15 @@ class FlightReport:
 def flight_report(result: FlightResult, *, timing_s: dict[str, float], files: dict[str, str], learned=None,
                   radius_m: float = 0.15, roll_threshold_rad: float = math.radians(20.0),
                   link: dict | None = None) -> FlightReport:
-    """The report of a flight whose recorded log is in ``result.log`` (``learned``: the LearnResult, if any)."""
+    """The report of a flight whose recorded log is in ``result.log`` (``learned``: the LearnResult, or the 3-D
+    Result3D, if any)."""
     flight = result.log if result.log is not None else FlightLog()
     learn = subgoals = deviation = None
-    if learned is not None:
+    if isinstance(learned, Result3D):
+        learn = learned.as_json()
+        subgoals = tuple(subgoal_reports_3d(flight, learned.subgoals, radius_m))
+        deviation = path_deviation(flight, learned.demo.pose, result.mission, three_d=True)
+    elif learned is not None:
         learn = learned.as_json()
         subgoals = tuple(subgoal_reports(flight, learned.result.subgoals, radius_m, roll_threshold_rad))
         deviation = path_deviation(flight, learned.demo.pose, result.mission)

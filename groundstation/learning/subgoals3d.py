@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.sparse.csgraph import connected_components
 
-from groundstation.learning.subgoals import _visit_sequence
+from groundstation.learning.subgoals import SubgoalSettings, _visit_sequence
 from vehicle_sim.model.angles import wrap_angle
 from vehicle_sim.model.geodesy import Home, global_from_offsets
 
@@ -132,7 +132,8 @@ def postprocess_3d(
     kept = support >= settings.min_support
     part_group = np.where(kept[group], group, -1)
     obs_group = part_group[labels]
-    seq_groups = _visit_sequence(obs_group, rate_hz, settings.min_visit_s)
+    # the planar reading of the sequence (runs under min_visit_s are flicker), without its visit-radius check
+    seq_groups = _visit_sequence(obs_group, None, {}, rate_hz, SubgoalSettings(min_visit_s=settings.min_visit_s))
     # number by first visit; kept groups never visited long enough go last, by first appearance
     order = list(dict.fromkeys(seq_groups))
     first_seen = {int(gr): int(np.argmax(obs_group == gr)) for gr in np.flatnonzero(kept)}

@@ -132,11 +132,13 @@ class MissionOptions:
                 raise ValueError(message)
 
 
-def _position_item(command: int, params: tuple[float, float, float, float], x: int, y: int, z: float) -> MissionItem:
+def position_item(command: int, params: tuple[float, float, float, float], x: int, y: int, z: float) -> MissionItem:
+    """A located item in MAV_FRAME_GLOBAL_RELATIVE_ALT_INT (x, y: degrees x 1e7; z: metres above home)."""
     return MissionItem(0, FRAME_GLOBAL_RELATIVE_ALT_INT, command, 0, 1, *(float(p) for p in params), x, y, float(z))
 
 
-def _mission_frame_item(command: int, params: tuple[float, float, float, float]) -> MissionItem:
+def mission_frame_item(command: int, params: tuple[float, float, float, float]) -> MissionItem:
+    """An item without a location (MAV_FRAME_MISSION)."""
     return MissionItem(0, FRAME_MISSION, command, 0, 1, *(float(p) for p in params), 0, 0, 0.0)
 
 
@@ -158,26 +160,26 @@ def subgoals_to_mission(subgoals: Sequence[Subgoal], sequence: Sequence[int], ho
         takeoff_alt_m = max(first.z_m, MIN_TAKEOFF_ALT_M)
 
     items = [home_item(home),
-             _position_item(CMD_NAV_TAKEOFF, (0.0, 0.0, 0.0, 0.0), lat_e7, lon_home_e7, takeoff_alt_m)]
+             position_item(CMD_NAV_TAKEOFF, (0.0, 0.0, 0.0, 0.0), lat_e7, lon_home_e7, takeoff_alt_m)]
     if options.cruise_speed_m_s is not None:
-        items.append(_mission_frame_item(CMD_DO_CHANGE_SPEED,
+        items.append(mission_frame_item(CMD_DO_CHANGE_SPEED,
                                          (SPEED_TYPE_GROUND, options.cruise_speed_m_s, THROTTLE_NO_CHANGE, 0.0)))
     last_lon_e7, last_z_m = lon_home_e7, takeoff_alt_m
     for index in sequence:
         goal = subgoals[index]
         last_lon_e7, last_z_m = deg_to_e7(east_to_lon_deg(goal.y_m, home)), float(goal.z_m)
-        items.append(_position_item(CMD_NAV_WAYPOINT, (options.hold_s, options.acceptance_radius_m, 0.0, 0.0),
+        items.append(position_item(CMD_NAV_WAYPOINT, (options.hold_s, options.acceptance_radius_m, 0.0, 0.0),
                                     lat_e7, last_lon_e7, last_z_m))
         roll_rad = float(wrap_angle(goal.theta_rad))
         if abs(roll_rad) > options.attitude_threshold_rad:
-            items.append(_mission_frame_item(CMD_NAV_ATTITUDE_TIME,
+            items.append(mission_frame_item(CMD_NAV_ATTITUDE_TIME,
                                              (options.attitude_hold_s, math.degrees(roll_rad), 0.0, 0.0)))
     if options.end_action is EndAction.LAND:
-        items.append(_position_item(CMD_NAV_LAND, (0.0, 0.0, 0.0, 0.0), lat_e7, last_lon_e7, 0.0))
+        items.append(position_item(CMD_NAV_LAND, (0.0, 0.0, 0.0, 0.0), lat_e7, last_lon_e7, 0.0))
     elif options.end_action is EndAction.HOLD:
-        items.append(_position_item(CMD_NAV_LOITER_UNLIM, (0.0, 0.0, 0.0, 0.0), lat_e7, last_lon_e7, last_z_m))
+        items.append(position_item(CMD_NAV_LOITER_UNLIM, (0.0, 0.0, 0.0, 0.0), lat_e7, last_lon_e7, last_z_m))
     else:
-        items.append(_mission_frame_item(CMD_NAV_RETURN_TO_LAUNCH, (0.0, 0.0, 0.0, 0.0)))
+        items.append(mission_frame_item(CMD_NAV_RETURN_TO_LAUNCH, (0.0, 0.0, 0.0, 0.0)))
     return Mission.from_items(items)
 
 

@@ -10,6 +10,7 @@ from groundstation.mission.items import Mission
 from vehicle_sim.model.geodesy import Home, deg_to_e7, horizontal_distance_m
 from vehicle_sim.model.mission_item import (
     CMD_DO_CHANGE_SPEED,
+    CMD_DO_JUMP,
     CMD_NAV_ATTITUDE_TIME,
     CMD_NAV_LAND,
     CMD_NAV_LOITER_TIME,
@@ -27,7 +28,7 @@ from vehicle_sim.model.mission_item import (
 
 SUPPORTED_COMMANDS = frozenset({
     CMD_NAV_WAYPOINT, CMD_NAV_LOITER_UNLIM, CMD_NAV_LOITER_TIME, CMD_NAV_RETURN_TO_LAUNCH, CMD_NAV_LAND,
-    CMD_NAV_TAKEOFF, CMD_DO_CHANGE_SPEED, CMD_NAV_ATTITUDE_TIME,
+    CMD_NAV_TAKEOFF, CMD_DO_CHANGE_SPEED, CMD_NAV_ATTITUDE_TIME, CMD_DO_JUMP,
 })
 """Mission commands the bundled SITL executes (the design's list); the default vehicle capability set."""
 
@@ -79,7 +80,8 @@ def _finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
-def _item_problems(item: MissionItem, home: Home, limits: ArenaLimits, supported: frozenset[int]) -> list[str]:
+def _item_problems(item: MissionItem, home: Home, limits: ArenaLimits, supported: frozenset[int],
+                   count: int) -> list[str]:
     where = f"item {item.seq} ({command_name(item.command)})"
     if item.command not in supported:
         return [f"{where}: command {item.command} not supported by the vehicle"]
@@ -120,6 +122,11 @@ def _item_problems(item: MissionItem, home: Home, limits: ArenaLimits, supported
             problems.append(f"{where}: hold time {item.param1} s outside [0, 65535]")
         if not abs(item.param2) <= 180:
             problems.append(f"{where}: roll {item.param2} deg outside [-180, 180]")
+    if item.command == CMD_DO_JUMP and not (item.param1.is_integer() and 1 <= item.param1 < count
+                                            and item.param1 != item.seq and item.param2.is_integer()
+                                            and item.param2 >= -1):
+        problems.append(f"{where}: jump to item {item.param1:g} (repeat {item.param2:g}) is not a jump to another "
+                        f"item 1..{count - 1}, repeated -1 (forever) or more times")
     if item.command == CMD_DO_CHANGE_SPEED and not (item.param2 > 0 or item.param2 in (-1.0, -2.0)):
         problems.append(f"{where}: speed {item.param2} m/s must be > 0 (or -1/-2)")
     return problems
@@ -143,7 +150,7 @@ def mission_problems(mission: Mission, limits: ArenaLimits, supported_commands: 
     supported = frozenset(supported_commands)
     problems = []
     for item in mission.items[1:]:
-        problems.extend(_item_problems(item, home, limits, supported))
+        problems.extend(_item_problems(item, home, limits, supported, len(mission)))
     return problems
 
 
