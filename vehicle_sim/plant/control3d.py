@@ -2,10 +2,10 @@
 
 A cascaded controller in the manner of ArduCopter's (``AC_PosControl`` -> ``AC_AttitudeControl``), each loop a P:
 
-* position error -> velocity command: the horizontal error's norm through the square-root shaper of the
-  planar loops (the speed from which the vehicle can still stop), direction kept, saturated at the
-  horizontal speed limit (WPNAV_SPEED); the vertical one clipped to the climb / descent limits
-  (WPNAV_SPEED_UP / _DN); plus a velocity feedforward;
+* position error -> velocity command along the line of sight (a straight leg, as ArduCopter's navigator flies
+  one): the 3-D distance through the square-root shaper of the planar loops (the speed from which the vehicle
+  can still stop), the vector scaled down, direction kept, until the horizontal (WPNAV_SPEED), climb
+  (WPNAV_SPEED_UP) and descent (WPNAV_SPEED_DN) limits all hold; plus a velocity feedforward;
 * velocity error -> acceleration command, horizontal norm and vertical limits;
 * desired force ``f = m (a + g up) + c_drag v`` (drag feedforward on the ground velocity: the wind is a
   disturbance the loops reject), tilt limited to ``tilt_max_rad``;
@@ -96,14 +96,19 @@ def _limit_norm(v, limit):
 
 
 def velocity_command_expr(x, c, g: Gains3D):
-    """Velocity command (NEU, 3) of the position loop with feedforward and the speed limits."""
-    err_h = c[[SP3["n_sp_m"], SP3["e_sp_m"]]] - x[0:2]
-    d_h = ca.norm_2(err_h)
-    v_h = c[SP3["pos_h_on"]] * sqrt_shaper_expr(d_h, g.pos_kp_1_s, g.pos_accel_m_s2) * err_h / ca.fmax(d_h, 1e-9)
-    v_h = _limit_norm(v_h + c[[SP3["vn_ff_m_s"], SP3["ve_ff_m_s"]]], c[SP3["v_max_h_m_s"]])
-    v_u = c[SP3["pos_v_on"]] * sqrt_shaper_expr(c[SP3["u_sp_m"]] - x[2], g.pos_kp_1_s, g.pos_accel_m_s2)
-    v_u = _clip(v_u + c[SP3["vu_ff_m_s"]], -c[SP3["v_max_dn_m_s"]], c[SP3["v_max_up_m_s"]])
-    return ca.vertcat(v_h, v_u)
+    """Velocity command (NEU, 3) of the position loop, flying straight at the target as ArduCopter's waypoint
+    navigator does: the speed of the square-root shaper on the 3-D distance along the line of sight, scaled down
+    (direction kept) until the horizontal, climb and descent limits all hold; plus the feedforward, clipped."""
+    on = ca.vertcat(c[SP3["pos_h_on"]], c[SP3["pos_h_on"]], c[SP3["pos_v_on"]])
+    err = on * (c[[SP3["n_sp_m"], SP3["e_sp_m"], SP3["u_sp_m"]]] - x[0:3])
+    dist = ca.norm_2(err)
+    v = sqrt_shaper_expr(dist, g.pos_kp_1_s, g.pos_accel_m_s2) * err / ca.fmax(dist, 1e-9)
+    v_max_v = ca.if_else(v[2] >= 0, c[SP3["v_max_up_m_s"]], c[SP3["v_max_dn_m_s"]])
+    scale = ca.fmin(1.0, ca.fmin(c[SP3["v_max_h_m_s"]] / ca.fmax(ca.norm_2(v[0:2]), 1e-9),
+                                 v_max_v / ca.fmax(ca.fabs(v[2]), 1e-9)))
+    v = v * scale + c[[SP3["vn_ff_m_s"], SP3["ve_ff_m_s"], SP3["vu_ff_m_s"]]]
+    v_u = _clip(v[2], -c[SP3["v_max_dn_m_s"]], c[SP3["v_max_up_m_s"]])
+    return ca.vertcat(_limit_norm(v[0:2], c[SP3["v_max_h_m_s"]]), v_u)
 
 
 def desired_force_expr(x, v_cmd, p: Quad3DParams, g: Gains3D):
