@@ -1,0 +1,112 @@
+"""`gcs fly` in three dimensions against the real 3-D SITL (``vehicle-sim --model quad3d``, started by gcs):
+a 3-D demonstration learned, flown and landed; and the loop closed on logs that look like ArduPilot's: a
+generated two-lap waypoint mission with a vertical leg flown in wind and GPS noise, its tlog learned with
+``learn_file_3d`` (every waypoint matched within 10 m horizontally and 3 m vertically, few extra subgoals),
+and the mission learned from that tlog flown again with every waypoint reached."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from groundstation.flight.log import flightlog_from_tlog
+from groundstation.ingest.synthetic3d import FlightPlan, simulate_log
+from groundstation.ingest.synthetic3d_files import write_csv3d
+from groundstation.learning.pipeline3d import learn_file_3d
+from groundstation.mission.files import write_mission
+from groundstation.mission.items import Mission
+from tests.groundstation.cli.test_fly_cli import gcs
+from vehicle_sim.model.geodesy import DEFAULT_HOME, deg_to_e7, global_from_offsets
+from vehicle_sim.model.mission_item import MissionItem, home_item
+
+pytestmark = pytest.mark.slow
+M = mavlink
+REL = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+REPORT_KEYS = {"completed", "mission_items", "upload_s", "verified", "flight_s", "vehicle_flight_s", "waypoints",
+               "all_reached", "timing_s", "files", "failure", "events", "resumed", "interrupted", "link", "learn",
+               "subgoals", "path_deviation"}
+LOOP_WAYPOINTS = ((60.0, 0.0, 20.0), (60.0, 60.0, 20.0), (60.0, 60.0, 40.0), (0.0, 80.0, 30.0))
+"""North, east, up of home: a slanted climb, a level leg, a vertical leg, a slanted descent."""
+MAX_EXTRA_SUBGOALS = 3
+"""Beyond the waypoints: the RTL point above home (the take-off's climb leads to it too), the landing, and one."""
+
+
+def _located(north_m: float, east_m: float, up_m: float) -> MissionItem:
+    lat, lon = global_from_offsets(north_m, east_m, DEFAULT_HOME)
+    return MissionItem(0, REL, M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0.0, 0.0, 0.0, math.nan, deg_to_e7(float(lat)),
+                       deg_to_e7(float(lon)), up_m)
+
+
+def write_loop_mission(path: Path) -> Path:
+    """Take-off to 10 m, the four waypoints, DO_JUMP back to the first once (two laps), RTL."""
+    items = [home_item(DEFAULT_HOME), MissionItem(0, REL, M.MAV_CMD_NAV_TAKEOFF, 0, 1, 0, 0, 0, math.nan, 0, 0, 10.0)]
+    items += [_located(*w) for w in LOOP_WAYPOINTS]
+    items += [MissionItem(0, M.MAV_FRAME_MISSION, M.MAV_CMD_DO_JUMP, 0, 1, 2, 1, 0, 0, 0, 0, 0),
+              MissionItem(0, M.MAV_FRAME_MISSION, M.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0, 1, 0, 0, 0, 0, 0, 0, 0)]
+    write_mission(path, Mission.from_items(items))
+    return path
+
+
+def waypoint_matches(subgoals_neu: np.ndarray, waypoints) -> list[tuple[int, float, float] | None]:
+    """For each waypoint the nearest subgoal within 10 m horizontally and 3 m vertically: (index, dh, dv)."""
+    out = []
+    for w in waypoints:
+        dh = np.hypot(subgoals_neu[:, 0] - w[0], subgoals_neu[:, 1] - w[1])
+        dv = np.abs(subgoals_neu[:, 2] - w[2])
+        ok = (dh <= 10.0) & (dv <= 3.0)
+        k = int(np.argmin(np.where(ok, dh, np.inf))) if ok.any() else None
+        out.append(None if k is None else (k, float(dh[k]), float(dv[k])))
+    return out
+
+
+def test_fly_a_3d_demonstration(tmp_path):
+    waypoints = np.array([[40.0, 0.0, 15.0], [40.0, 50.0, 15.0], [0.0, 50.0, 25.0]])
+    rows = simulate_log(FlightPlan(waypoints=waypoints, laps=1), np.random.default_rng(1))
+    demo = write_csv3d(rows, tmp_path / "demo3d.csv")
+    tlog = tmp_path / "flight.tlog"
+    proc = gcs("fly", str(demo), "--speedup", "20", "--json", "--tlog", str(tlog), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "3d subgoals" in proc.stderr
+    out = json.loads(proc.stdout)
+    assert set(out) == REPORT_KEYS
+    assert out["completed"] and out["verified"] and out["all_reached"]
+    assert out["learn"]["frame"] == "3d"
+    assert all(set(s) >= {"x", "y", "z", "yaw", "closest_m", "reached"} for s in out["subgoals"])
+    # every waypoint of the demonstration became a mission waypoint the vehicle flew through (2 m radius)
+    flown = [w for w in out["waypoints"] if w["command"] == "MAV_CMD_NAV_WAYPOINT"]
+    for wp in waypoints:
+        near = [w for w in flown if math.hypot(w["north_m"] - wp[0], w["y_m"] - wp[1]) <= 10 and abs(w["z_m"] - wp[2]) <= 3]
+        assert near and min(w["closest_m"] for w in near) <= 2.0, (wp, flown)
+    log = flightlog_from_tlog(str(tlog))
+    assert np.ptp(log.north_m) > 35.0 and np.ptp(log.position[:, 2]) > 45.0  # it really flew in 3-D
+    assert abs(log.position[-1, 3]) < 0.5  # and landed
+
+
+def test_loop_closed_on_a_3d_sitl_log(tmp_path):
+    mission = write_loop_mission(tmp_path / "loop.waypoints")
+    tlog = tmp_path / "loop.tlog"
+    proc = gcs("fly", str(mission), "--speedup", "20", "--json", "--tlog", str(tlog), "--wind-mps", "4",
+               "--gust-mps", "1", "--gps-noise-m", "1", "--seed", "3", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out["completed"] and out["all_reached"]
+    # the reader takes the SITL's tlog as it takes ArduPilot's: one flight, home from HOME_POSITION
+    results = learn_file_3d(tlog)
+    assert len(results) == 1 and results[0].demo.home_source == "log"
+    learned = results[0]
+    neu = np.array([[s.north_m, s.east_m, s.up_m] for s in learned.subgoals])
+    matches = waypoint_matches(neu, LOOP_WAYPOINTS)
+    assert all(m is not None for m in matches), (neu.round(1).tolist(), matches)
+    extra = len(learned.subgoals) - len({m[0] for m in matches})
+    assert extra <= MAX_EXTRA_SUBGOALS, neu.round(1).tolist()
+    # and the mission learned from that log flies, every waypoint reached
+    again = gcs("fly", str(tlog), "--speedup", "20", "--json", "--tlog", str(tmp_path / "again.tlog"), cwd=tmp_path)
+    assert again.returncode == 0, again.stderr
+    flown = json.loads(again.stdout)
+    assert flown["completed"] and flown["all_reached"] and flown["learn"]["frame"] == "3d"
+    assert len([w for w in flown["waypoints"] if w["command"] == "MAV_CMD_NAV_WAYPOINT"]) >= len(LOOP_WAYPOINTS)
