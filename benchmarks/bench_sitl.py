@@ -5,6 +5,8 @@ a mission with the default telemetry, while this process drains the UDP stream
 with pymavlink (on the other core); the figure is sim time advanced over wall
 time between arming at SIM_SPEEDUP=0 (max) and MISSION_CURRENT COMPLETE.
 Also the in-process cost of one 20 ms tick (autopilot + 8 physics steps).
+``--model quad3d``: the same for the 3-D vehicle, flying a three-lap 3-D mission (a slanted climb, a level, a
+vertical and a descending leg, 60-85 m each), landing at home.
 
 ``--peer-flood [--compare-with CHECKOUT]``: instead, the SITL at speed-up 1 on one udpin port, a heartbeating pymavlink GCS measuring
 its ATTITUDE rate and the real-time ratio for 5 s, then 1,500 one-heartbeat sources (distinct ports, kept open)
@@ -33,7 +35,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 from vehicle_sim.autopilot.guidance import ATT, POS, Goal, Guidance  # noqa: E402
-from vehicle_sim.model.geodesy import DEFAULT_HOME, east_to_lon_deg  # noqa: E402
+from vehicle_sim.model.geodesy import DEFAULT_HOME, east_to_lon_deg, global_from_offsets  # noqa: E402
 from vehicle_sim.model.planar import hover_state  # noqa: E402
 from vehicle_sim.plant.physics import Plant  # noqa: E402
 
@@ -74,13 +76,20 @@ def accuracy() -> dict:
     return out
 
 
-def tick_cost_us() -> float:
+def tick_cost_us(model: str = "planar") -> float:
     """In-process cost of one tick (autopilot guidance + 8-step physics block), microseconds."""
     from vehicle_sim.autopilot.autopilot import Autopilot
-    from vehicle_sim.autopilot.params import ParamStore
+    from vehicle_sim.autopilot.guidance3d import Guidance3D
+    from vehicle_sim.autopilot.kinematics import QUAD3D
+    from vehicle_sim.autopilot.params import QUAD3D_DEFAULTS, ParamStore
+    from vehicle_sim.plant.physics3d import Plant3D
 
-    ap = Autopilot(ParamStore(), DEFAULT_HOME)
-    plant = Plant(hover_state(0.0, 0.0))
+    if model == "quad3d":
+        ap = Autopilot(ParamStore(QUAD3D_DEFAULTS), DEFAULT_HOME, kinematics=QUAD3D, guidance=Guidance3D())
+        plant = Plant3D()
+    else:
+        ap = Autopilot(ParamStore(), DEFAULT_HOME)
+        plant = Plant(hover_state(0.0, 0.0))
     ap.set_mode(4)
     ap.on_ground, ap.x = True, plant.state
     ap.arm()
@@ -93,25 +102,41 @@ def tick_cost_us() -> float:
     return (time.perf_counter() - t0) / n * 1e6
 
 
-def realtime_factor() -> dict:
+def _planar_mission(home) -> list:
+    lat = int(round(home.lat_deg * 1e7))
+
+    def it(seq, cmd, frame=6, p1=0.0, p2=0.0, y=None, z=0.0):
+        lon = 0 if y is None else int(round(east_to_lon_deg(y, home) * 1e7))
+        return mavutil.mavlink.MAVLink_mission_item_int_message(1, 1, seq, frame, cmd, 0, 1, p1, p2, 0, 0,
+                                                                 lat if y is not None else 0, lon, z, 0)
+
+    return [it(0, 16, 0, y=0.0, z=home.alt_m), it(1, 22, z=2.0), it(2, 16, y=2.0, z=2.0), it(3, 16, y=2.0, z=3.0),
+            it(4, 16, y=-2.0, z=3.0), it(5, 16, y=-2.0, z=2.0), it(6, 42703, 2, p1=2.0, p2=180.0),
+            it(7, 177, 2, p1=2, p2=8), it(8, 21)]
+
+
+def _quad3d_mission(home) -> list:
+    """Take-off to 10 m, a slanted climb, a level leg, a vertical leg, a descent, 3 laps (DO_JUMP), land at home."""
+    def it(seq, cmd, frame=6, p1=0.0, p2=0.0, ne=None, z=0.0):
+        lat, lon = (0, 0) if ne is None else (int(round(float(v) * 1e7)) for v in global_from_offsets(*ne, home))
+        return mavutil.mavlink.MAVLink_mission_item_int_message(1, 1, seq, frame, cmd, 0, 1, p1, p2, 0, math.nan,
+                                                                 lat, lon, z, 0)
+
+    return [it(0, 16, 0, ne=(0.0, 0.0), z=home.alt_m), it(1, 22, z=10.0), it(2, 16, ne=(60.0, 0.0), z=20.0),
+            it(3, 16, ne=(60.0, 60.0), z=20.0), it(4, 16, ne=(60.0, 60.0), z=40.0), it(5, 16, ne=(0.0, 80.0), z=30.0),
+            it(6, 177, 2, p1=2, p2=2), it(7, 21, ne=(0.0, 0.0))]
+
+
+def realtime_factor(model: str = "planar") -> dict:
     home = DEFAULT_HOME
     gcs = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, source_component=190, dialect="ardupilotmega")
     port = gcs.port.getsockname()[1]
     proc = subprocess.Popen([sys.executable, "-m", "vehicle_sim", "--connect", f"udpout:127.0.0.1:{port}", "--speedup", "1",
-                             "--param", "DISARM_DELAY=0"], stderr=subprocess.DEVNULL)
+                             "--param", "DISARM_DELAY=0", "--model", model], stderr=subprocess.DEVNULL)
     try:
         gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=20)
         m = gcs.mav
-        lat = int(round(home.lat_deg * 1e7))
-
-        def it(seq, cmd, frame=6, p1=0.0, p2=0.0, y=None, z=0.0):
-            lon = 0 if y is None else int(round(east_to_lon_deg(y, home) * 1e7))
-            return mavutil.mavlink.MAVLink_mission_item_int_message(1, 1, seq, frame, cmd, 0, 1, p1, p2, 0, 0,
-                                                                     lat if y is not None else 0, lon, z, 0)
-
-        items = [it(0, 16, 0, y=0.0, z=home.alt_m), it(1, 22, z=2.0), it(2, 16, y=2.0, z=2.0), it(3, 16, y=2.0, z=3.0),
-                 it(4, 16, y=-2.0, z=3.0), it(5, 16, y=-2.0, z=2.0), it(6, 42703, 2, p1=2.0, p2=180.0),
-                 it(7, 177, 2, p1=2, p2=8), it(8, 21)]
+        items = _quad3d_mission(home) if model == "quad3d" else _planar_mission(home)
         m.mission_count_send(1, 1, len(items), 0)
         while True:
             r = gcs.recv_match(type=["MISSION_REQUEST_INT", "MISSION_ACK"], blocking=True, timeout=10)
@@ -139,7 +164,7 @@ def realtime_factor() -> dict:
                 t_sim = msg.time_boot_ms / 1000.0
         wall = time.perf_counter() - w0
         sim = t_sim - t_sim0
-        return {"sim_s": round(sim, 2), "wall_s": round(wall, 3), "realtime_factor": round(sim / wall, 1),
+        return {"model": model, "sim_s": round(sim, 2), "wall_s": round(wall, 3), "realtime_factor": round(sim / wall, 1),
                 "messages_received": n_msgs, "messages_per_sim_s": round(n_msgs / sim, 1)}
     finally:
         proc.terminate()
@@ -253,6 +278,9 @@ def main() -> None:
             if tree:  # the same measurement on another checkout (e.g. main), in the same run
                 out[f"speedup_{k:g}"][os.path.basename(os.path.normpath(tree))] = peer_flood(speedup=k, tree=tree)
         print(json.dumps({"peer_flood": out}))
+        return
+    if "--model" in args and args[args.index("--model") + 1] == "quad3d":
+        print(json.dumps({"realtime": realtime_factor("quad3d"), "tick_cost_us": round(tick_cost_us("quad3d"), 1)}))
         return
     out = {"realtime": realtime_factor(), "tick_cost_us": round(tick_cost_us(), 1), "accuracy": accuracy(),
            "settling_tolerance": {"position_m": TOL_M, "roll_deg": TOL_DEG}}
