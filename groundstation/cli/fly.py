@@ -121,12 +121,19 @@ def _learn_3d(args: argparse.Namespace) -> Result3D:
     return results[0]
 
 
-def _sitl_args(args: argparse.Namespace, frame: str) -> tuple[str, ...]:
-    """The bundled SITL's model and disturbance options for this frame."""
+def _disturbances(args: argparse.Namespace) -> tuple[tuple[str, float], ...]:
+    """The bundled 3-D SITL's disturbance options, checked (UsageError when one is not a number >= 0)."""
     disturbances = (("--wind-mps", args.wind_mps), ("--gust-mps", args.gust_mps), ("--gps-noise-m", args.gps_noise_m))
     for flag, value in disturbances:
         if not (math.isfinite(value) and value >= 0):
             raise UsageError(f"{flag} must be >= 0, got {value}")
+    return disturbances
+
+
+def _sitl_args(args: argparse.Namespace, frame: str) -> tuple[str, ...]:
+    """The bundled SITL's model and disturbance options for this frame."""
+    disturbances = _disturbances(args)
+    for flag, value in disturbances:
         if value > 0 and frame != THREE_D:
             raise UsageError(f"{flag} is an option of the 3-D SITL (the input is planar; --frame 3d forces 3-D)")
     if frame != THREE_D:
@@ -200,6 +207,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("gcs fly --resume needs --connect (a bundled SITL starts on the ground)")
     t_start = time.perf_counter()
     progress = Progress(enabled=not args.quiet, after_s=0.0)
+    _disturbances(args)
     with interrupts_raised():
         plan = _plan(args)
         args.sitl_args = _sitl_args(args, plan.frame)

@@ -2,9 +2,10 @@
 
 * a CSV: by its header, ``t,x,y,z,yaw`` (3-D, docs/learning3d.md) or ``t,y,z,theta`` (planar);
 * a DataFlash ``.bin`` or PX4 ``.ulg``: 3-D (only the 3-D readers read them);
-* a ``.tlog``: 3-D when the 3-D reader finds a flight whose horizontal track does not stay on one line (the
-  second singular value of the centred north/east track above :data:`LINE_RATIO` of the first), else planar
-  (the planar SITL's logs, the arena demonstrations);
+* a ``.tlog``: 3-D when the 3-D reader finds a flight whose horizontal track does not stay on one line (its
+  spread across its main direction, the RMS of the centred north/east track along the second singular vector,
+  above :data:`LINE_RATIO` of the spread along it and above :data:`ACROSS_MIN_M`, more than a GPS wanders),
+  else planar (the planar SITL's logs, the arena demonstrations);
 * a mission file: 3-D when a located item lies more than :data:`NORTH_TOLERANCE_M` off the planar vehicle's
   east axis through home.
 """
@@ -21,17 +22,20 @@ from groundstation.mission.items import Mission, mission_to_planar
 PLANAR, THREE_D = "planar", "3d"
 FRAMES = (PLANAR, THREE_D)
 LINE_RATIO = 0.05
-"""A track whose second singular value is under this fraction of the first stays on one line."""
+"""A track whose spread across its main direction is under this fraction of the spread along it stays on a line."""
+ACROSS_MIN_M = 2.5
+"""... or under this many metres (RMS; a GPS track wanders about a metre)."""
 NORTH_TOLERANCE_M = 1.0
 """The planar vehicle refuses locations further than this off its axis."""
 
 
 def off_a_line(north_east_m: np.ndarray) -> bool:
-    """Whether a horizontal track ``(N, 2)`` leaves the line through it (singular value ratio, module docstring)."""
-    if north_east_m.shape[0] < 3:
+    """Whether a horizontal track ``(N, 2)`` leaves the line through it (module docstring)."""
+    n = north_east_m.shape[0]
+    if n < 3:
         return False
-    s = np.linalg.svd(north_east_m - north_east_m.mean(axis=0), compute_uv=False)
-    return bool(s[0] > 0 and s[1] > LINE_RATIO * s[0])
+    rms = np.linalg.svd(north_east_m - north_east_m.mean(axis=0), compute_uv=False) / np.sqrt(n)
+    return bool(rms[1] > LINE_RATIO * rms[0] and rms[1] > ACROSS_MIN_M)
 
 
 def _csv_header(path: Path) -> list[str]:

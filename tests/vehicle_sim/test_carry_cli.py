@@ -6,6 +6,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -90,6 +91,11 @@ def test_carry_file_errors_name_file_and_line(tmp_path):
         (["--max-peers", "0"], "--max-peers"),
         (["--peer-timeout", "nan"], "--peer-timeout"),
         (["--signing-key", "@/nonexistent/key"], "/nonexistent/key"),
+        (["--wind-mps", "3"], "--wind-mps needs --model quad3d"),
+        (["--model", "quad3d", "--gust-mps", "-1"], "--gust-mps must be >= 0"),
+        (["--model", "quad3d", "--gps-noise-m", "nan"], "--gps-noise-m"),
+        (["--model", "quad3d", "--carry", str(Path(__file__).resolve().parents[2] / "missions" / "square.csv")],
+         "--carry is a planar-vehicle mode"),
     ],
 )
 @pytest.mark.slow
