@@ -367,8 +367,7 @@ class Autopilot:
             self.mission.current = first if first >= 1 else 1
             self.mission.state = mx.NOT_STARTED
         if self.armed:
-            self._begin_item(self.mission.current)
-            self.mission.state = mx.ACTIVE
+            self._start_at(self.mission.current)
         self._mc_changed()
         return ACCEPTED
 
@@ -385,8 +384,7 @@ class Autopilot:
         if m.state == mx.COMPLETE:
             m.state = mx.NOT_STARTED
         if self.mode == AUTO and self.armed:
-            m.state = mx.ACTIVE
-            self._begin_item(m.current)
+            self._start_at(m.current)
         self._mc_changed()
         return True
 
@@ -396,8 +394,7 @@ class Autopilot:
         self.mission.replace(items, plan_id)
         self.run = None
         if running and self.mission.n_flight > 0:
-            self.mission.state = mx.ACTIVE
-            self._begin_item(1)
+            self._start_at(1)
         elif running:
             self._enter_mode(LOITER)
         self._mc_changed()
@@ -414,10 +411,14 @@ class Autopilot:
         if m.state == mx.COMPLETE:
             m.current = 1
             m.reset_jumps()
-        m.current = max(1, m.current)
-        m.state = mx.ACTIVE
-        self._begin_item(m.current)
+        self._start_at(max(1, m.current))
         self._mc_changed()
+
+    def _start_at(self, seq: int) -> None:
+        """Fly the mission from item ``seq``: DO items there run at once (a mission may begin with DO_CHANGE_SPEED,
+        as MAVSDK's do), up to the first navigation item."""
+        self.mission.state = mx.ACTIVE
+        self._advance(seq)
 
     def _begin_item(self, seq: int) -> None:
         item = self.mission.items[seq]
