@@ -142,16 +142,22 @@ def mission_frame_item(command: int, params: tuple[float, float, float, float]) 
     return MissionItem(0, FRAME_MISSION, command, 0, 1, *(float(p) for p in params), 0, 0, 0.0)
 
 
+def checked_visits(sequence: Sequence[int], n_subgoals: int, home: Home) -> Home:
+    """Home as it will be on the wire (1e-7 degrees), after checking that ``sequence`` names subgoals that exist
+    (ValueError otherwise): the start of every subgoal encoder."""
+    if not sequence:
+        raise ValueError("no subgoal visits to turn into a mission (empty sequence)")
+    for index in sequence:
+        if not 0 <= index < n_subgoals:
+            raise ValueError(f"sequence refers to subgoal {index}, but there are {n_subgoals} subgoals")
+    return Home(e7_to_deg(deg_to_e7(home.lat_deg)), e7_to_deg(deg_to_e7(home.lon_deg)), home.alt_m)
+
+
 def subgoals_to_mission(subgoals: Sequence[Subgoal], sequence: Sequence[int], home: Home = DEFAULT_HOME,
                         options: MissionOptions | None = None) -> Mission:
     """Home, takeoff, [speed], one waypoint per visit (+ attitude hold if not level), end action."""
     options = options or MissionOptions()
-    home = Home(e7_to_deg(deg_to_e7(home.lat_deg)), e7_to_deg(deg_to_e7(home.lon_deg)), home.alt_m)  # as on the wire
-    if not sequence:
-        raise ValueError("no subgoal visits to turn into a mission (empty sequence)")
-    for index in sequence:
-        if not 0 <= index < len(subgoals):
-            raise ValueError(f"sequence refers to subgoal {index}, but there are {len(subgoals)} subgoals")
+    home = checked_visits(sequence, len(subgoals), home)
     lat_e7 = deg_to_e7(home.lat_deg)
     lon_home_e7 = deg_to_e7(home.lon_deg)
     first = subgoals[sequence[0]]

@@ -26,10 +26,11 @@ from groundstation.mission.items import (
     EndAction,
     Mission,
     MissionOptions,
+    checked_visits,
     mission_frame_item,
     position_item,
 )
-from vehicle_sim.model.geodesy import Home, deg_to_e7, e7_to_deg, global_from_offsets
+from vehicle_sim.model.geodesy import Home, deg_to_e7, global_from_offsets
 from vehicle_sim.model.mission_item import (
     CMD_DO_CHANGE_SPEED,
     CMD_NAV_LAND,
@@ -69,12 +70,7 @@ def subgoals3d_to_mission(subgoals: Sequence[Subgoal3D], sequence: Sequence[int]
                           options: MissionOptions | None = None, yaw_from_subgoals: bool = True) -> Mission:
     """Home, takeoff, [speed], one waypoint per visit (lat/lon/alt and heading), end action (module docstring)."""
     options = options or MissionOptions()
-    home = Home(e7_to_deg(deg_to_e7(home.lat_deg)), e7_to_deg(deg_to_e7(home.lon_deg)), home.alt_m)  # as on the wire
-    if not sequence:
-        raise ValueError("no subgoal visits to turn into a mission (empty sequence)")
-    for index in sequence:
-        if not 0 <= index < len(subgoals):
-            raise ValueError(f"sequence refers to subgoal {index}, but there are {len(subgoals)} subgoals")
+    home = checked_visits(sequence, len(subgoals), home)
     top, visits, landing = _split_ends(subgoals, sequence)
     takeoff_alt_m = options.takeoff_alt_m
     if takeoff_alt_m is None:

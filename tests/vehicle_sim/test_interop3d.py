@@ -8,7 +8,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from tests.vehicle_sim.peer import HOME_ALT, HOME_LAT, HOME_LON, MissionProgress, recv
-from tests.vehicle_sim.test_mavproxy import MavProxy
+from tests.vehicle_sim.test_mavproxy import MavProxy, load_and_start
 from vehicle_sim.model.geodesy import Home, global_from_offsets, offsets_from_home_m
 
 pytestmark = pytest.mark.slow
@@ -38,12 +38,7 @@ def test_mavproxy_flies_a_3d_mission_on_the_3d_vehicle(sitl, tmp_path):
     try:
         assert proxy.wait_line("online system 1"), proxy.seen
         wpl, n_items = write_3d_square(tmp_path)
-        proxy.send(f"wp load {wpl}")
-        assert proxy.wait_line("MISSION_ACK: TYPE_MISSION: ACCEPTED"), proxy.seen
-        proxy.send("mode AUTO")
-        assert proxy.wait_line("DO_SET_MODE: ACCEPTED"), proxy.seen
-        proxy.send("arm throttle")
-        assert proxy.wait_line("COMPONENT_ARM_DISARM: ACCEPTED"), "\n".join(proxy.seen)
+        load_and_start(proxy, wpl)
         progress = MissionProgress()
         north_max = 0.0
         while not progress.complete:

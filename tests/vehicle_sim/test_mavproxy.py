@@ -85,14 +85,19 @@ def write_square(tmp_path):
     return wpl
 
 
-def fly_square(proxy: MavProxy, observer, wpl) -> None:
-    """MAVProxy loads the square, flies it in AUTO; the pymavlink observer sees every item done, then disarmed."""
+def load_and_start(proxy: MavProxy, wpl) -> None:
+    """MAVProxy: wp load, mode AUTO, arm throttle, each acknowledged."""
     proxy.send(f"wp load {wpl}")
     assert proxy.wait_line("MISSION_ACK: TYPE_MISSION: ACCEPTED"), proxy.seen
     proxy.send("mode AUTO")
     assert proxy.wait_line("DO_SET_MODE: ACCEPTED"), proxy.seen
     proxy.send("arm throttle")
     assert proxy.wait_line("COMPONENT_ARM_DISARM: ACCEPTED"), "\n".join(proxy.seen)
+
+
+def fly_square(proxy: MavProxy, observer, wpl) -> None:
+    """MAVProxy loads the square, flies it in AUTO; the pymavlink observer sees every item done, then disarmed."""
+    load_and_start(proxy, wpl)
     # (MISSION_ITEM_REACHED is sent once per item and UDP may drop it; MISSION_CURRENT is streamed.)
     progress = MissionProgress()
     while not progress.complete:

@@ -29,6 +29,10 @@ MISSION_MODE_IN_AUTO, MISSION_MODE_SUSPENDED = 1, 2
 class Reporter:
     """Builds HEARTBEAT, MISSION_CURRENT and the other streams from the state at sim time ``t_s()``."""
 
+    builders = tm
+    """The module whose ``attitude``, ``attitude_quaternion``, ``local_position_ned``, ``global_position_int``,
+    ``gps_raw_int`` and ``vfr_hud`` build the pose messages (the 3-D reporter's: :mod:`~vehicle_sim.mavlink.telemetry3d`)."""
+
     def __init__(self, ap: Autopilot, plant: BlockPlant, params: ParamStore, home: Home, noise: tm.Noise,
                  t_s: Callable[[], float], boot_unix_s: float) -> None:
         self.ap, self.plant, self.params, self.home, self.noise = ap, plant, params, home, noise
@@ -74,19 +78,20 @@ class Reporter:
             return tm.autopilot_version()
         return None
 
-    def _pose_message(self, msg_id: int, t_s: float, p: tm.Pose):
+    def _pose_message(self, msg_id: int, t_s: float, p):
+        b = self.builders
         t_ms = int(round(t_s * 1000.0))
         if msg_id == tm.ID_ATTITUDE:
-            return tm.attitude(t_ms, p)
+            return b.attitude(t_ms, p)
         if msg_id == tm.ID_ATTITUDE_QUATERNION:
-            return tm.attitude_quaternion(t_ms, p)
+            return b.attitude_quaternion(t_ms, p)
         if msg_id == tm.ID_LOCAL_POSITION_NED:
-            return tm.local_position_ned(t_ms, p)
+            return b.local_position_ned(t_ms, p)
         if msg_id == tm.ID_GLOBAL_POSITION_INT:
-            return tm.global_position_int(t_ms, p, self.home)
+            return b.global_position_int(t_ms, p, self.home)
         if msg_id == tm.ID_GPS_RAW_INT:
-            return tm.gps_raw_int(int(t_s * 1e6), p, self.home)
-        return tm.vfr_hud(p, self.home, self.throttle_pct())
+            return b.gps_raw_int(int(t_s * 1e6), p, self.home)
+        return b.vfr_hud(p, self.home, self.throttle_pct())
 
     def throttle_pct(self) -> int:
         """VFR_HUD throttle: the mean rotor thrust over the block as a percentage of the maximum."""

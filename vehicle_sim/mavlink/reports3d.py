@@ -7,7 +7,6 @@ import math
 
 import numpy as np
 
-from vehicle_sim.mavlink import telemetry as tm
 from vehicle_sim.mavlink import telemetry3d as tm3
 from vehicle_sim.mavlink.reports import Reporter
 from vehicle_sim.model.quad3d import DEFAULT_PARAMS
@@ -16,6 +15,8 @@ from vehicle_sim.plant.disturbance import GpsError
 
 class Reporter3D(Reporter):
     """Pose messages from the quad3d state, with a wandering GPS error and white noise (SIM_NOISE_POS/ATT)."""
+
+    builders = tm3
 
     def __init__(self, *args, gps: GpsError, rng: np.random.Generator, **kwargs) -> None:
         super().__init__(*args, **kwargs)
@@ -28,20 +29,6 @@ class Reporter3D(Reporter):
         white = self.rng.standard_normal(6)
         pos_err = self.gps.at(self._t_s()) + pos_sigma * white[:3]
         return tm3.reported_pose_3d(self.plant.state, pos_err, att_sigma * white[3:])
-
-    def _pose_message(self, msg_id: int, t_s: float, p):
-        t_ms = int(round(t_s * 1000.0))
-        if msg_id == tm.ID_ATTITUDE:
-            return tm3.attitude_3d(t_ms, p)
-        if msg_id == tm.ID_ATTITUDE_QUATERNION:
-            return tm3.attitude_quaternion_3d(t_ms, p)
-        if msg_id == tm.ID_LOCAL_POSITION_NED:
-            return tm3.local_position_ned_3d(t_ms, p)
-        if msg_id == tm.ID_GLOBAL_POSITION_INT:
-            return tm3.global_position_int_3d(t_ms, p, self.home)
-        if msg_id == tm.ID_GPS_RAW_INT:
-            return tm3.gps_raw_int_3d(int(t_s * 1e6), p, self.home)
-        return tm3.vfr_hud_3d(p, self.home, self.throttle_pct())
 
     @property
     def thrust_max_n(self) -> float:

@@ -5,6 +5,8 @@ the tangent-plane offsets (:func:`vehicle_sim.model.geodesy.global_from_offsets`
 relative to home, ground velocity in cm/s NED and the heading in centidegrees [0, 36000). ATTITUDE: ZYX
 roll, pitch, yaw of the attitude quaternion and the body rates. The reported position carries the GPS
 error (:class:`vehicle_sim.plant.disturbance.GpsError`) plus white noise; the physics is noise free.
+The builders have the names and signatures of the planar ones in :mod:`vehicle_sim.mavlink.telemetry`, so the
+reporter takes either module.
 """
 
 from __future__ import annotations
@@ -63,24 +65,24 @@ def _lat_lon_e7(p: Pose3D, home: Home) -> tuple[int, int]:
     return int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7))
 
 
-def attitude_3d(t_ms: int, p: Pose3D):
+def attitude(t_ms: int, p: Pose3D):
     """ATTITUDE: roll, pitch, yaw and the body rates."""
     return M.MAVLink_attitude_message(t_ms, p.roll_rad, p.pitch_rad, p.yaw_rad, *p.rates_rad_s)
 
 
-def attitude_quaternion_3d(t_ms: int, p: Pose3D):
+def attitude_quaternion(t_ms: int, p: Pose3D):
     """ATTITUDE_QUATERNION of the reported Euler angles (body FRD -> NED)."""
     q = quaternion_from_euler(p.roll_rad, p.pitch_rad, p.yaw_rad)
     return M.MAVLink_attitude_quaternion_message(t_ms, *(float(v) for v in q), *p.rates_rad_s, [0.0] * 4)
 
 
-def local_position_ned_3d(t_ms: int, p: Pose3D):
+def local_position_ned(t_ms: int, p: Pose3D):
     """LOCAL_POSITION_NED of home."""
     return M.MAVLink_local_position_ned_message(t_ms, p.north_m, p.east_m, -p.up_m, p.v_north_m_s, p.v_east_m_s,
                                                 -p.v_up_m_s)
 
 
-def global_position_int_3d(t_ms: int, p: Pose3D, home: Home):
+def global_position_int(t_ms: int, p: Pose3D, home: Home):
     """GLOBAL_POSITION_INT: lat, lon (1e7 deg), altitude AMSL and above home (mm), velocity (cm/s NED), heading."""
     lat, lon = _lat_lon_e7(p, home)
     return M.MAVLink_global_position_int_message(
@@ -90,7 +92,7 @@ def global_position_int_3d(t_ms: int, p: Pose3D, home: Home):
     )
 
 
-def gps_raw_int_3d(t_us: int, p: Pose3D, home: Home):
+def gps_raw_int(t_us: int, p: Pose3D, home: Home):
     """GPS_RAW_INT: a 3D fix at the reported position, ground speed and course over ground."""
     lat, lon = _lat_lon_e7(p, home)
     speed = p.ground_speed_m_s
@@ -99,7 +101,7 @@ def gps_raw_int_3d(t_us: int, p: Pose3D, home: Home):
                                          100, 150, int(round(speed * 100.0)), cog, 14)
 
 
-def vfr_hud_3d(p: Pose3D, home: Home, throttle_pct: int):
+def vfr_hud(p: Pose3D, home: Home, throttle_pct: int):
     """VFR_HUD: ground speed (also as airspeed: no air data is simulated), heading in degrees, altitude AMSL, climb."""
     speed = p.ground_speed_m_s
     return M.MAVLink_vfr_hud_message(speed, speed, _heading_cdeg(p.yaw_rad) // 100, throttle_pct, home.alt_m + p.up_m,

@@ -194,9 +194,14 @@ def control_function(p: VehicleParams = DEFAULT_PARAMS, g: ControllerGains = DEF
 @lru_cache(maxsize=8)
 def step_function(dt_s: float, p: VehicleParams = DEFAULT_PARAMS, g: ControllerGains = DEFAULT_GAINS) -> ca.Function:
     """``step(x[8], c[14]) -> x_next[8]``: one closed-loop physics step."""
-    x = ca.SX.sym("x", N_STATE)
-    c = ca.SX.sym("c", N_SETPOINT)
-    return ca.Function("cl_step", [x, c], [closed_loop_step_expr(x, c, dt_s, p, g)], ["x", "c"], ["x_next"])
+    return sx_step_function("cl_step", lambda x, c: closed_loop_step_expr(x, c, dt_s, p, g), N_STATE, N_SETPOINT)
+
+
+def sx_step_function(name: str, step_expr, n_state: int, n_setpoint: int) -> ca.Function:
+    """``name(x, c) -> x_next`` of a symbolic closed-loop step ``step_expr(x, c)`` (SX, for ``expand_block``)."""
+    x = ca.SX.sym("x", n_state)
+    c = ca.SX.sym("c", n_setpoint)
+    return ca.Function(name, [x, c], [step_expr(x, c)], ["x", "c"], ["x_next"])
 
 
 @lru_cache(maxsize=8)

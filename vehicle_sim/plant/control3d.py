@@ -42,7 +42,7 @@ from vehicle_sim.model.quad3d import (
     rk4_expr,
 )
 from vehicle_sim.model.rotation import dcm_from_quaternion_sx, quaternion_conjugate_sx, quaternion_product_sx
-from vehicle_sim.plant.control import expand_block, sqrt_shaper_expr
+from vehicle_sim.plant.control import expand_block, sqrt_shaper_expr, sx_step_function
 
 SETPOINT_NAMES_3D: tuple[str, ...] = (
     "n_sp_m", "e_sp_m", "u_sp_m",  # position setpoint, metres north / east / up of home
@@ -187,9 +187,8 @@ def closed_loop_step_expr_3d(x, c, dt_s: float, p: Quad3DParams = DEFAULT_PARAMS
 @lru_cache(maxsize=8)
 def step_function_3d(dt_s: float, p: Quad3DParams = DEFAULT_PARAMS, g: Gains3D = DEFAULT_GAINS_3D) -> ca.Function:
     """``step(x[17], c[16]) -> x_next[17]``: one closed-loop physics step."""
-    x = ca.SX.sym("x", N_STATE)
-    c = ca.SX.sym("c", N_SETPOINT_3D)
-    return ca.Function("cl3_step", [x, c], [closed_loop_step_expr_3d(x, c, dt_s, p, g)], ["x", "c"], ["x_next"])
+    return sx_step_function("cl3_step", lambda x, c: closed_loop_step_expr_3d(x, c, dt_s, p, g), N_STATE,
+                            N_SETPOINT_3D)
 
 
 @lru_cache(maxsize=8)

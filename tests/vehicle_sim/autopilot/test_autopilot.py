@@ -146,6 +146,21 @@ def test_mission_with_a_jump_lands_and_completes():
     assert not ap.armed and abs(f.y - 1.0) < 0.1 and f.z == 0.0
 
 
+def test_a_mission_may_begin_with_a_do_item():
+    """MAVSDK's missions start with DO_CHANGE_SPEED: it runs at once and the first navigation item is flown."""
+    f = Flight(DISARM_DELAY=0)
+    ap = f.ap
+    items = (HOME, wp(1, M.MAV_CMD_DO_CHANGE_SPEED, p1=1, p2=0.5, frame=2), wp(2, M.MAV_CMD_NAV_TAKEOFF, z_m=1.0),
+             wp(3, M.MAV_CMD_NAV_WAYPOINT, -1.0, 1.0), wp(4, M.MAV_CMD_NAV_LAND))
+    ap.new_mission(items, 7)
+    assert ap.set_mode(AUTO) == OK and ap.arm() == OK
+    f.run(0.1)
+    assert ap.mission.current == 2 and ap.speed_h_m_s == 0.5
+    assert f.run(60.0, lambda: ap.mission.state == mx.COMPLETE)
+    assert f.reached() == [1, 2, 3, 4]
+    assert not ap.armed and abs(f.y + 1.0) < 0.1 and f.z == 0.0
+
+
 def test_a_mission_whose_jump_count_is_not_a_number_never_raises():
     f = Flight()
     bad = wp(2, M.MAV_CMD_DO_JUMP, p1=1, p2=math.nan, frame=2)
