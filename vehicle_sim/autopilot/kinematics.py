@@ -16,7 +16,6 @@ import numpy as np
 from vehicle_sim.model import quad3d
 from vehicle_sim.model.angles import wrap_angle
 from vehicle_sim.model.planar import ITHETA, IY, IZ
-from vehicle_sim.model.rotation import euler_from_quaternion
 
 
 class Kinematics(Protocol):
@@ -74,8 +73,15 @@ class Quad3DKinematics:
         return math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2))))
 
     def yaw_rad(self, x: np.ndarray) -> float:
-        """ZYX yaw of the attitude quaternion."""
-        return float(euler_from_quaternion(x[quad3d.QUAT])[2])
+        """ZYX yaw of the attitude quaternion (:func:`yaw_of_quaternion`)."""
+        return yaw_of_quaternion(x[quad3d.QUAT])
+
+
+def yaw_of_quaternion(q) -> float:
+    """ZYX yaw of a quaternion ``(w, x, y, z)``, in (-pi, pi]: the scalar form of
+    :func:`vehicle_sim.model.rotation.euler_from_quaternion`'s yaw (the numpy one costs ~10x more per call)."""
+    w, x, y, z = (float(v) for v in q)
+    return math.atan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z)
 
 
 PLANAR = PlanarKinematics()
