@@ -2,8 +2,9 @@
 
 Planar or 3-D (``--frame auto``, the default, decides by the input: :mod:`groundstation.flight.frame`): 3-D data
 (a ``t,x,y,z,yaw`` CSV, a tlog whose track leaves a line, a ``.bin`` / ``.ulg``, a mission off the planar
-vehicle's axis) is learned with :func:`groundstation.learning.pipeline3d.learn_file_3d` (``--flight N``: which
-flight of a log, default the first learnable one), encoded by
+vehicle's axis) is read by :func:`groundstation.ingest.flights3d.load_flights_3d` and learned by
+:func:`groundstation.learning.pipeline3d.learn_3d` (``--flight N``: which flight of a log, default the first
+learnable one), encoded by
 :func:`groundstation.mission.items3d.subgoals3d_to_mission` and flown on ``vehicle-sim --model quad3d``
 (``--wind-mps``, ``--gust-mps``, ``--gps-noise-m`` pass on to it); the report has the same keys, its subgoals
 ``x, y, z, yaw`` (metres north, east, up of home; radians).
@@ -50,7 +51,8 @@ from groundstation.flight.frame import FRAMES, PLANAR, THREE_D, demo_frame, miss
 from groundstation.flight.report import FlightReport, flight_report
 from groundstation.ingest.demonstration import DemoFormatError
 from groundstation.learning.pipeline import LearnResult
-from groundstation.learning.pipeline3d import Result3D, learn_file_3d
+from groundstation.ingest.flights3d import load_flights_3d
+from groundstation.learning.pipeline3d import Result3D, learn_3d
 from groundstation.mavlink.mission_client import vehicle_home
 from groundstation.mavlink.tlog import write_note
 from groundstation.mission import provenance
@@ -114,11 +116,12 @@ def _learn_3d(args: argparse.Namespace) -> Result3D:
     """The 3-D learning result of the chosen flight (bad files: UsageError)."""
     if args.flight is not None and args.flight < 1:
         raise UsageError(f"--flight must be >= 1, got {args.flight}")
+    settings = learn_settings_3d(args)
     try:
-        results = learn_file_3d(args.input, learn_settings_3d(args), flight=args.flight)
+        demos = load_flights_3d(args.input, settings.ingest, flight=args.flight)  # the learnable flights
     except DemoFormatError as exc:
         raise UsageError(str(exc)) from exc
-    return results[0]
+    return learn_3d(demos[0], settings)
 
 
 def _disturbances(args: argparse.Namespace) -> tuple[tuple[str, float], ...]:
