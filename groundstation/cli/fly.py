@@ -50,8 +50,8 @@ from groundstation.flight import fly as F
 from groundstation.flight.frame import FRAMES, PLANAR, THREE_D, demo_frame, mission_frame
 from groundstation.flight.report import FlightReport, flight_report
 from groundstation.ingest.demonstration import DemoFormatError
-from groundstation.learning.pipeline import LearnResult
 from groundstation.ingest.flights3d import load_flights_3d
+from groundstation.learning.pipeline import LearnResult
 from groundstation.learning.pipeline3d import Result3D, learn_3d
 from groundstation.mavlink.mission_client import vehicle_home
 from groundstation.mavlink.tlog import write_note
