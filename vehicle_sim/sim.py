@@ -87,6 +87,15 @@ class SimOptions:
 MODELS = ("planar", "quad3d")
 
 
+def _check_model(opts: SimOptions) -> bool:
+    """True for the 3-D vehicle; ValueError for an unknown model or a planar-only option with quad3d."""
+    if opts.model not in MODELS:
+        raise ValueError(f"unknown model {opts.model!r} (choose from {', '.join(MODELS)})")
+    if opts.model == "quad3d" and opts.carry is not None:
+        raise ValueError("--carry is a planar-vehicle mode (not with --model quad3d)")
+    return opts.model == "quad3d"
+
+
 class Vehicle:
     """The whole SITL vehicle; :meth:`run` is its main loop."""
 
@@ -95,24 +104,14 @@ class Vehicle:
         tests inject a fake one. Sim time is ``ticks``, advanced by :meth:`step`."""
         self.opts = opts
         self.home = opts.home
-        if opts.model not in MODELS:
-            raise ValueError(f"unknown model {opts.model!r} (choose from {', '.join(MODELS)})")
-        three_d = opts.model == "quad3d"
-        if three_d and opts.carry is not None:
-            raise ValueError("--carry is a planar-vehicle mode (not with --model quad3d)")
+        three_d = _check_model(opts)
         overrides = {**QUAD3D_DEFAULTS, **opts.params} if three_d else dict(opts.params)
         overrides.setdefault("SIM_SPEEDUP", 0.0 if math.isinf(opts.speedup) else opts.speedup)
         self.params = ParamStore(overrides)
         self.cfg = PhysicsConfig()
         rng = np.random.default_rng(opts.seed)
         self.wind = Wind(opts.wind_m_s, opts.gust_m_s, rng) if three_d else None
-        if three_d:
-            self.plant: BlockPlant = Plant3D(self.cfg)
-            self.ap = Autopilot(self.params, self.home, kinematics=QUAD3D, guidance=Guidance3D())
-        else:
-            self.plant = Plant(np.zeros(N_STATE), self.cfg, DEFAULT_PARAMS)
-            self.ap = Autopilot(self.params, self.home, carried=opts.carry is not None)
-        self.ap.x = self.plant.state  # the state the autopilot judges arming by until its first tick
+        self.plant, self.ap = self._model(three_d)
         self.frame = PlanarFrame(self.home)
         self.failsafe = GcsFailsafe(now)
         self.endpoint = Endpoint(opts.links, SYSID, COMPID, max_peers=opts.max_peers, peer_timeout_s=opts.peer_timeout_s,
@@ -148,6 +147,17 @@ class Vehicle:
         self._speedup = opts.speedup
         if opts.carry is not None:
             self.plant.set_state(opts.carry.state_at(0.0))
+
+    def _model(self, three_d: bool) -> tuple[BlockPlant, Autopilot]:
+        """The plant and the autopilot (with that model's kinematics and guidance)."""
+        if three_d:
+            plant: BlockPlant = Plant3D(self.cfg)
+            ap = Autopilot(self.params, self.home, kinematics=QUAD3D, guidance=Guidance3D())
+        else:
+            plant = Plant(np.zeros(N_STATE), self.cfg, DEFAULT_PARAMS)
+            ap = Autopilot(self.params, self.home, carried=self.opts.carry is not None)
+        ap.x = plant.state  # the state the autopilot judges arming by until its first tick
+        return plant, ap
 
     # ----- time ----------------------------------------------------------------------------
     @property
