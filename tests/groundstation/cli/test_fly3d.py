@@ -1,5 +1,5 @@
 """`gcs fly` in three dimensions against the real 3-D SITL (``vehicle-sim --model quad3d``, started by gcs):
-a 3-D demonstration learned, flown and landed; and the loop closed on logs that look like ArduPilot's: a
+a 3-D demonstration (a ``t,x,y,z,yaw`` CSV, an ArduPilot DataFlash ``.bin``) learned, flown and landed; and the loop closed on logs that look like ArduPilot's: a
 generated two-lap waypoint mission with a vertical leg flown in wind and GPS noise, its tlog learned with
 ``learn_file_3d`` (every waypoint matched within 10 m horizontally and 3 m vertically, few extra subgoals),
 and the mission learned from that tlog flown again with every waypoint reached."""
@@ -16,7 +16,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from groundstation.flight.log import flightlog_from_tlog
 from groundstation.ingest.synthetic3d import FlightPlan, simulate_log
-from groundstation.ingest.synthetic3d_files import write_csv3d
+from groundstation.ingest.synthetic3d_files import write_csv3d, write_dataflash
 from groundstation.learning.pipeline3d import learn_file_3d
 from groundstation.mission.files import write_mission
 from groundstation.mission.items import Mission
@@ -65,10 +65,12 @@ def waypoint_matches(subgoals_neu: np.ndarray, waypoints) -> list[tuple[int, flo
     return out
 
 
-def test_fly_a_3d_demonstration(tmp_path):
+@pytest.mark.parametrize("kind", ["csv", "bin"])
+def test_fly_a_3d_demonstration(tmp_path, kind):
     waypoints = np.array([[40.0, 0.0, 15.0], [40.0, 50.0, 15.0], [0.0, 50.0, 25.0]])
     rows = simulate_log(FlightPlan(waypoints=waypoints, laps=1), np.random.default_rng(1))
-    demo = write_csv3d(rows, tmp_path / "demo3d.csv")
+    demo = (write_csv3d(rows, tmp_path / "demo3d.csv") if kind == "csv"
+            else write_dataflash(rows, tmp_path / "demo3d.bin"))  # an ArduPilot DataFlash log
     tlog = tmp_path / "flight.tlog"
     proc = gcs("fly", str(demo), "--speedup", "20", "--json", "--tlog", str(tlog), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
