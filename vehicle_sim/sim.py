@@ -112,7 +112,7 @@ class Vehicle:
         rng = np.random.default_rng(opts.seed)
         self.wind = Wind(opts.wind_m_s, opts.gust_m_s, rng) if three_d else None
         self.plant, self.ap = self._model(three_d)
-        self.frame = PlanarFrame(self.home)
+        self.frame = PlanarFrame(self.home, math.inf) if three_d else PlanarFrame(self.home)
         self.failsafe = GcsFailsafe(now)
         self.endpoint = Endpoint(opts.links, SYSID, COMPID, max_peers=opts.max_peers, peer_timeout_s=opts.peer_timeout_s,
                                  signing=Signing(opts.signing_key), limiter=RateLimiter(now=now), now=now)

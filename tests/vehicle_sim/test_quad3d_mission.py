@@ -127,3 +127,29 @@ def test_the_circular_fence_counts_north_too(vehicle):
 def test_locations_off_the_east_axis_are_for_the_3d_vehicle_only(planar, accepted):
     result, reason = validate_item(located(1, 25.0, 10.0, 5.0), 2, DEFAULT_HOME, planar=planar)
     assert (result == M.MAV_MISSION_ACCEPTED) == accepted, reason
+
+
+def test_guided_targets_fly_north_too(vehicle):
+    """SET_POSITION_TARGET_GLOBAL_INT / _LOCAL_NED through the real dispatcher: the 3-D vehicle keeps the north."""
+    v = vehicle(model="quad3d")
+    st = v.station()
+    ap = v.v.ap
+    assert ap.set_mode(4) == M.MAV_RESULT_ACCEPTED and ap.arm() == M.MAV_RESULT_ACCEPTED  # GUIDED
+    assert ap.takeoff(10.0) == M.MAV_RESULT_ACCEPTED
+    assert v.fly_until(lambda: ap.z > 9.0, 30.0, st=st)
+    lat, lon = global_from_offsets(40.0, -15.0, DEFAULT_HOME)
+    mask_pos = 0b110111111000  # position only
+    st.send(M.MAVLink_set_position_target_global_int_message(0, 1, 1, REL, mask_pos, deg_to_e7(float(lat)),
+                                                             deg_to_e7(float(lon)), 12.0, 0, 0, 0, 0, 0, 0, 0, 0))
+    assert v.fly_until(lambda: math.dist((ap.n, ap.y, ap.z), (40.0, -15.0, 12.0)) < 0.3, 60.0, st=st)
+    st.send(M.MAVLink_set_position_target_local_ned_message(0, 1, 1, M.MAV_FRAME_LOCAL_OFFSET_NED, mask_pos,
+                                                            -10.0, 5.0, -3.0, 0, 0, 0, 0, 0, 0, 0, 0))
+    assert v.fly_until(lambda: math.dist((ap.n, ap.y, ap.z), (30.0, -10.0, 15.0)) < 0.3, 60.0, st=st)
+    mask_vel = 0b110111000111  # velocity only
+    for _ in range(3):  # a velocity target lasts 3 s (ArduCopter): a ground station streams it
+        st.send(M.MAVLink_set_position_target_local_ned_message(0, 1, 1, M.MAV_FRAME_LOCAL_NED, mask_vel,
+                                                                0, 0, 0, 2.0, 0.0, 0.0, 0, 0, 0, 0, 0))
+        v.fly_until(lambda: False, 2.0, st=st)  # (the Iris yaws slowly: a 150 degree turn takes about 3.5 s)
+    x = v.v.plant.state
+    assert abs(x[3] - 2.0) < 0.1 and abs(x[4]) < 0.1 and abs(x[5]) < 0.1  # flying north at 2 m/s, level
+    assert abs(math.remainder(yaw_of(x), 2 * math.pi)) < math.radians(5)  # facing where it goes

@@ -105,7 +105,7 @@ class Autopilot:
         self.hold_y = 0.0
         self.hold_z = 0.0
         self.taking_off_to: float | None = None
-        self.guided_vel: tuple[float, float, float] | None = None  # vy, vz, expiry
+        self.guided_vel: tuple[float, float, float, float] | None = None  # vy, vz, expiry, vn
         self.rtl_phase = ""
         self.rtl_z = 0.0
         self.land_n = 0.0
@@ -266,12 +266,12 @@ class Autopilot:
         self.hold_n, self.hold_y, self.hold_z = self.n, self.y, alt_m
         return ACCEPTED
 
-    def destination_refusal(self, y_m: float, z_m: float) -> str:
+    def destination_refusal(self, y_m: float, z_m: float, n_m: float | None = None) -> str:
         """Why a destination may not be flown to ("" if it may): below the floor, or outside an enabled fence
         (ArduCopter refuses a guided destination outside the fence)."""
         if z_m < 0.0:
             return "below home"
-        breach = fence_breach(self.params, y_m, z_m, self.hold_n)
+        breach = fence_breach(self.params, y_m, z_m, self.hold_n if n_m is None else n_m)
         return f"outside the {breach} fence" if breach else ""
 
     def _guided_refusal(self) -> str:
@@ -281,20 +281,21 @@ class Autopilot:
             return "not flying"
         return ""
 
-    def guided_position(self, y_m: float | None, z_m: float | None) -> str:
+    def guided_position(self, y_m: float | None, z_m: float | None, n_m: float | None = None) -> str:
         """A GUIDED position target (None keeps that axis), in GUIDED while flying and inside the fence;
         "" if taken, else why not (nothing is changed then)."""
         y = self.hold_y if y_m is None else y_m
         z = self.hold_z if z_m is None else z_m
-        refusal = self._guided_refusal() or self.destination_refusal(y, z)
+        n = self.hold_n if n_m is None else n_m
+        refusal = self._guided_refusal() or self.destination_refusal(y, z, n)
         if refusal:
             return refusal
-        self.hold_y, self.hold_z = y, z
+        self.hold_n, self.hold_y, self.hold_z = n, y, z
         self.taking_off_to = None
         self.guided_vel = None
         return ""
 
-    def guided_velocity(self, vy_m_s: float, vz_m_s: float) -> str:
+    def guided_velocity(self, vy_m_s: float, vz_m_s: float, vn_m_s: float = 0.0) -> str:
         """A GUIDED velocity target (each axis clamped to MAX_GUIDED_SPEED_M_S), held for GUIDED_VEL_TIMEOUT_S;
         "" if taken, else why not."""
         refusal = self._guided_refusal()
@@ -302,7 +303,8 @@ class Autopilot:
             return refusal
         vy = max(-MAX_GUIDED_SPEED_M_S, min(MAX_GUIDED_SPEED_M_S, vy_m_s))
         vz = max(-MAX_GUIDED_SPEED_M_S, min(MAX_GUIDED_SPEED_M_S, vz_m_s))
-        self.guided_vel = (vy, vz, self.t_s + GUIDED_VEL_TIMEOUT_S)
+        vn = max(-MAX_GUIDED_SPEED_M_S, min(MAX_GUIDED_SPEED_M_S, vn_m_s))
+        self.guided_vel = (vy, vz, self.t_s + GUIDED_VEL_TIMEOUT_S, vn)
         self.taking_off_to = None
         return ""
 
@@ -540,10 +542,11 @@ class Autopilot:
             if self.taking_off_to is not None and self.z >= self.taking_off_to - self.wp_radius_m:
                 self.taking_off_to = None
             if self.guided_vel is not None:
-                vy, vz, expiry = self.guided_vel
+                vy, vz, expiry, vn = self.guided_vel
                 if self.t_s <= expiry:
                     h, up, dn = self._speeds()
-                    return gd.Goal(gd.VEL, vy_m_s=vy, climb_m_s=vz, v_h_m_s=max(h, abs(vy)), v_up_m_s=max(up, vz), v_dn_m_s=max(dn, -vz))
+                    return gd.Goal(gd.VEL, vy_m_s=vy, vn_m_s=vn, climb_m_s=vz, v_h_m_s=max(h, math.hypot(vy, vn)),
+                                   v_up_m_s=max(up, vz), v_dn_m_s=max(dn, -vz))
                 self.guided_vel = None
                 self._capture_hold()
             return self._hold_goal()

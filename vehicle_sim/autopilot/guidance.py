@@ -49,7 +49,9 @@ class Goal:
     climb_m_s: float = 0.0
     """ATT: climb rate; LAND: descent rate (positive); VEL: vertical velocity."""
     vy_m_s: float = 0.0
-    """VEL: horizontal velocity."""
+    """VEL: horizontal velocity (east)."""
+    vn_m_s: float = 0.0
+    """VEL: north velocity (the 3-D vehicle's)."""
     prefer_sign: float = 0.0
     """POS: if nonzero, the direction (+1 / -1) of a flip onto the goal's branch."""
     v_h_m_s: float = 1.5

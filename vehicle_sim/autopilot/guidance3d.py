@@ -2,8 +2,8 @@
 
 Heading: a goal's ``yaw_rad`` when it is a number (a waypoint's param4); otherwise, as ArduCopter's
 default WP_YAW_BEHAVIOR ("face next waypoint"), the nose turns toward the horizontal direction of the
-target while it is more than :data:`FACE_TRAVEL_M` away, and keeps its last heading near it (so that a
-vertical leg, a hover or a landing does not spin the vehicle). An attitude goal (NAV_ATTITUDE_TIME, the
+target while it is more than :data:`FACE_TRAVEL_M` away (a GUIDED velocity target: along the velocity), and
+keeps its last heading near it (so that a vertical leg, a hover or a landing does not spin the vehicle). An attitude goal (NAV_ATTITUDE_TIME, the
 planar vehicle's flips) is flown as a position hold: a quadrotor without reversible thrust cannot hold one.
 """
 
@@ -34,8 +34,8 @@ class Guidance3D:
         d_n, d_e = goal.n_m - float(x[0]), goal.y_m - float(x[1])
         if goal.kind == POS and math.hypot(d_n, d_e) > FACE_TRAVEL_M:
             return math.atan2(d_e, d_n)
-        if goal.kind == VEL and abs(goal.vy_m_s) > 0.5:
-            return math.copysign(math.pi / 2, goal.vy_m_s)
+        if goal.kind == VEL and math.hypot(goal.vn_m_s, goal.vy_m_s) > 0.5:
+            return math.atan2(goal.vy_m_s, goal.vn_m_s)
         return self.yaw_sp_rad if self.yaw_sp_rad is not None else QUAD3D.yaw_rad(x)
 
     def update(self, goal: Goal, x: np.ndarray, dt_s: float) -> np.ndarray:
@@ -61,7 +61,7 @@ class Guidance3D:
             sp[SP3["n_sp_m"]], sp[SP3["e_sp_m"]], sp[SP3["u_sp_m"]] = n, e, goal.z_m
             sp[SP3["pos_h_on"]] = sp[SP3["pos_v_on"]] = 1.0
         elif goal.kind == VEL:
-            sp[SP3["ve_ff_m_s"]], sp[SP3["vu_ff_m_s"]] = goal.vy_m_s, goal.climb_m_s
+            sp[SP3["vn_ff_m_s"]], sp[SP3["ve_ff_m_s"]], sp[SP3["vu_ff_m_s"]] = goal.vn_m_s, goal.vy_m_s, goal.climb_m_s
         elif goal.kind == LAND:
             sp[SP3["n_sp_m"]], sp[SP3["e_sp_m"]] = goal.n_m, goal.y_m
             sp[SP3["pos_h_on"]] = 1.0

@@ -4,11 +4,11 @@ Sources: SET_POSITION_TARGET_LOCAL_NED, SET_POSITION_TARGET_GLOBAL_INT, ArduPilo
 (MISSION_ITEM(_INT) with current = 2; 3 = change altitude only) and MAV_CMD_DO_REPOSITION. A target is refused,
 and nothing about the vehicle changes, when
 
-* it is not a place on this vehicle's plane: a frame other than the global ones (0, 3, 5, 6) or LOCAL_NED /
-  LOCAL_OFFSET_NED / BODY_OFFSET_NED; a used field that is not finite; latitude/longitude out of range; a
-  position more than ``NORTH_TOLERANCE_M`` north or south of the flight line through home (lat = lon = 0 in
-  SET_POSITION_TARGET_GLOBAL_INT is the point 0 N 0 E, thousands of kilometres away, as in ArduCopter); a
-  north velocity (the vehicle cannot move north);
+* it is not a place this vehicle can be: a frame other than the global ones (0, 3, 5, 6) or LOCAL_NED /
+  LOCAL_OFFSET_NED / BODY_OFFSET_NED; a used field that is not finite; latitude/longitude out of range; for the
+  planar vehicle, a position more than ``NORTH_TOLERANCE_M`` north or south of the flight line through home
+  (lat = lon = 0 in SET_POSITION_TARGET_GLOBAL_INT is the point 0 N 0 E, thousands of kilometres away, as in
+  ArduCopter) or a north velocity (the planar vehicle cannot move north; the 3-D one flies both);
 * or the autopilot will not fly it: not in GUIDED, not flying, below home, or outside the enabled fence
   (ArduCopter's ``check_destination_within_fence``).
 
@@ -52,13 +52,21 @@ class TargetRefused(ValueError):
 
 @dataclass(frozen=True)
 class PlanarFrame:
-    """Where MAVLink positions land on this vehicle's plane: y metres east of home, z metres up, north always 0."""
+    """Where MAVLink positions land on this vehicle: y metres east of home, z metres up, n metres north; for the
+    planar vehicle north is always 0 and a target further off its axis than ``north_tolerance_m`` is refused (the
+    3-D vehicle's frame has an infinite tolerance: north is a coordinate like the others)."""
 
     home: Home
     north_tolerance_m: float = NORTH_TOLERANCE_M
 
-    def from_global(self, lat_deg: float, lon_deg: float, alt_m: float, frame: int) -> tuple[float, float]:
-        """(y, z) of a global position in ``frame`` (0/5 altitude AMSL, 3/6 above home); TargetRefused otherwise."""
+    @property
+    def three_d(self) -> bool:
+        """The 3-D vehicle's frame (targets keep their north)."""
+        return math.isinf(self.north_tolerance_m)
+
+    def from_global(self, lat_deg: float, lon_deg: float, alt_m: float, frame: int) -> tuple[float, float, float]:
+        """(y, z, n) of a global position in ``frame`` (0/5 altitude AMSL, 3/6 above home); TargetRefused
+        otherwise."""
         if frame not in FRAMES_GLOBAL:
             raise TargetRefused(f"frame {frame} not supported")
         if not (math.isfinite(lat_deg) and math.isfinite(lon_deg) and math.isfinite(alt_m)):
@@ -69,10 +77,12 @@ class PlanarFrame:
         if abs(north) > self.north_tolerance_m:
             raise TargetRefused(f"{north:.0f} m off the flight line")
         z = alt_m - self.home.alt_m if frame in FRAMES_AMSL else alt_m
-        return lon_to_east_m(lon_deg, self.home), z
+        return lon_to_east_m(lon_deg, self.home), z, north if self.three_d else 0.0
 
-    def from_local(self, frame: int, ned_m: tuple[float, float, float], here: tuple[float, float]) -> tuple[float, float]:
-        """(y, z) of a local NED position (absolute from home, or an offset from ``here`` = (y, z))."""
+    def from_local(self, frame: int, ned_m: tuple[float, float, float], here: tuple[float, float],
+                   here_north_m: float = 0.0) -> tuple[float, float, float]:
+        """(y, z, n) of a local NED position (absolute from home, or an offset from ``here`` = (y, z) and
+        ``here_north_m``)."""
         if frame not in LOCAL_FRAMES:
             raise TargetRefused(f"frame {frame} not supported")
         north, east, down = ned_m
@@ -80,19 +90,20 @@ class PlanarFrame:
             raise TargetRefused("position not finite")
         if abs(north) > self.north_tolerance_m:
             raise TargetRefused(f"{north:.0f} m north is off the flight line")
+        n = north if self.three_d else 0.0
         if frame == M.MAV_FRAME_LOCAL_NED:
-            return east, -down
-        return here[0] + east, here[1] - down
+            return east, -down, n
+        return here[0] + east, here[1] - down, here_north_m + n
 
-
-def velocity_of(vel_ned_m_s: tuple[float, float, float]) -> tuple[float, float]:
-    """(vy east, vz up) of a NED velocity; TargetRefused if not finite or it has a north component."""
-    north, east, down = vel_ned_m_s
-    if not all(math.isfinite(v) for v in vel_ned_m_s):
-        raise TargetRefused("velocity not finite")
-    if abs(north) > NORTH_SPEED_TOLERANCE_M_S:
-        raise TargetRefused("north velocity is off the flight line")
-    return east, -down
+    def velocity_of(self, vel_ned_m_s: tuple[float, float, float]) -> tuple[float, float, float]:
+        """(vy east, vz up, vn north) of a NED velocity; TargetRefused if not finite, or (planar) it has a north
+        component."""
+        north, east, down = vel_ned_m_s
+        if not all(math.isfinite(v) for v in vel_ned_m_s):
+            raise TargetRefused("velocity not finite")
+        if not self.three_d and abs(north) > NORTH_SPEED_TOLERANCE_M_S:
+            raise TargetRefused("north velocity is off the flight line")
+        return east, -down, north if self.three_d else 0.0
 
 
 def _check(refusal: str) -> None:
@@ -100,31 +111,35 @@ def _check(refusal: str) -> None:
         raise TargetRefused(refusal)
 
 
-def _position_or_velocity(ap, msg, position: Callable[[], tuple[float, float]], frames: frozenset[int]) -> None:
+def _position_or_velocity(ap, frame: PlanarFrame, msg, position: Callable[[], tuple[float, float, float]],
+                          frames: frozenset[int]) -> None:
     """The part of a SET_POSITION_TARGET_* its type mask uses: the position (from ``position()``), else the
     velocity (in one of ``frames``); TargetRefused when neither is usable or the autopilot refuses it."""
     mask = int(msg.type_mask)
     if not mask & POS_IGNORE:
-        _check(ap.guided_position(*position()))
+        y, z, n = position()
+        _check(ap.guided_position(y, z, n))
     elif not mask & VEL_IGNORE:
         if int(msg.coordinate_frame) not in frames:
             raise TargetRefused(f"frame {int(msg.coordinate_frame)} not supported")
-        _check(ap.guided_velocity(*velocity_of((float(msg.vx), float(msg.vy), float(msg.vz)))))
+        vy, vz, vn = frame.velocity_of((float(msg.vx), float(msg.vy), float(msg.vz)))
+        _check(ap.guided_velocity(vy, vz, vn))
     else:
         raise TargetRefused("only position or velocity targets are supported")
 
 
 def position_target_local(ap, frame: PlanarFrame, msg, here: tuple[float, float]) -> None:
     """SET_POSITION_TARGET_LOCAL_NED to the autopilot; TargetRefused (nothing applied) when it cannot be flown."""
-    _position_or_velocity(ap, msg, lambda: frame.from_local(int(msg.coordinate_frame),
-                                                            (float(msg.x), float(msg.y), float(msg.z)), here),
-                          LOCAL_FRAMES)
+    _position_or_velocity(ap, frame, msg, lambda: frame.from_local(int(msg.coordinate_frame),
+                                                                   (float(msg.x), float(msg.y), float(msg.z)), here,
+                                                                   ap.n), LOCAL_FRAMES)
 
 
 def position_target_global(ap, frame: PlanarFrame, msg) -> None:
     """SET_POSITION_TARGET_GLOBAL_INT to the autopilot; TargetRefused (nothing applied) when it cannot be flown."""
-    _position_or_velocity(ap, msg, lambda: frame.from_global(msg.lat_int * 1e-7, msg.lon_int * 1e-7, float(msg.alt),
-                                                             int(msg.coordinate_frame)), FRAMES_GLOBAL)
+    _position_or_velocity(ap, frame, msg, lambda: frame.from_global(msg.lat_int * 1e-7, msg.lon_int * 1e-7,
+                                                                    float(msg.alt), int(msg.coordinate_frame)),
+                          FRAMES_GLOBAL)
 
 
 def guided_item(ap, frame: PlanarFrame, msg) -> None:
@@ -135,8 +150,8 @@ def guided_item(ap, frame: PlanarFrame, msg) -> None:
             raise TargetRefused("altitude not usable")
         _check(ap.guided_position(None, item.z - frame.home.alt_m if item.frame in FRAMES_AMSL else item.z))
         return
-    y, z = frame.from_global(item.lat_deg, item.lon_deg, item.z, item.frame)
-    _check(ap.guided_position(y, z))
+    y, z, n = frame.from_global(item.lat_deg, item.lon_deg, item.z, item.frame)
+    _check(ap.guided_position(y, z, n))
 
 
 def reposition(ap, frame: PlanarFrame, p: tuple[float, ...], coordinate_frame: int | None) -> int:
@@ -151,10 +166,10 @@ def reposition(ap, frame: PlanarFrame, p: tuple[float, ...], coordinate_frame: i
     if (lat == 0 and lon == 0) or (fr in FRAMES_RELATIVE and p[6] == 0):
         return M.MAV_RESULT_DENIED  # ArduCopter's Location::sanitize: "here" is not a destination
     try:
-        y, z = frame.from_global(lat, lon, p[6], fr)
+        y, z, n = frame.from_global(lat, lon, p[6], fr)
     except TargetRefused:
         return M.MAV_RESULT_DENIED
     if ap.mode != GUIDED:
-        if ap.destination_refusal(y, z) or not ap.flying or ap.set_mode(GUIDED) != M.MAV_RESULT_ACCEPTED:
+        if ap.destination_refusal(y, z, n) or not ap.flying or ap.set_mode(GUIDED) != M.MAV_RESULT_ACCEPTED:
             return M.MAV_RESULT_FAILED
-    return M.MAV_RESULT_ACCEPTED if not ap.guided_position(y, z) else M.MAV_RESULT_FAILED
+    return M.MAV_RESULT_ACCEPTED if not ap.guided_position(y, z, n) else M.MAV_RESULT_FAILED
