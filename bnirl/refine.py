@@ -17,7 +17,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.special import gammaln
 
 from bnirl.sampler import _canonical, _log_prior_or_uniform
 
@@ -42,7 +41,9 @@ def merge_partitions(
     lp = _log_prior_or_uniform(log_prior, loglik.shape[1])
     labels = np.asarray(labels, dtype=np.int64)
     sums = partition_sums(labels, loglik) + lp[None, :]  # (K, G) partition log posterior per subgoal
-    counts = np.bincount(labels).astype(np.float64)
+    counts = np.bincount(labels)
+    # log_gamma[n] = lgamma(n) = log((n - 1)!) up to twice N (the diagonal); scipy.special takes 0.3 s to import
+    log_gamma = np.concatenate([[np.inf], np.cumsum(np.log(np.maximum(np.arange(2 * labels.size + 1), 1)))[:-1]])
     best = sums.max(axis=1)
     alive = np.ones(sums.shape[0], dtype=bool)
     parent = np.arange(sums.shape[0])
@@ -50,8 +51,8 @@ def merge_partitions(
     while alive.sum() > 1:
         idx = np.flatnonzero(alive)
         merged = (sums[idx, None, :] + sums[None, idx, :] - lp[None, None, :]).max(axis=2)
-        crp = gammaln(counts[idx, None] + counts[None, idx]) - gammaln(counts[idx, None]) \
-            - gammaln(counts[None, idx]) - math.log(eta)
+        crp = log_gamma[counts[idx, None] + counts[None, idx]] - log_gamma[counts[idx, None]] \
+            - log_gamma[counts[None, idx]] - math.log(eta)
         gain = merged - best[idx, None] - best[None, idx] + crp
         np.fill_diagonal(gain, -np.inf)
         a, b = np.unravel_index(np.argmax(gain), gain.shape)

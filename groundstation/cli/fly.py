@@ -1,6 +1,7 @@
 """``gcs fly DEMO|MISSION``: learn (from a demonstration) or read a mission, upload, fly, land, report.
 
-Planar or 3-D (``--frame auto``, the default, decides by the input: :mod:`groundstation.flight.frame`): 3-D data
+Planar or 3-D (``--frame auto``, the default, decides by the input: :func:`groundstation.ingest.frame.choose_frame`, for a mission file
+:func:`groundstation.mission.items3d.mission_frame`): 3-D data
 (a ``t,x,y,z,yaw`` CSV, a tlog whose track leaves a line, a ``.bin`` / ``.ulg``, a mission off the planar
 vehicle's axis) is read by :func:`groundstation.ingest.flights3d.load_flights_3d` and learned by
 :func:`groundstation.learning.pipeline3d.learn_3d` (``--flight N``: which flight of a log, default the first
@@ -47,10 +48,10 @@ from groundstation.cli.options import (
 from groundstation.cli.report_text import format_fly_report
 from groundstation.cli.session import VehicleSession, add_connection_options, interrupts_raised, vehicle_session
 from groundstation.flight import fly as F
-from groundstation.flight.frame import FRAMES, PLANAR, THREE_D, demo_frame, mission_frame
 from groundstation.flight.report import FlightReport, flight_report
 from groundstation.ingest.demonstration import DemoFormatError
-from groundstation.ingest.flights3d import load_flights_3d
+from groundstation.ingest.flights3d import flights_from_streams, load_flights_3d
+from groundstation.ingest.frame import FRAME_3D, FRAMES, PLANAR, FrameChoice, choose_frame
 from groundstation.learning.pipeline import LearnResult
 from groundstation.learning.pipeline3d import Result3D, learn_3d
 from groundstation.mavlink.mission_client import vehicle_home
@@ -58,7 +59,7 @@ from groundstation.mavlink.tlog import write_note
 from groundstation.mission import provenance
 from groundstation.mission.files import MissionFileError, read_mission
 from groundstation.mission.items import Mission, mission_differences
-from groundstation.mission.items3d import subgoals3d_to_mission
+from groundstation.mission.items3d import mission_frame, subgoals3d_to_mission
 from groundstation.mission.validate import ArenaLimits, MissionRejected, validate_mission
 from vehicle_sim.model.geodesy import Home
 
@@ -112,13 +113,14 @@ class Plan:
     learned3d: Result3D | None = None
 
 
-def _learn_3d(args: argparse.Namespace) -> Result3D:
+def _learn_3d(args: argparse.Namespace, choice: FrameChoice) -> Result3D:
     """The 3-D learning result of the chosen flight (bad files: UsageError)."""
     if args.flight is not None and args.flight < 1:
         raise UsageError(f"--flight must be >= 1, got {args.flight}")
     settings = learn_settings_3d(args)
-    try:
-        demos = load_flights_3d(args.input, settings.ingest, flight=args.flight)  # the learnable flights
+    try:  # the learnable flights, from the streams the frame choice read if it read them
+        demos = (load_flights_3d(args.input, settings.ingest, flight=args.flight) if choice.streams is None
+                 else flights_from_streams(args.input, choice.streams, settings.ingest, flight=args.flight))
     except DemoFormatError as exc:
         raise UsageError(str(exc)) from exc
     return learn_3d(demos[0], settings)
@@ -137,9 +139,9 @@ def _sitl_args(args: argparse.Namespace, frame: str) -> tuple[str, ...]:
     """The bundled SITL's model and disturbance options for this frame."""
     disturbances = _disturbances(args)
     for flag, value in disturbances:
-        if value > 0 and frame != THREE_D:
+        if value > 0 and frame != FRAME_3D:
             raise UsageError(f"{flag} is an option of the 3-D SITL (the input is planar; --frame 3d forces 3-D)")
-    if frame != THREE_D:
+    if frame != FRAME_3D:
         return ()
     return ("--model", "quad3d", *(str(v) for pair in disturbances for v in pair))
 
@@ -170,9 +172,13 @@ def _plan(args: argparse.Namespace) -> Plan:
         return Plan(mission=mission, record=mission.provenance, frame=frame)
     if args.resume:
         raise UsageError("gcs fly --resume: give a mission file (or nothing), not a demonstration")
-    frame = demo_frame(args.input) if args.frame == "auto" else args.frame
-    if frame == THREE_D:
-        learned3d = _learn_3d(args)
+    try:
+        choice = choose_frame(args.input, None if args.frame == "auto" else args.frame)
+    except DemoFormatError as exc:
+        raise UsageError(str(exc)) from exc
+    frame = choice.frame
+    if frame == FRAME_3D:
+        learned3d = _learn_3d(args, choice)
         # no provenance note for 3-D yet: the planar review re-learns from it with LearnSettings
         return Plan(learned3d=learned3d, frame=frame)
     settings = learn_settings(args)
@@ -239,7 +245,7 @@ def run(args: argparse.Namespace) -> int:
         files["rrd"] = str(args.rrd)
     timing = {"learn": t_learned - t_start, "connect": t_connected - t_learned, "total": time.perf_counter() - t_start}
     report = flight_report(result, timing_s=timing, files=files, learned=plan.learned or plan.learned3d,
-                           radius_m=acceptance_radius_m(args, plan.frame == THREE_D),
+                           radius_m=acceptance_radius_m(args, plan.frame == FRAME_3D),
                            roll_threshold_rad=math.radians(args.attitude_threshold), link=link)
     print(json.dumps(report.as_json()) if args.json else format_fly_report(report.as_json()))
     maybe_view(args, args.rrd)

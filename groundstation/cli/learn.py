@@ -41,6 +41,7 @@ from groundstation.cli.options import (
     add_learn_options,
     add_mission_options,
     learn_settings,
+    learn_settings_3d,
     mission_options,
     offline_limits,
 )
@@ -78,30 +79,8 @@ def configure(name: str, p: argparse.ArgumentParser) -> None:
     p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                    help="run the files on this Dask (dask.distributed) scheduler instead of local processes")
     add_learn_options(p)
-    p.set_defaults(rate=None, eta=None)  # each frame's own defaults (planar_settings, learn3d_settings)
     add_mission_options(p, offline=True)
     p.set_defaults(func=run)
-
-
-def planar_settings(args: argparse.Namespace) -> LearnSettings:
-    """The planar LearnSettings of the options (``--rate``, ``--eta`` defaulting to the planar learner's)."""
-    from groundstation.learning.pipeline import DEFAULT_ETA, DEFAULT_RATE_HZ
-
-    return learn_settings(argparse.Namespace(**{**vars(args), "rate": args.rate or DEFAULT_RATE_HZ,
-                                                "eta": args.eta or DEFAULT_ETA}))
-
-
-def learn3d_settings(args: argparse.Namespace):
-    """The Learn3DSettings of the options (``--sweeps``, ``--rate``, ``--eta`` default to the 3-D learner's)."""
-    from groundstation.ingest.flights3d import Ingest3DSettings
-    from groundstation.learning.controller3d import Controller3DSpec
-    from groundstation.learning.pipeline3d import DEFAULT_ETA_3D, DEFAULT_SWEEPS_3D, Learn3DSettings
-    from groundstation.learning.subgoals3d import RAW_3D, Subgoal3DSettings
-
-    ingest = Ingest3DSettings() if args.rate is None else Ingest3DSettings(rate_hz=args.rate)
-    return Learn3DSettings(alpha=args.alpha, eta=args.eta or DEFAULT_ETA_3D, sweeps=args.sweeps or DEFAULT_SWEEPS_3D,
-                           seed=args.seed, controller=Controller3DSpec(name=args.controller), ingest=ingest, backend=args.backend,
-                           merge=not args.raw, subgoals=RAW_3D if args.raw else Subgoal3DSettings())
 
 
 def run_learning(demo: Path, settings: LearnSettings, progress: Progress) -> LearnResult:
@@ -158,8 +137,8 @@ def run(args: argparse.Namespace) -> int:
 
 def job_of(args: argparse.Namespace, path: Path) -> LearnJob:
     """The LearnJob of one file under the command's options."""
-    return LearnJob(str(path), frame=args.frame, flight=args.flight, planar=planar_settings(args),
-                    learn3d=learn3d_settings(args))
+    return LearnJob(str(path), frame=args.frame, flight=args.flight, planar=learn_settings(args),
+                    learn3d=learn_settings_3d(args))
 
 
 def run_batch(args: argparse.Namespace, files: list[Path], refused: list[str]) -> int:

@@ -6,6 +6,7 @@ import argparse
 import math
 
 from groundstation.cli.common import UsageError, positive_float, positive_int
+from groundstation.ingest.flights3d import Ingest3DSettings
 from groundstation.learning import pipeline as L
 from groundstation.learning.controller import CONTROLLERS, ControllerSpec
 from groundstation.learning.pipeline import LearnSettings
@@ -102,8 +103,9 @@ def add_learn_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--seed", type=int, default=0, help="sampler seed (default %(default)s)")
     g.add_argument("--controller", choices=CONTROLLERS, default="proportional",
                    help="closed-loop controller for action comparison (default %(default)s)")
-    g.add_argument("--rate", type=positive_float, default=L.DEFAULT_RATE_HZ, metavar="HZ",
-                   help="learning rate the demonstration is resampled to (default %(default)s Hz)")
+    g.add_argument("--rate", type=positive_float, default=None, metavar="HZ",
+                   help=f"learning rate the demonstration is resampled to (default {L.DEFAULT_RATE_HZ:g} Hz; 3-D "
+                        f"{Ingest3DSettings().rate_hz:g} Hz)")
     g.add_argument("--backend", choices=("auto", "compiled", "vm"), default="auto",
                    help="controller evaluation: compiled C (cached) or the CasADi VM (default %(default)s)")
     g.add_argument("--raw", action="store_true",
@@ -120,17 +122,20 @@ def learn_settings(args: argparse.Namespace) -> LearnSettings:
         sweeps=args.sweeps,
         seed=args.seed,
         controller=ControllerSpec(name=args.controller),
-        rate_hz=args.rate,
+        rate_hz=args.rate or L.DEFAULT_RATE_HZ,
         backend=args.backend,
         subgoals=RAW if args.raw else SubgoalSettings(),
     )
 
 
 def learn_settings_3d(args: argparse.Namespace) -> Learn3DSettings:
-    """The Learn3DSettings of the command's options (3-D defaults where an option is not given)."""
+    """The Learn3DSettings of the command's options (the 3-D learner's defaults where an option is not given)."""
     from groundstation.learning.controller3d import Controller3DSpec
     from groundstation.learning.pipeline3d import DEFAULT_SWEEPS_3D
+    from groundstation.learning.subgoals3d import RAW_3D, Subgoal3DSettings
 
+    ingest = Ingest3DSettings() if args.rate is None else Ingest3DSettings(rate_hz=args.rate)
     return Learn3DSettings(alpha=args.alpha, eta=DEFAULT_ETA_3D if args.eta is None else args.eta,
                            sweeps=args.sweeps or DEFAULT_SWEEPS_3D, seed=args.seed,
-                           controller=Controller3DSpec(name=args.controller), backend=args.backend)
+                           controller=Controller3DSpec(name=args.controller), ingest=ingest, backend=args.backend,
+                           merge=not args.raw, subgoals=RAW_3D if args.raw else Subgoal3DSettings())

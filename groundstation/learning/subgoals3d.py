@@ -14,7 +14,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse.csgraph import connected_components
 
 from groundstation.learning.subgoals import SubgoalSettings, _visit_sequence
 from vehicle_sim.model.angles import wrap_angle
@@ -79,6 +78,8 @@ def merge_groups_3d(poses: np.ndarray, settings: Subgoal3DSettings) -> np.ndarra
     dv = np.abs(poses[:, None, 2] - poses[None, :, 2])
     dyaw = np.abs(wrap_angle(poses[:, None, 3] - poses[None, :, 3]))
     close = (dh <= settings.merge_horizontal_m) & (dv <= settings.merge_vertical_m) & (dyaw <= settings.merge_yaw_rad)
+    from scipy.sparse.csgraph import connected_components  # 0.13 s to import: only when merging
+
     return connected_components(close, directed=False)[1]
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+from groundstation.ingest.frame import FRAME_3D, PLANAR
 from groundstation.learning.subgoals3d import Subgoal3D
 from groundstation.mission.items import (
     SPEED_TYPE_GROUND,
@@ -28,6 +29,7 @@ from groundstation.mission.items import (
     MissionOptions,
     checked_visits,
     mission_frame_item,
+    mission_to_planar,
     position_item,
 )
 from vehicle_sim.model.geodesy import Home, deg_to_e7, global_from_offsets
@@ -98,3 +100,14 @@ def subgoals3d_to_mission(subgoals: Sequence[Subgoal3D], sequence: Sequence[int]
     else:
         items.append(mission_frame_item(CMD_NAV_RETURN_TO_LAUNCH, (0.0, 0.0, 0.0, 0.0)))
     return Mission.from_items(items)
+
+
+NORTH_TOLERANCE_M = 1.0
+"""The planar vehicle refuses locations further than this off its east axis through home."""
+
+
+def mission_frame(mission: Mission) -> str:
+    """``"3d"`` when a located item lies more than :data:`NORTH_TOLERANCE_M` off the planar vehicle's axis, else
+    ``"planar"`` (which bundled vehicle ``gcs fly`` of a mission file starts)."""
+    off = any(abs(p.north_m) > NORTH_TOLERANCE_M for p in mission_to_planar(mission))
+    return FRAME_3D if off else PLANAR

@@ -10,12 +10,13 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from groundstation.learning.subgoals import Subgoal
 from groundstation.learning.subgoals3d import Subgoal3D
 from groundstation.mission.files import read_mission, write_mission
-from groundstation.mission.items import EndAction, Mission, MissionOptions, mission_differences
-from groundstation.mission.items3d import subgoals3d_to_mission
+from groundstation.mission.items import EndAction, Mission, MissionOptions, mission_differences, subgoals_to_mission
+from groundstation.mission.items3d import mission_frame, subgoals3d_to_mission
 from groundstation.mission.validate import ArenaLimits, MissionRejected, mission_problems, validate_mission
-from vehicle_sim.model.geodesy import Home, offsets_from_home_m
+from vehicle_sim.model.geodesy import DEFAULT_HOME, Home, offsets_from_home_m
 
 M = mavlink
 HOME = Home(47.397742, 8.545594, 488.0)
@@ -95,3 +96,10 @@ def test_3d_missions_round_trip_through_files(tmp_path, suffix):
     got = np.array([_where(i) for i in back.items[2:]])
     want = np.array([_where(i) for i in mission.items[2:]])
     assert np.max(np.abs(got - want)) < 1e-9
+
+
+def test_mission_frame_is_3d_only_off_the_planar_axis():
+    planar = subgoals_to_mission([Subgoal(1.0, 1.5, 0.0, 0.5), Subgoal(-1.0, 1.0, 0.0, 0.5)], [0, 1])
+    assert mission_frame(planar) == "planar"
+    three_d = subgoals3d_to_mission([Subgoal3D(20.0, 5.0, 10.0, math.nan, 1.0)], [0], DEFAULT_HOME)
+    assert mission_frame(three_d) == "3d"
