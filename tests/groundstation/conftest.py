@@ -26,6 +26,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.subprocesses import stop_process
+
 SUBPROCESS_FIXTURES = frozenset({"sitl", "sitl_factory", "mavproxy"})
 
 
@@ -67,13 +69,7 @@ class SitlProcess:
         return f"udpout:127.0.0.1:{self.ports[index]}"
 
     def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
+        stop_process(self.proc)
 
 
 DEFAULT_SPEEDUP = "20"
@@ -328,12 +324,7 @@ class MavProxy:
             return
         except (BrokenPipeError, OSError, subprocess.TimeoutExpired):
             pass
-        self.proc.terminate()
-        try:
-            self.proc.wait(5)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait(5)
+        stop_process(self.proc, grace_s=5)
 
 
 @pytest.fixture

@@ -15,6 +15,8 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
+from tests.subprocesses import stop_process
+
 WAIT_S = 15.0
 """Generous wall-clock bound for any single expected message (2 loaded cores)."""
 
@@ -108,13 +110,7 @@ class Sitl:
             return json.load(f)["ports"]
 
     def stop(self) -> int:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
+        stop_process(self.proc)
         try:
             self.gcs.close()
         except Exception:  # noqa: BLE001

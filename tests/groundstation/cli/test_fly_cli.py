@@ -16,13 +16,13 @@ from rerun.chunk import RrdReader
 
 from groundstation.flight.log import flightlog_from_tlog
 from groundstation.mission.files import read_mission
+from tests.groundstation.gcs_process import run_gcs
 
 MISSIONS = Path(__file__).resolve().parents[3] / "missions"
 
 
-def gcs(*args: str, cwd: Path | None = None, timeout: float = 180) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "groundstation.cli.main", *args], capture_output=True, text=True,
-                          timeout=timeout, cwd=cwd)
+def gcs(*args: str, cwd: Path | None = None, timeout: float = 180) -> subprocess.CompletedProcess[str]:
+    return run_gcs(*args, cwd=cwd, timeout=timeout)
 
 
 def chunks(rrd: Path) -> dict:

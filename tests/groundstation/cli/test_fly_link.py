@@ -20,6 +20,7 @@ from pymavlink import mavutil
 from groundstation.mavlink.dialect import mavlink
 from groundstation.mavlink.link import Link
 from groundstation.mavlink.tlog import read_tlog
+from tests.groundstation.gcs_process import start_gcs
 
 MISSIONS = Path(__file__).resolve().parents[3] / "missions"
 LOITER, LAND = 5, 9
@@ -28,8 +29,7 @@ pytestmark = pytest.mark.slow
 
 
 def start_fly(*args: str, cwd: Path) -> subprocess.Popen[str]:
-    return subprocess.Popen([sys.executable, "-m", "groundstation.cli.main", "fly", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, cwd=cwd)
+    return start_gcs("fly", *args, cwd=cwd)
 
 
 def wait_airborne(url: str, above_m: float = 0.8, timeout_s: float = 90) -> None:

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -14,6 +13,7 @@ import pytest
 from groundstation.mavlink.dialect import mavlink
 from groundstation.mavlink.link import Link
 from groundstation.mavlink.signing import SigningConfig, key_from_passphrase
+from tests.groundstation.gcs_process import run_gcs
 
 MISSIONS = Path(__file__).resolve().parents[3] / "missions"
 PASSPHRASE = "correct horse battery staple"
@@ -22,8 +22,7 @@ pytestmark = pytest.mark.slow
 
 
 def fly(*args: str, cwd: Path, timeout_s: float = 240) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "groundstation.cli.main", "fly", *args], capture_output=True,
-                          text=True, timeout=timeout_s, cwd=cwd)
+    return run_gcs("fly", *args, cwd=cwd, timeout=timeout_s)
 
 
 def test_signed_fly_against_a_signed_vehicle_completes_with_only_good_signatures(sitl_factory, tmp_path) -> None:  # noqa: ANN001

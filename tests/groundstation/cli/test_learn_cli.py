@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import math
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,14 +12,14 @@ import pytest
 from rerun.chunk import RrdReader
 
 from groundstation.ingest.synthetic import MAKERS
+from tests.groundstation.gcs_process import run_gcs
 
 MISSIONS = Path(__file__).resolve().parents[3] / "missions"
 EXPECTED_SUBGOALS = {"square": 4, "cluttered": 4, "flip": 2}
 
 
-def gcs(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "groundstation.cli.main", *args], capture_output=True, text=True,
-                          timeout=timeout)
+def gcs(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    return run_gcs(*args, timeout=timeout)
 
 
 def first_visit_numbering(order: list[int]) -> list[int]:

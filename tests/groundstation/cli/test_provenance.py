@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -16,13 +15,13 @@ from groundstation.flight.log import flightlog_from_tlog
 from groundstation.learning.pipeline import LearnSettings
 from groundstation.mission.files import read_mission
 from groundstation.mission.provenance import ProvenanceError, settings_from_record
+from tests.groundstation.gcs_process import run_gcs
 
 MISSIONS = Path(__file__).resolve().parents[3] / "missions"
 
 
-def gcs(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "groundstation.cli.main", *args], capture_output=True, text=True,
-                          timeout=300, cwd=cwd)
+def gcs(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    return run_gcs(*args, cwd=cwd, timeout=300)
 
 
 def test_mission_files_record_the_learning_settings(tmp_path: Path) -> None:

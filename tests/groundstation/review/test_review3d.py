@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import math
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,14 +17,14 @@ from groundstation.learning.pipeline3d import learn_file_3d
 from groundstation.review import style
 from groundstation.review.layout import VIEW_3D
 from groundstation.review.rerun3d import body_quaternions_xyzw, enu_points, subgoal_runs
+from tests.groundstation.gcs_process import run_gcs
 from tests.groundstation.review.conftest import blueprint_columns, read_recording
 
 SAMPLE = Path(__file__).resolve().parents[3] / "missions" / "survey3d.tlog"
 
 
-def gcs(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "groundstation.cli.main", *args], capture_output=True, text=True,
-                          timeout=180)
+def gcs(*args: str) -> subprocess.CompletedProcess[str]:
+    return run_gcs(*args, timeout=180)
 
 
 def rotate(q_xyzw: np.ndarray, v: list[float]) -> np.ndarray:

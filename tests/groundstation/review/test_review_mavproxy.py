@@ -4,20 +4,19 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 from rerun.chunk import RrdReader
 
 from groundstation.flight.log import flightlog_from_tlog
+from tests.groundstation.gcs_process import run_gcs
 
 MISSIONS = Path(__file__).resolve().parents[3] / "missions"
 
 
-def gcs(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "groundstation.cli.main", *args], capture_output=True, text=True,
-                          timeout=120)
+def gcs(*args: str) -> subprocess.CompletedProcess[str]:
+    return run_gcs(*args, timeout=120)
 
 
 def test_review_of_a_mavproxy_flight_log(sitl_factory, mavproxy, tmp_path: Path) -> None:  # noqa: ANN001
