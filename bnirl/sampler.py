@@ -129,6 +129,8 @@ def gibbs_sample(
     split_merge: int = 0,
     neighbour_nats: float = DEFAULT_NEIGHBOUR_NATS,
     polish: int = 0,
+    partition_moves: int = 0,
+    near: np.ndarray | None = None,
 ) -> Posterior:
     """Sample the BNIRL posterior and return its mode (highest joint among samples).
 
@@ -142,6 +144,11 @@ def gibbs_sample(
     merge large partitions slowly, so chains from different starts can find
     different modes (:func:`best_of` keeps the better). ``neighbour_nats`` sets
     the targeted pairs of the split-merge moves (:mod:`bnirl.split_merge`).
+    ``partition_moves`` more proposals per sweep pick two partitions whose
+    keys (most probable subgoals) are ``near`` (a symmetric (G, G) boolean
+    matrix, true on the diagonal; None: the keys must coincide) and merge
+    them, or split one (:func:`bnirl.split_merge.partition_move`): they find
+    a duplicate however small its share of the data.
     ``polish`` sweeps of iterated conditional modes then climb from the best
     sample to the nearest local maximum of the joint, which is the mode
     returned if it is higher (0: the best sample itself, as in earlier
@@ -149,13 +156,13 @@ def gibbs_sample(
     just seated alone, which the mode would not. ``progress(sweep, partitions,
     log_posterior)`` is called after every block of sweeps, for progress display.
     """
-    L = _checked(loglik, eta, sweeps, split_merge, polish)
+    L = _checked(loglik, eta, sweeps, min(split_merge, partition_moves), polish)
     n, g = L.shape
     lp = _log_prior_or_uniform(log_prior, g)
     data = _chain_data(L, lp, eta)
     state = _initial_state(L, lp, init)
     trace = _empty_trace(sweeps, n, record_states)
-    sm = _split_merge_settings(L, data[4], split_merge, neighbour_nats)
+    sm = _split_merge_settings(L, data[4], split_merge, neighbour_nats, partition_moves, _checked_near(near, g))
     stats = np.zeros(3, dtype=np.int64)
     _run_sweeps(data, state, trace, sm, stats, rng, sweeps, progress)
     trace_lp, trace_k, best, best_z, best_sg_of_obs, _, rec_z, rec_g = trace
@@ -184,7 +191,7 @@ def _checked(loglik: np.ndarray, eta: float, sweeps: int, split_merge: int, poli
     if sweeps < 1:
         raise ValueError(f"sweeps must be at least 1, got {sweeps}")
     if split_merge < 0 or polish < 0:
-        raise ValueError(f"split_merge and polish must be non-negative, got {split_merge}, {polish}")
+        raise ValueError("split_merge, partition_moves and polish must be non-negative")
     L = np.ascontiguousarray(loglik, dtype=np.float64)
     if L.ndim != 2 or L.shape[0] < 1 or L.shape[1] < 1:
         raise ValueError(f"loglik must be a non-empty (N, G) matrix, got shape {L.shape}")
@@ -224,7 +231,7 @@ def _run_sweeps(data, state, trace, sm, stats, rng: np.random.Generator, sweeps:
     while done < sweeps:
         block = min(_CHUNK_SWEEPS, sweeps - done)
         u = rng.random((block, 3, n))
-        if sm[0]:
+        if sm[0] or sm[5]:
             from bnirl.split_merge import seed
 
             seed(int(rng.integers(2**31)))
@@ -245,13 +252,26 @@ def _polished(data, L, lp, labels, subgoals, best_log_posterior: float, max_swee
     return labels, subgoals
 
 
-def _split_merge_settings(L: np.ndarray, rowmax: np.ndarray, moves: int, neighbour_nats: float) -> tuple:
-    """(moves, best_start, best_obs, neighbour_nats, work arrays) for :func:`bnirl.sweeps.run_block`.
+def _checked_near(near: np.ndarray | None, g: int) -> np.ndarray:
+    """The near-keys matrix of the partition-targeted moves: the identity by default; checked symmetric."""
+    if near is None:
+        return np.eye(g, dtype=np.bool_)
+    near = np.ascontiguousarray(near, dtype=np.bool_)
+    if near.shape != (g, g) or not np.array_equal(near, near.T) or not near.diagonal().all():
+        raise ValueError(f"near must be a symmetric ({g}, {g}) boolean matrix, true on its diagonal")
+    return near
+
+
+def _split_merge_settings(L: np.ndarray, rowmax: np.ndarray, moves: int, neighbour_nats: float,
+                          partition_moves: int = 0, near: np.ndarray | None = None) -> tuple:
+    """(moves, best_start, best_obs, neighbour_nats, work arrays, partition_moves, near) for
+    :func:`bnirl.sweeps.run_block`.
 
     ``best_obs[best_start[g]:best_start[g + 1]]`` are the observations whose best candidate is ``g``.
     """
     n, g = L.shape
-    if moves:
+    near = np.eye(g, dtype=np.bool_) if near is None else near
+    if moves or partition_moves:
         best = np.argmax(L, axis=1)
         best_obs = np.argsort(best, kind="stable").astype(np.int64)
         best_start = np.concatenate([[0], np.cumsum(np.bincount(best, minlength=g))]).astype(np.int64)
@@ -271,7 +291,7 @@ def _split_merge_settings(L: np.ndarray, rowmax: np.ndarray, moves: int, neighbo
         np.zeros(2),  # log of each side's total weight
         np.zeros(2, dtype=np.int64),  # each side's size
     )
-    return moves, best_start, best_obs, float(neighbour_nats), work
+    return moves, best_start, best_obs, float(neighbour_nats), work, int(partition_moves), near
 
 
 def _initial_state(L: np.ndarray, lp: np.ndarray, init: str | np.ndarray):

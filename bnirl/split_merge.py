@@ -200,10 +200,22 @@ def _start_sides(i, j, L, lp, hs, hm, supp, ns, w, logz, hn) -> None:
 
 @numba.njit(cache=True)
 def split_merge_move(i, j, L, E, rowmax, lp, log_eta, z, counts, sg, sums, act, free, meta, work, scratch):
-    """One merge-split proposal for the pair ``(i, j)``; returns SPLIT, MERGED or REJECTED.
+    """One merge-split proposal for a pair ``(i, j)`` chosen from the data alone; returns SPLIT, MERGED
+    or REJECTED. ``work`` = (members, side, hs, hm, supp, ns, w, logz, hn) scratch arrays; a free slot
+    must exist."""
+    no_keys = np.zeros(0, dtype=np.int64)
+    no_near = np.zeros((0, 0), dtype=np.bool_)
+    return _move(i, j, L, E, rowmax, lp, log_eta, z, counts, sg, sums, act, free, meta, work, scratch,
+                 0.0, 0.0, no_keys, no_near)
 
-    ``work`` = (members, side, hs, hm, supp, ns, w, logz, hn) scratch arrays; a free slot must exist.
-    """
+
+@numba.njit(cache=True)
+def _move(i, j, L, E, rowmax, lp, log_eta, z, counts, sg, sums, act, free, meta, work, scratch,
+          merge_log_q, split_log_q, keys, near):
+    """The merge-split step for ``(i, j)``; ``merge_log_q`` / ``split_log_q`` are the log ratios of the
+    pair-choice probabilities (reverse over forward, 0 for a data-only pair). With ``near`` (the
+    partition-targeted move, :func:`partition_move`) a split's ratio is completed once its sides' keys
+    are known, and a split whose keys are not near is rejected (its reverse merge cannot be proposed)."""
     members, side, hs, hm, supp, ns, w, logz, hn = work
     ci, cj = z[i], z[j]
     log_u = math.log(np.random.random())
@@ -211,7 +223,7 @@ def split_merge_move(i, j, L, E, rowmax, lp, log_eta, z, counts, sg, sums, act, 
         merged = sums[ci] + sums[cj]
         ratio = (log_marginal(merged, lp) - log_marginal(sums[ci], lp) - log_marginal(sums[cj], lp)
                  + math.lgamma(counts[ci] + counts[cj]) - math.lgamma(counts[ci]) - math.lgamma(counts[cj])
-                 - log_eta)
+                 - log_eta + merge_log_q)
         if log_u >= ratio:  # even a proposal probability of 1 could not make up for it
             return REJECTED
         m = _collect(i, j, z, members, side)
@@ -233,6 +245,12 @@ def split_merge_move(i, j, L, E, rowmax, lp, log_eta, z, counts, sg, sums, act, 
     log_q = _allocate(members, m, False, side, L, E, rowmax, lp, hs, hm, supp, ns, w, logz, hn)
     ratio = (hm[0] + logz[0] + hm[1] + logz[1] - log_marginal(sums[ci], lp)
              + log_eta + math.lgamma(hn[0]) + math.lgamma(hn[1]) - math.lgamma(counts[ci]) - log_q)
+    if near.shape[0] > 0:
+        key0, key1 = _best_candidate(hs[0], lp), _best_candidate(hs[1], lp)
+        if not near[key0, key1]:
+            return REJECTED
+        pairs = _close_pairs_after_split(ci, key0, key1, keys, act, meta[0], near)
+        ratio += split_log_q - math.log(pairs) - math.log(hn[0]) - math.log(hn[1])
     if log_u >= ratio:
         return REJECTED
     meta[1] -= 1
@@ -250,3 +268,100 @@ def split_merge_move(i, j, L, E, rowmax, lp, log_eta, z, counts, sg, sums, act, 
     sg[ci] = categorical_log(sums[ci], lp, np.random.random(), scratch)
     sg[new] = categorical_log(sums[new], lp, np.random.random(), scratch)
     return SPLIT
+
+
+@numba.njit(cache=True)
+def _best_candidate(row, lp) -> int:
+    """``argmax_g row[g] + lp[g]``: the key of a partition whose summed log-likelihood row is ``row``."""
+    best, arg = -np.inf, 0
+    for g in range(lp.shape[0]):
+        v = row[g] + lp[g]
+        if v > best:
+            best, arg = v, g
+    return arg
+
+
+@numba.njit(cache=True)
+def _close_pairs_after_split(c, key0, key1, keys, act, n_act, near) -> int:
+    """Near pairs of partitions once partition ``c`` is replaced by two with keys ``key0`` and ``key1``."""
+    total = 1 if near[key0, key1] else 0
+    for a in range(n_act):
+        ca = act[a]
+        if ca == c:
+            continue
+        total += int(near[key0, keys[ca]]) + int(near[key1, keys[ca]])
+        for b in range(a + 1, n_act):
+            cb = act[b]
+            if cb != c and near[keys[ca], keys[cb]]:
+                total += 1
+    return total
+
+
+@numba.njit(cache=True)
+def _random_member(z, c, size, skip) -> int:
+    """A uniformly chosen observation of partition ``c`` (of ``size``), other than ``skip``."""
+    r = np.random.randint(0, size if skip < 0 else size - 1)
+    for k in range(z.shape[0]):
+        if z[k] == c and k != skip:
+            if r == 0:
+                return k
+            r -= 1
+    return -1
+
+
+@numba.njit(cache=True)
+def partition_move(L, E, rowmax, lp, log_eta, near, z, counts, sg, sums, act, free, meta, work, scratch):
+    """A merge-split proposal targeted at partitions whose keys are near; SKIPPED when there is none.
+
+    A partition's key is its most probable subgoal given its members, ``argmax_g P(g) prod P(O_i | g)``
+    (a function of the partition alone). With probability 1/2 a merge: a pair of partitions uniformly
+    among the ``P`` whose keys are ``near``, then ``i`` and ``j`` uniformly in each; otherwise a split: a
+    partition uniformly among the ``K2`` with two members or more, ``i != j`` uniformly in it. The
+    reverse of each is a move of the other kind, so the acceptance ratio carries the pair-choice
+    probabilities: ``(1/K2') (2/(n(n-1))) / ((1/P) (1/(n_i n_j)))`` for a merge into ``n`` members and
+    its inverse for a split (with ``P'`` counted on the split state; a split into sides whose keys are
+    not near cannot be reversed and is rejected). Unlike a pair of observations drawn from the data,
+    this finds two same-subgoal partitions however small one of them is.
+    """
+    n_act = meta[0]
+    keys = np.zeros(counts.shape[0], dtype=np.int64)
+    pairs, big = 0, 0
+    for a in range(n_act):
+        keys[act[a]] = _best_candidate(sums[act[a]], lp)
+        big += 1 if counts[act[a]] >= 2 else 0
+    for a in range(n_act):
+        for b in range(a + 1, n_act):
+            pairs += 1 if near[keys[act[a]], keys[act[b]]] else 0
+    if np.random.random() < 0.5:
+        if pairs == 0:
+            return SKIPPED
+        r = np.random.randint(0, pairs)
+        for a in range(n_act):
+            for b in range(a + 1, n_act):
+                ca, cb = act[a], act[b]
+                if near[keys[ca], keys[cb]]:
+                    if r == 0:
+                        n = counts[ca] + counts[cb]
+                        big_after = big + 1 - (1 if counts[ca] >= 2 else 0) - (1 if counts[cb] >= 2 else 0)
+                        log_q = (math.log(pairs) + math.log(counts[ca]) + math.log(counts[cb])
+                                 - math.log(big_after) - math.log(0.5 * n * (n - 1)))
+                        i, j = _random_member(z, ca, counts[ca], -1), _random_member(z, cb, counts[cb], -1)
+                        return _move(i, j, L, E, rowmax, lp, log_eta, z, counts, sg, sums, act, free, meta,
+                                     work, scratch, log_q, 0.0, keys, near)
+                    r -= 1
+        return SKIPPED
+    if big == 0:
+        return SKIPPED
+    r = np.random.randint(0, big)
+    for a in range(n_act):
+        c = act[a]
+        if counts[c] >= 2:
+            if r == 0:
+                n = counts[c]
+                i = _random_member(z, c, n, -1)
+                j = _random_member(z, c, n, i)
+                log_q = math.log(big) + math.log(0.5 * n * (n - 1))
+                return _move(i, j, L, E, rowmax, lp, log_eta, z, counts, sg, sums, act, free, meta, work,
+                             scratch, 0.0, log_q, keys, near)
+            r -= 1
+    return SKIPPED

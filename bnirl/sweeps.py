@@ -4,7 +4,8 @@ One sweep (:func:`run_block` runs several):
 
 1. every ``z_i`` is resampled by :func:`bnirl.gibbs_kernels.reassign`;
 2. ``n_moves`` split-merge proposals (:mod:`bnirl.split_merge`), alternately
-   with a uniform and a targeted pair of observations;
+   with a uniform and a targeted pair of observations, then ``partition_moves``
+   proposals targeted at partitions with near keys;
 3. every partition's subgoal is resampled;
 4. the joint log posterior is traced and the best state kept.
 
@@ -22,7 +23,7 @@ import numba
 import numpy as np
 
 from bnirl.gibbs_kernels import grow, icm_sweep, log_joint_state, reassign, record_sweep, resample_subgoals
-from bnirl.split_merge import SKIPPED, propose_pair, split_merge_move
+from bnirl.split_merge import SKIPPED, partition_move, propose_pair, split_merge_move
 
 
 @numba.njit(cache=True)
@@ -30,18 +31,24 @@ def _split_merge_moves(data, state, sm, stats, scratch):
     """``sm[0]`` proposals; ``stats`` counts (proposed, splits accepted, merges accepted)."""
     L, E, lp, marg_new, rowmax, log_eta, const = data
     z, counts, sg, sums, act, free, meta = state
-    n_moves, best_start, best_obs, neighbour_nats, work = sm
+    n_moves, best_start, best_obs, neighbour_nats, work, partition_moves, near = sm
     n = z.shape[0]
     if n < 2:
         return state
-    for mv in range(n_moves):
-        i, j = propose_pair(n, L, rowmax, mv % 2 == 1, best_start, best_obs, neighbour_nats)
-        if i < 0:
-            continue
+    for mv in range(n_moves + partition_moves):
+        i, j = 0, 0
+        if mv < n_moves:
+            i, j = propose_pair(n, L, rowmax, mv % 2 == 1, best_start, best_obs, neighbour_nats)
+            if i < 0:
+                continue
         if meta[1] == 0:
             counts, sg, sums, act, free = grow(counts, sg, sums, act, free, meta)
-        res = split_merge_move(i, j, L, E, rowmax, lp, log_eta, z, counts, sg, sums, act, free, meta, work,
-                               scratch)
+        if mv < n_moves:
+            res = split_merge_move(i, j, L, E, rowmax, lp, log_eta, z, counts, sg, sums, act, free, meta, work,
+                                   scratch)
+        else:
+            res = partition_move(L, E, rowmax, lp, log_eta, near, z, counts, sg, sums, act, free, meta, work,
+                                 scratch)
         if res != SKIPPED:
             stats[0] += 1
             if res > 0:
@@ -62,7 +69,7 @@ def run_block(data, state, u, sweep0, trace, sm, stats):
             counts, sg, sums, act, free = reassign(i, L, E, lp, marg_new, z, counts, sg, sums, act, free, meta,
                                                    u[b, 0, i], u[b, 1, i], scratch)
         state = (z, counts, sg, sums, act, free, meta)
-        if sm[0] > 0:
+        if sm[0] + sm[5] > 0:
             state = _split_merge_moves(data, state, sm, stats, scratch)
         z, counts, sg, sums, act, free, meta = state
         resample_subgoals(lp, sg, sums, act, meta[0], u[b, 2], scratch)

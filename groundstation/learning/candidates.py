@@ -89,3 +89,20 @@ def reduce_candidates(
     cand = pose[idx].copy()
     cand[:, 2] = wrap_angle(cand[:, 2])
     return Candidates(index=idx, pose=cand, position_res_m=pos_res, roll_res_rad=roll_res)
+
+
+NEAR_POSITION_M = 0.15
+NEAR_ROLL_RAD = math.radians(30.0)
+
+
+def near_matrix(pose: np.ndarray, position_m: float = NEAR_POSITION_M, roll_rad: float = NEAR_ROLL_RAD) -> np.ndarray:
+    """(G, G) booleans: candidates within ``position_m`` in position and ``roll_rad`` in wrapped roll.
+
+    The sampler's partition-targeted merge-split moves propose merging two partitions whose most probable
+    subgoals are near (the posterior decides whether to accept), so a duplicate subgoal is found however
+    little of the demonstration it holds.
+    """
+    pose = np.asarray(pose, dtype=np.float64)
+    dpos = np.hypot(pose[:, None, 0] - pose[None, :, 0], pose[:, None, 1] - pose[None, :, 1])
+    droll = np.abs(wrap_angle(pose[:, None, 2] - pose[None, :, 2]))
+    return (dpos <= position_m) & (droll <= roll_rad)

@@ -34,6 +34,7 @@ SWEEP_BUDGET = 300_000
 reached within a few sweeps."""
 DEFAULT_SPLIT_MERGE = 2
 DEFAULT_POLISH = 10
+DEFAULT_PARTITION_MOVES = 2
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,9 @@ class LearnSettings:
     """Seed of the sampler's random generator."""
     split_merge: int = DEFAULT_SPLIT_MERGE
     """Merge-split proposals per Gibbs sweep (:mod:`bnirl.split_merge`); 0 for plain Gibbs."""
+    partition_moves: int = DEFAULT_PARTITION_MOVES
+    """Merge-split proposals per sweep targeted at partitions whose subgoals are within
+    :data:`~groundstation.learning.candidates.NEAR_POSITION_M` and ``NEAR_ROLL_RAD``; 0 for none."""
     polish: int = DEFAULT_POLISH
     """At most this many sweeps of iterated conditional modes from the best sample to the mode (0: none)."""
     controller: ControllerSpec = field(default_factory=ControllerSpec)
@@ -158,6 +162,8 @@ def learn_from_distances(
         progress=progress,
         split_merge=settings.split_merge,
         polish=settings.polish,
+        partition_moves=settings.partition_moves,
+        near=cand.near_matrix(dist.candidates.pose) if settings.partition_moves else None,
     )
     result = postprocess(posterior.labels, posterior.subgoals, dist.candidates.pose, demo.rate_hz,
                          settings.subgoals, positions=demo.pose)

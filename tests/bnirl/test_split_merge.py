@@ -31,16 +31,34 @@ def test_gibbs_with_split_merge_matches_exact_posterior(n, g, eta, scale, seed, 
     assert chi_square_p(empirical_states(post), exact_posterior(L, eta, prior)) > 1e-3
 
 
-def split_merge_only_chain(L, eta, n_steps, seed, prior=None, neighbour_nats=4.0):
+@pytest.mark.parametrize(("n", "g", "eta", "scale", "seed", "prior"), CASES)
+@pytest.mark.parametrize("near", ["identity", "all"])
+def test_gibbs_with_partition_moves_matches_exact_posterior(n, g, eta, scale, seed, prior, near):
+    """The partition-targeted moves (pairs chosen from the current partition, reverse probability in the
+    ratio) with Gibbs: keys must coincide, or any two partitions are near."""
+    rng = np.random.default_rng(seed)
+    L = rng.normal(size=(n, g)) * scale
+    near_matrix = None if near == "identity" else np.ones((g, g), dtype=bool)
+    post = gibbs_sample(L, rng=np.random.default_rng(200 + seed), eta=eta, sweeps=SWEEPS, log_prior=prior,
+                        record_states=True, partition_moves=3, near=near_matrix)
+    assert post.split_merge_stats[1] > 1000 and post.split_merge_stats[2] > 1000
+    assert chi_square_p(empirical_states(post), exact_posterior(L, eta, prior)) > 1e-3
+
+
+def split_merge_only_chain(L, eta, n_steps, seed, prior=None, neighbour_nats=4.0, partition_moves=0):
     """A chain of split-merge moves and subgoal draws only (no single-site moves): its stationary
-    distribution must still be the posterior, since every merge-split proposal is its own MH step."""
+    distribution must still be the posterior, since every merge-split proposal is its own MH step.
+    With ``partition_moves`` the chain makes only partition-targeted moves, every pair of partitions near
+    (6 per recorded step: a chain of rejected moves is strongly autocorrelated, which the chi-square test
+    does not allow for)."""
     n, g = L.shape
     lp = np.full(g, -np.log(g)) if prior is None else prior
     rowmax = L.max(axis=1)
     E = np.exp(L - rowmax[:, None])
     data = (L, E, lp, eta * (E @ np.exp(lp)), rowmax, float(np.log(eta)), 0.0)
     state = _initial_state(L, lp, "single")
-    sm = _split_merge_settings(L, rowmax, 2, neighbour_nats)
+    sm = _split_merge_settings(L, rowmax, 0 if partition_moves else 2, neighbour_nats, partition_moves,
+                               np.ones((g, g), dtype=bool))
     stats = np.zeros(3, dtype=np.int64)
     scratch = np.empty(g)
     rng = np.random.default_rng(seed)
@@ -62,6 +80,47 @@ def test_split_merge_alone_leaves_the_posterior_invariant(n, g, eta, scale, seed
     counts, stats = split_merge_only_chain(L, eta, 40_000, seed, prior)
     assert stats[1] > 1000 and stats[2] > 1000
     assert chi_square_p(counts, exact_posterior(L, eta, prior)) > 1e-3
+
+
+@pytest.mark.parametrize(("n", "g", "eta", "scale", "seed", "prior"), CASES[:4])
+def test_partition_moves_alone_leave_the_posterior_invariant(n, g, eta, scale, seed, prior):
+    L = np.random.default_rng(seed).normal(size=(n, g)) * scale
+    counts, stats = split_merge_only_chain(L, eta, 40_000, seed, prior, partition_moves=6)
+    assert stats[1] > 1000 and stats[2] > 1000
+    assert chi_square_p(counts, exact_posterior(L, eta, prior)) > 1e-3
+
+
+def test_partition_moves_alone_are_checked_with_power():
+    """A wrong concentration is rejected: the test above can fail."""
+    L = np.random.default_rng(1).normal(size=(5, 3)) * 1.5
+    counts, _ = split_merge_only_chain(L, 0.8, 40_000, 1, partition_moves=6)
+    assert chi_square_p(counts, exact_posterior(L, 0.8)) > 1e-3
+    assert chi_square_p(counts, exact_posterior(L, 1.6)) < 1e-6
+
+
+def test_partition_moves_merge_a_duplicate_the_data_pairs_rarely_propose():
+    """Eight stations of 3,000 observations, station 0 held as two partitions of 1,500 with the same
+    subgoal (plain Gibbs keeps them apart: their sizes drift neutrally), 24 near-duplicate candidates per
+    station. A data pair lands in the two halves about 1 time in 16 (the targeted rule) or 60 (uniform),
+    so two data-pair moves per sweep rarely merge them in 3 sweeps; two partition-targeted moves propose
+    the merge half the time and do."""
+    m, stations, per = 3000, 8, 24
+    rng = np.random.default_rng(4)
+    L = np.full((stations * m, stations * per), -80.0)
+    for s in range(stations):
+        L[s * m:(s + 1) * m, s * per:(s + 1) * per] = rng.normal(0.0, 0.05, (m, per)) - 0.1 * np.arange(per)
+    init = np.repeat(np.arange(stations), m)
+    init[:m // 2] = stations  # half of station 0: a duplicate partition
+    near = np.kron(np.eye(stations), np.ones((per, per))).astype(bool)
+    kwargs = dict(eta=0.1, sweeps=3, init=init, near=near)
+    plain = gibbs_sample(L, rng=np.random.default_rng(0), **kwargs)
+    assert plain.trace_partitions.min() == stations + 1
+    data_pairs = [gibbs_sample(L, rng=np.random.default_rng(s), split_merge=2, **kwargs).n_partitions
+                  for s in range(10)]
+    targeted = [gibbs_sample(L, rng=np.random.default_rng(s), partition_moves=2, **kwargs).n_partitions
+                for s in range(10)]
+    assert data_pairs.count(stations) <= 3
+    assert targeted.count(stations) >= 8
 
 
 def test_split_merge_alone_is_checked_with_power():
