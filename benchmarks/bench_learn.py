@@ -16,7 +16,13 @@ is an hour at 20 Hz, the stations visited about 860 times) is written as a
 
 ``growth`` is each size's warm and whole-process time over the smallest size's.
 
-Usage: ``python benchmarks/bench_learn.py [--sizes 500,1000,2000,5000,10000,20000,72000] [--repeats 3]``
+``cold_start``: the start-up a user meets, the median (and all) of ``--cold-runs`` fresh processes'
+whole-process wall time (and CPU time, less sensitive to a loaded machine) of ``gcs learn
+missions/square.csv --json`` and of ``gcs --help`` (the ``gcs`` script next to this Python, else
+``python -m groundstation.cli.main``).
+
+Usage: ``python benchmarks/bench_learn.py [--sizes 500,1000,2000,5000,10000,20000,72000] [--repeats 3]
+[--cold-runs 5] [--cold-only]``
 Prints one JSON object.
 """
 
@@ -73,6 +79,33 @@ def run_cli(path: Path, stations: np.ndarray) -> dict:
             "timing_s": out["timing_s"]}
 
 
+def gcs_command() -> list[str]:
+    """How a user starts ``gcs``: the installed script if there is one beside this Python."""
+    script = Path(sys.executable).with_name("gcs")
+    return [str(script)] if script.exists() else [sys.executable, "-m", "groundstation.cli.main"]
+
+
+def cold_start(runs: int) -> dict:
+    """Whole-process wall time of fresh ``gcs learn missions/square.csv --json`` and ``gcs --help`` runs,
+    interleaved so that both see the same load."""
+    demo = HERE.parent / "missions" / "square.csv"
+    walls: dict[str, list[float]] = {"learn_square_json_s": [], "help_s": []}
+    cpu: dict[str, list[float]] = {k: [] for k in walls}
+    for _ in range(runs):
+        for key, args in (("learn_square_json_s", ["learn", str(demo), "--json"]), ("help_s", ["--help"])):
+            t0 = time.perf_counter()
+            proc = subprocess.Popen(gcs_command() + args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            _, status, usage = os.wait4(proc.pid, 0)
+            walls[key].append(time.perf_counter() - t0)
+            cpu[key].append(usage.ru_utime + usage.ru_stime)
+            if os.waitstatus_to_exitcode(status) != 0:
+                raise RuntimeError(f"gcs {' '.join(args)} failed")
+    return {"runs": runs, **{k: statistics.median(v) for k, v in walls.items()},
+            "cpu_s": {k: statistics.median(v) for k, v in cpu.items()},
+            "all_s": {k: [round(x, 3) for x in v] for k, v in walls.items()},
+            "load_average_1min": os.getloadavg()[0]}
+
+
 def one_size(n: int, repeats: int, reference_max: int) -> dict:
     """Measure one size in this process."""
     t_import = time.perf_counter()
@@ -113,8 +146,14 @@ def main() -> None:
     parser.add_argument("--sizes", default="500,1000,2000,5000,10000,20000,72000")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--reference-max", type=int, default=2000)
+    parser.add_argument("--cold-runs", type=int, default=5)
+    parser.add_argument("--cold-only", action="store_true", help="only the cold-start figures")
     parser.add_argument("--one", type=int, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    cold = cold_start(args.cold_runs)
+    if args.cold_only:
+        print(json.dumps({"benchmark": "learn", "cpu_count": os.cpu_count(), "cold_start": cold}, indent=1))
+        return
     if args.one:
         print(json.dumps(one_size(args.one, args.repeats, args.reference_max)))
         return
@@ -130,8 +169,8 @@ def main() -> None:
     base = results[0]
     growth = [{"samples": r["samples"], "warm_total": r["warm_s"]["total"] / base["warm_s"]["total"],
                "cli_wall": r["cli"]["wall_s"] / base["cli"]["wall_s"]} for r in results]
-    print(json.dumps({"benchmark": "learn", "cpu_count": os.cpu_count(), "results": results, "growth": growth},
-                     indent=1))
+    print(json.dumps({"benchmark": "learn", "cpu_count": os.cpu_count(), "cold_start": cold, "results": results,
+                      "growth": growth}, indent=1))
 
 
 if __name__ == "__main__":

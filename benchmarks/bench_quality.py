@@ -15,7 +15,8 @@ action errors are computed once per demonstration; only the sampler reruns).
 ``--evidence [SEED]`` instead prints the log-likelihood comparison on banked
 transit behind the model change (docs/learning.md), before and after it.
 
-Usage: ``python benchmarks/bench_quality.py [--seeds 1000000:1000240] [--workers 2] [--sweep-seeds 80]``
+Usage: ``python benchmarks/bench_quality.py [--seeds 1000000:1000240] [--workers 2] [--sweep-seeds 80]
+[--set FIELD=NUMBER ...]`` (``--set partition_moves=0``: a tuning experiment, nothing written)
 Prints one JSON object; writes ``benchmarks/results/quality_eval.json``,
 ``quality_sweep.json`` and the plot ``quality_sweep.png``.
 """
@@ -44,8 +45,9 @@ def _learned(result) -> np.ndarray:
     return np.array([[s.y_m, s.z_m, s.theta_rad] for s in result.result.subgoals]).reshape(-1, 3)
 
 
-def run_seed(seed: int, sweep: bool) -> dict:
-    """Learn one evaluation demonstration with the defaults (and the sweep's settings if asked)."""
+def run_seed(seed: int, sweep: bool, overrides: dict | None = None) -> dict:
+    """Learn one evaluation demonstration with the defaults, or with ``overrides`` of
+    :class:`~groundstation.learning.pipeline.LearnSettings` fields (and the sweep's settings if asked)."""
     from dataclasses import replace
 
     from groundstation.ingest.demonstration import RawSamples, resample
@@ -56,7 +58,7 @@ def run_seed(seed: int, sweep: bool) -> dict:
     demo_truth = generate(seed)
     samples = demo_truth.samples
     demo = resample(RawSamples(t_s=samples[:, 0], pose=samples[:, 1:4], vel=None, source=f"seed {seed}"))
-    settings = LearnSettings()
+    settings = LearnSettings(**(overrides or {}))
     t0 = time.perf_counter()
     dist = action_distances(demo, settings)
     result = learn_from_distances(demo, dist, settings, reuse=True)
@@ -251,7 +253,10 @@ def main() -> None:
     parser.add_argument("--evidence", type=int, metavar="SEED", nargs="?", const=-1,
                         help="print the banked-transit log-likelihood evidence for SEED (default: the first tuning "
                              "seed with a level, velocity-banked demonstration) and exit")
+    parser.add_argument("--set", action="append", default=[], metavar="FIELD=NUMBER",
+                        help="override a numeric LearnSettings field (tuning experiments; implies --no-write)")
     args = parser.parse_args()
+    overrides = {k: float(v) if "." in v else int(v) for k, v in (item.split("=", 1) for item in args.set)}
     if args.evidence is not None:
         print(json.dumps(evidence(args.evidence if args.evidence >= 0 else first_banked_seed())))
         return
@@ -259,7 +264,7 @@ def main() -> None:
     seeds = list(range(lo, hi))
     t0 = time.perf_counter()
     with ProcessPoolExecutor(args.workers) as pool:
-        futures = [pool.submit(run_seed, s, k < args.sweep_seeds) for k, s in enumerate(seeds)]
+        futures = [pool.submit(run_seed, s, k < args.sweep_seeds, overrides) for k, s in enumerate(seeds)]
         missions = pool.submit(missions_raw)
         runs = [f.result() for f in futures]
         mission_counts = missions.result()
@@ -269,7 +274,10 @@ def main() -> None:
         "benchmark": "quality",
         "evaluation_seeds": f"{lo}-{hi - 1}",
         "defaults": {"alpha": pipeline.DEFAULT_ALPHA["proportional"], "eta": pipeline.DEFAULT_ETA,
-                     "sweeps": pipeline.DEFAULT_SWEEPS, "split_merge": pipeline.DEFAULT_SPLIT_MERGE},
+                     "sweeps": pipeline.DEFAULT_SWEEPS, "split_merge": pipeline.DEFAULT_SPLIT_MERGE,
+                     "partition_moves": pipeline.DEFAULT_PARTITION_MOVES,
+                     "partition_moves_min_n": pipeline.PARTITION_MOVES_MIN_N, "max_chains": pipeline.MAX_CHAINS},
+        "overrides": overrides,
         **summarise(runs),
         "sampled_count_rate": sum(r["sampled_count_ok"] for r in runs) / len(runs),
         "missions_raw": mission_counts,
@@ -282,7 +290,7 @@ def main() -> None:
     table = sweep_table(runs) if args.sweep_seeds else None
     if table is not None:
         out["sweep"] = table
-    if not args.no_write:
+    if not args.no_write and not overrides:
         RESULTS.mkdir(parents=True, exist_ok=True)
         write_json(RESULTS / "quality_eval.json", {**out, "runs": [{k: v for k, v in r.items() if k != "sweep"}
                                                                     for r in runs]})

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from bnirl.likelihood import action_comparison_loglik
-from bnirl.sampler import Posterior, gibbs_sample
+from bnirl.sampler import Posterior, best_of, gibbs_sample
 from groundstation.ingest.demonstration import (
     DEFAULT_RATE_HZ,
     DEFAULT_SMOOTH_WINDOW_S,
@@ -35,6 +35,13 @@ reached within a few sweeps."""
 DEFAULT_SPLIT_MERGE = 2
 DEFAULT_POLISH = 10
 DEFAULT_PARTITION_MOVES = 2
+"""Partition-targeted merge-split proposals per sweep on long demonstrations (more than
+``PARTITION_MOVES_MIN_N`` observations, where a pair of observations drawn from the data rarely lands in
+two same-subgoal partitions); on the tuning seeds (all shorter) they did not help, so none below."""
+PARTITION_MOVES_MIN_N = 6000
+MAX_CHAINS = 2
+"""Default chains: two while both fit ``SWEEP_BUDGET`` (about 3,000 observations), else one; the best of
+two modes had the right count more often on the tuning seeds (docs/learning.md)."""
 
 
 @dataclass(frozen=True)
@@ -52,9 +59,15 @@ class LearnSettings:
     """Seed of the sampler's random generator."""
     split_merge: int = DEFAULT_SPLIT_MERGE
     """Merge-split proposals per Gibbs sweep (:mod:`bnirl.split_merge`); 0 for plain Gibbs."""
-    partition_moves: int = DEFAULT_PARTITION_MOVES
-    """Merge-split proposals per sweep targeted at partitions whose subgoals are within
-    :data:`~groundstation.learning.candidates.NEAR_POSITION_M` and ``NEAR_ROLL_RAD``; 0 for none."""
+    partition_moves: int | None = None
+    """Merge-split proposals per sweep targeted at partitions whose most probable subgoals are within
+    ``near_position_m`` and ``near_roll_rad`` of each other (:mod:`bnirl.split_merge`); 0 for none,
+    None: :func:`default_partition_moves` of the demonstration's length."""
+    chains: int | None = None
+    """Independent chains (seeds ``seed``, then ``[seed, k]``); the mode is the best of their modes.
+    None: :func:`default_chains` of the demonstration's length."""
+    near_position_m: float = cand.NEAR_POSITION_M
+    near_roll_rad: float = cand.NEAR_ROLL_RAD
     polish: int = DEFAULT_POLISH
     """At most this many sweeps of iterated conditional modes from the best sample to the mode (0: none)."""
     controller: ControllerSpec = field(default_factory=ControllerSpec)
@@ -75,6 +88,8 @@ class LearnSettings:
             raise ValueError(f"alpha must be positive, got {self.alpha}")
         if not self.eta > 0 or not math.isfinite(self.eta):
             raise ValueError(f"eta must be positive, got {self.eta}")
+        if self.chains is not None and self.chains < 1:
+            raise ValueError(f"chains must be at least 1, got {self.chains}")
         if self.sweeps is not None and self.sweeps < 1:
             raise ValueError(f"sweeps must be at least 1, got {self.sweeps}")
 
@@ -87,6 +102,17 @@ class LearnSettings:
 def default_sweeps(n_observations: int) -> int:
     """Sweeps used when none are given (see :data:`SWEEP_BUDGET`)."""
     return max(MIN_SWEEPS, min(DEFAULT_SWEEPS, SWEEP_BUDGET // max(n_observations, 1)))
+
+
+def default_chains(n_observations: int) -> int:
+    """Chains used when none are given: as many as fit :data:`SWEEP_BUDGET`, at most :data:`MAX_CHAINS`."""
+    per_chain = default_sweeps(n_observations) * max(n_observations, 1)
+    return max(1, min(MAX_CHAINS, SWEEP_BUDGET // per_chain))
+
+
+def default_partition_moves(n_observations: int) -> int:
+    """Partition-targeted moves per sweep when none are given (see :data:`DEFAULT_PARTITION_MOVES`)."""
+    return DEFAULT_PARTITION_MOVES if n_observations > PARTITION_MOVES_MIN_N else 0
 
 
 @dataclass(frozen=True)
@@ -154,17 +180,24 @@ def learn_from_distances(
     t0 = time.perf_counter()
     loglik = action_comparison_loglik(dist.sq_dist, settings.effective_alpha, out=None if reuse else dist.sq_dist)
     t1 = time.perf_counter()
-    posterior = gibbs_sample(
-        loglik,
-        rng=np.random.default_rng(settings.seed),
-        eta=settings.eta,
-        sweeps=settings.sweeps if settings.sweeps is not None else default_sweeps(demo.n),
-        progress=progress,
-        split_merge=settings.split_merge,
-        polish=settings.polish,
-        partition_moves=settings.partition_moves,
-        near=cand.near_matrix(dist.candidates.pose) if settings.partition_moves else None,
-    )
+    moves = settings.partition_moves if settings.partition_moves is not None else default_partition_moves(demo.n)
+    n_chains = settings.chains if settings.chains is not None else default_chains(demo.n)
+    near = cand.near_matrix(dist.candidates.pose, settings.near_position_m, settings.near_roll_rad) if moves else None
+    chains = [
+        gibbs_sample(
+            loglik,
+            rng=np.random.default_rng(settings.seed if k == 0 else [settings.seed, k]),
+            eta=settings.eta,
+            sweeps=settings.sweeps if settings.sweeps is not None else default_sweeps(demo.n),
+            progress=progress if k == 0 else None,
+            split_merge=settings.split_merge,
+            polish=settings.polish,
+            partition_moves=moves,
+            near=near,
+        )
+        for k in range(n_chains)
+    ]
+    posterior = best_of(chains)
     result = postprocess(posterior.labels, posterior.subgoals, dist.candidates.pose, demo.rate_hz,
                          settings.subgoals, positions=demo.pose)
     t2 = time.perf_counter()

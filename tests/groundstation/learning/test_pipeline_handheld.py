@@ -27,5 +27,11 @@ def test_defaults_recover_the_truth_in_the_raw_mode(seed):
                       truth.task.visits)
         assert s["raw_count_ok"] and s["count_ok"], s
         assert s["sequence_exact"]
-        assert max(s["position_err_m"]) < 0.05
+        # 5 cm where the person stops; a pass-through corner is cut (the next leg starts before it), so
+        # its subgoal lies on the cut path: 10 cm
+        passed = {v for v, d in zip(truth.task.visits, truth.task.dwell_s, strict=True) if d == 0.0}
+        stopped = {v for v, d in zip(truth.task.visits, truth.task.dwell_s, strict=True) if d > 0.0}
+        for k, station in enumerate(truth.task.stations):
+            nearest = float(np.min(np.hypot(*(learned[:, :2] - station[:2]).T)))
+            assert nearest < (0.05 if k in stopped or k not in passed else 0.10), (k, nearest)
         assert max(s["roll_err_rad"]) < math.radians(10)
