@@ -9,7 +9,8 @@ is an hour at 20 Hz, the stations visited about 860 times) is written as a
   and peak resident memory (``os.wait4``), and whether every station was found
   (a learned subgoal within 5 cm);
 * in-process: learned once cold (numba's start-up and the compiled-controller
-  cache load are paid here) and ``--repeats`` times warm; where it fits
+  cache load are paid here; its raw-mode partitions, the best sample's before the
+  polish, and the split-merge counts are reported) and ``--repeats`` times warm; where it fits
   (N <= 2000 by default), benchmarks/reference_bnirl.py runs on the same
   demonstration in the same process, and the ratio of the two (likelihood +
   sampling, warm) is reported.
@@ -124,6 +125,9 @@ def one_size(n: int, repeats: int, reference_max: int) -> dict:
             "cli": cli,
             "candidates": cold.candidates.g,
             "subgoals": len(cold.result.subgoals),
+            "raw_partitions": cold.posterior.n_partitions,
+            "sampled_partitions": cold.posterior.sampled_partitions,
+            "split_merge_stats": list(cold.posterior.split_merge_stats),
             "import_s": import_s,
             "cold_s": cold.timing_s,
             "warm_s": {k: statistics.median(w.timing_s[k] for w in warm) for k in cold.timing_s},

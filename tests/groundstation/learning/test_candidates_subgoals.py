@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from groundstation.learning.candidates import reduce_candidates
+from groundstation.learning.candidates import near_matrix, reduce_candidates
 from groundstation.learning.subgoals import RAW, SubgoalSettings, postprocess
 
 
@@ -92,3 +92,15 @@ def test_a_visit_is_a_run_that_reaches_its_subgoal():
     assert res.sequence == (0, 1, 2)
     # without positions every run counts: the transit run reads as a visit to the far subgoal, numbered 1
     assert postprocess(labels, np.array([0, 1, 2]), cand, rate_hz=20.0).sequence == (0, 1, 2, 1)  # 2 first
+
+
+def test_near_matrix_is_distance_and_wrapped_roll():
+    """Near: within 15 cm in position and 30 deg in wrapped roll (+-179 deg are 2 deg apart)."""
+    pose = np.array([[0.0, 0.0, 0.0], [0.1, 0.1, 0.0], [0.12, 0.1, 0.0], [0.0, 0.0, math.radians(35.0)],
+                     [0.0, 0.0, math.radians(179.0)], [0.0, 0.05, math.radians(-179.0)]])
+    near = near_matrix(pose)
+    expected = np.eye(6, dtype=bool)
+    for a, b in [(0, 1), (1, 2), (4, 5)]:  # 14.1 cm; 2 cm; 5 cm and 2 deg across +-pi
+        expected[a, b] = expected[b, a] = True
+    # (0, 2): 15.6 cm; (0, 3): 35 deg; (1, 3): 14.1 cm but 35 deg; (3, 4): 144 deg
+    assert np.array_equal(near, expected)

@@ -35,3 +35,15 @@ def test_defaults_recover_the_truth_in_the_raw_mode(seed):
             nearest = float(np.min(np.hypot(*(learned[:, :2] - station[:2]).T)))
             assert nearest < (0.05 if k in stopped or k not in passed else 0.10), (k, nearest)
         assert max(s["roll_err_rad"]) < math.radians(10)
+
+
+def test_two_chains_return_the_better_mode():
+    """The default for short demonstrations runs two chains: its mode is at least as probable as the
+    first chain's alone (the same chain, seed 0), and the settings are checked."""
+    truth = generate(23)
+    demo = resample(RawSamples(t_s=truth.samples[:, 0], pose=truth.samples[:, 1:4], vel=None, source="23"))
+    one = learn_demonstration(demo, LearnSettings(chains=1))
+    two = learn_demonstration(demo, LearnSettings())
+    assert two.posterior.log_posterior >= one.posterior.log_posterior
+    with pytest.raises(ValueError, match="chains"):
+        LearnSettings(chains=0)
