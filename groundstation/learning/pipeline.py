@@ -40,8 +40,11 @@ DEFAULT_PARTITION_MOVES = 2
 two same-subgoal partitions); on the tuning seeds (all shorter) they did not help, so none below."""
 PARTITION_MOVES_MIN_N = 6000
 MAX_CHAINS = 2
-"""Default chains: two while both fit ``SWEEP_BUDGET`` (about 3,000 observations), else one; the best of
-two modes had the right count more often on the tuning seeds (docs/learning.md)."""
+CHAIN_BUDGET = 150_000
+"""Default chains: two while both together fit ``CHAIN_BUDGET`` observation-sweeps (up to 1,500
+observations, 95 % of the tuning seeds' demonstrations), else one, so the warm time of longer
+demonstrations stays as it was; the best of two modes had the right count more often on the tuning
+seeds (docs/learning.md)."""
 
 
 @dataclass(frozen=True)
@@ -105,9 +108,9 @@ def default_sweeps(n_observations: int) -> int:
 
 
 def default_chains(n_observations: int) -> int:
-    """Chains used when none are given: as many as fit :data:`SWEEP_BUDGET`, at most :data:`MAX_CHAINS`."""
+    """Chains used when none are given: as many as fit :data:`CHAIN_BUDGET`, at most :data:`MAX_CHAINS`."""
     per_chain = default_sweeps(n_observations) * max(n_observations, 1)
-    return max(1, min(MAX_CHAINS, SWEEP_BUDGET // per_chain))
+    return max(1, min(MAX_CHAINS, CHAIN_BUDGET // per_chain))
 
 
 def default_partition_moves(n_observations: int) -> int:
