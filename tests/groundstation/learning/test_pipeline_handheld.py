@@ -38,12 +38,14 @@ def test_defaults_recover_the_truth_in_the_raw_mode(seed):
 
 
 def test_two_chains_return_the_better_mode():
-    """The default for short demonstrations runs two chains: its mode is at least as probable as the
-    first chain's alone (the same chain, seed 0), and the settings are checked."""
-    truth = generate(23)
-    demo = resample(RawSamples(t_s=truth.samples[:, 0], pose=truth.samples[:, 1:4], vel=None, source="23"))
+    """Short demonstrations get two chains by default and keep the more probable mode. Tuning seed 125
+    (9 stations, 1,252 observations): the first chain alone ends in a mode with a duplicate (10
+    partitions); the second chain's mode is more probable and has the 9."""
+    truth = generate(125)
+    demo = resample(RawSamples(t_s=truth.samples[:, 0], pose=truth.samples[:, 1:4], vel=None, source="125"))
     one = learn_demonstration(demo, LearnSettings(chains=1))
     two = learn_demonstration(demo, LearnSettings())
-    assert two.posterior.log_posterior >= one.posterior.log_posterior
+    assert two.posterior.log_posterior > one.posterior.log_posterior
+    assert two.posterior.n_partitions == truth.task.stations.shape[0] < one.posterior.n_partitions
     with pytest.raises(ValueError, match="chains"):
         LearnSettings(chains=0)
