@@ -89,6 +89,9 @@ def add_learn_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--sweeps", type=positive_int, default=None,
                    help=f"Gibbs sweeps (default {L.DEFAULT_SWEEPS}, fewer for long demonstrations)")
     g.add_argument("--seed", type=int, default=0, help="sampler seed (default %(default)s)")
+    g.add_argument("--chains", type=positive_int, default=None,
+                   help=f"independent chains, the most probable mode kept (default {L.MAX_CHAINS} up to "
+                        f"{L.CHAIN_BUDGET // (L.MAX_CHAINS * L.DEFAULT_SWEEPS)} observations, else 1)")
     g.add_argument("--controller", choices=CONTROLLERS, default="proportional",
                    help="closed-loop controller for action comparison (default %(default)s)")
     g.add_argument("--rate", type=positive_float, default=L.DEFAULT_RATE_HZ, metavar="HZ",
@@ -108,6 +111,7 @@ def learn_settings(args: argparse.Namespace) -> LearnSettings:
         eta=args.eta,
         sweeps=args.sweeps,
         seed=args.seed,
+        chains=args.chains,
         controller=ControllerSpec(name=args.controller),
         rate_hz=args.rate,
         backend=args.backend,

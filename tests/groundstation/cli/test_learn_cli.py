@@ -75,6 +75,15 @@ def test_raw_shows_the_posterior_mode_as_sampled(name):
     check_recovered(out, json.loads((MISSIONS / f"{name}.truth.json").read_text()), name)
 
 
+def test_one_chain_still_recovers_the_square_and_zero_chains_is_a_usage_error():
+    proc = gcs("learn", str(MISSIONS / "square.csv"), "--json", "--chains", "1")
+    assert proc.returncode == 0, proc.stderr
+    check_recovered(json.loads(proc.stdout), json.loads((MISSIONS / "square.truth.json").read_text()), "square")
+    bad = gcs("learn", str(MISSIONS / "square.csv"), "--json", "--chains", "0")
+    assert bad.returncode == 2 and bad.stdout == ""
+    assert "--chains" in bad.stderr.strip().splitlines()[-1]
+
+
 @pytest.mark.parametrize(("name", "seed"), [("square", 101), ("cluttered", 102), ("flip", 103)])
 def test_fresh_demonstrations_of_the_same_tasks(tmp_path, name, seed):
     data, stations, order = MAKERS[name](np.random.default_rng(seed))
