@@ -54,7 +54,7 @@ EXACT_MARGIN_NATS = 15.0
 SKIPPED, REJECTED, SPLIT, MERGED = -1, 0, 1, 2
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def seed(value: int) -> None:
     """Seed numba's generator (used by the split-merge moves) for this thread."""
     np.random.seed(value)

@@ -56,7 +56,7 @@ def _split_merge_moves(data, state, sm, stats, scratch):
     return z, counts, sg, sums, act, free, meta
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def run_block(data, state, u, sweep0, trace, sm, stats):
     """Sweeps ``sweep0 .. sweep0 + u.shape[0] - 1`` (``u[b]``: the uniforms of sweep ``b``)."""
     L, E, lp, marg_new, rowmax, log_eta, const = data
@@ -79,7 +79,7 @@ def run_block(data, state, u, sweep0, trace, sm, stats):
     return state
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def polish(data, state, max_sweeps):
     """Iterated conditional modes from ``state`` until nothing moves (at most ``max_sweeps``): the nearest
     local maximum of the joint. Returns (state, log joint, sweeps run)."""

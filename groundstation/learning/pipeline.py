@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -40,11 +42,10 @@ DEFAULT_PARTITION_MOVES = 2
 two same-subgoal partitions); on the tuning seeds (all shorter) they did not help, so none below."""
 PARTITION_MOVES_MIN_N = 6000
 MAX_CHAINS = 2
-CHAIN_BUDGET = 150_000
-"""Default chains: two while both together fit ``CHAIN_BUDGET`` observation-sweeps (up to 1,500
-observations, 95 % of the tuning seeds' demonstrations), else one, so the warm time of longer
-demonstrations stays as it was; the best of two modes had the right count more often on the tuning
-seeds (docs/learning.md)."""
+CHAIN_BUDGET = SWEEP_BUDGET
+"""Default chains: two while both together fit ``CHAIN_BUDGET`` observation-sweeps (up to 3,000
+observations), else one; the best of two modes had the right count more often on the tuning seeds
+(docs/learning.md). They run in two threads (the compiled sweeps release the GIL)."""
 
 
 @dataclass(frozen=True)
@@ -186,20 +187,19 @@ def learn_from_distances(
     moves = settings.partition_moves if settings.partition_moves is not None else default_partition_moves(demo.n)
     n_chains = settings.chains if settings.chains is not None else default_chains(demo.n)
     near = cand.near_matrix(dist.candidates.pose, settings.near_position_m, settings.near_roll_rad) if moves else None
-    chains = [
-        gibbs_sample(
-            loglik,
-            rng=np.random.default_rng(settings.seed if k == 0 else [settings.seed, k]),
-            eta=settings.eta,
-            sweeps=settings.sweeps if settings.sweeps is not None else default_sweeps(demo.n),
-            progress=progress if k == 0 else None,
-            split_merge=settings.split_merge,
-            polish=settings.polish,
-            partition_moves=moves,
-            near=near,
-        )
-        for k in range(n_chains)
-    ]
+    sweeps = settings.sweeps if settings.sweeps is not None else default_sweeps(demo.n)
+
+    def chain(k: int) -> Posterior:
+        return gibbs_sample(loglik, rng=np.random.default_rng(settings.seed if k == 0 else [settings.seed, k]),
+                            eta=settings.eta, sweeps=sweeps, progress=progress if k == 0 else None,
+                            split_merge=settings.split_merge, polish=settings.polish, partition_moves=moves,
+                            near=near)
+
+    if n_chains == 1:
+        chains = [chain(0)]
+    else:  # the compiled sweeps release the GIL, and numba's generator is per thread: same results as in turn
+        with ThreadPoolExecutor(min(n_chains, os.cpu_count() or 1)) as pool:
+            chains = list(pool.map(chain, range(n_chains)))
     posterior = best_of(chains)
     result = postprocess(posterior.labels, posterior.subgoals, dist.candidates.pose, demo.rate_hz,
                          settings.subgoals, positions=demo.pose)
