@@ -27,5 +27,25 @@ def test_defaults_recover_the_truth_in_the_raw_mode(seed):
                       truth.task.visits)
         assert s["raw_count_ok"] and s["count_ok"], s
         assert s["sequence_exact"]
-        assert max(s["position_err_m"]) < 0.05
+        # 5 cm where the person stops; a pass-through corner is cut (the next leg starts before it), so
+        # its subgoal lies on the cut path: 10 cm
+        passed = {v for v, d in zip(truth.task.visits, truth.task.dwell_s, strict=True) if d == 0.0}
+        stopped = {v for v, d in zip(truth.task.visits, truth.task.dwell_s, strict=True) if d > 0.0}
+        for k, station in enumerate(truth.task.stations):
+            nearest = float(np.min(np.hypot(*(learned[:, :2] - station[:2]).T)))
+            assert nearest < (0.05 if k in stopped or k not in passed else 0.10), (k, nearest)
         assert max(s["roll_err_rad"]) < math.radians(10)
+
+
+def test_two_chains_return_the_better_mode():
+    """Short demonstrations get two chains by default and keep the more probable mode. Tuning seed 125
+    (9 stations, 1,252 observations): the first chain alone ends in a mode with a duplicate (10
+    partitions); the second chain's mode is more probable and has the 9."""
+    truth = generate(125)
+    demo = resample(RawSamples(t_s=truth.samples[:, 0], pose=truth.samples[:, 1:4], vel=None, source="125"))
+    one = learn_demonstration(demo, LearnSettings(chains=1))
+    two = learn_demonstration(demo, LearnSettings())
+    assert two.posterior.log_posterior > one.posterior.log_posterior
+    assert two.posterior.n_partitions == truth.task.stations.shape[0] < one.posterior.n_partitions
+    with pytest.raises(ValueError, match="chains"):
+        LearnSettings(chains=0)
