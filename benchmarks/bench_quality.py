@@ -1,4 +1,4 @@
-"""Benchmark: how well the defaults learn hand-held demonstrations we did not make (issue 10).
+"""Benchmark: how well the defaults learn hand-held demonstrations we did not make.
 
 Runs the fixed evaluation set of :mod:`groundstation.ingest.handheld`
 (``EVALUATION_SEEDS``, never tuned on; tuning used seeds 0-199 of ``TUNING_SEEDS``)
@@ -80,7 +80,7 @@ def run_seed(seed: int, sweep: bool, overrides: dict | None = None) -> dict:
 
 EVIDENCE_MODELS = {"before": {"alpha": 12.0, "eta": 1.0, "cross_track": 1.0, "roll": 1.0},
                    "after": None}
-"""The likelihood before issue 10 (equal weights, alpha 12, eta 1) and the defaults."""
+"""The likelihood before the hand-held study (equal weights, alpha 12, eta 1) and the defaults."""
 
 
 def _component_errors(spec, pose, vel, goal, scales) -> np.ndarray:
