@@ -155,6 +155,9 @@ class Cell:
             base.update({k: v for k, v in mix.items() if not k.endswith(("_median", "_min", "_max"))})
         if self.skipped is not None:
             base["note"] = self.skipped
+        base["per_run"] = {"run_seconds": [r.seconds for r in self.runs],
+                           "policy_loss": [r.loss for r in self.runs],
+                           "policy_loss_count": [r.loss_count for r in self.runs]}
         base.update(self.extra)
         return base
 
@@ -298,12 +301,22 @@ def start_pool(cfg: BenchConfig, spec: WorldSpec) -> tuple[CandidatePlanner, dic
     return pool, {"workers": pool.n_workers, "engine": "local processes"}
 
 
+Checkpoint = Callable[[], None]
+"""Called after every repeat (e.g. to write the results so far to a file)."""
+
+
+def _no_checkpoint() -> None:
+    return None
+
+
 def run_cell(cell: Cell, world: GridWorld, demos: list[GridDemonstration], cfg: BenchConfig,
-             pool: CandidatePlanner | None, log: Callable[[str], None]) -> None:
+             pool: CandidatePlanner | None, log: Callable[[str], None],
+             checkpoint: Checkpoint = _no_checkpoint) -> None:
     """Run ``cell``'s method on every demonstration (stopping early past the time budget)."""
     for r, demo in enumerate(demos):
         rec = run_once(cell.method, world, demo, cfg, r, pool)
         cell.runs.append(rec)
+        checkpoint()
         log(f"[{cell.method.name}] states={cell.states} repeat {r + 1}/{len(demos)}: "
             f"{rec.seconds:.3f} s, loss {rec.loss:.3f} ({rec.loss_count:g} of "
             f"{rec.observations}), {rec.candidates} candidates")
@@ -323,8 +336,10 @@ def _identical(par: Cell, serial: Cell | None) -> bool | None:
 
 
 def run_size(shape: tuple[int, int], cfg: BenchConfig, cals: dict[str, Calibration],
-             farfield_s: float | None, log: Callable[[str], None]) -> tuple[list[Cell], float]:
-    """Every method at one size; returns the cells and the world's build time."""
+             farfield_s: float | None, log: Callable[[str], None],
+             cells: list[Cell] | None = None,
+             checkpoint: Checkpoint = _no_checkpoint) -> tuple[list[Cell], float]:
+    """Every method at one size, appended to ``cells``; returns them and the world's build time."""
     width, height = shape
     t0 = time.perf_counter()
     spec = WorldSpec(width, height)
@@ -334,7 +349,7 @@ def run_size(shape: tuple[int, int], cfg: BenchConfig, cals: dict[str, Calibrati
              for r in range(cfg.repeats)]
     g_max = max(int(np.unique(d.states).size) for d in demos)
     log(f"{width} x {height} grid ({world.n_states} states, built in {world_s:.2f} s)")
-    cells: list[Cell] = []
+    cells = [] if cells is None else cells
     for name in cfg.methods:
         method = METHODS[name]
         cell = Cell(method, world.n_states, f"{width}x{height}")
@@ -346,9 +361,10 @@ def run_size(shape: tuple[int, int], cfg: BenchConfig, cals: dict[str, Calibrati
                 continue
         if method.planner == "rtdp-farfield":
             cell.setup_seconds = float(farfield_s or 0.0)
-        _run_method(cell, world, demos, cfg, spec, log)
+        _run_method(cell, world, demos, cfg, spec, log, checkpoint)
         if method.parallel:
-            serial = next((c for c in cells if c.method.name == "bnirl-rtdp"), None)
+            serial = next((c for c in cells if c.method.name == "bnirl-rtdp"
+                           and c.states == cell.states), None)
             same = _identical(cell, serial)
             if same is not None:
                 cell.extra["identical_to_serial"] = same
@@ -358,17 +374,17 @@ def run_size(shape: tuple[int, int], cfg: BenchConfig, cals: dict[str, Calibrati
 
 
 def _run_method(cell: Cell, world: GridWorld, demos: list[GridDemonstration], cfg: BenchConfig,
-                spec: WorldSpec, log: Callable[[str], None]) -> None:
+                spec: WorldSpec, log: Callable[[str], None], checkpoint: Checkpoint) -> None:
     """Run a cell, starting (and timing) the parallel method's pool as its set-up."""
     if not cell.method.parallel:
-        run_cell(cell, world, demos, cfg, None, log)
+        run_cell(cell, world, demos, cfg, None, log, checkpoint)
         return
     t0 = time.perf_counter()
     pool, info = start_pool(cfg, spec)
     cell.setup_seconds = time.perf_counter() - t0
     cell.extra.update(info)
     try:
-        run_cell(cell, world, demos, cfg, pool, log)
+        run_cell(cell, world, demos, cfg, pool, log, checkpoint)
     finally:
         pool.close()
 
@@ -383,8 +399,14 @@ def _calibrate(cal: Calibration, method: Method, world: GridWorld, cell: Cell, i
         cal.measured = True
 
 
-def run_benchmark(cfg: BenchConfig, log: Callable[[str], None]) -> SweepOutcome:
-    """Warm up, then every method at every size (module docstring)."""
+def run_benchmark(cfg: BenchConfig, log: Callable[[str], None],
+                  progress: Callable[[SweepOutcome], None] | None = None) -> SweepOutcome:
+    """Warm up, then every method at every size (module docstring).
+
+    ``progress``, if given, receives the outcome so far after every repeat (the
+    cell in progress holds the repeats done), so a long sweep can be saved as
+    it goes.
+    """
     t_begin = time.perf_counter()
     farfield = any(METHODS[m].planner == "rtdp-farfield" for m in cfg.methods)
     jit_s = compile_kernels(farfield=farfield)
@@ -394,8 +416,16 @@ def run_benchmark(cfg: BenchConfig, log: Callable[[str], None]) -> SweepOutcome:
     cals = {m: Calibration() for m in cfg.methods if METHODS[m].planner == "vi"}
     cells: list[Cell] = []
     world_s: dict[int, float] = {}
+
+    def outcome() -> SweepOutcome:
+        return SweepOutcome(list(cells), jit_s, farfield_s, dict(world_s),
+                            time.perf_counter() - t_begin)
+
+    def checkpoint() -> None:
+        if progress is not None:
+            progress(outcome())
+
     for shape in cfg.shapes:
-        size_cells, seconds = run_size(shape, cfg, cals, farfield_s, log)
-        cells.extend(size_cells)
+        _, seconds = run_size(shape, cfg, cals, farfield_s, log, cells, checkpoint)
         world_s[shape[0] * shape[1]] = seconds
-    return SweepOutcome(cells, jit_s, farfield_s, world_s, time.perf_counter() - t_begin)
+    return outcome()

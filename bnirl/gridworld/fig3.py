@@ -10,7 +10,7 @@ Protocol and timing: :mod:`bnirl.gridworld.benchmark`; the full write-up is
 Usage::
 
     gcs bench gridworld --sizes 100,10000,1000000 [--methods M1,M2,...] [--repeats 30]
-        [--seed S] [--scheduler tcp://host:port] [--plot fig3.png] [--json]
+        [--seed S] [--scheduler tcp://host:port] [--plot fig3.png] [--out fig3.json] [--json]
     gcs bench gridworld --figure1 fig1.png [--seed S] [--json]
 
 With ``--json`` exactly one JSON object goes to stdout:
@@ -22,7 +22,12 @@ With ``--json`` exactly one JSON object goes to stdout:
 add ``rounds_mean``, ``sample_states_mean`` and ``grew_fraction``, Abbeel adds
 ``policy_loss_mixture`` (+ CI, count); a method that cannot run at a size has
 ``"skipped": true`` and a ``"reason"``. ``--figure1`` prints
-``{"figure1": {...}}`` instead. Progress goes to stderr. Peak memory is the
+``{"figure1": {...}}`` instead. Every result also carries ``per_run`` (each
+repeat's ``run_seconds``, ``policy_loss`` and ``policy_loss_count``, in repeat
+order, for paired comparisons). ``--out FILE.json`` writes the same object to
+a file after every repeat (atomically; ``config.complete`` is false until the
+sweep has ended), so an interrupted sweep keeps the repeats it finished.
+Progress goes to stderr. Peak memory is the
 peak resident set size of the process during a run (Linux ``/proc``
 high-water mark, reset before each run), plus that of the local worker
 processes for the parallel method.
@@ -38,6 +43,7 @@ import sys
 
 from bnirl.gridworld.benchmark import METHODS, BenchConfig, SweepOutcome, run_benchmark
 from bnirl.gridworld.figure1 import figure1_data
+from bnirl.gridworld.files import write_json_atomic
 from bnirl.gridworld.learn import DEFAULT_ALPHA, DEFAULT_ETA, DEFAULT_SWEEPS
 from bnirl.gridworld.metrics import DEFAULT_TIE_TOL
 from bnirl.gridworld.planners.value_iteration import DEFAULT_CHUNK_MB
@@ -103,6 +109,9 @@ def build_parser() -> argparse.ArgumentParser:
     add("--figure1", default=None, metavar="OUT.png",
         help="instead of Fig. 3, draw Fig. 1 (RTDP's sample-set growth on a 40 x 40 demonstration)")
     add("--json", action="store_true", help="print one JSON object on stdout")
+    add("--out", default=None, metavar="OUT.json",
+        help="also write the JSON object to this file, rewritten atomically after every repeat "
+             "(config.complete is false until the sweep ends), so a long sweep is kept as it goes")
     add("--demo-length", type=int, default=None,
         help="king-move distance of every demonstration leg (default: random end)")
     add("--subgoals", type=int, default=1, help="states the demonstrator visits in turn (default 1)")
@@ -142,6 +151,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     _check_numbers(args)
     for flag, path in (("--plot", args.plot), ("--figure1", args.figure1)):
         _check_png(flag, path)
+    _check_out(args.out)
     return args
 
 
@@ -175,6 +185,16 @@ def _check_png(flag: str, path: str | None) -> None:
     parent = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(parent):
         raise UsageError(f"{flag}: {path}: directory {parent} does not exist")
+
+
+def _check_out(path: str | None) -> None:
+    if path is None:
+        return
+    if not path.lower().endswith(".json"):
+        raise UsageError(f"--out: {path}: the results are written as JSON; use a .json name")
+    parent = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(parent):
+        raise UsageError(f"--out: {path}: directory {parent} does not exist")
 
 
 def bench_config(args: argparse.Namespace) -> BenchConfig:
@@ -212,9 +232,11 @@ def format_table(results: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def sweep_config(args: argparse.Namespace, outcome: SweepOutcome) -> dict[str, object]:
+def sweep_config(args: argparse.Namespace, outcome: SweepOutcome,
+                 complete: bool = True) -> dict[str, object]:
     """The ``config`` object of the JSON output: options, protocol and one-off costs."""
     return {
+        "complete": complete,
         "sizes": args.size_list, "methods": args.method_list, "repeats": args.repeats,
         "seed": args.seed, "subgoals": args.subgoals, "demo_length": args.demo_length,
         "alpha": args.alpha, "eta": args.eta, "sweeps": args.sweeps,
@@ -235,14 +257,22 @@ def _run(args: argparse.Namespace, log) -> dict[str, object]:
         write_figure1(data, args.figure1)
         log(f"wrote {args.figure1}: {data.result.rounds} rounds, sizes {data.result.sizes.tolist()}")
         return {"figure1": {**data.as_json(), "png": args.figure1}}
-    outcome = run_benchmark(bench_config(args), log)
+    def save(partial: SweepOutcome) -> None:
+        write_json_atomic({"results": [c.as_json() for c in partial.cells],
+                           "config": sweep_config(args, partial, complete=False)}, args.out)
+
+    outcome = run_benchmark(bench_config(args), log, progress=save if args.out else None)
     results = [c.as_json() for c in outcome.cells]
     if args.plot:
         labels = {m: METHODS[m].label for m in args.method_list}
         write_fig3(results, labels, args.plot,
                    f"Grid World, {args.repeats} random demonstrations per size")
         log(f"wrote {args.plot}")
-    return {"results": results, "config": sweep_config(args, outcome)}
+    out = {"results": results, "config": sweep_config(args, outcome)}
+    if args.out:
+        write_json_atomic(out, args.out)
+        log(f"wrote {args.out}")
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -7,14 +7,13 @@ written atomically as PNG (a temporary file in the target directory, renamed).
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
 from bnirl.gridworld.figure1 import Figure1Data
+from bnirl.gridworld.files import write_atomic
 
 STYLES: dict[str, tuple[str, str]] = {
     "bnirl-vi": ("o", "-"),
@@ -41,17 +40,7 @@ def _pyplot():
 
 def save_atomic(fig: Any, path: str) -> None:
     """Write a matplotlib figure to ``path`` as PNG via a temporary file and a rename."""
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".gridworld-", suffix=".png", dir=directory)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=120)
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; a figure is for sharing
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=120), suffix=".png")
 
 
 def _errors(y: np.ndarray, ci: list, floor: float) -> np.ndarray:
