@@ -40,12 +40,17 @@ from __future__ import annotations
 import functools
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
 
 from bnirl.gridworld.mdp import DISPLACEMENTS, GridWorld, slip_outcome_matrix
+
+if TYPE_CHECKING:
+    from bnirl.gridworld.planners.value_iteration import VIResult
 
 N_RATIO = 2049
 """Table points for f(r), r in [0, 1]."""
@@ -174,19 +179,71 @@ def compile_table_kernels() -> None:
     one = np.zeros(1, dtype=np.int64)
     _phi_many(one, one, np.zeros(3), np.empty(1))
     _estimate_many(one, one, np.zeros(3), np.zeros((3, 3)), np.zeros((2, 3)), np.empty(1))
+    _support(np.zeros(2), np.zeros(2), np.zeros(2), np.empty(2))
+    from bnirl.gridworld.planners.rewards import subgoal_rewards
+    from bnirl.gridworld.planners.value_iteration import value_iteration_single
+
+    tiny = GridWorld(3, 3)
+    value_iteration_single(tiny.next_state, tiny.outcome_prob, tiny.gamma,
+                           subgoal_rewards([0], tiny.n_states), tol=1e-3)
+
+
+_DX = DISPLACEMENTS[:, 0].astype(np.float64)
+_DY = DISPLACEMENTS[:, 1].astype(np.float64)
 
 
 def _hamiltonian(k: np.ndarray, p: float, q: float, gamma: float) -> np.ndarray:
-    e = np.exp(-(k[..., None, :] * DISPLACEMENTS.astype(np.float64)).sum(-1))
+    """``H(k)`` of the module docstring for each row ``k = (kx, ky)`` of ``k``."""
+    # kx*dx + ky*dy without the (..., 9, 2) temporary: the same two products and one sum
+    e = np.exp(-(k[..., 0, None] * _DX + k[..., 1, None] * _DY))
     return gamma * ((p - q) * e.max(-1) + q * e.sum(-1))
+
+
+Solver = Callable[..., "VIResult"]
+"""``value_iteration``-compatible solver of one reward (``(next_state, outcome_prob, gamma,
+rewards, tol=...)`` -> :class:`VIResult`)."""
 
 
 @functools.lru_cache(maxsize=8)
 def far_field(p_success: float, gamma: float) -> FarField:
     """Tabulate the far-field estimate for a noise model (cached per process; ``build_seconds``)."""
+    from bnirl.gridworld.planners.value_iteration import value_iteration_single
+
+    return build_far_field(p_success, gamma, value_iteration_single)
+
+
+def build_far_field(p_success: float, gamma: float, solve: Solver) -> FarField:
+    """The table of :func:`far_field`, its open-grid and wall solves done by ``solve``.
+
+    :func:`far_field` uses the compiled single-reward solver; the general
+    :func:`bnirl.gridworld.planners.value_iteration.value_iteration` gives the same
+    table bit for bit (tested), only slower.
+    """
     t_start = time.perf_counter()
     m = slip_outcome_matrix(p_success)
-    p, q = float(m[0, 0]), float(m[0, 1])
+    table = _ratio_table(float(m[0, 0]), float(m[0, 1]), gamma)
+    from bnirl.gridworld.planners.rewards import subgoal_rewards
+
+    side = 2 * SOLVE_RADIUS + 1
+    world = GridWorld(side, side, p_success=p_success, gamma=gamma)
+    centre = int(world.state(SOLVE_RADIUS, SOLVE_RADIUS))
+    vi = solve(world.next_state, world.outcome_prob, gamma,
+               subgoal_rewards([centre], world.n_states), tol=1e-9)
+    v = vi.values[:, 0].reshape(side, side)
+    lo_i, hi_i = SOLVE_RADIUS - WINDOW_RADIUS, SOLVE_RADIUS + WINDOW_RADIUS + 1
+    window = np.ascontiguousarray(v[lo_i:hi_i, lo_i:hi_i])
+    pref = _fit_prefactor(v, table)
+    walls = _wall_factors(p_success, gamma, float(window[WINDOW_RADIUS, WINDOW_RADIUS]), solve)
+    for arr in (table, window, walls, pref):
+        arr.setflags(write=False)
+    excess = _axis_excess(table, window, pref)
+    return FarField(p_success=p_success, gamma=gamma, ratio_table=table, window=window,
+                    prefactor=pref, axis_excess=excess, wall_factor=walls,
+                    build_seconds=time.perf_counter() - t_start)
+
+
+def _ratio_table(p: float, q: float, gamma: float) -> np.ndarray:
+    """``f(r)`` of ``phi(a, b) = a f(b / a)``: the support function of ``{H(k) <= 1}``."""
     psi = np.linspace(0.0, 2.0 * np.pi, N_DIRECTIONS, endpoint=False)
     dirs = np.stack([np.cos(psi), np.sin(psi)], axis=1)
     # H(0) = gamma < 1 and H grows without bound along every direction: bisect H = 1
@@ -200,25 +257,26 @@ def far_field(p_success: float, gamma: float) -> FarField:
         lo = np.where(inside, mid, lo)
         hi = np.where(inside, hi, mid)
     boundary = lo[:, None] * dirs  # (N_DIRECTIONS, 2) points of H(k) = 1
-    r = np.linspace(0.0, 1.0, N_RATIO)
     table = np.empty(N_RATIO)
-    for i0 in range(0, N_RATIO, 512):
-        rr = r[i0:i0 + 512]
-        table[i0:i0 + 512] = np.max(boundary[:, 0][None, :] + rr[:, None] * boundary[:, 1][None, :],
-                                    axis=1)
-    from bnirl.gridworld.planners.rewards import subgoal_rewards
-    from bnirl.gridworld.planners.value_iteration import value_iteration
+    _support(np.ascontiguousarray(boundary[:, 0]), np.ascontiguousarray(boundary[:, 1]),
+             np.linspace(0.0, 1.0, N_RATIO), table)
+    return table
 
-    side = 2 * SOLVE_RADIUS + 1
-    world = GridWorld(side, side, p_success=p_success, gamma=gamma)
-    centre = int(world.state(SOLVE_RADIUS, SOLVE_RADIUS))
-    vi = value_iteration(world.next_state, world.outcome_prob, gamma,
-                         subgoal_rewards([centre], world.n_states), tol=1e-9)
-    v = vi.values[:, 0].reshape(side, side)
-    lo_i, hi_i = SOLVE_RADIUS - WINDOW_RADIUS, SOLVE_RADIUS + WINDOW_RADIUS + 1
-    window = np.ascontiguousarray(v[lo_i:hi_i, lo_i:hi_i])
-    pref = _fit_prefactor(v, table)
-    v_open = float(window[WINDOW_RADIUS, WINDOW_RADIUS])
+
+@numba.njit(cache=True)
+def _support(kx, ky, r, out):
+    """``out[i] = max_j (kx[j] + r[i] ky[j])``: the support function at ``(1, r[i])``."""
+    for i in range(r.shape[0]):
+        best = -np.inf
+        for j in range(kx.shape[0]):
+            best = max(best, kx[j] + r[i] * ky[j])
+        out[i] = best
+
+
+def _wall_factors(p_success: float, gamma: float, v_open: float, solve: Solver) -> np.ndarray:
+    """``V*(g) / V_open(g)`` for subgoals near walls (see :attr:`FarField.wall_factor`)."""
+    from bnirl.gridworld.planners.rewards import subgoal_rewards
+
     walls = np.ones((WALL_RADIUS + 1, WALL_RADIUS + 1))  # index WALL_RADIUS = "far from walls"
     for a in range(WALL_RADIUS + 1):
         for b in range(a, WALL_RADIUS + 1):
@@ -229,30 +287,23 @@ def far_field(p_success: float, gamma: float) -> FarField:
             box = GridWorld(ax + 1 + WALL_MARGIN, by + 1 + WALL_MARGIN, p_success=p_success,
                             gamma=gamma)
             g = int(box.state(ax, by))
-            vb = value_iteration(box.next_state, box.outcome_prob, gamma,
-                                 subgoal_rewards([g], box.n_states), tol=1e-9)
+            vb = solve(box.next_state, box.outcome_prob, gamma,
+                       subgoal_rewards([g], box.n_states), tol=1e-9)
             walls[a, b] = walls[b, a] = float(vb.values[g, 0]) / v_open
-    table.setflags(write=False)
-    window.setflags(write=False)
-    walls.setflags(write=False)
-    pref.setflags(write=False)
-    excess = _axis_excess(table, window, pref)
-    return FarField(p_success=p_success, gamma=gamma, ratio_table=table, window=window,
-                    prefactor=pref, axis_excess=excess, wall_factor=walls,
-                    build_seconds=time.perf_counter() - t_start)
+    return walls
 
 
 def _axis_excess(table: np.ndarray, window: np.ndarray, pref: np.ndarray) -> float:
     """Largest ``estimate(a, b) / estimate(a, 0)`` for ``a`` up to 10^5, plus a 2 % margin."""
     a = np.unique(np.concatenate([np.arange(0, 200), np.geomspace(200, 1e5, 400).astype(np.int64)]))
     worst = 1.0
+    den = np.empty(a.size)
+    _estimate_many(a, np.zeros_like(a), table, window, pref, den)
+    ok = den > 1e-250  # far beyond that both underflow
+    num = np.empty(a.size)
     for t in np.linspace(0.0, 1.0, 4 * N_FIT + 1):
         b = np.floor(t * a).astype(np.int64)
-        num = np.empty(a.size)
-        den = np.empty(a.size)
         _estimate_many(a, b, table, window, pref, num)
-        _estimate_many(a, np.zeros_like(a), table, window, pref, den)
-        ok = den > 1e-250  # far beyond that both underflow
         worst = max(worst, float(np.max(num[ok] / den[ok])))
     return worst * 1.02
 

@@ -124,6 +124,72 @@ def value_iteration(
     return cols.result(v, tol)
 
 
+def value_iteration_single(
+    next_state: np.ndarray,
+    outcome_prob: np.ndarray,
+    gamma: float,
+    rewards: SparseRewards,
+    *,
+    tol: float = DEFAULT_TOL,
+    max_sweeps: int = 100_000,
+) -> VIResult:
+    """:func:`value_iteration` of one reward under slip noise, the whole loop compiled.
+
+    The same sweeps, arithmetic (in the same order), MacQueen stopping rule and
+    midpoint as :func:`value_iteration` with ``extrapolate=True``, so its values
+    are bit-identical to it; it saves the per-sweep Python bookkeeping and the
+    column loops, which dominate for a single reward (the far-field table's
+    solves, :mod:`bnirl.gridworld.planners.farfield`).
+    """
+    nxt, m = _checked_mdp(next_state, outcome_prob, gamma, rewards, tol)
+    slip = is_slip_matrix(m)
+    if slip is None or rewards.n_rewards != 1:
+        raise ValueError("value_iteration_single needs slip noise and exactly one reward")
+    factor = gamma / (1.0 - gamma)
+    values, sweeps, resid, bound = _solve_slip_single(
+        nxt, rewards.ptr, rewards.val, gamma, slip[0] - slip[1], slip[1], factor, tol, max_sweeps)
+    return VIResult(values=values[:, None], sweeps=sweeps, residual=resid,
+                    converged=bool(bound <= tol), tol=tol, error_bound=bound,
+                    column_sweeps=np.array([sweeps], dtype=np.int64))
+
+
+@numba.njit(cache=True)
+def _solve_slip_single(nxt, ptr, val, gamma, a_coef, b_coef, factor, tol, max_sweeps):
+    """Sweeps of :func:`_sweep_slip` for one column until MacQueen's bound holds."""
+    s_count, k_count = nxt.shape
+    v = np.zeros(s_count)
+    w = np.empty(s_count)
+    resid = np.inf
+    bound = np.inf
+    for sweeps in range(1, max_sweeps + 1):
+        dmin = np.inf
+        dmax = -np.inf
+        for s in range(s_count):
+            x = v[nxt[s, 0]]
+            mx = x
+            sm = x
+            for k in range(1, k_count):
+                x = v[nxt[s, k]]
+                mx = max(mx, x)
+                sm += x
+            mx = gamma * (a_coef * mx + b_coef * sm)
+            for j in range(ptr[s], ptr[s + 1]):
+                mx += val[j]
+            d = mx - v[s]
+            dmin = min(dmin, d)
+            dmax = max(dmax, d)
+            w[s] = mx
+        resid = max(dmax, -dmin)
+        bound = factor * (dmax - dmin) / 2.0
+        if bound <= tol:
+            shift = factor * (dmin + dmax) / 2.0
+            for s in range(s_count):
+                w[s] = w[s] + shift
+            return w, sweeps, resid, bound
+        v, w = w, v
+    return v, max_sweeps, resid, bound
+
+
 def _checked_mdp(next_state: np.ndarray, outcome_prob: np.ndarray, gamma: float,
                  rewards: SparseRewards, tol: float) -> tuple[np.ndarray, np.ndarray]:
     """Contiguous ``(next_state, outcome_prob)``, raising on inconsistent shapes or parameters."""

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from bnirl.gridworld.benchmark import METHODS
+from bnirl.gridworld.benchmark import METHODS, BenchConfig, run_benchmark
 from bnirl.gridworld.fig3 import grid_shape, main
 
 ALL = ",".join(METHODS)
@@ -25,9 +25,31 @@ def sweep(tmp_path_factory) -> tuple[dict, str, Path]:
     """One fresh-process sweep of every method, with a plot."""
     plot = tmp_path_factory.mktemp("fig3") / "fig3.png"
     proc = _run("--sizes", "100,400", "--methods", ALL, "--repeats", "2", "--seed", "3",
-                "--workers", "2", "--plot", str(plot), "--json")
+                "--workers", "2", "--plot", str(plot), "--out", str(plot.with_suffix(".json")),
+                "--json")
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout), proc.stderr, plot  # exactly one JSON object
+
+
+def test_out_file_holds_the_stdout_object_and_per_run_records(sweep):
+    out, _, plot = sweep
+    saved = json.loads(plot.with_suffix(".json").read_text())
+    assert saved == out and saved["config"]["complete"] is True
+    for r in out["results"]:
+        runs = r["per_run"]
+        assert len(runs["policy_loss"]) == len(runs["run_seconds"]) == r["repeats"]
+        assert sum(runs["policy_loss"]) / r["repeats"] == pytest.approx(r["policy_loss"])
+        assert max(runs["run_seconds"]) + r["setup_seconds"] == pytest.approx(r["seconds_max"])
+
+
+def test_progress_is_reported_after_every_repeat_with_the_repeats_so_far():
+    cfg = BenchConfig(shapes=[(10, 10), (20, 10)], methods=["bnirl-vi", "bnirl-rtdp"], repeats=2)
+    seen = []
+    final = run_benchmark(cfg, lambda msg: None,
+                          progress=lambda o: seen.append([(c.states, len(c.runs)) for c in o.cells]))
+    assert len(seen) == 8  # 2 sizes x 2 methods x 2 repeats
+    assert seen[0] == [(100, 1)] and seen[1] == [(100, 2)] and seen[2] == [(100, 2), (100, 1)]
+    assert seen[-1] == [(c.states, 2) for c in final.cells] == [(100, 2), (100, 2), (200, 2), (200, 2)]
 
 
 def test_every_method_and_size_reports_the_protocol_fields(sweep):
@@ -108,6 +130,8 @@ def test_methods_that_cannot_run_are_reported_as_skipped(capsys):
     (["--figure1", "/nonexistent-dir/f.png"], "does not exist"),
     (["--tie-tol", "1.5"], "--tie-tol"),
     (["--sizes", "100", "--demo-length", "50"], "--demo-length"),
+    (["--out", "results.txt"], "JSON"),
+    (["--out", "/nonexistent-dir/r.json"], "does not exist"),
 ])
 def test_bad_usage_exits_2_with_one_line(args, message, capsys):
     assert main(args) == 2

@@ -4,8 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from bnirl.gridworld.mdp import GridWorld
-from bnirl.gridworld.planners.farfield import WINDOW_RADIUS, far_field
+from bnirl.gridworld.mdp import DISPLACEMENTS, GridWorld
+from bnirl.gridworld.planners.farfield import (
+    WINDOW_RADIUS,
+    _hamiltonian,
+    _support,
+    build_far_field,
+    far_field,
+)
 from bnirl.gridworld.planners.rewards import subgoal_rewards
 from bnirl.gridworld.planners.value_iteration import value_iteration
 
@@ -67,3 +73,24 @@ def test_off_axis_estimates_never_exceed_the_axis_by_more_than_the_stated_excess
         ok = axis > 1e-250
         assert np.all(off[ok] <= axis[ok] * ff.axis_excess)
     assert np.all(np.diff(ff.value(a, np.zeros_like(a))) < 0)  # decreasing along the axis
+
+
+def test_the_table_built_by_the_compiled_solver_is_bit_identical_to_general_value_iteration():
+    fast = far_field(0.7, 0.99)
+    reference = build_far_field(0.7, 0.99, value_iteration)
+    for name in ("ratio_table", "window", "prefactor", "wall_factor"):
+        assert np.array_equal(getattr(fast, name), getattr(reference, name)), name
+    assert fast.axis_excess == reference.axis_excess
+
+
+def test_the_ratio_table_helpers_repeat_the_broadcast_arithmetic_bit_for_bit():
+    rng = np.random.default_rng(4)
+    k = rng.normal(size=(300, 2))
+    # H(k) as the product over the (..., 9, 2) displacement array, summed
+    e = np.exp(-(k[:, None, :] * DISPLACEMENTS.astype(np.float64)).sum(-1))
+    broadcast_h = 0.99 * ((0.7 - 0.0375) * e.max(-1) + 0.0375 * e.sum(-1))
+    assert np.array_equal(_hamiltonian(k, 0.7, 0.0375, 0.99), broadcast_h)
+    r = np.linspace(0.0, 1.0, 33)
+    out = np.empty(r.size)
+    _support(k[:, 0].copy(), k[:, 1].copy(), r, out)
+    assert np.array_equal(out, np.max(k[:, 0][None, :] + r[:, None] * k[:, 1][None, :], axis=1))

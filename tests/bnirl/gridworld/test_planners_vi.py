@@ -16,6 +16,7 @@ from bnirl.gridworld.planners.value_iteration import (
     q_values,
     subgoal_q_streamed,
     value_iteration,
+    value_iteration_single,
 )
 
 # pymdptoolbox example.small(): P (A, S, S), R (S, A), gamma 0.9 (reference/irl.md 3.1)
@@ -124,6 +125,30 @@ def test_many_rewards_at_once_equal_one_at_a_time():
         # columns stop independently: bit-for-bit the same as solving each reward alone
         assert np.array_equal(together.values[:, j], alone.values[:, 0])
         assert together.column_sweeps[j] == alone.sweeps
+
+
+@pytest.mark.parametrize("goal_xy,tol", [((0, 0), 1e-9), ((5, 3), 1e-6), ((10, 6), 1e-9)])
+def test_the_compiled_single_reward_solver_is_bit_identical_to_value_iteration(goal_xy, tol):
+    w = GridWorld(11, 7)
+    rewards = subgoal_rewards([int(w.state(*goal_xy))], w.n_states, 2.5)
+    general = value_iteration(w.next_state, w.outcome_prob, w.gamma, rewards, tol=tol)
+    single = value_iteration_single(w.next_state, w.outcome_prob, w.gamma, rewards, tol=tol)
+    assert np.array_equal(single.values, general.values)
+    assert (single.sweeps, single.residual, single.error_bound) == (
+        general.sweeps, general.residual, general.error_bound)
+    assert single.converged and single.error_bound <= tol
+
+
+def test_the_single_reward_solver_refuses_what_it_does_not_solve():
+    w = GridWorld(5, 4)
+    with pytest.raises(ValueError, match="exactly one reward"):
+        value_iteration_single(w.next_state, w.outcome_prob, w.gamma,
+                               subgoal_rewards([1, 2], w.n_states))
+    skewed = np.full((9, 9), 0.1)
+    np.fill_diagonal(skewed, 0.2)
+    skewed[0, 1] = 0.0
+    with pytest.raises(ValueError, match="slip noise"):
+        value_iteration_single(w.next_state, skewed, w.gamma, subgoal_rewards([1], w.n_states))
 
 
 def test_slip_matrix_detection_and_linear_rewards():
