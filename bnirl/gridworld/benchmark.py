@@ -89,6 +89,9 @@ class BenchConfig:
     scheduler: str | None = None
     workers: int | None = None
     budget_s: float = 120.0
+    cell_budget_s: float | None = None
+    """Stop a method at a size after the repeat that takes its summed run time past this
+    (the repeats done are reported, with a note); None: run every repeat."""
     max_memory_mb: float = 2000.0
     vi_chunk_mb: float = DEFAULT_CHUNK_MB
     tie_tol: float = DEFAULT_TIE_TOL
@@ -320,11 +323,23 @@ def run_cell(cell: Cell, world: GridWorld, demos: list[GridDemonstration], cfg: 
         log(f"[{cell.method.name}] states={cell.states} repeat {r + 1}/{len(demos)}: "
             f"{rec.seconds:.3f} s, loss {rec.loss:.3f} ({rec.loss_count:g} of "
             f"{rec.observations}), {rec.candidates} candidates")
-        if rec.seconds > cfg.budget_s and r + 1 < len(demos):
-            cell.skipped = (f"stopped after {r + 1} repeat(s): {rec.seconds:.0f} s per run "
-                            f"> --budget-s {cfg.budget_s:g}")
+        if r + 1 < len(demos) and (note := _stop_note(cell, cfg, r + 1)):
+            cell.skipped = note
             log(f"[{cell.method.name}] states={cell.states}: {cell.skipped}")
             return
+
+
+def _stop_note(cell: Cell, cfg: BenchConfig, done: int) -> str | None:
+    """Why ``cell`` stops after ``done`` repeats (a run past ``budget_s``, or the cell past
+    ``cell_budget_s``), or None to go on."""
+    last_s = cell.runs[-1].seconds
+    if last_s > cfg.budget_s:
+        return f"stopped after {done} repeat(s): {last_s:.0f} s per run > --budget-s {cfg.budget_s:g}"
+    total_s = sum(r.seconds for r in cell.runs)
+    if cfg.cell_budget_s is not None and total_s > cfg.cell_budget_s:
+        return (f"stopped after {done} of {cfg.repeats} repeats: {total_s:.0f} s of runs "
+                f"> --cell-budget-s {cfg.cell_budget_s:g}")
+    return None
 
 
 def _identical(par: Cell, serial: Cell | None) -> bool | None:

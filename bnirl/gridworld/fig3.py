@@ -124,6 +124,9 @@ def build_parser() -> argparse.ArgumentParser:
     add("--budget-s", type=float, default=120.0,
         help="skip a method at a size if one run is predicted (or measured) to take longer than "
              "this (default %(default)s s)")
+    add("--cell-budget-s", type=float, default=None,
+        help="stop a method at a size once its runs have taken this long in total; the repeats "
+             "done are reported with a note (default: run every repeat)")
     add("--max-memory-mb", type=float, default=2000.0,
         help="skip value iteration where its tables would exceed this (default %(default)s)")
     add("--vi-chunk-mb", type=float, default=DEFAULT_CHUNK_MB,
@@ -166,6 +169,8 @@ def _check_numbers(args: argparse.Namespace) -> None:
         raise UsageError("--alpha and --eta must be positive, --sweeps and --abbeel-iters >= 1")
     if args.budget_s <= 0 or args.max_memory_mb <= 0 or args.vi_chunk_mb <= 0:
         raise UsageError("--budget-s, --max-memory-mb and --vi-chunk-mb must be positive")
+    if args.cell_budget_s is not None and args.cell_budget_s <= 0:
+        raise UsageError(f"--cell-budget-s must be positive, got {args.cell_budget_s:g}")
     if not 0.0 <= args.tie_tol < 1.0:
         raise UsageError(f"--tie-tol must be in [0, 1), got {args.tie_tol}")
     if args.demo_length is not None:
@@ -203,7 +208,8 @@ def bench_config(args: argparse.Namespace) -> BenchConfig:
         shapes=args.shapes, methods=args.method_list, repeats=args.repeats, seed=args.seed,
         subgoals=args.subgoals, demo_length=args.demo_length, alpha=args.alpha, eta=args.eta,
         sweeps=args.sweeps, abbeel_iters=args.abbeel_iters, scheduler=args.scheduler,
-        workers=args.workers, budget_s=args.budget_s, max_memory_mb=args.max_memory_mb,
+        workers=args.workers, budget_s=args.budget_s, cell_budget_s=args.cell_budget_s,
+        max_memory_mb=args.max_memory_mb,
         vi_chunk_mb=args.vi_chunk_mb, tie_tol=args.tie_tol)
 
 
@@ -241,7 +247,7 @@ def sweep_config(args: argparse.Namespace, outcome: SweepOutcome,
         "seed": args.seed, "subgoals": args.subgoals, "demo_length": args.demo_length,
         "alpha": args.alpha, "eta": args.eta, "sweeps": args.sweeps,
         "abbeel_iters": args.abbeel_iters, "scheduler": args.scheduler, "tie_tol": args.tie_tol,
-        "budget_s": args.budget_s, "max_memory_mb": args.max_memory_mb,
+        "budget_s": args.budget_s, "cell_budget_s": args.cell_budget_s, "max_memory_mb": args.max_memory_mb,
         "vi_chunk_mb": args.vi_chunk_mb, "cpu_count": os.cpu_count(),
         "jit_warmup_seconds": outcome.jit_warmup_seconds,
         "farfield_table_seconds": outcome.farfield_table_seconds,

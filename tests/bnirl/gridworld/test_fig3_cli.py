@@ -131,6 +131,7 @@ def test_methods_that_cannot_run_are_reported_as_skipped(capsys):
     (["--tie-tol", "1.5"], "--tie-tol"),
     (["--sizes", "100", "--demo-length", "50"], "--demo-length"),
     (["--out", "results.txt"], "JSON"),
+    (["--cell-budget-s", "0"], "--cell-budget-s"),
     (["--out", "/nonexistent-dir/r.json"], "does not exist"),
 ])
 def test_bad_usage_exits_2_with_one_line(args, message, capsys):
@@ -172,3 +173,11 @@ def test_parallel_method_on_a_dask_scheduler(capsys):
     assert par["engine"] == "dask.distributed" and par["workers"] == 2
     assert par["identical_to_serial"] is True
     assert par["policy_loss"] == res["bnirl-rtdp"]["policy_loss"]
+
+
+def test_cell_budget_stops_a_method_after_the_repeat_that_spends_it(capsys):
+    assert main(["--sizes", "100", "--methods", "bnirl-vi,bnirl-rtdp", "--repeats", "3",
+                 "--cell-budget-s", "1e-9", "--json"]) == 0
+    for r in json.loads(capsys.readouterr().out)["results"]:
+        assert r["repeats"] == 1 and len(r["per_run"]["policy_loss"]) == 1
+        assert "stopped after 1 of 3 repeats" in r["note"] and "--cell-budget-s" in r["note"]
