@@ -12,9 +12,13 @@ invocations see the same ones) and be put back together::
     python benchmarks/bench_gridworld.py --merge A.json B.json ... [--plot fig3.png]
 
 ``--merge`` prints one JSON object ``{"results": [...], "config": {...},
-"parts": [...]}``: the results of every part in order of states, the first
-part's ``config`` with the union of sizes and methods and the summed wall time,
-and each part's own ``config`` under ``parts``.
+"parts": [...], "replaced": [...]}``: the results of every part in order of
+states, the first part's ``config`` with the union of sizes and methods, the
+summed wall time and ``complete`` (every part complete), and each part's own
+``config`` under ``parts``. A method at a size that a later part also has is
+taken from the later part (a re-run) and listed in ``replaced``
+(``{"method", "states", "by_part"}``). ``--markdown OUT.md`` also writes the
+results tables of ``docs/gridworld.md`` (:mod:`bnirl.gridworld.report`).
 
 Where the planners lose accuracy, on the same demonstrations
 (:mod:`bnirl.gridworld.diagnostics`)::
@@ -31,34 +35,45 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from bnirl.gridworld.benchmark import METHODS, demonstration_for
 from bnirl.gridworld.diagnostics import oracle_loss
 from bnirl.gridworld.fig3 import UsageError, grid_shape, main
+from bnirl.gridworld.files import write_atomic
 from bnirl.gridworld.parallel import PLANNERS, WorldSpec, world_for
 from bnirl.gridworld.plots import write_fig3
+from bnirl.gridworld.report import detail_table, grid_table
 from bnirl.gridworld.stats import summarize
 
 
 def merge(parts: list[dict]) -> dict:
     """One result object from the JSON outputs of several invocations (module docstring)."""
-    results = sorted((r for p in parts for r in p["results"]),
-                     key=lambda r: (r["states"], list(METHODS).index(r["method"])))
-    seen = [(r["method"], r["states"]) for r in results]
-    if len(set(seen)) != len(seen):
-        raise ValueError("the parts overlap: a method appears twice at one size")
+    order = list(METHODS)
+    cells: dict[tuple[str, int], dict] = {}
+    replaced = []
+    for i, part in enumerate(parts):
+        for r in part["results"]:
+            key = (r["method"], r["states"])
+            if key in cells:  # a re-run of a method at a size (e.g. after a code change) wins
+                replaced.append({"method": key[0], "states": key[1], "by_part": i})
+            cells[key] = r
+    results = sorted(cells.values(), key=lambda r: (r["states"], order.index(r["method"])))
     configs = [p["config"] for p in parts]
     config = dict(configs[0])
     config["sizes"] = sorted({n for c in configs for n in c["sizes"]})
     config["methods"] = [m for m in METHODS if any(m in c["methods"] for c in configs)]
     config["wall_seconds"] = sum(c["wall_seconds"] for c in configs)
-    return {"results": results, "config": config, "parts": configs}
+    config["complete"] = all(c.get("complete", True) for c in configs)
+    return {"results": results, "config": config, "parts": configs, "replaced": replaced}
 
 
 def _merge_main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(prog="bench_gridworld.py --merge")
     ap.add_argument("--merge", nargs="+", required=True, metavar="JSON")
     ap.add_argument("--plot", default=None)
+    ap.add_argument("--markdown", default=None, metavar="OUT.md",
+                    help="also write the detailed and the compact results tables (Markdown)")
     args = ap.parse_args(argv)
     try:
         parts = []
@@ -70,11 +85,22 @@ def _merge_main(argv: list[str]) -> int:
         print(f"bench_gridworld.py: error: {exc}", file=sys.stderr)
         return 2
     if args.plot:
-        repeats = max(r.get("repeats", 0) for r in out["results"])
         write_fig3(out["results"], {m: METHODS[m].label for m in out["config"]["methods"]},
-                   args.plot, f"Grid World, {repeats} random demonstrations per size")
+                   args.plot, _title(out["results"]))
+    if args.markdown:
+        text = detail_table(out["results"]) + "\n\n" + grid_table(out["results"]) + "\n"
+        write_atomic(args.markdown, lambda tmp: Path(tmp).write_text(text), suffix=".md")
     print(json.dumps(out))
     return 0
+
+
+def _title(results: list[dict]) -> str:
+    """Plot title with the demonstrations per size (and the fewest, where runs were cut)."""
+    counts = [r["repeats"] for r in results if not r.get("skipped")]
+    title = f"Grid World, {max(counts)} random demonstrations per size"
+    if min(counts) < max(counts):
+        title += f" (as few as {min(counts)} where a run was cut by time; see the table)"
+    return title
 
 
 def gap(sizes: list[int], repeats: int, seed: int) -> list[dict]:
