@@ -26,7 +26,17 @@ Where the planners lose accuracy, on the same demonstrations
     python benchmarks/bench_gridworld.py --gap --sizes 1000,10000,100000 --repeats 30
 
 prints ``{"gap": [{"states", "planner", "repeats", "oracle_loss", "oracle_loss_ci95",
-"mismatches", "geometric_tie_fraction"}, ...]}``. Bad input: one line on stderr,
+"mismatches", "geometric_tie_fraction"}, ...]}``.
+
+The paper's RTDP where a whole demonstration is too slow to run (10^6 states):
+its cost per candidate on one Fig. 3 demonstration, from a random sample of the
+candidates, each planned alone as BNIRL plans it::
+
+    python benchmarks/bench_gridworld.py --probe --sizes 1000000 --repeat 0 --candidates 6
+
+prints ``{"probe": {"states", "repeat", "candidates", "observations",
+"mean_s_per_candidate", "extrapolated_planning_s", "runs": [{"seconds",
+"sample_states", "rounds"}], "load_average"}}``. Bad input: one line on stderr,
 exit status 2.
 """
 
@@ -34,17 +44,24 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+import time
 from pathlib import Path
+
+import numpy as np
 
 from bnirl.gridworld.benchmark import METHODS, demonstration_for
 from bnirl.gridworld.diagnostics import oracle_loss
 from bnirl.gridworld.fig3 import UsageError, grid_shape, main
 from bnirl.gridworld.files import write_atomic
+from bnirl.gridworld.learn import candidate_states
 from bnirl.gridworld.parallel import PLANNERS, WorldSpec, world_for
+from bnirl.gridworld.planners.rtdp import RTDPConfig, rtdp_subgoal_q
 from bnirl.gridworld.plots import write_fig3
 from bnirl.gridworld.report import detail_table, grid_table
 from bnirl.gridworld.stats import summarize
+from bnirl.gridworld.warmup import compile_kernels
 
 
 def merge(parts: list[dict]) -> dict:
@@ -143,8 +160,52 @@ def _gap_main(argv: list[str]) -> int:
     return 0
 
 
+def probe(states: int, repeat: int, n_sample: int, seed: int) -> dict:
+    """Per-candidate cost of the paper's RTDP on one Fig. 3 demonstration (module docstring)."""
+    world = world_for(WorldSpec(*grid_shape(states)))
+    demo = demonstration_for(world, seed, repeat, 1, None)
+    cands = candidate_states(demo)
+    pick = np.random.default_rng(7).choice(cands.size, size=min(n_sample, cands.size), replace=False)
+    compile_kernels(farfield=False)
+    runs = []
+    for i in pick:
+        t0 = time.perf_counter()
+        _, st = rtdp_subgoal_q(world.next_state, world.outcome_prob, world.gamma, world.width,
+                               cands[i:i + 1], demo.states, demo.observed_states,
+                               config=RTDPConfig(seed=1))
+        runs.append({"seconds": time.perf_counter() - t0, "sample_states": int(st[0, 0]),
+                     "rounds": int(st[0, 1])})
+        print(f"probe: candidate {len(runs)}/{pick.size}: {runs[-1]}", file=sys.stderr, flush=True)
+    mean_s = float(np.mean([r["seconds"] for r in runs]))
+    return {"states": states, "repeat": repeat, "candidates": int(cands.size),
+            "observations": demo.n_observations, "sampled": len(runs),
+            "mean_s_per_candidate": mean_s, "extrapolated_planning_s": mean_s * cands.size,
+            "runs": runs, "load_average": list(os.getloadavg())}
+
+
+def _probe_main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog="bench_gridworld.py --probe")
+    ap.add_argument("--probe", action="store_true", required=True)
+    ap.add_argument("--sizes", type=int, default=1_000_000, help="states (one size)")
+    ap.add_argument("--repeat", type=int, default=0, help="which Fig. 3 demonstration")
+    ap.add_argument("--candidates", type=int, default=6, help="candidates to plan")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    try:
+        if args.repeat < 0 or args.candidates < 1:
+            raise UsageError("--repeat must be >= 0 and --candidates >= 1")
+        grid_shape(args.sizes)
+    except ValueError as exc:
+        print(f"bench_gridworld.py: error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps({"probe": probe(args.sizes, args.repeat, args.candidates, args.seed)}))
+    return 0
+
+
 if __name__ == "__main__":
     argv = sys.argv[1:]
+    if "--probe" in argv:
+        sys.exit(_probe_main(argv))
     if "--merge" in argv:
         sys.exit(_merge_main(argv))
     if "--gap" in argv:

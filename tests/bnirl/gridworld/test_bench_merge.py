@@ -1,4 +1,4 @@
-"""``benchmarks/bench_gridworld.py --merge``: sizes run separately put back together, re-runs replace."""
+"""`benchmarks/bench_gridworld.py --merge` (parts put back together, re-runs replace) and `--probe`."""
 
 from __future__ import annotations
 
@@ -6,6 +6,8 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 SCRIPT = Path(__file__).resolve().parents[3] / "benchmarks" / "bench_gridworld.py"
 
@@ -44,3 +46,13 @@ def test_a_missing_part_is_one_line_and_status_2(tmp_path: Path):
     proc = _bench("--merge", str(tmp_path / "nope.json"))
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
     assert "nope.json" in proc.stderr
+
+
+def test_probe_plans_a_sample_of_one_demonstrations_candidates():
+    proc = _bench("--probe", "--sizes", "400", "--repeat", "1", "--candidates", "3")
+    assert proc.returncode == 0, proc.stderr
+    p = json.loads(proc.stdout)["probe"]
+    assert p["sampled"] == len(p["runs"]) == min(3, p["candidates"])
+    assert all(r["rounds"] >= 1 and 0 < r["sample_states"] <= 400 for r in p["runs"])
+    mean_s = sum(r["seconds"] for r in p["runs"]) / len(p["runs"])
+    assert p["extrapolated_planning_s"] == pytest.approx(mean_s * p["candidates"])
