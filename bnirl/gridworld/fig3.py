@@ -153,8 +153,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     args.method_list = list(dict.fromkeys(methods))
     _check_numbers(args)
     for flag, path in (("--plot", args.plot), ("--figure1", args.figure1)):
-        _check_png(flag, path)
-    _check_out(args.out)
+        _check_output(flag, path, ".png", "the figure is written as PNG")
+    _check_output("--out", args.out, ".json", "the results are written as JSON")
     return args
 
 
@@ -182,24 +182,15 @@ def _check_numbers(args: argparse.Namespace) -> None:
                                  f"({n} states)")
 
 
-def _check_png(flag: str, path: str | None) -> None:
+def _check_output(flag: str, path: str | None, suffix: str, what: str) -> None:
+    """An output path must have ``suffix`` and an existing directory."""
     if path is None:
         return
-    if not path.lower().endswith(".png"):
-        raise UsageError(f"{flag}: {path}: the figure is written as PNG; use a .png name")
+    if not path.lower().endswith(suffix):
+        raise UsageError(f"{flag}: {path}: {what}; use a {suffix} name")
     parent = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(parent):
         raise UsageError(f"{flag}: {path}: directory {parent} does not exist")
-
-
-def _check_out(path: str | None) -> None:
-    if path is None:
-        return
-    if not path.lower().endswith(".json"):
-        raise UsageError(f"--out: {path}: the results are written as JSON; use a .json name")
-    parent = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(parent):
-        raise UsageError(f"--out: {path}: directory {parent} does not exist")
 
 
 def bench_config(args: argparse.Namespace) -> BenchConfig:
