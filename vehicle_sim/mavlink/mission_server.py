@@ -81,7 +81,10 @@ class MissionServer:
         may_clear: Callable[[], bool],
         say: Callable[[str], None],
         now: Callable[[], float] = time.monotonic,
+        planar: bool = True,
     ) -> None:
+        """``planar``: locations must lie on the planar vehicle's east axis (False for the 3-D vehicle)."""
+        self._planar = planar
         self._send = send  # send(msg, link)
         self._home = home
         self._items = current_items
@@ -138,14 +141,9 @@ class MissionServer:
         if up is not None and not _is_partner(up, link, src):
             self._ack(link, src, mavlink.MAV_MISSION_DENIED, mt)
             return
-        if count == 0:
+        if count == 0:  # an empty upload clears the mission, as MISSION_CLEAR_ALL does
             self.upload = None
-            if not self._may_clear():
-                self._say("Mission: cannot clear while flying it in AUTO")
-                self._ack(link, src, mavlink.MAV_MISSION_DENIED, mt)
-                return
-            self._accept((), 0)
-            self._ack(link, src, mavlink.MAV_MISSION_ACCEPTED, mt)
+            self._clear(link, src, mt)
             return
         if count > MAX_ITEMS:
             self.upload = None
@@ -179,7 +177,7 @@ class MissionServer:
         if seq != up.next_seq:
             return  # out of sequence: dropped; the retry timer re-requests the expected item
         item = MissionItem.from_message(msg)
-        result, reason = validate_item(item, up.count, self._home())
+        result, reason = validate_item(item, up.count, self._home(), self._planar)
         if result != mavlink.MAV_MISSION_ACCEPTED:
             self.upload = None
             self._say(f"Mission rejected: {reason}")
@@ -238,6 +236,10 @@ class MissionServer:
         if self.upload is not None:
             self._ack(link, src, mavlink.MAV_MISSION_DENIED, mt)
             return
+        self._clear(link, src, mt)
+
+    def _clear(self, link, src, mt: int) -> None:
+        """Clear the stored mission, unless it is being flown in AUTO; ACK either way."""
         if not self._may_clear():
             self._say("Mission: cannot clear while flying it in AUTO")
             self._ack(link, src, mavlink.MAV_MISSION_DENIED, mt)
