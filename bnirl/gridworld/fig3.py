@@ -10,7 +10,7 @@ Protocol and timing: :mod:`bnirl.gridworld.benchmark`; the full write-up is
 Usage::
 
     gcs bench gridworld --sizes 100,10000,1000000 [--methods M1,M2,...] [--repeats 30]
-        [--seed S] [--scheduler tcp://host:port] [--plot fig3.png] [--json]
+        [--seed S] [--scheduler tcp://host:port] [--plot fig3.png] [--out fig3.json] [--json]
     gcs bench gridworld --figure1 fig1.png [--seed S] [--json]
 
 With ``--json`` exactly one JSON object goes to stdout:
@@ -22,7 +22,12 @@ With ``--json`` exactly one JSON object goes to stdout:
 add ``rounds_mean``, ``sample_states_mean`` and ``grew_fraction``, Abbeel adds
 ``policy_loss_mixture`` (+ CI, count); a method that cannot run at a size has
 ``"skipped": true`` and a ``"reason"``. ``--figure1`` prints
-``{"figure1": {...}}`` instead. Progress goes to stderr. Peak memory is the
+``{"figure1": {...}}`` instead. Every result also carries ``per_run`` (each
+repeat's ``run_seconds``, ``policy_loss`` and ``policy_loss_count``, in repeat
+order, for paired comparisons). ``--out FILE.json`` writes the same object to
+a file after every repeat (atomically; ``config.complete`` is false until the
+sweep has ended), so an interrupted sweep keeps the repeats it finished.
+Progress goes to stderr. Peak memory is the
 peak resident set size of the process during a run (Linux ``/proc``
 high-water mark, reset before each run), plus that of the local worker
 processes for the parallel method.
@@ -38,6 +43,7 @@ import sys
 
 from bnirl.gridworld.benchmark import METHODS, BenchConfig, SweepOutcome, run_benchmark
 from bnirl.gridworld.figure1 import figure1_data
+from bnirl.gridworld.files import write_json_atomic
 from bnirl.gridworld.learn import DEFAULT_ALPHA, DEFAULT_ETA, DEFAULT_SWEEPS
 from bnirl.gridworld.metrics import DEFAULT_TIE_TOL
 from bnirl.gridworld.planners.value_iteration import DEFAULT_CHUNK_MB
@@ -103,6 +109,9 @@ def build_parser() -> argparse.ArgumentParser:
     add("--figure1", default=None, metavar="OUT.png",
         help="instead of Fig. 3, draw Fig. 1 (RTDP's sample-set growth on a 40 x 40 demonstration)")
     add("--json", action="store_true", help="print one JSON object on stdout")
+    add("--out", default=None, metavar="OUT.json",
+        help="also write the JSON object to this file, rewritten atomically after every repeat "
+             "(config.complete is false until the sweep ends), so a long sweep is kept as it goes")
     add("--demo-length", type=int, default=None,
         help="king-move distance of every demonstration leg (default: random end)")
     add("--subgoals", type=int, default=1, help="states the demonstrator visits in turn (default 1)")
@@ -115,6 +124,9 @@ def build_parser() -> argparse.ArgumentParser:
     add("--budget-s", type=float, default=120.0,
         help="skip a method at a size if one run is predicted (or measured) to take longer than "
              "this (default %(default)s s)")
+    add("--cell-budget-s", type=float, default=None,
+        help="stop a method at a size once its runs have taken this long in total; the repeats "
+             "done are reported with a note (default: run every repeat)")
     add("--max-memory-mb", type=float, default=2000.0,
         help="skip value iteration where its tables would exceed this (default %(default)s)")
     add("--vi-chunk-mb", type=float, default=DEFAULT_CHUNK_MB,
@@ -141,7 +153,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     args.method_list = list(dict.fromkeys(methods))
     _check_numbers(args)
     for flag, path in (("--plot", args.plot), ("--figure1", args.figure1)):
-        _check_png(flag, path)
+        _check_output(flag, path, ".png", "the figure is written as PNG")
+    _check_output("--out", args.out, ".json", "the results are written as JSON")
     return args
 
 
@@ -156,6 +169,8 @@ def _check_numbers(args: argparse.Namespace) -> None:
         raise UsageError("--alpha and --eta must be positive, --sweeps and --abbeel-iters >= 1")
     if args.budget_s <= 0 or args.max_memory_mb <= 0 or args.vi_chunk_mb <= 0:
         raise UsageError("--budget-s, --max-memory-mb and --vi-chunk-mb must be positive")
+    if args.cell_budget_s is not None and args.cell_budget_s <= 0:
+        raise UsageError(f"--cell-budget-s must be positive, got {args.cell_budget_s:g}")
     if not 0.0 <= args.tie_tol < 1.0:
         raise UsageError(f"--tie-tol must be in [0, 1), got {args.tie_tol}")
     if args.demo_length is not None:
@@ -167,11 +182,12 @@ def _check_numbers(args: argparse.Namespace) -> None:
                                  f"({n} states)")
 
 
-def _check_png(flag: str, path: str | None) -> None:
+def _check_output(flag: str, path: str | None, suffix: str, what: str) -> None:
+    """An output path must have ``suffix`` and an existing directory."""
     if path is None:
         return
-    if not path.lower().endswith(".png"):
-        raise UsageError(f"{flag}: {path}: the figure is written as PNG; use a .png name")
+    if not path.lower().endswith(suffix):
+        raise UsageError(f"{flag}: {path}: {what}; use a {suffix} name")
     parent = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(parent):
         raise UsageError(f"{flag}: {path}: directory {parent} does not exist")
@@ -183,7 +199,8 @@ def bench_config(args: argparse.Namespace) -> BenchConfig:
         shapes=args.shapes, methods=args.method_list, repeats=args.repeats, seed=args.seed,
         subgoals=args.subgoals, demo_length=args.demo_length, alpha=args.alpha, eta=args.eta,
         sweeps=args.sweeps, abbeel_iters=args.abbeel_iters, scheduler=args.scheduler,
-        workers=args.workers, budget_s=args.budget_s, max_memory_mb=args.max_memory_mb,
+        workers=args.workers, budget_s=args.budget_s, cell_budget_s=args.cell_budget_s,
+        max_memory_mb=args.max_memory_mb,
         vi_chunk_mb=args.vi_chunk_mb, tie_tol=args.tie_tol)
 
 
@@ -212,14 +229,16 @@ def format_table(results: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def sweep_config(args: argparse.Namespace, outcome: SweepOutcome) -> dict[str, object]:
+def sweep_config(args: argparse.Namespace, outcome: SweepOutcome,
+                 complete: bool = True) -> dict[str, object]:
     """The ``config`` object of the JSON output: options, protocol and one-off costs."""
     return {
+        "complete": complete,
         "sizes": args.size_list, "methods": args.method_list, "repeats": args.repeats,
         "seed": args.seed, "subgoals": args.subgoals, "demo_length": args.demo_length,
         "alpha": args.alpha, "eta": args.eta, "sweeps": args.sweeps,
         "abbeel_iters": args.abbeel_iters, "scheduler": args.scheduler, "tie_tol": args.tie_tol,
-        "budget_s": args.budget_s, "max_memory_mb": args.max_memory_mb,
+        "budget_s": args.budget_s, "cell_budget_s": args.cell_budget_s, "max_memory_mb": args.max_memory_mb,
         "vi_chunk_mb": args.vi_chunk_mb, "cpu_count": os.cpu_count(),
         "jit_warmup_seconds": outcome.jit_warmup_seconds,
         "farfield_table_seconds": outcome.farfield_table_seconds,
@@ -235,14 +254,22 @@ def _run(args: argparse.Namespace, log) -> dict[str, object]:
         write_figure1(data, args.figure1)
         log(f"wrote {args.figure1}: {data.result.rounds} rounds, sizes {data.result.sizes.tolist()}")
         return {"figure1": {**data.as_json(), "png": args.figure1}}
-    outcome = run_benchmark(bench_config(args), log)
+    def save(partial: SweepOutcome) -> None:
+        write_json_atomic({"results": [c.as_json() for c in partial.cells],
+                           "config": sweep_config(args, partial, complete=False)}, args.out)
+
+    outcome = run_benchmark(bench_config(args), log, progress=save if args.out else None)
     results = [c.as_json() for c in outcome.cells]
     if args.plot:
         labels = {m: METHODS[m].label for m in args.method_list}
         write_fig3(results, labels, args.plot,
                    f"Grid World, {args.repeats} random demonstrations per size")
         log(f"wrote {args.plot}")
-    return {"results": results, "config": sweep_config(args, outcome)}
+    out = {"results": results, "config": sweep_config(args, outcome)}
+    if args.out:
+        write_json_atomic(out, args.out)
+        log(f"wrote {args.out}")
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
