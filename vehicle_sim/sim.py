@@ -109,8 +109,10 @@ class Vehicle:
         overrides.setdefault("SIM_SPEEDUP", 0.0 if math.isinf(opts.speedup) else opts.speedup)
         self.params = ParamStore(overrides)
         self.cfg = PhysicsConfig()
-        rng = np.random.default_rng(opts.seed)
-        self.wind = Wind(opts.wind_m_s, opts.gust_m_s, rng) if three_d else None
+        # one random stream per process: the wind (stepped every tick) must not depend on when telemetry is
+        # asked for, so a seeded flight flies the same on a busy machine as on a quiet one
+        wind_rng, gps_rng, report_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(opts.seed).spawn(3))
+        self.wind = Wind(opts.wind_m_s, opts.gust_m_s, wind_rng) if three_d else None
         self.plant, self.ap = self._model(three_d)
         self.frame = PlanarFrame(self.home, math.inf) if three_d else PlanarFrame(self.home)
         self.failsafe = GcsFailsafe(now)
@@ -134,7 +136,7 @@ class Vehicle:
         self.schedule = tm.Schedule(rates)
         reporter_args = (self.ap, self.plant, self.params, self.home, tm.Noise(np.random.default_rng(opts.seed)),
                          lambda: self.t_s, time.time())
-        self.reporter = (Reporter3D(*reporter_args, gps=GpsError(opts.gps_noise_m, rng), rng=rng) if three_d
+        self.reporter = (Reporter3D(*reporter_args, gps=GpsError(opts.gps_noise_m, gps_rng), rng=report_rng) if three_d
                          else Reporter(*reporter_args))
         self.dispatcher = Dispatcher(self)
         self.ticks = 0

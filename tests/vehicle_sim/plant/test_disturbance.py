@@ -36,3 +36,29 @@ def test_gps_error_wanders_slowly_and_is_worse_vertically():
     step_std = math.sqrt(1.0 - math.exp(-2.0 * 0.1 / GPS_TAU_S))
     assert np.allclose(np.diff(xs, axis=0).std(axis=0), step_std * np.array([1.0, 1.0, GPS_VERTICAL_RATIO]), rtol=0.05)
     assert np.array_equal(gps.at(0.1 * 199999), xs[-1])  # the same instant twice: the same error
+
+
+def test_a_seeded_wind_does_not_depend_on_when_telemetry_is_asked_for():
+    """The wind is stepped every tick from its own random stream: extra telemetry (requests from a ground
+    station, whose timing depends on the machine's load) must not change the flight a seed gives."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    from tests.vehicle_sim.harness import InProcessVehicle
+
+    quiet, asked = (InProcessVehicle(model="quad3d", wind_m_s=4.0, gust_m_s=1.0, gps_noise_m=1.0, seed=3)
+                    for _ in range(2))
+    try:
+        gusts = []
+        for k in range(200):
+            if k % 3 == 0:
+                for msg_id in (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
+                               mavlink.MAVLINK_MSG_ID_ATTITUDE):
+                    asked.v.build(msg_id)
+            quiet.pump()
+            asked.pump()
+            gusts.append((quiet.v.wind.gusts.value.copy(), asked.v.wind.gusts.value.copy()))
+        assert all(np.array_equal(a, b) for a, b in gusts)
+        assert np.ptp([g[0][0] for g in gusts]) > 0.0  # the gusts did move
+    finally:
+        quiet.close()
+        asked.close()
