@@ -35,14 +35,13 @@ from groundstation.cli.common import (
     maybe_view,
     positive_float,
 )
-from groundstation.cli.learn import build_mission, run_learning
+from groundstation.cli.learn import build_mission, build_mission_3d, run_learning
 from groundstation.cli.options import (
     acceptance_radius_m,
     add_learn_options,
     add_mission_options,
     learn_settings,
     learn_settings_3d,
-    mission_options,
     offline_limits,
 )
 from groundstation.cli.report_text import format_fly_report
@@ -59,9 +58,7 @@ from groundstation.mavlink.tlog import write_note
 from groundstation.mission import provenance
 from groundstation.mission.files import MissionFileError, read_mission
 from groundstation.mission.items import Mission, mission_differences
-from groundstation.mission.items3d import mission_frame, subgoals3d_to_mission
-from groundstation.mission.validate import ArenaLimits, MissionRejected, validate_mission
-from vehicle_sim.model.geodesy import Home
+from groundstation.mission.items3d import mission_frame
 
 MISSION_SUFFIXES = (".waypoints", ".txt", ".plan")
 PROVENANCE_TEXT_ID = 0xB1
@@ -146,18 +143,6 @@ def _sitl_args(args: argparse.Namespace, frame: str) -> tuple[str, ...]:
     return ("--model", "quad3d", *(str(v) for pair in disturbances for v in pair))
 
 
-def build_mission_3d(learned: Result3D, args: argparse.Namespace, home: Home, limits: ArenaLimits) -> Mission:
-    """3-D subgoals -> validated mission noting how it was learned; outside the limits: UsageError (exit 2)."""
-    if not learned.sequence:
-        raise UsageError(f"{learned.demo.source}: no subgoal was visited long enough to make a mission")
-    mission = subgoals3d_to_mission(learned.subgoals, learned.sequence, home, mission_options(args, three_d=True))
-    try:
-        validate_mission(mission, limits)
-    except MissionRejected as exc:
-        raise UsageError(str(exc)) from None
-    return mission
-
-
 def _plan(args: argparse.Namespace) -> Plan:
     if args.input is None:
         if not args.resume:
@@ -195,7 +180,7 @@ def _fly(session: VehicleSession, args: argparse.Namespace, plan: Plan, options:
             result.events.append(f"the vehicle's mission differs from {args.input}; followed the vehicle's")
         return result
     home = vehicle_home(link)
-    limits = F.read_limits(link, offline_limits(args))
+    limits = F.read_limits(link, offline_limits(args, three_d=plan.frame == FRAME_3D))
     mission = plan.mission
     if mission is None and plan.learned3d is not None:
         mission = build_mission_3d(plan.learned3d, args, home, limits)

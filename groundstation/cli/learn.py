@@ -50,8 +50,10 @@ from groundstation.ingest.demonstration import DemoFormatError
 from groundstation.ingest.frame import FRAMES, PLANAR
 from groundstation.learning.batch import FileOutcome, Learned, LearnJob, expand_inputs, learn_any, run_jobs
 from groundstation.learning.pipeline import LearnResult, LearnSettings, learn_file
+from groundstation.learning.pipeline3d import Result3D
 from groundstation.mission.files import MissionFileError, write_mission
 from groundstation.mission.items import Mission, subgoals_to_mission
+from groundstation.mission.items3d import subgoals3d_to_mission
 from groundstation.mission.provenance import provenance_record
 from groundstation.mission.validate import ArenaLimits, MissionRejected, validate_mission
 from vehicle_sim.model.geodesy import DEFAULT_HOME, Home
@@ -100,11 +102,24 @@ def build_mission(learned: LearnResult, args: argparse.Namespace, home: Home, li
     if not learned.result.sequence:
         raise UsageError(f"{learned.demo.source}: no subgoal was visited long enough to make a mission")
     mission = subgoals_to_mission(learned.result.subgoals, learned.result.sequence, home, mission_options(args))
+    return dataclasses.replace(validated(mission, limits), provenance=provenance_record(settings, learned.demo.source))
+
+
+def build_mission_3d(learned: Result3D, args: argparse.Namespace, home: Home, limits: ArenaLimits) -> Mission:
+    """3-D subgoals -> validated mission; outside the limits: UsageError (exit 2)."""
+    if not learned.sequence:
+        raise UsageError(f"{learned.demo.source}: no subgoal was visited long enough to make a mission")
+    mission = subgoals3d_to_mission(learned.subgoals, learned.sequence, home, mission_options(args, three_d=True))
+    return validated(mission, limits)
+
+
+def validated(mission: Mission, limits: ArenaLimits) -> Mission:
+    """The mission, if it stays inside the limits and the vehicle can fly it; else UsageError (exit 2)."""
     try:
         validate_mission(mission, limits)
     except MissionRejected as exc:
         raise UsageError(str(exc)) from None
-    return dataclasses.replace(mission, provenance=provenance_record(settings, learned.demo.source))
+    return mission
 
 
 def format_3d_table(result) -> str:
@@ -207,12 +222,8 @@ def finish_planar(args: argparse.Namespace, result: LearnResult, settings: Learn
     """The planar result as before: JSON or table, the mission and the recording."""
     out: dict = result.as_json()
     if args.out is not None:
-        mission = build_mission(result, args, args.home or DEFAULT_HOME, offline_limits(args), settings)
-        try:
-            write_mission(args.out, mission)
-        except MissionFileError as exc:
-            raise UsageError(str(exc)) from None
-        out["mission"] = {"path": str(args.out), "items": len(mission)}
+        out["mission"] = write_out(args, build_mission(result, args, args.home or DEFAULT_HOME, offline_limits(args),
+                                                       settings))
     if args.rrd is not None:
         from groundstation.review.rerun_log import write_learn_recording  # only with --rrd: rerun is slow to import
 
@@ -230,16 +241,27 @@ def finish_planar(args: argparse.Namespace, result: LearnResult, settings: Learn
     return EXIT_OK
 
 
+def write_out(args: argparse.Namespace, mission: Mission) -> dict:
+    """Write ``--out`` (atomically); the ``mission`` object of the JSON output."""
+    try:
+        write_mission(args.out, mission)
+    except MissionFileError as exc:
+        raise UsageError(str(exc)) from None
+    return {"path": str(args.out), "items": len(mission)}
+
+
 def finish_3d(args: argparse.Namespace, learned: Learned) -> int:
     """3-D results: one JSON object (one flight) or a table per flight, and the recording of one flight."""
     results = learned.results
     if (args.json or args.rrd is not None) and len(results) > 1:
         raise UsageError(f"{results[0].demo.source}: {len(results)} flights; --json and --rrd take one "
                          "(--flight N), --jsonl gives them all")
-    if args.out is not None:
-        raise UsageError(f"{results[0].demo.source}: --out writes missions of planar results only "
-                         "(3-D mission encoding is not part of gcs learn yet)")
+    if args.out is not None and len(results) > 1:
+        raise UsageError(f"{results[0].demo.source}: {len(results)} flights; --out takes one (--flight N)")
     out = results[0].as_json()
+    if args.out is not None:
+        home = results[0].demo.home or args.home or DEFAULT_HOME  # the log's home, as the vehicle's would be
+        out["mission"] = write_out(args, build_mission_3d(results[0], args, home, offline_limits(args, three_d=True)))
     if args.rrd is not None:
         from groundstation.review.learn3d import write_learn3d_recording  # rerun is slow to import
 
@@ -249,6 +271,8 @@ def finish_3d(args: argparse.Namespace, learned: Learned) -> int:
         print(json.dumps(out))
     else:
         print("\n".join(format_3d_table(r) for r in results))
+        if args.out is not None:
+            print(f"mission: {args.out} ({out['mission']['items']} items)")
         if args.rrd is not None:
             print(f"recording: {args.rrd}")
     maybe_view(args, args.rrd)

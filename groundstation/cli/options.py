@@ -57,6 +57,9 @@ ACCEPTANCE_RADIUS_3D_M = 2.0
 """Default waypoint acceptance radius of a 3-D mission (outdoor metres; ArduCopter's WPNAV_RADIUS default)."""
 OFFLINE_FENCE_RADIUS_M = 10.0
 OFFLINE_FENCE_ALT_MAX_M = 6.0
+OFFLINE_FENCE_RADIUS_3D_M = 300.0
+OFFLINE_FENCE_ALT_MAX_3D_M = 100.0
+"""Without a vehicle, 3-D missions are checked against ArduCopter's outdoor defaults (the quad3d SITL's)."""
 
 
 def acceptance_radius_m(args: argparse.Namespace, three_d: bool = False) -> float:
@@ -82,11 +85,11 @@ def mission_options(args: argparse.Namespace, three_d: bool = False) -> MissionO
         raise UsageError(str(exc)) from None
 
 
-def offline_limits(args: argparse.Namespace) -> ArenaLimits:
-    """Arena limits from the options, with the bundled vehicle's defaults."""
+def offline_limits(args: argparse.Namespace, three_d: bool = False) -> ArenaLimits:
+    """Arena limits from the options, with the bundled (planar or 3-D) vehicle's defaults."""
     return ArenaLimits(
-        fence_radius_m=args.fence_radius or OFFLINE_FENCE_RADIUS_M,
-        alt_max_m=args.fence_alt_max or OFFLINE_FENCE_ALT_MAX_M,
+        fence_radius_m=args.fence_radius or (OFFLINE_FENCE_RADIUS_3D_M if three_d else OFFLINE_FENCE_RADIUS_M),
+        alt_max_m=args.fence_alt_max or (OFFLINE_FENCE_ALT_MAX_3D_M if three_d else OFFLINE_FENCE_ALT_MAX_M),
     )
 
 

@@ -11,7 +11,9 @@ encoder (:func:`groundstation.mission.items.subgoals_to_mission`) with the same 
   take-off, so it sets NAV_TAKEOFF's altitude (unless ``takeoff_alt_m`` is given) instead of becoming a
   waypoint; otherwise the take-off climbs to the first waypoint's height (at least :data:`MIN_TAKEOFF_ALT_3D_M`);
 * the landing: a last visit below :data:`LANDING_ALT_M` is the landing of the demonstration: with the LAND
-  end action the vehicle lands at its horizontal position; with HOLD or RTL it is dropped.
+  end action the vehicle lands at its horizontal position; with HOLD or RTL it is dropped;
+* any other visit below :data:`LANDING_ALT_M` is time on the ground (before the take-off, a touch-down between
+  flights that did not disarm): the mission's own take-off and landing stand for it, so it is no waypoint.
 """
 
 from __future__ import annotations
@@ -60,11 +62,13 @@ def _split_ends(subgoals: Sequence[Subgoal3D], sequence: Sequence[int]) -> tuple
                                                                                   Subgoal3D | None]:
     """(take-off top or None, the visits that become waypoints, the landing or None)."""
     visits = list(sequence)
-    top = landing = None
-    if len(visits) > 1 and math.hypot(subgoals[visits[0]].north_m, subgoals[visits[0]].east_m) <= TAKEOFF_RADIUS_M:
-        top = subgoals[visits.pop(0)]
+    landing = None
     if len(visits) > 1 and subgoals[visits[-1]].up_m < LANDING_ALT_M:
         landing = subgoals[visits.pop()]
+    visits = [k for k in visits if subgoals[k].up_m >= LANDING_ALT_M]  # on the ground: not a waypoint
+    top = None
+    if len(visits) > 1 and math.hypot(subgoals[visits[0]].north_m, subgoals[visits[0]].east_m) <= TAKEOFF_RADIUS_M:
+        top = subgoals[visits.pop(0)]
     return top, visits, landing
 
 
@@ -76,7 +80,7 @@ def subgoals3d_to_mission(subgoals: Sequence[Subgoal3D], sequence: Sequence[int]
     top, visits, landing = _split_ends(subgoals, sequence)
     takeoff_alt_m = options.takeoff_alt_m
     if takeoff_alt_m is None:
-        first_up = top.up_m if top is not None else subgoals[visits[0]].up_m
+        first_up = top.up_m if top is not None else subgoals[visits[0]].up_m if visits else MIN_TAKEOFF_ALT_3D_M
         takeoff_alt_m = max(float(first_up), MIN_TAKEOFF_ALT_3D_M)
     home_lat, home_lon = deg_to_e7(home.lat_deg), deg_to_e7(home.lon_deg)
     items = [home_item(home), position_item(CMD_NAV_TAKEOFF, (0.0, 0.0, 0.0, math.nan), home_lat, home_lon,

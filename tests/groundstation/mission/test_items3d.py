@@ -62,6 +62,20 @@ def test_without_a_take_off_top_the_take_off_climbs_to_the_first_waypoint():
     assert all(math.isnan(i.param4) for i in hold.items[2:4])
 
 
+def test_visits_on_the_ground_are_not_waypoints():
+    """The bundled sample's sequence starts take-off top, ground, ...: time on the ground before the take-off (or
+    between two flights that did not disarm) is the mission's own take-off and landing, never a 0 m waypoint."""
+    ground = [4, 0, 4, 1, 2, 4, 3, 0, 4]  # ground first, top, ground, A, B, ground (touch-down), C, top, landing
+    mission = subgoals3d_to_mission(SUBGOALS, ground, HOME)
+    commands = [item.command for item in mission.items]
+    assert commands == [M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_TAKEOFF] + [M.MAV_CMD_NAV_WAYPOINT] * 4 + [
+        M.MAV_CMD_NAV_LAND]
+    assert mission.items[1].z == TOP.up_m
+    assert [item.z for item in mission.items[2:6]] == [A.up_m, B.up_m, C.up_m, TOP.up_m]
+    only_ground = subgoals3d_to_mission(SUBGOALS, [4, 4], HOME)
+    assert [i.command for i in only_ground.items[1:]] == [M.MAV_CMD_NAV_TAKEOFF, M.MAV_CMD_NAV_LAND]
+
+
 def test_the_vehicles_fence_limits_are_applied():
     mission = subgoals3d_to_mission(SUBGOALS, [0, 1, 2, 3, 4], HOME)
     validate_mission(mission, ArenaLimits(fence_radius_m=300.0, alt_max_m=100.0), home=HOME)
