@@ -41,7 +41,10 @@ def format_fly_report(out: dict) -> str:
     for s in out.get("subgoals", []):
         roll = "" if s.get("roll_error_deg") is None else f", roll error {s['roll_error_deg']:.1f} deg"
         closest = "?" if s.get("closest_m") is None else f"{s['closest_m']:.3f} m"
-        lines.append(f"subgoal {s['subgoal']}: closest {closest}{roll}: {'reached' if s['reached'] else 'NOT reached'}")
+        verdict = "reached" if s["reached"] else "NOT reached"
+        if s.get("in_mission") is False:  # learned, but never visited long enough to become a mission item
+            verdict += " (not in the mission: never visited long enough)"
+        lines.append(f"subgoal {s['subgoal']}: closest {closest}{roll}: {verdict}")
     dev = (out.get("path_deviation") or {}).get("flight_to_demo")
     if dev:
         lines.append(f"flown path to demonstration: mean {dev['mean_m']:.3f} m, 95% {dev['p95_m']:.3f} m, "

@@ -196,13 +196,17 @@ def flown_neu_m(flight: FlightLog) -> np.ndarray:
     return np.column_stack([flight_north_m(flight), flight.position[:, 2], flight.position[:, 3]])
 
 
-def subgoal_reports_3d(flight: FlightLog, subgoals: Sequence[Subgoal3D], radius_m: float) -> list[dict]:
+def subgoal_reports_3d(flight: FlightLog, subgoals: Sequence[Subgoal3D], radius_m: float,
+                       sequence: Sequence[int] = ()) -> list[dict]:
     """Per 3-D subgoal: ``x, y, z, yaw`` (the learner's contract), closest approach of the flight, reached within
-    ``radius_m``."""
+    ``radius_m``, and ``in_mission``: whether a visit made it a mission item (a subgoal never visited long enough
+    is learned but not flown)."""
     flown = flown_neu_m(flight)
+    visited = set(sequence)
     out = []
     for k, s in enumerate(subgoals):
-        entry: dict = {"subgoal": k, "x": s.north_m, "y": s.east_m, "z": s.up_m, "yaw": s.yaw_rad}
+        entry: dict = {"subgoal": k, "x": s.north_m, "y": s.east_m, "z": s.up_m, "yaw": s.yaw_rad,
+                       "in_mission": k in visited}
         if flown.shape[0] == 0:
             entry.update(closest_m=None, reached=False)
         else:
@@ -293,7 +297,7 @@ def flight_report(result: FlightResult, *, timing_s: dict[str, float], files: di
     learn = subgoals = deviation = None
     if isinstance(learned, Result3D):
         learn = learned.as_json()
-        subgoals = tuple(subgoal_reports_3d(flight, learned.subgoals, radius_m))
+        subgoals = tuple(subgoal_reports_3d(flight, learned.subgoals, radius_m, learned.sequence))
         deviation = path_deviation(flight, learned.demo.pose, result.mission, three_d=True)
     elif learned is not None:
         learn = learned.as_json()
