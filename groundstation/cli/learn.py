@@ -229,10 +229,15 @@ def finish_planar(args: argparse.Namespace, result: LearnResult, settings: Learn
 
         write_learn_recording(args.rrd, result)
         out["rrd"] = str(args.rrd)
+    return report(args, out, format_learn_table(result))
+
+
+def report(args: argparse.Namespace, out: dict, table: str) -> int:
+    """Print the result (``--json``: the object; else the table, then the files written) and open the viewer."""
     if args.json:
         print(json.dumps(out))
     else:
-        print(format_learn_table(result))
+        print(table)
         if args.out is not None:
             print(f"mission: {args.out} ({out['mission']['items']} items)")
         if args.rrd is not None:
@@ -267,13 +272,4 @@ def finish_3d(args: argparse.Namespace, learned: Learned) -> int:
 
         write_learn3d_recording(args.rrd, results[0])
         out["rrd"] = str(args.rrd)
-    if args.json:
-        print(json.dumps(out))
-    else:
-        print("\n".join(format_3d_table(r) for r in results))
-        if args.out is not None:
-            print(f"mission: {args.out} ({out['mission']['items']} items)")
-        if args.rrd is not None:
-            print(f"recording: {args.rrd}")
-    maybe_view(args, args.rrd)
-    return EXIT_OK
+    return report(args, out, "\n".join(format_3d_table(r) for r in results))
