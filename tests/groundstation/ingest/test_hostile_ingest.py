@@ -19,16 +19,20 @@ from groundstation.mavlink.tlog import TlogWriter
 SETTINGS = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
-def check_clean(path: Path) -> Demonstration | None:
+def ingest_outcome(path: Path) -> tuple[Demonstration | None, list[str]]:
+    """Load ``path``: the demonstration (None if refused) and what is wrong with the outcome (empty when it is a
+    valid demonstration or one clean, one-line error naming the file)."""
     try:
         demo = load_demonstration(path)
     except DemoFormatError as exc:
         text = str(exc)
-        assert text.startswith(str(path)) and "\n" not in text, text
-        return None
-    assert isinstance(demo, Demonstration) and demo.n >= 10
-    assert np.all(np.isfinite(demo.pose)) and np.all(np.isfinite(demo.vel))
-    return demo
+        return None, [] if text.startswith(str(path)) and "\n" not in text else [f"unclean error {text!r}"]
+    problems = []
+    if not (isinstance(demo, Demonstration) and demo.n >= 10):
+        problems.append("not a demonstration of at least 10 samples")
+    elif not (np.all(np.isfinite(demo.pose)) and np.all(np.isfinite(demo.vel))):
+        problems.append("non-finite pose or velocity")
+    return demo, problems
 
 
 CELLS = st.sampled_from(["0", "1.5", "-2", "nan", "inf", "1e308", "1e309", "", " ", "x", "0.1", "3", "é", "\x00",
@@ -41,7 +45,8 @@ def test_any_bytes_give_a_demonstration_or_a_clean_error(data: bytes, suffix: st
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"demo{suffix}"
         path.write_bytes(data)
-        check_clean(path)
+        _, problems = ingest_outcome(path)
+    assert problems == []
 
 
 @SETTINGS
@@ -55,7 +60,8 @@ def test_csv_shaped_text(header: list[str], rows: list[list[str]], increasing: b
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "demo.csv"
         path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-        check_clean(path)
+        _, problems = ingest_outcome(path)
+    assert problems == []
 
 
 @pytest.fixture(scope="module")
@@ -78,7 +84,8 @@ def real_tlog(tmp_path_factory: pytest.TempPathFactory) -> bytes:
 def test_the_intact_tlog_is_a_demonstration(real_tlog: bytes, tmp_path: Path) -> None:
     path = tmp_path / "demo.tlog"
     path.write_bytes(real_tlog)
-    demo = check_clean(path)
+    demo, problems = ingest_outcome(path)
+    assert problems == []
     assert demo is not None and demo.pose[:, 1] == pytest.approx(np.ones(demo.n), abs=1e-9)
 
 
@@ -95,4 +102,5 @@ def test_a_mutated_tlog_gives_a_demonstration_or_a_clean_error(real_tlog: bytes,
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "demo.tlog"
         path.write_bytes(bytes(data))
-        check_clean(path)
+        _, problems = ingest_outcome(path)
+    assert problems == []

@@ -22,31 +22,42 @@ TOKENS = st.sampled_from(["0", "1", "3", "16", "22", "177", "42703", "-1", "1e40
                           "47.5", "8.5", "999999999999", "", "#", "QGC", "\x00", "é", "1.5e-7", "2147483648"])
 
 
-def check_clean(path: Path) -> Mission | None:
-    """read_mission gives a Mission or a MissionFileError whose text starts with the path and is one line."""
+def mission_outcome(path: Path) -> tuple[Mission | None, list[str]]:
+    """read_mission: the mission (None if refused) and what is wrong with the outcome (empty when it is a mission
+    of at least one item, or one MissionFileError whose text starts with the path, is one line and names a line
+    >= 1 if any)."""
     try:
         mission = read_mission(path)
     except MissionFileError as exc:
         text = str(exc)
-        assert text.startswith(str(path)) and "\n" not in text, text
-        assert exc.line is None or exc.line >= 1
-        return None
-    assert isinstance(mission, Mission) and len(mission) >= 1
-    return mission
+        clean = text.startswith(str(path)) and "\n" not in text and (exc.line is None or exc.line >= 1)
+        return None, [] if clean else [f"unclean error {text!r} (line {exc.line})"]
+    return mission, [] if isinstance(mission, Mission) and len(mission) >= 1 else ["not a mission"]
 
 
-def check_writes(mission: Mission, directory: Path) -> None:
+def write_problems(mission: Mission, directory: Path) -> list[str]:
     """Writing a parsed mission either succeeds and reads back, or fails cleanly with nothing left behind."""
+    problems = []
     for suffix in (".waypoints", ".plan"):
         out = directory / f"out{suffix}"
         try:
             write_mission(out, mission)
         except MissionFileError as exc:
-            assert str(exc).startswith(str(out))
-            assert not out.exists()
+            if not str(exc).startswith(str(out)) or out.exists():
+                problems.append(f"{suffix}: unclean refusal {exc} (file left: {out.exists()})")
         else:
-            assert len(read_mission(out)) == len(mission)
-        assert [p.name for p in directory.iterdir() if p.name.startswith(".")] == []  # no temporary files left
+            if len(read_mission(out)) != len(mission):
+                problems.append(f"{suffix}: read back with another length")
+        left = [p.name for p in directory.iterdir() if p.name.startswith(".")]
+        if left:
+            problems.append(f"temporary files left: {left}")
+    return problems
+
+
+def round_trip_problems(path: Path) -> list[str]:
+    """What is wrong with reading ``path`` and, if it is a mission, writing it again beside it."""
+    mission, problems = mission_outcome(path)
+    return problems if mission is None else problems + write_problems(mission, path.parent)
 
 
 @SETTINGS
@@ -55,9 +66,8 @@ def test_any_bytes_give_a_mission_or_a_clean_error(data: bytes, suffix: str) -> 
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"in{suffix}"
         path.write_bytes(data)
-        mission = check_clean(path)
-        if mission is not None:
-            check_writes(mission, Path(tmp))
+        problems = round_trip_problems(path)
+    assert problems == []
 
 
 @SETTINGS
@@ -67,9 +77,8 @@ def test_wpl_shaped_text(lines: list[str], header: str) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "in.waypoints"
         path.write_text("\n".join([header, *lines]) + "\n", encoding="utf-8")
-        mission = check_clean(path)
-        if mission is not None:
-            check_writes(mission, Path(tmp))
+        problems = round_trip_problems(path)
+    assert problems == []
 
 
 JSON = st.recursive(st.none() | st.booleans() | st.integers(-2**40, 2**40) | st.floats(allow_nan=False)
@@ -93,9 +102,8 @@ def test_plan_shaped_documents(items: list, home: list, extra: object) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "in.plan"
         path.write_text(json.dumps(doc), encoding="utf-8")
-        mission = check_clean(path)
-        if mission is not None:
-            check_writes(mission, Path(tmp))
+        problems = round_trip_problems(path)
+    assert problems == []
 
 
 INT32 = st.integers(-(2**31), 2**31 - 1)
