@@ -49,7 +49,7 @@ from groundstation.cli.session import VehicleSession, add_connection_options, in
 from groundstation.flight import fly as F
 from groundstation.flight.report import FlightReport, flight_report
 from groundstation.ingest.demonstration import DemoFormatError
-from groundstation.ingest.flights3d import flights_from_streams, load_flights_3d
+from groundstation.ingest.flights3d import load_flights_3d
 from groundstation.ingest.frame import FRAME_3D, FRAMES, PLANAR, FrameChoice, choose_frame
 from groundstation.learning.pipeline import LearnResult
 from groundstation.learning.pipeline3d import Result3D, learn_3d
@@ -116,8 +116,7 @@ def _learn_3d(args: argparse.Namespace, choice: FrameChoice) -> Result3D:
         raise UsageError(f"--flight must be >= 1, got {args.flight}")
     settings = learn_settings_3d(args)
     try:  # the learnable flights, from the streams the frame choice read if it read them
-        demos = (load_flights_3d(args.input, settings.ingest, flight=args.flight) if choice.streams is None
-                 else flights_from_streams(args.input, choice.streams, settings.ingest, flight=args.flight))
+        demos = load_flights_3d(args.input, settings.ingest, flight=args.flight, streams=choice.streams)
     except DemoFormatError as exc:
         raise UsageError(str(exc)) from exc
     return learn_3d(demos[0], settings)

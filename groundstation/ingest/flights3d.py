@@ -79,13 +79,17 @@ def read_flight_log(path: str | Path, settings: FlightSettings = FlightSettings(
 
 
 def load_flights_3d(
-    path: str | Path, settings: Ingest3DSettings = Ingest3DSettings(), flight: int | None = None
+    path: str | Path, settings: Ingest3DSettings = Ingest3DSettings(), flight: int | None = None,
+    streams: LogStreams | None = None,
 ) -> list[Demonstration3D]:
-    """Every flight of a file (or only ``flight``, 1-based) as a :class:`Demonstration3D` at the learning rate.
+    """Every flight of a file (or only ``flight``, 1-based) as a :class:`Demonstration3D` at the learning rate;
+    ``streams``: the log's streams when they are already read (the frame choice reads them), so it is read once.
 
     Raises :class:`DemoFormatError`, one line naming the file and the reason, when nothing can be learned.
     """
     path = Path(path)
+    if streams is not None:
+        return flights_from_streams(path, streams, settings, flight)
     kind = log_kind(path)
     if kind == "csv":
         from groundstation.ingest.csv3d import read_csv3d

@@ -27,10 +27,10 @@ from multiprocessing import get_context
 from pathlib import Path
 
 from groundstation.ingest.demonstration import DemoFormatError
-from groundstation.ingest.flights3d import flights_from_streams
+from groundstation.ingest.flights3d import load_flights_3d
 from groundstation.ingest.frame import PLANAR, choose_frame
 from groundstation.learning.pipeline import LearnResult, LearnSettings, learn_file
-from groundstation.learning.pipeline3d import Learn3DSettings, Result3D, learn_3d, learn_file_3d
+from groundstation.learning.pipeline3d import Learn3DSettings, Result3D, learn_3d
 
 LOG_SUFFIXES = (".csv", ".tlog", ".bin", ".ulg")
 """Files a directory given to ``gcs learn`` contributes."""
@@ -115,10 +115,8 @@ def learn_any(job: LearnJob, progress: ProgressFn | None = None) -> Learned:
             # the planar reader's reason first, as before; the 3-D reader's says more about a flight log
             raise DemoFormatError(path, exc.line, f"{exc.problem} (read as a 3-D log: {choice.refusal_3d.problem})"
                                   ) from None
-    if choice.streams is None:
-        return Learned(choice.frame, tuple(learn_file_3d(path, job.learn3d, flight=job.flight, progress=progress)))
-    demos = flights_from_streams(path, choice.streams, job.learn3d.ingest, job.flight)
-    ingest_s = (time.perf_counter() - t0) / len(demos)
+    demos = load_flights_3d(path, job.learn3d.ingest, job.flight, streams=choice.streams)  # read once
+    ingest_s = (time.perf_counter() - t0) / len(demos)  # the frame choice's reading included
     return Learned(choice.frame, tuple(learn_3d(d, job.learn3d, progress=progress, ingest_s=ingest_s)
                                        for d in demos))
 
