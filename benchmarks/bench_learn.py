@@ -7,7 +7,8 @@ is an hour at 20 Hz, the stations visited about 860 times) is written as a
 
 * ``cli``: ``gcs learn FILE --json`` as a user runs it, whole-process wall time
   and peak resident memory (``os.wait4``), and whether every station was found
-  (a learned subgoal within 5 cm);
+  (a learned subgoal within 5 cm); from 10,000 samples also ``cli.hugepage_advice_on``,
+  the same with numpy's transparent-huge-page advice left on (``gcs`` turns it off);
 * in-process: learned once cold (numba's start-up and the compiled-controller
   cache load are paid here; its raw-mode partitions, the best sample's before the
   polish, and the split-merge counts are reported) and ``--repeats`` times warm; where it fits
@@ -47,6 +48,9 @@ HERE = Path(__file__).resolve().parent
 
 RATE_HZ = 20.0
 STATIONS = 8
+HUGEPAGE_COMPARE_MIN = 10_000
+"""From this size on, ``cli`` is also run with numpy's transparent-huge-page advice on
+(``NUMPY_MADVISE_HUGEPAGE=1``; ``gcs`` turns it off, see groundstation/cli/__init__.py)."""
 
 
 def make_demo_csv(n_samples: int, path: Path, seed: int = 0) -> np.ndarray:
@@ -63,11 +67,12 @@ def make_demo_csv(n_samples: int, path: Path, seed: int = 0) -> np.ndarray:
     return task.stations[sorted(set(reached))]
 
 
-def run_cli(path: Path, stations: np.ndarray) -> dict:
+def run_cli(path: Path, stations: np.ndarray, env: dict[str, str] | None = None) -> dict:
     """``gcs learn FILE --json`` in a fresh process: wall time, peak memory, stations found."""
     t0 = time.perf_counter()
     proc = subprocess.Popen([sys.executable, "-m", "groundstation.cli.main", "learn", str(path), "--json"],
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+                            env=None if env is None else {**os.environ, **env})
     stdout = proc.stdout.read()
     _, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - t0
@@ -117,6 +122,8 @@ def one_size(n: int, repeats: int, reference_max: int) -> dict:
         path = Path(tmp) / "demo.csv"
         stations = make_demo_csv(n, path)
         cli = run_cli(path, stations)
+        if n >= HUGEPAGE_COMPARE_MIN:  # side by side: the same run with numpy's huge-page advice left on
+            cli["hugepage_advice_on"] = run_cli(path, stations, {"NUMPY_MADVISE_HUGEPAGE": "1"})
         settings = LearnSettings()
         cold = learn_file(path, settings)
         warm = [learn_file(path, settings) for _ in range(repeats)]
@@ -167,7 +174,9 @@ def main() -> None:
         proc = subprocess.run(
             [sys.executable, __file__, "--one", str(n), "--repeats", str(args.repeats),
              "--reference-max", str(args.reference_max)],
-            capture_output=True, text=True, check=True, env={**os.environ, "PYTHONHASHSEED": "0"},
+            capture_output=True, text=True, check=True,
+            env={**os.environ, "PYTHONHASHSEED": "0",  # in-process figures with the memory advice gcs uses
+                 "NUMPY_MADVISE_HUGEPAGE": os.environ.get("NUMPY_MADVISE_HUGEPAGE", "0")},
         )
         results.append(json.loads(proc.stdout))
     base = results[0]
