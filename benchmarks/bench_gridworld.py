@@ -42,9 +42,14 @@ exit status 2.
 
 from __future__ import annotations
 
+import os
+
+# the process set-up of `gcs bench gridworld` (groundstation/cli/__init__.py): numpy's huge-page advice off,
+# before numpy is imported; on this machine it cut the 10^6-state world build from 0.7 to 0.1 s
+os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
+
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
