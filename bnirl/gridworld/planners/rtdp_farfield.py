@@ -368,14 +368,16 @@ def _outside_cached(t, arrays, targets, outside):
 
 
 @numba.njit(cache=True)
-def _admit(t, n, arrays, targets, outside):
-    """Add state ``t`` (slot ``n``) with its outside value unless it is in; new size."""
-    if arrays.loc[t] < 0:
-        arrays.loc[t] = n
-        arrays.states[n] = t
-        arrays.values[n] = _outside_cached(t, arrays, targets, outside)
-        n += 1
-    return n
+def _admit_new(t, n, arrays, targets, outside):
+    """Add state ``t``, which is not in the sample set, at slot ``n`` with its outside value; new size.
+
+    Callers test ``arrays.loc[t] < 0`` first: a call passes three tuples of arrays, and numba
+    reference-counts every array in them per call (about 0.15 us, most of the planner's time when
+    the call was made for every successor, in or out)."""
+    arrays.loc[t] = n
+    arrays.states[n] = t
+    arrays.values[n] = _outside_cached(t, arrays, targets, outside)
+    return n + 1
 
 
 @numba.njit(cache=True)
@@ -391,13 +393,6 @@ def _reset_cache(arrays, n, query, nxt):
         arrays.cache[s] = np.nan
         for k in range(nxt.shape[1]):
             arrays.cache[nxt[s, k]] = np.nan
-
-
-@numba.njit(cache=True)
-def _value_or_outside(t, arrays, targets, outside):
-    """Current value of ``t``: its slot's, or the outside rule's."""
-    j = arrays.loc[t]
-    return arrays.values[j] if j >= 0 else _outside_cached(t, arrays, targets, outside)
 
 
 @numba.njit(cache=True)
@@ -444,7 +439,8 @@ def _local_problem(model, arrays, n, targets, outside):
                     succ[i, k] = -2 - g_slot
                     outv[i, k] = v / (targets.posw[jt] * v_open0)
                     continue
-            outv[i, k] = _outside_cached(t, arrays, targets, outside)
+            v = arrays.cache[t]  # tested here, not in a helper: see _admit_new
+            outv[i, k] = v if not np.isnan(v) else _outside_cached(t, arrays, targets, outside)
     return succ, outv, rew, distance_order(arrays, n, targets, model.width)
 
 
@@ -454,13 +450,16 @@ def _seed(model, arrays, reward, starts, targets, outside, seed_radius):
     nxt = model.next_state
     n = 0
     for j in range(reward.states.shape[0]):
-        n = _admit(reward.states[j], n, arrays, targets, outside)
+        if arrays.loc[reward.states[j]] < 0:
+            n = _admit_new(reward.states[j], n, arrays, targets, outside)
     for j in range(starts.shape[0]):
         s = starts[j]
-        n = _admit(s, n, arrays, targets, outside)
+        if arrays.loc[s] < 0:
+            n = _admit_new(s, n, arrays, targets, outside)
         arrays.core[arrays.loc[s]] = True
         for k in range(nxt.shape[1]):
-            n = _admit(nxt[s, k], n, arrays, targets, outside)
+            if arrays.loc[nxt[s, k]] < 0:
+                n = _admit_new(nxt[s, k], n, arrays, targets, outside)
     width = model.width
     height = nxt.shape[0] // width
     for j in range(targets.pos.shape[0]):
@@ -468,7 +467,8 @@ def _seed(model, arrays, reward, starts, targets, outside, seed_radius):
         gy = targets.pos[j] // width
         for y in range(max(0, gy - seed_radius), min(height, gy + seed_radius + 1)):
             for x in range(max(0, gx - seed_radius), min(width, gx + seed_radius + 1)):
-                n = _admit(y * width + x, n, arrays, targets, outside)
+                if arrays.loc[y * width + x] < 0:
+                    n = _admit_new(y * width + x, n, arrays, targets, outside)
     return n
 
 
@@ -554,7 +554,8 @@ def _simulate(model, arrays, n, starts, round_no, targets, outside, limits):
             arrays.stamp[i] = round_no
             arrays.core[i] = True
             for k in range(nxt.shape[1]):
-                n = _admit(nxt[s, k], n, arrays, targets, outside)
+                if arrays.loc[nxt[s, k]] < 0:
+                    n = _admit_new(nxt[s, k], n, arrays, targets, outside)
             t = nxt[s, _sim_action(s, model, arrays, targets, limits.sim_tie)]
             if t == s:
                 break
@@ -572,7 +573,9 @@ def _query(model, arrays, query, targets, outside):
     for r in range(query.shape[0]):
         s = query[r]
         for k in range(k_count):
-            xs[k] = _value_or_outside(nxt[s, k], arrays, targets, outside)
+            t = nxt[s, k]
+            j = arrays.loc[t]  # tested here, not in a helper: see _admit_new
+            xs[k] = arrays.values[j] if j >= 0 else _outside_cached(t, arrays, targets, outside)
         q_from_successors(arrays.reward[s], xs, model, qv[r])
     return qv
 

@@ -252,9 +252,14 @@ def nearest_target(t, targets, width):
 def distance_order(arrays, n, targets, width):
     """Slots ``0..n-1`` by increasing king-move distance to the nearest target (stable)."""
     dist = np.zeros(n, dtype=np.int64)
-    if targets.pos.shape[0] > 0:
+    pos = targets.pos
+    if 0 < pos.shape[0] <= BRUTE_MAX:  # the arrays, not the tuple, per call (numba counts references)
         for i in range(n):
-            dist[i] = nearest_target(arrays.states[i], targets, width)[0]
+            dist[i] = brute_nearest(arrays.states[i], pos, width)[0]
+    elif pos.shape[0] > 0:
+        for i in range(n):
+            dist[i] = nearest(arrays.states[i], pos, width, targets.ptr, targets.order, targets.n_bx,
+                              targets.n_by)[0]
     return np.argsort(dist, kind="mergesort")
 
 
