@@ -231,23 +231,24 @@ def solve_sample_set(
 # --------------------------------------------------------------------------- kernels
 
 
-@numba.njit(cache=True)
-def _value(arrays, t):
+@numba.njit(cache=True, inline="always")
+def _value(loc, values, t):
     """Current value of state ``t``: its slot's value, or ``OUTSIDE_VALUE`` (0) outside the set."""
-    j = arrays.loc[t]
-    return arrays.values[j] if j >= 0 else OUTSIDE_VALUE
+    j = loc[t]
+    return values[j] if j >= 0 else OUTSIDE_VALUE
 
 
 @numba.njit(cache=True)
 def greedy_action(model, arrays, s):
     """``argmax_a V(intended cell of a)`` on the current values; ties to stay, then lowest index."""
     nxt = model.next_state
+    loc, values = arrays.loc, arrays.values  # arrays, not the tuple, per call: numba counts references
     best = STAY
-    best_v = _value(arrays, nxt[s, STAY])
+    best_v = _value(loc, values, nxt[s, STAY])
     for a in range(nxt.shape[1]):
         if a == STAY:
             continue
-        v = _value(arrays, nxt[s, a])
+        v = _value(loc, values, nxt[s, a])
         if v > best_v:
             best = a
             best_v = v
@@ -323,7 +324,7 @@ def _query(model, arrays, query):
     for r in range(query.shape[0]):
         s = query[r]
         for k in range(k_count):
-            xs[k] = _value(arrays, nxt[s, k])
+            xs[k] = _value(arrays.loc, arrays.values, nxt[s, k])
         q_from_successors(arrays.reward[s], xs, model, qv[r])
     return qv
 
