@@ -42,30 +42,42 @@ class Candidates:
         return int(self.index.shape[0])
 
 
-def _representatives(pose: np.ndarray, pos_res: float, roll_res: float) -> np.ndarray:
-    roll = wrap_angle(pose[:, 2])
-    digits = [
-        np.floor(pose[:, 0] / pos_res).astype(np.int64),
-        np.floor(pose[:, 1] / pos_res).astype(np.int64),
-        np.floor((roll + math.pi) / roll_res).astype(np.int64),
-    ]
-    key = np.zeros(pose.shape[0], dtype=np.int64)
-    for d in digits:  # one mixed-radix integer per cell, ordered as the (y, z, roll) cells
+def cell_representatives(features: np.ndarray, keys: np.ndarray, scale: np.ndarray | None = None) -> np.ndarray:
+    """For each distinct row of ``keys`` (N, K) integers, the index of the row of ``features`` (N, F) nearest
+    the cell's mean; the indices come back sorted. Distances are of ``(feature - mean) * scale`` (``scale``
+    (F,), default 1), so that a unit is one cell. A cell of two observations has both at the same distance:
+    the rounding of that arithmetic picks one, so keep it as it is where results must stay bit for bit."""
+    key = np.zeros(keys.shape[0], dtype=np.int64)
+    span = 1
+    for d in keys.T:  # one mixed-radix integer per cell, ordered as the cells' rows
         d = d - d.min()
-        key = key * (int(d.max()) + 1) + d
-    _, cell, counts = np.unique(key, return_inverse=True, return_counts=True)
+        radix = int(d.max()) + 1
+        span *= radix
+        key = key * radix + d
+    if span >= 2**62:  # too many cells for one integer (huge ranges): compare the rows themselves
+        _, cell, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    else:
+        _, cell, counts = np.unique(key, return_inverse=True, return_counts=True)
+    cell = cell.ravel()
     n_cells = counts.shape[0]
-    # Mean pose of each cell (roll as a unit vector so the mean respects wrapping).
-    feats = np.column_stack([pose[:, 0], pose[:, 1], np.cos(roll), np.sin(roll)])
-    sums = np.column_stack([np.bincount(cell, weights=feats[:, k], minlength=n_cells) for k in range(4)])
-    means = sums / counts[:, None]
-    scale = np.array([1.0 / pos_res, 1.0 / pos_res, 1.0 / roll_res, 1.0 / roll_res])
-    dist = np.sum(((feats - means[cell]) * scale) ** 2, axis=1)
-    # Within each cell, pick the observation with the smallest distance to the mean.
-    order = np.lexsort((dist, cell))
+    sums = np.column_stack([np.bincount(cell, weights=features[:, k], minlength=n_cells)
+                            for k in range(features.shape[1])])
+    dev = features - sums[cell] / counts[cell, None]
+    dist = np.sum((dev if scale is None else dev * scale) ** 2, axis=1)
+    order = np.lexsort((dist, cell))  # within each cell, the observation nearest its mean first
     first = np.ones(order.shape[0], dtype=bool)
     first[1:] = cell[order[1:]] != cell[order[:-1]]
     return np.sort(order[first])
+
+
+def _representatives(pose: np.ndarray, pos_res: float, roll_res: float) -> np.ndarray:
+    roll = wrap_angle(pose[:, 2])
+    keys = np.column_stack([np.floor(pose[:, 0] / pos_res), np.floor(pose[:, 1] / pos_res),
+                            np.floor((roll + math.pi) / roll_res)]).astype(np.int64)
+    # roll as a unit vector, so the mean of a cell respects wrapping
+    features = np.column_stack([pose[:, 0], pose[:, 1], np.cos(roll), np.sin(roll)])
+    scale = np.array([1.0 / pos_res, 1.0 / pos_res, 1.0 / roll_res, 1.0 / roll_res])
+    return cell_representatives(features, keys, scale)
 
 
 def reduce_candidates(

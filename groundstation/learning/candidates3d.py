@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from groundstation.learning.candidates import cell_representatives
 from vehicle_sim.model.angles import wrap_angle
 
 DEFAULT_HORIZONTAL_RES_M = 2.0
@@ -40,22 +41,6 @@ class Candidates3D:
     def g(self) -> int:
         """Number of candidates."""
         return int(self.index.shape[0])
-
-
-def cell_representatives(features: np.ndarray, keys: np.ndarray) -> np.ndarray:
-    """For each distinct row of ``keys`` (N, K), the index of the row of ``features`` (N, F) nearest the cell mean.
-
-    Indices come back sorted. ``features`` should be scaled so that a unit means one cell.
-    """
-    _, cell, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
-    cell = cell.ravel()
-    sums = np.zeros((counts.shape[0], features.shape[1]))
-    np.add.at(sums, cell, features)
-    dist = np.sum((features - sums[cell] / counts[cell, None]) ** 2, axis=1)
-    order = np.lexsort((dist, cell))
-    first = np.ones(order.shape[0], dtype=bool)
-    first[1:] = cell[order[1:]] != cell[order[:-1]]
-    return np.sort(order[first])
 
 
 def turning_points(
