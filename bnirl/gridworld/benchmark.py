@@ -20,6 +20,7 @@ size (``world_seconds``), not charged to any method.
 
 from __future__ import annotations
 
+import hashlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -79,6 +80,9 @@ class BenchConfig:
     """``(width, height)`` of each size, in order."""
     methods: list[str]
     repeats: int = 30
+    first_repeat: int = 0
+    """Index of the first demonstration: a sweep runs demonstrations ``first_repeat`` ...
+    ``first_repeat + repeats - 1`` of each size, so a long cell can be run in parts."""
     seed: int = 0
     subgoals: int = 1
     demo_length: int | None = None
@@ -130,6 +134,8 @@ class Cell:
     method: Method
     states: int
     grid: str
+    first_repeat: int = 0
+    """Index of the demonstration of ``runs[0]`` (the others follow in order)."""
     setup_seconds: float = 0.0
     runs: list[RunRecord] = field(default_factory=list)
     extra: dict[str, object] = field(default_factory=dict)
@@ -158,11 +164,34 @@ class Cell:
             base.update({k: v for k, v in mix.items() if not k.endswith(("_median", "_min", "_max"))})
         if self.skipped is not None:
             base["note"] = self.skipped
-        base["per_run"] = {"run_seconds": [r.seconds for r in self.runs],
-                           "policy_loss": [r.loss for r in self.runs],
-                           "policy_loss_count": [r.loss_count for r in self.runs]}
+        base["first_repeat"] = self.first_repeat
+        base["per_run"] = per_run_fields(self.method, self.runs)
         base.update(self.extra)
         return base
+
+
+def per_run_fields(method: Method, runs: list[RunRecord]) -> dict[str, list]:
+    """Every run's own figures (``per_run`` of a result), enough to pool cells run in parts."""
+    cols: dict[str, list] = {
+        "run_seconds": [r.seconds for r in runs], "policy_loss": [r.loss for r in runs],
+        "policy_loss_count": [r.loss_count for r in runs],
+        "candidates": [r.candidates for r in runs], "observations": [r.observations for r in runs],
+        "peak_mb": [r.peak_mb for r in runs]}
+    if method.uses_rtdp:
+        cols.update({"rounds": [r.rounds for r in runs],
+                     "sample_states": [r.sample_states for r in runs],
+                     "grew": [r.grew for r in runs]})
+    if method.learner == "abbeel":
+        cols.update({"policy_loss_mixture": [r.loss_mixture for r in runs],
+                     "policy_loss_count_mixture": [r.loss_count_mixture for r in runs]})
+    if all(r.subgoals is not None for r in runs):
+        cols["subgoals_sha1"] = [subgoals_digest(r.subgoals) for r in runs]
+    return cols
+
+
+def subgoals_digest(subgoals: np.ndarray) -> str:
+    """SHA-1 of a run's subgoal assignment (compares serial and parallel runs across files)."""
+    return hashlib.sha1(np.ascontiguousarray(subgoals, dtype=np.int64).tobytes()).hexdigest()
 
 
 def _time_fields(cell: Cell) -> dict[str, object]:
@@ -317,10 +346,11 @@ def run_cell(cell: Cell, world: GridWorld, demos: list[GridDemonstration], cfg: 
              checkpoint: Checkpoint = _no_checkpoint) -> None:
     """Run ``cell``'s method on every demonstration (stopping early past the time budget)."""
     for r, demo in enumerate(demos):
-        rec = run_once(cell.method, world, demo, cfg, r, pool)
+        rec = run_once(cell.method, world, demo, cfg, cfg.first_repeat + r, pool)
         cell.runs.append(rec)
         checkpoint()
-        log(f"[{cell.method.name}] states={cell.states} repeat {r + 1}/{len(demos)}: "
+        log(f"[{cell.method.name}] states={cell.states} repeat {r + 1}/{len(demos)} "
+            f"(demonstration {cfg.first_repeat + r}): "
             f"{rec.seconds:.3f} s, loss {rec.loss:.3f} ({rec.loss_count:g} of "
             f"{rec.observations}), {rec.candidates} candidates")
         if r + 1 < len(demos) and (note := _stop_note(cell, cfg, r + 1)):
@@ -361,13 +391,13 @@ def run_size(shape: tuple[int, int], cfg: BenchConfig, cals: dict[str, Calibrati
     world = world_for(spec)
     world_s = time.perf_counter() - t0
     demos = [demonstration_for(world, cfg.seed, r, cfg.subgoals, cfg.demo_length)
-             for r in range(cfg.repeats)]
+             for r in range(cfg.first_repeat, cfg.first_repeat + cfg.repeats)]
     g_max = max(int(np.unique(d.states).size) for d in demos)
     log(f"{width} x {height} grid ({world.n_states} states, built in {world_s:.2f} s)")
     cells = [] if cells is None else cells
     for name in cfg.methods:
         method = METHODS[name]
-        cell = Cell(method, world.n_states, f"{width}x{height}")
+        cell = Cell(method, world.n_states, f"{width}x{height}", first_repeat=cfg.first_repeat)
         cells.append(cell)
         if method.planner == "vi":
             cell.skipped = vi_skip_reason(method, world, g_max, cfg, cals[name])

@@ -100,6 +100,9 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"comma-separated subset of {', '.join(METHODS)}")
     add("--repeats", type=int, default=DEFAULT_REPEATS,
         help="demonstrations per size (default %(default)s, the paper's)")
+    add("--first-repeat", type=int, default=0, metavar="K",
+        help="run demonstrations K ... K+repeats-1 of each size (default 0), so a long cell can "
+             "be run in parts and put back together with bench_gridworld.py --merge")
     add("--seed", type=int, default=0, help="base seed (default 0)")
     add("--scheduler", default=None, help="dask.distributed scheduler address for "
                                           "bnirl-rtdp-parallel (default: local worker processes)")
@@ -161,6 +164,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 def _check_numbers(args: argparse.Namespace) -> None:
     if args.repeats < 1:
         raise UsageError(f"--repeats must be >= 1, got {args.repeats}")
+    if args.first_repeat < 0:
+        raise UsageError(f"--first-repeat must be >= 0, got {args.first_repeat}")
     if args.subgoals < 1:
         raise UsageError(f"--subgoals must be >= 1, got {args.subgoals}")
     if args.workers is not None and args.workers < 1:
@@ -196,7 +201,8 @@ def _check_output(flag: str, path: str | None, suffix: str, what: str) -> None:
 def bench_config(args: argparse.Namespace) -> BenchConfig:
     """The sweep's configuration record from the parsed command line."""
     return BenchConfig(
-        shapes=args.shapes, methods=args.method_list, repeats=args.repeats, seed=args.seed,
+        shapes=args.shapes, methods=args.method_list, repeats=args.repeats,
+        first_repeat=args.first_repeat, seed=args.seed,
         subgoals=args.subgoals, demo_length=args.demo_length, alpha=args.alpha, eta=args.eta,
         sweeps=args.sweeps, abbeel_iters=args.abbeel_iters, scheduler=args.scheduler,
         workers=args.workers, budget_s=args.budget_s, cell_budget_s=args.cell_budget_s,
@@ -235,6 +241,7 @@ def sweep_config(args: argparse.Namespace, outcome: SweepOutcome,
     return {
         "complete": complete,
         "sizes": args.size_list, "methods": args.method_list, "repeats": args.repeats,
+        "first_repeat": args.first_repeat,
         "seed": args.seed, "subgoals": args.subgoals, "demo_length": args.demo_length,
         "alpha": args.alpha, "eta": args.eta, "sweeps": args.sweeps,
         "abbeel_iters": args.abbeel_iters, "scheduler": args.scheduler, "tie_tol": args.tie_tol,
