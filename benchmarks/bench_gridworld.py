@@ -12,12 +12,21 @@ invocations see the same ones) and be put back together::
     python benchmarks/bench_gridworld.py --merge A.json B.json ... [--plot fig3.png]
 
 ``--merge`` prints one JSON object ``{"results": [...], "config": {...},
-"parts": [...], "replaced": [...]}``: the results of every part in order of
-states, the first part's ``config`` with the union of sizes and methods, the
-summed wall time and ``complete`` (every part complete), and each part's own
-``config`` under ``parts``. A method at a size that a later part also has is
-taken from the later part (a re-run) and listed in ``replaced``
-(``{"method", "states", "by_part"}``). ``--markdown OUT.md`` also writes the
+"parts": [...], "replaced": [...], "pooled": [...]}``: the results of every
+part in order of states, the first part's ``config`` with the union of sizes
+and methods, the most repeats, the summed wall time and ``complete`` (every
+part complete), and each part's own ``config`` under ``parts``. Per method and
+size (:mod:`bnirl.gridworld.merge`): a later part's cell with demonstrations an
+earlier one has is a re-run and replaces it (``replaced``: ``{"method",
+"states", "by_part"}``); one with other demonstrations (``--first-repeat``) is
+pooled with it, its statistics computed again from every run (``pooled``:
+``{"method", "states", "parts": [{"part", "first_repeat", "repeats"}]}``).
+A long cell in parts, e.g. demonstrations 10-19 and 20-29 side by side::
+
+    python benchmarks/bench_gridworld.py --sizes 1000000 --methods bnirl-rtdp --repeats 10 \\
+        --first-repeat 10 --budget-s 5000 --out r10.json
+
+``--markdown OUT.md`` also writes the
 results tables of ``docs/gridworld.md`` (:mod:`bnirl.gridworld.report`).
 
 Where the planners lose accuracy, on the same demonstrations
@@ -61,33 +70,13 @@ from bnirl.gridworld.diagnostics import oracle_loss
 from bnirl.gridworld.fig3 import UsageError, grid_shape, main
 from bnirl.gridworld.files import write_atomic
 from bnirl.gridworld.learn import candidate_states
+from bnirl.gridworld.merge import merge_parts
 from bnirl.gridworld.parallel import PLANNERS, WorldSpec, world_for
 from bnirl.gridworld.planners.rtdp import RTDPConfig, rtdp_subgoal_q
 from bnirl.gridworld.plots import write_fig3
 from bnirl.gridworld.report import detail_table, grid_table
 from bnirl.gridworld.stats import summarize
 from bnirl.gridworld.warmup import compile_kernels
-
-
-def merge(parts: list[dict]) -> dict:
-    """One result object from the JSON outputs of several invocations (module docstring)."""
-    order = list(METHODS)
-    cells: dict[tuple[str, int], dict] = {}
-    replaced = []
-    for i, part in enumerate(parts):
-        for r in part["results"]:
-            key = (r["method"], r["states"])
-            if key in cells:  # a re-run of a method at a size (e.g. after a code change) wins
-                replaced.append({"method": key[0], "states": key[1], "by_part": i})
-            cells[key] = r
-    results = sorted(cells.values(), key=lambda r: (r["states"], order.index(r["method"])))
-    configs = [p["config"] for p in parts]
-    config = dict(configs[0])
-    config["sizes"] = sorted({n for c in configs for n in c["sizes"]})
-    config["methods"] = [m for m in METHODS if any(m in c["methods"] for c in configs)]
-    config["wall_seconds"] = sum(c["wall_seconds"] for c in configs)
-    config["complete"] = all(c.get("complete", True) for c in configs)
-    return {"results": results, "config": config, "parts": configs, "replaced": replaced}
 
 
 def _merge_main(argv: list[str]) -> int:
@@ -102,7 +91,7 @@ def _merge_main(argv: list[str]) -> int:
         for path in args.merge:
             with open(path) as fh:
                 parts.append(json.load(fh))
-        out = merge(parts)
+        out = merge_parts(parts)
     except (OSError, ValueError, KeyError) as exc:
         print(f"bench_gridworld.py: error: {exc}", file=sys.stderr)
         return 2

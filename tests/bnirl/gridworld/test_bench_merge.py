@@ -56,3 +56,74 @@ def test_probe_plans_a_sample_of_one_demonstrations_candidates():
     assert all(r["rounds"] >= 1 and 0 < r["sample_states"] <= 400 for r in p["runs"])
     mean_s = sum(r["seconds"] for r in p["runs"]) / len(p["runs"])
     assert p["extrapolated_planning_s"] == pytest.approx(mean_s * p["candidates"])
+
+
+POOL_METHODS = "bnirl-rtdp,abbeel-rtdp"
+
+
+def _run_part(tmp_path: Path, name: str, *args: str) -> Path:
+    out = tmp_path / f"{name}.json"
+    proc = _bench("--sizes", "100,400", "--out", str(out), *args)
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def test_a_cell_run_in_parts_pools_to_the_statistics_of_one_run(tmp_path: Path):
+    whole = _run_part(tmp_path, "whole", "--methods", POOL_METHODS, "--repeats", "4")
+    first = _run_part(tmp_path, "first", "--methods", POOL_METHODS, "--repeats", "2")
+    rest = _run_part(tmp_path, "rest", "--methods", POOL_METHODS, "--repeats", "2",
+                     "--first-repeat", "2")
+    proc = _bench("--merge", str(rest), str(first))  # order of the files does not matter
+    assert proc.returncode == 0, proc.stderr
+    merged = json.loads(proc.stdout)
+    assert merged["replaced"] == [] and len(merged["pooled"]) == 4
+    one = {(r["method"], r["states"]): r for r in json.loads(whole.read_text())["results"]}
+    for r in merged["results"]:
+        ref = one[(r["method"], r["states"])]
+        assert r["repeats"] == 4 and r["first_repeat"] == 0
+        # the same demonstrations in the same order: every figure but the wall times agrees
+        for key in ("policy_loss", "policy_loss_ci95", "policy_loss_median", "policy_loss_count",
+                    "policy_loss_count_ci95", "candidates_mean", "rounds_mean",
+                    "sample_states_mean", "grew_fraction"):
+            assert r[key] == pytest.approx(ref[key]), key
+        if r["method"].startswith("abbeel"):
+            assert r["policy_loss_mixture"] == pytest.approx(ref["policy_loss_mixture"])
+        else:
+            assert r["per_run"]["subgoals_sha1"] == ref["per_run"]["subgoals_sha1"]
+        runs = r["per_run"]["run_seconds"]
+        assert r["seconds"] == pytest.approx(sum(runs) / 4 + r["setup_seconds"])
+
+
+def test_parallel_runs_in_another_file_are_checked_against_the_serial_ones(tmp_path: Path):
+    serial = _run_part(tmp_path, "serial", "--methods", "bnirl-rtdp", "--repeats", "3")
+    par = _run_part(tmp_path, "par", "--methods", "bnirl-rtdp-parallel", "--repeats", "2",
+                    "--first-repeat", "1", "--workers", "1")
+    proc = _bench("--merge", str(serial), str(par))
+    assert proc.returncode == 0, proc.stderr
+    cells = [r for r in json.loads(proc.stdout)["results"] if r["method"] == "bnirl-rtdp-parallel"]
+    assert [(c["identical_to_serial"], c["identical_compared"]) for c in cells] == [(True, 2)] * 2
+    # a tampered digest is a difference
+    data = json.loads(par.read_text())
+    data["results"][0]["per_run"]["subgoals_sha1"][1] = "0" * 40
+    par.write_text(json.dumps(data))
+    cells = [r for r in json.loads(_bench("--merge", str(serial), str(par)).stdout)["results"]
+             if r["method"] == "bnirl-rtdp-parallel"]
+    assert [c["identical_to_serial"] for c in cells] == [False, True]
+
+
+def test_parts_that_leave_a_gap_or_lack_per_run_figures_are_one_line_errors(tmp_path: Path):
+    first = _run_part(tmp_path, "first", "--methods", "abbeel-rtdp", "--repeats", "1")
+    third = _run_part(tmp_path, "third", "--methods", "abbeel-rtdp", "--repeats", "1",
+                      "--first-repeat", "2")
+    proc = _bench("--merge", str(first), str(third))
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
+    assert "gap" in proc.stderr and "abbeel-rtdp at 100 states" in proc.stderr
+    second = _run_part(tmp_path, "second", "--methods", "abbeel-rtdp", "--repeats", "1",
+                       "--first-repeat", "1")
+    data = json.loads(second.read_text())
+    for r in data["results"]:
+        del r["per_run"]["policy_loss_mixture"]
+    second.write_text(json.dumps(data))
+    proc = _bench("--merge", str(first), str(second))
+    assert proc.returncode == 2 and "mixture" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1

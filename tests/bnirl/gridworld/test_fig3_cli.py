@@ -132,6 +132,7 @@ def test_methods_that_cannot_run_are_reported_as_skipped(capsys):
     (["--sizes", "100", "--demo-length", "50"], "--demo-length"),
     (["--out", "results.txt"], "JSON"),
     (["--cell-budget-s", "0"], "--cell-budget-s"),
+    (["--first-repeat", "-1"], "--first-repeat"),
     (["--out", "/nonexistent-dir/r.json"], "does not exist"),
 ])
 def test_bad_usage_exits_2_with_one_line(args, message, capsys):

@@ -1,0 +1,169 @@
+"""Fig. 3 results of several benchmark invocations put back together (``bench_gridworld.py --merge``).
+
+A long sweep runs size by size, and a long cell (a method at a size) can run
+in parts, each part a range of its demonstrations (``--first-repeat K
+--repeats n``). Per method and size the parts' cells are taken in the order of
+the files given: a cell whose demonstrations overlap an earlier one's is a
+re-run and replaces every earlier cell of that method and size (listed under
+``replaced``); a cell with other demonstrations is *pooled* with the earlier
+ones (listed under ``pooled``), and its statistics are computed again from
+every run (``per_run``). Pooled ranges must join up into one range
+(demonstrations K ... K+n-1).
+
+Pooling needs each run's figures. Files written before ``per_run`` held all of
+them carry only the cell's means for the RTDP growth, candidate and
+observation counts; those runs take their cell's means, which keeps every
+pooled mean exact (only means of those figures are reported). The Abbeel
+mixture loss has a confidence interval, so it is never filled in that way.
+The set-up of a pooled cell is the parts' set-up weighted by their repeats.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from bnirl.gridworld.benchmark import METHODS, Cell, RunRecord
+
+_RUN_FALLBACKS = {"candidates": "candidates_mean", "observations": "observations_mean",
+                  "peak_mb": "peak_mb", "rounds": "rounds_mean",
+                  "sample_states": "sample_states_mean", "grew": "grew_fraction"}
+"""per_run column -> the cell figure its runs take where an older file lacks the column."""
+
+_CELL_EXTRAS = ("workers", "engine")
+"""Figures of a cell that describe how it ran, kept from its first part."""
+
+
+@dataclass(frozen=True)
+class _Segment:
+    part: int
+    result: dict
+
+    @property
+    def first(self) -> int:
+        return int(self.result.get("first_repeat", 0))
+
+    @property
+    def stop(self) -> int:
+        return self.first + int(self.result.get("repeats", 0))
+
+
+def merge_parts(parts: list[dict]) -> dict:
+    """One result object from the JSON outputs of several invocations (module docstring)."""
+    order = list(METHODS)
+    segments: dict[tuple[str, int], list[_Segment]] = {}
+    replaced = []
+    for i, part in enumerate(parts):
+        for r in part["results"]:
+            key = (r["method"], r["states"])
+            new = _Segment(i, r)
+            held = segments.setdefault(key, [])
+            if held and (_skipped(r) or any(_skipped(s.result) or _overlap(s, new) for s in held)):
+                replaced.append({"method": key[0], "states": key[1], "by_part": i})
+                held.clear()
+            held.append(new)
+    cells, pooled = {}, []
+    for key, held in segments.items():
+        if len(held) == 1:
+            cells[key] = held[0].result
+            continue
+        cells[key] = pool_results(held)
+        pooled.append({"method": key[0], "states": key[1],
+                       "parts": [{"part": s.part, "first_repeat": s.first,
+                                  "repeats": s.stop - s.first} for s in held]})
+    _compare_parallel(cells)
+    results = sorted(cells.values(), key=lambda r: (r["states"], order.index(r["method"])))
+    configs = [p["config"] for p in parts]
+    config = dict(configs[0])
+    config["sizes"] = sorted({n for c in configs for n in c["sizes"]})
+    config["methods"] = [m for m in METHODS if any(m in c["methods"] for c in configs)]
+    config["repeats"] = max(c["repeats"] for c in configs)
+    config.pop("first_repeat", None)  # per cell now (each result's first_repeat)
+    config["wall_seconds"] = sum(c["wall_seconds"] for c in configs)
+    config["complete"] = all(c.get("complete", True) for c in configs)
+    return {"results": results, "config": config, "parts": configs, "replaced": replaced,
+            "pooled": pooled}
+
+
+def _skipped(result: dict) -> bool:
+    return bool(result.get("skipped")) or not result.get("repeats")
+
+
+def _overlap(a: _Segment, b: _Segment) -> bool:
+    return a.first < b.stop and b.first < a.stop
+
+
+def pool_results(segments: list[_Segment]) -> dict:
+    """One cell's result from its parts' results (disjoint demonstrations that join up)."""
+    held = sorted(segments, key=lambda s: s.first)
+    head = held[0].result
+    name = f"{head['method']} at {head['states']} states"
+    for a, b in zip(held, held[1:], strict=False):
+        if b.first != a.stop:
+            raise ValueError(f"cannot pool {name}: parts {a.part} and {b.part} hold demonstrations "
+                             f"{a.first}-{a.stop - 1} and {b.first}-{b.stop - 1}, with a gap")
+    method = METHODS[head["method"]]
+    runs: list[RunRecord] = []
+    digests: list[str | None] = []
+    for s in held:
+        runs.extend(_runs(s.result, name))
+        n = s.stop - s.first
+        digests.extend(s.result["per_run"].get("subgoals_sha1", [None] * n))
+    setup_s = sum(s.result["setup_seconds"] * (s.stop - s.first) for s in held) / len(runs)
+    notes = [f"demonstrations {s.first}-{s.stop - 1}: {s.result['note']}"
+             for s in held if s.result.get("note")]
+    cell = Cell(method, head["states"], head["grid"], first_repeat=held[0].first,
+                setup_seconds=setup_s, runs=runs,
+                extra={k: head[k] for k in _CELL_EXTRAS if k in head},
+                skipped="; ".join(notes) if notes else None)
+    out = cell.as_json()
+    if any(d is not None for d in digests):
+        out["per_run"]["subgoals_sha1"] = digests
+    return out
+
+
+def _runs(result: dict, name: str) -> list[RunRecord]:
+    """The run records of one part's cell, from its ``per_run`` columns (module docstring)."""
+    per = result["per_run"]
+    n = len(per["run_seconds"])
+    cols = {}
+    for col, fallback in _RUN_FALLBACKS.items():
+        if col in per:
+            cols[col] = per[col]
+        elif fallback in result:
+            cols[col] = [result[fallback]] * n
+        else:
+            cols[col] = [None] * n
+    mixture = [None] * n, [None] * n
+    if result["method"].startswith("abbeel"):
+        if "policy_loss_mixture" not in per:
+            raise ValueError(f"cannot pool {name}: a part has no per-run mixture loss "
+                             "(written before per_run held it); re-run that part")
+        mixture = per["policy_loss_mixture"], per["policy_loss_count_mixture"]
+    return [RunRecord(seconds=per["run_seconds"][i], loss=per["policy_loss"][i],
+                      loss_count=per["policy_loss_count"][i],
+                      candidates=cols["candidates"][i], observations=cols["observations"][i],
+                      peak_mb=cols["peak_mb"][i], rounds=cols["rounds"][i],
+                      sample_states=cols["sample_states"][i], grew=cols["grew"][i],
+                      loss_mixture=mixture[0][i], loss_count_mixture=mixture[1][i])
+            for i in range(n)]
+
+
+def _compare_parallel(cells: dict[tuple[str, int], dict]) -> None:
+    """``identical_to_serial`` of each parallel cell, from the subgoal digests of the runs that
+    both it and the serial cell hold (``identical_compared``: how many); kept as the part had it
+    where no digests are there to compare."""
+    for (name, states), par in cells.items():
+        serial = cells.get(("bnirl-rtdp", states))
+        if not METHODS[name].parallel or serial is None or par.get("skipped") or serial.get("skipped"):
+            continue
+        a, b = (_digests_by_demo(c) for c in (serial, par))
+        both = [k for k in a if k in b]
+        if both:
+            par["identical_to_serial"] = all(a[k] == b[k] for k in both)
+            par["identical_compared"] = len(both)
+
+
+def _digests_by_demo(result: dict) -> dict[int, str]:
+    first = int(result.get("first_repeat", 0))
+    digests = result.get("per_run", {}).get("subgoals_sha1", [])
+    return {first + i: d for i, d in enumerate(digests) if d is not None}
