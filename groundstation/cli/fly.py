@@ -53,7 +53,7 @@ from groundstation.ingest.flights3d import load_flights_3d
 from groundstation.ingest.frame import FRAME_3D, FRAMES, PLANAR, FrameChoice, choose_frame
 from groundstation.learning.pipeline import LearnResult
 from groundstation.learning.pipeline3d import Result3D, learn_3d
-from groundstation.mavlink.mission_client import vehicle_home
+from groundstation.mavlink.mission_client import storage_model, vehicle_home
 from groundstation.mavlink.tlog import write_note
 from groundstation.mission import provenance
 from groundstation.mission.files import MissionFileError, read_mission
@@ -175,7 +175,7 @@ def _fly(session: VehicleSession, args: argparse.Namespace, plan: Plan, options:
     F.request_streams(link)
     if args.resume:
         result = F.resume_mission(link, options=options)
-        if plan.mission is not None and mission_differences(plan.mission, result.mission):
+        if plan.mission is not None and mission_differences(plan.mission, result.mission, **storage_model(link)):
             result.events.append(f"the vehicle's mission differs from {args.input}; followed the vehicle's")
         return result
     home = vehicle_home(link)

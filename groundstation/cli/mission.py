@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from groundstation.cli.common import EXIT_OK, RuntimeFailure, UsageError, positive_float
@@ -46,7 +47,10 @@ def run_upload(args: argparse.Namespace) -> int:
         except MissionRejected as exc:
             raise UsageError(f"{args.mission}: {exc}") from None
         result = upload(link, mission, verify=not args.no_verify)
-    out = {"items": result.items, "upload_s": result.upload_s, "verified": result.verified}
+    out = {"items": result.items, "upload_s": result.upload_s, "verified": result.verified,
+           "vehicle_changes": list(result.vehicle_changes)}
+    for change in result.vehicle_changes:
+        print(f"gcs upload: note: the vehicle keeps {change}", file=sys.stderr)
     if args.json:
         print(json.dumps(out))
     else:

@@ -373,6 +373,9 @@ def fly_mission(link: Link, mission: Mission, *, home: Home, limits: ArenaLimits
     up = upload(link, mission, verify=True)
     options.progress(f"uploaded and verified {up.items} items in {up.upload_s:.3f} s")
     result = FlightResult(mission=mission, home=home, limits=limits, upload=up)
+    for change in up.vehicle_changes:
+        options.progress(f"note: the vehicle keeps {change}")
+        result.events.append(f"the vehicle keeps {change}")
 
     def start() -> None:
         link.set_mode("GUIDED", confirm_timeout_s=5.0)

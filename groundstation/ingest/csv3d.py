@@ -5,7 +5,7 @@ Frames and units: ``t`` seconds (any origin, strictly increasing, any rate); ``x
 not); ``roll``, ``pitch`` radians (ZYX Euler, as MAVLink ATTITUDE), optional and together; ``vx, vy, vz``
 metres per second along north, east, up and ``yaw_rate`` radians per second, optional and all four together
 (estimated by smoothed differentiation when absent). A header row names the columns in any order, any case;
-blank lines and lines starting with ``#`` are ignored. A CSV is one demonstration (no arming, no home).
+blank lines, lines starting with ``#``, other columns, quotes around fields and trailing commas are ignored. A CSV is one demonstration (no arming, no home).
 
 Every problem is a :class:`~groundstation.ingest.demonstration.DemoFormatError` naming the file and line.
 """
@@ -16,12 +16,13 @@ from pathlib import Path
 
 import numpy as np
 
-from groundstation.ingest.demonstration import MIN_SAMPLES, DemoFormatError
+from groundstation.ingest.demonstration import MIN_SAMPLES, DemoFormatError, split_fields
 from groundstation.ingest.track3d import RawTrack3D
 
 POSE_COLUMNS = ("t", "x", "y", "z", "yaw")
 ATTITUDE_COLUMNS = ("roll", "pitch")
 RATE_COLUMNS = ("vx", "vy", "vz", "yaw_rate")
+KNOWN_COLUMNS = POSE_COLUMNS + ATTITUDE_COLUMNS + RATE_COLUMNS
 
 
 def _check_header(names: list[str], source: str, line: int) -> None:
@@ -32,9 +33,6 @@ def _check_header(names: list[str], source: str, line: int) -> None:
         present = [c for c in group if c in names]
         if present and len(present) != len(group):
             raise DemoFormatError(source, line, f"columns {','.join(group)} must be given together (or not at all)")
-    unknown = [c for c in names if c not in POSE_COLUMNS + ATTITUDE_COLUMNS + RATE_COLUMNS]
-    if unknown:
-        raise DemoFormatError(source, line, f"unknown column(s) {', '.join(unknown)}")
     dupes = sorted({c for c in names if names.count(c) > 1})
     if dupes:
         raise DemoFormatError(source, line, f"duplicate column(s) {', '.join(dupes)}")
@@ -56,25 +54,27 @@ def parse_csv3d_text(text: str, source: str) -> RawTrack3D:
     header_line = 0
     rows: list[list[float]] = []
     lines: list[int] = []
+    used: list[int] = []
     for number, raw in enumerate(text.splitlines(), start=1):
         stripped = raw.strip()
         if not stripped or stripped.startswith("#"):
             continue
-        fields = [f.strip() for f in stripped.split(",")]
+        fields = split_fields(stripped)
         if names is None:
             names, header_line = [f.lower() for f in fields], number
             _check_header(names, source, number)
+            used = [k for k, c in enumerate(names) if c in KNOWN_COLUMNS]  # other columns are not read
         elif len(fields) != len(names):
             raise DemoFormatError(source, number, f"expected {len(names)} fields, found {len(fields)}")
         else:
-            rows.append([_value(v, c, source, number) for v, c in zip(fields, names, strict=True)])
+            rows.append([_value(fields[k], names[k], source, number) for k in used])
             lines.append(number)
     if names is None:
         raise DemoFormatError(source, None, "file is empty")
     if len(rows) < MIN_SAMPLES:
         raise DemoFormatError(source, header_line, f"only {len(rows)} samples; at least {MIN_SAMPLES} are needed")
     values = np.array(rows)
-    col = {c: values[:, names.index(c)] for c in names}
+    col = {names[k]: values[:, j] for j, k in enumerate(used)}
     back = np.flatnonzero(np.diff(col["t"]) <= 0)
     if back.size:
         r = int(back[0]) + 1

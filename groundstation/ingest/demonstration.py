@@ -3,8 +3,9 @@
 CSV format: a header row naming the columns (any order, case-insensitive),
 ``t,y,z,theta`` required (seconds, metres, radians; theta wrapped or
 unwrapped), ``vy,vz,omega`` optional (all three or none). Lines starting with
-``#`` and blank lines are ignored. Any sample rate and jittered time stamps are
-accepted; time must strictly increase.
+``#`` and blank lines are ignored, so are other columns, quotes around fields
+and trailing commas. Any sample rate of 2 Hz or more and jittered time stamps
+are accepted; time (seconds) must strictly increase, with no gap over 3 s.
 
 Telemetry logs (``.tlog``, as any ground station records them): poses from
 the vehicle's LOCAL_POSITION_NED with the roll of ATTITUDE, or from
@@ -18,6 +19,7 @@ absent, and sampled at the learning rate (20 Hz by default, as in the paper).
 
 from __future__ import annotations
 
+import csv
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +33,12 @@ VELOCITY_COLUMNS = ("vy", "vz", "omega")
 MIN_SAMPLES = 10
 DEFAULT_RATE_HZ = 20.0
 DEFAULT_SMOOTH_WINDOW_S = 0.25
+MAX_MEDIAN_STEP_S = 0.5
+"""Samples further apart than this (median) cannot show a maneuver; it is also how t in ms, us or ns looks."""
+MAX_GAP_S = 3.0
+"""Longest gap between two samples of a CSV demonstration that is interpolated across (as for 3-D tracks)."""
+MAX_GRID_SAMPLES = 20_000_000
+"""Resampling grid size past which the time column cannot be seconds of one demonstration."""
 
 
 class DemoFormatError(ValueError):
@@ -114,7 +122,7 @@ def parse_csv_text(text: str, source: str) -> RawSamples:
         line = raw.strip()
         if not line or line.startswith("#"):
             continue
-        fields = [f.strip() for f in line.split(",")]
+        fields = split_fields(line)
         if header is None:
             header = [f.lower() for f in fields]
             header_line = number
@@ -130,12 +138,16 @@ def parse_csv_text(text: str, source: str) -> RawSamples:
         raise DemoFormatError(
             source, header_line, f"only {len(rows)} samples; at least {MIN_SAMPLES} are needed"
         )
-    values = _to_floats(rows, line_numbers, header, source)
+    used = [c for c, name in enumerate(header) if name in REQUIRED_COLUMNS + VELOCITY_COLUMNS]
+    if len(used) < len(header):  # other columns (labels, extra sensors) are not read
+        rows = [[fields[c] for c in used] for fields in rows]
+    names = [header[c] for c in used]
+    values = _to_floats(rows, line_numbers, names, source)
     bad = ~np.isfinite(values)
     if bad.any():
         r, c = np.argwhere(bad)[0]
-        raise DemoFormatError(source, line_numbers[r], f"non-finite value {rows[r][c]!r} in column {header[c]!r}")
-    col = {name: values[:, header.index(name)] for name in header if name in REQUIRED_COLUMNS + VELOCITY_COLUMNS}
+        raise DemoFormatError(source, line_numbers[r], f"non-finite value {rows[r][c]!r} in column {names[c]!r}")
+    col = {name: values[:, k] for k, name in enumerate(names)}
     t = col["t"]
     dt = np.diff(t)
     if np.any(dt <= 0):
@@ -143,9 +155,37 @@ def parse_csv_text(text: str, source: str) -> RawSamples:
         raise DemoFormatError(
             source, line_numbers[r], f"time does not increase ({t[r - 1]:g} s then {t[r]:g} s)"
         )
+    _check_time_steps(t, dt, line_numbers, source, header_line)
     pose = np.column_stack([col["y"], col["z"], col["theta"]])
     vel = np.column_stack([col[c] for c in VELOCITY_COLUMNS]) if "vy" in col else None
     return RawSamples(t_s=t, pose=pose, vel=vel, source=source)
+
+
+def _check_time_steps(t: np.ndarray, dt: np.ndarray, line_numbers: list[int], source: str,
+                      header_line: int) -> None:
+    """The time column must be seconds of one continuous recording (not ms/us/ns, no long drop-out)."""
+    step = float(np.median(dt))
+    if step > MAX_MEDIAN_STEP_S:
+        raise DemoFormatError(
+            source, header_line, f"samples are {step:g} s apart (median); column t must be in seconds "
+            f"at {1 / MAX_MEDIAN_STEP_S:g} Hz or more (milli- or microseconds look like this)")
+    r = int(np.argmax(dt))
+    if dt[r] > MAX_GAP_S:
+        raise DemoFormatError(
+            source, line_numbers[r + 1], f"gap of {dt[r]:g} s in the recording ({t[r]:g} s then "
+            f"{t[r + 1]:g} s); gaps up to {MAX_GAP_S:g} s are interpolated: split the file at it")
+
+
+def split_fields(line: str) -> list[str]:
+    """The comma-separated fields of a line, quotes removed ("t","y" as spreadsheets write it), without the
+    empty fields of trailing commas."""
+    if '"' in line:
+        fields = [f.strip() for f in next(csv.reader([line], skipinitialspace=True))]
+    else:
+        fields = [f.strip() for f in line.split(",")]
+    while fields and not fields[-1]:
+        fields.pop()
+    return fields
 
 
 def _check_header(header: list[str], source: str, line: int) -> None:
@@ -190,7 +230,11 @@ def resample(
     pose = raw.pose.copy()
     pose[:, 2] = np.unwrap(pose[:, 2])
     src_dt = float(np.median(np.diff(t)))
-    n_src = int(math.floor((t[-1] - t[0]) / src_dt)) + 1
+    span_steps = (t[-1] - t[0]) / src_dt
+    if span_steps > MAX_GRID_SAMPLES:
+        raise DemoFormatError(raw.source, None, f"{t[-1] - t[0]:.6g} s of samples {src_dt:g} s apart is "
+                                                f"{span_steps:.3g} steps: not one demonstration in seconds")
+    n_src = int(math.floor(span_steps)) + 1
     t_src = t[0] + src_dt * np.arange(n_src)
     pose_u = np.column_stack([np.interp(t_src, t, pose[:, k]) for k in range(3)])
     window = _savgol_window(smooth_window_s, src_dt, n_src)

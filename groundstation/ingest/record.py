@@ -1,7 +1,10 @@
 """``gcs record``: capture a live demonstration from a vehicle's pose stream into the demonstration CSV.
 
 Rows are written as they arrive, flushed one by one into ``OUT.part`` (so
-nothing recorded is lost if the ground station dies), and the file is renamed
+nothing recorded is lost if the ground station dies). The first pose decides
+the columns: with the rates where the vehicle measures them (LOCAL_POSITION_NED
+with ATTITUDE), without where it does not (ATT_POS_MOCAP), and poses of the
+other kind are left out (one source per demonstration). The file is renamed
 to ``OUT`` when the recording ends: at the SITL's "carry: finished" message,
 after ``duration_s`` of vehicle time, or on Ctrl-C.
 """
@@ -18,6 +21,9 @@ from groundstation.mavlink.link import Link, LinkError, LinkTimeout
 from groundstation.mavlink.telemetry import PoseAssembler, statustext_of
 
 HEADER = "t,y,z,theta,vy,vz,omega\n"
+"""Header of a recording whose pose source gives rates (LOCAL_POSITION_NED with ATTITUDE)."""
+HEADER_POSE_ONLY = "t,y,z,theta\n"
+"""Header of a recording from a source without rates (ATT_POS_MOCAP): the reader estimates them."""
 POSE_RATE_HZ = 50.0
 
 
@@ -33,10 +39,9 @@ def record_demonstration(link: Link, out: str | Path, *, duration_s: float | Non
     samples = 0
     last_rx = time.monotonic()
     stopped_by = "interrupt"
+    with_rates: bool | None = None
     with open(part, "w", encoding="utf-8") as fh, \
             link.subscribe({"LOCAL_POSITION_NED", "ATTITUDE", "ATT_POS_MOCAP", "STATUSTEXT"}) as sub:
-        fh.write(HEADER)
-        fh.flush()
         for msg_id in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE):
             try:
                 link.set_message_interval(msg_id, POSE_RATE_HZ)
@@ -58,16 +63,19 @@ def record_demonstration(link: Link, out: str | Path, *, duration_s: float | Non
                         break
                     continue
                 sample = assembler.add(msg)
-                if sample is None:
+                if sample is None or (with_rates is not None and sample.has_rates != with_rates):
                     continue
                 if t0 is None:
+                    with_rates = sample.has_rates
+                    fh.write(HEADER if with_rates else HEADER_POSE_ONLY)
                     t0 = sample.t_s
                 t = sample.t_s - t0
                 if t <= last_t:
                     continue
                 last_t = t
-                fh.write(f"{t:.4f},{sample.y_m:.5f},{sample.z_m:.5f},{sample.theta_rad:.5f},"
-                         f"{sample.vy_m_s:.5f},{sample.vz_m_s:.5f},{sample.omega_rad_s:.5f}\n")
+                rates = (f",{sample.vy_m_s:.5f},{sample.vz_m_s:.5f},{sample.omega_rad_s:.5f}"
+                         if with_rates else "")
+                fh.write(f"{t:.4f},{sample.y_m:.5f},{sample.z_m:.5f},{sample.theta_rad:.5f}{rates}\n")
                 fh.flush()
                 samples += 1
                 if samples % 100 == 0:

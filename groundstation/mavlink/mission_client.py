@@ -31,7 +31,8 @@ from groundstation.mavlink.link import (
     LinkError,
     LinkTimeout,
 )
-from groundstation.mission.items import Mission, mission_differences
+from groundstation.mission.items import Mission, mission_differences, stored_changes
+from groundstation.mission.stored import is_fixed_wing
 from vehicle_sim.model.geodesy import Home
 from vehicle_sim.model.mission_item import (
     MISSION_TYPE_MISSION,
@@ -83,6 +84,9 @@ class UploadResult:
     """Messages sent again after a timeout (COUNT or items)."""
     verify_s: float = 0.0
     """Time of the verifying download."""
+    vehicle_changes: tuple[str, ...] = ()
+    """Params and altitudes the vehicle keeps other than sent, which the check accepted as the way it stores
+    them (ArduPilot: whole seconds, centimetres, params it does not keep read back as 0)."""
 
 
 @dataclass(frozen=True)
@@ -490,12 +494,21 @@ def upload(link: Link, mission: Mission, *, verify: bool = True, home_in_mission
         return UploadResult(len(items), upload_s, False, resends)
     got = download(link, home=mission.home, home_in_mission=stores_home, mission_type=mission_type,
                    timeout_s=timeout_s, item_timeout_s=item_timeout_s, retries=retries, max_attempts=max_attempts)
-    diffs = mission_differences(mission, got.mission, from_seq=1)
+    diffs = mission_differences(mission, got.mission, from_seq=1, **storage_model(link))
     if diffs:
         lost = " (final MISSION_ACK was lost)" if ack_lost else ""
         raise MissionVerifyError(f"uploaded mission differs on read-back{lost}: " + "; ".join(diffs[:3])
                                  + (f"; and {len(diffs) - 3} more" if len(diffs) > 3 else ""))
-    return UploadResult(len(items), upload_s, True, resends, got.download_s)
+    return UploadResult(len(items), upload_s, True, resends, got.download_s,
+                        tuple(stored_changes(mission, got.mission, from_seq=1)))
+
+
+def storage_model(link: Link) -> dict[str, bool]:
+    """How the connected vehicle stores mission items, as :func:`mission_differences` takes it."""
+    vehicle = link.vehicle
+    if vehicle is None or not vehicle.is_ardupilot:
+        return {"ardupilot": False, "fixed_wing": False}
+    return {"ardupilot": True, "fixed_wing": is_fixed_wing(vehicle.mav_type)}
 
 
 def _resend_until(link: Link, send: Callable[[], None], sub: Any, accept: Callable[[Any], bool],

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from groundstation.learning.subgoals import Subgoal
+from groundstation.mission.stored import ardupilot_stored
 from vehicle_sim.model.angles import wrap_angle
 from vehicle_sim.model.geodesy import (
     DEFAULT_HOME,
@@ -225,8 +226,18 @@ _FRAME_CLASS = {FRAME_GLOBAL_INT: FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT_INT: F
                 mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT}
 
 
-def item_differences(sent: MissionItem, got: MissionItem) -> list[str]:
-    """Fields where a downloaded item differs from the uploaded one (float32 params, INT/non-INT frames alike)."""
+ALT_STORED_TOL_M = 1e-4
+"""How far a read-back altitude may be from ArduPilot's whole-centimetre copy of it (float32 rounding of its
+centimetres-to-metres conversion)."""
+
+
+def item_differences(sent: MissionItem, got: MissionItem, *, ardupilot: bool = False,
+                     fixed_wing: bool = False) -> list[str]:
+    """Fields where a downloaded item differs from the uploaded one (float32 params, INT/non-INT frames alike).
+
+    ``ardupilot``: a field also matches as ArduPilot stores it (:mod:`groundstation.mission.stored`: whole
+    seconds and degrees, centimetre altitudes, params it does not keep read back as 0), and the params of a
+    command that model does not cover are not compared."""
     diffs = []
     if sent.command != got.command:
         return [f"command {sent.command} != {got.command}"]
@@ -236,10 +247,13 @@ def item_differences(sent: MissionItem, got: MissionItem) -> list[str]:
         diffs.append(f"frame {sent.frame} != {got.frame}")
     if bool(sent.autocontinue) != bool(got.autocontinue):
         diffs.append(f"autocontinue {sent.autocontinue} != {got.autocontinue}")
-    for name in ("param1", "param2", "param3", "param4", "z"):
+    stored = ardupilot_stored(sent, fixed_wing=fixed_wing) if ardupilot else None
+    names = ("z",) if ardupilot and stored is None else ("param1", "param2", "param3", "param4", "z")
+    for name in names:
         a, b = getattr(sent, name), getattr(got, name)
-        if not same_float32(a, b):
-            diffs.append(f"{name} {a!r} != {b!r}")
+        if same_float32(a, b) or (stored is not None and _stored_match(name, getattr(stored, name), b)):
+            continue
+        diffs.append(f"{name} {a!r} != {b!r}")
     for name in ("x", "y"):
         a, b = getattr(sent, name), getattr(got, name)
         if a != b:
@@ -249,19 +263,42 @@ def item_differences(sent: MissionItem, got: MissionItem) -> list[str]:
     return diffs
 
 
-def mission_differences(sent: Mission, got: Mission, from_seq: int = 1) -> list[str]:
-    """Human-readable differences between two missions from seq `from_seq` on (1: skip the vehicle's own home)."""
+def _stored_match(name: str, stored: float, got: float) -> bool:
+    if name == "z" and math.isfinite(stored) and math.isfinite(got):
+        return abs(stored - got) <= ALT_STORED_TOL_M
+    return same_float32(stored, got)
+
+
+def mission_differences(sent: Mission, got: Mission, from_seq: int = 1, *, ardupilot: bool = False,
+                        fixed_wing: bool = False) -> list[str]:
+    """Human-readable differences between two missions from seq `from_seq` on (1: skip the vehicle's own home);
+    ``ardupilot``/``fixed_wing`` as in :func:`item_differences`."""
     if len(sent) != len(got):
         return [f"item count {len(sent)} != {len(got)}"]
     out = []
     for a, b in zip(sent.items[from_seq:], got.items[from_seq:]):
-        for diff in item_differences(a, b):
+        for diff in item_differences(a, b, ardupilot=ardupilot, fixed_wing=fixed_wing):
             out.append(f"seq {a.seq} ({command_name(a.command)}): {diff}")
+    return out
+
+
+def stored_changes(sent: Mission, got: Mission, from_seq: int = 1) -> list[str]:
+    """Params and altitudes the vehicle gave back changed though the read-back check accepted them (what
+    ArduPilot does not keep, or keeps rounded): worth telling the user, e.g. a hold time of 0.5 s kept as 0 s."""
+    out = []
+    for a, b in zip(sent.items[from_seq:], got.items[from_seq:]):
+        if a.command != b.command:
+            continue
+        changed = [f"{name} {getattr(a, name):g} -> {getattr(b, name):g}"
+                   for name in ("param1", "param2", "param3", "param4", "z")
+                   if not same_float32(getattr(a, name), getattr(b, name))]
+        if changed:
+            out.append(f"seq {a.seq} ({command_name(a.command)}): " + ", ".join(changed))
     return out
 
 
 __all__ = [
     "E7", "EndAction", "Mission", "MissionItem", "MissionOptions", "PlanarItem", "command_has_location",
     "command_name", "float32", "home_item", "item_differences", "mission_differences", "mission_to_planar",
-    "same_float32", "subgoals_to_mission", 
+    "same_float32", "stored_changes", "subgoals_to_mission", 
 ]

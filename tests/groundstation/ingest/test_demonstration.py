@@ -39,6 +39,10 @@ def rows(n: int, rate_hz: float = 100.0, f=lambda t: (t, 1.0, 0.0)) -> str:
         ("t,y,z,theta\n" + rows(12) + "0.5,1,1\n", 14, "expected 4 fields, found 3"),
         ("t,y,z,theta\n" + rows(5), 1, "only 5 samples"),
         ("# comment\n\nt,y,z,theta\n" + rows(3), 3, "only 3 samples"),
+        ("t,y,z,theta\n" + "".join(f"{k * 10000},1,1,0\n" for k in range(20)), 1, "10000 s apart"),
+        ("t,y,z,theta\n" + rows(12) + "1e7,1,1,0\n", 14, "gap of 1e+07 s"),
+        ("t,y,z,theta,label\n" + rows(12).replace("\n", ",x\n") + "0.5,1,abc,0,x\n", 14,
+         "non-numeric value 'abc' in column 'z'"),
     ],
 )
 def test_bad_csv_names_file_line_and_problem(tmp_path, text, line, problem):
@@ -48,6 +52,20 @@ def test_bad_csv_names_file_line_and_problem(tmp_path, text, line, problem):
     assert err.value.line == line
     assert problem in str(err.value)
     assert str(err.value).startswith(f"{path}:{line}: ")
+
+
+def test_spreadsheet_variants_read_as_the_plain_file(tmp_path):
+    plain = read_csv(write(tmp_path, "t,y,z,theta\n" + rows(20), "plain.csv"))
+    body = rows(20).splitlines()
+    variants = {
+        "quoted.csv": '"t","y","z","theta"\n' + "\n".join(f'"{a}","{b}",{c},{d}' for a, b, c, d in
+                                                          (r.split(",") for r in body)) + "\n",
+        "trailing.csv": "t,y,z,theta,\n" + "\n".join(r + "," for r in body) + "\n",
+        "extra.csv": "label,t,y,z,theta,note\n" + "\n".join(f"a b,{r},free text" for r in body) + "\n",
+    }
+    for name, text in variants.items():
+        got = read_csv(write(tmp_path, text, name))
+        assert np.array_equal(got.t_s, plain.t_s) and np.array_equal(got.pose, plain.pose), name
 
 
 def test_empty_and_binary_files(tmp_path):

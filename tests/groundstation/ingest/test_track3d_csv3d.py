@@ -39,7 +39,8 @@ def test_csv_columns_in_any_order_and_case_map_to_north_east_up_yaw(tmp_path):
         ("t,x,y,z\n" + "0,0,0,0\n" * 12, 1, "missing column(s) yaw"),
         ("t,x,y,z,yaw,roll\n" + "0,0,0,0,0,0\n" * 12, 1, "roll,pitch must be given together"),
         ("t,x,y,z,yaw,vx,vy,vz\n" + "0,0,0,0,0,0,0,0\n" * 12, 1, "vx,vy,vz,yaw_rate must be given together"),
-        ("t,x,y,z,yaw,speed\n", 1, "unknown column(s) speed"),
+        ("t,x,y,z,yaw,speed\n" + "".join(f"{i},0,0,0,0,fast\n" for i in range(5)) + "5,0,abc,0,0,x\n", 7,
+         "'abc' in column 'y'"),
         ("t,x,y,z,yaw\n" + "".join(f"{i},0,0,0,0\n" for i in range(5)) + "5,0,abc,0,0\n", 7, "'abc' in column 'y'"),
         ("t,x,y,z,yaw\n" + "".join(f"{i},0,0,0,0\n" for i in range(5)) + "5,0,0,nan,0\n", 7, "non-finite"),
         ("t,x,y,z,yaw\n" + "".join(f"{i},0,0,0,0\n" for i in range(12)) + "3,0,0,0,0\n", 14, "time does not increase"),
@@ -52,6 +53,15 @@ def test_bad_csv_is_one_line_naming_file_and_line(text, line, needle):
         parse_csv3d_text(text, "flight.csv")
     message = str(err.value)
     assert message.startswith(f"flight.csv:{line}: ") and needle in message and "\n" not in message
+
+
+def test_other_columns_quotes_and_trailing_commas_are_ignored():
+    rows = [(f"{i / 10}", f"{i}", f"{-2 * i}", "3", "0.1") for i in range(20)]
+    plain = parse_csv3d_text("t,x,y,z,yaw\n" + "".join(",".join(r) + "\n" for r in rows), "a.csv")
+    quoted = '"T","X","Y","Z","YAW","label",\n' + "".join(
+        ",".join(f'"{v}"' for v in r) + f',"leg {k}, slow",\n' for k, r in enumerate(rows))
+    other = parse_csv3d_text(quoted, "b.csv")
+    assert np.array_equal(plain.t_s, other.t_s) and np.array_equal(plain.pose, other.pose)
 
 
 def test_binary_and_missing_files_are_refused(tmp_path):
