@@ -152,6 +152,8 @@ def _plan(args: argparse.Namespace) -> Plan:
             mission = read_mission(args.input)
         except MissionFileError as exc:
             raise UsageError(str(exc)) from None
+        if args.flight is not None:
+            raise UsageError(f"{args.input}: --flight chooses a flight of a 3-D log; a mission file has none")
         frame = mission_frame(mission) if args.frame == "auto" else args.frame
         return Plan(mission=mission, record=mission.provenance, frame=frame)
     if args.resume:
@@ -165,6 +167,8 @@ def _plan(args: argparse.Namespace) -> Plan:
         learned3d = _learn_3d(args, choice)
         # no provenance note for 3-D yet: the planar review re-learns from it with LearnSettings
         return Plan(learned3d=learned3d, frame=frame)
+    if args.flight not in (None, 1):  # as gcs learn: a planar demonstration is one flight
+        raise UsageError(f"{args.input}: a planar demonstration is one flight; there is no flight {args.flight}")
     settings = learn_settings(args)
     learned = run_learning(args.input, settings, Progress(enabled=not args.quiet))
     return Plan(learned=learned, record=provenance.provenance_record(settings, args.input))

@@ -43,7 +43,9 @@ def run_upload(args: argparse.Namespace) -> int:
         link = session.link
         home = vehicle_home(link)
         try:
-            validate_mission(mission, read_limits(link, offline_limits(args)), home=home)
+            # any command: the vehicle refuses what it cannot do (a mission saved from it may hold servo,
+            # camera or ROI items the bundled SITL does not fly)
+            validate_mission(mission, read_limits(link, offline_limits(args)), supported_commands=None, home=home)
         except MissionRejected as exc:
             raise UsageError(f"{args.mission}: {exc}") from None
         result = upload(link, mission, verify=not args.no_verify)

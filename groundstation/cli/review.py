@@ -42,7 +42,12 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from None
     if frame != PLANAR:
         return run_3d(args)
-    summary = review_tlog(args.tlog, args.rrd, demo_path=args.demo)
+    if args.demo is not None and not args.demo.is_file():
+        raise UsageError(f"{args.demo}: no such demonstration")
+    try:
+        summary = review_tlog(args.tlog, args.rrd, demo_path=args.demo)
+    except DemoFormatError as exc:  # the --demo file (the log itself was read above)
+        raise UsageError(str(exc)) from None
     return report(args, summary, f"{args.tlog}: {summary['positions']} positions, {summary['attitudes']} attitudes, "
                   f"{summary['events']} events, mission of {summary['mission_items']} items -> {args.rrd}")
 

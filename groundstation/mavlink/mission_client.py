@@ -35,6 +35,7 @@ from groundstation.mission.items import Mission, mission_differences, stored_cha
 from groundstation.mission.stored import is_fixed_wing
 from vehicle_sim.model.geodesy import Home
 from vehicle_sim.model.mission_item import (
+    CMD_DO_JUMP,
     MISSION_TYPE_MISSION,
     MissionItem,
     command_name,
@@ -104,13 +105,21 @@ def _vehicle_stores_home(link: Link, home_in_mission: bool | None) -> bool:
 
 
 def _wire_items(mission: Mission, home_in_mission: bool) -> list[MissionItem]:
-    """Items as sent: all of them for ArduPilot (seq 0 = home); without home, renumbered, for others."""
+    """Items as sent: all of them for ArduPilot (seq 0 = home); without home, renumbered (and DO_JUMP targets
+    with them), for others."""
     if home_in_mission:
         return list(mission.items)
-    items = [item.renumbered(i) for i, item in enumerate(mission.items[1:])]
+    items = [_jump_shifted(item.renumbered(i), -1) for i, item in enumerate(mission.items[1:])]
     if items:
         items[0] = dataclasses.replace(items[0], current=1)
     return items
+
+
+def _jump_shifted(item: MissionItem, by: int) -> MissionItem:
+    """A DO_JUMP's target seq moved by ``by`` (the mission renumbered for a vehicle without a home item)."""
+    if item.command != CMD_DO_JUMP or not math.isfinite(item.param1):
+        return item
+    return dataclasses.replace(item, param1=item.param1 + by)
 
 
 def _mission_type_of(msg: Any) -> int:
@@ -447,7 +456,7 @@ def download(link: Link, *, home: Home | None = None, home_in_mission: bool | No
     items, elapsed = download_items(link, mission_type=mission_type, config=config)
     if not _vehicle_stores_home(link, home_in_mission):
         home = home or link.request_home()
-        items = [home_item(home)] + items
+        items = [home_item(home)] + [_jump_shifted(item, +1) for item in items]
     return DownloadResult(Mission.from_items(items), elapsed)
 
 

@@ -142,15 +142,27 @@ def _parse_float_field(path: Path, line_no: int, name: str, text: str) -> float:
         raise MissionFileError(path, line_no, f"{name} '{text}' is not a number") from None
 
 
+WPL_100_HEADER = "QGC WPL 100"
+WPL_100_COMMANDS = {2: mavlink.MAV_CMD_NAV_TAKEOFF, 3: mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH,
+                    4: mavlink.MAV_CMD_NAV_LAND, 24: mavlink.MAV_CMD_NAV_TAKEOFF, 25: CMD_NAV_WAYPOINT,
+                    26: mavlink.MAV_CMD_NAV_LAND, 27: mavlink.MAV_CMD_NAV_LOITER_UNLIM}
+"""The action numbers of the old QGC WPL 100 format (as pymavlink maps them) and their MAV_CMD."""
+
+
 def parse_wpl(text: str, path: Path) -> Mission:
-    """Parse QGC WPL 110 text (MAVProxy/Mission Planner/QGC dialects: %f fields, '#' comments, cmd 0 home)."""
+    """Parse QGC WPL 110 text (MAVProxy/Mission Planner/QGC dialects: %f fields, '#' comments, cmd 0 home), or
+    the older QGC WPL 100 (13 columns, its own action numbers) that pymavlink also reads."""
     lines = text.splitlines()
     header_index = next((i for i, line in enumerate(lines) if line.strip()), None)
     if header_index is None:
         raise MissionFileError(path, 1, "empty file (expected 'QGC WPL 110' header)")
-    header = lines[header_index].strip()
-    if header != WPL_HEADER:
+    header = " ".join(lines[header_index].split())
+    if header == "QGC WPL PB 110":
+        raise MissionFileError(path, header_index + 1, "QGC WPL PB 110 (protobuf text) is not read here; load it "
+                                                       "in MAVProxy ('wp load') and 'wp save' it as QGC WPL 110")
+    if header not in (WPL_HEADER, WPL_100_HEADER):
         raise MissionFileError(path, header_index + 1, f"unsupported header '{header[:40]}' (expected '{WPL_HEADER}')")
+    row = _wpl_110_row if header == WPL_HEADER else _wpl_100_row
     items: list[MissionItem] = []
     record = None
     for line_no, raw in enumerate(lines[header_index + 1:], start=header_index + 2):
@@ -160,20 +172,9 @@ def parse_wpl(text: str, path: Path) -> Mission:
             continue
         if not line:
             continue
-        fields = line.split()
-        if len(fields) != 12:
-            raise MissionFileError(path, line_no, f"expected 12 fields, found {len(fields)}")
-        seq = _parse_int_field(path, line_no, "index", fields[0])
+        seq, current, frame, command, params, x_value, y_value, z, autocontinue = row(path, line_no, line.split())
         if seq != len(items):
             raise MissionFileError(path, line_no, f"index {seq} out of order (expected {len(items)})")
-        current = _parse_int_field(path, line_no, "current", fields[1])
-        frame = _parse_int_field(path, line_no, "frame", fields[2])
-        command = _parse_int_field(path, line_no, "command", fields[3])
-        params = [_parse_float_field(path, line_no, f"param{i + 1}", fields[4 + i]) for i in range(4)]
-        x_value = _parse_float_field(path, line_no, "x/latitude", fields[8])
-        y_value = _parse_float_field(path, line_no, "y/longitude", fields[9])
-        z = _parse_float_field(path, line_no, "z/altitude", fields[10])
-        autocontinue = _parse_int_field(path, line_no, "autocontinue", fields[11])
         if seq == 0 and command == 0:
             command = CMD_NAV_WAYPOINT  # Mission Planner writes the home row with command 0
         x, y = _xy_to_int(path, line_no, frame, command, x_value, y_value, "wpl")
@@ -181,6 +182,43 @@ def parse_wpl(text: str, path: Path) -> Mission:
     if not items:
         raise MissionFileError(path, len(lines), "no mission items after the header")
     return Mission(tuple(items), provenance=record)
+
+
+_WplRow = tuple[int, int, int, int, list[float], float, float, float, int]
+
+
+def _wpl_110_row(path: Path, line_no: int, fields: list[str]) -> _WplRow:
+    """seq current frame command p1 p2 p3 p4 x y z autocontinue."""
+    if len(fields) != 12:
+        raise MissionFileError(path, line_no, f"expected 12 fields, found {len(fields)}")
+    return (_parse_int_field(path, line_no, "index", fields[0]),
+            _parse_int_field(path, line_no, "current", fields[1]),
+            _parse_int_field(path, line_no, "frame", fields[2]),
+            _parse_int_field(path, line_no, "command", fields[3]),
+            [_parse_float_field(path, line_no, f"param{i + 1}", fields[4 + i]) for i in range(4)],
+            _parse_float_field(path, line_no, "x/latitude", fields[8]),
+            _parse_float_field(path, line_no, "y/longitude", fields[9]),
+            _parse_float_field(path, line_no, "z/altitude", fields[10]),
+            _parse_int_field(path, line_no, "autocontinue", fields[11]))
+
+
+def _wpl_100_row(path: Path, line_no: int, fields: list[str]) -> _WplRow:
+    """seq frame action p3 p4 p1 p2 current lon lat z (unused) autocontinue, action in WPL_100_COMMANDS."""
+    if len(fields) != 13:
+        raise MissionFileError(path, line_no, f"expected 13 fields (QGC WPL 100), found {len(fields)}")
+    action = _parse_int_field(path, line_no, "action", fields[2])
+    if action not in WPL_100_COMMANDS:
+        raise MissionFileError(path, line_no, f"unknown QGC WPL 100 action {action} "
+                                              f"(known: {', '.join(map(str, sorted(WPL_100_COMMANDS)))})")
+    p = [_parse_float_field(path, line_no, f"field {k + 1}", fields[k]) for k in (5, 6, 3, 4)]
+    return (_parse_int_field(path, line_no, "index", fields[0]),
+            _parse_int_field(path, line_no, "current", fields[7]),
+            _parse_int_field(path, line_no, "frame", fields[1]),
+            WPL_100_COMMANDS[action], p,
+            _parse_float_field(path, line_no, "latitude", fields[9]),
+            _parse_float_field(path, line_no, "longitude", fields[8]),
+            _parse_float_field(path, line_no, "altitude", fields[10]),
+            _parse_int_field(path, line_no, "autocontinue", fields[12]))
 
 
 def _xy_to_int(path: Path, line: int | None, frame: int, command: int, x_value: float, y_value: float,
@@ -407,7 +445,7 @@ def read_mission(path: str | os.PathLike[str]) -> Mission:
     """Read a QGC WPL 110 or .plan file (detected from its content), or raise MissionFileError."""
     source = Path(path)
     try:
-        text = source.read_text(encoding="utf-8")
+        text = source.read_text(encoding="utf-8-sig")  # a byte-order mark, as Windows editors write it, is no text
     except UnicodeDecodeError as exc:
         raise MissionFileError(source, None, f"not a text file ({exc.reason})") from None
     except OSError as exc:

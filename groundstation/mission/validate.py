@@ -32,6 +32,9 @@ SUPPORTED_COMMANDS = frozenset({
 })
 """Mission commands the bundled SITL executes (the design's list); the default vehicle capability set."""
 
+FLOAT32_MAX = 3.4028234663852886e38
+"""Largest finite float32: MAVLink's float fields cannot carry more."""
+
 FENCE_RADIUS_PARAM = "FENCE_RADIUS"
 FENCE_ALT_MAX_PARAM = "FENCE_ALT_MAX"
 
@@ -80,16 +83,19 @@ def _finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
-def _item_problems(item: MissionItem, home: Home, limits: ArenaLimits, supported: frozenset[int],
+def _item_problems(item: MissionItem, home: Home, limits: ArenaLimits, supported: frozenset[int] | None,
                    count: int) -> list[str]:
     where = f"item {item.seq} ({command_name(item.command)})"
-    if item.command not in supported:
+    if supported is not None and item.command not in supported:
         return [f"{where}: command {item.command} not supported by the vehicle"]
     problems = []
     if item.mission_type != MISSION_TYPE_MISSION:
         problems.append(f"{where}: mission_type {item.mission_type} is not a mission item")
     if any(math.isinf(p) for p in item.params) or math.isnan(item.param1) or math.isnan(item.param2):
         problems.append(f"{where}: params must be finite (NaN allowed only in param3/param4), got {item.params}")
+    elif any(abs(v) > FLOAT32_MAX for v in (*item.params, item.z) if math.isfinite(v)):
+        problems.append(f"{where}: params and altitude must fit a float32 (|value| <= {FLOAT32_MAX:.4g}), "
+                        f"got {item.params} and {item.z}")
     positional = command_has_location(item.command)
     if positional:
         if item.frame not in FRAMES_GLOBAL:
@@ -132,9 +138,11 @@ def _item_problems(item: MissionItem, home: Home, limits: ArenaLimits, supported
     return problems
 
 
-def mission_problems(mission: Mission, limits: ArenaLimits, supported_commands: Iterable[int] = SUPPORTED_COMMANDS,
+def mission_problems(mission: Mission, limits: ArenaLimits,
+                     supported_commands: Iterable[int] | None = SUPPORTED_COMMANDS,
                      home: Home | None = None) -> list[str]:
-    """Every reason the mission must not be uploaded (empty list: fine); home defaults to the mission's item 0."""
+    """Every reason the mission must not be uploaded (empty list: fine); home defaults to the mission's item 0.
+    ``supported_commands`` None: any command (the vehicle answers for what it cannot do)."""
     if len(mission) == 0:
         return ["mission has no items (item 0 must be home)"]
     first = mission.items[0]
@@ -147,14 +155,15 @@ def mission_problems(mission: Mission, limits: ArenaLimits, supported_commands: 
         home = home or mission.home
     except ValueError as exc:
         return [f"item 0 (home): {exc}"]
-    supported = frozenset(supported_commands)
+    supported = None if supported_commands is None else frozenset(supported_commands)
     problems = []
     for item in mission.items[1:]:
         problems.extend(_item_problems(item, home, limits, supported, len(mission)))
     return problems
 
 
-def validate_mission(mission: Mission, limits: ArenaLimits, supported_commands: Iterable[int] = SUPPORTED_COMMANDS,
+def validate_mission(mission: Mission, limits: ArenaLimits,
+                     supported_commands: Iterable[int] | None = SUPPORTED_COMMANDS,
                      home: Home | None = None) -> None:
     """Raise MissionRejected naming every problem, or return if the mission may be uploaded."""
     problems = mission_problems(mission, limits, supported_commands, home)

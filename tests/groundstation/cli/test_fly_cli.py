@@ -87,6 +87,14 @@ def test_fly_refuses_a_mission_outside_the_vehicles_fence(tmp_path):
     assert "fence ceiling 6.000 m" in proc.stderr
 
 
+def test_fly_refuses_a_flight_number_a_planar_demonstration_or_mission_lacks(tmp_path):
+    mission = tmp_path / "sq.waypoints"
+    assert gcs("learn", str(MISSIONS / "square.csv"), "--out", str(mission)).returncode == 0
+    for source, needle in ((MISSIONS / "square.csv", "there is no flight 3"), (mission, "a mission file has none")):
+        proc = gcs("fly", str(source), "--flight", "3", "--connect", "udpout:127.0.0.1:9", cwd=tmp_path)
+        assert proc.returncode == 2 and needle in last_line(proc.stderr), proc.stderr
+
+
 def test_fly_to_nobody_fails_with_exit_1_not_a_hang(tmp_path):
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
@@ -111,6 +119,16 @@ def test_upload_download_and_review_of_our_own_tlog(sitl, tmp_path):
     assert json.loads(down.stdout)["items"] == out["items"]
     sent, got = read_mission(mission), read_mission(back)
     assert [(i.command, i.x, i.y) for i in sent.items[1:]] == [(i.command, i.x, i.y) for i in got.items[1:]]
+    assert out["vehicle_changes"] == []  # the SITL keeps every field
+    # a command the SITL does not fly is the vehicle's to refuse (a real one may fly it): its answer, status 1
+    servo = tmp_path / "servo.waypoints"
+    lines = back.read_text().splitlines()
+    lines.insert(3, "\t".join(["2", "0", "2", "183", "9", "1500", "0", "0", "0", "0", "0", "1"]))
+    servo.write_text("\n".join(lines[:3] + [lines[3]] + [
+        "\t".join([str(k + 3)] + row.split("\t")[1:]) for k, row in enumerate(lines[4:])]) + "\n")
+    refused = gcs("upload", str(servo), "--connect", sitl.url)
+    assert refused.returncode == 1, refused.stderr
+    assert "UNSUPPORTED" in refused.stderr and len(refused.stderr.strip().splitlines()) == 1
 
 
 @pytest.mark.slow
@@ -137,6 +155,14 @@ def test_review_of_a_flight_tlog_and_of_garbage(tmp_path):
     assert json.loads(proc.stdout)["positions"] == 0
     missing = gcs("review", str(tmp_path / "nope.tlog"), "--rrd", str(tmp_path / "x.rrd"))
     assert missing.returncode == 2 and "no such telemetry log" in missing.stderr
+    # a bad or missing --demo: one line naming it, status 2, no recording
+    bad_demo = tmp_path / "bad.csv"
+    bad_demo.write_text("t,y,z,theta\n0,1,1,0\n0,1,1,0\n")
+    for demo, needle in ((bad_demo, f"{bad_demo}:"), (tmp_path / "none.csv", "no such demonstration")):
+        out_rrd = tmp_path / "demo.rrd"
+        proc = gcs("review", str(tlog), "--rrd", str(out_rrd), "--demo", str(demo))
+        assert proc.returncode == 2 and needle in proc.stderr, proc.stderr
+        assert len(proc.stderr.strip().splitlines()) == 1 and not out_rrd.exists()
 
 
 def test_record_a_carried_demonstration_and_learn_from_it(sitl_factory, tmp_path):

@@ -177,3 +177,18 @@ def test_serves_legacy_requests_for_any_seq_and_strips_home_for_non_ardupilot() 
         assert all(": x " in d or ": y " in d for d in diffs)
     finally:
         peer.close()
+
+
+def test_a_do_jump_targets_the_same_item_on_a_vehicle_without_a_home_item() -> None:
+    """PX4 keeps no home at seq 0: items go out renumbered from 0, and a DO_JUMP's target with them."""
+    base = subgoals_to_mission([Subgoal(1.0, 1.0, 0.0, 1.0), Subgoal(-1.0, 1.5, 0.0, 1.0)], [0, 1])
+    items = list(base.items)
+    target = items[3]  # home, takeoff, waypoint, *waypoint*, land
+    assert target.command == mavlink.MAV_CMD_NAV_WAYPOINT
+    jump = MissionItem(0, mavlink.MAV_FRAME_MISSION, mavlink.MAV_CMD_DO_JUMP, 0, 1, float(target.seq), 2.0,
+                       0.0, 0.0, 0, 0, 0.0)
+    mission = Mission.from_items(items[:-1] + [jump] + items[-1:])
+    wire = mc._wire_items(mission, home_in_mission=False)
+    wire_jump = next(i for i in wire if i.command == mavlink.MAV_CMD_DO_JUMP)
+    assert wire[int(wire_jump.param1)] == target.renumbered(int(wire_jump.param1))
+    assert mc._wire_items(mission, home_in_mission=True)[int(jump.param1)] == target

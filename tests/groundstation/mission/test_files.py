@@ -192,6 +192,36 @@ def test_reads_a_qgroundcontrol_plan(tmp_path: Path) -> None:
     assert got.items[3].param1 == 2.0  # DO_JUMP doJumpId 5 -> seq 2
 
 
+def test_an_old_qgc_wpl_100_file_reads_as_pymavlink_reads_it(tmp_path: Path) -> None:
+    path = tmp_path / "old.txt"
+    # seq frame action p3 p4 p1 p2 current lon lat alt (unused) autocontinue
+    path.write_text("QGC WPL 100\n"
+                    "0 0 25 0 0 0 0 1 8.5455939 47.3977419 488.1 0 1\n"
+                    "1 3 24 0 0 15 0 0 8.5455900 47.3977400 20 0 1\n"
+                    "2 3 25 0 0 3 0.5 0 8.5460000 47.3980000 25 0 1\n"
+                    "3 3 3 0 0 0 0 0 0 0 0 0 1\n")
+    ours = read_mission(path)
+    loader = mavwp.MAVWPLoader()
+    loader.load(str(path))
+    assert len(ours) == loader.count() == 4
+    for item, ref in zip(ours.items, (loader.wp(i) for i in range(loader.count())), strict=True):
+        assert (item.seq, item.frame, item.command, item.current, item.autocontinue) == \
+            (ref.seq, ref.frame, ref.command, ref.current, ref.autocontinue)
+        for name in ("param1", "param2", "param3", "param4", "z"):
+            assert getattr(item, name) == pytest.approx(getattr(ref, name), abs=1e-4), name
+        if item.has_location:
+            assert (item.x, item.y) == (round(ref.x * 1e7), round(ref.y * 1e7))
+
+
+@pytest.mark.parametrize("suffix", [".waypoints", ".plan"])
+def test_a_byte_order_mark_is_not_part_of_the_file(tmp_path: Path, suffix: str) -> None:
+    plain = tmp_path / f"plain{suffix}"
+    write_mission(plain, learned_mission())
+    bom = tmp_path / f"bom{suffix}"
+    bom.write_bytes(b"\xef\xbb\xbf" + plain.read_bytes())
+    assert exact(read_mission(bom)) == exact(read_mission(plain))
+
+
 def _assert_error(path: Path, line: int | None, fragment: str) -> None:
     with pytest.raises(MissionFileError) as info:
         read_mission(path)
@@ -204,7 +234,10 @@ def _assert_error(path: Path, line: int | None, fragment: str) -> None:
 
 @pytest.mark.parametrize("text, line, fragment", [
     ("", 1, "empty file"),
-    ("QGC WPL 100\n0 1 0 16 0 0 0 0 1 2 3 1\n", 1, "unsupported header 'QGC WPL 100'"),
+    ("QGC WPL 120\n0 1 0 16 0 0 0 0 1 2 3 1\n", 1, "unsupported header 'QGC WPL 120'"),
+    ("QGC WPL 100\n0 1 0 16 0 0 0 0 1 2 3 1\n", 2, "expected 13 fields (QGC WPL 100), found 12"),
+    ("QGC WPL 100\n0 0 16 0 0 0 0 1 8.5 47.3 500 0 1\n", 2, "unknown QGC WPL 100 action 16"),
+    ("QGC WPL PB 110\nwaypoint {\n}\n", 1, "'wp save' it as QGC WPL 110"),
     ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t1\t2\t3\t1\n1\t0\t3\t16\t0\t0\t0\t1\t2\t3\t1\n", 3,
      "expected 12 fields, found 11"),
     ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t1\t2\t3\t1\n\n# c\n1\t0\t3\t16\tfast\t0\t0\t0\t1\t2\t3\t1\n", 5,

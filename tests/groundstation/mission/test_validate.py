@@ -99,6 +99,11 @@ def test_unsupported_commands_frames_and_params_are_named() -> None:
     assert mission_problems(roll, ARENA) == ["item 4 (MAV_CMD_NAV_ATTITUDE_TIME): roll 190.0 deg outside "
                                              "[-180, 180]"]
     assert "out of range" in mission_problems(replace_item(mission, 2, x=deg_to_e7(91.0)), ARENA)[0]
+    huge = replace_item(mission, 2, param3=1e39)  # finite in Python, no float32 on the wire
+    assert "must fit a float32" in mission_problems(huge, ARENA)[0]
+    assert mission_problems(replace_item(mission, 2, param3=3.4e38), ARENA) == []
+    # with no command list the vehicle decides: a servo item is checked for frame and params only
+    assert mission_problems(servo, ARENA, supported_commands=None) == []
 
 
 def test_takeoff_must_climb_and_home_must_come_first() -> None:
