@@ -5,20 +5,20 @@ Without a choice (``gcs learn`` without ``--frame``):
 * a CSV is 3-D when its header names ``x`` and ``yaw`` (``t,x,y,z,yaw``), else planar (``t,y,z,theta``, the
   planar format, learned exactly as before);
 * a DataFlash ``.bin`` or a PX4 ``.ulg`` is 3-D (the planar learner reads only CSV and ``.tlog``);
-* a ``.tlog`` is 3-D when its horizontal track does not stay on one line: the cross-track spread of all its
-  positions (the smaller singular value of the centred north/east track, as an RMS) is more than
-  :data:`LINE_RATIO` of the along-track spread. A planar vehicle's log (north always 0) stays on its line and
-  is learned planar, as before. The cross-track spread must also exceed :data:`ACROSS_MIN_M`, more than a GPS
-  track wanders about a line. A ``.tlog`` the 3-D reader cannot read (no position messages it knows, e.g.
-  a motion-capture ``ATT_POS_MOCAP`` recording) is left to the planar reader, as before (if that refuses it too,
-  its reason is given first and the 3-D reader's after it).
+* a ``.tlog`` is planar when its horizontal track stays on the east axis, as a planar vehicle's does (north
+  always 0): the RMS spread of its north coordinate is at most :data:`LINE_RATIO` of the east one, or at most
+  the wander of its position source about a line (:data:`ACROSS_MIN_M` for GPS, :data:`LOCAL_ACROSS_MIN_M`
+  for a local frame: motion capture, visual odometry). Anything else is 3-D: a small indoor square, a line
+  flown north-south or at an angle (the planar learner reads east only, so it would lose the north part).
+  A ``.tlog`` the 3-D reader cannot read (no position messages it knows, e.g. a motion-capture
+  ``ATT_POS_MOCAP`` recording) is left to the planar reader, as before (if that refuses it too, its reason is
+  given first and the 3-D reader's after it).
 
 The streams read for the decision are kept in the :class:`FrameChoice`, so a 3-D log is read once.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,9 +33,11 @@ PLANAR = "planar"
 FRAME_3D = "3d"
 FRAMES = (PLANAR, FRAME_3D)
 LINE_RATIO = 0.05
-"""Cross-track over along-track RMS spread under which a horizontal track "stays on one line"."""
+"""North over east RMS spread under which a horizontal track stays on the east axis."""
 ACROSS_MIN_M = 2.5
-"""... or a cross-track RMS spread under this (a GPS track wanders about a metre)."""
+"""... or a north RMS spread under this for a GPS track (a GPS track wanders about a metre)."""
+LOCAL_ACROSS_MIN_M = 0.25
+"""... and under this for a track in a local frame (motion capture and odometry wander centimetres)."""
 KIND_NAMES = {"dataflash": "a DataFlash log", "ulog": "a PX4 ULog"}
 
 
@@ -50,20 +52,15 @@ class FrameChoice:
     """Why the 3-D reader could not read a ``.tlog`` left to the planar one (reported if that fails too)."""
 
 
-def horizontal_spread_m(north_east_m: np.ndarray) -> tuple[float, float]:
-    """RMS spread of a horizontal track along its principal axis and across it (metres)."""
+def stays_on_the_east_axis(north_east_m: np.ndarray, ratio: float = LINE_RATIO,
+                           across_min_m: float = ACROSS_MIN_M) -> bool:
+    """True when the north coordinate's RMS spread is at most ``ratio`` of the east one's or at most
+    ``across_min_m`` (the planar learner's plane: east and up)."""
     ne = north_east_m[np.all(np.isfinite(north_east_m), axis=1)]
     if ne.shape[0] < 2:
-        return 0.0, 0.0
-    sv = np.linalg.svd(ne - ne.mean(axis=0), compute_uv=False) / math.sqrt(ne.shape[0])
-    return float(sv[0]), float(sv[1])
-
-
-def stays_on_a_line(north_east_m: np.ndarray, ratio: float = LINE_RATIO, across_min_m: float = ACROSS_MIN_M) -> bool:
-    """True when the horizontal track's cross-track spread is at most ``ratio`` of its along-track spread or at
-    most ``across_min_m``."""
-    along, across = horizontal_spread_m(north_east_m)
-    return across <= ratio * along or across <= across_min_m
+        return True
+    north, east = (float(np.sqrt(np.mean((c - c.mean()) ** 2))) for c in ne.T)
+    return north <= ratio * east or north <= across_min_m
 
 
 def streams_north_east_m(streams: LogStreams) -> np.ndarray:
@@ -110,6 +107,7 @@ def choose_frame(path: str | Path, requested: str | None = None) -> FrameChoice:
         streams = read_log_streams(path, kind)
     except DemoFormatError as exc:
         return FrameChoice(PLANAR, kind, refusal_3d=exc)
-    if stays_on_a_line(streams_north_east_m(streams)):
+    allowance_m = ACROSS_MIN_M if streams.position_frame == GLOBAL else LOCAL_ACROSS_MIN_M
+    if stays_on_the_east_axis(streams_north_east_m(streams), across_min_m=allowance_m):
         return FrameChoice(PLANAR, kind)
     return FrameChoice(FRAME_3D, kind, streams)

@@ -12,28 +12,28 @@ import pytest
 from groundstation.ingest import synthetic3d as s3
 from groundstation.ingest import synthetic3d_files as f3
 from groundstation.ingest.demonstration import DemoFormatError
-from groundstation.ingest.frame import choose_frame, horizontal_spread_m, stays_on_a_line
+from groundstation.ingest.frame import (
+    LOCAL_ACROSS_MIN_M,
+    choose_frame,
+    stays_on_the_east_axis,
+)
 
 MISSIONS = Path(__file__).resolve().parents[3] / "missions"
 
 
-def test_spread_of_a_rectangle_of_points_is_its_half_sides():
-    a, b, angle = 60.0, 4.0, 0.7  # four corners (+-a, +-b), rotated: RMS spread a along, b across
-    corners = np.array([[a, b], [a, -b], [-a, b], [-a, -b]])
-    rot = np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
-    along, across = horizontal_spread_m(corners @ rot.T + [100.0, -50.0])
-    assert along == pytest.approx(a) and across == pytest.approx(b)
-    assert stays_on_a_line(corners, ratio=0.07) and not stays_on_a_line(corners, ratio=0.06)
-    assert stays_on_a_line(corners, ratio=0.06, across_min_m=4.1)  # a GPS-sized wander across is still a line
-
-
-def test_a_track_on_a_line_and_a_circle():
-    s = np.linspace(0.0, 50.0, 200)
-    assert stays_on_a_line(np.column_stack([3.0 * s, -2.0 * s]))  # any direction
+def test_only_a_track_along_east_is_planar():
+    east = np.linspace(-30.0, 30.0, 200)  # RMS spread 17.4 m
+    wobble = 0.8 * np.sin(east)
+    assert stays_on_the_east_axis(np.column_stack([wobble, east]))  # GPS wander about the east axis
+    assert stays_on_the_east_axis(np.column_stack([0.06 * east + 3.0, east]), ratio=0.07)
+    assert not stays_on_the_east_axis(np.column_stack([0.06 * east, east]), ratio=0.05, across_min_m=1.0)
+    assert not stays_on_the_east_axis(np.column_stack([east, 0.1 * east]))  # a line north-south
+    assert not stays_on_the_east_axis(np.column_stack([-2.0 * east, 3.0 * east]))  # a line at an angle
     theta = np.linspace(0.0, 2 * math.pi, 200)
-    assert not stays_on_a_line(np.column_stack([50.0 * np.cos(theta), 50.0 * np.sin(theta)]))
-    assert stays_on_a_line(np.column_stack([np.cos(theta), np.sin(theta)]))  # 1 m: GPS wander, not a turn
-    assert stays_on_a_line(np.zeros((5, 2)))  # not moving at all is planar (nothing leaves the line)
+    square = np.column_stack([2.0 * np.sign(np.cos(theta)), 2.0 * np.sign(np.sin(theta))])  # 4 m indoors
+    assert not stays_on_the_east_axis(square, across_min_m=LOCAL_ACROSS_MIN_M)
+    assert stays_on_the_east_axis(np.column_stack([np.cos(theta), np.sin(theta)]))  # 1 m: GPS wander
+    assert stays_on_the_east_axis(np.zeros((5, 2)))  # not moving at all is planar
 
 
 @pytest.fixture(scope="module")
