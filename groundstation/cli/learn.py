@@ -144,6 +144,8 @@ def run(args: argparse.Namespace) -> int:
     if several and (args.json or args.out is not None or args.rrd is not None):
         raise UsageError("--json, --out and --rrd take one file; use --jsonl for several")
     if several or args.jsonl or args.scheduler is not None:
+        if args.out is not None or args.rrd is not None:
+            raise UsageError("--out and --rrd write one file's result: leave out --jsonl and --scheduler")
         return run_batch(args, files, refused)
     if refused:
         raise UsageError(refused[0])

@@ -34,8 +34,11 @@ def run(args: argparse.Namespace) -> int:
     if not args.tlog.is_file():
         raise UsageError(f"{args.tlog}: no such telemetry log")
     from groundstation.ingest.demonstration import DemoFormatError
-    from groundstation.ingest.frame import PLANAR, choose_frame
+    from groundstation.ingest.frame import PLANAR, choose_frame, csv_is_planar
 
+    if args.tlog.suffix.lower() == ".csv" and csv_is_planar(args.tlog):  # a 3-D CSV is reviewed in 3-D
+        raise UsageError(f"{args.tlog}: a demonstration, not a telemetry log (review a flight's log with "
+                         f"--demo {args.tlog.name} to show it beside the flight)")
     try:
         frame = choose_frame(args.tlog, args.frame).frame
     except DemoFormatError as exc:

@@ -270,19 +270,31 @@ def choose_home(homes: tuple[HomeFix, ...], boot: int, start: float, end: float)
     return max(before, key=lambda h: h.t_s) if before else None
 
 
+IN_THE_AIR_M = 1.0
+"""Height above home (as the autopilot logs it) at the first fix past which a log without a home began in the
+air."""
+
+
 def to_home_frame(
     frame: str, values: np.ndarray, fix: HomeFix | None
 ) -> tuple[np.ndarray, Home | None, str]:
     """Positions ``(M, 3)`` north, east, up of the flight's home, that home, and where it came from."""
     if frame == GLOBAL:
+        rel0 = float(values[0, 3])
         if fix is not None:
             home, source = fix.home, "log"
+        elif math.isfinite(rel0) and abs(rel0) > IN_THE_AIR_M:  # a ground station that connected after take-off
+            home = Home(float(values[0, 0]), float(values[0, 1]), float(values[0, 2]) - rel0)
+            source = (f"first position, {rel0:.1f} m up: the log begins in the air (height from the autopilot's "
+                      "height above home; north and east from this point, not from home)")
         else:
-            home, source = Home(float(values[0, 0]), float(values[0, 1]), float(values[0, 2])), "arming position"
+            home = Home(float(values[0, 0]), float(values[0, 1]),
+                        float(values[0, 2]) - (rel0 if math.isfinite(rel0) else 0.0))
+            source = "arming position"
         north, east = offsets_from_home_m(values[:, 0], values[:, 1], home)
         up = values[:, 2] - home.alt_m
-        if fix is not None:  # the autopilot's own height above its home is the better altitude when logged
-            up = np.where(np.isfinite(values[:, 3]), values[:, 3], up)
+        # the autopilot's own height above its home is the better altitude when logged
+        up = np.where(np.isfinite(values[:, 3]), values[:, 3], up)
         return np.column_stack([north, east, up]), home, source
     if fix is not None and fix.local_neu_m is not None:
         return values[:, :3] - np.array(fix.local_neu_m), fix.home, "log"

@@ -63,7 +63,8 @@ def samples_from_ulog(ulog) -> tuple[list[Sample], list[str]]:
         samples += _samples("armed", status["timestamp"].astype(np.int64), [armed])
     home = _topic(ulog, "home_position")
     if home is not None:
-        t = np.where(home["valid_hpos"] > 0, home["timestamp"].astype(np.int64), 0)
+        valid = home["valid_hpos"] > 0 if "valid_hpos" in home else np.ones(home["timestamp"].shape, bool)  # older PX4
+        t = np.where(valid, home["timestamp"].astype(np.int64), 0)
         samples += _samples("home", t, [home["lat"], home["lon"], home["alt"], home["x"], home["y"], -home["z"]])
     samples.sort(key=lambda s: s.t_s)
     return samples, notes
@@ -79,6 +80,10 @@ def read_ulog3d(path: str | Path) -> LogStreams:
         ulog = ULog(str(path), message_name_filter_list=list(TOPICS), disable_str_exceptions=True)
     except Exception as exc:  # noqa: BLE001 - pyulog raises bare Exceptions on malformed files
         raise DemoFormatError(path, None, f"cannot read ULog: {exc}") from exc
-    samples, notes = samples_from_ulog(ulog)
+    try:
+        samples, notes = samples_from_ulog(ulog)
+    except KeyError as exc:  # a topic without a field this reader needs (another PX4 version's message format)
+        raise DemoFormatError(path, None, f"a topic lacks field {exc} (a PX4 version whose log format this "
+                                          "reader does not know)") from None
     return assemble_streams(str(path), samples, notes, "vehicle_local_position samples",
                             "vehicle_attitude samples", "xy_valid or z_valid never set: no GPS or other position fix")

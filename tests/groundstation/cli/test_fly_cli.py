@@ -155,6 +155,9 @@ def test_review_of_a_flight_tlog_and_of_garbage(tmp_path):
     assert json.loads(proc.stdout)["positions"] == 0
     missing = gcs("review", str(tmp_path / "nope.tlog"), "--rrd", str(tmp_path / "x.rrd"))
     assert missing.returncode == 2 and "no such telemetry log" in missing.stderr
+    demo_as_log = gcs("review", str(MISSIONS / "flip.csv"), "--rrd", str(tmp_path / "x.rrd"))
+    assert demo_as_log.returncode == 2 and "a demonstration, not a telemetry log" in demo_as_log.stderr
+    assert not (tmp_path / "x.rrd").exists()
     # a bad or missing --demo: one line naming it, status 2, no recording
     bad_demo = tmp_path / "bad.csv"
     bad_demo.write_text("t,y,z,theta\n0,1,1,0\n0,1,1,0\n")

@@ -129,6 +129,8 @@ def test_human_readable_table():
         (["--alpha", "0"], "--alpha: must be a positive number"),
         (["--sweeps", "0"], "--sweeps: must be a positive integer"),
         (["--controller", "pid"], "invalid choice: 'pid'"),
+        (["--jsonl", "--out", "m.plan"], "--out and --rrd write one file's result"),
+        (["--jsonl", "--rrd", "r.rrd"], "--out and --rrd write one file's result"),
     ],
 )
 def test_bad_options_exit_2_with_one_line(args, message):

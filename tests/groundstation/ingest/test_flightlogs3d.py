@@ -194,3 +194,34 @@ def test_boots_and_arming_intervals_from_their_definition():
     armed = np.array([1, 1, 0, 0, 1, 1, 1, 0], dtype=bool)
     assert armed_intervals(ts, armed) == [(0.0, 2.0), (4.0, 7.0)]
     assert armed_intervals(ts, ~armed) == [(2.0, 4.0), (7.0, np.inf)]
+
+
+def test_an_older_px4_home_position_without_valid_hpos_is_read():
+    """PX4 before v1.10 logged home_position without ``valid_hpos``: every home sample counts (parsed topics
+    as pyulog gives them: name, multi_id, field arrays)."""
+    from types import SimpleNamespace
+
+    from groundstation.ingest.ulog3d import samples_from_ulog
+
+    t_us = np.array([1_000_000, 2_000_000], dtype=np.uint64)
+    home = {"timestamp": t_us, "lat": np.array([47.39, 47.39]), "lon": np.array([8.54, 8.54]),
+            "alt": np.array([488.0, 488.0]), "x": np.zeros(2), "y": np.zeros(2), "z": np.zeros(2)}
+    ulog = SimpleNamespace(data_list=[SimpleNamespace(name="home_position", multi_id=0, data=home)])
+    samples, _ = samples_from_ulog(ulog)
+    assert [s.kind for s in samples] == ["home", "home"]
+    assert samples[0].values[:3] == (47.39, 8.54, 488.0)
+
+
+def test_a_log_that_begins_in_the_air_without_a_home_keeps_the_autopilots_heights(rows, tmp_path):
+    """A ground station that connected after take-off: no HOME_POSITION, the first fix 10+ m up. Heights are
+    the autopilot's own above its home, not above the first fix."""
+    import dataclasses
+
+    first = int(np.flatnonzero((rows.flight == 1) & (rows.pose[:, 2] > 10.0))[0])
+    cut = dataclasses.replace(rows, **{name: getattr(rows, name)[first:] for name in
+                                       ("t_s", "armed", "pose", "vel", "roll_pitch", "flight")})
+    demos = load_flights_3d(f3.write_tlog(cut, tmp_path / "midair.tlog", f3.LogFaults(no_home=True)))
+    demo = demos[0]
+    assert "begins in the air" in demo.home_source
+    assert np.median(demo.pose[:, 2]) > 5.0  # flown heights, not heights above the first fix
+    assert abs(demo.home.alt_m - DEFAULT_HOME.alt_m) < 3.0  # home's altitude, from the autopilot's heights
