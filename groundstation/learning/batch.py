@@ -88,7 +88,14 @@ def expand_inputs(paths: Iterable[str | Path]) -> tuple[list[Path], list[str]]:
             files.append(p)
         else:
             refused.append(f"{p}: no such file or directory")
-    return files, refused
+    seen: set[Path] = set()
+    unique = []
+    for f in files:  # a file named twice (or given and inside a directory given) is learned once
+        key = f.resolve()
+        if key not in seen:
+            seen.add(key)
+            unique.append(f)
+    return unique, refused
 
 
 def result_line(frame: str, path: str | Path, result: LearnResult | Result3D) -> dict:

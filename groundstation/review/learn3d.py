@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from groundstation.review.layout import flight3d_blueprint, learn3d_blueprint
-from groundstation.review.rerun3d import log_flight_3d, log_world_frame
+from groundstation.review.rerun3d import home_offset_m, log_flight_3d, log_flight_origin, log_world_frame
 from groundstation.review.rerun_log import Clock, atomic_recording, log_learning_trace
 
 
@@ -36,8 +36,10 @@ def write_review3d_recording(path: str | Path, results: Sequence, source: str) -
     several = len(results) > 1
     with atomic_recording(path, flight3d_blueprint([f"/{e}/altitude_m" for e in entities]),
                           f"review {Path(source).name}") as rec:
-        log_world_frame(rec, results[0].demo.home if results else None)
+        world_home = results[0].demo.home if results else None
+        log_world_frame(rec, world_home)
         for entity, r in zip(entities, results, strict=True):
+            log_flight_origin(rec, entity, home_offset_m(r.demo.home, world_home))  # each flight about its home
             t = np.asarray(r.demo.t_s, dtype=np.float64)
             clock = Clock({"vehicle_time": r.demo.t0_s + t, "demo_time": t})
             log_flight_3d(rec, entity, r, clock, prefix=f"{r.demo.flight}:" if several else "")

@@ -29,6 +29,7 @@ from scipy.spatial.transform import Rotation
 
 from groundstation.review import style
 from groundstation.review.rerun_log import Clock, log_series
+from vehicle_sim.model.geodesy import offsets_from_home_m
 
 DRAWN_ARM_M = 3.0
 """Half-length of the drawn vehicle's arms (an Iris is 0.25 m; drawn larger so that it shows at 100 m)."""
@@ -69,6 +70,21 @@ def log_world_frame(rec: rr.RecordingStream, home) -> None:  # home: vehicle_sim
     text = "home" if home is None else f"home {home.lat_deg:.6f}, {home.lon_deg:.6f}, {home.alt_m:.1f} m"
     rec.log("/world/home", rr.Points3D([[0.0, 0.0, 0.0]], radii=1.0, colors=[style.REFERENCE], labels=[text],
                                        show_labels=True), static=True)
+
+
+def home_offset_m(home, world_home) -> np.ndarray | None:  # homes: vehicle_sim.model.geodesy.Home | None
+    """``(north, east, up)`` metres of ``home`` from ``world_home`` (None when either is unknown or they are the
+    same), to draw a flight from another take-off spot where it flew."""
+    if home is None or world_home is None or home == world_home:
+        return None
+    north, east = offsets_from_home_m(np.array([home.lat_deg]), np.array([home.lon_deg]), world_home)
+    return np.array([float(north[0]), float(east[0]), home.alt_m - world_home.alt_m])
+
+
+def log_flight_origin(rec: rr.RecordingStream, entity: str, offset_m: np.ndarray | None) -> None:
+    """Place a flight's drawing (all in metres of its own home) at its home's offset from the view's origin."""
+    if offset_m is not None:
+        rec.log(f"/world/{entity}", rr.Transform3D(translation=enu_points(offset_m[None, :])[0]), static=True)
 
 
 def subgoal_texts(subgoals: Sequence, prefix: str = "") -> tuple[list[str], list[str]]:

@@ -142,6 +142,9 @@ def test_expand_inputs(logs, tmp_path):
     assert [f.name for f in files] == ["a_two_flights.tlog", "b_one_flight.bin", "c_square.csv"]
     assert refused == [f"{empty}: no .csv, .tlog, .bin, .ulg files in this directory",
                        f"{tmp_path / 'nothing.tlog'}: no such file or directory"]
+    # a file named twice, or named and inside a directory named, is learned once (first mention kept)
+    twice, _ = expand_inputs([logs["dir"] / "c_square.csv", logs["dir"], logs["dir"] / "." / "c_square.csv"])
+    assert [f.name for f in twice] == ["c_square.csv", "a_two_flights.tlog", "b_one_flight.bin"]
 
 
 def test_a_loopback_dask_cluster_gives_the_serial_results(logs):

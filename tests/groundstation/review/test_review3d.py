@@ -122,3 +122,22 @@ def test_review_refuses_a_log_with_nothing_to_draw(tmp_path):
     proc = gcs("review", "/work/shared/data/px4/sample_px4_events.ulg", "--rrd", str(tmp_path / "x.rrd"))
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "in place" in proc.stderr
     assert not (tmp_path / "x.rrd").exists()
+
+
+def test_flights_from_another_take_off_spot_are_drawn_where_they_flew(tmp_path, sample_result):
+    """Each flight's drawing is in metres of its own home; a second home 100 m east, 2 m higher, sits there."""
+    import dataclasses
+
+    from groundstation.review.learn3d import write_review3d_recording
+    from vehicle_sim.model.geodesy import Home, east_to_lon_deg
+
+    home = sample_result.demo.home
+    other = Home(home.lat_deg, east_to_lon_deg(100.0, home), home.alt_m + 2.0)
+    second = dataclasses.replace(sample_result, demo=dataclasses.replace(sample_result.demo, home=other, flight=2))
+    first = dataclasses.replace(sample_result, demo=dataclasses.replace(sample_result.demo, flight=1))
+    rrd = tmp_path / "two.rrd"
+    write_review3d_recording(rrd, [first, second], "two.tlog")
+    rec = read_recording(rrd)
+    assert "Transform3D:translation" not in rec.get("/world/flight1", {})
+    (((east, north, up),),) = rec["/world/flight2"]["Transform3D:translation"]
+    assert (east, north, up) == pytest.approx((100.0, 0.0, 2.0), abs=0.05)
