@@ -8,7 +8,9 @@ re-run and replaces every earlier cell of that method and size (listed under
 ``replaced``); a cell with other demonstrations is *pooled* with the earlier
 ones (listed under ``pooled``), and its statistics are computed again from
 every run (``per_run``). Pooled ranges must join up into one range
-(demonstrations K ... K+n-1).
+(demonstrations K ... K+n-1). A part's note that it was stopped early is kept
+(prefixed with its demonstrations) unless the pooled cell has the sweep's
+repeats.
 
 Pooling needs each run's figures. Files written before ``per_run`` held all of
 them carry only the cell's means for the RTDP growth, candidate and
@@ -77,11 +79,15 @@ def merge_parts(parts: list[dict]) -> dict:
     config["sizes"] = sorted({n for c in configs for n in c["sizes"]})
     config["methods"] = [m for m in METHODS if any(m in c["methods"] for c in configs)]
     config["repeats"] = max(c["repeats"] for c in configs)
+    for entry in pooled:  # a part's "stopped after n of N repeats" is moot once the parts hold all N
+        cell = cells[(entry["method"], entry["states"])]
+        if cell.get("repeats", 0) >= config["repeats"]:
+            cell.pop("note", None)
     config.pop("first_repeat", None)  # per cell now (each result's first_repeat)
     config["wall_seconds"] = sum(c["wall_seconds"] for c in configs)
     config["complete"] = all(c.get("complete", True) for c in configs)
-    return {"results": results, "config": config, "parts": configs, "replaced": replaced,
-            "pooled": pooled}
+    flat = [c for p in parts for c in p.get("parts", [p["config"]])]  # a merged part lists its own parts
+    return {"results": results, "config": config, "parts": flat, "replaced": replaced, "pooled": pooled}
 
 
 def _skipped(result: dict) -> bool:
