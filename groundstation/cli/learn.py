@@ -140,7 +140,7 @@ def format_3d_table(result) -> str:
 def run(args: argparse.Namespace) -> int:
     """``gcs learn``: one file in this process (with --out, --rrd), or a batch of jobs (module docstring)."""
     files, refused = expand_inputs(args.demo)
-    several = len(args.demo) > 1 or any(p.is_dir() for p in args.demo)
+    several = len(files) + len(refused) > 1  # a directory holding one file is that file
     if several and (args.json or args.out is not None or args.rrd is not None):
         raise UsageError("--json, --out and --rrd take one file; use --jsonl for several")
     if several or args.jsonl or args.scheduler is not None:
@@ -223,14 +223,16 @@ def run_one(args: argparse.Namespace, path: Path) -> int:
 def finish_planar(args: argparse.Namespace, result: LearnResult, settings: LearnSettings) -> int:
     """The planar result as before: JSON or table, the mission and the recording."""
     out: dict = result.as_json()
-    if args.out is not None:
-        out["mission"] = write_out(args, build_mission(result, args, args.home or DEFAULT_HOME, offline_limits(args),
-                                                       settings))
+    mission = None
+    if args.out is not None:  # built and checked before anything is written
+        mission = build_mission(result, args, args.home or DEFAULT_HOME, offline_limits(args), settings)
     if args.rrd is not None:
         from groundstation.review.rerun_log import write_learn_recording  # only with --rrd: rerun is slow to import
 
         write_learn_recording(args.rrd, result)
         out["rrd"] = str(args.rrd)
+    if mission is not None:  # last: a recording that fails leaves no mission behind
+        out["mission"] = write_out(args, mission)
     return report(args, out, format_learn_table(result))
 
 
@@ -266,12 +268,15 @@ def finish_3d(args: argparse.Namespace, learned: Learned) -> int:
     if args.out is not None and len(results) > 1:
         raise UsageError(f"{results[0].demo.source}: {len(results)} flights; --out takes one (--flight N)")
     out = results[0].as_json()
-    if args.out is not None:
+    mission = None
+    if args.out is not None:  # built and checked before anything is written
         home = results[0].demo.home or args.home or DEFAULT_HOME  # the log's home, as the vehicle's would be
-        out["mission"] = write_out(args, build_mission_3d(results[0], args, home, offline_limits(args, three_d=True)))
+        mission = build_mission_3d(results[0], args, home, offline_limits(args, three_d=True))
     if args.rrd is not None:
         from groundstation.review.learn3d import write_learn3d_recording  # rerun is slow to import
 
         write_learn3d_recording(args.rrd, results[0])
         out["rrd"] = str(args.rrd)
+    if mission is not None:  # last: a recording that fails leaves no mission behind
+        out["mission"] = write_out(args, mission)
     return report(args, out, "\n".join(format_3d_table(r) for r in results))

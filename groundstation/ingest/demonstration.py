@@ -294,13 +294,31 @@ def read_tlog(path: str | Path) -> RawSamples:
                     local_samples.append(sample)
     except (OSError, ValueError) as exc:
         raise DemoFormatError(path, None, f"cannot read telemetry log: {exc}") from exc
-    samples = local_samples or mocap_samples
+    samples = _longest_boot(local_samples) or mocap_samples
     if not samples:
         raise DemoFormatError(path, None, "no LOCAL_POSITION_NED + ATTITUDE or ATT_POS_MOCAP poses in this log")
     t, pose, vel = samples_to_arrays(samples)
     if t.shape[0] < MIN_SAMPLES:
         raise DemoFormatError(path, None, f"only {t.shape[0]} poses; at least {MIN_SAMPLES} are needed")
     return RawSamples(t_s=t, pose=pose, vel=vel, source=str(path))
+
+
+REBOOT_BACK_S = 1.0
+"""Boot time going back by more than this between two poses of a log means the autopilot rebooted."""
+
+
+def _longest_boot(samples: list) -> list:
+    """The poses of the boot with the most of them: time since boot restarts at a reboot, and two boots
+    sorted together would interleave two recordings."""
+    boots: list[list] = []
+    latest = -math.inf
+    for sample in samples:
+        if not boots or sample.t_s < latest - REBOOT_BACK_S:
+            boots.append([])
+            latest = -math.inf
+        boots[-1].append(sample)
+        latest = max(latest, sample.t_s)
+    return max(boots, key=len) if boots else []
 
 
 def read_raw(path: str | Path) -> RawSamples:

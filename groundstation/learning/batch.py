@@ -135,6 +135,9 @@ def learn_job(job: LearnJob) -> FileOutcome:
         learned = learn_any(job)
     except DemoFormatError as exc:
         return FileOutcome(job.path, refusal=str(exc), wall_s=time.perf_counter() - t0)
+    except Exception as exc:  # noqa: BLE001 - one file's unforeseen failure must not end the others' batch
+        reason = f"{job.path}: cannot learn: {type(exc).__name__}: {exc} (unexpected; please report it)"
+        return FileOutcome(job.path, refusal=" ".join(reason.split()), wall_s=time.perf_counter() - t0)
     lines = tuple(result_line(learned.frame, job.path, r) for r in learned.results)
     return FileOutcome(job.path, lines=lines, wall_s=time.perf_counter() - t0)
 

@@ -123,9 +123,15 @@ def test_a_refused_file_does_not_stop_the_batch(logs, tmp_path):
     assert "2 of 3 file(s) refused" in proc.stderr
 
 
-def test_json_takes_one_file():
+def test_json_takes_one_file(tmp_path):
     proc = gcs("learn", str(MISSIONS / "square.csv"), str(MISSIONS / "flip.csv"), "--json")
     assert proc.returncode == 2 and proc.stdout == "" and proc.stderr.count("\n") == 1
+    one = tmp_path / "one"
+    one.mkdir()
+    shutil.copy(MISSIONS / "square.csv", one / "square.csv")
+    proc = gcs("learn", str(one), "--json")  # a directory holding one file is that file
+    assert proc.returncode == 0, proc.stderr
+    assert len(json.loads(proc.stdout)["subgoals"]) == 4
 
 
 def test_frame_can_be_forced_and_is_checked_against_the_format(logs):

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from groundstation.ingest.demonstration import DemoFormatError, load_demonstration, read_csv
+from groundstation.ingest.demonstration import DemoFormatError, load_demonstration, read_csv, read_raw
 
 
 def write(tmp_path, text: str, name: str = "demo.csv"):
@@ -149,3 +149,27 @@ def test_tlog_of_motion_capture_poses_is_a_demonstration(tmp_path):
     np.testing.assert_allclose(demo.pose[inner, 1], 1.0, atol=1e-6)
     np.testing.assert_allclose(demo.pose[inner, 2], 0.8 * demo.t_s[inner], atol=1e-4)
     np.testing.assert_allclose(demo.vel[inner], np.tile([0.5, 0.0, 0.8], (demo.n - 6, 1)), atol=1e-3)
+
+
+def test_a_tlog_over_a_reboot_keeps_the_longer_boot(tmp_path):
+    """time_boot_ms restarts at a reboot: the two boots must not be sorted into one track."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    from groundstation.mavlink.tlog import TlogWriter
+
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    path = tmp_path / "reboot.tlog"
+    wall = 1_700_000_000.0
+    with TlogWriter(path) as log:
+        hb = mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 0)
+        log.write(hb.pack(mav), t_s=wall)
+        for boot, (n, y0) in enumerate(((150, 5.0), (400, -3.0))):  # 1.5 s at y = 5, then 4 s from y = -3
+            for k in range(n):
+                t_ms = 2000 + 10 * k + 5 * (boot == 0)  # each boot's clock starts again
+                wall += 0.01
+                y = y0 + 0.2 * k / 100.0
+                log.write(mav.attitude_encode(t_ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0).pack(mav), t_s=wall)
+                log.write(mav.local_position_ned_encode(t_ms, 0.0, y, -1.0, 0.0, 0.2, 0.0).pack(mav), t_s=wall)
+    raw = read_raw(path)
+    assert raw.t_s.shape[0] == 400 and np.all(np.diff(raw.t_s) > 0)
+    np.testing.assert_allclose(raw.pose[:, 0], -3.0 + 0.2 * np.arange(400) / 100.0, atol=1e-5)
