@@ -31,7 +31,7 @@ from groundstation.flight.log import FlightLog, flightlog_from_tlog
 from groundstation.mavlink.dialect import mavlink
 from groundstation.mavlink.link import Link, LinkError
 from groundstation.mavlink.mission_client import UploadResult, download, upload
-from groundstation.mavlink.telemetry import StatusText, VehicleState
+from groundstation.mavlink.telemetry import MissionCurrent, Status, StatusText, VehicleState
 from groundstation.mavlink.tlog import TlogWriter
 from groundstation.mission.items import Mission, mission_to_planar
 from groundstation.mission.validate import ArenaLimits, validate_mission
@@ -142,6 +142,12 @@ def read_limits(link: Link, fallback: ArenaLimits) -> ArenaLimits:
     return ArenaLimits.from_params(params, fallback)
 
 
+MISSION_MODES = frozenset({"AUTO", "MISSION"})
+"""Mode names (:func:`groundstation.mavlink.telemetry.mode_name`) in which a vehicle flies its mission."""
+NO_MISSION = 65535
+"""MISSION_CURRENT.total when the vehicle has no mission."""
+
+
 def estimate_flight_s(mission: Mission, speed_m_s: float = 0.5) -> float:
     """Generous vehicle-time budget: path length at a slow speed, holds, takeoff and landing."""
     planar = mission_to_planar(mission)
@@ -176,6 +182,8 @@ class FlightMonitor:
         self.last_rx = now
         self._planar = {p.seq: p for p in mission_to_planar(mission)}
         self._disarmed_since: float | None = None
+        self._seen_mission_mode = False
+        """The vehicle has reported its mission mode since the start (only then can it leave it)."""
         self.north_m = 0.0
         """LOCAL_POSITION_NED north of the latest position (the planar vehicle's is 0)."""
 
@@ -193,7 +201,24 @@ class FlightMonitor:
             self.boot0 = self.state.t_boot_s
         if isinstance(value, StatusText) and value.is_error:
             self.failure = f"vehicle: {value.text}"
+        self._check_ownership(value)
         return gap
+
+    def _check_ownership(self, value: object) -> None:
+        """The flight is no longer ours to follow when the vehicle leaves its mission mode while armed (a pilot or
+        another ground station took over) or reports a mission of another length (another one was uploaded)."""
+        if self.failure or self.done():
+            return
+        where = f"at item {self.current}/{self.last_seq}"
+        if isinstance(value, Status):
+            if value.mode in MISSION_MODES:
+                self._seen_mission_mode = True
+            elif self._seen_mission_mode and value.armed:
+                self.failure = (f"the vehicle left {' / '.join(sorted(MISSION_MODES))} for {value.mode} {where}: "
+                                "a pilot or another ground station took over")
+        elif isinstance(value, MissionCurrent) and value.total not in (0, NO_MISSION) and value.total != self.last_seq:
+            self.failure = (f"the vehicle's mission changed {where}: it has {value.total} items after home, "
+                            f"ours {self.last_seq} (another ground station uploaded or cleared one)")
 
     @property
     def current(self) -> int:
@@ -380,7 +405,7 @@ def fly_mission(link: Link, mission: Mission, *, home: Home, limits: ArenaLimits
     def start() -> None:
         link.set_mode("GUIDED", confirm_timeout_s=5.0)
         link.arm(confirm_timeout_s=5.0)
-        link.mission_start(1, len(mission) - 1)
+        link.mission_start()  # 0, 0: the whole mission (ArduCopter refuses any other first/last item)
         options.progress("mission started")
 
     return _followed(link, result, options, start)

@@ -275,6 +275,9 @@ class Link:
                 new.mav.signing = old.mav.signing  # keeps the replay protection of the streams seen so far
             new.target_system, new.target_component = old.target_system, old.target_component
             self._conn = new
+            # a listening (udpin) socket learns where to send from what it receives, but the receive thread
+            # reads it past pymavlink: without this the new socket would send nowhere until the vehicle moved
+            self._direct_replies(self.vehicle.address if self.vehicle is not None else None)
             self.reopens += 1
 
     def close(self) -> None:

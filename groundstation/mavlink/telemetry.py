@@ -97,6 +97,8 @@ class MissionCurrent:
     t_boot_s: float | None
     seq: int
     state: int
+    total: int = 0
+    """Items on the vehicle after home (0: not sent, 65535: no mission)."""
 
 
 @dataclass(frozen=True)
@@ -203,7 +205,8 @@ _DECODERS: dict[str, Callable[[Any], Telemetry]] = {
     "VFR_HUD": lambda m: Hud(float(m.groundspeed), float(m.climb)),
     "HEARTBEAT": lambda m: Status(bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED), int(m.custom_mode),
                                   mode_name(m.type, m.custom_mode)),
-    "MISSION_CURRENT": lambda m: MissionCurrent(None, int(m.seq), int(getattr(m, "mission_state", 0) or 0)),
+    "MISSION_CURRENT": lambda m: MissionCurrent(None, int(m.seq), int(getattr(m, "mission_state", 0) or 0),
+                                                int(getattr(m, "total", 0) or 0)),
     "MISSION_ITEM_REACHED": lambda m: ItemReached(int(m.seq)),
     "EXTENDED_SYS_STATE": lambda m: LandedState(int(m.landed_state)),
     "HOME_POSITION": lambda m: HomePosition(Home(m.latitude / 1e7, m.longitude / 1e7, m.altitude / 1000.0)),

@@ -15,6 +15,7 @@ import pytest
 from rerun.chunk import RrdReader
 
 from groundstation.flight.log import flightlog_from_tlog
+from groundstation.mavlink.tlog import read_tlog
 from groundstation.mission.files import read_mission
 from tests.groundstation.gcs_process import run_gcs
 
@@ -50,6 +51,10 @@ def test_fly_a_demonstration_reaches_every_subgoal(tmp_path, name):
     log = flightlog_from_tlog(str(tlog))
     assert log.sysid == 1 and log.mission is not None and len(log.mission) == out["mission_items"]
     assert log.reached_seqs >= set(range(1, out["mission_items"]))
+    # the mission is started as ArduCopter accepts it: MISSION_START with first = last = 0 (it denies others)
+    starts = [(m.param1, m.param2) for _, m in read_tlog(tlog)
+              if m.get_type() == "COMMAND_LONG" and m.command == 300]
+    assert starts == [(0.0, 0.0)]
     # the recording has the demonstration, the subgoals, the mission and the flight
     ch = chunks(rrd)
     for entity in ("/plane/demo/observations", "/plane/subgoals", "/plane/mission", "/plane/flight/path",

@@ -82,6 +82,37 @@ def test_disarm_in_the_air_fails_after_the_grace_and_errors_fail_at_once(mission
         other.check(0.1)
 
 
+def mission_current(seq: int, total: int):  # noqa: ANN201
+    return from_vehicle(mavlink.MAVLink_mission_current_message(seq, total, mavlink.MISSION_STATE_ACTIVE, 1))
+
+
+LOITER = 5
+
+
+def test_a_mode_change_while_flying_the_mission_fails_at_once(mission) -> None:  # noqa: ANN001
+    monitor = FlightMonitor(mission, now=0.0)
+    monitor.handle(heartbeat(armed=True, mode=4), 0.0)  # GUIDED before the start: not a take-over
+    assert not monitor.check(0.1)
+    monitor.handle(heartbeat(armed=True), 0.2)  # AUTO
+    monitor.handle(reached(1), 0.3)
+    assert not monitor.check(0.3)
+    monitor.handle(heartbeat(armed=True, mode=LOITER), 0.4)  # a pilot or another GCS
+    with pytest.raises(FlightFailed, match=r"left AUTO / MISSION for LOITER at item .*: a pilot or another"):
+        monitor.check(0.4)
+
+
+def test_a_mission_of_another_length_on_the_vehicle_fails_at_once(mission) -> None:  # noqa: ANN001
+    monitor = FlightMonitor(mission, now=0.0)
+    monitor.handle(mission_current(1, len(mission) - 1), 0.1)  # ours: items after home
+    monitor.handle(mission_current(2, 65535), 0.2)  # 65535 / 0: no mission / not sent, no verdict
+    monitor.handle(mission_current(2, 0), 0.3)
+    assert not monitor.check(0.3)
+    monitor.handle(mission_current(1, len(mission) + 2), 0.4)
+    with pytest.raises(FlightFailed, match=rf"mission changed at item 1/{len(mission) - 1}: it has "
+                                           rf"{len(mission) + 2} items after home, ours {len(mission) - 1}"):
+        monitor.check(0.4)
+
+
 def test_the_vehicle_time_budget_counts_vehicle_time_not_wall_time(mission) -> None:  # noqa: ANN001
     budget = estimate_flight_s(mission)
     monitor = FlightMonitor(mission, now=0.0)

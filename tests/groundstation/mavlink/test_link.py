@@ -150,3 +150,19 @@ def test_mission_start_runs_the_uploaded_mission(sitl) -> None:  # noqa: ANN001
         with link.subscribe({"MISSION_ITEM_REACHED"}, predicate=lambda m: m.seq == 2) as reached:
             link.mission_start(1, len(mission) - 1)
             assert reached.get(60) is not None  # the waypoint after takeoff
+
+
+def test_a_listening_link_still_reaches_the_vehicle_after_a_reopen(sitl_factory) -> None:  # noqa: ANN001
+    """udpin (the vehicle sends to 14550-style ports): after re-opening a silent link, commands go out again."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    link = Link(f"udpin:127.0.0.1:{port}")
+    try:
+        sitl_factory("--connect", f"udpout:127.0.0.1:{port}")
+        link.discover(timeout_s=20.0)
+        before = link.param_read("WPNAV_SPEED", timeout_s=2.0)
+        link.reopen()
+        assert link.param_read("WPNAV_SPEED", timeout_s=2.0, retries=4) == before
+    finally:
+        link.close()
