@@ -137,6 +137,11 @@ class Vehicle:
         return self.autopilot == mavlink.MAV_AUTOPILOT_PX4
 
 
+PX4_EQUIVALENT = {"GUIDED": "LOITER", "AUTO": "MISSION"}
+"""ArduPilot mode names the ground station flies with, as PX4 names them: GUIDED (arm and wait for commands)
+is Hold (AUTO.LOITER), AUTO is Mission."""
+
+
 class Subscription:
     """A queue of received messages of some types (optionally from one source) for one consumer thread."""
 
@@ -577,9 +582,10 @@ class Link:
         """MAV_CMD_DO_SET_MODE (ArduPilot: custom mode number; PX4: main/sub mode); optionally wait for the
         vehicle's HEARTBEAT to show it."""
         if self.vehicle is not None and self.vehicle.is_px4 and isinstance(mode, str):
-            if mode.upper() not in mavutil.px4_map:
-                raise LinkError(f"unknown PX4 mode '{mode}'")
-            base, main, sub = mavutil.px4_map[mode.upper()]
+            name = PX4_EQUIVALENT.get(mode.upper(), mode.upper())
+            if name not in mavutil.px4_map:
+                raise LinkError(f"unknown PX4 mode '{mode}' (known: {', '.join(sorted(mavutil.px4_map))})")
+            base, main, sub = mavutil.px4_map[name]
             self.command_long(mavlink.MAV_CMD_DO_SET_MODE, (base, main, sub))
             expected = None
         else:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import socket
+import threading
 import time
 from pathlib import Path
 
@@ -14,6 +15,7 @@ from groundstation.mavlink.link import (
     BadConnectionString,
     CommandFailed,
     Link,
+    LinkError,
     LinkTimeout,
     ParamError,
     mavlink,
@@ -166,3 +168,48 @@ def test_a_listening_link_still_reaches_the_vehicle_after_a_reopen(sitl_factory)
         assert link.param_read("WPNAV_SPEED", timeout_s=2.0, retries=4) == before
     finally:
         link.close()
+
+
+def test_a_px4_vehicle_gets_its_own_modes_for_guided_and_auto() -> None:
+    """A PX4 heartbeat: GUIDED and AUTO (what gcs fly asks for) go out as PX4's Hold and Mission main/sub modes
+    (pymavlink's px4_map), answered by a real UDP peer speaking as PX4."""
+    from pymavlink import mavutil
+
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(0.05)
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    modes: list[tuple[float, float, float]] = []
+    stop = threading.Event()
+
+    def px4() -> None:
+        peer, next_hb = None, 0.0
+        while not stop.is_set():
+            try:
+                data, peer = sock.recvfrom(4096)
+                for msg in mav.parse_buffer(data) or []:
+                    if msg.get_type() == "COMMAND_LONG":
+                        if msg.command == mavlink.MAV_CMD_DO_SET_MODE:
+                            modes.append((msg.param1, msg.param2, msg.param3))
+                        sock.sendto(mav.command_ack_encode(msg.command, mavlink.MAV_RESULT_ACCEPTED).pack(mav), peer)
+            except (TimeoutError, mavlink.MAVError):
+                pass
+            if peer is not None and time.monotonic() >= next_hb:
+                hb = mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, 0, 0, 3)
+                sock.sendto(hb.pack(mav), peer)
+                next_hb = time.monotonic() + 0.2
+
+    thread = threading.Thread(target=px4, daemon=True)
+    thread.start()
+    try:
+        with Link.connect(f"udpout:127.0.0.1:{sock.getsockname()[1]}", timeout_s=10.0) as link:
+            link.set_mode("GUIDED")
+            link.set_mode("AUTO")
+            with pytest.raises(LinkError, match="unknown PX4 mode 'SPORT'"):
+                link.set_mode("SPORT")
+    finally:
+        stop.set()
+        thread.join(5.0)
+        sock.close()
+    assert modes == [tuple(float(v) for v in mavutil.px4_map["LOITER"]),
+                     tuple(float(v) for v in mavutil.px4_map["MISSION"])]
