@@ -144,6 +144,9 @@ def read_limits(link: Link, fallback: ArenaLimits) -> ArenaLimits:
 
 MISSION_MODES = frozenset({"AUTO", "MISSION"})
 """Mode names (:func:`groundstation.mavlink.telemetry.mode_name`) in which a vehicle flies its mission."""
+REBOOT_BACK_S = 1.0
+"""The vehicle's boot time going back by more than this, and by more than half of it, means it rebooted (a
+packet reordered on the link goes back less; on a sped-up SITL a second of its time is a few wall ms)."""
 NO_MISSION = 65535
 """MISSION_CURRENT.total when the vehicle has no mission."""
 
@@ -182,6 +185,8 @@ class FlightMonitor:
         self.last_rx = now
         self._planar = {p.seq: p for p in mission_to_planar(mission)}
         self._disarmed_since: float | None = None
+        self._latest_boot_s = -math.inf
+        """The latest vehicle boot time seen (a reboot starts it again)."""
         self._seen_mission_mode = False
         """The vehicle has reported its mission mode since the start (only then can it leave it)."""
         self.north_m = 0.0
@@ -197,6 +202,12 @@ class FlightMonitor:
         if msg.get_type() == "LOCAL_POSITION_NED":
             self.north_m = float(msg.x)
         value = self.state.update(msg)
+        if hasattr(msg, "time_boot_ms"):
+            back_s = self._latest_boot_s - self.state.t_boot_s
+            if back_s > REBOOT_BACK_S and back_s > self._latest_boot_s / 2 and not self.failure:
+                self.failure = (f"the vehicle rebooted at item {self.current}/{self.last_seq} (its boot time went "
+                                f"from {self._latest_boot_s:.1f} s to {self.state.t_boot_s:.1f} s)")
+            self._latest_boot_s = max(self._latest_boot_s, self.state.t_boot_s)
         if self.boot0 is None and hasattr(msg, "time_boot_ms"):
             self.boot0 = self.state.t_boot_s
         if isinstance(value, StatusText) and value.is_error:

@@ -113,6 +113,17 @@ def test_a_mission_of_another_length_on_the_vehicle_fails_at_once(mission) -> No
         monitor.check(0.4)
 
 
+def test_a_reboot_in_flight_is_named_as_one(mission) -> None:  # noqa: ANN001
+    monitor = FlightMonitor(mission, now=0.0)
+    monitor.handle(position(40.0, 0.0, 1.0), 0.1)
+    monitor.handle(position(39.5, 0.0, 1.0), 0.2)  # a reordered packet: not a reboot
+    monitor.handle(position(36.0, 0.0, 1.0), 0.2)  # nor one delayed 4 s of a sped-up vehicle's time
+    assert not monitor.check(0.2)
+    monitor.handle(position(2.5, 0.0, 0.0), 0.3)
+    with pytest.raises(FlightFailed, match=r"rebooted at item 0/\d+ \(its boot time went from 40\.0 s to 2\.5 s\)"):
+        monitor.check(0.3)
+
+
 def test_the_vehicle_time_budget_counts_vehicle_time_not_wall_time(mission) -> None:  # noqa: ANN001
     budget = estimate_flight_s(mission)
     monitor = FlightMonitor(mission, now=0.0)
