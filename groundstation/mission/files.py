@@ -102,6 +102,14 @@ def _check_int32(path: str | os.PathLike[str], line: int | None, name: str, valu
     return value
 
 
+def _degrees_e7(path: str | os.PathLike[str], line: int | None, name: str, value: float) -> int:
+    """Degrees as MISSION_ITEM_INT's 1e-7 degree integers (a non-finite or huge value is a file error)."""
+    scaled = float(value) * E7
+    if not math.isfinite(scaled):
+        raise MissionFileError(path, line, f"{name} {value!r} is not a finite coordinate")
+    return _check_int32(path, line, name, round(scaled))
+
+
 # ---------------------------------------------------------------------------------------------- QGC WPL 110
 
 def format_wpl(mission: Mission) -> str:
@@ -352,8 +360,8 @@ def parse_plan(text: str, path: Path) -> Mission:
     if not isinstance(raw_items, list):
         raise MissionFileError(path, _line_of(mission, None), "mission.items must be a list")
     home = MissionItem(0, FRAME_GLOBAL, CMD_NAV_WAYPOINT, 1, 1, 0.0, 0.0, 0.0, 0.0,
-                       _check_int32(path, _line_of(mission, None), "home latitude", round(home_pos[0] * E7)),
-                       _check_int32(path, _line_of(mission, None), "home longitude", round(home_pos[1] * E7)),
+                       _degrees_e7(path, _line_of(mission, None), "home latitude", home_pos[0]),
+                       _degrees_e7(path, _line_of(mission, None), "home longitude", home_pos[1]),
                        float(home_pos[2]))
     items = [home]
     jump_ids: dict[int, int] = {}
