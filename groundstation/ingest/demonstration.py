@@ -36,7 +36,7 @@ DEFAULT_SMOOTH_WINDOW_S = 0.25
 MAX_MEDIAN_STEP_S = 0.5
 """Samples further apart than this (median) cannot show a maneuver; it is also how t in ms, us or ns looks."""
 MAX_GAP_S = 3.0
-"""Longest gap between two samples of a CSV demonstration that is interpolated across (as for 3-D tracks)."""
+"""Longest gap between two samples of a CSV demonstration that is interpolated across (3-D tracks use it too)."""
 MAX_GRID_SAMPLES = 20_000_000
 """Resampling grid size past which the time column cannot be seconds of one demonstration."""
 
@@ -303,22 +303,16 @@ def read_tlog(path: str | Path) -> RawSamples:
     return RawSamples(t_s=t, pose=pose, vel=vel, source=str(path))
 
 
-REBOOT_BACK_S = 1.0
-"""Boot time going back by more than this between two poses of a log means the autopilot rebooted."""
-
-
 def _longest_boot(samples: list) -> list:
     """The poses of the boot with the most of them: time since boot restarts at a reboot, and two boots
-    sorted together would interleave two recordings."""
-    boots: list[list] = []
-    latest = -math.inf
-    for sample in samples:
-        if not boots or sample.t_s < latest - REBOOT_BACK_S:
-            boots.append([])
-            latest = -math.inf
-        boots[-1].append(sample)
-        latest = max(latest, sample.t_s)
-    return max(boots, key=len) if boots else []
+    sorted together would interleave two recordings (boots numbered as the 3-D reader numbers them)."""
+    from groundstation.ingest.logstreams import boot_numbers  # the 3-D reader imports this module
+
+    if not samples:
+        return []
+    boots = boot_numbers(np.array([s.t_s for s in samples]))
+    largest = int(np.argmax(np.bincount(boots)))
+    return [s for s, b in zip(samples, boots, strict=True) if b == largest]
 
 
 def read_raw(path: str | Path) -> RawSamples:

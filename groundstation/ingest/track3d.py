@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from groundstation.ingest.demonstration import MIN_SAMPLES, DemoFormatError
+from groundstation.ingest.demonstration import MAX_GAP_S, MIN_SAMPLES, DemoFormatError
 from groundstation.ingest.savgol import savgol
 from vehicle_sim.model.geodesy import Home
 
@@ -27,8 +27,9 @@ DEFAULT_RATE_HZ_3D = 5.0
 (on generated mission flights 5 Hz and 10 Hz learn the same subgoals; 5 Hz costs half)."""
 DEFAULT_SMOOTH_WINDOW_S_3D = 1.0
 """Savitzky-Golay window: about a second suppresses a GPS track's metre-scale jitter without cutting corners."""
-DEFAULT_MAX_GAP_S = 3.0
-"""Longest gap between samples that is interpolated; longer gaps split the track into segments."""
+DEFAULT_MAX_GAP_S = MAX_GAP_S
+"""Longest gap between samples that is interpolated (the planar reader's limit too); longer gaps split the track
+into segments."""
 DEFAULT_MIN_SEGMENT_S = 2.0
 
 

@@ -55,7 +55,7 @@ def _stored_params(command: int, p: tuple[float, float, float, float], fixed_win
     if command == c.MAV_CMD_NAV_LOITER_TIME:
         return _int(p[0], _UINT16), 0.0, _sign(p[2]), 1.0 if p[3] > 0 else 0.0
     if command == c.MAV_CMD_NAV_ATTITUDE_TIME:
-        return (float(min(max(math.trunc(float32(p[0])), 0), 65535)),
+        return (_int(p[0], _UINT16),
                 _int(p[1], _INT16) if abs(p[1]) <= 180 else 0.0,
                 _int(p[2], _INT8) if abs(p[2]) <= 90 else 0.0,
                 _int(p[3], _INT16) if -180 <= p[3] <= 360 else 0.0)
