@@ -50,23 +50,51 @@ def main() -> None:
     for _ in range(args.repeats):
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
-            proc = subprocess.run([sys.executable, "-m", "groundstation.cli.main", "fly", args.demo, "--speedup",
-                                   args.speedup, "--json", "--quiet", "--tlog", str(Path(tmp) / "f.tlog")],
-                                  capture_output=True, text=True, check=True, cwd=tmp)
+            proc = subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "groundstation.cli.main",
+                    "fly",
+                    args.demo,
+                    "--speedup",
+                    args.speedup,
+                    "--json",
+                    "--quiet",
+                    "--tlog",
+                    str(Path(tmp) / "f.tlog"),
+                ],
+                capture_output=True,
+                text=True,
+                check=True,
+                cwd=tmp,
+            )
             wall = time.perf_counter() - t0
         out = json.loads(proc.stdout)
-        runs.append({"wall_s": wall, "upload_s": out["upload_s"], "flight_s": out["flight_s"],
-                     "vehicle_flight_s": out["vehicle_flight_s"], "timing_s": out["timing_s"],
-                     "all_reached": out["all_reached"] and all(s["reached"] for s in out.get("subgoals", []))})
-    print(json.dumps({
-        "benchmark": "fly",
-        "demo": "generated 3-D (--3d)" if args.three_d else args.demo,
-        "speedup": float(args.speedup),
-        "repeats": args.repeats,
-        "wall_s_median": statistics.median(r["wall_s"] for r in runs),
-        "wall_s_max": max(r["wall_s"] for r in runs),
-        "runs": runs,
-    }, indent=1))
+        runs.append(
+            {
+                "wall_s": wall,
+                "upload_s": out["upload_s"],
+                "flight_s": out["flight_s"],
+                "vehicle_flight_s": out["vehicle_flight_s"],
+                "timing_s": out["timing_s"],
+                "all_reached": out["all_reached"] and all(s["reached"] for s in out.get("subgoals", [])),
+            }
+        )
+    print(
+        json.dumps(
+            {
+                "benchmark": "fly",
+                "demo": "generated 3-D (--3d)" if args.three_d else args.demo,
+                "speedup": float(args.speedup),
+                "repeats": args.repeats,
+                "wall_s_median": statistics.median(r["wall_s"] for r in runs),
+                "wall_s_max": max(r["wall_s"] for r in runs),
+                "runs": runs,
+            },
+            indent=1,
+        )
+    )
     keep.cleanup()
 
 

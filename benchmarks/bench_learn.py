@@ -70,9 +70,13 @@ def make_demo_csv(n_samples: int, path: Path, seed: int = 0) -> np.ndarray:
 def run_cli(path: Path, stations: np.ndarray, env: dict[str, str] | None = None) -> dict:
     """``gcs learn FILE --json`` in a fresh process: wall time, peak memory, stations found."""
     t0 = time.perf_counter()
-    proc = subprocess.Popen([sys.executable, "-m", "groundstation.cli.main", "learn", str(path), "--json"],
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
-                            env=None if env is None else {**os.environ, **env})
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "groundstation.cli.main", "learn", str(path), "--json"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+        env=None if env is None else {**os.environ, **env},
+    )
     stdout = proc.stdout.read()
     _, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - t0
@@ -80,9 +84,14 @@ def run_cli(path: Path, stations: np.ndarray, env: dict[str, str] | None = None)
     out = json.loads(stdout)
     learned = np.array([[s["y"], s["z"]] for s in out["subgoals"]]).reshape(-1, 2)
     found = [bool(learned.size and np.min(np.hypot(*(learned - st[:2]).T)) < 0.05) for st in stations]
-    return {"wall_s": wall, "peak_rss_mb": usage.ru_maxrss / 1024.0, "subgoals": len(out["subgoals"]),
-            "raw_partitions": out["raw_partitions"], "stations_found": f"{sum(found)}/{len(found)}",
-            "timing_s": out["timing_s"]}
+    return {
+        "wall_s": wall,
+        "peak_rss_mb": usage.ru_maxrss / 1024.0,
+        "subgoals": len(out["subgoals"]),
+        "raw_partitions": out["raw_partitions"],
+        "stations_found": f"{sum(found)}/{len(found)}",
+        "timing_s": out["timing_s"],
+    }
 
 
 def gcs_command() -> list[str]:
@@ -106,10 +115,13 @@ def cold_start(runs: int) -> dict:
             cpu[key].append(usage.ru_utime + usage.ru_stime)
             if os.waitstatus_to_exitcode(status) != 0:
                 raise RuntimeError(f"gcs {' '.join(args)} failed")
-    return {"runs": runs, **{k: statistics.median(v) for k, v in walls.items()},
-            "cpu_s": {k: statistics.median(v) for k, v in cpu.items()},
-            "all_s": {k: [round(x, 3) for x in v] for k, v in walls.items()},
-            "load_average_1min": os.getloadavg()[0]}
+    return {
+        "runs": runs,
+        **{k: statistics.median(v) for k, v in walls.items()},
+        "cpu_s": {k: statistics.median(v) for k, v in cpu.items()},
+        "all_s": {k: [round(x, 3) for x in v] for k, v in walls.items()},
+        "load_average_1min": os.getloadavg()[0],
+    }
 
 
 def one_size(n: int, repeats: int, reference_max: int) -> dict:
@@ -144,8 +156,13 @@ def one_size(n: int, repeats: int, reference_max: int) -> dict:
             sys.path.insert(0, str(HERE))
             from reference_bnirl import learn_reference
 
-            ref = learn_reference(cold.demo.pose, cold.demo.vel, settings.effective_alpha, settings.eta,
-                                  cold.posterior.trace_log_posterior.shape[0])
+            ref = learn_reference(
+                cold.demo.pose,
+                cold.demo.vel,
+                settings.effective_alpha,
+                settings.eta,
+                cold.posterior.trace_log_posterior.shape[0],
+            )
             out["reference_s"] = ref
             out["speedup_vs_reference"] = ref["total"] / (out["warm_s"]["total"] - out["warm_s"]["ingest"])
             out["reference_peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
@@ -172,18 +189,47 @@ def main() -> None:
     for n in [int(s) for s in args.sizes.split(",")]:
         print(f"bench_learn: {n} samples...", file=sys.stderr, flush=True)
         proc = subprocess.run(
-            [sys.executable, __file__, "--one", str(n), "--repeats", str(args.repeats),
-             "--reference-max", str(args.reference_max)],
-            capture_output=True, text=True, check=True,
-            env={**os.environ, "PYTHONHASHSEED": "0",  # in-process figures with the memory advice gcs uses
-                 "NUMPY_MADVISE_HUGEPAGE": os.environ.get("NUMPY_MADVISE_HUGEPAGE", "0")},
+            [
+                sys.executable,
+                __file__,
+                "--one",
+                str(n),
+                "--repeats",
+                str(args.repeats),
+                "--reference-max",
+                str(args.reference_max),
+            ],
+            capture_output=True,
+            text=True,
+            check=True,
+            env={
+                **os.environ,
+                "PYTHONHASHSEED": "0",  # in-process figures with the memory advice gcs uses
+                "NUMPY_MADVISE_HUGEPAGE": os.environ.get("NUMPY_MADVISE_HUGEPAGE", "0"),
+            },
         )
         results.append(json.loads(proc.stdout))
     base = results[0]
-    growth = [{"samples": r["samples"], "warm_total": r["warm_s"]["total"] / base["warm_s"]["total"],
-               "cli_wall": r["cli"]["wall_s"] / base["cli"]["wall_s"]} for r in results]
-    print(json.dumps({"benchmark": "learn", "cpu_count": os.cpu_count(), "cold_start": cold, "results": results,
-                      "growth": growth}, indent=1))
+    growth = [
+        {
+            "samples": r["samples"],
+            "warm_total": r["warm_s"]["total"] / base["warm_s"]["total"],
+            "cli_wall": r["cli"]["wall_s"] / base["cli"]["wall_s"],
+        }
+        for r in results
+    ]
+    print(
+        json.dumps(
+            {
+                "benchmark": "learn",
+                "cpu_count": os.cpu_count(),
+                "cold_start": cold,
+                "results": results,
+                "growth": growth,
+            },
+            indent=1,
+        )
+    )
 
 
 if __name__ == "__main__":

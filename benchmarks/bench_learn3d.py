@@ -47,8 +47,9 @@ def thirty_minute_rows(seed: int, minutes: float = 30.0):
             break
         laps = int(np.ceil(laps * minutes * 60.0 / rows.t_s[-1])) + 1
     keep = rows.t_s < minutes * 60.0  # trimmed to length: the log ends in flight, as one cut by a full card would
-    return dataclasses.replace(rows, **{k: getattr(rows, k)[keep] for k in
-                                        ("t_s", "armed", "pose", "vel", "roll_pitch", "flight")})
+    return dataclasses.replace(
+        rows, **{k: getattr(rows, k)[keep] for k in ("t_s", "armed", "pose", "vel", "roll_pitch", "flight")}
+    )
 
 
 def timed_process(path: Path, env: dict[str, str]) -> dict:
@@ -76,8 +77,11 @@ def single(tmp: Path) -> dict:
     from groundstation.ingest import synthetic3d_files as f3
 
     rows = thirty_minute_rows(0)
-    files = {"tlog": f3.write_tlog(rows, tmp / "30min.tlog"), "bin": f3.write_dataflash(rows, tmp / "30min.bin"),
-             "csv": f3.write_csv3d(rows, tmp / "30min.csv")}
+    files = {
+        "tlog": f3.write_tlog(rows, tmp / "30min.tlog"),
+        "bin": f3.write_dataflash(rows, tmp / "30min.bin"),
+        "csv": f3.write_csv3d(rows, tmp / "30min.csv"),
+    }
     env = {**os.environ, "PYTHONHASHSEED": "0"}
     out: dict = {"log_rows": int(rows.t_s.shape[0]), "log_minutes": round(float(rows.t_s[-1]) / 60.0, 1)}
     cold_env = {**env, "BNIRL_GCS_CACHE": str(tmp / "cold-cache"), "NUMBA_CACHE_DIR": str(tmp / "cold-numba")}
@@ -103,10 +107,17 @@ def pool(tmp: Path, logs: int, distinct: int) -> dict:
     outcomes = run_jobs(jobs, workers=2)
     wall = time.perf_counter() - t0
     samples = sum(rows_per_log[k % distinct] for k in range(logs))
-    return {"logs": logs, "distinct_logs": distinct, "flights": sum(len(o.lines) for o in outcomes),
-            "refused": sum(o.refusal is not None for o in outcomes), "processes": 2,
-            "wall_s_with_pool_start": round(wall, 2), "log_rows": samples,
-            "logs_per_s": round(logs / wall, 3), "samples_per_s": round(samples / wall, 0)}
+    return {
+        "logs": logs,
+        "distinct_logs": distinct,
+        "flights": sum(len(o.lines) for o in outcomes),
+        "refused": sum(o.refusal is not None for o in outcomes),
+        "processes": 2,
+        "wall_s_with_pool_start": round(wall, 2),
+        "log_rows": samples,
+        "logs_per_s": round(logs / wall, 3),
+        "samples_per_s": round(samples / wall, 0),
+    }
 
 
 def accuracy(tmp: Path, missions: int, settings=None) -> dict:
@@ -136,14 +147,21 @@ def accuracy(tmp: Path, missions: int, settings=None) -> dict:
             errors_h += [float(dh[b, w]) for w, b in enumerate(best)]
             errors_v += [float(dv[b, w]) for w, b in enumerate(best)]
     return {
-        "flights": len(beyond), "waypoints": total, "matched": matched, "match_rate": round(matched / total, 4),
+        "flights": len(beyond),
+        "waypoints": total,
+        "matched": matched,
+        "match_rate": round(matched / total, 4),
         "subgoals_beyond_waypoints_per_flight": {"mean": round(float(np.mean(beyond)), 2), "max": int(max(beyond))},
-        "subgoals_matching_no_waypoint_per_flight": {"mean": round(float(np.mean(unmatched)), 2),
-                                                     "max": int(max(unmatched))},
-        "nearest_subgoal_error_m": {"horizontal_median": round(float(np.median(errors_h)), 2),
-                                    "horizontal_p95": round(float(np.percentile(errors_h, 95)), 2),
-                                    "vertical_median": round(float(np.median(errors_v)), 2),
-                                    "vertical_p95": round(float(np.percentile(errors_v, 95)), 2)},
+        "subgoals_matching_no_waypoint_per_flight": {
+            "mean": round(float(np.mean(unmatched)), 2),
+            "max": int(max(unmatched)),
+        },
+        "nearest_subgoal_error_m": {
+            "horizontal_median": round(float(np.median(errors_h)), 2),
+            "horizontal_p95": round(float(np.percentile(errors_h, 95)), 2),
+            "vertical_median": round(float(np.median(errors_v)), 2),
+            "vertical_p95": round(float(np.percentile(errors_v, 95)), 2),
+        },
     }
 
 
@@ -162,8 +180,11 @@ def main() -> None:
     out: dict = {"benchmark": "learn3d", "cpu_count": os.cpu_count(), "load_average": os.getloadavg()}
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
-        for name, part in (("single", lambda: single(tmp)), ("pool", lambda: pool(tmp, args.logs, args.distinct)),
-                           ("accuracy", lambda: accuracy(tmp, args.missions))):
+        for name, part in (
+            ("single", lambda: single(tmp)),
+            ("pool", lambda: pool(tmp, args.logs, args.distinct)),
+            ("accuracy", lambda: accuracy(tmp, args.missions)),
+        ):
             if name not in skip:
                 print(f"bench_learn3d: {name}...", file=sys.stderr, flush=True)
                 out[name] = part()

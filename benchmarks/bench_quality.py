@@ -65,21 +65,26 @@ def run_seed(seed: int, sweep: bool, overrides: dict | None = None) -> dict:
     elapsed = time.perf_counter() - t0
 
     def score(res) -> dict:
-        return score_run(_learned(res), res.result.sequence, res.posterior.n_partitions,
-                         demo_truth.task.stations, demo_truth.task.visits)
+        return score_run(
+            _learned(res),
+            res.result.sequence,
+            res.posterior.n_partitions,
+            demo_truth.task.stations,
+            demo_truth.task.visits,
+        )
 
-    out = {"seed": seed, "observations": demo.n, "learn_s": elapsed, "families": demo_truth.families,
-           **score(result)}
+    out = {"seed": seed, "observations": demo.n, "learn_s": elapsed, "families": demo_truth.families, **score(result)}
     out["sampled_count_ok"] = result.posterior.sampled_partitions == out["expected"]
     if sweep:
-        out["sweep"] = {f"{a:g},{e:g}": score(learn_from_distances(demo, dist, replace(settings, alpha=a, eta=e),
-                                                                   reuse=True))
-                        for a in SWEEP_ALPHA for e in SWEEP_ETA}
+        out["sweep"] = {
+            f"{a:g},{e:g}": score(learn_from_distances(demo, dist, replace(settings, alpha=a, eta=e), reuse=True))
+            for a in SWEEP_ALPHA
+            for e in SWEEP_ETA
+        }
     return out
 
 
-EVIDENCE_MODELS = {"before": {"alpha": 12.0, "eta": 1.0, "cross_track": 1.0, "roll": 1.0},
-                   "after": None}
+EVIDENCE_MODELS = {"before": {"alpha": 12.0, "eta": 1.0, "cross_track": 1.0, "roll": 1.0}, "after": None}
 """The likelihood before the hand-held study (equal weights, alpha 12, eta 1) and the defaults."""
 
 
@@ -110,10 +115,21 @@ def evidence(seed: int) -> dict:
     truth = generate(seed)
     demo = resample(RawSamples(t_s=truth.samples[:, 0], pose=truth.samples[:, 1:4], vel=None, source=str(seed)))
     stations = truth.task.stations
-    out: dict = {"seed": seed, "families": truth.families, "bank_max_deg": float(np.degrees(truth.person.bank_max_rad)),
-                 "expected_subgoals": truth.expected_subgoals}
-    heading = np.array([next((truth.task.visits[k] for k, (_, leave) in enumerate(truth.visit_times_s)
-                              if t <= leave), truth.task.visits[-1]) for t in demo.t_s])
+    out: dict = {
+        "seed": seed,
+        "families": truth.families,
+        "bank_max_deg": float(np.degrees(truth.person.bank_max_rad)),
+        "expected_subgoals": truth.expected_subgoals,
+    }
+    heading = np.array(
+        [
+            next(
+                (truth.task.visits[k] for k, (_, leave) in enumerate(truth.visit_times_s) if t <= leave),
+                truth.task.visits[-1],
+            )
+            for t in demo.t_s
+        ]
+    )
     for name, model in EVIDENCE_MODELS.items():
         settings = LearnSettings()
         if model is not None:
@@ -121,12 +137,15 @@ def evidence(seed: int) -> dict:
             settings = replace(settings, alpha=model["alpha"], eta=model["eta"], controller=spec)
         dist = action_distances(demo, settings)
         cand = dist.candidates.pose
-        off = np.min(np.hypot(cand[:, None, 0] - stations[None, :, 0], cand[:, None, 1] - stations[None, :, 1]),
-                     axis=1) > 0.1
+        off = (
+            np.min(np.hypot(cand[:, None, 0] - stations[None, :, 0], cand[:, None, 1] - stations[None, :, 1]), axis=1)
+            > 0.1
+        )
         near_station = np.array([int(np.argmin(np.hypot(cand[:, 0] - st[0], cand[:, 1] - st[1]))) for st in stations])
         speed = np.hypot(demo.vel[:, 0], demo.vel[:, 1])
-        dist_st = np.min(np.hypot(demo.pose[:, None, 0] - stations[None, :, 0],
-                                  demo.pose[:, None, 1] - stations[None, :, 1]), axis=1)
+        dist_st = np.min(
+            np.hypot(demo.pose[:, None, 0] - stations[None, :, 0], demo.pose[:, None, 1] - stations[None, :, 1]), axis=1
+        )
         transit = np.flatnonzero((speed > 0.2) & (dist_st > 0.15))
         alpha = settings.effective_alpha
         w = np.array([1.0, settings.controller.weights.cross_track, settings.controller.weights.roll])
@@ -136,20 +155,30 @@ def evidence(seed: int) -> dict:
             row = -alpha * dist.sq_dist[i]
             g_off = int(np.flatnonzero(off)[np.argmax(row[off])])
             gaps.append(row[g_off] - row[g_next])
-            parts.append(alpha * w * (_component_errors(settings.controller, demo.pose[i], demo.vel[i], cand[g_next],
-                                                        dist.scales)
-                                      - _component_errors(settings.controller, demo.pose[i], demo.vel[i], cand[g_off],
-                                                          dist.scales)))
+            parts.append(
+                alpha
+                * w
+                * (
+                    _component_errors(settings.controller, demo.pose[i], demo.vel[i], cand[g_next], dist.scales)
+                    - _component_errors(settings.controller, demo.pose[i], demo.vel[i], cand[g_off], dist.scales)
+                )
+            )
         gaps, parts = np.array(gaps), np.array(parts)
         res = learn_from_distances(demo, dist, settings, reuse=True)
         out[name] = {
-            "alpha": alpha, "eta": settings.eta, "weights": {"cross_track": float(w[1]), "roll": float(w[2])},
+            "alpha": alpha,
+            "eta": settings.eta,
+            "weights": {"cross_track": float(w[1]), "roll": float(w[2])},
             "transit_observations": int(transit.size),
             "off_station_better_by_5_nats": float(np.mean(gaps > 5.0)),
             "median_gap_nats": float(np.median(gaps)),
-            "mean_gap_parts_nats": {"along": float(parts[:, 0].mean()), "across": float(parts[:, 1].mean()),
-                                    "roll": float(parts[:, 2].mean())},
-            "raw_partitions": res.posterior.n_partitions, "subgoals": len(res.result.subgoals),
+            "mean_gap_parts_nats": {
+                "along": float(parts[:, 0].mean()),
+                "across": float(parts[:, 1].mean()),
+                "roll": float(parts[:, 2].mean()),
+            },
+            "raw_partitions": res.posterior.n_partitions,
+            "subgoals": len(res.result.subgoals),
         }
     return out
 
@@ -161,8 +190,12 @@ def first_banked_seed() -> int:
     for seed in TUNING_SEEDS:
         d = generate(seed)
         fam = d.families
-        if fam["bank"] == "velocity" and d.person.bank_max_rad >= np.radians(8) and fam["roll"] == "level" and (
-                fam["pass_through"] == "no" and fam["profile"] == "minjerk"):
+        if (
+            fam["bank"] == "velocity"
+            and d.person.bank_max_rad >= np.radians(8)
+            and fam["roll"] == "level"
+            and (fam["pass_through"] == "no" and fam["profile"] == "minjerk")
+        ):
             return seed
     raise RuntimeError("no banked demonstration among the tuning seeds")
 
@@ -181,8 +214,9 @@ def missions_raw() -> dict:
 def failures(runs: list[dict]) -> tuple[list[dict], dict]:
     """Runs that miss the count (either way) or the sequence, and how many per family label."""
     bad = [r for r in runs if not (r["count_ok"] and r["raw_count_ok"] and r["sequence_exact"])]
-    listed = [{k: r[k] for k in ("seed", "expected", "learned", "raw_partitions", "sequence_exact", "families")}
-              for r in bad]
+    listed = [
+        {k: r[k] for k in ("seed", "expected", "learned", "raw_partitions", "sequence_exact", "families")} for r in bad
+    ]
     by_family: collections.Counter = collections.Counter()
     for r in bad:
         for key, value in r["families"].items():
@@ -202,8 +236,14 @@ def sweep_table(runs: list[dict]) -> dict:
         for j, e in enumerate(SWEEP_ETA):
             s = summarise([r["sweep"][f"{a:g},{e:g}"] for r in with_sweep])
             post[i][j], raw[i][j], seq[i][j] = s["exact_count_rate"], s["raw_count_rate"], s["sequence_exact_rate"]
-    return {"seeds": [r["seed"] for r in with_sweep], "alpha": list(SWEEP_ALPHA), "eta": list(SWEEP_ETA),
-            "exact_count_rate": post, "raw_count_rate": raw, "sequence_exact_rate": seq}
+    return {
+        "seeds": [r["seed"] for r in with_sweep],
+        "alpha": list(SWEEP_ALPHA),
+        "eta": list(SWEEP_ETA),
+        "exact_count_rate": post,
+        "raw_count_rate": raw,
+        "sequence_exact_rate": seq,
+    }
 
 
 def plot_sweep(table: dict, path: Path) -> None:
@@ -214,9 +254,12 @@ def plot_sweep(table: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 3, figsize=(13, 4), sharey=True)
-    for ax, key, title in zip(axes, ("exact_count_rate", "raw_count_rate", "sequence_exact_rate"),
-                              ("exact count (post-processed)", "exact count (raw mode)", "visit sequence exact"),
-                              strict=True):
+    for ax, key, title in zip(
+        axes,
+        ("exact_count_rate", "raw_count_rate", "sequence_exact_rate"),
+        ("exact count (post-processed)", "exact count (raw mode)", "visit sequence exact"),
+        strict=True,
+    ):
         for j, eta in enumerate(table["eta"]):
             ax.plot(table["alpha"], [row[j] for row in table[key]], marker="o", label=f"eta {eta:g}")
         ax.set_xscale("log")
@@ -250,11 +293,22 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--sweep-seeds", type=int, default=80)
     parser.add_argument("--no-write", action="store_true", help="do not write benchmarks/results/")
-    parser.add_argument("--evidence", type=int, metavar="SEED", nargs="?", const=-1,
-                        help="print the banked-transit log-likelihood evidence for SEED (default: the first tuning "
-                             "seed with a level, velocity-banked demonstration) and exit")
-    parser.add_argument("--set", action="append", default=[], metavar="FIELD=NUMBER",
-                        help="override a numeric LearnSettings field (tuning experiments; implies --no-write)")
+    parser.add_argument(
+        "--evidence",
+        type=int,
+        metavar="SEED",
+        nargs="?",
+        const=-1,
+        help="print the banked-transit log-likelihood evidence for SEED (default: the first tuning "
+        "seed with a level, velocity-banked demonstration) and exit",
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=NUMBER",
+        help="override a numeric LearnSettings field (tuning experiments; implies --no-write)",
+    )
     args = parser.parse_args()
     overrides = {k: float(v) if "." in v else int(v) for k, v in (item.split("=", 1) for item in args.set)}
     if args.evidence is not None:
@@ -273,10 +327,15 @@ def main() -> None:
     out = {
         "benchmark": "quality",
         "evaluation_seeds": f"{lo}-{hi - 1}",
-        "defaults": {"alpha": pipeline.DEFAULT_ALPHA["proportional"], "eta": pipeline.DEFAULT_ETA,
-                     "sweeps": pipeline.DEFAULT_SWEEPS, "split_merge": pipeline.DEFAULT_SPLIT_MERGE,
-                     "partition_moves": pipeline.DEFAULT_PARTITION_MOVES,
-                     "partition_moves_min_n": pipeline.PARTITION_MOVES_MIN_N, "max_chains": pipeline.MAX_CHAINS},
+        "defaults": {
+            "alpha": pipeline.DEFAULT_ALPHA["proportional"],
+            "eta": pipeline.DEFAULT_ETA,
+            "sweeps": pipeline.DEFAULT_SWEEPS,
+            "split_merge": pipeline.DEFAULT_SPLIT_MERGE,
+            "partition_moves": pipeline.DEFAULT_PARTITION_MOVES,
+            "partition_moves_min_n": pipeline.PARTITION_MOVES_MIN_N,
+            "max_chains": pipeline.MAX_CHAINS,
+        },
         "overrides": overrides,
         **summarise(runs),
         "sampled_count_rate": sum(r["sampled_count_ok"] for r in runs) / len(runs),
@@ -292,8 +351,9 @@ def main() -> None:
         out["sweep"] = table
     if not args.no_write and not overrides:
         RESULTS.mkdir(parents=True, exist_ok=True)
-        write_json(RESULTS / "quality_eval.json", {**out, "runs": [{k: v for k, v in r.items() if k != "sweep"}
-                                                                    for r in runs]})
+        write_json(
+            RESULTS / "quality_eval.json", {**out, "runs": [{k: v for k, v in r.items() if k != "sweep"} for r in runs]}
+        )
         if table is not None:
             write_json(RESULTS / "quality_sweep.json", table)
             plot_sweep(table, RESULTS / "quality_sweep.png")

@@ -61,18 +61,24 @@ def accuracy() -> dict:
     speeds = dict(v_h_m_s=1.5, v_up_m_s=1.0, v_dn_m_s=0.75)
     out = {}
     t, xs = simulate(Goal(POS, y_m=1.0, z_m=2.0, **speeds), hover_state(0.0, 2.0))
-    out["step_1m_horizontal"] = {"overshoot_m": round(float(max(0.0, xs[:, 0].max() - 1.0)), 4),
-                                 "settling_s": round(settle_time(t, xs[:, 0] - 1.0, TOL_M), 3),
-                                 "max_alt_dev_m": round(float(np.abs(xs[:, 1] - 2.0).max()), 4)}
+    out["step_1m_horizontal"] = {
+        "overshoot_m": round(float(max(0.0, xs[:, 0].max() - 1.0)), 4),
+        "settling_s": round(settle_time(t, xs[:, 0] - 1.0, TOL_M), 3),
+        "max_alt_dev_m": round(float(np.abs(xs[:, 1] - 2.0).max()), 4),
+    }
     t, xs = simulate(Goal(POS, y_m=0.0, z_m=3.0, **speeds), hover_state(0.0, 2.0))
-    out["step_1m_vertical"] = {"overshoot_m": round(float(max(0.0, xs[:, 1].max() - 3.0)), 4),
-                               "settling_s": round(settle_time(t, xs[:, 1] - 3.0, TOL_M), 3)}
+    out["step_1m_vertical"] = {
+        "overshoot_m": round(float(max(0.0, xs[:, 1].max() - 3.0)), 4),
+        "settling_s": round(settle_time(t, xs[:, 1] - 3.0, TOL_M), 3),
+    }
     t, xs = simulate(Goal(ATT, z_m=2.0, roll_rad=math.pi, **speeds), hover_state(0.0, 2.0), 5.0)
     roll_err = np.degrees(np.array([math.remainder(th - math.pi, 2 * math.pi) for th in xs[:, 2]]))
-    out["upright_to_inverted"] = {"roll_overshoot_deg": round(float(max(0.0, np.degrees(xs[:, 2].max() - math.pi))), 3),
-                                  "roll_settling_s": round(settle_time(t, roll_err, TOL_DEG), 3),
-                                  "altitude_lost_m": round(float(2.0 - xs[:, 1].min()), 4),
-                                  "alt_settling_s": round(settle_time(t, xs[:, 1] - 2.0, TOL_M), 3)}
+    out["upright_to_inverted"] = {
+        "roll_overshoot_deg": round(float(max(0.0, np.degrees(xs[:, 2].max() - math.pi))), 3),
+        "roll_settling_s": round(settle_time(t, roll_err, TOL_DEG), 3),
+        "altitude_lost_m": round(float(2.0 - xs[:, 1].min()), 4),
+        "alt_settling_s": round(settle_time(t, xs[:, 1] - 2.0, TOL_M), 3),
+    }
     return out
 
 
@@ -107,32 +113,66 @@ def _planar_mission(home) -> list:
 
     def it(seq, cmd, frame=6, p1=0.0, p2=0.0, y=None, z=0.0):
         lon = 0 if y is None else int(round(east_to_lon_deg(y, home) * 1e7))
-        return mavutil.mavlink.MAVLink_mission_item_int_message(1, 1, seq, frame, cmd, 0, 1, p1, p2, 0, 0,
-                                                                 lat if y is not None else 0, lon, z, 0)
+        return mavutil.mavlink.MAVLink_mission_item_int_message(
+            1, 1, seq, frame, cmd, 0, 1, p1, p2, 0, 0, lat if y is not None else 0, lon, z, 0
+        )
 
-    return [it(0, 16, 0, y=0.0, z=home.alt_m), it(1, 22, z=2.0), it(2, 16, y=2.0, z=2.0), it(3, 16, y=2.0, z=3.0),
-            it(4, 16, y=-2.0, z=3.0), it(5, 16, y=-2.0, z=2.0), it(6, 42703, 2, p1=2.0, p2=180.0),
-            it(7, 177, 2, p1=2, p2=8), it(8, 21)]
+    return [
+        it(0, 16, 0, y=0.0, z=home.alt_m),
+        it(1, 22, z=2.0),
+        it(2, 16, y=2.0, z=2.0),
+        it(3, 16, y=2.0, z=3.0),
+        it(4, 16, y=-2.0, z=3.0),
+        it(5, 16, y=-2.0, z=2.0),
+        it(6, 42703, 2, p1=2.0, p2=180.0),
+        it(7, 177, 2, p1=2, p2=8),
+        it(8, 21),
+    ]
 
 
 def _quad3d_mission(home) -> list:
     """Take-off to 10 m, a slanted climb, a level leg, a vertical leg, a descent, 3 laps (DO_JUMP), land at home."""
+
     def it(seq, cmd, frame=6, p1=0.0, p2=0.0, ne=None, z=0.0):
         lat, lon = (0, 0) if ne is None else (int(round(float(v) * 1e7)) for v in global_from_offsets(*ne, home))
-        return mavutil.mavlink.MAVLink_mission_item_int_message(1, 1, seq, frame, cmd, 0, 1, p1, p2, 0, math.nan,
-                                                                 lat, lon, z, 0)
+        return mavutil.mavlink.MAVLink_mission_item_int_message(
+            1, 1, seq, frame, cmd, 0, 1, p1, p2, 0, math.nan, lat, lon, z, 0
+        )
 
-    return [it(0, 16, 0, ne=(0.0, 0.0), z=home.alt_m), it(1, 22, z=10.0), it(2, 16, ne=(60.0, 0.0), z=20.0),
-            it(3, 16, ne=(60.0, 60.0), z=20.0), it(4, 16, ne=(60.0, 60.0), z=40.0), it(5, 16, ne=(0.0, 80.0), z=30.0),
-            it(6, 177, 2, p1=2, p2=2), it(7, 21, ne=(0.0, 0.0))]
+    return [
+        it(0, 16, 0, ne=(0.0, 0.0), z=home.alt_m),
+        it(1, 22, z=10.0),
+        it(2, 16, ne=(60.0, 0.0), z=20.0),
+        it(3, 16, ne=(60.0, 60.0), z=20.0),
+        it(4, 16, ne=(60.0, 60.0), z=40.0),
+        it(5, 16, ne=(0.0, 80.0), z=30.0),
+        it(6, 177, 2, p1=2, p2=2),
+        it(7, 21, ne=(0.0, 0.0)),
+    ]
 
 
 def realtime_factor(model: str = "planar") -> dict:
     home = DEFAULT_HOME
-    gcs = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, source_component=190, dialect="ardupilotmega")
+    gcs = mavutil.mavlink_connection(
+        "udpin:127.0.0.1:0", source_system=255, source_component=190, dialect="ardupilotmega"
+    )
     port = gcs.port.getsockname()[1]
-    proc = subprocess.Popen([sys.executable, "-m", "vehicle_sim", "--connect", f"udpout:127.0.0.1:{port}", "--speedup", "1",
-                             "--param", "DISARM_DELAY=0", "--model", model], stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "vehicle_sim",
+            "--connect",
+            f"udpout:127.0.0.1:{port}",
+            "--speedup",
+            "1",
+            "--param",
+            "DISARM_DELAY=0",
+            "--model",
+            model,
+        ],
+        stderr=subprocess.DEVNULL,
+    )
     try:
         gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=20)
         m = gcs.mav
@@ -164,8 +204,14 @@ def realtime_factor(model: str = "planar") -> dict:
                 t_sim = msg.time_boot_ms / 1000.0
         wall = time.perf_counter() - w0
         sim = t_sim - t_sim0
-        return {"model": model, "sim_s": round(sim, 2), "wall_s": round(wall, 3), "realtime_factor": round(sim / wall, 1),
-                "messages_received": n_msgs, "messages_per_sim_s": round(n_msgs / sim, 1)}
+        return {
+            "model": model,
+            "sim_s": round(sim, 2),
+            "wall_s": round(wall, 3),
+            "realtime_factor": round(sim / wall, 1),
+            "messages_received": n_msgs,
+            "messages_per_sim_s": round(n_msgs / sim, 1),
+        }
     finally:
         proc.terminate()
         proc.wait(10)
@@ -192,8 +238,12 @@ def _window(gcs, seconds: float, speedup: float, sources: list) -> dict:
         last = (now, msg.time_boot_ms)
     ratio = None if first is None or last is first else (last[1] - first[1]) / 1000.0 / (last[0] - first[0]) / speedup
     got = [_drain_socket(s) for s in sources]
-    return {"attitude_hz": round(n / seconds, 2), "realtime_ratio": None if ratio is None else round(ratio, 3),
-            "flood_sources_receiving": sum(1 for g in got if g), "datagrams_to_flood_sources": sum(got)}
+    return {
+        "attitude_hz": round(n / seconds, 2),
+        "realtime_ratio": None if ratio is None else round(ratio, 3),
+        "flood_sources_receiving": sum(1 for g in got if g),
+        "datagrams_to_flood_sources": sum(got),
+    }
 
 
 def _drain_socket(s) -> int:
@@ -211,8 +261,9 @@ def _rss_kb(pid: int) -> int:
         return next(int(line.split()[1]) for line in f if line.startswith("VmRSS"))
 
 
-def peer_flood(n_sources: int = 1500, n_garbage: int = 2000, window_s: float = 5.0, speedup: float = 1.0,
-               tree: str | None = None) -> dict:
+def peer_flood(
+    n_sources: int = 1500, n_garbage: int = 2000, window_s: float = 5.0, speedup: float = 1.0, tree: str | None = None
+) -> dict:
     """Real-time ratio and a heartbeating GCS's ATTITUDE rate (10 Hz x speed-up nominal) before and after
     ``n_sources`` sockets (distinct ports, kept open and read) each send one GCS heartbeat and ``n_garbage``
     datagrams of garbage come from distinct ports; the SITL on one udpin port (``tree``: that checkout's code)."""
@@ -223,9 +274,22 @@ def peer_flood(n_sources: int = 1500, n_garbage: int = 2000, window_s: float = 5
     work = tempfile.mkdtemp(prefix="bench-flood-")
     port_file = os.path.join(work, "ports.json")
     env = dict(os.environ, PYTHONPATH=tree) if tree else None
-    proc = subprocess.Popen([sys.executable, "-m", "vehicle_sim", "--connect", "udpin:127.0.0.1:0", "--speedup",
-                             str(speedup), "--port-file", port_file], stderr=subprocess.DEVNULL, env=env,
-                            cwd=tree)  # "python -m" puts the working directory first on the path
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "vehicle_sim",
+            "--connect",
+            "udpin:127.0.0.1:0",
+            "--speedup",
+            str(speedup),
+            "--port-file",
+            port_file,
+        ],
+        stderr=subprocess.DEVNULL,
+        env=env,
+        cwd=tree,
+    )  # "python -m" puts the working directory first on the path
     sources: list[socket.socket] = []
     stop = threading.Event()
     try:
@@ -233,8 +297,9 @@ def peer_flood(n_sources: int = 1500, n_garbage: int = 2000, window_s: float = 5
             time.sleep(0.05)
         with open(port_file) as f:
             port = json.load(f)["ports"][0]
-        gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, source_component=190,
-                                         dialect="ardupilotmega")
+        gcs = mavutil.mavlink_connection(
+            f"udpout:127.0.0.1:{port}", source_system=255, source_component=190, dialect="ardupilotmega"
+        )
         gcs.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
 
         def beat() -> None:
@@ -246,7 +311,8 @@ def peer_flood(n_sources: int = 1500, n_garbage: int = 2000, window_s: float = 5
         gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=20)
         before = _window(gcs, window_s, speedup, []) | {"rss_kb": _rss_kb(proc.pid)}
         hb = mavutil.mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(
-            mavutil.mavlink.MAVLink(None, srcSystem=200, srcComponent=190))
+            mavutil.mavlink.MAVLink(None, srcSystem=200, srcComponent=190)
+        )
         t0 = time.perf_counter()
         for _ in range(n_sources):
             s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -258,8 +324,15 @@ def peer_flood(n_sources: int = 1500, n_garbage: int = 2000, window_s: float = 5
                 g.sendto(b"\xfd\x09garbage, not MAVLink", ("127.0.0.1", port))
         sent_s = time.perf_counter() - t0
         after = _window(gcs, window_s, speedup, sources) | {"rss_kb": _rss_kb(proc.pid)}
-        return {"speedup": speedup, "one_heartbeat_sources": n_sources, "garbage_datagrams": n_garbage,
-                "send_wall_s": round(sent_s, 3), "window_s": window_s, "before": before, "after": after}
+        return {
+            "speedup": speedup,
+            "one_heartbeat_sources": n_sources,
+            "garbage_datagrams": n_garbage,
+            "send_wall_s": round(sent_s, 3),
+            "window_s": window_s,
+            "before": before,
+            "after": after,
+        }
     finally:
         stop.set()
         proc.terminate()
@@ -282,8 +355,12 @@ def main() -> None:
     if "--model" in args and args[args.index("--model") + 1] == "quad3d":
         print(json.dumps({"realtime": realtime_factor("quad3d"), "tick_cost_us": round(tick_cost_us("quad3d"), 1)}))
         return
-    out = {"realtime": realtime_factor(), "tick_cost_us": round(tick_cost_us(), 1), "accuracy": accuracy(),
-           "settling_tolerance": {"position_m": TOL_M, "roll_deg": TOL_DEG}}
+    out = {
+        "realtime": realtime_factor(),
+        "tick_cost_us": round(tick_cost_us(), 1),
+        "accuracy": accuracy(),
+        "settling_tolerance": {"position_m": TOL_M, "roll_deg": TOL_DEG},
+    }
     print(json.dumps(out))
 
 

@@ -105,9 +105,23 @@ class MavProxy:
     def __init__(self, url: str, work_dir: Path) -> None:
         exe = Path(sys.executable).parent / "mavproxy.py"
         self.proc = subprocess.Popen(
-            [sys.executable, str(exe), "--master", url, "--state-basedir", str(work_dir), "--nowait",
-             "--default-modules", "wp,cmdlong,mode,arm,param,misc"],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=str(work_dir))
+            [
+                sys.executable,
+                str(exe),
+                "--master",
+                url,
+                "--state-basedir",
+                str(work_dir),
+                "--nowait",
+                "--default-modules",
+                "wp,cmdlong,mode,arm,param,misc",
+            ],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            cwd=str(work_dir),
+        )
         self.lines: queue.Queue[str] = queue.Queue()
         threading.Thread(target=self._pump, daemon=True).start()
 
@@ -150,9 +164,22 @@ class MavProxy:
 def start_sitl(work_dir: Path, speedup: str) -> tuple[subprocess.Popen[bytes], list[int]]:
     port_file = work_dir / "ports.json"
     exe = Path(sys.executable).parent / "vehicle-sim"
-    proc = subprocess.Popen([str(exe), "--speedup", speedup, "--port-file", str(port_file),
-                             "--connect", "udpin:127.0.0.1:0", "--connect", "udpin:127.0.0.1:0"],
-                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [
+            str(exe),
+            "--speedup",
+            speedup,
+            "--port-file",
+            str(port_file),
+            "--connect",
+            "udpin:127.0.0.1:0",
+            "--connect",
+            "udpin:127.0.0.1:0",
+        ],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     deadline = time.monotonic() + 60
     while not port_file.exists():
         if proc.poll() is not None or time.monotonic() > deadline:
@@ -171,15 +198,32 @@ def hundred_item_mission(n_items: int):  # noqa: ANN201
 
 
 def summary(values: list[float]) -> dict[str, float | list[float]]:
-    return {"median": statistics.median(values), "min": min(values), "max": max(values),
-            "all": [round(v, 5) for v in values]}
+    return {
+        "median": statistics.median(values),
+        "min": min(values),
+        "max": max(values),
+        "all": [round(v, 5) for v in values],
+    }
 
 
-def alternate(link: Link, direct: Link, proxy: MavProxy, gcs_tap: Tap, mavproxy_tap: Tap, mission, path: Path,  # noqa: ANN001
-              repeats: int) -> dict[str, list[float]]:
+def alternate(
+    link: Link,
+    direct: Link,
+    proxy: MavProxy,
+    gcs_tap: Tap,
+    mavproxy_tap: Tap,
+    mission,
+    path: Path,  # noqa: ANN001
+    repeats: int,
+) -> dict[str, list[float]]:
     """Alternate gcs and MAVProxy uploads of the same file, ``repeats`` times; every timing of both."""
-    runs: dict[str, list[float]] = {"gcs_tap": [], "gcs_self_tap": [], "gcs_direct": [], "mavproxy_tap": [],
-                                    "mavproxy_self": []}
+    runs: dict[str, list[float]] = {
+        "gcs_tap": [],
+        "gcs_self_tap": [],
+        "gcs_direct": [],
+        "mavproxy_tap": [],
+        "mavproxy_self": [],
+    }
     mc.upload(direct, mission, verify=False)  # warm-up (first-call imports, caches)
     for _ in range(repeats):
         runs["gcs_self_tap"].append(mc.upload(link, mission, verify=False).upload_s)
@@ -208,8 +252,10 @@ def measure(args: argparse.Namespace, tmp: Path):  # noqa: ANN201
             proxy.wait_for(r"Received \d+ parameters", timeout_s=20)
         except RuntimeError:
             pass
-        with Link.connect(gcs_tap.url, timeout_s=20) as link, \
-                Link.connect(f"udpout:127.0.0.1:{ports[0]}", timeout_s=20) as direct:
+        with (
+            Link.connect(gcs_tap.url, timeout_s=20) as link,
+            Link.connect(f"udpout:127.0.0.1:{ports[0]}", timeout_s=20) as direct,
+        ):
             runs = alternate(link, direct, proxy, gcs_tap, mavproxy_tap, mission, path, args.repeats)
             verified = mc.upload(direct, mission)
     finally:
@@ -231,24 +277,34 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp_name:
         mission, runs, verified = measure(args, Path(tmp_name))
     ours_med, theirs_med = statistics.median(runs["gcs_tap"]), statistics.median(runs["mavproxy_tap"])
-    print(json.dumps({
-        "benchmark": "upload",
-        "items": len(mission),
-        "speedup": args.speedup,
-        "repeats": args.repeats,
-        "observed_exchange_s": {"gcs": summary(runs["gcs_tap"]), "mavproxy": summary(runs["mavproxy_tap"]),
-                                "ratio_gcs_over_mavproxy": ours_med / theirs_med},
-        "gcs_upload_s": {"direct": summary(runs["gcs_direct"]), "through_tap": summary(runs["gcs_self_tap"])},
-        "mavproxy_self_reported_s": summary(runs["mavproxy_self"]),
-        "gcs_verified_upload": {"upload_s": verified.upload_s, "verify_s": verified.verify_s,
-                                "verified": verified.verified},
-        "budget_s": 1.0,
-        "within_budget": statistics.median(runs["gcs_direct"]) < 1.0 and ours_med < 1.0,
-        "no_slower_than_mavproxy": ours_med <= theirs_med,
-        "python": sys.version.split()[0],
-        "cpus": os.cpu_count(),
-        "note": "observed = client's MISSION_COUNT to the vehicle's MISSION_ACK at identical passive taps",
-    }))
+    print(
+        json.dumps(
+            {
+                "benchmark": "upload",
+                "items": len(mission),
+                "speedup": args.speedup,
+                "repeats": args.repeats,
+                "observed_exchange_s": {
+                    "gcs": summary(runs["gcs_tap"]),
+                    "mavproxy": summary(runs["mavproxy_tap"]),
+                    "ratio_gcs_over_mavproxy": ours_med / theirs_med,
+                },
+                "gcs_upload_s": {"direct": summary(runs["gcs_direct"]), "through_tap": summary(runs["gcs_self_tap"])},
+                "mavproxy_self_reported_s": summary(runs["mavproxy_self"]),
+                "gcs_verified_upload": {
+                    "upload_s": verified.upload_s,
+                    "verify_s": verified.verify_s,
+                    "verified": verified.verified,
+                },
+                "budget_s": 1.0,
+                "within_budget": statistics.median(runs["gcs_direct"]) < 1.0 and ours_med < 1.0,
+                "no_slower_than_mavproxy": ours_med <= theirs_med,
+                "python": sys.version.split()[0],
+                "cpus": os.cpu_count(),
+                "note": "observed = client's MISSION_COUNT to the vehicle's MISSION_ACK at identical passive taps",
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -108,8 +108,10 @@ def main() -> None:
     if args.figures:
         args.figures.mkdir(parents=True, exist_ok=True)
         v = variants()
-        out["figures"] = [figure(args.figures, v["planar rule"], "planar rule"),
-                          figure(args.figures, v["default"], "default")]
+        out["figures"] = [
+            figure(args.figures, v["planar rule"], "planar rule"),
+            figure(args.figures, v["default"], "default"),
+        ]
     text = json.dumps(out, indent=1)
     if args.write:
         (HERE / "results" / "learn3d_evidence.json").write_text(text + "\n")

@@ -41,9 +41,16 @@ from groundstation.mavlink.link import Link, LinkError
 from groundstation.mission.items import MissionOptions, subgoals_to_mission
 
 FLOATS = (math.nan, math.inf, -math.inf, 3.4e38, -3.4e38, 0.0, 1e-45)
-INT_RANGES = {"int8_t": (-2**7, 2**7 - 1), "uint8_t": (0, 2**8 - 1), "int16_t": (-2**15, 2**15 - 1),
-              "uint16_t": (0, 2**16 - 1), "int32_t": (-2**31, 2**31 - 1), "uint32_t": (0, 2**32 - 1),
-              "int64_t": (-2**63, 2**63 - 1), "uint64_t": (0, 2**64 - 1)}
+INT_RANGES = {
+    "int8_t": (-(2**7), 2**7 - 1),
+    "uint8_t": (0, 2**8 - 1),
+    "int16_t": (-(2**15), 2**15 - 1),
+    "uint16_t": (0, 2**16 - 1),
+    "int32_t": (-(2**31), 2**31 - 1),
+    "uint32_t": (0, 2**32 - 1),
+    "int64_t": (-(2**63), 2**63 - 1),
+    "uint64_t": (0, 2**64 - 1),
+}
 KINDS = ("random", "spoof", "mutated", "truncated", "bad_crc", "garbage", "mavlink1", "concatenated")
 
 
@@ -120,8 +127,15 @@ class Generator:
         return kind, b"".join(frames) + bytes(base[: max(1, len(base) // 2)])
 
 
-def flood(target: tuple[str, int], generator: Generator, packets: int, sources: int, rate_hz: float,
-          counts: Counter[str], stop: threading.Event) -> None:
+def flood(
+    target: tuple[str, int],
+    generator: Generator,
+    packets: int,
+    sources: int,
+    rate_hz: float,
+    counts: Counter[str],
+    stop: threading.Event,
+) -> None:
     """Send ``packets`` datagrams at ``target`` from ``sources`` sockets, about ``rate_hz`` per second."""
     socks = []
     try:
@@ -158,8 +172,9 @@ def run(packets: int, items: int, sources: int, rate_hz: float, seed: int) -> di
     with BundledSitl(speedup=1, seed=seed) as sitl, Link.connect(sitl.url, timeout_s=30) as link:
         target = link._conn.port.getsockname()
         vehicle = (link.target_system, link.target_component)
-        flooder = threading.Thread(target=flood, args=(target, Generator(seed, vehicle), packets, sources, rate_hz,
-                                                       counts, stop), daemon=True)
+        flooder = threading.Thread(
+            target=flood, args=(target, Generator(seed, vehicle), packets, sources, rate_hz, counts, stop), daemon=True
+        )
         t0 = time.monotonic()
         flooder.start()
         while flooder.is_alive() or uploads == 0:
@@ -174,8 +189,14 @@ def run(packets: int, items: int, sources: int, rate_hz: float, seed: int) -> di
         stop.set()
         flooder.join()
         duration = time.monotonic() - t0
-        stats = {"rx_packets": link.rx_packets, "rx_from_vehicle": link.rx_from_vehicle, "rx_bad": link.rx_bad,
-                 "rx_spoofed": link.rx_spoofed, "rx_errors": link.rx_errors, "last_rx_error": link.last_rx_error}
+        stats = {
+            "rx_packets": link.rx_packets,
+            "rx_from_vehicle": link.rx_from_vehicle,
+            "rx_bad": link.rx_bad,
+            "rx_spoofed": link.rx_spoofed,
+            "rx_errors": link.rx_errors,
+            "last_rx_error": link.last_rx_error,
+        }
     return {
         "benchmark": "fuzz_gcs_link",
         "seed": seed,

@@ -51,27 +51,64 @@ from vehicle_sim.autopilot.params import PARAM_DEFS  # noqa: E402
 from vehicle_sim.model.geodesy import DEFAULT_HOME, east_to_lon_deg  # noqa: E402
 
 PARAM_NAMES = [d.name.encode() for d in PARAM_DEFS]
-HANDLED = ["COMMAND_LONG", "COMMAND_INT", "SET_MODE", "MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM",
-           "MISSION_REQUEST_LIST", "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_CLEAR_ALL", "MISSION_ACK",
-           "MISSION_SET_CURRENT", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET", "REQUEST_DATA_STREAM",
-           "SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT", "TIMESYNC", "HEARTBEAT", "SETUP_SIGNING",
-           "MISSION_WRITE_PARTIAL_LIST", "MISSION_REQUEST_PARTIAL_LIST", "RADIO_STATUS"]
+HANDLED = [
+    "COMMAND_LONG",
+    "COMMAND_INT",
+    "SET_MODE",
+    "MISSION_COUNT",
+    "MISSION_ITEM_INT",
+    "MISSION_ITEM",
+    "MISSION_REQUEST_LIST",
+    "MISSION_REQUEST_INT",
+    "MISSION_REQUEST",
+    "MISSION_CLEAR_ALL",
+    "MISSION_ACK",
+    "MISSION_SET_CURRENT",
+    "PARAM_REQUEST_LIST",
+    "PARAM_REQUEST_READ",
+    "PARAM_SET",
+    "REQUEST_DATA_STREAM",
+    "SET_POSITION_TARGET_LOCAL_NED",
+    "SET_POSITION_TARGET_GLOBAL_INT",
+    "TIMESYNC",
+    "HEARTBEAT",
+    "SETUP_SIGNING",
+    "MISSION_WRITE_PARTIAL_LIST",
+    "MISSION_REQUEST_PARTIAL_LIST",
+    "RADIO_STATUS",
+]
 CLASS_OF = {cls.msgname: cls for cls in M.mavlink_map.values()}
-INT_RANGES = {"int8_t": (-2**7, 2**7 - 1), "uint8_t": (0, 2**8 - 1), "int16_t": (-2**15, 2**15 - 1),
-              "uint16_t": (0, 2**16 - 1), "int32_t": (-2**31, 2**31 - 1), "uint32_t": (0, 2**32 - 1),
-              "int64_t": (-2**63, 2**63 - 1), "uint64_t": (0, 2**64 - 1)}
+INT_RANGES = {
+    "int8_t": (-(2**7), 2**7 - 1),
+    "uint8_t": (0, 2**8 - 1),
+    "int16_t": (-(2**15), 2**15 - 1),
+    "uint16_t": (0, 2**16 - 1),
+    "int32_t": (-(2**31), 2**31 - 1),
+    "uint32_t": (0, 2**32 - 1),
+    "int64_t": (-(2**63), 2**63 - 1),
+    "uint64_t": (0, 2**64 - 1),
+}
 FLOAT_SPECIALS = (math.nan, math.inf, -math.inf, 0.0, -0.0, 1.0, -1.0, 3.4e38, -3.4e38, 1e-45, 2.0**31, 21196.0)
 BASELINE_S = 4.0
 """Wall seconds the ground station measures the vehicle before the flood starts."""
-OBEYED_ALWAYS = {M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_RETURN_TO_LAUNCH, M.MAV_CMD_MISSION_START,
-                 M.MAV_CMD_DO_SET_MISSION_CURRENT}
-OBEYED_IF_FINITE = {M.MAV_CMD_DO_SET_MODE: (0, 1), M.MAV_CMD_COMPONENT_ARM_DISARM: (0,),
-                    M.MAV_CMD_SET_MESSAGE_INTERVAL: (0, 1), M.MAV_CMD_DO_CHANGE_SPEED: (1,),
-                    M.MAV_CMD_DO_REPOSITION: (1, 4, 5, 6)}
+OBEYED_ALWAYS = {
+    M.MAV_CMD_NAV_LAND,
+    M.MAV_CMD_NAV_RETURN_TO_LAUNCH,
+    M.MAV_CMD_MISSION_START,
+    M.MAV_CMD_DO_SET_MISSION_CURRENT,
+}
+OBEYED_IF_FINITE = {
+    M.MAV_CMD_DO_SET_MODE: (0, 1),
+    M.MAV_CMD_COMPONENT_ARM_DISARM: (0,),
+    M.MAV_CMD_SET_MESSAGE_INTERVAL: (0, 1),
+    M.MAV_CMD_DO_CHANGE_SPEED: (1,),
+    M.MAV_CMD_DO_REPOSITION: (1, 4, 5, 6),
+}
 """Commands a vehicle would carry out (with these parameters finite): re-addressed, see the module docstring."""
 
 
 # ----- values and frames --------------------------------------------------------------------------------------------
+
 
 def field_value(rng: np.random.Generator, ftype: str):
     """A hostile value of one MAVLink field type."""
@@ -148,8 +185,17 @@ def addressed_to_vehicle(msg) -> bool:
 class FrameMaker:
     """Seeded generator of fuzz datagrams; ``decoded`` holds what the SITL will parse out of the last one."""
 
-    KINDS = ("valid_any_id", "valid_handled", "mutated_recrc", "bad_crc", "truncated", "mavlink1", "multi",
-             "bad_flags", "garbage")
+    KINDS = (
+        "valid_any_id",
+        "valid_handled",
+        "mutated_recrc",
+        "bad_crc",
+        "truncated",
+        "mavlink1",
+        "multi",
+        "bad_flags",
+        "garbage",
+    )
     WEIGHTS = (0.30, 0.22, 0.14, 0.08, 0.08, 0.05, 0.05, 0.03, 0.05)
 
     def __init__(self, seed: int) -> None:
@@ -245,6 +291,7 @@ def parse_datagram(parser, data: bytes) -> list:
 
 # ----- the well-behaved ground station ------------------------------------------------------------------------------
 
+
 def mission_items(laps: int) -> list:
     """Takeoff, a square (repeated ``laps`` times by a DO_JUMP), land."""
     home = DEFAULT_HOME
@@ -252,20 +299,29 @@ def mission_items(laps: int) -> list:
 
     def it(seq, cmd, frame=6, p1=0.0, p2=0.0, y=None, z=0.0):
         lon = 0 if y is None else int(round(east_to_lon_deg(y, home) * 1e7))
-        return M.MAVLink_mission_item_int_message(1, 1, seq, frame, cmd, 0, 1, p1, p2, 0, 0,
-                                                  lat if y is not None else 0, lon, z, 0)
+        return M.MAVLink_mission_item_int_message(
+            1, 1, seq, frame, cmd, 0, 1, p1, p2, 0, 0, lat if y is not None else 0, lon, z, 0
+        )
 
-    return [it(0, 16, 0, y=0.0, z=home.alt_m), it(1, 22, z=2.0), it(2, 16, y=2.0, z=2.0, p1=1.0),
-            it(3, 16, y=2.0, z=3.0), it(4, 16, y=-2.0, z=3.0), it(5, 16, y=-2.0, z=2.0, p1=1.0),
-            it(6, 177, 2, p1=2, p2=laps - 1), it(7, 21)]
+    return [
+        it(0, 16, 0, y=0.0, z=home.alt_m),
+        it(1, 22, z=2.0),
+        it(2, 16, y=2.0, z=2.0, p1=1.0),
+        it(3, 16, y=2.0, z=3.0),
+        it(4, 16, y=-2.0, z=3.0),
+        it(5, 16, y=-2.0, z=2.0, p1=1.0),
+        it(6, 177, 2, p1=2, p2=laps - 1),
+        it(7, 21),
+    ]
 
 
 class WellBehavedGcs:
     """pymavlink ground station: heartbeats at 1 Hz, uploads and flies the mission, records telemetry times."""
 
     def __init__(self, port: int) -> None:
-        self.m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, source_component=190,
-                                            dialect="ardupilotmega")
+        self.m = mavutil.mavlink_connection(
+            f"udpout:127.0.0.1:{port}", source_system=255, source_component=190, dialect="ardupilotmega"
+        )
         self.m.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
         self.lock = threading.Lock()
         self.attitude: list[tuple[float, int]] = []  # (wall, time_boot_ms)
@@ -339,6 +395,7 @@ class WellBehavedGcs:
 
 
 # ----- the flood -----------------------------------------------------------------------------------------------------
+
 
 def expected_acks(msgs: list) -> list[tuple[int, int, int]]:
     """(command, sysid, compid) of each COMMAND_ACK the vehicle owes for these parsed messages: COMMAND_LONG/INT
@@ -437,9 +494,25 @@ def start_sitl(args: argparse.Namespace, work: Path) -> tuple[subprocess.Popen, 
     """The SITL on one udpin port, its stderr to a file; (process, port, stderr path)."""
     port_file, err_path = work / "ports.json", work / "stderr.txt"
     with open(err_path, "w") as err:
-        proc = subprocess.Popen([sys.executable, "-m", "vehicle_sim", "--connect", "udpin:127.0.0.1:0", "--speedup",
-                                 str(args.speedup), "--param", "DISARM_DELAY=0", "--port-file", str(port_file),
-                                 "--seed", str(args.seed)], stdout=subprocess.DEVNULL, stderr=err)
+        proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "vehicle_sim",
+                "--connect",
+                "udpin:127.0.0.1:0",
+                "--speedup",
+                str(args.speedup),
+                "--param",
+                "DISARM_DELAY=0",
+                "--port-file",
+                str(port_file),
+                "--seed",
+                str(args.seed),
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+        )
     deadline = time.monotonic() + 60
     while not port_file.exists():
         if proc.poll() is not None or time.monotonic() > deadline:
@@ -487,15 +560,26 @@ def run(args: argparse.Namespace) -> dict:
         return None if r is None else round(r / args.speedup, 3)
 
     return {
-        "packets_sent": args.packets, "seed": args.seed, "rate_pkt_s": args.rate,
-        "achieved_rate_pkt_s": round(args.packets / (t1 - t0), 1), "sources": args.sources, "speedup": args.speedup,
-        "frames_by_kind": dict(sorted(kinds.items())), "message_ids_sent": len(maker.ids_sent),
-        "dialect_message_ids": len(M.mavlink_map), "readdressed": maker.readdressed,
+        "packets_sent": args.packets,
+        "seed": args.seed,
+        "rate_pkt_s": args.rate,
+        "achieved_rate_pkt_s": round(args.packets / (t1 - t0), 1),
+        "sources": args.sources,
+        "speedup": args.speedup,
+        "frames_by_kind": dict(sorted(kinds.items())),
+        "message_ids_sent": len(maker.ids_sent),
+        "dialect_message_ids": len(M.mavlink_map),
+        "readdressed": maker.readdressed,
         "exceptions_escaped": stderr.count("Ignored bad") + stderr.count("Traceback") + (0 if alive else 1),
-        "sitl_alive": alive, "commands_sent": flood.commands_sent, "commands_unanswered": sum(flood.pending.values()),
-        "unexpected_acks": flood.unexpected_acks, "send_errors": flood.send_errors,
-        "mission_completed": gcs.complete, "mission_still_flying_when_flood_ended": flying_at_end,
-        "realtime_ratio_before_flood": per_speedup(base_ratio), "realtime_ratio_during_flood": per_speedup(ratio),
+        "sitl_alive": alive,
+        "commands_sent": flood.commands_sent,
+        "commands_unanswered": sum(flood.pending.values()),
+        "unexpected_acks": flood.unexpected_acks,
+        "send_errors": flood.send_errors,
+        "mission_completed": gcs.complete,
+        "mission_still_flying_when_flood_ended": flying_at_end,
+        "realtime_ratio_before_flood": per_speedup(base_ratio),
+        "realtime_ratio_during_flood": per_speedup(ratio),
         "gcs_attitude_hz_before_flood": None if base_hz is None else round(base_hz, 1),
         "gcs_attitude_hz_during_flood": None if att_hz is None else round(att_hz, 1),
         "flood_wall_s": round(t1 - t0, 2),

@@ -19,9 +19,13 @@ import numpy as np
 from groundstation.learning.controller import DIRECTION_SOFTENING_M, ActionScales, ErrorWeights, ProportionalGains
 
 
-def eq10_sq_dist_all_pairs(pose: np.ndarray, vel: np.ndarray, scales: ActionScales,
-                           gains: ProportionalGains = ProportionalGains(),
-                           weights: ErrorWeights = ErrorWeights()) -> np.ndarray:
+def eq10_sq_dist_all_pairs(
+    pose: np.ndarray,
+    vel: np.ndarray,
+    scales: ActionScales,
+    gains: ProportionalGains = ProportionalGains(),
+    weights: ErrorWeights = ErrorWeights(),
+) -> np.ndarray:
     """Weighted, normalised ||a_i - a_CL(s_i, s_k)||^2 for every pair of observations, (N, N)."""
     d = pose[None, :, :2] - pose[:, None, :2]
     dist = np.sqrt(np.sum(d**2, axis=2) + 1e-18)
@@ -33,8 +37,11 @@ def eq10_sq_dist_all_pairs(pose: np.ndarray, vel: np.ndarray, scales: ActionScal
     err = (vel[:, None, :2] - v) / scales.speed_m_s
     along = np.sum(err * u, axis=2)
     across = err - along[:, :, None] * u
-    return (along**2 + weights.cross_track * np.sum(across**2, axis=2)
-            + weights.roll * ((vel[:, None, 2] - w) / scales.turn_rad_s) ** 2)
+    return (
+        along**2
+        + weights.cross_track * np.sum(across**2, axis=2)
+        + weights.roll * ((vel[:, None, 2] - w) / scales.turn_rad_s) ** 2
+    )
 
 
 def gibbs_reference(loglik: np.ndarray, eta: float, sweeps: int, rng: np.random.Generator) -> tuple[np.ndarray, dict]:
@@ -71,8 +78,9 @@ def gibbs_reference(loglik: np.ndarray, eta: float, sweeps: int, rng: np.random.
     return best_z, goals
 
 
-def learn_reference(pose: np.ndarray, vel: np.ndarray, alpha: float, eta: float, sweeps: int,
-                    seed: int = 0) -> dict[str, float]:
+def learn_reference(
+    pose: np.ndarray, vel: np.ndarray, alpha: float, eta: float, sweeps: int, seed: int = 0
+) -> dict[str, float]:
     """Time the straightforward pipeline: all-pairs likelihood, then Algorithm 1."""
     t0 = time.perf_counter()
     scales = ActionScales.from_velocities(vel)

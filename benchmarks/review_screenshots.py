@@ -46,9 +46,17 @@ ROOT = Path(__file__).resolve().parents[1]
 MISSIONS = ROOT / "missions"
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_FLAGS = [
-    "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=angle", "--use-angle=swiftshader",
-    "--enable-unsafe-swiftshader", "--disable-background-networking", "--disable-component-update",
-    "--disable-sync", "--no-first-run", "--hide-scrollbars",
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--use-gl=angle",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--hide-scrollbars",
 ]
 RECORDINGS = {
     "square": ["fly", str(MISSIONS / "square.csv"), "--speedup", "20", "--quiet"],
@@ -94,8 +102,9 @@ def started(cmd: list[str], log: Path) -> Iterator[subprocess.Popen]:
     """A niced child process in its own session, stopped on exit with its whole process group (the
     ``rerun`` script runs the viewer binary as a child, Chromium starts helpers)."""
     with open(log, "wb") as out:
-        proc = subprocess.Popen(["nice", "-n", "10", *cmd], stdout=out, stderr=subprocess.STDOUT,
-                                start_new_session=True)
+        proc = subprocess.Popen(
+            ["nice", "-n", "10", *cmd], stdout=out, stderr=subprocess.STDOUT, start_new_session=True
+        )
     try:
         yield proc
     finally:
@@ -165,8 +174,14 @@ def chromium(width_px: int, height_px: int, workdir: Path) -> Iterator[DevTools]
     if not Path(CHROMIUM).exists():
         raise SystemExit(f"{CHROMIUM} is missing: apt-get install -y chromium")
     profile = Path(tempfile.mkdtemp(prefix="chromium-", dir=workdir))
-    cmd = [CHROMIUM, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", "--remote-debugging-port=0",
-           f"--window-size={width_px},{height_px}", "about:blank"]
+    cmd = [
+        CHROMIUM,
+        *CHROMIUM_FLAGS,
+        f"--user-data-dir={profile}",
+        "--remote-debugging-port=0",
+        f"--window-size={width_px},{height_px}",
+        "about:blank",
+    ]
     with started(cmd, workdir / "chromium.log"):
         port_file = profile / "DevToolsActivePort"
         deadline = time.monotonic() + 60
@@ -179,8 +194,13 @@ def chromium(width_px: int, height_px: int, workdir: Path) -> Iterator[DevTools]
             page = next(t for t in json.load(resp) if t["type"] == "page")
         client = DevTools(page["webSocketDebuggerUrl"])
         try:
-            client.call("Emulation.setDeviceMetricsOverride", width=width_px, height=height_px,
-                        deviceScaleFactor=1, mobile=False)
+            client.call(
+                "Emulation.setDeviceMetricsOverride",
+                width=width_px,
+                height=height_px,
+                deviceScaleFactor=1,
+                mobile=False,
+            )
             yield client
         finally:
             client.close()
@@ -216,8 +236,14 @@ def hover(client: DevTools, x_px: float, y_px: float, settle_s: float = 3.0) -> 
     return base64.b64decode(client.call("Page.captureScreenshot", format="png")["data"])
 
 
-def screenshot(url: str, out: Path, args: argparse.Namespace, workdir: Path, dark: bool,
-               hover_at: tuple[float, float] | None = None) -> None:
+def screenshot(
+    url: str,
+    out: Path,
+    args: argparse.Namespace,
+    workdir: Path,
+    dark: bool,
+    hover_at: tuple[float, float] | None = None,
+) -> None:
     """Open ``url`` in a fresh headless Chromium and save the settled page as ``out`` (and, with
     ``hover_at``, the page with the mouse resting there as ``out`` with ``-hover`` added)."""
     with chromium(args.width, args.height, workdir) as client:
@@ -237,8 +263,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=ROOT / "docs" / "images", help="folder for the PNGs")
     p.add_argument("--only", nargs="+", choices=sorted(RECORDINGS), default=sorted(RECORDINGS))
-    p.add_argument("--rrd", action="append", default=[], metavar="NAME=PATH",
-                   help="use an existing recording instead of making it")
+    p.add_argument(
+        "--rrd", action="append", default=[], metavar="NAME=PATH", help="use an existing recording instead of making it"
+    )
     p.add_argument("--dark", action="store_true", help="also save NAME-dark.png in the dark theme")
     p.add_argument("--width", type=int, default=1600)
     p.add_argument("--height", type=int, default=1000)
@@ -246,8 +273,13 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--max-wait-s", type=float, default=240.0, help="capture anyway after this long")
     p.add_argument("--every-s", type=float, default=5.0, help="real time between captures")
     p.add_argument("--keep", type=Path, help="keep the recordings and logs in this folder")
-    p.add_argument("--hover", action="append", default=[], metavar="NAME=X,Y",
-                   help="also save NAME-hover.png with the mouse resting at pixel X,Y (e.g. on a subgoal)")
+    p.add_argument(
+        "--hover",
+        action="append",
+        default=[],
+        metavar="NAME=X,Y",
+        help="also save NAME-hover.png with the mouse resting at pixel X,Y (e.g. on a subgoal)",
+    )
     return p.parse_args(argv)
 
 

@@ -51,8 +51,12 @@ def merge_partitions(
     while alive.sum() > 1:
         idx = np.flatnonzero(alive)
         merged = (sums[idx, None, :] + sums[None, idx, :] - lp[None, None, :]).max(axis=2)
-        crp = log_gamma[counts[idx, None] + counts[None, idx]] - log_gamma[counts[idx, None]] \
-            - log_gamma[counts[None, idx]] - math.log(eta)
+        crp = (
+            log_gamma[counts[idx, None] + counts[None, idx]]
+            - log_gamma[counts[idx, None]]
+            - log_gamma[counts[None, idx]]
+            - math.log(eta)
+        )
         gain = merged - best[idx, None] - best[None, idx] + crp
         np.fill_diagonal(gain, -np.inf)
         a, b = np.unravel_index(np.argmax(gain), gain.shape)

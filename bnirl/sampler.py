@@ -78,7 +78,9 @@ def log_crp(labels: np.ndarray, eta: float) -> float:
     _, counts = np.unique(labels, return_counts=True)
     n = labels.shape[0]
     return float(
-        counts.shape[0] * math.log(eta) + math.lgamma(eta) - math.lgamma(eta + n)
+        counts.shape[0] * math.log(eta)
+        + math.lgamma(eta)
+        - math.lgamma(eta + n)
         + sum(math.lgamma(c) for c in counts.tolist())
     )
 
@@ -102,9 +104,7 @@ def log_joint(
     if labels.shape != (n,):
         raise ValueError(f"labels must have shape ({n},), got {labels.shape}")
     per_obs_goal = subgoals[labels]
-    return float(
-        log_crp(labels, eta) + np.sum(lp[subgoals]) + np.sum(loglik[np.arange(n), per_obs_goal])
-    )
+    return float(log_crp(labels, eta) + np.sum(lp[subgoals]) + np.sum(loglik[np.arange(n), per_obs_goal]))
 
 
 def _log_prior_or_uniform(log_prior: np.ndarray | None, g: int) -> np.ndarray:
@@ -217,9 +217,16 @@ def _chain_data(L: np.ndarray, lp: np.ndarray, eta: float) -> tuple:
 def _empty_trace(sweeps: int, n: int, record_states: bool) -> tuple:
     """(log posterior and partitions per sweep, best [log posterior, sweep], best state, record flag, records)."""
     rows = sweeps if record_states else 0
-    return (np.empty(sweeps), np.empty(sweeps, dtype=np.int64), np.array([-np.inf, -1.0]),
-            np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64), record_states,
-            np.zeros((rows, n), dtype=np.int64), np.zeros((rows, n), dtype=np.int64))
+    return (
+        np.empty(sweeps),
+        np.empty(sweeps, dtype=np.int64),
+        np.array([-np.inf, -1.0]),
+        np.zeros(n, dtype=np.int64),
+        np.zeros(n, dtype=np.int64),
+        record_states,
+        np.zeros((rows, n), dtype=np.int64),
+        np.zeros((rows, n), dtype=np.int64),
+    )
 
 
 def _run_sweeps(data, state, trace, sm, stats, rng: np.random.Generator, sweeps: int, progress) -> None:
@@ -262,8 +269,14 @@ def _checked_near(near: np.ndarray | None, g: int) -> np.ndarray:
     return near
 
 
-def _split_merge_settings(L: np.ndarray, rowmax: np.ndarray, moves: int, neighbour_nats: float,
-                          partition_moves: int = 0, near: np.ndarray | None = None) -> tuple:
+def _split_merge_settings(
+    L: np.ndarray,
+    rowmax: np.ndarray,
+    moves: int,
+    neighbour_nats: float,
+    partition_moves: int = 0,
+    near: np.ndarray | None = None,
+) -> tuple:
     """(moves, best_start, best_obs, neighbour_nats, work arrays, partition_moves, near) for
     :func:`bnirl.sweeps.run_block`.
 
@@ -342,5 +355,3 @@ def _canonical(slot_of_obs: np.ndarray, goal_of_obs: np.ndarray) -> tuple[np.nda
     labels = rank[inverse.ravel()]
     subgoals = goal_of_obs[first[order]]
     return labels.astype(np.int64), subgoals.astype(np.int64)
-
-

@@ -205,13 +205,34 @@ def split_merge_move(i, j, L, E, rowmax, lp, log_eta, z, counts, sg, sums, act, 
     must exist."""
     no_keys = np.zeros(0, dtype=np.int64)
     no_near = np.zeros((0, 0), dtype=np.bool_)
-    return _move(i, j, L, E, rowmax, lp, log_eta, z, counts, sg, sums, act, free, meta, work, scratch,
-                 0.0, 0.0, no_keys, no_near)
+    return _move(
+        i, j, L, E, rowmax, lp, log_eta, z, counts, sg, sums, act, free, meta, work, scratch, 0.0, 0.0, no_keys, no_near
+    )
 
 
 @numba.njit(cache=True)
-def _move(i, j, L, E, rowmax, lp, log_eta, z, counts, sg, sums, act, free, meta, work, scratch,
-          merge_log_q, split_log_q, keys, near):
+def _move(
+    i,
+    j,
+    L,
+    E,
+    rowmax,
+    lp,
+    log_eta,
+    z,
+    counts,
+    sg,
+    sums,
+    act,
+    free,
+    meta,
+    work,
+    scratch,
+    merge_log_q,
+    split_log_q,
+    keys,
+    near,
+):
     """The merge-split step for ``(i, j)``; ``merge_log_q`` / ``split_log_q`` are the log ratios of the
     pair-choice probabilities (reverse over forward, 0 for a data-only pair). With ``near`` (the
     partition-targeted move, :func:`partition_move`) a split's ratio is completed once its sides' keys
@@ -221,9 +242,16 @@ def _move(i, j, L, E, rowmax, lp, log_eta, z, counts, sg, sums, act, free, meta,
     log_u = math.log(np.random.random())
     if ci != cj:
         merged = sums[ci] + sums[cj]
-        ratio = (log_marginal(merged, lp) - log_marginal(sums[ci], lp) - log_marginal(sums[cj], lp)
-                 + math.lgamma(counts[ci] + counts[cj]) - math.lgamma(counts[ci]) - math.lgamma(counts[cj])
-                 - log_eta + merge_log_q)
+        ratio = (
+            log_marginal(merged, lp)
+            - log_marginal(sums[ci], lp)
+            - log_marginal(sums[cj], lp)
+            + math.lgamma(counts[ci] + counts[cj])
+            - math.lgamma(counts[ci])
+            - math.lgamma(counts[cj])
+            - log_eta
+            + merge_log_q
+        )
         if log_u >= ratio:  # even a proposal probability of 1 could not make up for it
             return REJECTED
         m = _collect(i, j, z, members, side)
@@ -243,8 +271,18 @@ def _move(i, j, L, E, rowmax, lp, log_eta, z, counts, sg, sums, act, free, meta,
     m = _collect(i, j, z, members, side)
     _start_sides(i, j, L, lp, hs, hm, supp, ns, w, logz, hn)
     log_q = _allocate(members, m, False, side, L, E, rowmax, lp, hs, hm, supp, ns, w, logz, hn)
-    ratio = (hm[0] + logz[0] + hm[1] + logz[1] - log_marginal(sums[ci], lp)
-             + log_eta + math.lgamma(hn[0]) + math.lgamma(hn[1]) - math.lgamma(counts[ci]) - log_q)
+    ratio = (
+        hm[0]
+        + logz[0]
+        + hm[1]
+        + logz[1]
+        - log_marginal(sums[ci], lp)
+        + log_eta
+        + math.lgamma(hn[0])
+        + math.lgamma(hn[1])
+        - math.lgamma(counts[ci])
+        - log_q
+    )
     if near.shape[0] > 0:
         key0, key1 = _best_candidate(hs[0], lp), _best_candidate(hs[1], lp)
         if not near[key0, key1]:
@@ -343,11 +381,36 @@ def partition_move(L, E, rowmax, lp, log_eta, near, z, counts, sg, sums, act, fr
                     if r == 0:
                         n = counts[ca] + counts[cb]
                         big_after = big + 1 - (1 if counts[ca] >= 2 else 0) - (1 if counts[cb] >= 2 else 0)
-                        log_q = (math.log(pairs) + math.log(counts[ca]) + math.log(counts[cb])
-                                 - math.log(big_after) - math.log(0.5 * n * (n - 1)))
+                        log_q = (
+                            math.log(pairs)
+                            + math.log(counts[ca])
+                            + math.log(counts[cb])
+                            - math.log(big_after)
+                            - math.log(0.5 * n * (n - 1))
+                        )
                         i, j = _random_member(z, ca, counts[ca], -1), _random_member(z, cb, counts[cb], -1)
-                        return _move(i, j, L, E, rowmax, lp, log_eta, z, counts, sg, sums, act, free, meta,
-                                     work, scratch, log_q, 0.0, keys, near)
+                        return _move(
+                            i,
+                            j,
+                            L,
+                            E,
+                            rowmax,
+                            lp,
+                            log_eta,
+                            z,
+                            counts,
+                            sg,
+                            sums,
+                            act,
+                            free,
+                            meta,
+                            work,
+                            scratch,
+                            log_q,
+                            0.0,
+                            keys,
+                            near,
+                        )
                     r -= 1
         return SKIPPED
     if big == 0:
@@ -361,7 +424,27 @@ def partition_move(L, E, rowmax, lp, log_eta, near, z, counts, sg, sums, act, fr
                 i = _random_member(z, c, n, -1)
                 j = _random_member(z, c, n, i)
                 log_q = math.log(big) + math.log(0.5 * n * (n - 1))
-                return _move(i, j, L, E, rowmax, lp, log_eta, z, counts, sg, sums, act, free, meta, work,
-                             scratch, 0.0, log_q, keys, near)
+                return _move(
+                    i,
+                    j,
+                    L,
+                    E,
+                    rowmax,
+                    lp,
+                    log_eta,
+                    z,
+                    counts,
+                    sg,
+                    sums,
+                    act,
+                    free,
+                    meta,
+                    work,
+                    scratch,
+                    0.0,
+                    log_q,
+                    keys,
+                    near,
+                )
             r -= 1
     return SKIPPED

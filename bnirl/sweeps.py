@@ -44,11 +44,9 @@ def _split_merge_moves(data, state, sm, stats, scratch):
         if meta[1] == 0:
             counts, sg, sums, act, free = grow(counts, sg, sums, act, free, meta)
         if mv < n_moves:
-            res = split_merge_move(i, j, L, E, rowmax, lp, log_eta, z, counts, sg, sums, act, free, meta, work,
-                                   scratch)
+            res = split_merge_move(i, j, L, E, rowmax, lp, log_eta, z, counts, sg, sums, act, free, meta, work, scratch)
         else:
-            res = partition_move(L, E, rowmax, lp, log_eta, near, z, counts, sg, sums, act, free, meta, work,
-                                 scratch)
+            res = partition_move(L, E, rowmax, lp, log_eta, near, z, counts, sg, sums, act, free, meta, work, scratch)
         if res != SKIPPED:
             stats[0] += 1
             if res > 0:
@@ -66,16 +64,18 @@ def run_block(data, state, u, sweep0, trace, sm, stats):
     for b in range(u.shape[0]):
         z, counts, sg, sums, act, free, meta = state
         for i in range(n):
-            counts, sg, sums, act, free = reassign(i, L, E, lp, marg_new, z, counts, sg, sums, act, free, meta,
-                                                   u[b, 0, i], u[b, 1, i], scratch)
+            counts, sg, sums, act, free = reassign(
+                i, L, E, lp, marg_new, z, counts, sg, sums, act, free, meta, u[b, 0, i], u[b, 1, i], scratch
+            )
         state = (z, counts, sg, sums, act, free, meta)
         if sm[0] + sm[5] > 0:
             state = _split_merge_moves(data, state, sm, stats, scratch)
         z, counts, sg, sums, act, free, meta = state
         resample_subgoals(lp, sg, sums, act, meta[0], u[b, 2], scratch)
         total = log_joint_state(const, log_eta, lp, counts, sg, sums, act, meta[0])
-        record_sweep(sweep0 + b, total, z, sg, meta[0], trace_lp, trace_k, best, best_z, best_sg_of_obs,
-                     record, rec_z, rec_g)
+        record_sweep(
+            sweep0 + b, total, z, sg, meta[0], trace_lp, trace_k, best, best_z, best_sg_of_obs, record, rec_z, rec_g
+        )
     return state
 
 

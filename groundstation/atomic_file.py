@@ -8,8 +8,9 @@ import tempfile
 from pathlib import Path
 
 
-def atomic_write_text(path: str | os.PathLike[str], text: str, *, mode: int | None = None,
-                      encoding: str = "utf-8") -> None:
+def atomic_write_text(
+    path: str | os.PathLike[str], text: str, *, mode: int | None = None, encoding: str = "utf-8"
+) -> None:
     """Write ``text`` to ``path`` atomically; ``mode`` sets the permissions before any byte is written (e.g.
     0o600 for a secret). The temporary file is removed if anything fails."""
     target = Path(path)

@@ -25,13 +25,15 @@ from groundstation.ingest import synthetic3d as s3
 from groundstation.ingest import synthetic3d_files as f3
 from vehicle_sim.model.geodesy import DEFAULT_HOME, global_from_offsets
 
-WAYPOINTS_NEU_M = np.array([
-    [40.0, 0.0, 20.0],
-    [40.0, 60.0, 20.0],
-    [40.0, 60.0, 40.0],  # straight up: a vertical leg
-    [-30.0, 60.0, 30.0],
-    [-30.0, -20.0, 15.0],
-])
+WAYPOINTS_NEU_M = np.array(
+    [
+        [40.0, 0.0, 20.0],
+        [40.0, 60.0, 20.0],
+        [40.0, 60.0, 40.0],  # straight up: a vertical leg
+        [-30.0, 60.0, 30.0],
+        [-30.0, -20.0, 15.0],
+    ]
+)
 """The mission: a rectangle-ish survey with a climb in place and descending legs (metres north, east, up)."""
 
 
@@ -41,17 +43,22 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=3)
     parser.add_argument("--out", type=Path, default=Path(__file__).parent)
     args = parser.parse_args()
-    rows = s3.simulate_log(s3.FlightPlan(waypoints=WAYPOINTS_NEU_M, laps=2, flights=1),
-                           np.random.default_rng(args.seed), home=DEFAULT_HOME)
+    rows = s3.simulate_log(
+        s3.FlightPlan(waypoints=WAYPOINTS_NEU_M, laps=2, flights=1), np.random.default_rng(args.seed), home=DEFAULT_HOME
+    )
     log = args.out / "survey3d.tlog"
     fd, tmp = tempfile.mkstemp(dir=args.out, prefix=".survey3d.", suffix=".tlog")
     os.close(fd)
     os.replace(f3.write_tlog(rows, tmp, f3.LogFaults(no_fix_s=10.0)), log)
     lat, lon = global_from_offsets(WAYPOINTS_NEU_M[:, 0], WAYPOINTS_NEU_M[:, 1], DEFAULT_HOME)
-    truth = {"home": {"lat": DEFAULT_HOME.lat_deg, "lon": DEFAULT_HOME.lon_deg, "alt_m": DEFAULT_HOME.alt_m},
-             "seed": args.seed,
-             "waypoints": [{"x": float(n), "y": float(e), "z": float(u), "lat": float(la), "lon": float(lo)}
-                           for (n, e, u), la, lo in zip(WAYPOINTS_NEU_M, np.atleast_1d(lat), np.atleast_1d(lon))]}
+    truth = {
+        "home": {"lat": DEFAULT_HOME.lat_deg, "lon": DEFAULT_HOME.lon_deg, "alt_m": DEFAULT_HOME.alt_m},
+        "seed": args.seed,
+        "waypoints": [
+            {"x": float(n), "y": float(e), "z": float(u), "lat": float(la), "lon": float(lo)}
+            for (n, e, u), la, lo in zip(WAYPOINTS_NEU_M, np.atleast_1d(lat), np.atleast_1d(lon))
+        ],
+    }
     fd, tmp = tempfile.mkstemp(dir=args.out, prefix=".survey3d.", suffix=".json")
     with os.fdopen(fd, "w") as fh:
         fh.write(json.dumps(truth, indent=1) + "\n")

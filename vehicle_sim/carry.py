@@ -43,8 +43,11 @@ class CarryTrack:
     def pose_at(self, t_s: float) -> tuple[float, float, float]:
         """Interpolated ``(y, z, theta)`` at ``t_s`` clamped to the track."""
         t = min(max(t_s, 0.0), self.duration_s)
-        return (float(np.interp(t, self.t_s, self.y_m)), float(np.interp(t, self.t_s, self.z_m)),
-                float(np.interp(t, self.t_s, self.theta_rad)))
+        return (
+            float(np.interp(t, self.t_s, self.y_m)),
+            float(np.interp(t, self.t_s, self.z_m)),
+            float(np.interp(t, self.t_s, self.theta_rad)),
+        )
 
     def state_at(self, t_s: float) -> np.ndarray:
         """Full state at ``t_s`` (clamped to the track): pose interpolated, rates by central difference."""
@@ -66,7 +69,9 @@ def load_track(path: str) -> CarryTrack:
         raise CarryFileError(f"{path}: cannot open: {exc.strerror}") from exc
     with f:
         # blank lines and '#' comment lines are skipped anywhere (the ground station's format allows them)
-        numbered = ((n, line) for n, line in enumerate(f, start=1) if line.strip() and not line.lstrip().startswith("#"))
+        numbered = (
+            (n, line) for n, line in enumerate(f, start=1) if line.strip() and not line.lstrip().startswith("#")
+        )
         try:
             header_line, header_text = next(numbered)
         except StopIteration:
@@ -74,8 +79,7 @@ def load_track(path: str) -> CarryTrack:
         names = [h.strip().lower() for h in next(csv.reader([header_text]))]
         missing = [n for n in REQUIRED if n not in names]
         if missing:
-            raise CarryFileError(
-                f"{path}:{header_line}: header lacks column(s) {','.join(missing)} (need t,y,z,theta)")
+            raise CarryFileError(f"{path}:{header_line}: header lacks column(s) {','.join(missing)} (need t,y,z,theta)")
         idx = [names.index(n) for n in REQUIRED]
         rows: list[tuple[float, float, float, float]] = []
         for lineno, text in numbered:

@@ -44,33 +44,70 @@ def _param(text: str) -> tuple[str, float]:
 def build_parser() -> argparse.ArgumentParser:
     """The ``vehicle-sim`` argument parser."""
     p = argparse.ArgumentParser(prog="vehicle-sim", description=__doc__)
-    p.add_argument("--connect", action="append", metavar="URL",
-                   help="udpout:HOST:PORT (send there) or udpin:HOST:PORT (listen; PORT 0 = ephemeral); "
-                        "repeatable; default udpout:127.0.0.1:14550")
-    p.add_argument("--speedup", type=_speedup, default=1.0, metavar="K", help="sim time / wall time, or 'max' (default 1)")
+    p.add_argument(
+        "--connect",
+        action="append",
+        metavar="URL",
+        help="udpout:HOST:PORT (send there) or udpin:HOST:PORT (listen; PORT 0 = ephemeral); "
+        "repeatable; default udpout:127.0.0.1:14550",
+    )
+    p.add_argument(
+        "--speedup", type=_speedup, default=1.0, metavar="K", help="sim time / wall time, or 'max' (default 1)"
+    )
     p.add_argument("--home", default="42.3601,-71.0942,10", metavar="LAT,LON,ALT", help="home (deg, deg, m AMSL)")
     p.add_argument("--seed", type=int, default=0, help="seed of the telemetry noise (default 0)")
     p.add_argument("--duration", type=float, default=None, metavar="SIM_S", help="exit after this much sim time")
     p.add_argument("--carry", metavar="DEMO.csv", help="carried mode: follow this demonstration (t,y,z,theta) disarmed")
     p.add_argument("--carry-loop", action="store_true", help="replay the carried demonstration forever")
-    p.add_argument("--carry-delay", type=float, default=2.0, metavar="S",
-                   help="hold the first pose this long (sim s) after the first GCS heartbeat (default 2)")
-    p.add_argument("--param", action="append", type=_param, default=[], metavar="NAME=VALUE", help="set a parameter at boot")
+    p.add_argument(
+        "--carry-delay",
+        type=float,
+        default=2.0,
+        metavar="S",
+        help="hold the first pose this long (sim s) after the first GCS heartbeat (default 2)",
+    )
+    p.add_argument(
+        "--param", action="append", type=_param, default=[], metavar="NAME=VALUE", help="set a parameter at boot"
+    )
     p.add_argument("--port-file", metavar="PATH", help="write the bound local ports as JSON here (atomically)")
-    p.add_argument("--max-peers", type=int, default=DEFAULT_MAX_PEERS, metavar="N",
-                   help=f"ground stations (GCS heartbeat senders) served telemetry at once (default {DEFAULT_MAX_PEERS})")
-    p.add_argument("--peer-timeout", type=float, default=PEER_TIMEOUT_S, metavar="S",
-                   help=f"wall seconds without a GCS heartbeat before a peer stops receiving telemetry "
-                        f"(default {PEER_TIMEOUT_S:g})")
-    p.add_argument("--signing-key", metavar="PASSPHRASE|@KEYFILE",
-                   help="MAVLink 2 signing: key = SHA-256 of the passphrase (MAVProxy 'signing setup'); "
-                        "@KEYFILE holds 64 hex digits (the key) or a passphrase; unsigned packets are then refused")
-    p.add_argument("--model", choices=("planar", "quad3d"), default="planar",
-                   help="vehicle model: planar (default) or quad3d (3-D multirotor, ArduCopter-like defaults)")
+    p.add_argument(
+        "--max-peers",
+        type=int,
+        default=DEFAULT_MAX_PEERS,
+        metavar="N",
+        help=f"ground stations (GCS heartbeat senders) served telemetry at once (default {DEFAULT_MAX_PEERS})",
+    )
+    p.add_argument(
+        "--peer-timeout",
+        type=float,
+        default=PEER_TIMEOUT_S,
+        metavar="S",
+        help=f"wall seconds without a GCS heartbeat before a peer stops receiving telemetry "
+        f"(default {PEER_TIMEOUT_S:g})",
+    )
+    p.add_argument(
+        "--signing-key",
+        metavar="PASSPHRASE|@KEYFILE",
+        help="MAVLink 2 signing: key = SHA-256 of the passphrase (MAVProxy 'signing setup'); "
+        "@KEYFILE holds 64 hex digits (the key) or a passphrase; unsigned packets are then refused",
+    )
+    p.add_argument(
+        "--model",
+        choices=("planar", "quad3d"),
+        default="planar",
+        help="vehicle model: planar (default) or quad3d (3-D multirotor, ArduCopter-like defaults)",
+    )
     p.add_argument("--wind-mps", type=float, default=0.0, metavar="M_S", help="quad3d: steady wind speed (default 0)")
-    p.add_argument("--gust-mps", type=float, default=0.0, metavar="M_S", help="quad3d: gust standard deviation (default 0)")
-    p.add_argument("--gps-noise-m", type=float, default=0.0, metavar="M",
-                   help="quad3d: wandering GPS error, horizontal standard deviation (default 0)")
+    p.add_argument(
+        "--gust-mps", type=float, default=0.0, metavar="M_S", help="quad3d: gust standard deviation (default 0)"
+    )
+    p.add_argument(
+        "--gps-noise-m",
+        type=float,
+        default=0.0,
+        metavar="M",
+        help="quad3d: wandering GPS error, horizontal standard deviation (default 0)",
+    )
     return p
 
 
@@ -127,11 +164,24 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from vehicle_sim.sim import SimOptions, Vehicle  # heavy imports after argument checks
 
-    opts = SimOptions(links=links, speedup=args.speedup, home=home, seed=args.seed, duration_s=args.duration,
-                      carry=carry, carry_loop=args.carry_loop, carry_delay_s=args.carry_delay,
-                      params=dict(args.param), max_peers=args.max_peers,
-                      peer_timeout_s=args.peer_timeout, signing_key=key, model=args.model,
-                      wind_m_s=args.wind_mps, gust_m_s=args.gust_mps, gps_noise_m=args.gps_noise_m)
+    opts = SimOptions(
+        links=links,
+        speedup=args.speedup,
+        home=home,
+        seed=args.seed,
+        duration_s=args.duration,
+        carry=carry,
+        carry_loop=args.carry_loop,
+        carry_delay_s=args.carry_delay,
+        params=dict(args.param),
+        max_peers=args.max_peers,
+        peer_timeout_s=args.peer_timeout,
+        signing_key=key,
+        model=args.model,
+        wind_m_s=args.wind_mps,
+        gust_m_s=args.gust_mps,
+        gps_noise_m=args.gps_noise_m,
+    )
     try:
         vehicle = Vehicle(opts)
     except ValueError as exc:

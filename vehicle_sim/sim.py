@@ -116,8 +116,16 @@ class Vehicle:
         self.plant, self.ap = self._model(three_d)
         self.frame = PlanarFrame(self.home, math.inf) if three_d else PlanarFrame(self.home)
         self.failsafe = GcsFailsafe(now)
-        self.endpoint = Endpoint(opts.links, SYSID, COMPID, max_peers=opts.max_peers, peer_timeout_s=opts.peer_timeout_s,
-                                 signing=Signing(opts.signing_key), limiter=RateLimiter(now=now), now=now)
+        self.endpoint = Endpoint(
+            opts.links,
+            SYSID,
+            COMPID,
+            max_peers=opts.max_peers,
+            peer_timeout_s=opts.peer_timeout_s,
+            signing=Signing(opts.signing_key),
+            limiter=RateLimiter(now=now),
+            now=now,
+        )
         self.mission = MissionServer(
             send=lambda msg, link: self.endpoint.send(msg, link),
             home=lambda: self.home,
@@ -134,10 +142,20 @@ class Vehicle:
             for k in (tm.ID_ATTITUDE, tm.ID_LOCAL_POSITION_NED, tm.ID_GLOBAL_POSITION_INT):
                 rates[k] = tm.CARRY_POSE_RATE_HZ
         self.schedule = tm.Schedule(rates)
-        reporter_args = (self.ap, self.plant, self.params, self.home, tm.Noise(np.random.default_rng(opts.seed)),
-                         lambda: self.t_s, time.time())
-        self.reporter = (Reporter3D(*reporter_args, gps=GpsError(opts.gps_noise_m, gps_rng), rng=report_rng) if three_d
-                         else Reporter(*reporter_args))
+        reporter_args = (
+            self.ap,
+            self.plant,
+            self.params,
+            self.home,
+            tm.Noise(np.random.default_rng(opts.seed)),
+            lambda: self.t_s,
+            time.time(),
+        )
+        self.reporter = (
+            Reporter3D(*reporter_args, gps=GpsError(opts.gps_noise_m, gps_rng), rng=report_rng)
+            if three_d
+            else Reporter(*reporter_args)
+        )
         self.dispatcher = Dispatcher(self)
         self.ticks = 0
         self.running = True
@@ -219,7 +237,7 @@ class Vehicle:
             x = self.plant.state
             sp = self.ap.tick(self.t_s, x, self.plant.on_ground, dt)
             if self.wind is not None:
-                sp[SP3["wind_n_m_s"]:SP3["wind_u_m_s"] + 1] = self.wind.step(dt)
+                sp[SP3["wind_n_m_s"] : SP3["wind_u_m_s"] + 1] = self.wind.step(dt)
             self.plant.advance(sp)
         self.ticks += 1
         for msg in self.reporter.messages(self.schedule.due(self.t_s)):

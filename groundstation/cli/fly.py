@@ -67,33 +67,68 @@ PROVENANCE_TEXT_ID = 0xB1
 
 def configure(name: str, p: argparse.ArgumentParser) -> None:
     """Arguments of ``gcs fly``."""
-    p.add_argument("input", type=Path, metavar="DEMO|MISSION", nargs="?", default=None,
-                   help="demonstration (.csv, .tlog) or mission (.waypoints, .txt, .plan); optional with --resume")
+    p.add_argument(
+        "input",
+        type=Path,
+        metavar="DEMO|MISSION",
+        nargs="?",
+        default=None,
+        help="demonstration (.csv, .tlog) or mission (.waypoints, .txt, .plan); optional with --resume",
+    )
     add_connection_options(p, bundled=True)
     p.add_argument("--tlog", type=Path, metavar="FILE", help="telemetry log (default <input>-<time>.tlog here)")
     p.add_argument("--rrd", type=Path, metavar="FILE", help="write a Rerun recording of demonstration and flight")
     add_viewer_options(p)
-    p.add_argument("--timeout", type=positive_float, default=None, metavar="S",
-                   help="give up if the flight is not done after this many wall seconds (default: from the mission)")
-    p.add_argument("--link-timeout", type=positive_float, default=F.DEFAULT_LINK_TIMEOUT_S, metavar="S",
-                   help="a silent link fails the flight after this many wall seconds (default %(default)g); "
-                        "shorter silences are reported as gaps and the link is re-opened")
-    p.add_argument("--on-interrupt", choices=F.INTERRUPT_ACTIONS, default="loiter",
-                   help="what the vehicle does on Ctrl-C or SIGTERM (default %(default)s); gcs then exits 130")
-    p.add_argument("--resume", action="store_true",
-                   help="attach to a vehicle already flying a mission (needs --connect): no upload, follow it to "
-                        "the end and report")
+    p.add_argument(
+        "--timeout",
+        type=positive_float,
+        default=None,
+        metavar="S",
+        help="give up if the flight is not done after this many wall seconds (default: from the mission)",
+    )
+    p.add_argument(
+        "--link-timeout",
+        type=positive_float,
+        default=F.DEFAULT_LINK_TIMEOUT_S,
+        metavar="S",
+        help="a silent link fails the flight after this many wall seconds (default %(default)g); "
+        "shorter silences are reported as gaps and the link is re-opened",
+    )
+    p.add_argument(
+        "--on-interrupt",
+        choices=F.INTERRUPT_ACTIONS,
+        default="loiter",
+        help="what the vehicle does on Ctrl-C or SIGTERM (default %(default)s); gcs then exits 130",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="attach to a vehicle already flying a mission (needs --connect): no upload, follow it to "
+        "the end and report",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.add_argument("--json", action="store_true", help="print one JSON report on stdout")
     add_learn_options(p)
     add_mission_options(p, offline=False)
     g = p.add_argument_group("3-D")
-    g.add_argument("--frame", choices=("auto", *FRAMES), default="auto",
-                   help="planar or 3-D learning and vehicle (default auto: by the input, see gcs fly's docs)")
-    g.add_argument("--flight", type=int, default=None, metavar="N",
-                   help="3-D log: learn flight N (1-based; default the first learnable one)")
-    for flag, what in (("--wind-mps", "steady wind speed"), ("--gust-mps", "gust standard deviation"),
-                       ("--gps-noise-m", "wandering GPS error, horizontal std")):
+    g.add_argument(
+        "--frame",
+        choices=("auto", *FRAMES),
+        default="auto",
+        help="planar or 3-D learning and vehicle (default auto: by the input, see gcs fly's docs)",
+    )
+    g.add_argument(
+        "--flight",
+        type=int,
+        default=None,
+        metavar="N",
+        help="3-D log: learn flight N (1-based; default the first learnable one)",
+    )
+    for flag, what in (
+        ("--wind-mps", "steady wind speed"),
+        ("--gust-mps", "gust standard deviation"),
+        ("--gps-noise-m", "wandering GPS error, horizontal std"),
+    ):
         g.add_argument(flag, type=float, default=0.0, metavar="X", help=f"bundled 3-D SITL: {what} (default 0)")
     p.set_defaults(func=run)
 
@@ -194,8 +229,12 @@ def _fly(session: VehicleSession, args: argparse.Namespace, plan: Plan, options:
 
 
 def _link_facts(session: VehicleSession, result: F.FlightResult, args: argparse.Namespace) -> dict:
-    return {"gaps": [g.as_json() for g in result.gaps], "reopens": result.reopens, "timeout_s": args.link_timeout,
-            "signing": session.link.signing_stats()}
+    return {
+        "gaps": [g.as_json() for g in result.gaps],
+        "reopens": result.reopens,
+        "timeout_s": args.link_timeout,
+        "signing": session.link.signing_stats(),
+    }
 
 
 def run(args: argparse.Namespace) -> int:
@@ -210,16 +249,23 @@ def run(args: argparse.Namespace) -> int:
         args.sitl_args = _sitl_args(args, plan.frame)
         learned_result = plan.learned.result if plan.learned is not None else plan.learned3d
         if learned_result is not None:
-            progress(f"learned {len(learned_result.subgoals)} {plan.frame} subgoals, visits "
-                     f"{list(learned_result.sequence)}")
+            progress(
+                f"learned {len(learned_result.subgoals)} {plan.frame} subgoals, visits {list(learned_result.sequence)}"
+            )
         t_learned = time.perf_counter()
         tlog_path = args.tlog or F.default_tlog_path(args.input.stem if args.input else "resume")
-        options = F.FollowOptions(progress=progress, timeout_s=args.timeout, link_timeout_s=args.link_timeout,
-                                  on_interrupt=args.on_interrupt)
+        options = F.FollowOptions(
+            progress=progress, timeout_s=args.timeout, link_timeout_s=args.link_timeout, on_interrupt=args.on_interrupt
+        )
         with vehicle_session(args, tlog_path=tlog_path, progress=progress) as session:
             if plan.record is not None and session.tlog is not None:
-                write_note(session.tlog, provenance.to_text(plan.record), system=session.link.source_system,
-                           component=session.link.source_component, text_id=PROVENANCE_TEXT_ID)
+                write_note(
+                    session.tlog,
+                    provenance.to_text(plan.record),
+                    system=session.link.source_system,
+                    component=session.link.source_component,
+                    text_id=PROVENANCE_TEXT_ID,
+                )
             t_connected = time.perf_counter()
             result = _fly(session, args, plan, options)
             link = _link_facts(session, result, args)
@@ -232,9 +278,15 @@ def run(args: argparse.Namespace) -> int:
         write_flight_recording(args.rrd, result.log, result.mission, plan.learned)  # 3-D: flight and mission only
         files["rrd"] = str(args.rrd)
     timing = {"learn": t_learned - t_start, "connect": t_connected - t_learned, "total": time.perf_counter() - t_start}
-    report = flight_report(result, timing_s=timing, files=files, learned=plan.learned or plan.learned3d,
-                           radius_m=acceptance_radius_m(args, plan.frame == FRAME_3D),
-                           roll_threshold_rad=math.radians(args.attitude_threshold), link=link)
+    report = flight_report(
+        result,
+        timing_s=timing,
+        files=files,
+        learned=plan.learned or plan.learned3d,
+        radius_m=acceptance_radius_m(args, plan.frame == FRAME_3D),
+        roll_threshold_rad=math.radians(args.attitude_threshold),
+        link=link,
+    )
     print(json.dumps(report.as_json()) if args.json else format_fly_report(report.as_json()))
     maybe_view(args, args.rrd)
     return _outcome(report, args, bundled, url)

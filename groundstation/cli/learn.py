@@ -61,25 +61,52 @@ from vehicle_sim.model.geodesy import DEFAULT_HOME, Home
 
 def configure(name: str, p: argparse.ArgumentParser) -> None:
     """Arguments of ``gcs learn``."""
-    p.add_argument("demo", type=Path, nargs="+", metavar="DEMO",
-                   help="demonstration files or directories: planar CSV (t,y,z,theta[,vy,vz,omega]), 3-D CSV "
-                        "(t,x,y,z,yaw[,roll,pitch][,vx,vy,vz,yaw_rate]), .tlog, DataFlash .bin, PX4 .ulg")
-    p.add_argument("--frame", choices=FRAMES, default=None,
-                   help="learn in the planar (east, up, roll) or 3-D (north, east, up, yaw) frame (default: per "
-                        "file; a log whose horizontal motion does not stay on one line is 3-D)")
-    p.add_argument("--flight", type=positive_int, default=None, metavar="N",
-                   help="learn only flight N (1-based, flights split by arming) of each log (default: every flight)")
-    p.add_argument("--out", type=Path, metavar="MISSION",
-                   help="write the mission: QGC WPL 110 (.waypoints, .txt) or QGroundControl .plan")
+    p.add_argument(
+        "demo",
+        type=Path,
+        nargs="+",
+        metavar="DEMO",
+        help="demonstration files or directories: planar CSV (t,y,z,theta[,vy,vz,omega]), 3-D CSV "
+        "(t,x,y,z,yaw[,roll,pitch][,vx,vy,vz,yaw_rate]), .tlog, DataFlash .bin, PX4 .ulg",
+    )
+    p.add_argument(
+        "--frame",
+        choices=FRAMES,
+        default=None,
+        help="learn in the planar (east, up, roll) or 3-D (north, east, up, yaw) frame (default: per "
+        "file; a log whose horizontal motion does not stay on one line is 3-D)",
+    )
+    p.add_argument(
+        "--flight",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="learn only flight N (1-based, flights split by arming) of each log (default: every flight)",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        metavar="MISSION",
+        help="write the mission: QGC WPL 110 (.waypoints, .txt) or QGroundControl .plan",
+    )
     p.add_argument("--rrd", type=Path, metavar="FILE", help="write a Rerun recording of the result")
     add_viewer_options(p)
     out = p.add_mutually_exclusive_group()
     out.add_argument("--json", action="store_true", help="print one JSON object on stdout (one flight)")
     out.add_argument("--jsonl", action="store_true", help="print one JSON object per flight, one a line")
-    p.add_argument("--workers", type=positive_int, default=None, metavar="N",
-                   help="local processes for several files (default: one per core, at most one per file)")
-    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                   help="run the files on this Dask (dask.distributed) scheduler instead of local processes")
+    p.add_argument(
+        "--workers",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="local processes for several files (default: one per core, at most one per file)",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="tcp://HOST:PORT",
+        help="run the files on this Dask (dask.distributed) scheduler instead of local processes",
+    )
     add_learn_options(p)
     add_mission_options(p, offline=True)
     p.set_defaults(func=run)
@@ -87,6 +114,7 @@ def configure(name: str, p: argparse.ArgumentParser) -> None:
 
 def run_learning(demo: Path, settings: LearnSettings, progress: Progress) -> LearnResult:
     """Learn from ``demo`` with these settings; bad files raise UsageError."""
+
     def on_sweep(sweep: int, partitions: int, log_post: float) -> None:
         progress(f"sweep {sweep}/{settings.sweeps or 'auto'}: {partitions} partitions, log posterior {log_post:.1f}")
 
@@ -96,8 +124,9 @@ def run_learning(demo: Path, settings: LearnSettings, progress: Progress) -> Lea
         raise UsageError(str(exc)) from exc
 
 
-def build_mission(learned: LearnResult, args: argparse.Namespace, home: Home, limits: ArenaLimits,
-                  settings: LearnSettings) -> Mission:
+def build_mission(
+    learned: LearnResult, args: argparse.Namespace, home: Home, limits: ArenaLimits, settings: LearnSettings
+) -> Mission:
     """Subgoals -> validated mission that records how it was learned; outside the limits: UsageError (exit 2)."""
     if not learned.result.sequence:
         raise UsageError(f"{learned.demo.source}: no subgoal was visited long enough to make a mission")
@@ -125,14 +154,18 @@ def validated(mission: Mission, limits: ArenaLimits) -> Mission:
 def format_3d_table(result) -> str:
     """Human-readable summary of one 3-D flight's result."""
     demo = result.demo
-    lines = [f"{demo.source} flight {demo.flight}: {demo.n} observations at {demo.rate_hz:g} Hz, "
-             f"{result.candidates.g} candidate subgoals, {len(result.subgoals)} subgoals learned "
-             f"in {result.timing_s['total']:.3f} s (3-D, metres north/east/up of home)",
-             "   #    north    east      up  yaw [deg]  support"]
+    lines = [
+        f"{demo.source} flight {demo.flight}: {demo.n} observations at {demo.rate_hz:g} Hz, "
+        f"{result.candidates.g} candidate subgoals, {len(result.subgoals)} subgoals learned "
+        f"in {result.timing_s['total']:.3f} s (3-D, metres north/east/up of home)",
+        "   #    north    east      up  yaw [deg]  support",
+    ]
     for k, s in enumerate(result.subgoals):
         where = f"  {s.lat_deg:.7f}, {s.lon_deg:.7f}" if s.lat_deg is not None else ""
-        lines.append(f"  {k:2d}  {s.north_m:7.1f} {s.east_m:7.1f} {s.up_m:7.1f}  {math.degrees(s.yaw_rad):9.0f}"
-                     f"  {s.support:7.1%}{where}")
+        lines.append(
+            f"  {k:2d}  {s.north_m:7.1f} {s.east_m:7.1f} {s.up_m:7.1f}  {math.degrees(s.yaw_rad):9.0f}"
+            f"  {s.support:7.1%}{where}"
+        )
     lines.append(f"visit sequence: {' -> '.join(str(k) for k in result.sequence) or '(none)'}")
     return "\n".join(lines)
 
@@ -154,8 +187,9 @@ def run(args: argparse.Namespace) -> int:
 
 def job_of(args: argparse.Namespace, path: Path) -> LearnJob:
     """The LearnJob of one file under the command's options."""
-    return LearnJob(str(path), frame=args.frame, flight=args.flight, planar=learn_settings(args),
-                    learn3d=learn_settings_3d(args))
+    return LearnJob(
+        str(path), frame=args.frame, flight=args.flight, planar=learn_settings(args), learn3d=learn_settings_3d(args)
+    )
 
 
 def run_batch(args: argparse.Namespace, files: list[Path], refused: list[str]) -> int:
@@ -171,8 +205,11 @@ def run_batch(args: argparse.Namespace, files: list[Path], refused: list[str]) -
     def on_done(index: int, outcome: FileOutcome) -> None:
         count["done"] += 1
         status = outcome.refusal and "refused" or f"{len(outcome.lines)} flight(s), {outcome.observations} observations"
-        print(f"learn: [{count['done']}/{len(jobs)}] {outcome.path}: {status} ({outcome.wall_s:.1f} s)",
-              file=sys.stderr, flush=True)
+        print(
+            f"learn: [{count['done']}/{len(jobs)}] {outcome.path}: {status} ({outcome.wall_s:.1f} s)",
+            file=sys.stderr,
+            flush=True,
+        )
         pending[index] = outcome
         while count.setdefault("printed", 0) in pending:  # stdout in the order given, as soon as it can be
             emit(args, pending.pop(count["printed"]))
@@ -197,10 +234,14 @@ def emit(args: argparse.Namespace, outcome: FileOutcome) -> None:
         if args.jsonl:
             print(json.dumps(line), flush=True)
         else:
-            subgoals = " ".join(f"({s['x']:.1f}, {s['y']:.1f}, {s['z']:.1f})" if "x" in s else
-                                f"({s['y']:.2f}, {s['z']:.2f})" for s in line["subgoals"])
-            print(f"{line['file']} flight {line['flight']} [{line['frame']}]: {len(line['subgoals'])} subgoals "
-                  f"{subgoals}; visits {' -> '.join(map(str, line['sequence'])) or '(none)'}")
+            subgoals = " ".join(
+                f"({s['x']:.1f}, {s['y']:.1f}, {s['z']:.1f})" if "x" in s else f"({s['y']:.2f}, {s['z']:.2f})"
+                for s in line["subgoals"]
+            )
+            print(
+                f"{line['file']} flight {line['flight']} [{line['frame']}]: {len(line['subgoals'])} subgoals "
+                f"{subgoals}; visits {' -> '.join(map(str, line['sequence'])) or '(none)'}"
+            )
 
 
 def run_one(args: argparse.Namespace, path: Path) -> int:
@@ -263,8 +304,10 @@ def finish_3d(args: argparse.Namespace, learned: Learned) -> int:
     """3-D results: one JSON object (one flight) or a table per flight, and the recording of one flight."""
     results = learned.results
     if (args.json or args.rrd is not None) and len(results) > 1:
-        raise UsageError(f"{results[0].demo.source}: {len(results)} flights; --json and --rrd take one "
-                         "(--flight N), --jsonl gives them all")
+        raise UsageError(
+            f"{results[0].demo.source}: {len(results)} flights; --json and --rrd take one "
+            "(--flight N), --jsonl gives them all"
+        )
     if args.out is not None and len(results) > 1:
         raise UsageError(f"{results[0].demo.source}: {len(results)} flights; --out takes one (--flight N)")
     out = results[0].as_json()

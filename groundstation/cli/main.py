@@ -25,8 +25,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "download": ("groundstation.cli.mission", "download the vehicle's mission to a file"),
     "review": ("groundstation.cli.review", "turn a telemetry log (ours or another GCS's) into a Rerun recording"),
     "record": ("groundstation.cli.record", "record a demonstration from a vehicle's pose stream to CSV"),
-    "bench": ("groundstation.cli.bench",
-              "benchmarks of the method: `gcs bench gridworld --help` (the paper's Fig. 3)"),
+    "bench": ("groundstation.cli.bench", "benchmarks of the method: `gcs bench gridworld --help` (the paper's Fig. 3)"),
     "signing-key": ("groundstation.cli.signing_key", "write the MAVLink 2 signing key of a passphrase to a key file"),
 }
 """Command name -> (module, one-line help)."""

@@ -49,15 +49,21 @@ def run_upload(args: argparse.Namespace) -> int:
         except MissionRejected as exc:
             raise UsageError(f"{args.mission}: {exc}") from None
         result = upload(link, mission, verify=not args.no_verify)
-    out = {"items": result.items, "upload_s": result.upload_s, "verified": result.verified,
-           "vehicle_changes": list(result.vehicle_changes)}
+    out = {
+        "items": result.items,
+        "upload_s": result.upload_s,
+        "verified": result.verified,
+        "vehicle_changes": list(result.vehicle_changes),
+    }
     for change in result.vehicle_changes:
         print(f"gcs upload: note: the vehicle keeps {change}", file=sys.stderr)
     if args.json:
         print(json.dumps(out))
     else:
-        print(f"uploaded {result.items} items in {result.upload_s:.3f} s"
-              f"{', verified by download' if result.verified else ''}")
+        print(
+            f"uploaded {result.items} items in {result.upload_s:.3f} s"
+            f"{', verified by download' if result.verified else ''}"
+        )
     return EXIT_OK
 
 

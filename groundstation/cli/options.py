@@ -28,29 +28,73 @@ def add_mission_options(p: argparse.ArgumentParser, offline: bool) -> None:
     """How subgoals become mission items, and the arena the mission is checked against."""
     d = MissionOptions()
     g = p.add_argument_group("mission")
-    g.add_argument("--hold", type=float, default=d.hold_s, metavar="S",
-                   help="hold time at each subgoal (default %(default)s s)")
-    g.add_argument("--radius", type=positive_float, default=None, metavar="M",
-                   help=f"waypoint acceptance radius (default {d.acceptance_radius_m:g} m; "
-                        f"3-D missions {ACCEPTANCE_RADIUS_3D_M:g} m, ArduCopter's WPNAV_RADIUS)")
-    g.add_argument("--takeoff-alt", type=positive_float, default=None, metavar="M",
-                   help="takeoff altitude (default: the first subgoal's, at least 0.5 m)")
-    g.add_argument("--speed", type=positive_float, default=None, metavar="M/S",
-                   help="cruise speed (DO_CHANGE_SPEED; default: the vehicle's)")
-    g.add_argument("--attitude-threshold", type=float, default=math.degrees(d.attitude_threshold_rad), metavar="DEG",
-                   help="roll beyond which a subgoal gets NAV_ATTITUDE_TIME (default %(default)g deg)")
-    g.add_argument("--attitude-hold", type=float, default=d.attitude_hold_s, metavar="S",
-                   help="how long to hold a subgoal's roll (default %(default)s s)")
-    g.add_argument("--end", choices=("land", "hold", "rtl"), default="land",
-                   help="after the last subgoal: land there, hold there, or return to launch (default %(default)s)")
+    g.add_argument(
+        "--hold", type=float, default=d.hold_s, metavar="S", help="hold time at each subgoal (default %(default)s s)"
+    )
+    g.add_argument(
+        "--radius",
+        type=positive_float,
+        default=None,
+        metavar="M",
+        help=f"waypoint acceptance radius (default {d.acceptance_radius_m:g} m; "
+        f"3-D missions {ACCEPTANCE_RADIUS_3D_M:g} m, ArduCopter's WPNAV_RADIUS)",
+    )
+    g.add_argument(
+        "--takeoff-alt",
+        type=positive_float,
+        default=None,
+        metavar="M",
+        help="takeoff altitude (default: the first subgoal's, at least 0.5 m)",
+    )
+    g.add_argument(
+        "--speed",
+        type=positive_float,
+        default=None,
+        metavar="M/S",
+        help="cruise speed (DO_CHANGE_SPEED; default: the vehicle's)",
+    )
+    g.add_argument(
+        "--attitude-threshold",
+        type=float,
+        default=math.degrees(d.attitude_threshold_rad),
+        metavar="DEG",
+        help="roll beyond which a subgoal gets NAV_ATTITUDE_TIME (default %(default)g deg)",
+    )
+    g.add_argument(
+        "--attitude-hold",
+        type=float,
+        default=d.attitude_hold_s,
+        metavar="S",
+        help="how long to hold a subgoal's roll (default %(default)s s)",
+    )
+    g.add_argument(
+        "--end",
+        choices=("land", "hold", "rtl"),
+        default="land",
+        help="after the last subgoal: land there, hold there, or return to launch (default %(default)s)",
+    )
     if offline:
-        g.add_argument("--home", type=home_argument, default=None, metavar="LAT,LON,ALT",
-                       help="home for the mission file (default 42.3601,-71.0942,10)")
-    g.add_argument("--fence-radius", type=positive_float, default=None, metavar="M",
-                   help="arena: max horizontal distance from home (default: the vehicle's FENCE_RADIUS, "
-                        "or 10 m offline)")
-    g.add_argument("--fence-alt-max", type=positive_float, default=None, metavar="M",
-                   help="arena: max height above home (default: the vehicle's FENCE_ALT_MAX, or 6 m offline)")
+        g.add_argument(
+            "--home",
+            type=home_argument,
+            default=None,
+            metavar="LAT,LON,ALT",
+            help="home for the mission file (default 42.3601,-71.0942,10)",
+        )
+    g.add_argument(
+        "--fence-radius",
+        type=positive_float,
+        default=None,
+        metavar="M",
+        help="arena: max horizontal distance from home (default: the vehicle's FENCE_RADIUS, or 10 m offline)",
+    )
+    g.add_argument(
+        "--fence-alt-max",
+        type=positive_float,
+        default=None,
+        metavar="M",
+        help="arena: max height above home (default: the vehicle's FENCE_ALT_MAX, or 6 m offline)",
+    )
 
 
 ACCEPTANCE_RADIUS_3D_M = 2.0
@@ -96,26 +140,56 @@ def offline_limits(args: argparse.Namespace, three_d: bool = False) -> ArenaLimi
 def add_learn_options(p: argparse.ArgumentParser) -> None:
     """The learning settings (alpha, eta, sweeps, seed, controller, rate, back end)."""
     g = p.add_argument_group("learning")
-    g.add_argument("--alpha", type=positive_float, default=None,
-                   help="likelihood confidence (default: per controller, %s)" %
-                   ", ".join(f"{k} {v:g}" for k, v in L.DEFAULT_ALPHA.items()))
-    g.add_argument("--eta", type=positive_float, default=None,
-                   help=f"CRP concentration (default {L.DEFAULT_ETA:g}; 3-D {DEFAULT_ETA_3D:g})")
-    g.add_argument("--sweeps", type=positive_int, default=None,
-                   help=f"Gibbs sweeps (default {L.DEFAULT_SWEEPS}, fewer for long demonstrations)")
+    g.add_argument(
+        "--alpha",
+        type=positive_float,
+        default=None,
+        help="likelihood confidence (default: per controller, %s)"
+        % ", ".join(f"{k} {v:g}" for k, v in L.DEFAULT_ALPHA.items()),
+    )
+    g.add_argument(
+        "--eta",
+        type=positive_float,
+        default=None,
+        help=f"CRP concentration (default {L.DEFAULT_ETA:g}; 3-D {DEFAULT_ETA_3D:g})",
+    )
+    g.add_argument(
+        "--sweeps",
+        type=positive_int,
+        default=None,
+        help=f"Gibbs sweeps (default {L.DEFAULT_SWEEPS}, fewer for long demonstrations)",
+    )
     g.add_argument("--seed", type=int, default=0, help="sampler seed (default %(default)s)")
-    g.add_argument("--chains", type=positive_int, default=None,
-                   help=f"independent chains, the most probable mode kept (default {L.MAX_CHAINS} up to "
-                        f"{L.CHAIN_BUDGET // (L.MAX_CHAINS * L.DEFAULT_SWEEPS)} observations, else 1)")
-    g.add_argument("--controller", choices=CONTROLLERS, default="proportional",
-                   help="closed-loop controller for action comparison (default %(default)s)")
-    g.add_argument("--rate", type=positive_float, default=None, metavar="HZ",
-                   help=f"learning rate the demonstration is resampled to (default {L.DEFAULT_RATE_HZ:g} Hz; 3-D "
-                        f"{Ingest3DSettings().rate_hz:g} Hz)")
-    g.add_argument("--backend", choices=("auto", "compiled", "vm"), default="auto",
-                   help="controller evaluation: compiled C (cached) or the CasADi VM (default %(default)s)")
-    g.add_argument("--raw", action="store_true",
-                   help="subgoals of the posterior mode as sampled, without merging or dropping any")
+    g.add_argument(
+        "--chains",
+        type=positive_int,
+        default=None,
+        help=f"independent chains, the most probable mode kept (default {L.MAX_CHAINS} up to "
+        f"{L.CHAIN_BUDGET // (L.MAX_CHAINS * L.DEFAULT_SWEEPS)} observations, else 1)",
+    )
+    g.add_argument(
+        "--controller",
+        choices=CONTROLLERS,
+        default="proportional",
+        help="closed-loop controller for action comparison (default %(default)s)",
+    )
+    g.add_argument(
+        "--rate",
+        type=positive_float,
+        default=None,
+        metavar="HZ",
+        help=f"learning rate the demonstration is resampled to (default {L.DEFAULT_RATE_HZ:g} Hz; 3-D "
+        f"{Ingest3DSettings().rate_hz:g} Hz)",
+    )
+    g.add_argument(
+        "--backend",
+        choices=("auto", "compiled", "vm"),
+        default="auto",
+        help="controller evaluation: compiled C (cached) or the CasADi VM (default %(default)s)",
+    )
+    g.add_argument(
+        "--raw", action="store_true", help="subgoals of the posterior mode as sampled, without merging or dropping any"
+    )
 
 
 def learn_settings(args: argparse.Namespace) -> LearnSettings:
@@ -142,7 +216,14 @@ def learn_settings_3d(args: argparse.Namespace) -> Learn3DSettings:
     from groundstation.learning.subgoals3d import RAW_3D, Subgoal3DSettings
 
     ingest = Ingest3DSettings() if args.rate is None else Ingest3DSettings(rate_hz=args.rate)
-    return Learn3DSettings(alpha=args.alpha, eta=DEFAULT_ETA_3D if args.eta is None else args.eta,
-                           sweeps=args.sweeps or DEFAULT_SWEEPS_3D, seed=args.seed,
-                           controller=Controller3DSpec(name=args.controller), ingest=ingest, backend=args.backend,
-                           merge=not args.raw, subgoals=RAW_3D if args.raw else Subgoal3DSettings())
+    return Learn3DSettings(
+        alpha=args.alpha,
+        eta=DEFAULT_ETA_3D if args.eta is None else args.eta,
+        sweeps=args.sweeps or DEFAULT_SWEEPS_3D,
+        seed=args.seed,
+        controller=Controller3DSpec(name=args.controller),
+        ingest=ingest,
+        backend=args.backend,
+        merge=not args.raw,
+        subgoals=RAW_3D if args.raw else Subgoal3DSettings(),
+    )

@@ -15,10 +15,18 @@ def configure(name: str, p: argparse.ArgumentParser) -> None:
     """Arguments of ``gcs record``."""
     add_connection_options(p, bundled=False)
     p.add_argument("--out", type=Path, metavar="DEMO.csv", required=True)
-    p.add_argument("--duration", type=positive_float, default=None, metavar="S",
-                   help="stop after this many seconds of vehicle time")
-    p.add_argument("--no-wait-finish", action="store_true",
-                   help="do not stop on the SITL's 'carry: finished' message (use --duration or Ctrl-C)")
+    p.add_argument(
+        "--duration",
+        type=positive_float,
+        default=None,
+        metavar="S",
+        help="stop after this many seconds of vehicle time",
+    )
+    p.add_argument(
+        "--no-wait-finish",
+        action="store_true",
+        help="do not stop on the SITL's 'carry: finished' message (use --duration or Ctrl-C)",
+    )
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)
 
@@ -26,9 +34,13 @@ def configure(name: str, p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """``gcs record``."""
     with vehicle_session(args) as session:
-        summary = record_demonstration(session.link, args.out, duration_s=args.duration,
-                                       until_text=None if args.no_wait_finish else "carry: finished",
-                                       progress=Progress(enabled=not args.json, after_s=0.0))
+        summary = record_demonstration(
+            session.link,
+            args.out,
+            duration_s=args.duration,
+            until_text=None if args.no_wait_finish else "carry: finished",
+            progress=Progress(enabled=not args.json, after_s=0.0),
+        )
     if args.json:
         print(json.dumps(summary))
     else:

@@ -14,9 +14,7 @@ def format_learn_table(result) -> str:
         "   #    y [m]    z [m]  roll [deg]  support",
     ]
     for k, s in enumerate(result.result.subgoals):
-        lines.append(
-            f"  {k:2d}  {s.y_m:7.3f}  {s.z_m:7.3f}  {math.degrees(s.theta_rad):10.1f}  {s.support:7.1%}"
-        )
+        lines.append(f"  {k:2d}  {s.y_m:7.3f}  {s.z_m:7.3f}  {math.degrees(s.theta_rad):10.1f}  {s.support:7.1%}")
     seq = " -> ".join(str(k) for k in result.result.sequence) or "(none)"
     lines.append(f"visit sequence: {seq}")
     return "\n".join(lines)
@@ -28,8 +26,10 @@ def format_fly_report(out: dict) -> str:
         uploaded = f"{out['mission_items']} items followed (resumed: nothing uploaded)"
     else:
         uploaded = f"{out['mission_items']} items uploaded in {out['upload_s']:.3f} s (verified: {out['verified']})"
-    lines = [f"flight {'completed' if out['completed'] else 'NOT completed'}: {uploaded}, flown in "
-             f"{out['flight_s']:.1f} s wall / {out['vehicle_flight_s']:.1f} s vehicle time"]
+    lines = [
+        f"flight {'completed' if out['completed'] else 'NOT completed'}: {uploaded}, flown in "
+        f"{out['flight_s']:.1f} s wall / {out['vehicle_flight_s']:.1f} s vehicle time"
+    ]
     if out.get("failure"):
         lines.append(f"  why: {out['failure']}")
     lines.append("  seq  command                  reached  closest [m]")
@@ -47,8 +47,10 @@ def format_fly_report(out: dict) -> str:
         lines.append(f"subgoal {s['subgoal']}: closest {closest}{roll}: {verdict}")
     dev = (out.get("path_deviation") or {}).get("flight_to_demo")
     if dev:
-        lines.append(f"flown path to demonstration: mean {dev['mean_m']:.3f} m, 95% {dev['p95_m']:.3f} m, "
-                     f"max {dev['max_m']:.3f} m")
+        lines.append(
+            f"flown path to demonstration: mean {dev['mean_m']:.3f} m, 95% {dev['p95_m']:.3f} m, "
+            f"max {dev['max_m']:.3f} m"
+        )
     gaps = out.get("link", {}).get("gaps", [])
     if gaps:
         lines.append(f"link gaps: {len(gaps)}, longest {max(g['duration_s'] for g in gaps):.1f} s")

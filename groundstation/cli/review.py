@@ -20,8 +20,12 @@ from groundstation.review.flight import review_tlog
 def configure(name: str, p: argparse.ArgumentParser) -> None:
     """Arguments of ``gcs review``."""
     p.add_argument("tlog", type=Path, metavar="LOG", help="telemetry log (.tlog), or a 3-D .bin / .ulg")
-    p.add_argument("--frame", choices=("planar", "3d"), default=None,
-                   help="show the log in the planar or the 3-D view (default: by the log's horizontal motion)")
+    p.add_argument(
+        "--frame",
+        choices=("planar", "3d"),
+        default=None,
+        help="show the log in the planar or the 3-D view (default: by the log's horizontal motion)",
+    )
     p.add_argument("--rrd", type=Path, metavar="FILE", required=True, help="recording to write")
     p.add_argument("--demo", type=Path, metavar="DEMO", help="also show this demonstration and its subgoals")
     add_viewer_options(p)
@@ -37,8 +41,10 @@ def run(args: argparse.Namespace) -> int:
     from groundstation.ingest.frame import PLANAR, choose_frame, csv_is_planar
 
     if args.tlog.suffix.lower() == ".csv" and csv_is_planar(args.tlog):  # a 3-D CSV is reviewed in 3-D
-        raise UsageError(f"{args.tlog}: a demonstration, not a telemetry log (review a flight's log with "
-                         f"--demo {args.tlog.name} to show it beside the flight)")
+        raise UsageError(
+            f"{args.tlog}: a demonstration, not a telemetry log (review a flight's log with "
+            f"--demo {args.tlog.name} to show it beside the flight)"
+        )
     try:
         frame = choose_frame(args.tlog, args.frame).frame
     except DemoFormatError as exc:
@@ -51,8 +57,12 @@ def run(args: argparse.Namespace) -> int:
         summary = review_tlog(args.tlog, args.rrd, demo_path=args.demo)
     except DemoFormatError as exc:  # the --demo file (the log itself was read above)
         raise UsageError(str(exc)) from None
-    return report(args, summary, f"{args.tlog}: {summary['positions']} positions, {summary['attitudes']} attitudes, "
-                  f"{summary['events']} events, mission of {summary['mission_items']} items -> {args.rrd}")
+    return report(
+        args,
+        summary,
+        f"{args.tlog}: {summary['positions']} positions, {summary['attitudes']} attitudes, "
+        f"{summary['events']} events, mission of {summary['mission_items']} items -> {args.rrd}",
+    )
 
 
 def report(args: argparse.Namespace, summary: dict, text: str) -> int:
@@ -75,5 +85,9 @@ def run_3d(args: argparse.Namespace) -> int:
     except DemoFormatError as exc:
         raise UsageError(str(exc)) from None
     summary = write_review3d_recording(args.rrd, learned.results, str(args.tlog))
-    return report(args, summary, f"{args.tlog}: {len(learned.results)} flight(s) in 3-D, "
-                  f"{sum(len(r.subgoals) for r in learned.results)} subgoals learned -> {args.rrd}")
+    return report(
+        args,
+        summary,
+        f"{args.tlog}: {len(learned.results)} flight(s) in 3-D, "
+        f"{sum(len(r.subgoals) for r in learned.results)} subgoals learned -> {args.rrd}",
+    )

@@ -32,16 +32,24 @@ def add_connection_options(p: argparse.ArgumentParser, *, bundled: bool) -> None
     """--connect (required unless the command can start the bundled SITL), --signing-key, and --speedup of the
     bundled SITL."""
     if bundled:
-        p.add_argument("--connect", metavar="URL", default=None,
-                       help="vehicle connection (pymavlink string: udpin:, udpout:, tcp:, serial); default: start "
-                            "the bundled SITL")
+        p.add_argument(
+            "--connect",
+            metavar="URL",
+            default=None,
+            help="vehicle connection (pymavlink string: udpin:, udpout:, tcp:, serial); default: start "
+            "the bundled SITL",
+        )
         p.add_argument("--speedup", type=positive_float, default=1.0, help="bundled SITL speed-up (default 1)")
     else:
         p.add_argument("--connect", metavar="URL", required=True, help="vehicle connection (pymavlink string)")
-    p.add_argument("--signing-key", metavar="PASSPHRASE|@KEYFILE", default=None,
-                   help="sign the link with MAVLink 2 signing: the key is SHA-256 of the passphrase (as MAVProxy's "
-                        "'signing setup'), or read from a key file written by 'gcs signing-key'; unsigned packets "
-                        "from the vehicle are then dropped")
+    p.add_argument(
+        "--signing-key",
+        metavar="PASSPHRASE|@KEYFILE",
+        default=None,
+        help="sign the link with MAVLink 2 signing: the key is SHA-256 of the passphrase (as MAVProxy's "
+        "'signing setup'), or read from a key file written by 'gcs signing-key'; unsigned packets "
+        "from the vehicle are then dropped",
+    )
 
 
 def signing_config(args: argparse.Namespace) -> SigningConfig | None:
@@ -78,9 +86,13 @@ def _open_link(url: str, tlog: TlogWriter | None, signing: SigningConfig | None,
 
 
 @contextlib.contextmanager
-def vehicle_session(args: argparse.Namespace, *, tlog_path: Path | None = None,
-                    progress: Callable[[str], None] = Progress(enabled=False),
-                    connect_timeout_s: float = CONNECT_TIMEOUT_S) -> Iterator[VehicleSession]:
+def vehicle_session(
+    args: argparse.Namespace,
+    *,
+    tlog_path: Path | None = None,
+    progress: Callable[[str], None] = Progress(enabled=False),
+    connect_timeout_s: float = CONNECT_TIMEOUT_S,
+) -> Iterator[VehicleSession]:
     """Start the bundled SITL if ``args.connect`` is None, open the tlog (if a path is given) and the link; close
     them all however the block ends. Link, flight and SITL errors leave it as RuntimeFailure (exit 1, the tlog
     named), a mission the vehicle's arena refuses as UsageError (exit 2)."""

@@ -53,8 +53,14 @@ STREAMS_HZ = {  # message id: rate in vehicle (sim) time
     mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: 2.0,
     mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 2.0,
 }
-FOLLOWED = ("MISSION_ITEM_REACHED", "MISSION_CURRENT", "EXTENDED_SYS_STATE", "HEARTBEAT", "LOCAL_POSITION_NED",
-            "STATUSTEXT")
+FOLLOWED = (
+    "MISSION_ITEM_REACHED",
+    "MISSION_CURRENT",
+    "EXTENDED_SYS_STATE",
+    "HEARTBEAT",
+    "LOCAL_POSITION_NED",
+    "STATUSTEXT",
+)
 """Vehicle messages the flight monitor reads."""
 HOLD_COMMANDS = frozenset({CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME, CMD_NAV_ATTITUDE_TIME})
 """Items whose param1 is a hold time in seconds."""
@@ -125,8 +131,9 @@ def request_streams(link: Link, *, timeout_s: float = 1.5, retries: int = 5) -> 
     """Ask the telemetry a flight needs, at vehicle-time rates (refusals are tolerated: streams may exist)."""
     for msg_id, hz in STREAMS_HZ.items():
         try:
-            link.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, 1e6 / hz), timeout_s=timeout_s,
-                              retries=retries)
+            link.command_long(
+                mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, 1e6 / hz), timeout_s=timeout_s, retries=retries
+            )
         except LinkError:
             pass
 
@@ -154,8 +161,10 @@ NO_MISSION = 65535
 def estimate_flight_s(mission: Mission, speed_m_s: float = 0.5) -> float:
     """Generous vehicle-time budget: path length at a slow speed, holds, takeoff and landing."""
     planar = mission_to_planar(mission)
-    path = sum(math.hypot(b.north_m - a.north_m, b.y_m - a.y_m, b.z_m - a.z_m)
-               for a, b in zip(planar, planar[1:], strict=False))
+    path = sum(
+        math.hypot(b.north_m - a.north_m, b.y_m - a.y_m, b.z_m - a.z_m)
+        for a, b in zip(planar, planar[1:], strict=False)
+    )
     holds = sum(max(0.0, it.param1) for it in mission.items[1:] if it.command in HOLD_COMMANDS)
     top = max((p.z_m for p in planar), default=1.0)
     return 60.0 + path / speed_m_s + holds + 2 * top / 0.3
@@ -168,8 +177,15 @@ class FlightMonitor:
     or failed (raises FlightFailed).
     """
 
-    def __init__(self, mission: Mission, *, now: float, link_timeout_s: float = DEFAULT_LINK_TIMEOUT_S,
-                 timeout_s: float | None = None, vehicle_budget_s: float | None = None) -> None:
+    def __init__(
+        self,
+        mission: Mission,
+        *,
+        now: float,
+        link_timeout_s: float = DEFAULT_LINK_TIMEOUT_S,
+        timeout_s: float | None = None,
+        vehicle_budget_s: float | None = None,
+    ) -> None:
         self.mission = mission
         self.last_seq = len(mission) - 1
         self.end = mission.items[-1].command
@@ -205,8 +221,10 @@ class FlightMonitor:
         if hasattr(msg, "time_boot_ms"):
             back_s = self._latest_boot_s - self.state.t_boot_s
             if back_s > REBOOT_BACK_S and back_s > self._latest_boot_s / 2 and not self.failure:
-                self.failure = (f"the vehicle rebooted at item {self.current}/{self.last_seq} (its boot time went "
-                                f"from {self._latest_boot_s:.1f} s to {self.state.t_boot_s:.1f} s)")
+                self.failure = (
+                    f"the vehicle rebooted at item {self.current}/{self.last_seq} (its boot time went "
+                    f"from {self._latest_boot_s:.1f} s to {self.state.t_boot_s:.1f} s)"
+                )
             self._latest_boot_s = max(self._latest_boot_s, self.state.t_boot_s)
         if self.boot0 is None and hasattr(msg, "time_boot_ms"):
             self.boot0 = self.state.t_boot_s
@@ -225,11 +243,15 @@ class FlightMonitor:
             if value.mode in MISSION_MODES:
                 self._seen_mission_mode = True
             elif self._seen_mission_mode and value.armed:
-                self.failure = (f"the vehicle left {' / '.join(sorted(MISSION_MODES))} for {value.mode} {where}: "
-                                "a pilot or another ground station took over")
+                self.failure = (
+                    f"the vehicle left {' / '.join(sorted(MISSION_MODES))} for {value.mode} {where}: "
+                    "a pilot or another ground station took over"
+                )
         elif isinstance(value, MissionCurrent) and value.total not in (0, NO_MISSION) and value.total != self.last_seq:
-            self.failure = (f"the vehicle's mission changed {where}: it has {value.total} items after home, "
-                            f"ours {self.last_seq} (another ground station uploaded or cleared one)")
+            self.failure = (
+                f"the vehicle's mission changed {where}: it has {value.total} items after home, "
+                f"ours {self.last_seq} (another ground station uploaded or cleared one)"
+            )
 
     @property
     def current(self) -> int:
@@ -247,9 +269,12 @@ class FlightMonitor:
         if self.end in (CMD_NAV_LAND, CMD_NAV_RETURN_TO_LAUNCH):
             return finished_items and not self.state.armed
         if self.end == CMD_NAV_LOITER_UNLIM:
-            return (self.current == self.last_seq and self.last_seq - 1 in self.state.reached
-                    and self.distance_to_current_m() is not None
-                    and self.distance_to_current_m() <= self._radius(self.current))
+            return (
+                self.current == self.last_seq
+                and self.last_seq - 1 in self.state.reached
+                and self.distance_to_current_m() is not None
+                and self.distance_to_current_m() <= self._radius(self.current)
+            )
         return finished_items
 
     def _radius(self, seq: int) -> float:
@@ -287,13 +312,16 @@ class FlightMonitor:
         if self._disarmed_early(now):
             raise FlightFailed(f"vehicle disarmed at {where} before the mission was done")
         if self.silent_for_s(now) > self.link_timeout_s:
-            raise FlightFailed(f"link lost: nothing from the vehicle for {self.silent_for_s(now):.1f} s "
-                               f"(link timeout {self.link_timeout_s:g} s) at {where}")
+            raise FlightFailed(
+                f"link lost: nothing from the vehicle for {self.silent_for_s(now):.1f} s "
+                f"(link timeout {self.link_timeout_s:g} s) at {where}"
+            )
         if self.timeout_s is not None and now - self.t0 > self.timeout_s:
             raise FlightFailed(f"flight did not finish within {self.timeout_s:.0f} s (stuck at {where})")
         if self.timeout_s is None and self.vehicle_elapsed_s > self.vehicle_budget_s:
-            raise FlightFailed(f"flight did not finish within {self.vehicle_budget_s:.0f} s of vehicle time (stuck "
-                               f"at {where})")
+            raise FlightFailed(
+                f"flight did not finish within {self.vehicle_budget_s:.0f} s of vehicle time (stuck at {where})"
+            )
         return False
 
     def progress_line(self) -> str:
@@ -356,8 +384,7 @@ def _follow(link: Link, sub: Any, monitor: FlightMonitor, result: FlightResult, 
 def _followed(link: Link, result: FlightResult, options: FollowOptions, start: Callable[[], None]) -> FlightResult:
     """Start (``start``) and follow the flight; a failure or an interrupt becomes the result's failure."""
     now = options.clock()
-    monitor = FlightMonitor(result.mission, now=now, link_timeout_s=options.link_timeout_s,
-                            timeout_s=options.timeout_s)
+    monitor = FlightMonitor(result.mission, now=now, link_timeout_s=options.link_timeout_s, timeout_s=options.timeout_s)
     if link.heartbeat is not None:
         monitor.handle(link.heartbeat, now)
     try:
@@ -397,8 +424,9 @@ def interrupt_action(link: Link, action: str, monitor: FlightMonitor) -> str:
     return f"in {mode} {where}"
 
 
-def fly_mission(link: Link, mission: Mission, *, home: Home, limits: ArenaLimits,
-                options: FollowOptions | None = None) -> FlightResult:
+def fly_mission(
+    link: Link, mission: Mission, *, home: Home, limits: ArenaLimits, options: FollowOptions | None = None
+) -> FlightResult:
     """Validate, upload, verify, start and follow a mission until it is done, failed or interrupted.
 
     Raises FlightFailed / MissionRejected / LinkError only before the vehicle is started (nothing flew);

@@ -87,9 +87,9 @@ class FlightLogBuilder:
 
     def __init__(self, vehicle_sysid: int | None = None) -> None:
         self.log = FlightLog(sysid=vehicle_sysid)
-        self._rows: dict[str, list[tuple[float, ...]]] = {k: [] for k in
-                                                         ("position", "attitude", "global_position", "hud",
-                                                          "mission_current")}
+        self._rows: dict[str, list[tuple[float, ...]]] = {
+            k: [] for k in ("position", "attitude", "global_position", "hud", "mission_current")
+        }
         self._t_boot = 0.0
         self._status: Status | None = None
         self._items: dict[int, MissionItem] = {}
@@ -190,4 +190,3 @@ def flightlog_from_tlog(path: str) -> FlightLog:
     from groundstation.mavlink.tlog import read_tlog
 
     return flightlog_from_messages(read_tlog(path))
-

@@ -54,10 +54,10 @@ def point_to_polyline_m(points: np.ndarray, line: np.ndarray, chunk: int = 2048)
     ab2 = np.maximum(np.sum(ab * ab, axis=1), 1e-18)
     out = np.empty(points.shape[0])
     for start in range(0, points.shape[0], chunk):
-        p = points[start:start + chunk, None, :]
+        p = points[start : start + chunk, None, :]
         t = np.clip(np.sum((p - a) * ab, axis=2) / ab2, 0.0, 1.0)
         nearest = a + t[:, :, None] * ab
-        out[start:start + chunk] = np.min(np.linalg.norm(p - nearest, axis=2), axis=1)
+        out[start : start + chunk] = np.min(np.linalg.norm(p - nearest, axis=2), axis=1)
     return out
 
 
@@ -130,8 +130,16 @@ def item_reports(flight: FlightLog, mission: Mission) -> list[ItemReport]:
                 sel = _mask(att[:, 0], win) if win else np.ones(att.shape[0], dtype=bool)
                 if sel.any():
                     err = float(np.degrees(np.min(np.abs(wrap_angle(att[sel, 2] - target)))))
-            out.append(ItemReport(item.seq, command_name(item.command), item.seq in reached, None,
-                                  roll_deg=item.param2, roll_error_deg=err))
+            out.append(
+                ItemReport(
+                    item.seq,
+                    command_name(item.command),
+                    item.seq in reached,
+                    None,
+                    roll_deg=item.param2,
+                    roll_error_deg=err,
+                )
+            )
             continue
         p = planar.get(item.seq)
         closest = None
@@ -141,16 +149,29 @@ def item_reports(flight: FlightLog, mission: Mission) -> list[ItemReport]:
                 sel = np.ones(pos.shape[0], dtype=bool)
             z_target = 0.0 if item.command == CMD_NAV_LAND else p.z_m
             north_err = north[sel] - (p.north_m if three_d else 0.0)
-            d = np.sqrt(north_err ** 2 + (pos[sel, 2] - p.y_m) ** 2 + (pos[sel, 3] - z_target) ** 2)
+            d = np.sqrt(north_err**2 + (pos[sel, 2] - p.y_m) ** 2 + (pos[sel, 3] - z_target) ** 2)
             closest = float(np.min(d))
-        out.append(ItemReport(item.seq, command_name(item.command), item.seq in reached, closest,
-                              y_m=p.y_m if p else None, z_m=p.z_m if p else None,
-                              north_m=p.north_m if p and three_d else None))
+        out.append(
+            ItemReport(
+                item.seq,
+                command_name(item.command),
+                item.seq in reached,
+                closest,
+                y_m=p.y_m if p else None,
+                z_m=p.z_m if p else None,
+                north_m=p.north_m if p and three_d else None,
+            )
+        )
     return out
 
 
-def subgoal_reports(flight: FlightLog, subgoals: Sequence[Subgoal], radius_m: float,
-                    roll_threshold_rad: float, roll_tolerance_rad: float = math.radians(15)) -> list[dict]:
+def subgoal_reports(
+    flight: FlightLog,
+    subgoals: Sequence[Subgoal],
+    radius_m: float,
+    roll_threshold_rad: float,
+    roll_tolerance_rad: float = math.radians(15),
+) -> list[dict]:
     """Per subgoal: closest approach, roll error (if not level), reached."""
     pos, att = flight.position, flight.attitude
     out = []
@@ -196,8 +217,9 @@ def flown_neu_m(flight: FlightLog) -> np.ndarray:
     return np.column_stack([flight_north_m(flight), flight.position[:, 2], flight.position[:, 3]])
 
 
-def subgoal_reports_3d(flight: FlightLog, subgoals: Sequence[Subgoal3D], radius_m: float,
-                       sequence: Sequence[int] = ()) -> list[dict]:
+def subgoal_reports_3d(
+    flight: FlightLog, subgoals: Sequence[Subgoal3D], radius_m: float, sequence: Sequence[int] = ()
+) -> list[dict]:
     """Per 3-D subgoal: ``x, y, z, yaw`` (the learner's contract), closest approach of the flight, reached within
     ``radius_m``, and ``in_mission``: whether a visit made it a mission item (a subgoal never visited long enough
     is learned but not flown)."""
@@ -205,8 +227,14 @@ def subgoal_reports_3d(flight: FlightLog, subgoals: Sequence[Subgoal3D], radius_
     visited = set(sequence)
     out = []
     for k, s in enumerate(subgoals):
-        entry: dict = {"subgoal": k, "x": s.north_m, "y": s.east_m, "z": s.up_m, "yaw": s.yaw_rad,
-                       "in_mission": k in visited}
+        entry: dict = {
+            "subgoal": k,
+            "x": s.north_m,
+            "y": s.east_m,
+            "z": s.up_m,
+            "yaw": s.yaw_rad,
+            "in_mission": k in visited,
+        }
         if flown.shape[0] == 0:
             entry.update(closest_m=None, reached=False)
         else:
@@ -288,9 +316,16 @@ class FlightReport:
         return out
 
 
-def flight_report(result: FlightResult, *, timing_s: dict[str, float], files: dict[str, str], learned=None,
-                  radius_m: float = 0.15, roll_threshold_rad: float = math.radians(20.0),
-                  link: dict | None = None) -> FlightReport:
+def flight_report(
+    result: FlightResult,
+    *,
+    timing_s: dict[str, float],
+    files: dict[str, str],
+    learned=None,
+    radius_m: float = 0.15,
+    roll_threshold_rad: float = math.radians(20.0),
+    link: dict | None = None,
+) -> FlightReport:
     """The report of a flight whose recorded log is in ``result.log`` (``learned``: the LearnResult, or the 3-D
     Result3D, if any)."""
     flight = result.log if result.log is not None else FlightLog()
@@ -303,5 +338,6 @@ def flight_report(result: FlightResult, *, timing_s: dict[str, float], files: di
         learn = learned.as_json()
         subgoals = tuple(subgoal_reports(flight, learned.result.subgoals, radius_m, roll_threshold_rad))
         deviation = path_deviation(flight, learned.demo.pose, result.mission)
-    return FlightReport(result, tuple(item_reports(flight, result.mission)), timing_s, files, learn, subgoals,
-                        deviation, link)
+    return FlightReport(
+        result, tuple(item_reports(flight, result.mission)), timing_s, files, learn, subgoals, deviation, link
+    )

@@ -24,8 +24,15 @@ class SitlError(RuntimeError):
 class BundledSitl:
     """``with BundledSitl(speedup=20) as sitl: Link.connect(sitl.url)``."""
 
-    def __init__(self, speedup: float | str = 1.0, *, seed: int = 0, home: str | None = None,
-                 extra_args: tuple[str, ...] = (), start_timeout_s: float = 30.0) -> None:
+    def __init__(
+        self,
+        speedup: float | str = 1.0,
+        *,
+        seed: int = 0,
+        home: str | None = None,
+        extra_args: tuple[str, ...] = (),
+        start_timeout_s: float = 30.0,
+    ) -> None:
         self.speedup = speedup
         self.seed = seed
         self.home = home
@@ -41,8 +48,20 @@ class BundledSitl:
         self._tmp = tempfile.TemporaryDirectory(prefix="gcs-sitl-")
         port_file = Path(self._tmp.name) / "ports.json"
         self.stderr_path = Path(self._tmp.name) / "stderr.txt"
-        cmd = [sys.executable, "-m", "vehicle_sim", "--connect", "udpin:127.0.0.1:0", "--speedup",
-               str(self.speedup), "--seed", str(self.seed), "--port-file", str(port_file), *self.extra_args]
+        cmd = [
+            sys.executable,
+            "-m",
+            "vehicle_sim",
+            "--connect",
+            "udpin:127.0.0.1:0",
+            "--speedup",
+            str(self.speedup),
+            "--seed",
+            str(self.seed),
+            "--port-file",
+            str(port_file),
+            *self.extra_args,
+        ]
         if self.home:
             cmd += ["--home", self.home]
         with open(self.stderr_path, "wb") as err:
@@ -83,6 +102,7 @@ class BundledSitl:
         self.start()
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
         self.stop()

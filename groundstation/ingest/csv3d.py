@@ -78,7 +78,9 @@ def parse_csv3d_text(text: str, source: str) -> RawTrack3D:
     back = np.flatnonzero(np.diff(col["t"]) <= 0)
     if back.size:
         r = int(back[0]) + 1
-        raise DemoFormatError(source, lines[r], f"time does not increase ({col['t'][r - 1]:g} s then {col['t'][r]:g} s)")
+        raise DemoFormatError(
+            source, lines[r], f"time does not increase ({col['t'][r - 1]:g} s then {col['t'][r]:g} s)"
+        )
     return RawTrack3D(
         t_s=col["t"],
         pose=np.column_stack([col[c] for c in POSE_COLUMNS[1:]]),

@@ -69,5 +69,6 @@ def read_dataflash3d(path: str | Path) -> LogStreams:
         log.close()
     no_fix = sum(1 for s in samples if s.kind == "no_fix")
     notes = [f"{no_fix} POS message(s) before a position (Lat = Lng = 0) dropped"] if no_fix else []
-    return assemble_streams(str(path), samples, notes, "POS messages", "ATT messages",
-                            "Lat = Lng = 0 throughout: never a position fix")
+    return assemble_streams(
+        str(path), samples, notes, "POS messages", "ATT messages", "Lat = Lng = 0 throughout: never a position fix"
+    )

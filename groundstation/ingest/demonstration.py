@@ -135,9 +135,7 @@ def parse_csv_text(text: str, source: str) -> RawSamples:
     if header is None:
         raise DemoFormatError(source, None, "file is empty")
     if len(rows) < MIN_SAMPLES:
-        raise DemoFormatError(
-            source, header_line, f"only {len(rows)} samples; at least {MIN_SAMPLES} are needed"
-        )
+        raise DemoFormatError(source, header_line, f"only {len(rows)} samples; at least {MIN_SAMPLES} are needed")
     used = [c for c, name in enumerate(header) if name in REQUIRED_COLUMNS + VELOCITY_COLUMNS]
     if len(used) < len(header):  # other columns (labels, extra sensors) are not read
         rows = [[fields[c] for c in used] for fields in rows]
@@ -152,28 +150,31 @@ def parse_csv_text(text: str, source: str) -> RawSamples:
     dt = np.diff(t)
     if np.any(dt <= 0):
         r = int(np.argmax(dt <= 0)) + 1
-        raise DemoFormatError(
-            source, line_numbers[r], f"time does not increase ({t[r - 1]:g} s then {t[r]:g} s)"
-        )
+        raise DemoFormatError(source, line_numbers[r], f"time does not increase ({t[r - 1]:g} s then {t[r]:g} s)")
     _check_time_steps(t, dt, line_numbers, source, header_line)
     pose = np.column_stack([col["y"], col["z"], col["theta"]])
     vel = np.column_stack([col[c] for c in VELOCITY_COLUMNS]) if "vy" in col else None
     return RawSamples(t_s=t, pose=pose, vel=vel, source=source)
 
 
-def _check_time_steps(t: np.ndarray, dt: np.ndarray, line_numbers: list[int], source: str,
-                      header_line: int) -> None:
+def _check_time_steps(t: np.ndarray, dt: np.ndarray, line_numbers: list[int], source: str, header_line: int) -> None:
     """The time column must be seconds of one continuous recording (not ms/us/ns, no long drop-out)."""
     step = float(np.median(dt))
     if step > MAX_MEDIAN_STEP_S:
         raise DemoFormatError(
-            source, header_line, f"samples are {step:g} s apart (median); column t must be in seconds "
-            f"at {1 / MAX_MEDIAN_STEP_S:g} Hz or more (milli- or microseconds look like this)")
+            source,
+            header_line,
+            f"samples are {step:g} s apart (median); column t must be in seconds "
+            f"at {1 / MAX_MEDIAN_STEP_S:g} Hz or more (milli- or microseconds look like this)",
+        )
     r = int(np.argmax(dt))
     if dt[r] > MAX_GAP_S:
         raise DemoFormatError(
-            source, line_numbers[r + 1], f"gap of {dt[r]:g} s in the recording ({t[r]:g} s then "
-            f"{t[r + 1]:g} s); gaps up to {MAX_GAP_S:g} s are interpolated: split the file at it")
+            source,
+            line_numbers[r + 1],
+            f"gap of {dt[r]:g} s in the recording ({t[r]:g} s then "
+            f"{t[r + 1]:g} s); gaps up to {MAX_GAP_S:g} s are interpolated: split the file at it",
+        )
 
 
 def split_fields(line: str) -> list[str]:
@@ -191,9 +192,7 @@ def split_fields(line: str) -> list[str]:
 def _check_header(header: list[str], source: str, line: int) -> None:
     missing = [c for c in REQUIRED_COLUMNS if c not in header]
     if missing:
-        raise DemoFormatError(
-            source, line, f"missing column(s) {', '.join(missing)}; header must name t,y,z,theta"
-        )
+        raise DemoFormatError(source, line, f"missing column(s) {', '.join(missing)}; header must name t,y,z,theta")
     present = [c for c in VELOCITY_COLUMNS if c in header]
     if present and len(present) != len(VELOCITY_COLUMNS):
         raise DemoFormatError(source, line, "columns vy,vz,omega must be given together (or not at all)")
@@ -232,8 +231,12 @@ def resample(
     src_dt = float(np.median(np.diff(t)))
     span_steps = (t[-1] - t[0]) / src_dt
     if span_steps > MAX_GRID_SAMPLES:
-        raise DemoFormatError(raw.source, None, f"{t[-1] - t[0]:.6g} s of samples {src_dt:g} s apart is "
-                                                f"{span_steps:.3g} steps: not one demonstration in seconds")
+        raise DemoFormatError(
+            raw.source,
+            None,
+            f"{t[-1] - t[0]:.6g} s of samples {src_dt:g} s apart is "
+            f"{span_steps:.3g} steps: not one demonstration in seconds",
+        )
     n_src = int(math.floor(span_steps)) + 1
     t_src = t[0] + src_dt * np.arange(n_src)
     pose_u = np.column_stack([np.interp(t_src, t, pose[:, k]) for k in range(3)])

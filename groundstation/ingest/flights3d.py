@@ -79,7 +79,9 @@ def read_flight_log(path: str | Path, settings: FlightSettings = FlightSettings(
 
 
 def load_flights_3d(
-    path: str | Path, settings: Ingest3DSettings = Ingest3DSettings(), flight: int | None = None,
+    path: str | Path,
+    settings: Ingest3DSettings = Ingest3DSettings(),
+    flight: int | None = None,
     streams: LogStreams | None = None,
 ) -> list[Demonstration3D]:
     """Every flight of a file (or only ``flight``, 1-based) as a :class:`Demonstration3D` at the learning rate;
@@ -101,8 +103,12 @@ def load_flights_3d(
 
 
 def _resample_options(settings: Ingest3DSettings) -> dict[str, float]:
-    return {"rate_hz": settings.rate_hz, "smooth_window_s": settings.smooth_window_s,
-            "max_gap_s": settings.max_gap_s, "min_segment_s": settings.min_segment_s}
+    return {
+        "rate_hz": settings.rate_hz,
+        "smooth_window_s": settings.smooth_window_s,
+        "max_gap_s": settings.max_gap_s,
+        "min_segment_s": settings.min_segment_s,
+    }
 
 
 def flights_from_streams(
@@ -116,9 +122,10 @@ def flights_from_streams(
         if flight is not None:
             reason = {s.index: s.reason for s in log.skipped}.get(flight)
             total = len(log.flights) + len(log.skipped)
-            raise DemoFormatError(path, None, f"flight {flight}: {reason}" if reason else
-                                  f"there is no flight {flight} (the log has {total})")
+            raise DemoFormatError(
+                path,
+                None,
+                f"flight {flight}: {reason}" if reason else f"there is no flight {flight} (the log has {total})",
+            )
         raise DemoFormatError(path, None, log.refusal())
-    return [
-        resample_track(f.track, flight=f.index, home=f.home, home_source=f.home_source, **resample) for f in chosen
-    ]
+    return [resample_track(f.track, flight=f.index, home=f.home, home_source=f.home_source, **resample) for f in chosen]

@@ -52,8 +52,9 @@ class FrameChoice:
     """Why the 3-D reader could not read a ``.tlog`` left to the planar one (reported if that fails too)."""
 
 
-def stays_on_the_east_axis(north_east_m: np.ndarray, ratio: float = LINE_RATIO,
-                           across_min_m: float = ACROSS_MIN_M) -> bool:
+def stays_on_the_east_axis(
+    north_east_m: np.ndarray, ratio: float = LINE_RATIO, across_min_m: float = ACROSS_MIN_M
+) -> bool:
     """True when the north coordinate's RMS spread is at most ``ratio`` of the east one's or at most
     ``across_min_m`` (the planar learner's plane: east and up)."""
     ne = north_east_m[np.all(np.isfinite(north_east_m), axis=1)]
@@ -96,8 +97,11 @@ def choose_frame(path: str | Path, requested: str | None = None) -> FrameChoice:
         raise ValueError(f"frame must be one of {FRAMES}, got {requested!r}")
     if kind in KIND_NAMES:
         if requested == PLANAR:
-            raise DemoFormatError(path, None, f"{KIND_NAMES[kind]} is learned in 3-D only "
-                                  "(--frame planar reads a planar CSV t,y,z,theta or a .tlog)")
+            raise DemoFormatError(
+                path,
+                None,
+                f"{KIND_NAMES[kind]} is learned in 3-D only (--frame planar reads a planar CSV t,y,z,theta or a .tlog)",
+            )
         return FrameChoice(FRAME_3D, kind)
     if requested is not None:
         return FrameChoice(requested, kind)

@@ -255,10 +255,14 @@ def draw_task(rng: np.random.Generator) -> Task:
     a station it does not visit: whether that is a visit nobody could say)."""
     while True:
         task = _draw_task_once(rng)
-        path = ([task.start] if task.start is not None else []) + [task.stations[v] for v in task.visits] + (
-            [task.end] if task.end is not None else [])
-        visits = ([None] if task.start is not None else []) + list(task.visits) + (
-            [None] if task.end is not None else [])
+        path = (
+            ([task.start] if task.start is not None else [])
+            + [task.stations[v] for v in task.visits]
+            + ([task.end] if task.end is not None else [])
+        )
+        visits = (
+            ([None] if task.start is not None else []) + list(task.visits) + ([None] if task.end is not None else [])
+        )
         if _legs_clear(task.stations, path, visits):
             return task
 
@@ -275,13 +279,18 @@ def _draw_task_once(rng: np.random.Generator) -> Task:
     dwell = [float(rng.uniform(0.3, 3.0)) for _ in visits]
     for k in range(1, len(visits) - 1):
         turn = _corner_deg(stations, visits, k)
-        if rng.random() < pass_p and PASS_TURN_DEG[0] <= turn <= PASS_TURN_DEG[1] and abs(
-                stations[visits[k], 2]) < 0.2 and abs(stations[visits[k - 1], 2]) < 0.2:
+        if (
+            rng.random() < pass_p
+            and PASS_TURN_DEG[0] <= turn <= PASS_TURN_DEG[1]
+            and abs(stations[visits[k], 2]) < 0.2
+            and abs(stations[visits[k - 1], 2]) < 0.2
+        ):
             dwell[k] = 0.0  # a pass-through corner (rolled stations and their neighbours are dwelt at)
     start = _off_station(rng, stations) if rng.random() < 0.3 else None
     end = _off_station(rng, stations) if rng.random() < 0.3 else None
-    return Task(stations=stations, visits=tuple(visits), dwell_s=tuple(dwell), start=start, end=end,
-                layout=layout, order=order)
+    return Task(
+        stations=stations, visits=tuple(visits), dwell_s=tuple(dwell), start=start, end=end, layout=layout, order=order
+    )
 
 
 def draw_person(rng: np.random.Generator) -> Person:
@@ -338,8 +347,7 @@ def _roll_delta(a: float, b: float, rng: np.random.Generator) -> float:
     return d
 
 
-def _leg(motion: _Motion, t0: float, a: np.ndarray, b: np.ndarray, person: Person,
-         rng: np.random.Generator) -> float:
+def _leg(motion: _Motion, t0: float, a: np.ndarray, b: np.ndarray, person: Person, rng: np.random.Generator) -> float:
     """Submovements of one leg from pose ``a`` to pose ``b`` starting at ``t0``; returns its duration."""
     d = b[:2] - a[:2]
     dist = float(np.linalg.norm(d))
@@ -430,8 +438,7 @@ def _evaluate(motion: _Motion, first: np.ndarray, t: np.ndarray) -> np.ndarray:
     return out + np.cumsum(after[:-1], axis=0)
 
 
-def _band_noise(rng: np.random.Generator, n: int, rate_hz: float, lo_hz: float, hi_hz: float,
-                rms: float) -> np.ndarray:
+def _band_noise(rng: np.random.Generator, n: int, rate_hz: float, lo_hz: float, hi_hz: float, rms: float) -> np.ndarray:
     spec = np.fft.rfft(rng.standard_normal(n))
     f = np.fft.rfftfreq(n, 1.0 / rate_hz)
     spec[(f < lo_hz) | (f > hi_hz)] = 0.0
@@ -489,8 +496,14 @@ def generate(seed: int, task: Task | None = None, capture: Capture | None = None
     samples = np.column_stack([np.interp(t, t_dense, pose[:, k]) for k in range(3)])
     samples[:, :2] += rng.normal(0, cap.noise_m, (t.shape[0], 2))
     samples[:, 2] += rng.normal(0, cap.noise_rad, t.shape[0])
-    return HandheldDemo(seed=seed, samples=np.column_stack([t - t[0], samples]), task=task, person=person,
-                        capture=cap, visit_times_s=times - t[0])
+    return HandheldDemo(
+        seed=seed,
+        samples=np.column_stack([t - t[0], samples]),
+        task=task,
+        person=person,
+        capture=cap,
+        visit_times_s=times - t[0],
+    )
 
 
 def long_task(rng: np.random.Generator, n_stations: int, n_visits: int) -> Task:
@@ -507,8 +520,15 @@ def long_task(rng: np.random.Generator, n_stations: int, n_visits: int) -> Task:
         nxt = int(rng.integers(n_stations))
         if nxt != visits[-1]:
             visits.append(nxt)
-    return Task(stations=stations, visits=tuple(visits), dwell_s=tuple(rng.uniform(0.3, 3.0, n_visits)),
-                start=None, end=None, layout="scatter", order="random")
+    return Task(
+        stations=stations,
+        visits=tuple(visits),
+        dwell_s=tuple(rng.uniform(0.3, 3.0, n_visits)),
+        start=None,
+        end=None,
+        layout="scatter",
+        order="random",
+    )
 
 
 EVALUATION_SEEDS = range(1_000_000, 1_000_240)

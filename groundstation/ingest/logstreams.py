@@ -204,8 +204,9 @@ def streams_from_samples(samples: list[Sample], kinds: tuple[str, ...]) -> dict[
     return out
 
 
-def assemble_streams(source: str, samples: list[Sample], notes: list[str], position_names: str,
-                     attitude_names: str, no_fix_reason: str) -> LogStreams:
+def assemble_streams(
+    source: str, samples: list[Sample], notes: list[str], position_names: str, attitude_names: str, no_fix_reason: str
+) -> LogStreams:
     """:class:`LogStreams` from a reader's samples: global positions when there are any, else local ones.
 
     Raises :class:`~groundstation.ingest.demonstration.DemoFormatError` naming the messages (``position_names``,
@@ -215,21 +216,34 @@ def assemble_streams(source: str, samples: list[Sample], notes: list[str], posit
     kinds_seen = {s.kind for s in samples}
     frame, vel_kind = (GLOBAL, "velocity_global") if GLOBAL in kinds_seen else (LOCAL, "velocity_local")
     if frame not in kinds_seen:
-        raise DemoFormatError(source, None, f"no {position_names} with a position in this log"
-                              + (f" ({no_fix_reason})" if "no_fix" in kinds_seen else ""))
+        raise DemoFormatError(
+            source,
+            None,
+            f"no {position_names} with a position in this log"
+            + (f" ({no_fix_reason})" if "no_fix" in kinds_seen else ""),
+        )
     if "attitude" not in kinds_seen:
         raise DemoFormatError(source, None, f"no {attitude_names}: the heading is unknown")
     streams = streams_from_samples(samples, (frame, vel_kind, "attitude", "armed", "home"))
     home = streams["home"]
     homes = tuple(
-        HomeFix(t_s=float(t), boot=int(b), home=Home(float(v[0]), float(v[1]), float(v[2])),
-                local_neu_m=(v[3], v[4], v[5]) if np.all(np.isfinite(v[3:6])) else None)
+        HomeFix(
+            t_s=float(t),
+            boot=int(b),
+            home=Home(float(v[0]), float(v[1]), float(v[2])),
+            local_neu_m=(v[3], v[4], v[5]) if np.all(np.isfinite(v[3:6])) else None,
+        )
         for t, v, b in zip(home.t_s, home.values, home.boot, strict=True)
     )
     return LogStreams(
-        source=source, position_frame=frame, position=streams[frame], attitude=streams["attitude"],
+        source=source,
+        position_frame=frame,
+        position=streams[frame],
+        attitude=streams["attitude"],
         velocity=streams[vel_kind] if streams[vel_kind].n else None,
-        armed=streams["armed"] if streams["armed"].n else None, homes=homes, notes=tuple(notes),
+        armed=streams["armed"] if streams["armed"].n else None,
+        homes=homes,
+        notes=tuple(notes),
     )
 
 
@@ -275,9 +289,7 @@ IN_THE_AIR_M = 1.0
 air."""
 
 
-def to_home_frame(
-    frame: str, values: np.ndarray, fix: HomeFix | None
-) -> tuple[np.ndarray, Home | None, str]:
+def to_home_frame(frame: str, values: np.ndarray, fix: HomeFix | None) -> tuple[np.ndarray, Home | None, str]:
     """Positions ``(M, 3)`` north, east, up of the flight's home, that home, and where it came from."""
     if frame == GLOBAL:
         rel0 = float(values[0, 3])
@@ -285,11 +297,14 @@ def to_home_frame(
             home, source = fix.home, "log"
         elif math.isfinite(rel0) and abs(rel0) > IN_THE_AIR_M:  # a ground station that connected after take-off
             home = Home(float(values[0, 0]), float(values[0, 1]), float(values[0, 2]) - rel0)
-            source = (f"first position, {rel0:.1f} m up: the log begins in the air (height from the autopilot's "
-                      "height above home; north and east from this point, not from home)")
+            source = (
+                f"first position, {rel0:.1f} m up: the log begins in the air (height from the autopilot's "
+                "height above home; north and east from this point, not from home)"
+            )
         else:
-            home = Home(float(values[0, 0]), float(values[0, 1]),
-                        float(values[0, 2]) - (rel0 if math.isfinite(rel0) else 0.0))
+            home = Home(
+                float(values[0, 0]), float(values[0, 1]), float(values[0, 2]) - (rel0 if math.isfinite(rel0) else 0.0)
+            )
             source = "arming position"
         north, east = offsets_from_home_m(values[:, 0], values[:, 1], home)
         up = values[:, 2] - home.alt_m
@@ -301,16 +316,14 @@ def to_home_frame(
     return values[:, :3] - values[0, :3], None, "arming position (local frame, no latitude/longitude)"
 
 
-def airborne_span(
-    up_m: np.ndarray, t_s: np.ndarray, arm_s: float, takeoff_height_m: float
-) -> tuple[int, int, float]:
+def airborne_span(up_m: np.ndarray, t_s: np.ndarray, arm_s: float, takeoff_height_m: float) -> tuple[int, int, float]:
     """``(first, last + 1, ground_m)``: the samples above the ground level at arming by more than
     ``takeoff_height_m``, and that ground level.
 
     The ground level is the median height over the first second after arming, or home level (0) when the log
     begins already in the air. ``first == last + 1 == 0`` when the vehicle never left the ground.
     """
-    first_second = (t_s <= (t_s[0] if not math.isfinite(arm_s) else arm_s) + 1.0)
+    first_second = t_s <= (t_s[0] if not math.isfinite(arm_s) else arm_s) + 1.0
     ground = float(np.median(up_m[first_second])) if first_second.any() else 0.0
     if ground > takeoff_height_m:
         ground = 0.0
@@ -343,14 +356,22 @@ def _flight_track(streams: LogStreams, boot: int, t: np.ndarray, pos: np.ndarray
             vel = interpolate_columns(t, t_vel, v)
     rpy = interpolate_columns(t, t_att, att, angle_cols=(0, 1, 2))
     return RawTrack3D(
-        t_s=t, pose=np.column_stack([pos, rpy[:, 2]]), source=streams.source, vel_m_s=vel,
+        t_s=t,
+        pose=np.column_stack([pos, rpy[:, 2]]),
+        source=streams.source,
+        vel_m_s=vel,
         roll_pitch_rad=rpy[:, :2],
     )
 
 
 def _one_flight(
-    streams: LogStreams, boot: int, index: int, interval: tuple[float, float], t_pos: np.ndarray,
-    pos_values: np.ndarray, settings: FlightSettings,
+    streams: LogStreams,
+    boot: int,
+    index: int,
+    interval: tuple[float, float],
+    t_pos: np.ndarray,
+    pos_values: np.ndarray,
+    settings: FlightSettings,
 ) -> RawFlight | SkippedFlight:
     start, end = interval
     sel = (t_pos >= start) & (t_pos <= end)
@@ -361,16 +382,20 @@ def _one_flight(
     pos, home, home_source = to_home_frame(streams.position_frame, values, fix)
     a, b, ground = airborne_span(pos[:, 2], t, start, settings.takeoff_height_m)
     if b - a < 2:
-        return SkippedFlight(index, f"never rose {settings.takeoff_height_m:g} m above the ground "
-                                    f"({t[-1] - t[0]:.0f} s armed)")
+        return SkippedFlight(
+            index, f"never rose {settings.takeoff_height_m:g} m above the ground ({t[-1] - t[0]:.0f} s armed)"
+        )
     t, pos = t[a:b], pos[a:b]
     airborne_s = float(t[-1] - t[0])
     horizontal = float(math.hypot(np.ptp(pos[:, 0]), np.ptp(pos[:, 1])))
     vertical = float(np.ptp(pos[:, 2]))
     rise = float(pos[:, 2].max() - ground)
     if math.hypot(horizontal, vertical) < settings.min_extent_m:
-        return SkippedFlight(index, f"moved only {horizontal:.2f} m horizontally and rose {rise:.1f} m in "
-                                    f"{airborne_s:.0f} s in the air: a take-off, hover and landing in place")
+        return SkippedFlight(
+            index,
+            f"moved only {horizontal:.2f} m horizontally and rose {rise:.1f} m in "
+            f"{airborne_s:.0f} s in the air: a take-off, hover and landing in place",
+        )
     if airborne_s < settings.min_airborne_s:
         return SkippedFlight(index, f"only {airborne_s:.1f} s in the air (at least {settings.min_airborne_s:g} s)")
     track = _flight_track(streams, boot, t, pos)

@@ -27,9 +27,15 @@ HEADER_POSE_ONLY = "t,y,z,theta\n"
 POSE_RATE_HZ = 50.0
 
 
-def record_demonstration(link: Link, out: str | Path, *, duration_s: float | None = None,
-                         until_text: str | None = "carry: finished", progress: Callable[[str], None] = print,
-                         silence_timeout_s: float = 5.0) -> dict:
+def record_demonstration(
+    link: Link,
+    out: str | Path,
+    *,
+    duration_s: float | None = None,
+    until_text: str | None = "carry: finished",
+    progress: Callable[[str], None] = print,
+    silence_timeout_s: float = 5.0,
+) -> dict:
     """Record pose samples from the vehicle until told to stop; returns a summary."""
     out = Path(out)
     part = out.with_name(out.name + ".part")
@@ -40,8 +46,10 @@ def record_demonstration(link: Link, out: str | Path, *, duration_s: float | Non
     last_rx = time.monotonic()
     stopped_by = "interrupt"
     with_rates: bool | None = None
-    with open(part, "w", encoding="utf-8") as fh, \
-            link.subscribe({"LOCAL_POSITION_NED", "ATTITUDE", "ATT_POS_MOCAP", "STATUSTEXT"}) as sub:
+    with (
+        open(part, "w", encoding="utf-8") as fh,
+        link.subscribe({"LOCAL_POSITION_NED", "ATTITUDE", "ATT_POS_MOCAP", "STATUSTEXT"}) as sub,
+    ):
         for msg_id in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE):
             try:
                 link.set_message_interval(msg_id, POSE_RATE_HZ)
@@ -52,8 +60,9 @@ def record_demonstration(link: Link, out: str | Path, *, duration_s: float | Non
                 msg = sub.get(0.5)
                 if msg is None:
                     if time.monotonic() - last_rx > silence_timeout_s:
-                        raise LinkTimeout(f"no pose from the vehicle for {silence_timeout_s:g} s "
-                                          f"(recorded so far: {part})")
+                        raise LinkTimeout(
+                            f"no pose from the vehicle for {silence_timeout_s:g} s (recorded so far: {part})"
+                        )
                     continue
                 last_rx = time.monotonic()
                 if msg.get_type() == "STATUSTEXT":
@@ -73,8 +82,7 @@ def record_demonstration(link: Link, out: str | Path, *, duration_s: float | Non
                 if t <= last_t:
                     continue
                 last_t = t
-                rates = (f",{sample.vy_m_s:.5f},{sample.vz_m_s:.5f},{sample.omega_rad_s:.5f}"
-                         if with_rates else "")
+                rates = f",{sample.vy_m_s:.5f},{sample.vz_m_s:.5f},{sample.omega_rad_s:.5f}" if with_rates else ""
                 fh.write(f"{t:.4f},{sample.y_m:.5f},{sample.z_m:.5f},{sample.theta_rad:.5f}{rates}\n")
                 fh.flush()
                 samples += 1

@@ -45,8 +45,13 @@ def band_noise(rng: np.random.Generator, n: int, lo_hz: float, hi_hz: float, rms
     return x * (rms / (np.std(x) + 1e-12))
 
 
-def synthesize(stations: list[tuple[float, float, float]], visits: list[Visit], first_dwell_s: float,
-               rng: np.random.Generator, roll_turns: list[float] | None = None) -> np.ndarray:
+def synthesize(
+    stations: list[tuple[float, float, float]],
+    visits: list[Visit],
+    first_dwell_s: float,
+    rng: np.random.Generator,
+    roll_turns: list[float] | None = None,
+) -> np.ndarray:
     """Samples ``(t, y, z, theta)`` of a carried demonstration."""
     segs: list[np.ndarray] = []
     start = np.array(stations[visits[0].station][:2]) + rng.normal(0, 0.01, 2)
@@ -68,8 +73,9 @@ def synthesize(stations: list[tuple[float, float, float]], visits: list[Visit], 
         th = theta + s * (theta_target - theta)
         segs.append(np.column_stack([path, th]))
         n_dwell = int(v.dwell_s * RATE_HZ)
-        segs.append(np.column_stack([np.full(n_dwell, target[0]), np.full(n_dwell, target[1]),
-                                     np.full(n_dwell, theta_target)]))
+        segs.append(
+            np.column_stack([np.full(n_dwell, target[0]), np.full(n_dwell, target[1]), np.full(n_dwell, theta_target)])
+        )
         pos, theta = target, theta_target
     body = np.vstack(segs)
     n = body.shape[0]
@@ -88,9 +94,7 @@ def synthesize(stations: list[tuple[float, float, float]], visits: list[Visit], 
 def square(rng: np.random.Generator) -> tuple[np.ndarray, list, list[int]]:
     """Around the square once, back to the first corner."""
     order = [0, 1, 2, 3, 0]
-    visits = [Visit(order[0], 0.0, 0.0)] + [
-        Visit(s, rng.uniform(1.6, 2.2), rng.uniform(1.2, 1.8)) for s in order[1:]
-    ]
+    visits = [Visit(order[0], 0.0, 0.0)] + [Visit(s, rng.uniform(1.6, 2.2), rng.uniform(1.2, 1.8)) for s in order[1:]]
     return synthesize(SQUARE, visits, 1.5, rng), SQUARE, order
 
 
@@ -101,17 +105,18 @@ def cluttered(rng: np.random.Generator, moves: int = 14) -> tuple[np.ndarray, li
         nxt = int(rng.integers(0, 4))
         if nxt != order[-1]:
             order.append(nxt)
-    visits = [Visit(order[0], 0.0, 0.0)] + [
-        Visit(s, rng.uniform(1.4, 2.4), rng.uniform(0.6, 1.8)) for s in order[1:]
-    ]
+    visits = [Visit(order[0], 0.0, 0.0)] + [Visit(s, rng.uniform(1.4, 2.4), rng.uniform(0.6, 1.8)) for s in order[1:]]
     return synthesize(SQUARE, visits, 1.2, rng), SQUARE, order
 
 
 def flip(rng: np.random.Generator) -> tuple[np.ndarray, list, list[int]]:
     """Bottom (upright) -> top (inverted) -> bottom, rolling the same way: a full flip."""
     order = [0, 1, 0]
-    visits = [Visit(0, 0.0, 0.0), Visit(1, rng.uniform(1.6, 2.0), rng.uniform(1.8, 2.4)),
-              Visit(0, rng.uniform(1.6, 2.0), rng.uniform(1.8, 2.4))]
+    visits = [
+        Visit(0, 0.0, 0.0),
+        Visit(1, rng.uniform(1.6, 2.0), rng.uniform(1.8, 2.4)),
+        Visit(0, rng.uniform(1.6, 2.0), rng.uniform(1.8, 2.4)),
+    ]
     data = synthesize(FLIP, visits, 2.0, rng, roll_turns=[math.pi, math.pi])
     return data, FLIP, order
 

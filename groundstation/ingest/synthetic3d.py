@@ -108,8 +108,9 @@ def random_mission(rng: np.random.Generator, n_waypoints: int = 5, size_m: float
     """A mission of ``n_waypoints`` at 10-45 m, legs at least 30 m long, one leg straight up or down."""
     points: list[np.ndarray] = []
     while len(points) < n_waypoints:
-        p = np.array([rng.uniform(-size_m / 2, size_m / 2), rng.uniform(-size_m / 2, size_m / 2),
-                      rng.uniform(10.0, 45.0)])
+        p = np.array(
+            [rng.uniform(-size_m / 2, size_m / 2), rng.uniform(-size_m / 2, size_m / 2), rng.uniform(10.0, 45.0)]
+        )
         if points and np.linalg.norm(p[:2] - points[-1][:2]) < 30.0:
             continue
         points.append(p)
@@ -159,7 +160,9 @@ class _Copter:
         accel = min(lim.accel_m_s2 / max(uh, 1e-6), lim.accel_z_m_s2 / max(abs(u[2]), 1e-6))
         profile = math.sqrt(corner_m_s**2 + 2.0 * 0.6 * accel * max(dist - cut_m, 0.0))
         wanted = min(limit, profile)
-        self.speed = min(wanted, self.speed + accel * dt) if wanted > self.speed else max(wanted, self.speed - accel * dt)
+        self.speed = (
+            min(wanted, self.speed + accel * dt) if wanted > self.speed else max(wanted, self.speed - accel * dt)
+        )
         return [c * self.speed for c in u]
 
     def step(self, v_des: list[float], gust: tuple[float, float, float], yaw_target: float | None, dt: float) -> None:
@@ -259,8 +262,11 @@ def _fly(plan: FlightPlan, rng: np.random.Generator, gust: np.ndarray, t0: float
             along = sum((target[c] - start[c]) * (target[c] - cop.p[c]) for c in range(3)) / max(span, 1e-9)
             if not stop and (d < done_at or along < cut):
                 break
-            yaw_target = math.atan2(target[1] - cop.p[1], target[0] - cop.p[0]) \
-                if math.hypot(target[0] - cop.p[0], target[1] - cop.p[1]) > 2.0 else None
+            yaw_target = (
+                math.atan2(target[1] - cop.p[1], target[0] - cop.p[0])
+                if math.hypot(target[0] - cop.p[0], target[1] - cop.p[1]) > 2.0
+                else None
+            )
             g = gust[k % gust.shape[0]]
             cop.step(cop.desired_velocity(target, cut, corner_m_s, dt), (g[0], g[1], 0.2 * g[2]), yaw_target, dt)
             record(True)
@@ -278,8 +284,9 @@ def _fly(plan: FlightPlan, rng: np.random.Generator, gust: np.ndarray, t0: float
     return t
 
 
-def simulate_log(plan: FlightPlan, rng: np.random.Generator, home: Home = DEFAULT_HOME,
-                 boot_s: float = 30.0) -> LogRows:
+def simulate_log(
+    plan: FlightPlan, rng: np.random.Generator, home: Home = DEFAULT_HOME, boot_s: float = 30.0
+) -> LogRows:
     """All flights of a plan as the 10 Hz rows of one log (``boot_s`` of disarmed ground time first)."""
     dt = 1.0 / SIM_RATE_HZ
     gust_n = int(3600 * SIM_RATE_HZ)
@@ -327,7 +334,13 @@ def _as_log_rows(out: dict, plan: FlightPlan, rng: np.random.Generator, home: Ho
     roll_pitch = np.column_stack([np.arctan2(right, g), -np.arctan2(fwd, g)]) + rng.normal(0, 0.01, (n, 2))
     yaw_logged = np.array([math.remainder(y, 2 * math.pi) for y in yaw + rng.normal(0, 0.015, n)])
     return LogRows(
-        t_s=t, armed=np.array(out["armed"])[::every], pose=np.column_stack([pos, yaw_logged]), vel=vel,
-        roll_pitch=roll_pitch, flight=np.array(out["flight"])[::every], home=home,
-        waypoints=np.array(plan.waypoints, dtype=float), reached_s=tuple(out["reached"]),
+        t_s=t,
+        armed=np.array(out["armed"])[::every],
+        pose=np.column_stack([pos, yaw_logged]),
+        vel=vel,
+        roll_pitch=roll_pitch,
+        flight=np.array(out["flight"])[::every],
+        home=home,
+        waypoints=np.array(plan.waypoints, dtype=float),
+        reached_s=tuple(out["reached"]),
     )

@@ -92,16 +92,38 @@ def _tlog_messages(rows: LogRows, faults: LogFaults, mav) -> Iterator[tuple[floa
         if i % 10 == 0:
             base = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mav.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
             mode = mav.COPTER_MODE_AUTO if armed else mav.COPTER_MODE_LOITER
-            yield t, mav.MAVLink_heartbeat_message(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_ARDUPILOTMEGA, base, mode,
-                                                   mav.MAV_STATE_ACTIVE if armed else mav.MAV_STATE_STANDBY, 3), 1
+            yield (
+                t,
+                mav.MAVLink_heartbeat_message(
+                    mav.MAV_TYPE_QUADROTOR,
+                    mav.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                    base,
+                    mode,
+                    mav.MAV_STATE_ACTIVE if armed else mav.MAV_STATE_STANDBY,
+                    3,
+                ),
+                1,
+            )
             yield t, mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3), 255
             yield t, mav.MAVLink_sys_status_message(0, 0, 0, 250, 15800, 900, 80, 0, 0, 0, 0, 0, 0), 1
             landed = mav.MAV_LANDED_STATE_IN_AIR if flying else mav.MAV_LANDED_STATE_ON_GROUND
             yield t, mav.MAVLink_extended_sys_state_message(0, landed), 1
         if fix:
-            yield t, mav.MAVLink_global_position_int_message(
-                tb, round(lat[i] * 1e7), round(lon[i] * 1e7), round(alt[i] * 1000), round(u * 1000),
-                round(vn * 100), round(ve * 100), round(-vu * 100), round(math.degrees(yaw) % 360 * 100)), 1
+            yield (
+                t,
+                mav.MAVLink_global_position_int_message(
+                    tb,
+                    round(lat[i] * 1e7),
+                    round(lon[i] * 1e7),
+                    round(alt[i] * 1000),
+                    round(u * 1000),
+                    round(vn * 100),
+                    round(ve * 100),
+                    round(-vu * 100),
+                    round(math.degrees(yaw) % 360 * 100),
+                ),
+                1,
+            )
             x, y, z = n - origin[0], e - origin[1], -(u - origin[2])
             yield t, mav.MAVLink_local_position_ned_message(tb, x, y, z, vn, ve, -vu), 1
         else:
@@ -109,27 +131,61 @@ def _tlog_messages(rows: LogRows, faults: LogFaults, mav) -> Iterator[tuple[floa
         yield t, mav.MAVLink_attitude_message(tb, rows.roll_pitch[i, 0], rows.roll_pitch[i, 1], yaw, 0.0, 0.0, 0.0), 1
         if i % 2 == 0:
             fix_type = mav.GPS_FIX_TYPE_3D_FIX if fix else mav.GPS_FIX_TYPE_NO_FIX
-            yield t, mav.MAVLink_gps_raw_int_message(tb * 1000, fix_type, round(lat[i] * 1e7) if fix else 0,
-                                                     round(lon[i] * 1e7) if fix else 0, round(alt[i] * 1000),
-                                                     90, 120, round(math.hypot(vn, ve) * 100), 0, 14), 1
+            yield (
+                t,
+                mav.MAVLink_gps_raw_int_message(
+                    tb * 1000,
+                    fix_type,
+                    round(lat[i] * 1e7) if fix else 0,
+                    round(lon[i] * 1e7) if fix else 0,
+                    round(alt[i] * 1000),
+                    90,
+                    120,
+                    round(math.hypot(vn, ve) * 100),
+                    0,
+                    14,
+                ),
+                1,
+            )
         if i % 5 == 0:
-            yield t, mav.MAVLink_vfr_hud_message(0.0, math.hypot(vn, ve), round(math.degrees(yaw) % 360),
-                                                 45 if flying else 0, u, vu), 1
+            yield (
+                t,
+                mav.MAVLink_vfr_hud_message(
+                    0.0, math.hypot(vn, ve), round(math.degrees(yaw) % 360), 45 if flying else 0, u, vu
+                ),
+                1,
+            )
         home_sent |= armed
         if home_sent and fix and i % 50 == 0 and not faults.no_home:
             h = rows.home
             x, y, z = -origin[0], -origin[1], origin[2]
-            yield t, mav.MAVLink_home_position_message(round(h.lat_deg * 1e7), round(h.lon_deg * 1e7),
-                                                       round(h.alt_m * 1000), x, y, z, [1, 0, 0, 0], 0, 0, 0,
-                                                       tb * 1000), 1
+            yield (
+                t,
+                mav.MAVLink_home_position_message(
+                    round(h.lat_deg * 1e7),
+                    round(h.lon_deg * 1e7),
+                    round(h.alt_m * 1000),
+                    x,
+                    y,
+                    z,
+                    [1, 0, 0, 0],
+                    0,
+                    0,
+                    0,
+                    tb * 1000,
+                ),
+                1,
+            )
 
 
 def write_tlog(rows: LogRows, path: str | Path, faults: LogFaults = LogFaults()) -> Path:
     """Write the rows as a MAVLink 2 telemetry log (see the module docstring); returns the path."""
     from groundstation.mavlink.dialect import mavlink as mav
 
-    senders = {1: mav.MAVLink(None, srcSystem=1, srcComponent=1), 255: mav.MAVLink(None, srcSystem=255,
-                                                                                  srcComponent=190)}
+    senders = {
+        1: mav.MAVLink(None, srcSystem=1, srcComponent=1),
+        255: mav.MAVLink(None, srcSystem=255, srcComponent=190),
+    }
     path = Path(path)
     with open(path, "wb") as out:
         for t, msg, system in _tlog_messages(rows, faults, mav):
@@ -149,8 +205,27 @@ class DataFlashWriter:
     ArduPilot's (``c``/``C``/``e`` hundredths, ``L`` degrees x 1e7, ``n``/``N``/``Z`` 4/16/64-byte strings).
     """
 
-    STRUCT = {"b": "b", "B": "B", "h": "h", "H": "H", "i": "i", "I": "I", "f": "f", "d": "d", "Q": "Q", "q": "q",
-              "c": "h", "C": "H", "e": "i", "E": "I", "L": "i", "M": "B", "n": "4s", "N": "16s", "Z": "64s"}
+    STRUCT = {
+        "b": "b",
+        "B": "B",
+        "h": "h",
+        "H": "H",
+        "i": "i",
+        "I": "I",
+        "f": "f",
+        "d": "d",
+        "Q": "Q",
+        "q": "q",
+        "c": "h",
+        "C": "H",
+        "e": "i",
+        "E": "I",
+        "L": "i",
+        "M": "B",
+        "n": "4s",
+        "N": "16s",
+        "Z": "64s",
+    }
     SCALE = {"c": 100.0, "C": 100.0, "e": 100.0, "E": 100.0, "L": 1e7}
     FMT_ID = 128
 
@@ -202,14 +277,47 @@ def _write_dataflash_row(w: DataFlashWriter, rows: LogRows, i: int, us: int, fix
     roll, pitch = np.degrees(rows.roll_pitch[i])
     yaw_deg = math.degrees(yaw) % 360.0
     if i % 2 == 0:
-        w.write("GPS", us, 0, 3 if fix else 1, (us // 1000) % 604_800_000, 2390, 14 if fix else 0, 0.9,
-                lat[i] if fix else 0.0, lon[i] if fix else 0.0, alt[i], math.hypot(vn, ve), 0.0, -vu, 0.0, 1)
+        w.write(
+            "GPS",
+            us,
+            0,
+            3 if fix else 1,
+            (us // 1000) % 604_800_000,
+            2390,
+            14 if fix else 0,
+            0.9,
+            lat[i] if fix else 0.0,
+            lon[i] if fix else 0.0,
+            alt[i],
+            math.hypot(vn, ve),
+            0.0,
+            -vu,
+            0.0,
+            1,
+        )
     if fix:
         o = ORIGIN_OFFSET_M
         w.write("POS", us, lat[i], lon[i], alt[i], u, u - o[2])
         for core in (0, 1):
-            w.write("XKF1", us, core, roll, pitch, yaw_deg, vn, ve, -vu, 0.0, n - o[0], e - o[1], -(u - o[2]),
-                    0.0, 0.0, 0.0, 0.0)
+            w.write(
+                "XKF1",
+                us,
+                core,
+                roll,
+                pitch,
+                yaw_deg,
+                vn,
+                ve,
+                -vu,
+                0.0,
+                n - o[0],
+                e - o[1],
+                -(u - o[2]),
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+            )
     w.write("ATT", us, 0.0, roll, 0.0, pitch, 0.0, yaw_deg, 1)
 
 

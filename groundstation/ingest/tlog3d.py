@@ -149,5 +149,11 @@ def read_tlog3d(path: str | Path) -> LogStreams:
     path = Path(path)
     require_file(path)
     samples, notes = _decode(path)
-    return assemble_streams(str(path), samples, notes, "GLOBAL_POSITION_INT or LOCAL_POSITION_NED",
-                            "ATTITUDE messages", "latitude = longitude = 0 throughout: never a GPS fix")
+    return assemble_streams(
+        str(path),
+        samples,
+        notes,
+        "GLOBAL_POSITION_INT or LOCAL_POSITION_NED",
+        "ATTITUDE messages",
+        "latitude = longitude = 0 throughout: never a GPS fix",
+    )

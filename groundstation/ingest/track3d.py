@@ -52,8 +52,12 @@ class RawTrack3D:
 
     def __post_init__(self) -> None:
         m = self.t_s.shape[0]
-        shapes = {"pose": (self.pose, (m, 4)), "vel_m_s": (self.vel_m_s, (m, 3)),
-                  "yaw_rate_rad_s": (self.yaw_rate_rad_s, (m,)), "roll_pitch_rad": (self.roll_pitch_rad, (m, 2))}
+        shapes = {
+            "pose": (self.pose, (m, 4)),
+            "vel_m_s": (self.vel_m_s, (m, 3)),
+            "yaw_rate_rad_s": (self.yaw_rate_rad_s, (m,)),
+            "roll_pitch_rad": (self.roll_pitch_rad, (m, 2)),
+        }
         for name, (value, shape) in shapes.items():
             if value is not None and value.shape != shape:
                 raise ValueError(f"{name} must have shape {shape}, got {value.shape}")
@@ -89,8 +93,10 @@ class Demonstration3D:
     def __post_init__(self) -> None:
         n = self.t_s.shape[0]
         if self.pose.shape != (n, 4) or self.vel.shape != (n, 4) or self.segment.shape != (n,):
-            raise ValueError(f"pose and vel must be ({n}, 4), segment ({n},); got "
-                             f"{self.pose.shape}, {self.vel.shape}, {self.segment.shape}")
+            raise ValueError(
+                f"pose and vel must be ({n}, 4), segment ({n},); got "
+                f"{self.pose.shape}, {self.vel.shape}, {self.segment.shape}"
+            )
         if self.roll_pitch is not None and self.roll_pitch.shape != (n, 2):
             raise ValueError(f"roll_pitch must be ({n}, 2), got {self.roll_pitch.shape}")
 
@@ -160,11 +166,13 @@ def resample_track(
     nan = np.full((m, 1), np.nan)
     pose = raw.pose.copy()
     extra = raw.roll_pitch_rad if raw.roll_pitch_rad is not None else np.empty((m, 0))
-    measured = np.hstack([
-        raw.vel_m_s if raw.vel_m_s is not None else np.repeat(nan, 3, axis=1),
-        raw.yaw_rate_rad_s[:, None] if raw.yaw_rate_rad_s is not None else nan,
-        np.repeat(nan, extra.shape[1], axis=1),
-    ])
+    measured = np.hstack(
+        [
+            raw.vel_m_s if raw.vel_m_s is not None else np.repeat(nan, 3, axis=1),
+            raw.yaw_rate_rad_s[:, None] if raw.yaw_rate_rad_s is not None else nan,
+            np.repeat(nan, extra.shape[1], axis=1),
+        ]
+    )
     pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
     for start, stop in segment_bounds(raw.t_s, max_gap_s):
         t = raw.t_s[start:stop]
@@ -174,8 +182,12 @@ def resample_track(
         pieces.append(_resample_segment(t, cols, measured[start:stop], rate_hz, smooth_window_s))
     n = sum(p[0].shape[0] for p in pieces)
     if n < MIN_SAMPLES:
-        raise DemoFormatError(raw.source, None, f"only {n} samples at {rate_hz:g} Hz in segments of at least "
-                              f"{min_segment_s:g} s; at least {MIN_SAMPLES} are needed")
+        raise DemoFormatError(
+            raw.source,
+            None,
+            f"only {n} samples at {rate_hz:g} Hz in segments of at least "
+            f"{min_segment_s:g} s; at least {MIN_SAMPLES} are needed",
+        )
     t_out = np.concatenate([p[0] for p in pieces])
     values = np.vstack([p[1] for p in pieces])
     rates = np.vstack([p[2] for p in pieces])

@@ -46,8 +46,10 @@ def samples_from_ulog(ulog) -> tuple[list[Sample], list[str]]:
     if lpos is not None:
         valid = (lpos["xy_valid"] > 0) & (lpos["z_valid"] > 0)
         if not valid.all():
-            notes.append(f"{int((~valid).sum())} vehicle_local_position sample(s) without a valid position "
-                         "(xy_valid or z_valid false) dropped")
+            notes.append(
+                f"{int((~valid).sum())} vehicle_local_position sample(s) without a valid position "
+                "(xy_valid or z_valid false) dropped"
+            )
         t = np.where(valid, lpos["timestamp"].astype(np.int64), 0)
         nan = np.full(t.shape[0], math.nan)
         samples += _samples("local", t, [lpos["x"], lpos["y"], -lpos["z"], nan])
@@ -83,7 +85,14 @@ def read_ulog3d(path: str | Path) -> LogStreams:
     try:
         samples, notes = samples_from_ulog(ulog)
     except KeyError as exc:  # a topic without a field this reader needs (another PX4 version's message format)
-        raise DemoFormatError(path, None, f"a topic lacks field {exc} (a PX4 version whose log format this "
-                                          "reader does not know)") from None
-    return assemble_streams(str(path), samples, notes, "vehicle_local_position samples",
-                            "vehicle_attitude samples", "xy_valid or z_valid never set: no GPS or other position fix")
+        raise DemoFormatError(
+            path, None, f"a topic lacks field {exc} (a PX4 version whose log format this reader does not know)"
+        ) from None
+    return assemble_streams(
+        str(path),
+        samples,
+        notes,
+        "vehicle_local_position samples",
+        "vehicle_attitude samples",
+        "xy_valid or z_valid never set: no GPS or other position fix",
+    )

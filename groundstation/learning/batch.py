@@ -120,12 +120,12 @@ def learn_any(job: LearnJob, progress: ProgressFn | None = None) -> Learned:
             if choice.refusal_3d is None:
                 raise
             # the planar reader's reason first, as before; the 3-D reader's says more about a flight log
-            raise DemoFormatError(path, exc.line, f"{exc.problem} (read as a 3-D log: {choice.refusal_3d.problem})"
-                                  ) from None
+            raise DemoFormatError(
+                path, exc.line, f"{exc.problem} (read as a 3-D log: {choice.refusal_3d.problem})"
+            ) from None
     demos = load_flights_3d(path, job.learn3d.ingest, job.flight, streams=choice.streams)  # read once
     ingest_s = (time.perf_counter() - t0) / len(demos)  # the frame choice's reading included
-    return Learned(choice.frame, tuple(learn_3d(d, job.learn3d, progress=progress, ingest_s=ingest_s)
-                                       for d in demos))
+    return Learned(choice.frame, tuple(learn_3d(d, job.learn3d, progress=progress, ingest_s=ingest_s) for d in demos))
 
 
 def learn_job(job: LearnJob) -> FileOutcome:
@@ -150,8 +150,9 @@ def _single_threaded_worker() -> None:
 DoneFn = Callable[[int, FileOutcome], None]
 
 
-def run_jobs(jobs: Sequence[LearnJob], workers: int = 1, scheduler: str | None = None,
-             on_done: DoneFn | None = None) -> list[FileOutcome]:
+def run_jobs(
+    jobs: Sequence[LearnJob], workers: int = 1, scheduler: str | None = None, on_done: DoneFn | None = None
+) -> list[FileOutcome]:
     """Run ``jobs`` (serially, on ``workers`` local processes, or on the Dask scheduler at ``scheduler``),
     calling ``on_done(index, outcome)`` as each finishes; the outcomes in the order of ``jobs``.
 
@@ -169,16 +170,18 @@ def run_jobs(jobs: Sequence[LearnJob], workers: int = 1, scheduler: str | None =
         for k, job in enumerate(jobs):
             finish(k, learn_job(job))
     else:
-        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=get_context("spawn"),
-                                 initializer=_single_threaded_worker) as pool:
+        with ProcessPoolExecutor(
+            max_workers=min(workers, len(jobs)), mp_context=get_context("spawn"), initializer=_single_threaded_worker
+        ) as pool:
             futures = {pool.submit(learn_job, job): k for k, job in enumerate(jobs)}
             for fut in as_completed(futures):
                 finish(futures[fut], fut.result())
     return [done[k] for k in range(len(jobs))]
 
 
-def _run_on_dask(jobs: Sequence[LearnJob], address: str, finish: Callable[[int, FileOutcome], None],
-                 timeout_s: float = 10.0) -> None:
+def _run_on_dask(
+    jobs: Sequence[LearnJob], address: str, finish: Callable[[int, FileOutcome], None], timeout_s: float = 10.0
+) -> None:
     """The jobs as tasks on a ``dask.distributed`` cluster (each job one task; ``pure=False``: always run)."""
     from distributed import Client
     from distributed import as_completed as dask_completed

@@ -60,8 +60,9 @@ def cell_representatives(features: np.ndarray, keys: np.ndarray, scale: np.ndarr
         _, cell, counts = np.unique(key, return_inverse=True, return_counts=True)
     cell = cell.ravel()
     n_cells = counts.shape[0]
-    sums = np.column_stack([np.bincount(cell, weights=features[:, k], minlength=n_cells)
-                            for k in range(features.shape[1])])
+    sums = np.column_stack(
+        [np.bincount(cell, weights=features[:, k], minlength=n_cells) for k in range(features.shape[1])]
+    )
     dev = features - sums[cell] / counts[cell, None]
     dist = np.sum((dev if scale is None else dev * scale) ** 2, axis=1)
     order = np.lexsort((dist, cell))  # within each cell, the observation nearest its mean first
@@ -72,8 +73,9 @@ def cell_representatives(features: np.ndarray, keys: np.ndarray, scale: np.ndarr
 
 def _representatives(pose: np.ndarray, pos_res: float, roll_res: float) -> np.ndarray:
     roll = wrap_angle(pose[:, 2])
-    keys = np.column_stack([np.floor(pose[:, 0] / pos_res), np.floor(pose[:, 1] / pos_res),
-                            np.floor((roll + math.pi) / roll_res)]).astype(np.int64)
+    keys = np.column_stack(
+        [np.floor(pose[:, 0] / pos_res), np.floor(pose[:, 1] / pos_res), np.floor((roll + math.pi) / roll_res)]
+    ).astype(np.int64)
     # roll as a unit vector, so the mean of a cell respects wrapping
     features = np.column_stack([pose[:, 0], pose[:, 1], np.cos(roll), np.sin(roll)])
     scale = np.array([1.0 / pos_res, 1.0 / pos_res, 1.0 / roll_res, 1.0 / roll_res])

@@ -44,8 +44,13 @@ class Candidates3D:
 
 
 def turning_points(
-    vel: np.ndarray, segment: np.ndarray, rate_hz: float, window_s: float = 2.0,
-    turn_rad: float = math.radians(10.0), speed_change_m_s: float = 1.0, climb_change_m_s: float = 0.5,
+    vel: np.ndarray,
+    segment: np.ndarray,
+    rate_hz: float,
+    window_s: float = 2.0,
+    turn_rad: float = math.radians(10.0),
+    speed_change_m_s: float = 1.0,
+    climb_change_m_s: float = 0.5,
     stop_m_s: float = 0.5,
 ) -> np.ndarray:
     """(N,) mask of the samples where the motion changes, comparing the mean velocity over the ``window_s``
@@ -99,8 +104,7 @@ def reduce_candidates_3d(
     while True:
         keys = np.floor(np.column_stack([pose[:, 0] / h, pose[:, 1] / h, pose[:, 2] / v, (yaw + math.pi) / r]))
         # yaw as a unit vector, so the mean of a cell respects wrapping
-        features = np.column_stack([pose[:, 0] / h, pose[:, 1] / h, pose[:, 2] / v, np.cos(yaw) / r,
-                                    np.sin(yaw) / r])
+        features = np.column_stack([pose[:, 0] / h, pose[:, 1] / h, pose[:, 2] / v, np.cos(yaw) / r, np.sin(yaw) / r])
         idx = cell_representatives(features, keys.astype(np.int64))
         if idx.shape[0] <= max_candidates:
             break

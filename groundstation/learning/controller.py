@@ -238,9 +238,17 @@ class ControllerSpec:
 
     def parameters(self, scales: ActionScales) -> np.ndarray:
         """Numeric parameter vector ``p`` for the CasADi functions."""
-        return np.array([self.gains.position_gain_1_s, self.gains.roll_gain_1_s, scales.speed_m_s,
-                         scales.turn_rad_s, self.weights.cross_track, self.weights.roll,
-                         self.gains.roll_rate_limit])
+        return np.array(
+            [
+                self.gains.position_gain_1_s,
+                self.gains.roll_gain_1_s,
+                scales.speed_m_s,
+                scales.turn_rad_s,
+                self.weights.cross_track,
+                self.weights.roll,
+                self.gains.roll_rate_limit,
+            ]
+        )
 
 
 @lru_cache(maxsize=8)

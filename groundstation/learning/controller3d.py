@@ -125,7 +125,9 @@ def _limits(a: ca.SX, p: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
     observed, floor = p[8], p[7]
     speeds = (ca.sqrt(a[0] ** 2 + a[1] ** 2), ca.fmax(a[2], 0.0), ca.fmax(-a[2], 0.0))
     scales = (p[2], p[3], p[4])
-    h, up, down = (observed * ca.fmax(v, floor * sc) + (1 - observed) * sc for v, sc in zip(speeds, scales, strict=True))
+    h, up, down = (
+        observed * ca.fmax(v, floor * sc) + (1 - observed) * sc for v, sc in zip(speeds, scales, strict=True)
+    )
     # not floored: a vehicle that is not turning says nothing about the heading it will want
     turn = observed * ca.fabs(a[3]) + (1 - observed) * p[5]
     return h, up, down, turn
@@ -178,11 +180,15 @@ def lqr3d_gain(settings: Lqr3DSettings, params: qm.Quad3DParams) -> np.ndarray:
     """LQR gain (4 x 16) on the model's tangent linearisation at hover (heading north)."""
     a_mat, b_mat = qm.tangent_linearization(qm.hover_state(p=params), qm.hover_input(params), params)
     st = settings
-    q = np.concatenate([
-        np.full(3, st.position_weight_m), np.full(3, st.speed_weight_m_s),
-        [st.tilt_weight_rad, st.tilt_weight_rad, st.yaw_weight_rad], np.full(3, st.rate_weight_rad_s),
-        np.full(4, st.thrust_weight_n),
-    ])
+    q = np.concatenate(
+        [
+            np.full(3, st.position_weight_m),
+            np.full(3, st.speed_weight_m_s),
+            [st.tilt_weight_rad, st.tilt_weight_rad, st.yaw_weight_rad],
+            np.full(3, st.rate_weight_rad_s),
+            np.full(4, st.thrust_weight_n),
+        ]
+    )
     q_mat = np.diag(1.0 / q**2)
     r_mat = np.diag(np.full(4, 1.0 / st.thrust_weight_n**2))
     import scipy.linalg  # only the lqr controller needs it (0.3-0.8 s to import)
@@ -261,9 +267,20 @@ class Controller3DSpec:
     def parameters(self, scales: ActionScales3D) -> np.ndarray:
         """Numeric parameter vector ``p`` (:data:`N_PARAMS`)."""
         g = self.gains
-        return np.array([g.position_gain_1_s, g.yaw_gain_1_s, scales.horizontal_m_s, scales.up_m_s,
-                         scales.down_m_s, scales.turn_rad_s, g.yaw_weight, g.floor,
-                         1.0 if g.limits == "observed" else 0.0, 1.0 if g.saturation == "axes" else 0.0])
+        return np.array(
+            [
+                g.position_gain_1_s,
+                g.yaw_gain_1_s,
+                scales.horizontal_m_s,
+                scales.up_m_s,
+                scales.down_m_s,
+                scales.turn_rad_s,
+                g.yaw_weight,
+                g.floor,
+                1.0 if g.limits == "observed" else 0.0,
+                1.0 if g.saturation == "axes" else 0.0,
+            ]
+        )
 
 
 @lru_cache(maxsize=8)
@@ -272,8 +289,13 @@ def _evaluator(spec: Controller3DSpec, backend: str) -> PairEvaluator:
 
 
 def action_sq_distances_3d(
-    spec: Controller3DSpec, poses: np.ndarray, actions: np.ndarray, candidates: np.ndarray, scales: ActionScales3D,
-    backend: str = "auto", chunk_rows: int = 4096,
+    spec: Controller3DSpec,
+    poses: np.ndarray,
+    actions: np.ndarray,
+    candidates: np.ndarray,
+    scales: ActionScales3D,
+    backend: str = "auto",
+    chunk_rows: int = 4096,
 ) -> np.ndarray:
     """``d2[i, k]`` = normalised ``||a_i - a_CL(s_i, g_k)||^2`` for all pairs, shape ``(N, G)``."""
     evaluator = _evaluator(spec, backend)

@@ -161,13 +161,9 @@ class ActionDistances:
 def action_distances(demo: Demonstration, settings: LearnSettings = LearnSettings()) -> ActionDistances:
     """Candidates, scales and all-pairs action errors of a demonstration (independent of alpha and eta)."""
     t0 = time.perf_counter()
-    cands = cand.reduce_candidates(
-        demo.pose, settings.position_res_m, settings.roll_res_rad, settings.max_candidates
-    )
+    cands = cand.reduce_candidates(demo.pose, settings.position_res_m, settings.roll_res_rad, settings.max_candidates)
     scales = ActionScales.from_velocities(demo.vel)
-    d2 = action_sq_distances(
-        settings.controller, demo.pose, demo.vel, cands.pose, scales, backend=settings.backend
-    )
+    d2 = action_sq_distances(settings.controller, demo.pose, demo.vel, cands.pose, scales, backend=settings.backend)
     return ActionDistances(candidates=cands, scales=scales, sq_dist=d2, elapsed_s=time.perf_counter() - t0)
 
 
@@ -190,10 +186,17 @@ def learn_from_distances(
     sweeps = settings.sweeps if settings.sweeps is not None else default_sweeps(demo.n)
 
     def chain(k: int) -> Posterior:
-        return gibbs_sample(loglik, rng=np.random.default_rng(settings.seed if k == 0 else [settings.seed, k]),
-                            eta=settings.eta, sweeps=sweeps, progress=progress if k == 0 else None,
-                            split_merge=settings.split_merge, polish=settings.polish, partition_moves=moves,
-                            near=near)
+        return gibbs_sample(
+            loglik,
+            rng=np.random.default_rng(settings.seed if k == 0 else [settings.seed, k]),
+            eta=settings.eta,
+            sweeps=sweeps,
+            progress=progress if k == 0 else None,
+            split_merge=settings.split_merge,
+            polish=settings.polish,
+            partition_moves=moves,
+            near=near,
+        )
 
     if n_chains == 1:
         chains = [chain(0)]
@@ -201,8 +204,9 @@ def learn_from_distances(
         with ThreadPoolExecutor(min(n_chains, os.cpu_count() or 1)) as pool:
             chains = list(pool.map(chain, range(n_chains)))
     posterior = best_of(chains)
-    result = postprocess(posterior.labels, posterior.subgoals, dist.candidates.pose, demo.rate_hz,
-                         settings.subgoals, positions=demo.pose)
+    result = postprocess(
+        posterior.labels, posterior.subgoals, dist.candidates.pose, demo.rate_hz, settings.subgoals, positions=demo.pose
+    )
     t2 = time.perf_counter()
     timing = {
         "ingest": ingest_s,
@@ -210,8 +214,9 @@ def learn_from_distances(
         "sampling": t2 - t1,
         "total": ingest_s + dist.elapsed_s + (t2 - t0),
     }
-    return LearnResult(demo=demo, candidates=dist.candidates, scales=dist.scales, posterior=posterior,
-                       result=result, timing_s=timing)
+    return LearnResult(
+        demo=demo, candidates=dist.candidates, scales=dist.scales, posterior=posterior, result=result, timing_s=timing
+    )
 
 
 def learn_demonstration(

@@ -61,8 +61,12 @@ class Learn3DSettings:
     """Controller evaluation back end: auto, compiled or vm."""
 
     def __post_init__(self) -> None:
-        for name, value, floor in (("alpha", self.effective_alpha, 0.0), ("eta", self.eta, 0.0),
-                                   ("sweeps", self.sweeps, 0.0), ("locality_per_m", self.locality_per_m, -1e-300)):
+        for name, value, floor in (
+            ("alpha", self.effective_alpha, 0.0),
+            ("eta", self.eta, 0.0),
+            ("sweeps", self.sweeps, 0.0),
+            ("locality_per_m", self.locality_per_m, -1e-300),
+        ):
             if not (value > floor and math.isfinite(value)):
                 raise ValueError(f"{name} must be {'positive' if floor == 0 else 'non-negative'}, got {value}")
 
@@ -96,8 +100,9 @@ class Result3D:
             "observations": self.demo.n,
             "candidates": self.candidates.g,
             "raw_partitions": self.posterior.n_partitions,
-            "home": None if home is None else {"lat": home.lat_deg, "lon": home.lon_deg, "alt_m": home.alt_m,
-                                               "source": self.demo.home_source},
+            "home": None
+            if home is None
+            else {"lat": home.lat_deg, "lon": home.lon_deg, "alt_m": home.alt_m, "source": self.demo.home_source},
             "subgoals": [s.as_json() for s in self.subgoals],
             "sequence": list(self.sequence),
             "timing_s": self.timing_s,
@@ -119,15 +124,22 @@ def subgoal_distances_m(poses: np.ndarray, candidates: np.ndarray) -> np.ndarray
 
 
 def learn_3d(
-    demo: Demonstration3D, settings: Learn3DSettings = Learn3DSettings(), progress: ProgressFn | None = None,
+    demo: Demonstration3D,
+    settings: Learn3DSettings = Learn3DSettings(),
+    progress: ProgressFn | None = None,
     ingest_s: float = 0.0,
 ) -> Result3D:
     """Learn the subgoals of one 3-D flight."""
     t0 = time.perf_counter()
     turning = cand.turning_points(demo.vel, demo.segment, demo.rate_hz)
-    cands = cand.reduce_candidates_3d(demo.pose, settings.horizontal_res_m, settings.vertical_res_m,
-                                      settings.yaw_res_rad, settings.max_candidates,
-                                      mask=turning if settings.turning_candidates else None)
+    cands = cand.reduce_candidates_3d(
+        demo.pose,
+        settings.horizontal_res_m,
+        settings.vertical_res_m,
+        settings.yaw_res_rad,
+        settings.max_candidates,
+        mask=turning if settings.turning_candidates else None,
+    )
     scales = ActionScales3D.from_velocities(demo.vel)
     d2 = action_sq_distances_3d(settings.controller, demo.pose, demo.vel, cands.pose, scales, backend=settings.backend)
     loglik = action_comparison_loglik(d2, settings.effective_alpha)
@@ -135,21 +147,31 @@ def learn_3d(
     if settings.locality_per_m > 0:
         loglik -= settings.locality_per_m * subgoal_distances_m(demo.pose, cands.pose)
     t1 = time.perf_counter()
-    posterior = gibbs_sample(loglik, rng=np.random.default_rng(settings.seed), eta=settings.eta,
-                             sweeps=settings.sweeps, progress=progress)
+    posterior = gibbs_sample(
+        loglik, rng=np.random.default_rng(settings.seed), eta=settings.eta, sweeps=settings.sweeps, progress=progress
+    )
     labels, goals = posterior.labels, posterior.subgoals
     if settings.merge:
         labels, goals, _ = merge_partitions(labels, loglik, settings.eta)
-    result = postprocess_3d(labels, cands.pose[goals], demo.pose, turning, demo.rate_hz, demo.home,
-                            settings.subgoals)
+    result = postprocess_3d(labels, cands.pose[goals], demo.pose, turning, demo.rate_hz, demo.home, settings.subgoals)
     t2 = time.perf_counter()
     timing = {"ingest": ingest_s, "likelihood": t1 - t0, "sampling": t2 - t1, "total": ingest_s + (t2 - t0)}
-    return Result3D(demo=demo, candidates=cands, scales=scales, posterior=posterior, subgoals=result.subgoals,
-                    sequence=result.sequence, observation_subgoal=result.observation_subgoal, timing_s=timing)
+    return Result3D(
+        demo=demo,
+        candidates=cands,
+        scales=scales,
+        posterior=posterior,
+        subgoals=result.subgoals,
+        sequence=result.sequence,
+        observation_subgoal=result.observation_subgoal,
+        timing_s=timing,
+    )
 
 
 def learn_file_3d(
-    path: str | Path, settings: Learn3DSettings = Learn3DSettings(), flight: int | None = None,
+    path: str | Path,
+    settings: Learn3DSettings = Learn3DSettings(),
+    flight: int | None = None,
     progress: ProgressFn | None = None,
 ) -> list[Result3D]:
     """Read a flight log or 3-D CSV and learn each of its flights (or only ``flight``); one result per flight.

@@ -53,8 +53,9 @@ def match_subgoals(learned: np.ndarray, truth: np.ndarray) -> list[tuple[int, in
     return list(zip(rows.tolist(), cols.tolist(), strict=True))
 
 
-def score_run(learned: np.ndarray, sequence: Sequence[int], raw_partitions: int, stations: np.ndarray,
-              visits: Sequence[int]) -> dict:
+def score_run(
+    learned: np.ndarray, sequence: Sequence[int], raw_partitions: int, stations: np.ndarray, visits: Sequence[int]
+) -> dict:
     """Scores of one run: learned ``(K, 3)`` poses numbered as in ``sequence`` against the true ``stations``
     and ``visits`` (station index per visit)."""
     order: list[int] = []
@@ -96,9 +97,11 @@ def summarise(runs: Sequence[dict]) -> dict:
         "exact_count_rate": sum(r["count_ok"] for r in runs) / n,
         "raw_count_rate": sum(r["raw_count_ok"] for r in runs) / n,
         "position_err_m": {"median": q(pos, 0.5), "p95": q(pos, 0.95), "max": q(pos, 1.0)},
-        "roll_err_deg": {"median": None if not roll.size else math.degrees(q(roll, 0.5)),
-                         "p95": None if not roll.size else math.degrees(q(roll, 0.95)),
-                         "max": None if not roll.size else math.degrees(q(roll, 1.0))},
+        "roll_err_deg": {
+            "median": None if not roll.size else math.degrees(q(roll, 0.5)),
+            "p95": None if not roll.size else math.degrees(q(roll, 0.95)),
+            "max": None if not roll.size else math.degrees(q(roll, 1.0)),
+        },
         "sequence_exact_rate": sum(r["sequence_exact"] for r in runs) / n,
         "sequence_similarity_mean": float(np.mean([r["sequence_similarity"] for r in runs])) if runs else None,
     }

@@ -106,8 +106,9 @@ def _merge_groups(poses: np.ndarray, settings: SubgoalSettings) -> np.ndarray:
     return np.array([find(a) for a in range(k)])
 
 
-def _visit_sequence(obs_group: np.ndarray, positions: np.ndarray | None, group_pose: dict, rate_hz: float,
-                    settings: SubgoalSettings) -> list[int]:
+def _visit_sequence(
+    obs_group: np.ndarray, positions: np.ndarray | None, group_pose: dict, rate_hz: float, settings: SubgoalSettings
+) -> list[int]:
     """Groups visited in time order (module docstring, step 3), repeats collapsed."""
     min_len = max(1, int(math.ceil(settings.min_visit_s * rate_hz - 1e-9)))
     ahead = int(round(VISIT_LOOKAHEAD_S * rate_hz))
@@ -157,8 +158,9 @@ def postprocess(
         group_pose[r] = poses[members[np.argmax(counts[members])]]
     part_group = np.array([int(group[j]) if int(group[j]) in group_pose else -1 for j in range(k)])
     obs_group = part_group[labels]
-    seq_groups = _visit_sequence(obs_group, None if positions is None else np.asarray(positions)[:, :2],
-                                 group_pose, rate_hz, settings)
+    seq_groups = _visit_sequence(
+        obs_group, None if positions is None else np.asarray(positions)[:, :2], group_pose, rate_hz, settings
+    )
     # number subgoals by first visit; groups never visited for long enough go last, by first appearance
     order: list[int] = []
     for g in seq_groups:

@@ -84,7 +84,11 @@ def merge_groups_3d(poses: np.ndarray, settings: Subgoal3DSettings) -> np.ndarra
 
 
 def split_unreached(
-    labels: np.ndarray, partition_pose: np.ndarray, obs_pose: np.ndarray, turning: np.ndarray, rate_hz: float,
+    labels: np.ndarray,
+    partition_pose: np.ndarray,
+    obs_pose: np.ndarray,
+    turning: np.ndarray,
+    rate_hz: float,
     settings: Subgoal3DSettings,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Give every visit that turns away before reaching its subgoal a subgoal of its own, where it turned.
@@ -105,8 +109,10 @@ def split_unreached(
     poses = list(partition_pose)
     for start, end in zip(starts, ends, strict=True):
         goal, last = partition_pose[labels[start]], obs_pose[end - 1]
-        far = math.hypot(last[0] - goal[0], last[1] - goal[1]) > settings.reach_horizontal_m or \
-            abs(last[2] - goal[2]) > settings.reach_vertical_m
+        far = (
+            math.hypot(last[0] - goal[0], last[1] - goal[1]) > settings.reach_horizontal_m
+            or abs(last[2] - goal[2]) > settings.reach_vertical_m
+        )
         turned = end == n or turning[max(0, end - 1 - min_len) : end + min_len].any()
         if end - start >= min_len and far and turned:
             poses.append(last)
@@ -151,8 +157,11 @@ def postprocess_3d(
         if home is not None:
             lat_a, lon_a = global_from_offsets(pose[0], pose[1], home)
             lat, lon = float(lat_a), float(lon_a)
-        subgoals.append(Subgoal3D(float(pose[0]), float(pose[1]), float(pose[2]), float(wrap_angle(pose[3])),
-                                  float(support[gr]), lat, lon))
+        subgoals.append(
+            Subgoal3D(
+                float(pose[0]), float(pose[1]), float(pose[2]), float(wrap_angle(pose[3])), float(support[gr]), lat, lon
+            )
+        )
     index_of = np.full(max(k, 1), -1, dtype=np.int64)
     for i, gr in enumerate(order):
         index_of[group == gr] = i

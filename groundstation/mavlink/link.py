@@ -83,7 +83,7 @@ def parse_connection(url: str) -> tuple[str, int]:
         return url, 0
     device, baud = url, 57600
     if url.startswith("serial:"):
-        device = url[len("serial:"):]
+        device = url[len("serial:") :]
         head, sep, tail = device.rpartition(":")
         if sep and tail.isdigit() and head:
             device, baud = head, int(tail)
@@ -145,8 +145,9 @@ is Hold (AUTO.LOITER), AUTO is Mission."""
 class Subscription:
     """A queue of received messages of some types (optionally from one source) for one consumer thread."""
 
-    def __init__(self, link: Link, types: frozenset[str], source: tuple[int, int] | None,
-                 predicate: Callable[[Any], bool] | None) -> None:
+    def __init__(
+        self, link: Link, types: frozenset[str], source: tuple[int, int] | None, predicate: Callable[[Any], bool] | None
+    ) -> None:
         self._link = link
         self.types = types
         self.source = source
@@ -179,8 +180,9 @@ class Subscription:
     def __enter__(self) -> Subscription:
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
         self.close()
 
 
@@ -194,9 +196,16 @@ must not grow memory without bound)."""
 class Link:
     """One MAVLink connection (sysid 255, compid 190, MAVLink 2, ardupilotmega) to one vehicle."""
 
-    def __init__(self, url: str, *, tlog: TlogWriter | None = None, source_system: int = GCS_SYSTEM_ID,
-                 source_component: int = GCS_COMPONENT_ID, heartbeat_hz: float = 1.0,
-                 signing: sign.SigningConfig | None = None) -> None:
+    def __init__(
+        self,
+        url: str,
+        *,
+        tlog: TlogWriter | None = None,
+        source_system: int = GCS_SYSTEM_ID,
+        source_component: int = GCS_COMPONENT_ID,
+        heartbeat_hz: float = 1.0,
+        signing: sign.SigningConfig | None = None,
+    ) -> None:
         self._device, self._baud = parse_connection(url)
         self.url = url
         self.tlog = tlog
@@ -231,15 +240,22 @@ class Link:
         self._rx_thread.start()
         self._hb_thread: threading.Thread | None = None
         if heartbeat_hz > 0:
-            self._hb_thread = threading.Thread(target=self._heartbeat_loop, args=(1.0 / heartbeat_hz,),
-                                               name=f"mavlink-hb {url}", daemon=True)
+            self._hb_thread = threading.Thread(
+                target=self._heartbeat_loop, args=(1.0 / heartbeat_hz,), name=f"mavlink-hb {url}", daemon=True
+            )
             self._hb_thread.start()
 
     def _open(self) -> Any:
         try:
-            conn = mavutil.mavlink_connection(self._device, baud=self._baud, source_system=self.source_system,
-                                              source_component=self.source_component, dialect="ardupilotmega",
-                                              autoreconnect=False, retries=1)
+            conn = mavutil.mavlink_connection(
+                self._device,
+                baud=self._baud,
+                source_system=self.source_system,
+                source_component=self.source_component,
+                dialect="ardupilotmega",
+                autoreconnect=False,
+                retries=1,
+            )
         except Exception as exc:  # pymavlink raises OSError, serial.SerialException, ValueError...
             raise LinkError(f"cannot open {self.url}: {exc}") from None
         _enlarge_receive_buffer(conn)
@@ -251,8 +267,15 @@ class Link:
     # ------------------------------------------------------------------------------------------ lifecycle
 
     @classmethod
-    def connect(cls, url: str, *, timeout_s: float = 10.0, tlog: TlogWriter | None = None,
-                system_id: int | None = None, **kwargs: Any) -> Link:
+    def connect(
+        cls,
+        url: str,
+        *,
+        timeout_s: float = 10.0,
+        tlog: TlogWriter | None = None,
+        system_id: int | None = None,
+        **kwargs: Any,
+    ) -> Link:
         """Open the link and discover the vehicle (raises LinkTimeout if no vehicle heartbeat in timeout_s)."""
         link = cls(url, tlog=tlog, **kwargs)
         try:
@@ -303,8 +326,9 @@ class Link:
     def __enter__(self) -> Link:
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
         self.close()
 
     # ------------------------------------------------------------------------------------------ send/receive
@@ -332,8 +356,9 @@ class Link:
         """Why a vehicle may not have been heard, from what the link did receive (for the discovery error)."""
         stats = self.signing_stats()
         if stats is not None and stats["bad"]:
-            return (f" ({stats['bad']} packets had signatures that do not match our key: is --signing-key the "
-                    "vehicle's?)")
+            return (
+                f" ({stats['bad']} packets had signatures that do not match our key: is --signing-key the vehicle's?)"
+            )
         if stats is None:
             return " (is a vehicle there? one that signs its link ignores unsigned ground stations: does it need --signing-key?)"
         return " (is a vehicle there? one that signs its link ignores signatures it cannot check: do the keys match?)"
@@ -428,16 +453,24 @@ class Link:
     def _heartbeat_loop(self, period_s: float) -> None:
         while not self._stop.is_set():
             try:
-                self.send(self.mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
-                                                    mavlink.MAV_STATE_ACTIVE))
+                self.send(
+                    self.mav.heartbeat_encode(
+                        mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE
+                    )
+                )
             except LinkError:
                 return
             except OSError:
                 pass
             self._stop.wait(period_s)
 
-    def subscribe(self, types: Iterable[str], *, source: tuple[int, int] | None | str = "vehicle",
-                  predicate: Callable[[Any], bool] | None = None) -> Subscription:
+    def subscribe(
+        self,
+        types: Iterable[str],
+        *,
+        source: tuple[int, int] | None | str = "vehicle",
+        predicate: Callable[[Any], bool] | None = None,
+    ) -> Subscription:
         """Queue of received messages of these types; source 'vehicle' (default), (sysid, compid) or None: any."""
         if source == "vehicle":
             source = self._vehicle_address()
@@ -489,6 +522,7 @@ class Link:
 
     def discover(self, timeout_s: float = 10.0, system_id: int | None = None) -> Vehicle:
         """Wait for a vehicle HEARTBEAT (preferring component 1, the autopilot) and target it."""
+
         def wanted(msg: Any) -> bool:
             return is_vehicle_heartbeat(msg) and (system_id is None or msg.get_srcSystem() == system_id)
 
@@ -513,8 +547,9 @@ class Link:
         if chosen is None:
             raise LinkTimeout(f"no vehicle heartbeat on {self.url} within {timeout_s:g} s{self._silence_hint()}")
         address = getattr(chosen, "_link_address", None)
-        self.vehicle = Vehicle(chosen.get_srcSystem(), chosen.get_srcComponent(), chosen.type, chosen.autopilot,
-                               address)
+        self.vehicle = Vehicle(
+            chosen.get_srcSystem(), chosen.get_srcComponent(), chosen.type, chosen.autopilot, address
+        )
         self._direct_replies(address)
         self._latest["HEARTBEAT"] = chosen
         self._conn.target_system = self.vehicle.system_id
@@ -523,9 +558,16 @@ class Link:
 
     # ------------------------------------------------------------------------------------------ commands
 
-    def command_long(self, command: int, params: Sequence[float] = (), *, timeout_s: float = DEFAULT_TIMEOUT_S,
-                     retries: int = DEFAULT_RETRIES, in_progress_timeout_s: float = 10.0,
-                     answer_types: Iterable[str] = ()) -> Any:
+    def command_long(
+        self,
+        command: int,
+        params: Sequence[float] = (),
+        *,
+        timeout_s: float = DEFAULT_TIMEOUT_S,
+        retries: int = DEFAULT_RETRIES,
+        in_progress_timeout_s: float = 10.0,
+        answer_types: Iterable[str] = (),
+    ) -> Any:
         """COMMAND_LONG until an ACCEPTED COMMAND_ACK (resent with confirmation+1 on timeout). A message of one of
         ``answer_types`` (the reply a command asks for, which some vehicles send without an ACK) also ends the
         wait and is returned instead of the ACK."""
@@ -534,12 +576,21 @@ class Link:
             raise ValueError("COMMAND_LONG takes at most 7 params")
 
         def build(attempt: int) -> Any:
-            return self.mav.command_long_encode(self.target_system, self.target_component, command,
-                                                min(attempt, 255), *values)
+            return self.mav.command_long_encode(
+                self.target_system, self.target_component, command, min(attempt, 255), *values
+            )
+
         return self._command(command, build, timeout_s, retries, in_progress_timeout_s, frozenset(answer_types))
 
-    def _command(self, command: int, build: Callable[[int], Any], timeout_s: float, retries: int,
-                 in_progress_timeout_s: float, answer_types: frozenset[str]) -> Any:
+    def _command(
+        self,
+        command: int,
+        build: Callable[[int], Any],
+        timeout_s: float,
+        retries: int,
+        in_progress_timeout_s: float,
+        answer_types: frozenset[str],
+    ) -> Any:
         name = enum_name("MAV_CMD", command)
 
         def relevant(msg: Any) -> bool:
@@ -562,8 +613,9 @@ class Link:
                         continue
                     if ack.result == mavlink.MAV_RESULT_ACCEPTED:
                         return ack
-                    raise CommandFailed(f"{name} refused by the vehicle: {enum_name('MAV_RESULT', ack.result)}",
-                                        ack.result)
+                    raise CommandFailed(
+                        f"{name} refused by the vehicle: {enum_name('MAV_RESULT', ack.result)}", ack.result
+                    )
         raise LinkTimeout(f"{name}: no COMMAND_ACK after {retries + 1} attempts of {timeout_s:g} s")
 
     def mode_number(self, mode: str | int) -> int:
@@ -598,15 +650,17 @@ class Link:
         """Arm the motors (MAV_CMD_COMPONENT_ARM_DISARM) and wait for the armed flag in the HEARTBEAT."""
         self.command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1, FORCE_MAGIC if force else 0))
         if confirm_timeout_s is not None:
-            self.wait_heartbeat(lambda hb: bool(hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED),
-                                confirm_timeout_s, "armed")
+            self.wait_heartbeat(
+                lambda hb: bool(hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED), confirm_timeout_s, "armed"
+            )
 
     def disarm(self, *, force: bool = False, confirm_timeout_s: float | None = 5.0) -> None:
         """Disarm the motors and wait for the HEARTBEAT to show it."""
         self.command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (0, FORCE_MAGIC if force else 0))
         if confirm_timeout_s is not None:
-            self.wait_heartbeat(lambda hb: not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED,
-                                confirm_timeout_s, "disarmed")
+            self.wait_heartbeat(
+                lambda hb: not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED, confirm_timeout_s, "disarmed"
+            )
 
     def takeoff(self, alt_m: float) -> None:
         """MAV_CMD_NAV_TAKEOFF to alt_m above home (ArduCopter: in GUIDED, armed)."""
@@ -649,13 +703,18 @@ class Link:
     # ------------------------------------------------------------------------------------------ params, home
 
     def _param_value(self, msg: Any) -> float:
-        integer_types = {mavlink.MAV_PARAM_TYPE_UINT8: "B", mavlink.MAV_PARAM_TYPE_INT8: "b",
-                         mavlink.MAV_PARAM_TYPE_UINT16: "H", mavlink.MAV_PARAM_TYPE_INT16: "h",
-                         mavlink.MAV_PARAM_TYPE_UINT32: "I", mavlink.MAV_PARAM_TYPE_INT32: "i"}
+        integer_types = {
+            mavlink.MAV_PARAM_TYPE_UINT8: "B",
+            mavlink.MAV_PARAM_TYPE_INT8: "b",
+            mavlink.MAV_PARAM_TYPE_UINT16: "H",
+            mavlink.MAV_PARAM_TYPE_INT16: "h",
+            mavlink.MAV_PARAM_TYPE_UINT32: "I",
+            mavlink.MAV_PARAM_TYPE_INT32: "i",
+        }
         if self.vehicle is not None and self.vehicle.is_px4 and msg.param_type in integer_types:
             raw = struct.pack("<f", msg.param_value)  # PX4 sends integers bytewise in the float's bytes
             fmt = integer_types[msg.param_type]
-            return float(struct.unpack("<" + fmt, raw[:struct.calcsize(fmt)])[0])
+            return float(struct.unpack("<" + fmt, raw[: struct.calcsize(fmt)])[0])
         return float(msg.param_value)
 
     def param_read(self, name: str, *, timeout_s: float = 1.0, retries: int = 3) -> float:
@@ -664,39 +723,58 @@ class Link:
             raise ParamError(f"parameter name '{name}' must have 1 to 16 characters")
         with self.subscribe({"PARAM_VALUE"}, predicate=lambda m: m.param_id == name) as sub:
             for _ in range(retries + 1):
-                self.send(self.mav.param_request_read_encode(self.target_system, self.target_component,
-                                                             name.encode("ascii"), -1))
+                self.send(
+                    self.mav.param_request_read_encode(
+                        self.target_system, self.target_component, name.encode("ascii"), -1
+                    )
+                )
                 msg = sub.get(timeout_s)
                 if msg is not None:
                     return self._param_value(msg)
-        raise ParamError(f"parameter {name}: no PARAM_VALUE after {retries + 1} requests of {timeout_s:g} s "
-                         "(unknown to the vehicle?)")
+        raise ParamError(
+            f"parameter {name}: no PARAM_VALUE after {retries + 1} requests of {timeout_s:g} s "
+            "(unknown to the vehicle?)"
+        )
 
-    def param_set(self, name: str, value: float, *, param_type: int = mavlink.MAV_PARAM_TYPE_REAL32,
-                  timeout_s: float = 1.0, retries: int = 3) -> float:
+    def param_set(
+        self,
+        name: str,
+        value: float,
+        *,
+        param_type: int = mavlink.MAV_PARAM_TYPE_REAL32,
+        timeout_s: float = 1.0,
+        retries: int = 3,
+    ) -> float:
         """Set a parameter and return the value the vehicle echoes in PARAM_VALUE."""
         with self.subscribe({"PARAM_VALUE"}, predicate=lambda m: m.param_id == name) as sub:
             for _ in range(retries + 1):
-                self.send(self.mav.param_set_encode(self.target_system, self.target_component,
-                                                    name.encode("ascii"), float(value), param_type))
+                self.send(
+                    self.mav.param_set_encode(
+                        self.target_system, self.target_component, name.encode("ascii"), float(value), param_type
+                    )
+                )
                 msg = sub.get(timeout_s)
                 if msg is not None:
                     return self._param_value(msg)
         raise ParamError(f"parameter {name}: set not acknowledged after {retries + 1} attempts")
 
-    def request_home(self, *, timeout_s: float = DEFAULT_TIMEOUT_S, retries: int = 2,
-                     stream_wait_s: float = 3.0) -> Home:
+    def request_home(
+        self, *, timeout_s: float = DEFAULT_TIMEOUT_S, retries: int = 2, stream_wait_s: float = 3.0
+    ) -> Home:
         """The vehicle's home from HOME_POSITION, asked for the ways vehicles answer: MAV_CMD_REQUEST_MESSAGE, then
         MAV_CMD_GET_HOME_POSITION (older autopilots), then waiting ``stream_wait_s`` for a streamed one. A reply
         to any of them ends the search. HomeUnavailable, naming each attempt's outcome, if none comes."""
         tried: list[str] = []
         with self.subscribe({"HOME_POSITION"}, predicate=_plausible_home) as sub:
-            for command, params in ((mavlink.MAV_CMD_REQUEST_MESSAGE, (mavlink.MAVLINK_MSG_ID_HOME_POSITION,)),
-                                    (mavlink.MAV_CMD_GET_HOME_POSITION, ())):
+            for command, params in (
+                (mavlink.MAV_CMD_REQUEST_MESSAGE, (mavlink.MAVLINK_MSG_ID_HOME_POSITION,)),
+                (mavlink.MAV_CMD_GET_HOME_POSITION, ()),
+            ):
                 name = enum_name("MAV_CMD", command)
                 try:
-                    self.command_long(command, params, timeout_s=timeout_s, retries=retries,
-                                      answer_types={"HOME_POSITION"})
+                    self.command_long(
+                        command, params, timeout_s=timeout_s, retries=retries, answer_types={"HOME_POSITION"}
+                    )
                 except CommandFailed as exc:
                     tried.append(f"{name} refused ({enum_name('MAV_RESULT', exc.result)})")
                     continue
@@ -710,8 +788,9 @@ class Link:
             msg = sub.get(stream_wait_s)
         if msg is not None:
             return _home_of(msg)
-        raise HomeUnavailable("no HOME_POSITION from the vehicle: " + "; ".join(tried)
-                              + f"; none streamed within {stream_wait_s:g} s")
+        raise HomeUnavailable(
+            "no HOME_POSITION from the vehicle: " + "; ".join(tried) + f"; none streamed within {stream_wait_s:g} s"
+        )
 
 
 def _plausible_home(msg: Any) -> bool:

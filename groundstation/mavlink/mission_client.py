@@ -48,7 +48,6 @@ MAX_ATTEMPTS = 20
 """Upper bound on sends of one message while the vehicle is alive but the exchange keeps failing."""
 
 
-
 class MissionTransferError(LinkError):
     """A mission upload/download/clear did not complete (timeout or protocol error)."""
 
@@ -174,8 +173,9 @@ class Transfer:
 
     MESSAGE_TYPES: frozenset[str] = frozenset()
 
-    def __init__(self, target: tuple[int, int], ours: tuple[int, int], mission_type: int,
-                 config: TransferConfig) -> None:
+    def __init__(
+        self, target: tuple[int, int], ours: tuple[int, int], mission_type: int, config: TransferConfig
+    ) -> None:
         self.target = target
         self.ours = ours
         self.mission_type = mission_type
@@ -195,8 +195,11 @@ class Transfer:
     def _relevant(self, msg: Any) -> bool:
         target_system = getattr(msg, "target_system", 0)
         target_component = getattr(msg, "target_component", 0)
-        return (target_system in (0, self.ours[0]) and target_component in (0, self.ours[1])
-                and _mission_type_of(msg) == self.mission_type)
+        return (
+            target_system in (0, self.ours[0])
+            and target_component in (0, self.ours[1])
+            and _mission_type_of(msg) == self.mission_type
+        )
 
     def _finish(self, now: float) -> list[Any]:
         self.state = TransferState.DONE
@@ -209,8 +212,11 @@ class Transfer:
         self.finished_s = now
         if not cancel:
             return []
-        return [mavlink.MAVLink_mission_ack_message(*self.target, mavlink.MAV_MISSION_OPERATION_CANCELLED,
-                                                    self.mission_type)]
+        return [
+            mavlink.MAVLink_mission_ack_message(
+                *self.target, mavlink.MAV_MISSION_OPERATION_CANCELLED, self.mission_type
+            )
+        ]
 
 
 class UploadTransfer(Transfer):
@@ -220,9 +226,16 @@ class UploadTransfer(Transfer):
 
     MESSAGE_TYPES = frozenset({"MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"})
 
-    def __init__(self, items: Sequence[MissionItem], target: tuple[int, int], ours: tuple[int, int], *,
-                 mission_type: int = MISSION_TYPE_MISSION, config: TransferConfig = TransferConfig(),
-                 tolerate_invalid_sequence: bool = False) -> None:
+    def __init__(
+        self,
+        items: Sequence[MissionItem],
+        target: tuple[int, int],
+        ours: tuple[int, int],
+        *,
+        mission_type: int = MISSION_TYPE_MISSION,
+        config: TransferConfig = TransferConfig(),
+        tolerate_invalid_sequence: bool = False,
+    ) -> None:
         super().__init__(target, ours, mission_type, config)
         self.items = list(items)
         self.tolerate_invalid_sequence = tolerate_invalid_sequence
@@ -277,19 +290,31 @@ class UploadTransfer(Transfer):
     def _on_ack(self, msg: Any, now: float) -> list[Any]:
         if msg.type == mavlink.MAV_MISSION_ACCEPTED:
             return self._finish(now) if len(self.sent) == self.count else []  # else a stale ACCEPTED
-        if (msg.type == mavlink.MAV_MISSION_INVALID_SEQUENCE and self.state is TransferState.TRANSFERRING
-                and self.tolerate_invalid_sequence):
+        if (
+            msg.type == mavlink.MAV_MISSION_INVALID_SEQUENCE
+            and self.state is TransferState.TRANSFERRING
+            and self.tolerate_invalid_sequence
+        ):
             return []
         where = ""
         if self.last_sent is not None:
             where = f" at item {self.last_sent} ({command_name(self.items[self.last_sent].command)})"
-        return self._fail(MissionRejectedByVehicle(f"vehicle rejected the mission{where}: "
-                                                   f"{enum_name('MAV_MISSION_RESULT', msg.type)}", msg.type), now,
-                          cancel=False)
+        return self._fail(
+            MissionRejectedByVehicle(
+                f"vehicle rejected the mission{where}: {enum_name('MAV_MISSION_RESULT', msg.type)}", msg.type
+            ),
+            now,
+            cancel=False,
+        )
 
     def _no_progress(self, now: float) -> list[Any]:
-        return self._fail(MissionTransferError(f"mission upload made no progress for {self._progress_deadline_s:g} s "
-                                               f"(item {self.last_sent} of {self.count})"), now)
+        return self._fail(
+            MissionTransferError(
+                f"mission upload made no progress for {self._progress_deadline_s:g} s "
+                f"(item {self.last_sent} of {self.count})"
+            ),
+            now,
+        )
 
     def on_timeout(self, now: float, vehicle_alive: bool) -> list[Any]:
         """The deadline passed with no answer: send again, or give up when the retry budget is spent."""
@@ -300,13 +325,29 @@ class UploadTransfer(Transfer):
         if not self.patience.timed_out(vehicle_alive):
             if self.state is TransferState.TRANSFERRING and len(self.sent) == self.count:
                 self.finished_s = now  # the vehicle has every item: do not cancel
-                return self._fail(FinalAckLost(f"mission upload: no MISSION_ACK after the last of {self.count} "
-                                               "items", now - self.started_s, self.resends), now, cancel=False)
+                return self._fail(
+                    FinalAckLost(
+                        f"mission upload: no MISSION_ACK after the last of {self.count} items",
+                        now - self.started_s,
+                        self.resends,
+                    ),
+                    now,
+                    cancel=False,
+                )
             if self.state is TransferState.STARTING:
-                return self._fail(MissionTransferError(f"mission upload: no MISSION_REQUEST for {self.count} items "
-                                                       f"after {self.patience.attempts - 1} MISSION_COUNTs"), now)
-            return self._fail(MissionTransferError(f"mission upload: vehicle stopped requesting items after seq "
-                                                   f"{self.last_sent} of {self.count}"), now)
+                return self._fail(
+                    MissionTransferError(
+                        f"mission upload: no MISSION_REQUEST for {self.count} items "
+                        f"after {self.patience.attempts - 1} MISSION_COUNTs"
+                    ),
+                    now,
+                )
+            return self._fail(
+                MissionTransferError(
+                    f"mission upload: vehicle stopped requesting items after seq {self.last_sent} of {self.count}"
+                ),
+                now,
+            )
         self.resends += 1
         if self.state is TransferState.STARTING or self.last_sent is None:
             self.deadline_s = now + self.config.timeout_s
@@ -321,8 +362,14 @@ class DownloadTransfer(Transfer):
 
     MESSAGE_TYPES = frozenset({"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"})
 
-    def __init__(self, target: tuple[int, int], ours: tuple[int, int], *,
-                 mission_type: int = MISSION_TYPE_MISSION, config: TransferConfig = TransferConfig()) -> None:
+    def __init__(
+        self,
+        target: tuple[int, int],
+        ours: tuple[int, int],
+        *,
+        mission_type: int = MISSION_TYPE_MISSION,
+        config: TransferConfig = TransferConfig(),
+    ) -> None:
         super().__init__(target, ours, mission_type, config)
         self.count: int | None = None
         self.received: dict[int, MissionItem] = {}
@@ -365,9 +412,13 @@ class DownloadTransfer(Transfer):
             # A MISSION_ACK carries no seq: it may answer a stale packet of an earlier transfer (a late
             # duplicate item after an upload completed). Ask again; a vehicle that keeps refusing ends it.
             if not self.patience.timed_out(vehicle_alive=False):
-                return self._fail(MissionRejectedByVehicle(f"mission download refused by the vehicle: "
-                                                           f"{enum_name('MAV_MISSION_RESULT', msg.type)}", msg.type),
-                                  now)
+                return self._fail(
+                    MissionRejectedByVehicle(
+                        f"mission download refused by the vehicle: {enum_name('MAV_MISSION_RESULT', msg.type)}",
+                        msg.type,
+                    ),
+                    now,
+                )
             return self._request(now)
         if kind == "MISSION_COUNT":
             if self.count is not None:
@@ -381,8 +432,7 @@ class DownloadTransfer(Transfer):
         self.patience.reset()
         if len(self.received) == self.count:
             self._finish(now)
-            return [mavlink.MAVLink_mission_ack_message(*self.target, mavlink.MAV_MISSION_ACCEPTED,
-                                                        self.mission_type)]
+            return [mavlink.MAVLink_mission_ack_message(*self.target, mavlink.MAV_MISSION_ACCEPTED, self.mission_type)]
         return self._request(now)
 
     def on_timeout(self, now: float, vehicle_alive: bool) -> list[Any]:
@@ -390,8 +440,12 @@ class DownloadTransfer(Transfer):
         if self.finished:
             return []
         if not self.patience.timed_out(vehicle_alive):
-            return self._fail(MissionTransferError(f"mission download: no {self._what()} after "
-                                                   f"{self.patience.attempts - 1} requests"), now)
+            return self._fail(
+                MissionTransferError(
+                    f"mission download: no {self._what()} after {self.patience.attempts - 1} requests"
+                ),
+                now,
+            )
         return self._request(now)
 
 
@@ -426,19 +480,26 @@ def _endpoints(link: Link) -> tuple[tuple[int, int], tuple[int, int]]:
     return (link.target_system, link.target_component), (link.source_system, link.source_component)
 
 
-def upload_items(link: Link, items: list[MissionItem], *, mission_type: int = MISSION_TYPE_MISSION,
-                 config: TransferConfig = TransferConfig()) -> tuple[float, int]:
+def upload_items(
+    link: Link,
+    items: list[MissionItem],
+    *,
+    mission_type: int = MISSION_TYPE_MISSION,
+    config: TransferConfig = TransferConfig(),
+) -> tuple[float, int]:
     """Upload exactly these wire items; returns (exchange seconds, resends)."""
     target, ours = _endpoints(link)
     ardupilot = link.vehicle is not None and link.vehicle.is_ardupilot
-    transfer = UploadTransfer(items, target, ours, mission_type=mission_type, config=config,
-                              tolerate_invalid_sequence=ardupilot)
+    transfer = UploadTransfer(
+        items, target, ours, mission_type=mission_type, config=config, tolerate_invalid_sequence=ardupilot
+    )
     run_transfer(link, transfer)
     return transfer.upload_s, transfer.resends
 
 
-def download_items(link: Link, *, mission_type: int = MISSION_TYPE_MISSION,
-                   config: TransferConfig = TransferConfig()) -> tuple[list[MissionItem], float]:
+def download_items(
+    link: Link, *, mission_type: int = MISSION_TYPE_MISSION, config: TransferConfig = TransferConfig()
+) -> tuple[list[MissionItem], float]:
     """Read the vehicle's items; returns (items, seconds)."""
     target, ours = _endpoints(link)
     transfer = DownloadTransfer(target, ours, mission_type=mission_type, config=config)
@@ -446,10 +507,17 @@ def download_items(link: Link, *, mission_type: int = MISSION_TYPE_MISSION,
     return transfer.items, transfer.download_s
 
 
-def download(link: Link, *, home: Home | None = None, home_in_mission: bool | None = None,
-             mission_type: int = MISSION_TYPE_MISSION, timeout_s: float = DEFAULT_TIMEOUT_S,
-             item_timeout_s: float = ITEM_TIMEOUT_S, retries: int = DEFAULT_RETRIES,
-             max_attempts: int = MAX_ATTEMPTS) -> DownloadResult:
+def download(
+    link: Link,
+    *,
+    home: Home | None = None,
+    home_in_mission: bool | None = None,
+    mission_type: int = MISSION_TYPE_MISSION,
+    timeout_s: float = DEFAULT_TIMEOUT_S,
+    item_timeout_s: float = ITEM_TIMEOUT_S,
+    retries: int = DEFAULT_RETRIES,
+    max_attempts: int = MAX_ATTEMPTS,
+) -> DownloadResult:
     """The vehicle's mission with home at seq 0 (its own item 0 on ArduPilot; else a home item from `home`
     or the vehicle's HOME_POSITION)."""
     config = TransferConfig(timeout_s, item_timeout_s, retries, max_attempts)
@@ -482,9 +550,17 @@ def vehicle_home(link: Link, **request: float) -> Home:
     raise HomeUnavailable(f"{reason}; and item 0 of its mission is not a home position")
 
 
-def upload(link: Link, mission: Mission, *, verify: bool = True, home_in_mission: bool | None = None,
-           timeout_s: float = DEFAULT_TIMEOUT_S, item_timeout_s: float = ITEM_TIMEOUT_S,
-           retries: int = DEFAULT_RETRIES, max_attempts: int = MAX_ATTEMPTS) -> UploadResult:
+def upload(
+    link: Link,
+    mission: Mission,
+    *,
+    verify: bool = True,
+    home_in_mission: bool | None = None,
+    timeout_s: float = DEFAULT_TIMEOUT_S,
+    item_timeout_s: float = ITEM_TIMEOUT_S,
+    retries: int = DEFAULT_RETRIES,
+    max_attempts: int = MAX_ATTEMPTS,
+) -> UploadResult:
     """Upload a mission (home at seq 0) and, if verify, read it back and compare from seq 1 at float32."""
     if len(mission) < 1:
         raise MissionTransferError("refusing to upload a mission without a home item")
@@ -501,15 +577,27 @@ def upload(link: Link, mission: Mission, *, verify: bool = True, home_in_mission
         ack_lost, upload_s, resends = True, exc.elapsed_s, exc.resends  # every item went out; read back decides
     if not verify:
         return UploadResult(len(items), upload_s, False, resends)
-    got = download(link, home=mission.home, home_in_mission=stores_home, mission_type=mission_type,
-                   timeout_s=timeout_s, item_timeout_s=item_timeout_s, retries=retries, max_attempts=max_attempts)
+    got = download(
+        link,
+        home=mission.home,
+        home_in_mission=stores_home,
+        mission_type=mission_type,
+        timeout_s=timeout_s,
+        item_timeout_s=item_timeout_s,
+        retries=retries,
+        max_attempts=max_attempts,
+    )
     diffs = mission_differences(mission, got.mission, from_seq=1, **storage_model(link))
     if diffs:
         lost = " (final MISSION_ACK was lost)" if ack_lost else ""
-        raise MissionVerifyError(f"uploaded mission differs on read-back{lost}: " + "; ".join(diffs[:3])
-                                 + (f"; and {len(diffs) - 3} more" if len(diffs) > 3 else ""))
-    return UploadResult(len(items), upload_s, True, resends, got.download_s,
-                        tuple(stored_changes(mission, got.mission, from_seq=1)))
+        raise MissionVerifyError(
+            f"uploaded mission differs on read-back{lost}: "
+            + "; ".join(diffs[:3])
+            + (f"; and {len(diffs) - 3} more" if len(diffs) > 3 else "")
+        )
+    return UploadResult(
+        len(items), upload_s, True, resends, got.download_s, tuple(stored_changes(mission, got.mission, from_seq=1))
+    )
 
 
 def storage_model(link: Link) -> dict[str, bool]:
@@ -520,8 +608,9 @@ def storage_model(link: Link) -> dict[str, bool]:
     return {"ardupilot": True, "fixed_wing": is_fixed_wing(vehicle.mav_type)}
 
 
-def _resend_until(link: Link, send: Callable[[], None], sub: Any, accept: Callable[[Any], bool],
-                  timeout_s: float, retries: int) -> Any | None:
+def _resend_until(
+    link: Link, send: Callable[[], None], sub: Any, accept: Callable[[Any], bool], timeout_s: float, retries: int
+) -> Any | None:
     """Send, wait ``timeout_s`` for a message ``accept`` takes; resend while the retry budget lasts (timeouts
     while the vehicle is heard from do not count); None when it is spent."""
     patience = Patience(retries, retries + 1)
@@ -536,9 +625,15 @@ def _resend_until(link: Link, send: Callable[[], None], sub: Any, accept: Callab
             return None
 
 
-def clear(link: Link, *, mission_type: int = MISSION_TYPE_MISSION, timeout_s: float = DEFAULT_TIMEOUT_S,
-          retries: int = DEFAULT_RETRIES) -> None:
+def clear(
+    link: Link,
+    *,
+    mission_type: int = MISSION_TYPE_MISSION,
+    timeout_s: float = DEFAULT_TIMEOUT_S,
+    retries: int = DEFAULT_RETRIES,
+) -> None:
     """MISSION_CLEAR_ALL and wait for its MISSION_ACK (so a following MISSION_COUNT is not refused as busy)."""
+
     def send() -> None:
         link.send(link.mav.mission_clear_all_encode(link.target_system, link.target_component, mission_type))
 
@@ -550,12 +645,12 @@ def clear(link: Link, *, mission_type: int = MISSION_TYPE_MISSION, timeout_s: fl
     if msg is None:
         raise MissionTransferError(f"mission clear: no MISSION_ACK after {retries + 1} MISSION_CLEAR_ALLs")
     if msg.type != mavlink.MAV_MISSION_ACCEPTED:
-        raise MissionRejectedByVehicle(f"mission clear refused by the vehicle: "
-                                       f"{enum_name('MAV_MISSION_RESULT', msg.type)}", msg.type)
+        raise MissionRejectedByVehicle(
+            f"mission clear refused by the vehicle: {enum_name('MAV_MISSION_RESULT', msg.type)}", msg.type
+        )
 
 
-def set_current(link: Link, seq: int, *, timeout_s: float = DEFAULT_TIMEOUT_S,
-                retries: int = DEFAULT_RETRIES) -> None:
+def set_current(link: Link, seq: int, *, timeout_s: float = DEFAULT_TIMEOUT_S, retries: int = DEFAULT_RETRIES) -> None:
     """Make `seq` the current mission item (MAV_CMD_DO_SET_MISSION_CURRENT; MISSION_SET_CURRENT fallback)."""
     try:
         link.command_long(mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, (seq,), timeout_s=timeout_s, retries=retries)

@@ -66,8 +66,9 @@ def read_key_file(path: str | os.PathLike[str]) -> bytes:
     except (OSError, UnicodeDecodeError) as exc:
         raise SigningKeyError(f"{source}: cannot read key file: {getattr(exc, 'strerror', None) or exc}") from None
     if mode & (stat.S_IRWXG | stat.S_IRWXO):
-        raise SigningKeyError(f"{source}: permissions {stat.S_IMODE(mode):04o} are too open for a signing key "
-                              f"(chmod 600 {source})")
+        raise SigningKeyError(
+            f"{source}: permissions {stat.S_IMODE(mode):04o} are too open for a signing key (chmod 600 {source})"
+        )
     content = text.strip()
     if not content:
         raise SigningKeyError(f"{source}:1: key file is empty")
@@ -167,5 +168,10 @@ def advance(mav: Any, config: SigningConfig) -> None:
 def stats(mav: Any) -> dict[str, int]:
     """Signing counters of a link: signed packets received, good and bad signatures, unsigned accepted, rejected."""
     s = mav.signing
-    return {"signed": s.sig_count, "good": s.goodsig_count, "bad": s.badsig_count, "unsigned_accepted":
-            s.unsigned_count, "rejected": s.reject_count}
+    return {
+        "signed": s.sig_count,
+        "good": s.goodsig_count,
+        "bad": s.badsig_count,
+        "unsigned_accepted": s.unsigned_count,
+        "rejected": s.reject_count,
+    }

@@ -145,8 +145,19 @@ class StatusText:
         return self.severity <= mavlink.MAV_SEVERITY_WARNING
 
 
-Telemetry = (LocalPosition | Attitude | MocapPose | GlobalPosition | Hud | Status | MissionCurrent | ItemReached
-             | LandedState | HomePosition | StatusText)
+Telemetry = (
+    LocalPosition
+    | Attitude
+    | MocapPose
+    | GlobalPosition
+    | Hud
+    | Status
+    | MissionCurrent
+    | ItemReached
+    | LandedState
+    | HomePosition
+    | StatusText
+)
 
 
 # ------------------------------------------------------------------------------------------------ decoding
@@ -181,8 +192,12 @@ def is_vehicle_heartbeat(msg: Any) -> bool:
         return False
     if msg.get_srcComponent() == mavlink.MAV_COMP_ID_GIMBAL:
         return False
-    if msg.type in (mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_GIMBAL, mavlink.MAV_TYPE_ADSB,
-                    mavlink.MAV_TYPE_ONBOARD_CONTROLLER):
+    if msg.type in (
+        mavlink.MAV_TYPE_GCS,
+        mavlink.MAV_TYPE_GIMBAL,
+        mavlink.MAV_TYPE_ADSB,
+        mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+    ):
         return False
     return msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID
 
@@ -199,14 +214,17 @@ def _boot_s(msg: Any) -> float:
 _DECODERS: dict[str, Callable[[Any], Telemetry]] = {
     "LOCAL_POSITION_NED": lambda m: LocalPosition(_boot_s(m), float(m.y), -float(m.z), float(m.vy), -float(m.vz)),
     "ATTITUDE": lambda m: Attitude(_boot_s(m), float(m.roll), float(m.rollspeed)),
-    "ATT_POS_MOCAP": lambda m: MocapPose(m.time_usec / 1e6, float(m.y), -float(m.z),
-                                         roll_from_quaternion(*(float(v) for v in m.q))),
+    "ATT_POS_MOCAP": lambda m: MocapPose(
+        m.time_usec / 1e6, float(m.y), -float(m.z), roll_from_quaternion(*(float(v) for v in m.q))
+    ),
     "GLOBAL_POSITION_INT": lambda m: GlobalPosition(_boot_s(m), m.lat / 1e7, m.lon / 1e7, m.relative_alt / 1000.0),
     "VFR_HUD": lambda m: Hud(float(m.groundspeed), float(m.climb)),
-    "HEARTBEAT": lambda m: Status(bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED), int(m.custom_mode),
-                                  mode_name(m.type, m.custom_mode)),
-    "MISSION_CURRENT": lambda m: MissionCurrent(None, int(m.seq), int(getattr(m, "mission_state", 0) or 0),
-                                                int(getattr(m, "total", 0) or 0)),
+    "HEARTBEAT": lambda m: Status(
+        bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED), int(m.custom_mode), mode_name(m.type, m.custom_mode)
+    ),
+    "MISSION_CURRENT": lambda m: MissionCurrent(
+        None, int(m.seq), int(getattr(m, "mission_state", 0) or 0), int(getattr(m, "total", 0) or 0)
+    ),
     "MISSION_ITEM_REACHED": lambda m: ItemReached(int(m.seq)),
     "EXTENDED_SYS_STATE": lambda m: LandedState(int(m.landed_state)),
     "HOME_POSITION": lambda m: HomePosition(Home(m.latitude / 1e7, m.longitude / 1e7, m.altitude / 1000.0)),
@@ -272,8 +290,11 @@ class VehicleState:
             self.reached.add(value.seq)
         elif isinstance(value, LandedState):
             self.landed_state = value.state
-            self.seen_airborne |= value.state in (mavlink.MAV_LANDED_STATE_IN_AIR, mavlink.MAV_LANDED_STATE_TAKEOFF,
-                                                  mavlink.MAV_LANDED_STATE_LANDING)
+            self.seen_airborne |= value.state in (
+                mavlink.MAV_LANDED_STATE_IN_AIR,
+                mavlink.MAV_LANDED_STATE_TAKEOFF,
+                mavlink.MAV_LANDED_STATE_LANDING,
+            )
         elif isinstance(value, HomePosition):
             self.home = value.home
         return value
@@ -357,8 +378,9 @@ class PoseAssembler:
             self._attitude = value
         elif isinstance(value, LocalPosition) and self._attitude is not None:
             att = self._attitude
-            return PoseSample(value.t_boot_s, value.y_m, value.z_m, att.roll_rad, value.vy_m_s, value.vz_m_s,
-                              att.rollspeed_rad_s)
+            return PoseSample(
+                value.t_boot_s, value.y_m, value.z_m, att.roll_rad, value.vy_m_s, value.vz_m_s, att.rollspeed_rad_s
+            )
         elif isinstance(value, MocapPose):
             return PoseSample(value.t_s, value.y_m, value.z_m, value.theta_rad)
         return None

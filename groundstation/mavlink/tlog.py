@@ -54,8 +54,9 @@ class TlogWriter:
     def __enter__(self) -> TlogWriter:
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
         self.close()
 
 
@@ -93,7 +94,7 @@ def write_note(tlog: TlogWriter, text: str, *, system: int, component: int, text
 
     packer = mavlink.MAVLink(None, srcSystem=system, srcComponent=component)
     data = text.encode("utf-8")
-    chunks = [data[i:i + 50] for i in range(0, len(data), 50)]
+    chunks = [data[i : i + 50] for i in range(0, len(data), 50)]
     if not chunks or len(chunks[-1]) == 50:
         chunks.append(b"")  # the spec's end marker: a chunk with a NUL in it
     for seq, chunk in enumerate(chunks):

@@ -61,6 +61,7 @@ class MissionFileError(Exception):
 
 # ---------------------------------------------------------------------------------------------- shared helpers
 
+
 def _scale_xy(frame: int, command: int, fmt: str) -> int | None:
     """Scale of x/y between file degrees/metres and MISSION_ITEM_INT integers; None: raw integers.
 
@@ -112,6 +113,7 @@ def _degrees_e7(path: str | os.PathLike[str], line: int | None, name: str, value
 
 # ---------------------------------------------------------------------------------------------- QGC WPL 110
 
+
 def format_wpl(mission: Mission) -> str:
     """Text of a QGC WPL 110 file: tab-separated, 12 columns, one line per item including home at seq 0."""
     lines = [WPL_HEADER]
@@ -123,9 +125,17 @@ def format_wpl(mission: Mission) -> str:
             x_text, y_text = str(item.x), str(item.y)
         else:
             x_text, y_text = _format_scaled(item.x, scale), _format_scaled(item.y, scale)
-        fields = [str(item.seq), str(item.current), str(item.frame), str(item.command),
-                  *(_format_float(p) for p in item.params), x_text, y_text, _format_float(item.z),
-                  str(item.autocontinue)]
+        fields = [
+            str(item.seq),
+            str(item.current),
+            str(item.frame),
+            str(item.command),
+            *(_format_float(p) for p in item.params),
+            x_text,
+            y_text,
+            _format_float(item.z),
+            str(item.autocontinue),
+        ]
         lines.append("\t".join(fields))
     return "\n".join(lines) + "\n"
 
@@ -151,9 +161,15 @@ def _parse_float_field(path: Path, line_no: int, name: str, text: str) -> float:
 
 
 WPL_100_HEADER = "QGC WPL 100"
-WPL_100_COMMANDS = {2: mavlink.MAV_CMD_NAV_TAKEOFF, 3: mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH,
-                    4: mavlink.MAV_CMD_NAV_LAND, 24: mavlink.MAV_CMD_NAV_TAKEOFF, 25: CMD_NAV_WAYPOINT,
-                    26: mavlink.MAV_CMD_NAV_LAND, 27: mavlink.MAV_CMD_NAV_LOITER_UNLIM}
+WPL_100_COMMANDS = {
+    2: mavlink.MAV_CMD_NAV_TAKEOFF,
+    3: mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH,
+    4: mavlink.MAV_CMD_NAV_LAND,
+    24: mavlink.MAV_CMD_NAV_TAKEOFF,
+    25: CMD_NAV_WAYPOINT,
+    26: mavlink.MAV_CMD_NAV_LAND,
+    27: mavlink.MAV_CMD_NAV_LOITER_UNLIM,
+}
 """The action numbers of the old QGC WPL 100 format (as pymavlink maps them) and their MAV_CMD."""
 
 
@@ -166,14 +182,18 @@ def parse_wpl(text: str, path: Path) -> Mission:
         raise MissionFileError(path, 1, "empty file (expected 'QGC WPL 110' header)")
     header = " ".join(lines[header_index].split())
     if header == "QGC WPL PB 110":
-        raise MissionFileError(path, header_index + 1, "QGC WPL PB 110 (protobuf text) is not read here; load it "
-                                                       "in MAVProxy ('wp load') and 'wp save' it as QGC WPL 110")
+        raise MissionFileError(
+            path,
+            header_index + 1,
+            "QGC WPL PB 110 (protobuf text) is not read here; load it "
+            "in MAVProxy ('wp load') and 'wp save' it as QGC WPL 110",
+        )
     if header not in (WPL_HEADER, WPL_100_HEADER):
         raise MissionFileError(path, header_index + 1, f"unsupported header '{header[:40]}' (expected '{WPL_HEADER}')")
     row = _wpl_110_row if header == WPL_HEADER else _wpl_100_row
     items: list[MissionItem] = []
     record = None
-    for line_no, raw in enumerate(lines[header_index + 1:], start=header_index + 2):
+    for line_no, raw in enumerate(lines[header_index + 1 :], start=header_index + 2):
         line = raw.strip()
         if line.startswith("#"):
             record = record or provenance.from_text(line[1:].strip())
@@ -199,15 +219,17 @@ def _wpl_110_row(path: Path, line_no: int, fields: list[str]) -> _WplRow:
     """seq current frame command p1 p2 p3 p4 x y z autocontinue."""
     if len(fields) != 12:
         raise MissionFileError(path, line_no, f"expected 12 fields, found {len(fields)}")
-    return (_parse_int_field(path, line_no, "index", fields[0]),
-            _parse_int_field(path, line_no, "current", fields[1]),
-            _parse_int_field(path, line_no, "frame", fields[2]),
-            _parse_int_field(path, line_no, "command", fields[3]),
-            [_parse_float_field(path, line_no, f"param{i + 1}", fields[4 + i]) for i in range(4)],
-            _parse_float_field(path, line_no, "x/latitude", fields[8]),
-            _parse_float_field(path, line_no, "y/longitude", fields[9]),
-            _parse_float_field(path, line_no, "z/altitude", fields[10]),
-            _parse_int_field(path, line_no, "autocontinue", fields[11]))
+    return (
+        _parse_int_field(path, line_no, "index", fields[0]),
+        _parse_int_field(path, line_no, "current", fields[1]),
+        _parse_int_field(path, line_no, "frame", fields[2]),
+        _parse_int_field(path, line_no, "command", fields[3]),
+        [_parse_float_field(path, line_no, f"param{i + 1}", fields[4 + i]) for i in range(4)],
+        _parse_float_field(path, line_no, "x/latitude", fields[8]),
+        _parse_float_field(path, line_no, "y/longitude", fields[9]),
+        _parse_float_field(path, line_no, "z/altitude", fields[10]),
+        _parse_int_field(path, line_no, "autocontinue", fields[11]),
+    )
 
 
 def _wpl_100_row(path: Path, line_no: int, fields: list[str]) -> _WplRow:
@@ -216,28 +238,36 @@ def _wpl_100_row(path: Path, line_no: int, fields: list[str]) -> _WplRow:
         raise MissionFileError(path, line_no, f"expected 13 fields (QGC WPL 100), found {len(fields)}")
     action = _parse_int_field(path, line_no, "action", fields[2])
     if action not in WPL_100_COMMANDS:
-        raise MissionFileError(path, line_no, f"unknown QGC WPL 100 action {action} "
-                                              f"(known: {', '.join(map(str, sorted(WPL_100_COMMANDS)))})")
+        raise MissionFileError(
+            path,
+            line_no,
+            f"unknown QGC WPL 100 action {action} (known: {', '.join(map(str, sorted(WPL_100_COMMANDS)))})",
+        )
     p = [_parse_float_field(path, line_no, f"field {k + 1}", fields[k]) for k in (5, 6, 3, 4)]
-    return (_parse_int_field(path, line_no, "index", fields[0]),
-            _parse_int_field(path, line_no, "current", fields[7]),
-            _parse_int_field(path, line_no, "frame", fields[1]),
-            WPL_100_COMMANDS[action], p,
-            _parse_float_field(path, line_no, "latitude", fields[9]),
-            _parse_float_field(path, line_no, "longitude", fields[8]),
-            _parse_float_field(path, line_no, "altitude", fields[10]),
-            _parse_int_field(path, line_no, "autocontinue", fields[12]))
+    return (
+        _parse_int_field(path, line_no, "index", fields[0]),
+        _parse_int_field(path, line_no, "current", fields[7]),
+        _parse_int_field(path, line_no, "frame", fields[1]),
+        WPL_100_COMMANDS[action],
+        p,
+        _parse_float_field(path, line_no, "latitude", fields[9]),
+        _parse_float_field(path, line_no, "longitude", fields[8]),
+        _parse_float_field(path, line_no, "altitude", fields[10]),
+        _parse_int_field(path, line_no, "autocontinue", fields[12]),
+    )
 
 
-def _xy_to_int(path: Path, line: int | None, frame: int, command: int, x_value: float, y_value: float,
-               fmt: str) -> tuple[int, int]:
+def _xy_to_int(
+    path: Path, line: int | None, frame: int, command: int, x_value: float, y_value: float, fmt: str
+) -> tuple[int, int]:
     if not (math.isfinite(x_value) and math.isfinite(y_value)):
         raise MissionFileError(path, line, f"x/y {x_value}, {y_value} must be finite")
     scale = _scale_xy(frame, command, fmt)
     if scale is None:
         if not (float(x_value).is_integer() and float(y_value).is_integer()):
-            raise MissionFileError(path, line, f"x/y {x_value}, {y_value} must be integers for command {command} "
-                                               "(no location)")
+            raise MissionFileError(
+                path, line, f"x/y {x_value}, {y_value} must be integers for command {command} (no location)"
+            )
         x, y = int(x_value), int(y_value)
     else:
         x, y = _parse_scaled(x_value, scale), _parse_scaled(y_value, scale)
@@ -245,6 +275,7 @@ def _xy_to_int(path: Path, line: int | None, frame: int, command: int, x_value: 
 
 
 # ---------------------------------------------------------------------------------------------- QGC .plan
+
 
 class _LineDict(dict):  # type: ignore[type-arg]
     """A JSON object that remembers the line it started on (for error messages)."""
@@ -293,8 +324,10 @@ def format_plan(mission: Mission) -> str:
         if any(math.isinf(v) for v in (*item.params, item.z)):
             raise ValueError(f"item {item.seq} has an infinite param, which a .plan (JSON) cannot hold")
         if item.command == CMD_DO_JUMP and not (item.param1.is_integer() and 1 <= item.param1 < len(mission)):
-            raise ValueError(f"item {item.seq}: DO_JUMP target {item.param1!r} is not an item 1..{len(mission) - 1} "
-                             "(a .plan can jump only to items, not home)")
+            raise ValueError(
+                f"item {item.seq}: DO_JUMP target {item.param1!r} is not an item 1..{len(mission) - 1} "
+                "(a .plan can jump only to items, not home)"
+            )
         scale = _scale_xy(item.frame, item.command, "plan")
         x: float | int = item.x if scale is None else item.x / scale
         y: float | int = item.y if scale is None else item.y / scale
@@ -309,8 +342,9 @@ def format_plan(mission: Mission) -> str:
         if scale is not None:
             entry["AMSLAltAboveTerrain"] = None
             entry["Altitude"] = _json_float(item.z)
-            entry["AltitudeMode"] = (QGC_ALTITUDE_MODE_ABSOLUTE if item.frame in FRAMES_AMSL
-                                     else QGC_ALTITUDE_MODE_RELATIVE)
+            entry["AltitudeMode"] = (
+                QGC_ALTITUDE_MODE_ABSOLUTE if item.frame in FRAMES_AMSL else QGC_ALTITUDE_MODE_RELATIVE
+            )
         if item.command == CMD_DO_CHANGE_SPEED and item.param2 > 0 and cruise_speed == QGC_DEFAULT_CRUISE_SPEED_M_S:
             cruise_speed = item.param2
         items.append(entry)
@@ -347,22 +381,36 @@ def parse_plan(text: str, path: Path) -> Mission:
     except json.JSONDecodeError as exc:
         raise MissionFileError(path, exc.lineno, f"invalid JSON: {exc.msg}") from None
     if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
-        raise MissionFileError(path, _line_of(doc, 1), "not a QGroundControl plan (fileType must be \"Plan\")")
+        raise MissionFileError(path, _line_of(doc, 1), 'not a QGroundControl plan (fileType must be "Plan")')
     mission = doc.get("mission")
     if not isinstance(mission, dict):
-        raise MissionFileError(path, _line_of(doc, 1), "missing \"mission\" object")
+        raise MissionFileError(path, _line_of(doc, 1), 'missing "mission" object')
     home_pos = mission.get("plannedHomePosition")
-    if (not isinstance(home_pos, list) or len(home_pos) != 3
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in home_pos)):
-        raise MissionFileError(path, _line_of(mission, None),
-                               "mission.plannedHomePosition must be [lat, lon, alt_amsl] numbers")
+    if (
+        not isinstance(home_pos, list)
+        or len(home_pos) != 3
+        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in home_pos)
+    ):
+        raise MissionFileError(
+            path, _line_of(mission, None), "mission.plannedHomePosition must be [lat, lon, alt_amsl] numbers"
+        )
     raw_items = mission.get("items")
     if not isinstance(raw_items, list):
         raise MissionFileError(path, _line_of(mission, None), "mission.items must be a list")
-    home = MissionItem(0, FRAME_GLOBAL, CMD_NAV_WAYPOINT, 1, 1, 0.0, 0.0, 0.0, 0.0,
-                       _degrees_e7(path, _line_of(mission, None), "home latitude", home_pos[0]),
-                       _degrees_e7(path, _line_of(mission, None), "home longitude", home_pos[1]),
-                       float(home_pos[2]))
+    home = MissionItem(
+        0,
+        FRAME_GLOBAL,
+        CMD_NAV_WAYPOINT,
+        1,
+        1,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        _degrees_e7(path, _line_of(mission, None), "home latitude", home_pos[0]),
+        _degrees_e7(path, _line_of(mission, None), "home longitude", home_pos[1]),
+        float(home_pos[2]),
+    )
     items = [home]
     jump_ids: dict[int, int] = {}
     for index, raw in enumerate(raw_items):
@@ -372,11 +420,24 @@ def parse_plan(text: str, path: Path) -> Mission:
         if item.command == CMD_DO_JUMP and not math.isnan(item.param1):
             target = jump_ids.get(int(item.param1))
             if target is None:
-                raise MissionFileError(path, None, f"mission.items: DO_JUMP at seq {i} targets unknown doJumpId "
-                                                   f"{item.param1:g}")
-            items[i] = MissionItem(item.seq, item.frame, item.command, item.current, item.autocontinue,
-                                   float(target), item.param2, item.param3, item.param4, item.x, item.y, item.z,
-                                   item.mission_type)
+                raise MissionFileError(
+                    path, None, f"mission.items: DO_JUMP at seq {i} targets unknown doJumpId {item.param1:g}"
+                )
+            items[i] = MissionItem(
+                item.seq,
+                item.frame,
+                item.command,
+                item.current,
+                item.autocontinue,
+                float(target),
+                item.param2,
+                item.param3,
+                item.param4,
+                item.x,
+                item.y,
+                item.z,
+                item.mission_type,
+            )
     record = doc.get(PLAN_PROVENANCE_KEY)
     return Mission(tuple(items), provenance=record if provenance.is_record(record) else None)
 
@@ -389,8 +450,12 @@ def _plan_item(path: Path, index: int, raw: Any, seq: int, jump_ids: dict[int, i
     kind = raw.get("type")
     if kind != "SimpleItem":
         name = raw.get("complexItemType", kind)
-        raise MissionFileError(path, line, f"{where}: item type '{name}' not supported (only SimpleItem; "
-                                           "convert complex items to waypoints in QGroundControl)")
+        raise MissionFileError(
+            path,
+            line,
+            f"{where}: item type '{name}' not supported (only SimpleItem; "
+            "convert complex items to waypoints in QGroundControl)",
+        )
     try:
         command = raw["command"]
         frame = raw["frame"]
@@ -417,11 +482,25 @@ def _plan_item(path: Path, index: int, raw: Any, seq: int, jump_ids: dict[int, i
         raise MissionFileError(path, line, f"{where}: {exc}") from None
     x, y = _xy_to_int(path, line, frame, command, values[4], values[5], "plan")
     jump_ids[jump_id] = seq
-    return MissionItem(seq, frame, command, 0, int(autocontinue), values[0], values[1], values[2], values[3], x, y,
-                       values[6], MISSION_TYPE_MISSION)
+    return MissionItem(
+        seq,
+        frame,
+        command,
+        0,
+        int(autocontinue),
+        values[0],
+        values[1],
+        values[2],
+        values[3],
+        x,
+        y,
+        values[6],
+        MISSION_TYPE_MISSION,
+    )
 
 
 # ---------------------------------------------------------------------------------------------- entry points
+
 
 def mission_format_for(path: str | os.PathLike[str]) -> str:
     """'wpl' or 'plan' from the file extension, or MissionFileError."""

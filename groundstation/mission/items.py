@@ -116,17 +116,27 @@ class MissionOptions:
     def __post_init__(self) -> None:
         object.__setattr__(self, "end_action", EndAction(self.end_action))
         checks = [
-            (self.takeoff_alt_m is None or (math.isfinite(self.takeoff_alt_m) and self.takeoff_alt_m > 0),
-             f"takeoff altitude must be > 0 m, got {self.takeoff_alt_m}"),
+            (
+                self.takeoff_alt_m is None or (math.isfinite(self.takeoff_alt_m) and self.takeoff_alt_m > 0),
+                f"takeoff altitude must be > 0 m, got {self.takeoff_alt_m}",
+            ),
             (math.isfinite(self.hold_s) and self.hold_s >= 0, f"hold time must be >= 0 s, got {self.hold_s}"),
-            (math.isfinite(self.acceptance_radius_m) and self.acceptance_radius_m > 0,
-             f"acceptance radius must be > 0 m, got {self.acceptance_radius_m}"),
-            (math.isfinite(self.attitude_threshold_rad) and 0 <= self.attitude_threshold_rad < math.pi,
-             f"attitude threshold must be in [0, pi) rad, got {self.attitude_threshold_rad}"),
-            (math.isfinite(self.attitude_hold_s) and 0 <= self.attitude_hold_s <= 65535,
-             f"attitude hold must be in [0, 65535] s, got {self.attitude_hold_s}"),
-            (self.cruise_speed_m_s is None or (math.isfinite(self.cruise_speed_m_s) and self.cruise_speed_m_s > 0),
-             f"cruise speed must be > 0 m/s, got {self.cruise_speed_m_s}"),
+            (
+                math.isfinite(self.acceptance_radius_m) and self.acceptance_radius_m > 0,
+                f"acceptance radius must be > 0 m, got {self.acceptance_radius_m}",
+            ),
+            (
+                math.isfinite(self.attitude_threshold_rad) and 0 <= self.attitude_threshold_rad < math.pi,
+                f"attitude threshold must be in [0, pi) rad, got {self.attitude_threshold_rad}",
+            ),
+            (
+                math.isfinite(self.attitude_hold_s) and 0 <= self.attitude_hold_s <= 65535,
+                f"attitude hold must be in [0, 65535] s, got {self.attitude_hold_s}",
+            ),
+            (
+                self.cruise_speed_m_s is None or (math.isfinite(self.cruise_speed_m_s) and self.cruise_speed_m_s > 0),
+                f"cruise speed must be > 0 m/s, got {self.cruise_speed_m_s}",
+            ),
         ]
         for ok, message in checks:
             if not ok:
@@ -154,8 +164,12 @@ def checked_visits(sequence: Sequence[int], n_subgoals: int, home: Home) -> Home
     return Home(e7_to_deg(deg_to_e7(home.lat_deg)), e7_to_deg(deg_to_e7(home.lon_deg)), home.alt_m)
 
 
-def subgoals_to_mission(subgoals: Sequence[Subgoal], sequence: Sequence[int], home: Home = DEFAULT_HOME,
-                        options: MissionOptions | None = None) -> Mission:
+def subgoals_to_mission(
+    subgoals: Sequence[Subgoal],
+    sequence: Sequence[int],
+    home: Home = DEFAULT_HOME,
+    options: MissionOptions | None = None,
+) -> Mission:
     """Home, takeoff, [speed], one waypoint per visit (+ attitude hold if not level), end action."""
     options = options or MissionOptions()
     home = checked_visits(sequence, len(subgoals), home)
@@ -166,21 +180,27 @@ def subgoals_to_mission(subgoals: Sequence[Subgoal], sequence: Sequence[int], ho
     if takeoff_alt_m is None:
         takeoff_alt_m = max(first.z_m, MIN_TAKEOFF_ALT_M)
 
-    items = [home_item(home),
-             position_item(CMD_NAV_TAKEOFF, (0.0, 0.0, 0.0, 0.0), lat_e7, lon_home_e7, takeoff_alt_m)]
+    items = [home_item(home), position_item(CMD_NAV_TAKEOFF, (0.0, 0.0, 0.0, 0.0), lat_e7, lon_home_e7, takeoff_alt_m)]
     if options.cruise_speed_m_s is not None:
-        items.append(mission_frame_item(CMD_DO_CHANGE_SPEED,
-                                         (SPEED_TYPE_GROUND, options.cruise_speed_m_s, THROTTLE_NO_CHANGE, 0.0)))
+        items.append(
+            mission_frame_item(
+                CMD_DO_CHANGE_SPEED, (SPEED_TYPE_GROUND, options.cruise_speed_m_s, THROTTLE_NO_CHANGE, 0.0)
+            )
+        )
     last_lon_e7, last_z_m = lon_home_e7, takeoff_alt_m
     for index in sequence:
         goal = subgoals[index]
         last_lon_e7, last_z_m = deg_to_e7(east_to_lon_deg(goal.y_m, home)), float(goal.z_m)
-        items.append(position_item(CMD_NAV_WAYPOINT, (options.hold_s, options.acceptance_radius_m, 0.0, 0.0),
-                                    lat_e7, last_lon_e7, last_z_m))
+        items.append(
+            position_item(
+                CMD_NAV_WAYPOINT, (options.hold_s, options.acceptance_radius_m, 0.0, 0.0), lat_e7, last_lon_e7, last_z_m
+            )
+        )
         roll_rad = float(wrap_angle(goal.theta_rad))
         if abs(roll_rad) > options.attitude_threshold_rad:
-            items.append(mission_frame_item(CMD_NAV_ATTITUDE_TIME,
-                                             (options.attitude_hold_s, math.degrees(roll_rad), 0.0, 0.0)))
+            items.append(
+                mission_frame_item(CMD_NAV_ATTITUDE_TIME, (options.attitude_hold_s, math.degrees(roll_rad), 0.0, 0.0))
+            )
     if options.end_action is EndAction.LAND:
         items.append(position_item(CMD_NAV_LAND, (0.0, 0.0, 0.0, 0.0), lat_e7, last_lon_e7, 0.0))
     elif options.end_action is EndAction.HOLD:
@@ -222,8 +242,11 @@ def mission_to_planar(mission: Mission, home: Home | None = None) -> list[Planar
     return out
 
 
-_FRAME_CLASS = {FRAME_GLOBAL_INT: FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT_INT: FRAME_GLOBAL_RELATIVE_ALT,
-                mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT}
+_FRAME_CLASS = {
+    FRAME_GLOBAL_INT: FRAME_GLOBAL,
+    FRAME_GLOBAL_RELATIVE_ALT_INT: FRAME_GLOBAL_RELATIVE_ALT,
+    mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT,
+}
 
 
 ALT_STORED_TOL_M = 1e-4
@@ -231,8 +254,9 @@ ALT_STORED_TOL_M = 1e-4
 centimetres-to-metres conversion)."""
 
 
-def item_differences(sent: MissionItem, got: MissionItem, *, ardupilot: bool = False,
-                     fixed_wing: bool = False) -> list[str]:
+def item_differences(
+    sent: MissionItem, got: MissionItem, *, ardupilot: bool = False, fixed_wing: bool = False
+) -> list[str]:
     """Fields where a downloaded item differs from the uploaded one (float32 params, INT/non-INT frames alike).
 
     ``ardupilot``: a field also matches as ArduPilot stores it (:mod:`groundstation.mission.stored`: whole
@@ -241,8 +265,9 @@ def item_differences(sent: MissionItem, got: MissionItem, *, ardupilot: bool = F
     diffs = []
     if sent.command != got.command:
         return [f"command {sent.command} != {got.command}"]
-    frames_ok = (_FRAME_CLASS.get(sent.frame, sent.frame) == _FRAME_CLASS.get(got.frame, got.frame)
-                 or (not sent.has_location and not command_has_location(got.command)))
+    frames_ok = _FRAME_CLASS.get(sent.frame, sent.frame) == _FRAME_CLASS.get(got.frame, got.frame) or (
+        not sent.has_location and not command_has_location(got.command)
+    )
     if not frames_ok:
         diffs.append(f"frame {sent.frame} != {got.frame}")
     if bool(sent.autocontinue) != bool(got.autocontinue):
@@ -269,8 +294,9 @@ def _stored_match(name: str, stored: float, got: float) -> bool:
     return same_float32(stored, got)
 
 
-def mission_differences(sent: Mission, got: Mission, from_seq: int = 1, *, ardupilot: bool = False,
-                        fixed_wing: bool = False) -> list[str]:
+def mission_differences(
+    sent: Mission, got: Mission, from_seq: int = 1, *, ardupilot: bool = False, fixed_wing: bool = False
+) -> list[str]:
     """Human-readable differences between two missions from seq `from_seq` on (1: skip the vehicle's own home);
     ``ardupilot``/``fixed_wing`` as in :func:`item_differences`."""
     if len(sent) != len(got):
@@ -289,16 +315,31 @@ def stored_changes(sent: Mission, got: Mission, from_seq: int = 1) -> list[str]:
     for a, b in zip(sent.items[from_seq:], got.items[from_seq:]):
         if a.command != b.command:
             continue
-        changed = [f"{name} {getattr(a, name):g} -> {getattr(b, name):g}"
-                   for name in ("param1", "param2", "param3", "param4", "z")
-                   if not same_float32(getattr(a, name), getattr(b, name))]
+        changed = [
+            f"{name} {getattr(a, name):g} -> {getattr(b, name):g}"
+            for name in ("param1", "param2", "param3", "param4", "z")
+            if not same_float32(getattr(a, name), getattr(b, name))
+        ]
         if changed:
             out.append(f"seq {a.seq} ({command_name(a.command)}): " + ", ".join(changed))
     return out
 
 
 __all__ = [
-    "E7", "EndAction", "Mission", "MissionItem", "MissionOptions", "PlanarItem", "command_has_location",
-    "command_name", "float32", "home_item", "item_differences", "mission_differences", "mission_to_planar",
-    "same_float32", "stored_changes", "subgoals_to_mission", 
+    "E7",
+    "EndAction",
+    "Mission",
+    "MissionItem",
+    "MissionOptions",
+    "PlanarItem",
+    "command_has_location",
+    "command_name",
+    "float32",
+    "home_item",
+    "item_differences",
+    "mission_differences",
+    "mission_to_planar",
+    "same_float32",
+    "stored_changes",
+    "subgoals_to_mission",
 ]

@@ -58,8 +58,9 @@ def _lat_lon_e7(north_m: float, east_m: float, home: Home) -> tuple[int, int]:
     return deg_to_e7(float(lat)), deg_to_e7(float(lon))
 
 
-def _split_ends(subgoals: Sequence[Subgoal3D], sequence: Sequence[int]) -> tuple[Subgoal3D | None, list[int],
-                                                                                  Subgoal3D | None]:
+def _split_ends(
+    subgoals: Sequence[Subgoal3D], sequence: Sequence[int]
+) -> tuple[Subgoal3D | None, list[int], Subgoal3D | None]:
     """(take-off top or None, the visits that become waypoints, the landing or None)."""
     visits = list(sequence)
     landing = None
@@ -72,8 +73,13 @@ def _split_ends(subgoals: Sequence[Subgoal3D], sequence: Sequence[int]) -> tuple
     return top, visits, landing
 
 
-def subgoals3d_to_mission(subgoals: Sequence[Subgoal3D], sequence: Sequence[int], home: Home,
-                          options: MissionOptions | None = None, yaw_from_subgoals: bool = True) -> Mission:
+def subgoals3d_to_mission(
+    subgoals: Sequence[Subgoal3D],
+    sequence: Sequence[int],
+    home: Home,
+    options: MissionOptions | None = None,
+    yaw_from_subgoals: bool = True,
+) -> Mission:
     """Home, takeoff, [speed], one waypoint per visit (lat/lon/alt and heading), end action (module docstring)."""
     options = options or MissionOptions()
     home = checked_visits(sequence, len(subgoals), home)
@@ -83,19 +89,25 @@ def subgoals3d_to_mission(subgoals: Sequence[Subgoal3D], sequence: Sequence[int]
         first_up = top.up_m if top is not None else subgoals[visits[0]].up_m if visits else MIN_TAKEOFF_ALT_3D_M
         takeoff_alt_m = max(float(first_up), MIN_TAKEOFF_ALT_3D_M)
     home_lat, home_lon = deg_to_e7(home.lat_deg), deg_to_e7(home.lon_deg)
-    items = [home_item(home), position_item(CMD_NAV_TAKEOFF, (0.0, 0.0, 0.0, math.nan), home_lat, home_lon,
-                                            takeoff_alt_m)]
+    items = [
+        home_item(home),
+        position_item(CMD_NAV_TAKEOFF, (0.0, 0.0, 0.0, math.nan), home_lat, home_lon, takeoff_alt_m),
+    ]
     if options.cruise_speed_m_s is not None:
-        items.append(mission_frame_item(CMD_DO_CHANGE_SPEED,
-                                        (SPEED_TYPE_GROUND, options.cruise_speed_m_s, THROTTLE_NO_CHANGE, 0.0)))
+        items.append(
+            mission_frame_item(
+                CMD_DO_CHANGE_SPEED, (SPEED_TYPE_GROUND, options.cruise_speed_m_s, THROTTLE_NO_CHANGE, 0.0)
+            )
+        )
     last = (home_lat, home_lon, takeoff_alt_m)
     for index in visits:
         goal = subgoals[index]
         lat, lon = _lat_lon_e7(goal.north_m, goal.east_m, home)
         yaw_deg = math.degrees(goal.yaw_rad) if yaw_from_subgoals else math.nan
         last = (lat, lon, float(goal.up_m))
-        items.append(position_item(CMD_NAV_WAYPOINT, (options.hold_s, options.acceptance_radius_m, 0.0, yaw_deg),
-                                   *last))
+        items.append(
+            position_item(CMD_NAV_WAYPOINT, (options.hold_s, options.acceptance_radius_m, 0.0, yaw_deg), *last)
+        )
     if options.end_action is EndAction.LAND:
         lat, lon = last[:2] if landing is None else _lat_lon_e7(landing.north_m, landing.east_m, home)
         items.append(position_item(CMD_NAV_LAND, (0.0, 0.0, 0.0, math.nan), lat, lon, 0.0))

@@ -33,8 +33,11 @@ class ProvenanceError(ValueError):
 
 def provenance_record(settings: Any, demonstration: str | Path | None) -> dict[str, Any]:
     """The record of a learning run: ``settings`` is a LearnSettings (a dataclass), ``demonstration`` its file."""
-    return {"version": VERSION, "demonstration": None if demonstration is None else Path(demonstration).name,
-            "settings": dataclasses.asdict(settings)}
+    return {
+        "version": VERSION,
+        "demonstration": None if demonstration is None else Path(demonstration).name,
+        "settings": dataclasses.asdict(settings),
+    }
 
 
 def to_text(record: dict[str, Any]) -> str:
@@ -47,7 +50,7 @@ def from_text(text: str) -> dict[str, Any] | None:
     if not text.startswith(PREFIX):
         return None
     try:
-        record = json.loads(text[len(PREFIX):])
+        record = json.loads(text[len(PREFIX) :])
     except (ValueError, RecursionError):
         return None
     return record if is_record(record) else None
@@ -55,8 +58,7 @@ def from_text(text: str) -> dict[str, Any] | None:
 
 def is_record(value: Any) -> bool:
     """Whether a JSON value has the shape of a provenance record."""
-    return isinstance(value, dict) and isinstance(value.get("settings"), dict) and isinstance(
-        value.get("version"), int)
+    return isinstance(value, dict) and isinstance(value.get("settings"), dict) and isinstance(value.get("version"), int)
 
 
 def _rebuild(cls: type, default: Any, data: dict[str, Any], where: str) -> Any:
@@ -88,8 +90,12 @@ def settings_from_record(record: dict[str, Any]) -> Any:
     settings = _rebuild(LearnSettings, LearnSettings(), record["settings"], "settings")
     for f in dataclasses.fields(LearnSettings):
         value, default = getattr(settings, f.name), getattr(LearnSettings(), f.name)
-        if default is not None and not dataclasses.is_dataclass(default) and value is not None \
-                and not isinstance(value, type(default)) and not (isinstance(default, float) and
-                                                                  isinstance(value, int)):
+        if (
+            default is not None
+            and not dataclasses.is_dataclass(default)
+            and value is not None
+            and not isinstance(value, type(default))
+            and not (isinstance(default, float) and isinstance(value, int))
+        ):
             raise ProvenanceError(f"settings.{f.name}: expected {type(default).__name__}, got {value!r}")
     return settings

@@ -55,10 +55,12 @@ def _stored_params(command: int, p: tuple[float, float, float, float], fixed_win
     if command == c.MAV_CMD_NAV_LOITER_TIME:
         return _int(p[0], _UINT16), 0.0, _sign(p[2]), 1.0 if p[3] > 0 else 0.0
     if command == c.MAV_CMD_NAV_ATTITUDE_TIME:
-        return (_int(p[0], _UINT16),
-                _int(p[1], _INT16) if abs(p[1]) <= 180 else 0.0,
-                _int(p[2], _INT8) if abs(p[2]) <= 90 else 0.0,
-                _int(p[3], _INT16) if -180 <= p[3] <= 360 else 0.0)
+        return (
+            _int(p[0], _UINT16),
+            _int(p[1], _INT16) if abs(p[1]) <= 180 else 0.0,
+            _int(p[2], _INT8) if abs(p[2]) <= 90 else 0.0,
+            _int(p[3], _INT16) if -180 <= p[3] <= 360 else 0.0,
+        )
     if command == c.MAV_CMD_DO_CHANGE_SPEED:
         return _int(p[0], _UINT8), float32(p[1]), _int(p[2], _INT8), 0.0
     if command == c.MAV_CMD_DO_JUMP:
@@ -91,5 +93,9 @@ def ardupilot_stored(item: MissionItem, *, fixed_wing: bool = False) -> MissionI
 
 def is_fixed_wing(mav_type: int) -> bool:
     """Whether ArduPilot runs its Plane firmware for this MAV_TYPE (waypoints keep other params)."""
-    return mav_type in (mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_TYPE_VTOL_DUOROTOR,
-                        mavlink.MAV_TYPE_VTOL_QUADROTOR, mavlink.MAV_TYPE_VTOL_TILTROTOR)
+    return mav_type in (
+        mavlink.MAV_TYPE_FIXED_WING,
+        mavlink.MAV_TYPE_VTOL_DUOROTOR,
+        mavlink.MAV_TYPE_VTOL_QUADROTOR,
+        mavlink.MAV_TYPE_VTOL_TILTROTOR,
+    )

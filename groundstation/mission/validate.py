@@ -26,10 +26,19 @@ from vehicle_sim.model.mission_item import (
     command_name,
 )
 
-SUPPORTED_COMMANDS = frozenset({
-    CMD_NAV_WAYPOINT, CMD_NAV_LOITER_UNLIM, CMD_NAV_LOITER_TIME, CMD_NAV_RETURN_TO_LAUNCH, CMD_NAV_LAND,
-    CMD_NAV_TAKEOFF, CMD_DO_CHANGE_SPEED, CMD_NAV_ATTITUDE_TIME, CMD_DO_JUMP,
-})
+SUPPORTED_COMMANDS = frozenset(
+    {
+        CMD_NAV_WAYPOINT,
+        CMD_NAV_LOITER_UNLIM,
+        CMD_NAV_LOITER_TIME,
+        CMD_NAV_RETURN_TO_LAUNCH,
+        CMD_NAV_LAND,
+        CMD_NAV_TAKEOFF,
+        CMD_DO_CHANGE_SPEED,
+        CMD_NAV_ATTITUDE_TIME,
+        CMD_DO_JUMP,
+    }
+)
 """Mission commands the bundled SITL executes (the design's list); the default vehicle capability set."""
 
 FLOAT32_MAX = 3.4028234663852886e38
@@ -83,8 +92,9 @@ def _finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
-def _item_problems(item: MissionItem, home: Home, limits: ArenaLimits, supported: frozenset[int] | None,
-                   count: int) -> list[str]:
+def _item_problems(
+    item: MissionItem, home: Home, limits: ArenaLimits, supported: frozenset[int] | None, count: int
+) -> list[str]:
     where = f"item {item.seq} ({command_name(item.command)})"
     if supported is not None and item.command not in supported:
         return [f"{where}: command {item.command} not supported by the vehicle"]
@@ -94,8 +104,10 @@ def _item_problems(item: MissionItem, home: Home, limits: ArenaLimits, supported
     if any(math.isinf(p) for p in item.params) or math.isnan(item.param1) or math.isnan(item.param2):
         problems.append(f"{where}: params must be finite (NaN allowed only in param3/param4), got {item.params}")
     elif any(abs(v) > FLOAT32_MAX for v in (*item.params, item.z) if math.isfinite(v)):
-        problems.append(f"{where}: params and altitude must fit a float32 (|value| <= {FLOAT32_MAX:.4g}), "
-                        f"got {item.params} and {item.z}")
+        problems.append(
+            f"{where}: params and altitude must fit a float32 (|value| <= {FLOAT32_MAX:.4g}), "
+            f"got {item.params} and {item.z}"
+        )
     positional = command_has_location(item.command)
     if positional:
         if item.frame not in FRAMES_GLOBAL:
@@ -111,12 +123,15 @@ def _item_problems(item: MissionItem, home: Home, limits: ArenaLimits, supported
             problems.append(f"{where}: altitude {alt_m:.3f} m above the fence ceiling {limits.alt_max_m:.3f} m")
         if item.command == CMD_NAV_TAKEOFF and not alt_m > 0:
             problems.append(f"{where}: takeoff altitude {alt_m:.3f} m must be above home")
-        at_current_position = item.x == 0 and item.y == 0 and (deg_to_e7(home.lat_deg), deg_to_e7(home.lon_deg)) != (0, 0)
+        at_current_position = (
+            item.x == 0 and item.y == 0 and (deg_to_e7(home.lat_deg), deg_to_e7(home.lon_deg)) != (0, 0)
+        )
         if limits.fence_radius_m is not None and not at_current_position:
             dist_m = horizontal_distance_m(item.lat_deg, item.lon_deg, home)
             if dist_m > limits.fence_radius_m:
-                problems.append(f"{where}: {dist_m:.3f} m from home, outside the fence radius "
-                                f"{limits.fence_radius_m:.3f} m")
+                problems.append(
+                    f"{where}: {dist_m:.3f} m from home, outside the fence radius {limits.fence_radius_m:.3f} m"
+                )
     elif item.frame not in FRAMES_GLOBAL | {FRAME_MISSION}:
         problems.append(f"{where}: frame {item.frame} unsupported (use 2 MISSION)")
     if item.command in (CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME) and item.param1 < 0:
@@ -128,27 +143,38 @@ def _item_problems(item: MissionItem, home: Home, limits: ArenaLimits, supported
             problems.append(f"{where}: hold time {item.param1} s outside [0, 65535]")
         if not abs(item.param2) <= 180:
             problems.append(f"{where}: roll {item.param2} deg outside [-180, 180]")
-    if item.command == CMD_DO_JUMP and not (item.param1.is_integer() and 1 <= item.param1 < count
-                                            and item.param1 != item.seq and item.param2.is_integer()
-                                            and item.param2 >= -1):
-        problems.append(f"{where}: jump to item {item.param1:g} (repeat {item.param2:g}) is not a jump to another "
-                        f"item 1..{count - 1}, repeated -1 (forever) or more times")
+    if item.command == CMD_DO_JUMP and not (
+        item.param1.is_integer()
+        and 1 <= item.param1 < count
+        and item.param1 != item.seq
+        and item.param2.is_integer()
+        and item.param2 >= -1
+    ):
+        problems.append(
+            f"{where}: jump to item {item.param1:g} (repeat {item.param2:g}) is not a jump to another "
+            f"item 1..{count - 1}, repeated -1 (forever) or more times"
+        )
     if item.command == CMD_DO_CHANGE_SPEED and not (item.param2 > 0 or item.param2 in (-1.0, -2.0)):
         problems.append(f"{where}: speed {item.param2} m/s must be > 0 (or -1/-2)")
     return problems
 
 
-def mission_problems(mission: Mission, limits: ArenaLimits,
-                     supported_commands: Iterable[int] | None = SUPPORTED_COMMANDS,
-                     home: Home | None = None) -> list[str]:
+def mission_problems(
+    mission: Mission,
+    limits: ArenaLimits,
+    supported_commands: Iterable[int] | None = SUPPORTED_COMMANDS,
+    home: Home | None = None,
+) -> list[str]:
     """Every reason the mission must not be uploaded (empty list: fine); home defaults to the mission's item 0.
     ``supported_commands`` None: any command (the vehicle answers for what it cannot do)."""
     if len(mission) == 0:
         return ["mission has no items (item 0 must be home)"]
     first = mission.items[0]
     if first.command != CMD_NAV_WAYPOINT or first.frame not in FRAMES_GLOBAL:
-        return [f"item 0 must be the home position (NAV_WAYPOINT in a global frame), got "
-                f"{command_name(first.command)} frame {first.frame}"]
+        return [
+            f"item 0 must be the home position (NAV_WAYPOINT in a global frame), got "
+            f"{command_name(first.command)} frame {first.frame}"
+        ]
     if len(mission) == 1:
         return ["mission has no items after home"]
     try:
@@ -162,9 +188,12 @@ def mission_problems(mission: Mission, limits: ArenaLimits,
     return problems
 
 
-def validate_mission(mission: Mission, limits: ArenaLimits,
-                     supported_commands: Iterable[int] | None = SUPPORTED_COMMANDS,
-                     home: Home | None = None) -> None:
+def validate_mission(
+    mission: Mission,
+    limits: ArenaLimits,
+    supported_commands: Iterable[int] | None = SUPPORTED_COMMANDS,
+    home: Home | None = None,
+) -> None:
     """Raise MissionRejected naming every problem, or return if the mission may be uploaded."""
     problems = mission_problems(mission, limits, supported_commands, home)
     if problems:

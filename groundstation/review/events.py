@@ -51,7 +51,8 @@ def one_per_happening(events: Sequence[Event], window_s: float = WINDOW_S) -> li
     for e in events:
         keys = text_keys(e)
         covered = bool(keys) and all(
-            any(key in ks and abs(t - e.t_boot_s) <= window_s for t, ks in structured) for key in keys)
+            any(key in ks and abs(t - e.t_boot_s) <= window_s for t, ks in structured) for key in keys
+        )
         if not covered:
             out.append(e)
     return out

@@ -105,8 +105,15 @@ def write_flight_recording(rrd: str | Path, flight: FlightLog, mission: Mission 
     with atomic_recording(rrd, flight_blueprint(plan.bounds, ranges), name) as rec:
         log_top_view_frame(rec, plan)
         if learned is not None:
-            log_demonstration(rec, learned.demo.t_s, learned.demo.pose, learned.result.observation_subgoal,
-                              learned.posterior.labels, on_flight_time=on_flight, roll_deg=roll)
+            log_demonstration(
+                rec,
+                learned.demo.t_s,
+                learned.demo.pose,
+                learned.result.observation_subgoal,
+                learned.posterior.labels,
+                on_flight_time=on_flight,
+                roll_deg=roll,
+            )
             log_subgoals(rec, subgoals)
         log_mission(rec, items, subgoals)
         log_flight_path(rec, flight)

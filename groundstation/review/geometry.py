@@ -48,8 +48,9 @@ def body_strips(y_m: np.ndarray, z_m: np.ndarray, theta_rad: np.ndarray) -> np.n
     side, so the drawing's open side is the top. The arm strip repeats its end points to keep every
     strip four points long (one array for all poses).
     """
-    centre = np.column_stack([np.asarray(y_m, dtype=np.float64).reshape(-1),
-                              np.asarray(z_m, dtype=np.float64).reshape(-1)])
+    centre = np.column_stack(
+        [np.asarray(y_m, dtype=np.float64).reshape(-1), np.asarray(z_m, dtype=np.float64).reshape(-1)]
+    )
     right, up = body_axes(theta_rad)
     left_end = centre - ARM_HALF_SPAN_M * right
     right_end = centre + ARM_HALF_SPAN_M * right
@@ -74,10 +75,10 @@ class Extent:
     @staticmethod
     def of(*yz_arrays: np.ndarray) -> Extent:
         """The box around (n, 2) planar ``(y, z)`` arrays (empty ones ignored; the floor at z = 0 always in)."""
-        pts = np.concatenate([np.asarray(a, dtype=np.float64).reshape(-1, 2) for a in yz_arrays] +
-                             [np.zeros((1, 2))])
-        return Extent(float(pts[:, 0].min()), float(pts[:, 0].max()), float(min(pts[:, 1].min(), 0.0)),
-                      float(pts[:, 1].max()))
+        pts = np.concatenate([np.asarray(a, dtype=np.float64).reshape(-1, 2) for a in yz_arrays] + [np.zeros((1, 2))])
+        return Extent(
+            float(pts[:, 0].min()), float(pts[:, 0].max()), float(min(pts[:, 1].min(), 0.0)), float(pts[:, 1].max())
+        )
 
 
 def tick_values(lo_m: float, hi_m: float, step_m: float) -> np.ndarray:
@@ -92,8 +93,9 @@ SIDES = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
 """Right, up, left, down: where a label may go beside its point, in order of preference."""
 
 
-def clearest_side(point_yz: np.ndarray, drawn_yz: np.ndarray, offset_m: float,
-                  half_box_m: tuple[float, float] = LABEL_HALF_BOX_M) -> np.ndarray:
+def clearest_side(
+    point_yz: np.ndarray, drawn_yz: np.ndarray, offset_m: float, half_box_m: tuple[float, float] = LABEL_HALF_BOX_M
+) -> np.ndarray:
     """The anchor ``offset_m`` right, up, left or down of ``point_yz`` whose label box covers the fewest
     ``drawn_yz`` (n, 2) points (the first of equals), so a label does not sit on a path."""
     drawn = np.asarray(drawn_yz, dtype=np.float64).reshape(-1, 2)
@@ -102,8 +104,9 @@ def clearest_side(point_yz: np.ndarray, drawn_yz: np.ndarray, offset_m: float,
     return anchors[int(np.argmin(inside))]
 
 
-def label_anchors(points_yz: np.ndarray, centre_yz: np.ndarray, offset_m: float, near_m: float,
-                  drawn_yz: np.ndarray) -> np.ndarray:
+def label_anchors(
+    points_yz: np.ndarray, centre_yz: np.ndarray, offset_m: float, near_m: float, drawn_yz: np.ndarray
+) -> np.ndarray:
     """Where to put labels of ``points_yz`` (n, 2) so they clear the drawings: ``offset_m`` away from the
     ``centre_yz`` of the group; a point within ``near_m`` of the centre (no clear "away") gets its label on
     its :func:`clearest_side` among ``drawn_yz`` (the viewer centres a label on its anchor)."""

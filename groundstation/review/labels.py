@@ -87,8 +87,11 @@ def short_labels(subgoals: Sequence[Subgoal], items: Sequence[PlanarItemLike]) -
 def subgoal_details(subgoals: Sequence[Subgoal]) -> list[str]:
     """Hover text of each subgoal: roll and the share of the demonstration it explains first (the viewer
     cuts long hover lines), then its position."""
-    return [f"subgoal g{k}: roll {math.degrees(s.theta_rad):.0f} deg, explains {s.support:.0%} of the "
-            f"demonstration, at y {s.y_m:.2f} m, z {s.z_m:.2f} m" for k, s in enumerate(subgoals)]
+    return [
+        f"subgoal g{k}: roll {math.degrees(s.theta_rad):.0f} deg, explains {s.support:.0%} of the "
+        f"demonstration, at y {s.y_m:.2f} m, z {s.z_m:.2f} m"
+        for k, s in enumerate(subgoals)
+    ]
 
 
 def item_details(items: Sequence[PlanarItemLike], subgoals: Sequence[Subgoal]) -> list[str]:

@@ -32,25 +32,37 @@ LEARN_PLOTS = {
 }
 
 
-EVENT_COLUMNS = rrb.archetypes.TextLogColumns(text_log_columns=[
-    rrb.components.TextLogColumn("EntityPath", visible=False), rrb.components.TextLogColumn("LogLevel"),
-    rrb.components.TextLogColumn("Body")])
+EVENT_COLUMNS = rrb.archetypes.TextLogColumns(
+    text_log_columns=[
+        rrb.components.TextLogColumn("EntityPath", visible=False),
+        rrb.components.TextLogColumn("LogLevel"),
+        rrb.components.TextLogColumn("Body"),
+    ]
+)
 """Time, level and text of each event (every event is on ``/events``: its path says nothing)."""
 
 
 def top_view(name: str, bounds: Extent, exclude: tuple[str, ...] = ()) -> rrb.Spatial2DView:
     """The vertical plane, opened on ``bounds`` (planar metres; the view's y axis points down)."""
     return rrb.Spatial2DView(
-        origin="/plane", name=name, contents=["$origin/**", *(f"- {e}" for e in exclude)],
-        visual_bounds=rrb.VisualBounds2D(x_range=(bounds.y_min_m, bounds.y_max_m),
-                                         y_range=(-bounds.z_max_m, -bounds.z_min_m)))
+        origin="/plane",
+        name=name,
+        contents=["$origin/**", *(f"- {e}" for e in exclude)],
+        visual_bounds=rrb.VisualBounds2D(
+            x_range=(bounds.y_min_m, bounds.y_max_m), y_range=(-bounds.z_max_m, -bounds.z_min_m)
+        ),
+    )
 
 
 def plot(name: str, entities: list[str], y_range: Range | None = None) -> rrb.TimeSeriesView:
     """A time-series view of ``entities`` with its legend top left and an optional fixed y range."""
-    return rrb.TimeSeriesView(origin="/", contents=entities, name=name,
-                              axis_y=rrb.ScalarAxis(range=y_range) if y_range is not None else None,
-                              plot_legend=rrb.PlotLegend(rrb.components.Corner2D.LeftTop))
+    return rrb.TimeSeriesView(
+        origin="/",
+        contents=entities,
+        name=name,
+        axis_y=rrb.ScalarAxis(range=y_range) if y_range is not None else None,
+        plot_legend=rrb.PlotLegend(rrb.components.Corner2D.LeftTop),
+    )
 
 
 def flight_blueprint(bounds: Extent, ranges: dict[str, Range]) -> rrb.Blueprint:
@@ -66,8 +78,11 @@ def flight_blueprint(bounds: Extent, ranges: dict[str, Range]) -> rrb.Blueprint:
                 plot(FLIGHT_PLOTS["altitude"], ["/telemetry/altitude_m", "/demo/altitude_m"], ranges.get("altitude")),
                 plot(FLIGHT_PLOTS["speed"], ["/telemetry/speed_m_s/**"], ranges.get("speed")),
                 plot(FLIGHT_PLOTS["roll"], ["/telemetry/roll_deg", "/demo/roll_deg"], ranges.get("roll")),
-                plot(FLIGHT_PLOTS["mission_item"], ["/telemetry/mission_item", "/telemetry/reached_item"],
-                     ranges.get("mission_item")),
+                plot(
+                    FLIGHT_PLOTS["mission_item"],
+                    ["/telemetry/mission_item", "/telemetry/reached_item"],
+                    ranges.get("mission_item"),
+                ),
             ),
             column_shares=[1.2, 1],
         ),
@@ -82,12 +97,16 @@ def learn_blueprint(bounds: Extent) -> rrb.Blueprint:
         rrb.Horizontal(
             top_view(LEARN_TOP_VIEW, bounds, exclude=("/plane/demo/partitions",)),
             rrb.Tabs(
-                rrb.Vertical(plot(LEARN_PLOTS["log_posterior"], ["/learn/log_posterior"]),
-                             plot(LEARN_PLOTS["partitions"], ["/learn/partitions"]),
-                             name="Sampler (timeline sweep)"),
-                rrb.Vertical(plot(LEARN_PLOTS["altitude"], ["/demo/altitude_m"]),
-                             plot(LEARN_PLOTS["roll"], ["/demo/roll_deg"]),
-                             name="Demonstration (timeline demo_time)"),
+                rrb.Vertical(
+                    plot(LEARN_PLOTS["log_posterior"], ["/learn/log_posterior"]),
+                    plot(LEARN_PLOTS["partitions"], ["/learn/partitions"]),
+                    name="Sampler (timeline sweep)",
+                ),
+                rrb.Vertical(
+                    plot(LEARN_PLOTS["altitude"], ["/demo/altitude_m"]),
+                    plot(LEARN_PLOTS["roll"], ["/demo/roll_deg"]),
+                    name="Demonstration (timeline demo_time)",
+                ),
                 active_tab=0,
             ),
             column_shares=[3, 2],
@@ -115,9 +134,11 @@ def learn3d_blueprint(height_entities: list[str]) -> rrb.Blueprint:
         rrb.Horizontal(
             view_3d(VIEW_3D["learn"]),
             rrb.Tabs(
-                rrb.Vertical(plot(LEARN_PLOTS["log_posterior"], ["/learn/log_posterior"]),
-                             plot(LEARN_PLOTS["partitions"], ["/learn/partitions"]),
-                             name="Sampler (timeline sweep)"),
+                rrb.Vertical(
+                    plot(LEARN_PLOTS["log_posterior"], ["/learn/log_posterior"]),
+                    plot(LEARN_PLOTS["partitions"], ["/learn/partitions"]),
+                    name="Sampler (timeline sweep)",
+                ),
                 plot(VIEW_3D["height"], height_entities),
                 active_tab=0,
             ),

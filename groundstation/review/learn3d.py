@@ -34,8 +34,9 @@ def write_review3d_recording(path: str | Path, results: Sequence, source: str) -
     (``demo_time``); returns the summary ``gcs review --json`` prints."""
     entities = [flight_entity(r) for r in results]
     several = len(results) > 1
-    with atomic_recording(path, flight3d_blueprint([f"/{e}/altitude_m" for e in entities]),
-                          f"review {Path(source).name}") as rec:
+    with atomic_recording(
+        path, flight3d_blueprint([f"/{e}/altitude_m" for e in entities]), f"review {Path(source).name}"
+    ) as rec:
         world_home = results[0].demo.home if results else None
         log_world_frame(rec, world_home)
         for entity, r in zip(entities, results, strict=True):

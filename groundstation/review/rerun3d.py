@@ -68,8 +68,11 @@ def log_world_frame(rec: rr.RecordingStream, home) -> None:  # home: vehicle_sim
     """The view's axes (east, north, up) and the home at the origin."""
     rec.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     text = "home" if home is None else f"home {home.lat_deg:.6f}, {home.lon_deg:.6f}, {home.alt_m:.1f} m"
-    rec.log("/world/home", rr.Points3D([[0.0, 0.0, 0.0]], radii=1.0, colors=[style.REFERENCE], labels=[text],
-                                       show_labels=True), static=True)
+    rec.log(
+        "/world/home",
+        rr.Points3D([[0.0, 0.0, 0.0]], radii=1.0, colors=[style.REFERENCE], labels=[text], show_labels=True),
+        static=True,
+    )
 
 
 def home_offset_m(home, world_home) -> np.ndarray | None:  # homes: vehicle_sim.model.geodesy.Home | None
@@ -93,8 +96,10 @@ def subgoal_texts(subgoals: Sequence, prefix: str = "") -> tuple[list[str], list
     detail = []
     for name, s in zip(short, subgoals, strict=True):
         where = f", {s.lat_deg:.6f}, {s.lon_deg:.6f}" if s.lat_deg is not None else ""
-        detail.append(f"{name}: north {s.north_m:.1f} m, east {s.east_m:.1f} m, up {s.up_m:.1f} m, "
-                      f"heading {np.degrees(s.yaw_rad) % 360:.0f} deg, {s.support:.0%} of the flight{where}")
+        detail.append(
+            f"{name}: north {s.north_m:.1f} m, east {s.east_m:.1f} m, up {s.up_m:.1f} m, "
+            f"heading {np.degrees(s.yaw_rad) % 360:.0f} deg, {s.support:.0%} of the flight{where}"
+        )
     return short, detail
 
 
@@ -104,30 +109,56 @@ def log_flight_3d(rec: rr.RecordingStream, entity: str, result, clock: Clock, pr
     demo, labels = result.demo, np.asarray(result.observation_subgoal)
     pts = enu_points(demo.pose[:, :3])
     runs = subgoal_runs(labels, demo.segment)
-    rec.log(f"/world/{entity}/path", rr.LineStrips3D([pts[a:b] for a, b in runs], radii=0.25,
-                                                     colors=style.subgoal_colors(labels[[a for a, _ in runs]])),
-            static=True)
-    rec.log(f"/world/{entity}/observations", rr.Points3D(pts, radii=0.35, colors=style.subgoal_colors(labels),
-                                                         class_ids=labels), static=True)
+    rec.log(
+        f"/world/{entity}/path",
+        rr.LineStrips3D(
+            [pts[a:b] for a, b in runs], radii=0.25, colors=style.subgoal_colors(labels[[a for a, _ in runs]])
+        ),
+        static=True,
+    )
+    rec.log(
+        f"/world/{entity}/observations",
+        rr.Points3D(pts, radii=0.35, colors=style.subgoal_colors(labels), class_ids=labels),
+        static=True,
+    )
     if result.subgoals:
         sg = np.array([[s.north_m, s.east_m, s.up_m] for s in result.subgoals])
         short, detail = subgoal_texts(result.subgoals, prefix)
-        rec.log(f"/world/{entity}/subgoals", rr.Points3D(enu_points(sg), radii=2.0, labels=short, show_labels=True,
-                                                         colors=style.subgoal_colors(np.arange(len(sg)))),
-                static=True)
+        rec.log(
+            f"/world/{entity}/subgoals",
+            rr.Points3D(
+                enu_points(sg),
+                radii=2.0,
+                labels=short,
+                show_labels=True,
+                colors=style.subgoal_colors(np.arange(len(sg))),
+            ),
+            static=True,
+        )
         rec.log(f"/world/{entity}/subgoals/detail", rr.TextDocument("\n".join(detail)), static=True)
     log_vehicle_pose(rec, f"/world/{entity}/vehicle", clock, demo.pose, demo.roll_pitch)
     log_series(rec, f"/{entity}/altitude_m", clock, demo.pose[:, 2], f"{prefix}height above home", style.FLIGHT)
 
 
-def log_vehicle_pose(rec: rr.RecordingStream, entity: str, clock: Clock, pose: np.ndarray,
-                     roll_pitch: np.ndarray | None) -> None:
+def log_vehicle_pose(
+    rec: rr.RecordingStream, entity: str, clock: Clock, pose: np.ndarray, roll_pitch: np.ndarray | None
+) -> None:
     """The vehicle as a transform over time (position, attitude) and its drawing in the body frame."""
-    rec.send_columns(entity, indexes=clock.columns(),
-                     columns=rr.Transform3D.columns(translation=enu_points(pose[:, :3]),
-                                                    quaternion=body_quaternions_xyzw(pose[:, 3], roll_pitch)))
+    rec.send_columns(
+        entity,
+        indexes=clock.columns(),
+        columns=rr.Transform3D.columns(
+            translation=enu_points(pose[:, :3]), quaternion=body_quaternions_xyzw(pose[:, 3], roll_pitch)
+        ),
+    )
     a = DRAWN_ARM_M / np.sqrt(2.0)
-    rec.log(f"{entity}/body", rr.LineStrips3D([[[a, a, 0.0], [-a, -a, 0.0]], [[a, -a, 0.0], [-a, a, 0.0]]],
-                                              radii=0.2, colors=[style.FLIGHT]), static=True)
-    rec.log(f"{entity}/body/front", rr.Arrows3D(vectors=[[2.0 * DRAWN_ARM_M, 0.0, 0.0]], radii=0.25,
-                                                colors=[style.FLIGHT]), static=True)
+    rec.log(
+        f"{entity}/body",
+        rr.LineStrips3D([[[a, a, 0.0], [-a, -a, 0.0]], [[a, -a, 0.0], [-a, a, 0.0]]], radii=0.2, colors=[style.FLIGHT]),
+        static=True,
+    )
+    rec.log(
+        f"{entity}/body/front",
+        rr.Arrows3D(vectors=[[2.0 * DRAWN_ARM_M, 0.0, 0.0]], radii=0.25, colors=[style.FLIGHT]),
+        static=True,
+    )

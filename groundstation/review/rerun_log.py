@@ -79,8 +79,9 @@ class Clock:
 
 def flight_clock(t_boot_s: np.ndarray, t_unix_s: np.ndarray) -> Clock:
     """Vehicle boot time and GCS wall-clock time of telemetry rows."""
-    return Clock({"vehicle_time": np.asarray(t_boot_s, dtype=np.float64),
-                  "gcs_time": np.asarray(t_unix_s, dtype=np.float64)})
+    return Clock(
+        {"vehicle_time": np.asarray(t_boot_s, dtype=np.float64), "gcs_time": np.asarray(t_unix_s, dtype=np.float64)}
+    )
 
 
 @contextlib.contextmanager
@@ -105,48 +106,79 @@ def atomic_recording(path: str | Path, blueprint: rrb.Blueprint, recording_name:
 # ---------------------------------------------------------------- series
 
 
-def log_series(rec: rr.RecordingStream, entity: str, clock: Clock, values: np.ndarray, name: str, rgb: style.RGB,
-               *, step: bool = False, width_px: float = 2.0) -> None:
+def log_series(
+    rec: rr.RecordingStream,
+    entity: str,
+    clock: Clock,
+    values: np.ndarray,
+    name: str,
+    rgb: style.RGB,
+    *,
+    step: bool = False,
+    width_px: float = 2.0,
+) -> None:
     """One named, coloured plot series (``step``: held until the next value, as a mission item is)."""
     mode = rr.components.InterpolationMode.StepAfter if step else None
     # a step series is not averaged when zoomed out: an item number between two items means nothing
     aggregation = rr.components.AggregationPolicy.Off if step else None
-    rec.log(entity, rr.SeriesLines(names=[name], colors=[rgb], widths=[width_px], interpolation_mode=mode,
-                                   aggregation_policy=aggregation), static=True)
+    rec.log(
+        entity,
+        rr.SeriesLines(
+            names=[name], colors=[rgb], widths=[width_px], interpolation_mode=mode, aggregation_policy=aggregation
+        ),
+        static=True,
+    )
     rec.flush()  # style first in the file, the data after it (readers that keep one chunk per entity get the data)
-    rec.send_columns(entity, indexes=clock.columns(),
-                     columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)))
+    rec.send_columns(
+        entity, indexes=clock.columns(), columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64))
+    )
 
 
-def log_points_series(rec: rr.RecordingStream, entity: str, clock: Clock, values: np.ndarray, name: str,
-                      rgb: style.RGB) -> None:
+def log_points_series(
+    rec: rr.RecordingStream, entity: str, clock: Clock, values: np.ndarray, name: str, rgb: style.RGB
+) -> None:
     """A named series of markers (events with a value, e.g. the mission items reached)."""
-    rec.log(entity, rr.SeriesPoints(names=[name], colors=[rgb], markers=["Diamond"], marker_sizes=[5.0]),
-            static=True)
+    rec.log(entity, rr.SeriesPoints(names=[name], colors=[rgb], markers=["Diamond"], marker_sizes=[5.0]), static=True)
     rec.flush()  # as in log_series
-    rec.send_columns(entity, indexes=clock.columns(),
-                     columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)))
+    rec.send_columns(
+        entity, indexes=clock.columns(), columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64))
+    )
 
 
 # ---------------------------------------------------------------- top view
 
 
-def log_body(rec: rr.RecordingStream, entity: str, clock: Clock, pose: np.ndarray, rgb: style.RGB,
-             draw_order: float = ORDER_VEHICLE) -> None:
+def log_body(
+    rec: rr.RecordingStream,
+    entity: str,
+    clock: Clock,
+    pose: np.ndarray,
+    rgb: style.RGB,
+    draw_order: float = ORDER_VEHICLE,
+) -> None:
     """The vehicle drawing (arm, rotors on top, thrust arrow) of a pose (n, 3: y, z, theta) per row."""
     strips = body_strips(pose[:, 0], pose[:, 1], pose[:, 2])
     n = strips.shape[0]
     rec.log(entity, rr.LineStrips2D.from_fields(colors=[rgb], draw_order=draw_order), static=True)
     rec.flush()  # as in log_series
-    rec.send_columns(entity, indexes=clock.columns(),
-                     columns=rr.LineStrips2D.columns(strips=list(strips.reshape(n * 3, 4, 2)),
-                                                     radii=np.tile(STRIP_RADII_M, n)).partition([3] * n))
-    rec.log(f"{entity}/thrust", rr.Arrows2D.from_fields(colors=[rgb], radii=[BODY_RADIUS_M * 0.8],
-                                                        draw_order=draw_order), static=True)
+    rec.send_columns(
+        entity,
+        indexes=clock.columns(),
+        columns=rr.LineStrips2D.columns(
+            strips=list(strips.reshape(n * 3, 4, 2)), radii=np.tile(STRIP_RADII_M, n)
+        ).partition([3] * n),
+    )
+    rec.log(
+        f"{entity}/thrust",
+        rr.Arrows2D.from_fields(colors=[rgb], radii=[BODY_RADIUS_M * 0.8], draw_order=draw_order),
+        static=True,
+    )
     rec.flush()  # as in log_series
-    rec.send_columns(f"{entity}/thrust", indexes=clock.columns(),
-                     columns=rr.Arrows2D.columns(origins=plane_points(pose[:, 0], pose[:, 1]),
-                                                 vectors=thrust_axis(pose[:, 2])))
+    rec.send_columns(
+        f"{entity}/thrust",
+        indexes=clock.columns(),
+        columns=rr.Arrows2D.columns(origins=plane_points(pose[:, 0], pose[:, 1]), vectors=thrust_axis(pose[:, 2])),
+    )
 
 
 def log_static_bodies(rec: rr.RecordingStream, entity: str, pose: np.ndarray, rgba: Sequence) -> None:
@@ -155,72 +187,142 @@ def log_static_bodies(rec: rr.RecordingStream, entity: str, pose: np.ndarray, rg
         return
     strips = body_strips(pose[:, 0], pose[:, 1], pose[:, 2])
     colors = np.repeat(np.asarray(rgba, dtype=np.uint8).reshape(pose.shape[0], -1), 3, axis=0)
-    rec.log(entity, rr.LineStrips2D(list(strips.reshape(-1, 4, 2)), colors=colors,
-                                    radii=np.tile(STRIP_RADII_M, pose.shape[0]),
-                                    draw_order=ORDER_SUBGOAL), static=True)
-    rec.log(f"{entity}/thrust", rr.Arrows2D(origins=plane_points(pose[:, 0], pose[:, 1]),
-                                            vectors=thrust_axis(pose[:, 2]), colors=colors[::3],
-                                            radii=BODY_RADIUS_M * 0.8, draw_order=ORDER_SUBGOAL), static=True)
+    rec.log(
+        entity,
+        rr.LineStrips2D(
+            list(strips.reshape(-1, 4, 2)),
+            colors=colors,
+            radii=np.tile(STRIP_RADII_M, pose.shape[0]),
+            draw_order=ORDER_SUBGOAL,
+        ),
+        static=True,
+    )
+    rec.log(
+        f"{entity}/thrust",
+        rr.Arrows2D(
+            origins=plane_points(pose[:, 0], pose[:, 1]),
+            vectors=thrust_axis(pose[:, 2]),
+            colors=colors[::3],
+            radii=BODY_RADIUS_M * 0.8,
+            draw_order=ORDER_SUBGOAL,
+        ),
+        static=True,
+    )
 
 
 def log_reference(rec: rr.RecordingStream, extent: Extent, step_m: float = 1.0) -> None:
     """Ground line at z = 0 with metre ticks, and a height axis with metre ticks, labelled."""
     y0, y1 = extent.y_min_m - 0.5, extent.y_max_m + 0.5
     z1 = extent.z_max_m + 0.4
-    rec.log("/plane/reference/ground", rr.LineStrips2D([plane_points([y0, y1], [0.0, 0.0])], colors=[style.REFERENCE],
-                                                       radii=0.01, draw_order=ORDER_REFERENCE), static=True)
+    rec.log(
+        "/plane/reference/ground",
+        rr.LineStrips2D(
+            [plane_points([y0, y1], [0.0, 0.0])], colors=[style.REFERENCE], radii=0.01, draw_order=ORDER_REFERENCE
+        ),
+        static=True,
+    )
     ys = tick_values(y0, y1, step_m)
     zs = tick_values(step_m, z1, step_m)
     ticks = [plane_points([y, y], [0.0, -0.06]) for y in ys] + [plane_points([y0, y0 + 0.06], [z, z]) for z in zs]
-    rec.log("/plane/reference/axes",
-            rr.LineStrips2D([plane_points([y0, y0], [0.0, z1])] + ticks, colors=[style.REFERENCE], radii=0.006,
-                            draw_order=ORDER_REFERENCE), static=True)
+    rec.log(
+        "/plane/reference/axes",
+        rr.LineStrips2D(
+            [plane_points([y0, y0], [0.0, z1])] + ticks,
+            colors=[style.REFERENCE],
+            radii=0.006,
+            draw_order=ORDER_REFERENCE,
+        ),
+        static=True,
+    )
     positions = np.vstack([plane_points(ys, np.full(ys.shape, -0.1)), plane_points(np.full(zs.shape, y0 - 0.15), zs)])
     texts = [f"y {y + 0.0:g} m" for y in np.round(ys, 6)] + [f"z {z:g} m" for z in zs]  # + 0.0: no "-0"
-    rec.log("/plane/reference/ticks", rr.Points2D(positions, radii=0.001, colors=[style.REFERENCE], labels=texts,
-                                                  show_labels=True, draw_order=ORDER_REFERENCE), static=True)
+    rec.log(
+        "/plane/reference/ticks",
+        rr.Points2D(
+            positions, radii=0.001, colors=[style.REFERENCE], labels=texts, show_labels=True, draw_order=ORDER_REFERENCE
+        ),
+        static=True,
+    )
 
 
 def log_labels(rec: rr.RecordingStream, labels: Sequence[PlaneLabel], anchors_yz: np.ndarray) -> None:
     """The short labels, each in the colour of what it names, at anchors clear of the drawings."""
     if not labels:
         return
-    colors = [style.SUBGOAL_PALETTE[lb.subgoal % len(style.SUBGOAL_PALETTE)] if lb.subgoal is not None
-              else style.MISSION for lb in labels]
-    rec.log("/plane/labels", rr.Points2D(plane_points(anchors_yz[:, 0], anchors_yz[:, 1]), radii=0.001, colors=colors,
-                                         labels=[lb.text for lb in labels], show_labels=True,
-                                         draw_order=ORDER_LABEL), static=True)
+    colors = [
+        style.SUBGOAL_PALETTE[lb.subgoal % len(style.SUBGOAL_PALETTE)] if lb.subgoal is not None else style.MISSION
+        for lb in labels
+    ]
+    rec.log(
+        "/plane/labels",
+        rr.Points2D(
+            plane_points(anchors_yz[:, 0], anchors_yz[:, 1]),
+            radii=0.001,
+            colors=colors,
+            labels=[lb.text for lb in labels],
+            show_labels=True,
+            draw_order=ORDER_LABEL,
+        ),
+        static=True,
+    )
 
 
-def log_legend(rec: rr.RecordingStream, entries: Sequence[tuple[str, style.RGB]], top_left_yz: tuple[float, float],
-               row_m: float = 0.32) -> None:
+def log_legend(
+    rec: rr.RecordingStream,
+    entries: Sequence[tuple[str, style.RGB]],
+    top_left_yz: tuple[float, float],
+    row_m: float = 0.32,
+) -> None:
     """A legend drawn in the view: a stroke of each colour with what it means beneath it."""
     y0, z0 = top_left_yz
     strips = [plane_points([y0, y0 + 0.4], [z0 - k * row_m] * 2) for k in range(len(entries))]
-    rec.log("/plane/legend", rr.LineStrips2D(strips, colors=[rgb for _, rgb in entries], radii=0.02,
-                                             draw_order=ORDER_LABEL), static=True)
+    rec.log(
+        "/plane/legend",
+        rr.LineStrips2D(strips, colors=[rgb for _, rgb in entries], radii=0.02, draw_order=ORDER_LABEL),
+        static=True,
+    )
     anchors = plane_points(np.full(len(entries), y0 + 0.2), z0 - np.arange(len(entries)) * row_m - 0.04)
-    rec.log("/plane/legend/text", rr.Points2D(anchors, radii=0.001, colors=[rgb for _, rgb in entries],
-                                              labels=[text for text, _ in entries], show_labels=True,
-                                              draw_order=ORDER_LABEL), static=True)
+    rec.log(
+        "/plane/legend/text",
+        rr.Points2D(
+            anchors,
+            radii=0.001,
+            colors=[rgb for _, rgb in entries],
+            labels=[text for text, _ in entries],
+            show_labels=True,
+            draw_order=ORDER_LABEL,
+        ),
+        static=True,
+    )
 
 
 # ---------------------------------------------------------------- demonstration and learning
 
 
-def log_demonstration(rec: rr.RecordingStream, t_s: np.ndarray, pose: np.ndarray, observation_subgoal: np.ndarray,
-                      partition_labels: np.ndarray, on_flight_time: Clock | None = None,
-                      roll_deg: np.ndarray | None = None) -> None:
+def log_demonstration(
+    rec: rr.RecordingStream,
+    t_s: np.ndarray,
+    pose: np.ndarray,
+    observation_subgoal: np.ndarray,
+    partition_labels: np.ndarray,
+    on_flight_time: Clock | None = None,
+    roll_deg: np.ndarray | None = None,
+) -> None:
     """Demonstrated path, observations coloured by subgoal and by partition, the demonstrator's pose over
     time, and its altitude and roll as series (``roll_deg``, default the roll unwrapped); also on the
     flight's clock when given."""
     pts = plane_points(pose[:, 0], pose[:, 1])
-    rec.log("/plane/demo/path", rr.LineStrips2D([pts], colors=[style.DEMONSTRATION], radii=0.006,
-                                                draw_order=ORDER_DEMO), static=True)
+    rec.log(
+        "/plane/demo/path",
+        rr.LineStrips2D([pts], colors=[style.DEMONSTRATION], radii=0.006, draw_order=ORDER_DEMO),
+        static=True,
+    )
     for entity, labels in (("observations", observation_subgoal), ("partitions", partition_labels)):
-        rec.log(f"/plane/demo/{entity}",
-                rr.Points2D(pts, colors=style.subgoal_colors(labels), radii=0.014, class_ids=labels,
-                            draw_order=ORDER_DOTS), static=True)
+        rec.log(
+            f"/plane/demo/{entity}",
+            rr.Points2D(pts, colors=style.subgoal_colors(labels), radii=0.014, class_ids=labels, draw_order=ORDER_DOTS),
+            static=True,
+        )
     clock = Clock({"demo_time": np.asarray(t_s, dtype=np.float64)})
     if on_flight_time is not None:
         clock = Clock(clock.times | on_flight_time.times)
@@ -236,9 +338,18 @@ def log_subgoals(rec: rr.RecordingStream, subgoals: Sequence[Subgoal], entity: s
         return
     pose = np.array([[s.y_m, s.z_m, s.theta_rad] for s in subgoals])
     colors = style.subgoal_colors(np.arange(len(subgoals)))
-    rec.log(entity, rr.Points2D(plane_points(pose[:, 0], pose[:, 1]), colors=colors, radii=0.04,
-                                labels=subgoal_details(subgoals), show_labels=False, draw_order=ORDER_SUBGOAL),
-            static=True)
+    rec.log(
+        entity,
+        rr.Points2D(
+            plane_points(pose[:, 0], pose[:, 1]),
+            colors=colors,
+            radii=0.04,
+            labels=subgoal_details(subgoals),
+            show_labels=False,
+            draw_order=ORDER_SUBGOAL,
+        ),
+        static=True,
+    )
     log_static_bodies(rec, f"{entity}/pose", pose, colors)
 
 
@@ -260,17 +371,34 @@ def write_learn_recording(path: str | Path, result) -> None:  # result: groundst
 # ---------------------------------------------------------------- flights
 
 
-def log_mission(rec: rr.RecordingStream, items: Sequence[PlanarItemLike], subgoals: Sequence[Subgoal] = (),
-                entity: str = "/plane/mission") -> None:
+def log_mission(
+    rec: rr.RecordingStream,
+    items: Sequence[PlanarItemLike],
+    subgoals: Sequence[Subgoal] = (),
+    entity: str = "/plane/mission",
+) -> None:
     """Mission items as violet squares (their detail as hover text) joined by the route in flying order."""
     if not items:
         return
     pts = plane_points(np.array([i.y_m for i in items]), np.array([i.z_m for i in items]))
-    rec.log(entity, rr.Boxes2D(centers=pts, half_sizes=[[0.07, 0.07]] * len(items), colors=[style.MISSION],
-                               radii=0.008, labels=item_details(items, subgoals), show_labels=False,
-                               draw_order=ORDER_MISSION), static=True)
-    rec.log(f"{entity}/route", rr.LineStrips2D([pts], radii=0.008, colors=[style.MISSION], draw_order=ORDER_MISSION),
-            static=True)
+    rec.log(
+        entity,
+        rr.Boxes2D(
+            centers=pts,
+            half_sizes=[[0.07, 0.07]] * len(items),
+            colors=[style.MISSION],
+            radii=0.008,
+            labels=item_details(items, subgoals),
+            show_labels=False,
+            draw_order=ORDER_MISSION,
+        ),
+        static=True,
+    )
+    rec.log(
+        f"{entity}/route",
+        rr.LineStrips2D([pts], radii=0.008, colors=[style.MISSION], draw_order=ORDER_MISSION),
+        static=True,
+    )
 
 
 def pose_at(flight, t_boot_s: np.ndarray) -> np.ndarray:  # flight: groundstation.flight.log.FlightLog
@@ -278,8 +406,7 @@ def pose_at(flight, t_boot_s: np.ndarray) -> np.ndarray:  # flight: groundstatio
     pos, att = flight.position, flight.attitude
     t = np.asarray(t_boot_s, dtype=np.float64)
     nearest = np.clip(np.searchsorted(att[:, 0], t), 0, att.shape[0] - 1)
-    return np.column_stack([np.interp(t, pos[:, 0], pos[:, 2]), np.interp(t, pos[:, 0], pos[:, 3]),
-                            att[nearest, 2]])
+    return np.column_stack([np.interp(t, pos[:, 0], pos[:, 2]), np.interp(t, pos[:, 0], pos[:, 3]), att[nearest, 2]])
 
 
 def log_flight_path(rec: rr.RecordingStream, flight) -> None:  # flight: groundstation.flight.log.FlightLog
@@ -289,18 +416,28 @@ def log_flight_path(rec: rr.RecordingStream, flight) -> None:  # flight: grounds
     if pos.shape[0] == 0:
         return
     pts = plane_points(pos[:, 2], pos[:, 3])
-    rec.log("/plane/flight/path", rr.LineStrips2D([pts], radii=FLOWN_PATH_RADIUS_M, colors=[style.FLIGHT],
-                                                  draw_order=ORDER_PATH), static=True)
-    rec.send_columns("/plane/flight/position", indexes=flight_clock(pos[:, 0], pos[:, 1]).columns(),
-                     columns=rr.Points2D.columns(positions=pts))
+    rec.log(
+        "/plane/flight/path",
+        rr.LineStrips2D([pts], radii=FLOWN_PATH_RADIUS_M, colors=[style.FLIGHT], draw_order=ORDER_PATH),
+        static=True,
+    )
+    rec.send_columns(
+        "/plane/flight/position",
+        indexes=flight_clock(pos[:, 0], pos[:, 1]).columns(),
+        columns=rr.Points2D.columns(positions=pts),
+    )
     if att.shape[0] == 0:
         return
     log_body(rec, "/plane/flight/body", flight_clock(att[:, 0], att[:, 1]), pose_at(flight, att[:, 0]), style.FLIGHT)
     if flight.reached:
         snapshots = pose_at(flight, np.array([t for t, _, _ in flight.reached]))
         tilted = snapshots[np.abs(np.degrees(wrap_angle(snapshots[:, 2]))) > LEVEL_DEG]
-        log_static_bodies(rec, "/plane/flight/at_items", tilted,
-                          [style.with_alpha(style.FLIGHT, style.SNAPSHOT_ALPHA)] * tilted.shape[0])
+        log_static_bodies(
+            rec,
+            "/plane/flight/at_items",
+            tilted,
+            [style.with_alpha(style.FLIGHT, style.SNAPSHOT_ALPHA)] * tilted.shape[0],
+        )
 
 
 def log_telemetry(rec: rr.RecordingStream, flight) -> None:  # flight: groundstation.flight.log.FlightLog
@@ -312,15 +449,34 @@ def log_telemetry(rec: rr.RecordingStream, flight) -> None:  # flight: groundsta
         log_series(rec, "/telemetry/speed_m_s/east", clock, pos[:, 4], "east speed", style.EAST_SPEED)
         log_series(rec, "/telemetry/speed_m_s/climb", clock, pos[:, 5], "climb rate", style.CLIMB_RATE)
     if att.shape[0]:
-        log_series(rec, "/telemetry/roll_deg", flight_clock(att[:, 0], att[:, 1]), np.degrees(np.unwrap(att[:, 2])),
-                   "flight", style.FLIGHT)
+        log_series(
+            rec,
+            "/telemetry/roll_deg",
+            flight_clock(att[:, 0], att[:, 1]),
+            np.degrees(np.unwrap(att[:, 2])),
+            "flight",
+            style.FLIGHT,
+        )
     if mc.shape[0]:
-        log_series(rec, "/telemetry/mission_item", flight_clock(mc[:, 0], mc[:, 1]), mc[:, 2], "current item",
-                   style.MISSION, step=True)
+        log_series(
+            rec,
+            "/telemetry/mission_item",
+            flight_clock(mc[:, 0], mc[:, 1]),
+            mc[:, 2],
+            "current item",
+            style.MISSION,
+            step=True,
+        )
     if flight.reached:
         reached = np.array(flight.reached, dtype=np.float64)
-        log_points_series(rec, "/telemetry/reached_item", flight_clock(reached[:, 0], reached[:, 1]), reached[:, 2],
-                          "reached", style.FLIGHT)
+        log_points_series(
+            rec,
+            "/telemetry/reached_item",
+            flight_clock(reached[:, 0], reached[:, 1]),
+            reached[:, 2],
+            "reached",
+            style.FLIGHT,
+        )
 
 
 def log_events(rec: rr.RecordingStream, events: Sequence[Event]) -> None:

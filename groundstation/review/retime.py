@@ -20,8 +20,9 @@ VISIT_RADIUS_M = 0.15
 CMD_NAV_WAYPOINT = 16
 
 
-def visit_times(t_s: np.ndarray, yz_m: np.ndarray, targets_yz_m: np.ndarray,
-                radius_m: float = VISIT_RADIUS_M) -> np.ndarray:
+def visit_times(
+    t_s: np.ndarray, yz_m: np.ndarray, targets_yz_m: np.ndarray, radius_m: float = VISIT_RADIUS_M
+) -> np.ndarray:
     """Time of the closest approach to each target in turn, each visit after the previous one; NaN for
     a target the path never comes within ``radius_m`` of (later visits are still looked for)."""
     t = np.asarray(t_s, dtype=np.float64)
@@ -42,8 +43,12 @@ def visit_times(t_s: np.ndarray, yz_m: np.ndarray, targets_yz_m: np.ndarray,
     return out
 
 
-def flight_visit_times(sequence: Sequence[int], items: Sequence[PlanarItemLike], subgoals: Sequence,
-                       reached: Sequence[tuple[float, float, int]]) -> np.ndarray:
+def flight_visit_times(
+    sequence: Sequence[int],
+    items: Sequence[PlanarItemLike],
+    subgoals: Sequence,
+    reached: Sequence[tuple[float, float, int]],
+) -> np.ndarray:
     """Vehicle boot time at which the waypoint flown for each visit of ``sequence`` was reached (NaN if
     no waypoint of the mission is at that subgoal in turn, or it was never reported reached)."""
     reached_at = {seq: t_boot for t_boot, _, seq in reached}
@@ -63,8 +68,9 @@ def anchors(demo_visit_s: np.ndarray, flight_visit_s: np.ndarray) -> tuple[np.nd
     """The visits known on both clocks, kept only while both clocks increase."""
     d_out: list[float] = []
     f_out: list[float] = []
-    for d, f in zip(np.asarray(demo_visit_s, dtype=np.float64), np.asarray(flight_visit_s, dtype=np.float64),
-                    strict=True):
+    for d, f in zip(
+        np.asarray(demo_visit_s, dtype=np.float64), np.asarray(flight_visit_s, dtype=np.float64), strict=True
+    ):
         if np.isfinite(d) and np.isfinite(f) and (not d_out or (d > d_out[-1] and f > f_out[-1])):
             d_out.append(float(d))
             f_out.append(float(f))

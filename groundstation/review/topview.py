@@ -44,8 +44,12 @@ class TopViewPlan:
     """What the view shows when opened: drawings, labels, scale and legend."""
 
 
-def plan_top_view(drawn_yz: Sequence[np.ndarray], subgoals: Sequence[Subgoal], items: Sequence[PlanarItemLike],
-                  legend: Sequence[tuple[str, style.RGB]]) -> TopViewPlan:
+def plan_top_view(
+    drawn_yz: Sequence[np.ndarray],
+    subgoals: Sequence[Subgoal],
+    items: Sequence[PlanarItemLike],
+    legend: Sequence[tuple[str, style.RGB]],
+) -> TopViewPlan:
     """Lay out labels (out from the centre of the labelled things) and the legend (right of everything)."""
     labels = short_labels(subgoals, items)
     at = np.array([[lb.y_m, lb.z_m] for lb in labels]).reshape(-1, 2)

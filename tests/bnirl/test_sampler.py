@@ -77,8 +77,9 @@ def test_long_run_frequencies_match_exact_posterior(n, g, eta, scale, seed, prio
     rng = np.random.default_rng(seed)
     L = rng.normal(size=(n, g)) * scale
     exact = exact_posterior(L, eta, prior)
-    post = gibbs_sample(L, rng=np.random.default_rng(100 + seed), eta=eta, sweeps=SWEEPS,
-                        log_prior=prior, record_states=True)
+    post = gibbs_sample(
+        L, rng=np.random.default_rng(100 + seed), eta=eta, sweeps=SWEEPS, log_prior=prior, record_states=True
+    )
     counts = empirical_states(post)
     assert chi_square_p(counts, exact) > 1e-3
     # per-observation subgoal marginals within 0.02
@@ -112,8 +113,9 @@ def test_start_from_one_partition_escapes_a_many_partition_trap():
 
 def test_best_of_keeps_the_highest_mode():
     L = np.random.default_rng(4).normal(size=(50, 6)) * 2
-    chains = [gibbs_sample(L, rng=np.random.default_rng(s), sweeps=5, init=i)
-              for s, i in [(0, "sequential"), (1, "single")]]
+    chains = [
+        gibbs_sample(L, rng=np.random.default_rng(s), sweeps=5, init=i) for s, i in [(0, "sequential"), (1, "single")]
+    ]
     assert best_of(chains).log_posterior == max(c.log_posterior for c in chains)
 
 

@@ -25,8 +25,15 @@ CASES = [
 def test_gibbs_with_split_merge_matches_exact_posterior(n, g, eta, scale, seed, prior):
     rng = np.random.default_rng(seed)
     L = rng.normal(size=(n, g)) * scale
-    post = gibbs_sample(L, rng=np.random.default_rng(100 + seed), eta=eta, sweeps=SWEEPS, log_prior=prior,
-                        record_states=True, split_merge=3)
+    post = gibbs_sample(
+        L,
+        rng=np.random.default_rng(100 + seed),
+        eta=eta,
+        sweeps=SWEEPS,
+        log_prior=prior,
+        record_states=True,
+        split_merge=3,
+    )
     assert post.split_merge_stats[1] > 1000 and post.split_merge_stats[2] > 1000  # the moves did happen
     assert chi_square_p(empirical_states(post), exact_posterior(L, eta, prior)) > 1e-3
 
@@ -39,8 +46,16 @@ def test_gibbs_with_partition_moves_matches_exact_posterior(n, g, eta, scale, se
     rng = np.random.default_rng(seed)
     L = rng.normal(size=(n, g)) * scale
     near_matrix = None if near == "identity" else np.ones((g, g), dtype=bool)
-    post = gibbs_sample(L, rng=np.random.default_rng(200 + seed), eta=eta, sweeps=SWEEPS, log_prior=prior,
-                        record_states=True, partition_moves=3, near=near_matrix)
+    post = gibbs_sample(
+        L,
+        rng=np.random.default_rng(200 + seed),
+        eta=eta,
+        sweeps=SWEEPS,
+        log_prior=prior,
+        record_states=True,
+        partition_moves=3,
+        near=near_matrix,
+    )
     assert post.split_merge_stats[1] > 1000 and post.split_merge_stats[2] > 1000
     assert chi_square_p(empirical_states(post), exact_posterior(L, eta, prior)) > 1e-3
 
@@ -57,8 +72,9 @@ def split_merge_only_chain(L, eta, n_steps, seed, prior=None, neighbour_nats=4.0
     E = np.exp(L - rowmax[:, None])
     data = (L, E, lp, eta * (E @ np.exp(lp)), rowmax, float(np.log(eta)), 0.0)
     state = _initial_state(L, lp, "single")
-    sm = _split_merge_settings(L, rowmax, 0 if partition_moves else 2, neighbour_nats, partition_moves,
-                               np.ones((g, g), dtype=bool))
+    sm = _split_merge_settings(
+        L, rowmax, 0 if partition_moves else 2, neighbour_nats, partition_moves, np.ones((g, g), dtype=bool)
+    )
     stats = np.zeros(3, dtype=np.int64)
     scratch = np.empty(g)
     rng = np.random.default_rng(seed)
@@ -108,17 +124,19 @@ def test_partition_moves_merge_a_duplicate_the_data_pairs_rarely_propose():
     rng = np.random.default_rng(4)
     L = np.full((stations * m, stations * per), -80.0)
     for s in range(stations):
-        L[s * m:(s + 1) * m, s * per:(s + 1) * per] = rng.normal(0.0, 0.05, (m, per)) - 0.1 * np.arange(per)
+        L[s * m : (s + 1) * m, s * per : (s + 1) * per] = rng.normal(0.0, 0.05, (m, per)) - 0.1 * np.arange(per)
     init = np.repeat(np.arange(stations), m)
-    init[:m // 2] = stations  # half of station 0: a duplicate partition
+    init[: m // 2] = stations  # half of station 0: a duplicate partition
     near = np.kron(np.eye(stations), np.ones((per, per))).astype(bool)
     kwargs = dict(eta=0.1, sweeps=3, init=init, near=near)
     plain = gibbs_sample(L, rng=np.random.default_rng(0), **kwargs)
     assert plain.trace_partitions.min() == stations + 1
-    data_pairs = [gibbs_sample(L, rng=np.random.default_rng(s), split_merge=2, **kwargs).n_partitions
-                  for s in range(10)]
-    targeted = [gibbs_sample(L, rng=np.random.default_rng(s), partition_moves=2, **kwargs).n_partitions
-                for s in range(10)]
+    data_pairs = [
+        gibbs_sample(L, rng=np.random.default_rng(s), split_merge=2, **kwargs).n_partitions for s in range(10)
+    ]
+    targeted = [
+        gibbs_sample(L, rng=np.random.default_rng(s), partition_moves=2, **kwargs).n_partitions for s in range(10)
+    ]
     assert data_pairs.count(stations) <= 3
     assert targeted.count(stations) >= 8
 
@@ -140,8 +158,9 @@ def test_plain_gibbs_stays_split_where_split_merge_merges():
     L[:, 0] = 0.0
     split = np.arange(2 * m) % 2
     eta = 0.01
-    assert log_joint(np.zeros(2 * m, dtype=int), np.array([0]), L, eta) > log_joint(split, np.array([0, 0]), L,
-                                                                                     eta) + 1000
+    assert (
+        log_joint(np.zeros(2 * m, dtype=int), np.array([0]), L, eta) > log_joint(split, np.array([0, 0]), L, eta) + 1000
+    )
     plain = gibbs_sample(L, rng=np.random.default_rng(0), eta=eta, sweeps=100, init=split)
     assert plain.trace_partitions.min() >= 2
     assert plain.n_partitions == 2

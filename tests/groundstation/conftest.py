@@ -126,6 +126,7 @@ def sitl(sitl_factory: Callable[..., SitlProcess]) -> SitlProcess:
 
 # ------------------------------------------------------------------------------------------ lossy relay
 
+
 def mavlink_msgid(packet: bytes) -> int | None:
     """Message id of a raw MAVLink 1/2 packet (None if it is not one)."""
     if len(packet) >= 10 and packet[0] == 0xFD:
@@ -153,9 +154,18 @@ class LossyRelay:
     Randomness comes only from the numpy Generator `rng` (default: seeded by `seed`).
     """
 
-    def __init__(self, vehicle_port: int, *, loss: float = 0.2, duplicate: float = 0.05, reorder: float = 0.05,
-                 max_delay_s: float = 0.02, seed: int = 0, rng: np.random.Generator | None = None,
-                 drop_if: Callable[[str, bytes], bool] | None = None) -> None:
+    def __init__(
+        self,
+        vehicle_port: int,
+        *,
+        loss: float = 0.2,
+        duplicate: float = 0.05,
+        reorder: float = 0.05,
+        max_delay_s: float = 0.02,
+        seed: int = 0,
+        rng: np.random.Generator | None = None,
+        drop_if: Callable[[str, bytes], bool] | None = None,
+    ) -> None:
         self.vehicle = ("127.0.0.1", vehicle_port)
         self.loss = loss
         self.duplicate = duplicate
@@ -272,6 +282,7 @@ def lossy_relay() -> Iterator[Callable[..., LossyRelay]]:
 
 # ------------------------------------------------------------------------------------------ MAVProxy
 
+
 class MavProxy:
     """MAVProxy (the PyPI package) as a second ground station, driven through its stdin like a user would."""
 
@@ -280,9 +291,21 @@ class MavProxy:
         self.lines: queue.Queue[str] = queue.Queue()
         self.seen: list[str] = []
         self.proc = subprocess.Popen(
-            venv_script("mavproxy.py") + ["--master", master_url, "--state-basedir", str(work_dir), "--nowait",
-                                          "--default-modules", "wp,cmdlong,mode,arm,param,misc"],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=str(work_dir),
+            venv_script("mavproxy.py")
+            + [
+                "--master",
+                master_url,
+                "--state-basedir",
+                str(work_dir),
+                "--nowait",
+                "--default-modules",
+                "wp,cmdlong,mode,arm,param,misc",
+            ],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            cwd=str(work_dir),
             env={**os.environ, "MAVLINK20": "1"},
         )
         threading.Thread(target=self._pump, daemon=True).start()

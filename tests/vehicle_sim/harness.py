@@ -96,8 +96,9 @@ class InProcessVehicle:
 
     def __init__(self, *, params: dict[str, float] | None = None, **opts) -> None:
         self.clock = FakeClock()
-        options = SimOptions(links=[LinkSpec("udpin", "127.0.0.1", 0)], speedup=math.inf, params=dict(params or {}),
-                             **opts)
+        options = SimOptions(
+            links=[LinkSpec("udpin", "127.0.0.1", 0)], speedup=math.inf, params=dict(params or {}), **opts
+        )
         self.v = Vehicle(options, now=self.clock)
         self.port = self.v.endpoint.local_ports()[0]
         self.stations: list[Station] = []

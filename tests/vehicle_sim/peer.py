@@ -35,7 +35,9 @@ class Heartbeat:
     def _run(self) -> None:
         while not self._stop.is_set():
             try:
-                self.m.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE)
+                self.m.mav.heartbeat_send(
+                    mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE
+                )
             except (OSError, AttributeError):
                 pass
             self._stop.wait(self.period_s)
@@ -72,7 +74,9 @@ def stop_heartbeat(m) -> None:
 def gcs_link(port: int = 0, sysid: int = 255, compid: int = 190, heartbeat: bool = True):
     """A pymavlink ground-station connection listening on an ephemeral loopback port, heartbeating at 1 Hz
     (to whoever it last heard from) unless ``heartbeat`` is False."""
-    m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=sysid, source_component=compid, dialect="ardupilotmega")
+    m = mavutil.mavlink_connection(
+        f"udpin:127.0.0.1:{port}", source_system=sysid, source_component=compid, dialect="ardupilotmega"
+    )
     # a test process starved by a busy machine must not lose telemetry to a 200 kB default buffer
     m.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
     return _with_heartbeat(m, heartbeat)
@@ -80,8 +84,9 @@ def gcs_link(port: int = 0, sysid: int = 255, compid: int = 190, heartbeat: bool
 
 def gcs_peer(port: int, sysid: int = 255, compid: int = 190, heartbeat: bool = True):
     """A pymavlink ground station sending to the SITL's ``udpin`` port, heartbeating at 1 Hz unless told not to."""
-    m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=sysid, source_component=compid,
-                                   dialect="ardupilotmega")
+    m = mavutil.mavlink_connection(
+        f"udpout:127.0.0.1:{port}", source_system=sysid, source_component=compid, dialect="ardupilotmega"
+    )
     m.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
     return _with_heartbeat(m, heartbeat)
 
@@ -128,7 +133,9 @@ def start_sitl(tmp_path, *extra: str, speedup: str = "10", connect_gcs: bool = T
     if connect_gcs:
         args += ["--connect", f"udpout:127.0.0.1:{local_port(gcs)}"]
     args += list(extra)
-    proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        args, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
     line = proc.stderr.readline()
     if "ready" not in line:
         proc.kill()
@@ -181,8 +188,12 @@ def command_retrying(m, cmd: int, *params: float, attempts: int = 5, timeout: fl
     return None
 
 
-QUIET_STREAMS = (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
-                 mavlink.MAVLINK_MSG_ID_GPS_RAW_INT, mavlink.MAVLINK_MSG_ID_VFR_HUD)
+QUIET_STREAMS = (
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
+    mavlink.MAVLINK_MSG_ID_VFR_HUD,
+)
 """Streams a test that reads the rest one message at a time turns off (fewer packets to fall behind on)."""
 
 
@@ -225,10 +236,24 @@ def set_param(m, name: str, value: float, ptype: int = mavlink.MAV_PARAM_TYPE_RE
     return recv(m, "PARAM_VALUE", lambda v: v.param_id == name)
 
 
-def item(seq: int, command: int, frame: int = 6, p1=0.0, p2=0.0, p3=0.0, p4=0.0, x: int = 0, y: int = 0, z: float = 0.0,
-         current: int = 0, mission_type: int = 0):
+def item(
+    seq: int,
+    command: int,
+    frame: int = 6,
+    p1=0.0,
+    p2=0.0,
+    p3=0.0,
+    p4=0.0,
+    x: int = 0,
+    y: int = 0,
+    z: float = 0.0,
+    current: int = 0,
+    mission_type: int = 0,
+):
     """A MISSION_ITEM_INT message to 1/1."""
-    return mavlink.MAVLink_mission_item_int_message(1, 1, seq, frame, command, current, 1, p1, p2, p3, p4, x, y, z, mission_type)
+    return mavlink.MAVLink_mission_item_int_message(
+        1, 1, seq, frame, command, current, 1, p1, p2, p3, p4, x, y, z, mission_type
+    )
 
 
 HOME_LAT, HOME_LON, HOME_ALT = 42.3601, -71.0942, 10.0
@@ -246,7 +271,16 @@ def lon_of_y(y_m: float) -> float:
 
 def wp(seq: int, y_m: float, z_m: float, hold_s: float = 0.0, radius_m: float = 0.0, command: int = 16, frame: int = 6):
     """A location item at planar (y, z)."""
-    return item(seq, command, frame, p1=hold_s, p2=radius_m, x=int(round(HOME_LAT * 1e7)), y=int(round(lon_of_y(y_m) * 1e7)), z=z_m)
+    return item(
+        seq,
+        command,
+        frame,
+        p1=hold_s,
+        p2=radius_m,
+        x=int(round(HOME_LAT * 1e7)),
+        y=int(round(lon_of_y(y_m) * 1e7)),
+        z=z_m,
+    )
 
 
 def home_item0():

@@ -94,13 +94,17 @@ def test_carry_file_errors_name_file_and_line(tmp_path):
         (["--wind-mps", "3"], "--wind-mps needs --model quad3d"),
         (["--model", "quad3d", "--gust-mps", "-1"], "--gust-mps must be >= 0"),
         (["--model", "quad3d", "--gps-noise-m", "nan"], "--gps-noise-m"),
-        (["--model", "quad3d", "--carry", str(Path(__file__).resolve().parents[2] / "missions" / "square.csv")],
-         "--carry is a planar-vehicle mode"),
+        (
+            ["--model", "quad3d", "--carry", str(Path(__file__).resolve().parents[2] / "missions" / "square.csv")],
+            "--carry is a planar-vehicle mode",
+        ),
     ],
 )
 @pytest.mark.slow
 def test_bad_usage_exits_2_with_one_line(args, needle):
-    r = subprocess.run([sys.executable, "-m", "vehicle_sim", "--duration", "1", *args], capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-m", "vehicle_sim", "--duration", "1", *args], capture_output=True, text=True, timeout=60
+    )
     assert r.returncode == 2
     err = [ln for ln in r.stderr.strip().splitlines() if ln]
     assert needle in err[-1]
@@ -110,8 +114,26 @@ def test_bad_usage_exits_2_with_one_line(args, needle):
 @pytest.mark.slow
 def test_port_file_duration_and_clean_exit(tmp_path):
     pf = tmp_path / "ports.json"
-    r = subprocess.run([sys.executable, "-m", "vehicle_sim", "--connect", "udpin:127.0.0.1:0", "--connect", "udpin:127.0.0.1:0",
-                        "--speedup", "max", "--duration", "5", "--port-file", str(pf)], capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "vehicle_sim",
+            "--connect",
+            "udpin:127.0.0.1:0",
+            "--connect",
+            "udpin:127.0.0.1:0",
+            "--speedup",
+            "max",
+            "--duration",
+            "5",
+            "--port-file",
+            str(pf),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 0
     data = json.loads(pf.read_text())
     assert len(data["ports"]) == 2 and all(p > 0 for p in data["ports"]) and data["ports"][0] != data["ports"][1]
@@ -124,8 +146,11 @@ def test_sigterm_exits_cleanly(tmp_path):
     import time
 
     pf = tmp_path / "p.json"
-    p = subprocess.Popen([sys.executable, "-m", "vehicle_sim", "--connect", "udpin:127.0.0.1:0", "--port-file", str(pf)],
-                         stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "vehicle_sim", "--connect", "udpin:127.0.0.1:0", "--port-file", str(pf)],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     assert "ready" in p.stderr.readline()
     time.sleep(0.2)
     p.send_signal(signal.SIGTERM)

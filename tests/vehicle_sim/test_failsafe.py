@@ -57,8 +57,9 @@ def test_rtl_when_the_gcs_heartbeats_stop_and_cleared_when_they_return(sitl):
     m = s.gcs
     quiet_streams(m)  # fewer packets to fall behind on
     _fly_guided(m)
-    m.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b110111111000, 0, 1.0, -1.5,
-                                             0, 0, 0, 0, 0, 0, 0, 0)
+    m.mav.set_position_target_local_ned_send(
+        0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b110111111000, 0, 1.0, -1.5, 0, 0, 0, 0, 0, 0, 0, 0
+    )
     assert recv(m, "LOCAL_POSITION_NED", lambda p: abs(p.y - 1.0) < 0.05, 30) is not None
     go_quiet(m)
     t0 = time.monotonic()

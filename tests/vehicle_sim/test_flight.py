@@ -59,25 +59,64 @@ def test_modes_arming_prearm_guided_flight_and_land(sitl):
     assert recv(m, "HEARTBEAT", lambda h: h.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED) is not None
     assert command(m, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 50.0).result == M.MAV_RESULT_DENIED  # above fence
     assert command(m, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 1.5).result == OK
-    assert recv(m, "EXTENDED_SYS_STATE", lambda e: e.landed_state in (M.MAV_LANDED_STATE_TAKEOFF, M.MAV_LANDED_STATE_IN_AIR)) is not None
+    assert (
+        recv(
+            m, "EXTENDED_SYS_STATE", lambda e: e.landed_state in (M.MAV_LANDED_STATE_TAKEOFF, M.MAV_LANDED_STATE_IN_AIR)
+        )
+        is not None
+    )
     assert wait_pose(m, lambda y, z: abs(z - 1.5) < 0.05) is not None
     # Disarm in the air is refused without force.
     assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 0).result == M.MAV_RESULT_FAILED
     # GUIDED targets: local NED (east 1 m, up 2 m), then global int (1 m west of home).
-    m.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b110111111000, 0, 1.0, -2.0, 0, 0, 0, 0, 0, 0, 0, 0)
+    m.mav.set_position_target_local_ned_send(
+        0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b110111111000, 0, 1.0, -2.0, 0, 0, 0, 0, 0, 0, 0, 0
+    )
     assert wait_pose(m, lambda y, z: abs(y - 1.0) < 0.05 and abs(z - 2.0) < 0.05) is not None
-    m.mav.set_position_target_global_int_send(0, 1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 0b110111111000,
-                                              int(HOME_LAT * 1e7), int(round(lon_of_y(-1.0) * 1e7)), 1.0, 0, 0, 0, 0, 0, 0, 0, 0)
+    m.mav.set_position_target_global_int_send(
+        0,
+        1,
+        1,
+        M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        0b110111111000,
+        int(HOME_LAT * 1e7),
+        int(round(lon_of_y(-1.0) * 1e7)),
+        1.0,
+        0,
+        0,
+        0,
+        0,
+        0,
+        0,
+        0,
+        0,
+    )
     assert wait_pose(m, lambda y, z: abs(y + 1.0) < 0.05 and abs(z - 1.0) < 0.05) is not None
     # DO_REPOSITION (COMMAND_INT, frame 6) back over home.
-    m.mav.command_int_send(1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0, 0, 0,
-                           int(HOME_LAT * 1e7), int(round(lon_of_y(0.0) * 1e7)), 1.2)
+    m.mav.command_int_send(
+        1,
+        1,
+        M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        M.MAV_CMD_DO_REPOSITION,
+        0,
+        0,
+        -1,
+        0,
+        0,
+        0,
+        int(HOME_LAT * 1e7),
+        int(round(lon_of_y(0.0) * 1e7)),
+        1.2,
+    )
     assert recv(m, "COMMAND_ACK", lambda a: a.command == M.MAV_CMD_DO_REPOSITION).result == OK
     assert wait_pose(m, lambda y, z: abs(y) < 0.05 and abs(z - 1.2) < 0.05) is not None
     # LAND: descends, touches down, disarms by itself.
     assert command(m, M.MAV_CMD_NAV_LAND).result == OK
     assert recv(m, "EXTENDED_SYS_STATE", lambda e: e.landed_state == M.MAV_LANDED_STATE_LANDING) is not None
-    assert recv(m, "HEARTBEAT", lambda h: not h.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED and h.custom_mode == LAND, 30) is not None
+    assert (
+        recv(m, "HEARTBEAT", lambda h: not h.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED and h.custom_mode == LAND, 30)
+        is not None
+    )
     y, z = pose(m)
     assert abs(z) < 0.02 and abs(y) < 0.05
 
@@ -91,11 +130,15 @@ def test_rtl_and_fence_breach(sitl):
     assert wait_pose(m, lambda y, z: z > 0.9) is not None
     drain(m)
     # A destination outside the fence is refused (ArduCopter), explained to the sender, and not flown.
-    m.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b110111111000, 0, 4.0, -1.0, 0, 0, 0, 0, 0, 0, 0, 0)
+    m.mav.set_position_target_local_ned_send(
+        0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b110111111000, 0, 4.0, -1.0, 0, 0, 0, 0, 0, 0, 0, 0
+    )
     assert recv(m, "STATUSTEXT", lambda t: "refused" in t.text and "fence" in t.text) is not None
     assert abs(pose(m)[0]) < 0.2
     # A velocity target is not a destination: flying east at 1 m/s breaches the 2 m circle and the fence acts.
-    m.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b110111000111, 0, 0, 0, 0, 1.0, 0, 0, 0, 0, 0, 0)
+    m.mav.set_position_target_local_ned_send(
+        0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b110111000111, 0, 0, 0, 0, 1.0, 0, 0, 0, 0, 0, 0
+    )
     assert recv(m, "STATUSTEXT", lambda t: "Fence breach" in t.text and "RTL" in t.text, 30) is not None
     assert recv(m, "HEARTBEAT", lambda h: h.custom_mode == RTL) is not None
     # RTL flies home (at >= RTL_ALT, 1.5 m) and lands and disarms there.
@@ -109,9 +152,15 @@ def test_mission_with_inverted_item_reaches_every_item(sitl):
     s = sitl("--param", "DISARM_DELAY=0", speedup="10")
     m = s.gcs
     quiet_streams(m)
-    items = [home_item0(), item(1, 22, 6, z=2.0), wp(2, 1.0, 2.0, hold_s=0.5),
-             item(3, 42703, 2, p1=2.0, p2=180.0), item(4, 178, 2, p1=1, p2=1.0),
-             wp(5, 0.0, 1.5, hold_s=0.5), item(6, 21, 6)]
+    items = [
+        home_item0(),
+        item(1, 22, 6, z=2.0),
+        wp(2, 1.0, 2.0, hold_s=0.5),
+        item(3, 42703, 2, p1=2.0, p2=180.0),
+        item(4, 178, 2, p1=1, p2=1.0),
+        wp(5, 0.0, 1.5, hold_s=0.5),
+        item(6, 21, 6),
+    ]
     assert upload(m, items).type == M.MAV_MISSION_ACCEPTED
     # AUTO_OPTIONS cleared: arming in AUTO refused (ArduCopter semantics); restored: mission starts on arm.
     assert set_param(m, "AUTO_OPTIONS", 0, M.MAV_PARAM_TYPE_INT8).param_value == 0

@@ -82,17 +82,33 @@ def test_non_finite_mission_parameters_are_refused_at_upload_and_the_mission_sta
 
 # ----- issue item 2: every command answered -------------------------------------------------------------------
 
-SUPPORTED = (M.MAV_CMD_DO_SET_MODE, M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_NAV_TAKEOFF, M.MAV_CMD_NAV_LAND,
-             M.MAV_CMD_NAV_RETURN_TO_LAUNCH, M.MAV_CMD_MISSION_START, M.MAV_CMD_DO_SET_MISSION_CURRENT,
-             M.MAV_CMD_DO_CHANGE_SPEED, M.MAV_CMD_DO_REPOSITION, M.MAV_CMD_GET_HOME_POSITION,
-             M.MAV_CMD_REQUEST_MESSAGE, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, M.MAV_CMD_SET_MESSAGE_INTERVAL,
-             M.MAV_CMD_GET_MESSAGE_INTERVAL)
+SUPPORTED = (
+    M.MAV_CMD_DO_SET_MODE,
+    M.MAV_CMD_COMPONENT_ARM_DISARM,
+    M.MAV_CMD_NAV_TAKEOFF,
+    M.MAV_CMD_NAV_LAND,
+    M.MAV_CMD_NAV_RETURN_TO_LAUNCH,
+    M.MAV_CMD_MISSION_START,
+    M.MAV_CMD_DO_SET_MISSION_CURRENT,
+    M.MAV_CMD_DO_CHANGE_SPEED,
+    M.MAV_CMD_DO_REPOSITION,
+    M.MAV_CMD_GET_HOME_POSITION,
+    M.MAV_CMD_REQUEST_MESSAGE,
+    M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+    M.MAV_CMD_SET_MESSAGE_INTERVAL,
+    M.MAV_CMD_GET_MESSAGE_INTERVAL,
+)
 """The commands docs/vehicle_sim.md lists, plus two it does not (answered UNSUPPORTED)."""
 HOSTILE = (NAN, INF, -INF, 3.0e38, -3.0e38, 2.0**31, -1.0, 0.5)
 NEEDED = {  # a non-finite value here must be refused (DENIED or FAILED), whatever the vehicle's state
-    M.MAV_CMD_DO_SET_MODE: (0, 1), M.MAV_CMD_COMPONENT_ARM_DISARM: (0,), M.MAV_CMD_NAV_TAKEOFF: (6,),
-    M.MAV_CMD_REQUEST_MESSAGE: (0,), M.MAV_CMD_SET_MESSAGE_INTERVAL: (0, 1), M.MAV_CMD_GET_MESSAGE_INTERVAL: (0,),
-    M.MAV_CMD_DO_CHANGE_SPEED: (1,), M.MAV_CMD_DO_REPOSITION: (4, 5),
+    M.MAV_CMD_DO_SET_MODE: (0, 1),
+    M.MAV_CMD_COMPONENT_ARM_DISARM: (0,),
+    M.MAV_CMD_NAV_TAKEOFF: (6,),
+    M.MAV_CMD_REQUEST_MESSAGE: (0,),
+    M.MAV_CMD_SET_MESSAGE_INTERVAL: (0, 1),
+    M.MAV_CMD_GET_MESSAGE_INTERVAL: (0,),
+    M.MAV_CMD_DO_CHANGE_SPEED: (1,),
+    M.MAV_CMD_DO_REPOSITION: (4, 5),
 }
 REFUSED = (M.MAV_RESULT_DENIED, M.MAV_RESULT_FAILED)
 
@@ -136,6 +152,7 @@ def test_every_command_int_is_acknowledged_whatever_its_parameters(sitl):
 
 # ----- issue item 3: guided targets outside the fence / off the plane ----------------------------------------
 
+
 def _z(m):
     lp = recv(m, "LOCAL_POSITION_NED")
     return lp.y, -lp.z
@@ -150,23 +167,44 @@ def test_guided_targets_outside_the_fence_or_off_the_plane_are_refused_during_ta
     assert recv(m, "LOCAL_POSITION_NED", lambda p: -p.z > 0.3) is not None
     drain(m)
     # Null Island, altitude 0, with a NaN in the (ignored) velocity: thousands of km outside the fence.
-    m.mav.set_position_target_global_int_send(0, 1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 0b110111111000,
-                                              0, 0, 0.0, NAN, 0, 0, 0, 0, 0, 0, 0)
+    m.mav.set_position_target_global_int_send(
+        0, 1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 0b110111111000, 0, 0, 0.0, NAN, 0, 0, 0, 0, 0, 0, 0
+    )
     assert recv(m, "STATUSTEXT", lambda t: "refused" in t.text) is not None
     # The takeoff goes on to 2 m and the vehicle stays armed there.
     assert recv(m, "LOCAL_POSITION_NED", lambda p: -p.z > 1.9, 30) is not None
     far_east = int(round(lon_of_y(20.0) * 1e7))  # on the flight line, 20 m east: outside the 10 m circle
-    m.mav.set_position_target_global_int_send(0, 1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 0b110111111000,
-                                              int(HOME_LAT * 1e7), far_east, 2.0, 0, 0, 0, 0, 0, 0, 0, 0)
-    m.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b110111111000, 5.0, 1.0, -2.0,
-                                             0, 0, 0, 0, 0, 0, 0, 0)  # 5 m north: off the plane
-    m.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b110111111000, 0.0, NAN, -2.0,
-                                             0, 0, 0, 0, 0, 0, 0, 0)  # NaN east: never half-applied
-    m.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b110111111000, 0.0, 1.0, -9.0,
-                                             0, 0, 0, 0, 0, 0, 0, 0)  # 9 m up: above the 6 m altitude fence
+    m.mav.set_position_target_global_int_send(
+        0,
+        1,
+        1,
+        M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        0b110111111000,
+        int(HOME_LAT * 1e7),
+        far_east,
+        2.0,
+        0,
+        0,
+        0,
+        0,
+        0,
+        0,
+        0,
+        0,
+    )
+    m.mav.set_position_target_local_ned_send(
+        0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b110111111000, 5.0, 1.0, -2.0, 0, 0, 0, 0, 0, 0, 0, 0
+    )  # 5 m north: off the plane
+    m.mav.set_position_target_local_ned_send(
+        0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b110111111000, 0.0, NAN, -2.0, 0, 0, 0, 0, 0, 0, 0, 0
+    )  # NaN east: never half-applied
+    m.mav.set_position_target_local_ned_send(
+        0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b110111111000, 0.0, 1.0, -9.0, 0, 0, 0, 0, 0, 0, 0, 0
+    )  # 9 m up: above the 6 m altitude fence
     # ArduPilot's guided goto item and DO_REPOSITION to the same far point: refused with their own answers.
-    m.mav.send(M.MAVLink_mission_item_int_message(1, 1, 0, 6, 16, 2, 1, 0, 0, 0, 0, int(HOME_LAT * 1e7), far_east,
-                                                  2.0, 0))
+    m.mav.send(
+        M.MAVLink_mission_item_int_message(1, 1, 0, 6, 16, 2, 1, 0, 0, 0, 0, int(HOME_LAT * 1e7), far_east, 2.0, 0)
+    )
     assert recv(m, "MISSION_ACK").type == M.MAV_MISSION_ERROR
     m.mav.command_int_send(1, 1, 6, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0, 0, 0, int(HOME_LAT * 1e7), far_east, 2.0)
     assert recv(m, "COMMAND_ACK", lambda a: a.command == M.MAV_CMD_DO_REPOSITION).result == M.MAV_RESULT_FAILED
@@ -179,12 +217,14 @@ def test_guided_targets_outside_the_fence_or_off_the_plane_are_refused_during_ta
     hb = recv(m, "HEARTBEAT")
     assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED and hb.custom_mode == GUIDED
     # A target inside the fence on the plane is still taken, whole.
-    m.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b110111111000, 0.0, 1.0, -1.5,
-                                             0, 0, 0, 0, 0, 0, 0, 0)
+    m.mav.set_position_target_local_ned_send(
+        0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b110111111000, 0.0, 1.0, -1.5, 0, 0, 0, 0, 0, 0, 0, 0
+    )
     assert recv(m, "LOCAL_POSITION_NED", lambda p: abs(p.y - 1.0) < 0.05 and abs(-p.z - 1.5) < 0.05, 30) is not None
 
 
 # ----- issue item 4: peers, addresses, spoofing, floods -------------------------------------------------------
+
 
 def test_streams_go_only_to_heartbeating_peers_and_stop_after_the_timeout(sitl):
     s = sitl("--connect", "udpin:127.0.0.1:0", "--peer-timeout", "2")
@@ -192,7 +232,9 @@ def test_streams_go_only_to_heartbeating_peers_and_stop_after_the_timeout(sitl):
     quiet = gcs_peer(port, 250, 190, heartbeat=False)
     talker = gcs_peer(port, 251, 190)
     try:
-        quiet.mav.command_long_send(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
+        quiet.mav.command_long_send(
+            1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0
+        )
         assert recv(quiet, "COMMAND_ACK").result == OK  # a reply goes to who asked
         assert recv(quiet, "AUTOPILOT_VERSION") is not None
         assert recv(quiet, ["HEARTBEAT", "ATTITUDE", "GLOBAL_POSITION_INT"], timeout=3.0) is None  # but no stream
@@ -216,7 +258,9 @@ def test_max_peers_admits_newcomers_only_when_a_slot_expires(sitl):
         c = gcs_peer(port, 242, 190)
         try:
             assert recv(c, "ATTITUDE", timeout=3.0) is None  # table full: not admitted
-            c.mav.command_long_send(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0)
+            c.mav.command_long_send(
+                1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0
+            )
             assert recv(c, "COMMAND_ACK").result == OK  # but still answered
             stop_heartbeat(a)  # a leaves; after the timeout its slot goes to c at c's next heartbeat
             assert recv(c, "ATTITUDE", timeout=10.0) is not None
@@ -237,8 +281,9 @@ def test_a_forged_source_address_gets_replies_but_never_a_stream(sitl):
     victim.bind(("127.0.0.1", 0))
     victim.settimeout(0.2)
     try:
-        req = M.MAVLink_command_long_message(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_HOME_POSITION,
-                                             0, 0, 0, 0, 0, 0)
+        req = M.MAVLink_command_long_message(
+            1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0
+        )
         send_spoofed(raw, packet(req), victim.getsockname()[1], s.ports()[1])
         parser = M.MAVLink(None)
         seen: set[str] = set()
@@ -291,6 +336,7 @@ def test_garbage_and_one_heartbeat_sources_from_many_ports_and_a_flood_leave_the
 
 # ----- issue item 5: two ground stations with the same ids -------------------------------------------------------
 
+
 def test_two_ground_stations_with_the_same_ids_cannot_interleave_one_upload(sitl):
     s = sitl("--connect", "udpin:127.0.0.1:0")
     a = s.gcs
@@ -319,6 +365,7 @@ def test_two_ground_stations_with_the_same_ids_cannot_interleave_one_upload(sitl
 
 
 # ----- issue item 6: legacy requests and SYSTEM_TIME ---------------------------------------------------------------
+
 
 def test_legacy_request_gets_mission_item_and_system_time_is_streamed_and_requestable(sitl):
     m = sitl().gcs

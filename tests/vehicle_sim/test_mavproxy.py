@@ -31,7 +31,11 @@ class MavProxy:
     def __init__(self, port: int, work_dir) -> None:
         self.proc = subprocess.Popen(
             mavproxy_cmd() + ["--master", f"udpout:127.0.0.1:{port}", "--state-basedir", str(work_dir), "--nowait"],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=str(work_dir),
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            cwd=str(work_dir),
         )
         self.lines: queue.Queue = queue.Queue()
         self.seen: list[str] = []
@@ -121,8 +125,7 @@ def test_mavproxy_loads_and_flies_a_qgc_wpl_mission(sitl, tmp_path):
 
 
 def test_mavproxy_with_the_passphrase_flies_a_signed_sitl(sitl, tmp_path):
-    s = sitl("--connect", "udpin:127.0.0.1:0", "--param", "DISARM_DELAY=0", "--signing-key", PASSPHRASE,
-             speedup="10")
+    s = sitl("--connect", "udpin:127.0.0.1:0", "--param", "DISARM_DELAY=0", "--signing-key", PASSPHRASE, speedup="10")
     proxy = MavProxy(s.ports()[1], tmp_path)
     try:
         proxy.send(f"signing key {PASSPHRASE}")  # MAVProxy's signing module: SHA-256 of the passphrase

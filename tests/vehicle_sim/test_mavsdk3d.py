@@ -51,7 +51,7 @@ def test_mavsdk_uploads_and_flies_a_3d_mission(sitl, tmp_path):
         assert system is not None
         mission, action = MissionRaw(system), Action(system)
         imported = mission.import_mission_planner_mission(str(write_3d_mission(tmp_path / "m.waypoints")))
-        assert [i.command for i in imported.mission_items][-len(WAYPOINTS) - 2:] == [22] + [16] * len(WAYPOINTS) + [21]
+        assert [i.command for i in imported.mission_items][-len(WAYPOINTS) - 2 :] == [22] + [16] * len(WAYPOINTS) + [21]
         mission.upload_mission(imported.mission_items)
         action.arm()
         mission.start_mission()

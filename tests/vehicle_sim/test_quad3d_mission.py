@@ -20,11 +20,18 @@ M = mavlink
 REL = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 
 
-def located(seq: int, north_m: float, east_m: float, up_m: float, command: int = M.MAV_CMD_NAV_WAYPOINT,
-            yaw_deg: float = math.nan) -> MissionItem:
+def located(
+    seq: int,
+    north_m: float,
+    east_m: float,
+    up_m: float,
+    command: int = M.MAV_CMD_NAV_WAYPOINT,
+    yaw_deg: float = math.nan,
+) -> MissionItem:
     lat, lon = global_from_offsets(north_m, east_m, DEFAULT_HOME)
-    return MissionItem(seq, REL, command, 0, 1, 0.0, 0.0, 0.0, yaw_deg, deg_to_e7(float(lat)), deg_to_e7(float(lon)),
-                       up_m)
+    return MissionItem(
+        seq, REL, command, 0, 1, 0.0, 0.0, 0.0, yaw_deg, deg_to_e7(float(lat)), deg_to_e7(float(lon)), up_m
+    )
 
 
 def plain(seq: int, command: int, p1: float = 0.0, p2: float = 0.0, z: float = 0.0) -> MissionItem:
@@ -67,12 +74,15 @@ def yaw_of(x: np.ndarray) -> float:
 
 def test_a_two_lap_mission_with_heading_and_a_vertical_leg_in_wind(vehicle):
     v = vehicle(model="quad3d", wind_m_s=3.0, gust_m_s=1.0, gps_noise_m=1.0, seed=7)
-    items = (home_item(DEFAULT_HOME), plain(1, M.MAV_CMD_NAV_TAKEOFF, z=10.0),
-             located(2, 50.0, 0.0, 15.0, yaw_deg=180.0),  # fly north facing south
-             located(3, 50.0, 40.0, 15.0),  # no heading: face the direction of travel (east)
-             located(4, 50.0, 40.0, 35.0),  # vertical leg
-             plain(5, M.MAV_CMD_DO_JUMP, p1=2, p2=1),
-             plain(6, M.MAV_CMD_NAV_RETURN_TO_LAUNCH))
+    items = (
+        home_item(DEFAULT_HOME),
+        plain(1, M.MAV_CMD_NAV_TAKEOFF, z=10.0),
+        located(2, 50.0, 0.0, 15.0, yaw_deg=180.0),  # fly north facing south
+        located(3, 50.0, 40.0, 15.0),  # no heading: face the direction of travel (east)
+        located(4, 50.0, 40.0, 35.0),  # vertical leg
+        plain(5, M.MAV_CMD_DO_JUMP, p1=2, p2=1),
+        plain(6, M.MAV_CMD_NAV_RETURN_TO_LAUNCH),
+    )
     rec = Recorder(v)
     v.v.ap.new_mission(items, 1)
     assert v.v.ap.set_mode(3) == M.MAV_RESULT_ACCEPTED  # AUTO
@@ -90,13 +100,18 @@ def test_a_two_lap_mission_with_heading_and_a_vertical_leg_in_wind(vehicle):
             assert abs(math.remainder(yaw_of(x) - math.pi, 2 * math.pi)) < math.radians(5)
     states = np.array(rec.states)
     # on the east leg, half-way, the nose points east
-    east_leg = np.flatnonzero((np.abs(states[:, 0] - 50.0) < 3.0) & (np.abs(states[:, 1] - 20.0) < 1.0)
-                              & (np.abs(states[:, 2] - 15.0) < 1.0))
+    east_leg = np.flatnonzero(
+        (np.abs(states[:, 0] - 50.0) < 3.0) & (np.abs(states[:, 1] - 20.0) < 1.0) & (np.abs(states[:, 2] - 15.0) < 1.0)
+    )
     assert east_leg.size > 0
     assert all(abs(math.remainder(yaw_of(x) - math.pi / 2, 2 * math.pi)) < math.radians(5) for x in states[east_leg])
     # the vertical leg (climbing in the column) keeps the heading and the climb limit
-    vertical = np.flatnonzero((np.hypot(states[:, 0] - 50.0, states[:, 1] - 40.0) < 1.5) & (states[:, 2] > 17.0)
-                              & (states[:, 2] < 33.0) & (states[:, 5] > 0.5))
+    vertical = np.flatnonzero(
+        (np.hypot(states[:, 0] - 50.0, states[:, 1] - 40.0) < 1.5)
+        & (states[:, 2] > 17.0)
+        & (states[:, 2] < 33.0)
+        & (states[:, 5] > 0.5)
+    )
     assert vertical.size > 0
     assert np.max(states[vertical, 5]) <= v.v.params["WPNAV_SPEED_UP"] / 100.0 * 1.05
     for lap in np.split(vertical, np.flatnonzero(np.diff(vertical) > 1) + 1):  # the heading it arrived with
@@ -109,8 +124,12 @@ def test_a_two_lap_mission_with_heading_and_a_vertical_leg_in_wind(vehicle):
 
 def test_the_circular_fence_counts_north_too(vehicle):
     v = vehicle(model="quad3d", params={"FENCE_RADIUS": 30.0})
-    items = (home_item(DEFAULT_HOME), plain(1, M.MAV_CMD_NAV_TAKEOFF, z=10.0), located(2, 60.0, 0.0, 10.0),
-             plain(3, M.MAV_CMD_NAV_LAND))
+    items = (
+        home_item(DEFAULT_HOME),
+        plain(1, M.MAV_CMD_NAV_TAKEOFF, z=10.0),
+        located(2, 60.0, 0.0, 10.0),
+        plain(3, M.MAV_CMD_NAV_LAND),
+    )
     rec = Recorder(v)
     v.v.ap.new_mission(items, 1)
     v.v.ap.set_mode(3)
@@ -139,16 +158,25 @@ def test_guided_targets_fly_north_too(vehicle):
     assert v.fly_until(lambda: ap.z > 9.0, 30.0, st=st)
     lat, lon = global_from_offsets(40.0, -15.0, DEFAULT_HOME)
     mask_pos = 0b110111111000  # position only
-    st.send(M.MAVLink_set_position_target_global_int_message(0, 1, 1, REL, mask_pos, deg_to_e7(float(lat)),
-                                                             deg_to_e7(float(lon)), 12.0, 0, 0, 0, 0, 0, 0, 0, 0))
+    st.send(
+        M.MAVLink_set_position_target_global_int_message(
+            0, 1, 1, REL, mask_pos, deg_to_e7(float(lat)), deg_to_e7(float(lon)), 12.0, 0, 0, 0, 0, 0, 0, 0, 0
+        )
+    )
     assert v.fly_until(lambda: math.dist((ap.n, ap.y, ap.z), (40.0, -15.0, 12.0)) < 0.3, 60.0, st=st)
-    st.send(M.MAVLink_set_position_target_local_ned_message(0, 1, 1, M.MAV_FRAME_LOCAL_OFFSET_NED, mask_pos,
-                                                            -10.0, 5.0, -3.0, 0, 0, 0, 0, 0, 0, 0, 0))
+    st.send(
+        M.MAVLink_set_position_target_local_ned_message(
+            0, 1, 1, M.MAV_FRAME_LOCAL_OFFSET_NED, mask_pos, -10.0, 5.0, -3.0, 0, 0, 0, 0, 0, 0, 0, 0
+        )
+    )
     assert v.fly_until(lambda: math.dist((ap.n, ap.y, ap.z), (30.0, -10.0, 15.0)) < 0.3, 60.0, st=st)
     mask_vel = 0b110111000111  # velocity only
     for _ in range(3):  # a velocity target lasts 3 s (ArduCopter): a ground station streams it
-        st.send(M.MAVLink_set_position_target_local_ned_message(0, 1, 1, M.MAV_FRAME_LOCAL_NED, mask_vel,
-                                                                0, 0, 0, 2.0, 0.0, 0.0, 0, 0, 0, 0, 0))
+        st.send(
+            M.MAVLink_set_position_target_local_ned_message(
+                0, 1, 1, M.MAV_FRAME_LOCAL_NED, mask_vel, 0, 0, 0, 2.0, 0.0, 0.0, 0, 0, 0, 0, 0
+            )
+        )
         v.fly_until(lambda: False, 2.0, st=st)  # (the Iris yaws slowly: a 150 degree turn takes about 3.5 s)
     x = v.v.plant.state
     assert abs(x[3] - 2.0) < 0.1 and abs(x[4]) < 0.1 and abs(x[5]) < 0.1  # flying north at 2 m/s, level

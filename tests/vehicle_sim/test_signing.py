@@ -34,8 +34,9 @@ def signed_bytes(msg, key: bytes, timestamp: int, link_id: int, sysid: int = 250
 
 
 def request_av():
-    return M.MAVLink_command_long_message(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
-                                          0, 0, 0, 0, 0, 0)
+    return M.MAVLink_command_long_message(
+        1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0
+    )
 
 
 def acks(sock: socket.socket, window_s: float, key: bytes | None = KEY) -> int:
@@ -78,8 +79,9 @@ def test_only_correctly_signed_mavlink2_packets_are_obeyed_and_telemetry_is_sign
             wrong.sendto(signed_bytes(msg, bad_key, stamp(), link_id=5, sysid=252), ("127.0.0.1", port))
         assert acks(wrong, 2.0, key=None) == 0  # key=None: any ACK at all would count
         # MAVLink 1 cannot carry a signature: refused even from the key holder.
-        right.mav.command_long_send(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_HOME_POSITION,
-                                    0, 0, 0, 0, 0, 0, force_mavlink1=True)
+        right.mav.command_long_send(
+            1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0, force_mavlink1=True
+        )
         assert recv(right, "COMMAND_ACK", timeout=2.0) is None
         # ...and unsigned commands really change nothing.
         unsigned.mav.command_long_send(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 4, 0, 0, 0, 0, 0)
@@ -129,8 +131,9 @@ def test_an_unsigned_forged_heartbeat_gets_no_stream_to_the_claimed_address(sitl
     try:
         hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
         for _ in range(3):
-            send_spoofed(raw, hb.pack(M.MAVLink(None, srcSystem=255, srcComponent=190)), victim.getsockname()[1],
-                         s.ports()[1])
+            send_spoofed(
+                raw, hb.pack(M.MAVLink(None, srcSystem=255, srcComponent=190)), victim.getsockname()[1], s.ports()[1]
+            )
             time.sleep(0.3)
         received = 0
         deadline = time.monotonic() + 3.0
@@ -173,6 +176,10 @@ def test_key_file_holds_the_key_or_a_passphrase_and_bad_files_are_usage_errors(s
     empty = tmp_path / "empty.key"
     empty.write_text("\n")
     for spec, needle in ((f"@{empty}", str(empty)), (f"@{tmp_path / 'missing.key'}", "missing.key"), ("", "empty")):
-        proc = subprocess.run([sys.executable, "-m", "vehicle_sim", "--signing-key", spec, "--duration", "0.1"],
-                              capture_output=True, text=True, timeout=60)
+        proc = subprocess.run(
+            [sys.executable, "-m", "vehicle_sim", "--signing-key", spec, "--duration", "0.1"],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert proc.returncode == 2 and needle in proc.stderr and len(proc.stderr.strip().splitlines()) == 1

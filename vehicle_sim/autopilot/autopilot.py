@@ -81,8 +81,9 @@ class MissionCurrentChanged:
 class Autopilot:
     """Flight modes, arming, fence and the mission executor; outputs the setpoint vector."""
 
-    def __init__(self, params: ParamStore, home: Home, carried: bool = False, kinematics: Kinematics = PLANAR,
-                 guidance=None) -> None:
+    def __init__(
+        self, params: ParamStore, home: Home, carried: bool = False, kinematics: Kinematics = PLANAR, guidance=None
+    ) -> None:
         """``kinematics`` reads the model's state (planar by default); ``guidance`` turns goals into that model's
         setpoint vector (``update(goal, x, dt_s)``; default the planar :class:`~vehicle_sim.autopilot.guidance.Guidance`)."""
         self.params = params
@@ -314,7 +315,11 @@ class Autopilot:
         self.failsafe_active = True
         if not self.armed:
             self.say("GCS Failsafe", mavlink.MAV_SEVERITY_WARNING)
-        elif self.on_ground and self.taking_off_to is None and not (self.mode == AUTO and self.mission.state == mx.ACTIVE):
+        elif (
+            self.on_ground
+            and self.taking_off_to is None
+            and not (self.mode == AUTO and self.mission.state == mx.ACTIVE)
+        ):
             self.say("GCS Failsafe - Disarming", mavlink.MAV_SEVERITY_CRITICAL)
             self.disarm(force=True, reason="GCS failsafe")
         elif action == fs.CONTINUE_IN_AUTO and self.mode == AUTO:
@@ -484,7 +489,11 @@ class Autopilot:
             radius = mx.acceptance_radius_m(item, self.wp_radius_m)
             if run.reached_t_s is None and math.hypot(self._horizontal_m(run.n_m, run.y_m), run.z_m - z) <= radius:
                 run.reached_t_s = self.t_s
-            if cmd != CMD_NAV_LOITER_UNLIM and run.reached_t_s is not None and self.t_s - run.reached_t_s >= mx.hold_time_s(item) - 1e-9:
+            if (
+                cmd != CMD_NAV_LOITER_UNLIM
+                and run.reached_t_s is not None
+                and self.t_s - run.reached_t_s >= mx.hold_time_s(item) - 1e-9
+            ):
                 self._complete_item()
                 return self._mission_goal()
             return self._pos(run.n_m, run.y_m, run.z_m, run.yaw_rad)
@@ -512,10 +521,27 @@ class Autopilot:
             branch = math.pi if math.cos(roll) < 0 else 0.0
             if climb == 0.0 and abs(math.remainder(roll - branch, 2 * math.pi)) <= HOVERABLE_ROLL_RAD:
                 # a roll the vehicle can hover at (upright or inverted): hold the entry point on that branch
-                return gd.Goal(gd.POS, n_m=run.start_n_m, y_m=run.start_y_m, z_m=run.start_z_m, branch_rad=branch,
-                               prefer_sign=1.0 if roll > 0 else -1.0, v_h_m_s=h, v_up_m_s=up, v_dn_m_s=dn)
-            return gd.Goal(gd.ATT, z_m=run.start_z_m, roll_rad=roll, hold_alt=climb == 0.0,
-                           climb_m_s=climb, v_h_m_s=h, v_up_m_s=max(up, abs(climb)), v_dn_m_s=max(dn, abs(climb)))
+                return gd.Goal(
+                    gd.POS,
+                    n_m=run.start_n_m,
+                    y_m=run.start_y_m,
+                    z_m=run.start_z_m,
+                    branch_rad=branch,
+                    prefer_sign=1.0 if roll > 0 else -1.0,
+                    v_h_m_s=h,
+                    v_up_m_s=up,
+                    v_dn_m_s=dn,
+                )
+            return gd.Goal(
+                gd.ATT,
+                z_m=run.start_z_m,
+                roll_rad=roll,
+                hold_alt=climb == 0.0,
+                climb_m_s=climb,
+                v_h_m_s=h,
+                v_up_m_s=max(up, abs(climb)),
+                v_dn_m_s=max(dn, abs(climb)),
+            )
         return self._hold_goal()
 
     # ----- modes ---------------------------------------------------------------------------
@@ -545,8 +571,15 @@ class Autopilot:
                 vy, vz, expiry, vn = self.guided_vel
                 if self.t_s <= expiry:
                     h, up, dn = self._speeds()
-                    return gd.Goal(gd.VEL, vy_m_s=vy, vn_m_s=vn, climb_m_s=vz, v_h_m_s=max(h, math.hypot(vy, vn)),
-                                   v_up_m_s=max(up, vz), v_dn_m_s=max(dn, -vz))
+                    return gd.Goal(
+                        gd.VEL,
+                        vy_m_s=vy,
+                        vn_m_s=vn,
+                        climb_m_s=vz,
+                        v_h_m_s=max(h, math.hypot(vy, vn)),
+                        v_up_m_s=max(up, vz),
+                        v_dn_m_s=max(dn, -vz),
+                    )
                 self.guided_vel = None
                 self._capture_hold()
             return self._hold_goal()
@@ -567,7 +600,9 @@ class Autopilot:
             return True
         if self.mode == AUTO and self.mission.state == mx.ACTIVE and self.run is not None:
             cmd = self.mission.items[self.mission.current].command
-            return (cmd == CMD_NAV_LAND and self.run.phase == "descend") or (cmd == CMD_NAV_RETURN_TO_LAUNCH and self.rtl_phase == "land")
+            return (cmd == CMD_NAV_LAND and self.run.phase == "descend") or (
+                cmd == CMD_NAV_RETURN_TO_LAUNCH and self.rtl_phase == "land"
+            )
         return False
 
     # ----- the 50 Hz tick ------------------------------------------------------------------
@@ -604,7 +639,11 @@ class Autopilot:
                 if self.mission.state == mx.ACTIVE:
                     self.mission.state = mx.PAUSED
             return
-        idle = self.on_ground and self.taking_off_to is None and not (self.mode == AUTO and self.mission.state == mx.ACTIVE)
+        idle = (
+            self.on_ground
+            and self.taking_off_to is None
+            and not (self.mode == AUTO and self.mission.state == mx.ACTIVE)
+        )
         if idle:
             if self._armed_landed_since is None:
                 self._armed_landed_since = self.t_s
@@ -634,9 +673,15 @@ class Autopilot:
             self.landed_state = mavlink.MAV_LANDED_STATE_ON_GROUND
         elif self._is_landing():
             self.landed_state = mavlink.MAV_LANDED_STATE_LANDING
-        elif self.on_ground or (self.taking_off_to is not None) or (
-            self.mode == AUTO and self.run is not None and self.mission.state == mx.ACTIVE
-            and self.mission.items[self.mission.current].command == CMD_NAV_TAKEOFF
+        elif (
+            self.on_ground
+            or (self.taking_off_to is not None)
+            or (
+                self.mode == AUTO
+                and self.run is not None
+                and self.mission.state == mx.ACTIVE
+                and self.mission.items[self.mission.current].command == CMD_NAV_TAKEOFF
+            )
         ):
             self.landed_state = mavlink.MAV_LANDED_STATE_TAKEOFF
         else:
@@ -645,10 +690,13 @@ class Autopilot:
     # ----- reporting -----------------------------------------------------------------------
     def base_mode(self) -> int:
         """HEARTBEAT base_mode as ArduCopter builds it."""
-        bm = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED | mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        bm = (
+            mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+            | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
+            | mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        )
         if self.mode in AUTOPILOT_MODES:
             bm |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
         if self.armed:
             bm |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
         return bm
-

@@ -128,7 +128,9 @@ class Guidance:
         step = self.flip_rate_rad_s * dt_s
         d = self.ramp_target - self.theta_ref
         self.theta_ref = self.ramp_target if abs(d) <= step else self.theta_ref + math.copysign(step, d)
-        if self.theta_ref == self.ramp_target and abs(math.remainder(theta - target, 2.0 * math.pi)) < math.radians(20.0):
+        if self.theta_ref == self.ramp_target and abs(math.remainder(theta - target, 2.0 * math.pi)) < math.radians(
+            20.0
+        ):
             self.ramp_target = None
             self._att_target_key = key if goal.kind == ATT else None
             if goal.kind == ATT:

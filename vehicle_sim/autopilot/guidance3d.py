@@ -42,15 +42,15 @@ class Guidance3D:
         """Setpoint vector for the next block (the wind entries are the vehicle's to fill)."""
         del dt_s
         sp = self.sp
-        wind = sp[SP3["wind_n_m_s"]:SP3["wind_u_m_s"] + 1].copy()
+        wind = sp[SP3["wind_n_m_s"] : SP3["wind_u_m_s"] + 1].copy()
         sp[:] = 0.0
-        sp[SP3["wind_n_m_s"]:SP3["wind_u_m_s"] + 1] = wind
+        sp[SP3["wind_n_m_s"] : SP3["wind_u_m_s"] + 1] = wind
         sp[SP3["v_max_h_m_s"]] = goal.v_h_m_s
         sp[SP3["v_max_up_m_s"]] = goal.v_up_m_s
         sp[SP3["v_max_dn_m_s"]] = goal.v_dn_m_s
         if goal.kind == IDLE:
             self.yaw_sp_rad = QUAD3D.yaw_rad(x)
-            sp[SP3["n_sp_m"]:SP3["u_sp_m"] + 1] = x[0:3]
+            sp[SP3["n_sp_m"] : SP3["u_sp_m"] + 1] = x[0:3]
             sp[SP3["yaw_sp_rad"]] = self.yaw_sp_rad
             return sp
         sp[SP3["enable"]] = 1.0

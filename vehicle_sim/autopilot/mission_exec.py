@@ -97,8 +97,7 @@ class Mission:
 def jump_counters(items: tuple[MissionItem, ...]) -> dict[int, int]:
     """Repeat counter of every CMD_DO_JUMP (-1 = forever); a count that is not a number (refused at upload
     anyway) counts as 0, never raises."""
-    return {it.seq: int(it.param2) if math.isfinite(it.param2) else 0
-            for it in items[1:] if it.command == CMD_DO_JUMP}
+    return {it.seq: int(it.param2) if math.isfinite(it.param2) else 0 for it in items[1:] if it.command == CMD_DO_JUMP}
 
 
 def hold_time_s(item: MissionItem) -> float:
@@ -133,4 +132,3 @@ def start_item(item: MissionItem, t_s: float, here_m: tuple[float, float, float]
         far = math.hypot(run.n_m - n_m, run.y_m - y_m) > 0.05
         run.phase = "approach" if far else "descend"
     return run
-

@@ -31,9 +31,16 @@ from vehicle_sim.model.mission_item import (
     MissionItem,
 )
 
-LOCATION_COMMANDS = frozenset({CMD_NAV_WAYPOINT, CMD_NAV_LOITER_UNLIM, CMD_NAV_LOITER_TIME, CMD_NAV_LAND, CMD_NAV_TAKEOFF})
+LOCATION_COMMANDS = frozenset(
+    {CMD_NAV_WAYPOINT, CMD_NAV_LOITER_UNLIM, CMD_NAV_LOITER_TIME, CMD_NAV_LAND, CMD_NAV_TAKEOFF}
+)
 """Commands whose x/y/z are a position."""
-SUPPORTED_COMMANDS = LOCATION_COMMANDS | {CMD_NAV_RETURN_TO_LAUNCH, CMD_NAV_ATTITUDE_TIME, CMD_DO_JUMP, CMD_DO_CHANGE_SPEED}
+SUPPORTED_COMMANDS = LOCATION_COMMANDS | {
+    CMD_NAV_RETURN_TO_LAUNCH,
+    CMD_NAV_ATTITUDE_TIME,
+    CMD_DO_JUMP,
+    CMD_DO_CHANGE_SPEED,
+}
 
 NON_LOCATION_FRAMES = FRAMES_GLOBAL | {FRAME_MISSION}
 
@@ -79,10 +86,15 @@ class ParamRule:
     """NaN means "unset / default" (MAVLink) and is accepted."""
 
 
-_INVALID = {1: mavlink.MAV_MISSION_INVALID_PARAM1, 2: mavlink.MAV_MISSION_INVALID_PARAM2,
-            3: mavlink.MAV_MISSION_INVALID_PARAM3, 4: mavlink.MAV_MISSION_INVALID_PARAM4,
-            5: mavlink.MAV_MISSION_INVALID_PARAM5_X, 6: mavlink.MAV_MISSION_INVALID_PARAM6_Y,
-            7: mavlink.MAV_MISSION_INVALID_PARAM7}
+_INVALID = {
+    1: mavlink.MAV_MISSION_INVALID_PARAM1,
+    2: mavlink.MAV_MISSION_INVALID_PARAM2,
+    3: mavlink.MAV_MISSION_INVALID_PARAM3,
+    4: mavlink.MAV_MISSION_INVALID_PARAM4,
+    5: mavlink.MAV_MISSION_INVALID_PARAM5_X,
+    6: mavlink.MAV_MISSION_INVALID_PARAM6_Y,
+    7: mavlink.MAV_MISSION_INVALID_PARAM7,
+}
 MAX_HOLD_S = 65535.0
 """Longest hold / loiter / attitude time (ArduPilot stores these in 16 bits)."""
 MAX_CLIMB_M_S = 5.0
@@ -91,15 +103,24 @@ ALT_LIMIT_M = 100_000.0
 """Any altitude beyond this is nonsense for this vehicle (the fence stops it far lower)."""
 
 PARAM_RULES: dict[int, tuple[ParamRule, ...]] = {
-    CMD_NAV_WAYPOINT: (ParamRule(1, 0.0, MAX_HOLD_S, "hold time"), ParamRule(2, 0.0, 1e6, "acceptance radius"),
-                       ParamRule(7, -ALT_LIMIT_M, ALT_LIMIT_M, "altitude")),
-    CMD_NAV_LOITER_TIME: (ParamRule(1, 0.0, MAX_HOLD_S, "loiter time"), ParamRule(7, -ALT_LIMIT_M, ALT_LIMIT_M, "altitude")),
+    CMD_NAV_WAYPOINT: (
+        ParamRule(1, 0.0, MAX_HOLD_S, "hold time"),
+        ParamRule(2, 0.0, 1e6, "acceptance radius"),
+        ParamRule(7, -ALT_LIMIT_M, ALT_LIMIT_M, "altitude"),
+    ),
+    CMD_NAV_LOITER_TIME: (
+        ParamRule(1, 0.0, MAX_HOLD_S, "loiter time"),
+        ParamRule(7, -ALT_LIMIT_M, ALT_LIMIT_M, "altitude"),
+    ),
     CMD_NAV_LOITER_UNLIM: (ParamRule(7, -ALT_LIMIT_M, ALT_LIMIT_M, "altitude"),),
     CMD_NAV_TAKEOFF: (ParamRule(7, -ALT_LIMIT_M, ALT_LIMIT_M, "altitude"),),
     CMD_NAV_LAND: (ParamRule(7, -ALT_LIMIT_M, ALT_LIMIT_M, "altitude"),),
-    CMD_NAV_ATTITUDE_TIME: (ParamRule(1, 0.0, MAX_HOLD_S, "time"), ParamRule(2, -180.0, 180.0, "roll"),
-                            ParamRule(3, 0.0, 0.0, "pitch (a planar vehicle cannot pitch)", unset_ok=True),
-                            ParamRule(5, -MAX_CLIMB_M_S, MAX_CLIMB_M_S, "climb rate")),
+    CMD_NAV_ATTITUDE_TIME: (
+        ParamRule(1, 0.0, MAX_HOLD_S, "time"),
+        ParamRule(2, -180.0, 180.0, "roll"),
+        ParamRule(3, 0.0, 0.0, "pitch (a planar vehicle cannot pitch)", unset_ok=True),
+        ParamRule(5, -MAX_CLIMB_M_S, MAX_CLIMB_M_S, "climb rate"),
+    ),
     CMD_DO_JUMP: (ParamRule(2, -1.0, 32767.0, "repeat count", integer=True),),
     CMD_DO_CHANGE_SPEED: (ParamRule(1, 0.0, 3.0, "speed type", integer=True),),
 }
@@ -156,15 +177,20 @@ def validate_item(item: MissionItem, count: int, home: Home, planar: bool = True
         bad = _check_position(item, home, planar)
         if bad is not None:
             return bad
-    if item.command == CMD_DO_JUMP and not (math.isfinite(item.param1) and 1 <= item.param1 < count
-                                            and item.param1 == int(item.param1) and item.param1 != item.seq):
+    if item.command == CMD_DO_JUMP and not (
+        math.isfinite(item.param1)
+        and 1 <= item.param1 < count
+        and item.param1 == int(item.param1)
+        and item.param1 != item.seq
+    ):
         return mavlink.MAV_MISSION_INVALID_PARAM1, f"item {item.seq}: jump target out of range"
     for rule in PARAM_RULES.get(item.command, ()):
         bad = check_rule(item, rule)
         if bad is not None:
             return bad
-    if item.command == CMD_DO_CHANGE_SPEED and (not math.isfinite(item.param2)
-                                                or (item.param2 < 0 and item.param2 not in (-1.0, -2.0))):
+    if item.command == CMD_DO_CHANGE_SPEED and (
+        not math.isfinite(item.param2) or (item.param2 < 0 and item.param2 not in (-1.0, -2.0))
+    ):
         return mavlink.MAV_MISSION_INVALID_PARAM2, f"item {item.seq}: bad speed"
     return ok
 
@@ -173,5 +199,7 @@ def mission_id(items: tuple[MissionItem, ...]) -> int:
     """Opaque plan id (CRC-32 of the flight items, never 0) for MISSION_ACK / MISSION_CURRENT."""
     crc = 0
     for it in items[1:]:
-        crc = zlib.crc32(repr((it.frame, it.command, it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z)).encode(), crc)
+        crc = zlib.crc32(
+            repr((it.frame, it.command, it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z)).encode(), crc
+        )
     return crc or 1

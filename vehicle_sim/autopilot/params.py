@@ -36,23 +36,67 @@ class ParamDef:
 
 PARAM_DEFS: tuple[ParamDef, ...] = (
     ParamDef("ARMING_CHECK", 1, 0, 1, INT8, "bool", "pre-arm checks enforced (0 skips them; never in carried mode)"),
-    ParamDef("AUTO_OPTIONS", 3, 0, 3, INT8, "bitmask", "bit 0: arming allowed in AUTO; bit 1: AUTO takes off without throttle raise"),
+    ParamDef(
+        "AUTO_OPTIONS",
+        3,
+        0,
+        3,
+        INT8,
+        "bitmask",
+        "bit 0: arming allowed in AUTO; bit 1: AUTO takes off without throttle raise",
+    ),
     ParamDef("DISARM_DELAY", 10, 0, 127, INT8, "s", "auto-disarm after this long landed and armed (0 = never)"),
     ParamDef("FENCE_ACTION", 1, 0, 2, INT8, "enum", "on breach: 0 report only, 1 RTL (LAND if at home), 2 LAND"),
     ParamDef("FENCE_ALT_MAX", 6.0, 0.5, 1000.0, REAL32, "m", "maximum height above home"),
     ParamDef("FENCE_ENABLE", 1, 0, 1, INT8, "bool", "geofence enforced"),
     ParamDef("FENCE_RADIUS", 10.0, 1.0, 10000.0, REAL32, "m", "maximum horizontal distance from home"),
     ParamDef("FENCE_TYPE", 3, 0, 3, INT8, "bitmask", "bit 0: altitude maximum; bit 1: circle around home"),
-    ParamDef("FS_GCS_ENABLE", 0, 0, 7, INT8, "enum", "GCS failsafe: 0 off, 1 RTL, 2 RTL or continue in AUTO, 3 RTL, 4/5/7 LAND, 6 RTL"),
-    ParamDef("FS_GCS_TIMEOUT", 5.0, 2.0, 120.0, REAL32, "s", "wall seconds without a GCS heartbeat before the GCS failsafe"),
-    ParamDef("FLIP_RATE", 900, 90, 1440, INT16, "deg/s", "roll rate of the reference during a flip between upright and inverted"),
-    ParamDef("LAND_ALT_LOW", 1000, 100, 10000, INT16, "cm", "LAND descends at WPNAV_SPEED_DN above this height, LAND_SPEED below"),
+    ParamDef(
+        "FS_GCS_ENABLE",
+        0,
+        0,
+        7,
+        INT8,
+        "enum",
+        "GCS failsafe: 0 off, 1 RTL, 2 RTL or continue in AUTO, 3 RTL, 4/5/7 LAND, 6 RTL",
+    ),
+    ParamDef(
+        "FS_GCS_TIMEOUT", 5.0, 2.0, 120.0, REAL32, "s", "wall seconds without a GCS heartbeat before the GCS failsafe"
+    ),
+    ParamDef(
+        "FLIP_RATE",
+        900,
+        90,
+        1440,
+        INT16,
+        "deg/s",
+        "roll rate of the reference during a flip between upright and inverted",
+    ),
+    ParamDef(
+        "LAND_ALT_LOW",
+        1000,
+        100,
+        10000,
+        INT16,
+        "cm",
+        "LAND descends at WPNAV_SPEED_DN above this height, LAND_SPEED below",
+    ),
     ParamDef("LAND_SPEED", 50, 20, 200, INT16, "cm/s", "descent rate of the final landing"),
     ParamDef("RTL_ALT", 150, 30, 30000, INT16, "cm", "minimum height for the return leg of RTL"),
     ParamDef("SIM_NOISE_ATT", 0.1, 0.0, 10.0, REAL32, "deg", "std. dev. of the noise on the reported roll"),
     ParamDef("SIM_NOISE_POS", 0.002, 0.0, 1.0, REAL32, "m", "std. dev. of the noise on the reported position"),
-    ParamDef("SIM_SPEEDUP", 1.0, 0.0, 100000.0, REAL32, "x", "simulation speed-up over real time (0 = as fast as possible)"),
-    ParamDef("SYSID_MYGCS", 255, 1, 255, INT16, "", "system id of the ground station whose heartbeats the GCS failsafe watches"),
+    ParamDef(
+        "SIM_SPEEDUP", 1.0, 0.0, 100000.0, REAL32, "x", "simulation speed-up over real time (0 = as fast as possible)"
+    ),
+    ParamDef(
+        "SYSID_MYGCS",
+        255,
+        1,
+        255,
+        INT16,
+        "",
+        "system id of the ground station whose heartbeats the GCS failsafe watches",
+    ),
     ParamDef("WPNAV_RADIUS", 10, 1, 1000, INT16, "cm", "waypoint acceptance radius when an item's param2 is 0"),
     ParamDef("WPNAV_SPEED", 150, 10, 500, INT16, "cm/s", "horizontal speed of waypoint navigation"),
     ParamDef("WPNAV_SPEED_DN", 75, 10, 300, INT16, "cm/s", "descent speed of waypoint navigation"),
@@ -61,8 +105,14 @@ PARAM_DEFS: tuple[ParamDef, ...] = (
 
 
 QUAD3D_DEFAULTS: dict[str, float] = {
-    "FENCE_ALT_MAX": 100.0, "FENCE_RADIUS": 300.0, "RTL_ALT": 1500, "WPNAV_RADIUS": 200,
-    "WPNAV_SPEED": 500, "WPNAV_SPEED_UP": 250, "WPNAV_SPEED_DN": 150, "SIM_NOISE_POS": 0.05,
+    "FENCE_ALT_MAX": 100.0,
+    "FENCE_RADIUS": 300.0,
+    "RTL_ALT": 1500,
+    "WPNAV_RADIUS": 200,
+    "WPNAV_SPEED": 500,
+    "WPNAV_SPEED_UP": 250,
+    "WPNAV_SPEED_DN": 150,
+    "SIM_NOISE_POS": 0.05,
 }
 """Boot values of the 3-D vehicle (``--model quad3d``): ArduCopter's own defaults for an outdoor multirotor
 (the planar defaults suit a 6 m x 10 m arena)."""

@@ -80,11 +80,17 @@ class Dispatcher:
     def __init__(self, v: VehicleServices) -> None:
         self.v = v
         self.handlers: dict[str, Callable[[object, Link], None]] = {
-            "COMMAND_LONG": self._command, "COMMAND_INT": self._command, "SET_MODE": self._set_mode,
-            "MISSION_SET_CURRENT": self._mission_set_current, "PARAM_REQUEST_LIST": self._param_list,
-            "PARAM_REQUEST_READ": self._param_read, "PARAM_SET": self._param_set,
-            "REQUEST_DATA_STREAM": self._data_stream, "SET_POSITION_TARGET_LOCAL_NED": self._target_local,
-            "SET_POSITION_TARGET_GLOBAL_INT": self._target_global, "TIMESYNC": self._timesync,
+            "COMMAND_LONG": self._command,
+            "COMMAND_INT": self._command,
+            "SET_MODE": self._set_mode,
+            "MISSION_SET_CURRENT": self._mission_set_current,
+            "PARAM_REQUEST_LIST": self._param_list,
+            "PARAM_REQUEST_READ": self._param_read,
+            "PARAM_SET": self._param_set,
+            "REQUEST_DATA_STREAM": self._data_stream,
+            "SET_POSITION_TARGET_LOCAL_NED": self._target_local,
+            "SET_POSITION_TARGET_GLOBAL_INT": self._target_global,
+            "TIMESYNC": self._timesync,
             "SETUP_SIGNING": self._setup_signing,
         }
 
@@ -99,8 +105,11 @@ class Dispatcher:
             return
         if not for_us(msg):
             return
-        if t in ("MISSION_ITEM_INT", "MISSION_ITEM") and int(msg.current) in guided.GUIDED_ITEM_CURRENT \
-                and self.v.mission.upload is None:
+        if (
+            t in ("MISSION_ITEM_INT", "MISSION_ITEM")
+            and int(msg.current) in guided.GUIDED_ITEM_CURRENT
+            and self.v.mission.upload is None
+        ):
             self._guided_item(msg, src, link)
             return
         if self.v.mission.handle(msg, link):

@@ -117,10 +117,18 @@ def _open_socket(spec: LinkSpec) -> tuple[socket.socket, tuple | None]:
 class Endpoint:
     """All sockets of the vehicle, its stream peers and its one parser (wall-clock timers read ``now``)."""
 
-    def __init__(self, specs: list[LinkSpec], sysid: int = 1, compid: int = 1, *,
-                 max_peers: int = DEFAULT_MAX_PEERS, peer_timeout_s: float = PEER_TIMEOUT_S,
-                 signing: Signing | None = None, limiter: RateLimiter | None = None,
-                 now: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        specs: list[LinkSpec],
+        sysid: int = 1,
+        compid: int = 1,
+        *,
+        max_peers: int = DEFAULT_MAX_PEERS,
+        peer_timeout_s: float = PEER_TIMEOUT_S,
+        signing: Signing | None = None,
+        limiter: RateLimiter | None = None,
+        now: Callable[[], float] = time.monotonic,
+    ) -> None:
         self.specs = specs
         self.sockets: list[socket.socket] = []
         self.fixed: list[Link] = []

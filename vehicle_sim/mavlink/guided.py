@@ -35,8 +35,12 @@ from vehicle_sim.model.geodesy import Home, lat_to_north_m, lon_to_east_m
 from vehicle_sim.model.mission_item import FRAMES_AMSL, FRAMES_GLOBAL, FRAMES_RELATIVE, MissionItem
 
 M = mavlink
-POS_IGNORE = M.POSITION_TARGET_TYPEMASK_X_IGNORE | M.POSITION_TARGET_TYPEMASK_Y_IGNORE | M.POSITION_TARGET_TYPEMASK_Z_IGNORE
-VEL_IGNORE = M.POSITION_TARGET_TYPEMASK_VX_IGNORE | M.POSITION_TARGET_TYPEMASK_VY_IGNORE | M.POSITION_TARGET_TYPEMASK_VZ_IGNORE
+POS_IGNORE = (
+    M.POSITION_TARGET_TYPEMASK_X_IGNORE | M.POSITION_TARGET_TYPEMASK_Y_IGNORE | M.POSITION_TARGET_TYPEMASK_Z_IGNORE
+)
+VEL_IGNORE = (
+    M.POSITION_TARGET_TYPEMASK_VX_IGNORE | M.POSITION_TARGET_TYPEMASK_VY_IGNORE | M.POSITION_TARGET_TYPEMASK_VZ_IGNORE
+)
 LOCAL_FRAMES = frozenset({M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_OFFSET_NED, M.MAV_FRAME_BODY_OFFSET_NED})
 """Local frames a position target may use (the vehicle never yaws, so body offsets are local offsets)."""
 GUIDED_GOTO, GUIDED_ALTITUDE = 2, 3
@@ -79,8 +83,9 @@ class PlanarFrame:
         z = alt_m - self.home.alt_m if frame in FRAMES_AMSL else alt_m
         return lon_to_east_m(lon_deg, self.home), z, north if self.three_d else 0.0
 
-    def from_local(self, frame: int, ned_m: tuple[float, float, float], here: tuple[float, float],
-                   here_north_m: float = 0.0) -> tuple[float, float, float]:
+    def from_local(
+        self, frame: int, ned_m: tuple[float, float, float], here: tuple[float, float], here_north_m: float = 0.0
+    ) -> tuple[float, float, float]:
         """(y, z, n) of a local NED position (absolute from home, or an offset from ``here`` = (y, z) and
         ``here_north_m``)."""
         if frame not in LOCAL_FRAMES:
@@ -111,8 +116,9 @@ def _check(refusal: str) -> None:
         raise TargetRefused(refusal)
 
 
-def _position_or_velocity(ap, frame: PlanarFrame, msg, position: Callable[[], tuple[float, float, float]],
-                          frames: frozenset[int]) -> None:
+def _position_or_velocity(
+    ap, frame: PlanarFrame, msg, position: Callable[[], tuple[float, float, float]], frames: frozenset[int]
+) -> None:
     """The part of a SET_POSITION_TARGET_* its type mask uses: the position (from ``position()``), else the
     velocity (in one of ``frames``); TargetRefused when neither is usable or the autopilot refuses it."""
     mask = int(msg.type_mask)
@@ -130,16 +136,24 @@ def _position_or_velocity(ap, frame: PlanarFrame, msg, position: Callable[[], tu
 
 def position_target_local(ap, frame: PlanarFrame, msg, here: tuple[float, float]) -> None:
     """SET_POSITION_TARGET_LOCAL_NED to the autopilot; TargetRefused (nothing applied) when it cannot be flown."""
-    _position_or_velocity(ap, frame, msg, lambda: frame.from_local(int(msg.coordinate_frame),
-                                                                   (float(msg.x), float(msg.y), float(msg.z)), here,
-                                                                   ap.n), LOCAL_FRAMES)
+    _position_or_velocity(
+        ap,
+        frame,
+        msg,
+        lambda: frame.from_local(int(msg.coordinate_frame), (float(msg.x), float(msg.y), float(msg.z)), here, ap.n),
+        LOCAL_FRAMES,
+    )
 
 
 def position_target_global(ap, frame: PlanarFrame, msg) -> None:
     """SET_POSITION_TARGET_GLOBAL_INT to the autopilot; TargetRefused (nothing applied) when it cannot be flown."""
-    _position_or_velocity(ap, frame, msg, lambda: frame.from_global(msg.lat_int * 1e-7, msg.lon_int * 1e-7,
-                                                                    float(msg.alt), int(msg.coordinate_frame)),
-                          FRAMES_GLOBAL)
+    _position_or_velocity(
+        ap,
+        frame,
+        msg,
+        lambda: frame.from_global(msg.lat_int * 1e-7, msg.lon_int * 1e-7, float(msg.alt), int(msg.coordinate_frame)),
+        FRAMES_GLOBAL,
+    )
 
 
 def guided_item(ap, frame: PlanarFrame, msg) -> None:

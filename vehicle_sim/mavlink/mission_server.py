@@ -103,7 +103,9 @@ class MissionServer:
 
     def _request(self, up: Upload) -> None:
         up.last_request_s = self._now()
-        self._send(mavlink.MAVLink_mission_request_int_message(up.partner[0], up.partner[1], up.next_seq, MT_MISSION), up.link)
+        self._send(
+            mavlink.MAVLink_mission_request_int_message(up.partner[0], up.partner[1], up.next_seq, MT_MISSION), up.link
+        )
 
     # ----- dispatch ------------------------------------------------------------------------
     def handle(self, msg, link) -> bool:
@@ -221,8 +223,9 @@ class MissionServer:
         if not 0 <= seq < n:
             self._ack(link, src, mavlink.MAV_MISSION_INVALID_SEQUENCE, mt)
             return
-        it = dataclasses.replace(home_item(self._home()) if seq == 0 else items[seq], current=1 if seq == 0 else 0,
-                                 mission_type=MT_MISSION)
+        it = dataclasses.replace(
+            home_item(self._home()) if seq == 0 else items[seq], current=1 if seq == 0 else 0, mission_type=MT_MISSION
+        )
         legacy = msg.get_type() == "MISSION_REQUEST"
         self._send(it.to_float_message(src[0], src[1]) if legacy else it.to_message(src[0], src[1]), link)
 

@@ -50,15 +50,20 @@ SCAN_INTERVAL_S = 0.1
 
 def is_gcs_heartbeat(msg) -> bool:
     """A HEARTBEAT from a ground station (type GCS, or autopilot INVALID), the only thing that admits a peer."""
-    return msg.get_type() == "HEARTBEAT" and (msg.type == mavlink.MAV_TYPE_GCS
-                                              or msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID)
+    return msg.get_type() == "HEARTBEAT" and (
+        msg.type == mavlink.MAV_TYPE_GCS or msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID
+    )
 
 
 class PeerTable:
     """Stream peers admitted by a GCS heartbeat, at most ``max_peers``, each expiring ``timeout_s`` after its last."""
 
-    def __init__(self, max_peers: int = DEFAULT_MAX_PEERS, timeout_s: float = PEER_TIMEOUT_S,
-                 now: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        max_peers: int = DEFAULT_MAX_PEERS,
+        timeout_s: float = PEER_TIMEOUT_S,
+        now: Callable[[], float] = time.monotonic,
+    ) -> None:
         if max_peers < 1:
             raise ValueError(f"--max-peers must be >= 1, got {max_peers}")
         self.max_peers = max_peers

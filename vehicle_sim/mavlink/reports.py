@@ -19,8 +19,16 @@ from vehicle_sim.model.planar import DEFAULT_PARAMS
 from vehicle_sim.plant.physics import BlockPlant
 
 M = mavlink
-POSE_MESSAGES = frozenset({tm.ID_ATTITUDE, tm.ID_ATTITUDE_QUATERNION, tm.ID_LOCAL_POSITION_NED,
-                           tm.ID_GLOBAL_POSITION_INT, tm.ID_GPS_RAW_INT, tm.ID_VFR_HUD})
+POSE_MESSAGES = frozenset(
+    {
+        tm.ID_ATTITUDE,
+        tm.ID_ATTITUDE_QUATERNION,
+        tm.ID_LOCAL_POSITION_NED,
+        tm.ID_GLOBAL_POSITION_INT,
+        tm.ID_GPS_RAW_INT,
+        tm.ID_VFR_HUD,
+    }
+)
 """Messages built from the (noisy) reported pose; one pose sample is shared by those due at the same tick."""
 MISSION_MODE_IN_AUTO, MISSION_MODE_SUSPENDED = 1, 2
 """MISSION_CURRENT.mission_mode values (MAVLink: 1 in mission mode, 2 suspended)."""
@@ -33,8 +41,16 @@ class Reporter:
     """The module whose ``attitude``, ``attitude_quaternion``, ``local_position_ned``, ``global_position_int``,
     ``gps_raw_int`` and ``vfr_hud`` build the pose messages (the 3-D reporter's: :mod:`~vehicle_sim.mavlink.telemetry3d`)."""
 
-    def __init__(self, ap: Autopilot, plant: BlockPlant, params: ParamStore, home: Home, noise: tm.Noise,
-                 t_s: Callable[[], float], boot_unix_s: float) -> None:
+    def __init__(
+        self,
+        ap: Autopilot,
+        plant: BlockPlant,
+        params: ParamStore,
+        home: Home,
+        noise: tm.Noise,
+        t_s: Callable[[], float],
+        boot_unix_s: float,
+    ) -> None:
         self.ap, self.plant, self.params, self.home, self.noise = ap, plant, params, home, noise
         self._t_s = t_s
         self.boot_unix_s = boot_unix_s
@@ -45,8 +61,9 @@ class Reporter:
         status = M.MAV_STATE_ACTIVE if ap.armed else M.MAV_STATE_STANDBY
         if ap.failsafe_active:
             status = M.MAV_STATE_CRITICAL
-        return M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_ARDUPILOTMEGA, ap.base_mode(), ap.mode,
-                                           status, 3)
+        return M.MAVLink_heartbeat_message(
+            M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_ARDUPILOTMEGA, ap.base_mode(), ap.mode, status, 3
+        )
 
     def mission_current(self):
         """MISSION_CURRENT: current item, total (excluding home), mission state and mode."""
@@ -66,8 +83,12 @@ class Reporter:
         if msg_id == tm.ID_MISSION_CURRENT:
             return self.mission_current()
         if msg_id == tm.ID_SYS_STATUS:
-            return tm.sys_status(not ap.prearm_failure() and not ap.carried, ap.armed, bool(self.params["FENCE_ENABLE"]),
-                                 ap.fence_breached)
+            return tm.sys_status(
+                not ap.prearm_failure() and not ap.carried,
+                ap.armed,
+                bool(self.params["FENCE_ENABLE"]),
+                ap.fence_breached,
+            )
         if msg_id == tm.ID_EXTENDED_SYS_STATE:
             return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, ap.landed_state)
         if msg_id == tm.ID_SYSTEM_TIME:

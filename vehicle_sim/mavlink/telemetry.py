@@ -181,7 +181,9 @@ def attitude(t_ms: int, p: Pose):
 def attitude_quaternion(t_ms: int, p: Pose):
     """ATTITUDE_QUATERNION: a rotation by theta about the north axis."""
     h = 0.5 * p.theta_rad
-    return M.MAVLink_attitude_quaternion_message(t_ms, math.cos(h), math.sin(h), 0.0, 0.0, p.omega_rad_s, 0.0, 0.0, [0.0] * 4)
+    return M.MAVLink_attitude_quaternion_message(
+        t_ms, math.cos(h), math.sin(h), 0.0, 0.0, p.omega_rad_s, 0.0, 0.0, [0.0] * 4
+    )
 
 
 def local_position_ned(t_ms: int, p: Pose):
@@ -209,9 +211,16 @@ def gps_raw_int(t_us: int, p: Pose, home: Home):
     speed = abs(p.vy_m_s)
     cog = 65535 if speed < 0.05 else (9000 if p.vy_m_s > 0 else 27000)
     return M.MAVLink_gps_raw_int_message(
-        t_us, M.GPS_FIX_TYPE_3D_FIX,
-        int(round(home.lat_deg * 1e7)), int(round(east_to_lon_deg(p.y_m, home) * 1e7)),
-        int(round((home.alt_m + p.z_m) * 1000.0)), 100, 100, int(round(speed * 100.0)), cog, 12,
+        t_us,
+        M.GPS_FIX_TYPE_3D_FIX,
+        int(round(home.lat_deg * 1e7)),
+        int(round(east_to_lon_deg(p.y_m, home) * 1e7)),
+        int(round((home.alt_m + p.z_m) * 1000.0)),
+        100,
+        100,
+        int(round(speed * 100.0)),
+        cog,
+        12,
     )
 
 
@@ -241,13 +250,33 @@ def system_time(unix_us: int, t_ms: int):
 def home_position(home: Home, t_us: int):
     """HOME_POSITION at the configured home (the planar origin, on the floor)."""
     return M.MAVLink_home_position_message(
-        int(round(home.lat_deg * 1e7)), int(round(home.lon_deg * 1e7)), int(round(home.alt_m * 1000.0)),
-        0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, t_us,
+        int(round(home.lat_deg * 1e7)),
+        int(round(home.lon_deg * 1e7)),
+        int(round(home.alt_m * 1000.0)),
+        0.0,
+        0.0,
+        0.0,
+        [1.0, 0.0, 0.0, 0.0],
+        0.0,
+        0.0,
+        0.0,
+        t_us,
     )
 
 
 def autopilot_version():
     """AUTOPILOT_VERSION with the capabilities this vehicle really implements."""
     return M.MAVLink_autopilot_version_message(
-        CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, list(b"vehsim01"), [0] * 8, [0] * 8, 0, 0, 0x5653494D00000001, [0] * 18,
+        CAPABILITIES,
+        FLIGHT_SW_VERSION,
+        0,
+        0,
+        0,
+        list(b"vehsim01"),
+        [0] * 8,
+        [0] * 8,
+        0,
+        0,
+        0x5653494D00000001,
+        [0] * 18,
     )

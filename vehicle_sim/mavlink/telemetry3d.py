@@ -52,8 +52,18 @@ def reported_pose_3d(x: np.ndarray, pos_error_m: np.ndarray, att_error_rad: np.n
     pos = x[quad3d.POS] + pos_error_m
     vel = x[quad3d.VEL]
     p, q, r = (float(v) for v in x[quad3d.RATES])
-    return Pose3D(float(pos[0]), float(pos[1]), float(pos[2]), float(vel[0]), float(vel[1]), float(vel[2]),
-                  roll + float(att_error_rad[0]), pitch + float(att_error_rad[1]), yaw, (p, q, r))
+    return Pose3D(
+        float(pos[0]),
+        float(pos[1]),
+        float(pos[2]),
+        float(vel[0]),
+        float(vel[1]),
+        float(vel[2]),
+        roll + float(att_error_rad[0]),
+        pitch + float(att_error_rad[1]),
+        yaw,
+        (p, q, r),
+    )
 
 
 def _heading_cdeg(yaw_rad: float) -> int:
@@ -78,16 +88,23 @@ def attitude_quaternion(t_ms: int, p: Pose3D):
 
 def local_position_ned(t_ms: int, p: Pose3D):
     """LOCAL_POSITION_NED of home."""
-    return M.MAVLink_local_position_ned_message(t_ms, p.north_m, p.east_m, -p.up_m, p.v_north_m_s, p.v_east_m_s,
-                                                -p.v_up_m_s)
+    return M.MAVLink_local_position_ned_message(
+        t_ms, p.north_m, p.east_m, -p.up_m, p.v_north_m_s, p.v_east_m_s, -p.v_up_m_s
+    )
 
 
 def global_position_int(t_ms: int, p: Pose3D, home: Home):
     """GLOBAL_POSITION_INT: lat, lon (1e7 deg), altitude AMSL and above home (mm), velocity (cm/s NED), heading."""
     lat, lon = _lat_lon_e7(p, home)
     return M.MAVLink_global_position_int_message(
-        t_ms, lat, lon, int(round((home.alt_m + p.up_m) * 1000.0)), int(round(p.up_m * 1000.0)),
-        int(round(p.v_north_m_s * 100.0)), int(round(p.v_east_m_s * 100.0)), int(round(-p.v_up_m_s * 100.0)),
+        t_ms,
+        lat,
+        lon,
+        int(round((home.alt_m + p.up_m) * 1000.0)),
+        int(round(p.up_m * 1000.0)),
+        int(round(p.v_north_m_s * 100.0)),
+        int(round(p.v_east_m_s * 100.0)),
+        int(round(-p.v_up_m_s * 100.0)),
         _heading_cdeg(p.yaw_rad),
     )
 
@@ -97,12 +114,23 @@ def gps_raw_int(t_us: int, p: Pose3D, home: Home):
     lat, lon = _lat_lon_e7(p, home)
     speed = p.ground_speed_m_s
     cog = 65535 if speed < 0.05 else _heading_cdeg(math.atan2(p.v_east_m_s, p.v_north_m_s))
-    return M.MAVLink_gps_raw_int_message(t_us, M.GPS_FIX_TYPE_3D_FIX, lat, lon, int(round((home.alt_m + p.up_m) * 1000.0)),
-                                         100, 150, int(round(speed * 100.0)), cog, 14)
+    return M.MAVLink_gps_raw_int_message(
+        t_us,
+        M.GPS_FIX_TYPE_3D_FIX,
+        lat,
+        lon,
+        int(round((home.alt_m + p.up_m) * 1000.0)),
+        100,
+        150,
+        int(round(speed * 100.0)),
+        cog,
+        14,
+    )
 
 
 def vfr_hud(p: Pose3D, home: Home, throttle_pct: int):
     """VFR_HUD: ground speed (also as airspeed: no air data is simulated), heading in degrees, altitude AMSL, climb."""
     speed = p.ground_speed_m_s
-    return M.MAVLink_vfr_hud_message(speed, speed, _heading_cdeg(p.yaw_rad) // 100, throttle_pct, home.alt_m + p.up_m,
-                                     p.v_up_m_s)
+    return M.MAVLink_vfr_hud_message(
+        speed, speed, _heading_cdeg(p.yaw_rad) // 100, throttle_pct, home.alt_m + p.up_m, p.v_up_m_s
+    )

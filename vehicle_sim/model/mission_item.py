@@ -29,9 +29,18 @@ FRAME_GLOBAL_RELATIVE_ALT_INT = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT  # 6
 FRAMES_AMSL = frozenset({FRAME_GLOBAL, FRAME_GLOBAL_INT})
 FRAMES_RELATIVE = frozenset({FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_RELATIVE_ALT_INT})
 FRAMES_GLOBAL = FRAMES_AMSL | FRAMES_RELATIVE
-FRAMES_LOCAL_1E4 = frozenset({FRAME_LOCAL_NED, FRAME_LOCAL_ENU, mavlink.MAV_FRAME_LOCAL_OFFSET_NED,
-                              mavlink.MAV_FRAME_BODY_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED, mavlink.MAV_FRAME_BODY_FRD,
-                              mavlink.MAV_FRAME_LOCAL_FRD, mavlink.MAV_FRAME_LOCAL_FLU})
+FRAMES_LOCAL_1E4 = frozenset(
+    {
+        FRAME_LOCAL_NED,
+        FRAME_LOCAL_ENU,
+        mavlink.MAV_FRAME_LOCAL_OFFSET_NED,
+        mavlink.MAV_FRAME_BODY_NED,
+        mavlink.MAV_FRAME_BODY_OFFSET_NED,
+        mavlink.MAV_FRAME_BODY_FRD,
+        mavlink.MAV_FRAME_LOCAL_FRD,
+        mavlink.MAV_FRAME_LOCAL_FLU,
+    }
+)
 """Local frames whose positions MISSION_ITEM_INT carries as metres x 1e4 (MAVLink spec)."""
 
 CMD_NAV_WAYPOINT = mavlink.MAV_CMD_NAV_WAYPOINT  # 16
@@ -117,21 +126,49 @@ class MissionItem:
         """From a MISSION_ITEM_INT, or a legacy MISSION_ITEM (float x/y scaled, see the module docstring)."""
         if msg.get_type() == "MISSION_ITEM":
             located = msg.frame != FRAME_MISSION and command_has_location(int(msg.command))
-            scale = (1e7 if msg.frame in FRAMES_GLOBAL else 1e4 if msg.frame in FRAMES_LOCAL_1E4 else 1.0) \
-                if located else 1.0
+            scale = (
+                (1e7 if msg.frame in FRAMES_GLOBAL else 1e4 if msg.frame in FRAMES_LOCAL_1E4 else 1.0)
+                if located
+                else 1.0
+            )
             x, y = saturate_int32(msg.x * scale), saturate_int32(msg.y * scale)
         else:
             x, y = int(msg.x), int(msg.y)
-        return cls(int(msg.seq), int(msg.frame), int(msg.command), int(msg.current), int(msg.autocontinue),
-                   float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4), x, y, float(msg.z),
-                   int(getattr(msg, "mission_type", 0) or 0))
+        return cls(
+            int(msg.seq),
+            int(msg.frame),
+            int(msg.command),
+            int(msg.current),
+            int(msg.autocontinue),
+            float(msg.param1),
+            float(msg.param2),
+            float(msg.param3),
+            float(msg.param4),
+            x,
+            y,
+            float(msg.z),
+            int(getattr(msg, "mission_type", 0) or 0),
+        )
 
     def to_message(self, target_system: int, target_component: int, seq: int | None = None) -> Any:
         """MISSION_ITEM_INT carrying this item to a target (optionally renumbered)."""
         return mavlink.MAVLink_mission_item_int_message(
-            target_system, target_component, self.seq if seq is None else seq, self.frame, self.command,
-            self.current, self.autocontinue, self.param1, self.param2, self.param3, self.param4, self.x, self.y,
-            self.z, self.mission_type)
+            target_system,
+            target_component,
+            self.seq if seq is None else seq,
+            self.frame,
+            self.command,
+            self.current,
+            self.autocontinue,
+            self.param1,
+            self.param2,
+            self.param3,
+            self.param4,
+            self.x,
+            self.y,
+            self.z,
+            self.mission_type,
+        )
 
     def to_float_message(self, target_system: int, target_component: int) -> Any:
         """Legacy MISSION_ITEM (float x/y) carrying this item: the inverse of :meth:`from_message`'s scaling
@@ -140,9 +177,22 @@ class MissionItem:
         if self.has_location:
             scale = 1e7 if self.frame in FRAMES_GLOBAL else 1e4 if self.frame in FRAMES_LOCAL_1E4 else 1.0
         return mavlink.MAVLink_mission_item_message(
-            target_system, target_component, self.seq, self.frame, self.command, self.current, self.autocontinue,
-            self.param1, self.param2, self.param3, self.param4, self.x / scale, self.y / scale, self.z,
-            self.mission_type)
+            target_system,
+            target_component,
+            self.seq,
+            self.frame,
+            self.command,
+            self.current,
+            self.autocontinue,
+            self.param1,
+            self.param2,
+            self.param3,
+            self.param4,
+            self.x / scale,
+            self.y / scale,
+            self.z,
+            self.mission_type,
+        )
 
     @property
     def has_location(self) -> bool:
@@ -182,5 +232,17 @@ class MissionItem:
 
 def home_item(home: Home) -> MissionItem:
     """Item 0: home as ArduPilot stores and reports it (NAV_WAYPOINT, frame GLOBAL, altitude AMSL, current)."""
-    return MissionItem(0, FRAME_GLOBAL, CMD_NAV_WAYPOINT, 1, 1, 0.0, 0.0, 0.0, 0.0,
-                       deg_to_e7(home.lat_deg), deg_to_e7(home.lon_deg), float(home.alt_m))
+    return MissionItem(
+        0,
+        FRAME_GLOBAL,
+        CMD_NAV_WAYPOINT,
+        1,
+        1,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        deg_to_e7(home.lat_deg),
+        deg_to_e7(home.lon_deg),
+        float(home.alt_m),
+    )

@@ -38,8 +38,23 @@ from vehicle_sim.model.rotation import (
 )
 
 STATE_NAMES: tuple[str, ...] = (
-    "north", "east", "up", "v_north", "v_east", "v_up",
-    "qw", "qx", "qy", "qz", "p", "q", "r", "t1", "t2", "t3", "t4",
+    "north",
+    "east",
+    "up",
+    "v_north",
+    "v_east",
+    "v_up",
+    "qw",
+    "qx",
+    "qy",
+    "qz",
+    "p",
+    "q",
+    "r",
+    "t1",
+    "t2",
+    "t3",
+    "t4",
 )
 INPUT_NAMES: tuple[str, ...] = ("t1_cmd", "t2_cmd", "t3_cmd", "t4_cmd")
 N_STATE = len(STATE_NAMES)
@@ -201,9 +216,7 @@ def attitude_error_expr(q: ca.SX, q_ref: ca.SX) -> ca.SX:
 
 def tangent_error_expr(x: ca.SX, x_ref: ca.SX) -> ca.SX:
     """Tangent (16,) error of state ``x`` from ``x_ref``: differences, with :func:`attitude_error_expr`."""
-    return ca.vertcat(
-        x[0:6] - x_ref[0:6], attitude_error_expr(x[QUAT], x_ref[QUAT]), x[10:] - x_ref[10:]
-    )
+    return ca.vertcat(x[0:6] - x_ref[0:6], attitude_error_expr(x[QUAT], x_ref[QUAT]), x[10:] - x_ref[10:])
 
 
 def retract_expr(x_ref: ca.SX, delta: ca.SX) -> ca.SX:
@@ -229,7 +242,8 @@ def tangent_linearization(
     chart_jac = ca.jacobian(tangent_error_expr(xs, ref), xs)
     rate = ca.Function("tangent_rate", [xs, u], [ca.mtimes(chart_jac, dynamics_expr(xs, u, p))])
     delta_dot = rate(retract_expr(ref, delta), u)
-    jac = ca.Function("quad3d_tangent_jacobians", [delta, u], [ca.jacobian(delta_dot, delta), ca.jacobian(delta_dot, u)])
+    jac = ca.Function(
+        "quad3d_tangent_jacobians", [delta, u], [ca.jacobian(delta_dot, delta), ca.jacobian(delta_dot, u)]
+    )
     a, b = jac(np.zeros(N_TANGENT), u_eq)
     return np.asarray(a), np.asarray(b)
-

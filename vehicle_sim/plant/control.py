@@ -124,8 +124,12 @@ def control_expr(x, c, p: VehicleParams = DEFAULT_PARAMS, g: ControllerGains = D
     y, z, theta = x[IY], x[IZ], x[ITHETA]
     vy, vz, omega = x[IVY], x[IVZ], x[IOMEGA]
     # Position -> velocity command.
-    vy_cmd = c[SP["pos_y_on"]] * sqrt_shaper_expr(c[SP["y_sp_m"]] - y, g.pos_kp_1_s, g.pos_accel_m_s2) + c[SP["vy_ff_m_s"]]
-    vz_cmd = c[SP["pos_z_on"]] * sqrt_shaper_expr(c[SP["z_sp_m"]] - z, g.pos_kp_1_s, g.pos_accel_m_s2) + c[SP["vz_ff_m_s"]]
+    vy_cmd = (
+        c[SP["pos_y_on"]] * sqrt_shaper_expr(c[SP["y_sp_m"]] - y, g.pos_kp_1_s, g.pos_accel_m_s2) + c[SP["vy_ff_m_s"]]
+    )
+    vz_cmd = (
+        c[SP["pos_z_on"]] * sqrt_shaper_expr(c[SP["z_sp_m"]] - z, g.pos_kp_1_s, g.pos_accel_m_s2) + c[SP["vz_ff_m_s"]]
+    )
     vy_cmd = _clip(vy_cmd, -c[SP["v_max_h_m_s"]], c[SP["v_max_h_m_s"]])
     vz_cmd = _clip(vz_cmd, -c[SP["v_max_dn_m_s"]], c[SP["v_max_up_m_s"]])
     # Velocity -> acceleration -> force.

@@ -45,13 +45,21 @@ from vehicle_sim.model.rotation import dcm_from_quaternion_sx, quaternion_conjug
 from vehicle_sim.plant.control import expand_block, sqrt_shaper_expr, sx_step_function
 
 SETPOINT_NAMES_3D: tuple[str, ...] = (
-    "n_sp_m", "e_sp_m", "u_sp_m",  # position setpoint, metres north / east / up of home
-    "vn_ff_m_s", "ve_ff_m_s", "vu_ff_m_s",  # velocity feedforward
+    "n_sp_m",
+    "e_sp_m",
+    "u_sp_m",  # position setpoint, metres north / east / up of home
+    "vn_ff_m_s",
+    "ve_ff_m_s",
+    "vu_ff_m_s",  # velocity feedforward
     "pos_h_on",  # 1: close the horizontal position loop; 0: velocity (feedforward) only
     "pos_v_on",  # 1: close the vertical position loop; 0: climb-rate control only
     "yaw_sp_rad",  # heading setpoint, from north toward east
-    "v_max_h_m_s", "v_max_up_m_s", "v_max_dn_m_s",  # speed limits (descent a positive number)
-    "wind_n_m_s", "wind_e_m_s", "wind_u_m_s",  # the air's velocity (a disturbance, not known to the law)
+    "v_max_h_m_s",
+    "v_max_up_m_s",
+    "v_max_dn_m_s",  # speed limits (descent a positive number)
+    "wind_n_m_s",
+    "wind_e_m_s",
+    "wind_u_m_s",  # the air's velocity (a disturbance, not known to the law)
     "enable",  # 1: rotors driven by the law; 0: zero thrust commanded (disarmed / idle)
 )
 N_SETPOINT_3D = len(SETPOINT_NAMES_3D)
@@ -104,8 +112,9 @@ def velocity_command_expr(x, c, g: Gains3D):
     dist = ca.norm_2(err)
     v = sqrt_shaper_expr(dist, g.pos_kp_1_s, g.pos_accel_m_s2) * err / ca.fmax(dist, 1e-9)
     v_max_v = ca.if_else(v[2] >= 0, c[SP3["v_max_up_m_s"]], c[SP3["v_max_dn_m_s"]])
-    scale = ca.fmin(1.0, ca.fmin(c[SP3["v_max_h_m_s"]] / ca.fmax(ca.norm_2(v[0:2]), 1e-9),
-                                 v_max_v / ca.fmax(ca.fabs(v[2]), 1e-9)))
+    scale = ca.fmin(
+        1.0, ca.fmin(c[SP3["v_max_h_m_s"]] / ca.fmax(ca.norm_2(v[0:2]), 1e-9), v_max_v / ca.fmax(ca.fabs(v[2]), 1e-9))
+    )
     v = v * scale + c[[SP3["vn_ff_m_s"], SP3["ve_ff_m_s"], SP3["vu_ff_m_s"]]]
     v_u = _clip(v[2], -c[SP3["v_max_dn_m_s"]], c[SP3["v_max_up_m_s"]])
     return ca.vertcat(_limit_norm(v[0:2], c[SP3["v_max_h_m_s"]]), v_u)
@@ -187,8 +196,7 @@ def closed_loop_step_expr_3d(x, c, dt_s: float, p: Quad3DParams = DEFAULT_PARAMS
 @lru_cache(maxsize=8)
 def step_function_3d(dt_s: float, p: Quad3DParams = DEFAULT_PARAMS, g: Gains3D = DEFAULT_GAINS_3D) -> ca.Function:
     """``step(x[17], c[16]) -> x_next[17]``: one closed-loop physics step."""
-    return sx_step_function("cl3_step", lambda x, c: closed_loop_step_expr_3d(x, c, dt_s, p, g), N_STATE,
-                            N_SETPOINT_3D)
+    return sx_step_function("cl3_step", lambda x, c: closed_loop_step_expr_3d(x, c, dt_s, p, g), N_STATE, N_SETPOINT_3D)
 
 
 @lru_cache(maxsize=8)
@@ -202,7 +210,7 @@ def closed_loop_block_function_3d(
 def hold_setpoint_3d(x: np.ndarray, yaw_rad: float) -> np.ndarray:
     """A setpoint holding the state's position at heading ``yaw_rad``, rotors disabled (limits filled in)."""
     c = np.zeros(N_SETPOINT_3D)
-    c[SP3["n_sp_m"]:SP3["u_sp_m"] + 1] = x[POS]
+    c[SP3["n_sp_m"] : SP3["u_sp_m"] + 1] = x[POS]
     c[SP3["pos_h_on"]] = c[SP3["pos_v_on"]] = 1.0
     c[SP3["yaw_sp_rad"]] = yaw_rad
     c[SP3["v_max_h_m_s"]], c[SP3["v_max_up_m_s"]], c[SP3["v_max_dn_m_s"]] = 5.0, 2.5, 1.5

@@ -32,7 +32,9 @@ class OrnsteinUhlenbeck:
         """Advance by ``dt_s`` (exact discretisation) and return the new value (a view)."""
         if dt_s > 0.0:
             a = math.exp(-dt_s / self.tau_s)
-            self.value = a * self.value + math.sqrt(1.0 - a * a) * self.sigma * self.rng.standard_normal(self.sigma.shape)
+            self.value = a * self.value + math.sqrt(1.0 - a * a) * self.sigma * self.rng.standard_normal(
+                self.sigma.shape
+            )
         return self.value
 
 

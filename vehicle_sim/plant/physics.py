@@ -104,5 +104,9 @@ class Plant(BlockPlant):
         gains: ControllerGains = DEFAULT_GAINS,
     ) -> None:
         self.params = params
-        super().__init__(closed_loop_block_function(config.dt_s, config.steps_per_block, params, gains),
-                         np.asarray(x0, float).reshape(N_STATE), config, IZ)
+        super().__init__(
+            closed_loop_block_function(config.dt_s, config.steps_per_block, params, gains),
+            np.asarray(x0, float).reshape(N_STATE),
+            config,
+            IZ,
+        )

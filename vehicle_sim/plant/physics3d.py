@@ -15,10 +15,18 @@ UP_INDEX = 2
 class Plant3D(BlockPlant):
     """The quadrotor in three dimensions, resting level at home (heading north, rotors at rest) to begin with."""
 
-    def __init__(self, config: PhysicsConfig = PhysicsConfig(), params: Quad3DParams = DEFAULT_PARAMS,
-                 gains: Gains3D = DEFAULT_GAINS_3D) -> None:
+    def __init__(
+        self,
+        config: PhysicsConfig = PhysicsConfig(),
+        params: Quad3DParams = DEFAULT_PARAMS,
+        gains: Gains3D = DEFAULT_GAINS_3D,
+    ) -> None:
         self.params = params
         x0 = hover_state(p=params)
         x0[13:] = 0.0  # rotors at rest on the ground
-        super().__init__(closed_loop_block_function_3d(config.dt_s, config.steps_per_block, params, gains),
-                         np.asarray(x0), config, UP_INDEX)
+        super().__init__(
+            closed_loop_block_function_3d(config.dt_s, config.steps_per_block, params, gains),
+            np.asarray(x0),
+            config,
+            UP_INDEX,
+        )

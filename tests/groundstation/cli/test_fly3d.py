@@ -27,9 +27,26 @@ from vehicle_sim.model.mission_item import MissionItem, home_item
 pytestmark = pytest.mark.slow
 M = mavlink
 REL = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
-REPORT_KEYS = {"completed", "mission_items", "upload_s", "verified", "flight_s", "vehicle_flight_s", "waypoints",
-               "all_reached", "timing_s", "files", "failure", "events", "resumed", "interrupted", "link", "learn",
-               "subgoals", "path_deviation"}
+REPORT_KEYS = {
+    "completed",
+    "mission_items",
+    "upload_s",
+    "verified",
+    "flight_s",
+    "vehicle_flight_s",
+    "waypoints",
+    "all_reached",
+    "timing_s",
+    "files",
+    "failure",
+    "events",
+    "resumed",
+    "interrupted",
+    "link",
+    "learn",
+    "subgoals",
+    "path_deviation",
+}
 LOOP_WAYPOINTS = ((60.0, 0.0, 20.0), (60.0, 60.0, 20.0), (60.0, 60.0, 40.0), (0.0, 80.0, 30.0))
 """North, east, up of home: a slanted climb, a level leg, a vertical leg, a slanted descent."""
 MAX_EXTRA_SUBGOALS = 4
@@ -39,16 +56,30 @@ two visits of a waypoint approached at another height (3 or 4 in flights with se
 
 def _located(north_m: float, east_m: float, up_m: float) -> MissionItem:
     lat, lon = global_from_offsets(north_m, east_m, DEFAULT_HOME)
-    return MissionItem(0, REL, M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0.0, 0.0, 0.0, math.nan, deg_to_e7(float(lat)),
-                       deg_to_e7(float(lon)), up_m)
+    return MissionItem(
+        0,
+        REL,
+        M.MAV_CMD_NAV_WAYPOINT,
+        0,
+        1,
+        0.0,
+        0.0,
+        0.0,
+        math.nan,
+        deg_to_e7(float(lat)),
+        deg_to_e7(float(lon)),
+        up_m,
+    )
 
 
 def write_loop_mission(path: Path) -> Path:
     """Take-off to 10 m, the four waypoints, DO_JUMP back to the first once (two laps), RTL."""
     items = [home_item(DEFAULT_HOME), MissionItem(0, REL, M.MAV_CMD_NAV_TAKEOFF, 0, 1, 0, 0, 0, math.nan, 0, 0, 10.0)]
     items += [_located(*w) for w in LOOP_WAYPOINTS]
-    items += [MissionItem(0, M.MAV_FRAME_MISSION, M.MAV_CMD_DO_JUMP, 0, 1, 2, 1, 0, 0, 0, 0, 0),
-              MissionItem(0, M.MAV_FRAME_MISSION, M.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0, 1, 0, 0, 0, 0, 0, 0, 0)]
+    items += [
+        MissionItem(0, M.MAV_FRAME_MISSION, M.MAV_CMD_DO_JUMP, 0, 1, 2, 1, 0, 0, 0, 0, 0),
+        MissionItem(0, M.MAV_FRAME_MISSION, M.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0, 1, 0, 0, 0, 0, 0, 0, 0),
+    ]
     write_mission(path, Mission.from_items(items))
     return path
 
@@ -69,8 +100,9 @@ def waypoint_matches(subgoals_neu: np.ndarray, waypoints) -> list[tuple[int, flo
 def test_fly_a_3d_demonstration(tmp_path, kind):
     waypoints = np.array([[40.0, 0.0, 15.0], [40.0, 50.0, 15.0], [0.0, 50.0, 25.0]])
     rows = simulate_log(FlightPlan(waypoints=waypoints, laps=1), np.random.default_rng(1))
-    demo = (write_csv3d(rows, tmp_path / "demo3d.csv") if kind == "csv"
-            else write_dataflash(rows, tmp_path / "demo3d.bin"))  # an ArduPilot DataFlash log
+    demo = (
+        write_csv3d(rows, tmp_path / "demo3d.csv") if kind == "csv" else write_dataflash(rows, tmp_path / "demo3d.bin")
+    )  # an ArduPilot DataFlash log
     tlog = tmp_path / "flight.tlog"
     proc = gcs("fly", str(demo), "--speedup", "20", "--json", "--tlog", str(tlog), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
@@ -83,7 +115,9 @@ def test_fly_a_3d_demonstration(tmp_path, kind):
     # every waypoint of the demonstration became a mission waypoint the vehicle flew through (2 m radius)
     flown = [w for w in out["waypoints"] if w["command"] == "MAV_CMD_NAV_WAYPOINT"]
     for wp in waypoints:
-        near = [w for w in flown if math.hypot(w["north_m"] - wp[0], w["y_m"] - wp[1]) <= 10 and abs(w["z_m"] - wp[2]) <= 3]
+        near = [
+            w for w in flown if math.hypot(w["north_m"] - wp[0], w["y_m"] - wp[1]) <= 10 and abs(w["z_m"] - wp[2]) <= 3
+        ]
         assert near and min(w["closest_m"] for w in near) <= 2.0, (wp, flown)
     log = flightlog_from_tlog(str(tlog))
     assert np.ptp(log.north_m) > 35.0 and np.ptp(log.position[:, 2]) > 45.0  # it really flew in 3-D
@@ -93,8 +127,24 @@ def test_fly_a_3d_demonstration(tmp_path, kind):
 def test_loop_closed_on_a_3d_sitl_log(tmp_path):
     mission = write_loop_mission(tmp_path / "loop.waypoints")
     tlog = tmp_path / "loop.tlog"
-    proc = gcs("fly", str(mission), "--speedup", "20", "--json", "--tlog", str(tlog), "--wind-mps", "4",
-               "--gust-mps", "1", "--gps-noise-m", "1", "--seed", "3", cwd=tmp_path)
+    proc = gcs(
+        "fly",
+        str(mission),
+        "--speedup",
+        "20",
+        "--json",
+        "--tlog",
+        str(tlog),
+        "--wind-mps",
+        "4",
+        "--gust-mps",
+        "1",
+        "--gps-noise-m",
+        "1",
+        "--seed",
+        "3",
+        cwd=tmp_path,
+    )
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
     assert out["completed"] and out["all_reached"]

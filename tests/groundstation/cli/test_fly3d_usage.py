@@ -9,13 +9,17 @@ import pytest
 from tests.groundstation.cli.test_fly_cli import MISSIONS, gcs
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["--wind-mps", "3"], "--wind-mps is an option of the 3-D SITL"),
-    (["--frame", "3d", "--gust-mps", "-2"], "--gust-mps must be >= 0"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--wind-mps", "3"], "--wind-mps is an option of the 3-D SITL"),
+        (["--frame", "3d", "--gust-mps", "-2"], "--gust-mps must be >= 0"),
+    ],
+)
 def test_3d_options_are_checked_before_anything_flies(tmp_path, args, needle):
-    proc = gcs("fly", str(MISSIONS / "square.csv"), *args, "--tlog", str(tmp_path / "x.tlog"), cwd=tmp_path,
-               timeout=120)
+    proc = gcs(
+        "fly", str(MISSIONS / "square.csv"), *args, "--tlog", str(tmp_path / "x.tlog"), cwd=tmp_path, timeout=120
+    )
     assert proc.returncode == 2, proc.stderr
     assert needle in proc.stderr.strip().splitlines()[-1]
     assert "Traceback" not in proc.stderr

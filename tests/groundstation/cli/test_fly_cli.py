@@ -34,8 +34,18 @@ def chunks(rrd: Path) -> dict:
 @pytest.mark.parametrize("name", ["square", "cluttered", "flip"])
 def test_fly_a_demonstration_reaches_every_subgoal(tmp_path, name):
     tlog, rrd = tmp_path / "flight.tlog", tmp_path / "flight.rrd"
-    proc = gcs("fly", str(MISSIONS / f"{name}.csv"), "--speedup", "40", "--json", "--tlog", str(tlog),
-               "--rrd", str(rrd), cwd=tmp_path)
+    proc = gcs(
+        "fly",
+        str(MISSIONS / f"{name}.csv"),
+        "--speedup",
+        "40",
+        "--json",
+        "--tlog",
+        str(tlog),
+        "--rrd",
+        str(rrd),
+        cwd=tmp_path,
+    )
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
     assert out["completed"] and out["verified"] and out["all_reached"]
@@ -52,13 +62,20 @@ def test_fly_a_demonstration_reaches_every_subgoal(tmp_path, name):
     assert log.sysid == 1 and log.mission is not None and len(log.mission) == out["mission_items"]
     assert log.reached_seqs >= set(range(1, out["mission_items"]))
     # the mission is started as ArduCopter accepts it: MISSION_START with first = last = 0 (it denies others)
-    starts = [(m.param1, m.param2) for _, m in read_tlog(tlog)
-              if m.get_type() == "COMMAND_LONG" and m.command == 300]
+    starts = [(m.param1, m.param2) for _, m in read_tlog(tlog) if m.get_type() == "COMMAND_LONG" and m.command == 300]
     assert starts == [(0.0, 0.0)]
     # the recording has the demonstration, the subgoals, the mission and the flight
     ch = chunks(rrd)
-    for entity in ("/plane/demo/observations", "/plane/subgoals", "/plane/mission", "/plane/flight/path",
-                   "/plane/flight/body", "/telemetry/altitude_m", "/telemetry/roll_deg", "/events"):
+    for entity in (
+        "/plane/demo/observations",
+        "/plane/subgoals",
+        "/plane/mission",
+        "/plane/flight/path",
+        "/plane/flight/body",
+        "/telemetry/altitude_m",
+        "/telemetry/roll_deg",
+        "/events",
+    ):
         assert entity in ch, entity
     assert len(ch["/plane/subgoals"].column("Points2D:positions").to_pylist()[0]) == len(out["subgoals"])
     if name == "flip":
@@ -129,8 +146,12 @@ def test_upload_download_and_review_of_our_own_tlog(sitl, tmp_path):
     servo = tmp_path / "servo.waypoints"
     lines = back.read_text().splitlines()
     lines.insert(3, "\t".join(["2", "0", "2", "183", "9", "1500", "0", "0", "0", "0", "0", "1"]))
-    servo.write_text("\n".join(lines[:3] + [lines[3]] + [
-        "\t".join([str(k + 3)] + row.split("\t")[1:]) for k, row in enumerate(lines[4:])]) + "\n")
+    servo.write_text(
+        "\n".join(
+            lines[:3] + [lines[3]] + ["\t".join([str(k + 3)] + row.split("\t")[1:]) for k, row in enumerate(lines[4:])]
+        )
+        + "\n"
+    )
     refused = gcs("upload", str(servo), "--connect", sitl.url)
     assert refused.returncode == 1, refused.stderr
     assert "UNSUPPORTED" in refused.stderr and len(refused.stderr.strip().splitlines()) == 1
@@ -139,8 +160,12 @@ def test_upload_download_and_review_of_our_own_tlog(sitl, tmp_path):
 @pytest.mark.slow
 def test_review_of_a_flight_tlog_and_of_garbage(tmp_path):
     tlog = tmp_path / "f.tlog"
-    assert gcs("fly", str(MISSIONS / "flip.csv"), "--speedup", "40", "--tlog", str(tlog), "--quiet",
-               cwd=tmp_path).returncode == 0
+    assert (
+        gcs(
+            "fly", str(MISSIONS / "flip.csv"), "--speedup", "40", "--tlog", str(tlog), "--quiet", cwd=tmp_path
+        ).returncode
+        == 0
+    )
     rrd = tmp_path / "review.rrd"
     proc = gcs("review", str(tlog), "--rrd", str(rrd), "--json", "--demo", str(MISSIONS / "flip.csv"))
     assert proc.returncode == 0, proc.stderr
@@ -196,8 +221,21 @@ def test_record_a_carried_demonstration_and_learn_from_it(sitl_factory, tmp_path
 def test_learn_from_a_telemetry_log(tmp_path):
     tlog = tmp_path / "carried.tlog"
     # the flight's own telemetry, read back as a demonstration: the flown subgoals are learned again
-    assert gcs("fly", str(MISSIONS / "square.csv"), "--speedup", "40", "--tlog", str(tlog), "--quiet",
-               "--hold", "2", cwd=tmp_path).returncode == 0
+    assert (
+        gcs(
+            "fly",
+            str(MISSIONS / "square.csv"),
+            "--speedup",
+            "40",
+            "--tlog",
+            str(tlog),
+            "--quiet",
+            "--hold",
+            "2",
+            cwd=tmp_path,
+        ).returncode
+        == 0
+    )
     proc = gcs("learn", str(tlog), "--json")
     assert proc.returncode == 0, proc.stderr
     got = json.loads(proc.stdout)
@@ -214,9 +252,23 @@ def test_fly_fails_when_the_vehicle_is_disarmed_in_flight(sitl_factory, tmp_path
     from groundstation.mavlink.link import Link, mavlink
 
     sitl = sitl_factory(links=2, speedup="4")
-    fly = subprocess.Popen([sys.executable, "-m", "groundstation.cli.main", "fly", str(MISSIONS / "square.csv"),
-                            "--connect", sitl.url_for(0), "--tlog", str(tmp_path / "f.tlog")],
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    fly = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "groundstation.cli.main",
+            "fly",
+            str(MISSIONS / "square.csv"),
+            "--connect",
+            sitl.url_for(0),
+            "--tlog",
+            str(tmp_path / "f.tlog"),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=tmp_path,
+    )
     try:
         with Link.connect(sitl.url_for(1), timeout_s=20) as other:
             with other.subscribe({"LOCAL_POSITION_NED"}) as sub:

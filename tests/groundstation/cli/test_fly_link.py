@@ -52,8 +52,17 @@ def vehicle_heartbeat(url: str):  # noqa: ANN201
 def test_interrupt_mid_flight_then_resume(sitl_factory, tmp_path: Path, sig: int, action: str, mode: int) -> None:  # noqa: ANN001
     sitl = sitl_factory(links=2, speedup="4")
     tlog = tmp_path / "f.tlog"
-    fly = start_fly(str(MISSIONS / "square.csv"), "--connect", sitl.url_for(0), "--tlog", str(tlog), "--json",
-                    "--on-interrupt", action, cwd=tmp_path)
+    fly = start_fly(
+        str(MISSIONS / "square.csv"),
+        "--connect",
+        sitl.url_for(0),
+        "--tlog",
+        str(tlog),
+        "--json",
+        "--on-interrupt",
+        action,
+        cwd=tmp_path,
+    )
     try:
         wait_airborne(sitl.url_for(1))
         fly.send_signal(sig)
@@ -68,15 +77,33 @@ def test_interrupt_mid_flight_then_resume(sitl_factory, tmp_path: Path, sig: int
     assert f"resume with: gcs fly --resume --connect {sitl.url_for(0)}" in last and str(tlog) in last
     hb = vehicle_heartbeat(sitl.url_for(1))
     assert hb.custom_mode == mode
-    commanded = [m for _, m in read_tlog(tlog) if m.get_type() == "COMMAND_LONG" and m.get_srcSystem() == 255
-                 and m.command == mavlink.MAV_CMD_DO_SET_MODE]
+    commanded = [
+        m
+        for _, m in read_tlog(tlog)
+        if m.get_type() == "COMMAND_LONG" and m.get_srcSystem() == 255 and m.command == mavlink.MAV_CMD_DO_SET_MODE
+    ]
     assert commanded and int(commanded[-1].param2) == mode  # the interrupt's mode change is in the closed tlog
     if action != "loiter":
         return
     assert hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED  # loitering in the air, waiting
-    resumed = subprocess.run([sys.executable, "-m", "groundstation.cli.main", "fly", "--resume", "--connect",
-                              sitl.url_for(0), "--json", "--tlog", str(tmp_path / "resume.tlog")],
-                             capture_output=True, text=True, timeout=180, cwd=tmp_path)
+    resumed = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "groundstation.cli.main",
+            "fly",
+            "--resume",
+            "--connect",
+            sitl.url_for(0),
+            "--json",
+            "--tlog",
+            str(tmp_path / "resume.tlog"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=180,
+        cwd=tmp_path,
+    )
     assert resumed.returncode == 0, resumed.stderr
     done = json.loads(resumed.stdout)
     assert done["completed"] and done["resumed"] and done["upload_s"] is None
@@ -86,8 +113,13 @@ def test_interrupt_mid_flight_then_resume(sitl_factory, tmp_path: Path, sig: int
 
 
 def test_resume_of_a_vehicle_on_the_ground_is_refused(sitl, tmp_path: Path) -> None:  # noqa: ANN001
-    proc = subprocess.run([sys.executable, "-m", "groundstation.cli.main", "fly", "--resume", "--connect", sitl.url],
-                          capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    proc = subprocess.run(
+        [sys.executable, "-m", "groundstation.cli.main", "fly", "--resume", "--connect", sitl.url],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 1
     assert "nothing to resume: the vehicle is disarmed" in proc.stderr.strip().splitlines()[-1]
 
@@ -95,8 +127,17 @@ def test_resume_of_a_vehicle_on_the_ground_is_refused(sitl, tmp_path: Path) -> N
 def test_a_link_cut_mid_flight_is_a_gap_and_the_flight_completes(sitl_factory, lossy_relay, tmp_path: Path) -> None:  # noqa: ANN001
     sitl = sitl_factory(links=2, speedup="2")
     relay = lossy_relay(sitl.ports[0], loss=0.0, duplicate=0.0, reorder=0.0)
-    fly = start_fly(str(MISSIONS / "square.csv"), "--connect", relay.url, "--tlog", str(tmp_path / "f.tlog"),
-                    "--json", "--hold", "2", cwd=tmp_path)
+    fly = start_fly(
+        str(MISSIONS / "square.csv"),
+        "--connect",
+        relay.url,
+        "--tlog",
+        str(tmp_path / "f.tlog"),
+        "--json",
+        "--hold",
+        "2",
+        cwd=tmp_path,
+    )
     try:
         wait_airborne(sitl.url_for(1), above_m=0.5)
         relay.cut()
@@ -119,12 +160,12 @@ def tlog_records(path: Path) -> tuple[int, int]:
     data = path.read_bytes()
     offset = records = 0
     while offset + 8 + 12 <= len(data):
-        packet = data[offset + 8:]
+        packet = data[offset + 8 :]
         assert packet[0] == 0xFD, f"record {records} at byte {offset} is not a MAVLink 2 packet"
         length = 12 + packet[1] + (13 if packet[2] & 1 else 0)
         if offset + 8 + length > len(data):
             break
-        struct.unpack(">Q", data[offset:offset + 8])
+        struct.unpack(">Q", data[offset : offset + 8])
         offset += 8 + length
         records += 1
     return records, offset
@@ -133,11 +174,18 @@ def tlog_records(path: Path) -> tuple[int, int]:
 def test_kill_9_mid_flight_leaves_a_readable_tlog_and_no_half_written_files(sitl_factory, tmp_path: Path) -> None:  # noqa: ANN001
     sitl = sitl_factory(links=2, speedup="4")
     tlog, rrd, plan = tmp_path / "f.tlog", tmp_path / "f.rrd", tmp_path / "square.plan"
-    assert subprocess.run([sys.executable, "-m", "groundstation.cli.main", "learn", str(MISSIONS / "square.csv"),
-                           "--out", str(plan)], capture_output=True, timeout=120).returncode == 0
+    assert (
+        subprocess.run(
+            [sys.executable, "-m", "groundstation.cli.main", "learn", str(MISSIONS / "square.csv"), "--out", str(plan)],
+            capture_output=True,
+            timeout=120,
+        ).returncode
+        == 0
+    )
     before = sorted(p.name for p in tmp_path.iterdir())
-    fly = start_fly(str(plan), "--connect", sitl.url_for(0), "--tlog", str(tlog), "--rrd", str(rrd), "--json",
-                    cwd=tmp_path)
+    fly = start_fly(
+        str(plan), "--connect", sitl.url_for(0), "--tlog", str(tlog), "--rrd", str(rrd), "--json", cwd=tmp_path
+    )
     try:
         wait_airborne(sitl.url_for(1))
         os.kill(fly.pid, signal.SIGKILL)

@@ -27,8 +27,17 @@ def fly(*args: str, cwd: Path, timeout_s: float = 240) -> subprocess.CompletedPr
 
 def test_signed_fly_against_a_signed_vehicle_completes_with_only_good_signatures(sitl_factory, tmp_path) -> None:  # noqa: ANN001
     sitl = sitl_factory("--signing-key", PASSPHRASE, speedup="20")
-    proc = fly(str(MISSIONS / "square.csv"), "--connect", sitl.url, "--signing-key", PASSPHRASE, "--json",
-               "--tlog", str(tmp_path / "f.tlog"), cwd=tmp_path)
+    proc = fly(
+        str(MISSIONS / "square.csv"),
+        "--connect",
+        sitl.url,
+        "--signing-key",
+        PASSPHRASE,
+        "--json",
+        "--tlog",
+        str(tmp_path / "f.tlog"),
+        cwd=tmp_path,
+    )
     assert proc.returncode == 0, proc.stderr
     report = json.loads(proc.stdout)
     assert report["completed"] and report["all_reached"]
@@ -39,8 +48,17 @@ def test_signed_fly_against_a_signed_vehicle_completes_with_only_good_signatures
 @pytest.mark.parametrize("key_args", [("--signing-key", "not the vehicle's passphrase"), ()], ids=["wrong", "none"])
 def test_fly_without_the_vehicles_key_fails_and_the_vehicle_stays_disarmed(sitl_factory, tmp_path, key_args) -> None:  # noqa: ANN001
     sitl = sitl_factory("--signing-key", PASSPHRASE, links=2, speedup="20")
-    proc = fly(str(MISSIONS / "square.csv"), "--connect", sitl.url_for(0), *key_args, "--json",
-               "--link-timeout", "5", cwd=tmp_path, timeout_s=120)
+    proc = fly(
+        str(MISSIONS / "square.csv"),
+        "--connect",
+        sitl.url_for(0),
+        *key_args,
+        "--json",
+        "--link-timeout",
+        "5",
+        cwd=tmp_path,
+        timeout_s=120,
+    )
     assert proc.returncode == 1, (proc.returncode, proc.stderr)
     assert proc.stdout == ""  # nothing half-reported
     hint = "do the keys match?" if key_args else "does it need --signing-key?"

@@ -23,8 +23,13 @@ PX4 = Path("/work/shared/data/px4")
 
 
 def gcs(*args: str, timeout: float = 240, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "groundstation.cli.main", *args], capture_output=True, text=True,
-                          timeout=timeout, cwd=cwd)
+    return subprocess.run(
+        [sys.executable, "-m", "groundstation.cli.main", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=cwd,
+    )
 
 
 def matched(subgoals: list[dict], waypoints: np.ndarray) -> np.ndarray:
@@ -62,8 +67,11 @@ def test_a_directory_gives_every_flight_of_every_log_in_order(logs):
     assert proc.returncode == 0, proc.stderr
     lines = [json.loads(t) for t in proc.stdout.splitlines()]
     assert [(Path(x["file"]).name, x["flight"], x["frame"]) for x in lines] == [
-        ("a_two_flights.tlog", 1, "3d"), ("a_two_flights.tlog", 2, "3d"), ("b_one_flight.bin", 1, "3d"),
-        ("c_square.csv", 1, "planar")]
+        ("a_two_flights.tlog", 1, "3d"),
+        ("a_two_flights.tlog", 2, "3d"),
+        ("b_one_flight.bin", 1, "3d"),
+        ("c_square.csv", 1, "planar"),
+    ]
     for x in lines[:3]:
         wps = logs["waypoints"][Path(x["file"]).name]
         assert matched(x["subgoals"], wps).sum() >= len(wps) - 1  # as test_pipeline3d: at most one corner missed
@@ -146,8 +154,10 @@ def test_expand_inputs(logs, tmp_path):
     empty.mkdir()
     files, refused = expand_inputs([logs["dir"], empty, tmp_path / "nothing.tlog"])
     assert [f.name for f in files] == ["a_two_flights.tlog", "b_one_flight.bin", "c_square.csv"]
-    assert refused == [f"{empty}: no .csv, .tlog, .bin, .ulg files in this directory",
-                       f"{tmp_path / 'nothing.tlog'}: no such file or directory"]
+    assert refused == [
+        f"{empty}: no .csv, .tlog, .bin, .ulg files in this directory",
+        f"{tmp_path / 'nothing.tlog'}: no such file or directory",
+    ]
     # a file named twice, or named and inside a directory named, is learned once (first mention kept)
     twice, _ = expand_inputs([logs["dir"] / "c_square.csv", logs["dir"], logs["dir"] / "." / "c_square.csv"])
     assert [f.name for f in twice] == ["c_square.csv", "a_two_flights.tlog", "b_one_flight.bin"]
@@ -158,8 +168,9 @@ def test_a_loopback_dask_cluster_gives_the_serial_results(logs):
     jobs = [LearnJob(str(logs["dir"] / name)) for name in ("a_two_flights.tlog", "c_square.csv")]
     jobs.append(LearnJob(str(PX4 / "sample_px4_events.ulg")))
     serial = run_jobs(jobs)
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None) as cluster:
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
         seen: list[int] = []
         on_cluster = run_jobs(jobs, scheduler=cluster.scheduler_address, on_done=lambda k, _: seen.append(k))
         cli = gcs("learn", *(j.path for j in jobs), "--jsonl", "--scheduler", cluster.scheduler_address)
@@ -171,7 +182,8 @@ def test_a_loopback_dask_cluster_gives_the_serial_results(logs):
     assert serial[2].refusal is not None and len(serial[0].lines) == 2
     assert cli.returncode == 2  # the PX4 log is refused; the others are printed
     assert [without_timing(json.loads(t)) for t in cli.stdout.splitlines()] == [
-        without_timing(x) for o in serial for x in o.lines]
+        without_timing(x) for o in serial for x in o.lines
+    ]
 
 
 def test_an_unreachable_scheduler_is_a_runtime_failure():
@@ -192,12 +204,17 @@ def test_the_bundled_3d_sample_learns_its_mission_from_a_clean_checkout(tmp_path
 
 
 def test_the_bundled_sample_is_what_its_generator_makes(tmp_path):
-    proc = subprocess.run([sys.executable, str(MISSIONS / "make_sample3d.py"), "--out", str(tmp_path)],
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, str(MISSIONS / "make_sample3d.py"), "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "survey3d.tlog").read_bytes() == (MISSIONS / "survey3d.tlog").read_bytes()
     assert json.loads((tmp_path / "survey3d.truth.json").read_text()) == json.loads(
-        (MISSIONS / "survey3d.truth.json").read_text())
+        (MISSIONS / "survey3d.truth.json").read_text()
+    )
 
 
 def test_a_tlog_neither_reader_can_read_gives_both_reasons_on_one_line(tmp_path):

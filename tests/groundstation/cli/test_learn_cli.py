@@ -106,8 +106,7 @@ def test_rrd_recording_holds_demonstration_partitions_and_subgoals(tmp_path):
     assert len(obs) == out["observations"]
     sub = chunks["/plane/subgoals"]
     pos = sub.column("Points2D:positions").to_pylist()[0]
-    np.testing.assert_allclose([(p[0], -p[1]) for p in pos], [(s["y"], s["z"]) for s in out["subgoals"]],
-                               rtol=1e-6)
+    np.testing.assert_allclose([(p[0], -p[1]) for p in pos], [(s["y"], s["z"]) for s in out["subgoals"]], rtol=1e-6)
     assert len(sub.column("Points2D:labels").to_pylist()[0]) == len(out["subgoals"])
     trace = chunks["/learn/log_posterior"]
     assert trace.num_rows == 20

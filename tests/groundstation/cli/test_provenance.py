@@ -27,8 +27,20 @@ def gcs(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]
 def test_mission_files_record_the_learning_settings(tmp_path: Path) -> None:
     for suffix in (".plan", ".waypoints"):
         out = tmp_path / f"m{suffix}"
-        proc = gcs("learn", str(MISSIONS / "square.csv"), "--out", str(out), "--eta", "3", "--sweeps", "20",
-                   "--seed", "5", "--controller", "lqr")
+        proc = gcs(
+            "learn",
+            str(MISSIONS / "square.csv"),
+            "--out",
+            str(out),
+            "--eta",
+            "3",
+            "--sweeps",
+            "20",
+            "--seed",
+            "5",
+            "--controller",
+            "lqr",
+        )
         assert proc.returncode == 0, proc.stderr
         record = read_mission(out).provenance
         assert record is not None and record["demonstration"] == "square.csv"

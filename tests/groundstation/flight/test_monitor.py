@@ -26,9 +26,11 @@ def from_vehicle(msg, system: int = 1, component: int = 1):  # noqa: ANN001, ANN
 
 
 def heartbeat(armed: bool, mode: int = AUTO):  # noqa: ANN201
-    return from_vehicle(mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR,
-                                                          mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
-                                                          ARMED if armed else 1, mode, 4, 3))
+    return from_vehicle(
+        mavlink.MAVLink_heartbeat_message(
+            mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, ARMED if armed else 1, mode, 4, 3
+        )
+    )
 
 
 def position(t_s: float, y_m: float, z_m: float):  # noqa: ANN201
@@ -41,8 +43,9 @@ def reached(seq: int):  # noqa: ANN201
 
 @pytest.fixture
 def mission():  # noqa: ANN201
-    return subgoals_to_mission([Subgoal(0.5, 1.0, 0.0, 1.0), Subgoal(-0.5, 1.5, 0.0, 1.0)], [0, 1],
-                               options=MissionOptions())
+    return subgoals_to_mission(
+        [Subgoal(0.5, 1.0, 0.0, 1.0), Subgoal(-0.5, 1.5, 0.0, 1.0)], [0, 1], options=MissionOptions()
+    )
 
 
 def test_a_landing_is_done_only_when_the_last_item_is_reached_and_the_vehicle_disarmed(mission) -> None:  # noqa: ANN001
@@ -76,8 +79,9 @@ def test_disarm_in_the_air_fails_after_the_grace_and_errors_fail_at_once(mission
         monitor.handle(heartbeat(armed=False), 3.0)
         monitor.check(3.0)
     other = FlightMonitor(mission, now=0.0)
-    other.handle(from_vehicle(mavlink.MAVLink_statustext_message(mavlink.MAV_SEVERITY_CRITICAL, b"Crash: motors", 0,
-                                                                 0)), 0.1)
+    other.handle(
+        from_vehicle(mavlink.MAVLink_statustext_message(mavlink.MAV_SEVERITY_CRITICAL, b"Crash: motors", 0, 0)), 0.1
+    )
     with pytest.raises(FlightFailed, match="vehicle: Crash: motors"):
         other.check(0.1)
 
@@ -108,8 +112,11 @@ def test_a_mission_of_another_length_on_the_vehicle_fails_at_once(mission) -> No
     monitor.handle(mission_current(2, 0), 0.3)
     assert not monitor.check(0.3)
     monitor.handle(mission_current(1, len(mission) + 2), 0.4)
-    with pytest.raises(FlightFailed, match=rf"mission changed at item 1/{len(mission) - 1}: it has "
-                                           rf"{len(mission) + 2} items after home, ours {len(mission) - 1}"):
+    with pytest.raises(
+        FlightFailed,
+        match=rf"mission changed at item 1/{len(mission) - 1}: it has "
+        rf"{len(mission) + 2} items after home, ours {len(mission) - 1}",
+    ):
         monitor.check(0.4)
 
 
@@ -143,8 +150,9 @@ def test_decoder_modes_come_from_pymavlinks_table_and_poses_are_planar() -> None
     state.update(heartbeat(armed=True, mode=5))
     state.update(position(2.0, 0.25, 1.5))
     assert (state.armed, state.mode, state.position, state.t_boot_s) == (True, "LOITER", (0.25, 1.5), 2.0)
-    gcs_heartbeat = from_vehicle(mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS,
-                                                                   mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 4, 3), 255, 190)
+    gcs_heartbeat = from_vehicle(
+        mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 4, 3), 255, 190
+    )
     assert decode(gcs_heartbeat) is None  # a ground station's heartbeat says nothing about the vehicle
     q = [math.cos(0.3), math.sin(0.3), 0.0, 0.0]  # 0.6 rad roll about north
     mocap = decode(from_vehicle(mavlink.MAVLink_att_pos_mocap_message(5_000_000, q, 0.0, 0.5, -2.0)))
@@ -152,9 +160,16 @@ def test_decoder_modes_come_from_pymavlinks_table_and_poses_are_planar() -> None
 
 
 def test_report_of_a_flight_that_did_not_complete(mission) -> None:  # noqa: ANN001
-    result = FlightResult(mission=mission, home=mission.home, limits=None, upload=None, completed=False,
-                          failure="link lost: nothing from the vehicle for 30.2 s", events=["link back after 2.0 s"],
-                          log=FlightLog())
+    result = FlightResult(
+        mission=mission,
+        home=mission.home,
+        limits=None,
+        upload=None,
+        completed=False,
+        failure="link lost: nothing from the vehicle for 30.2 s",
+        events=["link back after 2.0 s"],
+        log=FlightLog(),
+    )
     report = flight_report(result, timing_s={"learn": 0.0, "connect": 0.1, "total": 1.0}, files={"tlog": "f.tlog"})
     out = report.as_json()
     assert out["completed"] is False and out["failure"].startswith("link lost") and out["all_reached"] is False

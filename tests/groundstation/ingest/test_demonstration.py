@@ -41,8 +41,11 @@ def rows(n: int, rate_hz: float = 100.0, f=lambda t: (t, 1.0, 0.0)) -> str:
         ("# comment\n\nt,y,z,theta\n" + rows(3), 3, "only 3 samples"),
         ("t,y,z,theta\n" + "".join(f"{k * 10000},1,1,0\n" for k in range(20)), 1, "10000 s apart"),
         ("t,y,z,theta\n" + rows(12) + "1e7,1,1,0\n", 14, "gap of 1e+07 s"),
-        ("t,y,z,theta,label\n" + rows(12).replace("\n", ",x\n") + "0.5,1,abc,0,x\n", 14,
-         "non-numeric value 'abc' in column 'z'"),
+        (
+            "t,y,z,theta,label\n" + rows(12).replace("\n", ",x\n") + "0.5,1,abc,0,x\n",
+            14,
+            "non-numeric value 'abc' in column 'z'",
+        ),
     ],
 )
 def test_bad_csv_names_file_line_and_problem(tmp_path, text, line, problem):
@@ -58,8 +61,9 @@ def test_spreadsheet_variants_read_as_the_plain_file(tmp_path):
     plain = read_csv(write(tmp_path, "t,y,z,theta\n" + rows(20), "plain.csv"))
     body = rows(20).splitlines()
     variants = {
-        "quoted.csv": '"t","y","z","theta"\n' + "\n".join(f'"{a}","{b}",{c},{d}' for a, b, c, d in
-                                                          (r.split(",") for r in body)) + "\n",
+        "quoted.csv": '"t","y","z","theta"\n'
+        + "\n".join(f'"{a}","{b}",{c},{d}' for a, b, c, d in (r.split(",") for r in body))
+        + "\n",
         "trailing.csv": "t,y,z,theta,\n" + "\n".join(r + "," for r in body) + "\n",
         "extra.csv": "label,t,y,z,theta,note\n" + "\n".join(f"a b,{r},free text" for r in body) + "\n",
     }
@@ -69,8 +73,11 @@ def test_spreadsheet_variants_read_as_the_plain_file(tmp_path):
 
 
 def test_empty_and_binary_files(tmp_path):
-    for content, problem in [(b"", "file is empty"), (b"\n \n", "file is empty"),
-                             (b"\x7fELF\x02\x01\x00\x00binary", "binary file")]:
+    for content, problem in [
+        (b"", "file is empty"),
+        (b"\n \n", "file is empty"),
+        (b"\x7fELF\x02\x01\x00\x00binary", "binary file"),
+    ]:
         path = tmp_path / "x.csv"
         path.write_bytes(content)
         with pytest.raises(DemoFormatError, match=problem):
@@ -83,8 +90,12 @@ def test_empty_and_binary_files(tmp_path):
 
 def test_cli_exit_status_2_and_one_line(tmp_path):
     path = write(tmp_path, "t,y,z,theta\n" + rows(12) + "0.5,1,abc,0\n")
-    proc = subprocess.run([sys.executable, "-m", "groundstation.cli.main", "learn", str(path), "--json"],
-                          capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-m", "groundstation.cli.main", "learn", str(path), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode == 2
     assert proc.stdout == ""
     assert proc.stderr.count("\n") == 1

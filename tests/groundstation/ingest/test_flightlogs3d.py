@@ -32,8 +32,9 @@ def logs(rows, tmp_path_factory) -> dict[str, Path]:
     gap = (first + 40.0, 6.0)
     return {
         "clean": f3.write_tlog(rows, d / "clean.tlog"),
-        "messy": f3.write_tlog(rows, d / "messy.tlog", f3.LogFaults(no_fix_s=20.0, reboot_before=(2,),
-                                                                    duplicate_link=True, gaps=(gap,))),
+        "messy": f3.write_tlog(
+            rows, d / "messy.tlog", f3.LogFaults(no_fix_s=20.0, reboot_before=(2,), duplicate_link=True, gaps=(gap,))
+        ),
         "no_home": f3.write_tlog(rows, d / "no_home.tlog", f3.LogFaults(no_home=True)),
         "bin": f3.write_dataflash(rows, d / "clean.bin"),
         "bin_messy": f3.write_dataflash(rows, d / "messy.bin", f3.LogFaults(no_fix_s=20.0, gaps=(gap,))),
@@ -163,8 +164,7 @@ def test_a_log_without_a_fix_or_without_attitude_is_refused(rows, tmp_path):
     path = tmp_path / "noatt.tlog"
     with open(path, "wb") as out:
         for i in range(100):
-            msg = mav.MAVLink_global_position_int_message(i * 100, 423601000 + i, -710942000, 20000, 10000,
-                                                          0, 0, 0, 0)
+            msg = mav.MAVLink_global_position_int_message(i * 100, 423601000 + i, -710942000, 20000, 10000, 0, 0, 0, 0)
             out.write(tlog_record(msg.pack(link), 1.7e9 + i / 10))
     with pytest.raises(DemoFormatError, match="noatt.tlog: no ATTITUDE messages: the heading is unknown"):
         load_flights_3d(path)
@@ -174,8 +174,10 @@ def test_the_real_px4_logs_are_read_and_refused_with_the_reason():
     small = PX4 / "sample_log_small.ulg"
     with pytest.raises(DemoFormatError) as err:
         load_flights_3d(small)
-    assert str(err.value) == (f"{small}: no vehicle_local_position samples with a position in this log "
-                              "(xy_valid or z_valid never set: no GPS or other position fix)")
+    assert str(err.value) == (
+        f"{small}: no vehicle_local_position samples with a position in this log "
+        "(xy_valid or z_valid never set: no GPS or other position fix)"
+    )
     events = PX4 / "sample_px4_events.ulg"
     log = read_flight_log(events)  # read: one armed interval, the home_position topic, a valid local position
     assert not log.flights and [s.index for s in log.skipped] == [1]
@@ -204,8 +206,15 @@ def test_an_older_px4_home_position_without_valid_hpos_is_read():
     from groundstation.ingest.ulog3d import samples_from_ulog
 
     t_us = np.array([1_000_000, 2_000_000], dtype=np.uint64)
-    home = {"timestamp": t_us, "lat": np.array([47.39, 47.39]), "lon": np.array([8.54, 8.54]),
-            "alt": np.array([488.0, 488.0]), "x": np.zeros(2), "y": np.zeros(2), "z": np.zeros(2)}
+    home = {
+        "timestamp": t_us,
+        "lat": np.array([47.39, 47.39]),
+        "lon": np.array([8.54, 8.54]),
+        "alt": np.array([488.0, 488.0]),
+        "x": np.zeros(2),
+        "y": np.zeros(2),
+        "z": np.zeros(2),
+    }
     ulog = SimpleNamespace(data_list=[SimpleNamespace(name="home_position", multi_id=0, data=home)])
     samples, _ = samples_from_ulog(ulog)
     assert [s.kind for s in samples] == ["home", "home"]
@@ -218,8 +227,9 @@ def test_a_log_that_begins_in_the_air_without_a_home_keeps_the_autopilots_height
     import dataclasses
 
     first = int(np.flatnonzero((rows.flight == 1) & (rows.pose[:, 2] > 10.0))[0])
-    cut = dataclasses.replace(rows, **{name: getattr(rows, name)[first:] for name in
-                                       ("t_s", "armed", "pose", "vel", "roll_pitch", "flight")})
+    cut = dataclasses.replace(
+        rows, **{name: getattr(rows, name)[first:] for name in ("t_s", "armed", "pose", "vel", "roll_pitch", "flight")}
+    )
     demos = load_flights_3d(f3.write_tlog(cut, tmp_path / "midair.tlog", f3.LogFaults(no_home=True)))
     demo = demos[0]
     assert "begins in the air" in demo.home_source

@@ -31,10 +31,15 @@ def test_the_families_of_the_issue_are_all_drawn(demos):
     counts = [d.task.stations.shape[0] for d in demos]
     assert min(counts) >= 2 and max(counts) <= 10 and {3, 10} <= set(counts)
     fam = [d.families for d in demos]
-    for key, values in {"layout": {"polygon", "scatter"}, "order": {"tour", "repeated", "back_and_forth", "random"},
-                        "profile": {"minjerk", "sloppy"}, "bank": {"velocity", "acceleration", "none"},
-                        "roll": {"level", "partial", "flip"}, "pass_through": {"yes", "no"},
-                        "ends": {"away", "station"}}.items():
+    for key, values in {
+        "layout": {"polygon", "scatter"},
+        "order": {"tour", "repeated", "back_and_forth", "random"},
+        "profile": {"minjerk", "sloppy"},
+        "bank": {"velocity", "acceleration", "none"},
+        "roll": {"level", "partial", "flip"},
+        "pass_through": {"yes", "no"},
+        "ends": {"away", "station"},
+    }.items():
         assert {f[key] for f in fam} == values, key
     banks = [d.person.bank_max_rad for d in demos]
     assert max(banks) <= math.radians(12) + 1e-12 and max(banks) > math.radians(9)
@@ -120,8 +125,12 @@ def test_bank_follows_the_lateral_motion_up_to_its_maximum():
     """A level-station demonstrator who banks with velocity: roll and lateral speed correlate."""
     for seed in SEEDS:
         d = H.generate(seed)
-        if (d.person.bank_mode == "velocity" and d.person.bank_max_rad > math.radians(8)
-                and d.families["roll"] == "level" and d.capture.rate_hz >= 50):
+        if (
+            d.person.bank_mode == "velocity"
+            and d.person.bank_max_rad > math.radians(8)
+            and d.families["roll"] == "level"
+            and d.capture.rate_hz >= 50
+        ):
             break
     else:
         pytest.fail("no level velocity-banking demonstration among the seeds")

@@ -35,8 +35,30 @@ def ingest_outcome(path: Path) -> tuple[Demonstration | None, list[str]]:
     return demo, problems
 
 
-CELLS = st.sampled_from(["0", "1.5", "-2", "nan", "inf", "1e308", "1e309", "", " ", "x", "0.1", "3", "é", "\x00",
-                         "t", "y", "z", "theta", "vy", "1,2"])
+CELLS = st.sampled_from(
+    [
+        "0",
+        "1.5",
+        "-2",
+        "nan",
+        "inf",
+        "1e308",
+        "1e309",
+        "",
+        " ",
+        "x",
+        "0.1",
+        "3",
+        "é",
+        "\x00",
+        "t",
+        "y",
+        "z",
+        "theta",
+        "vy",
+        "1,2",
+    ]
+)
 
 
 @SETTINGS
@@ -50,9 +72,13 @@ def test_any_bytes_give_a_demonstration_or_a_clean_error(data: bytes, suffix: st
 
 
 @SETTINGS
-@given(header=st.lists(st.sampled_from(["t", "y", "z", "theta", "vy", "vz", "omega", "T", "extra", ""]),
-                       min_size=1, max_size=8),
-       rows=st.lists(st.lists(CELLS, min_size=1, max_size=8), max_size=30), increasing=st.booleans())
+@given(
+    header=st.lists(
+        st.sampled_from(["t", "y", "z", "theta", "vy", "vz", "omega", "T", "extra", ""]), min_size=1, max_size=8
+    ),
+    rows=st.lists(st.lists(CELLS, min_size=1, max_size=8), max_size=30),
+    increasing=st.booleans(),
+)
 def test_csv_shaped_text(header: list[str], rows: list[list[str]], increasing: bool) -> None:
     lines = [",".join(header)]
     for k, row in enumerate(rows):
@@ -76,8 +102,10 @@ def real_tlog(tmp_path_factory: pytest.TempPathFactory) -> bytes:
                 tlog.write(mavlink.MAVLink_heartbeat_message(2, 3, 0, 5, 4, 3).pack(packer), 1.7e9 + k / 20)
             roll = 0.5 * math.sin(k / 10)
             tlog.write(mavlink.MAVLink_attitude_message(t_ms, roll, 0, 0, 0.05, 0, 0).pack(packer), 1.7e9 + k / 20)
-            tlog.write(mavlink.MAVLink_local_position_ned_message(t_ms, 0, 0.01 * k, -1.0, 0, 0.2, 0).pack(packer),
-                       1.7e9 + k / 20)
+            tlog.write(
+                mavlink.MAVLink_local_position_ned_message(t_ms, 0, 0.01 * k, -1.0, 0, 0.2, 0).pack(packer),
+                1.7e9 + k / 20,
+            )
     return path.read_bytes()
 
 
@@ -90,10 +118,13 @@ def test_the_intact_tlog_is_a_demonstration(real_tlog: bytes, tmp_path: Path) ->
 
 
 @SETTINGS
-@given(flips=st.lists(st.tuples(st.integers(0, 10**6), st.integers(0, 255)), max_size=20),
-       cut=st.integers(0, 10**6) | st.none())
-def test_a_mutated_tlog_gives_a_demonstration_or_a_clean_error(real_tlog: bytes, flips: list[tuple[int, int]],
-                                                               cut: int | None) -> None:
+@given(
+    flips=st.lists(st.tuples(st.integers(0, 10**6), st.integers(0, 255)), max_size=20),
+    cut=st.integers(0, 10**6) | st.none(),
+)
+def test_a_mutated_tlog_gives_a_demonstration_or_a_clean_error(
+    real_tlog: bytes, flips: list[tuple[int, int]], cut: int | None
+) -> None:
     data = bytearray(real_tlog)
     for where, value in flips:
         data[where % len(data)] = value

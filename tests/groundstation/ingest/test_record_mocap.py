@@ -38,8 +38,9 @@ def _mocap_bridge(sock: socket.socket, stop: threading.Event) -> None:
             continue
         t = time.monotonic() - t0
         if t >= next_hb:
-            hb = mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_GENERIC, 0, 0,
-                                      mavlink.MAV_STATE_STANDBY)
+            hb = mav.heartbeat_encode(
+                mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_GENERIC, 0, 0, mavlink.MAV_STATE_STANDBY
+            )
             sock.sendto(hb.pack(mav), peer)
             next_hb = t + 0.5
         roll = 0.5 * t

@@ -9,8 +9,9 @@ from scipy.signal import savgol_filter
 from groundstation.ingest.savgol import savgol
 
 
-@pytest.mark.parametrize(("window", "order", "deriv"), [(5, 2, 0), (5, 2, 1), (7, 3, 2), (25, 2, 0), (25, 2, 1),
-                                                         (9, 4, 3)])
+@pytest.mark.parametrize(
+    ("window", "order", "deriv"), [(5, 2, 0), (5, 2, 1), (7, 3, 2), (25, 2, 0), (25, 2, 1), (9, 4, 3)]
+)
 def test_equals_scipy_on_noise(window, order, deriv):
     x = np.random.default_rng(window + order).normal(size=(120, 3))
     expected = savgol_filter(x, window, order, deriv=deriv, delta=0.02, axis=0, mode="interp")

@@ -21,8 +21,9 @@ def csv_text(t: np.ndarray, cols: dict[str, np.ndarray]) -> str:
 
 def test_csv_columns_in_any_order_and_case_map_to_north_east_up_yaw(tmp_path):
     t = np.arange(20) * 0.1
-    text = "# a comment\n\nYAW,Z,t,y,x\n" + "\n".join(f"{0.1 * i},{3.0 + i},{t[i]},{-2.0 * i},{5.0 * i}"
-                                                     for i in range(20))
+    text = "# a comment\n\nYAW,Z,t,y,x\n" + "\n".join(
+        f"{0.1 * i},{3.0 + i},{t[i]},{-2.0 * i},{5.0 * i}" for i in range(20)
+    )
     path = tmp_path / "demo.csv"
     path.write_text(text)
     raw = read_csv3d(path)
@@ -39,8 +40,11 @@ def test_csv_columns_in_any_order_and_case_map_to_north_east_up_yaw(tmp_path):
         ("t,x,y,z\n" + "0,0,0,0\n" * 12, 1, "missing column(s) yaw"),
         ("t,x,y,z,yaw,roll\n" + "0,0,0,0,0,0\n" * 12, 1, "roll,pitch must be given together"),
         ("t,x,y,z,yaw,vx,vy,vz\n" + "0,0,0,0,0,0,0,0\n" * 12, 1, "vx,vy,vz,yaw_rate must be given together"),
-        ("t,x,y,z,yaw,speed\n" + "".join(f"{i},0,0,0,0,fast\n" for i in range(5)) + "5,0,abc,0,0,x\n", 7,
-         "'abc' in column 'y'"),
+        (
+            "t,x,y,z,yaw,speed\n" + "".join(f"{i},0,0,0,0,fast\n" for i in range(5)) + "5,0,abc,0,0,x\n",
+            7,
+            "'abc' in column 'y'",
+        ),
         ("t,x,y,z,yaw\n" + "".join(f"{i},0,0,0,0\n" for i in range(5)) + "5,0,abc,0,0\n", 7, "'abc' in column 'y'"),
         ("t,x,y,z,yaw\n" + "".join(f"{i},0,0,0,0\n" for i in range(5)) + "5,0,0,nan,0\n", 7, "non-finite"),
         ("t,x,y,z,yaw\n" + "".join(f"{i},0,0,0,0\n" for i in range(12)) + "3,0,0,0,0\n", 14, "time does not increase"),
@@ -59,7 +63,8 @@ def test_other_columns_quotes_and_trailing_commas_are_ignored():
     rows = [(f"{i / 10}", f"{i}", f"{-2 * i}", "3", "0.1") for i in range(20)]
     plain = parse_csv3d_text("t,x,y,z,yaw\n" + "".join(",".join(r) + "\n" for r in rows), "a.csv")
     quoted = '"T","X","Y","Z","YAW","label",\n' + "".join(
-        ",".join(f'"{v}"' for v in r) + f',"leg {k}, slow",\n' for k, r in enumerate(rows))
+        ",".join(f'"{v}"' for v in r) + f',"leg {k}, slow",\n' for k, r in enumerate(rows)
+    )
     other = parse_csv3d_text(quoted, "b.csv")
     assert np.array_equal(plain.t_s, other.t_s) and np.array_equal(plain.pose, other.pose)
 

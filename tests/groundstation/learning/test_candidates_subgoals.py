@@ -18,8 +18,9 @@ def test_candidates_are_observed_poses_one_per_cell():
     np.testing.assert_allclose(c.pose[:, :2], pose[c.index, :2])
     np.testing.assert_allclose(np.cos(c.pose[:, 2]), np.cos(pose[c.index, 2]), atol=1e-12)
     assert np.all(np.abs(c.pose[:, 2]) <= math.pi)
-    cells = {(math.floor(p[0] / 0.25), math.floor(p[1] / 0.25), math.floor((p[2] + math.pi) / (math.pi / 2)))
-             for p in c.pose}
+    cells = {
+        (math.floor(p[0] / 0.25), math.floor(p[1] / 0.25), math.floor((p[2] + math.pi) / (math.pi / 2))) for p in c.pose
+    }
     assert len(cells) == c.g  # one representative per occupied cell
     assert c.g <= 8 * 8 * 4
 
@@ -41,8 +42,9 @@ def test_postprocess_merges_drops_orders_and_ignores_flicker():
     # partitions 0..4 with subgoals 1, 0, 2, 3, 4 (partition 2 ~ partition 1's subgoal: merge)
     part_cand = np.array([1, 0, 2, 3, 4])
     labels = _labels([(1, 40), (0, 40), (3, 2), (2, 30), (0, 5), (4, 30), (1, 40)])
-    res = postprocess(labels, part_cand, cand, rate_hz=20.0,
-                      settings=SubgoalSettings(min_support=0.03, min_visit_s=0.5))
+    res = postprocess(
+        labels, part_cand, cand, rate_hz=20.0, settings=SubgoalSettings(min_support=0.03, min_visit_s=0.5)
+    )
     # partition 3 (support 2/187) is dropped; partition 2 merges into partition 1 (subgoal A);
     # the 5-sample run of partition 0 (subgoal B) is flicker and not a visit
     poses = [(round(s.y_m, 2), round(s.z_m, 2), round(s.theta_rad, 2)) for s in res.subgoals]
@@ -96,8 +98,16 @@ def test_a_visit_is_a_run_that_reaches_its_subgoal():
 
 def test_near_matrix_is_distance_and_wrapped_roll():
     """Near: within 15 cm in position and 30 deg in wrapped roll (+-179 deg are 2 deg apart)."""
-    pose = np.array([[0.0, 0.0, 0.0], [0.1, 0.1, 0.0], [0.12, 0.1, 0.0], [0.0, 0.0, math.radians(35.0)],
-                     [0.0, 0.0, math.radians(179.0)], [0.0, 0.05, math.radians(-179.0)]])
+    pose = np.array(
+        [
+            [0.0, 0.0, 0.0],
+            [0.1, 0.1, 0.0],
+            [0.12, 0.1, 0.0],
+            [0.0, 0.0, math.radians(35.0)],
+            [0.0, 0.0, math.radians(179.0)],
+            [0.0, 0.05, math.radians(-179.0)],
+        ]
+    )
     near = near_matrix(pose)
     expected = np.eye(6, dtype=bool)
     for a, b in [(0, 1), (1, 2), (4, 5)]:  # 14.1 cm; 2 cm; 5 cm and 2 deg across +-pi

@@ -44,8 +44,14 @@ def test_turning_points_are_the_corner_and_the_ends():
 
 def test_candidates_are_observed_poses_bounded_and_coarsened():
     rng = np.random.default_rng(1)
-    pose = np.column_stack([rng.uniform(0, 400, 3000), rng.uniform(0, 400, 3000), rng.uniform(10, 40, 3000),
-                            rng.uniform(-math.pi, math.pi, 3000)])
+    pose = np.column_stack(
+        [
+            rng.uniform(0, 400, 3000),
+            rng.uniform(0, 400, 3000),
+            rng.uniform(10, 40, 3000),
+            rng.uniform(-math.pi, math.pi, 3000),
+        ]
+    )
     cands = reduce_candidates_3d(pose, max_candidates=200)
     assert cands.g <= 200
     np.testing.assert_array_equal(np.diff(cands.index) > 0, True)
@@ -80,8 +86,9 @@ def test_postprocess_orders_by_first_visit_and_drops_flicker():
     obs_pose = np.zeros((labels.shape[0], 4))
     obs_pose[:, :3] = partition_pose[labels, :3]  # every visit reaches its subgoal
     home = Home(47.0, 8.0, 400.0)
-    res = postprocess_3d(labels, partition_pose, obs_pose, np.zeros_like(obs_pose), rate, home,
-                         Subgoal3DSettings(min_support=0.05))
+    res = postprocess_3d(
+        labels, partition_pose, obs_pose, np.zeros_like(obs_pose), rate, home, Subgoal3DSettings(min_support=0.05)
+    )
     assert [(s.north_m, s.east_m) for s in res.subgoals] == [(0.0, 0.0), (100.0, 0.0)]  # partition 0 dropped
     assert res.sequence == (0, 1, 0)
     assert sum(s.support for s in res.subgoals) == pytest.approx(75 / 78)

@@ -121,8 +121,9 @@ def test_lqr_action_is_a_rollout_of_the_model():
     for _ in range(n):
         e_pos = x[:2] - g[:2]
         e_pos = e_pos * min(1.0, carrot / np.linalg.norm(e_pos))
-        err = np.array([*e_pos, (x[2] + math.pi) % (2 * math.pi) - math.pi, x[3], x[4], x[5], x[6] - hover,
-                        x[7] - hover])
+        err = np.array(
+            [*e_pos, (x[2] + math.pi) % (2 * math.pi) - math.pi, x[3], x[4], x[5], x[6] - hover, x[7] - hover]
+        )
         u = np.array([hover, hover]) - k @ err
         k1 = np.asarray(f(x, u)).ravel()
         k2 = np.asarray(f(x + dt / 2 * k1, u)).ravel()

@@ -35,16 +35,18 @@ def reference_action(s, a, g, gains: Gains3D, scales: ActionScales3D) -> np.ndar
     else:
         lim_h, lim_up, lim_dn, turn = scales.horizontal_m_s, scales.up_m_s, scales.down_m_s, scales.turn_rad_s
     d = g[:3] - s[:3]
-    scale = min(gains.position_gain_1_s, lim_h / math.hypot(d[0], d[1]),
-                (lim_up if d[2] > 0 else lim_dn) / abs(d[2]))
+    scale = min(gains.position_gain_1_s, lim_h / math.hypot(d[0], d[1]), (lim_up if d[2] > 0 else lim_dn) / abs(d[2]))
     dyaw = math.remainder(g[3] - s[3], 2 * math.pi)
     return np.concatenate([d * scale, [min(max(gains.yaw_gain_1_s * dyaw, -turn), turn)]])
 
 
 def reference_d2(a, a_cl, gains: Gains3D, scales: ActionScales3D) -> float:
     v = max(scales.up_m_s, scales.down_m_s)
-    return (((a[0] - a_cl[0]) ** 2 + (a[1] - a_cl[1]) ** 2) / scales.horizontal_m_s**2
-            + ((a[2] - a_cl[2]) / v) ** 2 + gains.yaw_weight * ((a[3] - a_cl[3]) / scales.turn_rad_s) ** 2)
+    return (
+        ((a[0] - a_cl[0]) ** 2 + (a[1] - a_cl[1]) ** 2) / scales.horizontal_m_s**2
+        + ((a[2] - a_cl[2]) / v) ** 2
+        + gains.yaw_weight * ((a[3] - a_cl[3]) / scales.turn_rad_s) ** 2
+    )
 
 
 @pytest.mark.parametrize("limits", ["observed", "scale"])

@@ -23,8 +23,7 @@ def test_defaults_recover_the_truth_in_the_raw_mode(seed):
     for settings in (LearnSettings(), LearnSettings(subgoals=RAW)):
         res = learn_demonstration(demo, settings)
         learned = np.array([[s.y_m, s.z_m, s.theta_rad] for s in res.result.subgoals])
-        s = score_run(learned, res.result.sequence, res.posterior.n_partitions, truth.task.stations,
-                      truth.task.visits)
+        s = score_run(learned, res.result.sequence, res.posterior.n_partitions, truth.task.stations, truth.task.visits)
         assert s["raw_count_ok"] and s["count_ok"], s
         assert s["sequence_exact"]
         # 5 cm where the person stops; a pass-through corner is cut (the next leg starts before it), so

@@ -44,8 +44,10 @@ def test_a_missing_subgoal_and_a_raw_duplicate_are_counted():
 
 
 def test_summary_pools_errors_over_runs():
-    runs = [score_run(np.array([[0.0, 1.0, 0.0]]), [0], 1, STATIONS[:1], [0]),
-            score_run(np.array([[0.1, 1.0, 0.0]]), [0], 2, STATIONS[:1], [0])]
+    runs = [
+        score_run(np.array([[0.0, 1.0, 0.0]]), [0], 1, STATIONS[:1], [0]),
+        score_run(np.array([[0.1, 1.0, 0.0]]), [0], 2, STATIONS[:1], [0]),
+    ]
     s = summarise(runs)
     assert s["exact_count_rate"] == 1.0 and s["raw_count_rate"] == 0.5
     assert s["position_err_m"]["max"] == pytest.approx(0.1)

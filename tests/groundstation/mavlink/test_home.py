@@ -26,18 +26,35 @@ class HomePeer:
     no COMMAND_ACK at all), ``sends_home_on`` commands after whose ACK it sends HOME_POSITION, ``stream_home``
     at 2 Hz, and mission downloads (item 0 = home) when ``serves_mission``."""
 
-    def __init__(self, *, acks: dict[int, int] | None = None, sends_home_on: tuple[int, ...] = (),
-                 stream_home: bool = False, serves_mission: bool = False) -> None:
-        self.conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=1, source_component=1,
-                                               dialect="ardupilotmega")
+    def __init__(
+        self,
+        *,
+        acks: dict[int, int] | None = None,
+        sends_home_on: tuple[int, ...] = (),
+        stream_home: bool = False,
+        serves_mission: bool = False,
+    ) -> None:
+        self.conn = mavutil.mavlink_connection(
+            "udpin:127.0.0.1:0", source_system=1, source_component=1, dialect="ardupilotmega"
+        )
         self.acks = acks or {}
         self.sends_home_on = sends_home_on
         self.stream_home = stream_home
         self.commands: list[int] = []
         home = home_item(HOME)
-        self.server = MissionServer(lambda msg, link: self.conn.mav.send(msg), lambda: HOME, lambda: (home,),
-                                    lambda: 0, lambda items, plan: None, lambda: True, lambda text: None) \
-            if serves_mission else None
+        self.server = (
+            MissionServer(
+                lambda msg, link: self.conn.mav.send(msg),
+                lambda: HOME,
+                lambda: (home,),
+                lambda: 0,
+                lambda items, plan: None,
+                lambda: True,
+                lambda text: None,
+            )
+            if serves_mission
+            else None
+        )
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
@@ -47,16 +64,27 @@ class HomePeer:
         return f"udpout:127.0.0.1:{self.conn.port.getsockname()[1]}"
 
     def _send_home(self) -> None:
-        self.conn.mav.home_position_send(int(round(HOME.lat_deg * 1e7)), int(round(HOME.lon_deg * 1e7)),
-                                         int(round(HOME.alt_m * 1000)), 0, 0, 0, [1, 0, 0, 0], 0, 0, 0)
+        self.conn.mav.home_position_send(
+            int(round(HOME.lat_deg * 1e7)),
+            int(round(HOME.lon_deg * 1e7)),
+            int(round(HOME.alt_m * 1000)),
+            0,
+            0,
+            0,
+            [1, 0, 0, 0],
+            0,
+            0,
+            0,
+        )
 
     def _run(self) -> None:
         next_hb = next_home = 0.0
         while not self._stop.is_set():
             now = time.monotonic()
             if self.conn.clients and now >= next_hb:
-                self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0,
-                                             mavlink.MAV_STATE_STANDBY)
+                self.conn.mav.heartbeat_send(
+                    mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, mavlink.MAV_STATE_STANDBY
+                )
                 next_hb = now + 0.2
             if self.stream_home and self.conn.clients and now >= next_home:
                 self._send_home()
@@ -98,9 +126,13 @@ def assert_home(home: Home) -> None:
 
 
 def test_get_home_position_when_request_message_is_unsupported(peer) -> None:  # noqa: ANN001
-    vehicle = peer(acks={mavlink.MAV_CMD_REQUEST_MESSAGE: mavlink.MAV_RESULT_UNSUPPORTED,
-                         mavlink.MAV_CMD_GET_HOME_POSITION: mavlink.MAV_RESULT_ACCEPTED},
-                   sends_home_on=(mavlink.MAV_CMD_GET_HOME_POSITION,))
+    vehicle = peer(
+        acks={
+            mavlink.MAV_CMD_REQUEST_MESSAGE: mavlink.MAV_RESULT_UNSUPPORTED,
+            mavlink.MAV_CMD_GET_HOME_POSITION: mavlink.MAV_RESULT_ACCEPTED,
+        },
+        sends_home_on=(mavlink.MAV_CMD_GET_HOME_POSITION,),
+    )
     with Link.connect(vehicle.url, timeout_s=10) as link:
         assert_home(link.request_home(**FAST))
     assert vehicle.commands[:1] == [mavlink.MAV_CMD_REQUEST_MESSAGE]
@@ -127,7 +159,9 @@ def test_a_vehicle_that_gives_no_home_is_a_one_line_error_naming_each_attempt(pe
             vehicle_home(link, **FAST)
     text = str(info.value)
     assert "\n" not in text
-    assert text.startswith("no HOME_POSITION from the vehicle: MAV_CMD_REQUEST_MESSAGE unanswered after 2 attempts; "
-                           "MAV_CMD_GET_HOME_POSITION accepted but no HOME_POSITION followed; none streamed "
-                           "within 1.5 s; and its mission could not be read for item 0: mission download: no "
-                           "MISSION_COUNT")
+    assert text.startswith(
+        "no HOME_POSITION from the vehicle: MAV_CMD_REQUEST_MESSAGE unanswered after 2 attempts; "
+        "MAV_CMD_GET_HOME_POSITION accepted but no HOME_POSITION followed; none streamed "
+        "within 1.5 s; and its mission could not be read for item 0: mission download: no "
+        "MISSION_COUNT"
+    )

@@ -25,8 +25,9 @@ class Beacon:
     """A vehicle (1, 1) on udpin that only heartbeats, at 10 Hz."""
 
     def __init__(self) -> None:
-        self.conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=1, source_component=1,
-                                               dialect="ardupilotmega")
+        self.conn = mavutil.mavlink_connection(
+            "udpin:127.0.0.1:0", source_system=1, source_component=1, dialect="ardupilotmega"
+        )
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
@@ -46,9 +47,11 @@ class Beacon:
 def test_spoofed_vehicle_packets_and_split_frames_are_dropped() -> None:
     beacon = Beacon()
     try:
-        with Link.connect(f"udpout:127.0.0.1:{beacon.conn.port.getsockname()[1]}", timeout_s=10) as link, \
-                socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as attacker, \
-                link.subscribe({"HEARTBEAT", "STATUSTEXT"}) as sub:
+        with (
+            Link.connect(f"udpout:127.0.0.1:{beacon.conn.port.getsockname()[1]}", timeout_s=10) as link,
+            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as attacker,
+            link.subscribe({"HEARTBEAT", "STATUSTEXT"}) as sub,
+        ):
             own = link._conn.port.getsockname()
             spoof = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
             fake_hb = mavlink.MAVLink_heartbeat_message(2, 3, 128, 9, 4, 3).pack(spoof)  # "armed, LAND"
@@ -71,9 +74,25 @@ def test_spoofed_vehicle_packets_and_split_frames_are_dropped() -> None:
 
 @pytest.mark.slow
 def test_seeded_fuzz_campaign_against_the_sitl() -> None:
-    proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "fuzz_gcs_link.py"), "--packets", "3000",
-                           "--items", "20", "--sources", "50", "--rate", "1500", "--seed", "7"],
-                          capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "benchmarks" / "fuzz_gcs_link.py"),
+            "--packets",
+            "3000",
+            "--items",
+            "20",
+            "--sources",
+            "50",
+            "--rate",
+            "1500",
+            "--seed",
+            "7",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
     assert out["packets"] == 3000 and set(out["by_kind"]) >= {"random", "spoof", "truncated", "bad_crc"}
@@ -88,8 +107,9 @@ def test_a_listening_link_answers_the_vehicle_only() -> None:
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
     link = Link(f"udpin:127.0.0.1:{port}")
-    vehicle = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1,
-                                         dialect="ardupilotmega")
+    vehicle = mavutil.mavlink_connection(
+        f"udpout:127.0.0.1:{port}", source_system=1, source_component=1, dialect="ardupilotmega"
+    )
     stranger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     stranger.bind(("127.0.0.1", 0))
     stranger.settimeout(0.2)
@@ -107,8 +127,9 @@ def test_a_listening_link_answers_the_vehicle_only() -> None:
     server = threading.Thread(target=serve, daemon=True)
     server.start()
     try:
-        stranger.sendto(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(mavlink.MAVLink(None, 9, 9)),
-                        ("127.0.0.1", port))
+        stranger.sendto(
+            mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(mavlink.MAVLink(None, 9, 9)), ("127.0.0.1", port)
+        )
         link.discover(timeout_s=10)
         link.command_long(mavlink.MAV_CMD_REQUEST_MESSAGE, (mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,))
         assert commands == [mavlink.MAV_CMD_REQUEST_MESSAGE]

@@ -111,20 +111,24 @@ def test_command_without_answer_times_out_after_retries(sitl, lossy_relay) -> No
             link.command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1,), timeout_s=0.2, retries=2)
 
 
-@pytest.mark.parametrize("url, expected", [
-    ("udpin:0.0.0.0:14550", ("udpin:0.0.0.0:14550", 0)),
-    ("udpout:127.0.0.1:5760", ("udpout:127.0.0.1:5760", 0)),
-    ("tcp:localhost:5760", ("tcp:localhost:5760", 0)),
-    ("/dev/ttyACM0", ("/dev/ttyACM0", 57600)),
-    ("/dev/ttyUSB0,921600", ("/dev/ttyUSB0", 921600)),
-    ("serial:/dev/ttyUSB1:115200", ("/dev/ttyUSB1", 115200)),
-])
+@pytest.mark.parametrize(
+    "url, expected",
+    [
+        ("udpin:0.0.0.0:14550", ("udpin:0.0.0.0:14550", 0)),
+        ("udpout:127.0.0.1:5760", ("udpout:127.0.0.1:5760", 0)),
+        ("tcp:localhost:5760", ("tcp:localhost:5760", 0)),
+        ("/dev/ttyACM0", ("/dev/ttyACM0", 57600)),
+        ("/dev/ttyUSB0,921600", ("/dev/ttyUSB0", 921600)),
+        ("serial:/dev/ttyUSB1:115200", ("/dev/ttyUSB1", 115200)),
+    ],
+)
 def test_connection_strings(url: str, expected: tuple[str, int]) -> None:
     assert parse_connection(url) == expected
 
 
-@pytest.mark.parametrize("url", ["", "udpin:14550", "udpout:host:port", "flight.tlog", "http://x:1",
-                                 "/dev/ttyUSB0,fast"])
+@pytest.mark.parametrize(
+    "url", ["", "udpin:14550", "udpout:host:port", "flight.tlog", "http://x:1", "/dev/ttyUSB0,fast"]
+)
 def test_bad_connection_strings(url: str, tmp_path: Path) -> None:
     with pytest.raises(BadConnectionString):
         parse_connection(url)
@@ -211,5 +215,7 @@ def test_a_px4_vehicle_gets_its_own_modes_for_guided_and_auto() -> None:
         stop.set()
         thread.join(5.0)
         sock.close()
-    assert modes == [tuple(float(v) for v in mavutil.px4_map["LOITER"]),
-                     tuple(float(v) for v in mavutil.px4_map["MISSION"])]
+    assert modes == [
+        tuple(float(v) for v in mavutil.px4_map["LOITER"]),
+        tuple(float(v) for v in mavutil.px4_map["MISSION"]),
+    ]

@@ -22,8 +22,10 @@ def msgid(packet: bytes) -> int | None:
 
 
 def mission_of(n_goals: int, offset_m: float = 0.0) -> Mission:
-    goals = [Subgoal(-2.0 + 0.15 * i + offset_m, 1.0 + 0.05 * (i % 7), 0.8 if i % 9 == 4 else 0.0, 0.03)
-             for i in range(n_goals)]
+    goals = [
+        Subgoal(-2.0 + 0.15 * i + offset_m, 1.0 + 0.05 * (i % 7), 0.8 if i % 9 == 4 else 0.0, 0.03)
+        for i in range(n_goals)
+    ]
     return subgoals_to_mission(goals, list(range(n_goals)), options=MissionOptions(cruise_speed_m_s=0.5))
 
 

@@ -21,9 +21,13 @@ from vehicle_sim.model.mission_item import CMD_NAV_ATTITUDE_TIME, MissionItem, f
 
 
 def flip_mission(n_extra: int = 0) -> Mission:
-    goals = [Subgoal(-1.0, 1.0, 0.0, .3), Subgoal(1.0, 1.0, 0.0, .3), Subgoal(1.0, 2.0, math.pi, .2),
-             Subgoal(-1.0, 2.0, -0.6, .2)]
-    goals += [Subgoal(-2 + 0.04 * i, 1.0 + 0.01 * i, 0.0, .01) for i in range(n_extra)]
+    goals = [
+        Subgoal(-1.0, 1.0, 0.0, 0.3),
+        Subgoal(1.0, 1.0, 0.0, 0.3),
+        Subgoal(1.0, 2.0, math.pi, 0.2),
+        Subgoal(-1.0, 2.0, -0.6, 0.2),
+    ]
+    goals += [Subgoal(-2 + 0.04 * i, 1.0 + 0.01 * i, 0.0, 0.01) for i in range(n_extra)]
     return subgoals_to_mission(goals, list(range(len(goals))), options=MissionOptions(cruise_speed_m_s=0.8))
 
 
@@ -82,6 +86,7 @@ def test_set_current_is_reported_by_mission_current(sitl) -> None:  # noqa: ANN0
 
 # ------------------------------------------------------------------------------------------ scripted peer
 
+
 class ScriptedVehicle:
     """A minimal spec-following MAVLink vehicle (autopilot GENERIC, sysid 7) serving one scripted upload.
 
@@ -91,8 +96,9 @@ class ScriptedVehicle:
     """
 
     def __init__(self, script: list[int], home: Home) -> None:
-        self.conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=7, source_component=1,
-                                               dialect="ardupilotmega")
+        self.conn = mavutil.mavlink_connection(
+            "udpin:127.0.0.1:0", source_system=7, source_component=1, dialect="ardupilotmega"
+        )
         self.port = self.conn.port.getsockname()[1]
         self.script = script
         self.home = home
@@ -126,8 +132,18 @@ class ScriptedVehicle:
             if msg.get_type() == "COMMAND_LONG":
                 mav.command_ack_send(msg.command, mavlink.MAV_RESULT_ACCEPTED, 0, 0, 255, 190)
                 if msg.command == mavlink.MAV_CMD_REQUEST_MESSAGE and int(msg.param1) == 242:
-                    mav.home_position_send(int(round(self.home.lat_deg * 1e7)), int(round(self.home.lon_deg * 1e7)),
-                                           int(round(self.home.alt_m * 1000)), 0, 0, 0, [1, 0, 0, 0], 0, 0, 0)
+                    mav.home_position_send(
+                        int(round(self.home.lat_deg * 1e7)),
+                        int(round(self.home.lon_deg * 1e7)),
+                        int(round(self.home.alt_m * 1000)),
+                        0,
+                        0,
+                        0,
+                        [1, 0, 0, 0],
+                        0,
+                        0,
+                        0,
+                    )
             elif msg.get_type() == "MISSION_COUNT":
                 for seq in self.script:
                     mav.mission_request_send(255, 190, seq, 0)
@@ -147,8 +163,23 @@ class ScriptedVehicle:
                         break
                     it = self.stored[req.seq]
                     lat, lon = it.x / 1e7, it.y / 1e7
-                    mav.mission_item_send(255, 190, it.seq, it.frame, it.command, it.current, it.autocontinue,
-                                          it.param1, it.param2, it.param3, it.param4, lat, lon, it.z, 0)
+                    mav.mission_item_send(
+                        255,
+                        190,
+                        it.seq,
+                        it.frame,
+                        it.command,
+                        it.current,
+                        it.autocontinue,
+                        it.param1,
+                        it.param2,
+                        it.param3,
+                        it.param4,
+                        lat,
+                        lon,
+                        it.z,
+                        0,
+                    )
 
     def close(self) -> None:
         self._stop.set()
@@ -185,8 +216,9 @@ def test_a_do_jump_targets_the_same_item_on_a_vehicle_without_a_home_item() -> N
     items = list(base.items)
     target = items[3]  # home, takeoff, waypoint, *waypoint*, land
     assert target.command == mavlink.MAV_CMD_NAV_WAYPOINT
-    jump = MissionItem(0, mavlink.MAV_FRAME_MISSION, mavlink.MAV_CMD_DO_JUMP, 0, 1, float(target.seq), 2.0,
-                       0.0, 0.0, 0, 0, 0.0)
+    jump = MissionItem(
+        0, mavlink.MAV_FRAME_MISSION, mavlink.MAV_CMD_DO_JUMP, 0, 1, float(target.seq), 2.0, 0.0, 0.0, 0, 0, 0.0
+    )
     mission = Mission.from_items(items[:-1] + [jump] + items[-1:])
     wire = mc._wire_items(mission, home_in_mission=False)
     wire_jump = next(i for i in wire if i.command == mavlink.MAV_CMD_DO_JUMP)

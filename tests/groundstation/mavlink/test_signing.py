@@ -38,8 +38,9 @@ class Peer:
     ``key`` (rejecting every unsigned packet) or unsigned when key is None. Keeps every raw packet it sends."""
 
     def __init__(self, key: bytes | None) -> None:
-        self.conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=1, source_component=1,
-                                               dialect="ardupilotmega")
+        self.conn = mavutil.mavlink_connection(
+            "udpin:127.0.0.1:0", source_system=1, source_component=1, dialect="ardupilotmega"
+        )
         if key is not None:
             self.conn.setup_signing(key, sign_outgoing=True, link_id=0)
         self.port = self.conn.port.getsockname()[1]
@@ -54,8 +55,9 @@ class Peer:
         next_hb = 0.0
         while not self._stop.is_set():
             if self.conn.clients and time.monotonic() >= next_hb:
-                self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0,
-                                             mavlink.MAV_STATE_STANDBY)
+                self.conn.mav.heartbeat_send(
+                    mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, mavlink.MAV_STATE_STANDBY
+                )
                 next_hb = time.monotonic() + 0.2
             msg = self.conn.recv_match(blocking=True, timeout=0.05)
             if msg is not None and msg.get_type() == "COMMAND_LONG":
@@ -117,8 +119,12 @@ def test_key_file_is_written_0600_and_read_back_and_open_files_are_refused(tmp_p
 
 def test_gcs_signing_key_command_writes_a_private_key_file(tmp_path: Path) -> None:
     out = tmp_path / "k"
-    proc = subprocess.run([sys.executable, "-m", "groundstation.cli.main", "signing-key", PASSPHRASE, "--out",
-                           str(out), "--json"], capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-m", "groundstation.cli.main", "signing-key", PASSPHRASE, "--out", str(out), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode == 0, proc.stderr
     assert stat.S_IMODE(out.stat().st_mode) == 0o600
     assert bytes.fromhex(out.read_text().strip()) == SigningModule.passphrase_to_key(None, PASSPHRASE)
@@ -146,8 +152,7 @@ def test_signed_link_talks_to_a_signed_peer_with_increasing_timestamps(peers) ->
     assert stamps[0] >= int((t_setup - SIGNING_EPOCH_UNIX_S) * 1e5)
 
 
-@pytest.mark.parametrize("peer_key", [None, key_from_passphrase("another passphrase")],
-                         ids=["unsigned", "wrong-key"])
+@pytest.mark.parametrize("peer_key", [None, key_from_passphrase("another passphrase")], ids=["unsigned", "wrong-key"])
 def test_unsigned_or_wrongly_signed_vehicle_is_not_heard(peers, peer_key: bytes | None) -> None:  # noqa: ANN001
     peer = peers(peer_key)
     link = Link(peer.url, signing=SigningConfig(key_from_passphrase(PASSPHRASE)))
@@ -166,6 +171,7 @@ def test_replayed_and_forged_packets_are_dropped_and_do_not_lock_the_stream(peer
     peer = peers(key)
     with Link.connect(peer.url, timeout_s=10, signing=SigningConfig(key)) as link:
         own_port = link._conn.port.getsockname()[1]
+
         def heartbeats() -> list[bytes]:
             return [p for p in list(peer.sent) if p[7] | p[8] << 8 | p[9] << 16 == mavlink.MAVLINK_MSG_ID_HEARTBEAT]
 

@@ -19,8 +19,11 @@ def packets(n: int, src_system: int = 1) -> list[bytes]:
     mav = mavlink.MAVLink(None, srcSystem=src_system, srcComponent=1)
     out = []
     for i in range(n):
-        msg = mavlink.MAVLink_attitude_message(i, 0.01 * i, 0.0, 0.0, 0.1, 0.0, 0.0) if i % 2 else \
-            mavlink.MAVLink_heartbeat_message(2, 3, 81, 4, 3, 3)
+        msg = (
+            mavlink.MAVLink_attitude_message(i, 0.01 * i, 0.0, 0.0, 0.1, 0.0, 0.0)
+            if i % 2
+            else mavlink.MAVLink_heartbeat_message(2, 3, 81, 4, 3, 3)
+        )
         out.append(bytes(msg.pack(mav)))
     return out
 
@@ -68,6 +71,7 @@ def test_concurrent_writers_never_interleave_records(tmp_path: Path) -> None:
     path = tmp_path / "threads.tlog"
     per_thread = 200
     with TlogWriter(path) as log:
+
         def worker(sysid: int) -> None:
             for packet in packets(per_thread, src_system=sysid):
                 log.write(packet)

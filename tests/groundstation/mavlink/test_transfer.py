@@ -86,16 +86,24 @@ class Vehicle:
         self.parser.robust_parsing = True
         home = Mission((home_item,)).home
         # positional: send, home, current items, current plan id, accept, may clear, say, clock
-        self.server = MissionServer(lambda msg, link: self.channel.put("down", msg.pack(self.packer)),
-                                    lambda: home, lambda: self.stored, lambda: 0, self._accept, lambda: True,
-                                    self.said.append, clock)
+        self.server = MissionServer(
+            lambda msg, link: self.channel.put("down", msg.pack(self.packer)),
+            lambda: home,
+            lambda: self.stored,
+            lambda: 0,
+            self._accept,
+            lambda: True,
+            self.said.append,
+            clock,
+        )
 
     def _accept(self, items: tuple[MissionItem, ...], plan_id: int) -> None:
         self.stored = items
 
     def heartbeat(self) -> None:
-        msg = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
-                                                0, 0, mavlink.MAV_STATE_STANDBY, 3)
+        msg = mavlink.MAVLink_heartbeat_message(
+            mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, mavlink.MAV_STATE_STANDBY, 3
+        )
         self.channel.put("down", msg.pack(self.packer))
 
     def receive(self, packet: bytes) -> None:
@@ -103,8 +111,9 @@ class Vehicle:
             self.server.handle(msg, "gcs")
 
 
-def run(transfer: mc.Transfer, vehicle: Vehicle, channel: LossyChannel, clock: FakeClock,
-        limit_s: float = 300.0) -> None:
+def run(
+    transfer: mc.Transfer, vehicle: Vehicle, channel: LossyChannel, clock: FakeClock, limit_s: float = 300.0
+) -> None:
     """Drive transfer and vehicle by events on the fake clock until the transfer is finished."""
     packer = mavlink.MAVLink(None, srcSystem=GCS[0], srcComponent=GCS[1])
     parser = mavlink.MAVLink(None)
@@ -137,8 +146,10 @@ def run(transfer: mc.Transfer, vehicle: Vehicle, channel: LossyChannel, clock: F
 
 
 def mission_of(n_goals: int, offset_m: float = 0.0) -> Mission:
-    goals = [Subgoal(-2.0 + 0.15 * i + offset_m, 1.0 + 0.05 * (i % 7), 0.8 if i % 9 == 4 else 0.0, 0.03)
-             for i in range(n_goals)]
+    goals = [
+        Subgoal(-2.0 + 0.15 * i + offset_m, 1.0 + 0.05 * (i % 7), 0.8 if i % 9 == 4 else 0.0, 0.03)
+        for i in range(n_goals)
+    ]
     return subgoals_to_mission(goals, list(range(n_goals)), options=MissionOptions(cruise_speed_m_s=0.5))
 
 
@@ -189,7 +200,8 @@ def test_silent_vehicle_fails_after_exactly_the_retry_budget() -> None:
 
 def test_lost_final_ack_is_reported_and_the_vehicle_has_the_mission() -> None:
     clock, channel, vehicle, mission = setup(
-        drop_if=lambda d, p: d == "down" and msgid(p) == mavlink.MAVLINK_MSG_ID_MISSION_ACK)
+        drop_if=lambda d, p: d == "down" and msgid(p) == mavlink.MAVLINK_MSG_ID_MISSION_ACK
+    )
     up = mc.UploadTransfer(mission.items, VEHICLE, GCS, config=mc.TransferConfig(max_attempts=3))
     run(up, vehicle, channel, clock)
     assert isinstance(up.error, mc.FinalAckLost)
@@ -264,10 +276,21 @@ HOSTILE = st.one_of(
     st.builds(mavlink.MAVLink_mission_request_message, U8, U8, U16, U8),
     st.builds(mavlink.MAVLink_mission_ack_message, U8, U8, U8, U8),
     st.builds(mavlink.MAVLink_mission_count_message, U8, U8, U16, U8),
-    st.builds(lambda ts, tc, seq, frame, cmd, p, x, y, z, mt: mavlink.MAVLink_mission_item_int_message(
-        ts, tc, seq, frame, cmd, 0, 1, *p, x, y, z, mt), U8, U8, U16, U8, U16,
-        st.tuples(*[st.floats(width=32)] * 4), st.integers(-2**31, 2**31 - 1), st.integers(-2**31, 2**31 - 1),
-        st.floats(width=32), U8),
+    st.builds(
+        lambda ts, tc, seq, frame, cmd, p, x, y, z, mt: mavlink.MAVLink_mission_item_int_message(
+            ts, tc, seq, frame, cmd, 0, 1, *p, x, y, z, mt
+        ),
+        U8,
+        U8,
+        U16,
+        U8,
+        U16,
+        st.tuples(*[st.floats(width=32)] * 4),
+        st.integers(-(2**31), 2**31 - 1),
+        st.integers(-(2**31), 2**31 - 1),
+        st.floats(width=32),
+        U8,
+    ),
 )
 
 
@@ -276,8 +299,10 @@ HOSTILE = st.one_of(
 def test_transfers_take_any_message_sequence_without_raising(messages: list) -> None:
     """Whatever a vehicle (or an attacker with its ids) sends, the transfers only ever return messages to send."""
     mission = mission_of(3)
-    transfers = [mc.UploadTransfer(mission.items, VEHICLE, GCS, tolerate_invalid_sequence=True),
-                 mc.DownloadTransfer(VEHICLE, GCS)]
+    transfers = [
+        mc.UploadTransfer(mission.items, VEHICLE, GCS, tolerate_invalid_sequence=True),
+        mc.DownloadTransfer(VEHICLE, GCS),
+    ]
     for transfer in transfers:
         transfer.start(0.0)
         for k, (msg, timeout) in enumerate(messages):

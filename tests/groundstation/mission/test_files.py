@@ -24,8 +24,21 @@ from vehicle_sim.model.mission_item import (
     command_has_location,
 )
 
-FIELDS = ("seq", "frame", "command", "current", "autocontinue", "param1", "param2", "param3", "param4", "x", "y",
-          "z", "mission_type")
+FIELDS = (
+    "seq",
+    "frame",
+    "command",
+    "current",
+    "autocontinue",
+    "param1",
+    "param2",
+    "param3",
+    "param4",
+    "x",
+    "y",
+    "z",
+    "mission_type",
+)
 
 
 def exact(mission: Mission) -> list[tuple[str, ...]]:
@@ -34,8 +47,12 @@ def exact(mission: Mission) -> list[tuple[str, ...]]:
 
 
 def learned_mission() -> Mission:
-    goals = [Subgoal(-1.2345678, 1.1, 0.0, .3), Subgoal(1.5, 1.25, 0.1, .3), Subgoal(1.5, 2.0, math.pi, .2),
-             Subgoal(-1.5, 2.0, -2.0, .2)]
+    goals = [
+        Subgoal(-1.2345678, 1.1, 0.0, 0.3),
+        Subgoal(1.5, 1.25, 0.1, 0.3),
+        Subgoal(1.5, 2.0, math.pi, 0.2),
+        Subgoal(-1.5, 2.0, -2.0, 0.2),
+    ]
     return subgoals_to_mission(goals, [0, 1, 2, 3, 0], options=MissionOptions(cruise_speed_m_s=0.75))
 
 
@@ -49,14 +66,26 @@ def items_strategy(plan: bool) -> st.SearchStrategy[Mission]:
     params = st.floats(allow_nan=True, allow_infinity=False) if plan else FLOATS
     item = st.builds(
         lambda frame, command, current, auto, p, x, y, z: MissionItem(0, frame, command, current, auto, *p, x, y, z),
-        st.sampled_from([0, 2, 3, 5, 6, 10, 11, 1]), st.sampled_from(PLAN_COMMANDS if plan else COMMANDS),
-        st.just(0) if plan else st.integers(0, 255), st.integers(0, 1) if plan else st.integers(0, 255),
-        st.tuples(params, params, params, params), INT32, INT32, params)
-    home = st.builds(lambda x, y, z: MissionItem(0, FRAME_GLOBAL, CMD_NAV_WAYPOINT, 1, 1, 0.0, 0.0, 0.0, 0.0, x, y, z),
-                     st.integers(-900_000_000, 900_000_000), st.integers(-1_800_000_000, 1_800_000_000),
-                     st.floats(-500, 9000))
-    return st.builds(lambda h, rest: Mission.from_items([h, *rest]), home if plan else item.filter(
-        lambda i: i.command != 0), st.lists(item, max_size=12))
+        st.sampled_from([0, 2, 3, 5, 6, 10, 11, 1]),
+        st.sampled_from(PLAN_COMMANDS if plan else COMMANDS),
+        st.just(0) if plan else st.integers(0, 255),
+        st.integers(0, 1) if plan else st.integers(0, 255),
+        st.tuples(params, params, params, params),
+        INT32,
+        INT32,
+        params,
+    )
+    home = st.builds(
+        lambda x, y, z: MissionItem(0, FRAME_GLOBAL, CMD_NAV_WAYPOINT, 1, 1, 0.0, 0.0, 0.0, 0.0, x, y, z),
+        st.integers(-900_000_000, 900_000_000),
+        st.integers(-1_800_000_000, 1_800_000_000),
+        st.floats(-500, 9000),
+    )
+    return st.builds(
+        lambda h, rest: Mission.from_items([h, *rest]),
+        home if plan else item.filter(lambda i: i.command != 0),
+        st.lists(item, max_size=12),
+    )
 
 
 @pytest.mark.parametrize("suffix", [".waypoints", ".txt", ".plan"])
@@ -68,8 +97,7 @@ def test_learned_mission_round_trips_exactly(tmp_path: Path, suffix: str) -> Non
     assert sorted(os.listdir(tmp_path)) == [path.name]  # no temp file left behind
 
 
-@settings(max_examples=150, deadline=None, database=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=150, deadline=None, database=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(mission=items_strategy(plan=False))
 def test_wpl_round_trip_property(tmp_path: Path, mission: Mission) -> None:
     path = tmp_path / "p.waypoints"
@@ -77,8 +105,7 @@ def test_wpl_round_trip_property(tmp_path: Path, mission: Mission) -> None:
     assert exact(read_mission(path)) == exact(mission)
 
 
-@settings(max_examples=150, deadline=None, database=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=150, deadline=None, database=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(mission=items_strategy(plan=True))
 def test_plan_round_trip_property(tmp_path: Path, mission: Mission) -> None:
     path = tmp_path / "p.plan"
@@ -95,10 +122,20 @@ def test_pymavlink_loader_reads_our_wpl_as_mavproxy_sends_it(tmp_path: Path) -> 
     assert loader.load(str(path)) == len(mission)
     for item in mission.items:
         wp = loader.wp(item.seq)
-        assert (wp.seq, wp.frame, wp.command, wp.current, wp.autocontinue) == \
-            (item.seq, item.frame, item.command, item.current, item.autocontinue)
-        assert (wp.param1, wp.param2, wp.param3, wp.param4, wp.z) == \
-            (item.param1, item.param2, item.param3, item.param4, item.z)
+        assert (wp.seq, wp.frame, wp.command, wp.current, wp.autocontinue) == (
+            item.seq,
+            item.frame,
+            item.command,
+            item.current,
+            item.autocontinue,
+        )
+        assert (wp.param1, wp.param2, wp.param3, wp.param4, wp.z) == (
+            item.param1,
+            item.param2,
+            item.param3,
+            item.param4,
+            item.z,
+        )
         if command_has_location(wp.command):
             assert (int(wp.x * 1.0e7), int(wp.y * 1.0e7)) == (item.x, item.y)
         else:
@@ -110,17 +147,39 @@ def test_reads_a_file_written_by_pymavlink_the_way_mavproxy_wp_save_does(tmp_pat
     loader = mavwp.MAVWPLoader()
     for item in mission.items:
         scale = 1e-7 if command_has_location(item.command) else 1.0
-        loader.add(mavlink.MAVLink_mission_item_message(
-            1, 1, item.seq, item.frame, item.command, item.current, item.autocontinue, item.param1, item.param2,
-            item.param3, item.param4, item.x * scale, item.y * scale, item.z, 0), comment="saved by MAVProxy")
+        loader.add(
+            mavlink.MAVLink_mission_item_message(
+                1,
+                1,
+                item.seq,
+                item.frame,
+                item.command,
+                item.current,
+                item.autocontinue,
+                item.param1,
+                item.param2,
+                item.param3,
+                item.param4,
+                item.x * scale,
+                item.y * scale,
+                item.z,
+                0,
+            ),
+            comment="saved by MAVProxy",
+        )
     path = tmp_path / "way.txt"
     loader.save(str(path))
     assert path.read_text().splitlines()[1] == "# saved by MAVProxy"
     got = read_mission(path)
     assert len(got) == len(mission)
     for a, b in zip(mission.items, got.items):
-        assert (a.seq, a.frame, a.command, a.current, a.autocontinue) == (b.seq, b.frame, b.command, b.current,
-                                                                          b.autocontinue)
+        assert (a.seq, a.frame, a.command, a.current, a.autocontinue) == (
+            b.seq,
+            b.frame,
+            b.command,
+            b.current,
+            b.autocontinue,
+        )
         for pa, pb in zip((*a.params, a.z), (*b.params, b.z)):
             assert pb == pytest.approx(pa, abs=5e-7)  # %f keeps 6 decimals
         assert abs(a.x - b.x) <= 5 and abs(a.y - b.y) <= 5
@@ -151,30 +210,67 @@ def test_parses_mavproxy_text_exactly(tmp_path: Path) -> None:
 
 def test_mission_planner_home_row_with_command_zero(tmp_path: Path) -> None:
     path = tmp_path / "mp.waypoints"
-    path.write_text("QGC WPL 110\n0\t1\t0\t0\t0\t0\t0\t0\t42.3601\t-71.0942\t10\t1\n"
-                    "1\t0\t3\t22\t0\t0\t0\t0\t0\t0\t1.5\t1\n")
+    path.write_text(
+        "QGC WPL 110\n0\t1\t0\t0\t0\t0\t0\t0\t42.3601\t-71.0942\t10\t1\n1\t0\t3\t22\t0\t0\t0\t0\t0\t0\t1.5\t1\n"
+    )
     got = read_mission(path)
     assert got.items[0].command == CMD_NAV_WAYPOINT
     assert (got.items[0].x, got.items[0].y) == (423601000, -710942000)
 
 
 QGC_PLAN = {
-    "fileType": "Plan", "groundStation": "QGroundControl", "version": 1,
+    "fileType": "Plan",
+    "groundStation": "QGroundControl",
+    "version": 1,
     "geoFence": {"circles": [], "polygons": [], "version": 2},
     "rallyPoints": {"points": [], "version": 2},
     "mission": {
-        "cruiseSpeed": 15, "firmwareType": 12, "hoverSpeed": 5, "globalPlanAltitudeMode": 1,
-        "plannedHomePosition": [47.3977419, 8.5455939, 488.105], "vehicleType": 2, "version": 2,
+        "cruiseSpeed": 15,
+        "firmwareType": 12,
+        "hoverSpeed": 5,
+        "globalPlanAltitudeMode": 1,
+        "plannedHomePosition": [47.3977419, 8.5455939, 488.105],
+        "vehicleType": 2,
+        "version": 2,
         "items": [
-            {"AMSLAltAboveTerrain": None, "Altitude": 15, "AltitudeMode": 1, "autoContinue": True, "command": 22,
-             "doJumpId": 1, "frame": 3, "params": [0, 0, 0, None, 47.39774, 8.54559, 15], "type": "SimpleItem"},
-            {"AMSLAltAboveTerrain": None, "Altitude": 15, "AltitudeMode": 1, "autoContinue": True, "command": 16,
-             "doJumpId": 5, "frame": 3, "params": [0, 0, 0, None, 47.3977711, 8.5466122, 15],
-             "type": "SimpleItem"},
-            {"autoContinue": True, "command": 177, "doJumpId": 6, "frame": 2, "params": [5, 2, 0, 0, 0, 0, 0],
-             "type": "SimpleItem"},
-            {"autoContinue": True, "command": 20, "doJumpId": 7, "frame": 2, "params": [0, 0, 0, 0, 0, 0, 0],
-             "type": "SimpleItem"},
+            {
+                "AMSLAltAboveTerrain": None,
+                "Altitude": 15,
+                "AltitudeMode": 1,
+                "autoContinue": True,
+                "command": 22,
+                "doJumpId": 1,
+                "frame": 3,
+                "params": [0, 0, 0, None, 47.39774, 8.54559, 15],
+                "type": "SimpleItem",
+            },
+            {
+                "AMSLAltAboveTerrain": None,
+                "Altitude": 15,
+                "AltitudeMode": 1,
+                "autoContinue": True,
+                "command": 16,
+                "doJumpId": 5,
+                "frame": 3,
+                "params": [0, 0, 0, None, 47.3977711, 8.5466122, 15],
+                "type": "SimpleItem",
+            },
+            {
+                "autoContinue": True,
+                "command": 177,
+                "doJumpId": 6,
+                "frame": 2,
+                "params": [5, 2, 0, 0, 0, 0, 0],
+                "type": "SimpleItem",
+            },
+            {
+                "autoContinue": True,
+                "command": 20,
+                "doJumpId": 7,
+                "frame": 2,
+                "params": [0, 0, 0, 0, 0, 0, 0],
+                "type": "SimpleItem",
+            },
         ],
     },
 }
@@ -195,18 +291,25 @@ def test_reads_a_qgroundcontrol_plan(tmp_path: Path) -> None:
 def test_an_old_qgc_wpl_100_file_reads_as_pymavlink_reads_it(tmp_path: Path) -> None:
     path = tmp_path / "old.txt"
     # seq frame action p3 p4 p1 p2 current lon lat alt (unused) autocontinue
-    path.write_text("QGC WPL 100\n"
-                    "0 0 25 0 0 0 0 1 8.5455939 47.3977419 488.1 0 1\n"
-                    "1 3 24 0 0 15 0 0 8.5455900 47.3977400 20 0 1\n"
-                    "2 3 25 0 0 3 0.5 0 8.5460000 47.3980000 25 0 1\n"
-                    "3 3 3 0 0 0 0 0 0 0 0 0 1\n")
+    path.write_text(
+        "QGC WPL 100\n"
+        "0 0 25 0 0 0 0 1 8.5455939 47.3977419 488.1 0 1\n"
+        "1 3 24 0 0 15 0 0 8.5455900 47.3977400 20 0 1\n"
+        "2 3 25 0 0 3 0.5 0 8.5460000 47.3980000 25 0 1\n"
+        "3 3 3 0 0 0 0 0 0 0 0 0 1\n"
+    )
     ours = read_mission(path)
     loader = mavwp.MAVWPLoader()
     loader.load(str(path))
     assert len(ours) == loader.count() == 4
     for item, ref in zip(ours.items, (loader.wp(i) for i in range(loader.count())), strict=True):
-        assert (item.seq, item.frame, item.command, item.current, item.autocontinue) == \
-            (ref.seq, ref.frame, ref.command, ref.current, ref.autocontinue)
+        assert (item.seq, item.frame, item.command, item.current, item.autocontinue) == (
+            ref.seq,
+            ref.frame,
+            ref.command,
+            ref.current,
+            ref.autocontinue,
+        )
         for name in ("param1", "param2", "param3", "param4", "z"):
             assert getattr(item, name) == pytest.approx(getattr(ref, name), abs=1e-4), name
         if item.has_location:
@@ -232,23 +335,38 @@ def _assert_error(path: Path, line: int | None, fragment: str) -> None:
     assert fragment in message, message
 
 
-@pytest.mark.parametrize("text, line, fragment", [
-    ("", 1, "empty file"),
-    ("QGC WPL 120\n0 1 0 16 0 0 0 0 1 2 3 1\n", 1, "unsupported header 'QGC WPL 120'"),
-    ("QGC WPL 100\n0 1 0 16 0 0 0 0 1 2 3 1\n", 2, "expected 13 fields (QGC WPL 100), found 12"),
-    ("QGC WPL 100\n0 0 16 0 0 0 0 1 8.5 47.3 500 0 1\n", 2, "unknown QGC WPL 100 action 16"),
-    ("QGC WPL PB 110\nwaypoint {\n}\n", 1, "'wp save' it as QGC WPL 110"),
-    ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t1\t2\t3\t1\n1\t0\t3\t16\t0\t0\t0\t1\t2\t3\t1\n", 3,
-     "expected 12 fields, found 11"),
-    ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t1\t2\t3\t1\n\n# c\n1\t0\t3\t16\tfast\t0\t0\t0\t1\t2\t3\t1\n", 5,
-     "param1 'fast' is not a number"),
-    ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t1\t2\t3\t1\n2\t0\t3\t16\t0\t0\t0\t0\t1\t2\t3\t1\n", 3,
-     "index 2 out of order (expected 1)"),
-    ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t1\t2\t3\t1\n1\t0\t2\t178\t1\t2\t0\t0\t0.5\t0\t0\t1\n", 3,
-     "must be integers for command 178"),
-    ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t300\t2\t3\t1\n", 2, "does not fit MISSION_ITEM_INT"),
-    ("QGC WPL 110\n", 1, "no mission items"),
-])
+@pytest.mark.parametrize(
+    "text, line, fragment",
+    [
+        ("", 1, "empty file"),
+        ("QGC WPL 120\n0 1 0 16 0 0 0 0 1 2 3 1\n", 1, "unsupported header 'QGC WPL 120'"),
+        ("QGC WPL 100\n0 1 0 16 0 0 0 0 1 2 3 1\n", 2, "expected 13 fields (QGC WPL 100), found 12"),
+        ("QGC WPL 100\n0 0 16 0 0 0 0 1 8.5 47.3 500 0 1\n", 2, "unknown QGC WPL 100 action 16"),
+        ("QGC WPL PB 110\nwaypoint {\n}\n", 1, "'wp save' it as QGC WPL 110"),
+        (
+            "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t1\t2\t3\t1\n1\t0\t3\t16\t0\t0\t0\t1\t2\t3\t1\n",
+            3,
+            "expected 12 fields, found 11",
+        ),
+        (
+            "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t1\t2\t3\t1\n\n# c\n1\t0\t3\t16\tfast\t0\t0\t0\t1\t2\t3\t1\n",
+            5,
+            "param1 'fast' is not a number",
+        ),
+        (
+            "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t1\t2\t3\t1\n2\t0\t3\t16\t0\t0\t0\t0\t1\t2\t3\t1\n",
+            3,
+            "index 2 out of order (expected 1)",
+        ),
+        (
+            "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t1\t2\t3\t1\n1\t0\t2\t178\t1\t2\t0\t0\t0.5\t0\t0\t1\n",
+            3,
+            "must be integers for command 178",
+        ),
+        ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t300\t2\t3\t1\n", 2, "does not fit MISSION_ITEM_INT"),
+        ("QGC WPL 110\n", 1, "no mission items"),
+    ],
+)
 def test_wpl_errors_name_file_and_line(tmp_path: Path, text: str, line: int, fragment: str) -> None:
     path = tmp_path / "bad.waypoints"
     path.write_text(text)
@@ -270,15 +388,18 @@ TEXT_PARAM = _plan_with({"type": "SimpleItem", "command": 16, "frame": 3, "param
 NO_COMMAND = _plan_with({"type": "SimpleItem", "frame": 3, "params": [0, 0, 0, 0, 0, 0, 0]})
 
 
-@pytest.mark.parametrize("text, line, fragment", [
-    ('{"fileType": "Plan",\n "mission": {\n "items": [,]}}', 3, "invalid JSON"),
-    ('{"fileType": "Mission"}', 1, "not a QGroundControl plan"),
-    ('{"fileType": "Plan",\n "mission": {"items": []}}', 2, "plannedHomePosition"),
-    (*SURVEY, "mission.items[1]: item type 'survey' not supported"),
-    (*SHORT_PARAMS, "params must be a list of 7"),
-    (*TEXT_PARAM, 'expected a number or null, got "a"'),
-    (*NO_COMMAND, "missing key 'command'"),
-])
+@pytest.mark.parametrize(
+    "text, line, fragment",
+    [
+        ('{"fileType": "Plan",\n "mission": {\n "items": [,]}}', 3, "invalid JSON"),
+        ('{"fileType": "Mission"}', 1, "not a QGroundControl plan"),
+        ('{"fileType": "Plan",\n "mission": {"items": []}}', 2, "plannedHomePosition"),
+        (*SURVEY, "mission.items[1]: item type 'survey' not supported"),
+        (*SHORT_PARAMS, "params must be a list of 7"),
+        (*TEXT_PARAM, 'expected a number or null, got "a"'),
+        (*NO_COMMAND, "missing key 'command'"),
+    ],
+)
 def test_plan_errors_name_file_and_line(tmp_path: Path, text: str, line: int, fragment: str) -> None:
     path = tmp_path / "bad.plan"
     path.write_text(text)

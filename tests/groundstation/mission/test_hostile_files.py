@@ -18,8 +18,33 @@ from vehicle_sim.model.mission_item import MissionItem, same_float32
 
 SETTINGS = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 FLOATS = st.floats(allow_nan=True, allow_infinity=True, width=32)
-TOKENS = st.sampled_from(["0", "1", "3", "16", "22", "177", "42703", "-1", "1e400", "nan", "inf", "-inf", "0x10",
-                          "47.5", "8.5", "999999999999", "", "#", "QGC", "\x00", "é", "1.5e-7", "2147483648"])
+TOKENS = st.sampled_from(
+    [
+        "0",
+        "1",
+        "3",
+        "16",
+        "22",
+        "177",
+        "42703",
+        "-1",
+        "1e400",
+        "nan",
+        "inf",
+        "-inf",
+        "0x10",
+        "47.5",
+        "8.5",
+        "999999999999",
+        "",
+        "#",
+        "QGC",
+        "\x00",
+        "é",
+        "1.5e-7",
+        "2147483648",
+    ]
+)
 
 
 def mission_outcome(path: Path) -> tuple[Mission | None, list[str]]:
@@ -71,8 +96,10 @@ def test_any_bytes_give_a_mission_or_a_clean_error(data: bytes, suffix: str) -> 
 
 
 @SETTINGS
-@given(lines=st.lists(st.lists(TOKENS, min_size=10, max_size=13).map("\t".join), max_size=6),
-       header=st.sampled_from(["QGC WPL 110", "QGC WPL 120", "", "# comment\nQGC WPL 110"]))
+@given(
+    lines=st.lists(st.lists(TOKENS, min_size=10, max_size=13).map("\t".join), max_size=6),
+    header=st.sampled_from(["QGC WPL 110", "QGC WPL 120", "", "# comment\nQGC WPL 110"]),
+)
 def test_wpl_shaped_text(lines: list[str], header: str) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "in.waypoints"
@@ -81,24 +108,33 @@ def test_wpl_shaped_text(lines: list[str], header: str) -> None:
     assert problems == []
 
 
-JSON = st.recursive(st.none() | st.booleans() | st.integers(-2**40, 2**40) | st.floats(allow_nan=False)
-                    | st.text(max_size=8),
-                    lambda inner: st.lists(inner, max_size=8) | st.dictionaries(
-                        st.sampled_from(["type", "command", "frame", "params", "autoContinue", "doJumpId",
-                                         "coordinate", "x"]), inner, max_size=6), max_leaves=30)
-ITEM = st.fixed_dictionaries({"type": st.sampled_from(["SimpleItem", "ComplexItem", 3]),
-                              "command": st.sampled_from([16, 22, 177, 21, 42703, -5, 1.5, "16", None]),
-                              "frame": st.sampled_from([0, 2, 3, 6, 99, None]),
-                              "params": st.lists(st.none() | st.floats() | st.integers(-2**33, 2**33) | JSON,
-                                                 min_size=0, max_size=8)},
-                             optional={"doJumpId": JSON, "autoContinue": JSON, "coordinate": JSON})
+JSON = st.recursive(
+    st.none() | st.booleans() | st.integers(-(2**40), 2**40) | st.floats(allow_nan=False) | st.text(max_size=8),
+    lambda inner: (
+        st.lists(inner, max_size=8)
+        | st.dictionaries(
+            st.sampled_from(["type", "command", "frame", "params", "autoContinue", "doJumpId", "coordinate", "x"]),
+            inner,
+            max_size=6,
+        )
+    ),
+    max_leaves=30,
+)
+ITEM = st.fixed_dictionaries(
+    {
+        "type": st.sampled_from(["SimpleItem", "ComplexItem", 3]),
+        "command": st.sampled_from([16, 22, 177, 21, 42703, -5, 1.5, "16", None]),
+        "frame": st.sampled_from([0, 2, 3, 6, 99, None]),
+        "params": st.lists(st.none() | st.floats() | st.integers(-(2**33), 2**33) | JSON, min_size=0, max_size=8),
+    },
+    optional={"doJumpId": JSON, "autoContinue": JSON, "coordinate": JSON},
+)
 
 
 @SETTINGS
 @given(items=st.lists(ITEM | JSON, max_size=5), home=st.lists(st.floats() | JSON, max_size=4), extra=JSON)
 def test_plan_shaped_documents(items: list, home: list, extra: object) -> None:
-    doc = {"fileType": "Plan", "version": 1, "mission": {"items": items, "plannedHomePosition": home},
-           "bnirl": extra}
+    doc = {"fileType": "Plan", "version": 1, "mission": {"items": items, "plannedHomePosition": home}, "bnirl": extra}
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "in.plan"
         path.write_text(json.dumps(doc), encoding="utf-8")
@@ -107,9 +143,22 @@ def test_plan_shaped_documents(items: list, home: list, extra: object) -> None:
 
 
 INT32 = st.integers(-(2**31), 2**31 - 1)
-WIRE_ITEM = st.builds(MissionItem, st.integers(0, 65535), st.integers(0, 255), st.integers(0, 65535),
-                      st.integers(0, 255), st.integers(0, 255), FLOATS, FLOATS, FLOATS, FLOATS, INT32, INT32, FLOATS,
-                      st.integers(0, 255))
+WIRE_ITEM = st.builds(
+    MissionItem,
+    st.integers(0, 65535),
+    st.integers(0, 255),
+    st.integers(0, 65535),
+    st.integers(0, 255),
+    st.integers(0, 255),
+    FLOATS,
+    FLOATS,
+    FLOATS,
+    FLOATS,
+    INT32,
+    INT32,
+    FLOATS,
+    st.integers(0, 255),
+)
 
 
 @SETTINGS
@@ -121,14 +170,14 @@ def test_mission_item_wire_round_trip(item: MissionItem, target: tuple[int, int]
     back = MissionItem.from_message(msg)
     ints = ("seq", "frame", "command", "current", "autocontinue", "x", "y", "mission_type")
     assert all(getattr(back, f) == getattr(item, f) for f in ints)
-    assert all(same_float32(getattr(back, f), getattr(item, f)) for f in ("param1", "param2", "param3", "param4",
-                                                                            "z"))
+    assert all(same_float32(getattr(back, f), getattr(item, f)) for f in ("param1", "param2", "param3", "param4", "z"))
 
 
 @SETTINGS
 @given(item=WIRE_ITEM, lat=st.floats(-90, 90), lon=st.floats(-180, 180))
-def test_legacy_mission_item_never_raises_and_scales_global_positions(item: MissionItem, lat: float,
-                                                                      lon: float) -> None:
+def test_legacy_mission_item_never_raises_and_scales_global_positions(
+    item: MissionItem, lat: float, lon: float
+) -> None:
     legacy = mavlink.MAVLink_mission_item_message(1, 1, item.seq, 6, 16, 0, 1, *item.params, lat, lon, item.z, 0)
     msg = mavlink.MAVLink(None).parse_buffer(legacy.pack(mavlink.MAVLink(None, srcSystem=1, srcComponent=1)))[0]
     back = MissionItem.from_message(msg)

@@ -35,8 +35,12 @@ from vehicle_sim.model.mission_item import (
     same_float32,
 )
 
-SQUARE = [Subgoal(-1.0, 1.0, 0.0, 0.25), Subgoal(1.0, 1.0, 0.0, 0.25), Subgoal(1.0, 2.0, 0.0, 0.25),
-          Subgoal(-1.0, 2.0, 0.0, 0.25)]
+SQUARE = [
+    Subgoal(-1.0, 1.0, 0.0, 0.25),
+    Subgoal(1.0, 1.0, 0.0, 0.25),
+    Subgoal(1.0, 2.0, 0.0, 0.25),
+    Subgoal(-1.0, 2.0, 0.0, 0.25),
+]
 
 
 def lon_quantum_m(home: Home) -> float:
@@ -75,27 +79,49 @@ def test_takeoff_altitude_is_at_least_half_a_metre_and_overridable() -> None:
 
 def test_attitude_item_follows_only_tilted_subgoals() -> None:
     threshold = math.radians(20.0)
-    goals = [Subgoal(0.0, 1.0, threshold, 0.3),            # exactly at the threshold: level enough
-             Subgoal(1.0, 2.0, math.pi, 0.3),              # inverted (the flip)
-             Subgoal(0.0, 1.5, -0.5, 0.2),                 # -28.6 deg
-             Subgoal(0.5, 1.5, 3 * math.pi / 2, 0.2)]      # unwrapped 270 deg == -90 deg
+    goals = [
+        Subgoal(0.0, 1.0, threshold, 0.3),  # exactly at the threshold: level enough
+        Subgoal(1.0, 2.0, math.pi, 0.3),  # inverted (the flip)
+        Subgoal(0.0, 1.5, -0.5, 0.2),  # -28.6 deg
+        Subgoal(0.5, 1.5, 3 * math.pi / 2, 0.2),
+    ]  # unwrapped 270 deg == -90 deg
     mission = subgoals_to_mission(goals, [0, 1, 2, 3], options=MissionOptions(attitude_hold_s=2.5))
     commands = [item.command for item in mission.items]
-    assert commands == [CMD_NAV_WAYPOINT, CMD_NAV_TAKEOFF, CMD_NAV_WAYPOINT, CMD_NAV_WAYPOINT,
-                        CMD_NAV_ATTITUDE_TIME, CMD_NAV_WAYPOINT, CMD_NAV_ATTITUDE_TIME, CMD_NAV_WAYPOINT,
-                        CMD_NAV_ATTITUDE_TIME, CMD_NAV_LAND]
+    assert commands == [
+        CMD_NAV_WAYPOINT,
+        CMD_NAV_TAKEOFF,
+        CMD_NAV_WAYPOINT,
+        CMD_NAV_WAYPOINT,
+        CMD_NAV_ATTITUDE_TIME,
+        CMD_NAV_WAYPOINT,
+        CMD_NAV_ATTITUDE_TIME,
+        CMD_NAV_WAYPOINT,
+        CMD_NAV_ATTITUDE_TIME,
+        CMD_NAV_LAND,
+    ]
     attitudes = [item for item in mission.items if item.command == CMD_NAV_ATTITUDE_TIME]
     # roll wrapped to (-pi, pi]: the inverted subgoal is +180 deg
     assert [a.param2 for a in attitudes] == pytest.approx([180.0, math.degrees(-0.5), -90.0], abs=1e-12)
     for item in attitudes:
-        assert (item.frame, item.param1, item.param3, item.param4, item.x, item.y, item.z) == \
-            (FRAME_MISSION, 2.5, 0.0, 0.0, 0, 0, 0.0)
+        assert (item.frame, item.param1, item.param3, item.param4, item.x, item.y, item.z) == (
+            FRAME_MISSION,
+            2.5,
+            0.0,
+            0.0,
+            0,
+            0,
+            0.0,
+        )
 
 
-@pytest.mark.parametrize("action, command, frame", [(EndAction.LAND, CMD_NAV_LAND, FRAME_GLOBAL_RELATIVE_ALT_INT),
-                                                    (EndAction.HOLD, CMD_NAV_LOITER_UNLIM,
-                                                     FRAME_GLOBAL_RELATIVE_ALT_INT),
-                                                    (EndAction.RTL, CMD_NAV_RETURN_TO_LAUNCH, FRAME_MISSION)])
+@pytest.mark.parametrize(
+    "action, command, frame",
+    [
+        (EndAction.LAND, CMD_NAV_LAND, FRAME_GLOBAL_RELATIVE_ALT_INT),
+        (EndAction.HOLD, CMD_NAV_LOITER_UNLIM, FRAME_GLOBAL_RELATIVE_ALT_INT),
+        (EndAction.RTL, CMD_NAV_RETURN_TO_LAUNCH, FRAME_MISSION),
+    ],
+)
 def test_end_actions(action: EndAction, command: int, frame: int) -> None:
     mission = subgoals_to_mission(SQUARE, [0, 1], options=MissionOptions(end_action=action))
     last = mission.items[-1]
@@ -111,8 +137,13 @@ def test_end_action_accepts_strings() -> None:
 def test_cruise_speed_adds_change_speed_after_takeoff() -> None:
     mission = subgoals_to_mission(SQUARE, [0, 1], options=MissionOptions(cruise_speed_m_s=1.5))
     speed = mission.items[2]
-    assert (speed.command, speed.frame, speed.param1, speed.param2, speed.param3) == \
-        (CMD_DO_CHANGE_SPEED, FRAME_MISSION, 1.0, 1.5, -1.0)
+    assert (speed.command, speed.frame, speed.param1, speed.param2, speed.param3) == (
+        CMD_DO_CHANGE_SPEED,
+        FRAME_MISSION,
+        1.0,
+        1.5,
+        -1.0,
+    )
 
 
 def test_bad_sequences_and_options_are_refused() -> None:
@@ -120,8 +151,14 @@ def test_bad_sequences_and_options_are_refused() -> None:
         subgoals_to_mission(SQUARE, [])
     with pytest.raises(ValueError, match="subgoal 4"):
         subgoals_to_mission(SQUARE, [0, 4])
-    for bad in ({"acceptance_radius_m": 0.0}, {"hold_s": -1.0}, {"takeoff_alt_m": 0.0},
-                {"attitude_threshold_rad": 4.0}, {"cruise_speed_m_s": math.nan}, {"end_action": "hover"}):
+    for bad in (
+        {"acceptance_radius_m": 0.0},
+        {"hold_s": -1.0},
+        {"takeoff_alt_m": 0.0},
+        {"attitude_threshold_rad": 4.0},
+        {"cruise_speed_m_s": math.nan},
+        {"end_action": "hover"},
+    ):
         with pytest.raises(ValueError):
             MissionOptions(**bad)  # type: ignore[arg-type]
 
@@ -134,11 +171,17 @@ def test_mission_requires_contiguous_seq() -> None:
 
 
 @settings(max_examples=60, deadline=None, database=None)
-@given(goals=st.lists(st.builds(Subgoal, st.floats(-20, 20), st.floats(0.1, 10), st.floats(-math.pi, math.pi),
-                                st.floats(0.01, 1.0)), min_size=1, max_size=6),
-       data=st.data(), lat=st.floats(-70, 70), lon=st.floats(-179, 179))
-def test_planar_report_recovers_the_subgoals(goals: list[Subgoal], data: st.DataObject, lat: float,
-                                             lon: float) -> None:
+@given(
+    goals=st.lists(
+        st.builds(Subgoal, st.floats(-20, 20), st.floats(0.1, 10), st.floats(-math.pi, math.pi), st.floats(0.01, 1.0)),
+        min_size=1,
+        max_size=6,
+    ),
+    data=st.data(),
+    lat=st.floats(-70, 70),
+    lon=st.floats(-179, 179),
+)
+def test_planar_report_recovers_the_subgoals(goals: list[Subgoal], data: st.DataObject, lat: float, lon: float) -> None:
     home = Home(lat, lon, 5.0)
     sequence = data.draw(st.lists(st.integers(0, len(goals) - 1), min_size=1, max_size=8))
     options = MissionOptions()
@@ -169,8 +212,20 @@ def test_mission_differences_reports_fields_and_ignores_frame_int_variants() -> 
     sent = subgoals_to_mission(SQUARE, [0, 1])
     got_items = list(sent.items)
     wp = got_items[2]
-    got_items[2] = MissionItem(wp.seq, FRAME_GLOBAL_RELATIVE_ALT, wp.command, 1, wp.autocontinue, float32(wp.param1),
-                               float32(wp.param2), wp.param3, wp.param4, wp.x, wp.y, float32(wp.z))
+    got_items[2] = MissionItem(
+        wp.seq,
+        FRAME_GLOBAL_RELATIVE_ALT,
+        wp.command,
+        1,
+        wp.autocontinue,
+        float32(wp.param1),
+        float32(wp.param2),
+        wp.param3,
+        wp.param4,
+        wp.x,
+        wp.y,
+        float32(wp.z),
+    )
     got_items[0] = MissionItem(0, FRAME_GLOBAL, CMD_NAV_WAYPOINT, 0, 1, 0, 0, 0, 0, 1, 2, 3.0)  # vehicle's home
     assert mission_differences(sent, Mission(tuple(got_items))) == []
     wp3 = got_items[3]

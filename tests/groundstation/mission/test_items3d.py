@@ -34,11 +34,13 @@ def _where(item) -> tuple[float, float]:
 
 
 def test_waypoints_point_at_the_subgoals_with_their_heading():
-    mission = subgoals3d_to_mission(SUBGOALS, [0, 1, 2, 3, 1, 2, 4], HOME, MissionOptions(hold_s=0.5,
-                                                                                        acceptance_radius_m=2.0))
+    mission = subgoals3d_to_mission(
+        SUBGOALS, [0, 1, 2, 3, 1, 2, 4], HOME, MissionOptions(hold_s=0.5, acceptance_radius_m=2.0)
+    )
     commands = [item.command for item in mission.items]
     assert commands == [M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_TAKEOFF] + [M.MAV_CMD_NAV_WAYPOINT] * 5 + [
-        M.MAV_CMD_NAV_LAND]
+        M.MAV_CMD_NAV_LAND
+    ]
     assert mission.items[1].z == TOP.up_m  # the first visit near home is the take-off's climb
     for item, goal in zip(mission.items[2:7], (A, B, C, A, B), strict=True):
         assert item.frame == M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
@@ -55,8 +57,9 @@ def test_without_a_take_off_top_the_take_off_climbs_to_the_first_waypoint():
     mission = subgoals3d_to_mission(SUBGOALS, [1, 2], HOME, MissionOptions(end_action=EndAction.RTL))
     assert mission.items[1].z == A.up_m
     assert [i.command for i in mission.items[2:]] == [M.MAV_CMD_NAV_WAYPOINT] * 2 + [M.MAV_CMD_NAV_RETURN_TO_LAUNCH]
-    hold = subgoals3d_to_mission(SUBGOALS, [1, 2, 4], HOME, MissionOptions(end_action=EndAction.HOLD),
-                                 yaw_from_subgoals=False)
+    hold = subgoals3d_to_mission(
+        SUBGOALS, [1, 2, 4], HOME, MissionOptions(end_action=EndAction.HOLD), yaw_from_subgoals=False
+    )
     assert hold.items[-1].command == M.MAV_CMD_NAV_LOITER_UNLIM
     assert _where(hold.items[-1]) == _where(hold.items[-2]) and hold.items[-1].z == B.up_m  # the landing dropped
     assert all(math.isnan(i.param4) for i in hold.items[2:4])
@@ -69,7 +72,8 @@ def test_visits_on_the_ground_are_not_waypoints():
     mission = subgoals3d_to_mission(SUBGOALS, ground, HOME)
     commands = [item.command for item in mission.items]
     assert commands == [M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_TAKEOFF] + [M.MAV_CMD_NAV_WAYPOINT] * 4 + [
-        M.MAV_CMD_NAV_LAND]
+        M.MAV_CMD_NAV_LAND
+    ]
     assert mission.items[1].z == TOP.up_m
     assert [item.z for item in mission.items[2:6]] == [A.up_m, B.up_m, C.up_m, TOP.up_m]
     only_ground = subgoals3d_to_mission(SUBGOALS, [4, 4], HOME)
@@ -79,8 +83,9 @@ def test_visits_on_the_ground_are_not_waypoints():
 def test_the_vehicles_fence_limits_are_applied():
     mission = subgoals3d_to_mission(SUBGOALS, [0, 1, 2, 3, 4], HOME)
     validate_mission(mission, ArenaLimits(fence_radius_m=300.0, alt_max_m=100.0), home=HOME)
-    problems = mission_problems(mission, ArenaLimits.from_params({"FENCE_RADIUS": 80.0, "FENCE_ALT_MAX": 25.0}),
-                                home=HOME)
+    problems = mission_problems(
+        mission, ArenaLimits.from_params({"FENCE_RADIUS": 80.0, "FENCE_ALT_MAX": 25.0}), home=HOME
+    )
     b_dist = math.hypot(B.north_m, B.east_m)
     assert any(f"{b_dist:.3f} m from home, outside the fence radius 80.000 m" in p for p in problems), problems
     assert any("altitude 30.000 m above the fence ceiling 25.000 m" in p for p in problems), problems
@@ -91,8 +96,18 @@ def test_the_vehicles_fence_limits_are_applied():
 def test_a_two_lap_mission_with_do_jump_is_validated():
     mission = subgoals3d_to_mission(SUBGOALS, [1, 2, 3], HOME)
     items = list(mission.items)
-    jump = dataclasses.replace(items[2], command=M.MAV_CMD_DO_JUMP, frame=M.MAV_FRAME_MISSION, param1=2.0, param2=1.0,
-                             param3=0.0, param4=0.0, x=0, y=0, z=0.0)
+    jump = dataclasses.replace(
+        items[2],
+        command=M.MAV_CMD_DO_JUMP,
+        frame=M.MAV_FRAME_MISSION,
+        param1=2.0,
+        param2=1.0,
+        param3=0.0,
+        param4=0.0,
+        x=0,
+        y=0,
+        z=0.0,
+    )
     ok = Mission.from_items(items[:5] + [jump] + items[5:])
     assert mission_problems(ok, ArenaLimits(), home=HOME) == []
     bad = Mission.from_items(items[:5] + [dataclasses.replace(jump, param1=40.0)] + items[5:])

@@ -17,8 +17,13 @@ from vehicle_sim.model.mission_item import float32
 
 
 def learned_mission() -> Mission:
-    goals = [Subgoal(-1.234567, 1.05, 0.0, .3), Subgoal(1.5, 1.25, 0.05, .3), Subgoal(1.5, 2.0, math.pi, .2),
-             Subgoal(-1.5, 2.0, -0.7, .2), Subgoal(0.3333333, 1.5, 0.0, .1)]
+    goals = [
+        Subgoal(-1.234567, 1.05, 0.0, 0.3),
+        Subgoal(1.5, 1.25, 0.05, 0.3),
+        Subgoal(1.5, 2.0, math.pi, 0.2),
+        Subgoal(-1.5, 2.0, -0.7, 0.2),
+        Subgoal(0.3333333, 1.5, 0.0, 0.1),
+    ]
     return subgoals_to_mission(goals, [0, 1, 2, 3, 4, 0], options=MissionOptions(cruise_speed_m_s=0.6))
 
 

@@ -31,10 +31,10 @@ def _as_arducopter_gives_it_back(m: Mission) -> Mission:
     """Item by item, what ArduCopter sends back for this mission (by hand, per AP_Mission)."""
     by_command = {
         mavlink.MAV_CMD_NAV_TAKEOFF: {"param1": 0.0},
-        mavlink.MAV_CMD_DO_CHANGE_SPEED: {"param1": 1.0, "param3": -1.0},   # speed type, throttle as ints
-        mavlink.MAV_CMD_NAV_WAYPOINT: {"param1": 1.0, "param2": 0.0},      # whole seconds; radius not kept
+        mavlink.MAV_CMD_DO_CHANGE_SPEED: {"param1": 1.0, "param3": -1.0},  # speed type, throttle as ints
+        mavlink.MAV_CMD_NAV_WAYPOINT: {"param1": 1.0, "param2": 0.0},  # whole seconds; radius not kept
         mavlink.MAV_CMD_NAV_ATTITUDE_TIME: {"param1": 2.0, "param2": 171.0},  # whole degrees
-        mavlink.MAV_CMD_NAV_LAND: {"param4": 1.0},                          # yaw direction flag
+        mavlink.MAV_CMD_NAV_LAND: {"param4": 1.0},  # yaw direction flag
     }
     out = [m.items[0]]
     for item in m.items[1:]:

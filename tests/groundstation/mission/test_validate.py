@@ -40,8 +40,13 @@ def replace_item(mission: Mission, seq: int, **changes: object) -> Mission:
 
 
 def test_learned_square_inside_the_arena_passes() -> None:
-    mission = mission_of(Subgoal(-1, 1, 0, .25), Subgoal(1, 1, 0, .25), Subgoal(1, 2, math.pi, .25),
-                         Subgoal(-1, 2, 0, .25), cruise_speed_m_s=1.0)
+    mission = mission_of(
+        Subgoal(-1, 1, 0, 0.25),
+        Subgoal(1, 1, 0, 0.25),
+        Subgoal(1, 2, math.pi, 0.25),
+        Subgoal(-1, 2, 0, 0.25),
+        cruise_speed_m_s=1.0,
+    )
     assert mission_problems(mission, ARENA) == []
     validate_mission(mission, ARENA)
 
@@ -69,8 +74,9 @@ def test_fence_is_measured_from_the_vehicle_home_when_given() -> None:
 def test_altitude_ceiling_and_floor() -> None:
     assert "above the fence ceiling 3.000 m" in mission_problems(mission_of(Subgoal(0, 3.5, 0, 1)), ARENA)[1]
     low = replace_item(mission_of(Subgoal(0, 1, 0, 1)), 2, z=-0.5)
-    assert mission_problems(low, ARENA) == ["item 2 (MAV_CMD_NAV_WAYPOINT): altitude -0.500 m below the minimum "
-                                            "0.000 m"]
+    assert mission_problems(low, ARENA) == [
+        "item 2 (MAV_CMD_NAV_WAYPOINT): altitude -0.500 m below the minimum 0.000 m"
+    ]
     raised_floor = ArenaLimits(fence_radius_m=5.0, alt_max_m=3.0, alt_min_m=0.5)
     assert mission_problems(mission_of(Subgoal(0, 0.4, 0, 1)), raised_floor)[0].startswith("item 2")
 
@@ -86,18 +92,17 @@ def test_amsl_frame_altitudes_are_converted_with_home_altitude() -> None:
 def test_unsupported_commands_frames_and_params_are_named() -> None:
     mission = mission_of(Subgoal(0, 1, 0.0, 1), Subgoal(1, 1, 1.0, 1))
     servo = replace_item(mission, 2, command=183, frame=2)
-    assert mission_problems(servo, ARENA) == ["item 2 (MAV_CMD_DO_SET_SERVO): command 183 not supported by the "
-                                              "vehicle"]
-    assert mission_problems(mission, ARENA, supported_commands=SUPPORTED_COMMANDS - {CMD_NAV_ATTITUDE_TIME}) == \
-        ["item 4 (MAV_CMD_NAV_ATTITUDE_TIME): command 42703 not supported by the vehicle"]
+    assert mission_problems(servo, ARENA) == ["item 2 (MAV_CMD_DO_SET_SERVO): command 183 not supported by the vehicle"]
+    assert mission_problems(mission, ARENA, supported_commands=SUPPORTED_COMMANDS - {CMD_NAV_ATTITUDE_TIME}) == [
+        "item 4 (MAV_CMD_NAV_ATTITUDE_TIME): command 42703 not supported by the vehicle"
+    ]
     local = replace_item(mission, 2, frame=1)
     assert "frame 1 unsupported" in mission_problems(local, ARENA)[0]
     nan_hold = replace_item(mission, 2, param1=math.nan)
     assert "params must be finite" in mission_problems(nan_hold, ARENA)[0]
     assert mission_problems(replace_item(mission, 2, param4=math.nan), ARENA) == []  # NaN yaw = default
     roll = replace_item(mission, 4, param2=190.0)
-    assert mission_problems(roll, ARENA) == ["item 4 (MAV_CMD_NAV_ATTITUDE_TIME): roll 190.0 deg outside "
-                                             "[-180, 180]"]
+    assert mission_problems(roll, ARENA) == ["item 4 (MAV_CMD_NAV_ATTITUDE_TIME): roll 190.0 deg outside [-180, 180]"]
     assert "out of range" in mission_problems(replace_item(mission, 2, x=deg_to_e7(91.0)), ARENA)[0]
     huge = replace_item(mission, 2, param3=1e39)  # finite in Python, no float32 on the wire
     assert "must fit a float32" in mission_problems(huge, ARENA)[0]
@@ -109,8 +114,9 @@ def test_unsupported_commands_frames_and_params_are_named() -> None:
 def test_takeoff_must_climb_and_home_must_come_first() -> None:
     mission = mission_of(Subgoal(0, 1, 0, 1))
     grounded = replace_item(mission, 1, z=0.0)
-    assert mission_problems(grounded, ARENA) == ["item 1 (MAV_CMD_NAV_TAKEOFF): takeoff altitude 0.000 m must be "
-                                                 "above home"]
+    assert mission_problems(grounded, ARENA) == [
+        "item 1 (MAV_CMD_NAV_TAKEOFF): takeoff altitude 0.000 m must be above home"
+    ]
     no_home = Mission.from_items(mission.items[1:])
     assert mission_problems(no_home, ARENA)[0].startswith("item 0 must be the home position")
     assert mission_problems(Mission(mission.items[:1]), ARENA) == ["mission has no items after home"]

@@ -33,9 +33,24 @@ def learned_square() -> LearnResult:
 def flown_flip(tmp_path_factory) -> FlightLog:
     """The flip flown by the bundled SITL through ``gcs fly``, read back from its telemetry log."""
     tlog = tmp_path_factory.mktemp("flip") / "flip.tlog"
-    proc = subprocess.run([sys.executable, "-m", "groundstation.cli.main", "fly", str(MISSIONS / "flip.csv"),
-                           "--speedup", "40", "--tlog", str(tlog), "--quiet"], capture_output=True, text=True,
-                          timeout=180, cwd=tlog.parent)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "groundstation.cli.main",
+            "fly",
+            str(MISSIONS / "flip.csv"),
+            "--speedup",
+            "40",
+            "--tlog",
+            str(tlog),
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=180,
+        cwd=tlog.parent,
+    )
     assert proc.returncode == 0, proc.stderr
     return flightlog_from_tlog(str(tlog))
 

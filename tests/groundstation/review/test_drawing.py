@@ -41,8 +41,15 @@ def item(seq: int, command: int, y: float, z: float, roll: float | None = None) 
 
 def test_items_on_a_subgoal_share_its_label_and_the_others_keep_their_own() -> None:
     subgoals = [square(k) for k in range(4)]
-    items = [item(1, 22, 0.0, 1.0), item(2, 16, -0.49, 1.0), item(3, 16, 0.5, 1.01), item(4, 16, 0.5, 2.0),
-             item(5, 16, -0.5, 2.0), item(6, 16, -0.5, 1.0), item(7, 21, -0.5, 0.0)]
+    items = [
+        item(1, 22, 0.0, 1.0),
+        item(2, 16, -0.49, 1.0),
+        item(3, 16, 0.5, 1.01),
+        item(4, 16, 0.5, 2.0),
+        item(5, 16, -0.5, 2.0),
+        item(6, 16, -0.5, 1.0),
+        item(7, 21, -0.5, 0.0),
+    ]
     texts = [lb.text for lb in short_labels(subgoals, items)]
     assert texts == ["g0 / #2 #6", "g1 / #3", "g2 / #4", "g3 / #5", "#1 takeoff", "#7 land"]
     assert all(len(t) <= 12 for t in texts), "short labels; the detail is hover text"
@@ -64,8 +71,12 @@ def test_a_held_roll_is_in_the_items_hover_text() -> None:
 def test_labels_are_placed_away_from_the_group_and_clear_of_the_vehicle_drawing() -> None:
     pts = np.array([[-0.5, 1.0], [0.5, 1.0], [0.5, 2.0], [-0.5, 2.0], [0.0, 1.5]])
     # a path runs up through the centre point and on to the right of it: its label goes left, clear of both
-    drawn = np.vstack([np.column_stack([np.zeros(21), np.linspace(1.0, 2.0, 21)]),
-                       np.column_stack([np.linspace(0.0, 1.0, 21), np.full(21, 1.5)])])
+    drawn = np.vstack(
+        [
+            np.column_stack([np.zeros(21), np.linspace(1.0, 2.0, 21)]),
+            np.column_stack([np.linspace(0.0, 1.0, 21), np.full(21, 1.5)]),
+        ]
+    )
     anchors = label_anchors(pts, pts.mean(axis=0), offset_m=0.4, near_m=0.25, drawn_yz=drawn)
     np.testing.assert_allclose(np.linalg.norm(anchors - pts, axis=1), 0.4)
     outward = (anchors[:4] - pts.mean(axis=0)) / np.linalg.norm(anchors[:4] - pts.mean(axis=0), axis=1)[:, None]
@@ -81,15 +92,25 @@ def test_scale_ticks_and_extent() -> None:
 
 def contrast(rgb: tuple[int, ...], background: tuple[int, int, int]) -> float:
     """WCAG 2 contrast ratio of two sRGB colours."""
+
     def luminance(c: tuple[int, ...]) -> float:
         lin = [(v / 255) / 12.92 if v / 255 <= 0.03928 else ((v / 255 + 0.055) / 1.055) ** 2.4 for v in c[:3]]
         return 0.2126 * lin[0] + 0.7152 * lin[1] + 0.0722 * lin[2]
+
     hi, lo = sorted([luminance(rgb), luminance(background)], reverse=True)
     return (hi + 0.05) / (lo + 0.05)
 
 
-ROLE_COLOURS = [style.DEMONSTRATION, style.FLIGHT, style.MISSION, style.REFERENCE, style.EAST_SPEED,
-                style.CLIMB_RATE, style.UNEXPLAINED, *style.SUBGOAL_PALETTE]
+ROLE_COLOURS = [
+    style.DEMONSTRATION,
+    style.FLIGHT,
+    style.MISSION,
+    style.REFERENCE,
+    style.EAST_SPEED,
+    style.CLIMB_RATE,
+    style.UNEXPLAINED,
+    *style.SUBGOAL_PALETTE,
+]
 
 
 @pytest.mark.parametrize("rgb", ROLE_COLOURS)

@@ -18,8 +18,15 @@ def test_a_waypoint_reported_twice_is_listed_once_as_mission_item_reached() -> N
 
 
 def test_mode_and_arming_texts_fold_into_the_next_heartbeat_within_the_window() -> None:
-    events = [ev(1.1, "Mode GUIDED"), ev(2.0, "GUIDED, disarmed"), ev(2.0, "Arming motors"), ev(3.0, "GUIDED, armed"),
-              ev(3.0, "Mode AUTO"), ev(9.0, "AUTO, armed"), ev(9.5, "Land complete")]
+    events = [
+        ev(1.1, "Mode GUIDED"),
+        ev(2.0, "GUIDED, disarmed"),
+        ev(2.0, "Arming motors"),
+        ev(3.0, "GUIDED, armed"),
+        ev(3.0, "Mode AUTO"),
+        ev(9.0, "AUTO, armed"),
+        ev(9.5, "Land complete"),
+    ]
     kept = [e.text for e in one_per_happening(events)]
     # "Mode AUTO" is 6 s before its heartbeat: not the same report any more, so it is kept
     assert kept == ["GUIDED, disarmed", "GUIDED, armed", "Mode AUTO", "AUTO, armed", "Land complete"]

@@ -51,8 +51,9 @@ def test_the_flip_is_in_the_plots_without_wrap_jumps(flip_rrd: Path, flown_flip)
     assert "/telemetry/speed_m_s/climb" in rec
 
 
-def test_the_demonstration_is_on_the_flights_clock_arriving_when_the_flight_did(flip_rrd: Path, flown_flip,
-                                                                               learned_flip) -> None:
+def test_the_demonstration_is_on_the_flights_clock_arriving_when_the_flight_did(
+    flip_rrd: Path, flown_flip, learned_flip
+) -> None:
     rec = read_recording(flip_rrd)["/demo/altitude_m"]
     t_flight = np.array(rec["vehicle_time"])
     t_demo = np.array(rec["demo_time"])
@@ -67,17 +68,28 @@ def test_the_demonstration_is_on_the_flights_clock_arriving_when_the_flight_did(
 
 def test_series_have_distinct_colours_and_the_mission_item_is_drawn_as_steps(flip_rrd: Path) -> None:
     rec = read_recording(flip_rrd)
-    plotted = {"/telemetry/altitude_m", "/demo/altitude_m", "/telemetry/speed_m_s/east",
-               "/telemetry/speed_m_s/climb", "/telemetry/roll_deg", "/demo/roll_deg", "/telemetry/mission_item"}
+    plotted = {
+        "/telemetry/altitude_m",
+        "/demo/altitude_m",
+        "/telemetry/speed_m_s/east",
+        "/telemetry/speed_m_s/climb",
+        "/telemetry/roll_deg",
+        "/demo/roll_deg",
+        "/telemetry/mission_item",
+    }
     colour = {e: rec[e]["SeriesLines:colors"][0][0] for e in plotted}
     names = {e: rec[e]["SeriesLines:names"][0][0] for e in plotted}
-    for a, b in [("/telemetry/speed_m_s/east", "/telemetry/speed_m_s/climb"),
-                 ("/telemetry/altitude_m", "/demo/altitude_m"), ("/telemetry/roll_deg", "/demo/roll_deg")]:
+    for a, b in [
+        ("/telemetry/speed_m_s/east", "/telemetry/speed_m_s/climb"),
+        ("/telemetry/altitude_m", "/demo/altitude_m"),
+        ("/telemetry/roll_deg", "/demo/roll_deg"),
+    ]:
         assert colour[a] != colour[b] and names[a] != names[b], (a, b)
     assert rec["/telemetry/mission_item"]["SeriesLines:interpolation_mode"][0] == [2]  # StepAfter
     assert rec["/telemetry/mission_item"]["SeriesLines:aggregation_policy"][0] == [1]  # Off: no half items
-    assert "SeriesLines:interpolation_mode" not in rec["/telemetry/altitude_m"] or \
-        rec["/telemetry/altitude_m"]["SeriesLines:interpolation_mode"][0] in (None, [])
+    assert "SeriesLines:interpolation_mode" not in rec["/telemetry/altitude_m"] or rec["/telemetry/altitude_m"][
+        "SeriesLines:interpolation_mode"
+    ][0] in (None, [])
 
 
 def rgb_of(packed: int) -> tuple[int, int, int]:
@@ -90,14 +102,15 @@ def test_top_view_colours_labels_and_the_inverted_subgoal(flip_rrd: Path, learne
     assert rgb_of(rec["/plane/mission/route"]["LineStrips2D:colors"][0][0]) == style.MISSION
     assert rgb_of(rec["/plane/demo/path"]["LineStrips2D:colors"][0][0]) == style.DEMONSTRATION
     path_radius = rec["/plane/flight/path"]["LineStrips2D:radii"][0][0]
-    assert path_radius > max(rec["/plane/mission/route"]["LineStrips2D:radii"][0][0],
-                             rec["/plane/demo/path"]["LineStrips2D:radii"][0][0])
+    assert path_radius > max(
+        rec["/plane/mission/route"]["LineStrips2D:radii"][0][0], rec["/plane/demo/path"]["LineStrips2D:radii"][0][0]
+    )
     labels = rec["/plane/labels"]["Points2D:labels"][0]
     assert "g1 inverted / #3" in labels and "#6 land" in labels and any(lb.startswith("g0 / ") for lb in labels)
     assert rec["/plane/subgoals"]["Points2D:show_labels"][0] == [False]  # the detail is hover text
     # the subgoal held inverted is drawn with its rotors below its arm
     k = int(np.argmax([abs(s.theta_rad) for s in learned_flip.result.subgoals]))
-    strips = np.array(rec["/plane/subgoals/pose"]["LineStrips2D:strips"][0], dtype=np.float64)[3 * k:3 * k + 3]
+    strips = np.array(rec["/plane/subgoals/pose"]["LineStrips2D:strips"][0], dtype=np.float64)[3 * k : 3 * k + 3]
     assert -strips[1:, 1, 1].max() < -strips[0, :, 1].mean()  # screen y is down
     for entity in ("/plane/reference/ground", "/plane/reference/ticks", "/plane/legend/text"):
         assert entity in rec, entity

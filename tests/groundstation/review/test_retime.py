@@ -21,8 +21,12 @@ def test_visits_are_the_closest_approaches_in_turn() -> None:
 
 def test_flight_visits_follow_the_missions_waypoints_in_order() -> None:
     subgoals = [Subgoal(0.0, 1.0, 0.0, 0.5), Subgoal(0.0, 2.0, 3.1, 0.5)]
-    items = [PlanarItem(1, 22, 0.0, 1.0, 0.0, None), PlanarItem(2, 16, 0.0, 1.0, 0.0, None),
-             PlanarItem(3, 16, 0.0, 2.0, 0.0, 3.1), PlanarItem(5, 16, 0.0, 1.0, 0.0, None)]
+    items = [
+        PlanarItem(1, 22, 0.0, 1.0, 0.0, None),
+        PlanarItem(2, 16, 0.0, 1.0, 0.0, None),
+        PlanarItem(3, 16, 0.0, 2.0, 0.0, 3.1),
+        PlanarItem(5, 16, 0.0, 1.0, 0.0, None),
+    ]
     reached = [(4.0, 0.0, 1), (5.0, 0.0, 2), (7.0, 0.0, 3), (9.0, 0.0, 4), (11.0, 0.0, 5)]
     # the takeoff (#1) is at g0 too, but is not the waypoint flown for the visit
     np.testing.assert_array_equal(flight_visit_times([0, 1, 0], items, subgoals, reached), [5.0, 7.0, 11.0])

@@ -75,14 +75,17 @@ def test_learn_rrd_of_a_3d_result(tmp_path, sample_result):
     np.testing.assert_allclose(translation, demo.pose[:, [1, 0, 2]], atol=1e-4)
     forward = Rotation.from_quat(np.array(vehicle["Transform3D:quaternion"]).reshape(-1, 4)).apply([1.0, 0.0, 0.0])
     moving = np.hypot(demo.vel[:, 0], demo.vel[:, 1]) > 0  # heading is yaw: (sin yaw, cos yaw) in east-north
-    np.testing.assert_allclose(forward[moving, :2] / np.cos(demo.roll_pitch[moving, 1])[:, None],
-                               np.column_stack([np.sin(demo.pose[moving, 3]), np.cos(demo.pose[moving, 3])]),
-                               atol=1e-5)
+    np.testing.assert_allclose(
+        forward[moving, :2] / np.cos(demo.roll_pitch[moving, 1])[:, None],
+        np.column_stack([np.sin(demo.pose[moving, 3]), np.cos(demo.pose[moving, 3])]),
+        atol=1e-5,
+    )
     np.testing.assert_allclose(vehicle["demo_time"], demo.t_s, atol=1e-6)
     # the subgoals as the JSON gives them, labelled g0, g1, ...
     sub = rec["/world/flight1/subgoals"]
-    np.testing.assert_allclose(sub["Points3D:positions"][0],
-                               [[s["y"], s["x"], s["z"]] for s in out["subgoals"]], rtol=1e-6)
+    np.testing.assert_allclose(
+        sub["Points3D:positions"][0], [[s["y"], s["x"], s["z"]] for s in out["subgoals"]], rtol=1e-6
+    )
     assert sub["Points3D:labels"][0] == [f"g{k}" for k in range(len(out["subgoals"]))]
     # the path: strips whose colours are the subgoals' of the observations they start with
     labels = sample_result.observation_subgoal

@@ -135,8 +135,13 @@ def test_guided_destinations_outside_the_fence_or_below_home_are_refused():
 def test_mission_with_a_jump_lands_and_completes():
     f = Flight(DISARM_DELAY=0)
     ap = f.ap
-    items = (HOME, wp(1, M.MAV_CMD_NAV_TAKEOFF, z_m=1.0), wp(2, M.MAV_CMD_NAV_WAYPOINT, 1.0, 1.0),
-             wp(3, M.MAV_CMD_DO_JUMP, p1=2, p2=1, frame=2), wp(4, M.MAV_CMD_NAV_LAND))
+    items = (
+        HOME,
+        wp(1, M.MAV_CMD_NAV_TAKEOFF, z_m=1.0),
+        wp(2, M.MAV_CMD_NAV_WAYPOINT, 1.0, 1.0),
+        wp(3, M.MAV_CMD_DO_JUMP, p1=2, p2=1, frame=2),
+        wp(4, M.MAV_CMD_NAV_LAND),
+    )
     ap.new_mission(items, 1234)
     assert ap.mission.state == mx.NOT_STARTED and ap.mission.total == 4
     assert ap.set_mode(AUTO) == OK and ap.arm() == OK  # AUTO_OPTIONS 3: arming in AUTO starts the mission
@@ -150,8 +155,13 @@ def test_a_mission_may_begin_with_a_do_item():
     """MAVSDK's missions start with DO_CHANGE_SPEED: it runs at once and the first navigation item is flown."""
     f = Flight(DISARM_DELAY=0)
     ap = f.ap
-    items = (HOME, wp(1, M.MAV_CMD_DO_CHANGE_SPEED, p1=1, p2=0.5, frame=2), wp(2, M.MAV_CMD_NAV_TAKEOFF, z_m=1.0),
-             wp(3, M.MAV_CMD_NAV_WAYPOINT, -1.0, 1.0), wp(4, M.MAV_CMD_NAV_LAND))
+    items = (
+        HOME,
+        wp(1, M.MAV_CMD_DO_CHANGE_SPEED, p1=1, p2=0.5, frame=2),
+        wp(2, M.MAV_CMD_NAV_TAKEOFF, z_m=1.0),
+        wp(3, M.MAV_CMD_NAV_WAYPOINT, -1.0, 1.0),
+        wp(4, M.MAV_CMD_NAV_LAND),
+    )
     ap.new_mission(items, 7)
     assert ap.set_mode(AUTO) == OK and ap.arm() == OK
     f.run(0.1)
@@ -219,8 +229,9 @@ def test_gcs_failsafe_special_cases():
     idle.ap.gcs_failsafe(1)
     assert idle.ap.mode == LOITER and idle.texts() == ["GCS Failsafe"]  # disarmed: nothing to do
     auto = Flight()
-    auto.ap.new_mission((HOME, wp(1, M.MAV_CMD_NAV_TAKEOFF, z_m=1.0), wp(2, M.MAV_CMD_NAV_WAYPOINT, 1.0, 1.0, p1=30)),
-                        1)
+    auto.ap.new_mission(
+        (HOME, wp(1, M.MAV_CMD_NAV_TAKEOFF, z_m=1.0), wp(2, M.MAV_CMD_NAV_WAYPOINT, 1.0, 1.0, p1=30)), 1
+    )
     assert auto.ap.set_mode(AUTO) == OK and auto.ap.arm() == OK
     assert auto.run(10.0, lambda: auto.z > 0.5)
     auto.ap.gcs_failsafe(2)  # 2: a mission in AUTO goes on

@@ -14,11 +14,25 @@ M = mavlink
 OK, DENIED, FAILED = M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_DENIED, M.MAV_RESULT_FAILED
 GUIDED, LOITER = 4, 5
 HOSTILE = (math.nan, math.inf, -math.inf, 3.0e38, -3.0e38, 2.0**31, -1.0, 0.5, 1e-45)
-COMMANDS = (M.MAV_CMD_DO_SET_MODE, M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_NAV_TAKEOFF, M.MAV_CMD_NAV_LAND,
-            M.MAV_CMD_NAV_RETURN_TO_LAUNCH, M.MAV_CMD_MISSION_START, M.MAV_CMD_DO_SET_MISSION_CURRENT,
-            M.MAV_CMD_DO_CHANGE_SPEED, M.MAV_CMD_DO_REPOSITION, M.MAV_CMD_GET_HOME_POSITION, M.MAV_CMD_REQUEST_MESSAGE,
-            M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAV_CMD_GET_MESSAGE_INTERVAL,
-            M.MAV_CMD_DO_SET_HOME, 0, 65535)
+COMMANDS = (
+    M.MAV_CMD_DO_SET_MODE,
+    M.MAV_CMD_COMPONENT_ARM_DISARM,
+    M.MAV_CMD_NAV_TAKEOFF,
+    M.MAV_CMD_NAV_LAND,
+    M.MAV_CMD_NAV_RETURN_TO_LAUNCH,
+    M.MAV_CMD_MISSION_START,
+    M.MAV_CMD_DO_SET_MISSION_CURRENT,
+    M.MAV_CMD_DO_CHANGE_SPEED,
+    M.MAV_CMD_DO_REPOSITION,
+    M.MAV_CMD_GET_HOME_POSITION,
+    M.MAV_CMD_REQUEST_MESSAGE,
+    M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+    M.MAV_CMD_SET_MESSAGE_INTERVAL,
+    M.MAV_CMD_GET_MESSAGE_INTERVAL,
+    M.MAV_CMD_DO_SET_HOME,
+    0,
+    65535,
+)
 
 
 def test_whole_number_parameters_are_read_strictly():
@@ -76,24 +90,33 @@ def test_guided_targets_are_taken_whole_or_not_at_all(vehicle):
     ap = v.v.ap
     lat = int(HOME_LAT * 1e7)
     refused = [
-        M.MAVLink_set_position_target_global_int_message(0, 1, 1, 6, 0b110111111000, 0, 0, 0.0, math.nan, 0, 0, 0, 0,
-                                                         0, 0, 0),  # Null Island
-        M.MAVLink_set_position_target_global_int_message(0, 1, 1, 6, 0b110111111000, lat, int(lon_of_y(20.0) * 1e7),
-                                                         2.0, 0, 0, 0, 0, 0, 0, 0, 0),  # outside the circle
-        M.MAVLink_set_position_target_global_int_message(0, 1, 1, 6, 0b110111111000, lat, int(lon_of_y(1.0) * 1e7),
-                                                         -1.0, 0, 0, 0, 0, 0, 0, 0, 0),  # below home
-        M.MAVLink_set_position_target_global_int_message(0, 1, 1, 1, 0b110111111000, lat, int(lon_of_y(1.0) * 1e7),
-                                                         2.0, 0, 0, 0, 0, 0, 0, 0, 0),  # local frame in a global msg
-        M.MAVLink_set_position_target_local_ned_message(0, 1, 1, 1, 0b110111111000, 3.0, 1.0, -2.0, 0, 0, 0, 0, 0, 0,
-                                                        0, 0),  # 3 m north
-        M.MAVLink_set_position_target_local_ned_message(0, 1, 1, 1, 0b110111111000, 0.0, math.inf, -2.0, 0, 0, 0, 0, 0,
-                                                        0, 0, 0),
-        M.MAVLink_set_position_target_local_ned_message(0, 1, 1, 1, 0b110111000111, 0, 0, 0, 1.0, 0.0, 0, 0, 0, 0, 0,
-                                                        0),  # north velocity
-        M.MAVLink_set_position_target_local_ned_message(0, 1, 1, 1, 0b110111000111, 0, 0, 0, 0.0, math.nan, 0, 0, 0,
-                                                        0, 0, 0),
-        M.MAVLink_set_position_target_local_ned_message(0, 1, 1, 1, 0b110000111111, 0, 0, 0, 0, 0, 0, 1.0, 0, 0, 0,
-                                                        0),  # acceleration only
+        M.MAVLink_set_position_target_global_int_message(
+            0, 1, 1, 6, 0b110111111000, 0, 0, 0.0, math.nan, 0, 0, 0, 0, 0, 0, 0
+        ),  # Null Island
+        M.MAVLink_set_position_target_global_int_message(
+            0, 1, 1, 6, 0b110111111000, lat, int(lon_of_y(20.0) * 1e7), 2.0, 0, 0, 0, 0, 0, 0, 0, 0
+        ),  # outside the circle
+        M.MAVLink_set_position_target_global_int_message(
+            0, 1, 1, 6, 0b110111111000, lat, int(lon_of_y(1.0) * 1e7), -1.0, 0, 0, 0, 0, 0, 0, 0, 0
+        ),  # below home
+        M.MAVLink_set_position_target_global_int_message(
+            0, 1, 1, 1, 0b110111111000, lat, int(lon_of_y(1.0) * 1e7), 2.0, 0, 0, 0, 0, 0, 0, 0, 0
+        ),  # local frame in a global msg
+        M.MAVLink_set_position_target_local_ned_message(
+            0, 1, 1, 1, 0b110111111000, 3.0, 1.0, -2.0, 0, 0, 0, 0, 0, 0, 0, 0
+        ),  # 3 m north
+        M.MAVLink_set_position_target_local_ned_message(
+            0, 1, 1, 1, 0b110111111000, 0.0, math.inf, -2.0, 0, 0, 0, 0, 0, 0, 0, 0
+        ),
+        M.MAVLink_set_position_target_local_ned_message(
+            0, 1, 1, 1, 0b110111000111, 0, 0, 0, 1.0, 0.0, 0, 0, 0, 0, 0, 0
+        ),  # north velocity
+        M.MAVLink_set_position_target_local_ned_message(
+            0, 1, 1, 1, 0b110111000111, 0, 0, 0, 0.0, math.nan, 0, 0, 0, 0, 0, 0
+        ),
+        M.MAVLink_set_position_target_local_ned_message(
+            0, 1, 1, 1, 0b110000111111, 0, 0, 0, 0, 0, 0, 1.0, 0, 0, 0, 0
+        ),  # acceleration only
     ]
     for msg in refused:
         before = (ap.hold_y, ap.hold_z, ap.guided_vel)
@@ -103,12 +126,14 @@ def test_guided_targets_are_taken_whole_or_not_at_all(vehicle):
     item = M.MAVLink_mission_item_int_message(1, 1, 0, 6, 16, 2, 1, 0, 0, 0, 0, lat, int(lon_of_y(20.0) * 1e7), 2.0, 0)
     assert gcs.ask(item, "MISSION_ACK").type == M.MAV_MISSION_ERROR
     # Taken: a point on the plane inside the fence; a velocity target (clamped to 5 m/s per axis).
-    ok = M.MAVLink_set_position_target_local_ned_message(0, 1, 1, 1, 0b110111111000, 0.0, 1.0, -1.5, 0, 0, 0, 0, 0, 0,
-                                                         0, 0)
+    ok = M.MAVLink_set_position_target_local_ned_message(
+        0, 1, 1, 1, 0b110111111000, 0.0, 1.0, -1.5, 0, 0, 0, 0, 0, 0, 0, 0
+    )
     assert gcs.ask(ok, "STATUSTEXT", lambda t: "refused" in t.text) is None
     assert (ap.hold_y, ap.hold_z) == (1.0, 1.5)
-    fast = M.MAVLink_set_position_target_local_ned_message(0, 1, 1, 1, 0b110111000111, 0, 0, 0, 0.0, 40.0, -1.0, 0, 0,
-                                                           0, 0, 0)
+    fast = M.MAVLink_set_position_target_local_ned_message(
+        0, 1, 1, 1, 0b110111000111, 0, 0, 0, 0.0, 40.0, -1.0, 0, 0, 0, 0, 0
+    )
     gcs.ask(fast, "STATUSTEXT", lambda t: "refused" in t.text)
     assert ap.guided_vel is not None and ap.guided_vel[:2] == (5.0, 1.0)
     assert ap.armed and ap.mode == GUIDED
@@ -120,8 +145,9 @@ def test_reposition_results_follow_arducopter(vehicle):
     lat = int(HOME_LAT * 1e7)
 
     def reposition(flags, lat_e7, lon_e7, alt):
-        msg = M.MAVLink_command_int_message(1, 1, 6, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, flags, 0, 0, lat_e7, lon_e7,
-                                            alt)
+        msg = M.MAVLink_command_int_message(
+            1, 1, 6, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, flags, 0, 0, lat_e7, lon_e7, alt
+        )
         return gcs.ask(msg, "COMMAND_ACK").result
 
     assert reposition(0, lat, int(lon_of_y(1.0) * 1e7), 2.0) == DENIED  # not GUIDED, no change-mode flag

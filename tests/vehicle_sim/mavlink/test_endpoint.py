@@ -27,7 +27,11 @@ def test_identity_capabilities_and_home(sitl):
         ack = command(m, cmd, p1)
         assert ack.result == M.MAV_RESULT_ACCEPTED and (ack.target_system, ack.target_component) == (255, 190)
         av = recv(m, "AUTOPILOT_VERSION")
-        need = M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+        need = (
+            M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+            | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+            | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+        )
         assert av.capabilities & need == need
         assert not av.capabilities & (M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
     for cmd, p1 in ((M.MAV_CMD_GET_HOME_POSITION, 0), (M.MAV_CMD_REQUEST_MESSAGE, 242)):
@@ -41,8 +45,16 @@ def test_identity_capabilities_and_home(sitl):
     m.mav.command_int_send(1, 1, 0, M.MAV_CMD_REQUEST_MESSAGE, 0, 0, 148, 0, 0, 0, 0, 0, 0)
     assert recv(m, "COMMAND_ACK", lambda a: a.command == M.MAV_CMD_REQUEST_MESSAGE).result == M.MAV_RESULT_ACCEPTED
     # Default telemetry is all there.
-    for t in ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "ATTITUDE", "SYS_STATUS", "EXTENDED_SYS_STATE",
-              "VFR_HUD", "MISSION_CURRENT", "GPS_RAW_INT"):
+    for t in (
+        "GLOBAL_POSITION_INT",
+        "LOCAL_POSITION_NED",
+        "ATTITUDE",
+        "SYS_STATUS",
+        "EXTENDED_SYS_STATE",
+        "VFR_HUD",
+        "MISSION_CURRENT",
+        "GPS_RAW_INT",
+    ):
         assert recv(m, t) is not None, t
     es = recv(m, "EXTENDED_SYS_STATE")
     assert es.landed_state == M.MAV_LANDED_STATE_ON_GROUND
@@ -65,8 +77,16 @@ def test_parameters_list_read_set_and_refusals(sitl):
     count = next(iter(seen.values())).param_count
     assert len(seen) == count and sorted(seen) == list(range(count))
     names = {v.param_id for v in seen.values()}
-    assert {"FENCE_RADIUS", "FENCE_ALT_MAX", "FENCE_ENABLE", "FENCE_TYPE", "FENCE_ACTION", "SIM_SPEEDUP", "WPNAV_SPEED",
-            "DISARM_DELAY"} <= names
+    assert {
+        "FENCE_RADIUS",
+        "FENCE_ALT_MAX",
+        "FENCE_ENABLE",
+        "FENCE_TYPE",
+        "FENCE_ACTION",
+        "SIM_SPEEDUP",
+        "WPNAV_SPEED",
+        "DISARM_DELAY",
+    } <= names
     assert all(v.param_count == count for v in seen.values())
     # Read by name and by index agree.
     m.mav.param_request_read_send(1, 1, b"FENCE_RADIUS", -1)

@@ -30,9 +30,16 @@ ACC = M.MAV_MISSION_ACCEPTED
 
 
 def mission_a():
-    return [home_item0(), item(1, 22, 6, z=1.5), wp(2, 1.0, 1.5, hold_s=1.0, radius_m=0.2),
-            item(3, 42703, 2, p1=2.0, p2=180.0), item(4, 178, 2, p1=1, p2=0.8), wp(5, -1.0, 2.0, frame=3),
-            wp(6, 0.5, HOME_ALT + 1.0, frame=0), item(7, 21, 6)]
+    return [
+        home_item0(),
+        item(1, 22, 6, z=1.5),
+        wp(2, 1.0, 1.5, hold_s=1.0, radius_m=0.2),
+        item(3, 42703, 2, p1=2.0, p2=180.0),
+        item(4, 178, 2, p1=1, p2=0.8),
+        wp(5, -1.0, 2.0, frame=3),
+        wp(6, 0.5, HOME_ALT + 1.0, frame=0),
+        item(7, 21, 6),
+    ]
 
 
 def mission_b():
@@ -66,9 +73,11 @@ def test_upload_download_round_trip_home_at_zero_and_clear(sitl):
     mc = recv(m, "MISSION_CURRENT")
     assert mc.total == len(items) - 1 and mc.mission_state == M.MISSION_STATE_NOT_STARTED
     # Legacy float MISSION_ITEM is accepted and stored as the INT form.
-    legacy = [M.MAVLink_mission_item_message(1, 1, 0, 0, 16, 1, 1, 0, 0, 0, 0, HOME_LAT, HOME_LON, HOME_ALT),
-              M.MAVLink_mission_item_message(1, 1, 1, 3, 22, 0, 1, 0, 0, 0, 0, 0, 0, 2.0),
-              M.MAVLink_mission_item_message(1, 1, 2, 3, 16, 0, 1, 0, 0, 0, 0, HOME_LAT, HOME_LON, 2.0)]
+    legacy = [
+        M.MAVLink_mission_item_message(1, 1, 0, 0, 16, 1, 1, 0, 0, 0, 0, HOME_LAT, HOME_LON, HOME_ALT),
+        M.MAVLink_mission_item_message(1, 1, 1, 3, 22, 0, 1, 0, 0, 0, 0, 0, 0, 2.0),
+        M.MAVLink_mission_item_message(1, 1, 2, 3, 16, 0, 1, 0, 0, 0, 0, HOME_LAT, HOME_LON, 2.0),
+    ]
     assert upload(m, legacy).type == ACC
     got = download(m)
     assert len(got) == 3 and got[1].command == 22 and got[1].z == 2.0

@@ -27,13 +27,15 @@ def from_gcs(msg, sysid: int = 255, compid: int = 190):
 
 def wire_item(seq: int, y_m: float | None = None, cmd: int = 16, z: float = 1.0, p2: float = 0.0, frame: int = 6):
     lon = 0 if y_m is None else deg_to_e7(east_to_lon_deg(y_m, DEFAULT_HOME))
-    return M.MAVLink_mission_item_int_message(1, 1, seq, frame, cmd, 0, 1, 0.0, p2, 0.0, 0.0,
-                                              LAT if y_m is not None else 0, lon, z, 0)
+    return M.MAVLink_mission_item_int_message(
+        1, 1, seq, frame, cmd, 0, 1, 0.0, p2, 0.0, 0.0, LAT if y_m is not None else 0, lon, z, 0
+    )
 
 
 def mission(n_waypoints: int) -> list:
     return [wire_item(0, 0.0, z=10.0, frame=0), wire_item(1, cmd=22)] + [
-        wire_item(2 + k, 0.1 * k) for k in range(n_waypoints)]
+        wire_item(2 + k, 0.1 * k) for k in range(n_waypoints)
+    ]
 
 
 class Vehicle:
@@ -46,9 +48,15 @@ class Vehicle:
         self.sent: list = []
         self.said: list[str] = []
         self.server = MissionServer(
-            send=lambda msg, link: self.sent.append((msg, link)), home=lambda: DEFAULT_HOME,
-            current_items=lambda: self.items, current_plan_id=lambda: self.plan, accept=self._accept,
-            may_clear=lambda: may_clear, say=self.said.append, now=self.clock)
+            send=lambda msg, link: self.sent.append((msg, link)),
+            home=lambda: DEFAULT_HOME,
+            current_items=lambda: self.items,
+            current_plan_id=lambda: self.plan,
+            accept=self._accept,
+            may_clear=lambda: may_clear,
+            say=self.said.append,
+            now=self.clock,
+        )
 
     def _accept(self, items, plan) -> None:
         self.items, self.plan = items, plan
@@ -135,10 +143,14 @@ def test_the_partner_is_address_and_ids_and_strangers_are_denied():
     only(v.rx(items[0], A), "MISSION_REQUEST_INT")
     for link, sysid in ((B, 255), (A, 254)):  # same ids on another address; another GCS on the same address
         assert only(v.rx(items[1], link, sysid), "MISSION_ACK").type == M.MAV_MISSION_DENIED
-        assert only(v.rx(M.MAVLink_mission_count_message(1, 1, 2, 0), link, sysid), "MISSION_ACK").type == \
-            M.MAV_MISSION_DENIED
-        assert only(v.rx(M.MAVLink_mission_request_list_message(1, 1, 0), link, sysid), "MISSION_ACK").type == \
-            M.MAV_MISSION_DENIED
+        assert (
+            only(v.rx(M.MAVLink_mission_count_message(1, 1, 2, 0), link, sysid), "MISSION_ACK").type
+            == M.MAV_MISSION_DENIED
+        )
+        assert (
+            only(v.rx(M.MAVLink_mission_request_list_message(1, 1, 0), link, sysid), "MISSION_ACK").type
+            == M.MAV_MISSION_DENIED
+        )
     # A cancel from a stranger does nothing; the partner's upload completes.
     v.rx(M.MAVLink_mission_ack_message(1, 1, M.MAV_MISSION_OPERATION_CANCELLED, 0), B)
     assert v.server.upload is not None
@@ -175,12 +187,15 @@ def test_download_answers_each_request_in_its_own_form_and_clear():
     modern = only(v.rx(M.MAVLink_mission_request_int_message(1, 1, 2, 0)), "MISSION_ITEM_INT")
     assert (modern.x, modern.y, modern.z) == (items[2].x, items[2].y, items[2].z)
     legacy = only(v.rx(M.MAVLink_mission_request_message(1, 1, 2, 0)), "MISSION_ITEM")
-    assert legacy.x == pytest.approx(items[2].x * 1e-7, abs=1e-5) and legacy.y == pytest.approx(items[2].y * 1e-7,
-                                                                                                abs=1e-5)
+    assert legacy.x == pytest.approx(items[2].x * 1e-7, abs=1e-5) and legacy.y == pytest.approx(
+        items[2].y * 1e-7, abs=1e-5
+    )
     home = only(v.rx(M.MAVLink_mission_request_message(1, 1, 0, 0)), "MISSION_ITEM")
     assert home.current == 1 and home.x == pytest.approx(DEFAULT_HOME.lat_deg, abs=1e-5)
-    assert only(v.rx(M.MAVLink_mission_request_int_message(1, 1, 99, 0)), "MISSION_ACK").type == \
-        M.MAV_MISSION_INVALID_SEQUENCE
+    assert (
+        only(v.rx(M.MAVLink_mission_request_int_message(1, 1, 99, 0)), "MISSION_ACK").type
+        == M.MAV_MISSION_INVALID_SEQUENCE
+    )
     assert only(v.rx(M.MAVLink_mission_clear_all_message(1, 1, 0)), "MISSION_ACK").type == ACC
     assert v.items == ()
     assert only(v.rx(M.MAVLink_mission_request_list_message(1, 1, 0)), "MISSION_COUNT").count == 1  # home only
@@ -194,10 +209,13 @@ def test_clear_refused_while_flying_and_limits():
     assert only(v.rx(M.MAVLink_mission_count_message(1, 1, 0, 0)), "MISSION_ACK").type == M.MAV_MISSION_DENIED
     assert v.items == stored
     assert only(v.rx(M.MAVLink_mission_count_message(1, 1, 5000, 0)), "MISSION_ACK").type == M.MAV_MISSION_NO_SPACE
-    assert only(v.rx(M.MAVLink_mission_count_message(1, 1, 3, M.MAV_MISSION_TYPE_RALLY)), "MISSION_ACK").type == \
-        M.MAV_MISSION_UNSUPPORTED
-    assert only(v.rx(M.MAVLink_mission_request_list_message(1, 1, M.MAV_MISSION_TYPE_FENCE)), "MISSION_COUNT").count \
-        == 0
+    assert (
+        only(v.rx(M.MAVLink_mission_count_message(1, 1, 3, M.MAV_MISSION_TYPE_RALLY)), "MISSION_ACK").type
+        == M.MAV_MISSION_UNSUPPORTED
+    )
+    assert (
+        only(v.rx(M.MAVLink_mission_request_list_message(1, 1, M.MAV_MISSION_TYPE_FENCE)), "MISSION_COUNT").count == 0
+    )
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

@@ -67,14 +67,17 @@ def _drain(ep: Endpoint) -> list:
 
 def test_garbage_and_one_heartbeat_sources_from_many_ports_leave_bounded_tables():
     clock = FakeClock()
-    ep = Endpoint([LinkSpec("udpin", "127.0.0.1", 0)], max_peers=4, limiter=RateLimiter(max_sources=256, now=clock),
-                  now=clock)
+    ep = Endpoint(
+        [LinkSpec("udpin", "127.0.0.1", 0)], max_peers=4, limiter=RateLimiter(max_sources=256, now=clock), now=clock
+    )
     try:
         port = ep.local_ports()[0]
         hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
         msgs, hb_ports = [], []
-        for payload, n, is_heartbeat in ((b"\xfd\x09\x00\x00garbage-not-mavlink", 2000, False),
-                                         (hb.pack(M.MAVLink(None, srcSystem=200, srcComponent=190)), 1500, True)):
+        for payload, n, is_heartbeat in (
+            (b"\xfd\x09\x00\x00garbage-not-mavlink", 2000, False),
+            (hb.pack(M.MAVLink(None, srcSystem=200, srcComponent=190)), 1500, True),
+        ):
             for _ in range(n // 250):  # 250 new ports every 0.1 s of (fake) wall time
                 sent = _udp(payload, port, 250)
                 if is_heartbeat:
@@ -97,8 +100,9 @@ def test_replies_go_to_the_asker_streams_to_heartbeating_peers_and_fixed_outputs
     clock = FakeClock()
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as fixed_rx:
         fixed_rx.bind(("127.0.0.1", 0))
-        ep = Endpoint([LinkSpec("udpin", "127.0.0.1", 0), LinkSpec("udpout", "127.0.0.1", fixed_rx.getsockname()[1])],
-                      now=clock)
+        ep = Endpoint(
+            [LinkSpec("udpin", "127.0.0.1", 0), LinkSpec("udpout", "127.0.0.1", fixed_rx.getsockname()[1])], now=clock
+        )
         try:
             port = ep.local_ports()[0]
             asker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -114,8 +118,7 @@ def test_replies_go_to_the_asker_streams_to_heartbeating_peers_and_fixed_outputs
             clock.advance(10.5)
             assert ep.destinations() == ep.fixed  # expired
             # The fixed output heartbeating back takes no peer slot.
-            fixed_rx.sendto(M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(enc), ("127.0.0.1",
-                                                                                   ep.local_ports()[1]))
+            fixed_rx.sendto(M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(enc), ("127.0.0.1", ep.local_ports()[1]))
             _drain(ep)
             assert len(ep.peers) == 0
             asker.close()

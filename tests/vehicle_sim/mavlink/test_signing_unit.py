@@ -82,7 +82,9 @@ def test_stream_table_is_bounded():
     signing = Signing(KEY)
     parser = VerifyingParser(signing)
     now = timestamp_now(time.time())
-    accepted = [kinds(parser, packet(PING, KEY, now + 1, sysid=s)) == ["COMMAND_LONG"] for s in range(1, MAX_STREAMS + 5)]
+    accepted = [
+        kinds(parser, packet(PING, KEY, now + 1, sysid=s)) == ["COMMAND_LONG"] for s in range(1, MAX_STREAMS + 5)
+    ]
     assert sum(accepted) == MAX_STREAMS and accepted[:MAX_STREAMS] == [True] * MAX_STREAMS
 
 

@@ -54,8 +54,7 @@ def test_longitude_offset_follows_the_documented_formula_at_default_home() -> No
 
 
 @settings(database=None)
-@given(y_m=st.floats(-5000, 5000), z_m=st.floats(-100, 1000),
-       lat=st.floats(-80, 80), lon=st.floats(-179, 179))
+@given(y_m=st.floats(-5000, 5000), z_m=st.floats(-100, 1000), lat=st.floats(-80, 80), lon=st.floats(-179, 179))
 def test_planar_global_round_trip(y_m: float, z_m: float, lat: float, lon: float) -> None:
     home = Home(lat, lon, 10.0)
     back_y, back_z = global_to_planar(*planar_to_global(y_m, z_m, home), home)
@@ -83,8 +82,9 @@ def test_e7_rounds_to_nearest() -> None:
         deg_to_e7(math.nan)
 
 
-@pytest.mark.parametrize("lat, lon, alt", [(90.0, 0.0, 0.0), (0.0, 181.0, 0.0), (math.nan, 0.0, 0.0),
-                                           (0.0, 0.0, math.inf)])
+@pytest.mark.parametrize(
+    "lat, lon, alt", [(90.0, 0.0, 0.0), (0.0, 181.0, 0.0), (math.nan, 0.0, 0.0), (0.0, 0.0, math.inf)]
+)
 def test_home_rejects_unusable_positions(lat: float, lon: float, alt: float) -> None:
     with pytest.raises(ValueError):
         Home(lat, lon, alt)

@@ -136,7 +136,9 @@ def test_motor_lag_is_first_order():
     np.testing.assert_allclose(x[m.THRUSTS], cmd * (1 - math.exp(-1.0)), rtol=1e-8)
     # commands are clipped to the rotor's range
     xdot = f(m.hover_state(), np.array([-5.0, 100.0, 0.0, 0.0]))
-    np.testing.assert_allclose(xdot[m.THRUSTS][:2], (np.array([0.0, P.thrust_max_n]) - m.hover_input()[:2]) / P.motor_tau_s)
+    np.testing.assert_allclose(
+        xdot[m.THRUSTS][:2], (np.array([0.0, P.thrust_max_n]) - m.hover_input()[:2]) / P.motor_tau_s
+    )
 
 
 def test_mixer_moves_the_body_the_way_the_autopilots_define():

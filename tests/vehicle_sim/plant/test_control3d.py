@@ -21,8 +21,9 @@ def _fly(plant: Plant3D, c: np.ndarray, seconds: float) -> list[np.ndarray]:
     return [plant.advance(c).copy() for _ in range(int(round(seconds / BLOCK_S)))]
 
 
-def _setpoint(x: np.ndarray, n: float, e: float, u: float, yaw: float, v_h: float = 5.0, v_up: float = 2.5,
-              v_dn: float = 1.5) -> np.ndarray:
+def _setpoint(
+    x: np.ndarray, n: float, e: float, u: float, yaw: float, v_h: float = 5.0, v_up: float = 2.5, v_dn: float = 1.5
+) -> np.ndarray:
     c = hold_setpoint_3d(x, yaw)
     c[SP3["n_sp_m"]], c[SP3["e_sp_m"]], c[SP3["u_sp_m"]] = n, e, u
     c[SP3["v_max_h_m_s"]], c[SP3["v_max_up_m_s"]], c[SP3["v_max_dn_m_s"]] = v_h, v_up, v_dn

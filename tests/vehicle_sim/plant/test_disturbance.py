@@ -45,14 +45,18 @@ def test_a_seeded_wind_does_not_depend_on_when_telemetry_is_asked_for():
 
     from tests.vehicle_sim.harness import InProcessVehicle
 
-    quiet, asked = (InProcessVehicle(model="quad3d", wind_m_s=4.0, gust_m_s=1.0, gps_noise_m=1.0, seed=3)
-                    for _ in range(2))
+    quiet, asked = (
+        InProcessVehicle(model="quad3d", wind_m_s=4.0, gust_m_s=1.0, gps_noise_m=1.0, seed=3) for _ in range(2)
+    )
     try:
         gusts = []
         for k in range(200):
             if k % 3 == 0:
-                for msg_id in (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
-                               mavlink.MAVLINK_MSG_ID_ATTITUDE):
+                for msg_id in (
+                    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+                    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
+                    mavlink.MAVLINK_MSG_ID_ATTITUDE,
+                ):
                     asked.v.build(msg_id)
             quiet.pump()
             asked.pump()
