@@ -35,9 +35,9 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 from vehicle_sim.autopilot.guidance import ATT, POS, Goal, Guidance  # noqa: E402
-from vehicle_sim.model.geodesy import DEFAULT_HOME, east_to_lon_deg, global_from_offsets  # noqa: E402
 from vehicle_sim.model.planar import hover_state  # noqa: E402
 from vehicle_sim.plant.physics import Plant  # noqa: E402
+from vehicle_sim.protocol.geodesy import DEFAULT_HOME, east_to_lon_deg, global_from_offsets  # noqa: E402
 
 TOL_M = 0.05
 TOL_DEG = 5.0

@@ -48,7 +48,7 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as M  # noqa: E402
 
 from vehicle_sim.autopilot.params import PARAM_DEFS  # noqa: E402
-from vehicle_sim.model.geodesy import DEFAULT_HOME, east_to_lon_deg  # noqa: E402
+from vehicle_sim.protocol.geodesy import DEFAULT_HOME, east_to_lon_deg  # noqa: E402
 
 PARAM_NAMES = [d.name.encode() for d in PARAM_DEFS]
 HANDLED = [

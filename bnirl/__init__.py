@@ -8,7 +8,7 @@ does not pay for numba.
 
 from __future__ import annotations
 
-__all__ = ["Posterior", "gibbs_sample", "log_joint"]
+__all__ = ["Posterior", "SamplerSettings", "gibbs_sample", "log_joint", "sample_chains"]
 
 
 def __getattr__(name: str):

@@ -31,8 +31,11 @@ one of earlier versions, so their results are reproduced bit for bit.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import os
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -66,6 +69,8 @@ class Posterior:
     """Split-merge proposals made, splits accepted, merges accepted (all zero without split-merge)."""
     sampled_partitions: int = -1
     """Partitions of the best sample before ``polish`` (equal to :attr:`n_partitions` without it)."""
+    chain_log_posteriors: tuple[float, ...] = ()
+    """Log posterior of each chain's mode (:func:`sample_chains`), the first chain first."""
 
     @property
     def n_partitions(self) -> int:
@@ -116,82 +121,143 @@ def _log_prior_or_uniform(log_prior: np.ndarray | None, g: int) -> np.ndarray:
     return lp
 
 
+@dataclass(frozen=True)
+class SamplerSettings:
+    """How the chain runs (everything but the data and the seed)."""
+
+    eta: float = 1.0
+    """Concentration of the Chinese restaurant process prior (eq. 7)."""
+    sweeps: int = 100
+    """Gibbs sweeps over all observations."""
+    split_merge: int = 0
+    """Merge-split proposals per sweep on pairs of observations (:mod:`bnirl.split_merge`); 0: plain Gibbs."""
+    partition_moves: int = 0
+    """Merge-split proposals per sweep on pairs of partitions whose keys are ``near`` (see :func:`gibbs_sample`)."""
+    neighbour_nats: float = DEFAULT_NEIGHBOUR_NATS
+    """Targeted observation pairs: ``j``'s best candidate explains ``i`` within this many nats of ``i``'s best."""
+    polish: int = 0
+    """At most this many sweeps of iterated conditional modes from the best sample to the mode (0: none)."""
+    chains: int = 1
+    """Independent chains :func:`sample_chains` runs (seeds ``seed``, then ``[seed, k]``); the best mode is kept."""
+    record_states: bool = False
+    """Keep every sweep's partition of the observations (for tests against the exact posterior)."""
+
+    def __post_init__(self) -> None:
+        if not (self.eta > 0 and math.isfinite(self.eta)):
+            raise ValueError(f"eta must be positive, got {self.eta}")
+        if self.sweeps < 1:
+            raise ValueError(f"sweeps must be at least 1, got {self.sweeps}")
+        if self.chains < 1:
+            raise ValueError(f"chains must be at least 1, got {self.chains}")
+        if min(self.split_merge, self.partition_moves, self.polish) < 0:
+            raise ValueError("split_merge, partition_moves and polish must be non-negative")
+
+
 def gibbs_sample(
     loglik: np.ndarray,
+    settings: SamplerSettings = SamplerSettings(),
     *,
     rng: np.random.Generator,
-    eta: float = 1.0,
-    sweeps: int = 100,
     log_prior: np.ndarray | None = None,
-    record_states: bool = False,
-    progress: Callable[[int, int, float], None] | None = None,
     init: str | np.ndarray = "sequential",
-    split_merge: int = 0,
-    neighbour_nats: float = DEFAULT_NEIGHBOUR_NATS,
-    polish: int = 0,
-    partition_moves: int = 0,
     near: np.ndarray | None = None,
+    progress: Callable[[int, int, float], None] | None = None,
 ) -> Posterior:
-    """Sample the BNIRL posterior and return its mode (highest joint among samples).
+    """Run one chain of the BNIRL posterior and return its mode (highest joint among samples); ``settings.chains``
+    is :func:`sample_chains`' business.
 
     ``init`` chooses where the chain starts: ``"sequential"`` (default) starts
     empty and the first sweep seats observations one after another (a
     sequential CRP pass); ``"single"`` starts with every observation in one
     partition; an ``(N,)`` integer array gives the starting partition. Started
     from a partition, each partition's subgoal starts at the maximum of its
-    posterior. ``split_merge`` is the number of merge-split proposals per sweep
+    posterior. ``settings.split_merge`` is the number of merge-split proposals per sweep
     (0: plain Gibbs, as in earlier versions); without them single-site moves
     merge large partitions slowly, so chains from different starts can find
-    different modes (:func:`best_of` keeps the better). ``neighbour_nats`` sets
+    different modes (:func:`best_of` keeps the better). ``settings.neighbour_nats`` sets
     the targeted pairs of the split-merge moves (:mod:`bnirl.split_merge`).
-    ``partition_moves`` more proposals per sweep pick two partitions whose
+    ``settings.partition_moves`` more proposals per sweep pick two partitions whose
     keys (most probable subgoals) are ``near`` (a symmetric (G, G) boolean
     matrix, true on the diagonal; None: the keys must coincide) and merge
     them, or split one (:func:`bnirl.split_merge.partition_move`): they find
     a duplicate however small its share of the data.
-    ``polish`` sweeps of iterated conditional modes then climb from the best
+    ``settings.polish`` sweeps of iterated conditional modes then climb from the best
     sample to the nearest local maximum of the joint, which is the mode
     returned if it is higher (0: the best sample itself, as in earlier
     versions): a sample almost always holds a few observations the sweep has
     just seated alone, which the mode would not. ``progress(sweep, partitions,
     log_posterior)`` is called after every block of sweeps, for progress display.
     """
-    L = _checked(loglik, eta, sweeps, min(split_merge, partition_moves), polish)
+    st = settings
+    L = _checked(loglik)
     n, g = L.shape
     lp = _log_prior_or_uniform(log_prior, g)
-    data = _chain_data(L, lp, eta)
+    data = _chain_data(L, lp, st.eta)
     state = _initial_state(L, lp, init)
-    trace = _empty_trace(sweeps, n, record_states)
-    sm = _split_merge_settings(L, data[4], split_merge, neighbour_nats, partition_moves, _checked_near(near, g))
+    trace = _empty_trace(st.sweeps, n, st.record_states)
+    sm = _split_merge_settings(
+        L, data[4], st.split_merge, st.neighbour_nats, st.partition_moves, _checked_near(near, g)
+    )
     stats = np.zeros(3, dtype=np.int64)
-    _run_sweeps(data, state, trace, sm, stats, rng, sweeps, progress)
+    _run_sweeps(data, state, trace, sm, stats, rng, st.sweeps, progress)
     trace_lp, trace_k, best, best_z, best_sg_of_obs, _, rec_z, rec_g = trace
     labels, subgoals = _canonical(best_z, best_sg_of_obs)
     sampled_partitions = int(subgoals.shape[0])
-    if polish:
-        labels, subgoals = _polished(data, L, lp, labels, subgoals, float(best[0]), polish)
+    if st.polish:
+        labels, subgoals = _polished(data, L, lp, labels, subgoals, float(best[0]), st.polish)
+    log_posterior = log_joint(labels, subgoals, L, st.eta, lp)
     return Posterior(
         labels=labels,
         subgoals=subgoals,
-        log_posterior=log_joint(labels, subgoals, L, eta, lp),
+        log_posterior=log_posterior,
         mode_sweep=int(best[1]),
         trace_log_posterior=trace_lp,
         trace_partitions=trace_k,
-        state_labels=rec_z if record_states else None,
-        state_subgoals=rec_g if record_states else None,
+        state_labels=rec_z if st.record_states else None,
+        state_subgoals=rec_g if st.record_states else None,
         split_merge_stats=(int(stats[0]), int(stats[1]), int(stats[2])),
         sampled_partitions=sampled_partitions,
+        chain_log_posteriors=(log_posterior,),
     )
 
 
-def _checked(loglik: np.ndarray, eta: float, sweeps: int, split_merge: int, polish: int) -> np.ndarray:
-    """The log-likelihood matrix as a C-contiguous float64 array, after checking every argument."""
-    if eta <= 0:
-        raise ValueError(f"eta must be positive, got {eta}")
-    if sweeps < 1:
-        raise ValueError(f"sweeps must be at least 1, got {sweeps}")
-    if split_merge < 0 or polish < 0:
-        raise ValueError("split_merge, partition_moves and polish must be non-negative")
+def chain_seed(seed: int, k: int) -> int | list[int]:
+    """Seed of chain ``k``: ``seed`` for the first, ``[seed, k]`` for the others (independent streams)."""
+    return seed if k == 0 else [seed, k]
+
+
+def sample_chains(
+    loglik: np.ndarray,
+    settings: SamplerSettings = SamplerSettings(),
+    *,
+    seed: int = 0,
+    log_prior: np.ndarray | None = None,
+    near: np.ndarray | None = None,
+    progress: Callable[[int, int, float], None] | None = None,
+    chains: Sequence[int] | None = None,
+) -> Posterior:
+    """``settings.chains`` independent chains (:func:`chain_seed`), run in threads (the compiled sweeps release
+    the GIL, and numba's generator is per thread: the same results as in turn); the most probable mode, with
+    every chain's mode log posterior in ``chain_log_posteriors``. ``chains`` runs only those chain numbers (for
+    comparisons); ``progress`` follows the first chain."""
+    numbers = list(range(settings.chains)) if chains is None else list(chains)
+
+    def run(k: int) -> Posterior:
+        rng = np.random.default_rng(chain_seed(seed, k))
+        return gibbs_sample(
+            loglik, settings, rng=rng, log_prior=log_prior, near=near, progress=progress if k == numbers[0] else None
+        )
+
+    if len(numbers) == 1:
+        return run(numbers[0])
+    with ThreadPoolExecutor(min(len(numbers), os.cpu_count() or 1)) as pool:
+        posteriors = list(pool.map(run, numbers))
+    best = best_of(posteriors)
+    return dataclasses.replace(best, chain_log_posteriors=tuple(p.log_posterior for p in posteriors))
+
+
+def _checked(loglik: np.ndarray) -> np.ndarray:
+    """The log-likelihood matrix as a C-contiguous float64 array, checked non-empty and finite."""
     L = np.ascontiguousarray(loglik, dtype=np.float64)
     if L.ndim != 2 or L.shape[0] < 1 or L.shape[1] < 1:
         raise ValueError(f"loglik must be a non-empty (N, G) matrix, got shape {L.shape}")

@@ -23,7 +23,7 @@ import numpy as np
 
 from groundstation.ingest import synthetic3d as s3
 from groundstation.ingest import synthetic3d_files as f3
-from vehicle_sim.model.geodesy import DEFAULT_HOME, global_from_offsets
+from vehicle_sim.protocol.geodesy import DEFAULT_HOME, global_from_offsets
 
 WAYPOINTS_NEU_M = np.array(
     [

@@ -15,8 +15,8 @@ import tempfile
 from vehicle_sim.carry import CarryFileError, load_track
 from vehicle_sim.mavlink.endpoint import LinkSpec
 from vehicle_sim.mavlink.peers import DEFAULT_MAX_PEERS, PEER_TIMEOUT_S
-from vehicle_sim.mavlink.signing import SigningKeyError, load_key
-from vehicle_sim.model.geodesy import parse_home
+from vehicle_sim.protocol.geodesy import parse_home
+from vehicle_sim.protocol.signing import SigningKeyError, parse_signing_key
 
 
 def _speedup(text: str) -> float:
@@ -157,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--max-peers must be >= 1, got {args.max_peers}")
         if not (args.peer_timeout > 0 and math.isfinite(args.peer_timeout)):
             raise ValueError(f"--peer-timeout must be > 0, got {args.peer_timeout}")
-        key = load_key(args.signing_key) if args.signing_key is not None else None
+        key = parse_signing_key(args.signing_key) if args.signing_key is not None else None
         _check_disturbances(args)
     except (ValueError, CarryFileError, SigningKeyError) as exc:
         print(f"vehicle-sim: error: {exc}", file=sys.stderr)

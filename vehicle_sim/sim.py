@@ -44,13 +44,13 @@ from vehicle_sim.mavlink.mission_server import MissionServer
 from vehicle_sim.mavlink.peers import DEFAULT_MAX_PEERS, PEER_TIMEOUT_S, RateLimiter
 from vehicle_sim.mavlink.reports import Reporter
 from vehicle_sim.mavlink.reports3d import Reporter3D
-from vehicle_sim.mavlink.signing import Signing
-from vehicle_sim.model.geodesy import DEFAULT_HOME, Home
 from vehicle_sim.model.planar import DEFAULT_PARAMS, IZ, N_STATE
 from vehicle_sim.plant.control3d import SP3
 from vehicle_sim.plant.disturbance import GpsError, Wind
 from vehicle_sim.plant.physics import BlockPlant, PhysicsConfig, Plant
 from vehicle_sim.plant.physics3d import Plant3D
+from vehicle_sim.protocol.geodesy import DEFAULT_HOME, Home
+from vehicle_sim.protocol.signing import Signing
 
 MAX_LAG_WALL_S = 0.05
 """Largest wall-time backlog the loop catches up on; beyond it sim time slips (see module docstring)."""

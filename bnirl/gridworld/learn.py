@@ -51,7 +51,7 @@ from bnirl.gridworld.metrics import DEFAULT_TIE_TOL, policy_loss, policy_mismatc
 from bnirl.gridworld.parallel import CandidatePlanner, PlanOptions, SerialPlanner, WorldSpec
 from bnirl.gridworld.planners.rtdp import RTDPConfig
 from bnirl.likelihood import q_value_loglik
-from bnirl.sampler import Posterior, best_of, gibbs_sample
+from bnirl.sampler import Posterior, SamplerSettings, best_of, gibbs_sample
 
 DEFAULT_ALPHA = 10.0
 DEFAULT_ETA = 0.1
@@ -117,7 +117,7 @@ def learn_bnirl(
     t2 = time.perf_counter()
     # two chains, from a sequential seating and from one partition; the better mode is kept
     # (single-site Gibbs merges large partitions slowly, see bnirl.sampler.gibbs_sample)
-    post = best_of([gibbs_sample(loglik, rng=rng, eta=eta, sweeps=sweeps, init=init)
+    post = best_of([gibbs_sample(loglik, SamplerSettings(eta=eta, sweeps=sweeps), rng=rng, init=init)
                     for init in ("sequential", "single")])
     t3 = time.perf_counter()
     goal_idx = post.subgoals[post.labels]

@@ -56,7 +56,7 @@ from groundstation.mission.items import Mission, subgoals_to_mission
 from groundstation.mission.items3d import subgoals3d_to_mission
 from groundstation.mission.provenance import provenance_record
 from groundstation.mission.validate import ArenaLimits, MissionRejected, validate_mission
-from vehicle_sim.model.geodesy import DEFAULT_HOME, Home
+from vehicle_sim.protocol.geodesy import DEFAULT_HOME, Home
 
 
 def configure(name: str, p: argparse.ArgumentParser) -> None:

@@ -13,7 +13,7 @@ from groundstation.learning.pipeline import LearnSettings
 from groundstation.learning.pipeline3d import DEFAULT_ETA_3D, Learn3DSettings
 from groundstation.mission.items import MissionOptions
 from groundstation.mission.validate import ArenaLimits
-from vehicle_sim.model.geodesy import parse_home
+from vehicle_sim.protocol.geodesy import parse_home
 
 
 def home_argument(text: str):

@@ -19,9 +19,9 @@ from groundstation.cli.common import Progress, RuntimeFailure, UsageError, posit
 from groundstation.flight.fly import FlightFailed, Interrupted
 from groundstation.flight.sitl import BundledSitl, SitlError
 from groundstation.mavlink.link import Link, LinkError
-from groundstation.mavlink.signing import SigningConfig, SigningKeyError, parse_signing_key
 from groundstation.mavlink.tlog import TlogWriter
 from groundstation.mission.validate import MissionRejected
+from vehicle_sim.protocol.signing import Signing, SigningKeyError, parse_signing_key
 
 CONNECT_TIMEOUT_S = 15.0
 RUNTIME_ERRORS = (LinkError, FlightFailed, SitlError, OSError)
@@ -52,13 +52,13 @@ def add_connection_options(p: argparse.ArgumentParser, *, bundled: bool) -> None
     )
 
 
-def signing_config(args: argparse.Namespace) -> SigningConfig | None:
+def signing_config(args: argparse.Namespace) -> Signing | None:
     """The signing of the command's link, or None (UsageError for a bad passphrase or key file)."""
     value = getattr(args, "signing_key", None)
     if value is None:
         return None
     try:
-        return SigningConfig(parse_signing_key(value))
+        return Signing(parse_signing_key(value))
     except SigningKeyError as exc:
         raise UsageError(f"--signing-key: {exc}") from None
 
@@ -78,7 +78,7 @@ class VehicleSession:
         return self.sitl is not None
 
 
-def _open_link(url: str, tlog: TlogWriter | None, signing: SigningConfig | None, timeout_s: float) -> Link:
+def _open_link(url: str, tlog: TlogWriter | None, signing: Signing | None, timeout_s: float) -> Link:
     try:
         return Link.connect(url, tlog=tlog, timeout_s=timeout_s, signing=signing)
     except ValueError as exc:

@@ -7,8 +7,9 @@ import argparse
 import json
 from pathlib import Path
 
+from groundstation.atomic_file import atomic_write_text
 from groundstation.cli.common import EXIT_OK, RuntimeFailure, UsageError
-from groundstation.mavlink.signing import SigningKeyError, key_from_passphrase, write_key_file
+from vehicle_sim.protocol.signing import KEY_BYTES, SigningKeyError, key_from_passphrase
 
 
 def configure(name: str, p: argparse.ArgumentParser) -> None:
@@ -17,6 +18,14 @@ def configure(name: str, p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, metavar="KEYFILE", required=True, help="key file to write (mode 0600)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)
+
+
+def write_key_file(path: Path, key: bytes) -> None:
+    """Write a key file atomically with permissions 0600: the key as 64 hex digits and a newline (what
+    :func:`vehicle_sim.protocol.signing.read_key_file` reads)."""
+    if len(key) != KEY_BYTES:
+        raise SigningKeyError(f"a signing key has {KEY_BYTES} bytes, not {len(key)}")
+    atomic_write_text(path, key.hex() + "\n", mode=0o600, encoding="ascii")
 
 
 def run(args: argparse.Namespace) -> int:

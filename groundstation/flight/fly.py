@@ -35,8 +35,8 @@ from groundstation.mavlink.telemetry import MissionCurrent, Status, StatusText, 
 from groundstation.mavlink.tlog import TlogWriter
 from groundstation.mission.items import Mission, mission_to_planar
 from groundstation.mission.validate import ArenaLimits, validate_mission
-from vehicle_sim.model.geodesy import Home
-from vehicle_sim.model.mission_item import (
+from vehicle_sim.protocol.geodesy import Home
+from vehicle_sim.protocol.mission_item import (
     CMD_NAV_ATTITUDE_TIME,
     CMD_NAV_LAND,
     CMD_NAV_LOITER_TIME,

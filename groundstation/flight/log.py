@@ -34,8 +34,8 @@ from groundstation.mavlink.telemetry import (
 )
 from groundstation.mission import provenance
 from groundstation.mission.items import Mission
-from vehicle_sim.model.geodesy import Home
-from vehicle_sim.model.mission_item import MissionItem
+from vehicle_sim.protocol.geodesy import Home
+from vehicle_sim.protocol.mission_item import MissionItem
 
 
 @dataclass(frozen=True)

@@ -36,8 +36,8 @@ from groundstation.learning.pipeline3d import Result3D
 from groundstation.learning.subgoals import Subgoal
 from groundstation.learning.subgoals3d import Subgoal3D
 from groundstation.mission.items import Mission, mission_to_planar
-from vehicle_sim.model.angles import wrap_angle
-from vehicle_sim.model.mission_item import CMD_NAV_ATTITUDE_TIME, CMD_NAV_LAND, CMD_NAV_WAYPOINT, command_name
+from vehicle_sim.protocol.angles import wrap_angle
+from vehicle_sim.protocol.mission_item import CMD_NAV_ATTITUDE_TIME, CMD_NAV_LAND, CMD_NAV_WAYPOINT, command_name
 
 
 def point_to_polyline_m(points: np.ndarray, line: np.ndarray, chunk: int = 2048) -> np.ndarray:

@@ -27,7 +27,7 @@ import numpy as np
 from groundstation.ingest.demonstration import DemoFormatError
 from groundstation.ingest.flights3d import log_kind, read_log_streams
 from groundstation.ingest.logstreams import GLOBAL, LogStreams
-from vehicle_sim.model.geodesy import Home, offsets_from_home_m
+from vehicle_sim.protocol.geodesy import Home, offsets_from_home_m
 
 PLANAR = "planar"
 FRAME_3D = "3d"

@@ -29,8 +29,8 @@ import numpy as np
 
 from groundstation.ingest.demonstration import DemoFormatError
 from groundstation.ingest.track3d import RawTrack3D
-from vehicle_sim.model.angles import wrap_angle
-from vehicle_sim.model.geodesy import Home, offsets_from_home_m
+from vehicle_sim.protocol.angles import wrap_angle
+from vehicle_sim.protocol.geodesy import Home, offsets_from_home_m
 
 REBOOT_BACKSTEP_S = 1.0
 """A message time this much earlier than the latest one seen means the autopilot rebooted. Messages of one boot

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.signal import lfilter
 
-from vehicle_sim.model.geodesy import DEFAULT_HOME, Home
+from vehicle_sim.protocol.geodesy import DEFAULT_HOME, Home
 
 SIM_RATE_HZ = 20.0
 LOG_RATE_HZ = 10.0

@@ -26,7 +26,7 @@ import numpy as np
 
 from groundstation.ingest.synthetic3d import LogRows
 from groundstation.mavlink.tlog import tlog_record
-from vehicle_sim.model.geodesy import Home, global_from_offsets
+from vehicle_sim.protocol.geodesy import Home, global_from_offsets
 
 EPOCH_S = 1_760_000_000.0
 """Wall-clock time (Unix seconds) of the synthetic logs' power-up."""

@@ -20,7 +20,7 @@ import numpy as np
 
 from groundstation.ingest.demonstration import MAX_GAP_S, MIN_SAMPLES, DemoFormatError
 from groundstation.ingest.savgol import savgol
-from vehicle_sim.model.geodesy import Home
+from vehicle_sim.protocol.geodesy import Home
 
 DEFAULT_RATE_HZ_3D = 5.0
 """Learning rate of 3-D demonstrations: a metre between samples at 5 m/s; outdoor flight gains nothing from more

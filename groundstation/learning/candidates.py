@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vehicle_sim.model.angles import wrap_angle
+from vehicle_sim.protocol.angles import wrap_angle
 
 DEFAULT_POSITION_RES_M = 0.05
 DEFAULT_ROLL_RES_RAD = math.radians(15.0)

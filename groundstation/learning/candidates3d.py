@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from groundstation.learning.candidates import cell_representatives
-from vehicle_sim.model.angles import wrap_angle
+from vehicle_sim.protocol.angles import wrap_angle
 
 DEFAULT_HORIZONTAL_RES_M = 2.0
 DEFAULT_VERTICAL_RES_M = 1.0

@@ -49,7 +49,7 @@ import numpy as np
 
 from groundstation.learning.casadi_batch import PairEvaluator
 from vehicle_sim.model import planar as vm
-from vehicle_sim.model.angles import wrap_angle_sx
+from vehicle_sim.model.symbolic import wrap_angle_sx
 
 CONTROLLERS = ("proportional", "lqr")
 N_PARAMS = 7

@@ -35,7 +35,7 @@ import numpy as np
 
 from groundstation.learning.casadi_batch import PairEvaluator
 from vehicle_sim.model import quad3d as qm
-from vehicle_sim.model.angles import wrap_angle_sx
+from vehicle_sim.model.symbolic import wrap_angle_sx
 
 CONTROLLERS_3D = ("proportional", "lqr")
 N_PARAMS = 10

@@ -3,17 +3,15 @@
 from __future__ import annotations
 
 import math
-import os
 import time
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from bnirl.likelihood import action_comparison_loglik
-from bnirl.sampler import Posterior, best_of, gibbs_sample
+from bnirl.sampler import Posterior, SamplerSettings, sample_chains
 from groundstation.ingest.demonstration import (
     DEFAULT_RATE_HZ,
     DEFAULT_SMOOTH_WINDOW_S,
@@ -185,25 +183,15 @@ def learn_from_distances(
     near = cand.near_matrix(dist.candidates.pose, settings.near_position_m, settings.near_roll_rad) if moves else None
     sweeps = settings.sweeps if settings.sweeps is not None else default_sweeps(demo.n)
 
-    def chain(k: int) -> Posterior:
-        return gibbs_sample(
-            loglik,
-            rng=np.random.default_rng(settings.seed if k == 0 else [settings.seed, k]),
-            eta=settings.eta,
-            sweeps=sweeps,
-            progress=progress if k == 0 else None,
-            split_merge=settings.split_merge,
-            polish=settings.polish,
-            partition_moves=moves,
-            near=near,
-        )
-
-    if n_chains == 1:
-        chains = [chain(0)]
-    else:  # the compiled sweeps release the GIL, and numba's generator is per thread: same results as in turn
-        with ThreadPoolExecutor(min(n_chains, os.cpu_count() or 1)) as pool:
-            chains = list(pool.map(chain, range(n_chains)))
-    posterior = best_of(chains)
+    sampler = SamplerSettings(
+        eta=settings.eta,
+        sweeps=sweeps,
+        split_merge=settings.split_merge,
+        partition_moves=moves,
+        polish=settings.polish,
+        chains=n_chains,
+    )
+    posterior = sample_chains(loglik, sampler, seed=settings.seed, near=near, progress=progress)
     result = postprocess(
         posterior.labels, posterior.subgoals, dist.candidates.pose, demo.rate_hz, settings.subgoals, positions=demo.pose
     )

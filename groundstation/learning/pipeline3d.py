@@ -20,7 +20,7 @@ import numpy as np
 
 from bnirl.likelihood import action_comparison_loglik
 from bnirl.refine import merge_partitions
-from bnirl.sampler import Posterior, gibbs_sample
+from bnirl.sampler import Posterior, SamplerSettings, gibbs_sample
 from groundstation.ingest.flights3d import Ingest3DSettings, load_flights_3d
 from groundstation.ingest.track3d import Demonstration3D
 from groundstation.learning import candidates3d as cand
@@ -148,7 +148,10 @@ def learn_3d(
         loglik -= settings.locality_per_m * subgoal_distances_m(demo.pose, cands.pose)
     t1 = time.perf_counter()
     posterior = gibbs_sample(
-        loglik, rng=np.random.default_rng(settings.seed), eta=settings.eta, sweeps=settings.sweeps, progress=progress
+        loglik,
+        SamplerSettings(eta=settings.eta, sweeps=settings.sweeps),
+        rng=np.random.default_rng(settings.seed),
+        progress=progress,
     )
     labels, goals = posterior.labels, posterior.subgoals
     if settings.merge:

@@ -21,7 +21,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from vehicle_sim.model.angles import wrap_angle
+from vehicle_sim.protocol.angles import wrap_angle
 
 ROLL_TIE_BREAK_M_PER_RAD = 0.02
 

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vehicle_sim.model.angles import wrap_angle
+from vehicle_sim.protocol.angles import wrap_angle
 
 
 @dataclass(frozen=True)

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from groundstation.learning.subgoals import SubgoalSettings, _visit_sequence
-from vehicle_sim.model.angles import wrap_angle
-from vehicle_sim.model.geodesy import Home, global_from_offsets
+from vehicle_sim.protocol.angles import wrap_angle
+from vehicle_sim.protocol.geodesy import Home, global_from_offsets
 
 
 @dataclass(frozen=True)

@@ -18,13 +18,15 @@ import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from types import TracebackType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from groundstation.mavlink import signing as sign
 from groundstation.mavlink.dialect import enum_name, mavlink, mavutil
 from groundstation.mavlink.telemetry import is_vehicle_heartbeat, known_modes, mode_number
 from groundstation.mavlink.tlog import TlogWriter
-from vehicle_sim.model.geodesy import Home
+from vehicle_sim.protocol.geodesy import Home
+
+if TYPE_CHECKING:
+    from vehicle_sim.protocol.signing import Signing
 
 GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = mavlink.MAV_COMP_ID_MISSIONPLANNER  # 190
@@ -204,7 +206,7 @@ class Link:
         source_system: int = GCS_SYSTEM_ID,
         source_component: int = GCS_COMPONENT_ID,
         heartbeat_hz: float = 1.0,
-        signing: sign.SigningConfig | None = None,
+        signing: Signing | None = None,
     ) -> None:
         self._device, self._baud = parse_connection(url)
         self.url = url
@@ -261,7 +263,7 @@ class Link:
         _enlarge_receive_buffer(conn)
         conn.mav.set_send_callback(self._on_sent)
         if self.signing is not None:
-            sign.apply(conn.mav, self.signing)
+            self.signing.install(conn.mav)
         return conn
 
     # ------------------------------------------------------------------------------------------ lifecycle
@@ -299,8 +301,6 @@ class Link:
                 pass
             new = self._open()
             new.mav.seq = old.mav.seq
-            if self.signing is not None:
-                new.mav.signing = old.mav.signing  # keeps the replay protection of the streams seen so far
             new.target_system, new.target_component = old.target_system, old.target_component
             self._conn = new
             # a listening (udpin) socket learns where to send from what it receives, but the receive thread
@@ -344,13 +344,13 @@ class Link:
             if self._closed:
                 raise LinkError(f"link {self.url} is closed")
             if self.signing is not None:
-                sign.advance(self._conn.mav, self.signing)
+                self.signing.keep_time()
             self._conn.mav.send(msg)
             self.tx_packets += 1
 
     def signing_stats(self) -> dict[str, int] | None:
         """Counters of received signed / rejected packets (None when signing is off)."""
-        return None if self.signing is None else sign.stats(self._conn.mav)
+        return None if self.signing is None else self.signing.stats()
 
     def _silence_hint(self) -> str:
         """Why a vehicle may not have been heard, from what the link did receive (for the discovery error)."""

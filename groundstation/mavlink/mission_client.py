@@ -33,8 +33,8 @@ from groundstation.mavlink.link import (
 )
 from groundstation.mission.items import Mission, mission_differences, stored_changes
 from groundstation.mission.stored import is_fixed_wing
-from vehicle_sim.model.geodesy import Home
-from vehicle_sim.model.mission_item import (
+from vehicle_sim.protocol.geodesy import Home
+from vehicle_sim.protocol.mission_item import (
     CMD_DO_JUMP,
     MISSION_TYPE_MISSION,
     MissionItem,

@@ -21,8 +21,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from groundstation.atomic_file import atomic_write_text
 from groundstation.mission import provenance
 from groundstation.mission.items import Mission
-from vehicle_sim.model.geodesy import E7, INT32_MAX, INT32_MIN
-from vehicle_sim.model.mission_item import (
+from vehicle_sim.protocol.geodesy import E7, INT32_MAX, INT32_MIN
+from vehicle_sim.protocol.mission_item import (
     CMD_DO_CHANGE_SPEED,
     CMD_DO_JUMP,
     CMD_NAV_WAYPOINT,

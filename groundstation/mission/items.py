@@ -12,8 +12,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from groundstation.learning.subgoals import Subgoal
 from groundstation.mission.stored import ardupilot_stored
-from vehicle_sim.model.angles import wrap_angle
-from vehicle_sim.model.geodesy import (
+from vehicle_sim.protocol.angles import wrap_angle
+from vehicle_sim.protocol.geodesy import (
     DEFAULT_HOME,
     E7,
     Home,
@@ -23,7 +23,7 @@ from vehicle_sim.model.geodesy import (
     global_to_planar,
     lat_to_north_m,
 )
-from vehicle_sim.model.mission_item import (
+from vehicle_sim.protocol.mission_item import (
     CMD_DO_CHANGE_SPEED,
     CMD_NAV_ATTITUDE_TIME,
     CMD_NAV_LAND,

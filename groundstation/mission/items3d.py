@@ -4,7 +4,7 @@ Home, NAV_TAKEOFF, [DO_CHANGE_SPEED], one NAV_WAYPOINT per visit, then the end a
 encoder (:func:`groundstation.mission.items.subgoals_to_mission`) with the same :class:`MissionOptions`:
 
 * waypoints in MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: latitude and longitude of the subgoal's north/east offset
-  from home on the tangent plane (:func:`vehicle_sim.model.geodesy.global_from_offsets`), altitude its height
+  from home on the tangent plane (:func:`vehicle_sim.protocol.geodesy.global_from_offsets`), altitude its height
   above home; param1 the hold time, param2 the acceptance radius, param4 the subgoal's heading in degrees
   (``yaw_from_subgoals=False``: NaN, the autopilot's own heading rule, ArduCopter's "face next waypoint");
 * the take-off top: a first visit within :data:`TAKEOFF_RADIUS_M` horizontally of home is the climb of the
@@ -34,8 +34,8 @@ from groundstation.mission.items import (
     mission_to_planar,
     position_item,
 )
-from vehicle_sim.model.geodesy import Home, deg_to_e7, global_from_offsets
-from vehicle_sim.model.mission_item import (
+from vehicle_sim.protocol.geodesy import Home, deg_to_e7, global_from_offsets
+from vehicle_sim.protocol.mission_item import (
     CMD_DO_CHANGE_SPEED,
     CMD_NAV_LAND,
     CMD_NAV_LOITER_UNLIM,

@@ -16,7 +16,7 @@ import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from vehicle_sim.model.mission_item import MissionItem, command_has_location, float32
+from vehicle_sim.protocol.mission_item import MissionItem, command_has_location, float32
 
 _UINT8, _INT8, _UINT16, _INT16 = (0, 255), (-128, 127), (0, 65535), (-32768, 32767)
 

@@ -7,8 +7,8 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 from groundstation.mission.items import Mission
-from vehicle_sim.model.geodesy import Home, deg_to_e7, horizontal_distance_m
-from vehicle_sim.model.mission_item import (
+from vehicle_sim.protocol.geodesy import Home, deg_to_e7, horizontal_distance_m
+from vehicle_sim.protocol.mission_item import (
     CMD_DO_CHANGE_SPEED,
     CMD_DO_JUMP,
     CMD_NAV_ATTITUDE_TIME,

@@ -34,7 +34,7 @@ from groundstation.review.geometry import (
     tick_values,
 )
 from groundstation.review.labels import PlanarItemLike, PlaneLabel, item_details, subgoal_details
-from vehicle_sim.model.angles import wrap_angle
+from vehicle_sim.protocol.angles import wrap_angle
 
 APPLICATION_ID = "bnirl-gcs"
 BODY_RADIUS_M = 0.012

@@ -10,11 +10,24 @@ import pytest
 from scipy import stats
 
 from bnirl.exact import exact_posterior, marginal_subgoal_of_observation, set_partitions
-from bnirl.sampler import _canonical, best_of, gibbs_sample, log_crp, log_joint
+from bnirl.sampler import (
+    SamplerSettings,
+    _canonical,
+    best_of,
+    gibbs_sample,
+    log_crp,
+    log_joint,
+    sample_chains,
+)
 
 SWEEPS = 60_000
 BURN_IN = 500
 THIN = 3
+
+
+def run_chain(loglik, *, rng, init="sequential", log_prior=None, near=None, **settings):
+    """One chain with these sampler settings (``eta``, ``sweeps``, ``split_merge``, ... as keywords)."""
+    return gibbs_sample(loglik, SamplerSettings(**settings), rng=rng, init=init, log_prior=log_prior, near=near)
 
 
 def empirical_states(post, burn_in: int = BURN_IN, thin: int = THIN) -> collections.Counter:
@@ -77,7 +90,7 @@ def test_long_run_frequencies_match_exact_posterior(n, g, eta, scale, seed, prio
     rng = np.random.default_rng(seed)
     L = rng.normal(size=(n, g)) * scale
     exact = exact_posterior(L, eta, prior)
-    post = gibbs_sample(
+    post = run_chain(
         L, rng=np.random.default_rng(100 + seed), eta=eta, sweeps=SWEEPS, log_prior=prior, record_states=True
     )
     counts = empirical_states(post)
@@ -96,7 +109,7 @@ def test_long_run_frequencies_do_not_depend_on_the_start(init):
     rng = np.random.default_rng(7)
     L = rng.normal(size=(5, 3)) * 1.5
     exact = exact_posterior(L, 1.0)
-    post = gibbs_sample(L, rng=np.random.default_rng(8), eta=1.0, sweeps=SWEEPS, record_states=True, init=init)
+    post = run_chain(L, rng=np.random.default_rng(8), eta=1.0, sweeps=SWEEPS, record_states=True, init=init)
     assert chi_square_p(empirical_states(post), exact) > 1e-3
 
 
@@ -107,14 +120,14 @@ def test_start_from_one_partition_escapes_a_many_partition_trap():
     L[:20, 0] = 0.0
     L[20:, 2] = 0.0
     for init in ("sequential", "single", np.arange(40) % 4):
-        post = gibbs_sample(L, rng=np.random.default_rng(0), eta=1.0, sweeps=10, init=init)
+        post = run_chain(L, rng=np.random.default_rng(0), eta=1.0, sweeps=10, init=init)
         assert post.labels.tolist() == [0] * 20 + [1] * 20 and post.subgoals.tolist() == [0, 2]
 
 
 def test_best_of_keeps_the_highest_mode():
     L = np.random.default_rng(4).normal(size=(50, 6)) * 2
     chains = [
-        gibbs_sample(L, rng=np.random.default_rng(s), sweeps=5, init=i) for s, i in [(0, "sequential"), (1, "single")]
+        run_chain(L, rng=np.random.default_rng(s), sweeps=5, init=i) for s, i in [(0, "sequential"), (1, "single")]
     ]
     assert best_of(chains).log_posterior == max(c.log_posterior for c in chains)
 
@@ -123,7 +136,7 @@ def test_fit_statistic_rejects_a_wrong_posterior():
     """The exactness test has power: samples of one model are rejected against a different eta."""
     rng = np.random.default_rng(1)
     L = rng.normal(size=(5, 3)) * 1.5
-    post = gibbs_sample(L, rng=np.random.default_rng(101), eta=0.8, sweeps=SWEEPS, record_states=True)
+    post = run_chain(L, rng=np.random.default_rng(101), eta=0.8, sweeps=SWEEPS, record_states=True)
     counts = empirical_states(post)
     assert chi_square_p(counts, exact_posterior(L, 0.8)) > 1e-3
     assert chi_square_p(counts, exact_posterior(L, 1.6)) < 1e-6
@@ -131,9 +144,9 @@ def test_fit_statistic_rejects_a_wrong_posterior():
 
 def test_same_seed_same_result_and_different_seed_different_trace():
     L = np.random.default_rng(0).normal(size=(60, 8)) * 2
-    a = gibbs_sample(L, rng=np.random.default_rng(5), sweeps=30)
-    b = gibbs_sample(L, rng=np.random.default_rng(5), sweeps=30)
-    c = gibbs_sample(L, rng=np.random.default_rng(6), sweeps=30)
+    a = run_chain(L, rng=np.random.default_rng(5), sweeps=30)
+    b = run_chain(L, rng=np.random.default_rng(5), sweeps=30)
+    c = run_chain(L, rng=np.random.default_rng(6), sweeps=30)
     assert np.array_equal(a.labels, b.labels) and np.array_equal(a.subgoals, b.subgoals)
     assert np.array_equal(a.trace_log_posterior, b.trace_log_posterior)
     assert not np.array_equal(a.trace_log_posterior, c.trace_log_posterior)
@@ -141,7 +154,7 @@ def test_same_seed_same_result_and_different_seed_different_trace():
 
 def test_mode_is_the_best_sample_and_its_log_posterior_is_exact():
     L = np.random.default_rng(2).normal(size=(40, 6)) * 3
-    post = gibbs_sample(L, rng=np.random.default_rng(0), eta=1.0, sweeps=40)
+    post = run_chain(L, rng=np.random.default_rng(0), eta=1.0, sweeps=40)
     assert post.trace_log_posterior[post.mode_sweep] == pytest.approx(post.trace_log_posterior.max())
     assert post.log_posterior == pytest.approx(post.trace_log_posterior.max(), abs=1e-8)
     assert post.log_posterior == pytest.approx(log_joint(post.labels, post.subgoals, L, 1.0))
@@ -155,7 +168,7 @@ def test_many_partitions_grow_capacity_and_stay_consistent():
     n = 200
     L = np.full((n, n), -50.0)
     np.fill_diagonal(L, 0.0)
-    post = gibbs_sample(L, rng=np.random.default_rng(0), eta=1.0, sweeps=5)
+    post = run_chain(L, rng=np.random.default_rng(0), eta=1.0, sweeps=5)
     assert post.n_partitions == n
     assert sorted(post.subgoals.tolist()) == list(range(n))
     assert post.log_posterior == pytest.approx(post.trace_log_posterior.max(), rel=1e-9)
@@ -165,7 +178,7 @@ def test_concentrated_likelihood_recovers_two_clusters():
     L = np.full((30, 4), -20.0)
     L[:15, 1] = 0.0
     L[15:, 3] = 0.0
-    post = gibbs_sample(L, rng=np.random.default_rng(0), eta=1.0, sweeps=20)
+    post = run_chain(L, rng=np.random.default_rng(0), eta=1.0, sweeps=20)
     assert post.n_partitions == 2
     assert post.subgoals.tolist() == [1, 3]
     assert post.labels.tolist() == [0] * 15 + [1] * 15
@@ -185,7 +198,7 @@ def test_concentrated_likelihood_recovers_two_clusters():
 )
 def test_bad_arguments_are_refused(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        gibbs_sample(rng=np.random.default_rng(0), **kwargs)
+        run_chain(rng=np.random.default_rng(0), **kwargs)
 
 
 def test_polish_climbs_to_a_mode_without_the_sweeps_stray_singletons():
@@ -195,8 +208,8 @@ def test_polish_climbs_to_a_mode_without_the_sweeps_stray_singletons():
     L = np.full((300, 40), -3.0) + rng.normal(0, 0.5, (300, 40))
     L[:150, 0] += 3.0
     L[150:, 1] += 3.0
-    raw = gibbs_sample(L, rng=np.random.default_rng(0), eta=5.0, sweeps=30)
-    polished = gibbs_sample(L, rng=np.random.default_rng(0), eta=5.0, sweeps=30, polish=10)
+    raw = run_chain(L, rng=np.random.default_rng(0), eta=5.0, sweeps=30)
+    polished = run_chain(L, rng=np.random.default_rng(0), eta=5.0, sweeps=30, polish=10)
     assert raw.n_partitions > 2 and polished.sampled_partitions == raw.n_partitions
     assert polished.n_partitions == 2 and sorted(polished.subgoals.tolist()) == [0, 1]
     assert polished.log_posterior >= raw.log_posterior
@@ -206,3 +219,19 @@ def test_polish_climbs_to_a_mode_without_the_sweeps_stray_singletons():
         moved = polished.labels.copy()
         moved[i] = 1 - moved[i]
         assert log_joint(moved, polished.subgoals, L, 5.0) < polished.log_posterior
+
+
+def test_chains_keep_the_best_mode_and_report_every_chain():
+    """``sample_chains`` runs chains seeded ``seed`` and ``[seed, k]`` (in threads) and returns the most probable
+    mode: the same as running each chain alone."""
+    L = np.random.default_rng(3).normal(size=(40, 5)) * 3.0
+    settings = SamplerSettings(eta=0.5, sweeps=3, chains=3)
+    alone = [gibbs_sample(L, settings, rng=np.random.default_rng(s)) for s in (7, [7, 1], [7, 2])]
+    both = sample_chains(L, settings, seed=7)
+    assert both.chain_log_posteriors == tuple(p.log_posterior for p in alone)
+    assert both.log_posterior == max(p.log_posterior for p in alone)
+    assert len(set(both.chain_log_posteriors)) > 1  # the chains differ: the choice is real
+    one = sample_chains(L, settings, seed=7, chains=(2,))
+    assert one.log_posterior == alone[2].log_posterior
+    with pytest.raises(ValueError, match="chains"):
+        SamplerSettings(chains=0)

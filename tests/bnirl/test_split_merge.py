@@ -9,8 +9,8 @@ import pytest
 
 from bnirl import gibbs_kernels, split_merge, sweeps
 from bnirl.exact import exact_posterior
-from bnirl.sampler import _canonical, _initial_state, _split_merge_settings, gibbs_sample, log_joint
-from tests.bnirl.test_sampler import SWEEPS, chi_square_p, empirical_states
+from bnirl.sampler import _canonical, _initial_state, _split_merge_settings, log_joint
+from tests.bnirl.test_sampler import SWEEPS, chi_square_p, empirical_states, run_chain
 
 CASES = [
     (5, 3, 0.8, 1.5, 1, None),
@@ -25,7 +25,7 @@ CASES = [
 def test_gibbs_with_split_merge_matches_exact_posterior(n, g, eta, scale, seed, prior):
     rng = np.random.default_rng(seed)
     L = rng.normal(size=(n, g)) * scale
-    post = gibbs_sample(
+    post = run_chain(
         L,
         rng=np.random.default_rng(100 + seed),
         eta=eta,
@@ -46,7 +46,7 @@ def test_gibbs_with_partition_moves_matches_exact_posterior(n, g, eta, scale, se
     rng = np.random.default_rng(seed)
     L = rng.normal(size=(n, g)) * scale
     near_matrix = None if near == "identity" else np.ones((g, g), dtype=bool)
-    post = gibbs_sample(
+    post = run_chain(
         L,
         rng=np.random.default_rng(200 + seed),
         eta=eta,
@@ -129,14 +129,10 @@ def test_partition_moves_merge_a_duplicate_the_data_pairs_rarely_propose():
     init[: m // 2] = stations  # half of station 0: a duplicate partition
     near = np.kron(np.eye(stations), np.ones((per, per))).astype(bool)
     kwargs = dict(eta=0.1, sweeps=3, init=init, near=near)
-    plain = gibbs_sample(L, rng=np.random.default_rng(0), **kwargs)
+    plain = run_chain(L, rng=np.random.default_rng(0), **kwargs)
     assert plain.trace_partitions.min() == stations + 1
-    data_pairs = [
-        gibbs_sample(L, rng=np.random.default_rng(s), split_merge=2, **kwargs).n_partitions for s in range(10)
-    ]
-    targeted = [
-        gibbs_sample(L, rng=np.random.default_rng(s), partition_moves=2, **kwargs).n_partitions for s in range(10)
-    ]
+    data_pairs = [run_chain(L, rng=np.random.default_rng(s), split_merge=2, **kwargs).n_partitions for s in range(10)]
+    targeted = [run_chain(L, rng=np.random.default_rng(s), partition_moves=2, **kwargs).n_partitions for s in range(10)]
     assert data_pairs.count(stations) <= 3
     assert targeted.count(stations) >= 8
 
@@ -161,10 +157,10 @@ def test_plain_gibbs_stays_split_where_split_merge_merges():
     assert (
         log_joint(np.zeros(2 * m, dtype=int), np.array([0]), L, eta) > log_joint(split, np.array([0, 0]), L, eta) + 1000
     )
-    plain = gibbs_sample(L, rng=np.random.default_rng(0), eta=eta, sweeps=100, init=split)
+    plain = run_chain(L, rng=np.random.default_rng(0), eta=eta, sweeps=100, init=split)
     assert plain.trace_partitions.min() >= 2
     assert plain.n_partitions == 2
-    with_sm = gibbs_sample(L, rng=np.random.default_rng(0), eta=eta, sweeps=100, init=split, split_merge=1)
+    with_sm = run_chain(L, rng=np.random.default_rng(0), eta=eta, sweeps=100, init=split, split_merge=1)
     assert with_sm.n_partitions == 1 and with_sm.subgoals.tolist() == [0]
     assert with_sm.split_merge_stats[2] >= 1
 
@@ -185,8 +181,8 @@ def test_duplicates_with_nearby_subgoals_merge_and_distinct_ones_stay():
             L[rows, 2 * s + 1 - visit] = common - 0.02
             truth += [s] * n_per
     init = np.repeat(np.arange(2 * stations), n_per)  # each visit its own partition
-    plain = gibbs_sample(L, rng=np.random.default_rng(1), eta=0.1, sweeps=40, init=init)
-    sm = gibbs_sample(L, rng=np.random.default_rng(1), eta=0.1, sweeps=40, init=init, split_merge=8)
+    plain = run_chain(L, rng=np.random.default_rng(1), eta=0.1, sweeps=40, init=init)
+    sm = run_chain(L, rng=np.random.default_rng(1), eta=0.1, sweeps=40, init=init, split_merge=8)
     assert plain.n_partitions > stations
     assert sm.n_partitions == stations
     assert len(set(zip(sm.labels.tolist(), truth, strict=True))) == stations  # the stations, up to numbering
@@ -194,12 +190,12 @@ def test_duplicates_with_nearby_subgoals_merge_and_distinct_ones_stay():
 
 def test_split_merge_settings_are_checked():
     with pytest.raises(ValueError, match="split_merge"):
-        gibbs_sample(np.zeros((3, 2)), rng=np.random.default_rng(0), split_merge=-1)
+        run_chain(np.zeros((3, 2)), rng=np.random.default_rng(0), split_merge=-1)
 
 
 def test_split_merge_runs_are_reproducible():
     L = np.random.default_rng(0).normal(size=(80, 6)) * 2
-    a = gibbs_sample(L, rng=np.random.default_rng(5), sweeps=20, split_merge=4)
-    b = gibbs_sample(L, rng=np.random.default_rng(5), sweeps=20, split_merge=4)
+    a = run_chain(L, rng=np.random.default_rng(5), sweeps=20, split_merge=4)
+    b = run_chain(L, rng=np.random.default_rng(5), sweeps=20, split_merge=4)
     assert np.array_equal(a.trace_log_posterior, b.trace_log_posterior)
     assert a.split_merge_stats == b.split_merge_stats

@@ -260,7 +260,7 @@ HOME_LAT, HOME_LON, HOME_ALT = 42.3601, -71.0942, 10.0
 
 
 def lon_of_y(y_m: float) -> float:
-    """The architecture's tangent-plane formula, written independently of vehicle_sim.model.geodesy."""
+    """The architecture's tangent-plane formula, written independently of vehicle_sim.protocol.geodesy."""
     import math
 
     a, e2 = 6378137.0, 6.69437999014e-3

@@ -9,7 +9,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from tests.vehicle_sim.peer import HOME_ALT, HOME_LAT, HOME_LON, MissionProgress, recv
 from tests.vehicle_sim.test_mavproxy import MavProxy, load_and_start
-from vehicle_sim.model.geodesy import Home, global_from_offsets, offsets_from_home_m
+from vehicle_sim.protocol.geodesy import Home, global_from_offsets, offsets_from_home_m
 
 pytestmark = pytest.mark.slow
 M = mavlink

@@ -18,8 +18,8 @@ import pytest
 from groundstation.mission.files import write_mission
 from groundstation.mission.items import Mission
 from tests.vehicle_sim.peer import HOME_ALT, HOME_LAT, HOME_LON, recv
-from vehicle_sim.model.geodesy import Home, deg_to_e7, global_from_offsets
-from vehicle_sim.model.mission_item import MissionItem, home_item
+from vehicle_sim.protocol.geodesy import Home, deg_to_e7, global_from_offsets
+from vehicle_sim.protocol.mission_item import MissionItem, home_item
 
 mavsdk = pytest.importorskip("mavsdk")
 from mavsdk.plugins.action import Action  # noqa: E402

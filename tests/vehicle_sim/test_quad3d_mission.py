@@ -12,9 +12,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from vehicle_sim.autopilot.autopilot import ItemReached, StatusText
 from vehicle_sim.autopilot.mission_store import validate_item
-from vehicle_sim.model.geodesy import DEFAULT_HOME, deg_to_e7, global_from_offsets, offsets_from_home_m
-from vehicle_sim.model.mission_item import MissionItem, home_item
 from vehicle_sim.model.rotation import euler_from_quaternion
+from vehicle_sim.protocol.geodesy import DEFAULT_HOME, deg_to_e7, global_from_offsets, offsets_from_home_m
+from vehicle_sim.protocol.mission_item import MissionItem, home_item
 
 M = mavlink
 REL = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT

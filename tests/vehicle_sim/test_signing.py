@@ -169,13 +169,24 @@ def test_key_file_holds_the_key_or_a_passphrase_and_bad_files_are_usage_errors(s
     phrase_file = tmp_path / "key.txt"
     phrase_file.write_text(PASSPHRASE + "\n")
     for f in (hex_file, phrase_file):
+        f.chmod(0o600)
         s = sitl("--signing-key", f"@{f}")
         s.gcs.setup_signing(KEY, sign_outgoing=True)
         assert command(s.gcs, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION).result == OK
         s.stop()
     empty = tmp_path / "empty.key"
     empty.write_text("\n")
-    for spec, needle in ((f"@{empty}", str(empty)), (f"@{tmp_path / 'missing.key'}", "missing.key"), ("", "empty")):
+    empty.chmod(0o600)
+    shared = tmp_path / "shared.key"
+    shared.write_text(KEY.hex() + "\n")
+    shared.chmod(0o644)  # others may read it: refused, as the ground station refuses it (one reader)
+    cases = (
+        (f"@{empty}", str(empty)),
+        (f"@{tmp_path / 'missing.key'}", "missing.key"),
+        ("", "empty"),
+        (f"@{shared}", "too open"),
+    )
+    for spec, needle in cases:
         proc = subprocess.run(
             [sys.executable, "-m", "vehicle_sim", "--signing-key", spec, "--duration", "0.1"],
             capture_output=True,

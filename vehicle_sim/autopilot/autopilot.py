@@ -22,8 +22,8 @@ from vehicle_sim.autopilot.fence import ALTITUDE, fence_breach
 from vehicle_sim.autopilot.kinematics import PLANAR, Kinematics
 from vehicle_sim.autopilot.modes import AUTO, FLOWN, GUIDED, LAND, LOITER, RTL, mode_name
 from vehicle_sim.autopilot.params import ParamStore
-from vehicle_sim.model.geodesy import Home
-from vehicle_sim.model.mission_item import (
+from vehicle_sim.protocol.geodesy import Home
+from vehicle_sim.protocol.mission_item import (
     CMD_DO_CHANGE_SPEED,
     CMD_DO_JUMP,
     CMD_NAV_ATTITUDE_TIME,

@@ -14,8 +14,8 @@ from typing import Protocol
 import numpy as np
 
 from vehicle_sim.model import quad3d
-from vehicle_sim.model.angles import wrap_angle
 from vehicle_sim.model.planar import ITHETA, IY, IZ
+from vehicle_sim.protocol.angles import wrap_angle
 
 
 class Kinematics(Protocol):

@@ -22,8 +22,8 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from vehicle_sim.autopilot.mission_store import item_target
-from vehicle_sim.model.geodesy import Home
-from vehicle_sim.model.mission_item import (
+from vehicle_sim.protocol.geodesy import Home
+from vehicle_sim.protocol.mission_item import (
     CMD_DO_JUMP,
     CMD_NAV_ATTITUDE_TIME,
     CMD_NAV_LAND,

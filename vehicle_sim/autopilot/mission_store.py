@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from vehicle_sim.model.geodesy import Home, lat_to_north_m, lon_to_east_m
-from vehicle_sim.model.mission_item import (
+from vehicle_sim.protocol.geodesy import Home, lat_to_north_m, lon_to_east_m
+from vehicle_sim.protocol.mission_item import (
     CMD_DO_CHANGE_SPEED,
     CMD_DO_JUMP,
     CMD_NAV_ATTITUDE_TIME,

@@ -20,7 +20,7 @@ from vehicle_sim.autopilot.autopilot import FORCE_MAGIC
 from vehicle_sim.autopilot.modes import LAND, RTL
 from vehicle_sim.mavlink import guided
 from vehicle_sim.mavlink import telemetry as tm
-from vehicle_sim.model.mission_item import FRAMES_AMSL
+from vehicle_sim.protocol.mission_item import FRAMES_AMSL
 
 M = mavlink
 ACCEPTED = M.MAV_RESULT_ACCEPTED

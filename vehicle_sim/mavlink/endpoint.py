@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from vehicle_sim.mavlink.parser import VerifyingParser
 from vehicle_sim.mavlink.peers import (
     DEFAULT_MAX_PEERS,
     PEER_TIMEOUT_S,
@@ -30,7 +31,7 @@ from vehicle_sim.mavlink.peers import (
     TokenBucket,
     is_gcs_heartbeat,
 )
-from vehicle_sim.mavlink.signing import Signing, VerifyingParser
+from vehicle_sim.protocol.signing import Signing
 
 Link = tuple[int, tuple]
 """Where a packet came from / a reply goes: (index of the socket, remote address)."""

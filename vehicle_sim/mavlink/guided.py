@@ -31,8 +31,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from vehicle_sim.autopilot.mission_store import NORTH_TOLERANCE_M
 from vehicle_sim.autopilot.modes import GUIDED
-from vehicle_sim.model.geodesy import Home, lat_to_north_m, lon_to_east_m
-from vehicle_sim.model.mission_item import FRAMES_AMSL, FRAMES_GLOBAL, FRAMES_RELATIVE, MissionItem
+from vehicle_sim.protocol.geodesy import Home, lat_to_north_m, lon_to_east_m
+from vehicle_sim.protocol.mission_item import FRAMES_AMSL, FRAMES_GLOBAL, FRAMES_RELATIVE, MissionItem
 
 M = mavlink
 POS_IGNORE = (

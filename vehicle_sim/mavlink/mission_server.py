@@ -41,8 +41,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from vehicle_sim.autopilot.mission_store import MAX_ITEMS, mission_id, validate_item
 from vehicle_sim.mavlink.guided import GUIDED_ITEM_CURRENT
-from vehicle_sim.model.geodesy import Home
-from vehicle_sim.model.mission_item import MissionItem, home_item
+from vehicle_sim.protocol.geodesy import Home
+from vehicle_sim.protocol.mission_item import MissionItem, home_item
 
 RETRY_S = 0.25
 """Re-request an item after this much wall time without it (spec: 250 ms for plan items)."""

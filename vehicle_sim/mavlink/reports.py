@@ -14,9 +14,9 @@ from vehicle_sim.autopilot.autopilot import Autopilot
 from vehicle_sim.autopilot.modes import AUTO
 from vehicle_sim.autopilot.params import ParamStore
 from vehicle_sim.mavlink import telemetry as tm
-from vehicle_sim.model.geodesy import Home
 from vehicle_sim.model.planar import DEFAULT_PARAMS
 from vehicle_sim.plant.physics import BlockPlant
+from vehicle_sim.protocol.geodesy import Home
 
 M = mavlink
 POSE_MESSAGES = frozenset(

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from vehicle_sim.model.angles import wrap_angle
-from vehicle_sim.model.geodesy import Home, east_to_lon_deg
 from vehicle_sim.model.planar import IOMEGA, ITHETA, IVY, IVZ, IY, IZ
+from vehicle_sim.protocol.angles import wrap_angle
+from vehicle_sim.protocol.geodesy import Home, east_to_lon_deg
 
 M = mavlink
 ID_HEARTBEAT = M.MAVLINK_MSG_ID_HEARTBEAT

@@ -1,7 +1,7 @@
 """Telemetry of the 3-D vehicle: the pose messages built from the quad3d state, as ArduCopter sends them.
 
 Positions: LOCAL_POSITION_NED north, east, down of home; GLOBAL_POSITION_INT latitude and longitude from
-the tangent-plane offsets (:func:`vehicle_sim.model.geodesy.global_from_offsets`), altitude AMSL and
+the tangent-plane offsets (:func:`vehicle_sim.protocol.geodesy.global_from_offsets`), altitude AMSL and
 relative to home, ground velocity in cm/s NED and the heading in centidegrees [0, 36000). ATTITUDE: ZYX
 roll, pitch, yaw of the attitude quaternion and the body rates. The reported position carries the GPS
 error (:class:`vehicle_sim.plant.disturbance.GpsError`) plus white noise; the physics is noise free.
@@ -18,8 +18,8 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from vehicle_sim.model import quad3d
-from vehicle_sim.model.geodesy import Home, global_from_offsets
 from vehicle_sim.model.rotation import euler_from_quaternion, quaternion_from_euler
+from vehicle_sim.protocol.geodesy import Home, global_from_offsets
 
 M = mavlink
 

@@ -30,7 +30,6 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from vehicle_sim.model.angles import wrap_angle_sx
 from vehicle_sim.model.planar import (
     DEFAULT_PARAMS,
     IOMEGA,
@@ -43,6 +42,7 @@ from vehicle_sim.model.planar import (
     VehicleParams,
     rk4_expr,
 )
+from vehicle_sim.model.symbolic import wrap_angle_sx
 
 # Layout of the setpoint vector the autopilot hands the inner loops (constant over a block).
 SETPOINT_NAMES: tuple[str, ...] = (

@@ -21,8 +21,8 @@ from groundstation.learning.pipeline3d import learn_file_3d
 from groundstation.mission.files import write_mission
 from groundstation.mission.items import Mission
 from tests.groundstation.cli.test_fly_cli import gcs
-from vehicle_sim.model.geodesy import DEFAULT_HOME, deg_to_e7, global_from_offsets
-from vehicle_sim.model.mission_item import MissionItem, home_item
+from vehicle_sim.protocol.geodesy import DEFAULT_HOME, deg_to_e7, global_from_offsets
+from vehicle_sim.protocol.mission_item import MissionItem, home_item
 
 pytestmark = pytest.mark.slow
 M = mavlink

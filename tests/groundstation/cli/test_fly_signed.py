@@ -12,8 +12,8 @@ import pytest
 
 from groundstation.mavlink.dialect import mavlink
 from groundstation.mavlink.link import Link
-from groundstation.mavlink.signing import SigningConfig, key_from_passphrase
 from tests.groundstation.gcs_process import run_gcs
+from vehicle_sim.protocol.signing import Signing, key_from_passphrase
 
 MISSIONS = Path(__file__).resolve().parents[3] / "missions"
 PASSPHRASE = "correct horse battery staple"
@@ -64,7 +64,7 @@ def test_fly_without_the_vehicles_key_fails_and_the_vehicle_stays_disarmed(sitl_
     hint = "do the keys match?" if key_args else "does it need --signing-key?"
     assert hint in proc.stderr.strip().splitlines()[-1], proc.stderr
     # a correctly signed observer on the second link sees a vehicle that never armed
-    signing = SigningConfig(key_from_passphrase(PASSPHRASE))
+    signing = Signing(key_from_passphrase(PASSPHRASE))
     with Link.connect(sitl.url_for(1), timeout_s=20, signing=signing) as observer:
         hb = observer.wait_heartbeat(lambda hb: True, 10, "heard")
     assert not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED

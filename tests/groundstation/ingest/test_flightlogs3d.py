@@ -13,7 +13,7 @@ from groundstation.ingest import synthetic3d_files as f3
 from groundstation.ingest.demonstration import DemoFormatError
 from groundstation.ingest.flights3d import load_flights_3d, log_kind, read_flight_log
 from groundstation.ingest.logstreams import armed_intervals, boot_numbers
-from vehicle_sim.model.geodesy import DEFAULT_HOME
+from vehicle_sim.protocol.geodesy import DEFAULT_HOME
 
 PX4 = Path("/work/shared/data/px4")
 

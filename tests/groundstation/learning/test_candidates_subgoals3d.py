@@ -16,7 +16,7 @@ from groundstation.learning.subgoals3d import (
     postprocess_3d,
     split_unreached,
 )
-from vehicle_sim.model.geodesy import Home, offsets_from_home_m
+from vehicle_sim.protocol.geodesy import Home, offsets_from_home_m
 
 
 def corner_track(rate_hz: float = 5.0) -> tuple[np.ndarray, np.ndarray]:

@@ -13,7 +13,7 @@ from groundstation.ingest import synthetic3d as s3
 from groundstation.ingest import synthetic3d_files as f3
 from groundstation.ingest.demonstration import DemoFormatError
 from groundstation.learning.pipeline3d import Learn3DSettings, learn_file_3d
-from vehicle_sim.model.geodesy import offsets_from_home_m
+from vehicle_sim.protocol.geodesy import offsets_from_home_m
 
 
 def matched(result, waypoints: np.ndarray) -> np.ndarray:

@@ -37,14 +37,17 @@ def test_defaults_recover_the_truth_in_the_raw_mode(seed):
 
 
 def test_two_chains_return_the_better_mode():
-    """Short demonstrations get two chains by default and keep the more probable mode. Tuning seed 125
-    (9 stations, 1,252 observations): the first chain alone ends in a mode with a duplicate (10
-    partitions); the second chain's mode is more probable and has the 9."""
+    """Short demonstrations get two chains by default (seeds ``seed`` and ``[seed, 1]``) and keep the more
+    probable mode. Tuning seed 125 (9 stations, 1,252 observations): the two chains end in different modes, and
+    the result is the more probable of them, whichever chain found it."""
     truth = generate(125)
     demo = resample(RawSamples(t_s=truth.samples[:, 0], pose=truth.samples[:, 1:4], vel=None, source="125"))
-    one = learn_demonstration(demo, LearnSettings(chains=1))
     two = learn_demonstration(demo, LearnSettings())
-    assert two.posterior.log_posterior > one.posterior.log_posterior
-    assert two.posterior.n_partitions == truth.task.stations.shape[0] < one.posterior.n_partitions
+    first = learn_demonstration(demo, LearnSettings(chains=1))
+    assert len(two.posterior.chain_log_posteriors) == 2
+    assert two.posterior.chain_log_posteriors[0] == first.posterior.log_posterior
+    assert len(set(two.posterior.chain_log_posteriors)) == 2  # the chains end in different modes
+    assert two.posterior.log_posterior == max(two.posterior.chain_log_posteriors)
+    assert two.posterior.n_partitions == truth.task.stations.shape[0]
     with pytest.raises(ValueError, match="chains"):
         LearnSettings(chains=0)

@@ -14,8 +14,8 @@ from groundstation.mavlink.dialect import mavlink
 from groundstation.mavlink.link import HomeUnavailable, Link
 from groundstation.mavlink.mission_client import vehicle_home
 from vehicle_sim.mavlink.mission_server import MissionServer
-from vehicle_sim.model.geodesy import Home
-from vehicle_sim.model.mission_item import home_item
+from vehicle_sim.protocol.geodesy import Home
+from vehicle_sim.protocol.mission_item import home_item
 
 HOME = Home(47.3977419, 8.5455939, 488.125)
 FAST = {"timeout_s": 0.3, "retries": 1, "stream_wait_s": 1.5}

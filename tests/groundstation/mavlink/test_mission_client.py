@@ -16,8 +16,8 @@ from groundstation.learning.subgoals import Subgoal
 from groundstation.mavlink import mission_client as mc
 from groundstation.mavlink.link import Link, mavlink
 from groundstation.mission.items import Mission, MissionOptions, mission_differences, subgoals_to_mission
-from vehicle_sim.model.geodesy import Home
-from vehicle_sim.model.mission_item import CMD_NAV_ATTITUDE_TIME, MissionItem, float32
+from vehicle_sim.protocol.geodesy import Home
+from vehicle_sim.protocol.mission_item import CMD_NAV_ATTITUDE_TIME, MissionItem, float32
 
 
 def flip_mission(n_extra: int = 0) -> Mission:

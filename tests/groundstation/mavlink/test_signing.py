@@ -17,18 +17,18 @@ import pytest
 from MAVProxy.modules.mavproxy_signing import SigningModule
 from pymavlink import mavutil
 
+from groundstation.cli.signing_key import write_key_file
 from groundstation.mavlink.dialect import mavlink
 from groundstation.mavlink.link import Link, LinkTimeout
-from groundstation.mavlink.signing import (
+from tests.groundstation.waiting import eventually
+from vehicle_sim.protocol.signing import (
     SIGNING_EPOCH_UNIX_S,
-    SigningConfig,
+    Signing,
     SigningKeyError,
     key_from_passphrase,
     parse_signing_key,
     read_key_file,
-    write_key_file,
 )
-from tests.groundstation.waiting import eventually
 
 PASSPHRASE = "correct horse battery staple"
 
@@ -134,7 +134,7 @@ def test_signed_link_talks_to_a_signed_peer_with_increasing_timestamps(peers) ->
     key = key_from_passphrase(PASSPHRASE)
     peer = peers(key)
     t_setup = time.time()
-    with Link.connect(peer.url, timeout_s=10, signing=SigningConfig(key, link_id=3)) as link:
+    with Link.connect(peer.url, timeout_s=10, signing=Signing(key, link_id=3)) as link:
         link.command_long(mavlink.MAV_CMD_REQUEST_MESSAGE, (mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,))
         stats = link.signing_stats()
         sent = []
@@ -155,7 +155,7 @@ def test_signed_link_talks_to_a_signed_peer_with_increasing_timestamps(peers) ->
 @pytest.mark.parametrize("peer_key", [None, key_from_passphrase("another passphrase")], ids=["unsigned", "wrong-key"])
 def test_unsigned_or_wrongly_signed_vehicle_is_not_heard(peers, peer_key: bytes | None) -> None:  # noqa: ANN001
     peer = peers(peer_key)
-    link = Link(peer.url, signing=SigningConfig(key_from_passphrase(PASSPHRASE)))
+    link = Link(peer.url, signing=Signing(key_from_passphrase(PASSPHRASE)))
     try:
         with pytest.raises(LinkTimeout, match="no vehicle heartbeat"):
             link.discover(timeout_s=1.5)
@@ -169,7 +169,7 @@ def test_unsigned_or_wrongly_signed_vehicle_is_not_heard(peers, peer_key: bytes 
 def test_replayed_and_forged_packets_are_dropped_and_do_not_lock_the_stream(peers) -> None:  # noqa: ANN001
     key = key_from_passphrase(PASSPHRASE)
     peer = peers(key)
-    with Link.connect(peer.url, timeout_s=10, signing=SigningConfig(key)) as link:
+    with Link.connect(peer.url, timeout_s=10, signing=Signing(key)) as link:
         own_port = link._conn.port.getsockname()[1]
 
         def heartbeats() -> list[bytes]:
@@ -196,7 +196,7 @@ def test_replayed_and_forged_packets_are_dropped_and_do_not_lock_the_stream(peer
 def test_a_reopened_signed_link_keeps_signing_and_its_replay_protection(peers) -> None:  # noqa: ANN001
     key = key_from_passphrase(PASSPHRASE)
     peer = peers(key)
-    with Link.connect(peer.url, timeout_s=10, signing=SigningConfig(key)) as link:
+    with Link.connect(peer.url, timeout_s=10, signing=Signing(key)) as link:
         streams_before = dict(link.mav.signing.stream_timestamps)
         link.reopen()
         assert link.reopens == 1

@@ -19,7 +19,7 @@ from groundstation.learning.subgoals import Subgoal
 from groundstation.mavlink import mission_client as mc
 from groundstation.mission.items import Mission, MissionOptions, mission_differences, subgoals_to_mission
 from vehicle_sim.mavlink.mission_server import GIVE_UP_S, MissionServer
-from vehicle_sim.model.mission_item import MissionItem
+from vehicle_sim.protocol.mission_item import MissionItem
 
 GCS = (255, 190)
 VEHICLE = (1, 1)

@@ -16,7 +16,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from groundstation.learning.subgoals import Subgoal
 from groundstation.mission.files import MissionFileError, format_wpl, read_mission, write_mission
 from groundstation.mission.items import Mission, MissionOptions, subgoals_to_mission
-from vehicle_sim.model.mission_item import (
+from vehicle_sim.protocol.mission_item import (
     CMD_NAV_WAYPOINT,
     FRAME_GLOBAL,
     FRAME_GLOBAL_RELATIVE_ALT,

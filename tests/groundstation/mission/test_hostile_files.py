@@ -14,7 +14,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from groundstation.mission.files import MissionFileError, read_mission, write_mission
 from groundstation.mission.items import Mission
-from vehicle_sim.model.mission_item import MissionItem, same_float32
+from vehicle_sim.protocol.mission_item import MissionItem, same_float32
 
 SETTINGS = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 FLOATS = st.floats(allow_nan=True, allow_infinity=True, width=32)

@@ -17,8 +17,8 @@ from groundstation.mission.items import (
     mission_to_planar,
     subgoals_to_mission,
 )
-from vehicle_sim.model.geodesy import DEFAULT_HOME, WGS84_A_M, WGS84_E2, Home, deg_to_e7, east_to_lon_deg
-from vehicle_sim.model.mission_item import (
+from vehicle_sim.protocol.geodesy import DEFAULT_HOME, WGS84_A_M, WGS84_E2, Home, deg_to_e7, east_to_lon_deg
+from vehicle_sim.protocol.mission_item import (
     CMD_DO_CHANGE_SPEED,
     CMD_NAV_ATTITUDE_TIME,
     CMD_NAV_LAND,

@@ -16,7 +16,7 @@ from groundstation.mission.files import read_mission, write_mission
 from groundstation.mission.items import EndAction, Mission, MissionOptions, mission_differences, subgoals_to_mission
 from groundstation.mission.items3d import mission_frame, subgoals3d_to_mission
 from groundstation.mission.validate import ArenaLimits, MissionRejected, mission_problems, validate_mission
-from vehicle_sim.model.geodesy import DEFAULT_HOME, Home, offsets_from_home_m
+from vehicle_sim.protocol.geodesy import DEFAULT_HOME, Home, offsets_from_home_m
 
 M = mavlink
 HOME = Home(47.397742, 8.545594, 488.0)

@@ -13,7 +13,7 @@ from groundstation.mavlink import mission_client as mc
 from groundstation.mavlink.link import Link
 from groundstation.mission.files import read_mission, write_mission
 from groundstation.mission.items import Mission, MissionOptions, mission_differences, subgoals_to_mission
-from vehicle_sim.model.mission_item import float32
+from vehicle_sim.protocol.mission_item import float32
 
 
 def learned_mission() -> Mission:

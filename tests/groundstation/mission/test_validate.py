@@ -17,8 +17,8 @@ from groundstation.mission.validate import (
     mission_problems,
     validate_mission,
 )
-from vehicle_sim.model.geodesy import DEFAULT_HOME, Home, deg_to_e7, east_to_lon_deg
-from vehicle_sim.model.mission_item import CMD_NAV_ATTITUDE_TIME, CMD_NAV_TAKEOFF, MissionItem
+from vehicle_sim.protocol.geodesy import DEFAULT_HOME, Home, deg_to_e7, east_to_lon_deg
+from vehicle_sim.protocol.mission_item import CMD_NAV_ATTITUDE_TIME, CMD_NAV_TAKEOFF, MissionItem
 
 ARENA = ArenaLimits(fence_radius_m=5.0, alt_max_m=3.0)
 QUANTUM_M = 0.0083

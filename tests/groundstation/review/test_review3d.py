@@ -132,7 +132,7 @@ def test_flights_from_another_take_off_spot_are_drawn_where_they_flew(tmp_path, 
     import dataclasses
 
     from groundstation.review.learn3d import write_review3d_recording
-    from vehicle_sim.model.geodesy import Home, east_to_lon_deg
+    from vehicle_sim.protocol.geodesy import Home, east_to_lon_deg
 
     home = sample_result.demo.home
     other = Home(home.lat_deg, east_to_lon_deg(100.0, home), home.alt_m + 2.0)

@@ -12,9 +12,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from vehicle_sim.autopilot import mission_exec as mx
 from vehicle_sim.autopilot.autopilot import Autopilot, ItemReached, StatusText
 from vehicle_sim.autopilot.params import ParamStore
-from vehicle_sim.model.geodesy import DEFAULT_HOME, deg_to_e7, east_to_lon_deg
-from vehicle_sim.model.mission_item import MissionItem
 from vehicle_sim.plant.physics import Plant
+from vehicle_sim.protocol.geodesy import DEFAULT_HOME, deg_to_e7, east_to_lon_deg
+from vehicle_sim.protocol.mission_item import MissionItem
 
 M = mavlink
 OK, DENIED, FAILED = M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_DENIED, M.MAV_RESULT_FAILED

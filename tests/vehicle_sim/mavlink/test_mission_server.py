@@ -11,7 +11,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from tests.vehicle_sim.harness import FakeClock
 from vehicle_sim.mavlink.mission_server import GIVE_UP_S, RETRY_S, MissionServer
-from vehicle_sim.model.geodesy import DEFAULT_HOME, deg_to_e7, east_to_lon_deg
+from vehicle_sim.protocol.geodesy import DEFAULT_HOME, deg_to_e7, east_to_lon_deg
 
 M = mavlink
 ACC = M.MAV_MISSION_ACCEPTED

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from vehicle_sim.mavlink import telemetry3d as tm3
-from vehicle_sim.model.geodesy import Home, offsets_from_home_m
 from vehicle_sim.model.quad3d import hover_state
 from vehicle_sim.model.rotation import quaternion_from_euler
+from vehicle_sim.protocol.geodesy import Home, offsets_from_home_m
 
 HOME = Home(-33.8688, 151.2093, 40.0)
 

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vehicle_sim.model.geodesy import (
+from vehicle_sim.protocol.geodesy import (
     DEFAULT_HOME,
     WGS84_A_M,
     WGS84_E2,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vehicle_sim.model.geodesy import Home, global_from_offsets, horizontal_offset_m, offsets_from_home_m
+from vehicle_sim.protocol.geodesy import Home, global_from_offsets, horizontal_offset_m, offsets_from_home_m
 
 
 def test_vectorised_offsets_agree_with_the_scalar_ones_and_invert():

@@ -17,7 +17,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from vehicle_sim.model.geodesy import INT32_MAX, INT32_MIN, Home, deg_to_e7, e7_to_deg
+from vehicle_sim.protocol.geodesy import INT32_MAX, INT32_MIN, Home, deg_to_e7, e7_to_deg
 
 FRAME_GLOBAL = mavlink.MAV_FRAME_GLOBAL  # 0, altitude AMSL
 FRAME_LOCAL_NED = mavlink.MAV_FRAME_LOCAL_NED  # 1

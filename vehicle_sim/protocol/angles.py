@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import math
 
-import casadi as ca
 import numpy as np
 
 
@@ -17,9 +16,3 @@ def wrap_angle(theta_rad: np.ndarray | float) -> np.ndarray | float:
     a = np.asarray(theta_rad, dtype=np.float64)
     inside = (a > -np.pi) & (a <= np.pi)
     return np.where(inside, a, np.pi - np.mod(np.pi - a, 2.0 * np.pi))
-
-
-def wrap_angle_sx(theta: ca.SX | ca.MX) -> ca.SX | ca.MX:
-    """The same wrap for CasADi expressions, as atan2(sin, cos): smooth, so it differentiates and code-generates
-    (at exactly +-pi, floating point may give either end of the range)."""
-    return ca.atan2(ca.sin(theta), ca.cos(theta))

@@ -1,20 +1,23 @@
-"""MAVLink 2 signing, vehicle side, in process: the key, the spec-order check, replays, streams, the parser."""
+"""MAVLink 2 signing as both ends use it, in process: the key, key files, the spec-order check, replays, streams,
+the vehicle's datagram parser."""
 
 from __future__ import annotations
 
+import hashlib
+import os
 import time
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from vehicle_sim.mavlink.signing import (
+from vehicle_sim.mavlink.parser import VerifyingParser
+from vehicle_sim.protocol.signing import (
     MAX_STREAMS,
     Signing,
     SigningKeyError,
-    VerifyingParser,
     key_from_passphrase,
-    load_key,
-    timestamp_now,
+    parse_signing_key,
+    timestamp_of,
 )
 
 M = mavlink
@@ -27,16 +30,29 @@ def test_key_is_sha256_of_the_passphrase():
 
 
 def test_key_files(tmp_path):
-    (tmp_path / "hex").write_text(KEY.hex().upper() + "\n")
-    (tmp_path / "phrase").write_text("  abc\n")
-    assert load_key(f"@{tmp_path / 'hex'}") == KEY == load_key(f"@{tmp_path / 'phrase'}") == load_key("abc")
-    (tmp_path / "empty").write_text("\n")
+    for name, content in (("hex", KEY.hex().upper() + "\n"), ("phrase", "  abc\n"), ("empty", "\n")):
+        (tmp_path / name).write_text(content)
     (tmp_path / "binary").write_bytes(b"\xff\xfe\x00")
+    for name in ("hex", "phrase", "empty", "binary"):
+        os.chmod(tmp_path / name, 0o600)
+    assert parse_signing_key(f"@{tmp_path / 'hex'}") == KEY == parse_signing_key(f"@{tmp_path / 'phrase'}")
+    assert parse_signing_key("abc") == KEY
     for name, needle in (("empty", "empty"), ("binary", "not text"), ("missing", "cannot read")):
         with pytest.raises(SigningKeyError, match=needle):
-            load_key(f"@{tmp_path / name}")
-    with pytest.raises(SigningKeyError, match="empty passphrase"):
-        load_key("")
+            parse_signing_key(f"@{tmp_path / name}")
+    with pytest.raises(SigningKeyError, match="passphrase is empty"):
+        parse_signing_key("")
+
+
+def test_a_key_file_others_may_read_is_refused_and_utf8_passphrases_are_read(tmp_path):
+    words = tmp_path / "words.key"
+    words.write_text("pass\u00e9 phrase\n", encoding="utf-8")
+    os.chmod(words, 0o640)
+    with pytest.raises(SigningKeyError, match=r"words.key: permissions 0640 are too open"):
+        parse_signing_key(f"@{words}")
+    os.chmod(words, 0o600)
+    assert parse_signing_key(f"@{words}") == key_from_passphrase("pass\u00e9 phrase")
+    assert key_from_passphrase("pass\u00e9 phrase") == hashlib.sha256("pass\u00e9 phrase".encode()).digest()
 
 
 def packet(msg, key: bytes | None, stamp: int, link_id: int = 0, sysid: int = 255) -> bytes:
@@ -58,7 +74,7 @@ def test_spec_order_replays_stale_streams_and_a_forger_cannot_lock_a_stream():
     clock = [time.time()]
     signing = Signing(KEY, unix_now=lambda: clock[0])
     parser = VerifyingParser(signing)
-    now = timestamp_now(clock[0])
+    now = timestamp_of(clock[0])
     first = packet(PING, KEY, now + 10)
     assert kinds(parser, first) == ["COMMAND_LONG"]
     assert kinds(parser, first) == ["BAD_DATA"]  # replay
@@ -81,7 +97,7 @@ def test_unsigned_mavlink1_and_the_accept_list():
 def test_stream_table_is_bounded():
     signing = Signing(KEY)
     parser = VerifyingParser(signing)
-    now = timestamp_now(time.time())
+    now = timestamp_of(time.time())
     accepted = [
         kinds(parser, packet(PING, KEY, now + 1, sysid=s)) == ["COMMAND_LONG"] for s in range(1, MAX_STREAMS + 5)
     ]
@@ -99,7 +115,7 @@ def test_setup_signing_all_zero_turns_signing_off_and_unsigned_is_then_accepted(
     on = M.MAVLink_setup_signing_message(1, 1, list(KEY), 0)  # a key with timestamp 0 still enables
     assert signing.setup_signing_effect(on) == "Signing enabled"
     signing.setup_signing(on)
-    assert signing.enabled and signing.state.timestamp >= timestamp_now(time.time()) - 100_000
+    assert signing.enabled and signing.state.timestamp >= timestamp_of(time.time()) - 100_000
 
 
 def test_a_partial_packet_never_spans_datagrams():
