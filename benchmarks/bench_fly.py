@@ -7,7 +7,7 @@ time with the breakdown the command itself reports.
 
 Usage: ``python benchmarks/bench_fly.py [--demo missions/square.csv] [--speedup 20] [--repeats 3] [--3d]``.
 ``--3d``: a generated 3-D demonstration (``t,x,y,z,yaw`` CSV of an ArduCopter-like flight through three
-waypoints 40-64 m apart with a 10 m climb, :mod:`groundstation.ingest.synthetic3d`, seed 1), learned in 3-D
+waypoints 40-64 m apart with a 10 m climb, :mod:`groundstation.testing.synthetic3d`, seed 1), learned in 3-D
 and flown on the bundled ``vehicle-sim --model quad3d``. Prints one JSON object.
 """
 
@@ -29,8 +29,8 @@ def write_demo_3d(path: Path) -> Path:
     """The 3-D demonstration of ``--3d`` (see the module docstring)."""
     import numpy as np
 
-    from groundstation.ingest.synthetic3d import FlightPlan, simulate_log
-    from groundstation.ingest.synthetic3d_files import write_csv3d
+    from groundstation.testing.synthetic3d import FlightPlan, simulate_log
+    from groundstation.testing.synthetic3d_files import write_csv3d
 
     waypoints = np.array([[40.0, 0.0, 15.0], [40.0, 50.0, 15.0], [0.0, 50.0, 25.0]])
     return write_csv3d(simulate_log(FlightPlan(waypoints=waypoints, laps=1), np.random.default_rng(1)), path)

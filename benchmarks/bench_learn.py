@@ -1,7 +1,7 @@
 """Benchmark: learning time and memory from 500 to 72,000 samples, against a straightforward reference.
 
 For each size a hand-held demonstration of 8 scattered stations visited in
-random order (:func:`groundstation.ingest.handheld.long_task`; 72,000 samples
+random order (:func:`groundstation.testing.handheld.long_task`; 72,000 samples
 is an hour at 20 Hz, the stations visited about 860 times) is written as a
 20 Hz CSV. Then, each in a fresh process:
 
@@ -55,7 +55,7 @@ HUGEPAGE_COMPARE_MIN = 10_000
 
 def make_demo_csv(n_samples: int, path: Path, seed: int = 0) -> np.ndarray:
     """An 8-station random-order demonstration of ``n_samples`` at 20 Hz; returns its stations."""
-    from groundstation.ingest.handheld import Capture, generate, long_task
+    from groundstation.testing.handheld import Capture, generate, long_task
 
     capture = Capture(rate_hz=RATE_HZ, jitter=0.05, noise_m=0.0005, noise_rad=0.003, drop_fraction=0.0, dropouts=0)
     visits = max(4, round(n_samples / RATE_HZ / 4.2) + 4)  # about 4.2 s per visit

@@ -1,7 +1,7 @@
 """Benchmark: 3-D learning from flight logs: a 30-minute log, a batch of logs on a 2-process pool, and accuracy.
 
 * ``single``: a 30-minute ArduCopter-like log at 10 Hz (18,000 rows: a mission flown lap after lap, from
-  :mod:`groundstation.ingest.synthetic3d`), written as a ``.tlog``, a DataFlash ``.bin`` and a 3-D CSV; each is
+  :mod:`groundstation.testing.synthetic3d`), written as a ``.tlog``, a DataFlash ``.bin`` and a 3-D CSV; each is
   learned by a fresh ``gcs learn FILE --jsonl`` process (imports, reading, learning: the whole process), timed
   from outside (wall and CPU) with its peak resident memory. The on-disk caches (the compiled controller, numba's
   sampler) are warm, as after the first run on a machine; ``cold_cache_s`` is that first run, in a fresh cache dir.
@@ -36,7 +36,7 @@ GCS_LEARN = [sys.executable, "-m", "groundstation.cli.main", "learn", "--jsonl"]
 
 def thirty_minute_rows(seed: int, minutes: float = 30.0):
     """A mission flown lap after lap in one flight until the log is ``minutes`` long (10 Hz rows)."""
-    from groundstation.ingest import synthetic3d as s3
+    from groundstation.testing import synthetic3d as s3
 
     rng = np.random.default_rng(seed)
     wps = s3.random_mission(rng)
@@ -74,7 +74,7 @@ def timed_process(path: Path, env: dict[str, str]) -> dict:
 
 def single(tmp: Path) -> dict:
     """The 30-minute log in each format, learned by a fresh process."""
-    from groundstation.ingest import synthetic3d_files as f3
+    from groundstation.testing import synthetic3d_files as f3
 
     rows = thirty_minute_rows(0)
     files = {
@@ -95,8 +95,8 @@ def single(tmp: Path) -> dict:
 
 def pool(tmp: Path, logs: int, distinct: int) -> dict:
     """``logs`` 30-minute logs on a 2-process pool (``gcs learn``'s batch runner)."""
-    from groundstation.ingest import synthetic3d_files as f3
     from groundstation.learning.batch import LearnJob, run_jobs
+    from groundstation.testing import synthetic3d_files as f3
 
     made = [(thirty_minute_rows(100 + k), tmp / f"pool{k}.tlog") for k in range(distinct)]
     rows_per_log = [int(rows.t_s.shape[0]) for rows, _ in made]
@@ -122,9 +122,9 @@ def pool(tmp: Path, logs: int, distinct: int) -> dict:
 
 def accuracy(tmp: Path, missions: int, settings=None) -> dict:
     """Waypoints matched (10 m horizontally, 3 m vertically) and extra subgoals per generated flight."""
-    from groundstation.ingest import synthetic3d as s3
-    from groundstation.ingest import synthetic3d_files as f3
     from groundstation.learning.pipeline3d import Learn3DSettings, learn_file_3d
+    from groundstation.testing import synthetic3d as s3
+    from groundstation.testing import synthetic3d_files as f3
 
     settings = settings or Learn3DSettings()
 

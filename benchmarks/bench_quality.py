@@ -1,9 +1,9 @@
 """Benchmark: how well the defaults learn hand-held demonstrations we did not make.
 
-Runs the fixed evaluation set of :mod:`groundstation.ingest.handheld`
+Runs the fixed evaluation set of :mod:`groundstation.testing.handheld`
 (``EVALUATION_SEEDS``, never tuned on; tuning used seeds 0-199 of ``TUNING_SEEDS``)
 with the default settings, on ``--workers`` processes, and scores each run with
-:mod:`groundstation.learning.quality`: exact subgoal count (after the default
+:mod:`groundstation.testing.quality`: exact subgoal count (after the default
 post-processing, ``exact_count_rate``; from the raw posterior mode,
 ``raw_count_rate``; and from the best sample before the polishing climb,
 ``sampled_count_rate``), position and roll error of the matched subgoals,
@@ -51,9 +51,9 @@ def run_seed(seed: int, sweep: bool, overrides: dict | None = None) -> dict:
     from dataclasses import replace
 
     from groundstation.ingest.demonstration import RawSamples, resample
-    from groundstation.ingest.handheld import generate
     from groundstation.learning.pipeline import LearnSettings, action_distances, learn_from_distances
-    from groundstation.learning.quality import score_run
+    from groundstation.testing.handheld import generate
+    from groundstation.testing.quality import score_run
 
     demo_truth = generate(seed)
     samples = demo_truth.samples
@@ -108,9 +108,9 @@ def evidence(seed: int) -> dict:
     from dataclasses import replace
 
     from groundstation.ingest.demonstration import RawSamples, resample
-    from groundstation.ingest.handheld import generate
     from groundstation.learning.controller import ControllerSpec, ErrorWeights
     from groundstation.learning.pipeline import LearnSettings, action_distances, learn_from_distances
+    from groundstation.testing.handheld import generate
 
     truth = generate(seed)
     demo = resample(RawSamples(t_s=truth.samples[:, 0], pose=truth.samples[:, 1:4], vel=None, source=str(seed)))
@@ -185,7 +185,7 @@ def evidence(seed: int) -> dict:
 
 def first_banked_seed() -> int:
     """First tuning seed whose demonstrator banks with velocity by 8 deg or more, stations level."""
-    from groundstation.ingest.handheld import TUNING_SEEDS, generate
+    from groundstation.testing.handheld import TUNING_SEEDS, generate
 
     for seed in TUNING_SEEDS:
         d = generate(seed)
@@ -226,7 +226,7 @@ def failures(runs: list[dict]) -> tuple[list[dict], dict]:
 
 def sweep_table(runs: list[dict]) -> dict:
     """Exact-count rates (post-processed and raw) over the alpha x eta grid."""
-    from groundstation.learning.quality import summarise
+    from groundstation.testing.quality import summarise
 
     with_sweep = [r for r in runs if "sweep" in r]
     post = [[0.0] * len(SWEEP_ETA) for _ in SWEEP_ALPHA]
@@ -284,9 +284,9 @@ def write_json(path: Path, obj: dict) -> None:
 
 
 def main() -> None:
-    from groundstation.ingest.handheld import EVALUATION_SEEDS
     from groundstation.learning import pipeline
-    from groundstation.learning.quality import summarise
+    from groundstation.testing.handheld import EVALUATION_SEEDS
+    from groundstation.testing.quality import summarise
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default=f"{EVALUATION_SEEDS.start}:{EVALUATION_SEEDS.stop}")

@@ -63,9 +63,9 @@ def figure(out_dir: Path, settings: Learn3DSettings, name: str, seed: int = 1) -
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from groundstation.ingest import synthetic3d as s3
-    from groundstation.ingest import synthetic3d_files as f3
     from groundstation.learning.pipeline3d import learn_file_3d
+    from groundstation.testing import synthetic3d as s3
+    from groundstation.testing import synthetic3d_files as f3
 
     rng = np.random.default_rng(seed)
     wps = s3.random_mission(rng)

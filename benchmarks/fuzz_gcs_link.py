@@ -36,9 +36,9 @@ import numpy as np
 from groundstation.flight.sitl import BundledSitl
 from groundstation.learning.subgoals import Subgoal
 from groundstation.mavlink import mission_client as mc
-from groundstation.mavlink.dialect import mavlink
 from groundstation.mavlink.link import Link, LinkError
 from groundstation.mission.items import MissionOptions, subgoals_to_mission
+from groundstation.wire.dialect import mavlink
 
 FLOATS = (math.nan, math.inf, -math.inf, 3.4e38, -3.4e38, 0.0, 1e-45)
 INT_RANGES = {

@@ -1,6 +1,6 @@
 """Make the sample hand-held demonstrations (square, cluttered, flip) as motion-capture CSV.
 
-The demonstrations are synthesised by :mod:`groundstation.ingest.synthetic` (see its
+The demonstrations are synthesised by :mod:`groundstation.testing.synthetic` (see its
 docstring for the model of the hand and the capture system). The true stations
 are written next to each CSV as ``<name>.truth.json``.
 
@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from groundstation.ingest.synthetic import MAKERS, RATE_HZ
+from groundstation.testing.synthetic import MAKERS, RATE_HZ
 
 
 def write_atomic(path: Path, text: str) -> None:

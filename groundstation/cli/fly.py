@@ -48,17 +48,17 @@ from groundstation.cli.report_text import format_fly_report
 from groundstation.cli.session import VehicleSession, add_connection_options, interrupts_raised, vehicle_session
 from groundstation.flight import fly as F
 from groundstation.flight.report import FlightReport, flight_report
-from groundstation.ingest.demonstration import DemoFormatError
+from groundstation.ingest.errors import DemoFormatError
 from groundstation.ingest.flights3d import load_flights_3d
 from groundstation.ingest.frame import FRAME_3D, FRAMES, PLANAR, FrameChoice, choose_frame
 from groundstation.learning.pipeline import LearnResult
 from groundstation.learning.pipeline3d import Result3D, learn_3d
 from groundstation.mavlink.mission_client import storage_model, vehicle_home
-from groundstation.mavlink.tlog import write_note
 from groundstation.mission import provenance
 from groundstation.mission.files import MissionFileError, read_mission
 from groundstation.mission.items import Mission, mission_differences
 from groundstation.mission.items3d import mission_frame
+from groundstation.wire.tlog import write_note
 
 MISSION_SUFFIXES = (".waypoints", ".txt", ".plan")
 PROVENANCE_TEXT_ID = 0xB1

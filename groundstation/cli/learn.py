@@ -46,7 +46,7 @@ from groundstation.cli.options import (
     offline_limits,
 )
 from groundstation.cli.report_text import format_learn_table
-from groundstation.ingest.demonstration import DemoFormatError
+from groundstation.ingest.errors import DemoFormatError
 from groundstation.ingest.frame import FRAMES, PLANAR
 from groundstation.learning.batch import FileOutcome, Learned, LearnJob, expand_inputs, learn_any, run_jobs
 from groundstation.learning.pipeline import LearnResult, LearnSettings, learn_file
@@ -268,7 +268,7 @@ def finish_planar(args: argparse.Namespace, result: LearnResult, settings: Learn
     if args.out is not None:  # built and checked before anything is written
         mission = build_mission(result, args, args.home or DEFAULT_HOME, offline_limits(args), settings)
     if args.rrd is not None:
-        from groundstation.review.rerun_log import write_learn_recording  # only with --rrd: rerun is slow to import
+        from groundstation.review.learn import write_learn_recording  # only with --rrd: rerun is slow to import
 
         write_learn_recording(args.rrd, result)
         out["rrd"] = str(args.rrd)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from groundstation.cli.common import EXIT_OK, Progress, positive_float
 from groundstation.cli.session import add_connection_options, vehicle_session
-from groundstation.ingest.record import record_demonstration
+from groundstation.flight.record import record_demonstration
 
 
 def configure(name: str, p: argparse.ArgumentParser) -> None:

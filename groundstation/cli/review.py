@@ -37,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
     """``gcs review``."""
     if not args.tlog.is_file():
         raise UsageError(f"{args.tlog}: no such telemetry log")
-    from groundstation.ingest.demonstration import DemoFormatError
+    from groundstation.ingest.errors import DemoFormatError
     from groundstation.ingest.frame import PLANAR, choose_frame, csv_is_planar
 
     if args.tlog.suffix.lower() == ".csv" and csv_is_planar(args.tlog):  # a 3-D CSV is reviewed in 3-D
@@ -74,7 +74,7 @@ def report(args: argparse.Namespace, summary: dict, text: str) -> int:
 
 def run_3d(args: argparse.Namespace) -> int:
     """``gcs review`` of a 3-D log: its flights learned and drawn in 3-D."""
-    from groundstation.ingest.demonstration import DemoFormatError
+    from groundstation.ingest.errors import DemoFormatError
     from groundstation.learning.batch import LearnJob, learn_any
     from groundstation.review.learn3d import write_review3d_recording
 

@@ -19,8 +19,8 @@ from groundstation.cli.common import Progress, RuntimeFailure, UsageError, posit
 from groundstation.flight.fly import FlightFailed, Interrupted
 from groundstation.flight.sitl import BundledSitl, SitlError
 from groundstation.mavlink.link import Link, LinkError
-from groundstation.mavlink.tlog import TlogWriter
 from groundstation.mission.validate import MissionRejected
+from groundstation.wire.tlog import TlogWriter
 from vehicle_sim.protocol.signing import Signing, SigningKeyError, parse_signing_key
 
 CONNECT_TIMEOUT_S = 15.0

@@ -28,13 +28,13 @@ from pathlib import Path
 from typing import Any
 
 from groundstation.flight.log import FlightLog, flightlog_from_tlog
-from groundstation.mavlink.dialect import mavlink
 from groundstation.mavlink.link import Link, LinkError
 from groundstation.mavlink.mission_client import UploadResult, download, upload
-from groundstation.mavlink.telemetry import MissionCurrent, Status, StatusText, VehicleState
-from groundstation.mavlink.tlog import TlogWriter
 from groundstation.mission.items import Mission, mission_to_planar
 from groundstation.mission.validate import ArenaLimits, validate_mission
+from groundstation.wire.dialect import mavlink
+from groundstation.wire.telemetry import MissionCurrent, Status, StatusText, VehicleState
+from groundstation.wire.tlog import TlogWriter
 from vehicle_sim.protocol.geodesy import Home
 from vehicle_sim.protocol.mission_item import (
     CMD_NAV_ATTITUDE_TIME,
@@ -150,7 +150,7 @@ def read_limits(link: Link, fallback: ArenaLimits) -> ArenaLimits:
 
 
 MISSION_MODES = frozenset({"AUTO", "MISSION"})
-"""Mode names (:func:`groundstation.mavlink.telemetry.mode_name`) in which a vehicle flies its mission."""
+"""Mode names (:func:`groundstation.wire.telemetry.mode_name`) in which a vehicle flies its mission."""
 REBOOT_BACK_S = 1.0
 """The vehicle's boot time going back by more than this, and by more than half of it, means it rebooted (a
 packet reordered on the link goes back less; on a sped-up SITL a second of its time is a few wall ms)."""

@@ -17,7 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from groundstation.mavlink.telemetry import (
+from groundstation.mission import provenance
+from groundstation.mission.items import Mission
+from groundstation.wire.telemetry import (
     Attitude,
     GlobalPosition,
     HomePosition,
@@ -32,8 +34,6 @@ from groundstation.mavlink.telemetry import (
     decode,
     is_vehicle_heartbeat,
 )
-from groundstation.mission import provenance
-from groundstation.mission.items import Mission
 from vehicle_sim.protocol.geodesy import Home
 from vehicle_sim.protocol.mission_item import MissionItem
 
@@ -187,6 +187,6 @@ def flightlog_from_messages(messages: Iterable[tuple[float, Any]]) -> FlightLog:
 
 def flightlog_from_tlog(path: str) -> FlightLog:
     """Read a .tlog file into a :class:`FlightLog`."""
-    from groundstation.mavlink.tlog import read_tlog
+    from groundstation.wire.tlog import read_tlog
 
     return flightlog_from_messages(read_tlog(path))

@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from groundstation.ingest.demonstration import MIN_SAMPLES, DemoFormatError, split_fields
+from groundstation.ingest.demonstration import split_fields
+from groundstation.ingest.errors import MIN_SAMPLES, DemoFormatError
 from groundstation.ingest.track3d import RawTrack3D
 
 POSE_COLUMNS = ("t", "x", "y", "z", "yaw")

@@ -14,7 +14,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from groundstation.ingest.demonstration import DemoFormatError
+from groundstation.ingest.errors import DemoFormatError
 from groundstation.ingest.logstreams import LogStreams, Sample, assemble_streams, require_file
 
 WANTED = ("POS", "XKF1", "NKF1", "ATT", "EV", "ARM", "ORGN")

@@ -9,7 +9,7 @@ are accepted; time (seconds) must strictly increase, with no gap over 3 s.
 
 Telemetry logs (``.tlog``, as any ground station records them): poses from
 the vehicle's LOCAL_POSITION_NED with the roll of ATTITUDE, or from
-ATT_POS_MOCAP (see :mod:`groundstation.mavlink.telemetry`).
+ATT_POS_MOCAP (see :mod:`groundstation.wire.telemetry`).
 
 Resampling: theta is unwrapped, the pose is put on a uniform grid at the
 source's median rate, smoothed with a Savitzky-Golay filter (quadratic, window
@@ -26,30 +26,17 @@ from pathlib import Path
 
 import numpy as np
 
+from groundstation.ingest.errors import MAX_GAP_S, MIN_SAMPLES, DemoFormatError
 from groundstation.ingest.savgol import savgol
 
 REQUIRED_COLUMNS = ("t", "y", "z", "theta")
 VELOCITY_COLUMNS = ("vy", "vz", "omega")
-MIN_SAMPLES = 10
 DEFAULT_RATE_HZ = 20.0
 DEFAULT_SMOOTH_WINDOW_S = 0.25
 MAX_MEDIAN_STEP_S = 0.5
 """Samples further apart than this (median) cannot show a maneuver; it is also how t in ms, us or ns looks."""
-MAX_GAP_S = 3.0
-"""Longest gap between two samples of a CSV demonstration that is interpolated across (3-D tracks use it too)."""
 MAX_GRID_SAMPLES = 20_000_000
 """Resampling grid size past which the time column cannot be seconds of one demonstration."""
-
-
-class DemoFormatError(ValueError):
-    """A demonstration file that cannot be used; the message names file and line."""
-
-    def __init__(self, path: str | Path, line: int | None, problem: str) -> None:
-        where = f"{path}:{line}" if line is not None else f"{path}"
-        super().__init__(f"{where}: {problem}")
-        self.path = str(path)
-        self.line = line
-        self.problem = problem
 
 
 @dataclass(frozen=True)
@@ -275,8 +262,8 @@ def _savgol_window(window_s: float, dt_s: float, n: int) -> int:
 
 def read_tlog(path: str | Path) -> RawSamples:
     """Poses of the vehicle in a telemetry log; raise :class:`DemoFormatError` if there are none."""
-    from groundstation.mavlink import tlog
-    from groundstation.mavlink.telemetry import POSE_MESSAGES, PoseAssembler, is_vehicle_heartbeat, samples_to_arrays
+    from groundstation.wire import tlog
+    from groundstation.wire.telemetry import POSE_MESSAGES, PoseAssembler, is_vehicle_heartbeat, samples_to_arrays
 
     path = Path(path)
     vehicle: int | None = None

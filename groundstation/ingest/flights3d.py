@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from groundstation.ingest.demonstration import DemoFormatError
+from groundstation.ingest.errors import DemoFormatError
 from groundstation.ingest.logstreams import FlightLog, FlightSettings, LogStreams, split_flights
 from groundstation.ingest.track3d import (
     DEFAULT_MAX_GAP_S,

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from groundstation.ingest.demonstration import DemoFormatError
+from groundstation.ingest.errors import DemoFormatError
 from groundstation.ingest.flights3d import log_kind, read_log_streams
 from groundstation.ingest.logstreams import GLOBAL, LogStreams
 from vehicle_sim.protocol.geodesy import Home, offsets_from_home_m

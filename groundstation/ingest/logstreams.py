@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from groundstation.ingest.demonstration import DemoFormatError
+from groundstation.ingest.errors import DemoFormatError
 from groundstation.ingest.track3d import RawTrack3D
 from vehicle_sim.protocol.angles import wrap_angle
 from vehicle_sim.protocol.geodesy import Home, offsets_from_home_m

@@ -29,8 +29,8 @@ from typing import Any
 import numpy as np
 
 from groundstation.ingest.logstreams import LogStreams, Sample, assemble_streams, require_file
-from groundstation.mavlink.dialect import mavlink, mavutil
-from groundstation.mavlink.telemetry import is_vehicle_heartbeat
+from groundstation.wire.dialect import mavlink, mavutil
+from groundstation.wire.telemetry import is_vehicle_heartbeat
 from vehicle_sim.protocol.geodesy import e7_to_deg
 
 WANTED = ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "ATTITUDE", "HEARTBEAT", "HOME_POSITION")

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from groundstation.ingest.demonstration import MAX_GAP_S, MIN_SAMPLES, DemoFormatError
+from groundstation.ingest.errors import MAX_GAP_S, MIN_SAMPLES, DemoFormatError
 from groundstation.ingest.savgol import savgol
 from vehicle_sim.protocol.geodesy import Home
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from groundstation.ingest.demonstration import DemoFormatError
+from groundstation.ingest.errors import DemoFormatError
 from groundstation.ingest.logstreams import LogStreams, Sample, assemble_streams, require_file
 from vehicle_sim.model.rotation import euler_from_quaternion
 

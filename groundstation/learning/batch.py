@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
 
-from groundstation.ingest.demonstration import DemoFormatError
+from groundstation.ingest.errors import DemoFormatError
 from groundstation.ingest.flights3d import load_flights_3d
 from groundstation.ingest.frame import PLANAR, choose_frame
 from groundstation.learning.pipeline import LearnResult, LearnSettings, learn_file

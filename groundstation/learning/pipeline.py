@@ -24,7 +24,7 @@ from groundstation.learning.subgoals import SubgoalResult, SubgoalSettings, post
 
 DEFAULT_ALPHA = {"proportional": 6.0, "lqr": 4.0}
 """Default confidence per controller. Proportional: chosen with ``DEFAULT_ETA`` on the tuning seeds of
-:mod:`groundstation.ingest.handheld` (see docs/learning.md); lqr: not re-tuned since the sample demonstrations."""
+:mod:`groundstation.testing.handheld` (see docs/learning.md); lqr: not re-tuned since the sample demonstrations."""
 DEFAULT_ETA = 0.1
 DEFAULT_SWEEPS = 50
 MIN_SWEEPS = 15

@@ -20,9 +20,9 @@ from dataclasses import dataclass
 from types import TracebackType
 from typing import TYPE_CHECKING, Any
 
-from groundstation.mavlink.dialect import enum_name, mavlink, mavutil
-from groundstation.mavlink.telemetry import is_vehicle_heartbeat, known_modes, mode_number
-from groundstation.mavlink.tlog import TlogWriter
+from groundstation.wire.dialect import enum_name, mavlink, mavutil
+from groundstation.wire.telemetry import is_vehicle_heartbeat, known_modes, mode_number
+from groundstation.wire.tlog import TlogWriter
 from vehicle_sim.protocol.geodesy import Home
 
 if TYPE_CHECKING:

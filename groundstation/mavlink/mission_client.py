@@ -21,7 +21,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from groundstation.mavlink.dialect import enum_name, mavlink
 from groundstation.mavlink.link import (
     DEFAULT_RETRIES,
     DEFAULT_TIMEOUT_S,
@@ -33,6 +32,7 @@ from groundstation.mavlink.link import (
 )
 from groundstation.mission.items import Mission, mission_differences, stored_changes
 from groundstation.mission.stored import is_fixed_wing
+from groundstation.wire.dialect import enum_name, mavlink
 from vehicle_sim.protocol.geodesy import Home
 from vehicle_sim.protocol.mission_item import (
     CMD_DO_JUMP,

@@ -7,7 +7,7 @@ exactly as the mission was learned (same alpha, eta, sweeps, seed, controller, r
 * ``.waypoints`` files: one comment line ``# bnirl {...}`` after the header (MAVProxy and pymavlink skip
   ``#`` lines);
 * the tlog of a ``gcs fly``: one long STATUSTEXT ``bnirl {...}`` from the ground station (sysid 255), written
-  into the log only, never sent to the vehicle (see :func:`groundstation.mavlink.tlog.write_note`).
+  into the log only, never sent to the vehicle (see :func:`groundstation.wire.tlog.write_note`).
 
 The record is ``{"version": 1, "demonstration": NAME, "settings": {...}}`` with the fields of
 :class:`groundstation.learning.pipeline.LearnSettings` (nested dataclasses as objects). Reading is tolerant:

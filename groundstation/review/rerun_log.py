@@ -361,13 +361,6 @@ def log_learning_trace(rec: rr.RecordingStream, trace_log_posterior: np.ndarray,
     log_series(rec, "/learn/partitions", clock, trace_partitions, "partitions", style.CLIMB_RATE, step=True)
 
 
-def write_learn_recording(path: str | Path, result) -> None:  # result: groundstation.learning.pipeline.LearnResult
-    """Write the recording of one learning run (see :mod:`groundstation.review.learn`; kept here for the CLI)."""
-    from groundstation.review.learn import write_learn_recording as write
-
-    write(path, result)
-
-
 # ---------------------------------------------------------------- flights
 
 

@@ -15,11 +15,11 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from groundstation.flight.log import flightlog_from_tlog
-from groundstation.ingest.synthetic3d import FlightPlan, simulate_log
-from groundstation.ingest.synthetic3d_files import write_csv3d, write_dataflash
 from groundstation.learning.pipeline3d import learn_file_3d
 from groundstation.mission.files import write_mission
 from groundstation.mission.items import Mission
+from groundstation.testing.synthetic3d import FlightPlan, simulate_log
+from groundstation.testing.synthetic3d_files import write_csv3d, write_dataflash
 from tests.groundstation.cli.test_fly_cli import gcs
 from vehicle_sim.protocol.geodesy import DEFAULT_HOME, deg_to_e7, global_from_offsets
 from vehicle_sim.protocol.mission_item import MissionItem, home_item

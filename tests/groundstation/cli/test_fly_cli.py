@@ -15,8 +15,8 @@ import pytest
 from rerun.chunk import RrdReader
 
 from groundstation.flight.log import flightlog_from_tlog
-from groundstation.mavlink.tlog import read_tlog
 from groundstation.mission.files import read_mission
+from groundstation.wire.tlog import read_tlog
 from tests.groundstation.gcs_process import run_gcs
 
 MISSIONS = Path(__file__).resolve().parents[3] / "missions"

@@ -17,9 +17,9 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from groundstation.mavlink.dialect import mavlink
 from groundstation.mavlink.link import Link
-from groundstation.mavlink.tlog import read_tlog
+from groundstation.wire.dialect import mavlink
+from groundstation.wire.tlog import read_tlog
 from tests.groundstation.gcs_process import start_gcs
 
 MISSIONS = Path(__file__).resolve().parents[3] / "missions"

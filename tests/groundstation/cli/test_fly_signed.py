@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from groundstation.mavlink.dialect import mavlink
 from groundstation.mavlink.link import Link
+from groundstation.wire.dialect import mavlink
 from tests.groundstation.gcs_process import run_gcs
 from vehicle_sim.protocol.signing import Signing, key_from_passphrase
 

@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from groundstation.ingest import synthetic3d as s3
-from groundstation.ingest import synthetic3d_files as f3
 from groundstation.learning.batch import LearnJob, expand_inputs, run_jobs
+from groundstation.testing import synthetic3d as s3
+from groundstation.testing import synthetic3d_files as f3
 
 ROOT = Path(__file__).resolve().parents[3]
 MISSIONS = ROOT / "missions"

@@ -12,8 +12,8 @@ from groundstation.flight.fly import GAP_S, FlightFailed, FlightMonitor, FlightR
 from groundstation.flight.log import FlightLog
 from groundstation.flight.report import flight_report
 from groundstation.learning.subgoals import Subgoal
-from groundstation.mavlink.telemetry import VehicleState, decode, mode_name
 from groundstation.mission.items import MissionOptions, subgoals_to_mission
+from groundstation.wire.telemetry import VehicleState, decode, mode_name
 
 ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED | mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 AUTO = 3

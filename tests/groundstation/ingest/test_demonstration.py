@@ -9,7 +9,8 @@ import sys
 import numpy as np
 import pytest
 
-from groundstation.ingest.demonstration import DemoFormatError, load_demonstration, read_csv, read_raw
+from groundstation.ingest.demonstration import load_demonstration, read_csv, read_raw
+from groundstation.ingest.errors import DemoFormatError
 
 
 def write(tmp_path, text: str, name: str = "demo.csv"):
@@ -143,7 +144,7 @@ def test_tlog_of_motion_capture_poses_is_a_demonstration(tmp_path):
     """ATT_POS_MOCAP (NED position, attitude quaternion) in a tlog, as a mocap bridge would send it."""
     from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-    from groundstation.mavlink.tlog import TlogWriter
+    from groundstation.wire.tlog import TlogWriter
 
     mav = mavlink.MAVLink(None, srcSystem=250, srcComponent=mavlink.MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY)
     path = tmp_path / "mocap.tlog"
@@ -166,7 +167,7 @@ def test_a_tlog_over_a_reboot_keeps_the_longer_boot(tmp_path):
     """time_boot_ms restarts at a reboot: the two boots must not be sorted into one track."""
     from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-    from groundstation.mavlink.tlog import TlogWriter
+    from groundstation.wire.tlog import TlogWriter
 
     mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     path = tmp_path / "reboot.tlog"

@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from groundstation.ingest import synthetic3d as s3
-from groundstation.ingest import synthetic3d_files as f3
-from groundstation.ingest.demonstration import DemoFormatError
+from groundstation.ingest.errors import DemoFormatError
 from groundstation.ingest.flights3d import load_flights_3d, log_kind, read_flight_log
 from groundstation.ingest.logstreams import armed_intervals, boot_numbers
+from groundstation.testing import synthetic3d as s3
+from groundstation.testing import synthetic3d_files as f3
 from vehicle_sim.protocol.geodesy import DEFAULT_HOME
 
 PX4 = Path("/work/shared/data/px4")
@@ -157,8 +157,8 @@ def test_a_log_without_a_fix_or_without_attitude_is_refused(rows, tmp_path):
     never = f3.write_tlog(rows, tmp_path / "nofix.tlog", f3.LogFaults(no_fix_s=1e9))
     with pytest.raises(DemoFormatError, match="nofix.tlog: .*latitude = longitude = 0 throughout"):
         load_flights_3d(never)
-    from groundstation.mavlink.dialect import mavlink as mav
-    from groundstation.mavlink.tlog import tlog_record
+    from groundstation.wire.dialect import mavlink as mav
+    from groundstation.wire.tlog import tlog_record
 
     link = mav.MAVLink(None, srcSystem=1, srcComponent=1)
     path = tmp_path / "noatt.tlog"

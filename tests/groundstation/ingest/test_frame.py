@@ -9,14 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from groundstation.ingest import synthetic3d as s3
-from groundstation.ingest import synthetic3d_files as f3
-from groundstation.ingest.demonstration import DemoFormatError
+from groundstation.ingest.errors import DemoFormatError
 from groundstation.ingest.frame import (
     LOCAL_ACROSS_MIN_M,
     choose_frame,
     stays_on_the_east_axis,
 )
+from groundstation.testing import synthetic3d as s3
+from groundstation.testing import synthetic3d_files as f3
 
 MISSIONS = Path(__file__).resolve().parents[3] / "missions"
 

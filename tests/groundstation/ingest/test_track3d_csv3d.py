@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from groundstation.ingest.csv3d import parse_csv3d_text, read_csv3d
-from groundstation.ingest.demonstration import DemoFormatError
+from groundstation.ingest.errors import DemoFormatError
 from groundstation.ingest.flights3d import load_flights_3d
 from groundstation.ingest.track3d import RawTrack3D, resample_track, segment_bounds
 

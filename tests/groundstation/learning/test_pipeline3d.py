@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from groundstation.ingest import synthetic3d as s3
-from groundstation.ingest import synthetic3d_files as f3
-from groundstation.ingest.demonstration import DemoFormatError
+from groundstation.ingest.errors import DemoFormatError
 from groundstation.learning.pipeline3d import Learn3DSettings, learn_file_3d
+from groundstation.testing import synthetic3d as s3
+from groundstation.testing import synthetic3d_files as f3
 from vehicle_sim.protocol.geodesy import offsets_from_home_m
 
 

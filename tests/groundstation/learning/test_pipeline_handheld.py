@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from groundstation.ingest.demonstration import RawSamples, resample
-from groundstation.ingest.handheld import generate
 from groundstation.learning.pipeline import LearnSettings, learn_demonstration
-from groundstation.learning.quality import score_run
 from groundstation.learning.subgoals import RAW
+from groundstation.testing.handheld import generate
+from groundstation.testing.quality import score_run
 
 
 @pytest.mark.parametrize("seed", [14, 3, 4, 10, 41])

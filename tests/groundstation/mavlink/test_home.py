@@ -10,9 +10,9 @@ import time
 import pytest
 from pymavlink import mavutil
 
-from groundstation.mavlink.dialect import mavlink
 from groundstation.mavlink.link import HomeUnavailable, Link
 from groundstation.mavlink.mission_client import vehicle_home
+from groundstation.wire.dialect import mavlink
 from vehicle_sim.mavlink.mission_server import MissionServer
 from vehicle_sim.protocol.geodesy import Home
 from vehicle_sim.protocol.mission_item import home_item

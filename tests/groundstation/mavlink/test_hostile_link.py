@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from groundstation.mavlink.dialect import mavlink
 from groundstation.mavlink.link import Link
+from groundstation.wire.dialect import mavlink
 from tests.groundstation.waiting import eventually
 
 ROOT = Path(__file__).resolve().parents[3]

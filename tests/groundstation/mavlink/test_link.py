@@ -21,8 +21,8 @@ from groundstation.mavlink.link import (
     mavlink,
     parse_connection,
 )
-from groundstation.mavlink.tlog import TlogWriter, read_tlog
 from groundstation.mission.items import subgoals_to_mission
+from groundstation.wire.tlog import TlogWriter, read_tlog
 
 
 def test_discovers_the_autopilot_and_targets_it_explicitly(sitl) -> None:  # noqa: ANN001

@@ -18,8 +18,8 @@ from MAVProxy.modules.mavproxy_signing import SigningModule
 from pymavlink import mavutil
 
 from groundstation.cli.signing_key import write_key_file
-from groundstation.mavlink.dialect import mavlink
 from groundstation.mavlink.link import Link, LinkTimeout
+from groundstation.wire.dialect import mavlink
 from tests.groundstation.waiting import eventually
 from vehicle_sim.protocol.signing import (
     SIGNING_EPOCH_UNIX_S,

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from groundstation.ingest import handheld as H
 from groundstation.ingest.demonstration import parse_csv_text
+from groundstation.testing import handheld as H
 
 SEEDS = range(0, 60)
 

@@ -16,9 +16,9 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from groundstation.mavlink.dialect import mavlink
 from groundstation.mavlink.link import Link, LinkError, LinkTimeout
-from groundstation.mavlink.telemetry import PoseAssembler, statustext_of
+from groundstation.wire.dialect import mavlink
+from groundstation.wire.telemetry import PoseAssembler, statustext_of
 
 HEADER = "t,y,z,theta,vy,vz,omega\n"
 """Header of a recording whose pose source gives rates (LOCAL_POSITION_NED with ATTITUDE)."""

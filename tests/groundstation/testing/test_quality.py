@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from groundstation.learning.quality import levenshtein, match_subgoals, score_run, summarise
+from groundstation.testing.quality import levenshtein, match_subgoals, score_run, summarise
 
 STATIONS = np.array([[0.0, 1.0, 0.0], [1.0, 1.0, 0.0], [1.0, 2.0, math.pi]])
 

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from groundstation.ingest import synthetic3d as s3
-from groundstation.ingest import synthetic3d_files as f3
+from groundstation.testing import synthetic3d as s3
+from groundstation.testing import synthetic3d_files as f3
 
 
 def test_flights_fly_every_waypoint_of_every_lap_within_the_limits():

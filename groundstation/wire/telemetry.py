@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from groundstation.mavlink.dialect import mavlink, mavutil
+from groundstation.wire.dialect import mavlink, mavutil
 from vehicle_sim.protocol.geodesy import Home
 
 POSE_MESSAGES = frozenset({"LOCAL_POSITION_NED", "ATTITUDE", "ATT_POS_MOCAP"})

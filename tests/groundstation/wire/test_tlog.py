@@ -12,7 +12,7 @@ os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-from groundstation.mavlink.tlog import TlogWriter, read_tlog, tlog_record  # noqa: E402
+from groundstation.wire.tlog import TlogWriter, read_tlog, tlog_record  # noqa: E402
 
 
 def packets(n: int, src_system: int = 1) -> list[bytes]:

@@ -1,4 +1,4 @@
-"""Real log files of synthetic flights (:mod:`groundstation.ingest.synthetic3d`): a MAVLink 2 telemetry log, an
+"""Real log files of synthetic flights (:mod:`groundstation.testing.synthetic3d`): a MAVLink 2 telemetry log, an
 ArduPilot DataFlash log and a 3-D CSV, so that the readers are tested on files, not on mocks.
 
 * ``.tlog``: what a ground station records from an ArduCopter at 10 Hz: GLOBAL_POSITION_INT, LOCAL_POSITION_NED
@@ -24,8 +24,8 @@ from typing import BinaryIO
 
 import numpy as np
 
-from groundstation.ingest.synthetic3d import LogRows
-from groundstation.mavlink.tlog import tlog_record
+from groundstation.testing.synthetic3d import LogRows
+from groundstation.wire.tlog import tlog_record
 from vehicle_sim.protocol.geodesy import Home, global_from_offsets
 
 EPOCH_S = 1_760_000_000.0
@@ -180,7 +180,7 @@ def _tlog_messages(rows: LogRows, faults: LogFaults, mav) -> Iterator[tuple[floa
 
 def write_tlog(rows: LogRows, path: str | Path, faults: LogFaults = LogFaults()) -> Path:
     """Write the rows as a MAVLink 2 telemetry log (see the module docstring); returns the path."""
-    from groundstation.mavlink.dialect import mavlink as mav
+    from groundstation.wire.dialect import mavlink as mav
 
     senders = {
         1: mav.MAVLink(None, srcSystem=1, srcComponent=1),

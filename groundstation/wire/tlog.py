@@ -66,7 +66,7 @@ def read_tlog(path: str | os.PathLike[str]) -> Iterator[tuple[float, Any]]:
     Reads with pymavlink's sequential log reader (robust parsing: it resynchronises after garbage). Its
     memory-mapped reader, which ``mavlink_connection`` would pick, fails on some corrupt files; and a reader error
     on a damaged tail ends the log there instead of escaping as a traceback."""
-    from groundstation.mavlink.dialect import mavutil
+    from groundstation.wire.dialect import mavutil
 
     if not Path(path).is_file():
         raise FileNotFoundError(f"{path}: no such tlog")
@@ -90,7 +90,7 @@ def write_note(tlog: TlogWriter, text: str, *, system: int, component: int, text
     """Record ``text`` in the log as a long STATUSTEXT from (system, component), chunked per MAVLink 2 (``id``,
     ``chunk_seq``, the last chunk shorter than 50 characters). The note is for the log only: it is never sent on a
     link. Returns the number of chunks written."""
-    from groundstation.mavlink.dialect import mavlink
+    from groundstation.wire.dialect import mavlink
 
     packer = mavlink.MAVLink(None, srcSystem=system, srcComponent=component)
     data = text.encode("utf-8")

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from groundstation.flight.record import record_demonstration
 from groundstation.ingest.demonstration import load_demonstration, read_csv
-from groundstation.ingest.record import record_demonstration
 from groundstation.mavlink.link import Link
 
 

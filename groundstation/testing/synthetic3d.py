@@ -14,7 +14,7 @@ them with a lag); the log's position is the GPS track: truth plus a slowly wande
 horizontal axis (0.5 m vertically) and 0.2 m of jitter.
 
 :func:`simulate_log` gives the rows a 10 Hz log would hold (:class:`LogRows`); the writers in
-:mod:`groundstation.ingest.synthetic3d_files` turn them into a real ``.tlog``, DataFlash ``.bin`` or CSV, with
+:mod:`groundstation.testing.synthetic3d_files` turn them into a real ``.tlog``, DataFlash ``.bin`` or CSV, with
 the pathologies of real logs on request (no fix at the start, reboots, duplicate links, gaps).
 """
 

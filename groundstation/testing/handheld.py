@@ -1,6 +1,6 @@
 """Randomised hand-held demonstrations, made the way other people make them, each with its truth.
 
-:mod:`groundstation.ingest.synthetic` makes the three sample demonstrations of
+:mod:`groundstation.testing.synthetic` makes the three sample demonstrations of
 ``missions/``; this module draws whole families of demonstrations from a
 seed, to test learning on data we did not shape. A seed fixes three things:
 
@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from groundstation.ingest.synthetic import min_jerk
+from groundstation.testing.synthetic import min_jerk
 
 DENSE_HZ = 500.0
 """Rate of the underlying continuous motion, before the capture samples it."""
