@@ -137,13 +137,13 @@ def one_size(n: int, repeats: int, reference_max: int) -> dict:
         if n >= HUGEPAGE_COMPARE_MIN:  # side by side: the same run with numpy's huge-page advice left on
             cli["hugepage_advice_on"] = run_cli(path, stations, {"NUMPY_MADVISE_HUGEPAGE": "1"})
         settings = LearnSettings()
-        cold = learn_file(path, settings)
-        warm = [learn_file(path, settings) for _ in range(repeats)]
+        (cold,) = learn_file(path, settings)
+        warm = [learn_file(path, settings)[0] for _ in range(repeats)]
         out = {
             "samples": cold.demo.n,
             "cli": cli,
             "candidates": cold.candidates.g,
-            "subgoals": len(cold.result.subgoals),
+            "subgoals": len(cold.subgoals),
             "raw_partitions": cold.posterior.n_partitions,
             "sampled_partitions": cold.posterior.sampled_partitions,
             "split_merge_stats": list(cold.posterior.split_merge_stats),

@@ -122,19 +122,21 @@ def pool(tmp: Path, logs: int, distinct: int) -> dict:
 
 def accuracy(tmp: Path, missions: int, settings=None) -> dict:
     """Waypoints matched (10 m horizontally, 3 m vertically) and extra subgoals per generated flight."""
-    from groundstation.learning.pipeline3d import Learn3DSettings, learn_file_3d
+    from groundstation.frames import FRAME_3D
+    from groundstation.learning.pipeline import LearnSettings, learn_file
     from groundstation.testing import synthetic3d as s3
     from groundstation.testing import synthetic3d_files as f3
 
-    settings = settings or Learn3DSettings()
+    settings = settings or LearnSettings.for_frame(FRAME_3D)
 
-    matched, total, beyond, unmatched, errors_h, errors_v = 0, 0, [], [], [], []
+    matched, total, beyond, unmatched, errors_h, errors_v, raw_ok = 0, 0, [], [], [], [], []
     for seed in range(missions):
         rng = np.random.default_rng(seed)
         wps = s3.random_mission(rng)
         rows = s3.simulate_log(s3.FlightPlan(waypoints=wps, laps=2, flights=2), rng)
         faults = f3.LogFaults(no_fix_s=20.0, duplicate_link=seed % 2 == 1, reboot_before=(2,) if seed % 3 == 0 else ())
-        for result in learn_file_3d(f3.write_tlog(rows, tmp / f"acc{seed}.tlog", faults), settings):
+        for result in learn_file(f3.write_tlog(rows, tmp / f"acc{seed}.tlog", faults), settings):
+            raw_ok.append(result.posterior.n_partitions == len(result.subgoals))
             sg = np.array([[s.north_m, s.east_m, s.up_m] for s in result.subgoals])
             dh = np.hypot(sg[:, None, 0] - wps[None, :, 0], sg[:, None, 1] - wps[None, :, 1])
             dv = np.abs(sg[:, None, 2] - wps[None, :, 2])
@@ -151,6 +153,7 @@ def accuracy(tmp: Path, missions: int, settings=None) -> dict:
         "waypoints": total,
         "matched": matched,
         "match_rate": round(matched / total, 4),
+        "raw_mode_equals_postprocessed": {"flights": int(sum(raw_ok)), "rate": round(float(np.mean(raw_ok)), 4)},
         "subgoals_beyond_waypoints_per_flight": {"mean": round(float(np.mean(beyond)), 2), "max": int(max(beyond))},
         "subgoals_matching_no_waypoint_per_flight": {
             "mean": round(float(np.mean(unmatched)), 2),

@@ -42,7 +42,7 @@ SWEEP_ETA = (0.01, 0.1, 1.0, 10.0)
 
 
 def _learned(result) -> np.ndarray:
-    return np.array([[s.y_m, s.z_m, s.theta_rad] for s in result.result.subgoals]).reshape(-1, 3)
+    return np.array([s.pose() for s in result.subgoals]).reshape(-1, 3)
 
 
 def run_seed(seed: int, sweep: bool, overrides: dict | None = None) -> dict:
@@ -50,14 +50,14 @@ def run_seed(seed: int, sweep: bool, overrides: dict | None = None) -> dict:
     :class:`~groundstation.learning.pipeline.LearnSettings` fields (and the sweep's settings if asked)."""
     from dataclasses import replace
 
-    from groundstation.ingest.demonstration import RawSamples, resample
+    from groundstation.ingest.track import RawTrack, resample
     from groundstation.learning.pipeline import LearnSettings, action_distances, learn_from_distances
     from groundstation.testing.handheld import generate
     from groundstation.testing.quality import score_run
 
     demo_truth = generate(seed)
     samples = demo_truth.samples
-    demo = resample(RawSamples(t_s=samples[:, 0], pose=samples[:, 1:4], vel=None, source=f"seed {seed}"))
+    demo = resample(RawTrack(t_s=samples[:, 0], pose=samples[:, 1:4], vel=None, source=f"seed {seed}"))
     settings = LearnSettings(**(overrides or {}))
     t0 = time.perf_counter()
     dist = action_distances(demo, settings)
@@ -67,7 +67,7 @@ def run_seed(seed: int, sweep: bool, overrides: dict | None = None) -> dict:
     def score(res) -> dict:
         return score_run(
             _learned(res),
-            res.result.sequence,
+            res.sequence,
             res.posterior.n_partitions,
             demo_truth.task.stations,
             demo_truth.task.visits,
@@ -107,13 +107,13 @@ def evidence(seed: int) -> dict:
     split into its parts, before and after the change of model; and the learned counts of both."""
     from dataclasses import replace
 
-    from groundstation.ingest.demonstration import RawSamples, resample
-    from groundstation.learning.controller import ControllerSpec, ErrorWeights
+    from groundstation.ingest.track import RawTrack, resample
+    from groundstation.learning.controller_planar import ErrorWeights, PlanarProportional
     from groundstation.learning.pipeline import LearnSettings, action_distances, learn_from_distances
     from groundstation.testing.handheld import generate
 
     truth = generate(seed)
-    demo = resample(RawSamples(t_s=truth.samples[:, 0], pose=truth.samples[:, 1:4], vel=None, source=str(seed)))
+    demo = resample(RawTrack(t_s=truth.samples[:, 0], pose=truth.samples[:, 1:4], vel=None, source=str(seed)))
     stations = truth.task.stations
     out: dict = {
         "seed": seed,
@@ -133,7 +133,7 @@ def evidence(seed: int) -> dict:
     for name, model in EVIDENCE_MODELS.items():
         settings = LearnSettings()
         if model is not None:
-            spec = ControllerSpec(weights=ErrorWeights(cross_track=model["cross_track"], roll=model["roll"]))
+            spec = PlanarProportional(weights=ErrorWeights(cross_track=model["cross_track"], roll=model["roll"]))
             settings = replace(settings, alpha=model["alpha"], eta=model["eta"], controller=spec)
         dist = action_distances(demo, settings)
         cand = dist.candidates.pose
@@ -178,7 +178,7 @@ def evidence(seed: int) -> dict:
                 "roll": float(parts[:, 2].mean()),
             },
             "raw_partitions": res.posterior.n_partitions,
-            "subgoals": len(res.result.subgoals),
+            "subgoals": len(res.subgoals),
         }
     return out
 
@@ -206,8 +206,8 @@ def missions_raw() -> dict:
 
     out = {}
     for name in ("square", "cluttered", "flip"):
-        res = learn_file(ROOT / "missions" / f"{name}.csv")
-        out[name] = {"raw_partitions": res.posterior.n_partitions, "subgoals": len(res.result.subgoals)}
+        (res,) = learn_file(ROOT / "missions" / f"{name}.csv")
+        out[name] = {"raw_partitions": res.posterior.n_partitions, "subgoals": len(res.subgoals)}
     return out
 
 

@@ -1,16 +1,19 @@
 """Evidence for the 3-D learner's design (docs/learning3d.md): each choice switched off in turn, on the same
 generated ArduCopter mission flights, and two figures of one flight.
 
-Variants, from the planar learner's rule carried over to 3-D to the default, each adding one choice:
+Variants, from the planar controller's rule carried over to 3-D to the default, each adding one choice (all with
+the one learner's sampler: chains, merge-split moves, polish):
 
 1. ``planar rule``: eq. 10 with the speed saturated in norm at the horizontal speed scale, every observed pose
-   a candidate, no locality term, no split of unreached visits;
+   a candidate, no locality term, no outlier floor, no arrival fading;
 2. ``per-axis scales``: horizontal, climb and descent limits saturate separately (direction kept), at the
    demonstration's scales;
 3. ``per-axis observed``: the limits are the demonstrated speeds along each axis;
 4. ``+ turning points``: candidates only where the motion changes;
-5. ``default``: + locality, a subgoal's pull decays with distance;
-6. ``+ split unreached``: + visits that turn away before their subgoal get one where they turned (not default).
+5. ``+ locality``: a subgoal's pull decays with distance;
+6. ``+ outlier floor``: an action no subgoal explains costs the same under all (bnirl.likelihood.with_outliers);
+7. ``default``: + arrival fading, the horizontal and heading errors fade within 9 m of a subgoal;
+8. ``+ split unreached``: + visits that turn away before their subgoal get one where they turned (not default).
 
 Usage: ``python benchmarks/evidence_learn3d.py [--missions 8] [--figures docs/figures]``; prints one JSON object
 (also written to ``benchmarks/results/learn3d_evidence.json`` with ``--write``).
@@ -32,38 +35,41 @@ sys.path.insert(0, str(HERE))
 
 from bench_learn3d import accuracy  # noqa: E402
 
-from groundstation.learning.controller3d import Controller3DSpec  # noqa: E402
-from groundstation.learning.pipeline3d import Learn3DSettings  # noqa: E402
+from groundstation.frames import FRAME_3D  # noqa: E402
+from groundstation.learning.controller3d import Proportional3D  # noqa: E402
+from groundstation.learning.pipeline import LearnSettings  # noqa: E402
 
 
-def variants() -> dict[str, Learn3DSettings]:
+def variants() -> dict[str, LearnSettings]:
     """The design choices, added one at a time."""
-    base = Learn3DSettings()
-    split = dataclasses.replace(base.subgoals, reach_horizontal_m=15.0, reach_vertical_m=5.0)
+    base = LearnSettings.for_frame(FRAME_3D)
+    split = dataclasses.replace(base.subgoals, reach=(15.0, 5.0, float("inf")))
     gains = base.controller.gains
 
-    def spec(**kw) -> Controller3DSpec:
-        return Controller3DSpec(gains=dataclasses.replace(gains, **kw))
+    def spec(**kw) -> Proportional3D:
+        return Proportional3D(gains=dataclasses.replace(gains, arrival_m=0.0, **kw))
 
-    plain = dict(turning_candidates=False, locality_per_m=0.0)
+    plain = dict(turning_candidates=False, locality_per_m=0.0, outlier_nats=0.0)
     return {
         "planar rule": dataclasses.replace(base, controller=spec(limits="scale", saturation="norm"), **plain),
         "per-axis scales": dataclasses.replace(base, controller=spec(limits="scale"), **plain),
-        "per-axis observed": dataclasses.replace(base, **plain),
-        "+ turning points": dataclasses.replace(base, locality_per_m=0.0),
+        "per-axis observed": dataclasses.replace(base, controller=spec(), **plain),
+        "+ turning points": dataclasses.replace(base, controller=spec(), locality_per_m=0.0, outlier_nats=0.0),
+        "+ locality": dataclasses.replace(base, controller=spec(), outlier_nats=0.0),
+        "+ outlier floor": dataclasses.replace(base, controller=spec()),
         "default": base,
         "+ split unreached": dataclasses.replace(base, subgoals=split),
     }
 
 
-def figure(out_dir: Path, settings: Learn3DSettings, name: str, seed: int = 1) -> str:
+def figure(out_dir: Path, settings: LearnSettings, name: str, seed: int = 1) -> str:
     """Top view and height over time of one generated flight: track coloured by subgoal, waypoints, subgoals."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from groundstation.learning.pipeline3d import learn_file_3d
+    from groundstation.learning.pipeline import learn_file
     from groundstation.testing import synthetic3d as s3
     from groundstation.testing import synthetic3d_files as f3
 
@@ -71,7 +77,7 @@ def figure(out_dir: Path, settings: Learn3DSettings, name: str, seed: int = 1) -
     wps = s3.random_mission(rng)
     rows = s3.simulate_log(s3.FlightPlan(waypoints=wps, laps=2, flights=1), rng)
     with tempfile.TemporaryDirectory() as tmp:
-        (result,) = learn_file_3d(f3.write_tlog(rows, Path(tmp) / "f.tlog"), settings)
+        (result,) = learn_file(f3.write_tlog(rows, Path(tmp) / "f.tlog"), settings)
     demo, label = result.demo, result.observation_subgoal
     sg = np.array([[s.north_m, s.east_m, s.up_m] for s in result.subgoals])
     cmap = plt.get_cmap("tab20")

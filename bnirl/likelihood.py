@@ -13,6 +13,13 @@ Two forms from the papers, both computed once, up front, before sampling:
   The proportionality constant of this Gaussian in ``a_i`` does not depend on
   ``g``, so dropping it leaves the posterior over partitions and subgoals
   unchanged; the matrix returned is the unnormalised log density.
+
+* With an outlier floor (:func:`with_outliers`), a demonstrator who is rational
+  only most of the time: with a small probability an action is unrelated to
+  any subgoal (a gust, a stumble, the autopilot's own transient), so
+  ``P(a_i | s_i, g) = exp(loglik[i, g]) + exp(-floor)``. An action no subgoal
+  explains then costs the same under every subgoal, and a few of them gain
+  nothing from a partition of their own.
 """
 
 from __future__ import annotations
@@ -55,3 +62,13 @@ def action_comparison_loglik(sq_dist: np.ndarray, alpha: float, out: np.ndarray 
     if alpha <= 0:
         raise ValueError(f"alpha must be positive, got {alpha}")
     return np.multiply(sq_dist, -alpha, out=out)
+
+
+def with_outliers(loglik: np.ndarray, floor_nats: float, out: np.ndarray | None = None) -> np.ndarray:
+    """``log(exp(loglik) + exp(-floor_nats))`` elementwise: the likelihood of a demonstrator whose actions are,
+    with probability ``exp(-floor_nats)`` relative to a perfect one, unrelated to the subgoal (module docstring).
+    ``out`` (may be ``loglik`` itself) receives the result."""
+    loglik = np.asarray(loglik, dtype=np.float64)
+    if not floor_nats > 0:
+        raise ValueError(f"the outlier floor must be positive, got {floor_nats}")
+    return np.logaddexp(loglik, -floor_nats, out=out)

@@ -30,7 +30,7 @@ class GridDemonstration:
     """A Grid World demonstration: visited states, actions and the targets pursued.
 
     (The ground station's continuous demonstrations are
-    ``groundstation.ingest.demonstration.Demonstration``.)
+    ``groundstation.ingest.planar.Demonstration``.)
     """
 
     states: np.ndarray

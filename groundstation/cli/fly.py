@@ -35,29 +35,33 @@ from groundstation.cli.common import (
     maybe_view,
     positive_float,
 )
-from groundstation.cli.learn import build_mission, build_mission_3d, run_learning
+from groundstation.cli.learn import learned_mission
 from groundstation.cli.options import (
     acceptance_radius_m,
     add_learn_options,
     add_mission_options,
     learn_settings,
-    learn_settings_3d,
     offline_limits,
 )
 from groundstation.cli.report_text import format_fly_report
-from groundstation.cli.session import VehicleSession, add_connection_options, interrupts_raised, vehicle_session
+from groundstation.cli.session import (
+    SessionConfig,
+    VehicleSession,
+    add_connection_options,
+    interrupts_raised,
+    vehicle_session,
+)
 from groundstation.flight import fly as F
 from groundstation.flight.report import FlightReport, flight_report
+from groundstation.frames import FRAME_3D, FRAME_NAMES, PLANAR
 from groundstation.ingest.errors import DemoFormatError
-from groundstation.ingest.flights3d import load_flights_3d
-from groundstation.ingest.frame import FRAME_3D, FRAMES, PLANAR, FrameChoice, choose_frame
-from groundstation.learning.pipeline import LearnResult
-from groundstation.learning.pipeline3d import Result3D, learn_3d
+from groundstation.ingest.frame import choose_frame
+from groundstation.learning.pipeline import LearnResult, learn_file
 from groundstation.mavlink.mission_client import storage_model, vehicle_home
 from groundstation.mission import provenance
 from groundstation.mission.files import MissionFileError, read_mission
 from groundstation.mission.items import Mission, mission_differences
-from groundstation.mission.items3d import mission_frame
+from groundstation.profiles import FrameProfile, mission_profile, profile_for
 from groundstation.wire.tlog import write_note
 
 MISSION_SUFFIXES = (".waypoints", ".txt", ".plan")
@@ -113,7 +117,7 @@ def configure(name: str, p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("3-D")
     g.add_argument(
         "--frame",
-        choices=("auto", *FRAMES),
+        choices=("auto", *FRAME_NAMES),
         default="auto",
         help="planar or 3-D learning and vehicle (default auto: by the input, see gcs fly's docs)",
     )
@@ -135,26 +139,34 @@ def configure(name: str, p: argparse.ArgumentParser) -> None:
 
 @dataclass
 class Plan:
-    """What is to be flown: a mission file, or a demonstration learned into one once home and arena are known."""
+    """What is to be flown, in which frame: a mission file, or a demonstration learned into one once home and arena
+    are known."""
 
+    profile: FrameProfile = profile_for(PLANAR)
     mission: Mission | None = None
     learned: LearnResult | None = None
     record: dict | None = None
     """Provenance to note in the tlog."""
-    frame: str = PLANAR
-    learned3d: Result3D | None = None
 
 
-def _learn_3d(args: argparse.Namespace, choice: FrameChoice) -> Result3D:
-    """The 3-D learning result of the chosen flight (bad files: UsageError)."""
+def _learn(args: argparse.Namespace, path: Path, progress: Progress) -> LearnResult:
+    """The learning result of a demonstration file in its frame (bad files: UsageError); in a log of several
+    flights, ``--flight N`` or the first learnable one."""
     if args.flight is not None and args.flight < 1:
         raise UsageError(f"--flight must be >= 1, got {args.flight}")
-    settings = learn_settings_3d(args)
-    try:  # the learnable flights, from the streams the frame choice read if it read them
-        demos = load_flights_3d(args.input, settings.ingest, flight=args.flight, streams=choice.streams)
+    try:
+        choice = choose_frame(path, None if args.frame == "auto" else args.frame)
+        settings = learn_settings(args, choice.frame)
+
+        def on_sweep(sweep: int, partitions: int, log_post: float) -> None:
+            progress(
+                f"sweep {sweep}/{settings.sweeps or 'auto'}: {partitions} partitions, log posterior {log_post:.1f}"
+            )
+
+        results = learn_file(path, settings, progress=on_sweep, flight=args.flight, streams=choice.streams)
     except DemoFormatError as exc:
         raise UsageError(str(exc)) from exc
-    return learn_3d(demos[0], settings)
+    return results[0]
 
 
 def _disturbances(args: argparse.Namespace) -> tuple[tuple[str, float], ...]:
@@ -166,18 +178,17 @@ def _disturbances(args: argparse.Namespace) -> tuple[tuple[str, float], ...]:
     return disturbances
 
 
-def _sitl_args(args: argparse.Namespace, frame: str) -> tuple[str, ...]:
+def _sitl_args(args: argparse.Namespace, profile: FrameProfile) -> tuple[str, ...]:
     """The bundled SITL's model and disturbance options for this frame."""
-    disturbances = _disturbances(args)
-    for flag, value in disturbances:
-        if value > 0 and frame != FRAME_3D:
-            raise UsageError(f"{flag} is an option of the 3-D SITL (the input is planar; --frame 3d forces 3-D)")
-    if frame != FRAME_3D:
-        return ()
-    return ("--model", "quad3d", *(str(v) for pair in disturbances for v in pair))
+    disturbances = [(flag, value) for flag, value in _disturbances(args) if value > 0]
+    if disturbances and profile.frame is not FRAME_3D:
+        raise UsageError(
+            f"{disturbances[0][0]} is an option of the 3-D SITL (the input is planar; --frame 3d forces 3-D)"
+        )
+    return profile.sitl_args + tuple(str(v) for pair in disturbances for v in pair)
 
 
-def _plan(args: argparse.Namespace) -> Plan:
+def _plan(args: argparse.Namespace, progress: Progress) -> Plan:
     if args.input is None:
         if not args.resume:
             raise UsageError("gcs fly: the following arguments are required: DEMO|MISSION")
@@ -189,24 +200,16 @@ def _plan(args: argparse.Namespace) -> Plan:
             raise UsageError(str(exc)) from None
         if args.flight is not None:
             raise UsageError(f"{args.input}: --flight chooses a flight of a 3-D log; a mission file has none")
-        frame = mission_frame(mission) if args.frame == "auto" else args.frame
-        return Plan(mission=mission, record=mission.provenance, frame=frame)
+        profile = mission_profile(mission) if args.frame == "auto" else profile_for(args.frame)
+        return Plan(profile=profile, mission=mission, record=mission.provenance)
     if args.resume:
         raise UsageError("gcs fly --resume: give a mission file (or nothing), not a demonstration")
-    try:
-        choice = choose_frame(args.input, None if args.frame == "auto" else args.frame)
-    except DemoFormatError as exc:
-        raise UsageError(str(exc)) from exc
-    frame = choice.frame
-    if frame == FRAME_3D:
-        learned3d = _learn_3d(args, choice)
-        # no provenance note for 3-D yet: the planar review re-learns from it with LearnSettings
-        return Plan(learned3d=learned3d, frame=frame)
-    if args.flight not in (None, 1):  # as gcs learn: a planar demonstration is one flight
-        raise UsageError(f"{args.input}: a planar demonstration is one flight; there is no flight {args.flight}")
-    settings = learn_settings(args)
-    learned = run_learning(args.input, settings, Progress(enabled=not args.quiet))
-    return Plan(learned=learned, record=provenance.provenance_record(settings, args.input))
+    learned = _learn(args, args.input, progress)
+    return Plan(
+        profile=profile_for(learned.frame),
+        learned=learned,
+        record=provenance.provenance_record(learned.settings, args.input),
+    )
 
 
 def _fly(session: VehicleSession, args: argparse.Namespace, plan: Plan, options: F.FollowOptions) -> F.FlightResult:
@@ -218,13 +221,11 @@ def _fly(session: VehicleSession, args: argparse.Namespace, plan: Plan, options:
             result.events.append(f"the vehicle's mission differs from {args.input}; followed the vehicle's")
         return result
     home = vehicle_home(link)
-    limits = F.read_limits(link, offline_limits(args, three_d=plan.frame == FRAME_3D))
+    limits = F.read_limits(link, offline_limits(args, plan.profile))
     mission = plan.mission
-    if mission is None and plan.learned3d is not None:
-        mission = build_mission_3d(plan.learned3d, args, home, limits)
     if mission is None:
         assert plan.learned is not None
-        mission = build_mission(plan.learned, args, home, limits, learn_settings(args))
+        mission = learned_mission(plan.learned, plan.profile, args, home, limits)
     return F.fly_mission(link, mission, home=home, limits=limits, options=options)
 
 
@@ -245,19 +246,19 @@ def run(args: argparse.Namespace) -> int:
     progress = Progress(enabled=not args.quiet, after_s=0.0)
     _disturbances(args)
     with interrupts_raised():
-        plan = _plan(args)
-        args.sitl_args = _sitl_args(args, plan.frame)
-        learned_result = plan.learned.result if plan.learned is not None else plan.learned3d
-        if learned_result is not None:
+        plan = _plan(args, progress)
+        profile = plan.profile
+        if plan.learned is not None:
             progress(
-                f"learned {len(learned_result.subgoals)} {plan.frame} subgoals, visits {list(learned_result.sequence)}"
+                f"learned {len(plan.learned.subgoals)} {profile.frame.name} subgoals, visits {list(plan.learned.sequence)}"
             )
         t_learned = time.perf_counter()
         tlog_path = args.tlog or F.default_tlog_path(args.input.stem if args.input else "resume")
         options = F.FollowOptions(
             progress=progress, timeout_s=args.timeout, link_timeout_s=args.link_timeout, on_interrupt=args.on_interrupt
         )
-        with vehicle_session(args, tlog_path=tlog_path, progress=progress) as session:
+        config = SessionConfig.from_args(args, sitl_args=_sitl_args(args, profile), tlog_path=tlog_path)
+        with vehicle_session(config, progress=progress) as session:
             if plan.record is not None and session.tlog is not None:
                 write_note(
                     session.tlog,
@@ -273,17 +274,16 @@ def run(args: argparse.Namespace) -> int:
             bundled, url = session.bundled, session.url
     files = {"tlog": str(tlog_path)}
     if args.rrd is not None:
-        from groundstation.review.flight import write_flight_recording  # only with --rrd: rerun is slow to import
-
-        write_flight_recording(args.rrd, result.log, result.mission, plan.learned)  # 3-D: flight and mission only
+        profile.write_flight_recording(args.rrd, result.log, result.mission, plan.learned)  # imports rerun
         files["rrd"] = str(args.rrd)
     timing = {"learn": t_learned - t_start, "connect": t_connected - t_learned, "total": time.perf_counter() - t_start}
     report = flight_report(
         result,
         timing_s=timing,
         files=files,
-        learned=plan.learned or plan.learned3d,
-        radius_m=acceptance_radius_m(args, plan.frame == FRAME_3D),
+        frame=profile.frame,
+        learned=plan.learned,
+        radius_m=acceptance_radius_m(args, profile),
         roll_threshold_rad=math.radians(args.attitude_threshold),
         link=link,
     )

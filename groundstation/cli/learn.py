@@ -20,9 +20,7 @@ learned gives one line on stderr naming it and the reason; the batch goes on, an
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
-import math
 import os
 import sys
 from pathlib import Path
@@ -41,21 +39,19 @@ from groundstation.cli.options import (
     add_learn_options,
     add_mission_options,
     learn_settings,
-    learn_settings_3d,
     mission_options,
     offline_limits,
 )
 from groundstation.cli.report_text import format_learn_table
+from groundstation.frames import FRAME_3D, FRAME_NAMES, PLANAR
 from groundstation.ingest.errors import DemoFormatError
-from groundstation.ingest.frame import FRAMES, PLANAR
 from groundstation.learning.batch import FileOutcome, Learned, LearnJob, expand_inputs, learn_any, run_jobs
-from groundstation.learning.pipeline import LearnResult, LearnSettings, learn_file
-from groundstation.learning.pipeline3d import Result3D
+from groundstation.learning.pipeline import LearnResult
+from groundstation.mission.build import NoMission, build_mission
 from groundstation.mission.files import MissionFileError, write_mission
-from groundstation.mission.items import Mission, subgoals_to_mission
-from groundstation.mission.items3d import subgoals3d_to_mission
-from groundstation.mission.provenance import provenance_record
-from groundstation.mission.validate import ArenaLimits, MissionRejected, validate_mission
+from groundstation.mission.items import Mission
+from groundstation.mission.validate import MissionRejected
+from groundstation.profiles import FrameProfile, profile_for
 from vehicle_sim.protocol.geodesy import DEFAULT_HOME, Home
 
 
@@ -71,7 +67,7 @@ def configure(name: str, p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--frame",
-        choices=FRAMES,
+        choices=FRAME_NAMES,
         default=None,
         help="learn in the planar (east, up, roll) or 3-D (north, east, up, yaw) frame (default: per "
         "file; a log whose horizontal motion does not stay on one line is 3-D)",
@@ -112,62 +108,15 @@ def configure(name: str, p: argparse.ArgumentParser) -> None:
     p.set_defaults(func=run)
 
 
-def run_learning(demo: Path, settings: LearnSettings, progress: Progress) -> LearnResult:
-    """Learn from ``demo`` with these settings; bad files raise UsageError."""
-
-    def on_sweep(sweep: int, partitions: int, log_post: float) -> None:
-        progress(f"sweep {sweep}/{settings.sweeps or 'auto'}: {partitions} partitions, log posterior {log_post:.1f}")
-
-    try:
-        return learn_file(demo, settings, progress=on_sweep)
-    except DemoFormatError as exc:
-        raise UsageError(str(exc)) from exc
-
-
-def build_mission(
-    learned: LearnResult, args: argparse.Namespace, home: Home, limits: ArenaLimits, settings: LearnSettings
+def learned_mission(
+    learned: LearnResult, profile: FrameProfile, args: argparse.Namespace, home: Home, limits
 ) -> Mission:
-    """Subgoals -> validated mission that records how it was learned; outside the limits: UsageError (exit 2)."""
-    if not learned.result.sequence:
-        raise UsageError(f"{learned.demo.source}: no subgoal was visited long enough to make a mission")
-    mission = subgoals_to_mission(learned.result.subgoals, learned.result.sequence, home, mission_options(args))
-    return dataclasses.replace(validated(mission, limits), provenance=provenance_record(settings, learned.demo.source))
-
-
-def build_mission_3d(learned: Result3D, args: argparse.Namespace, home: Home, limits: ArenaLimits) -> Mission:
-    """3-D subgoals -> validated mission; outside the limits: UsageError (exit 2)."""
-    if not learned.sequence:
-        raise UsageError(f"{learned.demo.source}: no subgoal was visited long enough to make a mission")
-    mission = subgoals3d_to_mission(learned.subgoals, learned.sequence, home, mission_options(args, three_d=True))
-    return validated(mission, limits)
-
-
-def validated(mission: Mission, limits: ArenaLimits) -> Mission:
-    """The mission, if it stays inside the limits and the vehicle can fly it; else UsageError (exit 2)."""
+    """The validated mission of a learning result under the command's mission options; UsageError (exit 2) when
+    none can be made or it leaves the limits."""
     try:
-        validate_mission(mission, limits)
-    except MissionRejected as exc:
+        return build_mission(learned, profile.encoder, home, mission_options(args, profile), limits)
+    except (NoMission, MissionRejected, ValueError) as exc:
         raise UsageError(str(exc)) from None
-    return mission
-
-
-def format_3d_table(result) -> str:
-    """Human-readable summary of one 3-D flight's result."""
-    demo = result.demo
-    lines = [
-        f"{demo.source} flight {demo.flight}: {demo.n} observations at {demo.rate_hz:g} Hz, "
-        f"{result.candidates.g} candidate subgoals, {len(result.subgoals)} subgoals learned "
-        f"in {result.timing_s['total']:.3f} s (3-D, metres north/east/up of home)",
-        "   #    north    east      up  yaw [deg]  support",
-    ]
-    for k, s in enumerate(result.subgoals):
-        where = f"  {s.lat_deg:.7f}, {s.lon_deg:.7f}" if s.lat_deg is not None else ""
-        lines.append(
-            f"  {k:2d}  {s.north_m:7.1f} {s.east_m:7.1f} {s.up_m:7.1f}  {math.degrees(s.yaw_rad):9.0f}"
-            f"  {s.support:7.1%}{where}"
-        )
-    lines.append(f"visit sequence: {' -> '.join(str(k) for k in result.sequence) or '(none)'}")
-    return "\n".join(lines)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -187,9 +136,8 @@ def run(args: argparse.Namespace) -> int:
 
 def job_of(args: argparse.Namespace, path: Path) -> LearnJob:
     """The LearnJob of one file under the command's options."""
-    return LearnJob(
-        str(path), frame=args.frame, flight=args.flight, planar=learn_settings(args), learn3d=learn_settings_3d(args)
-    )
+    settings = (learn_settings(args, PLANAR), learn_settings(args, FRAME_3D))
+    return LearnJob(str(path), frame=args.frame, flight=args.flight, settings=settings)
 
 
 def run_batch(args: argparse.Namespace, files: list[Path], refused: list[str]) -> int:
@@ -256,25 +204,7 @@ def run_one(args: argparse.Namespace, path: Path) -> int:
         learned = learn_any(job, progress=on_sweep)
     except DemoFormatError as exc:
         raise UsageError(str(exc)) from exc
-    if learned.frame == PLANAR:
-        return finish_planar(args, learned.results[0], job.planar)
-    return finish_3d(args, learned)
-
-
-def finish_planar(args: argparse.Namespace, result: LearnResult, settings: LearnSettings) -> int:
-    """The planar result as before: JSON or table, the mission and the recording."""
-    out: dict = result.as_json()
-    mission = None
-    if args.out is not None:  # built and checked before anything is written
-        mission = build_mission(result, args, args.home or DEFAULT_HOME, offline_limits(args), settings)
-    if args.rrd is not None:
-        from groundstation.review.learn import write_learn_recording  # only with --rrd: rerun is slow to import
-
-        write_learn_recording(args.rrd, result)
-        out["rrd"] = str(args.rrd)
-    if mission is not None:  # last: a recording that fails leaves no mission behind
-        out["mission"] = write_out(args, mission)
-    return report(args, out, format_learn_table(result))
+    return finish(args, learned)
 
 
 def report(args: argparse.Namespace, out: dict, table: str) -> int:
@@ -300,26 +230,25 @@ def write_out(args: argparse.Namespace, mission: Mission) -> dict:
     return {"path": str(args.out), "items": len(mission)}
 
 
-def finish_3d(args: argparse.Namespace, learned: Learned) -> int:
-    """3-D results: one JSON object (one flight) or a table per flight, and the recording of one flight."""
+def finish(args: argparse.Namespace, learned: Learned) -> int:
+    """The result of one file: one JSON object (one flight) or a table per flight, the mission and the recording of
+    one flight."""
     results = learned.results
-    if (args.json or args.rrd is not None) and len(results) > 1:
+    profile = profile_for(learned.frame)
+    if (args.json or args.rrd is not None or args.out is not None) and len(results) > 1:
         raise UsageError(
-            f"{results[0].demo.source}: {len(results)} flights; --json and --rrd take one "
-            "(--flight N), --jsonl gives them all"
+            f"{results[0].demo.source}: {len(results)} flights; --json, --out and --rrd take one (--flight N), "
+            "--jsonl gives them all"
         )
-    if args.out is not None and len(results) > 1:
-        raise UsageError(f"{results[0].demo.source}: {len(results)} flights; --out takes one (--flight N)")
-    out = results[0].as_json()
+    result = results[0]
+    out: dict = result.as_json()
     mission = None
     if args.out is not None:  # built and checked before anything is written
-        home = results[0].demo.home or args.home or DEFAULT_HOME  # the log's home, as the vehicle's would be
-        mission = build_mission_3d(results[0], args, home, offline_limits(args, three_d=True))
+        home = result.demo.home or args.home or DEFAULT_HOME  # a log's home, as the vehicle's would be
+        mission = learned_mission(result, profile, args, home, offline_limits(args, profile))
     if args.rrd is not None:
-        from groundstation.review.learn3d import write_learn3d_recording  # rerun is slow to import
-
-        write_learn3d_recording(args.rrd, results[0])
+        profile.write_learn_recording(args.rrd, result)  # rerun is imported only here: it is slow to import
         out["rrd"] = str(args.rrd)
     if mission is not None:  # last: a recording that fails leaves no mission behind
         out["mission"] = write_out(args, mission)
-    return report(args, out, "\n".join(format_3d_table(r) for r in results))
+    return report(args, out, "\n".join(format_learn_table(r) for r in results))

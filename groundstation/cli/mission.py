@@ -10,11 +10,12 @@ from pathlib import Path
 
 from groundstation.cli.common import EXIT_OK, RuntimeFailure, UsageError, positive_float
 from groundstation.cli.options import offline_limits
-from groundstation.cli.session import add_connection_options, vehicle_session
+from groundstation.cli.session import SessionConfig, add_connection_options, vehicle_session
 from groundstation.flight.fly import read_limits
 from groundstation.mavlink.mission_client import download, upload, vehicle_home
 from groundstation.mission.files import MissionFileError, mission_format_for, read_mission, write_mission
 from groundstation.mission.validate import MissionRejected, validate_mission
+from groundstation.profiles import mission_profile
 
 
 def configure(name: str, p: argparse.ArgumentParser) -> None:
@@ -39,13 +40,16 @@ def run_upload(args: argparse.Namespace) -> int:
         mission = read_mission(args.mission)
     except MissionFileError as exc:
         raise UsageError(str(exc)) from None
-    with vehicle_session(args) as session:
+    with vehicle_session(SessionConfig.from_args(args)) as session:
         link = session.link
         home = vehicle_home(link)
         try:
             # any command: the vehicle refuses what it cannot do (a mission saved from it may hold servo,
             # camera or ROI items the bundled SITL does not fly)
-            validate_mission(mission, read_limits(link, offline_limits(args)), supported_commands=None, home=home)
+            profile = mission_profile(mission)
+            validate_mission(
+                mission, read_limits(link, offline_limits(args, profile)), supported_commands=None, home=home
+            )
         except MissionRejected as exc:
             raise UsageError(f"{args.mission}: {exc}") from None
         result = upload(link, mission, verify=not args.no_verify)
@@ -73,7 +77,7 @@ def run_download(args: argparse.Namespace) -> int:
         mission_format_for(args.out)
     except MissionFileError as exc:
         raise UsageError(str(exc)) from None
-    with vehicle_session(args) as session:
+    with vehicle_session(SessionConfig.from_args(args)) as session:
         result = download(session.link)
     try:
         write_mission(args.out, result.mission)

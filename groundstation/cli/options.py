@@ -3,17 +3,21 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 
 from groundstation.cli.common import UsageError, positive_float, positive_int
-from groundstation.ingest.flights3d import Ingest3DSettings
+from groundstation.frames import FRAME_3D, PLANAR, Frame
 from groundstation.learning import pipeline as L
-from groundstation.learning.controller import CONTROLLERS, ControllerSpec
+from groundstation.learning.controller import CONTROLLERS
 from groundstation.learning.pipeline import LearnSettings
-from groundstation.learning.pipeline3d import DEFAULT_ETA_3D, Learn3DSettings
 from groundstation.mission.items import MissionOptions
 from groundstation.mission.validate import ArenaLimits
+from groundstation.profiles import PROFILES, FrameProfile, profile_for
 from vehicle_sim.protocol.geodesy import parse_home
+
+P3 = PROFILES[FRAME_3D.name]
+D2, D3 = LearnSettings.for_frame(PLANAR), LearnSettings.for_frame(FRAME_3D)
 
 
 def home_argument(text: str):
@@ -37,7 +41,7 @@ def add_mission_options(p: argparse.ArgumentParser, offline: bool) -> None:
         default=None,
         metavar="M",
         help=f"waypoint acceptance radius (default {d.acceptance_radius_m:g} m; "
-        f"3-D missions {ACCEPTANCE_RADIUS_3D_M:g} m, ArduCopter's WPNAV_RADIUS)",
+        f"3-D missions {P3.acceptance_radius_m:g} m, ArduCopter's WPNAV_RADIUS)",
     )
     g.add_argument(
         "--takeoff-alt",
@@ -97,29 +101,18 @@ def add_mission_options(p: argparse.ArgumentParser, offline: bool) -> None:
     )
 
 
-ACCEPTANCE_RADIUS_3D_M = 2.0
-"""Default waypoint acceptance radius of a 3-D mission (outdoor metres; ArduCopter's WPNAV_RADIUS default)."""
-OFFLINE_FENCE_RADIUS_M = 10.0
-OFFLINE_FENCE_ALT_MAX_M = 6.0
-OFFLINE_FENCE_RADIUS_3D_M = 300.0
-OFFLINE_FENCE_ALT_MAX_3D_M = 100.0
-"""Without a vehicle, 3-D missions are checked against ArduCopter's outdoor defaults (the quad3d SITL's)."""
+def acceptance_radius_m(args: argparse.Namespace, profile: FrameProfile) -> float:
+    """``--radius``, or the default of the profile's frame."""
+    return args.radius if args.radius is not None else profile.acceptance_radius_m
 
 
-def acceptance_radius_m(args: argparse.Namespace, three_d: bool = False) -> float:
-    """``--radius``, or the default of the mission's kind."""
-    if args.radius is not None:
-        return args.radius
-    return ACCEPTANCE_RADIUS_3D_M if three_d else MissionOptions().acceptance_radius_m
-
-
-def mission_options(args: argparse.Namespace, three_d: bool = False) -> MissionOptions:
+def mission_options(args: argparse.Namespace, profile: FrameProfile) -> MissionOptions:
     """The MissionOptions of the command's options (UsageError if they contradict each other)."""
     try:
         return MissionOptions(
             takeoff_alt_m=args.takeoff_alt,
             hold_s=args.hold,
-            acceptance_radius_m=acceptance_radius_m(args, three_d),
+            acceptance_radius_m=acceptance_radius_m(args, profile),
             attitude_threshold_rad=math.radians(args.attitude_threshold),
             attitude_hold_s=args.attitude_hold,
             end_action=args.end,
@@ -129,11 +122,11 @@ def mission_options(args: argparse.Namespace, three_d: bool = False) -> MissionO
         raise UsageError(str(exc)) from None
 
 
-def offline_limits(args: argparse.Namespace, three_d: bool = False) -> ArenaLimits:
-    """Arena limits from the options, with the bundled (planar or 3-D) vehicle's defaults."""
+def offline_limits(args: argparse.Namespace, profile: FrameProfile) -> ArenaLimits:
+    """Arena limits from the options, with the bundled vehicle's of the profile's frame by default."""
     return ArenaLimits(
-        fence_radius_m=args.fence_radius or (OFFLINE_FENCE_RADIUS_3D_M if three_d else OFFLINE_FENCE_RADIUS_M),
-        alt_max_m=args.fence_alt_max or (OFFLINE_FENCE_ALT_MAX_3D_M if three_d else OFFLINE_FENCE_ALT_MAX_M),
+        fence_radius_m=args.fence_radius or profile.offline_arena.fence_radius_m,
+        alt_max_m=args.fence_alt_max or profile.offline_arena.alt_max_m,
     )
 
 
@@ -145,13 +138,13 @@ def add_learn_options(p: argparse.ArgumentParser) -> None:
         type=positive_float,
         default=None,
         help="likelihood confidence (default: per controller, %s)"
-        % ", ".join(f"{k} {v:g}" for k, v in L.DEFAULT_ALPHA.items()),
+        % ", ".join(f"{name} {LearnSettings.for_frame(PLANAR, name).effective_alpha:g}" for name in CONTROLLERS),
     )
     g.add_argument(
         "--eta",
         type=positive_float,
         default=None,
-        help=f"CRP concentration (default {L.DEFAULT_ETA:g}; 3-D {DEFAULT_ETA_3D:g})",
+        help=f"CRP concentration (default {D2.eta:g}; 3-D {D3.eta:g})",
     )
     g.add_argument(
         "--sweeps",
@@ -178,8 +171,8 @@ def add_learn_options(p: argparse.ArgumentParser) -> None:
         type=positive_float,
         default=None,
         metavar="HZ",
-        help=f"learning rate the demonstration is resampled to (default {L.DEFAULT_RATE_HZ:g} Hz; 3-D "
-        f"{Ingest3DSettings().rate_hz:g} Hz)",
+        help=f"learning rate the demonstration is resampled to (default {PLANAR.rate_hz:g} Hz; 3-D "
+        f"{FRAME_3D.rate_hz:g} Hz)",
     )
     g.add_argument(
         "--backend",
@@ -192,38 +185,13 @@ def add_learn_options(p: argparse.ArgumentParser) -> None:
     )
 
 
-def learn_settings(args: argparse.Namespace) -> LearnSettings:
-    """The LearnSettings of the command's options."""
-    from groundstation.learning.subgoals import RAW, SubgoalSettings
-
-    return LearnSettings(
-        alpha=args.alpha,
-        eta=L.DEFAULT_ETA if args.eta is None else args.eta,
-        sweeps=args.sweeps,
-        seed=args.seed,
-        chains=args.chains,
-        controller=ControllerSpec(name=args.controller),
-        rate_hz=args.rate or L.DEFAULT_RATE_HZ,
-        backend=args.backend,
-        subgoals=RAW if args.raw else SubgoalSettings(),
-    )
-
-
-def learn_settings_3d(args: argparse.Namespace) -> Learn3DSettings:
-    """The Learn3DSettings of the command's options (the 3-D learner's defaults where an option is not given)."""
-    from groundstation.learning.controller3d import Controller3DSpec
-    from groundstation.learning.pipeline3d import DEFAULT_SWEEPS_3D
-    from groundstation.learning.subgoals3d import RAW_3D, Subgoal3DSettings
-
-    ingest = Ingest3DSettings() if args.rate is None else Ingest3DSettings(rate_hz=args.rate)
-    return Learn3DSettings(
-        alpha=args.alpha,
-        eta=DEFAULT_ETA_3D if args.eta is None else args.eta,
-        sweeps=args.sweeps or DEFAULT_SWEEPS_3D,
-        seed=args.seed,
-        controller=Controller3DSpec(name=args.controller),
-        ingest=ingest,
-        backend=args.backend,
-        merge=not args.raw,
-        subgoals=RAW_3D if args.raw else Subgoal3DSettings(),
-    )
+def learn_settings(args: argparse.Namespace, frame: Frame) -> LearnSettings:
+    """The LearnSettings of the command's options in ``frame`` (the frame's defaults where an option is not given)."""
+    base = profile_for(frame).learn_settings(controller=args.controller)
+    changes: dict = {"seed": args.seed, "chains": args.chains, "backend": args.backend}
+    for name, value in (("alpha", args.alpha), ("eta", args.eta), ("sweeps", args.sweeps), ("rate_hz", args.rate)):
+        if value is not None:
+            changes[name] = value
+    if args.raw:
+        changes["subgoals"] = base.subgoals.raw()
+    return dataclasses.replace(base, **changes)

@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from groundstation.cli.common import EXIT_OK, Progress, positive_float
-from groundstation.cli.session import add_connection_options, vehicle_session
+from groundstation.cli.session import SessionConfig, add_connection_options, vehicle_session
 from groundstation.flight.record import record_demonstration
 
 
@@ -33,7 +33,7 @@ def configure(name: str, p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """``gcs record``."""
-    with vehicle_session(args) as session:
+    with vehicle_session(SessionConfig.from_args(args)) as session:
         summary = record_demonstration(
             session.link,
             args.out,

@@ -5,17 +5,26 @@ from __future__ import annotations
 import math
 
 
-def format_learn_table(result) -> str:
-    """Human-readable summary of a learning run."""
+def format_learn_table(result) -> str:  # result: groundstation.learning.pipeline.LearnResult
+    """Human-readable summary of a learning run (one flight): its subgoals in the frame's columns (angles in
+    degrees), their share, latitude and longitude when known, and the visit sequence."""
+    demo, frame = result.demo, result.frame
+    flight = f" flight {demo.flight}" if demo.flight is not None else ""
     lines = [
-        f"{result.demo.source}: {result.demo.n} observations at {result.demo.rate_hz:g} Hz, "
-        f"{result.candidates.g} candidate subgoals, {len(result.result.subgoals)} subgoals learned "
-        f"in {result.timing_s['total']:.3f} s",
-        "   #    y [m]    z [m]  roll [deg]  support",
+        f"{demo.source}{flight}: {demo.n} observations at {demo.rate_hz:g} Hz, {result.candidates.g} candidate "
+        f"subgoals, {len(result.subgoals)} subgoals learned in {result.timing_s['total']:.3f} s ({frame.description})",
+        "   #"
+        + "".join(
+            f"{name + (' [deg]' if k == frame.angle else ' [m]'):>12s}" for k, name in enumerate(frame.pose_names)
+        )
+        + "  support",
     ]
-    for k, s in enumerate(result.result.subgoals):
-        lines.append(f"  {k:2d}  {s.y_m:7.3f}  {s.z_m:7.3f}  {math.degrees(s.theta_rad):10.1f}  {s.support:7.1%}")
-    seq = " -> ".join(str(k) for k in result.result.sequence) or "(none)"
+    for k, s in enumerate(result.subgoals):
+        pose = s.pose()
+        cells = "".join(f"{math.degrees(v) if c == frame.angle else v:12.2f}" for c, v in enumerate(pose))
+        where = f"  {s.lat_deg:.7f}, {s.lon_deg:.7f}" if s.lat_deg is not None else ""
+        lines.append(f"  {k:2d}{cells}  {s.support:7.1%}{where}")
+    seq = " -> ".join(str(k) for k in result.sequence) or "(none)"
     lines.append(f"visit sequence: {seq}")
     return "\n".join(lines)
 

@@ -38,7 +38,8 @@ def run(args: argparse.Namespace) -> int:
     if not args.tlog.is_file():
         raise UsageError(f"{args.tlog}: no such telemetry log")
     from groundstation.ingest.errors import DemoFormatError
-    from groundstation.ingest.frame import PLANAR, choose_frame, csv_is_planar
+    from groundstation.ingest.frame import choose_frame, csv_is_planar
+    from groundstation.profiles import profile_for
 
     if args.tlog.suffix.lower() == ".csv" and csv_is_planar(args.tlog):  # a 3-D CSV is reviewed in 3-D
         raise UsageError(
@@ -46,11 +47,12 @@ def run(args: argparse.Namespace) -> int:
             f"--demo {args.tlog.name} to show it beside the flight)"
         )
     try:
-        frame = choose_frame(args.tlog, args.frame).frame
+        choice = choose_frame(args.tlog, args.frame)
     except DemoFormatError as exc:
         raise UsageError(str(exc)) from None
-    if frame != PLANAR:
-        return run_3d(args)
+    profile = profile_for(choice.frame)
+    if profile.learns_logs:
+        return run_learned(args, profile, choice.streams)
     if args.demo is not None and not args.demo.is_file():
         raise UsageError(f"{args.demo}: no such demonstration")
     try:
@@ -72,22 +74,21 @@ def report(args: argparse.Namespace, summary: dict, text: str) -> int:
     return EXIT_OK
 
 
-def run_3d(args: argparse.Namespace) -> int:
-    """``gcs review`` of a 3-D log: its flights learned and drawn in 3-D."""
+def run_learned(args: argparse.Namespace, profile, streams) -> int:
+    """``gcs review`` of a log whose flights are learned from it (3-D): each flight learned and drawn."""
     from groundstation.ingest.errors import DemoFormatError
-    from groundstation.learning.batch import LearnJob, learn_any
-    from groundstation.review.learn3d import write_review3d_recording
+    from groundstation.learning.pipeline import learn_file
 
     if args.demo is not None:
         raise UsageError(f"{args.tlog}: --demo is for planar flights (a 3-D log is learned from itself)")
     try:
-        learned = learn_any(LearnJob(str(args.tlog), frame="3d"))
+        results = learn_file(args.tlog, profile.learn_settings(), streams=streams)
     except DemoFormatError as exc:
         raise UsageError(str(exc)) from None
-    summary = write_review3d_recording(args.rrd, learned.results, str(args.tlog))
+    summary = profile.write_log_recording(args.rrd, results, str(args.tlog))
     return report(
         args,
         summary,
-        f"{args.tlog}: {len(learned.results)} flight(s) in 3-D, "
-        f"{sum(len(r.subgoals) for r in learned.results)} subgoals learned -> {args.rrd}",
+        f"{args.tlog}: {len(results)} flight(s) in {profile.frame.name}, "
+        f"{sum(len(r.subgoals) for r in results)} subgoals learned -> {args.rrd}",
     )

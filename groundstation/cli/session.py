@@ -52,15 +52,44 @@ def add_connection_options(p: argparse.ArgumentParser, *, bundled: bool) -> None
     )
 
 
-def signing_config(args: argparse.Namespace) -> Signing | None:
-    """The signing of the command's link, or None (UsageError for a bad passphrase or key file)."""
-    value = getattr(args, "signing_key", None)
+def signing_config(value: str | None) -> Signing | None:
+    """The signing of a ``--signing-key`` value, or None (UsageError for a bad passphrase or key file)."""
     if value is None:
         return None
     try:
         return Signing(parse_signing_key(value))
     except SigningKeyError as exc:
         raise UsageError(f"--signing-key: {exc}") from None
+
+
+@dataclass(frozen=True)
+class SessionConfig:
+    """How a command reaches its vehicle: a connection string, or the bundled SITL started with these
+    arguments; the link's signing key; the telemetry log."""
+
+    connect: str | None
+    """pymavlink connection string; None: start the bundled SITL."""
+    signing_key: str | None = None
+    """``--signing-key`` as given (passphrase or @KEYFILE)."""
+    speedup: float = 1.0
+    seed: int = 0
+    sitl_args: tuple[str, ...] = ()
+    """More ``vehicle-sim`` arguments for the bundled SITL (its model and disturbances)."""
+    tlog_path: Path | None = None
+
+    @staticmethod
+    def from_args(
+        args: argparse.Namespace, *, sitl_args: tuple[str, ...] = (), tlog_path: Path | None = None
+    ) -> SessionConfig:
+        """The session of a command's connection options."""
+        return SessionConfig(
+            connect=args.connect,
+            signing_key=getattr(args, "signing_key", None),
+            speedup=getattr(args, "speedup", 1.0),
+            seed=getattr(args, "seed", 0),
+            sitl_args=sitl_args,
+            tlog_path=tlog_path,
+        )
 
 
 @dataclass
@@ -87,28 +116,27 @@ def _open_link(url: str, tlog: TlogWriter | None, signing: Signing | None, timeo
 
 @contextlib.contextmanager
 def vehicle_session(
-    args: argparse.Namespace,
+    config: SessionConfig,
     *,
-    tlog_path: Path | None = None,
     progress: Callable[[str], None] = Progress(enabled=False),
     connect_timeout_s: float = CONNECT_TIMEOUT_S,
 ) -> Iterator[VehicleSession]:
-    """Start the bundled SITL if ``args.connect`` is None, open the tlog (if a path is given) and the link; close
-    them all however the block ends. Link, flight and SITL errors leave it as RuntimeFailure (exit 1, the tlog
-    named), a mission the vehicle's arena refuses as UsageError (exit 2)."""
-    signing = signing_config(args)
+    """Start the bundled SITL if ``config.connect`` is None, open the tlog (if a path is given) and the link;
+    close them all however the block ends. Link, flight and SITL errors leave it as RuntimeFailure (exit 1, the
+    tlog named), a mission the vehicle's arena refuses as UsageError (exit 2)."""
+    signing = signing_config(config.signing_key)
+    tlog_path = config.tlog_path
     suffix = f" (telemetry log: {tlog_path})" if tlog_path is not None else ""
     sitl: BundledSitl | None = None
     tlog: TlogWriter | None = None
     link: Link | None = None
     try:
-        url = args.connect
+        url = config.connect
         if url is None:
-            extra = ("--signing-key", args.signing_key) if signing is not None else ()
-            extra += tuple(getattr(args, "sitl_args", ()))  # e.g. gcs fly's --model quad3d for 3-D data
-            sitl = BundledSitl(speedup=args.speedup, seed=getattr(args, "seed", 0), extra_args=extra)
+            extra = ("--signing-key", config.signing_key) if signing is not None else ()
+            sitl = BundledSitl(speedup=config.speedup, seed=config.seed, extra_args=extra + config.sitl_args)
             url = sitl.start()
-            progress(f"bundled SITL started (speedup {args.speedup:g}) on {url}")
+            progress(f"bundled SITL started (speedup {config.speedup:g}) on {url}")
         if tlog_path is not None:
             tlog = TlogWriter(tlog_path)
         link = _open_link(url, tlog, signing, connect_timeout_s)

@@ -59,8 +59,8 @@ class FlightLog:
     """(n, 6): t_boot_s, t_unix_s, y_m, z_m, vy_m_s, vz_m_s from LOCAL_POSITION_NED."""
     north_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
     """(n,): LOCAL_POSITION_NED north (x) of each ``position`` row."""
-    attitude: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
-    """(n, 4): t_boot_s, t_unix_s, roll_rad, rollspeed_rad_s from ATTITUDE."""
+    attitude: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    """(n, 6): t_boot_s, t_unix_s, roll_rad, rollspeed_rad_s, pitch_rad, yaw_rad from ATTITUDE."""
     global_position: np.ndarray = field(default_factory=lambda: np.zeros((0, 5)))
     """(n, 5): t_boot_s, t_unix_s, lat_deg, lon_deg, relative_alt_m from GLOBAL_POSITION_INT."""
     hud: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
@@ -131,7 +131,9 @@ class FlightLogBuilder:
         if isinstance(value, LocalPosition):
             self._rows["position"].append((t, t_unix_s, value.y_m, value.z_m, value.vy_m_s, value.vz_m_s))
         elif isinstance(value, Attitude):
-            self._rows["attitude"].append((t, t_unix_s, value.roll_rad, value.rollspeed_rad_s))
+            self._rows["attitude"].append(
+                (t, t_unix_s, value.roll_rad, value.rollspeed_rad_s, value.pitch_rad, value.yaw_rad)
+            )
         elif isinstance(value, GlobalPosition):
             self._rows["global_position"].append((t, t_unix_s, value.lat_deg, value.lon_deg, value.relative_alt_m))
         elif isinstance(value, Hud):

@@ -32,9 +32,9 @@ import numpy as np
 
 from groundstation.flight.fly import FlightResult
 from groundstation.flight.log import FlightLog
-from groundstation.learning.pipeline3d import Result3D
+from groundstation.frames import FRAME_3D, PLANAR, Frame
+from groundstation.learning.pipeline import LearnResult
 from groundstation.learning.subgoals import Subgoal
-from groundstation.learning.subgoals3d import Subgoal3D
 from groundstation.mission.items import Mission, mission_to_planar
 from vehicle_sim.protocol.angles import wrap_angle
 from vehicle_sim.protocol.mission_item import CMD_NAV_ATTITUDE_TIME, CMD_NAV_LAND, CMD_NAV_WAYPOINT, command_name
@@ -111,15 +111,15 @@ class ItemReport:
         return {k: v for k, v in self.__dict__.items() if v is not None or k in ("reached", "closest_m")}
 
 
-def item_reports(flight: FlightLog, mission: Mission) -> list[ItemReport]:
-    """Per-item reached flag and closest approach (see module docstring)."""
+def item_reports(flight: FlightLog, mission: Mission, frame: Frame = PLANAR) -> list[ItemReport]:
+    """Per-item reached flag and closest approach (see module docstring); in 3-D the items' north offsets too."""
     windows = current_windows(flight)
     pos = flight.position
     att = flight.attitude
     reached = flight.reached_seqs
     out: list[ItemReport] = []
     planar = {p.seq: p for p in mission_to_planar(mission)}
-    three_d = any(abs(p.north_m) > 1.0 for p in planar.values())
+    three_d = frame is FRAME_3D
     north = flight_north_m(flight)
     for item in mission.items[1:]:
         win = windows.get(item.seq)
@@ -148,7 +148,7 @@ def item_reports(flight: FlightLog, mission: Mission) -> list[ItemReport]:
             if not sel.any():
                 sel = np.ones(pos.shape[0], dtype=bool)
             z_target = 0.0 if item.command == CMD_NAV_LAND else p.z_m
-            north_err = north[sel] - (p.north_m if three_d else 0.0)
+            north_err = north[sel] - p.north_m
             d = np.sqrt(north_err**2 + (pos[sel, 2] - p.y_m) ** 2 + (pos[sel, 3] - z_target) ** 2)
             closest = float(np.min(d))
         out.append(
@@ -170,30 +170,35 @@ def subgoal_reports(
     subgoals: Sequence[Subgoal],
     radius_m: float,
     roll_threshold_rad: float,
+    sequence: Sequence[int] = (),
     roll_tolerance_rad: float = math.radians(15),
 ) -> list[dict]:
-    """Per subgoal: closest approach, roll error (if not level), reached."""
-    pos, att = flight.position, flight.attitude
+    """Per subgoal: its pose (the frame's names), ``in_mission`` (whether a visit made it a mission item: a
+    subgoal never visited long enough is learned but not flown), the closest approach of the flight, roll error
+    (if not level), reached."""
+    flown = flown_neu_m(flight)
+    att = flight.attitude
+    visited = set(sequence)
     out = []
     for k, s in enumerate(subgoals):
-        entry: dict = {"subgoal": k, "y": s.y_m, "z": s.z_m, "theta": s.theta_rad}
-        if pos.shape[0] == 0:
+        entry: dict = {"subgoal": k, **dict(zip(s.frame.pose_names, s.pose(), strict=True)), "in_mission": k in visited}
+        if flown.shape[0] == 0:
             entry.update(closest_m=None, reached=False)
             out.append(entry)
             continue
-        d = np.hypot(pos[:, 2] - s.y_m, pos[:, 3] - s.z_m)
-        entry["closest_m"] = float(np.min(d))
+        target = np.array([s.north_m, s.east_m, s.up_m])
+        entry["closest_m"] = float(np.min(np.linalg.norm(flown - target, axis=1)))
         ok = entry["closest_m"] <= radius_m
-        if abs(float(wrap_angle(s.theta_rad))) > roll_threshold_rad:
+        if abs(float(wrap_angle(s.roll_rad))) > roll_threshold_rad:
             # the pose must be matched at one instant: position (interpolated) and roll together
             entry["roll_error_deg"] = None
             entry["closest_at_roll_m"] = None
             ok = False
             if att.shape[0]:
-                y = np.interp(att[:, 0], pos[:, 0], pos[:, 2])
-                z = np.interp(att[:, 0], pos[:, 0], pos[:, 3])
-                d_att = np.hypot(y - s.y_m, z - s.z_m)
-                err = np.abs(wrap_angle(att[:, 2] - s.theta_rad))
+                t_pos = flight.position[:, 0]
+                at_att = np.column_stack([np.interp(att[:, 0], t_pos, flown[:, c]) for c in range(3)])
+                d_att = np.linalg.norm(at_att - target, axis=1)
+                err = np.abs(wrap_angle(att[:, 2] - s.roll_rad))
                 near, level_ok = d_att <= radius_m, err <= roll_tolerance_rad
                 if near.any():
                     entry["roll_error_deg"] = math.degrees(float(np.min(err[near])))
@@ -217,35 +222,8 @@ def flown_neu_m(flight: FlightLog) -> np.ndarray:
     return np.column_stack([flight_north_m(flight), flight.position[:, 2], flight.position[:, 3]])
 
 
-def subgoal_reports_3d(
-    flight: FlightLog, subgoals: Sequence[Subgoal3D], radius_m: float, sequence: Sequence[int] = ()
-) -> list[dict]:
-    """Per 3-D subgoal: ``x, y, z, yaw`` (the learner's contract), closest approach of the flight, reached within
-    ``radius_m``, and ``in_mission``: whether a visit made it a mission item (a subgoal never visited long enough
-    is learned but not flown)."""
-    flown = flown_neu_m(flight)
-    visited = set(sequence)
-    out = []
-    for k, s in enumerate(subgoals):
-        entry: dict = {
-            "subgoal": k,
-            "x": s.north_m,
-            "y": s.east_m,
-            "z": s.up_m,
-            "yaw": s.yaw_rad,
-            "in_mission": k in visited,
-        }
-        if flown.shape[0] == 0:
-            entry.update(closest_m=None, reached=False)
-        else:
-            closest = float(np.min(np.linalg.norm(flown - np.array([s.north_m, s.east_m, s.up_m]), axis=1)))
-            entry.update(closest_m=closest, reached=closest <= radius_m)
-        out.append(entry)
-    return out
-
-
-def path_deviation(flight: FlightLog, demo_pose: np.ndarray, mission: Mission, three_d: bool = False) -> dict:
-    """Flown path vs demonstrated path, both directions (see module docstring)."""
+def path_deviation(flight: FlightLog, demo_neu_m: np.ndarray, mission: Mission) -> dict:
+    """Flown path vs demonstrated path ``(N, 3)`` metres north, east, up, both directions (module docstring)."""
     pos = flight.position
     if pos.shape[0] == 0:
         return {"flight_to_demo": None, "demo_to_flight": None}
@@ -259,11 +237,10 @@ def path_deviation(flight: FlightLog, demo_pose: np.ndarray, mission: Mission, t
         sel &= t >= windows[waypoint_seqs[0]][0][0]
     if land_seqs and windows.get(land_seqs[-1]):
         sel &= t <= windows[land_seqs[-1]][0][0]
-    flown = flown_neu_m(flight)[sel] if three_d else pos[sel][:, 2:4]
-    demo = demo_pose[:, :3] if three_d else demo_pose[:, :2]
+    flown = flown_neu_m(flight)[sel]
     return {
-        "flight_to_demo": _stats(point_to_polyline_m(flown, demo)),
-        "demo_to_flight": _stats(point_to_polyline_m(demo, flown)),
+        "flight_to_demo": _stats(point_to_polyline_m(flown, demo_neu_m)),
+        "demo_to_flight": _stats(point_to_polyline_m(demo_neu_m, flown)),
     }
 
 
@@ -321,23 +298,27 @@ def flight_report(
     *,
     timing_s: dict[str, float],
     files: dict[str, str],
-    learned=None,
+    frame: Frame = PLANAR,
+    learned: LearnResult | None = None,
     radius_m: float = 0.15,
     roll_threshold_rad: float = math.radians(20.0),
     link: dict | None = None,
 ) -> FlightReport:
-    """The report of a flight whose recorded log is in ``result.log`` (``learned``: the LearnResult, or the 3-D
-    Result3D, if any)."""
+    """The report of a flight in ``frame`` whose recorded log is in ``result.log`` (``learned``: the learning
+    result the mission came from, if any)."""
     flight = result.log if result.log is not None else FlightLog()
     learn = subgoals = deviation = None
-    if isinstance(learned, Result3D):
+    if learned is not None:
         learn = learned.as_json()
-        subgoals = tuple(subgoal_reports_3d(flight, learned.subgoals, radius_m, learned.sequence))
-        deviation = path_deviation(flight, learned.demo.pose, result.mission, three_d=True)
-    elif learned is not None:
-        learn = learned.as_json()
-        subgoals = tuple(subgoal_reports(flight, learned.result.subgoals, radius_m, roll_threshold_rad))
-        deviation = path_deviation(flight, learned.demo.pose, result.mission)
+        subgoals = tuple(subgoal_reports(flight, learned.subgoals, radius_m, roll_threshold_rad, learned.sequence))
+        deviation = path_deviation(flight, learned.frame.north_east_up(learned.demo.pose), result.mission)
     return FlightReport(
-        result, tuple(item_reports(flight, result.mission)), timing_s, files, learn, subgoals, deviation, link
+        result,
+        tuple(item_reports(flight, result.mission, frame)),
+        timing_s,
+        files,
+        learn,
+        subgoals,
+        deviation,
+        link,
     )

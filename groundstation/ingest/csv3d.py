@@ -7,7 +7,7 @@ metres per second along north, east, up and ``yaw_rate`` radians per second, opt
 (estimated by smoothed differentiation when absent). A header row names the columns in any order, any case;
 blank lines, lines starting with ``#``, other columns, quotes around fields and trailing commas are ignored. A CSV is one demonstration (no arming, no home).
 
-Every problem is a :class:`~groundstation.ingest.demonstration.DemoFormatError` naming the file and line.
+Every problem is a :class:`~groundstation.ingest.planar.DemoFormatError` naming the file and line.
 """
 
 from __future__ import annotations
@@ -16,9 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from groundstation.ingest.demonstration import split_fields
+from groundstation.frames import FRAME_3D
 from groundstation.ingest.errors import MIN_SAMPLES, DemoFormatError
-from groundstation.ingest.track3d import RawTrack3D
+from groundstation.ingest.planar import split_fields
+from groundstation.ingest.track import RawTrack
 
 POSE_COLUMNS = ("t", "x", "y", "z", "yaw")
 ATTITUDE_COLUMNS = ("roll", "pitch")
@@ -49,7 +50,7 @@ def _value(text: str, column: str, source: str, line: int) -> float:
     return v
 
 
-def parse_csv3d_text(text: str, source: str) -> RawTrack3D:
+def parse_csv3d_text(text: str, source: str) -> RawTrack:
     """Parse 3-D demonstration CSV text; ``source`` names it in error messages."""
     names: list[str] | None = None
     header_line = 0
@@ -82,17 +83,24 @@ def parse_csv3d_text(text: str, source: str) -> RawTrack3D:
         raise DemoFormatError(
             source, lines[r], f"time does not increase ({col['t'][r - 1]:g} s then {col['t'][r]:g} s)"
         )
-    return RawTrack3D(
+    vel = None
+    if "vx" in col or "yaw_rate" in col:  # NaN where a rate is not in the file: derived from the poses
+        vel = np.full((values.shape[0], 4), np.nan)
+        if "vx" in col:
+            vel[:, :3] = np.column_stack([col[c] for c in RATE_COLUMNS[:3]])
+        if "yaw_rate" in col:
+            vel[:, 3] = col["yaw_rate"]
+    return RawTrack(
         t_s=col["t"],
         pose=np.column_stack([col[c] for c in POSE_COLUMNS[1:]]),
+        vel=vel,
         source=source,
-        vel_m_s=np.column_stack([col[c] for c in RATE_COLUMNS[:3]]) if "vx" in col else None,
-        yaw_rate_rad_s=col["yaw_rate"] if "yaw_rate" in col else None,
-        roll_pitch_rad=np.column_stack([col[c] for c in ATTITUDE_COLUMNS]) if "roll" in col else None,
+        roll_pitch=np.column_stack([col[c] for c in ATTITUDE_COLUMNS]) if "roll" in col else None,
+        frame=FRAME_3D,
     )
 
 
-def read_csv3d(path: str | Path) -> RawTrack3D:
+def read_csv3d(path: str | Path) -> RawTrack:
     """Read and check a 3-D demonstration CSV file (see the module docstring)."""
     path = Path(path)
     try:

@@ -1,4 +1,4 @@
-"""Which learner a demonstration file is for: ``"planar"`` (east, up, roll) or ``"3d"`` (north, east, up, yaw).
+"""Which frame a demonstration file is learned in: planar (east, up, roll) or 3-D (north, east, up, yaw).
 
 Without a choice (``gcs learn`` without ``--frame``):
 
@@ -24,14 +24,12 @@ from pathlib import Path
 
 import numpy as np
 
+from groundstation.frames import FRAME_3D, PLANAR, Frame, frame_named
 from groundstation.ingest.errors import DemoFormatError
-from groundstation.ingest.flights3d import log_kind, read_log_streams
+from groundstation.ingest.flights import log_kind, read_log_streams
 from groundstation.ingest.logstreams import GLOBAL, LogStreams
 from vehicle_sim.protocol.geodesy import Home, offsets_from_home_m
 
-PLANAR = "planar"
-FRAME_3D = "3d"
-FRAMES = (PLANAR, FRAME_3D)
 LINE_RATIO = 0.05
 """North over east RMS spread under which a horizontal track stays on the east axis."""
 ACROSS_MIN_M = 2.5
@@ -45,7 +43,7 @@ KIND_NAMES = {"dataflash": "a DataFlash log", "ulog": "a PX4 ULog"}
 class FrameChoice:
     """The learner chosen for one file, its format, and the 3-D streams when they were read to decide."""
 
-    frame: str
+    frame: Frame
     kind: str
     streams: LogStreams | None = None
     refusal_3d: DemoFormatError | None = None
@@ -89,14 +87,14 @@ def csv_is_planar(path: Path) -> bool:
     return True  # empty: the planar reader says so, as before
 
 
-def choose_frame(path: str | Path, requested: str | None = None) -> FrameChoice:
-    """The learner for ``path``: ``requested`` if given (checked against the format), else the module's rule."""
+def choose_frame(path: str | Path, requested: str | Frame | None = None) -> FrameChoice:
+    """The frame for ``path``: ``requested`` if given (checked against the format), else the module's rule."""
     path = Path(path)
     kind = log_kind(path)
-    if requested is not None and requested not in FRAMES:
-        raise ValueError(f"frame must be one of {FRAMES}, got {requested!r}")
+    if isinstance(requested, str):
+        requested = frame_named(requested)
     if kind in KIND_NAMES:
-        if requested == PLANAR:
+        if requested is PLANAR:
             raise DemoFormatError(
                 path,
                 None,

@@ -27,8 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
+from groundstation.frames import FRAME_3D
 from groundstation.ingest.errors import DemoFormatError
-from groundstation.ingest.track3d import RawTrack3D
+from groundstation.ingest.track import RawTrack
 from vehicle_sim.protocol.angles import wrap_angle
 from vehicle_sim.protocol.geodesy import Home, offsets_from_home_m
 
@@ -130,7 +131,7 @@ class RawFlight:
 
     index: int
     """1-based number of the flight in the log."""
-    track: RawTrack3D
+    track: RawTrack
     home: Home | None
     home_source: str
     boot: int
@@ -209,7 +210,7 @@ def assemble_streams(
 ) -> LogStreams:
     """:class:`LogStreams` from a reader's samples: global positions when there are any, else local ones.
 
-    Raises :class:`~groundstation.ingest.demonstration.DemoFormatError` naming the messages (``position_names``,
+    Raises :class:`~groundstation.ingest.planar.DemoFormatError` naming the messages (``position_names``,
     ``attitude_names``) when the log has no position (saying ``no_fix_reason`` when it has only positions
     without a fix) or no attitude.
     """
@@ -344,7 +345,7 @@ def interpolate_columns(t_to: np.ndarray, t_from: np.ndarray, values: np.ndarray
     return out
 
 
-def _flight_track(streams: LogStreams, boot: int, t: np.ndarray, pos: np.ndarray) -> RawTrack3D | str:
+def _flight_track(streams: LogStreams, boot: int, t: np.ndarray, pos: np.ndarray) -> RawTrack | str:
     """The raw track of one flight's airborne samples, or the reason there is none."""
     t_att, att, _ = in_boot(streams.attitude, boot)
     if t_att.size < 2:
@@ -355,12 +356,13 @@ def _flight_track(streams: LogStreams, boot: int, t: np.ndarray, pos: np.ndarray
         if t_vel.size >= 2 and t_vel[0] <= t[0] + 1.0 and t_vel[-1] >= t[-1] - 1.0:
             vel = interpolate_columns(t, t_vel, v)
     rpy = interpolate_columns(t, t_att, att, angle_cols=(0, 1, 2))
-    return RawTrack3D(
+    return RawTrack(
         t_s=t,
         pose=np.column_stack([pos, rpy[:, 2]]),
+        vel=None if vel is None else np.column_stack([vel, np.full(t.shape[0], np.nan)]),  # yaw rate derived
         source=streams.source,
-        vel_m_s=vel,
-        roll_pitch_rad=rpy[:, :2],
+        roll_pitch=rpy[:, :2],
+        frame=FRAME_3D,
     )
 
 

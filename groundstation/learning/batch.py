@@ -3,9 +3,8 @@ cluster, one JSON object per flight.
 
 * :func:`expand_inputs` turns the files and directories given into the files to learn (a directory gives every
   ``.csv``, ``.tlog``, ``.bin`` and ``.ulg`` directly in it, sorted) and the ones refused up front;
-* :func:`learn_any` learns one file in the frame :func:`~groundstation.ingest.frame.choose_frame` picks
-  (planar: :func:`~groundstation.learning.pipeline.learn_file`, unchanged; 3-D:
-  :mod:`~groundstation.learning.pipeline3d`), every flight or one;
+* :func:`learn_any` learns one file in the frame :func:`~groundstation.ingest.frame.choose_frame` picks, with
+  that frame's settings (:func:`~groundstation.learning.pipeline.learn_file`), every flight or one;
 * :func:`learn_job` is the same as a plain picklable function of a :class:`LearnJob` returning a
   :class:`FileOutcome` (the JSON lines, or the file's one-line refusal): what a worker process or a Dask
   worker runs;
@@ -26,11 +25,11 @@ from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
 
+from groundstation.frames import FRAME_3D, PLANAR, Frame
 from groundstation.ingest.errors import DemoFormatError
-from groundstation.ingest.flights3d import load_flights_3d
-from groundstation.ingest.frame import PLANAR, choose_frame
-from groundstation.learning.pipeline import LearnResult, LearnSettings, learn_file
-from groundstation.learning.pipeline3d import Learn3DSettings, Result3D, learn_3d
+from groundstation.ingest.flights import load_flights
+from groundstation.ingest.frame import choose_frame
+from groundstation.learning.pipeline import LearnResult, LearnSettings, learn_demonstration
 
 LOG_SUFFIXES = (".csv", ".tlog", ".bin", ".ulg")
 """Files a directory given to ``gcs learn`` contributes."""
@@ -47,8 +46,14 @@ class LearnJob:
     """``"planar"``, ``"3d"`` or None (chosen per file, :mod:`groundstation.ingest.frame`)."""
     flight: int | None = None
     """1-based flight to learn, None for every flight."""
-    planar: LearnSettings = field(default_factory=LearnSettings)
-    learn3d: Learn3DSettings = field(default_factory=Learn3DSettings)
+    settings: tuple[LearnSettings, ...] = field(
+        default_factory=lambda: (LearnSettings.for_frame(PLANAR), LearnSettings.for_frame(FRAME_3D))
+    )
+    """The settings of each frame (the one of the file's frame is used)."""
+
+    def settings_for(self, frame: Frame) -> LearnSettings:
+        """The settings of ``frame``."""
+        return next(s for s in self.settings if s.frame is frame)
 
 
 @dataclass(frozen=True)
@@ -70,8 +75,8 @@ class FileOutcome:
 class Learned:
     """The results of one file in-process (for ``--rrd`` and ``--out``, which need more than the JSON)."""
 
-    frame: str
-    results: tuple[LearnResult | Result3D, ...]
+    frame: Frame
+    results: tuple[LearnResult, ...]
 
 
 def expand_inputs(paths: Iterable[str | Path]) -> tuple[list[Path], list[str]]:
@@ -98,34 +103,26 @@ def expand_inputs(paths: Iterable[str | Path]) -> tuple[list[Path], list[str]]:
     return unique, refused
 
 
-def result_line(frame: str, path: str | Path, result: LearnResult | Result3D) -> dict:
-    """The ``--jsonl`` object of one flight: the result's ``--json`` object, naming ``frame``, ``file``,
-    ``flight`` (a planar demonstration is flight 1 of its file)."""
-    if frame == PLANAR:
-        return {"frame": PLANAR, "file": str(path), "flight": 1, **result.as_json()}
-    return result.as_json()
-
-
 def learn_any(job: LearnJob, progress: ProgressFn | None = None) -> Learned:
-    """Learn one file in its frame (module docstring); :class:`DemoFormatError` when it cannot be learned."""
+    """Learn one file in its frame (module docstring); :class:`DemoFormatError` when it cannot be learned. The
+    ingest time of each flight includes its share of the frame choice (which may read the whole log)."""
     path = Path(job.path)
     t0 = time.perf_counter()
     choice = choose_frame(path, job.frame)
-    if choice.frame == PLANAR:
-        if job.flight not in (None, 1):
-            raise DemoFormatError(path, None, f"a planar demonstration is one flight; there is no flight {job.flight}")
-        try:
-            return Learned(PLANAR, (learn_file(path, job.planar, progress=progress),))
-        except DemoFormatError as exc:
-            if choice.refusal_3d is None:
-                raise
-            # the planar reader's reason first, as before; the 3-D reader's says more about a flight log
-            raise DemoFormatError(
-                path, exc.line, f"{exc.problem} (read as a 3-D log: {choice.refusal_3d.problem})"
-            ) from None
-    demos = load_flights_3d(path, job.learn3d.ingest, job.flight, streams=choice.streams)  # read once
-    ingest_s = (time.perf_counter() - t0) / len(demos)  # the frame choice's reading included
-    return Learned(choice.frame, tuple(learn_3d(d, job.learn3d, progress=progress, ingest_s=ingest_s) for d in demos))
+    settings = job.settings_for(choice.frame)
+    try:
+        demos = load_flights(path, choice.frame, settings.ingest(), flight=job.flight, streams=choice.streams)
+    except DemoFormatError as exc:
+        if choice.refusal_3d is None:
+            raise
+        # the planar reader's reason first, as before; the 3-D reader's says more about a flight log
+        raise DemoFormatError(
+            path, exc.line, f"{exc.problem} (read as a 3-D log: {choice.refusal_3d.problem})"
+        ) from None
+    ingest_s = (time.perf_counter() - t0) / len(demos)
+    return Learned(
+        choice.frame, tuple(learn_demonstration(d, settings, progress=progress, ingest_s=ingest_s) for d in demos)
+    )
 
 
 def learn_job(job: LearnJob) -> FileOutcome:
@@ -138,7 +135,7 @@ def learn_job(job: LearnJob) -> FileOutcome:
     except Exception as exc:  # noqa: BLE001 - one file's unforeseen failure must not end the others' batch
         reason = f"{job.path}: cannot learn: {type(exc).__name__}: {exc} (unexpected; please report it)"
         return FileOutcome(job.path, refusal=" ".join(reason.split()), wall_s=time.perf_counter() - t0)
-    lines = tuple(result_line(learned.frame, job.path, r) for r in learned.results)
+    lines = tuple(r.as_json_line() for r in learned.results)
     return FileOutcome(job.path, lines=lines, wall_s=time.perf_counter() - t0)
 
 

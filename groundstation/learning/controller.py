@@ -1,273 +1,102 @@
-"""Closed-loop controllers a_CL(s, g) for BNIRL action comparison (ICRA 2013 eq. 9-10).
+"""Closed-loop controllers a_CL(s, g) for BNIRL action comparison (ICRA 2013 eq. 9-10): what they have in common.
 
-Each controller is a CasADi function of a pose ``s = (y, z, theta)`` and a
-candidate subgoal ``g = (y, z, theta)`` returning the action
-``a_CL = (vy, vz, omega)`` the controller would take from ``s`` toward ``g``.
-The likelihood needs the weighted squared distance between the demonstrated
-action and ``a_CL``; that distance is built into the same CasADi function so
-the batch evaluation returns ``(N, G)`` numbers and nothing larger.
+A controller is a CasADi function of a pose ``s``, the demonstrated action ``a`` at it, a candidate subgoal ``g``
+(all in one frame's columns) and a parameter vector ``p``, returning the normalised squared error between ``a``
+and the action ``a_CL`` the controller would take from ``s`` toward ``g``; the error is built into the same
+function so the batch evaluation over all N x G pairs returns ``(N, G)`` numbers and nothing larger
+(:class:`~groundstation.learning.casadi_batch.PairEvaluator`, compiled C or the CasADi VM).
 
-* ``proportional`` (eq. 10): velocity toward the subgoal, ``a_CL = k (g - s)``
-  with the translational part saturated in norm at ``speed_max`` and the turn
-  rate at ``turn_rate_max``, so a far subgoal does not win by distance alone.
-* ``lqr``: model based. From the observed state (pose ``s`` and velocity
-  ``v``, rotors at the hover thrust of the pose's attitude branch), the CasADi
-  vehicle model of :mod:`vehicle_sim.model.planar` is flown for ``horizon_s`` under an
-  LQR designed on the model's linearisation at the upright or inverted hover
-  (the branch nearest the subgoal's roll), with the position error saturated so
-  that the LQR's cruise speed equals the demonstration's speed scale; ``a_CL``
-  is the translational velocity at the end of the horizon with the roll rate
-  of eq. 10 (a hand-carried demonstration does not tilt to accelerate the way
-  the vehicle must, so the model's roll rate is not compared). A demonstrated action is likely
-  under a subgoal when the controller flying toward it would not have to change
-  that action much.
-
-Roll errors are always wrapped, so theta = pi and theta = -pi + 0.01 are close.
-The action error is normalised per component by the demonstration's own speed
-and turn-rate scales (:class:`ActionScales`), which makes ``alpha``
-dimensionless, and weighted by how precisely a hand controls each part of it
-(:class:`ErrorWeights`, the evidence is in ``docs/learning.md``):
-
-* translation: the error along the direction to the subgoal (speed) counts
-  once, the error across it (direction) twice. People head straight for where
-  they are going, but their speed follows their own profile (minimum-jerk
-  accelerations, slower and faster legs) that no controller predicts well;
-* roll: 0.03 of the translational weight. Wobble (0.5-3 deg at 0.2-2 Hz) and
-  the bank people add toward the motion make roll rates as large as the
-  deliberate ones; at full weight they are explained by extra subgoals a
-  few degrees apart (duplicates at every station, strays in transit).
+The :class:`Controller` protocol is what the learner needs of one; the implementations are the planar
+proportional law (eq. 10) and planar LQR (:mod:`~groundstation.learning.controller_planar`) and the same two
+in 3-D (:mod:`~groundstation.learning.controller3d`). Their parameter vectors are laid out by name
+(:class:`ParameterVector`), so the CasADi expressions read ``p["speed"]``, not ``p[2]``.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
+from collections.abc import Mapping
 from functools import lru_cache
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
-import casadi as ca
 import numpy as np
 
-from groundstation.learning.casadi_batch import PairEvaluator
-from vehicle_sim.model import planar as vm
-from vehicle_sim.model.symbolic import wrap_angle_sx
+if TYPE_CHECKING:
+    import casadi as ca
+
+    from groundstation.frames import Frame
 
 CONTROLLERS = ("proportional", "lqr")
-N_PARAMS = 7
-"""Length of the controllers' parameter vector ``p`` (:meth:`ControllerSpec.parameters`)."""
+"""Controller names, the same in both frames (``--controller``)."""
 
 
-@dataclass(frozen=True)
-class ActionScales:
-    """Normalisation of the action error: typical demonstrated speed and turn rate."""
+class ParameterVector:
+    """Names of the entries of a CasADi parameter vector, in order: symbols by name, values by name."""
 
-    speed_m_s: float
-    turn_rad_s: float
+    def __init__(self, names: tuple[str, ...]) -> None:
+        self.names = names
+        self.index = {name: k for k, name in enumerate(names)}
 
-    @staticmethod
-    def from_velocities(vel: np.ndarray, quantile: float = 0.9) -> ActionScales:
-        """Scales from a demonstration's velocities ``(N, 3)``: a high quantile, floored."""
-        speed = np.hypot(vel[:, 0], vel[:, 1])
-        return ActionScales(
-            speed_m_s=max(0.1, float(np.quantile(speed, quantile))),
-            turn_rad_s=max(0.5, float(np.quantile(np.abs(vel[:, 2]), quantile))),
-        )
+    def __len__(self) -> int:
+        return len(self.names)
 
+    def symbols(self) -> tuple[ca.SX, dict[str, ca.SX]]:
+        """A fresh symbolic vector ``p`` and its entries by name."""
+        import casadi as ca
 
-@dataclass(frozen=True)
-class ProportionalGains:
-    """Gains of the eq. 10 controller; saturation limits come from :class:`ActionScales`."""
+        p = ca.SX.sym("p", len(self.names))
+        return p, {name: p[k] for k, name in enumerate(self.names)}
 
-    position_gain_1_s: float = 4.0
-    roll_gain_1_s: float = 3.0
-    roll_rate_limit: float = 1.0
-    """The commanded roll rate saturates at this multiple of the demonstration's turn-rate scale."""
+    def values(self, named: Mapping[str, float]) -> np.ndarray:
+        """The numeric vector of ``named`` values (every name exactly once)."""
+        if set(named) != set(self.names):
+            raise ValueError(f"parameters {sorted(set(named) ^ set(self.names))} missing or unknown")
+        return np.array([float(named[name]) for name in self.names])
 
 
-@dataclass(frozen=True)
-class ErrorWeights:
-    """Weights of the parts of the normalised action error (module docstring)."""
+class Controller(Protocol):
+    """What the learner needs of a closed-loop controller (frozen, hashable, picklable)."""
 
-    cross_track: float = 2.0
-    """Translational error across the direction to the subgoal, relative to the error along it."""
-    roll: float = 0.03
-    """Roll-rate error relative to the translational error along the direction to the subgoal."""
+    name: ClassVar[str]
+    """``proportional`` or ``lqr``."""
+    frame: ClassVar[Frame]
+    default_alpha: ClassVar[float]
+    """The likelihood's confidence tuned for this controller (used when none is given)."""
+    default_outlier_nats: ClassVar[float]
+    """The likelihood's outlier floor tuned for this controller (:func:`bnirl.likelihood.with_outliers`; 0:
+    none)."""
 
-
-DIRECTION_SOFTENING_M = 0.01
-"""Within about this distance of the subgoal the along/across split fades (the direction is undefined there)."""
-
-
-@dataclass(frozen=True)
-class LqrSettings:
-    """Horizon, step and weights of the model-based LQR controller."""
-
-    horizon_s: float = 0.5
-    step_s: float = 0.025
-    position_weight_m: float = 0.3
-    roll_weight_rad: float = 0.5
-    speed_weight_m_s: float = 1.0
-    rate_weight_rad_s: float = 4.0
-    thrust_weight_n: float = 4.0
-
-
-def _weighted_sq_error(s: ca.SX, a_obs: ca.SX, g: ca.SX, a_cl: ca.SX, p: ca.SX) -> ca.SX:
-    """Normalised, weighted ``||a_obs - a_cl||^2``: along + cross-track translation, then roll.
-
-    ``p = (k_pos, k_roll, speed, turn, w_cross, w_roll, roll_limit)``.
-    """
-    d = g[:2] - s[:2]
-    u = d / ca.sqrt(ca.sumsqr(d) + DIRECTION_SOFTENING_M**2)
-    e = (a_obs[:2] - a_cl[:2]) / p[2]
-    along = ca.dot(e, u)
-    across = e - along * u
-    return along**2 + p[4] * ca.sumsqr(across) + p[5] * ((a_obs[2] - a_cl[2]) / p[3]) ** 2
-
-
-@lru_cache(maxsize=4)
-def proportional_functions() -> tuple[ca.Function, ca.Function]:
-    """``(action(s, v, g, p), pair(s, a, g, p))`` with ``p = (k_pos, k_roll, speed, turn, w_cross, w_roll, roll_limit)``."""
-    s = ca.SX.sym("s", 3)
-    v0 = ca.SX.sym("v", 3)
-    g = ca.SX.sym("g", 3)
-    a = ca.SX.sym("a", 3)
-    p = ca.SX.sym("p", N_PARAMS)
-    k_pos, k_roll, speed, turn = p[0], p[1], p[2], p[3]
-    d = g[:2] - s[:2]
-    dist = ca.sqrt(ca.sumsqr(d) + 1e-18)
-    v = d * ca.fmin(k_pos, speed / dist)
-    omega = ca.fmin(ca.fmax(k_roll * wrap_angle_sx(g[2] - s[2]), -p[6] * turn), p[6] * turn)
-    a_cl = ca.vertcat(v, omega)
-    action = ca.Function("p_action", [s, v0, g, p], [a_cl], ["s", "v", "g", "p"], ["a_cl"])
-    pair = ca.Function("p_pair", [s, a, g, p], [_weighted_sq_error(s, a, g, a_cl, p)], ["s", "a", "g", "p"], ["d2"])
-    return action, pair
-
-
-def lqr_gain(inverted: bool, settings: LqrSettings, params: vm.VehicleParams) -> np.ndarray:
-    """LQR gain (2 x 8) from the CasADi linearisation at the upright or inverted hover."""
-    x_eq = vm.hover_state(0.0, 0.0, inverted=inverted, p=params)
-    u_eq = x_eq[vm.IT1 : vm.IT2 + 1].copy()
-    a_mat, b_mat = vm.linearize(x_eq, u_eq, params)
-    q = np.diag(
-        1.0
-        / np.array(
-            [
-                settings.position_weight_m,
-                settings.position_weight_m,
-                settings.roll_weight_rad,
-                settings.speed_weight_m_s,
-                settings.speed_weight_m_s,
-                settings.rate_weight_rad_s,
-                settings.thrust_weight_n,
-                settings.thrust_weight_n,
-            ]
-        )
-        ** 2
-    )
-    r = np.diag(1.0 / np.array([settings.thrust_weight_n, settings.thrust_weight_n]) ** 2)
-    import scipy.linalg  # only the lqr controller needs it (0.3-0.8 s to import)
-
-    p_mat = scipy.linalg.solve_continuous_are(a_mat, b_mat, q, r)
-    return np.linalg.solve(r, b_mat.T @ p_mat)
-
-
-@lru_cache(maxsize=4)
-def lqr_functions(
-    settings: LqrSettings = LqrSettings(), params: vm.VehicleParams = vm.DEFAULT_PARAMS
-) -> tuple[ca.Function, ca.Function]:
-    """``(action(s, v, g, p), pair(s, a, g, p))`` with ``p = (unused, k_roll, speed, turn, w_cross, w_roll, roll_limit)``."""
-    s = ca.SX.sym("s", 3)
-    g = ca.SX.sym("g", 3)
-    a = ca.SX.sym("a", 3)
-    p = ca.SX.sym("p", N_PARAMS)
-    gain_up = lqr_gain(False, settings, params)
-    k_up = ca.DM(gain_up)
-    k_inv = ca.DM(lqr_gain(True, settings, params))
-    # steady cruise speed of the LQR is (position gain / speed gain) x position error
-    carrot = p[2] * abs(gain_up[0, 3] / gain_up[0, 0])
-    hover = params.hover_thrust_n / 2.0
-    goal_inverted = ca.cos(g[2]) < 0
-    gain = ca.if_else(goal_inverted, k_inv, k_up)
-    theta_ref = ca.if_else(goal_inverted, math.pi, 0.0)
-    thrust_ref = ca.if_else(goal_inverted, -hover, hover)
-    thrust0 = ca.if_else(ca.cos(s[2]) < 0, -hover, hover)
-    x = ca.vertcat(s[0], s[1], s[2], a[0], a[1], a[2], thrust0, thrust0)
-    n_steps = max(1, round(settings.horizon_s / settings.step_s))
-    dt = settings.horizon_s / n_steps
-    for _ in range(n_steps):
-        e_pos = x[0:2] - g[0:2]
-        e_norm = ca.sqrt(ca.sumsqr(e_pos) + 1e-18)
-        e_pos = e_pos * ca.fmin(1.0, carrot / e_norm)
-        err = ca.vertcat(
-            e_pos,
-            wrap_angle_sx(x[2] - theta_ref),
-            x[3],
-            x[4],
-            x[5],
-            x[6] - thrust_ref,
-            x[7] - thrust_ref,
-        )
-        u = ca.vertcat(thrust_ref, thrust_ref) - ca.mtimes(gain, err)
-        x = vm.rk4_expr(x, u, params, dt)
-    # A hand-carried demonstration does not tilt to accelerate as the vehicle must, so the
-    # roll rate the model needs for translation is not compared; roll follows eq. 10.
-    omega = ca.fmin(ca.fmax(p[1] * wrap_angle_sx(g[2] - s[2]), -p[6] * p[3]), p[6] * p[3])
-    a_cl = ca.vertcat(x[vm.IVY], x[vm.IVZ], omega)
-    action = ca.Function("l_action", [s, a, g, p], [a_cl], ["s", "v", "g", "p"], ["a_cl"])
-    pair = ca.Function("l_pair", [s, a, g, p], [_weighted_sq_error(s, a, g, a_cl, p)], ["s", "a", "g", "p"], ["d2"])
-    return action, pair
-
-
-@dataclass(frozen=True)
-class ControllerSpec:
-    """Which controller, with which gains; enough to rebuild it anywhere."""
-
-    name: str = "proportional"
-    gains: ProportionalGains = ProportionalGains()
-    lqr: LqrSettings = LqrSettings()
-    weights: ErrorWeights = ErrorWeights()
-
-    def __post_init__(self) -> None:
-        if self.name not in CONTROLLERS:
-            raise ValueError(f"unknown controller {self.name!r}; choose one of {', '.join(CONTROLLERS)}")
+    def action_scales(self, vel: np.ndarray) -> Any:
+        """The demonstration's speed scales (normalisation and saturation) from its actions ``(N, D)``."""
+        ...
 
     def functions(self) -> tuple[ca.Function, ca.Function]:
-        """CasADi ``(action, pair)`` functions of this controller."""
-        if self.name == "proportional":
-            return proportional_functions()
-        return lqr_functions(self.lqr)
+        """CasADi ``(action(s, v, g, p) -> a_CL, pair(s, a, g, p) -> d2)``."""
+        ...
 
-    def parameters(self, scales: ActionScales) -> np.ndarray:
-        """Numeric parameter vector ``p`` for the CasADi functions."""
-        return np.array(
-            [
-                self.gains.position_gain_1_s,
-                self.gains.roll_gain_1_s,
-                scales.speed_m_s,
-                scales.turn_rad_s,
-                self.weights.cross_track,
-                self.weights.roll,
-                self.gains.roll_rate_limit,
-            ]
-        )
+    def parameters(self, scales: Any) -> np.ndarray:
+        """The numeric parameter vector ``p`` for these scales."""
+        ...
 
 
 @lru_cache(maxsize=8)
-def _evaluator(spec: ControllerSpec, backend: str) -> PairEvaluator:
-    return PairEvaluator(spec.functions()[1], backend=backend)
+def _evaluator(controller: Controller, backend: str):
+    from groundstation.learning.casadi_batch import PairEvaluator
+
+    return PairEvaluator(controller.functions()[1], backend=backend)
 
 
 def action_sq_distances(
-    spec: ControllerSpec,
+    controller: Controller,
     poses: np.ndarray,
     actions: np.ndarray,
     candidates: np.ndarray,
-    scales: ActionScales,
+    scales: Any,
     backend: str = "auto",
     chunk_rows: int = 4096,
 ) -> np.ndarray:
     """``d2[i, k]`` = normalised ``||a_i - a_CL(s_i, g_k)||^2`` for all pairs, shape ``(N, G)``."""
-    evaluator = _evaluator(spec, backend)
-    p = spec.parameters(scales)
+    evaluator = _evaluator(controller, backend)
+    p = controller.parameters(scales)
     n = poses.shape[0]
     out = np.empty((n, candidates.shape[0]))
     for start in range(0, n, chunk_rows):
@@ -277,8 +106,21 @@ def action_sq_distances(
 
 
 def controller_action(
-    spec: ControllerSpec, pose: np.ndarray, vel: np.ndarray, goal: np.ndarray, scales: ActionScales
+    controller: Controller, pose: np.ndarray, vel: np.ndarray, goal: np.ndarray, scales: Any
 ) -> np.ndarray:
-    """``a_CL(s, g)`` from pose ``s`` moving at ``vel``, as a numpy ``(3,)`` array (tests, plots)."""
-    action = spec.functions()[0]
-    return np.asarray(action(pose, vel, goal, spec.parameters(scales))).ravel()
+    """``a_CL(s, g)`` from pose ``s`` moving at ``vel``, as a numpy array (tests, plots)."""
+    action = controller.functions()[0]
+    return np.asarray(action(pose, vel, goal, controller.parameters(scales))).ravel()
+
+
+def controller_for(frame: Frame, name: str = "proportional") -> Controller:
+    """The default-tuned controller called ``name`` for ``frame``."""
+    if name not in CONTROLLERS:
+        raise ValueError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}")
+    if frame.name == "planar":
+        from groundstation.learning import controller_planar as cp
+
+        return cp.PlanarProportional() if name == "proportional" else cp.PlanarLqr()
+    from groundstation.learning import controller3d as c3
+
+    return c3.Proportional3D() if name == "proportional" else c3.Lqr3D()

@@ -29,18 +29,33 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import ClassVar
 
 import casadi as ca
 import numpy as np
 
-from groundstation.learning.casadi_batch import PairEvaluator
+from groundstation.frames import FRAME_3D, Frame
+from groundstation.learning.controller import ParameterVector
 from vehicle_sim.model import quad3d as qm
 from vehicle_sim.model.symbolic import wrap_angle_sx
 
-CONTROLLERS_3D = ("proportional", "lqr")
-N_PARAMS = 10
-"""Parameter vector ``p = (k_pos, k_yaw, v_horizontal, v_up, v_down, turn, yaw_weight, floor, observed,
-per_axis)``."""
+PARAMS = ParameterVector(
+    (
+        "k_pos",
+        "k_yaw",
+        "v_horizontal",
+        "v_up",
+        "v_down",
+        "turn",
+        "yaw_weight",
+        "floor",
+        "observed",
+        "per_axis",
+        "arrival_m",
+    )
+)
+"""The 3-D controllers' parameter vector: gains, the demonstration's scales, the yaw weight, the observed limits'
+floor, the two switches (observed limits, per-axis saturation) as 0 or 1, and the arrival radius."""
 
 
 @dataclass(frozen=True)
@@ -93,6 +108,11 @@ class Gains3D:
     saturation: str = "axes"
     """``"axes"``: horizontal, climb and descent limits saturate separately (direction kept); ``"norm"``: the
     planar learner's rule, the speed saturated at the horizontal limit (for comparison only)."""
+    arrival_m: float = 0.0
+    """Within about this distance of a subgoal the horizontal and heading errors fade (by ``d^2 / (d^2 +
+    arrival^2)``): a vehicle there has arrived, and how it turns toward the next waypoint (cutting the corner
+    at cruise speed) says nothing against this subgoal; the climb still must head for the subgoal's height (0: no
+    fading)."""
 
     def __post_init__(self) -> None:
         if self.limits not in ("observed", "scale"):
@@ -115,21 +135,21 @@ class Lqr3DSettings:
     thrust_weight_n: float = 3.0
 
 
-def _limits(a: ca.SX, p: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+def _limits(a: ca.SX, p: dict[str, ca.SX]) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
     """Saturation limits (horizontal, up, down, turn) for an observed action ``a``.
 
-    With ``p[8] = 1`` (the default, "observed"): each limit is the demonstrated speed along that axis (the
-    translational ones floored at ``p[7]`` times the demonstration's scale), so only the direction (and the
-    slow-down near the subgoal) is compared; with ``p[8] = 0`` ("scale"): the scales themselves.
+    With ``observed = 1`` (the default): each limit is the demonstrated speed along that axis (the
+    translational ones floored at ``floor`` times the demonstration's scale), so only the direction (and the
+    slow-down near the subgoal) is compared; with ``observed = 0`` ("scale"): the scales themselves.
     """
-    observed, floor = p[8], p[7]
+    observed, floor = p["observed"], p["floor"]
     speeds = (ca.sqrt(a[0] ** 2 + a[1] ** 2), ca.fmax(a[2], 0.0), ca.fmax(-a[2], 0.0))
-    scales = (p[2], p[3], p[4])
+    scales = (p["v_horizontal"], p["v_up"], p["v_down"])
     h, up, down = (
         observed * ca.fmax(v, floor * sc) + (1 - observed) * sc for v, sc in zip(speeds, scales, strict=True)
     )
     # not floored: a vehicle that is not turning says nothing about the heading it will want
-    turn = observed * ca.fabs(a[3]) + (1 - observed) * p[5]
+    turn = observed * ca.fabs(a[3]) + (1 - observed) * p["turn"]
     return h, up, down, turn
 
 
@@ -147,33 +167,39 @@ def _saturated_direction(
     return d * (per_axis * axes + (1 - per_axis) * norm)
 
 
-def _yaw_rate(s: ca.SX, g: ca.SX, p: ca.SX, turn: ca.SX) -> ca.SX:
-    return ca.fmin(ca.fmax(p[1] * wrap_angle_sx(g[3] - s[3]), -turn), turn)
+def _yaw_rate(s: ca.SX, g: ca.SX, p: dict[str, ca.SX], turn: ca.SX) -> ca.SX:
+    return ca.fmin(ca.fmax(p["k_yaw"] * wrap_angle_sx(g[3] - s[3]), -turn), turn)
 
 
-def _normalised_sq_error(a: ca.SX, a_cl: ca.SX, p: ca.SX) -> ca.SX:
-    vertical = ca.fmax(p[3], p[4])
+def _normalised_sq_error(s: ca.SX, a: ca.SX, g: ca.SX, a_cl: ca.SX, p: dict[str, ca.SX]) -> ca.SX:
+    vertical = ca.fmax(p["v_up"], p["v_down"])
+    d2 = ca.sumsqr(g[:3] - s[:3])
+    arrived = d2 / (d2 + p["arrival_m"] ** 2 + 1e-12)  # 0 at the subgoal, 1 far from it
     return (
-        ((a[0] - a_cl[0]) ** 2 + (a[1] - a_cl[1]) ** 2) / p[2] ** 2
+        arrived * ((a[0] - a_cl[0]) ** 2 + (a[1] - a_cl[1]) ** 2) / p["v_horizontal"] ** 2
         + ((a[2] - a_cl[2]) / vertical) ** 2
-        + p[6] * ((a[3] - a_cl[3]) / p[5]) ** 2
+        + arrived * p["yaw_weight"] * ((a[3] - a_cl[3]) / p["turn"]) ** 2
     )
 
 
-def _functions(name: str, s: ca.SX, a: ca.SX, g: ca.SX, p: ca.SX, a_cl: ca.SX) -> tuple[ca.Function, ca.Function]:
+def _functions(
+    name: str, s: ca.SX, a: ca.SX, g: ca.SX, p: ca.SX, P: dict[str, ca.SX], a_cl: ca.SX
+) -> tuple[ca.Function, ca.Function]:
     action = ca.Function(f"{name}_action", [s, a, g, p], [a_cl], ["s", "v", "g", "p"], ["a_cl"])
-    pair = ca.Function(f"{name}_pair", [s, a, g, p], [_normalised_sq_error(a, a_cl, p)], ["s", "a", "g", "p"], ["d2"])
+    pair = ca.Function(
+        f"{name}_pair", [s, a, g, p], [_normalised_sq_error(s, a, g, a_cl, P)], ["s", "a", "g", "p"], ["d2"]
+    )
     return action, pair
 
 
 @lru_cache(maxsize=4)
 def proportional3d_functions() -> tuple[ca.Function, ca.Function]:
-    """``(action(s, v, g, p), pair(s, a, g, p))`` of eq. 10 in 3-D; ``p`` as :data:`N_PARAMS`."""
+    """``(action(s, v, g, p), pair(s, a, g, p))`` of eq. 10 in 3-D; ``p`` as :data:`PARAMS`."""
     s, a, g = ca.SX.sym("s", 4), ca.SX.sym("a", 4), ca.SX.sym("g", 4)
-    p = ca.SX.sym("p", N_PARAMS)
-    limit_h, limit_up, limit_down, turn = _limits(a, p)
-    v = _saturated_direction(g[:3] - s[:3], limit_h, limit_up, limit_down, p[0], p[9])
-    return _functions("p3", s, a, g, p, ca.vertcat(v, _yaw_rate(s, g, p, turn)))
+    p, P = PARAMS.symbols()
+    limit_h, limit_up, limit_down, turn = _limits(a, P)
+    v = _saturated_direction(g[:3] - s[:3], limit_h, limit_up, limit_down, P["k_pos"], P["per_axis"])
+    return _functions("p3", s, a, g, p, P, ca.vertcat(v, _yaw_rate(s, g, P, turn)))
 
 
 def lqr3d_gain(settings: Lqr3DSettings, params: qm.Quad3DParams) -> np.ndarray:
@@ -219,9 +245,9 @@ def cruise_ratios(gain: np.ndarray, settings: Lqr3DSettings, params: qm.Quad3DPa
 def lqr3d_functions(
     settings: Lqr3DSettings = Lqr3DSettings(), params: qm.Quad3DParams = qm.DEFAULT_PARAMS
 ) -> tuple[ca.Function, ca.Function]:
-    """``(action(s, v, g, p), pair(s, a, g, p))`` of the model-based controller; ``p`` as :data:`N_PARAMS`."""
+    """``(action(s, v, g, p), pair(s, a, g, p))`` of the model-based controller; ``p`` as :data:`PARAMS`."""
     s, a, g = ca.SX.sym("s", 4), ca.SX.sym("a", 4), ca.SX.sym("g", 4)
-    p = ca.SX.sym("p", N_PARAMS)
+    p, P = PARAMS.symbols()
     gain = lqr3d_gain(settings, params)
     m_h, m_v = cruise_ratios(gain, settings, params)
     k_mat = ca.DM(gain)
@@ -234,81 +260,83 @@ def lqr3d_functions(
 
     x = ca.vertcat(s[0:3], a[0:3], ca.cos(s[3] / 2), 0, 0, ca.sin(s[3] / 2), ca.DM.zeros(3), hover)
     x_ref = ca.vertcat(g[0:3], ca.DM.zeros(3), ca.cos(g[3] / 2), 0, 0, ca.sin(g[3] / 2), ca.DM.zeros(3), hover)
-    limit_h, limit_up, limit_down, turn = _limits(a, p)
+    limit_h, limit_up, limit_down, turn = _limits(a, P)
     n_steps = max(1, round(settings.horizon_s / settings.step_s))
     dt = settings.horizon_s / n_steps
     for _ in range(n_steps):
         err = qm.tangent_error_expr(x, x_ref)
-        e_pos = -_saturated_direction(-err[0:3], limit_h / m_h, limit_up / m_v, limit_down / m_v, 1.0, p[9])
+        e_pos = -_saturated_direction(-err[0:3], limit_h / m_h, limit_up / m_v, limit_down / m_v, 1.0, P["per_axis"])
         e_vel = err[3:6]
         e_att = ca.vertcat(err[6:8], ca.fmin(ca.fmax(err[8], -0.5), 0.5))
         err = ca.vertcat(heading_frame(e_pos), heading_frame(e_vel), e_att, err[9:])
         u = hover - ca.mtimes(k_mat, err)
         x = qm.rk4_expr(x, u, params, dt)
-    return _functions("l3", s, a, g, p, ca.vertcat(x[qm.VEL], _yaw_rate(s, g, p, turn)))
+    return _functions("l3", s, a, g, p, P, ca.vertcat(x[qm.VEL], _yaw_rate(s, g, P, turn)))
+
+
+def _parameters(gains: Gains3D, scales: ActionScales3D) -> np.ndarray:
+    return PARAMS.values(
+        {
+            "k_pos": gains.position_gain_1_s,
+            "k_yaw": gains.yaw_gain_1_s,
+            "v_horizontal": scales.horizontal_m_s,
+            "v_up": scales.up_m_s,
+            "v_down": scales.down_m_s,
+            "turn": scales.turn_rad_s,
+            "yaw_weight": gains.yaw_weight,
+            "floor": gains.floor,
+            "observed": 1.0 if gains.limits == "observed" else 0.0,
+            "per_axis": 1.0 if gains.saturation == "axes" else 0.0,
+            "arrival_m": gains.arrival_m,
+        }
+    )
 
 
 @dataclass(frozen=True)
-class Controller3DSpec:
-    """Which 3-D controller, with which gains; enough to rebuild it anywhere (hashable, picklable)."""
+class Proportional3D:
+    """Eq. 10 in 3-D: velocity toward the subgoal, each axis' limit saturating apart (the default)."""
 
-    name: str = "proportional"
+    name: ClassVar[str] = "proportional"
+    frame: ClassVar[Frame] = FRAME_3D
+    default_alpha: ClassVar[float] = 15.0
+    default_outlier_nats: ClassVar[float] = 5.0
+    """Both chosen on generated mission flights (tuning seeds, docs/learning3d.md): with the arrival fading and the
+    floor the sampler's raw mode holds one partition per waypoint by itself."""
+    gains: Gains3D = field(default_factory=Gains3D)
+
+    def action_scales(self, vel: np.ndarray) -> ActionScales3D:
+        """The demonstration's horizontal, climb, descent and turn scales."""
+        return ActionScales3D.from_velocities(vel)
+
+    def functions(self) -> tuple[ca.Function, ca.Function]:
+        """CasADi ``(action, pair)`` functions."""
+        return proportional3d_functions()
+
+    def parameters(self, scales: ActionScales3D) -> np.ndarray:
+        """The parameter vector (:data:`PARAMS`)."""
+        return _parameters(self.gains, scales)
+
+
+@dataclass(frozen=True)
+class Lqr3D:
+    """The CasADi quadrotor model flown under an LQR from the observed state (module docstring)."""
+
+    name: ClassVar[str] = "lqr"
+    frame: ClassVar[Frame] = FRAME_3D
+    default_alpha: ClassVar[float] = 30.0
+    default_outlier_nats: ClassVar[float] = 0.0
+    """Not re-tuned for the one learner's sampler: its action errors are larger, a floor at 5 nats loses waypoints."""
     gains: Gains3D = field(default_factory=Gains3D)
     lqr: Lqr3DSettings = field(default_factory=Lqr3DSettings)
 
-    def __post_init__(self) -> None:
-        if self.name not in CONTROLLERS_3D:
-            raise ValueError(f"unknown 3-D controller {self.name!r}; choose one of {', '.join(CONTROLLERS_3D)}")
+    def action_scales(self, vel: np.ndarray) -> ActionScales3D:
+        """The demonstration's horizontal, climb, descent and turn scales."""
+        return ActionScales3D.from_velocities(vel)
 
     def functions(self) -> tuple[ca.Function, ca.Function]:
-        """CasADi ``(action, pair)`` functions of this controller."""
-        return proportional3d_functions() if self.name == "proportional" else lqr3d_functions(self.lqr)
+        """CasADi ``(action, pair)`` functions."""
+        return lqr3d_functions(self.lqr)
 
     def parameters(self, scales: ActionScales3D) -> np.ndarray:
-        """Numeric parameter vector ``p`` (:data:`N_PARAMS`)."""
-        g = self.gains
-        return np.array(
-            [
-                g.position_gain_1_s,
-                g.yaw_gain_1_s,
-                scales.horizontal_m_s,
-                scales.up_m_s,
-                scales.down_m_s,
-                scales.turn_rad_s,
-                g.yaw_weight,
-                g.floor,
-                1.0 if g.limits == "observed" else 0.0,
-                1.0 if g.saturation == "axes" else 0.0,
-            ]
-        )
-
-
-@lru_cache(maxsize=8)
-def _evaluator(spec: Controller3DSpec, backend: str) -> PairEvaluator:
-    return PairEvaluator(spec.functions()[1], backend=backend)
-
-
-def action_sq_distances_3d(
-    spec: Controller3DSpec,
-    poses: np.ndarray,
-    actions: np.ndarray,
-    candidates: np.ndarray,
-    scales: ActionScales3D,
-    backend: str = "auto",
-    chunk_rows: int = 4096,
-) -> np.ndarray:
-    """``d2[i, k]`` = normalised ``||a_i - a_CL(s_i, g_k)||^2`` for all pairs, shape ``(N, G)``."""
-    evaluator = _evaluator(spec, backend)
-    p = spec.parameters(scales)
-    out = np.empty((poses.shape[0], candidates.shape[0]))
-    for start in range(0, poses.shape[0], chunk_rows):
-        stop = min(poses.shape[0], start + chunk_rows)
-        out[start:stop] = evaluator(poses[start:stop], actions[start:stop], candidates, p)
-    return out
-
-
-def controller_action_3d(
-    spec: Controller3DSpec, pose: np.ndarray, vel: np.ndarray, goal: np.ndarray, scales: ActionScales3D
-) -> np.ndarray:
-    """``a_CL(s, g)`` from pose ``s`` moving at ``vel`` (4,), as a numpy ``(4,)`` array (tests, plots)."""
-    return np.asarray(spec.functions()[0](pose, vel, goal, spec.parameters(scales))).ravel()
+        """The parameter vector (:data:`PARAMS`)."""
+        return _parameters(self.gains, scales)

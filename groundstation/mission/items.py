@@ -178,7 +178,7 @@ def subgoals_to_mission(
     first = subgoals[sequence[0]]
     takeoff_alt_m = options.takeoff_alt_m
     if takeoff_alt_m is None:
-        takeoff_alt_m = max(first.z_m, MIN_TAKEOFF_ALT_M)
+        takeoff_alt_m = max(first.up_m, MIN_TAKEOFF_ALT_M)
 
     items = [home_item(home), position_item(CMD_NAV_TAKEOFF, (0.0, 0.0, 0.0, 0.0), lat_e7, lon_home_e7, takeoff_alt_m)]
     if options.cruise_speed_m_s is not None:
@@ -190,13 +190,13 @@ def subgoals_to_mission(
     last_lon_e7, last_z_m = lon_home_e7, takeoff_alt_m
     for index in sequence:
         goal = subgoals[index]
-        last_lon_e7, last_z_m = deg_to_e7(east_to_lon_deg(goal.y_m, home)), float(goal.z_m)
+        last_lon_e7, last_z_m = deg_to_e7(east_to_lon_deg(goal.east_m, home)), float(goal.up_m)
         items.append(
             position_item(
                 CMD_NAV_WAYPOINT, (options.hold_s, options.acceptance_radius_m, 0.0, 0.0), lat_e7, last_lon_e7, last_z_m
             )
         )
-        roll_rad = float(wrap_angle(goal.theta_rad))
+        roll_rad = float(wrap_angle(goal.roll_rad))
         if abs(roll_rad) > options.attitude_threshold_rad:
             items.append(
                 mission_frame_item(CMD_NAV_ATTITUDE_TIME, (options.attitude_hold_s, math.degrees(roll_rad), 0.0, 0.0))

@@ -1,4 +1,4 @@
-"""The encoding of learned 3-D subgoals as a MAVLink mission (``Result3D.subgoals`` / ``Result3D.sequence``).
+"""The encoding of learned 3-D subgoals as a MAVLink mission (``LearnResult.subgoals`` / ``LearnResult.sequence``).
 
 Home, NAV_TAKEOFF, [DO_CHANGE_SPEED], one NAV_WAYPOINT per visit, then the end action, as the planar
 encoder (:func:`groundstation.mission.items.subgoals_to_mission`) with the same :class:`MissionOptions`:
@@ -21,8 +21,8 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from groundstation.ingest.frame import FRAME_3D, PLANAR
-from groundstation.learning.subgoals3d import Subgoal3D
+from groundstation.frames import FRAME_3D, PLANAR, Frame
+from groundstation.learning.subgoals import Subgoal
 from groundstation.mission.items import (
     SPEED_TYPE_GROUND,
     THROTTLE_NO_CHANGE,
@@ -59,8 +59,8 @@ def _lat_lon_e7(north_m: float, east_m: float, home: Home) -> tuple[int, int]:
 
 
 def _split_ends(
-    subgoals: Sequence[Subgoal3D], sequence: Sequence[int]
-) -> tuple[Subgoal3D | None, list[int], Subgoal3D | None]:
+    subgoals: Sequence[Subgoal], sequence: Sequence[int]
+) -> tuple[Subgoal | None, list[int], Subgoal | None]:
     """(take-off top or None, the visits that become waypoints, the landing or None)."""
     visits = list(sequence)
     landing = None
@@ -74,7 +74,7 @@ def _split_ends(
 
 
 def subgoals3d_to_mission(
-    subgoals: Sequence[Subgoal3D],
+    subgoals: Sequence[Subgoal],
     sequence: Sequence[int],
     home: Home,
     options: MissionOptions | None = None,
@@ -122,8 +122,8 @@ NORTH_TOLERANCE_M = 1.0
 """The planar vehicle refuses locations further than this off its east axis through home."""
 
 
-def mission_frame(mission: Mission) -> str:
-    """``"3d"`` when a located item lies more than :data:`NORTH_TOLERANCE_M` off the planar vehicle's axis, else
-    ``"planar"`` (which bundled vehicle ``gcs fly`` of a mission file starts)."""
+def mission_frame(mission: Mission) -> Frame:
+    """3-D when a located item lies more than :data:`NORTH_TOLERANCE_M` off the planar vehicle's axis, else
+    planar (which bundled vehicle ``gcs fly`` of a mission file starts)."""
     off = any(abs(p.north_m) > NORTH_TOLERANCE_M for p in mission_to_planar(mission))
     return FRAME_3D if off else PLANAR

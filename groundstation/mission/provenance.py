@@ -10,9 +10,11 @@ exactly as the mission was learned (same alpha, eta, sweeps, seed, controller, r
   into the log only, never sent to the vehicle (see :func:`groundstation.wire.tlog.write_note`).
 
 The record is ``{"version": 1, "demonstration": NAME, "settings": {...}}`` with the fields of
-:class:`groundstation.learning.pipeline.LearnSettings` (nested dataclasses as objects). Reading is tolerant:
-unknown keys are ignored and missing ones take their defaults, so a file from an older or newer release still
-reviews; a value of the wrong type makes the record unusable (:class:`ProvenanceError`), never half-applied.
+:class:`groundstation.learning.pipeline.LearnSettings` (nested dataclasses as objects), its frame (``frame``) and
+its controller's name (``controller.name``). Reading is tolerant: unknown keys are ignored and missing ones take
+the defaults of the record's frame (planar when it names none, as records before 3-D provenance did), so a file
+from an older or newer release still reviews; a value of the wrong type makes the record unusable
+(:class:`ProvenanceError`), never half-applied.
 """
 
 from __future__ import annotations
@@ -33,10 +35,13 @@ class ProvenanceError(ValueError):
 
 def provenance_record(settings: Any, demonstration: str | Path | None) -> dict[str, Any]:
     """The record of a learning run: ``settings`` is a LearnSettings (a dataclass), ``demonstration`` its file."""
+    values = dataclasses.asdict(settings)
+    values["frame"] = settings.frame.name
+    values["controller"] = {"name": settings.controller.name, **values["controller"]}
     return {
         "version": VERSION,
         "demonstration": None if demonstration is None else Path(demonstration).name,
-        "settings": dataclasses.asdict(settings),
+        "settings": values,
     }
 
 
@@ -62,7 +67,8 @@ def is_record(value: Any) -> bool:
 
 
 def _rebuild(cls: type, default: Any, data: dict[str, Any], where: str) -> Any:
-    """A dataclass ``cls`` from a JSON object: known fields only, nested dataclasses by their defaults' types."""
+    """``default`` (a ``cls``) with the values of a JSON object: known fields only, nested dataclasses by their
+    defaults' types, the rest as in ``default``."""
     kwargs: dict[str, Any] = {}
     for f in dataclasses.fields(cls):
         if f.name not in data:
@@ -72,24 +78,33 @@ def _rebuild(cls: type, default: Any, data: dict[str, Any], where: str) -> Any:
             if not isinstance(value, dict):
                 raise ProvenanceError(f"{where}.{f.name}: expected an object")
             value = _rebuild(type(current), current, value, f"{where}.{f.name}")
-        elif isinstance(current, tuple):
-            value = tuple(value) if isinstance(value, list) else value
+        elif isinstance(value, list):
+            value = tuple(value)
         kwargs[f.name] = value
     try:
-        return cls(**kwargs)
+        return dataclasses.replace(default, **kwargs)
     except (TypeError, ValueError) as exc:
         raise ProvenanceError(f"{where}: {exc}") from None
 
 
 def settings_from_record(record: dict[str, Any]) -> Any:
     """The LearnSettings of a record (ProvenanceError if its values are unusable)."""
+    from groundstation.frames import FRAME_NAMES, frame_named
+    from groundstation.learning.controller import CONTROLLERS
     from groundstation.learning.pipeline import LearnSettings
 
     if not is_record(record):
         raise ProvenanceError("not a provenance record")
-    settings = _rebuild(LearnSettings, LearnSettings(), record["settings"], "settings")
+    data = record["settings"]
+    frame = data.get("frame", "planar")
+    named = data.get("controller", {})
+    controller = named.get("name", "proportional") if isinstance(named, dict) else None
+    if frame not in FRAME_NAMES or controller not in CONTROLLERS:
+        raise ProvenanceError(f"settings: unknown frame {frame!r} or controller {controller!r}")
+    base = LearnSettings.for_frame(frame_named(frame), controller)
+    settings = _rebuild(LearnSettings, base, data, "settings")
     for f in dataclasses.fields(LearnSettings):
-        value, default = getattr(settings, f.name), getattr(LearnSettings(), f.name)
+        value, default = getattr(settings, f.name), getattr(base, f.name)
         if (
             default is not None
             and not dataclasses.is_dataclass(default)

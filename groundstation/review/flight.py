@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from groundstation.flight.log import FlightLog, flightlog_from_tlog
+from groundstation.frames import PLANAR
 from groundstation.mission.items import Mission, PlanarItem, mission_to_planar
 from groundstation.review.events import one_per_happening
 from groundstation.review.layout import Range, flight_blueprint
@@ -44,8 +45,8 @@ def planar_items(mission: Mission | None, flight: FlightLog) -> list[PlanarItem]
 def demo_on_flight_time(learned, items: list[PlanarItem], flight: FlightLog) -> Clock | None:
     """The demonstration's samples on ``vehicle_time``, re-timed to the flight's subgoal arrivals (None
     when no subgoal visit is known on both clocks)."""
-    subgoals, sequence = learned.result.subgoals, learned.result.sequence
-    targets = np.array([[subgoals[k].y_m, subgoals[k].z_m] for k in sequence]).reshape(-1, 2)
+    subgoals, sequence = learned.subgoals, learned.sequence
+    targets = np.array([[subgoals[k].east_m, subgoals[k].up_m] for k in sequence]).reshape(-1, 2)
     demo_visits = visit_times(learned.demo.t_s, learned.demo.pose[:, :2], targets)
     flight_visits = flight_visit_times(sequence, items, subgoals, flight.reached)
     d, f = anchors(demo_visits, flight_visits)
@@ -92,7 +93,7 @@ def write_flight_recording(rrd: str | Path, flight: FlightLog, mission: Mission 
     """Demonstration, subgoals, mission, flown path, telemetry and events in one recording."""
     name = f"flight {Path(learned.demo.source).name}" if learned is not None else "flight review"
     items = planar_items(mission, flight)
-    subgoals = learned.result.subgoals if learned is not None else ()
+    subgoals = learned.subgoals if learned is not None else ()
     legend = ([LEGEND_DEMONSTRATION, LEGEND_SUBGOALS] if learned is not None else []) + [LEGEND_MISSION, LEGEND_FLIGHT]
     drawn = [flight.position[:, 2:4], np.array([[i.y_m, i.z_m] for i in items]).reshape(-1, 2)]
     if learned is not None:
@@ -109,7 +110,7 @@ def write_flight_recording(rrd: str | Path, flight: FlightLog, mission: Mission 
                 rec,
                 learned.demo.t_s,
                 learned.demo.pose,
-                learned.result.observation_subgoal,
+                learned.observation_subgoal,
                 learned.posterior.labels,
                 on_flight_time=on_flight,
                 roll_deg=roll,
@@ -133,7 +134,9 @@ def review_tlog(tlog: str | Path, rrd: str | Path, demo_path: str | Path | None 
             settings = settings_from_record(flight.provenance) if flight.provenance else LearnSettings()
         except ProvenanceError:
             settings = LearnSettings()
-        learned = learn_file(demo_path, settings)
+        if settings.frame is not PLANAR:  # a planar flight's review shows a planar demonstration
+            settings = LearnSettings()
+        learned = learn_file(demo_path, settings)[0]
     write_flight_recording(rrd, flight, flight.mission, learned)
     return {
         "tlog": str(tlog),

@@ -45,7 +45,7 @@ def subgoal_of_item(item: PlanarItemLike, subgoals: Sequence[Subgoal], radius_m:
     """Index of the subgoal ``item`` sits on (the nearest within ``radius_m``), or None."""
     best, best_d = None, radius_m
     for k, s in enumerate(subgoals):
-        d = math.hypot(item.y_m - s.y_m, item.z_m - s.z_m)
+        d = math.hypot(item.y_m - s.east_m, item.z_m - s.up_m)
         if d <= best_d:
             best, best_d = k, d
     return best
@@ -63,7 +63,7 @@ INVERTED_RAD = math.pi / 2
 
 def subgoal_name(k: int, subgoal: Subgoal) -> str:
     """``g1``, or ``g1 inverted`` for a subgoal held upside down (the one fact worth a word at a glance)."""
-    return f"g{k} inverted" if abs(subgoal.theta_rad) > INVERTED_RAD else f"g{k}"
+    return f"g{k} inverted" if abs(subgoal.roll_rad) > INVERTED_RAD else f"g{k}"
 
 
 def short_labels(subgoals: Sequence[Subgoal], items: Sequence[PlanarItemLike]) -> list[PlaneLabel]:
@@ -80,7 +80,7 @@ def short_labels(subgoals: Sequence[Subgoal], items: Sequence[PlanarItemLike]) -
     out = []
     for k, s in enumerate(subgoals):
         parts = [subgoal_name(k, s)] + ([" ".join(on_subgoal[k])] if on_subgoal[k] else [])
-        out.append(PlaneLabel(s.y_m, s.z_m, " / ".join(parts), k))
+        out.append(PlaneLabel(s.east_m, s.up_m, " / ".join(parts), k))
     return out + [PlaneLabel(i.y_m, i.z_m, item_name(i), None) for i in alone]
 
 
@@ -88,8 +88,8 @@ def subgoal_details(subgoals: Sequence[Subgoal]) -> list[str]:
     """Hover text of each subgoal: roll and the share of the demonstration it explains first (the viewer
     cuts long hover lines), then its position."""
     return [
-        f"subgoal g{k}: roll {math.degrees(s.theta_rad):.0f} deg, explains {s.support:.0%} of the "
-        f"demonstration, at y {s.y_m:.2f} m, z {s.z_m:.2f} m"
+        f"subgoal g{k}: roll {math.degrees(s.roll_rad):.0f} deg, explains {s.support:.0%} of the "
+        f"demonstration, at y {s.east_m:.2f} m, z {s.up_m:.2f} m"
         for k, s in enumerate(subgoals)
     ]
 

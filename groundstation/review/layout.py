@@ -54,12 +54,15 @@ def top_view(name: str, bounds: Extent, exclude: tuple[str, ...] = ()) -> rrb.Sp
     )
 
 
-def plot(name: str, entities: list[str], y_range: Range | None = None) -> rrb.TimeSeriesView:
-    """A time-series view of ``entities`` with its legend top left and an optional fixed y range."""
+def plot(
+    name: str, entities: list[str], y_range: Range | None = None, axis_x: rrb.TimeAxis | None = None
+) -> rrb.TimeSeriesView:
+    """A time-series view of ``entities`` with its legend top left, an optional fixed y range and time axis."""
     return rrb.TimeSeriesView(
         origin="/",
         contents=entities,
         name=name,
+        axis_x=axis_x,
         axis_y=rrb.ScalarAxis(range=y_range) if y_range is not None else None,
         plot_legend=rrb.PlotLegend(rrb.components.Corner2D.LeftTop),
     )

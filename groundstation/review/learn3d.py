@@ -15,11 +15,11 @@ from groundstation.review.rerun_log import Clock, atomic_recording, log_learning
 
 
 def flight_entity(result) -> str:
-    """``flight{k}``: the entity of a learned flight (``pipeline3d.Result3D``), numbered as in its log."""
+    """``flight{k}``: the entity of a learned flight (a 3-D ``LearnResult``), numbered as in its log."""
     return f"flight{result.demo.flight or 1}"
 
 
-def write_learn3d_recording(path: str | Path, result) -> None:  # result: pipeline3d.Result3D
+def write_learn3d_recording(path: str | Path, result) -> None:  # result: a 3-D LearnResult
     """One learned 3-D flight: the 3-D view, the sampler's trace per sweep, the height on ``demo_time``."""
     entity = flight_entity(result)
     name = f"learn {Path(result.demo.source).name} flight {result.demo.flight or 1}"

@@ -104,7 +104,7 @@ def subgoal_texts(subgoals: Sequence, prefix: str = "") -> tuple[list[str], list
 
 
 def log_flight_3d(rec: rr.RecordingStream, entity: str, result, clock: Clock, prefix: str = "") -> None:
-    """One learned 3-D flight (``pipeline3d.Result3D``): path coloured by subgoal, subgoals, the vehicle's pose
+    """One learned 3-D flight (a 3-D ``LearnResult``): path coloured by subgoal, subgoals, the vehicle's pose
     over time and the height series (module docstring)."""
     demo, labels = result.demo, np.asarray(result.observation_subgoal)
     pts = enu_points(demo.pose[:, :3])

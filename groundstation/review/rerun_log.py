@@ -336,7 +336,7 @@ def log_subgoals(rec: rr.RecordingStream, subgoals: Sequence[Subgoal], entity: s
     """Learned subgoals: a dot each (its detail as hover text) and the vehicle drawn in the subgoal's pose."""
     if not subgoals:
         return
-    pose = np.array([[s.y_m, s.z_m, s.theta_rad] for s in subgoals])
+    pose = np.array([[s.east_m, s.up_m, s.roll_rad] for s in subgoals])
     colors = style.subgoal_colors(np.arange(len(subgoals)))
     rec.log(
         entity,

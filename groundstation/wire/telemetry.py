@@ -46,11 +46,13 @@ class LocalPosition:
 
 @dataclass(frozen=True)
 class Attitude:
-    """ATTITUDE roll (the planar theta) and roll rate."""
+    """ATTITUDE roll (the planar theta) and roll rate, pitch and yaw (a 3-D vehicle's heading)."""
 
     t_boot_s: float
     roll_rad: float
     rollspeed_rad_s: float
+    pitch_rad: float = 0.0
+    yaw_rad: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -213,7 +215,7 @@ def _boot_s(msg: Any) -> float:
 
 _DECODERS: dict[str, Callable[[Any], Telemetry]] = {
     "LOCAL_POSITION_NED": lambda m: LocalPosition(_boot_s(m), float(m.y), -float(m.z), float(m.vy), -float(m.vz)),
-    "ATTITUDE": lambda m: Attitude(_boot_s(m), float(m.roll), float(m.rollspeed)),
+    "ATTITUDE": lambda m: Attitude(_boot_s(m), float(m.roll), float(m.rollspeed), float(m.pitch), float(m.yaw)),
     "ATT_POS_MOCAP": lambda m: MocapPose(
         m.time_usec / 1e6, float(m.y), -float(m.z), roll_from_quaternion(*(float(v) for v in m.q))
     ),

@@ -32,14 +32,18 @@ class TlogWriter:
         self._lock = threading.Lock()
         self._file = open(self.path, "ab" if append else "wb")  # noqa: SIM115 - closed in close()
         self.records = 0
+        self._last_s = 0.0
 
     def write(self, packet: bytes, t_s: float | None = None) -> None:
-        """Record one raw MAVLink packet (sent or received) stamped with t_s (default: now)."""
-        record = tlog_record(packet, time.time() if t_s is None else t_s)
+        """Record one raw MAVLink packet (sent or received) stamped with t_s (default: now, taken under the lock
+        and never before the last record's, so records from two threads stay in time order)."""
         with self._lock:
             if self._file.closed:
                 return
-            self._file.write(record)
+            if t_s is None:
+                t_s = max(time.time(), self._last_s)
+            self._last_s = max(self._last_s, t_s)
+            self._file.write(tlog_record(packet, t_s))
             self._file.flush()
             self.records += 1
 

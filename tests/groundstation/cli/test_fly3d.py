@@ -1,7 +1,7 @@
 """`gcs fly` in three dimensions against the real 3-D SITL (``vehicle-sim --model quad3d``, started by gcs):
 a 3-D demonstration (a ``t,x,y,z,yaw`` CSV, an ArduPilot DataFlash ``.bin``) learned, flown and landed; and the loop closed on logs that look like ArduPilot's: a
 generated two-lap waypoint mission with a vertical leg flown in wind and GPS noise, its tlog learned with
-``learn_file_3d`` (every waypoint matched within 10 m horizontally and 3 m vertically, few extra subgoals),
+``learn_file`` (every waypoint matched within 10 m horizontally and 3 m vertically, few extra subgoals),
 and the mission learned from that tlog flown again with every waypoint reached."""
 
 from __future__ import annotations
@@ -15,7 +15,8 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from groundstation.flight.log import flightlog_from_tlog
-from groundstation.learning.pipeline3d import learn_file_3d
+from groundstation.frames import FRAME_3D
+from groundstation.learning.pipeline import LearnSettings, learn_file
 from groundstation.mission.files import write_mission
 from groundstation.mission.items import Mission
 from groundstation.testing.synthetic3d import FlightPlan, simulate_log
@@ -149,7 +150,7 @@ def test_loop_closed_on_a_3d_sitl_log(tmp_path):
     out = json.loads(proc.stdout)
     assert out["completed"] and out["all_reached"]
     # the reader takes the SITL's tlog as it takes ArduPilot's: one flight, home from HOME_POSITION
-    results = learn_file_3d(tlog)
+    results = learn_file(tlog, LearnSettings.for_frame(FRAME_3D))
     assert len(results) == 1 and results[0].demo.home_source == "log"
     learned = results[0]
     neu = np.array([[s.north_m, s.east_m, s.up_m] for s in learned.subgoals])

@@ -15,7 +15,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from groundstation.flight.record import record_demonstration
-from groundstation.ingest.demonstration import load_demonstration, read_csv
+from groundstation.ingest.planar import load_demonstration, read_csv
 from groundstation.mavlink.link import Link
 
 

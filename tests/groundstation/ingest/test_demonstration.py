@@ -9,8 +9,8 @@ import sys
 import numpy as np
 import pytest
 
-from groundstation.ingest.demonstration import load_demonstration, read_csv, read_raw
 from groundstation.ingest.errors import DemoFormatError
+from groundstation.ingest.planar import load_demonstration, read_csv, read_raw
 
 
 def write(tmp_path, text: str, name: str = "demo.csv"):

@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from groundstation.frames import FRAME_3D
 from groundstation.ingest.errors import DemoFormatError
-from groundstation.ingest.flights3d import load_flights_3d, log_kind, read_flight_log
+from groundstation.ingest.flights import load_flights, log_kind, read_flight_log
 from groundstation.ingest.logstreams import armed_intervals, boot_numbers
 from groundstation.testing import synthetic3d as s3
 from groundstation.testing import synthetic3d_files as f3
@@ -57,7 +58,7 @@ def test_formats_are_recognised_by_content(logs, tmp_path):
 def test_tlog_flights_are_split_by_arming_in_metres_of_the_logged_home(rows, logs):
     log = read_flight_log(logs["clean"])
     assert [f.index for f in log.flights] == [1, 2] and not log.skipped
-    demos = load_flights_3d(logs["clean"])
+    demos = load_flights(logs["clean"], FRAME_3D)
     for demo in demos:
         assert demo.home == DEFAULT_HOME and demo.home_source == "log"
         truth = truth_at(rows, demo.t0_s + demo.t_s)
@@ -80,8 +81,8 @@ def test_messy_tlog_gives_the_same_flights_and_says_what_it_fixed(rows, logs):
     assert "1 reboot(s)" in notes  # the boot clock went back between the flights
     assert "other systems ignored" in notes  # the ground station's own heartbeats
     assert [f.index for f in log.flights] == [1, 2] and [f.boot for f in log.flights] == [0, 1]
-    clean = load_flights_3d(logs["clean"])
-    messy = load_flights_3d(logs["messy"])
+    clean = load_flights(logs["clean"], FRAME_3D)
+    messy = load_flights(logs["messy"], FRAME_3D)
     # flight 2 (after the reboot) is the same flight as in the clean log
     n = min(clean[1].n, messy[1].n)
     np.testing.assert_allclose(messy[1].pose[:n, :3], clean[1].pose[:n, :3], atol=1e-6)
@@ -92,7 +93,7 @@ def test_messy_tlog_gives_the_same_flights_and_says_what_it_fixed(rows, logs):
 
 
 def test_without_a_home_in_the_log_the_arming_position_is_home(rows, logs):
-    demos = load_flights_3d(logs["no_home"])
+    demos = load_flights(logs["no_home"], FRAME_3D)
     for demo in demos:
         assert demo.home_source == "arming position"
         # the copter arms where it took off: home, up to the logged track's wander of a metre or two
@@ -101,8 +102,8 @@ def test_without_a_home_in_the_log_the_arming_position_is_home(rows, logs):
 
 
 def test_dataflash_and_tlog_readers_agree_on_the_same_flights(logs):
-    tlog = load_flights_3d(logs["clean"])
-    dataflash = load_flights_3d(logs["bin"])
+    tlog = load_flights(logs["clean"], FRAME_3D)
+    dataflash = load_flights(logs["bin"], FRAME_3D)
     assert [d.flight for d in dataflash] == [1, 2]
     for a, b in zip(tlog, dataflash, strict=True):
         assert b.home == DEFAULT_HOME and b.home_source == "log"
@@ -116,22 +117,22 @@ def test_dataflash_and_tlog_readers_agree_on_the_same_flights(logs):
 def test_messy_dataflash_is_read(logs):
     log = read_flight_log(logs["bin_messy"])
     assert [f.index for f in log.flights] == [1, 2]
-    demos = load_flights_3d(logs["bin_messy"])
+    demos = load_flights(logs["bin_messy"], FRAME_3D)
     assert set(demos[0].segment.tolist()) == {0, 1}
 
 
 def test_flight_selection_and_its_refusals(logs):
-    (second,) = load_flights_3d(logs["clean"], flight=2)
+    (second,) = load_flights(logs["clean"], FRAME_3D, flight=2)
     assert second.flight == 2
     with pytest.raises(DemoFormatError, match=r"clean.tlog: there is no flight 5 \(the log has 2\)"):
-        load_flights_3d(logs["clean"], flight=5)
+        load_flights(logs["clean"], FRAME_3D, flight=5)
 
 
 def test_truncated_and_corrupted_logs(logs, tmp_path):
     data = logs["clean"].read_bytes()
     cut = tmp_path / "cut.tlog"
     cut.write_bytes(data[: len(data) // 2 + 5])  # ends inside a record
-    assert [d.flight for d in load_flights_3d(cut)] == [1]
+    assert [d.flight for d in load_flights(cut, FRAME_3D)] == [1]
     flipped = bytearray(data)
     flipped[len(data) // 3 :: 997] = b"\x55" * len(flipped[len(data) // 3 :: 997])
     bad = tmp_path / "bad.tlog"
@@ -142,21 +143,21 @@ def test_truncated_and_corrupted_logs(logs, tmp_path):
     for seed in range(40):  # random bytes, some of which pymavlink's own indexer cannot get through
         garbage.write_bytes(np.random.default_rng(seed).bytes(5000))
         with pytest.raises(DemoFormatError, match="garbage.tlog: no GLOBAL_POSITION_INT or LOCAL_POSITION_NED"):
-            load_flights_3d(garbage)
+            load_flights(garbage, FRAME_3D)
     empty = tmp_path / "empty.tlog"
     empty.write_bytes(b"")
     with pytest.raises(DemoFormatError, match="empty.tlog: file is empty"):
-        load_flights_3d(empty)
+        load_flights(empty, FRAME_3D)
     short_bin = tmp_path / "short.bin"
     short_bin.write_bytes(logs["bin"].read_bytes()[:3000])
     with pytest.raises(DemoFormatError, match="short.bin: "):
-        load_flights_3d(short_bin)
+        load_flights(short_bin, FRAME_3D)
 
 
 def test_a_log_without_a_fix_or_without_attitude_is_refused(rows, tmp_path):
     never = f3.write_tlog(rows, tmp_path / "nofix.tlog", f3.LogFaults(no_fix_s=1e9))
     with pytest.raises(DemoFormatError, match="nofix.tlog: .*latitude = longitude = 0 throughout"):
-        load_flights_3d(never)
+        load_flights(never, FRAME_3D)
     from groundstation.wire.dialect import mavlink as mav
     from groundstation.wire.tlog import tlog_record
 
@@ -167,13 +168,13 @@ def test_a_log_without_a_fix_or_without_attitude_is_refused(rows, tmp_path):
             msg = mav.MAVLink_global_position_int_message(i * 100, 423601000 + i, -710942000, 20000, 10000, 0, 0, 0, 0)
             out.write(tlog_record(msg.pack(link), 1.7e9 + i / 10))
     with pytest.raises(DemoFormatError, match="noatt.tlog: no ATTITUDE messages: the heading is unknown"):
-        load_flights_3d(path)
+        load_flights(path, FRAME_3D)
 
 
 def test_the_real_px4_logs_are_read_and_refused_with_the_reason():
     small = PX4 / "sample_log_small.ulg"
     with pytest.raises(DemoFormatError) as err:
-        load_flights_3d(small)
+        load_flights(small, FRAME_3D)
     assert str(err.value) == (
         f"{small}: no vehicle_local_position samples with a position in this log "
         "(xy_valid or z_valid never set: no GPS or other position fix)"
@@ -183,7 +184,7 @@ def test_the_real_px4_logs_are_read_and_refused_with_the_reason():
     assert not log.flights and [s.index for s in log.skipped] == [1]
     assert any("without a valid position" in n for n in log.notes)
     with pytest.raises(DemoFormatError) as err:
-        load_flights_3d(events)
+        load_flights(events, FRAME_3D)
     message = str(err.value)
     assert message.startswith(f"{events}: nothing to learn: flight 1: moved only 0.0")
     assert "a take-off, hover and landing in place" in message and "\n" not in message
@@ -230,7 +231,7 @@ def test_a_log_that_begins_in_the_air_without_a_home_keeps_the_autopilots_height
     cut = dataclasses.replace(
         rows, **{name: getattr(rows, name)[first:] for name in ("t_s", "armed", "pose", "vel", "roll_pitch", "flight")}
     )
-    demos = load_flights_3d(f3.write_tlog(cut, tmp_path / "midair.tlog", f3.LogFaults(no_home=True)))
+    demos = load_flights(f3.write_tlog(cut, tmp_path / "midair.tlog", f3.LogFaults(no_home=True)), FRAME_3D)
     demo = demos[0]
     assert "begins in the air" in demo.home_source
     assert np.median(demo.pose[:, 2]) > 5.0  # flown heights, not heights above the first fix

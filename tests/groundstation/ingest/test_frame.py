@@ -45,17 +45,17 @@ def mission_rows() -> s3.LogRows:
 def test_a_mission_log_is_3d_and_a_log_flown_along_east_only_is_planar(mission_rows, tmp_path):
     mission = f3.write_tlog(mission_rows, tmp_path / "mission.tlog")
     choice = choose_frame(mission)
-    assert choice.frame == "3d" and choice.streams is not None  # read once: the streams are kept
+    assert choice.frame.name == "3d" and choice.streams is not None  # read once: the streams are kept
     pose = mission_rows.pose.copy()
     pose[:, 0] = 0.0  # north always 0: the planar vehicle's track
     planar = f3.write_tlog(dataclasses.replace(mission_rows, pose=pose), tmp_path / "planar.tlog")
-    assert choose_frame(planar).frame == "planar"
-    assert choose_frame(planar, "3d").frame == "3d"
+    assert choose_frame(planar).frame.name == "planar"
+    assert choose_frame(planar, "3d").frame.name == "3d"
 
 
 def test_csv_frames_and_formats_without_a_planar_reader(mission_rows, tmp_path):
-    assert choose_frame(MISSIONS / "square.csv").frame == "planar"
-    assert choose_frame(f3.write_csv3d(mission_rows, tmp_path / "m.csv")).frame == "3d"
-    assert choose_frame(f3.write_dataflash(mission_rows, tmp_path / "m.bin")).frame == "3d"
+    assert choose_frame(MISSIONS / "square.csv").frame.name == "planar"
+    assert choose_frame(f3.write_csv3d(mission_rows, tmp_path / "m.csv")).frame.name == "3d"
+    assert choose_frame(f3.write_dataflash(mission_rows, tmp_path / "m.bin")).frame.name == "3d"
     with pytest.raises(DemoFormatError, match="3-D only"):
         choose_frame(tmp_path / "m.bin", "planar")

@@ -13,8 +13,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from groundstation.ingest.demonstration import Demonstration, load_demonstration
 from groundstation.ingest.errors import DemoFormatError
+from groundstation.ingest.planar import load_demonstration
+from groundstation.ingest.track import Demonstration
 from groundstation.wire.tlog import TlogWriter
 
 SETTINGS = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from groundstation.frames import PLANAR
 from groundstation.learning.candidates import near_matrix, reduce_candidates
 from groundstation.learning.subgoals import RAW, SubgoalSettings, postprocess
 
@@ -14,7 +15,7 @@ from groundstation.learning.subgoals import RAW, SubgoalSettings, postprocess
 def test_candidates_are_observed_poses_one_per_cell():
     rng = np.random.default_rng(0)
     pose = np.column_stack([rng.uniform(-1, 1, 3000), rng.uniform(0, 2, 3000), rng.uniform(-4, 4, 3000)])
-    c = reduce_candidates(pose, position_res_m=0.25, roll_res_rad=math.pi / 2, max_candidates=10_000)
+    c = reduce_candidates(pose, PLANAR, (0.25, math.pi / 2), max_candidates=10_000)
     np.testing.assert_allclose(c.pose[:, :2], pose[c.index, :2])
     np.testing.assert_allclose(np.cos(c.pose[:, 2]), np.cos(pose[c.index, 2]), atol=1e-12)
     assert np.all(np.abs(c.pose[:, 2]) <= math.pi)
@@ -28,9 +29,9 @@ def test_candidates_are_observed_poses_one_per_cell():
 def test_candidate_count_is_bounded_by_coarsening():
     rng = np.random.default_rng(1)
     pose = np.column_stack([rng.uniform(-5, 5, 20000), rng.uniform(0, 5, 20000), np.zeros(20000)])
-    c = reduce_candidates(pose, max_candidates=300)
+    c = reduce_candidates(pose, PLANAR, max_candidates=300)
     assert c.g <= 300
-    assert c.position_res_m > 0.05
+    assert c.resolution[0] > 0.05
 
 
 def _labels(runs):
@@ -47,7 +48,7 @@ def test_postprocess_merges_drops_orders_and_ignores_flicker():
     )
     # partition 3 (support 2/187) is dropped; partition 2 merges into partition 1 (subgoal A);
     # the 5-sample run of partition 0 (subgoal B) is flicker and not a visit
-    poses = [(round(s.y_m, 2), round(s.z_m, 2), round(s.theta_rad, 2)) for s in res.subgoals]
+    poses = [(round(s.east_m, 2), round(s.up_m, 2), round(s.roll_rad, 2)) for s in res.subgoals]
     assert poses == [(0.0, 1.0, 0.0), (1.0, 1.0, 0.0), (1.0, 1.0, round(math.pi, 2))]  # (-pi, pi]
     assert res.sequence == (0, 1, 0, 2, 0)
     assert res.observation_subgoal[80] == -1
@@ -108,7 +109,7 @@ def test_near_matrix_is_distance_and_wrapped_roll():
             [0.0, 0.05, math.radians(-179.0)],
         ]
     )
-    near = near_matrix(pose)
+    near = near_matrix(pose, PLANAR, PLANAR.merge_tolerance)
     expected = np.eye(6, dtype=bool)
     for a, b in [(0, 1), (1, 2), (4, 5)]:  # 14.1 cm; 2 cm; 5 cm and 2 deg across +-pi
         expected[a, b] = expected[b, a] = True

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from groundstation.ingest.demonstration import RawSamples, resample
+from groundstation.ingest.track import RawTrack, resample
 from groundstation.learning.pipeline import LearnSettings, learn_demonstration
 from groundstation.learning.subgoals import RAW
 from groundstation.testing.handheld import generate
@@ -19,11 +19,11 @@ def test_defaults_recover_the_truth_in_the_raw_mode(seed):
     """14: banked level polygon; 3: flips, ends away; 4: pass-through corners; 10: partial rolls; 41: flips
     and pass-through corners, flight-like bank."""
     truth = generate(seed)
-    demo = resample(RawSamples(t_s=truth.samples[:, 0], pose=truth.samples[:, 1:4], vel=None, source=str(seed)))
+    demo = resample(RawTrack(t_s=truth.samples[:, 0], pose=truth.samples[:, 1:4], vel=None, source=str(seed)))
     for settings in (LearnSettings(), LearnSettings(subgoals=RAW)):
         res = learn_demonstration(demo, settings)
-        learned = np.array([[s.y_m, s.z_m, s.theta_rad] for s in res.result.subgoals])
-        s = score_run(learned, res.result.sequence, res.posterior.n_partitions, truth.task.stations, truth.task.visits)
+        learned = np.array([s.pose() for s in res.subgoals])
+        s = score_run(learned, res.sequence, res.posterior.n_partitions, truth.task.stations, truth.task.visits)
         assert s["raw_count_ok"] and s["count_ok"], s
         assert s["sequence_exact"]
         # 5 cm where the person stops; a pass-through corner is cut (the next leg starts before it), so
@@ -41,7 +41,7 @@ def test_two_chains_return_the_better_mode():
     probable mode. Tuning seed 125 (9 stations, 1,252 observations): the two chains end in different modes, and
     the result is the more probable of them, whichever chain found it."""
     truth = generate(125)
-    demo = resample(RawSamples(t_s=truth.samples[:, 0], pose=truth.samples[:, 1:4], vel=None, source="125"))
+    demo = resample(RawTrack(t_s=truth.samples[:, 0], pose=truth.samples[:, 1:4], vel=None, source="125"))
     two = learn_demonstration(demo, LearnSettings())
     first = learn_demonstration(demo, LearnSettings(chains=1))
     assert len(two.posterior.chain_log_posteriors) == 2

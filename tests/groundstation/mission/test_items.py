@@ -64,8 +64,8 @@ def test_square_mission_layout() -> None:
     for item, index in zip(mission.items[2:7], [0, 1, 2, 3, 0]):
         goal = SQUARE[index]
         assert item.x == 423601000
-        assert item.y == deg_to_e7(east_to_lon_deg(goal.y_m, DEFAULT_HOME))
-        assert item.z == goal.z_m
+        assert item.y == deg_to_e7(east_to_lon_deg(goal.east_m, DEFAULT_HOME))
+        assert item.z == goal.up_m
         assert (item.param1, item.param2) == (1.0, 0.15)
     land = mission.items[-1]
     assert (land.x, land.y, land.z) == (mission.items[6].x, mission.items[6].y, 0.0)
@@ -191,13 +191,13 @@ def test_planar_report_recovers_the_subgoals(goals: list[Subgoal], data: st.Data
     half_quantum = lon_quantum_m(home) / 2 * (1 + 1e-6)
     for point, index in zip(planar, sequence):
         goal = goals[index]
-        assert abs(point.y_m - goal.y_m) <= half_quantum + 1e-9
-        assert point.z_m == goal.z_m
+        assert abs(point.y_m - goal.east_m) <= half_quantum + 1e-9
+        assert point.z_m == goal.up_m
         assert abs(point.north_m) <= 0.006  # lat rounded to 1e-7 deg, < 5.6 mm
-        wrapped = math.remainder(goal.theta_rad, 2 * math.pi)
+        wrapped = math.remainder(goal.roll_rad, 2 * math.pi)
         if abs(wrapped) > options.attitude_threshold_rad:
             assert point.roll_rad is not None
-            assert math.remainder(point.roll_rad - goal.theta_rad, 2 * math.pi) == pytest.approx(0.0, abs=1e-12)
+            assert math.remainder(point.roll_rad - goal.roll_rad, 2 * math.pi) == pytest.approx(0.0, abs=1e-12)
         else:
             assert point.roll_rad is None
 

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from groundstation.frames import FRAME_3D, PLANAR
 from groundstation.learning.subgoals import Subgoal
-from groundstation.learning.subgoals3d import Subgoal3D
 from groundstation.mission.files import read_mission, write_mission
 from groundstation.mission.items import EndAction, Mission, MissionOptions, mission_differences, subgoals_to_mission
 from groundstation.mission.items3d import mission_frame, subgoals3d_to_mission
@@ -20,11 +20,11 @@ from vehicle_sim.protocol.geodesy import DEFAULT_HOME, Home, offsets_from_home_m
 
 M = mavlink
 HOME = Home(47.397742, 8.545594, 488.0)
-TOP = Subgoal3D(0.4, -0.8, 12.0, 0.1, 0.1)
-A = Subgoal3D(60.0, 10.0, 15.0, math.radians(45.0), 0.2)
-B = Subgoal3D(60.0, 90.0, 30.0, -math.radians(170.0), 0.2)
-C = Subgoal3D(-20.0, 90.0, 30.0, math.pi, 0.2)
-LANDING = Subgoal3D(1.0, 1.5, 0.8, 0.0, 0.1)
+TOP = Subgoal.from_pose(FRAME_3D, (0.4, -0.8, 12.0, 0.1), 0.1)
+A = Subgoal.from_pose(FRAME_3D, (60.0, 10.0, 15.0, math.radians(45.0)), 0.2)
+B = Subgoal.from_pose(FRAME_3D, (60.0, 90.0, 30.0, -math.radians(170.0)), 0.2)
+C = Subgoal.from_pose(FRAME_3D, (-20.0, 90.0, 30.0, math.pi), 0.2)
+LANDING = Subgoal.from_pose(FRAME_3D, (1.0, 1.5, 0.8, 0.0), 0.1)
 SUBGOALS = (TOP, A, B, C, LANDING)
 
 
@@ -129,6 +129,6 @@ def test_3d_missions_round_trip_through_files(tmp_path, suffix):
 
 def test_mission_frame_is_3d_only_off_the_planar_axis():
     planar = subgoals_to_mission([Subgoal(1.0, 1.5, 0.0, 0.5), Subgoal(-1.0, 1.0, 0.0, 0.5)], [0, 1])
-    assert mission_frame(planar) == "planar"
-    three_d = subgoals3d_to_mission([Subgoal3D(20.0, 5.0, 10.0, math.nan, 1.0)], [0], DEFAULT_HOME)
-    assert mission_frame(three_d) == "3d"
+    assert mission_frame(planar) is PLANAR
+    three_d = subgoals3d_to_mission([Subgoal.from_pose(FRAME_3D, (20.0, 5.0, 10.0, math.nan), 1.0)], [0], DEFAULT_HOME)
+    assert mission_frame(three_d) is FRAME_3D

@@ -20,13 +20,13 @@ MISSIONS = Path(__file__).resolve().parents[3] / "missions"
 @pytest.fixture(scope="session")
 def learned_flip() -> LearnResult:
     """The flip demonstration learned as ``gcs fly`` learns it."""
-    return learn_file(MISSIONS / "flip.csv", LearnSettings())
+    return learn_file(MISSIONS / "flip.csv", LearnSettings())[0]
 
 
 @pytest.fixture(scope="session")
 def learned_square() -> LearnResult:
     """The square demonstration learned with a short sampler run."""
-    return learn_file(MISSIONS / "square.csv", LearnSettings(sweeps=20))
+    return learn_file(MISSIONS / "square.csv", LearnSettings(sweeps=20))[0]
 
 
 @pytest.fixture(scope="session")

@@ -60,9 +60,9 @@ def test_the_demonstration_is_on_the_flights_clock_arriving_when_the_flight_did(
     alt = np.array([v[0] for v in rec["Scalars:scalars"]])
     assert np.all(np.diff(t_flight) > 0)
     # at the flight's arrival at the inverted subgoal (#3 reached), the demonstration is there too
-    top = max(learned_flip.result.subgoals, key=lambda s: s.z_m)
+    top = max(learned_flip.subgoals, key=lambda s: s.up_m)
     t_reached = {seq: t for t, _, seq in flown_flip.reached}[3]
-    assert np.interp(t_reached, t_flight, alt) == pytest.approx(top.z_m, abs=0.1)
+    assert np.interp(t_reached, t_flight, alt) == pytest.approx(top.up_m, abs=0.1)
     np.testing.assert_allclose(t_demo, learned_flip.demo.t_s)
 
 
@@ -109,7 +109,7 @@ def test_top_view_colours_labels_and_the_inverted_subgoal(flip_rrd: Path, learne
     assert "g1 inverted / #3" in labels and "#6 land" in labels and any(lb.startswith("g0 / ") for lb in labels)
     assert rec["/plane/subgoals"]["Points2D:show_labels"][0] == [False]  # the detail is hover text
     # the subgoal held inverted is drawn with its rotors below its arm
-    k = int(np.argmax([abs(s.theta_rad) for s in learned_flip.result.subgoals]))
+    k = int(np.argmax([abs(s.roll_rad) for s in learned_flip.subgoals]))
     strips = np.array(rec["/plane/subgoals/pose"]["LineStrips2D:strips"][0], dtype=np.float64)[3 * k : 3 * k + 3]
     assert -strips[1:, 1, 1].max() < -strips[0, :, 1].mean()  # screen y is down
     for entity in ("/plane/reference/ground", "/plane/reference/ticks", "/plane/legend/text"):
@@ -132,4 +132,4 @@ def test_learn_recording_opens_on_the_sweep_with_the_trace_in_two_plots(learn_rr
     assert {LEARN_PLOTS["log_posterior"], LEARN_PLOTS["partitions"]} <= names
     assert ["sweep"] in blueprint_columns(learn_rrd, "TimePanelBlueprint:timeline")
     sub_colours = [rgb_of(c) for c in rec["/plane/subgoals"]["Points2D:colors"][0]]
-    assert len(set(sub_colours)) == len(learned_square.result.subgoals) == 4
+    assert len(set(sub_colours)) == len(learned_square.subgoals) == 4

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from groundstation.learning.pipeline3d import learn_file_3d
+from groundstation.frames import FRAME_3D
+from groundstation.learning.pipeline import LearnSettings, learn_file
 from groundstation.review import style
 from groundstation.review.layout import VIEW_3D
 from groundstation.review.rerun3d import body_quaternions_xyzw, enu_points, subgoal_runs
@@ -57,7 +58,7 @@ def test_points_are_drawn_east_north_up():
 
 @pytest.fixture(scope="module")
 def sample_result():
-    (result,) = learn_file_3d(SAMPLE)
+    (result,) = learn_file(SAMPLE, LearnSettings.for_frame(FRAME_3D))
     return result
 
 
@@ -97,7 +98,7 @@ def test_learn_rrd_of_a_3d_result(tmp_path, sample_result):
     assert [c >> 8 for c in colors] == [(int(r) << 16) | (int(g) << 8) | int(b) for r, g, b in expected]
     assert rec["/world/home"]["Points3D:positions"][0] == [[0.0, 0.0, 0.0]]
     assert "42.360100" in rec["/world/home"]["Points3D:labels"][0][0]
-    assert len(rec["/learn/log_posterior"]["sweep"]) == 20
+    assert len(rec["/learn/log_posterior"]["sweep"]) == len(sample_result.posterior.trace_log_posterior) > 1
     names = [n for row in blueprint_columns(rrd, "ViewBlueprint:display_name") for n in row]
     assert VIEW_3D["learn"] in names
     classes = [c for row in blueprint_columns(rrd, "ViewBlueprint:class_identifier") for c in row]

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from groundstation.ingest.demonstration import parse_csv_text
+from groundstation.ingest.planar import parse_csv_text
 from groundstation.testing import handheld as H
 
 SEEDS = range(0, 60)

@@ -1,10 +1,11 @@
-"""Read any 3-D demonstration file into flights at the learning rate: the ingest entry point of the 3-D learner.
+"""Read any demonstration file into its flights at the learning rate: the ingest entry point of the learner.
 
 The format is recognised by the file's first bytes (``ULog`` magic, DataFlash ``A3 95`` records, a MAVLink
-frame after an 8-byte timestamp), else by its suffix (``.ulg``, ``.bin``, ``.tlog``); anything else is read as a
-3-D CSV (:mod:`~groundstation.ingest.csv3d`), which is one flight. Logs go through
-:func:`~groundstation.ingest.logstreams.split_flights` (one flight per armed interval, ground parts dropped,
-home from the log) and every flight is resampled (:func:`~groundstation.ingest.track3d.resample_track`).
+frame after an 8-byte timestamp), else by its suffix (``.ulg``, ``.bin``, ``.tlog``); anything else is read as
+a CSV. In the planar frame a file is one demonstration (:mod:`~groundstation.ingest.planar`: a CSV ``t,y,z,
+theta`` or a planar vehicle's tlog). In 3-D a CSV (:mod:`~groundstation.ingest.csv3d`) is one flight, and a log
+goes through :func:`~groundstation.ingest.logstreams.split_flights` (one flight per armed interval, ground
+parts dropped, home from the log). Every flight is resampled by :func:`~groundstation.ingest.track.resample`.
 """
 
 from __future__ import annotations
@@ -12,30 +13,33 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from groundstation.frames import PLANAR, Frame
 from groundstation.ingest.errors import DemoFormatError
 from groundstation.ingest.logstreams import FlightLog, FlightSettings, LogStreams, split_flights
-from groundstation.ingest.track3d import (
-    DEFAULT_MAX_GAP_S,
-    DEFAULT_MIN_SEGMENT_S,
-    DEFAULT_RATE_HZ_3D,
-    DEFAULT_SMOOTH_WINDOW_S_3D,
-    Demonstration3D,
-    resample_track,
-)
+from groundstation.ingest.track import Demonstration, resample
 
 ULOG_MAGIC = b"ULog\x01\x12\x35"
 DATAFLASH_HEAD = b"\xa3\x95"
 
 
 @dataclass(frozen=True)
-class Ingest3DSettings:
-    """How flights are found and resampled."""
+class IngestSettings:
+    """How flights are found and resampled; None: the frame's default (:class:`~groundstation.frames.Frame`)."""
 
-    rate_hz: float = DEFAULT_RATE_HZ_3D
-    smooth_window_s: float = DEFAULT_SMOOTH_WINDOW_S_3D
-    max_gap_s: float = DEFAULT_MAX_GAP_S
-    min_segment_s: float = DEFAULT_MIN_SEGMENT_S
+    rate_hz: float | None = None
+    smooth_window_s: float | None = None
+    max_gap_s: float | None = None
+    min_segment_s: float | None = None
     flights: FlightSettings = field(default_factory=FlightSettings)
+
+    def resample_options(self) -> dict[str, float | None]:
+        """Keyword arguments of :func:`~groundstation.ingest.track.resample`."""
+        return {
+            "rate_hz": self.rate_hz,
+            "smooth_window_s": self.smooth_window_s,
+            "max_gap_s": self.max_gap_s,
+            "min_segment_s": self.min_segment_s,
+        }
 
 
 def log_kind(path: Path) -> str:
@@ -70,7 +74,7 @@ def read_log_streams(path: Path, kind: str) -> LogStreams:
 
 
 def read_flight_log(path: str | Path, settings: FlightSettings = FlightSettings()) -> FlightLog:
-    """The flights of a ``.tlog``, ``.bin`` or ``.ulg`` (a CSV is not a flight log: use :func:`load_flights_3d`)."""
+    """The flights of a ``.tlog``, ``.bin`` or ``.ulg`` (a CSV is not a flight log: use :func:`load_flights`)."""
     path = Path(path)
     kind = log_kind(path)
     if kind == "csv":
@@ -78,18 +82,25 @@ def read_flight_log(path: str | Path, settings: FlightSettings = FlightSettings(
     return split_flights(read_log_streams(path, kind), settings)
 
 
-def load_flights_3d(
+def load_flights(
     path: str | Path,
-    settings: Ingest3DSettings = Ingest3DSettings(),
+    frame: Frame,
+    settings: IngestSettings = IngestSettings(),
     flight: int | None = None,
     streams: LogStreams | None = None,
-) -> list[Demonstration3D]:
-    """Every flight of a file (or only ``flight``, 1-based) as a :class:`Demonstration3D` at the learning rate;
-    ``streams``: the log's streams when they are already read (the frame choice reads them), so it is read once.
+) -> list[Demonstration]:
+    """Every flight of a file in ``frame`` (or only ``flight``, 1-based) at the learning rate; ``streams``: a
+    log's streams when they are already read (the frame choice reads them), so a log is read once.
 
     Raises :class:`DemoFormatError`, one line naming the file and the reason, when nothing can be learned.
     """
     path = Path(path)
+    if frame is PLANAR:
+        from groundstation.ingest.planar import read_raw
+
+        if flight not in (None, 1):
+            raise DemoFormatError(path, None, f"a planar demonstration is one flight; there is no flight {flight}")
+        return [resample(read_raw(path), **settings.resample_options())]
     if streams is not None:
         return flights_from_streams(path, streams, settings, flight)
     kind = log_kind(path)
@@ -98,24 +109,14 @@ def load_flights_3d(
 
         if flight not in (None, 1):
             raise DemoFormatError(path, None, f"a CSV holds one flight; there is no flight {flight}")
-        return [resample_track(read_csv3d(path), flight=1, **_resample_options(settings))]
+        return [resample(read_csv3d(path), flight=1, **settings.resample_options())]
     return flights_from_streams(path, read_log_streams(path, kind), settings, flight)
 
 
-def _resample_options(settings: Ingest3DSettings) -> dict[str, float]:
-    return {
-        "rate_hz": settings.rate_hz,
-        "smooth_window_s": settings.smooth_window_s,
-        "max_gap_s": settings.max_gap_s,
-        "min_segment_s": settings.min_segment_s,
-    }
-
-
 def flights_from_streams(
-    path: Path, streams: LogStreams, settings: Ingest3DSettings = Ingest3DSettings(), flight: int | None = None
-) -> list[Demonstration3D]:
-    """:func:`load_flights_3d` of a log whose streams are already read (the frame choice reads them first)."""
-    resample = _resample_options(settings)
+    path: Path, streams: LogStreams, settings: IngestSettings = IngestSettings(), flight: int | None = None
+) -> list[Demonstration]:
+    """:func:`load_flights` of a 3-D log whose streams are already read."""
     log = split_flights(streams, settings.flights)
     chosen = [f for f in log.flights if flight is None or f.index == flight]
     if not chosen:
@@ -128,4 +129,7 @@ def flights_from_streams(
                 f"flight {flight}: {reason}" if reason else f"there is no flight {flight} (the log has {total})",
             )
         raise DemoFormatError(path, None, log.refusal())
-    return [resample_track(f.track, flight=f.index, home=f.home, home_source=f.home_source, **resample) for f in chosen]
+    return [
+        resample(f.track, flight=f.index, home=f.home, home_source=f.home_source, **settings.resample_options())
+        for f in chosen
+    ]

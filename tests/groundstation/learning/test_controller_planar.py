@@ -9,14 +9,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from groundstation.learning.controller import (
+from groundstation.frames import PLANAR
+from groundstation.learning.controller import action_sq_distances, controller_action, controller_for
+from groundstation.learning.controller_planar import (
     DIRECTION_SOFTENING_M,
     ActionScales,
-    ControllerSpec,
     ErrorWeights,
     LqrSettings,
-    action_sq_distances,
-    controller_action,
+    PlanarLqr,
+    PlanarProportional,
     lqr_gain,
 )
 from vehicle_sim.model import planar as vm
@@ -37,20 +38,20 @@ def eq10(s, g, k_pos=4.0, k_roll=3.0, speed=SCALES.speed_m_s, turn=SCALES.turn_r
 @settings(max_examples=60, deadline=None)
 @given(s=pose, g=pose)
 def test_proportional_controller_is_eq10(s, g):
-    got = controller_action(ControllerSpec(), s, np.zeros(3), g, SCALES)
+    got = controller_action(PlanarProportional(), s, np.zeros(3), g, SCALES)
     np.testing.assert_allclose(got, eq10(s, g), atol=1e-9)
 
 
 def test_roll_error_is_wrapped():
     s = np.array([0.0, 1.0, -math.pi + 0.01])
     g = np.array([0.0, 1.0, math.pi])
-    omega = controller_action(ControllerSpec(), s, np.zeros(3), g, SCALES)[2]
+    omega = controller_action(PlanarProportional(), s, np.zeros(3), g, SCALES)[2]
     assert omega == pytest.approx(3.0 * -0.01, abs=1e-9)
 
 
 def test_far_subgoal_is_saturated_not_dominant():
-    near = controller_action(ControllerSpec(), np.zeros(3), np.zeros(3), np.array([1.0, 0, 0]), SCALES)
-    far = controller_action(ControllerSpec(), np.zeros(3), np.zeros(3), np.array([100.0, 0, 0]), SCALES)
+    near = controller_action(PlanarProportional(), np.zeros(3), np.zeros(3), np.array([1.0, 0, 0]), SCALES)
+    far = controller_action(PlanarProportional(), np.zeros(3), np.zeros(3), np.array([100.0, 0, 0]), SCALES)
     np.testing.assert_allclose(near, far)
     assert np.hypot(far[0], far[1]) == pytest.approx(SCALES.speed_m_s)
 
@@ -61,7 +62,7 @@ def test_compiled_and_vm_back_ends_agree(name):
     s = rng.uniform([-1, 0, -4], [1, 3, 4], size=(37, 3))
     a = rng.normal(size=(37, 3))
     g = rng.uniform([-1, 0, -4], [1, 3, 4], size=(11, 3))
-    spec = ControllerSpec(name=name)
+    spec = controller_for(PLANAR, name)
     compiled = action_sq_distances(spec, s, a, g, SCALES, backend="compiled")
     vm_out = action_sq_distances(spec, s, a, g, SCALES, backend="vm")
     np.testing.assert_allclose(compiled, vm_out, rtol=1e-12, atol=1e-12)
@@ -83,7 +84,7 @@ def weighted_error(s, a, g, a_cl, w: ErrorWeights) -> float:
 
 
 def test_an_error_across_the_direction_to_the_subgoal_costs_the_cross_track_weight_more():
-    spec = ControllerSpec()
+    spec = PlanarProportional()
     s = np.array([0.0, 1.0, 0.0])
     g = np.array([0.0, 3.0, 0.0])  # straight up, far: a_CL = (0, speed, 0)
     a_cl = controller_action(spec, s, np.zeros(3), g, SCALES)
@@ -130,7 +131,7 @@ def test_lqr_action_is_a_rollout_of_the_model():
         k3 = np.asarray(f(x + dt / 2 * k2, u)).ravel()
         k4 = np.asarray(f(x + dt * k3, u)).ravel()
         x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    got = controller_action(ControllerSpec(name="lqr"), s, v, g, SCALES)
+    got = controller_action(PlanarLqr(), s, v, g, SCALES)
     np.testing.assert_allclose(got[:2], x[3:5], rtol=1e-9, atol=1e-12)
     assert got[2] == pytest.approx(eq10(s, g)[2])
 
@@ -138,13 +139,13 @@ def test_lqr_action_is_a_rollout_of_the_model():
 def test_lqr_holds_still_at_its_subgoal_upright_and_inverted():
     for theta in (0.0, math.pi):
         s = np.array([0.5, 2.0, theta])
-        got = controller_action(ControllerSpec(name="lqr"), s, np.zeros(3), s, SCALES)
+        got = controller_action(PlanarLqr(), s, np.zeros(3), s, SCALES)
         np.testing.assert_allclose(got, 0.0, atol=1e-9)
 
 
 def test_unknown_controller_is_refused():
     with pytest.raises(ValueError, match="unknown controller"):
-        ControllerSpec(name="pid")
+        controller_for(PLANAR, "pid")
 
 
 def test_scales_are_floored_quantiles():

@@ -1,4 +1,5 @@
-"""3-D candidates, post-processing and the greedy merge refinement, each against its definition."""
+"""The one candidate reduction and post-processing in the 3-D frame (outdoor tolerances, turning points,
+latitude and longitude), each against its definition."""
 
 from __future__ import annotations
 
@@ -7,16 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from bnirl.refine import merge_partitions, partition_sums
-from bnirl.sampler import log_joint
-from groundstation.learning.candidates3d import cell_representatives, reduce_candidates_3d, turning_points
-from groundstation.learning.subgoals3d import (
-    Subgoal3DSettings,
-    merge_groups_3d,
-    postprocess_3d,
-    split_unreached,
-)
+from groundstation.frames import FRAME_3D
+from groundstation.learning.candidates import cell_representatives, reduce_candidates
+from groundstation.learning.subgoals import SubgoalSettings, merge_groups, postprocess, split_unreached
+from groundstation.learning.turning import turning_points
 from vehicle_sim.protocol.geodesy import Home, offsets_from_home_m
+
+POST_3D = SubgoalSettings(min_support=0.01, min_support_s=0.0, visit_radius_m=None, min_visit_s=2.0)
 
 
 def corner_track(rate_hz: float = 5.0) -> tuple[np.ndarray, np.ndarray]:
@@ -52,7 +50,7 @@ def test_candidates_are_observed_poses_bounded_and_coarsened():
             rng.uniform(-math.pi, math.pi, 3000),
         ]
     )
-    cands = reduce_candidates_3d(pose, max_candidates=200)
+    cands = reduce_candidates(pose, FRAME_3D, max_candidates=200)
     assert cands.g <= 200
     np.testing.assert_array_equal(np.diff(cands.index) > 0, True)
     np.testing.assert_allclose(cands.pose[:, :3], pose[cands.index, :3])
@@ -61,7 +59,7 @@ def test_candidates_are_observed_poses_bounded_and_coarsened():
     # a mask restricts them to its samples
     mask = np.zeros(3000, dtype=bool)
     mask[::10] = True
-    assert np.all(reduce_candidates_3d(pose, mask=mask).index % 10 == 0)
+    assert np.all(reduce_candidates(pose, FRAME_3D, mask=mask).index % 10 == 0)
 
 
 def test_cell_representative_is_the_member_nearest_the_cell_mean():
@@ -72,9 +70,8 @@ def test_cell_representative_is_the_member_nearest_the_cell_mean():
 
 
 def test_merging_is_transitive_within_the_tolerances():
-    s = Subgoal3DSettings(merge_horizontal_m=5.0, merge_vertical_m=1.0, merge_yaw_rad=math.pi)
     poses = np.array([[0, 0, 10, 0], [4, 0, 10, 3], [8, 0, 10, 0], [8, 0, 12, 0], [30, 0, 10, 0]], dtype=float)
-    groups = merge_groups_3d(poses, s)
+    groups = merge_groups(poses, FRAME_3D, (5.0, 1.0, math.pi))
     assert groups[0] == groups[1] == groups[2]  # chained through the middle one
     assert len({groups[0], groups[3], groups[4]}) == 3  # 2 m higher; 22 m away
 
@@ -86,9 +83,8 @@ def test_postprocess_orders_by_first_visit_and_drops_flicker():
     obs_pose = np.zeros((labels.shape[0], 4))
     obs_pose[:, :3] = partition_pose[labels, :3]  # every visit reaches its subgoal
     home = Home(47.0, 8.0, 400.0)
-    res = postprocess_3d(
-        labels, partition_pose, obs_pose, np.zeros_like(obs_pose), rate, home, Subgoal3DSettings(min_support=0.05)
-    )
+    settings = SubgoalSettings(min_support=0.05, min_support_s=0.0, visit_radius_m=None, min_visit_s=2.0)
+    res = postprocess(labels, np.arange(3), partition_pose, rate, settings, obs_pose, FRAME_3D, home)
     assert [(s.north_m, s.east_m) for s in res.subgoals] == [(0.0, 0.0), (100.0, 0.0)]  # partition 0 dropped
     assert res.sequence == (0, 1, 0)
     assert sum(s.support for s in res.subgoals) == pytest.approx(75 / 78)
@@ -96,7 +92,10 @@ def test_postprocess_orders_by_first_visit_and_drops_flicker():
     assert float(north) == pytest.approx(100.0, abs=1e-6) and float(east) == pytest.approx(0.0, abs=1e-6)
     js = res.subgoals[1].as_json()
     assert set(js) == {"x", "y", "z", "yaw", "support", "lat", "lon", "alt_m"} and js["alt_m"] == js["z"]
-    assert "lat" not in postprocess_3d(labels, partition_pose, obs_pose, obs_pose, rate).subgoals[0].as_json()
+    assert (
+        "lat"
+        not in postprocess(labels, np.arange(3), partition_pose, rate, POST_3D, frame=FRAME_3D).subgoals[0].as_json()
+    )
 
 
 def test_a_visit_turning_away_before_its_subgoal_gets_one_where_it_ended():
@@ -106,13 +105,13 @@ def test_a_visit_turning_away_before_its_subgoal_gets_one_where_it_ended():
     labels[200:] = 1
     # the first leg is explained by a point 100 m beyond the corner, on its line: not reached
     partition_pose = np.array([[300.0, 0.0, 20.0, 0.0], [200.0, 200.0, 20.0, math.pi / 2]])
-    s = Subgoal3DSettings(reach_horizontal_m=15.0, reach_vertical_m=5.0)
-    new_labels, poses = split_unreached(labels, partition_pose, pose, turning, 5.0, s)
+    reach = (15.0, 5.0, math.inf)
+    new_labels, poses = split_unreached(labels, partition_pose, pose, turning, 5.0, FRAME_3D, reach, 2.0)
     assert poses.shape[0] == 3 and np.all(new_labels[:200] == 2) and np.all(new_labels[200:] == 1)
     np.testing.assert_allclose(poses[2], pose[199])
     # reached (the corner itself), nothing changes
     partition_pose[0] = pose[199]
-    same, poses = split_unreached(labels, partition_pose, pose, turning, 5.0, s)
+    same, poses = split_unreached(labels, partition_pose, pose, turning, 5.0, FRAME_3D, reach, 2.0)
     np.testing.assert_array_equal(same, labels)
     assert poses.shape[0] == 2
     # a leg handed over mid-way (no turn there) to a partition that keeps heading the same way is left alone
@@ -120,25 +119,5 @@ def test_a_visit_turning_away_before_its_subgoal_gets_one_where_it_ended():
     labels2[100:200] = 2
     partition_pose3 = np.vstack([partition_pose, pose[199]])
     partition_pose3[0] = [300.0, 0.0, 20.0, 0.0]
-    out, _ = split_unreached(labels2, partition_pose3, pose, turning, 5.0, s)
+    out, _ = split_unreached(labels2, partition_pose3, pose, turning, 5.0, FRAME_3D, reach, 2.0)
     np.testing.assert_array_equal(out[:100], 0)
-
-
-def test_greedy_merge_raises_the_joint_and_merges_what_one_subgoal_explains():
-    rng = np.random.default_rng(3)
-    n, g = 60, 5
-    loglik = rng.normal(-5.0, 0.3, (n, g))
-    loglik[:40, 1] = 0.0  # observations 0..39 are explained by candidate 1 ...
-    loglik[40:, 3] = 0.0  # ... 40..59 by candidate 3
-    labels = np.repeat([0, 1, 2], 20)  # the first 40 split in two partitions
-    start = np.array([1, 1, 3])
-    before = log_joint(labels, start, loglik, eta=1.0)
-    new_labels, subgoals, gain = merge_partitions(labels, loglik, eta=1.0)
-    after = log_joint(new_labels, subgoals, loglik, eta=1.0)
-    assert after == pytest.approx(before + gain, abs=1e-9) and gain > 0
-    np.testing.assert_array_equal(new_labels, np.repeat([0, 1], [40, 20]))
-    np.testing.assert_array_equal(subgoals, [1, 3])
-    # no merge raises the joint any further: merging the remaining two loses likelihood
-    again, goals, gain2 = merge_partitions(new_labels, loglik, eta=1.0)
-    assert gain2 == 0.0 and np.array_equal(again, new_labels)
-    np.testing.assert_allclose(partition_sums(new_labels, loglik)[0], loglik[:40].sum(axis=0))

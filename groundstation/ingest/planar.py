@@ -1,4 +1,4 @@
-"""Demonstrations in: CSV files or telemetry logs parsed, checked, resampled to the learning rate.
+"""Planar demonstration files: CSV (``t,y,z,theta``) and a planar vehicle's telemetry log, parsed and checked.
 
 CSV format: a header row naming the columns (any order, case-insensitive),
 ``t,y,z,theta`` required (seconds, metres, radians; theta wrapped or
@@ -11,76 +11,28 @@ Telemetry logs (``.tlog``, as any ground station records them): poses from
 the vehicle's LOCAL_POSITION_NED with the roll of ATTITUDE, or from
 ATT_POS_MOCAP (see :mod:`groundstation.wire.telemetry`).
 
-Resampling: theta is unwrapped, the pose is put on a uniform grid at the
-source's median rate, smoothed with a Savitzky-Golay filter (quadratic, window
-``smooth_window_s``), differentiated by the same filter when velocities are
-absent, and sampled at the learning rate (20 Hz by default, as in the paper).
+Both give a :class:`~groundstation.ingest.track.RawTrack` in the planar frame, resampled to the learning
+rate (20 Hz by default, as in the paper) by :func:`~groundstation.ingest.track.resample`.
 """
 
 from __future__ import annotations
 
 import csv
-import math
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from groundstation.frames import PLANAR
 from groundstation.ingest.errors import MAX_GAP_S, MIN_SAMPLES, DemoFormatError
-from groundstation.ingest.savgol import savgol
+from groundstation.ingest.track import Demonstration, RawTrack, resample
 
 REQUIRED_COLUMNS = ("t", "y", "z", "theta")
 VELOCITY_COLUMNS = ("vy", "vz", "omega")
-DEFAULT_RATE_HZ = 20.0
-DEFAULT_SMOOTH_WINDOW_S = 0.25
 MAX_MEDIAN_STEP_S = 0.5
 """Samples further apart than this (median) cannot show a maneuver; it is also how t in ms, us or ns looks."""
-MAX_GRID_SAMPLES = 20_000_000
-"""Resampling grid size past which the time column cannot be seconds of one demonstration."""
 
 
-@dataclass(frozen=True)
-class Demonstration:
-    """Poses and actions of a demonstration on a uniform time grid."""
-
-    t_s: np.ndarray
-    """(N,) sample times, seconds, uniform at ``rate_hz``."""
-    pose: np.ndarray
-    """(N, 3) ``(y_m, z_m, theta_rad)``; theta unwrapped (continuous)."""
-    vel: np.ndarray
-    """(N, 3) ``(vy_m_s, vz_m_s, omega_rad_s)``, the demonstrated actions."""
-    rate_hz: float
-    """Sample rate of this demonstration."""
-    source: str = ""
-    """Where it came from (file path), for messages and reports."""
-
-    def __post_init__(self) -> None:
-        n = self.t_s.shape[0]
-        if self.pose.shape != (n, 3) or self.vel.shape != (n, 3):
-            raise ValueError(f"pose and vel must be ({n}, 3); got {self.pose.shape}, {self.vel.shape}")
-
-    @property
-    def n(self) -> int:
-        """Number of samples (observations)."""
-        return int(self.t_s.shape[0])
-
-    @property
-    def duration_s(self) -> float:
-        """Time from first to last sample."""
-        return float(self.t_s[-1] - self.t_s[0]) if self.n else 0.0
-
-
-@dataclass(frozen=True)
-class RawSamples:
-    """Samples as read from a file, before resampling."""
-
-    t_s: np.ndarray
-    pose: np.ndarray
-    vel: np.ndarray | None
-    source: str
-
-
-def read_csv(path: str | Path) -> RawSamples:
+def read_csv(path: str | Path) -> RawTrack:
     """Parse and check a demonstration CSV; raise :class:`DemoFormatError` on any problem."""
     path = Path(path)
     try:
@@ -99,7 +51,7 @@ def read_csv(path: str | Path) -> RawSamples:
     return parse_csv_text(text, str(path))
 
 
-def parse_csv_text(text: str, source: str) -> RawSamples:
+def parse_csv_text(text: str, source: str) -> RawTrack:
     """Parse demonstration CSV text; ``source`` names it in error messages."""
     header: list[str] | None = None
     header_line = 0
@@ -141,7 +93,7 @@ def parse_csv_text(text: str, source: str) -> RawSamples:
     _check_time_steps(t, dt, line_numbers, source, header_line)
     pose = np.column_stack([col["y"], col["z"], col["theta"]])
     vel = np.column_stack([col[c] for c in VELOCITY_COLUMNS]) if "vy" in col else None
-    return RawSamples(t_s=t, pose=pose, vel=vel, source=source)
+    return RawTrack(t_s=t, pose=pose, vel=vel, source=source)
 
 
 def _check_time_steps(t: np.ndarray, dt: np.ndarray, line_numbers: list[int], source: str, header_line: int) -> None:
@@ -204,63 +156,7 @@ def _to_floats(rows: list[list[str]], line_numbers: list[int], header: list[str]
     raise AssertionError("unreachable: numpy rejected values that Python accepts")
 
 
-def resample(
-    raw: RawSamples,
-    rate_hz: float = DEFAULT_RATE_HZ,
-    smooth_window_s: float = DEFAULT_SMOOTH_WINDOW_S,
-) -> Demonstration:
-    """Smooth, differentiate (if needed) and resample raw samples to ``rate_hz``."""
-    if rate_hz <= 0:
-        raise ValueError(f"rate must be positive, got {rate_hz}")
-    t = raw.t_s
-    pose = raw.pose.copy()
-    pose[:, 2] = np.unwrap(pose[:, 2])
-    src_dt = float(np.median(np.diff(t)))
-    span_steps = (t[-1] - t[0]) / src_dt
-    if span_steps > MAX_GRID_SAMPLES:
-        raise DemoFormatError(
-            raw.source,
-            None,
-            f"{t[-1] - t[0]:.6g} s of samples {src_dt:g} s apart is "
-            f"{span_steps:.3g} steps: not one demonstration in seconds",
-        )
-    n_src = int(math.floor(span_steps)) + 1
-    t_src = t[0] + src_dt * np.arange(n_src)
-    pose_u = np.column_stack([np.interp(t_src, t, pose[:, k]) for k in range(3)])
-    window = _savgol_window(smooth_window_s, src_dt, n_src)
-    if window >= 5:
-        pose_s = savgol(pose_u, window, 2)
-    else:
-        pose_s = pose_u
-    if raw.vel is None:
-        if window >= 5:
-            vel_s = savgol(pose_u, window, 2, deriv=1, delta=src_dt)
-        else:
-            vel_s = np.gradient(pose_u, src_dt, axis=0)
-    else:
-        vel_s = np.column_stack([np.interp(t_src, t, raw.vel[:, k]) for k in range(3)])
-    n_out = int(math.floor((t_src[-1] - t_src[0]) * rate_hz + 1e-9)) + 1
-    t_out = t_src[0] + np.arange(n_out) / rate_hz
-    pose_o = np.column_stack([np.interp(t_out, t_src, pose_s[:, k]) for k in range(3)])
-    vel_o = np.column_stack([np.interp(t_out, t_src, vel_s[:, k]) for k in range(3)])
-    if n_out < MIN_SAMPLES:
-        raise DemoFormatError(
-            raw.source, None, f"{t[-1] - t[0]:.3g} s of data gives only {n_out} samples at {rate_hz:g} Hz"
-        )
-    return Demonstration(t_s=t_out - t_out[0], pose=pose_o, vel=vel_o, rate_hz=rate_hz, source=raw.source)
-
-
-def _savgol_window(window_s: float, dt_s: float, n: int) -> int:
-    w = int(round(window_s / dt_s))
-    w = max(w, 5)
-    if w % 2 == 0:
-        w += 1
-    while w > n:
-        w -= 2
-    return w
-
-
-def read_tlog(path: str | Path) -> RawSamples:
+def read_tlog(path: str | Path) -> RawTrack:
     """Poses of the vehicle in a telemetry log; raise :class:`DemoFormatError` if there are none."""
     from groundstation.wire import tlog
     from groundstation.wire.telemetry import POSE_MESSAGES, PoseAssembler, is_vehicle_heartbeat, samples_to_arrays
@@ -290,7 +186,7 @@ def read_tlog(path: str | Path) -> RawSamples:
     t, pose, vel = samples_to_arrays(samples)
     if t.shape[0] < MIN_SAMPLES:
         raise DemoFormatError(path, None, f"only {t.shape[0]} poses; at least {MIN_SAMPLES} are needed")
-    return RawSamples(t_s=t, pose=pose, vel=vel, source=str(path))
+    return RawTrack(t_s=t, pose=pose, vel=vel, source=str(path))
 
 
 def _longest_boot(samples: list) -> list:
@@ -305,7 +201,7 @@ def _longest_boot(samples: list) -> list:
     return [s for s, b in zip(samples, boots, strict=True) if b == largest]
 
 
-def read_raw(path: str | Path) -> RawSamples:
+def read_raw(path: str | Path) -> RawTrack:
     """Read a demonstration: ``.tlog`` as a telemetry log, anything else as CSV."""
     if Path(path).suffix.lower() == ".tlog":
         return read_tlog(path)
@@ -313,7 +209,7 @@ def read_raw(path: str | Path) -> RawSamples:
 
 
 def load_demonstration(
-    path: str | Path, rate_hz: float = DEFAULT_RATE_HZ, smooth_window_s: float = DEFAULT_SMOOTH_WINDOW_S
+    path: str | Path, rate_hz: float = PLANAR.rate_hz, smooth_window_s: float = PLANAR.smooth_window_s
 ) -> Demonstration:
     """Read a demonstration file (CSV or .tlog) and resample it to ``rate_hz``."""
     return resample(read_raw(path), rate_hz=rate_hz, smooth_window_s=smooth_window_s)

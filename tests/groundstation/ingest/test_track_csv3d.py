@@ -7,10 +7,11 @@ import math
 import numpy as np
 import pytest
 
+from groundstation.frames import FRAME_3D
 from groundstation.ingest.csv3d import parse_csv3d_text, read_csv3d
 from groundstation.ingest.errors import DemoFormatError
-from groundstation.ingest.flights3d import load_flights_3d
-from groundstation.ingest.track3d import RawTrack3D, resample_track, segment_bounds
+from groundstation.ingest.flights import load_flights
+from groundstation.ingest.track import RawTrack, resample, segment_bounds
 
 
 def csv_text(t: np.ndarray, cols: dict[str, np.ndarray]) -> str:
@@ -31,7 +32,7 @@ def test_csv_columns_in_any_order_and_case_map_to_north_east_up_yaw(tmp_path):
     np.testing.assert_allclose(raw.pose[:, 1], -2.0 * np.arange(20))  # y is east
     np.testing.assert_allclose(raw.pose[:, 2], 3.0 + np.arange(20))  # z is up
     np.testing.assert_allclose(raw.pose[:, 3], 0.1 * np.arange(20))
-    assert raw.vel_m_s is None and raw.roll_pitch_rad is None
+    assert raw.vel is None and raw.roll_pitch is None
 
 
 @pytest.mark.parametrize(
@@ -83,8 +84,8 @@ def test_resampling_differentiates_a_known_trajectory_exactly():
     t = np.arange(0, 30, 0.1)
     north, east, up = 2.0 * t + 0.05 * t**2, -1.5 * t, 10.0 + 0.5 * t
     yaw = 0.2 * t  # crosses +pi: unwrapping must keep the rate constant
-    raw = RawTrack3D(t_s=t, pose=np.column_stack([north, east, up, np.angle(np.exp(1j * yaw))]), source="q")
-    demo = resample_track(raw, rate_hz=5.0, smooth_window_s=1.0)
+    raw = RawTrack(t_s=t, pose=np.column_stack([north, east, up, np.angle(np.exp(1j * yaw))]), vel=None, source="q")
+    demo = resample(raw, rate_hz=5.0, smooth_window_s=1.0)
     assert demo.rate_hz == 5.0 and np.allclose(np.diff(demo.t_s), 0.2)
     inner = slice(5, -5)
     tt = demo.t_s[inner]
@@ -99,7 +100,10 @@ def test_measured_velocities_are_used_as_given():
     t = np.arange(0, 20, 0.1)
     pose = np.column_stack([t, 0 * t, 0 * t, 0 * t])
     measured = np.column_stack([np.full_like(t, 7.0), np.full_like(t, -1.0), np.zeros_like(t)])
-    demo = resample_track(RawTrack3D(t_s=t, pose=pose, source="m", vel_m_s=measured), rate_hz=2.0)
+    demo = resample(
+        RawTrack(t_s=t, pose=pose, vel=np.column_stack([measured, np.full(t.shape[0], np.nan)]), source="m"),
+        rate_hz=2.0,
+    )
     np.testing.assert_allclose(demo.vel[:, :3], measured[: demo.n], atol=1e-12)
     np.testing.assert_allclose(demo.vel[:, 3], 0.0, atol=1e-12)
 
@@ -107,23 +111,25 @@ def test_measured_velocities_are_used_as_given():
 def test_gaps_split_segments_and_are_not_interpolated_across():
     t = np.concatenate([np.arange(0, 20, 0.1), np.arange(30, 50, 0.1)])
     north = np.where(t < 25, t, 100.0 + t)  # a jump across the gap
-    raw = RawTrack3D(t_s=t, pose=np.column_stack([north, 0 * t, 5 + 0 * t, 0 * t]), source="g")
+    raw = RawTrack(t_s=t, pose=np.column_stack([north, 0 * t, 5 + 0 * t, 0 * t]), vel=None, source="g")
     assert segment_bounds(t, 3.0) == [(0, 200), (200, 400)]
-    demo = resample_track(raw, rate_hz=5.0, max_gap_s=3.0)
+    demo = resample(raw, rate_hz=5.0, max_gap_s=3.0)
     assert set(demo.segment.tolist()) == {0, 1}
     # no sample lies inside the gap, and the speed stays 1 m/s in both segments (no fake 100 m jump)
     assert not np.any((demo.t_s > 19.9) & (demo.t_s < 30.0))
     np.testing.assert_allclose(demo.vel[:, 0], 1.0, atol=1e-9)
     # a segment shorter than min_segment_s is dropped
-    short = RawTrack3D(t_s=np.concatenate([t, [60.0, 60.5]]), pose=np.vstack([raw.pose, raw.pose[-2:]]), source="s")
-    assert set(resample_track(short, rate_hz=5.0).segment.tolist()) == {0, 1}
+    short = RawTrack(
+        t_s=np.concatenate([t, [60.0, 60.5]]), pose=np.vstack([raw.pose, raw.pose[-2:]]), vel=None, source="s"
+    )
+    assert set(resample(short, rate_hz=5.0).segment.tolist()) == {0, 1}
 
 
 def test_too_short_a_track_is_refused_with_the_file_name():
     t = np.arange(0, 1.0, 0.1)
-    raw = RawTrack3D(t_s=t, pose=np.zeros((10, 4)), source="tiny.csv")
+    raw = RawTrack(t_s=t, pose=np.zeros((10, 4)), vel=None, source="tiny.csv")
     with pytest.raises(DemoFormatError, match=r"^tiny.csv: only \d+ samples"):
-        resample_track(raw, rate_hz=5.0)
+        resample(raw, rate_hz=5.0)
 
 
 def test_a_csv_is_one_flight_with_no_home(tmp_path):
@@ -131,10 +137,10 @@ def test_a_csv_is_one_flight_with_no_home(tmp_path):
     cols = {"x": 3 * t, "y": 0 * t, "z": 10 + 0 * t, "yaw": 0 * t, "roll": 0 * t, "pitch": 0.05 + 0 * t}
     path = tmp_path / "flight.csv"
     path.write_text(csv_text(t, cols))
-    (demo,) = load_flights_3d(path)
+    (demo,) = load_flights(path, FRAME_3D)
     assert demo.flight == 1 and demo.home is None and demo.source == str(path)
     np.testing.assert_allclose(demo.roll_pitch[:, 1], 0.05, atol=1e-12)
     np.testing.assert_allclose(demo.vel[5:-5, 0], 3.0, atol=1e-9)
     with pytest.raises(DemoFormatError, match="a CSV holds one flight; there is no flight 2"):
-        load_flights_3d(path, flight=2)
+        load_flights(path, FRAME_3D, flight=2)
     assert math.isclose(demo.t_s[-1], 29.8, abs_tol=0.21)
