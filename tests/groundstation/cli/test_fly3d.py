@@ -19,9 +19,11 @@ from groundstation.frames import FRAME_3D
 from groundstation.learning.pipeline import LearnSettings, learn_file
 from groundstation.mission.files import write_mission
 from groundstation.mission.items import Mission
+from groundstation.review.layout import VIEW_3D
 from groundstation.testing.synthetic3d import FlightPlan, simulate_log
 from groundstation.testing.synthetic3d_files import write_csv3d, write_dataflash
 from tests.groundstation.cli.test_fly_cli import gcs
+from tests.groundstation.review.conftest import blueprint_columns, read_recording
 from vehicle_sim.protocol.geodesy import DEFAULT_HOME, deg_to_e7, global_from_offsets
 from vehicle_sim.protocol.mission_item import MissionItem, home_item
 
@@ -104,10 +106,13 @@ def test_fly_a_3d_demonstration(tmp_path, kind):
     demo = (
         write_csv3d(rows, tmp_path / "demo3d.csv") if kind == "csv" else write_dataflash(rows, tmp_path / "demo3d.bin")
     )  # an ArduPilot DataFlash log
-    tlog = tmp_path / "flight.tlog"
-    proc = gcs("fly", str(demo), "--speedup", "20", "--json", "--tlog", str(tlog), cwd=tmp_path)
+    tlog, rrd = tmp_path / "flight.tlog", tmp_path / "flight.rrd"
+    extra = ("--rrd", str(rrd)) if kind == "csv" else ()
+    proc = gcs("fly", str(demo), "--speedup", "20", "--json", "--tlog", str(tlog), *extra, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert "3d subgoals" in proc.stderr
+    if kind == "csv":
+        assert_3d_flight_recording(rrd, json.loads(proc.stdout), flightlog_from_tlog(str(tlog)))
     out = json.loads(proc.stdout)
     assert set(out) == REPORT_KEYS
     assert out["completed"] and out["verified"] and out["all_reached"]
@@ -123,6 +128,26 @@ def test_fly_a_3d_demonstration(tmp_path, kind):
     log = flightlog_from_tlog(str(tlog))
     assert np.ptp(log.north_m) > 35.0 and np.ptp(log.position[:, 2]) > 45.0  # it really flew in 3-D
     assert abs(log.position[-1, 3]) < 0.5  # and landed
+
+
+def assert_3d_flight_recording(rrd: Path, report: dict, flight) -> None:
+    """A 3-D flight's review is drawn by the 3-D recorder: the flown path, the mission and the demonstration with
+    its subgoals in the 3-D view, and plots that open on the whole flight."""
+    rec = read_recording(rrd)
+    strips = rec["/world/flight/path"]["LineStrips3D:strips"][0]
+    expected = np.column_stack([flight.position[:, 2], flight.north_m, flight.position[:, 3]])  # east, north, up
+    np.testing.assert_allclose(np.array(strips[0]), expected, atol=1e-3)
+    located = [w for w in report["waypoints"] if w.get("closest_m") is not None]
+    assert len(rec["/world/mission"]["Points3D:positions"][0]) == len(located)
+    assert rec["/world/demo/subgoals"]["Points3D:labels"][0] == [f"g{k}" for k in range(len(report["subgoals"]))]
+    assert "/plane/flight/path" not in rec  # not the planar recorder's side view
+    names = [n for row in blueprint_columns(rrd, "ViewBlueprint:display_name") for n in row]
+    assert VIEW_3D["flight"] in names and "3D" in [
+        c for r in blueprint_columns(rrd, "ViewBlueprint:class_identifier") for c in r
+    ]
+    t = flight.position[:, 0]
+    for (view_range,) in blueprint_columns(rrd, "TimeAxis:view_range"):
+        assert view_range["start"] <= t.min() * 1e9 + 1 and view_range["end"] >= t.max() * 1e9 - 1
 
 
 def test_loop_closed_on_a_3d_sitl_log(tmp_path):
