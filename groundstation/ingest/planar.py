@@ -17,12 +17,12 @@ rate (20 Hz by default, as in the paper) by :func:`~groundstation.ingest.track.r
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import numpy as np
 
 from groundstation.frames import PLANAR
+from groundstation.ingest.csvtable import Columns, parse_table, read_text
 from groundstation.ingest.errors import MAX_GAP_S, MIN_SAMPLES, DemoFormatError
 from groundstation.ingest.track import Demonstration, RawTrack, resample
 
@@ -32,65 +32,20 @@ MAX_MEDIAN_STEP_S = 0.5
 """Samples further apart than this (median) cannot show a maneuver; it is also how t in ms, us or ns looks."""
 
 
+PLANAR_COLUMNS = Columns(required=REQUIRED_COLUMNS, groups=(VELOCITY_COLUMNS,), needs="header must name t,y,z,theta")
+
+
 def read_csv(path: str | Path) -> RawTrack:
     """Parse and check a demonstration CSV; raise :class:`DemoFormatError` on any problem."""
-    path = Path(path)
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise DemoFormatError(path, None, f"cannot read file: {exc.strerror or exc}") from exc
-    if not data.strip():
-        raise DemoFormatError(path, None, "file is empty")
-    if b"\x00" in data[:65536]:
-        raise DemoFormatError(path, None, "binary file, not a CSV demonstration")
-    try:
-        text = data.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        line = data[: exc.start].count(b"\n") + 1
-        raise DemoFormatError(path, line, "not UTF-8 text (binary file?)") from exc
-    return parse_csv_text(text, str(path))
+    return parse_csv_text(read_text(path), str(Path(path)))
 
 
 def parse_csv_text(text: str, source: str) -> RawTrack:
-    """Parse demonstration CSV text; ``source`` names it in error messages."""
-    header: list[str] | None = None
-    header_line = 0
-    rows: list[list[str]] = []
-    line_numbers: list[int] = []
-    for number, raw in enumerate(text.splitlines(), start=1):
-        line = raw.strip()
-        if not line or line.startswith("#"):
-            continue
-        fields = split_fields(line)
-        if header is None:
-            header = [f.lower() for f in fields]
-            header_line = number
-            _check_header(header, source, number)
-            continue
-        if len(fields) != len(header):
-            raise DemoFormatError(source, number, f"expected {len(header)} fields, found {len(fields)}")
-        rows.append(fields)
-        line_numbers.append(number)
-    if header is None:
-        raise DemoFormatError(source, None, "file is empty")
-    if len(rows) < MIN_SAMPLES:
-        raise DemoFormatError(source, header_line, f"only {len(rows)} samples; at least {MIN_SAMPLES} are needed")
-    used = [c for c, name in enumerate(header) if name in REQUIRED_COLUMNS + VELOCITY_COLUMNS]
-    if len(used) < len(header):  # other columns (labels, extra sensors) are not read
-        rows = [[fields[c] for c in used] for fields in rows]
-    names = [header[c] for c in used]
-    values = _to_floats(rows, line_numbers, names, source)
-    bad = ~np.isfinite(values)
-    if bad.any():
-        r, c = np.argwhere(bad)[0]
-        raise DemoFormatError(source, line_numbers[r], f"non-finite value {rows[r][c]!r} in column {names[c]!r}")
-    col = {name: values[:, k] for k, name in enumerate(names)}
+    """Parse planar demonstration CSV text; ``source`` names it in error messages."""
+    table = parse_table(text, source, PLANAR_COLUMNS)
+    col = table.columns
     t = col["t"]
-    dt = np.diff(t)
-    if np.any(dt <= 0):
-        r = int(np.argmax(dt <= 0)) + 1
-        raise DemoFormatError(source, line_numbers[r], f"time does not increase ({t[r - 1]:g} s then {t[r]:g} s)")
-    _check_time_steps(t, dt, line_numbers, source, header_line)
+    _check_time_steps(t, np.diff(t), table.lines, source, table.header_line)
     pose = np.column_stack([col["y"], col["z"], col["theta"]])
     vel = np.column_stack([col[c] for c in VELOCITY_COLUMNS]) if "vy" in col else None
     return RawTrack(t_s=t, pose=pose, vel=vel, source=source)
@@ -114,46 +69,6 @@ def _check_time_steps(t: np.ndarray, dt: np.ndarray, line_numbers: list[int], so
             f"gap of {dt[r]:g} s in the recording ({t[r]:g} s then "
             f"{t[r + 1]:g} s); gaps up to {MAX_GAP_S:g} s are interpolated: split the file at it",
         )
-
-
-def split_fields(line: str) -> list[str]:
-    """The comma-separated fields of a line, quotes removed ("t","y" as spreadsheets write it), without the
-    empty fields of trailing commas."""
-    if '"' in line:
-        fields = [f.strip() for f in next(csv.reader([line], skipinitialspace=True))]
-    else:
-        fields = [f.strip() for f in line.split(",")]
-    while fields and not fields[-1]:
-        fields.pop()
-    return fields
-
-
-def _check_header(header: list[str], source: str, line: int) -> None:
-    missing = [c for c in REQUIRED_COLUMNS if c not in header]
-    if missing:
-        raise DemoFormatError(source, line, f"missing column(s) {', '.join(missing)}; header must name t,y,z,theta")
-    present = [c for c in VELOCITY_COLUMNS if c in header]
-    if present and len(present) != len(VELOCITY_COLUMNS):
-        raise DemoFormatError(source, line, "columns vy,vz,omega must be given together (or not at all)")
-    dupes = sorted({c for c in header if header.count(c) > 1})
-    if dupes:
-        raise DemoFormatError(source, line, f"duplicate column(s) {', '.join(dupes)}")
-
-
-def _to_floats(rows: list[list[str]], line_numbers: list[int], header: list[str], source: str) -> np.ndarray:
-    try:
-        return np.array(rows, dtype=np.float64)
-    except ValueError:
-        pass
-    for r, fields in enumerate(rows):
-        for c, value in enumerate(fields):
-            try:
-                float(value)
-            except ValueError:
-                raise DemoFormatError(
-                    source, line_numbers[r], f"non-numeric value {value!r} in column {header[c]!r}"
-                ) from None
-    raise AssertionError("unreachable: numpy rejected values that Python accepts")
 
 
 def read_tlog(path: str | Path) -> RawTrack:

@@ -293,24 +293,15 @@ def _parameters(gains: Gains3D, scales: ActionScales3D) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class Proportional3D:
-    """Eq. 10 in 3-D: velocity toward the subgoal, each axis' limit saturating apart (the default)."""
+class _Law3D:
+    """What both 3-D controllers share: the gains, the scales."""
 
-    name: ClassVar[str] = "proportional"
     frame: ClassVar[Frame] = FRAME_3D
-    default_alpha: ClassVar[float] = 15.0
-    default_outlier_nats: ClassVar[float] = 5.0
-    """Both chosen on generated mission flights (tuning seeds, docs/learning3d.md): with the arrival fading and the
-    floor the sampler's raw mode holds one partition per waypoint by itself."""
     gains: Gains3D = field(default_factory=Gains3D)
 
     def action_scales(self, vel: np.ndarray) -> ActionScales3D:
         """The demonstration's horizontal, climb, descent and turn scales."""
         return ActionScales3D.from_velocities(vel)
-
-    def functions(self) -> tuple[ca.Function, ca.Function]:
-        """CasADi ``(action, pair)`` functions."""
-        return proportional3d_functions()
 
     def parameters(self, scales: ActionScales3D) -> np.ndarray:
         """The parameter vector (:data:`PARAMS`)."""
@@ -318,25 +309,30 @@ class Proportional3D:
 
 
 @dataclass(frozen=True)
-class Lqr3D:
+class Proportional3D(_Law3D):
+    """Eq. 10 in 3-D: velocity toward the subgoal, each axis' limit saturating apart (the default)."""
+
+    name: ClassVar[str] = "proportional"
+    default_alpha: ClassVar[float] = 15.0
+    default_outlier_nats: ClassVar[float] = 5.0
+    """Both chosen on generated mission flights (tuning seeds, docs/learning3d.md): with the arrival fading and the
+    floor the sampler's raw mode holds one partition per waypoint by itself."""
+
+    def functions(self) -> tuple[ca.Function, ca.Function]:
+        """CasADi ``(action, pair)`` functions."""
+        return proportional3d_functions()
+
+
+@dataclass(frozen=True)
+class Lqr3D(_Law3D):
     """The CasADi quadrotor model flown under an LQR from the observed state (module docstring)."""
 
     name: ClassVar[str] = "lqr"
-    frame: ClassVar[Frame] = FRAME_3D
     default_alpha: ClassVar[float] = 30.0
     default_outlier_nats: ClassVar[float] = 0.0
     """Not re-tuned for the one learner's sampler: its action errors are larger, a floor at 5 nats loses waypoints."""
-    gains: Gains3D = field(default_factory=Gains3D)
     lqr: Lqr3DSettings = field(default_factory=Lqr3DSettings)
-
-    def action_scales(self, vel: np.ndarray) -> ActionScales3D:
-        """The demonstration's horizontal, climb, descent and turn scales."""
-        return ActionScales3D.from_velocities(vel)
 
     def functions(self) -> tuple[ca.Function, ca.Function]:
         """CasADi ``(action, pair)`` functions."""
         return lqr3d_functions(self.lqr)
-
-    def parameters(self, scales: ActionScales3D) -> np.ndarray:
-        """The parameter vector (:data:`PARAMS`)."""
-        return _parameters(self.gains, scales)

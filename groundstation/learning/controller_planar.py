@@ -238,25 +238,17 @@ def _parameters(gains: ProportionalGains, weights: ErrorWeights, scales: ActionS
 
 
 @dataclass(frozen=True)
-class PlanarProportional:
-    """Eq. 10 in the plane: velocity toward the subgoal saturated at the demonstration's speed, roll rate toward
-    its roll (the default)."""
+class _PlanarLaw:
+    """What both planar controllers share: the gains of the roll law, the error weights, the scales."""
 
-    name: ClassVar[str] = "proportional"
     frame: ClassVar[Frame] = PLANAR
-    default_alpha: ClassVar[float] = 6.0
     default_outlier_nats: ClassVar[float] = 0.0
-    """Chosen with eta 0.1 on the tuning seeds of :mod:`groundstation.testing.handheld` (docs/learning.md)."""
     gains: ProportionalGains = ProportionalGains()
     weights: ErrorWeights = ErrorWeights()
 
     def action_scales(self, vel: np.ndarray) -> ActionScales:
         """The demonstration's speed and turn-rate scales."""
         return ActionScales.from_velocities(vel)
-
-    def functions(self) -> tuple[ca.Function, ca.Function]:
-        """CasADi ``(action, pair)`` functions."""
-        return proportional_functions()
 
     def parameters(self, scales: ActionScales) -> np.ndarray:
         """The parameter vector (:data:`PARAMS`)."""
@@ -264,27 +256,29 @@ class PlanarProportional:
 
 
 @dataclass(frozen=True)
-class PlanarLqr:
-    """The CasADi planar vehicle model flown under an LQR from the observed state (module docstring)."""
+class PlanarProportional(_PlanarLaw):
+    """Eq. 10 in the plane: velocity toward the subgoal saturated at the demonstration's speed, roll rate toward
+    its roll (the default)."""
+
+    name: ClassVar[str] = "proportional"
+    default_alpha: ClassVar[float] = 6.0
+    """Chosen with eta 0.1 on the tuning seeds of :mod:`groundstation.testing.handheld` (docs/learning.md)."""
+
+    def functions(self) -> tuple[ca.Function, ca.Function]:
+        """CasADi ``(action, pair)`` functions."""
+        return proportional_functions()
+
+
+@dataclass(frozen=True)
+class PlanarLqr(_PlanarLaw):
+    """The CasADi planar vehicle model flown under an LQR from the observed state (module docstring); only the
+    roll part of ``gains`` is used (the roll rate follows eq. 10)."""
 
     name: ClassVar[str] = "lqr"
-    frame: ClassVar[Frame] = PLANAR
     default_alpha: ClassVar[float] = 4.0
-    default_outlier_nats: ClassVar[float] = 0.0
     """Not re-tuned since the sample demonstrations."""
     lqr: LqrSettings = LqrSettings()
-    gains: ProportionalGains = ProportionalGains()
-    """Only the roll part is used (the roll rate follows eq. 10)."""
-    weights: ErrorWeights = ErrorWeights()
-
-    def action_scales(self, vel: np.ndarray) -> ActionScales:
-        """The demonstration's speed and turn-rate scales."""
-        return ActionScales.from_velocities(vel)
 
     def functions(self) -> tuple[ca.Function, ca.Function]:
         """CasADi ``(action, pair)`` functions."""
         return lqr_functions(self.lqr)
-
-    def parameters(self, scales: ActionScales) -> np.ndarray:
-        """The parameter vector (:data:`PARAMS`)."""
-        return _parameters(self.gains, self.weights, scales)

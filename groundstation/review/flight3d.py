@@ -39,7 +39,7 @@ from groundstation.review.rerun_log import (
     atomic_recording,
     flight_clock,
     log_events,
-    log_points_series,
+    log_mission_progress,
     log_series,
 )
 
@@ -99,7 +99,7 @@ def log_mission_3d(rec: rr.RecordingStream, mission: Mission | None, flight: Fli
 
 def log_telemetry_3d(rec: rr.RecordingStream, flight: FlightLog) -> None:
     """Height above home, horizontal speed and climb rate, and the mission item (steps) as series."""
-    pos, mc = flight.position, flight.mission_current
+    pos = flight.position
     if pos.shape[0]:
         clock = flight_clock(pos[:, 0], pos[:, 1])
         log_series(rec, "/telemetry/altitude_m", clock, pos[:, 3], "flight", style.FLIGHT)
@@ -114,26 +114,7 @@ def log_telemetry_3d(rec: rr.RecordingStream, flight: FlightLog) -> None:
                 style.EAST_SPEED,
             )
         log_series(rec, "/telemetry/speed_m_s/climb", clock, pos[:, 5], "climb rate", style.CLIMB_RATE)
-    if mc.shape[0]:
-        log_series(
-            rec,
-            "/telemetry/mission_item",
-            flight_clock(mc[:, 0], mc[:, 1]),
-            mc[:, 2],
-            "current item",
-            style.MISSION,
-            step=True,
-        )
-    if flight.reached:
-        reached = np.array(flight.reached, dtype=np.float64)
-        log_points_series(
-            rec,
-            "/telemetry/reached_item",
-            flight_clock(reached[:, 0], reached[:, 1]),
-            reached[:, 2],
-            "reached",
-            style.FLIGHT,
-        )
+    log_mission_progress(rec, flight)
 
 
 def flight_span_s(flight: FlightLog) -> tuple[float, float] | None:

@@ -435,7 +435,7 @@ def log_flight_path(rec: rr.RecordingStream, flight) -> None:  # flight: grounds
 
 def log_telemetry(rec: rr.RecordingStream, flight) -> None:  # flight: groundstation.flight.log.FlightLog
     """Altitude, signed east speed, climb rate, unwrapped roll and the mission item (steps) as series."""
-    pos, att, mc = flight.position, flight.attitude, flight.mission_current
+    pos, att = flight.position, flight.attitude
     if pos.shape[0]:
         clock = flight_clock(pos[:, 0], pos[:, 1])
         log_series(rec, "/telemetry/altitude_m", clock, pos[:, 3], "flight", style.FLIGHT)
@@ -450,6 +450,12 @@ def log_telemetry(rec: rr.RecordingStream, flight) -> None:  # flight: groundsta
             "flight",
             style.FLIGHT,
         )
+    log_mission_progress(rec, flight)
+
+
+def log_mission_progress(rec: rr.RecordingStream, flight) -> None:  # flight: groundstation.flight.log.FlightLog
+    """The mission item being flown (steps) and the items the vehicle reported reached (markers)."""
+    mc = flight.mission_current
     if mc.shape[0]:
         log_series(
             rec,
