@@ -328,10 +328,10 @@ def main() -> None:
         "benchmark": "quality",
         "evaluation_seeds": f"{lo}-{hi - 1}",
         "defaults": {
-            "alpha": pipeline.DEFAULT_ALPHA["proportional"],
-            "eta": pipeline.DEFAULT_ETA,
+            "alpha": pipeline.LearnSettings().effective_alpha,
+            "eta": pipeline.LearnSettings().eta,
             "sweeps": pipeline.DEFAULT_SWEEPS,
-            "split_merge": pipeline.DEFAULT_SPLIT_MERGE,
+            "split_merge": pipeline.LearnSettings().split_merge,
             "partition_moves": pipeline.DEFAULT_PARTITION_MOVES,
             "partition_moves_min_n": pipeline.PARTITION_MOVES_MIN_N,
             "max_chains": pipeline.MAX_CHAINS,

@@ -97,8 +97,8 @@ PROFILES: dict[str, FrameProfile] = {
         offline_arena=ArenaLimits(fence_radius_m=10.0, alt_max_m=6.0),
         sitl_args=(),
         recorders=(
-            "groundstation.review.learn:write_learn_recording",
-            "groundstation.review.flight:write_flight_recording",
+            "groundstation.review.plane:write_learn_recording",
+            "groundstation.review.plane:write_flight_recording",
             None,
         ),
     ),
@@ -109,9 +109,9 @@ PROFILES: dict[str, FrameProfile] = {
         offline_arena=ArenaLimits(fence_radius_m=300.0, alt_max_m=100.0),  # ArduCopter's outdoor defaults
         sitl_args=("--model", "quad3d"),
         recorders=(
-            "groundstation.review.learn3d:write_learn3d_recording",
-            "groundstation.review.flight3d:write_flight3d_recording",
-            "groundstation.review.learn3d:write_review3d_recording",
+            "groundstation.review.world:write_learn3d_recording",
+            "groundstation.review.world:write_flight3d_recording",
+            "groundstation.review.world:write_review3d_recording",
         ),
     ),
 }

@@ -3,9 +3,13 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from groundstation.learning.pipeline import LearnResult
 
 
-def format_learn_table(result) -> str:  # result: groundstation.learning.pipeline.LearnResult
+def format_learn_table(result: LearnResult) -> str:
     """Human-readable summary of a learning run (one flight): its subgoals in the frame's columns (angles in
     degrees), their share, latitude and longitude when known, and the visit sequence."""
     demo, frame = result.demo, result.frame

@@ -4,7 +4,7 @@ recording; with --demo, the demonstration re-learned with the settings the flown
 A 3-D log (a ``.tlog`` whose horizontal track leaves its line, a DataFlash ``.bin``, a PX4 ``.ulg``; see
 :mod:`groundstation.ingest.frame`, ``--frame`` to choose) is shown in 3-D instead: every flight of it learned
 with the default 3-D settings, its path coloured by subgoal, the subgoals labelled, the vehicle's pose over
-time and the home (:mod:`groundstation.review.learn3d`). ``--json`` then prints ``frame: "3d"``, ``file``,
+time and the home (:mod:`groundstation.review.world`). ``--json`` then prints ``frame: "3d"``, ``file``,
 ``rrd`` and ``flights``: the ``gcs learn --jsonl`` object of each flight."""
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import json
 from pathlib import Path
 
 from groundstation.cli.common import EXIT_OK, UsageError, add_viewer_options, maybe_view
-from groundstation.review.flight import review_tlog
+from groundstation.review.plane import review_tlog
 
 
 def configure(name: str, p: argparse.ArgumentParser) -> None:

@@ -61,16 +61,16 @@ def log_kind(path: Path) -> str:
 def read_log_streams(path: Path, kind: str) -> LogStreams:
     """The streams of a flight log of a known kind."""
     if kind == "ulog":
-        from groundstation.ingest.ulog3d import read_ulog3d
+        from groundstation.ingest.ulog import read_ulog
 
-        return read_ulog3d(path)
+        return read_ulog(path)
     if kind == "dataflash":
-        from groundstation.ingest.dataflash3d import read_dataflash3d
+        from groundstation.ingest.dataflash import read_dataflash
 
-        return read_dataflash3d(path)
-    from groundstation.ingest.tlog3d import read_tlog3d
+        return read_dataflash(path)
+    from groundstation.ingest.tlog_streams import read_tlog_streams
 
-    return read_tlog3d(path)
+    return read_tlog_streams(path)
 
 
 def read_flight_log(path: str | Path, settings: FlightSettings = FlightSettings()) -> FlightLog:

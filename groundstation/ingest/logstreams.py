@@ -1,7 +1,7 @@
 """From what a flight log holds to the flights worth learning from: the messy-log handling shared by the readers.
 
-A reader (:mod:`~groundstation.ingest.tlog3d`, :mod:`~groundstation.ingest.dataflash3d`,
-:mod:`~groundstation.ingest.ulog3d`) turns a file into :class:`LogStreams`: positions, velocities, attitudes,
+A reader (:mod:`~groundstation.ingest.tlog_streams`, :mod:`~groundstation.ingest.dataflash`,
+:mod:`~groundstation.ingest.ulog`) turns a file into :class:`LogStreams`: positions, velocities, attitudes,
 arming states and homes, each stamped with the vehicle's boot time and a boot number, invalid samples already
 dropped. :func:`split_flights` then, for each boot,
 

@@ -22,6 +22,7 @@ autopilot's boot clock, as in the planar flight review).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 import rerun as rr
@@ -30,6 +31,9 @@ from scipy.spatial.transform import Rotation
 from groundstation.review import style
 from groundstation.review.rerun_log import Clock, log_series
 from vehicle_sim.protocol.geodesy import offsets_from_home_m
+
+if TYPE_CHECKING:
+    from vehicle_sim.protocol.geodesy import Home
 
 DRAWN_ARM_M = 3.0
 """Half-length of the drawn vehicle's arms (an Iris is 0.25 m; drawn larger so that it shows at 100 m)."""
@@ -64,7 +68,7 @@ def subgoal_runs(labels: np.ndarray, segment: np.ndarray) -> list[tuple[int, int
     return runs
 
 
-def log_world_frame(rec: rr.RecordingStream, home) -> None:  # home: vehicle_sim.protocol.geodesy.Home | None
+def log_world_frame(rec: rr.RecordingStream, home: Home | None) -> None:
     """The view's axes (east, north, up) and the home at the origin."""
     rec.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     text = "home" if home is None else f"home {home.lat_deg:.6f}, {home.lon_deg:.6f}, {home.alt_m:.1f} m"
@@ -75,7 +79,7 @@ def log_world_frame(rec: rr.RecordingStream, home) -> None:  # home: vehicle_sim
     )
 
 
-def home_offset_m(home, world_home) -> np.ndarray | None:  # homes: vehicle_sim.protocol.geodesy.Home | None
+def home_offset_m(home: Home | None, world_home: Home | None) -> np.ndarray | None:
     """``(north, east, up)`` metres of ``home`` from ``world_home`` (None when either is unknown or they are the
     same), to draw a flight from another take-off spot where it flew."""
     if home is None or world_home is None or home == world_home:

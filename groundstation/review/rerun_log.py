@@ -18,6 +18,7 @@ import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import rerun as rr
@@ -35,6 +36,10 @@ from groundstation.review.geometry import (
 )
 from groundstation.review.labels import PlanarItemLike, PlaneLabel, item_details, subgoal_details
 from vehicle_sim.protocol.angles import wrap_angle
+
+if TYPE_CHECKING:
+    from groundstation.flight.log import FlightLog
+    from groundstation.review.topview import TopViewPlan
 
 APPLICATION_ID = "bnirl-gcs"
 BODY_RADIUS_M = 0.012
@@ -394,7 +399,7 @@ def log_mission(
     )
 
 
-def pose_at(flight, t_boot_s: np.ndarray) -> np.ndarray:  # flight: groundstation.flight.log.FlightLog
+def pose_at(flight: FlightLog, t_boot_s: np.ndarray) -> np.ndarray:
     """(n, 3) planar pose at vehicle times: position interpolated, roll of the nearest attitude sample."""
     pos, att = flight.position, flight.attitude
     t = np.asarray(t_boot_s, dtype=np.float64)
@@ -402,7 +407,7 @@ def pose_at(flight, t_boot_s: np.ndarray) -> np.ndarray:  # flight: groundstatio
     return np.column_stack([np.interp(t, pos[:, 0], pos[:, 2]), np.interp(t, pos[:, 0], pos[:, 3]), att[nearest, 2]])
 
 
-def log_flight_path(rec: rr.RecordingStream, flight) -> None:  # flight: groundstation.flight.log.FlightLog
+def log_flight_path(rec: rr.RecordingStream, flight: FlightLog) -> None:
     """Flown path (thick), the vehicle drawn over time, and drawn faintly at each reached mission item
     where it was not level (a flip's inverted hold stays visible after the flight)."""
     pos, att = flight.position, flight.attitude
@@ -433,7 +438,7 @@ def log_flight_path(rec: rr.RecordingStream, flight) -> None:  # flight: grounds
         )
 
 
-def log_telemetry(rec: rr.RecordingStream, flight) -> None:  # flight: groundstation.flight.log.FlightLog
+def log_telemetry(rec: rr.RecordingStream, flight: FlightLog) -> None:
     """Altitude, signed east speed, climb rate, unwrapped roll and the mission item (steps) as series."""
     pos, att = flight.position, flight.attitude
     if pos.shape[0]:
@@ -453,7 +458,7 @@ def log_telemetry(rec: rr.RecordingStream, flight) -> None:  # flight: groundsta
     log_mission_progress(rec, flight)
 
 
-def log_mission_progress(rec: rr.RecordingStream, flight) -> None:  # flight: groundstation.flight.log.FlightLog
+def log_mission_progress(rec: rr.RecordingStream, flight: FlightLog) -> None:
     """The mission item being flown (steps) and the items the vehicle reported reached (markers)."""
     mc = flight.mission_current
     if mc.shape[0]:
@@ -498,7 +503,7 @@ def open_viewer(rrd: str | Path, web: bool = False) -> None:
         subprocess.Popen([sys.executable, "-m", "rerun", str(rrd)], start_new_session=True)
 
 
-def log_top_view_frame(rec: rr.RecordingStream, plan) -> None:  # plan: groundstation.review.topview.TopViewPlan
+def log_top_view_frame(rec: rr.RecordingStream, plan: TopViewPlan) -> None:
     """What every top view has around its drawings: ground line and scale, short labels, legend."""
     log_reference(rec, plan.extent)
     log_labels(rec, plan.labels, plan.anchors_yz)

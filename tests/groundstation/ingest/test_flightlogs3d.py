@@ -204,7 +204,7 @@ def test_an_older_px4_home_position_without_valid_hpos_is_read():
     as pyulog gives them: name, multi_id, field arrays)."""
     from types import SimpleNamespace
 
-    from groundstation.ingest.ulog3d import samples_from_ulog
+    from groundstation.ingest.ulog import samples_from_ulog
 
     t_us = np.array([1_000_000, 2_000_000], dtype=np.uint64)
     home = {

@@ -9,9 +9,8 @@ import numpy as np
 import pytest
 
 from groundstation.review import style
-from groundstation.review.flight import write_flight_recording
 from groundstation.review.layout import FLIGHT_PLOTS, FLIGHT_TOP_VIEW, LEARN_PLOTS
-from groundstation.review.learn import write_learn_recording
+from groundstation.review.plane import write_flight_recording, write_learn_recording
 from tests.groundstation.review.conftest import blueprint_columns, read_recording
 
 

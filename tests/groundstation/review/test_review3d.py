@@ -132,7 +132,7 @@ def test_flights_from_another_take_off_spot_are_drawn_where_they_flew(tmp_path, 
     """Each flight's drawing is in metres of its own home; a second home 100 m east, 2 m higher, sits there."""
     import dataclasses
 
-    from groundstation.review.learn3d import write_review3d_recording
+    from groundstation.review.world import write_review3d_recording
     from vehicle_sim.protocol.geodesy import Home, east_to_lon_deg
 
     home = sample_result.demo.home

@@ -1,8 +1,11 @@
-"""Flight review: a telemetry log (and optionally the learning run behind it) as one Rerun recording."""
+"""The planar frame's recordings: a learning run (``gcs learn --rrd``: demonstration, subgoals, the sampler's
+trace) and a flight (``gcs fly --rrd``, ``gcs review TLOG``: a telemetry log, and optionally the learning run
+behind it), in the top view of the vertical plane (:mod:`groundstation.review.rerun_log`)."""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -10,13 +13,14 @@ from groundstation.flight.log import FlightLog, flightlog_from_tlog
 from groundstation.frames import PLANAR
 from groundstation.mission.items import Mission, PlanarItem, mission_to_planar
 from groundstation.review.events import one_per_happening
-from groundstation.review.layout import Range, flight_blueprint
+from groundstation.review.layout import Range, flight_blueprint, learn_blueprint
 from groundstation.review.rerun_log import (
     Clock,
     atomic_recording,
     log_demonstration,
     log_events,
     log_flight_path,
+    log_learning_trace,
     log_mission,
     log_subgoals,
     log_telemetry,
@@ -30,6 +34,9 @@ from groundstation.review.topview import (
     LEGEND_SUBGOALS,
     plan_top_view,
 )
+
+if TYPE_CHECKING:
+    from groundstation.learning.pipeline import LearnResult
 
 
 def planar_items(mission: Mission | None, flight: FlightLog) -> list[PlanarItem]:
@@ -148,3 +155,15 @@ def review_tlog(tlog: str | Path, rrd: str | Path, demo_path: str | Path | None 
         "mission_items": 0 if flight.mission is None else len(flight.mission),
         "reached": sorted(flight.reached_seqs),
     }
+
+
+def write_learn_recording(path: str | Path, result: LearnResult) -> None:
+    """Write the recording of one learning run: the top view of demonstration and subgoals, the sampler's
+    log posterior and partition count per sweep, and the demonstration's altitude and roll over time."""
+    demo, subgoals = result.demo, result.subgoals
+    plan = plan_top_view([demo.pose[:, :2]], subgoals, (), [LEGEND_DEMONSTRATION, LEGEND_SUBGOALS])
+    with atomic_recording(path, learn_blueprint(plan.bounds), f"learn {Path(demo.source).name}") as rec:
+        log_top_view_frame(rec, plan)
+        log_demonstration(rec, demo.t_s, demo.pose, result.observation_subgoal, result.posterior.labels)
+        log_subgoals(rec, subgoals)
+        log_learning_trace(rec, result.posterior.trace_log_posterior, result.posterior.trace_partitions)

@@ -1,5 +1,8 @@
-"""3-D flight review: demonstration, learned subgoals, mission, flown path and telemetry of a 3-D flight as one
-Rerun recording (``gcs fly LOG --rrd``, a 3-D demonstration or mission).
+"""The 3-D frame's recordings, drawn by :mod:`groundstation.review.rerun3d`: a learned flight (``gcs learn --rrd``),
+a log's flights learned (``gcs review LOG --rrd``), and a flight (``gcs fly --rrd`` of a 3-D demonstration or
+mission): demonstration, learned subgoals, mission, flown path and telemetry.
+
+In the flight recording,
 
 Drawn in the 3-D view under ``/world`` (east, north, up of the flight's home; :mod:`groundstation.review.rerun3d`):
 
@@ -15,7 +18,9 @@ the mission item being flown; and the event log. (The demonstration's own height
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import rerun as rr
@@ -25,7 +30,16 @@ from groundstation.flight.log import FlightLog
 from groundstation.mission.items import Mission, mission_to_planar
 from groundstation.review import style
 from groundstation.review.events import one_per_happening
-from groundstation.review.layout import EVENT_COLUMNS, EVENTS_VIEW, FLIGHT_PLOTS, VIEW_3D, plot, view_3d
+from groundstation.review.layout import (
+    EVENT_COLUMNS,
+    EVENTS_VIEW,
+    FLIGHT_PLOTS,
+    VIEW_3D,
+    flight3d_blueprint,
+    learn3d_blueprint,
+    plot,
+    view_3d,
+)
 from groundstation.review.rerun3d import (
     enu_points,
     home_offset_m,
@@ -39,9 +53,13 @@ from groundstation.review.rerun_log import (
     atomic_recording,
     flight_clock,
     log_events,
+    log_learning_trace,
     log_mission_progress,
     log_series,
 )
+
+if TYPE_CHECKING:
+    from groundstation.learning.pipeline import LearnResult
 
 FLOWN_RADIUS_M = 0.5
 """Line half-width of the flown path (outdoor metres)."""
@@ -177,3 +195,36 @@ def write_flight3d_recording(rrd: str | Path, flight: FlightLog, mission: Missio
         log_flown(rec, flight)
         log_telemetry_3d(rec, flight)
         log_events(rec, one_per_happening(flight.events))
+
+
+def flight_entity(result) -> str:
+    """``flight{k}``: the entity of a learned flight (a 3-D ``LearnResult``), numbered as in its log."""
+    return f"flight{result.demo.flight or 1}"
+
+
+def write_learn3d_recording(path: str | Path, result: LearnResult) -> None:
+    """One learned 3-D flight: the 3-D view, the sampler's trace per sweep, the height on ``demo_time``."""
+    entity = flight_entity(result)
+    name = f"learn {Path(result.demo.source).name} flight {result.demo.flight or 1}"
+    with atomic_recording(path, learn3d_blueprint([f"/{entity}/altitude_m"]), name) as rec:
+        log_world_frame(rec, result.demo.home)
+        log_flight_3d(rec, entity, result, Clock({"demo_time": np.asarray(result.demo.t_s, dtype=np.float64)}))
+        log_learning_trace(rec, result.posterior.trace_log_posterior, result.posterior.trace_partitions)
+
+
+def write_review3d_recording(path: str | Path, results: Sequence, source: str) -> dict:
+    """Every learned flight of a 3-D log on the autopilot's clock (``vehicle_time``) and its own
+    (``demo_time``); returns the summary ``gcs review --json`` prints."""
+    entities = [flight_entity(r) for r in results]
+    several = len(results) > 1
+    with atomic_recording(
+        path, flight3d_blueprint([f"/{e}/altitude_m" for e in entities]), f"review {Path(source).name}"
+    ) as rec:
+        world_home = results[0].demo.home if results else None
+        log_world_frame(rec, world_home)
+        for entity, r in zip(entities, results, strict=True):
+            log_flight_origin(rec, entity, home_offset_m(r.demo.home, world_home))  # each flight about its home
+            t = np.asarray(r.demo.t_s, dtype=np.float64)
+            clock = Clock({"vehicle_time": r.demo.t0_s + t, "demo_time": t})
+            log_flight_3d(rec, entity, r, clock, prefix=f"{r.demo.flight}:" if several else "")
+    return {"frame": "3d", "file": source, "flights": [r.as_json() for r in results], "rrd": str(path)}

@@ -72,7 +72,7 @@ def samples_from_ulog(ulog) -> tuple[list[Sample], list[str]]:
     return samples, notes
 
 
-def read_ulog3d(path: str | Path) -> LogStreams:
+def read_ulog(path: str | Path) -> LogStreams:
     """Read the 3-D streams of a PX4 ULog; :class:`DemoFormatError` when it has no usable poses."""
     from pyulog import ULog
 

@@ -48,7 +48,7 @@ def samples_from_dataflash(msg: Any) -> tuple[Sample, ...]:
     return ()
 
 
-def read_dataflash3d(path: str | Path) -> LogStreams:
+def read_dataflash(path: str | Path) -> LogStreams:
     """Read the 3-D streams of a DataFlash log; :class:`DemoFormatError` when it has no usable poses."""
     from pymavlink import DFReader
 

@@ -144,7 +144,7 @@ def _decode(path: Path) -> tuple[list[Sample], list[str]]:
     return samples, notes
 
 
-def read_tlog3d(path: str | Path) -> LogStreams:
+def read_tlog_streams(path: str | Path) -> LogStreams:
     """Read the 3-D streams of a telemetry log; :class:`DemoFormatError` when it has no usable poses."""
     path = Path(path)
     require_file(path)
