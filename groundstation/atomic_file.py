@@ -1,21 +1,67 @@
-"""Atomic writes of small text files (a temporary file beside the target, fsync, rename): a reader sees the old
-file or the whole new one, never half of it, whatever happens to the writer (kill -9 included)."""
+"""Outputs a reader never sees half of, and the one-line error when an output cannot be written.
+
+* :func:`atomic_write_text`: a temporary file beside the target, fsync, rename: a reader sees the old file or the
+  whole new one, whatever happens to the writer (kill -9 included).
+* :func:`check_writable`: before any work, whether a file can be created at a path (not a directory, its folder
+  exists and takes a new file: a read-only or pseudo file system such as ``/proc`` does not), by creating and
+  removing a temporary file there; so a command refuses an unusable output up front instead of after a flight.
+* :class:`OutputError`: ``PATH: cannot write: REASON``, what every writer raises.
+"""
 
 from __future__ import annotations
 
+import errno
 import os
 import tempfile
 from pathlib import Path
+
+
+class OutputError(OSError):
+    """An output that cannot be written; the message is one line naming the path and the reason."""
+
+    def __init__(self, path: str | os.PathLike[str], reason: str) -> None:
+        super().__init__(f"{path}: cannot write: {reason}")
+        self.path = str(path)
+        self.reason = reason
+
+
+def _reason(exc: BaseException) -> str:
+    if isinstance(exc, OSError):
+        return exc.strerror or errno.errorcode.get(exc.errno or 0, "") or str(exc)
+    return str(exc)
+
+
+def check_writable(path: str | os.PathLike[str]) -> None:
+    """OutputError unless a file can be created at ``path`` (module docstring); nothing is left behind."""
+    target = Path(path)
+    if target.is_dir():
+        raise OutputError(target, "it is a directory")
+    directory = target.parent if str(target.parent) else Path(".")
+    if not directory.is_dir():
+        raise OutputError(target, f"no such directory {directory}")
+    if target.exists() and not os.access(target, os.W_OK):
+        raise OutputError(target, "permission denied")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".probe", dir=directory)
+    except OSError as exc:
+        raise OutputError(target, _reason(exc)) from None
+    os.close(fd)
+    os.unlink(probe)
 
 
 def atomic_write_text(
     path: str | os.PathLike[str], text: str, *, mode: int | None = None, encoding: str = "utf-8"
 ) -> None:
     """Write ``text`` to ``path`` atomically; ``mode`` sets the permissions before any byte is written (e.g.
-    0o600 for a secret). The temporary file is removed if anything fails."""
+    0o600 for a secret). The temporary file is removed if anything fails; OutputError names path and reason."""
     target = Path(path)
+    if target.is_dir():
+        raise OutputError(target, "it is a directory")
     directory = target.parent if str(target.parent) else Path(".")
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=directory)
+    try:
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=directory)
+    except OSError as exc:
+        raise OutputError(target, _reason(exc)) from None
     try:
         if mode is not None:
             os.fchmod(fd, mode)
@@ -24,9 +70,11 @@ def atomic_write_text(
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp_name, target)
-    except BaseException:
+    except BaseException as exc:
         try:
             os.unlink(tmp_name)
         except FileNotFoundError:
             pass
+        if isinstance(exc, OSError):
+            raise OutputError(target, _reason(exc)) from None
         raise

@@ -21,7 +21,12 @@ class UsageError(Exception):
 
 
 class RuntimeFailure(Exception):
-    """The command could not complete (link timeout, vehicle refused...): exit status 1."""
+    """The command could not complete (link timeout, vehicle refused...): exit status 1. ``reported``: the command
+    already printed its result (a flight's report), so ``--json`` prints no second object."""
+
+    def __init__(self, message: str, *, reported: bool = False) -> None:
+        super().__init__(message)
+        self.reported = reported
 
 
 class Parser(argparse.ArgumentParser):
@@ -58,6 +63,19 @@ class Progress:
     def __call__(self, text: str) -> None:
         if self.enabled and time.perf_counter() - self.t0 >= self.after_s:
             print(text, file=sys.stderr, flush=True)
+
+
+def writable_outputs(*paths: Path | None) -> None:
+    """Every output path given can be written (:func:`groundstation.atomic_file.check_writable`), checked before
+    any work; UsageError (exit 2) naming the first that cannot."""
+    from groundstation.atomic_file import OutputError, check_writable
+
+    for path in paths:
+        if path is not None:
+            try:
+                check_writable(path)
+            except OutputError as exc:
+                raise UsageError(str(exc)) from None
 
 
 def add_viewer_options(p: argparse.ArgumentParser) -> None:

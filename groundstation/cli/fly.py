@@ -25,6 +25,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from groundstation.atomic_file import OutputError
 from groundstation.cli.common import (
     EXIT_INTERRUPTED,
     EXIT_OK,
@@ -34,6 +35,7 @@ from groundstation.cli.common import (
     add_viewer_options,
     maybe_view,
     positive_float,
+    writable_outputs,
 )
 from groundstation.cli.learn import learned_mission
 from groundstation.cli.options import (
@@ -245,6 +247,8 @@ def run(args: argparse.Namespace) -> int:
     t_start = time.perf_counter()
     progress = Progress(enabled=not args.quiet, after_s=0.0)
     _disturbances(args)
+    tlog_path = args.tlog or F.default_tlog_path(args.input.stem if args.input else "resume")
+    writable_outputs(tlog_path, args.rrd)
     with interrupts_raised():
         plan = _plan(args, progress)
         profile = plan.profile
@@ -253,7 +257,6 @@ def run(args: argparse.Namespace) -> int:
                 f"learned {len(plan.learned.subgoals)} {profile.frame.name} subgoals, visits {list(plan.learned.sequence)}"
             )
         t_learned = time.perf_counter()
-        tlog_path = args.tlog or F.default_tlog_path(args.input.stem if args.input else "resume")
         options = F.FollowOptions(
             progress=progress, timeout_s=args.timeout, link_timeout_s=args.link_timeout, on_interrupt=args.on_interrupt
         )
@@ -273,9 +276,13 @@ def run(args: argparse.Namespace) -> int:
             result = F.finish_log(result, session.tlog)
             bundled, url = session.bundled, session.url
     files = {"tlog": str(tlog_path)}
+    output_errors = []
     if args.rrd is not None:
-        profile.write_flight_recording(args.rrd, result.log, result.mission, plan.learned)  # imports rerun
-        files["rrd"] = str(args.rrd)
+        try:
+            profile.write_flight_recording(args.rrd, result.log, result.mission, plan.learned)  # imports rerun
+            files["rrd"] = str(args.rrd)
+        except OutputError as exc:  # the flight flew: its report is still printed, the failure after it
+            output_errors.append(str(exc))
     timing = {"learn": t_learned - t_start, "connect": t_connected - t_learned, "total": time.perf_counter() - t_start}
     report = flight_report(
         result,
@@ -287,9 +294,14 @@ def run(args: argparse.Namespace) -> int:
         roll_threshold_rad=math.radians(args.attitude_threshold),
         link=link,
     )
-    print(json.dumps(report.as_json()) if args.json else format_fly_report(report.as_json()))
-    maybe_view(args, args.rrd)
-    return _outcome(report, args, bundled, url)
+    out = report.as_json() | ({"output_errors": output_errors} if output_errors else {})
+    print(json.dumps(out) if args.json else format_fly_report(out), flush=True)
+    if not output_errors:
+        maybe_view(args, args.rrd)
+    status = _outcome(report, args, bundled, url)
+    if output_errors and status == EXIT_OK:
+        raise RuntimeFailure(output_errors[0], reported=True)
+    return status
 
 
 def _outcome(report: FlightReport, args: argparse.Namespace, bundled: bool, url: str) -> int:
@@ -303,5 +315,5 @@ def _outcome(report: FlightReport, args: argparse.Namespace, bundled: bool, url:
         print(f"gcs: {result.failure}; {hint} (telemetry log: {report.files['tlog']})", file=sys.stderr)
         return EXIT_INTERRUPTED
     if result.failure is not None:
-        raise RuntimeFailure(f"{result.failure} (telemetry log: {report.files['tlog']})")
+        raise RuntimeFailure(f"{result.failure} (telemetry log: {report.files['tlog']})", reported=True)
     return EXIT_OK

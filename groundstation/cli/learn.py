@@ -34,6 +34,7 @@ from groundstation.cli.common import (
     add_viewer_options,
     maybe_view,
     positive_int,
+    writable_outputs,
 )
 from groundstation.cli.options import (
     add_learn_options,
@@ -194,6 +195,7 @@ def emit(args: argparse.Namespace, outcome: FileOutcome) -> None:
 
 def run_one(args: argparse.Namespace, path: Path) -> int:
     """One file learned in this process; one flight (or a table per flight) with the mission and recording."""
+    writable_outputs(args.out, args.rrd)
     job = job_of(args, path)
     progress = Progress(enabled=True)
 

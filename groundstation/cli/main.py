@@ -16,6 +16,7 @@ import importlib
 import sys
 from collections.abc import Callable, Sequence
 
+from groundstation.atomic_file import OutputError
 from groundstation.cli.common import EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_USAGE, Parser, RuntimeFailure, UsageError
 
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -49,8 +50,19 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
     return parser
 
 
+def _failed(argv: Sequence[str], message: str, status: int) -> int:
+    """The one-line error on stderr and, under ``--json``, the one JSON object on stdout that says it."""
+    print(f"gcs: error: {message}", file=sys.stderr)
+    if "--json" in argv:
+        import json
+
+        print(json.dumps({"error": message, "exit_status": status}), flush=True)
+    return status
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``gcs`` console script."""
+    """Entry point of the ``gcs`` console script. A failure is one line on stderr (and, with ``--json``, one
+    object ``{"error", "exit_status"}`` on stdout, unless the command already printed its report)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         args = build_parser(argv).parse_args(argv)
@@ -59,11 +71,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         func: Callable[[argparse.Namespace], int] = args.func
         return func(args)
     except UsageError as exc:
-        print(f"gcs: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except RuntimeFailure as exc:
-        print(f"gcs: error: {exc}", file=sys.stderr)
-        return EXIT_FAILURE
+        return _failed(argv if not getattr(exc, "reported", False) else (), str(exc), EXIT_USAGE)
+    except (RuntimeFailure, OutputError) as exc:
+        return _failed(argv if not getattr(exc, "reported", False) else (), str(exc), EXIT_FAILURE)
     except KeyboardInterrupt as exc:  # also flight.fly.Interrupted, raised by SIGINT / SIGTERM during a flight
         name = getattr(exc, "signal_name", "SIGINT")
         print(f"gcs: interrupted ({name})", file=sys.stderr)

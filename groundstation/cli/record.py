@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from groundstation.cli.common import EXIT_OK, Progress, positive_float
+from groundstation.cli.common import EXIT_OK, Progress, positive_float, writable_outputs
 from groundstation.cli.session import SessionConfig, add_connection_options, vehicle_session
 from groundstation.flight.record import record_demonstration
 
@@ -33,6 +33,7 @@ def configure(name: str, p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """``gcs record``."""
+    writable_outputs(args.out)
     with vehicle_session(SessionConfig.from_args(args)) as session:
         summary = record_demonstration(
             session.link,

@@ -13,7 +13,7 @@ import argparse
 import json
 from pathlib import Path
 
-from groundstation.cli.common import EXIT_OK, UsageError, add_viewer_options, maybe_view
+from groundstation.cli.common import EXIT_OK, UsageError, add_viewer_options, maybe_view, writable_outputs
 from groundstation.review.plane import review_tlog
 
 
@@ -37,6 +37,7 @@ def run(args: argparse.Namespace) -> int:
     """``gcs review``."""
     if not args.tlog.is_file():
         raise UsageError(f"{args.tlog}: no such telemetry log")
+    writable_outputs(args.rrd)
     from groundstation.ingest.errors import DemoFormatError
     from groundstation.ingest.frame import choose_frame, csv_is_planar
     from groundstation.profiles import profile_for

@@ -123,10 +123,13 @@ def vehicle_session(
 ) -> Iterator[VehicleSession]:
     """Start the bundled SITL if ``config.connect`` is None, open the tlog (if a path is given) and the link;
     close them all however the block ends. Link, flight and SITL errors leave it as RuntimeFailure (exit 1, the
-    tlog named), a mission the vehicle's arena refuses as UsageError (exit 2)."""
+    tlog named), a mission the vehicle's arena refuses as UsageError (exit 2); a command refused that way leaves
+    no tlog behind (unless the file was there before)."""
     signing = signing_config(config.signing_key)
     tlog_path = config.tlog_path
     suffix = f" (telemetry log: {tlog_path})" if tlog_path is not None else ""
+    new_tlog = tlog_path is not None and not tlog_path.exists()
+    refused = False
     sitl: BundledSitl | None = None
     tlog: TlogWriter | None = None
     link: Link | None = None
@@ -142,7 +145,11 @@ def vehicle_session(
         link = _open_link(url, tlog, signing, connect_timeout_s)
         yield VehicleSession(link, url, sitl, tlog)
     except MissionRejected as exc:
+        refused = True
         raise UsageError(str(exc)) from None
+    except UsageError:
+        refused = True
+        raise
     except RUNTIME_ERRORS as exc:
         raise RuntimeFailure(f"{exc}{suffix}") from None
     finally:
@@ -150,6 +157,8 @@ def vehicle_session(
             link.close()
         if tlog is not None:
             tlog.close()
+            if refused and new_tlog and tlog_path is not None:  # refused before anything flew: nothing to keep
+                tlog_path.unlink(missing_ok=True)
         if sitl is not None:
             sitl.stop()
 

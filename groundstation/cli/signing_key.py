@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 
 from groundstation.atomic_file import atomic_write_text
-from groundstation.cli.common import EXIT_OK, RuntimeFailure, UsageError
+from groundstation.cli.common import EXIT_OK, RuntimeFailure, UsageError, writable_outputs
 from vehicle_sim.protocol.signing import KEY_BYTES, SigningKeyError, key_from_passphrase
 
 
@@ -34,10 +34,11 @@ def run(args: argparse.Namespace) -> int:
         key = key_from_passphrase(args.passphrase)
     except SigningKeyError as exc:
         raise UsageError(str(exc)) from None
+    writable_outputs(args.out)
     try:
         write_key_file(args.out, key)
     except OSError as exc:
-        raise RuntimeFailure(f"{args.out}: cannot write key file: {exc.strerror or exc}") from None
+        raise RuntimeFailure(str(exc)) from None
     if args.json:
         print(json.dumps({"path": str(args.out), "bytes": len(key)}))
     else:

@@ -72,6 +72,8 @@ class FlightLog:
     events: list[Event] = field(default_factory=list)
     mission: Mission | None = None
     """The last complete mission seen on the link (uploaded or downloaded), if any."""
+    messages: int = 0
+    """MAVLink messages read (0: the file held none)."""
     provenance: dict | None = None
     """How the flown mission was learned (demonstration, learning settings), as ``gcs fly`` notes it in its tlog
     (see :mod:`groundstation.mission.provenance`); None when the log has no such note."""
@@ -107,6 +109,7 @@ class FlightLogBuilder:
 
     def add(self, t_unix_s: float, msg: Any) -> None:
         """Take one message (sent or received) of the log."""
+        self.log.messages += 1
         kind = msg.get_type()
         if kind in ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM"):
             self._mission_traffic(kind, msg)  # both directions: uploads and downloads

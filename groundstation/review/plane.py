@@ -11,6 +11,7 @@ import numpy as np
 
 from groundstation.flight.log import FlightLog, flightlog_from_tlog
 from groundstation.frames import PLANAR
+from groundstation.ingest.errors import DemoFormatError
 from groundstation.mission.items import Mission, PlanarItem, mission_to_planar
 from groundstation.review.events import one_per_happening
 from groundstation.review.layout import Range, flight_blueprint, learn_blueprint
@@ -130,8 +131,11 @@ def write_flight_recording(rrd: str | Path, flight: FlightLog, mission: Mission 
 
 
 def review_tlog(tlog: str | Path, rrd: str | Path, demo_path: str | Path | None = None) -> dict:
-    """Write the review recording of a tlog; returns a summary of what was found."""
+    """Write the review recording of a tlog; returns a summary of what was found. DemoFormatError when the file
+    holds no MAVLink at all (an empty file, another format)."""
     flight = flightlog_from_tlog(str(tlog))
+    if flight.messages == 0:
+        raise DemoFormatError(tlog, None, "no MAVLink messages in this file: not a telemetry log")
     learned = None
     if demo_path is not None:
         from groundstation.learning.pipeline import LearnSettings, learn_file

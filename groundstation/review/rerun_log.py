@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import warnings
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +25,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from groundstation.atomic_file import OutputError, check_writable
 from groundstation.flight.log import Event
 from groundstation.learning.subgoals import Subgoal
 from groundstation.review import style
@@ -35,6 +37,7 @@ from groundstation.review.geometry import (
     tick_values,
 )
 from groundstation.review.labels import PlanarItemLike, PlaneLabel, item_details, subgoal_details
+from groundstation.wire.tlog import plausible_unix_s
 from vehicle_sim.protocol.angles import wrap_angle
 
 if TYPE_CHECKING:
@@ -83,25 +86,84 @@ class Clock:
 
 
 def flight_clock(t_boot_s: np.ndarray, t_unix_s: np.ndarray) -> Clock:
-    """Vehicle boot time and GCS wall-clock time of telemetry rows."""
-    return Clock(
-        {"vehicle_time": np.asarray(t_boot_s, dtype=np.float64), "gcs_time": np.asarray(t_unix_s, dtype=np.float64)}
-    )
+    """Vehicle boot time and GCS wall-clock time of telemetry rows (the latter only where the log's record times
+    are wall-clock times: :func:`groundstation.wire.tlog.plausible_unix_s`)."""
+    t_unix = np.asarray(t_unix_s, dtype=np.float64)
+    times = {"vehicle_time": np.asarray(t_boot_s, dtype=np.float64)}
+    if t_unix.size and all(plausible_unix_s(t) for t in (float(t_unix.min()), float(t_unix.max()))):
+        times["gcs_time"] = t_unix
+    return Clock(times)
+
+
+FLUSH_TIMEOUT_S = 20.0
+"""Longest wait for the SDK to hand what was logged to the file: seconds on any disk, and a bound on the wait
+when its writer thread died (a full disk); the SDK's own default waits forever."""
+
+
+def flush(rec: rr.RecordingStream) -> None:
+    """Flush what was logged to the recording's file (RuntimeError if the writer cannot take it in time)."""
+    rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+
+
+def _is_sink_failure(exc: RuntimeError) -> bool:
+    """Whether the SDK's RuntimeError is its file sink failing (creating or writing the file)."""
+    text = str(exc)
+    return "Failed to create file" in text or "File-writer" in text or "Failed to write" in text
+
+
+def _complete(rrd: Path) -> bool:
+    """Whether a recording file is whole: its footer and every chunk it lists are there (a few ms)."""
+    from rerun.chunk import RrdReader
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a truncated file has no footer: the reader warns, then refuses
+        try:
+            RrdReader(rrd).store()
+        except (OSError, RuntimeError, ValueError):
+            return False
+    return True
+
+
+def _sink_reason(exc: RuntimeError, tmp: Path) -> str:
+    """The reason of a sink failure in the file system's words where it can be told (appending one byte to the
+    partial file meets the same full disk or size limit), else the SDK's."""
+    try:
+        with open(tmp, "ab") as fh:
+            fh.write(b"\0")
+            fh.flush()
+            os.fsync(fh.fileno())
+    except OSError as os_exc:
+        return os_exc.strerror or str(os_exc)
+    return str(exc).splitlines()[0]
 
 
 @contextlib.contextmanager
 def atomic_recording(path: str | Path, blueprint: rrb.Blueprint, recording_name: str) -> Iterator[rr.RecordingStream]:
-    """A recording written to a temporary file and renamed to ``path`` only when complete."""
+    """A recording written to a temporary file and renamed to ``path`` only when complete; an output that cannot
+    be written is an :class:`~groundstation.atomic_file.OutputError` naming it (checked before anything is drawn,
+    and again on every write: a disk may fill), never the SDK's own exception."""
     path = Path(path)
+    check_writable(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
     rec = rr.RecordingStream(APPLICATION_ID, send_properties=False)
     try:
-        rec.save(str(tmp), default_blueprint=blueprint)
-        rec.send_recording_name(recording_name)
-        yield rec
-        rec.flush()
-        rec.disconnect()
-        os.replace(tmp, path)
+        try:
+            rec.save(str(tmp), default_blueprint=blueprint)
+            rec.send_recording_name(recording_name)
+            yield rec
+            flush(rec)
+            rec.disconnect()
+            if not _complete(tmp):  # the SDK reports a write that failed at the end only in its log
+                raise OutputError(path, _sink_reason(RuntimeError("the recording was not written whole"), tmp))
+            os.replace(tmp, path)
+        except OutputError:
+            raise
+        except OSError as exc:
+            raise OutputError(path, exc.strerror or str(exc)) from None
+        except RuntimeError as exc:
+            if not _is_sink_failure(exc):
+                raise
+            raise OutputError(path, _sink_reason(exc, tmp)) from None
     finally:
         if tmp.exists():
             rec.disconnect()
@@ -133,7 +195,7 @@ def log_series(
         ),
         static=True,
     )
-    rec.flush()  # style first in the file, the data after it (readers that keep one chunk per entity get the data)
+    flush(rec)  # style first in the file, the data after it (readers that keep one chunk per entity get the data)
     rec.send_columns(
         entity, indexes=clock.columns(), columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64))
     )
@@ -144,7 +206,7 @@ def log_points_series(
 ) -> None:
     """A named series of markers (events with a value, e.g. the mission items reached)."""
     rec.log(entity, rr.SeriesPoints(names=[name], colors=[rgb], markers=["Diamond"], marker_sizes=[5.0]), static=True)
-    rec.flush()  # as in log_series
+    flush(rec)  # as in log_series
     rec.send_columns(
         entity, indexes=clock.columns(), columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64))
     )
@@ -165,7 +227,7 @@ def log_body(
     strips = body_strips(pose[:, 0], pose[:, 1], pose[:, 2])
     n = strips.shape[0]
     rec.log(entity, rr.LineStrips2D.from_fields(colors=[rgb], draw_order=draw_order), static=True)
-    rec.flush()  # as in log_series
+    flush(rec)  # as in log_series
     rec.send_columns(
         entity,
         indexes=clock.columns(),
@@ -178,7 +240,7 @@ def log_body(
         rr.Arrows2D.from_fields(colors=[rgb], radii=[BODY_RADIUS_M * 0.8], draw_order=draw_order),
         static=True,
     )
-    rec.flush()  # as in log_series
+    flush(rec)  # as in log_series
     rec.send_columns(
         f"{entity}/thrust",
         indexes=clock.columns(),
@@ -487,7 +549,8 @@ def log_events(rec: rr.RecordingStream, events: Sequence[Event]) -> None:
     """The event log, one row per event, on the vehicle and GCS timelines."""
     for ev in events:
         rec.set_time("vehicle_time", duration=ev.t_boot_s)
-        rec.set_time("gcs_time", timestamp=ev.t_unix_s)
+        if plausible_unix_s(ev.t_unix_s):
+            rec.set_time("gcs_time", timestamp=ev.t_unix_s)
         level = rr.TextLogLevel.WARN if ev.level == "WARN" else rr.TextLogLevel.INFO
         rec.log("/events", rr.TextLog(ev.text, level=level))
 

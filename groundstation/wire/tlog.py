@@ -64,17 +64,29 @@ class TlogWriter:
         self.close()
 
 
+PLAUSIBLE_UNIX_S = (1.0e8, 4.1e9)
+"""A tlog record's time must lie between 1973 and 2099 (seconds since the Unix epoch) to be taken as one."""
+
+
+def plausible_unix_s(t_s: float) -> bool:
+    """Whether ``t_s`` can be a tlog record's wall-clock time (:data:`PLAUSIBLE_UNIX_S`)."""
+    return PLAUSIBLE_UNIX_S[0] <= t_s <= PLAUSIBLE_UNIX_S[1]
+
+
 def read_tlog(path: str | os.PathLike[str]) -> Iterator[tuple[float, Any]]:
     """Yield (t_s, message) for every decodable record of a tlog, skipping corrupt data.
 
     Reads with pymavlink's sequential log reader (robust parsing: it resynchronises after garbage). Its
     memory-mapped reader, which ``mavlink_connection`` would pick, fails on some corrupt files; and a reader error
-    on a damaged tail ends the log there instead of escaping as a traceback."""
+    on a damaged tail ends the log there instead of escaping as a traceback. A record time that cannot be a wall
+    clock (little-endian, zero, all ones: :func:`plausible_unix_s`) is replaced by the last one that can, or 0.0
+    before any: the messages still count, their own boot times still order them."""
     from groundstation.wire.dialect import mavutil
 
     if not Path(path).is_file():
         raise FileNotFoundError(f"{path}: no such tlog")
     log = mavutil.mavlogfile(str(path), robust_parsing=True)
+    last_s = 0.0
     try:
         while True:
             try:
@@ -85,7 +97,10 @@ def read_tlog(path: str | os.PathLike[str]) -> Iterator[tuple[float, Any]]:
                 return
             if msg.get_type() == "BAD_DATA":
                 continue
-            yield float(msg._timestamp), msg
+            t = float(getattr(msg, "_timestamp", 0.0) or 0.0)
+            if plausible_unix_s(t):
+                last_s = t
+            yield last_s, msg
     finally:
         log.close()
 
