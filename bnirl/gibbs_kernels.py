@@ -24,6 +24,17 @@ import numpy as np
 
 
 @numba.njit(cache=True)
+def add_rows(sums: np.ndarray, labels: np.ndarray, L: np.ndarray) -> None:
+    """``sums[labels[i]] += L[i]`` for every row in order: ``np.add.at(sums, labels, L)``, the same additions in
+    the same order (so the same bits), without its per-element dispatch."""
+    n, g = L.shape
+    for i in range(n):
+        row = labels[i]
+        for k in range(g):
+            sums[row, k] += L[i, k]
+
+
+@numba.njit(cache=True)
 def categorical_log(row: np.ndarray, lp: np.ndarray, u: float, scratch: np.ndarray) -> int:
     """Index drawn from unnormalised log weights ``row + lp`` with the uniform ``u``."""
     g = row.shape[0]

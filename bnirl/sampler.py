@@ -398,7 +398,9 @@ def _initial_state(L: np.ndarray, lp: np.ndarray, init: str | np.ndarray):
     if labels is not None:
         z[:] = labels
         counts[:k] = np.bincount(labels, minlength=k)
-        np.add.at(sums, labels, L)
+        from bnirl.gibbs_kernels import add_rows  # numba: imported where it is used
+
+        add_rows(sums, labels, L)
         sg[:k] = np.argmax(sums[:k] + lp[None, :], axis=1)
         act[:k] = np.arange(k)
     free = np.arange(cap - 1, k - 1, -1, dtype=np.int64)

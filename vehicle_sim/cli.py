@@ -67,6 +67,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="hold the first pose this long (sim s) after the first GCS heartbeat (default 2)",
     )
     p.add_argument(
+        "--carry-set-down",
+        type=float,
+        default=3.0,
+        metavar="S",
+        help="set the carried vehicle down (on the floor under its last position, upright, armable) this long (sim "
+        "s) after the demonstration ends (default 3; never with --carry-loop)",
+    )
+    p.add_argument(
         "--param", action="append", type=_param, default=[], metavar="NAME=VALUE", help="set a parameter at boot"
     )
     p.add_argument("--port-file", metavar="PATH", help="write the bound local ports as JSON here (atomically)")
@@ -153,6 +161,8 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError("--carry-loop needs --carry")
         if not (args.carry_delay >= 0 and math.isfinite(args.carry_delay)):
             raise ValueError(f"--carry-delay must be >= 0, got {args.carry_delay}")
+        if not (args.carry_set_down >= 0 and math.isfinite(args.carry_set_down)):
+            raise ValueError(f"--carry-set-down must be >= 0, got {args.carry_set_down}")
         if args.max_peers < 1:
             raise ValueError(f"--max-peers must be >= 1, got {args.max_peers}")
         if not (args.peer_timeout > 0 and math.isfinite(args.peer_timeout)):
@@ -173,6 +183,7 @@ def main(argv: list[str] | None = None) -> int:
         carry=carry,
         carry_loop=args.carry_loop,
         carry_delay_s=args.carry_delay,
+        carry_set_down_s=None if args.carry_loop else args.carry_set_down,
         params=dict(args.param),
         max_peers=args.max_peers,
         peer_timeout_s=args.peer_timeout,

@@ -44,7 +44,7 @@ from vehicle_sim.mavlink.mission_server import MissionServer
 from vehicle_sim.mavlink.peers import DEFAULT_MAX_PEERS, PEER_TIMEOUT_S, RateLimiter
 from vehicle_sim.mavlink.reports import Reporter
 from vehicle_sim.mavlink.reports3d import Reporter3D
-from vehicle_sim.model.planar import DEFAULT_PARAMS, IZ, N_STATE
+from vehicle_sim.model.planar import DEFAULT_PARAMS, IY, IZ, N_STATE
 from vehicle_sim.plant.control3d import SP3
 from vehicle_sim.plant.disturbance import GpsError, Wind
 from vehicle_sim.plant.physics import BlockPlant, PhysicsConfig, Plant
@@ -70,6 +70,10 @@ class SimOptions:
     carry_loop: bool = False
     carry_delay_s: float = 2.0
     """Sim seconds between the first ground-station heartbeat and the start of the carried playback."""
+    carry_set_down_s: float | None = 3.0
+    """Sim seconds after the playback ends (not looped) at which the carried vehicle is set down: lowered to the
+    floor under its last position, upright, still, no longer carried, so it can be armed and flown from there
+    (``carry: set down``). None: it stays where the hand left it."""
     params: dict[str, float] = field(default_factory=dict)
     max_peers: int = DEFAULT_MAX_PEERS
     peer_timeout_s: float = PEER_TIMEOUT_S
@@ -162,6 +166,7 @@ class Vehicle:
         self.carry_t0: float | None = None
         self.carry_started = False
         self.carry_done = False
+        self.carry_end_s: float | None = None
         self._wall0 = time.monotonic()
         self._sim0 = 0.0
         self._speedup = opts.speedup
@@ -231,7 +236,7 @@ class Vehicle:
     def step(self) -> None:
         """One tick: autopilot, physics block, telemetry."""
         dt = self.cfg.block_s
-        if self.opts.carry is not None:
+        if self.opts.carry is not None and self.ap.carried:
             self._carry_step()
         else:
             x = self.plant.state
@@ -261,9 +266,25 @@ class Vehicle:
                     t = 0.0
                 else:
                     self.carry_done = True
+                    self.carry_end_s = self.t_s
         x = track.state_at(t)
+        if self._set_down_due():
+            x = self._set_down(x)
         self.plant.set_state(x)
         self.ap.tick(self.t_s, x, bool(x[IZ] <= 0.0), self.cfg.block_s)
+
+    def _set_down_due(self) -> bool:
+        delay = self.opts.carry_set_down_s
+        return delay is not None and self.carry_end_s is not None and self.t_s >= self.carry_end_s + delay
+
+    def _set_down(self, x: np.ndarray) -> np.ndarray:
+        """The carried vehicle put on the floor under its last position, upright and still, and handed to the
+        autopilot: from the next tick it is a vehicle on the ground like any other (it can be armed)."""
+        down = np.zeros_like(x)
+        down[IY] = x[IY]
+        self.ap.carried = False
+        self.ap.say("carry: set down")
+        return down
 
     # ----- services for the handlers -------------------------------------------------------
     def build(self, msg_id: int):

@@ -231,7 +231,7 @@ def _fly(session: VehicleSession, args: argparse.Namespace, plan: Plan, options:
     return F.fly_mission(link, mission, home=home, limits=limits, options=options)
 
 
-def _link_facts(session: VehicleSession, result: F.FlightResult, args: argparse.Namespace) -> dict:
+def link_facts(session: VehicleSession, result: F.FlightResult, args: argparse.Namespace) -> dict:
     return {
         "gaps": [g.as_json() for g in result.gaps],
         "reopens": result.reopens,
@@ -272,7 +272,7 @@ def run(args: argparse.Namespace) -> int:
                 )
             t_connected = time.perf_counter()
             result = _fly(session, args, plan, options)
-            link = _link_facts(session, result, args)
+            link = link_facts(session, result, args)
             result = F.finish_log(result, session.tlog)
             bundled, url = session.bundled, session.url
     files = {"tlog": str(tlog_path)}
@@ -298,13 +298,13 @@ def run(args: argparse.Namespace) -> int:
     print(json.dumps(out) if args.json else format_fly_report(out), flush=True)
     if not output_errors:
         maybe_view(args, args.rrd)
-    status = _outcome(report, args, bundled, url)
+    status = flight_outcome(report, args, bundled, url)
     if output_errors and status == EXIT_OK:
         raise RuntimeFailure(output_errors[0], reported=True)
     return status
 
 
-def _outcome(report: FlightReport, args: argparse.Namespace, bundled: bool, url: str) -> int:
+def flight_outcome(report: FlightReport, args: argparse.Namespace, bundled: bool, url: str) -> int:
     """Exit status of a finished, failed or interrupted flight (the report is already printed)."""
     result = report.result
     if result.interrupted is not None:

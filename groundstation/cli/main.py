@@ -18,6 +18,7 @@ from collections.abc import Callable, Sequence
 
 from groundstation.atomic_file import OutputError
 from groundstation.cli.common import EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_USAGE, Parser, RuntimeFailure, UsageError
+from groundstation.interrupts import interrupt_behind
 
 COMMANDS: dict[str, tuple[str, str]] = {
     "learn": ("groundstation.cli.learn", "learn subgoals from a demonstration file"),
@@ -26,6 +27,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "download": ("groundstation.cli.mission", "download the vehicle's mission to a file"),
     "review": ("groundstation.cli.review", "turn a telemetry log (ours or another GCS's) into a Rerun recording"),
     "record": ("groundstation.cli.record", "record a demonstration from a vehicle's pose stream to CSV"),
+    "teach": ("groundstation.cli.teach", "learn live from a carried demonstration, then fly what it was shown"),
     "bench": ("groundstation.cli.bench", "benchmarks of the method: `gcs bench gridworld --help` (the paper's Fig. 3)"),
     "signing-key": ("groundstation.cli.signing_key", "write the MAVLink 2 signing key of a passphrase to a key file"),
 }
@@ -66,7 +68,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         args = build_parser(argv).parse_args(argv)
-        if (getattr(args, "spawn", False) or getattr(args, "web", False)) and getattr(args, "rrd", None) is None:
+        viewer = getattr(args, "spawn", False) or getattr(args, "web", False)
+        if viewer and getattr(args, "rrd", None) is None and args.command != "teach":  # teach's view is live
             raise UsageError(f"gcs {args.command}: --spawn and --web need --rrd FILE")
         func: Callable[[argparse.Namespace], int] = args.func
         return func(args)
@@ -75,9 +78,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (RuntimeFailure, OutputError) as exc:
         return _failed(argv if not getattr(exc, "reported", False) else (), str(exc), EXIT_FAILURE)
     except KeyboardInterrupt as exc:  # also flight.fly.Interrupted, raised by SIGINT / SIGTERM during a flight
-        name = getattr(exc, "signal_name", "SIGINT")
-        print(f"gcs: interrupted ({name})", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return _interrupted(exc)
+    except SystemError as exc:  # a signal that arrived while compiled (numba) code called back into Python
+        interrupt = interrupt_behind(exc)
+        if interrupt is None:
+            raise
+        return _interrupted(interrupt)
+
+
+def _interrupted(exc: KeyboardInterrupt) -> int:
+    name = getattr(exc, "signal_name", "SIGINT")
+    print(f"gcs: interrupted ({name})", file=sys.stderr)
+    return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -343,6 +343,12 @@ class FollowOptions:
     link_timeout_s: float = DEFAULT_LINK_TIMEOUT_S
     on_interrupt: str = "loiter"
     clock: Callable[[], float] = time.monotonic
+    milestone: Callable[[str], None] = lambda name: None
+    """Called at ``"uploaded"`` (the mission on the vehicle, verified) and ``"started"`` (armed, mission started)."""
+    confirm_by_heartbeat: bool = True
+    """Wait for the vehicle's next HEARTBEAT to show the mode and the arming (up to a second each at ArduPilot's
+    1 Hz) besides the ACCEPTED COMMAND_ACKs; False: the ACKs suffice, and the flight's monitor still fails the
+    flight if the heartbeats then disagree (``gcs teach``, whose loop is timed from the demonstration's end)."""
 
 
 def _recover(link: Link, result: FlightResult, options: FollowOptions, gap: LinkGap) -> None:
@@ -435,16 +441,20 @@ def fly_mission(
     validate_mission(mission, limits, home=home)
     options.progress(f"uploading {len(mission)} items...")
     up = upload(link, mission, verify=True)
+    options.milestone("uploaded")
     options.progress(f"uploaded and verified {up.items} items in {up.upload_s:.3f} s")
     result = FlightResult(mission=mission, home=home, limits=limits, upload=up)
     for change in up.vehicle_changes:
         options.progress(f"note: the vehicle keeps {change}")
         result.events.append(f"the vehicle keeps {change}")
 
+    confirm_s = 5.0 if options.confirm_by_heartbeat else None
+
     def start() -> None:
-        link.set_mode("GUIDED", confirm_timeout_s=5.0)
-        link.arm(confirm_timeout_s=5.0)
+        link.set_mode("GUIDED", confirm_timeout_s=confirm_s)
+        link.arm(confirm_timeout_s=confirm_s)
         link.mission_start()  # 0, 0: the whole mission (ArduCopter refuses any other first/last item)
+        options.milestone("started")
         options.progress("mission started")
 
     return _followed(link, result, options, start)

@@ -131,11 +131,18 @@ def _smooth(values: np.ndarray, window: int, dt_s: float, deriv: int) -> np.ndar
 
 
 def _resample_segment(
-    t: np.ndarray, cols: np.ndarray, measured: np.ndarray, rate_hz: float, smooth_window_s: float, source: str
+    t: np.ndarray,
+    cols: np.ndarray,
+    measured: np.ndarray,
+    rate_hz: float,
+    smooth_window_s: float,
+    source: str,
+    source_dt_s: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One gap-free segment: ``cols`` (M, C) smoothed and the rates of its first ``measured.shape[1]`` columns
-    (measured where a column of ``measured`` is all finite, else derived), at ``rate_hz``."""
-    dt = float(np.median(np.diff(t)))
+    (measured where a column of ``measured`` is all finite, else derived), at ``rate_hz``; the smoothing grid's
+    step is the samples' median interval unless ``source_dt_s`` is given."""
+    dt = float(np.median(np.diff(t))) if source_dt_s is None else source_dt_s
     span_steps = (t[-1] - t[0]) / dt
     if span_steps > MAX_GRID_SAMPLES:
         raise DemoFormatError(
@@ -169,11 +176,13 @@ def resample(
     smooth_window_s: float | None = None,
     max_gap_s: float | None = None,
     min_segment_s: float | None = None,
+    source_dt_s: float | None = None,
     **meta,
 ) -> Demonstration:
     """Smooth, differentiate where needed and resample a raw track (module docstring; None: the frame's
     default); ``meta`` (``flight``, ``home``, ``home_source``) goes to the :class:`Demonstration`.
-    DemoFormatError when fewer than ``MIN_SAMPLES`` samples survive."""
+    ``source_dt_s`` fixes the smoothing grid's step (a stream holds it so that samples already seen keep their
+    values). DemoFormatError when fewer than ``MIN_SAMPLES`` samples survive."""
     frame = raw.frame
     rate_hz = frame.rate_hz if rate_hz is None else rate_hz
     smooth_window_s = frame.smooth_window_s if smooth_window_s is None else smooth_window_s
@@ -191,7 +200,9 @@ def resample(
             continue
         cols = np.hstack([raw.pose[start:stop], extra[start:stop]])
         cols[:, frame.angle] = np.unwrap(cols[:, frame.angle])
-        pieces.append(_resample_segment(t, cols, measured[start:stop], rate_hz, smooth_window_s, raw.source))
+        pieces.append(
+            _resample_segment(t, cols, measured[start:stop], rate_hz, smooth_window_s, raw.source, source_dt_s)
+        )
     n = sum(p[0].shape[0] for p in pieces)
     if n < MIN_SAMPLES:
         span = float(raw.t_s[-1] - raw.t_s[0]) if m else 0.0

@@ -49,6 +49,9 @@ SPEED_TYPE_GROUND = 1
 THROTTLE_NO_CHANGE = -1.0
 """DO_CHANGE_SPEED param3: leave throttle unchanged."""
 
+ON_FLOOR_M = 0.15
+"""A subgoal lower than this above home is on the floor: a place the vehicle was picked up, set down or touched
+down, not a waypoint (:func:`subgoals_to_mission`)."""
 MIN_TAKEOFF_ALT_M = 0.5
 """Default takeoff altitude is the first waypoint's altitude, but never below this."""
 
@@ -170,15 +173,20 @@ def subgoals_to_mission(
     home: Home = DEFAULT_HOME,
     options: MissionOptions | None = None,
 ) -> Mission:
-    """Home, takeoff, [speed], one waypoint per visit (+ attitude hold if not level), end action."""
+    """Home, takeoff, [speed], one waypoint per visit (+ attitude hold if not level), end action. Visits on the
+    floor (below :data:`ON_FLOOR_M`) are no waypoints: the last one is where the demonstrator set the vehicle
+    down (the LAND goes there), the others where it was picked up or touched the floor, which the mission's own
+    take-off and landing stand for."""
     options = options or MissionOptions()
     home = checked_visits(sequence, len(subgoals), home)
     lat_e7 = deg_to_e7(home.lat_deg)
     lon_home_e7 = deg_to_e7(home.lon_deg)
-    first = subgoals[sequence[0]]
+    visits = list(sequence)
+    set_down = subgoals[visits.pop()] if len(visits) > 1 and subgoals[visits[-1]].up_m < ON_FLOOR_M else None
+    visits = [k for k in visits if subgoals[k].up_m >= ON_FLOOR_M] or visits[:0]
     takeoff_alt_m = options.takeoff_alt_m
     if takeoff_alt_m is None:
-        takeoff_alt_m = max(first.up_m, MIN_TAKEOFF_ALT_M)
+        takeoff_alt_m = max(subgoals[visits[0]].up_m if visits else 0.0, MIN_TAKEOFF_ALT_M)
 
     items = [home_item(home), position_item(CMD_NAV_TAKEOFF, (0.0, 0.0, 0.0, 0.0), lat_e7, lon_home_e7, takeoff_alt_m)]
     if options.cruise_speed_m_s is not None:
@@ -188,7 +196,7 @@ def subgoals_to_mission(
             )
         )
     last_lon_e7, last_z_m = lon_home_e7, takeoff_alt_m
-    for index in sequence:
+    for index in visits:
         goal = subgoals[index]
         last_lon_e7, last_z_m = deg_to_e7(east_to_lon_deg(goal.east_m, home)), float(goal.up_m)
         items.append(
@@ -202,6 +210,8 @@ def subgoals_to_mission(
                 mission_frame_item(CMD_NAV_ATTITUDE_TIME, (options.attitude_hold_s, math.degrees(roll_rad), 0.0, 0.0))
             )
     if options.end_action is EndAction.LAND:
+        if set_down is not None:
+            last_lon_e7 = deg_to_e7(east_to_lon_deg(set_down.east_m, home))
         items.append(position_item(CMD_NAV_LAND, (0.0, 0.0, 0.0, 0.0), lat_e7, last_lon_e7, 0.0))
     elif options.end_action is EndAction.HOLD:
         items.append(position_item(CMD_NAV_LOITER_UNLIM, (0.0, 0.0, 0.0, 0.0), lat_e7, last_lon_e7, last_z_m))

@@ -59,11 +59,20 @@ def test_carry_streams_the_demo_and_refuses_arming(sitl, tmp_path):
     tau = tb - tb[0]
     assert np.max(np.abs(ys - np.interp(tau, t, y))) < 0.05
     assert np.max(np.abs(zs - np.interp(tau, t, z))) < 0.05
-    # The last pose keeps streaming after the end.
+    # The last pose keeps streaming after the end ...
     lp = recv(m, "LOCAL_POSITION_NED")
     assert abs(lp.y - y[-1]) < 0.02
     att = recv(m, "ATTITUDE")
     assert abs(math.remainder(att.roll - theta[-1], 2 * math.pi)) < 0.02
+    # ... until the vehicle is set down (3 s later by default): on the floor under its last position, upright,
+    # no longer carried: it arms, and is disarmed again
+    assert recv(m, "STATUSTEXT", lambda x: x.text == "carry: set down", timeout=10) is not None
+    lp = recv(m, "LOCAL_POSITION_NED", lambda p: abs(p.z) < 0.02, timeout=5)
+    assert lp is not None and abs(lp.y - y[-1]) < 0.02
+    att = recv(m, "ATTITUDE", lambda a: abs(a.roll) < 0.02, timeout=5)
+    assert att is not None
+    assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
+    assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 0).result == M.MAV_RESULT_ACCEPTED
 
 
 def test_carry_file_errors_name_file_and_line(tmp_path):

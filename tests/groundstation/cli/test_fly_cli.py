@@ -177,12 +177,13 @@ def test_review_of_a_flight_tlog_and_of_garbage(tmp_path):
     assert max(alt) == pytest.approx(2.0, abs=0.2)
     texts = ch["/events"].column("TextLog:text").to_pylist()
     assert any("reached mission item 6" in t for t in texts)
-    # a file that is not a tlog: nothing decodable, empty panels, still a valid recording
+    # a file that is not a tlog: no MAVLink in it at all, one line naming it, status 2, no recording
     junk = tmp_path / "junk.tlog"
     junk.write_bytes(bytes(range(256)) * 20)
     proc = gcs("review", str(junk), "--rrd", str(tmp_path / "junk.rrd"), "--json")
-    assert proc.returncode == 0, proc.stderr
-    assert json.loads(proc.stdout)["positions"] == 0
+    assert proc.returncode == 2
+    assert "junk.tlog: no MAVLink messages in this file" in proc.stderr.strip()
+    assert json.loads(proc.stdout)["exit_status"] == 2 and not (tmp_path / "junk.rrd").exists()
     missing = gcs("review", str(tmp_path / "nope.tlog"), "--rrd", str(tmp_path / "x.rrd"))
     assert missing.returncode == 2 and "no such telemetry log" in missing.stderr
     demo_as_log = gcs("review", str(MISSIONS / "flip.csv"), "--rrd", str(tmp_path / "x.rrd"))

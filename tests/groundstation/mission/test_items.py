@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 
 from groundstation.learning.subgoals import Subgoal
 from groundstation.mission.items import (
+    ON_FLOOR_M,
     EndAction,
     Mission,
     MissionOptions,
@@ -173,7 +174,9 @@ def test_mission_requires_contiguous_seq() -> None:
 @settings(max_examples=60, deadline=None, database=None)
 @given(
     goals=st.lists(
-        st.builds(Subgoal, st.floats(-20, 20), st.floats(0.1, 10), st.floats(-math.pi, math.pi), st.floats(0.01, 1.0)),
+        st.builds(
+            Subgoal, st.floats(-20, 20), st.floats(ON_FLOOR_M, 10), st.floats(-math.pi, math.pi), st.floats(0.01, 1.0)
+        ),
         min_size=1,
         max_size=6,
     ),
@@ -200,6 +203,25 @@ def test_planar_report_recovers_the_subgoals(goals: list[Subgoal], data: st.Data
             assert math.remainder(point.roll_rad - goal.roll_rad, 2 * math.pi) == pytest.approx(0.0, abs=1e-12)
         else:
             assert point.roll_rad is None
+
+
+def test_visits_on_the_floor_are_the_take_off_and_landing_not_waypoints() -> None:
+    pad, corner, touch, other, set_down = (
+        Subgoal(0.0, 0.01, 0.0, 0.1),
+        Subgoal(0.0, 1.0, 0.0, 0.2),
+        Subgoal(0.5, -0.003, 0.0, 0.1),
+        Subgoal(1.0, 1.0, 0.0, 0.2),
+        Subgoal(1.4, 0.02, 0.0, 0.1),
+    )
+    mission = subgoals_to_mission([pad, corner, touch, other, set_down], [0, 1, 2, 3, 4])
+    planar = mission_to_planar(mission)
+    waypoints = [(p.y_m, p.z_m) for p in planar if p.command == CMD_NAV_WAYPOINT]
+    assert waypoints == [pytest.approx((0.0, 1.0), abs=0.01), pytest.approx((1.0, 1.0), abs=0.01)]
+    (land,) = [p for p in planar if p.command == CMD_NAV_LAND]
+    assert land.y_m == pytest.approx(1.4, abs=0.01)  # set down where the demonstrator set it down
+    assert mission.items[1].command == CMD_NAV_TAKEOFF and mission.items[1].z == pytest.approx(1.0)
+    only_floor = subgoals_to_mission([pad], [0])
+    assert [i.command for i in only_floor.items[1:]] == [CMD_NAV_TAKEOFF, CMD_NAV_LAND]
 
 
 def test_float32_helpers() -> None:
