@@ -50,6 +50,7 @@ from vehicle_sim.plant.disturbance import GpsError, Wind
 from vehicle_sim.plant.physics import BlockPlant, PhysicsConfig, Plant
 from vehicle_sim.plant.physics3d import Plant3D
 from vehicle_sim.protocol.geodesy import DEFAULT_HOME, Home
+from vehicle_sim.protocol.geofence import parse_fence, parse_rally
 from vehicle_sim.protocol.signing import Signing
 
 MAX_LAG_WALL_S = 0.05
@@ -136,6 +137,9 @@ class Vehicle:
             say=lambda text: self.ap.say(text),
             now=now,
             planar=not three_d,
+            other_items=lambda mt: self.plans.get(mt, ()),
+            accept_other=self._accept_plan,
+            live_home=lambda: self.ap.home_location,
         )
         rates = dict(tm.DEFAULT_RATES_HZ)
         if opts.carry is not None:
@@ -157,6 +161,9 @@ class Vehicle:
             else Reporter(*reporter_args)
         )
         self.dispatcher = Dispatcher(self)
+        self.plans: dict[int, tuple] = {}
+        """The stored MISSION_TYPE_FENCE and _RALLY items, as uploaded."""
+        self.ap.unix_s = lambda: self.reporter.boot_unix_s + self.t_s
         self.ticks = 0
         self.running = True
         self.carry_t0: float | None = None
@@ -264,6 +271,14 @@ class Vehicle:
         x = track.state_at(t)
         self.plant.set_state(x)
         self.ap.tick(self.t_s, x, bool(x[IZ] <= 0.0), self.cfg.block_s)
+
+    def _accept_plan(self, mission_type: int, items: tuple) -> None:
+        """A complete fence or rally upload (FenceItemsError if the set is not one; nothing changes then)."""
+        if mission_type == M.MAV_MISSION_TYPE_FENCE:
+            self.ap.new_fence(parse_fence(items))
+        else:
+            self.ap.new_rally(parse_rally(items, self.ap.home_location.alt_m))
+        self.plans[mission_type] = items
 
     # ----- services for the handlers -------------------------------------------------------
     def build(self, msg_id: int):

@@ -45,7 +45,7 @@ def mode(m, n):
 def test_modes_arming_prearm_guided_flight_and_land(sitl):
     s = sitl("--param", "DISARM_DELAY=0", speedup="20")
     m = s.gcs
-    assert mode(m, 77).result == M.MAV_RESULT_DENIED  # no such mode
+    assert mode(m, 77).result == M.MAV_RESULT_FAILED  # no such mode: FAILED, as ArduPilot
     assert mode(m, AUTO).result == M.MAV_RESULT_FAILED  # no mission
     assert mode(m, RTL).result == OK
     assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_FAILED  # RTL not armable

@@ -10,21 +10,30 @@ endpoint drains and broadcasts.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import time
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from vehicle_sim.autopilot import failsafe as fs
+from vehicle_sim.autopilot import fence as fn
 from vehicle_sim.autopilot import guidance as gd
 from vehicle_sim.autopilot import mission_exec as mx
-from vehicle_sim.autopilot.fence import ALTITUDE, fence_breach
+from vehicle_sim.autopilot.events import ItemReached, MissionCurrentChanged, StatusText
 from vehicle_sim.autopilot.kinematics import PLANAR, Kinematics
+from vehicle_sim.autopilot.mission_do import DoCommands
+from vehicle_sim.autopilot.mission_store import (
+    CMD_DO_LAND_START,
+    CMD_NAV_DELAY,
+    CMD_NAV_LOITER_TURNS,
+    CMD_NAV_SPLINE_WAYPOINT,
+    NAV_COMMANDS,
+)
 from vehicle_sim.autopilot.modes import AUTO, FLOWN, GUIDED, LAND, LOITER, RTL, mode_name
 from vehicle_sim.autopilot.params import ParamStore
-from vehicle_sim.protocol.geodesy import Home
+from vehicle_sim.protocol.geodesy import Home, global_from_offsets, horizontal_offset_m
+from vehicle_sim.protocol.geofence import NO_FENCE, Fence, LocalFence, RallyPoint
 from vehicle_sim.protocol.mission_item import (
-    CMD_DO_CHANGE_SPEED,
     CMD_DO_JUMP,
     CMD_NAV_ATTITUDE_TIME,
     CMD_NAV_LAND,
@@ -41,8 +50,12 @@ HOVERABLE_ROLL_RAD = math.radians(10.0)
 """CMD_NAV_ATTITUDE_TIME with a roll this close to upright or inverted (and climb rate 0) holds position there."""
 AUTOPILOT_MODES = frozenset({AUTO, GUIDED, RTL, LAND})
 """Modes that set MAV_MODE_FLAG_GUIDED_ENABLED in the heartbeat, as ArduCopter does."""
-FORCE_MAGIC = (21196.0, 2989.0)
-"""COMPONENT_ARM_DISARM param2 values that force (MAVLink spec / ArduPilot)."""
+FORCE_ARM_MAGIC = 2989.0
+"""COMPONENT_ARM_DISARM param2 that arms without the pre-arm checks: ArduPilot's ``magic_force_arm_value``
+(``libraries/GCS_MAVLink/GCS.h``); it forces arming only."""
+FORCE_DISARM_MAGIC = 21196.0
+"""COMPONENT_ARM_DISARM param2 that disarms in the air: ArduPilot's ``magic_force_disarm_value``; it forces
+disarming only (an arm with it runs the checks as usual)."""
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 DENIED = mavlink.MAV_RESULT_DENIED
@@ -54,31 +67,16 @@ GUIDED_VEL_TIMEOUT_S = 3.0
 """A GUIDED velocity target expires after this long without a new one (ArduCopter: 3 s)."""
 LEVEL_LIMIT_RAD = math.radians(30.0)
 """Pre-arm check: the vehicle must be within this of upright."""
+MAX_HOME_FROM_ORIGIN_M = 50_000.0
+"""DO_SET_HOME farther than this from the origin fails (ArduCopter's ``far_from_EKF_origin``, 50 km)."""
 MAX_GUIDED_SPEED_M_S = 5.0
 """Largest GUIDED velocity target per axis (the top of WPNAV_SPEED's range); larger requests are clamped."""
 
 
-@dataclass(frozen=True)
-class StatusText:
-    """A STATUSTEXT to broadcast."""
-
-    severity: int
-    text: str
+__all__ = ["Autopilot", "ItemReached", "MissionCurrentChanged", "StatusText"]
 
 
-@dataclass(frozen=True)
-class ItemReached:
-    """A MISSION_ITEM_REACHED to broadcast."""
-
-    seq: int
-
-
-@dataclass(frozen=True)
-class MissionCurrentChanged:
-    """MISSION_CURRENT should be broadcast now."""
-
-
-class Autopilot:
+class Autopilot(DoCommands):
     """Flight modes, arming, fence and the mission executor; outputs the setpoint vector."""
 
     def __init__(
@@ -119,6 +117,20 @@ class Autopilot:
         self.landed_state = mavlink.MAV_LANDED_STATE_ON_GROUND
         self.failsafe_active = False
         """True from a GCS failsafe until the ground station's heartbeats return."""
+        self.home_location = home
+        """Home as HOME_POSITION reports it (DO_SET_HOME moves it; ``home`` stays the origin of the frame)."""
+        self.home_n_m = self.home_y_m = self.home_up_m = 0.0
+        """Home north, east and up of the origin (the floor is at the origin's altitude: flat terrain)."""
+        self.fence = Fence()
+        self.zones: LocalFence = NO_FENCE
+        self.rally: tuple[RallyPoint, ...] = ()
+        self.rtl_n = self.rtl_y = 0.0
+        """Where RTL returns and lands (home, or the nearest rally point)."""
+        self.floor_armed = False
+        """The minimum-altitude fence is armed (the vehicle has been above FENCE_ALT_MIN in this flight)."""
+        self.roi_ne = None
+        self.unix_s = time.time
+        """Wall clock of NAV_DELAY's time-of-day form (the SITL sets the simulated one)."""
 
     # ----- helpers -------------------------------------------------------------------------
     def say(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> None:
@@ -141,6 +153,7 @@ class Autopilot:
 
     def _pos(self, n: float, y: float, z: float, yaw: float = math.nan) -> gd.Goal:
         h, up, dn = self._speeds()
+        yaw = self._roi_yaw(yaw)
         return gd.Goal(gd.POS, n_m=n, y_m=y, z_m=z, yaw_rad=yaw, v_h_m_s=h, v_up_m_s=up, v_dn_m_s=dn)
 
     def _land_goal(self, n: float, y: float) -> gd.Goal:
@@ -162,9 +175,18 @@ class Autopilot:
         """Armed and off the ground."""
         return self.armed and not self.on_ground
 
+    def _where(self, n_m: float, y_m: float, z_m: float) -> fn.Where:
+        """A position (metres north, east, up of the origin) as the fence judges it (altitude above home)."""
+        return fn.Where(n_m, y_m, z_m - self.home_up_m)
+
+    def _breach(self, n_m: float, y_m: float, z_m: float) -> str:
+        return fn.fence_breach(
+            self.params, self._where(n_m, y_m, z_m), (self.home_n_m, self.home_y_m), self.zones, self.floor_armed
+        )
+
     def fence_violation(self) -> str:
         """Which fence the vehicle is outside ("" if inside or the fence is off)."""
-        return fence_breach(self.params, self.y, self.z, self.n)
+        return self._breach(self.n, self.y, self.z)
 
     def prearm_failure(self) -> str:
         """The first failing pre-arm check, or "" when the vehicle may arm."""
@@ -187,8 +209,10 @@ class Autopilot:
     def set_mode(self, mode: int) -> int:
         """Switch flight mode (DO_SET_MODE / SET_MODE); MAV_RESULT."""
         if mode not in FLOWN:
-            self.say(f"Unknown mode {mode}", mavlink.MAV_SEVERITY_WARNING)
-            return DENIED
+            # ArduCopter's set_mode fails for a number it has no mode for, and GCS_MAVLINK::_set_mode_common
+            # answers that FAILED (``libraries/GCS_MAVLink/GCS_Common.cpp``)
+            self.say(f"No such mode {mode}", mavlink.MAV_SEVERITY_WARNING)
+            return FAILED
         if mode == AUTO and self.mission.n_flight == 0:
             self.say("Mode change to AUTO failed: no mission", mavlink.MAV_SEVERITY_WARNING)
             return FAILED
@@ -210,8 +234,7 @@ class Autopilot:
         self.guided_vel = None
         self._capture_hold()
         if mode == RTL:
-            self.rtl_phase = "climb"
-            self.rtl_z = max(self.z, self.params["RTL_ALT"] / 100.0)
+            self._start_rtl()
         elif mode == LAND:
             self.land_n, self.land_y = self.n, self.y
         elif mode == AUTO and self.armed:
@@ -257,14 +280,15 @@ class Autopilot:
         """MAV_CMD_NAV_TAKEOFF as a command: GUIDED, armed, landed; climb to ``alt_m`` above home."""
         if not math.isfinite(alt_m) or alt_m <= 0.0:
             return DENIED
-        if fence_breach(self.params, self.y, alt_m, self.n) == ALTITUDE:
+        z_m = alt_m + self.home_up_m
+        if self._breach(self.n, self.y, z_m) == fn.ALTITUDE:
             self.say("Takeoff: altitude above fence", mavlink.MAV_SEVERITY_WARNING)
             return DENIED
         if self.mode != GUIDED or not self.armed or not self.on_ground:
             self.say("Takeoff: needs GUIDED, armed, landed", mavlink.MAV_SEVERITY_WARNING)
             return FAILED
-        self.taking_off_to = alt_m
-        self.hold_n, self.hold_y, self.hold_z = self.n, self.y, alt_m
+        self.taking_off_to = z_m
+        self.hold_n, self.hold_y, self.hold_z = self.n, self.y, z_m
         return ACCEPTED
 
     def destination_refusal(self, y_m: float, z_m: float, n_m: float | None = None) -> str:
@@ -272,7 +296,7 @@ class Autopilot:
         (ArduCopter refuses a guided destination outside the fence)."""
         if z_m < 0.0:
             return "below home"
-        breach = fence_breach(self.params, y_m, z_m, self.hold_n if n_m is None else n_m)
+        breach = self._breach(self.hold_n if n_m is None else n_m, y_m, z_m)
         return f"outside the {breach} fence" if breach else ""
 
     def _guided_refusal(self) -> str:
@@ -309,6 +333,41 @@ class Autopilot:
         self.taking_off_to = None
         return ""
 
+    # ----- home, fence zones, rally points ------------------------------------------------------
+    def set_home(self, lat_deg: float, lon_deg: float, alt_amsl_m: float) -> str:
+        """Move home (DO_SET_HOME with a location); "" if moved, else why not (nothing changes then).
+
+        As ArduCopter's ``set_home``: the location must be a valid latitude/longitude within 50 km of the origin
+        (``far_from_EKF_origin``); the planar vehicle's home must also lie on its flight line."""
+        if not all(math.isfinite(v) for v in (lat_deg, lon_deg, alt_amsl_m)):
+            return "location not finite"
+        if not (-90.0 <= lat_deg <= 90.0 and -180.0 <= lon_deg <= 180.0):
+            return "latitude/longitude out of range"
+        n, e = horizontal_offset_m(lat_deg, lon_deg, self.home)
+        if math.hypot(n, e) > MAX_HOME_FROM_ORIGIN_M:
+            return "more than 50 km from the origin"
+        if self.kin.planar and abs(n) > 1.0:
+            return f"{n:.0f} m off the flight line"
+        self.home_location = Home(lat_deg, lon_deg, alt_amsl_m)
+        self.home_n_m, self.home_y_m = (0.0 if self.kin.planar else n), e
+        self.home_up_m = alt_amsl_m - self.home.alt_m
+        self.say("Home set")
+        return ""
+
+    def set_home_here(self) -> str:
+        """DO_SET_HOME with param1 = 1 (or lat = lon = 0): home at the current position."""
+        glat, glon = global_from_offsets(self.n, self.y, self.home)
+        return self.set_home(float(glat), float(glon), self.home.alt_m + self.z)
+
+    def new_fence(self, fence: Fence) -> None:
+        """A MISSION_TYPE_FENCE upload was accepted (or cleared with an empty one)."""
+        self.fence = fence
+        self.zones = LocalFence.of(fence, self.home)
+
+    def new_rally(self, points: tuple[RallyPoint, ...]) -> None:
+        """A MISSION_TYPE_RALLY upload was accepted (or cleared)."""
+        self.rally = points
+
     def gcs_failsafe(self, action: int) -> None:
         """The ground station's heartbeats stopped (FS_GCS_ENABLE = ``action``): as ArduCopter, disarm if landed,
         go on with a mission in AUTO for action 2, keep landing in LAND, else RTL or LAND (see failsafe.py)."""
@@ -326,6 +385,8 @@ class Autopilot:
             self.say("GCS Failsafe - Continuing Auto Mode", mavlink.MAV_SEVERITY_WARNING)
         elif self.mode == LAND:
             self.say("GCS Failsafe - Continuing Landing", mavlink.MAV_SEVERITY_WARNING)
+        elif action == fs.LAND_START and self.mission.n_flight and self.jump_to_landing():
+            self.say("GCS Failsafe: DO_LAND_START", mavlink.MAV_SEVERITY_CRITICAL)
         else:
             target = fs.ACTION_MODE.get(action, RTL)
             self.say(f"GCS Failsafe: {mode_name(target)}", mavlink.MAV_SEVERITY_CRITICAL)
@@ -422,19 +483,45 @@ class Autopilot:
         self._mc_changed()
 
     def _start_at(self, seq: int) -> None:
-        """Fly the mission from item ``seq``: DO items there run at once (a mission may begin with DO_CHANGE_SPEED,
-        as MAVSDK's do), up to the first navigation item."""
+        """Fly the mission from item ``seq``: DO items there run with the first navigation item (a mission may
+        begin with DO_CHANGE_SPEED, as MAVSDK's do), see :mod:`~vehicle_sim.autopilot.mission_do`."""
         self.mission.state = mx.ACTIVE
-        self._advance(seq)
+        self._advance(seq, chain_from=seq)
 
     def _begin_item(self, seq: int) -> None:
         item = self.mission.items[seq]
-        self.run = mx.start_item(item, self.t_s, (self.n, self.y, self.z), self.home)
+        self.run = mx.start_item(item, self.t_s, (self.n, self.y, self.z), self.home, self.home_up_m)
         if self.kin.planar:
             self.run.n_m = 0.0  # the planar vehicle flies the item's east/up (validated to lie on its axis)
         if item.command == CMD_NAV_RETURN_TO_LAUNCH:
-            self.rtl_phase = "climb"
-            self.rtl_z = max(self.z, self.params["RTL_ALT"] / 100.0)
+            self._start_rtl()
+
+    def _start_rtl(self) -> None:
+        """RTL from here: the return altitude under the fence (:func:`fence.rtl_return_alt_m`), to home or the
+        nearest rally point."""
+        self.rtl_phase = "climb"
+        self.rtl_z = self.home_up_m + fn.rtl_return_alt_m(self.params, self.z - self.home_up_m)
+        self.rtl_n, self.rtl_y = self._return_point()
+
+    def _return_point(self) -> tuple[float, float]:
+        """Home, or the nearest rally point as ``AP_Rally::find_nearest_rally_point`` chooses it: none farther
+        than RALLY_LIMIT_KM, home instead when RALLY_INCL_HOME and home is nearer."""
+        home = (self.home_n_m, self.home_y_m)
+        best: tuple[float, float] | None = None
+        best_d = math.inf
+        for p in self.rally:
+            n, e = horizontal_offset_m(p.lat_deg, p.lon_deg, self.home)
+            d = self._horizontal_m(n, e)
+            if d < best_d:
+                best, best_d = (n, e), d
+        if best is None:
+            return home
+        limit_m = self.params["RALLY_LIMIT_KM"] * 1000.0
+        if limit_m > 0 and best_d > limit_m:
+            return home
+        if self.params["RALLY_INCL_HOME"] and self._horizontal_m(*home) < best_d:
+            return home
+        return best
 
     def _complete_item(self) -> None:
         """Report the current item reached and move on (running DO items at once)."""
@@ -443,33 +530,32 @@ class Autopilot:
         self.say(f"Reached command #{m.current}")
         self._advance(m.current + 1)
 
-    def _advance(self, seq: int) -> None:
+    def _advance(self, seq: int, chain_from: int | None = None) -> None:
+        """Start the next navigation item from ``seq`` on (DO_JUMPs followed and counted, other items passed:
+        they ran, or were dropped, with the item before); its DO chain starts after it, or at ``chain_from``."""
         m = self.mission
         guard = 0
         while seq <= m.n_flight and guard < 4 * (m.n_flight + 1):
             guard += 1
             item = m.items[seq]
-            if item.command == CMD_DO_CHANGE_SPEED:
-                self.change_speed(item.param1, item.param2)
-            elif item.command == CMD_DO_JUMP:
+            if item.command == CMD_DO_JUMP:
                 left = m.jumps_left.get(seq, 0)
+                self.events.append(ItemReached(seq))
                 if left != 0:
                     if left > 0:
                         m.jumps_left[seq] = left - 1
-                    m.current = seq
-                    self.events.append(ItemReached(seq))
                     seq = int(item.param1)
                     continue
-            else:
+            elif item.command in NAV_COMMANDS:
                 m.current = seq
+                self._start_chain(seq + 1 if chain_from is None else chain_from)
                 if not self.armed:
                     m.state = mx.PAUSED
                 else:
                     self._begin_item(seq)
+                    self._run_chain()
                 self._mc_changed()
                 return
-            m.current = seq
-            self.events.append(ItemReached(seq))
             seq += 1
         m.current = m.n_flight
         m.state = mx.COMPLETE
@@ -485,7 +571,15 @@ class Autopilot:
         item = m.items[m.current]
         z = self.z
         cmd = item.command
-        if cmd in (CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME, CMD_NAV_LOITER_UNLIM):
+        self._run_chain()
+        if cmd == CMD_NAV_LOITER_TURNS:
+            return self._loiter_turns_goal(item, run)
+        if cmd == CMD_NAV_DELAY:
+            if self.t_s - run.start_t_s >= mx.delay_s(item, self.unix_s()) - 1e-9:
+                self._complete_item()
+                return self._mission_goal()
+            return self._pos(run.start_n_m, run.start_y_m, run.start_z_m)
+        if cmd in (CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME, CMD_NAV_LOITER_UNLIM, CMD_NAV_SPLINE_WAYPOINT):
             radius = mx.acceptance_radius_m(item, self.wp_radius_m)
             if run.reached_t_s is None and math.hypot(self._horizontal_m(run.n_m, run.y_m), run.z_m - z) <= radius:
                 run.reached_t_s = self.t_s
@@ -544,6 +638,52 @@ class Autopilot:
             )
         return self._hold_goal()
 
+    def _loiter_turns_goal(self, item: MissionItem, run: mx.ItemRun) -> gd.Goal:
+        """NAV_LOITER_TURNS: to the centre, then param1 turns of a circle of |param3| m (clockwise; negative
+        param3 counter-clockwise) at the horizontal speed, starting where the vehicle is. The planar vehicle cannot
+        leave its axis: it holds the centre for the time the turns would take."""
+        r = mx.circle_radius_m(item)
+        h, _, _ = self._speeds()
+        if run.phase == "":
+            if math.hypot(self._horizontal_m(run.n_m, run.y_m), run.z_m - self.z) > self.wp_radius_m:
+                return self._pos(run.n_m, run.y_m, run.z_m)
+            run.phase, run.reached_t_s = "circle", self.t_s
+        total = 2 * math.pi * max(0.0, item.param1)
+        if self.kin.planar:
+            run.circle_rad = (self.t_s - run.reached_t_s) * h / r
+        else:
+            run.circle_rad += h / r * 0.02
+        if run.circle_rad >= total - 1e-9:
+            self._complete_item()
+            return self._mission_goal()
+        if self.kin.planar:
+            return self._pos(run.n_m, run.y_m, run.z_m)
+        sign = -1.0 if item.param3 < 0 else 1.0
+        a = sign * run.circle_rad
+        return self._pos(run.n_m + r * math.cos(a), run.y_m + r * math.sin(a), run.z_m)
+
+    def jump_to_landing(self) -> bool:
+        """Switch to AUTO at the mission's DO_LAND_START (the one nearest, by its location, as ArduPilot's
+        ``jump_to_landing_sequence``); False when the mission has none."""
+        m = self.mission
+        starts = [it for it in m.items[1:] if it.command == CMD_DO_LAND_START]
+        if not starts:
+            return False
+
+        def distance(it: MissionItem) -> float:
+            if not it.has_position:
+                return math.inf
+            n, e = horizontal_offset_m(it.lat_deg, it.lon_deg, self.home)
+            return self._horizontal_m(n, e)
+
+        start = min(starts, key=distance)
+        if self.mode != AUTO:
+            self.mode, self.guided_vel, self.taking_off_to = AUTO, None, None
+            self.say("Mode AUTO")
+        m.state = mx.ACTIVE
+        self._advance(start.seq, chain_from=start.seq)
+        return True
+
     # ----- modes ---------------------------------------------------------------------------
     def _hold_goal(self) -> gd.Goal:
         if self.on_ground and self.taking_off_to is None:
@@ -557,11 +697,11 @@ class Autopilot:
             else:
                 return self._pos(self.hold_n, self.hold_y, self.rtl_z)
         if self.rtl_phase == "return":
-            if self._horizontal_m(0.0, 0.0) <= self.wp_radius_m:
+            if self._horizontal_m(self.rtl_n, self.rtl_y) <= self.wp_radius_m:
                 self.rtl_phase = "land"
             else:
-                return self._pos(0.0, 0.0, self.rtl_z)
-        return self._land_goal(0.0, 0.0)
+                return self._pos(self.rtl_n, self.rtl_y, self.rtl_z)
+        return self._land_goal(self.rtl_n, self.rtl_y)
 
     def _mode_goal(self) -> gd.Goal:
         if self.mode == GUIDED:
@@ -653,20 +793,30 @@ class Autopilot:
                 return
         else:
             self._armed_landed_since = None
+        self._update_floor()
         fence = self.fence_violation() if not self.on_ground else ""
         if fence and not self.fence_breached:
             self.fence_breached = True
-            action = int(self.params["FENCE_ACTION"])
-            if action == 0:
+            where = self._where(self.n, self.y, self.z)
+            action = fn.breach_action(self.params, fence, where, (self.home_n_m, self.home_y_m))
+            if action == "report":
                 self.say(f"Fence breach: {fence}", mavlink.MAV_SEVERITY_CRITICAL)
-            elif action == 1 and self.mode not in (RTL, LAND):
+            elif action == "RTL" and self.mode not in (RTL, LAND):
                 self.say(f"Fence breach: {fence}, RTL", mavlink.MAV_SEVERITY_CRITICAL)
                 self._enter_mode(RTL)
-            elif self.mode != LAND:
+            elif action == "LAND" and self.mode != LAND:
                 self.say(f"Fence breach: {fence}, LAND", mavlink.MAV_SEVERITY_CRITICAL)
                 self._enter_mode(LAND)
         elif not fence:
             self.fence_breached = False
+
+    def _update_floor(self) -> None:
+        """Arm the minimum-altitude fence once above FENCE_ALT_MIN; disarm it on the ground and while landing
+        (ArduCopter lets a landing through its floor)."""
+        if self.on_ground or self._is_landing():
+            self.floor_armed = False
+        elif self.z - self.home_up_m > self.params["FENCE_ALT_MIN"]:
+            self.floor_armed = True
 
     def _update_landed_state(self, goal: gd.Goal) -> None:
         if not self.armed or (self.on_ground and goal.kind == gd.IDLE):

@@ -15,7 +15,7 @@ not restored, as ArduCopter). What the vehicle then does is :meth:`Autopilot.gcs
 | 3 | SmartRTL or RTL | RTL (there is no SmartRTL path) |
 | 4 | SmartRTL or LAND | LAND (there is no SmartRTL path) |
 | 5 | LAND | LAND |
-| 6 | AUTO DO_LAND_START or RTL | RTL (missions have no DO_LAND_START) |
+| 6 | AUTO DO_LAND_START or RTL | AUTO from the mission's DO_LAND_START (the nearest), else RTL |
 | 7 | BRAKE or LAND | LAND (there is no BRAKE mode) |
 """
 
@@ -30,6 +30,8 @@ ACTION_MODE: dict[int, int] = {1: RTL, 2: RTL, 3: RTL, 4: LAND, 5: LAND, 6: RTL,
 """The mode each FS_GCS_ENABLE value flies, when this vehicle has no better option (see the table above)."""
 CONTINUE_IN_AUTO = 2
 """FS_GCS_ENABLE value that lets a mission in AUTO go on."""
+LAND_START = 6
+"""FS_GCS_ENABLE value that flies the mission's landing sequence (DO_LAND_START) when it has one."""
 
 LOST, REGAINED = "lost", "regained"
 

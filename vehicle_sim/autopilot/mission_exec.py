@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from vehicle_sim.autopilot.mission_store import item_target
+from vehicle_sim.autopilot.mission_store import CMD_NAV_LOITER_TURNS, CMD_NAV_SPLINE_WAYPOINT, item_target
 from vehicle_sim.protocol.geodesy import Home
 from vehicle_sim.protocol.mission_item import (
     CMD_DO_JUMP,
@@ -57,6 +57,20 @@ class ItemRun:
     """Heading to hold at a waypoint (param4); NaN: face the direction of travel."""
     reached_t_s: float | None = None
     phase: str = ""
+    circle_rad: float = 0.0
+    """LOITER_TURNS: angle flown round the circle so far (radians)."""
+    circle_at_rad: float = 0.0
+    """LOITER_TURNS: where on the circle the target is (bearing from the centre, radians)."""
+
+
+@dataclass
+class ConditionRun:
+    """A CONDITION item in progress: its item and when it started."""
+
+    seq: int
+    start_t_s: float
+    yaw_rad: float = math.nan
+    """CONDITION_YAW: the heading to reach."""
 
 
 @dataclass
@@ -69,6 +83,10 @@ class Mission:
     state: int = NO_MISSION
     plan_id: int = 0
     jumps_left: dict[int, int] = field(default_factory=dict)
+    do_next: int | None = None
+    """The next DO / CONDITION item to run while the current navigation item flies (None: all done)."""
+    condition: ConditionRun | None = None
+    """The condition the DO items wait for."""
 
     @property
     def n_flight(self) -> int:
@@ -101,10 +119,30 @@ def jump_counters(items: tuple[MissionItem, ...]) -> dict[int, int]:
 
 
 def hold_time_s(item: MissionItem) -> float:
-    """Hold / loiter time of an item, seconds."""
-    if item.command in (CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME, CMD_NAV_ATTITUDE_TIME):
+    """Hold / loiter time of an item, seconds (NAV_DELAY's delay in seconds; its time-of-day form is
+    :func:`delay_s`)."""
+    if item.command in (CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME, CMD_NAV_ATTITUDE_TIME, CMD_NAV_SPLINE_WAYPOINT):
         return max(0.0, item.param1) if math.isfinite(item.param1) else 0.0
     return 0.0
+
+
+def delay_s(item: MissionItem, unix_s: float) -> float:
+    """NAV_DELAY: param1 seconds, or with param1 = -1 until the UTC time of day param2:param3:param4 (hour,
+    minute, second; NaN or negative fields count as 0), at most a day ahead."""
+    if item.param1 >= 0:
+        return float(item.param1)
+    fields = [v if math.isfinite(v) and v >= 0 else 0.0 for v in (item.param2, item.param3, item.param4)]
+    target = fields[0] * 3600.0 + fields[1] * 60.0 + fields[2]
+    now = unix_s % 86400.0
+    return (target - now) % 86400.0
+
+
+def circle_radius_m(item: MissionItem) -> float:
+    """LOITER_TURNS radius: |param3| metres, 0 -> ArduCopter's CIRCLE_RADIUS default of 10 m."""
+    return abs(item.param3) if math.isfinite(item.param3) and item.param3 != 0 else DEFAULT_CIRCLE_RADIUS_M
+
+
+DEFAULT_CIRCLE_RADIUS_M = 10.0
 
 
 def acceptance_radius_m(item: MissionItem, default_m: float) -> float:
@@ -114,19 +152,35 @@ def acceptance_radius_m(item: MissionItem, default_m: float) -> float:
     return default_m
 
 
-def start_item(item: MissionItem, t_s: float, here_m: tuple[float, float, float], home: Home) -> ItemRun:
-    """Begin executing ``item`` from the current position ``here_m`` (north, east, up of home)."""
+GOTO_COMMANDS = frozenset(
+    {
+        CMD_NAV_WAYPOINT,
+        CMD_NAV_LOITER_TIME,
+        CMD_NAV_LOITER_UNLIM,
+        CMD_NAV_LAND,
+        CMD_NAV_LOITER_TURNS,
+        CMD_NAV_SPLINE_WAYPOINT,
+    }
+)
+"""Navigation items that fly to their location (lat = lon = 0: where the vehicle is)."""
+
+
+def start_item(
+    item: MissionItem, t_s: float, here_m: tuple[float, float, float], home: Home, home_up_m: float = 0.0
+) -> ItemRun:
+    """Begin executing ``item`` from the current position ``here_m`` (north, east, up of the origin ``home``;
+    ``home_up_m``: the current home's height above it)."""
     n_m, y_m, z_m = here_m
     run = ItemRun(item.seq, t_s, y_m, z_m, y_m, z_m, start_n_m=n_m, n_m=n_m)
-    if item.command in (CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME, CMD_NAV_LOITER_UNLIM, CMD_NAV_LAND):
-        tgt = item_target(item, home)
+    if item.command in GOTO_COMMANDS:
+        tgt = item_target(item, home, home_up_m)
         if tgt.y_m is not None:
             run.n_m, run.y_m = tgt.n_m, tgt.y_m
         run.z_m = z_m if tgt.z_m is None else tgt.z_m
     elif item.command == CMD_NAV_TAKEOFF:
-        tgt = item_target(item, home)
+        tgt = item_target(item, home, home_up_m)
         run.z_m = z_m if tgt.z_m is None else tgt.z_m
-    if item.command == CMD_NAV_WAYPOINT and math.isfinite(item.param4):
+    if item.command in (CMD_NAV_WAYPOINT, CMD_NAV_SPLINE_WAYPOINT) and math.isfinite(item.param4):
         run.yaw_rad = math.radians(item.param4)
     if item.command == CMD_NAV_LAND:
         far = math.hypot(run.n_m - n_m, run.y_m - y_m) > 0.05

@@ -28,21 +28,104 @@ from vehicle_sim.protocol.mission_item import (
     FRAME_MISSION,
     FRAMES_AMSL,
     FRAMES_GLOBAL,
+    FRAMES_TERRAIN,
     MissionItem,
 )
 
-LOCATION_COMMANDS = frozenset(
-    {CMD_NAV_WAYPOINT, CMD_NAV_LOITER_UNLIM, CMD_NAV_LOITER_TIME, CMD_NAV_LAND, CMD_NAV_TAKEOFF}
-)
-"""Commands whose x/y/z are a position."""
-SUPPORTED_COMMANDS = LOCATION_COMMANDS | {
-    CMD_NAV_RETURN_TO_LAUNCH,
-    CMD_NAV_ATTITUDE_TIME,
-    CMD_DO_JUMP,
-    CMD_DO_CHANGE_SPEED,
-}
+C = mavlink
+CMD_NAV_LOITER_TURNS = C.MAV_CMD_NAV_LOITER_TURNS  # 18
+CMD_NAV_ROI = C.MAV_CMD_NAV_ROI  # 80 (deprecated: flown as DO_SET_ROI, as ArduPilot converts it)
+CMD_NAV_SPLINE_WAYPOINT = C.MAV_CMD_NAV_SPLINE_WAYPOINT  # 82
+CMD_NAV_DELAY = C.MAV_CMD_NAV_DELAY  # 93
+CMD_CONDITION_DELAY = C.MAV_CMD_CONDITION_DELAY  # 112
+CMD_CONDITION_DISTANCE = C.MAV_CMD_CONDITION_DISTANCE  # 114
+CMD_CONDITION_YAW = C.MAV_CMD_CONDITION_YAW  # 115
+CMD_DO_SET_HOME = C.MAV_CMD_DO_SET_HOME  # 179
+CMD_DO_LAND_START = C.MAV_CMD_DO_LAND_START  # 189
+CMD_DO_SET_ROI_LOCATION = C.MAV_CMD_DO_SET_ROI_LOCATION  # 195
+CMD_DO_SET_ROI_NONE = C.MAV_CMD_DO_SET_ROI_NONE  # 197
+CMD_DO_SET_ROI = C.MAV_CMD_DO_SET_ROI  # 201
+CMD_DO_FENCE_ENABLE = C.MAV_CMD_DO_FENCE_ENABLE  # 207
 
-NON_LOCATION_FRAMES = FRAMES_GLOBAL | {FRAME_MISSION}
+NAV_COMMANDS = frozenset(
+    {
+        CMD_NAV_WAYPOINT,
+        CMD_NAV_LOITER_UNLIM,
+        CMD_NAV_LOITER_TURNS,
+        CMD_NAV_LOITER_TIME,
+        CMD_NAV_RETURN_TO_LAUNCH,
+        CMD_NAV_LAND,
+        CMD_NAV_TAKEOFF,
+        CMD_NAV_SPLINE_WAYPOINT,
+        CMD_NAV_DELAY,
+        CMD_NAV_ATTITUDE_TIME,
+    }
+)
+"""Navigation commands: flown one at a time; the DO and CONDITION items after one run while it flies
+(``AP_Mission``)."""
+CONDITION_COMMANDS = frozenset({CMD_CONDITION_DELAY, CMD_CONDITION_DISTANCE, CMD_CONDITION_YAW})
+"""Conditions: the DO items after one wait for it; the next navigation item drops what is still waiting."""
+ROI_COMMANDS = frozenset({CMD_NAV_ROI, CMD_DO_SET_ROI, CMD_DO_SET_ROI_LOCATION})
+EVENT_COMMANDS = frozenset(
+    {
+        C.MAV_CMD_DO_SET_RELAY,
+        C.MAV_CMD_DO_REPEAT_RELAY,
+        C.MAV_CMD_DO_SET_SERVO,
+        C.MAV_CMD_DO_REPEAT_SERVO,
+        C.MAV_CMD_DO_DIGICAM_CONFIGURE,
+        C.MAV_CMD_DO_DIGICAM_CONTROL,
+        C.MAV_CMD_DO_MOUNT_CONTROL,
+        C.MAV_CMD_DO_SET_CAM_TRIGG_DIST,
+        C.MAV_CMD_DO_SET_CAM_TRIGG_INTERVAL,
+        C.MAV_CMD_DO_GRIPPER,
+        C.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW,
+        C.MAV_CMD_SET_CAMERA_MODE,
+        C.MAV_CMD_SET_CAMERA_ZOOM,
+        C.MAV_CMD_SET_CAMERA_FOCUS,
+        C.MAV_CMD_IMAGE_START_CAPTURE,
+        C.MAV_CMD_IMAGE_STOP_CAPTURE,
+        C.MAV_CMD_VIDEO_START_CAPTURE,
+        C.MAV_CMD_VIDEO_STOP_CAPTURE,
+    }
+)
+"""Payload commands (servo, relay, camera, mount, gripper): accepted, and run as an event (a STATUSTEXT
+``Mission #N: <command> p1 p2``); there is no payload to move."""
+DO_COMMANDS = (
+    frozenset(
+        {
+            CMD_DO_JUMP,
+            CMD_DO_CHANGE_SPEED,
+            CMD_DO_SET_HOME,
+            CMD_DO_LAND_START,
+            CMD_DO_SET_ROI_NONE,
+            CMD_DO_FENCE_ENABLE,
+        }
+    )
+    | ROI_COMMANDS
+    | EVENT_COMMANDS
+)
+LOCATION_COMMANDS = frozenset(
+    {
+        CMD_NAV_WAYPOINT,
+        CMD_NAV_LOITER_UNLIM,
+        CMD_NAV_LOITER_TURNS,
+        CMD_NAV_LOITER_TIME,
+        CMD_NAV_LAND,
+        CMD_NAV_TAKEOFF,
+        CMD_NAV_SPLINE_WAYPOINT,
+        CMD_DO_SET_HOME,
+        CMD_DO_LAND_START,
+    }
+    | ROI_COMMANDS
+)
+"""Commands whose x/y/z are a position (lat = lon = 0: here / none)."""
+SUPPORTED_COMMANDS = NAV_COMMANDS | CONDITION_COMMANDS | DO_COMMANDS
+"""ArduCopter's mission command set, as far as a vehicle without a payload can fly it (docs/vehicle_sim.md)."""
+
+NON_LOCATION_FRAMES = FRAMES_GLOBAL | FRAMES_TERRAIN | {FRAME_MISSION}
+LOCATION_FRAMES = FRAMES_GLOBAL | FRAMES_TERRAIN
+"""Frames a location may be in: global AMSL (0, 5), above home (3, 6), above terrain (10, 11: the terrain is
+flat at home's altitude here, so these are above home too)."""
 
 MAX_ITEMS = 1000
 """Storage limit (counting home); a larger MISSION_COUNT is answered MAV_MISSION_NO_SPACE."""
@@ -59,16 +142,18 @@ class Target:
     n_m: float = 0.0
 
 
-def item_target(item: MissionItem, home: Home) -> Target:
-    """Target of a location item: north and east offsets from lat, lon; height above home from alt."""
-    y = lon_to_east_m(item.lon_deg, home) if item.has_position else None
-    n = lat_to_north_m(item.lat_deg, home) if item.has_position else 0.0
+def item_target(item: MissionItem, origin: Home, home_up_m: float = 0.0) -> Target:
+    """Target of a location item: north and east offsets from lat, lon (of ``origin``); height above the
+    origin from alt (AMSL frames less the origin's altitude; frames above home or above the flat terrain plus
+    ``home_up_m``, home's height above the origin)."""
+    y = lon_to_east_m(item.lon_deg, origin) if item.has_position else None
+    n = lat_to_north_m(item.lat_deg, origin) if item.has_position else 0.0
     if math.isnan(item.z):
         z = None
     elif item.frame in FRAMES_AMSL:
-        z = item.z - home.alt_m
+        z = item.z - origin.alt_m
     else:
-        z = item.z
+        z = item.z + home_up_m
     return Target(y, z, n)
 
 
@@ -123,6 +208,34 @@ PARAM_RULES: dict[int, tuple[ParamRule, ...]] = {
     ),
     CMD_DO_JUMP: (ParamRule(2, -1.0, 32767.0, "repeat count", integer=True),),
     CMD_DO_CHANGE_SPEED: (ParamRule(1, 0.0, 3.0, "speed type", integer=True),),
+    CMD_NAV_LOITER_TURNS: (
+        ParamRule(1, 0.0, 255.0, "turns"),
+        ParamRule(3, -255.0, 255.0, "radius"),
+        ParamRule(7, -ALT_LIMIT_M, ALT_LIMIT_M, "altitude"),
+    ),
+    CMD_NAV_SPLINE_WAYPOINT: (
+        ParamRule(1, 0.0, MAX_HOLD_S, "hold time"),
+        ParamRule(7, -ALT_LIMIT_M, ALT_LIMIT_M, "altitude"),
+    ),
+    CMD_NAV_DELAY: (ParamRule(1, -1.0, MAX_HOLD_S, "delay"),),
+    CMD_CONDITION_DELAY: (ParamRule(1, 0.0, MAX_HOLD_S, "delay"),),
+    CMD_CONDITION_DISTANCE: (ParamRule(1, 0.0, 1e6, "distance"),),
+    CMD_CONDITION_YAW: (
+        ParamRule(1, -360.0, 360.0, "heading"),
+        ParamRule(2, 0.0, 360.0, "turn rate", unset_ok=True),
+        ParamRule(3, -1.0, 1.0, "direction", integer=True, unset_ok=True),
+        ParamRule(4, 0.0, 1.0, "relative flag", integer=True, unset_ok=True),
+    ),
+    CMD_DO_SET_HOME: (ParamRule(1, 0.0, 1.0, "use current location", integer=True),),
+    CMD_DO_FENCE_ENABLE: (ParamRule(1, 0.0, 2.0, "enable", integer=True),),
+    C.MAV_CMD_DO_SET_SERVO: (
+        ParamRule(1, 1.0, 32.0, "servo channel", integer=True),
+        ParamRule(2, 0.0, 65535.0, "PWM", integer=True),
+    ),
+    C.MAV_CMD_DO_SET_RELAY: (
+        ParamRule(1, 0.0, 15.0, "relay", integer=True),
+        ParamRule(2, 0.0, 2.0, "relay state", integer=True),
+    ),
 }
 """What each supported command needs of its parameters (checked before its own special rules)."""
 
@@ -155,6 +268,12 @@ def _check_position(item: MissionItem, home: Home, planar: bool) -> tuple[int, s
     return None
 
 
+def _ignores_position(item: MissionItem) -> bool:
+    """An item whose x/y the vehicle does not fly to: ROI points (a place to look at: the planar vehicle may look
+    anywhere), DO_LAND_START's marker, DO_SET_HOME with param1 = 1 (here)."""
+    return item.command in ROI_COMMANDS | {CMD_DO_LAND_START} or (item.command == CMD_DO_SET_HOME and item.param1 == 1)
+
+
 def validate_item(item: MissionItem, count: int, home: Home, planar: bool = True) -> tuple[int, str]:
     """MAV_MISSION_RESULT for one uploaded item of a ``count``-item mission, and a reason.
 
@@ -170,10 +289,10 @@ def validate_item(item: MissionItem, count: int, home: Home, planar: bool = True
         return ok
     if item.command not in SUPPORTED_COMMANDS:
         return mavlink.MAV_MISSION_UNSUPPORTED, f"item {item.seq}: command {item.command} not supported"
-    frames = FRAMES_GLOBAL if item.command in LOCATION_COMMANDS else NON_LOCATION_FRAMES
+    frames = LOCATION_FRAMES if item.command in LOCATION_COMMANDS else NON_LOCATION_FRAMES
     if item.frame not in frames:
         return mavlink.MAV_MISSION_UNSUPPORTED_FRAME, f"item {item.seq}: frame {item.frame} not supported"
-    if item.command in LOCATION_COMMANDS and item.has_position:
+    if item.command in LOCATION_COMMANDS and item.has_position and not _ignores_position(item):
         bad = _check_position(item, home, planar)
         if bad is not None:
             return bad

@@ -16,11 +16,11 @@ from typing import Protocol
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from vehicle_sim.autopilot.autopilot import FORCE_MAGIC
+from vehicle_sim.autopilot.autopilot import FORCE_ARM_MAGIC, FORCE_DISARM_MAGIC
 from vehicle_sim.autopilot.modes import LAND, RTL
 from vehicle_sim.mavlink import guided
 from vehicle_sim.mavlink import telemetry as tm
-from vehicle_sim.protocol.mission_item import FRAMES_AMSL
+from vehicle_sim.protocol.mission_item import FRAMES_AMSL, FRAMES_GLOBAL
 
 M = mavlink
 ACCEPTED = M.MAV_RESULT_ACCEPTED
@@ -110,19 +110,47 @@ def _set_mode(ctx: CommandContext, a: CommandArgs) -> Reply:
 
 
 def _arm_disarm(ctx: CommandContext, a: CommandArgs) -> Reply:
-    force = a.p[1] in FORCE_MAGIC
+    """ArduPilot's ``handle_command_component_arm_disarm``: p1 1 arms (p2 2989 skips the checks), p1 0 disarms
+    (p2 21196 even in the air); each magic number forces its own direction only."""
     if a.p[0] == 1.0:
-        return Reply(ctx.ap.arm(force))
+        return Reply(ctx.ap.arm(a.p[1] == FORCE_ARM_MAGIC))
     if a.p[0] == 0.0:
-        return Reply(ctx.ap.disarm(force))
+        return Reply(ctx.ap.disarm(a.p[1] == FORCE_DISARM_MAGIC))
     return Reply(DENIED)
 
 
 def _takeoff(ctx: CommandContext, a: CommandArgs) -> Reply:
     alt = a.p[6]
     if a.frame is not None and a.frame in FRAMES_AMSL:
-        alt -= ctx.frame.home.alt_m
+        alt -= ctx.ap.home_location.alt_m
     return Reply(ctx.ap.takeoff(alt))
+
+
+def _set_home(ctx: CommandContext, a: CommandArgs) -> Reply:
+    """MAV_CMD_DO_SET_HOME as ArduPilot's ``handle_command_do_set_home``: p1 = 1, or lat = lon = 0, is the
+    current location; otherwise p5/p6/p7 (COMMAND_LONG: degrees and metres AMSL; COMMAND_INT: x/y degrees x 1e7
+    in its frame, an altitude above home relative to the current one). A location that is not one (not finite,
+    out of range, a local frame) is DENIED; one the vehicle refuses (over 50 km from its origin, off the planar
+    vehicle's line) FAILED, as ArduPilot's ``set_home`` failing."""
+    ap = ctx.ap
+    if a.p[0] == 1.0:
+        return Reply(ACCEPTED if not ap.set_home_here() else FAILED)
+    if a.frame is None:
+        lat, lon, alt, frame = a.p[4], a.p[5], a.p[6], M.MAV_FRAME_GLOBAL
+    else:
+        lat, lon, alt, frame = a.p[4] * 1e-7, a.p[5] * 1e-7, a.p[6], a.frame
+    if lat == 0 and lon == 0:
+        return Reply(ACCEPTED if not ap.set_home_here() else FAILED)
+    if frame not in FRAMES_GLOBAL or not all(math.isfinite(v) for v in (lat, lon, alt)):
+        return Reply(DENIED)
+    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+        return Reply(DENIED)
+    alt_amsl = alt if frame in FRAMES_AMSL else ap.home_location.alt_m + alt
+    refusal = ap.set_home(lat, lon, alt_amsl)
+    if refusal:
+        ap.say(f"Set home failed: {refusal}"[:50], M.MAV_SEVERITY_WARNING)
+        return Reply(FAILED)
+    return Reply(ACCEPTED)
 
 
 def _land(ctx: CommandContext, a: CommandArgs) -> Reply:
@@ -195,6 +223,7 @@ HANDLERS: dict[int, Handler] = {
     M.MAV_CMD_DO_CHANGE_SPEED: _change_speed,
     M.MAV_CMD_DO_REPOSITION: _reposition,
     M.MAV_CMD_GET_HOME_POSITION: _get_home,
+    M.MAV_CMD_DO_SET_HOME: _set_home,
     M.MAV_CMD_REQUEST_MESSAGE: _request_message,
     M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: _capabilities,
     M.MAV_CMD_SET_MESSAGE_INTERVAL: _set_message_interval,

@@ -68,9 +68,11 @@ class PlanarFrame:
         """The 3-D vehicle's frame (targets keep their north)."""
         return math.isinf(self.north_tolerance_m)
 
-    def from_global(self, lat_deg: float, lon_deg: float, alt_m: float, frame: int) -> tuple[float, float, float]:
-        """(y, z, n) of a global position in ``frame`` (0/5 altitude AMSL, 3/6 above home); TargetRefused
-        otherwise."""
+    def from_global(
+        self, lat_deg: float, lon_deg: float, alt_m: float, frame: int, home_up_m: float = 0.0
+    ) -> tuple[float, float, float]:
+        """(y, z, n) of a global position in ``frame`` (0/5 altitude AMSL, 3/6 above home, which is ``home_up_m``
+        above the origin); TargetRefused otherwise."""
         if frame not in FRAMES_GLOBAL:
             raise TargetRefused(f"frame {frame} not supported")
         if not (math.isfinite(lat_deg) and math.isfinite(lon_deg) and math.isfinite(alt_m)):
@@ -80,7 +82,7 @@ class PlanarFrame:
         north = lat_to_north_m(lat_deg, self.home)
         if abs(north) > self.north_tolerance_m:
             raise TargetRefused(f"{north:.0f} m off the flight line")
-        z = alt_m - self.home.alt_m if frame in FRAMES_AMSL else alt_m
+        z = alt_m - self.home.alt_m if frame in FRAMES_AMSL else alt_m + home_up_m
         return lon_to_east_m(lon_deg, self.home), z, north if self.three_d else 0.0
 
     def from_local(
@@ -151,7 +153,9 @@ def position_target_global(ap, frame: PlanarFrame, msg) -> None:
         ap,
         frame,
         msg,
-        lambda: frame.from_global(msg.lat_int * 1e-7, msg.lon_int * 1e-7, float(msg.alt), int(msg.coordinate_frame)),
+        lambda: frame.from_global(
+            msg.lat_int * 1e-7, msg.lon_int * 1e-7, float(msg.alt), int(msg.coordinate_frame), ap.home_up_m
+        ),
         FRAMES_GLOBAL,
     )
 
@@ -162,9 +166,10 @@ def guided_item(ap, frame: PlanarFrame, msg) -> None:
     if int(msg.current) == GUIDED_ALTITUDE:
         if item.frame not in FRAMES_GLOBAL or not math.isfinite(item.z):
             raise TargetRefused("altitude not usable")
-        _check(ap.guided_position(None, item.z - frame.home.alt_m if item.frame in FRAMES_AMSL else item.z))
+        z = item.z - frame.home.alt_m if item.frame in FRAMES_AMSL else item.z + ap.home_up_m
+        _check(ap.guided_position(None, z))
         return
-    y, z, n = frame.from_global(item.lat_deg, item.lon_deg, item.z, item.frame)
+    y, z, n = frame.from_global(item.lat_deg, item.lon_deg, item.z, item.frame, ap.home_up_m)
     _check(ap.guided_position(y, z, n))
 
 
@@ -180,7 +185,7 @@ def reposition(ap, frame: PlanarFrame, p: tuple[float, ...], coordinate_frame: i
     if (lat == 0 and lon == 0) or (fr in FRAMES_RELATIVE and p[6] == 0):
         return M.MAV_RESULT_DENIED  # ArduCopter's Location::sanitize: "here" is not a destination
     try:
-        y, z, n = frame.from_global(lat, lon, p[6], fr)
+        y, z, n = frame.from_global(lat, lon, p[6], fr, ap.home_up_m)
     except TargetRefused:
         return M.MAV_RESULT_DENIED
     if ap.mode != GUIDED:

@@ -21,9 +21,11 @@
 * An item is checked completely before it is staged (non-finite or out-of-range
   parameters -> the matching INVALID_PARAMn), so accepting a mission cannot fail
   half-way: the stored mission is replaced whole, or not at all.
-* mission_type FENCE and RALLY: nothing is stored (the geofence is the
-  FENCE_* parameters): downloads report 0 items, uploads of items are
-  refused MAV_MISSION_UNSUPPORTED, an empty upload / clear is accepted.
+* mission_type FENCE and RALLY (ArduPilot's ``MissionItemProtocol_Fence`` / ``_Rally``): the same protocol,
+  items from seq 0 (no home), each checked as it arrives (:mod:`vehicle_sim.protocol.geofence`), the whole set
+  when the last arrives (an incomplete polygon: MAV_MISSION_ERROR, as ArduPilot); stored whole on the final
+  ACCEPTED and enforced from then on; downloads return them; an empty upload or a clear removes them;
+  MISSION_CLEAR_ALL with MAV_MISSION_TYPE_ALL clears all three.
 
 All replies are addressed to the sender's sysid/compid and sent back on the
 link (peer address) the request came from. Timers read the injected ``now``
@@ -41,7 +43,14 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from vehicle_sim.autopilot.mission_store import MAX_ITEMS, mission_id, validate_item
 from vehicle_sim.mavlink.guided import GUIDED_ITEM_CURRENT
-from vehicle_sim.protocol.geodesy import Home
+from vehicle_sim.protocol.geodesy import Home, lat_to_north_m
+from vehicle_sim.protocol.geofence import (
+    MAX_FENCE_ITEMS,
+    MAX_RALLY_POINTS,
+    FenceItemsError,
+    check_fence_item,
+    check_rally_item,
+)
 from vehicle_sim.protocol.mission_item import MissionItem, home_item
 
 RETRY_S = 0.25
@@ -62,6 +71,7 @@ class Upload:
     partner: tuple[int, int]
     link: Hashable
     count: int
+    mission_type: int = MT_MISSION
     next_seq: int = 0
     items: list[MissionItem] = field(default_factory=list)
     last_activity_s: float = 0.0
@@ -82,8 +92,16 @@ class MissionServer:
         say: Callable[[str], None],
         now: Callable[[], float] = time.monotonic,
         planar: bool = True,
+        other_items: Callable[[int], tuple[MissionItem, ...]] = lambda mt: (),
+        accept_other: Callable[[int, tuple[MissionItem, ...]], None] = lambda mt, items: None,
+        live_home: Callable[[], Home] | None = None,
     ) -> None:
-        """``planar``: locations must lie on the planar vehicle's east axis (False for the 3-D vehicle)."""
+        """``planar``: locations must lie on the planar vehicle's east axis (False for the 3-D vehicle).
+        ``other_items(mt)``: the stored fence or rally items; ``accept_other(mt, items)`` stores a complete
+        fence / rally upload (raises FenceItemsError for a set that is not one)."""
+        self._live_home = live_home or home
+        self._other_items = other_items
+        self._accept_other = accept_other
         self._planar = planar
         self._send = send  # send(msg, link)
         self._home = home
@@ -104,7 +122,8 @@ class MissionServer:
     def _request(self, up: Upload) -> None:
         up.last_request_s = self._now()
         self._send(
-            mavlink.MAVLink_mission_request_int_message(up.partner[0], up.partner[1], up.next_seq, MT_MISSION), up.link
+            mavlink.MAVLink_mission_request_int_message(up.partner[0], up.partner[1], up.next_seq, up.mission_type),
+            up.link,
         )
 
     # ----- dispatch ------------------------------------------------------------------------
@@ -133,10 +152,7 @@ class MissionServer:
 
     def _on_count(self, msg, link, src, mt: int) -> None:
         count = int(msg.count)
-        if mt in (MT_FENCE, MT_RALLY):
-            self._ack(link, src, mavlink.MAV_MISSION_ACCEPTED if count == 0 else mavlink.MAV_MISSION_UNSUPPORTED, mt)
-            return
-        if mt != MT_MISSION:
+        if mt not in (MT_MISSION, MT_FENCE, MT_RALLY):
             self._ack(link, src, mavlink.MAV_MISSION_UNSUPPORTED, mt)
             return
         up = self.upload
@@ -147,17 +163,17 @@ class MissionServer:
             self.upload = None
             self._clear(link, src, mt)
             return
-        if count > MAX_ITEMS:
+        if count > {MT_MISSION: MAX_ITEMS, MT_FENCE: MAX_FENCE_ITEMS, MT_RALLY: MAX_RALLY_POINTS}[mt]:
             self.upload = None
             self._ack(link, src, mavlink.MAV_MISSION_NO_SPACE, mt)
             return
         # New transfer, or the partner's duplicate / restarted COUNT: (re)start from item 0.
-        self.upload = Upload(src, link, count, last_activity_s=self._now())
+        self.upload = Upload(src, link, count, mt, last_activity_s=self._now())
         self._request(self.upload)
 
     def _on_item(self, msg, link, src, mt: int) -> None:
         up = self.upload
-        if mt != MT_MISSION:
+        if mt not in (MT_MISSION, MT_FENCE, MT_RALLY):
             self._ack(link, src, mavlink.MAV_MISSION_UNSUPPORTED, mt)
             return
         if up is None:
@@ -175,11 +191,14 @@ class MissionServer:
         if not _is_partner(up, link, src):
             self._ack(link, src, mavlink.MAV_MISSION_DENIED, mt)
             return
+        if mt != up.mission_type:
+            self._ack(link, src, mavlink.MAV_MISSION_INVALID_SEQUENCE, mt)  # an item of another plan: not ours
+            return
         seq = int(msg.seq)
         if seq != up.next_seq:
             return  # out of sequence: dropped; the retry timer re-requests the expected item
         item = MissionItem.from_message(msg)
-        result, reason = validate_item(item, up.count, self._home(), self._planar)
+        result, reason = self._check(item, up)
         if result != mavlink.MAV_MISSION_ACCEPTED:
             self.upload = None
             self._say(f"Mission rejected: {reason}")
@@ -192,18 +211,40 @@ class MissionServer:
             self._request(up)
             return
         items = tuple(up.items)
-        plan = mission_id(items) if len(items) > 1 else 0
         self.upload = None
+        if mt != MT_MISSION:
+            try:
+                self._accept_other(mt, items)
+            except FenceItemsError as exc:
+                self._say(f"{'Fence' if mt == MT_FENCE else 'Rally'} rejected: {exc}")
+                self._ack(link, src, exc.result, mt)
+                return
+            self._last_done = (link, src, up.count - 1, 0)
+            self._ack(link, src, mavlink.MAV_MISSION_ACCEPTED, mt)
+            return
+        plan = mission_id(items) if len(items) > 1 else 0
         self._accept(items, plan)
         self._last_done = (link, src, up.count - 1, plan)
         self._ack(link, src, mavlink.MAV_MISSION_ACCEPTED, mt, plan)
+
+    def _check(self, item: MissionItem, up: Upload) -> tuple[int, str]:
+        """MAV_MISSION_RESULT and reason for one received item of the upload ``up``."""
+        if up.mission_type == MT_MISSION:
+            return validate_item(item, up.count, self._home(), self._planar)
+        try:
+            (check_fence_item if up.mission_type == MT_FENCE else check_rally_item)(item)
+        except FenceItemsError as exc:
+            return exc.result, str(exc)
+        if self._planar and up.mission_type == MT_RALLY and abs(lat_to_north_m(item.lat_deg, self._home())) > 1.0:
+            return mavlink.MAV_MISSION_INVALID_PARAM5_X, f"item {item.seq}: rally point off the flight line"
+        return mavlink.MAV_MISSION_ACCEPTED, ""
 
     def _on_request_list(self, link, src, mt: int) -> None:
         if self.upload is not None:
             self._ack(link, src, mavlink.MAV_MISSION_DENIED, mt)
             return
         if mt in (MT_FENCE, MT_RALLY):
-            self._send(mavlink.MAVLink_mission_count_message(src[0], src[1], 0, mt), link)
+            self._send(mavlink.MAVLink_mission_count_message(src[0], src[1], len(self._other_items(mt)), mt), link)
             return
         if mt != MT_MISSION:
             self._ack(link, src, mavlink.MAV_MISSION_UNSUPPORTED, mt)
@@ -212,11 +253,21 @@ class MissionServer:
         self._send(mavlink.MAVLink_mission_count_message(src[0], src[1], count, mt), link)
 
     def _on_request(self, msg, link, src, mt: int) -> None:
+        if self.upload is not None and _is_partner(self.upload, link, src):
+            return  # a request during our own upload from this partner makes no sense: ignore
+        legacy = msg.get_type() == "MISSION_REQUEST"
+        if mt in (MT_FENCE, MT_RALLY):
+            stored = self._other_items(mt)
+            seq = int(msg.seq)
+            if not 0 <= seq < len(stored):
+                self._ack(link, src, mavlink.MAV_MISSION_INVALID_SEQUENCE, mt)
+                return
+            it = stored[seq]
+            self._send(it.to_float_message(src[0], src[1]) if legacy else it.to_message(src[0], src[1]), link)
+            return
         if mt != MT_MISSION:
             self._ack(link, src, mavlink.MAV_MISSION_INVALID_SEQUENCE, mt)
             return
-        if self.upload is not None and _is_partner(self.upload, link, src):
-            return  # a request during our own upload from this partner makes no sense: ignore
         items = self._items()
         seq = int(msg.seq)
         n = max(1, len(items))
@@ -224,16 +275,14 @@ class MissionServer:
             self._ack(link, src, mavlink.MAV_MISSION_INVALID_SEQUENCE, mt)
             return
         it = dataclasses.replace(
-            home_item(self._home()) if seq == 0 else items[seq], current=1 if seq == 0 else 0, mission_type=MT_MISSION
+            home_item(self._live_home()) if seq == 0 else items[seq],
+            current=1 if seq == 0 else 0,
+            mission_type=MT_MISSION,
         )
-        legacy = msg.get_type() == "MISSION_REQUEST"
         self._send(it.to_float_message(src[0], src[1]) if legacy else it.to_message(src[0], src[1]), link)
 
     def _on_clear(self, link, src, mt: int) -> None:
-        if mt in (MT_FENCE, MT_RALLY):
-            self._ack(link, src, mavlink.MAV_MISSION_ACCEPTED, mt)
-            return
-        if mt not in (MT_MISSION, MT_ALL):
+        if mt not in (MT_MISSION, MT_FENCE, MT_RALLY, MT_ALL):
             self._ack(link, src, mavlink.MAV_MISSION_UNSUPPORTED, mt)
             return
         if self.upload is not None:
@@ -242,12 +291,19 @@ class MissionServer:
         self._clear(link, src, mt)
 
     def _clear(self, link, src, mt: int) -> None:
-        """Clear the stored mission, unless it is being flown in AUTO; ACK either way."""
+        """Clear the stored mission (unless it is being flown in AUTO), fence or rally points; ACK either way."""
+        if mt in (MT_FENCE, MT_RALLY):
+            self._accept_other(mt, ())
+            self._ack(link, src, mavlink.MAV_MISSION_ACCEPTED, mt)
+            return
         if not self._may_clear():
             self._say("Mission: cannot clear while flying it in AUTO")
             self._ack(link, src, mavlink.MAV_MISSION_DENIED, mt)
             return
         self._accept((), 0)
+        if mt == MT_ALL:
+            self._accept_other(MT_FENCE, ())
+            self._accept_other(MT_RALLY, ())
         self._ack(link, src, mavlink.MAV_MISSION_ACCEPTED, mt)
 
     def _on_ack(self, msg, link, src) -> None:
@@ -266,7 +322,7 @@ class MissionServer:
         if now - up.last_activity_s >= GIVE_UP_S:
             self.upload = None
             self._say("Mission upload timed out")
-            self._ack(up.link, up.partner, mavlink.MAV_MISSION_OPERATION_CANCELLED)
+            self._ack(up.link, up.partner, mavlink.MAV_MISSION_OPERATION_CANCELLED, up.mission_type)
             return
         if now - up.last_request_s >= RETRY_S:
             self._request(up)

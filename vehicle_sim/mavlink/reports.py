@@ -94,7 +94,7 @@ class Reporter:
         if msg_id == tm.ID_SYSTEM_TIME:
             return tm.system_time(int(round((self.boot_unix_s + t_s) * 1e6)), int(round(t_s * 1000.0)))
         if msg_id == tm.ID_HOME_POSITION:
-            return tm.home_position(self.home, int(t_s * 1e6))
+            return tm.home_position(self.ap.home_location, int(t_s * 1e6))
         if msg_id == tm.ID_AUTOPILOT_VERSION:
             return tm.autopilot_version()
         return None
@@ -109,7 +109,7 @@ class Reporter:
         if msg_id == tm.ID_LOCAL_POSITION_NED:
             return b.local_position_ned(t_ms, p)
         if msg_id == tm.ID_GLOBAL_POSITION_INT:
-            return b.global_position_int(t_ms, p, self.home)
+            return b.global_position_int(t_ms, p, self.home, self.ap.home_up_m)
         if msg_id == tm.ID_GPS_RAW_INT:
             return b.gps_raw_int(int(t_s * 1e6), p, self.home)
         return b.vfr_hud(p, self.home, self.throttle_pct())

@@ -191,14 +191,15 @@ def local_position_ned(t_ms: int, p: Pose):
     return M.MAVLink_local_position_ned_message(t_ms, 0.0, p.y_m, -p.z_m, 0.0, p.vy_m_s, -p.vz_m_s)
 
 
-def global_position_int(t_ms: int, p: Pose, home: Home):
-    """GLOBAL_POSITION_INT: home latitude, longitude east of home by y, altitude home + z (mm)."""
+def global_position_int(t_ms: int, p: Pose, home: Home, home_up_m: float = 0.0):
+    """GLOBAL_POSITION_INT: the origin's latitude, longitude east of it by y, altitude origin + z (mm), relative
+    altitude above home (``home_up_m``: home's height above the origin)."""
     return M.MAVLink_global_position_int_message(
         t_ms,
         int(round(home.lat_deg * 1e7)),
         int(round(east_to_lon_deg(p.y_m, home) * 1e7)),
         int(round((home.alt_m + p.z_m) * 1000.0)),
-        int(round(p.z_m * 1000.0)),
+        int(round((p.z_m - home_up_m) * 1000.0)),
         0,
         int(round(p.vy_m_s * 100.0)),
         int(round(-p.vz_m_s * 100.0)),
@@ -248,7 +249,7 @@ def system_time(unix_us: int, t_ms: int):
 
 
 def home_position(home: Home, t_us: int):
-    """HOME_POSITION at the configured home (the planar origin, on the floor)."""
+    """HOME_POSITION at ``home`` (the origin, or where DO_SET_HOME moved it)."""
     return M.MAVLink_home_position_message(
         int(round(home.lat_deg * 1e7)),
         int(round(home.lon_deg * 1e7)),

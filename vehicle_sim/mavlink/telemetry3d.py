@@ -93,7 +93,7 @@ def local_position_ned(t_ms: int, p: Pose3D):
     )
 
 
-def global_position_int(t_ms: int, p: Pose3D, home: Home):
+def global_position_int(t_ms: int, p: Pose3D, home: Home, home_up_m: float = 0.0):
     """GLOBAL_POSITION_INT: lat, lon (1e7 deg), altitude AMSL and above home (mm), velocity (cm/s NED), heading."""
     lat, lon = _lat_lon_e7(p, home)
     return M.MAVLink_global_position_int_message(
@@ -101,7 +101,7 @@ def global_position_int(t_ms: int, p: Pose3D, home: Home):
         lat,
         lon,
         int(round((home.alt_m + p.up_m) * 1000.0)),
-        int(round(p.up_m * 1000.0)),
+        int(round((p.up_m - home_up_m) * 1000.0)),
         int(round(p.v_north_m_s * 100.0)),
         int(round(p.v_east_m_s * 100.0)),
         int(round(-p.v_up_m_s * 100.0)),

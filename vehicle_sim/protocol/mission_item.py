@@ -29,6 +29,8 @@ FRAME_GLOBAL_RELATIVE_ALT_INT = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT  # 6
 FRAMES_AMSL = frozenset({FRAME_GLOBAL, FRAME_GLOBAL_INT})
 FRAMES_RELATIVE = frozenset({FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_RELATIVE_ALT_INT})
 FRAMES_GLOBAL = FRAMES_AMSL | FRAMES_RELATIVE
+FRAMES_TERRAIN = frozenset({mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT, mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT})
+"""Altitude above terrain (10, 11): lat/lon x 1e7 like the other global frames."""
 FRAMES_LOCAL_1E4 = frozenset(
     {
         FRAME_LOCAL_NED,
@@ -127,7 +129,7 @@ class MissionItem:
         if msg.get_type() == "MISSION_ITEM":
             located = msg.frame != FRAME_MISSION and command_has_location(int(msg.command))
             scale = (
-                (1e7 if msg.frame in FRAMES_GLOBAL else 1e4 if msg.frame in FRAMES_LOCAL_1E4 else 1.0)
+                (1e7 if msg.frame in FRAMES_GLOBAL | FRAMES_TERRAIN else 1e4 if msg.frame in FRAMES_LOCAL_1E4 else 1.0)
                 if located
                 else 1.0
             )
@@ -175,7 +177,9 @@ class MissionItem:
         (degrees for a position in a global frame, metres in a local one, the raw value otherwise)."""
         scale = 1.0
         if self.has_location:
-            scale = 1e7 if self.frame in FRAMES_GLOBAL else 1e4 if self.frame in FRAMES_LOCAL_1E4 else 1.0
+            scale = (
+                1e7 if self.frame in FRAMES_GLOBAL | FRAMES_TERRAIN else 1e4 if self.frame in FRAMES_LOCAL_1E4 else 1.0
+            )
         return mavlink.MAVLink_mission_item_message(
             target_system,
             target_component,

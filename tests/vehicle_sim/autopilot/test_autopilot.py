@@ -76,7 +76,8 @@ def test_modes_and_arming_checks():
     f = Flight()
     ap = f.ap
     assert ap.mode == LOITER and not ap.armed
-    assert ap.set_mode(77) == DENIED and ap.set_mode(0) == DENIED  # not a mode of this vehicle / STABILIZE
+    # not a mode of this vehicle / STABILIZE: ArduCopter's set_mode fails, answered FAILED
+    assert ap.set_mode(77) == FAILED and ap.set_mode(0) == FAILED
     assert ap.set_mode(AUTO) == FAILED  # no mission
     assert ap.set_mode(RTL) == OK and ap.arm() == FAILED and "not armable" in f.texts()[-1]
     assert ap.set_mode(GUIDED) == OK

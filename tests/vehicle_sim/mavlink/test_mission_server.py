@@ -210,9 +210,16 @@ def test_clear_refused_while_flying_and_limits():
     assert v.items == stored
     assert only(v.rx(M.MAVLink_mission_count_message(1, 1, 5000, 0)), "MISSION_ACK").type == M.MAV_MISSION_NO_SPACE
     assert (
-        only(v.rx(M.MAVLink_mission_count_message(1, 1, 3, M.MAV_MISSION_TYPE_RALLY)), "MISSION_ACK").type
-        == M.MAV_MISSION_UNSUPPORTED
+        only(v.rx(M.MAVLink_mission_count_message(1, 1, 21, M.MAV_MISSION_TYPE_RALLY)), "MISSION_ACK").type
+        == M.MAV_MISSION_NO_SPACE  # 20 rally points at most
     )
+    assert (
+        only(v.rx(M.MAVLink_mission_count_message(1, 1, 201, M.MAV_MISSION_TYPE_FENCE)), "MISSION_ACK").type
+        == M.MAV_MISSION_NO_SPACE  # 200 fence items at most
+    )
+    assert (
+        only(v.rx(M.MAVLink_mission_count_message(1, 1, 7, 9)), "MISSION_ACK").type == M.MAV_MISSION_UNSUPPORTED
+    )  # no such mission type
     assert (
         only(v.rx(M.MAVLink_mission_request_list_message(1, 1, M.MAV_MISSION_TYPE_FENCE)), "MISSION_COUNT").count == 0
     )
