@@ -249,6 +249,9 @@ class Autopilot(DoCommands):
         if self.carried:
             self.say("PreArm: vehicle is carried (--carry)", mavlink.MAV_SEVERITY_CRITICAL)
             return FAILED
+        if self.mode not in ARMABLE_MODES:  # a mandatory check: forcing does not skip it (AP_Arming_Copter)
+            self.say(f"Arm: Mode {mode_name(self.mode)} not armable", mavlink.MAV_SEVERITY_CRITICAL)
+            return FAILED
         reason = self.prearm_failure() if self.params["ARMING_CHECK"] else ""
         if reason and not force:
             self.say(reason, mavlink.MAV_SEVERITY_CRITICAL)
