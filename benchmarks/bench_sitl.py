@@ -8,6 +8,12 @@ Also the in-process cost of one 20 ms tick (autopilot + 8 physics steps).
 ``--model quad3d``: the same for the 3-D vehicle, flying a three-lap 3-D mission (a slanted climb, a level, a
 vertical and a descending leg, 60-85 m each), landing at home.
 
+``--packed-flood [--compare-with CHECKOUT]``: the SITL at speed-up 1 on one udpin port while one source sends
+175 datagrams (58 a second, issue #23's flood), each packed with 2,000-2,900 frames: a stranger's GCS
+heartbeats (valid: the source becomes a stream peer, the worst case) or bad-CRC frames; a heartbeating GCS
+measures its ATTITUDE rate and the real-time ratio before and during the flood and sends a COMMAND_LONG every
+0.25 s, counting those answered within 1.5 s.
+
 ``--peer-flood [--compare-with CHECKOUT]``: instead, the SITL at speed-up 1 on one udpin port, a heartbeating pymavlink GCS measuring
 its ATTITUDE rate and the real-time ratio for 5 s, then 1,500 one-heartbeat sources (distinct ports, kept open)
 and 2,000 garbage datagrams from distinct ports, then the same 5 s measurement ("before" / "after", plus the
@@ -341,8 +347,147 @@ def peer_flood(
             s.close()
 
 
+def _start_udpin_sitl(tree: str | None, speedup: float, work: str) -> tuple[subprocess.Popen, int]:
+    port_file = os.path.join(work, "ports.json")
+    env = dict(os.environ, PYTHONPATH=tree) if tree else None
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "vehicle_sim", "--connect", "udpin:127.0.0.1:0", "--speedup", str(speedup)]
+        + ["--port-file", port_file],
+        stderr=subprocess.DEVNULL,
+        env=env,
+        cwd=tree,
+    )
+    while not os.path.exists(port_file):
+        time.sleep(0.05)
+    with open(port_file) as f:
+        return proc, json.load(f)["ports"][0]
+
+
+def packed_frames(kind: str, n: int, rng: np.random.Generator) -> bytes:
+    """One datagram of ``n`` frames: GCS heartbeats of system 200, or the same with their CRC broken."""
+    enc = mavutil.mavlink.MAVLink(None, srcSystem=200, srcComponent=190)
+    hb = bytearray(mavutil.mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(enc))
+    if kind == "bad_crc":
+        hb[-1] ^= 0xFF
+    del rng
+    return bytes(hb) * n
+
+
+def packed_flood(kind: str, tree: str | None = None, speedup: float = 1.0, window_s: float = 3.0) -> dict:
+    """The GCS's ATTITUDE rate, the real-time ratio and commands answered, before and during the packed flood."""
+    import socket
+    import tempfile
+    import threading
+
+    work = tempfile.mkdtemp(prefix="bench-packed-")
+    proc, port = _start_udpin_sitl(tree, speedup, work)
+    stop = threading.Event()
+    try:
+        gcs = mavutil.mavlink_connection(
+            f"udpout:127.0.0.1:{port}", source_system=255, source_component=190, dialect="ardupilotmega"
+        )
+        gcs.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
+
+        def beat() -> None:
+            while not stop.is_set():
+                gcs.mav.heartbeat_send(6, 8, 0, 0, 4)
+                stop.wait(1.0)
+
+        threading.Thread(target=beat, daemon=True).start()
+        gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=20)
+        before = _measure(gcs, window_s, speedup)
+        rng = np.random.default_rng(0)
+        datagrams = [packed_frames(kind, int(rng.integers(2000, 2901)), rng) for _ in range(175)]
+        sent = {"bytes": 0, "frames": 0}
+
+        def flood() -> None:
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as f:
+                f.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4 * 1024 * 1024)
+                t0 = time.perf_counter()
+                for k, d in enumerate(datagrams):
+                    while time.perf_counter() < t0 + k / 58.0:
+                        time.sleep(0.001)
+                    f.sendto(d, ("127.0.0.1", port))
+                    sent["bytes"] += len(d)
+
+        flooder = threading.Thread(target=flood, daemon=True)
+        flooder.start()
+        during = _measure(gcs, 175 / 58.0, speedup)
+        flooder.join()
+        after = _measure(gcs, window_s, speedup)
+        return {
+            "kind": kind,
+            "datagrams": len(datagrams),
+            "bytes_sent": sent["bytes"],
+            "frames_sent": sum(len(d) // 21 for d in datagrams),
+            "before": before,
+            "during": during,
+            "after": after,
+            "attitude_rate_during_over_before": round(during["attitude_hz"] / max(before["attitude_hz"], 1e-9), 3),
+        }
+    finally:
+        stop.set()
+        proc.terminate()
+        proc.wait(10)
+
+
+def _measure(gcs, seconds: float, speedup: float) -> dict:
+    """ATTITUDE rate and real-time ratio over ``seconds``, with a COMMAND_LONG (REQUEST_MESSAGE HEARTBEAT) every
+    0.25 s whose COMMAND_ACK must come within 1.5 s."""
+    while gcs.recv_match(blocking=False) is not None:
+        pass
+    first = last = None
+    n = 0
+    pending: dict[int, float] = {}
+    answered = sent = 0
+    t_start = time.perf_counter()
+    t_end = t_start + seconds
+    next_cmd = t_start
+    confirmation = 0
+    while time.perf_counter() < t_end + (1.5 if pending else 0.0):
+        now = time.perf_counter()
+        if now < t_end and now >= next_cmd:
+            confirmation = (confirmation + 1) % 256
+            gcs.mav.command_long_send(1, 1, 512, confirmation, 0, 0, 0, 0, 0, 0, 0)  # REQUEST_MESSAGE HEARTBEAT
+            pending[confirmation] = now
+            sent += 1
+            next_cmd += 0.25
+        msg = gcs.recv_match(type=["ATTITUDE", "COMMAND_ACK"], blocking=True, timeout=0.05)
+        if msg is None:
+            continue
+        now = time.perf_counter()
+        if msg.get_type() == "COMMAND_ACK":
+            # the ACK carries no confirmation: the oldest pending command is the one answered
+            if pending:
+                oldest = min(pending, key=pending.get)
+                if now - pending.pop(oldest) <= 1.5:
+                    answered += 1
+            continue
+        if now > t_end:
+            continue
+        n += 1
+        first = first or (now, msg.time_boot_ms)
+        last = (now, msg.time_boot_ms)
+    ratio = None if first is None or last is first else (last[1] - first[1]) / 1000.0 / (last[0] - first[0]) / speedup
+    return {
+        "attitude_hz": round(n / seconds, 2),
+        "realtime_ratio": None if ratio is None else round(ratio, 3),
+        "commands_sent": sent,
+        "commands_answered": answered,
+    }
+
+
 def main() -> None:
     args = sys.argv[1:]
+    if "--packed-flood" in args:
+        tree = args[args.index("--compare-with") + 1] if "--compare-with" in args else None
+        out = {}
+        for kind in ("heartbeats", "bad_crc"):
+            out[kind] = {"this": packed_flood(kind)}
+            if tree:
+                out[kind][os.path.basename(os.path.normpath(tree))] = packed_flood(kind, tree)
+        print(json.dumps({"packed_flood": out}))
+        return
     if "--peer-flood" in args:
         tree = args[args.index("--compare-with") + 1] if "--compare-with" in args else None
         out = {}

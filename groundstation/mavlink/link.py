@@ -24,6 +24,7 @@ from groundstation.mavlink.dialect import enum_name, mavlink, mavutil
 from groundstation.mavlink.telemetry import is_vehicle_heartbeat, known_modes, mode_number
 from groundstation.mavlink.tlog import TlogWriter
 from vehicle_sim.protocol.geodesy import Home
+from vehicle_sim.protocol.intake import FrameBucket, scan_frames
 
 if TYPE_CHECKING:
     from vehicle_sim.protocol.signing import Signing
@@ -188,6 +189,12 @@ class Subscription:
         self.close()
 
 
+MAX_FRAMES_PER_DATAGRAM = 256
+"""Frames parsed from one datagram at most (no MAVLink sender packs more than a handful; a hostile one packs
+thousands, and parsing costs per frame)."""
+FOREIGN_RATE_HZ = 2000.0
+"""Frames per second parsed from one address that is not the vehicle's (the vehicle's own are not limited)."""
+FOREIGN_BURST = 2000.0
 REBIND_AFTER_S = 3.0
 """Silence from the vehicle's address after which its heartbeat from a new address is believed."""
 MAX_SOURCES = 64
@@ -236,6 +243,11 @@ class Link:
         self.last_rx_error: str | None = None
         self.reopens = 0
         """How often the connection was re-opened after a drop."""
+        self.rx_frames_dropped = 0
+        """Frames from addresses other than the vehicle's left unparsed: over their address's frame budget
+        (FOREIGN_RATE_HZ) or beyond MAX_FRAMES_PER_DATAGRAM (counted by their headers, a lower bound)."""
+        self._budgets: dict[tuple[str, int], FrameBucket] = {}
+        self._overflow_budget = FrameBucket(FOREIGN_RATE_HZ, FOREIGN_BURST)
         self._closed = False
         self._stop = threading.Event()
         self._rx_thread = threading.Thread(target=self._rx_loop, name=f"mavlink-rx {url}", daemon=True)
@@ -396,12 +408,39 @@ class Link:
             data, address = sock.recvfrom(65535)
         except (BlockingIOError, ConnectionRefusedError):
             return  # nothing after all, or an ICMP "port unreachable" for one of our sends
+        data = self._within_budget(data, address)
+        if not data:
+            return
         mav = conn.mav
         messages = mav.parse_buffer(data) or []
         if mav.buf_len():  # an incomplete frame at the datagram's end: drop it (pymavlink would keep it)
             mav.buf, mav.buf_index, mav.expected_length = bytearray(), 0, mavlink.HEADER_LEN_V1 + 2
         for msg in messages:
             self._on_received(msg, address)
+
+    def _within_budget(self, data: bytes, address: tuple[str, int]) -> bytes:
+        """The part of a datagram to parse: at most MAX_FRAMES_PER_DATAGRAM frames, and from an address that is
+        not the vehicle's only as many as its frame budget holds (a flood of packed frames from a stranger cannot
+        take the receiver, and the GIL, from the vehicle's telemetry)."""
+        vehicle = self.vehicle
+        limit = MAX_FRAMES_PER_DATAGRAM
+        bucket = None
+        now = time.monotonic()
+        if vehicle is None or address != vehicle.address:
+            bucket = self._budgets.get(address)
+            if bucket is None:
+                if len(self._budgets) >= MAX_SOURCES:
+                    self._budgets = {k: b for k, b in self._budgets.items() if b.level(now) < b.burst}
+                bucket = self._overflow_budget
+                if len(self._budgets) < MAX_SOURCES:
+                    bucket = self._budgets[address] = FrameBucket(FOREIGN_RATE_HZ, FOREIGN_BURST)
+            limit = min(limit, bucket.available(now))
+        frames, end = scan_frames(data, limit)
+        if bucket is not None:
+            bucket.spend(frames, now)
+        if end < len(data):
+            self.rx_frames_dropped += max(1, scan_frames(data[end:], 1)[0])
+        return data[:end] if frames else b""
 
     def _on_received(self, msg: Any, address: tuple[str, int] | None) -> None:
         kind = msg.get_type()

@@ -31,6 +31,7 @@ from vehicle_sim.mavlink.peers import (
     TokenBucket,
     is_gcs_heartbeat,
 )
+from vehicle_sim.protocol.intake import scan_frames
 from vehicle_sim.protocol.signing import Signing
 
 Link = tuple[int, tuple]
@@ -39,6 +40,14 @@ RECEIVE_BUFFER_BYTES = 4 * 1024 * 1024
 """Kernel receive buffer asked for on each socket, so a burst from many sources is not dropped before it is read."""
 MAX_DATAGRAMS_PER_POLL = 1024
 """Datagrams read from one socket per poll (the rest wait for the next poll, 20 ms of sim time later at most)."""
+MAX_FRAMES_PER_DATAGRAM = 256
+"""Frames parsed from one datagram at most (a 64 kB datagram can pack 5,000 heartbeats; no real sender packs more
+than a handful)."""
+PARSE_BUDGET_S = 0.004
+"""Wall time one poll may spend parsing; what is left of a poll's datagrams then is dropped, counted. Sources are
+served lightest first (ground stations that send a few packets a poll before a flood), so the budget falls on the
+heaviest sender; with the per-source and strangers' frame rates it keeps the physics, the autopilot and the
+ground stations' telemetry on time whatever arrives (ArduPilot bounds its MAVLink processing per loop by time)."""
 DESTINATIONS_REFRESH_S = 0.5
 """How often (wall) the cached list of stream destinations is re-checked for expired peers."""
 
@@ -74,7 +83,15 @@ class EndpointStats:
 
     datagrams: int = 0
     dropped: int = 0
-    """Not parsed: over its source's rate, or over the strangers' shared budget."""
+    """Datagrams not parsed at all: over their source's frame rate, the strangers' shared budget, or the poll's
+    parse time."""
+    frames_dropped: int = 0
+    """Frames not parsed (the first of each dropped datagram, and the tails of datagrams cut to their sender's
+    budget; counted by their headers, so a lower bound)."""
+    truncated: int = 0
+    """Datagrams parsed only in part (more frames than their sender's budget or MAX_FRAMES_PER_DATAGRAM)."""
+    over_time: int = 0
+    """Datagrams dropped because the poll's PARSE_BUDGET_S was spent."""
     messages: int = 0
     bad: int = 0
     """Garbage, bad CRC, truncated, unknown id, or a signature refused."""
@@ -129,7 +146,10 @@ class Endpoint:
         signing: Signing | None = None,
         limiter: RateLimiter | None = None,
         now: Callable[[], float] = time.monotonic,
+        parse_budget_s: float = PARSE_BUDGET_S,
     ) -> None:
+        """``parse_budget_s``: wall time one :meth:`receive` may spend parsing (tests of other limits lift it)."""
+        self.parse_budget_s = parse_budget_s
         self.specs = specs
         self.sockets: list[socket.socket] = []
         self.fixed: list[Link] = []
@@ -190,9 +210,12 @@ class Endpoint:
             time.sleep(timeout_s)
 
     def receive(self, max_packets: int = MAX_DATAGRAMS_PER_POLL) -> list[tuple[object, Link]]:
-        """Drain readable sockets; (message, reply link) for every valid message that passed the rate limit."""
+        """Drain readable sockets; (message, reply link) for every valid message within the budgets: frames per
+        second per source and shared by strangers, and PARSE_BUDGET_S of parsing per poll, lightest sources
+        first."""
         out: list[tuple[object, Link]] = []
         self.signing.keep_time()
+        batch: dict[Link, list[bytes]] = {}
         for i, s in enumerate(self.sockets):
             for _ in range(max_packets):
                 try:
@@ -202,20 +225,42 @@ class Endpoint:
                 except OSError:
                     break  # e.g. ICMP port unreachable reported on a udpout socket
                 self.stats.datagrams += 1
-                link = (i, addr)
-                if self._admit(link):
-                    self._parse(data, link, out)
-                else:
+                batch.setdefault((i, addr), []).append(data)
+        t0 = time.perf_counter()
+        for link in sorted(batch, key=lambda k: (k not in self.fixed and k not in self.peers, len(batch[k]))):
+            for data in batch[link]:
+                if time.perf_counter() - t0 > self.parse_budget_s:
                     self.stats.dropped += 1
+                    self.stats.over_time += 1
+                    continue
+                self._take(data, link, out)
         return out
 
-    def _admit(self, link: Link) -> bool:
-        """Whether a datagram from ``link`` is parsed: within its own rate, and (for a stranger) within the
-        strangers' shared budget."""
+    def _take(self, data: bytes, link: Link, out: list[tuple[object, Link]]) -> None:
+        """Parse as many of the datagram's frames as its sender may have: its own frame rate and, for a stranger,
+        the strangers' shared one (the rest of the datagram is dropped, counted)."""
         known = link in self.peers or link in self.fixed
-        if not self.limiter.allow(link, known=known):
-            return False
-        return known or self.strangers.take(self._now())
+        now = self._now()
+        bucket = self.limiter.bucket(link, known)
+        allowance = min(MAX_FRAMES_PER_DATAGRAM, int(bucket.level(now)))
+        if not known:
+            allowance = min(allowance, int(self.strangers.level(now)))
+        frames, end = scan_frames(data, max(allowance, 0))
+        if frames == 0:
+            if allowance <= 0:
+                self.stats.dropped += 1
+                self.limiter.dropped += 1
+                self.stats.frames_dropped += scan_frames(data, 1)[0]
+            else:
+                self.stats.bad += 1  # no MAVLink frame in it at all
+            return
+        bucket.take_up_to(frames, now)
+        if not known:
+            self.strangers.take_up_to(frames, now)
+        if end < len(data):
+            self.stats.truncated += 1
+            self.stats.frames_dropped += scan_frames(data[end:], 1)[0]
+        self._parse(data[:end], link, out)
 
     def _parse(self, data: bytes, link: Link, out: list[tuple[object, Link]]) -> None:
         try:

@@ -35,15 +35,15 @@ DEFAULT_MAX_PEERS = 8
 PEER_TIMEOUT_S = 10.0
 """Wall seconds without a GCS heartbeat after which a peer stops receiving streams (ten missed 1 Hz beats)."""
 DEFAULT_RATE_HZ = 1000.0
-"""Sustained datagrams per second read from one source address (a 1000-item upload runs at about this rate)."""
+"""Sustained frames per second parsed from one source address (a 1000-item upload runs at about this rate)."""
 DEFAULT_BURST = 2000.0
-"""Datagrams one source may send at once before its rate applies."""
+"""Frames one source may send at once before its rate applies."""
 DEFAULT_MAX_SOURCES = 1024
 """Source addresses the rate limiter keeps a bucket for."""
 STRANGER_RATE_HZ = 2000.0
-"""Datagrams per second parsed, all together, from addresses that are neither stream peers nor fixed outputs: a
-flood from many addresses costs at most this much parsing (about a third of a core), so the vehicle keeps real
-time and its ground stations keep being served; beyond it, strangers' datagrams are dropped unparsed."""
+"""Frames per second parsed, all together, from addresses that are neither stream peers nor fixed outputs: a
+flood from many addresses costs at most this much parsing (about a fifth of a core), so the vehicle keeps real
+time and its ground stations keep being served; beyond it, strangers' frames are dropped unparsed."""
 SCAN_INTERVAL_S = 0.1
 """A full rate-limiter table is searched for idle sources at most this often (newcomers share a bucket meanwhile)."""
 
@@ -128,11 +128,14 @@ class TokenBucket:
 
     def take(self, now_s: float) -> bool:
         """Spend one token at ``now_s``; False if the bucket is empty."""
+        return self.take_up_to(1, now_s) == 1
+
+    def take_up_to(self, want: int, now_s: float) -> int:
+        """Spend up to ``want`` whole tokens at ``now_s``; how many were spent."""
         self.tokens, self.last_s = self.level(now_s), now_s
-        if self.tokens < 1.0:
-            return False
-        self.tokens -= 1.0
-        return True
+        got = max(0, min(want, int(self.tokens)))
+        self.tokens -= got
+        return got
 
 
 @dataclass
@@ -155,14 +158,22 @@ class RateLimiter:
     def allow(self, source: Hashable, known: bool = False) -> bool:
         """Take one token from ``source``'s bucket; False (and counted) if it is empty. A ``known`` source (a
         stream peer or fixed output, at most max_peers of them) always gets its own bucket, never the overflow."""
-        now = self.now()
+        return self.grant(source, 1, known) == 1
+
+    def bucket(self, source: Hashable, known: bool = False) -> TokenBucket:
+        """``source``'s bucket (a new one, or the shared overflow when the table is full)."""
         bucket = self._buckets.get(source)
         if bucket is None:
-            bucket = self._new_bucket(source, now, known)
-        if bucket.take(now):
-            return True
-        self.dropped += 1
-        return False
+            bucket = self._new_bucket(source, self.now(), known)
+        return bucket
+
+    def grant(self, source: Hashable, want: int, known: bool = False) -> int:
+        """Take up to ``want`` tokens (frames) from ``source``'s bucket; how many it had (the rest counted as
+        dropped)."""
+        got = self.bucket(source, known).take_up_to(want, self.now())
+        if got < want:
+            self.dropped += want - got
+        return got
 
     def _new_bucket(self, source: Hashable, now: float, known: bool) -> TokenBucket:
         if len(self._buckets) >= self.max_sources and now - self._last_scan_s >= SCAN_INTERVAL_S:

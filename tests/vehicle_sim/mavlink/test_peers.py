@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import socket
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -68,7 +69,11 @@ def _drain(ep: Endpoint) -> list:
 def test_garbage_and_one_heartbeat_sources_from_many_ports_leave_bounded_tables():
     clock = FakeClock()
     ep = Endpoint(
-        [LinkSpec("udpin", "127.0.0.1", 0)], max_peers=4, limiter=RateLimiter(max_sources=256, now=clock), now=clock
+        [LinkSpec("udpin", "127.0.0.1", 0)],
+        max_peers=4,
+        limiter=RateLimiter(max_sources=256, now=clock),
+        now=clock,
+        parse_budget_s=math.inf,  # the tables are under test here, not the time budget
     )
     try:
         port = ep.local_ports()[0]
