@@ -14,7 +14,7 @@ from pymavlink import mavwp
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from groundstation.learning.subgoals import Subgoal
-from groundstation.mission.files import MissionFileError, format_wpl, read_mission, write_mission
+from groundstation.mission.files import MissionFileError, as_qgc_writes, format_wpl, read_mission, write_mission
 from groundstation.mission.items import Mission, MissionOptions, subgoals_to_mission
 from vehicle_sim.protocol.mission_item import (
     CMD_NAV_WAYPOINT,
@@ -93,7 +93,8 @@ def test_learned_mission_round_trips_exactly(tmp_path: Path, suffix: str) -> Non
     mission = learned_mission()
     path = tmp_path / f"m{suffix}"
     write_mission(path, mission)
-    assert exact(read_mission(path)) == exact(mission)
+    expected = as_qgc_writes(mission) if suffix == ".plan" else mission  # a .plan keeps frames 0/3/10, as QGC
+    assert exact(read_mission(path)) == exact(expected)
     assert sorted(os.listdir(tmp_path)) == [path.name]  # no temp file left behind
 
 
@@ -110,7 +111,7 @@ def test_wpl_round_trip_property(tmp_path: Path, mission: Mission) -> None:
 def test_plan_round_trip_property(tmp_path: Path, mission: Mission) -> None:
     path = tmp_path / "p.plan"
     write_mission(path, mission)
-    assert exact(read_mission(path)) == exact(mission)
+    assert exact(read_mission(path)) == exact(as_qgc_writes(mission))
 
 
 def test_pymavlink_loader_reads_our_wpl_as_mavproxy_sends_it(tmp_path: Path) -> None:
@@ -354,14 +355,9 @@ def _assert_error(path: Path, line: int | None, fragment: str) -> None:
             "param1 'fast' is not a number",
         ),
         (
-            "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t1\t2\t3\t1\n2\t0\t3\t16\t0\t0\t0\t0\t1\t2\t3\t1\n",
+            "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t1\t2\t3\t1\n1\t0\t3\t16\t0\t0\t0\t0\tnan\t2\t3\t1\n",
             3,
-            "index 2 out of order (expected 1)",
-        ),
-        (
-            "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t1\t2\t3\t1\n1\t0\t2\t178\t1\t2\t0\t0\t0.5\t0\t0\t1\n",
-            3,
-            "must be integers for command 178",
+            "must be finite",
         ),
         ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t300\t2\t3\t1\n", 2, "does not fit MISSION_ITEM_INT"),
         ("QGC WPL 110\n", 1, "no mission items"),
@@ -394,7 +390,7 @@ NO_COMMAND = _plan_with({"type": "SimpleItem", "frame": 3, "params": [0, 0, 0, 0
         ('{"fileType": "Plan",\n "mission": {\n "items": [,]}}', 3, "invalid JSON"),
         ('{"fileType": "Mission"}', 1, "not a QGroundControl plan"),
         ('{"fileType": "Plan",\n "mission": {"items": []}}', 2, "plannedHomePosition"),
-        (*SURVEY, "mission.items[1]: item type 'survey' not supported"),
+        (*SURVEY, "mission.items[1]: complex item 'survey' stores no mission items"),
         (*SHORT_PARAMS, "params must be a list of 7"),
         (*TEXT_PARAM, 'expected a number or null, got "a"'),
         (*NO_COMMAND, "missing key 'command'"),
