@@ -22,17 +22,17 @@ from vehicle_sim.autopilot import mission_exec as mx
 from vehicle_sim.autopilot.events import ItemReached, MissionCurrentChanged, StatusText
 from vehicle_sim.autopilot.kinematics import PLANAR, Kinematics
 from vehicle_sim.autopilot.mission_do import DoCommands
-from vehicle_sim.autopilot.mission_store import (
+from vehicle_sim.autopilot.modes import AUTO, FLOWN, GUIDED, LAND, LOITER, RTL, mode_name
+from vehicle_sim.autopilot.params import ParamStore
+from vehicle_sim.protocol.geodesy import Home, global_from_offsets, horizontal_offset_m
+from vehicle_sim.protocol.geofence import NO_FENCE, Fence, LocalFence, RallyPoint
+from vehicle_sim.protocol.mission_commands import (
     CMD_DO_LAND_START,
     CMD_NAV_DELAY,
     CMD_NAV_LOITER_TURNS,
     CMD_NAV_SPLINE_WAYPOINT,
     NAV_COMMANDS,
 )
-from vehicle_sim.autopilot.modes import AUTO, FLOWN, GUIDED, LAND, LOITER, RTL, mode_name
-from vehicle_sim.autopilot.params import ParamStore
-from vehicle_sim.protocol.geodesy import Home, global_from_offsets, horizontal_offset_m
-from vehicle_sim.protocol.geofence import NO_FENCE, Fence, LocalFence, RallyPoint
 from vehicle_sim.protocol.mission_item import (
     CMD_DO_JUMP,
     CMD_NAV_ATTITUDE_TIME,

@@ -19,7 +19,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from vehicle_sim.autopilot import mission_exec as mx
 from vehicle_sim.autopilot.events import ItemReached
-from vehicle_sim.autopilot.mission_store import (
+from vehicle_sim.autopilot.modes import AUTO
+from vehicle_sim.protocol.geodesy import horizontal_offset_m
+from vehicle_sim.protocol.mission_commands import (
     CMD_CONDITION_DELAY,
     CMD_CONDITION_DISTANCE,
     CMD_CONDITION_YAW,
@@ -32,8 +34,6 @@ from vehicle_sim.autopilot.mission_store import (
     NAV_COMMANDS,
     ROI_COMMANDS,
 )
-from vehicle_sim.autopilot.modes import AUTO
-from vehicle_sim.protocol.geodesy import horizontal_offset_m
 from vehicle_sim.protocol.mission_item import CMD_DO_CHANGE_SPEED, CMD_DO_JUMP, FRAMES_AMSL, MissionItem, command_name
 
 YAW_DONE_RAD = math.radians(5.0)

@@ -21,8 +21,9 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from vehicle_sim.autopilot.mission_store import CMD_NAV_LOITER_TURNS, CMD_NAV_SPLINE_WAYPOINT, item_target
+from vehicle_sim.autopilot.mission_store import item_target
 from vehicle_sim.protocol.geodesy import Home
+from vehicle_sim.protocol.mission_commands import CMD_NAV_LOITER_TURNS, CMD_NAV_SPLINE_WAYPOINT
 from vehicle_sim.protocol.mission_item import (
     CMD_DO_JUMP,
     CMD_NAV_ATTITUDE_TIME,

@@ -15,6 +15,20 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from vehicle_sim.protocol.geodesy import Home, lat_to_north_m, lon_to_east_m
+from vehicle_sim.protocol.mission_commands import (
+    CMD_CONDITION_DELAY,
+    CMD_CONDITION_DISTANCE,
+    CMD_CONDITION_YAW,
+    CMD_DO_FENCE_ENABLE,
+    CMD_DO_LAND_START,
+    CMD_DO_SET_HOME,
+    CMD_NAV_DELAY,
+    CMD_NAV_LOITER_TURNS,
+    CMD_NAV_SPLINE_WAYPOINT,
+    LOCATION_COMMANDS,
+    ROI_COMMANDS,
+    SUPPORTED_COMMANDS,
+)
 from vehicle_sim.protocol.mission_item import (
     CMD_DO_CHANGE_SPEED,
     CMD_DO_JUMP,
@@ -22,7 +36,6 @@ from vehicle_sim.protocol.mission_item import (
     CMD_NAV_LAND,
     CMD_NAV_LOITER_TIME,
     CMD_NAV_LOITER_UNLIM,
-    CMD_NAV_RETURN_TO_LAUNCH,
     CMD_NAV_TAKEOFF,
     CMD_NAV_WAYPOINT,
     FRAME_MISSION,
@@ -33,95 +46,6 @@ from vehicle_sim.protocol.mission_item import (
 )
 
 C = mavlink
-CMD_NAV_LOITER_TURNS = C.MAV_CMD_NAV_LOITER_TURNS  # 18
-CMD_NAV_ROI = C.MAV_CMD_NAV_ROI  # 80 (deprecated: flown as DO_SET_ROI, as ArduPilot converts it)
-CMD_NAV_SPLINE_WAYPOINT = C.MAV_CMD_NAV_SPLINE_WAYPOINT  # 82
-CMD_NAV_DELAY = C.MAV_CMD_NAV_DELAY  # 93
-CMD_CONDITION_DELAY = C.MAV_CMD_CONDITION_DELAY  # 112
-CMD_CONDITION_DISTANCE = C.MAV_CMD_CONDITION_DISTANCE  # 114
-CMD_CONDITION_YAW = C.MAV_CMD_CONDITION_YAW  # 115
-CMD_DO_SET_HOME = C.MAV_CMD_DO_SET_HOME  # 179
-CMD_DO_LAND_START = C.MAV_CMD_DO_LAND_START  # 189
-CMD_DO_SET_ROI_LOCATION = C.MAV_CMD_DO_SET_ROI_LOCATION  # 195
-CMD_DO_SET_ROI_NONE = C.MAV_CMD_DO_SET_ROI_NONE  # 197
-CMD_DO_SET_ROI = C.MAV_CMD_DO_SET_ROI  # 201
-CMD_DO_FENCE_ENABLE = C.MAV_CMD_DO_FENCE_ENABLE  # 207
-
-NAV_COMMANDS = frozenset(
-    {
-        CMD_NAV_WAYPOINT,
-        CMD_NAV_LOITER_UNLIM,
-        CMD_NAV_LOITER_TURNS,
-        CMD_NAV_LOITER_TIME,
-        CMD_NAV_RETURN_TO_LAUNCH,
-        CMD_NAV_LAND,
-        CMD_NAV_TAKEOFF,
-        CMD_NAV_SPLINE_WAYPOINT,
-        CMD_NAV_DELAY,
-        CMD_NAV_ATTITUDE_TIME,
-    }
-)
-"""Navigation commands: flown one at a time; the DO and CONDITION items after one run while it flies
-(``AP_Mission``)."""
-CONDITION_COMMANDS = frozenset({CMD_CONDITION_DELAY, CMD_CONDITION_DISTANCE, CMD_CONDITION_YAW})
-"""Conditions: the DO items after one wait for it; the next navigation item drops what is still waiting."""
-ROI_COMMANDS = frozenset({CMD_NAV_ROI, CMD_DO_SET_ROI, CMD_DO_SET_ROI_LOCATION})
-EVENT_COMMANDS = frozenset(
-    {
-        C.MAV_CMD_DO_SET_RELAY,
-        C.MAV_CMD_DO_REPEAT_RELAY,
-        C.MAV_CMD_DO_SET_SERVO,
-        C.MAV_CMD_DO_REPEAT_SERVO,
-        C.MAV_CMD_DO_DIGICAM_CONFIGURE,
-        C.MAV_CMD_DO_DIGICAM_CONTROL,
-        C.MAV_CMD_DO_MOUNT_CONTROL,
-        C.MAV_CMD_DO_SET_CAM_TRIGG_DIST,
-        C.MAV_CMD_DO_SET_CAM_TRIGG_INTERVAL,
-        C.MAV_CMD_DO_GRIPPER,
-        C.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW,
-        C.MAV_CMD_SET_CAMERA_MODE,
-        C.MAV_CMD_SET_CAMERA_ZOOM,
-        C.MAV_CMD_SET_CAMERA_FOCUS,
-        C.MAV_CMD_IMAGE_START_CAPTURE,
-        C.MAV_CMD_IMAGE_STOP_CAPTURE,
-        C.MAV_CMD_VIDEO_START_CAPTURE,
-        C.MAV_CMD_VIDEO_STOP_CAPTURE,
-    }
-)
-"""Payload commands (servo, relay, camera, mount, gripper): accepted, and run as an event (a STATUSTEXT
-``Mission #N: <command> p1 p2``); there is no payload to move."""
-DO_COMMANDS = (
-    frozenset(
-        {
-            CMD_DO_JUMP,
-            CMD_DO_CHANGE_SPEED,
-            CMD_DO_SET_HOME,
-            CMD_DO_LAND_START,
-            CMD_DO_SET_ROI_NONE,
-            CMD_DO_FENCE_ENABLE,
-        }
-    )
-    | ROI_COMMANDS
-    | EVENT_COMMANDS
-)
-LOCATION_COMMANDS = frozenset(
-    {
-        CMD_NAV_WAYPOINT,
-        CMD_NAV_LOITER_UNLIM,
-        CMD_NAV_LOITER_TURNS,
-        CMD_NAV_LOITER_TIME,
-        CMD_NAV_LAND,
-        CMD_NAV_TAKEOFF,
-        CMD_NAV_SPLINE_WAYPOINT,
-        CMD_DO_SET_HOME,
-        CMD_DO_LAND_START,
-    }
-    | ROI_COMMANDS
-)
-"""Commands whose x/y/z are a position (lat = lon = 0: here / none)."""
-SUPPORTED_COMMANDS = NAV_COMMANDS | CONDITION_COMMANDS | DO_COMMANDS
-"""ArduCopter's mission command set, as far as a vehicle without a payload can fly it (docs/vehicle_sim.md)."""
-
 NON_LOCATION_FRAMES = FRAMES_GLOBAL | FRAMES_TERRAIN | {FRAME_MISSION}
 LOCATION_FRAMES = FRAMES_GLOBAL | FRAMES_TERRAIN
 """Frames a location may be in: global AMSL (0, 5), above home (3, 6), above terrain (10, 11: the terrain is

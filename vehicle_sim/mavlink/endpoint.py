@@ -44,9 +44,9 @@ MAX_FRAMES_PER_DATAGRAM = 256
 """Frames parsed from one datagram at most (a 64 kB datagram can pack 5,000 heartbeats; no real sender packs more
 than a handful)."""
 PARSE_BUDGET_S = 0.004
-"""Wall time one poll may spend parsing; what is left of a poll's datagrams then is dropped, counted. Sources are
-served lightest first (ground stations that send a few packets a poll before a flood), so the budget falls on the
-heaviest sender; with the per-source and strangers' frame rates it keeps the physics, the autopilot and the
+"""Wall time one poll may spend parsing; what is left of a poll's datagrams then is dropped, counted (each
+source's first datagram of the poll excepted). Stream peers are served lightest first (a ground station that
+sends a few packets a poll before a flood), so the budget falls on the heaviest sender; with the per-source and strangers' frame rates it keeps the physics, the autopilot and the
 ground stations' telemetry on time whatever arrives (ArduPilot bounds its MAVLink processing per loop by time)."""
 DESTINATIONS_REFRESH_S = 0.5
 """How often (wall) the cached list of stream destinations is re-checked for expired peers."""
@@ -227,14 +227,25 @@ class Endpoint:
                 self.stats.datagrams += 1
                 batch.setdefault((i, addr), []).append(data)
         t0 = time.perf_counter()
-        for link in sorted(batch, key=lambda k: (k not in self.fixed and k not in self.peers, len(batch[k]))):
-            for data in batch[link]:
-                if time.perf_counter() - t0 > self.parse_budget_s:
+        for link in sorted(batch, key=self._service_order(batch)):
+            for k, data in enumerate(batch[link]):
+                if k > 0 and time.perf_counter() - t0 > self.parse_budget_s:
                     self.stats.dropped += 1
                     self.stats.over_time += 1
                     continue
                 self._take(data, link, out)
         return out
+
+    def _service_order(self, batch: dict[Link, list[bytes]]) -> Callable[[Link], tuple[int, int]]:
+        """Sort key of a poll's sources: stream peers and fixed outputs first, the lightest of them first; then
+        strangers in the order they arrived. Every source's first datagram of a poll is parsed whatever the time
+        (a preempted process must not drop a ground station's command); the time budget falls on the rest."""
+
+        def key(link: Link) -> tuple[int, int]:
+            known = link in self.fixed or link in self.peers
+            return (0, len(batch[link])) if known else (1, 0)
+
+        return key
 
     def _take(self, data: bytes, link: Link, out: list[tuple[object, Link]]) -> None:
         """Parse as many of the datagram's frames as its sender may have: its own frame rate and, for a stranger,
