@@ -59,7 +59,7 @@ def test_fence_radius_is_horizontal_distance_from_home() -> None:
     # the waypoint (seq 2) and the landing below it (seq 3) are both outside
     assert len(problems) == 2
     assert problems[0].startswith("item 2 (MAV_CMD_NAV_WAYPOINT): ")
-    assert problems[0].endswith(" m from home, outside the fence radius 5.000 m")
+    assert problems[0].endswith(" m from home, outside the fence radius 5.000 m (FENCE_RADIUS)")
     assert distance_in(problems[0]) == pytest.approx(5.02, abs=QUANTUM_M)
 
 
@@ -91,8 +91,12 @@ def test_amsl_frame_altitudes_are_converted_with_home_altitude() -> None:
 
 def test_unsupported_commands_frames_and_params_are_named() -> None:
     mission = mission_of(Subgoal(0, 1, 0.0, 1), Subgoal(1, 1, 1.0, 1))
-    servo = replace_item(mission, 2, command=183, frame=2)
-    assert mission_problems(servo, ARENA) == ["item 2 (MAV_CMD_DO_SET_SERVO): command 183 not supported by the vehicle"]
+    servo = replace_item(mission, 2, command=183, frame=2, param1=9.0, param2=1500.0, x=0, y=0)
+    assert mission_problems(servo, ARENA) == []  # the bundled vehicle runs servo commands as events
+    parachute = replace_item(mission, 2, command=208, frame=2, x=0, y=0)
+    assert mission_problems(parachute, ARENA) == [
+        "item 2 (MAV_CMD_DO_PARACHUTE): command 208 not supported by the vehicle"
+    ]
     assert mission_problems(mission, ARENA, supported_commands=SUPPORTED_COMMANDS - {CMD_NAV_ATTITUDE_TIME}) == [
         "item 4 (MAV_CMD_NAV_ATTITUDE_TIME): command 42703 not supported by the vehicle"
     ]

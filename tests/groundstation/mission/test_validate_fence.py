@@ -1,0 +1,139 @@
+"""Fence checks as ArduPilot (and PX4) apply them: FENCE_ENABLE and every FENCE_TYPE bit, PX4's GF_* parameters,
+the user's --fence-radius / --fence-alt-max as a cap, only navigation items fenced, polygons and circles,
+limits exactly on the boundary; a refusal names the item, the limit and the parameter."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from groundstation.mission.items import Mission
+from groundstation.mission.validate import ArenaLimits, MissionRejected, mission_problems, validate_mission
+from vehicle_sim.protocol.geodesy import Home, deg_to_e7, global_from_offsets, horizontal_distance_m
+from vehicle_sim.protocol.geofence import Circle, Fence, Polygon
+from vehicle_sim.protocol.mission_item import MissionItem, home_item
+
+HOME = Home(47.0, 8.0, 500.0)
+WP, TAKEOFF, LAND, ROI, LOITER_TURNS, SPLINE = 16, 22, 21, 201, 18, 82
+
+
+def _at(north_m: float, east_m: float) -> tuple[int, int]:
+    lat, lon = global_from_offsets(north_m, east_m, HOME)
+    return deg_to_e7(float(lat)), deg_to_e7(float(lon))
+
+
+def mission(*items: tuple[int, float, float, float]) -> Mission:
+    """Home, take-off to 10 m, then (command, north m, east m, alt m) items in frame 3."""
+    out = [home_item(HOME), MissionItem(0, 3, TAKEOFF, 0, 1, 0, 0, 0, math.nan, 0, 0, 10.0)]
+    for command, n, e, alt in items:
+        out.append(MissionItem(0, 3, command, 0, 1, 0, 0, 0, math.nan, *_at(n, e), alt))
+    return Mission.from_items(out)
+
+
+def dist(m: Mission, seq: int) -> float:
+    return horizontal_distance_m(m.items[seq].lat_deg, m.items[seq].lon_deg, HOME)
+
+
+FAR = mission((WP, 400.0, 0.0, 20.0))
+HIGH = mission((WP, 10.0, 0.0, 150.0))
+STOCK = {"FENCE_ENABLE": 0, "FENCE_TYPE": 7, "FENCE_RADIUS": 300, "FENCE_ALT_MAX": 100}
+"""A stock ArduCopter: the fence off, FENCE_RADIUS 300 m."""
+
+
+def test_a_stock_arducopter_with_the_fence_off_refuses_nothing():
+    limits = ArenaLimits.from_params(STOCK, ArenaLimits(fence_radius_m=10.0, alt_max_m=6.0))
+    assert (limits.fence_radius_m, limits.alt_max_m) == (None, None)
+    assert mission_problems(FAR, limits, home=HOME) == [] and mission_problems(HIGH, limits, home=HOME) == []
+
+
+@pytest.mark.parametrize("fence_type", range(16))
+def test_every_fence_type_checks_exactly_its_bits(fence_type: int):
+    params = {**STOCK, "FENCE_ENABLE": 1, "FENCE_TYPE": fence_type, "FENCE_ALT_MIN": 5.0}
+    limits = ArenaLimits.from_params(params).with_zones(Fence(circles=(Circle(47.0, 8.0, 50.0, True),)))
+    low = mission((WP, 10.0, 0.0, 2.0))
+    zone = mission((WP, 100.0, 0.0, 20.0))  # inside 300 m, outside the 50 m inclusion circle
+    assert bool(mission_problems(HIGH, limits, home=HOME)) == bool(fence_type & 1)
+    assert bool(mission_problems(FAR, limits, home=HOME)) == bool(fence_type & (2 | 4))
+    assert bool(mission_problems(zone, limits, home=HOME)) == bool(fence_type & 4)
+    assert bool(mission_problems(low, limits, home=HOME)) == bool(fence_type & 8)
+
+
+def test_a_refusal_names_the_item_the_limit_and_the_parameter():
+    limits = ArenaLimits.from_params({**STOCK, "FENCE_ENABLE": 1})
+    (problem,) = mission_problems(FAR, limits, home=HOME)
+    assert problem.startswith("item 2 (MAV_CMD_NAV_WAYPOINT): ")
+    assert problem.endswith("outside the fence radius 300.000 m (FENCE_RADIUS)")
+    (problem,) = mission_problems(HIGH, limits, home=HOME)
+    assert (
+        problem == "item 2 (MAV_CMD_NAV_WAYPOINT): altitude 150.000 m above the fence ceiling 100.000 m (FENCE_ALT_MAX)"
+    )
+    with pytest.raises(MissionRejected, match=r"^mission rejected: item 2 .*\(FENCE_RADIUS\)$"):
+        validate_mission(FAR, limits, home=HOME)
+
+
+def test_limits_exactly_on_the_boundary_are_inside():
+    m = mission((WP, 123.4, 56.7, 40.0))
+    d = dist(m, 2)
+    on = ArenaLimits(fence_radius_m=d, alt_max_m=40.0)
+    assert mission_problems(m, on, home=HOME) == []
+    just_inside = ArenaLimits(fence_radius_m=math.nextafter(d, 0.0), alt_max_m=math.nextafter(40.0, 0.0))
+    assert len(mission_problems(m, just_inside, home=HOME)) == 2
+    floor = ArenaLimits(fence_alt_min_m=40.0)
+    assert mission_problems(m, floor, home=HOME) == []
+    assert len(mission_problems(m, ArenaLimits(fence_alt_min_m=math.nextafter(40.0, 99.0)), home=HOME)) == 1
+
+
+def test_only_items_the_vehicle_flies_to_are_fenced():
+    limits = ArenaLimits(fence_radius_m=50.0, alt_max_m=30.0)
+    looked_at = mission((WP, 10.0, 0.0, 20.0), (ROI, 900.0, 0.0, 200.0))  # a place to look at, far away
+    assert mission_problems(looked_at, limits, home=HOME) == []
+    for command in (LOITER_TURNS, SPLINE, LAND):
+        assert mission_problems(mission((command, 900.0, 0.0, 20.0)), limits, home=HOME), command
+
+
+def test_the_minimum_altitude_fence_lets_takeoff_and_landing_through():
+    limits = ArenaLimits.from_params({**STOCK, "FENCE_ENABLE": 1, "FENCE_TYPE": 8, "FENCE_ALT_MIN": 12.0})
+    assert limits.fence_alt_min_m == 12.0
+    m = mission((WP, 10.0, 0.0, 20.0), (LAND, 10.0, 0.0, 0.0))  # take-off to 10 m: below 12, exempt
+    assert mission_problems(m, limits, home=HOME) == []
+    (problem,) = mission_problems(mission((WP, 10.0, 0.0, 11.0)), limits, home=HOME)
+    assert "below the minimum-altitude fence 12.000 m (FENCE_ALT_MIN" in problem
+
+
+def _polygon(inclusion: bool, *ne: tuple[float, float]) -> Polygon:
+    return Polygon(tuple((float(a), float(b)) for a, b in (global_from_offsets(n, e, HOME) for n, e in ne)), inclusion)
+
+
+def test_polygons_inclusion_and_exclusion():
+    square = _polygon(True, (0, 0), (100, 0), (100, 100), (0, 100))
+    hole = _polygon(False, (30, 30), (60, 30), (60, 60))
+    limits = ArenaLimits().with_zones(Fence((square, hole)))
+    assert mission_problems(mission((WP, 20.0, 80.0, 10.0)), limits, home=HOME) == []
+    (problem,) = mission_problems(mission((WP, 150.0, 30.0, 10.0)), limits, home=HOME)
+    assert problem.endswith("outside the geofence's inclusion polygon 1 (the plan's geoFence; FENCE_TYPE bit 4)")
+    (problem,) = mission_problems(mission((WP, 50.0, 40.0, 10.0)), limits, home=HOME)
+    assert "exclusion polygon 2" in problem
+
+
+def test_px4_geofence_parameters():
+    assert ArenaLimits.from_params({"GF_ACTION": 0, "GF_MAX_HOR_DIST": 50}).fence_radius_m is None
+    limits = ArenaLimits.from_params({"GF_ACTION": 2, "GF_MAX_HOR_DIST": 300, "GF_MAX_VER_DIST": 0})
+    assert (limits.fence_radius_m, limits.alt_max_m) == (300.0, None)  # 0: no vertical limit
+    assert mission_problems(FAR, limits, home=HOME)[0].endswith("(GF_MAX_HOR_DIST)")
+    assert mission_problems(HIGH, limits, home=HOME) == []
+
+
+def test_the_users_limits_cap_the_vehicles_and_never_lift_them():
+    vehicle = ArenaLimits.from_params({**STOCK, "FENCE_ENABLE": 1})
+    tighter = vehicle.capped(radius_m=50.0, alt_max_m=500.0)
+    assert (tighter.fence_radius_m, tighter.radius_param) == (50.0, "--fence-radius")
+    assert (tighter.alt_max_m, tighter.alt_max_param) == (100.0, "FENCE_ALT_MAX")  # 500 does not lift 100
+    off = ArenaLimits.from_params(STOCK).capped(radius_m=50.0)
+    assert mission_problems(FAR, off, home=HOME)[0].endswith("(--fence-radius)")
+
+
+def test_a_limit_the_vehicle_reports_as_zero_is_the_fallback():
+    fallback = ArenaLimits(fence_radius_m=10.0, alt_max_m=6.0)
+    limits = ArenaLimits.from_params({"FENCE_RADIUS": 0.0, "FENCE_ALT_MAX": 0.5}, fallback)
+    assert (limits.fence_radius_m, limits.alt_max_m) == (10.0, 0.5)  # an indoor 0.5 m ceiling is kept
