@@ -44,8 +44,8 @@ SUPPORTED_COMMANDS = VEHICLE_COMMANDS
 the default vehicle capability set."""
 FENCE_TYPE_ALT_MAX, FENCE_TYPE_CIRCLE, FENCE_TYPE_POLYGON, FENCE_TYPE_ALT_MIN = 1, 2, 4, 8
 """ArduPilot's FENCE_TYPE bits (``AC_FENCE_TYPE_*``)."""
-DEFAULT_FENCE_TYPE = FENCE_TYPE_ALT_MAX | FENCE_TYPE_CIRCLE
-"""What a vehicle that reports FENCE_RADIUS but no FENCE_TYPE is taken to enforce."""
+DEFAULT_FENCE_TYPE = FENCE_TYPE_ALT_MAX | FENCE_TYPE_CIRCLE | FENCE_TYPE_POLYGON
+"""What a vehicle that reports FENCE_RADIUS but no FENCE_TYPE is taken to enforce (ArduCopter's default 7)."""
 
 FLOAT32_MAX = 3.4028234663852886e38
 """Largest finite float32: MAVLink's float fields cannot carry more."""
