@@ -1,5 +1,6 @@
 """``gcs upload MISSION --connect URL`` and ``gcs download --connect URL --out FILE``: mission files to and from
-a vehicle (upload checked against the vehicle's arena and verified by reading it back)."""
+a vehicle, with a .plan's geofence and rally points as MISSION_TYPE_FENCE and _RALLY (upload checked against the
+vehicle's fence and verified by reading every part back)."""
 
 from __future__ import annotations
 
@@ -9,22 +10,54 @@ import sys
 from pathlib import Path
 
 from groundstation.cli.common import EXIT_OK, RuntimeFailure, UsageError, positive_float
-from groundstation.cli.options import offline_limits
 from groundstation.cli.session import add_connection_options, vehicle_session
-from groundstation.flight.fly import read_limits
-from groundstation.mavlink.mission_client import download, upload, vehicle_home
-from groundstation.mission.files import MissionFileError, mission_format_for, read_mission, write_mission
-from groundstation.mission.validate import MissionRejected, validate_mission
+from groundstation.mavlink.link import Link
+from groundstation.mavlink.mission_client import (
+    MissionRejectedByVehicle,
+    MissionTransferError,
+    download,
+    download_fence,
+    download_rally,
+    read_vehicle_limits,
+    upload,
+    upload_fence,
+    upload_rally,
+    vehicle_home,
+)
+from groundstation.mission.files import (
+    MissionFile,
+    MissionFileError,
+    mission_format_for,
+    read_mission_file,
+    write_mission,
+)
+from groundstation.mission.validate import ArenaLimits, MissionRejected, validate_mission
+from vehicle_sim.protocol.geofence import Fence
+
+UNSUPPORTED = 3
+"""MAV_MISSION_UNSUPPORTED: a vehicle without fence or rally storage answers an upload of them so."""
 
 
 def configure(name: str, p: argparse.ArgumentParser) -> None:
     """Arguments of ``gcs upload`` or ``gcs download``."""
     if name == "upload":
-        p.add_argument("mission", type=Path, metavar="MISSION", help=".waypoints, .txt or .plan")
+        p.add_argument("mission", type=Path, metavar="MISSION", help=".waypoints, .txt, .plan or an old .mission")
         add_connection_options(p, bundled=False)
         p.add_argument("--no-verify", action="store_true", help="do not read the mission back to compare")
-        p.add_argument("--fence-radius", type=positive_float, default=None, metavar="M")
-        p.add_argument("--fence-alt-max", type=positive_float, default=None, metavar="M")
+        p.add_argument(
+            "--fence-radius",
+            type=positive_float,
+            default=None,
+            metavar="M",
+            help="your own limit on the distance from home, checked with the vehicle's fence (the smaller wins)",
+        )
+        p.add_argument(
+            "--fence-alt-max",
+            type=positive_float,
+            default=None,
+            metavar="M",
+            help="your own ceiling above home, checked with the vehicle's (the smaller wins)",
+        )
         p.set_defaults(func=run_upload)
     else:
         add_connection_options(p, bundled=False)
@@ -33,55 +66,111 @@ def configure(name: str, p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true")
 
 
+def _note(lines: list[str] | tuple[str, ...], command: str) -> None:
+    for line in lines:
+        print(f"gcs {command}: {line}", file=sys.stderr)
+
+
 def run_upload(args: argparse.Namespace) -> int:
     """``gcs upload``."""
     try:
-        mission = read_mission(args.mission)
+        plan = read_mission_file(args.mission)
     except MissionFileError as exc:
         raise UsageError(str(exc)) from None
+    _note(plan.notes, "upload")
     with vehicle_session(args) as session:
         link = session.link
         home = vehicle_home(link)
+        limits = read_vehicle_limits(link, ArenaLimits()).capped(args.fence_radius, args.fence_alt_max)
         try:
             # any command: the vehicle refuses what it cannot do (a mission saved from it may hold servo,
             # camera or ROI items the bundled SITL does not fly)
-            validate_mission(mission, read_limits(link, offline_limits(args)), supported_commands=None, home=home)
+            validate_mission(plan.mission, limits.with_zones(plan.fence), supported_commands=None, home=home)
         except MissionRejected as exc:
             raise UsageError(f"{args.mission}: {exc}") from None
-        result = upload(link, mission, verify=not args.no_verify)
+        result = upload(link, plan.mission, verify=not args.no_verify)
+        parts = _upload_fence_and_rally(link, plan, args) if mission_format_for_read(args.mission) else {}
     out = {
         "items": result.items,
         "upload_s": result.upload_s,
         "verified": result.verified,
         "vehicle_changes": list(result.vehicle_changes),
+        "fence_items": parts.get("fence", 0),
+        "rally_points": parts.get("rally", 0),
+        "notes": list(plan.notes),
     }
     for change in result.vehicle_changes:
         print(f"gcs upload: note: the vehicle keeps {change}", file=sys.stderr)
     if args.json:
         print(json.dumps(out))
     else:
+        extra = f", {out['fence_items']} fence items, {out['rally_points']} rally points" if parts else ""
         print(
-            f"uploaded {result.items} items in {result.upload_s:.3f} s"
+            f"uploaded {result.items} items{extra} in {result.upload_s:.3f} s"
             f"{', verified by download' if result.verified else ''}"
         )
     return EXIT_OK
 
 
+def mission_format_for_read(path: Path) -> bool:
+    """Whether the file is a JSON plan (its fence and rally points go up with it, empty ones clearing the
+    vehicle's, as QGroundControl uploads a plan)."""
+    return path.suffix.lower() in (".plan", ".mission")
+
+
+def _upload_fence_and_rally(link: Link, plan: MissionFile, args: argparse.Namespace) -> dict[str, int]:
+    """MISSION_TYPE_FENCE and _RALLY of a plan; a vehicle without them may refuse empty ones (nothing to clear)."""
+    done: dict[str, int] = {}
+    for name, items_of, send in (
+        ("fence", plan.fence, upload_fence),
+        ("rally", plan.rally, upload_rally),
+    ):
+        empty = items_of.empty if isinstance(items_of, Fence) else not items_of
+        try:
+            done[name] = send(link, items_of, verify=not args.no_verify).items
+        except MissionRejectedByVehicle as exc:
+            if empty and exc.result == UNSUPPORTED:
+                done[name] = 0
+                continue
+            raise
+    return done
+
+
 def run_download(args: argparse.Namespace) -> int:
-    """``gcs download``."""
+    """``gcs download``: the mission, and the fence and rally points where the vehicle has them."""
     try:
         mission_format_for(args.out)
     except MissionFileError as exc:
         raise UsageError(str(exc)) from None
+    notes: list[str] = []
     with vehicle_session(args) as session:
-        result = download(session.link)
+        link = session.link
+        result = download(link)
+        fence, rally = Fence(), ()
+        try:
+            fence = download_fence(link)
+            rally = download_rally(link, result.mission.home.alt_m)
+        except MissionTransferError as exc:
+            notes.append(f"note: no fence or rally points read ({exc})")
     try:
-        write_mission(args.out, result.mission)
+        notes += write_mission(args.out, result.mission, fence, rally)
     except MissionFileError as exc:
         raise RuntimeFailure(str(exc)) from None
-    out = {"items": len(result.mission), "download_s": result.download_s, "path": str(args.out)}
+    _note(notes, "download")
+    n_fence = len(fence.polygons) + len(fence.circles)
+    out = {
+        "items": len(result.mission),
+        "fence_zones": n_fence,
+        "rally_points": len(rally),
+        "download_s": result.download_s,
+        "path": str(args.out),
+        "notes": notes,
+    }
     if args.json:
         print(json.dumps(out))
     else:
-        print(f"downloaded {len(result.mission)} items in {result.download_s:.3f} s to {args.out}")
+        print(
+            f"downloaded {len(result.mission)} items, {n_fence} fence zones, {len(rally)} rally points in "
+            f"{result.download_s:.3f} s to {args.out}"
+        )
     return EXIT_OK

@@ -33,13 +33,26 @@ from groundstation.mavlink.link import (
 )
 from groundstation.mission.items import Mission, mission_differences, stored_changes
 from groundstation.mission.stored import is_fixed_wing
+from groundstation.mission.validate import PX4_FENCE_PARAMS, ArenaLimits
 from vehicle_sim.protocol.geodesy import Home
+from vehicle_sim.protocol.geofence import (
+    MISSION_TYPE_FENCE,
+    MISSION_TYPE_RALLY,
+    Fence,
+    FenceItemsError,
+    RallyPoint,
+    fence_items,
+    parse_fence,
+    parse_rally,
+    rally_items,
+)
 from vehicle_sim.protocol.mission_item import (
     CMD_DO_JUMP,
     MISSION_TYPE_MISSION,
     MissionItem,
     command_name,
     home_item,
+    same_float32,
 )
 
 ITEM_TIMEOUT_S = 0.25
@@ -665,3 +678,82 @@ def set_current(link: Link, seq: int, *, timeout_s: float = DEFAULT_TIMEOUT_S, r
     with link.subscribe({"MISSION_CURRENT"}, predicate=lambda m: m.seq == seq) as sub:
         if _resend_until(link, send, sub, lambda m: True, timeout_s, retries) is None:
             raise LinkTimeout(f"MISSION_SET_CURRENT {seq}: no MISSION_CURRENT with seq {seq}")
+
+
+# ---------------------------------------------------------------------------------------------- fence and rally
+
+
+def _same_item(a: MissionItem, b: MissionItem) -> bool:
+    """A fence or rally item read back as sent (float32 params, exact x/y)."""
+    return (a.command, a.x, a.y) == (b.command, b.x, b.y) and all(
+        same_float32(p, q) for p, q in zip((*a.params, a.z), (*b.params, b.z), strict=True)
+    )
+
+
+def upload_plan_items(
+    link: Link, items: Sequence[MissionItem], mission_type: int, *, verify: bool = True
+) -> UploadResult:
+    """Upload MISSION_TYPE_FENCE or _RALLY items (seq from 0, no home; none clears them) and, if ``verify``, read
+    them back: MissionVerifyError naming the first item that differs."""
+    what = "fence" if mission_type == MISSION_TYPE_FENCE else "rally"
+    wire = [dataclasses.replace(it, seq=i, mission_type=mission_type) for i, it in enumerate(items)]
+    if not wire:
+        clear(link, mission_type=mission_type)
+        upload_s, resends = 0.0, 0
+    else:
+        upload_s, resends = upload_items(link, wire, mission_type=mission_type)
+    if not verify:
+        return UploadResult(len(wire), upload_s, False, resends)
+    got, download_s = download_items(link, mission_type=mission_type)
+    if len(got) != len(wire):
+        raise MissionVerifyError(f"uploaded {what} differs on read-back: {len(wire)} items sent, {len(got)} stored")
+    for a, b in zip(wire, got, strict=True):
+        if not _same_item(a, b):
+            raise MissionVerifyError(
+                f"uploaded {what} differs on read-back at item {a.seq} ({command_name(a.command)})"
+            )
+    return UploadResult(len(wire), upload_s, True, resends, download_s)
+
+
+def upload_fence(link: Link, fence: Fence, *, verify: bool = True) -> UploadResult:
+    """The fence's polygons and circles as MISSION_TYPE_FENCE (an empty fence clears the vehicle's)."""
+    return upload_plan_items(link, fence_items(fence), MISSION_TYPE_FENCE, verify=verify)
+
+
+def upload_rally(link: Link, points: Sequence[RallyPoint], *, verify: bool = True) -> UploadResult:
+    """Rally points as MISSION_TYPE_RALLY (none clears the vehicle's)."""
+    return upload_plan_items(link, rally_items(tuple(points)), MISSION_TYPE_RALLY, verify=verify)
+
+
+def download_fence(link: Link) -> Fence:
+    """The vehicle's stored fence zones; MissionTransferError if it cannot be read or is not one."""
+    items, _ = download_items(link, mission_type=MISSION_TYPE_FENCE)
+    try:
+        return parse_fence(tuple(dataclasses.replace(it, seq=i) for i, it in enumerate(items)))
+    except FenceItemsError as exc:
+        raise MissionTransferError(f"the vehicle's fence items are not a fence: {exc}") from None
+
+
+def download_rally(link: Link, home_alt_m: float = 0.0) -> tuple[RallyPoint, ...]:
+    """The vehicle's rally points (altitudes above home; AMSL items converted with ``home_alt_m``)."""
+    items, _ = download_items(link, mission_type=MISSION_TYPE_RALLY)
+    try:
+        return parse_rally(tuple(items), home_alt_m)
+    except FenceItemsError as exc:
+        raise MissionTransferError(f"the vehicle's rally items are not rally points: {exc}") from None
+
+
+ARDUPILOT_FENCE_PARAMS = ("FENCE_ENABLE", "FENCE_TYPE", "FENCE_RADIUS", "FENCE_ALT_MAX", "FENCE_ALT_MIN")
+
+
+def read_vehicle_limits(link: Link, fallback: ArenaLimits, *, timeout_s: float = 0.5) -> ArenaLimits:
+    """The vehicle's fence (:meth:`ArenaLimits.from_params`) from ArduPilot's FENCE_* or PX4's GF_* parameters,
+    the ``fallback`` for what it does not report."""
+    px4 = link.vehicle is not None and link.vehicle.is_px4
+    params: dict[str, float] = {}
+    for name in PX4_FENCE_PARAMS if px4 else ARDUPILOT_FENCE_PARAMS:
+        try:
+            params[name] = link.param_read(name, timeout_s=timeout_s, retries=2)
+        except LinkError:
+            pass
+    return ArenaLimits.from_params(params, fallback)

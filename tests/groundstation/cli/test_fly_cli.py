@@ -145,7 +145,7 @@ def test_upload_download_and_review_of_our_own_tlog(sitl, tmp_path):
     # a command the SITL does not fly is the vehicle's to refuse (a real one may fly it): its answer, status 1
     servo = tmp_path / "servo.waypoints"
     lines = back.read_text().splitlines()
-    lines.insert(3, "\t".join(["2", "0", "2", "183", "9", "1500", "0", "0", "0", "0", "0", "1"]))
+    lines.insert(3, "\t".join(["2", "0", "2", "3000", "3", "0", "0", "0", "0", "0", "0", "1"]))  # VTOL transition
     servo.write_text(
         "\n".join(
             lines[:3] + [lines[3]] + ["\t".join([str(k + 3)] + row.split("\t")[1:]) for k, row in enumerate(lines[4:])]
