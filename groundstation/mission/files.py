@@ -685,12 +685,16 @@ def _plan_item(
 
 
 def _parse_old_mission(doc: dict[str, Any], path: Path, notes: list[str]) -> MissionFile:
-    """QGroundControl's JSON before .plan: ``{"items": [{"command", "frame", "coordinate", "param1".."param4",
-    "autoContinue", "id"}], "plannedHomePosition": {"coordinate": [lat, lon, alt]}, "complexItems": [...]}``."""
+    """QGroundControl's JSON before .plan (``test/MissionManager/OldFileFormat.mission``): ``{"items": [{"command",
+    "frame", "coordinate": [lat, lon, alt], "params": [p1..p4] (or "param1".."param4"), "autoContinue",
+    "doJumpId" (or "id")}], "plannedHomePosition": [lat, lon, alt] (or {"coordinate": [...]}),
+    "complexItems": [...]}``."""
     home = doc.get("plannedHomePosition")
-    coordinate = home.get("coordinate") if isinstance(home, dict) else None
+    coordinate = home.get("coordinate") if isinstance(home, dict) else home
     if not (isinstance(coordinate, list) and len(coordinate) == 3):
-        raise MissionFileError(path, _line_of(home, 1), "old QGroundControl .mission: plannedHomePosition.coordinate")
+        raise MissionFileError(
+            path, _line_of(doc, 1), "old QGroundControl .mission: plannedHomePosition is not [lat, lon, alt]"
+        )
     if doc.get("complexItems"):
         raise MissionFileError(
             path, _line_of(doc, 1), "old QGroundControl .mission with complex (survey) items: not read; "
@@ -699,21 +703,17 @@ def _parse_old_mission(doc: dict[str, Any], path: Path, notes: list[str]) -> Mis
     raw_items = doc.get("items")
     if not isinstance(raw_items, list):
         raise MissionFileError(path, _line_of(doc, 1), "old QGroundControl .mission: items must be a list")
-    items = [_home_item(path, _line_of(home, None), coordinate)]
+    items = [_home_item(path, _line_of(doc, None), coordinate)]
     jump_ids: dict[int, int] = {}
     for index, raw in enumerate(raw_items):
         where = f"items[{index}]"
         if not isinstance(raw, dict):
             raise MissionFileError(path, None, f"{where}: expected an object")
-        entry = {
-            "command": raw.get("command"),
-            "frame": raw.get("frame"),
-            "params": [raw.get(f"param{k}", 0) for k in range(1, 5)] + list(raw.get("coordinate") or [None] * 3),
-            "autoContinue": raw.get("autoContinue", True),
-            "doJumpId": raw.get("id", len(items)),
-        }
-        entry = _LineDict(entry)
+        entry = _LineDict(raw)
         entry.line = _line_of(raw, None)
+        if "params" not in raw:
+            entry["params"] = [raw.get(f"param{k}", 0) for k in range(1, 5)]
+        entry.setdefault("doJumpId", raw.get("id", len(items)))
         items.append(_plan_item(path, where, entry, len(items), jump_ids, notes))
     notes.append(f"{path}: note: read as QGroundControl's old .mission format")
     return MissionFile(Mission(tuple(_resolve_jumps(path, items, jump_ids))), notes=tuple(notes))

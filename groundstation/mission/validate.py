@@ -184,7 +184,7 @@ def _item_problems(
         )
     positional = command_has_location(item.command)
     if positional:
-        if item.frame not in FRAMES_GLOBAL | FRAMES_TERRAIN:
+        if item.frame not in FRAMES_GLOBAL | FRAMES_TERRAIN | {FRAME_MISSION}:
             return problems + [f"{where}: frame {item.frame} unsupported (use 6 GLOBAL_RELATIVE_ALT_INT)"]
         if not _finite(item.z):
             return problems + [f"{where}: altitude {item.z} is not finite"]
@@ -224,7 +224,8 @@ def _fence_problems(
 ) -> list[str]:
     """Why an item the vehicle flies to is outside the fence (module docstring), naming the parameter."""
     problems = []
-    alt_m = item.alt_rel_m(home.alt_m)
+    # MAV_FRAME_MISSION on a location: an absolute altitude, as ArduPilot's AP_Mission reads it
+    alt_m = item.z - home.alt_m if item.frame == FRAME_MISSION else item.alt_rel_m(home.alt_m)
     if item.command != CMD_NAV_LAND and alt_m < limits.alt_min_m:
         problems.append(f"{where}: altitude {alt_m:.3f} m below the minimum {limits.alt_min_m:.3f} m")
     if (

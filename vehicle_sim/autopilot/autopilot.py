@@ -28,7 +28,9 @@ from vehicle_sim.protocol.geodesy import Home, global_from_offsets, horizontal_o
 from vehicle_sim.protocol.geofence import NO_FENCE, Fence, LocalFence, RallyPoint
 from vehicle_sim.protocol.mission_commands import (
     CMD_DO_LAND_START,
+    CMD_NAV_ARC_WAYPOINT,
     CMD_NAV_DELAY,
+    CMD_NAV_LOITER_TO_ALT,
     CMD_NAV_LOITER_TURNS,
     CMD_NAV_SPLINE_WAYPOINT,
     NAV_COMMANDS,
@@ -582,7 +584,10 @@ class Autopilot(DoCommands):
                 self._complete_item()
                 return self._mission_goal()
             return self._pos(run.start_n_m, run.start_y_m, run.start_z_m)
-        if cmd in (CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME, CMD_NAV_LOITER_UNLIM, CMD_NAV_SPLINE_WAYPOINT):
+        if cmd in (CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME, CMD_NAV_LOITER_UNLIM, CMD_NAV_SPLINE_WAYPOINT) or cmd in (
+            CMD_NAV_LOITER_TO_ALT,
+            CMD_NAV_ARC_WAYPOINT,
+        ):
             radius = mx.acceptance_radius_m(item, self.wp_radius_m)
             if run.reached_t_s is None and math.hypot(self._horizontal_m(run.n_m, run.y_m), run.z_m - z) <= radius:
                 run.reached_t_s = self.t_s

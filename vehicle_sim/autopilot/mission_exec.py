@@ -23,7 +23,12 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from vehicle_sim.autopilot.mission_store import item_target
 from vehicle_sim.protocol.geodesy import Home
-from vehicle_sim.protocol.mission_commands import CMD_NAV_LOITER_TURNS, CMD_NAV_SPLINE_WAYPOINT
+from vehicle_sim.protocol.mission_commands import (
+    CMD_NAV_ARC_WAYPOINT,
+    CMD_NAV_LOITER_TO_ALT,
+    CMD_NAV_LOITER_TURNS,
+    CMD_NAV_SPLINE_WAYPOINT,
+)
 from vehicle_sim.protocol.mission_item import (
     CMD_DO_JUMP,
     CMD_NAV_ATTITUDE_TIME,
@@ -161,9 +166,12 @@ GOTO_COMMANDS = frozenset(
         CMD_NAV_LAND,
         CMD_NAV_LOITER_TURNS,
         CMD_NAV_SPLINE_WAYPOINT,
+        CMD_NAV_LOITER_TO_ALT,
+        CMD_NAV_ARC_WAYPOINT,
     }
 )
-"""Navigation items that fly to their location (lat = lon = 0: where the vehicle is)."""
+"""Navigation items that fly to their location (lat = lon = 0: where the vehicle is; altitude 0: the altitude it
+is at, as ArduCopter's ``ModeAuto::loc_from_cmd``)."""
 
 
 def start_item(
@@ -177,7 +185,8 @@ def start_item(
         tgt = item_target(item, home, home_up_m)
         if tgt.y_m is not None:
             run.n_m, run.y_m = tgt.n_m, tgt.y_m
-        run.z_m = z_m if tgt.z_m is None else tgt.z_m
+        keep_alt = tgt.z_m is None or (item.z == 0.0 and item.command != CMD_NAV_LAND)
+        run.z_m = z_m if keep_alt else tgt.z_m
     elif item.command == CMD_NAV_TAKEOFF:
         tgt = item_target(item, home, home_up_m)
         run.z_m = z_m if tgt.z_m is None else tgt.z_m

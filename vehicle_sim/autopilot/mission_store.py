@@ -22,7 +22,9 @@ from vehicle_sim.protocol.mission_commands import (
     CMD_DO_FENCE_ENABLE,
     CMD_DO_LAND_START,
     CMD_DO_SET_HOME,
+    CMD_NAV_ARC_WAYPOINT,
     CMD_NAV_DELAY,
+    CMD_NAV_LOITER_TO_ALT,
     CMD_NAV_LOITER_TURNS,
     CMD_NAV_SPLINE_WAYPOINT,
     LOCATION_COMMANDS,
@@ -47,9 +49,10 @@ from vehicle_sim.protocol.mission_item import (
 
 C = mavlink
 NON_LOCATION_FRAMES = FRAMES_GLOBAL | FRAMES_TERRAIN | {FRAME_MISSION}
-LOCATION_FRAMES = FRAMES_GLOBAL | FRAMES_TERRAIN
+LOCATION_FRAMES = FRAMES_GLOBAL | FRAMES_TERRAIN | {FRAME_MISSION}
 """Frames a location may be in: global AMSL (0, 5), above home (3, 6), above terrain (10, 11: the terrain is
-flat at home's altitude here, so these are above home too)."""
+flat at home's altitude here, so these are above home too); MISSION (2) as ArduPilot's ``AP_Mission`` takes it,
+an absolute altitude (QGroundControl's old files put take-offs in it)."""
 
 MAX_ITEMS = 1000
 """Storage limit (counting home); a larger MISSION_COUNT is answered MAV_MISSION_NO_SPACE."""
@@ -74,7 +77,7 @@ def item_target(item: MissionItem, origin: Home, home_up_m: float = 0.0) -> Targ
     n = lat_to_north_m(item.lat_deg, origin) if item.has_position else 0.0
     if math.isnan(item.z):
         z = None
-    elif item.frame in FRAMES_AMSL:
+    elif item.frame in FRAMES_AMSL or item.frame == FRAME_MISSION:
         z = item.z - origin.alt_m
     else:
         z = item.z + home_up_m
@@ -141,11 +144,16 @@ PARAM_RULES: dict[int, tuple[ParamRule, ...]] = {
         ParamRule(1, 0.0, MAX_HOLD_S, "hold time"),
         ParamRule(7, -ALT_LIMIT_M, ALT_LIMIT_M, "altitude"),
     ),
+    CMD_NAV_LOITER_TO_ALT: (ParamRule(7, -ALT_LIMIT_M, ALT_LIMIT_M, "altitude"),),
+    CMD_NAV_ARC_WAYPOINT: (
+        ParamRule(1, -3600.0, 3600.0, "arc angle"),
+        ParamRule(7, -ALT_LIMIT_M, ALT_LIMIT_M, "altitude"),
+    ),
     CMD_NAV_DELAY: (ParamRule(1, -1.0, MAX_HOLD_S, "delay"),),
     CMD_CONDITION_DELAY: (ParamRule(1, 0.0, MAX_HOLD_S, "delay"),),
     CMD_CONDITION_DISTANCE: (ParamRule(1, 0.0, 1e6, "distance"),),
     CMD_CONDITION_YAW: (
-        ParamRule(1, -360.0, 360.0, "heading"),
+        ParamRule(1, -1e6, 1e6, "heading"),  # any number of degrees, wrapped (ArduCopter turns 640 as 280)
         ParamRule(2, 0.0, 360.0, "turn rate", unset_ok=True),
         ParamRule(3, -1.0, 1.0, "direction", integer=True, unset_ok=True),
         ParamRule(4, 0.0, 1.0, "relative flag", integer=True, unset_ok=True),

@@ -130,6 +130,7 @@ QUAD3D_DEFAULTS: dict[str, float] = {
     "FENCE_ALT_MAX": 100.0,
     "FENCE_RADIUS": 300.0,
     "FENCE_MARGIN": 2.0,
+    "FENCE_ENABLE": 0,
     "RTL_ALT": 1500,
     "WPNAV_RADIUS": 200,
     "WPNAV_SPEED": 500,
@@ -137,8 +138,8 @@ QUAD3D_DEFAULTS: dict[str, float] = {
     "WPNAV_SPEED_DN": 150,
     "SIM_NOISE_POS": 0.05,
 }
-"""Boot values of the 3-D vehicle (``--model quad3d``): ArduCopter's own defaults for an outdoor multirotor
-(the planar defaults suit a 6 m x 10 m arena)."""
+"""Boot values of the 3-D vehicle (``--model quad3d``): ArduCopter's own defaults for an outdoor multirotor,
+the fence off as a stock ArduCopter ships (the planar defaults suit a 6 m x 10 m arena, fenced)."""
 
 
 class ParamStore:

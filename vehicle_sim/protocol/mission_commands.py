@@ -21,6 +21,8 @@ from vehicle_sim.protocol.mission_item import (
 
 C = mavlink
 CMD_NAV_LOITER_TURNS = C.MAV_CMD_NAV_LOITER_TURNS  # 18
+CMD_NAV_LOITER_TO_ALT = C.MAV_CMD_NAV_LOITER_TO_ALT  # 31 (Copter: to the location, then to the altitude)
+CMD_NAV_ARC_WAYPOINT = C.MAV_CMD_NAV_ARC_WAYPOINT  # 36 (flown here as a straight leg)
 CMD_NAV_ROI = C.MAV_CMD_NAV_ROI  # 80 (deprecated: flown as DO_SET_ROI, as ArduPilot converts it)
 CMD_NAV_SPLINE_WAYPOINT = C.MAV_CMD_NAV_SPLINE_WAYPOINT  # 82
 CMD_NAV_DELAY = C.MAV_CMD_NAV_DELAY  # 93
@@ -46,6 +48,8 @@ NAV_COMMANDS = frozenset(
         CMD_NAV_SPLINE_WAYPOINT,
         CMD_NAV_DELAY,
         CMD_NAV_ATTITUDE_TIME,
+        CMD_NAV_LOITER_TO_ALT,
+        CMD_NAV_ARC_WAYPOINT,
     }
 )
 """Navigation commands: flown one at a time; the DO and CONDITION items after one run while it flies
@@ -65,6 +69,7 @@ EVENT_COMMANDS = frozenset(
         C.MAV_CMD_DO_SET_CAM_TRIGG_DIST,
         C.MAV_CMD_DO_SET_CAM_TRIGG_INTERVAL,
         C.MAV_CMD_DO_GRIPPER,
+        C.MAV_CMD_DO_AUX_FUNCTION,
         C.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW,
         C.MAV_CMD_SET_CAMERA_MODE,
         C.MAV_CMD_SET_CAMERA_ZOOM,
@@ -94,6 +99,8 @@ DO_COMMANDS = (
 LOCATION_COMMANDS = frozenset(
     {
         CMD_NAV_WAYPOINT,
+        CMD_NAV_LOITER_TO_ALT,
+        CMD_NAV_ARC_WAYPOINT,
         CMD_NAV_LOITER_UNLIM,
         CMD_NAV_LOITER_TURNS,
         CMD_NAV_LOITER_TIME,
@@ -109,6 +116,8 @@ LOCATION_COMMANDS = frozenset(
 FENCED_COMMANDS = frozenset(
     {
         CMD_NAV_WAYPOINT,
+        CMD_NAV_LOITER_TO_ALT,
+        CMD_NAV_ARC_WAYPOINT,
         CMD_NAV_LOITER_UNLIM,
         CMD_NAV_LOITER_TURNS,
         CMD_NAV_LOITER_TIME,
