@@ -31,6 +31,8 @@ ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "tests" / "data" / "missions"
 M = mavutil.mavlink
 LOITER_UNLIM, NAV_DELAY = 17, 93
+LANDING = frozenset({20, 21})
+"""Missions ending with these end disarmed; others end hovering at their last item, as ArduCopter's do."""
 
 
 def files() -> list[Path]:
@@ -141,10 +143,12 @@ def _follow(url: str, mission, budget: float, stop: threading.Event) -> dict:
         else:
             t_boot = msg.time_boot_ms / 1000.0
         parked = ends_parked and current == last and set(range(1, last)) <= reached
-        if (state == M.MISSION_STATE_COMPLETE and not armed) or parked:
+        landed = not armed or mission.items[-1].command not in LANDING
+        if (state == M.MISSION_STATE_COMPLETE and landed) or parked:
             break
     wanted = set(range(1, last + (0 if ends_parked else 1)))
-    complete = (state == M.MISSION_STATE_COMPLETE and not armed) or (ends_parked and current == last)
+    landed = not armed or mission.items[-1].command not in LANDING
+    complete = (state == M.MISSION_STATE_COMPLETE and landed) or (ends_parked and current == last)
     return {
         "completed": bool(complete and wanted <= reached),
         "reached": len(reached & wanted),

@@ -500,6 +500,8 @@ class Autopilot(DoCommands):
             self.run.n_m = 0.0  # the planar vehicle flies the item's east/up (validated to lie on its axis)
         if item.command == CMD_NAV_RETURN_TO_LAUNCH:
             self._start_rtl()
+        elif self.on_ground and item.command in mx.GOTO_COMMANDS and item.command != CMD_NAV_LAND:
+            self.run.phase = "liftoff"  # no take-off item: climb vertically first, as PX4 does
 
     def _start_rtl(self) -> None:
         """RTL from here: the return altitude under the fence (:func:`fence.rtl_return_alt_m`), to home or the
@@ -584,6 +586,10 @@ class Autopilot(DoCommands):
                 self._complete_item()
                 return self._mission_goal()
             return self._pos(run.start_n_m, run.start_y_m, run.start_z_m)
+        if run.phase == "liftoff":
+            if z < run.z_m - self.wp_radius_m:
+                return self._pos(run.start_n_m, run.start_y_m, run.z_m)
+            run.phase = ""
         if cmd in (CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME, CMD_NAV_LOITER_UNLIM, CMD_NAV_SPLINE_WAYPOINT) or cmd in (
             CMD_NAV_LOITER_TO_ALT,
             CMD_NAV_ARC_WAYPOINT,
