@@ -67,8 +67,10 @@ CAPABILITIES = (
     | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
     | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+    | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+    | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
 )
-"""AUTOPILOT_VERSION capabilities: what this vehicle really implements (no fence/rally items)."""
+"""AUTOPILOT_VERSION capabilities: what this vehicle really implements (fence and rally items included)."""
 SENSORS = (
     M.MAV_SYS_STATUS_SENSOR_3D_GYRO
     | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL

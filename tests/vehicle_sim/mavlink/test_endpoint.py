@@ -33,7 +33,8 @@ def test_identity_capabilities_and_home(sitl):
             | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
         )
         assert av.capabilities & need == need
-        assert not av.capabilities & (M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
+        fence_rally = M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+        assert av.capabilities & fence_rally == fence_rally  # fence and rally items are stored and enforced
     for cmd, p1 in ((M.MAV_CMD_GET_HOME_POSITION, 0), (M.MAV_CMD_REQUEST_MESSAGE, 242)):
         assert command(m, cmd, p1).result == M.MAV_RESULT_ACCEPTED
         home = recv(m, "HOME_POSITION")
