@@ -83,12 +83,8 @@ def _merge_main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(prog="bench_gridworld.py --merge")
     ap.add_argument("--merge", nargs="+", required=True, metavar="JSON")
     ap.add_argument("--plot", default=None)
-    ap.add_argument(
-        "--markdown",
-        default=None,
-        metavar="OUT.md",
-        help="also write the detailed and the compact results tables (Markdown)",
-    )
+    ap.add_argument("--markdown", default=None, metavar="OUT.md",
+                    help="also write the detailed and the compact results tables (Markdown)")
     args = ap.parse_args(argv)
     try:
         parts = []
@@ -100,9 +96,8 @@ def _merge_main(argv: list[str]) -> int:
         print(f"bench_gridworld.py: error: {exc}", file=sys.stderr)
         return 2
     if args.plot:
-        write_fig3(
-            out["results"], {m: METHODS[m].label for m in out["config"]["methods"]}, args.plot, _title(out["results"])
-        )
+        write_fig3(out["results"], {m: METHODS[m].label for m in out["config"]["methods"]},
+                   args.plot, _title(out["results"]))
     if args.markdown:
         text = detail_table(out["results"]) + "\n\n" + grid_table(out["results"]) + "\n"
         write_atomic(args.markdown, lambda tmp: Path(tmp).write_text(text), suffix=".md")
@@ -129,18 +124,12 @@ def gap(sizes: list[int], repeats: int, seed: int) -> list[dict]:
             recs = [oracle_loss(world, d, planner, seed=r) for r, d in enumerate(demos)]
             loss = summarize([r.loss for r in recs], lower=0.0, upper=1.0)
             wrong = sum(r.mismatches for r in recs)
-            rows.append(
-                {
-                    "states": n,
-                    "planner": planner,
-                    "repeats": repeats,
-                    "oracle_loss": loss.mean,
-                    "oracle_loss_ci95": None if loss.ci95 is None else list(loss.ci95),
-                    "mismatches": wrong,
-                    "observations": sum(r.observations for r in recs),
-                    "geometric_tie_fraction": (sum(r.geometric_ties for r in recs) / wrong if wrong else None),
-                }
-            )
+            rows.append({"states": n, "planner": planner, "repeats": repeats,
+                         "oracle_loss": loss.mean,
+                         "oracle_loss_ci95": None if loss.ci95 is None else list(loss.ci95),
+                         "mismatches": wrong, "observations": sum(r.observations for r in recs),
+                         "geometric_tie_fraction": (sum(r.geometric_ties for r in recs) / wrong
+                                                    if wrong else None)})
             print(f"gap: {n} states, {planner}: oracle loss {loss.mean:.3f}", file=sys.stderr)
     return rows
 
@@ -175,30 +164,17 @@ def probe(states: int, repeat: int, n_sample: int, seed: int) -> dict:
     runs = []
     for i in pick:
         t0 = time.perf_counter()
-        _, st = rtdp_subgoal_q(
-            world.next_state,
-            world.outcome_prob,
-            world.gamma,
-            world.width,
-            cands[i : i + 1],
-            demo.states,
-            demo.observed_states,
-            config=RTDPConfig(seed=1),
-        )
-        runs.append({"seconds": time.perf_counter() - t0, "sample_states": int(st[0, 0]), "rounds": int(st[0, 1])})
+        _, st = rtdp_subgoal_q(world.next_state, world.outcome_prob, world.gamma, world.width,
+                               cands[i:i + 1], demo.states, demo.observed_states,
+                               config=RTDPConfig(seed=1))
+        runs.append({"seconds": time.perf_counter() - t0, "sample_states": int(st[0, 0]),
+                     "rounds": int(st[0, 1])})
         print(f"probe: candidate {len(runs)}/{pick.size}: {runs[-1]}", file=sys.stderr, flush=True)
     mean_s = float(np.mean([r["seconds"] for r in runs]))
-    return {
-        "states": states,
-        "repeat": repeat,
-        "candidates": int(cands.size),
-        "observations": demo.n_observations,
-        "sampled": len(runs),
-        "mean_s_per_candidate": mean_s,
-        "extrapolated_planning_s": mean_s * cands.size,
-        "runs": runs,
-        "load_average": list(os.getloadavg()),
-    }
+    return {"states": states, "repeat": repeat, "candidates": int(cands.size),
+            "observations": demo.n_observations, "sampled": len(runs),
+            "mean_s_per_candidate": mean_s, "extrapolated_planning_s": mean_s * cands.size,
+            "runs": runs, "load_average": list(os.getloadavg())}
 
 
 def _probe_main(argv: list[str]) -> int:
