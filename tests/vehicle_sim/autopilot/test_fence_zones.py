@@ -114,3 +114,25 @@ def test_land_is_not_turned_into_rtl_by_a_breach():
     assert f.ap.set_mode(LAND) == OK
     f.params.set("FENCE_ALT_MAX", 1.0)  # now above the ceiling, landing
     assert f.run(30, lambda: not f.ap.armed) and f.ap.mode == LAND
+
+
+def test_the_floor_is_inclusive_and_breach_distances_are_exact():
+    p = ParamStore({"FENCE_TYPE": 15, "FENCE_ALT_MIN": 2.0, "FENCE_ALT_MAX": 5.0, "FENCE_RADIUS": 10.0})
+    assert fn.fence_breach(p, fn.Where(0, 0, 2.0), floor=True) == ""  # exactly on the floor: inside
+    assert fn.fence_breach(p, fn.Where(0, 0, 2.0 - 1e-9), floor=True) == fn.FLOOR
+    assert fn.breach_distance_m(p, fn.ALTITUDE, fn.Where(0, 0, 7.5), (0, 0)) == 2.5
+    assert fn.breach_distance_m(p, fn.FLOOR, fn.Where(0, 0, 0.5), (0, 0)) == 1.5
+    assert fn.breach_distance_m(p, fn.CIRCLE, fn.Where(6.0, 18.0, 1), (0.0, 10.0)) == 0.0  # 10 m from home
+    assert fn.breach_distance_m(p, fn.CIRCLE, fn.Where(0.0, 13.0, 1), (0.0, 0.0)) == 3.0
+    assert fn.breach_distance_m(p, fn.POLYGON, fn.Where(0.0, 99.0, 1), (0.0, 0.0)) == 0.0
+    # a floor breach far below lands rather than returns (> 100 m outside), exactly 100 m still returns
+    deep = ParamStore({"FENCE_TYPE": 8, "FENCE_ALT_MIN": 100.0, "FENCE_ACTION": 1})
+    assert fn.breach_action(deep, fn.FLOOR, fn.Where(0, 0, -0.5), (0, 0)) == "LAND"
+    assert fn.breach_action(deep, fn.FLOOR, fn.Where(0, 0, 0.0), (0, 0)) == "RTL"
+
+
+def test_rtl_alt_zero_returns_at_the_current_altitude():
+    p = ParamStore({"RTL_ALT": 30, "FENCE_ALT_MAX": 100.0})
+    assert fn.rtl_return_alt_m(p, 7.0) == 7.0 and fn.rtl_return_alt_m(p, 0.1) == 0.3  # RTL_ALT 0.3 m (its minimum)
+    assert fn.enabled_types(ParamStore({"FENCE_TYPE": 5})) == 5
+    assert fn.enabled_types(ParamStore({"FENCE_TYPE": 5, "FENCE_ENABLE": 0})) == 0
