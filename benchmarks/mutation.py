@@ -53,8 +53,8 @@ MODULES: dict[str, list[str]] = {
         "tests/groundstation/mission/test_items.py",
         "tests/groundstation/mission/test_files.py",
     ],
-    "bnirl/likelihood.py": ["tests/bnirl/test_likelihood.py"],
-    "bnirl/exact.py": ["tests/bnirl/test_sampler.py"],
+    "bnirl/likelihood.py": ["tests/bnirl/test_likelihood.py", "tests/bnirl/test_likelihood_mutants.py"],
+    "bnirl/exact.py": ["tests/bnirl/test_sampler.py", "tests/bnirl/test_exact_mutants.py"],
 }
 """Each module and the tests that import it (what a mutant of it is run against)."""
 
