@@ -278,43 +278,11 @@ def peer_flood(
     import threading
 
     work = tempfile.mkdtemp(prefix="bench-flood-")
-    port_file = os.path.join(work, "ports.json")
-    env = dict(os.environ, PYTHONPATH=tree) if tree else None
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "vehicle_sim",
-            "--connect",
-            "udpin:127.0.0.1:0",
-            "--speedup",
-            str(speedup),
-            "--port-file",
-            port_file,
-        ],
-        stderr=subprocess.DEVNULL,
-        env=env,
-        cwd=tree,
-    )  # "python -m" puts the working directory first on the path
+    proc, port = _start_udpin_sitl(tree, speedup, work)  # "python -m" puts the working directory first on the path
     sources: list[socket.socket] = []
     stop = threading.Event()
     try:
-        while not os.path.exists(port_file):
-            time.sleep(0.05)
-        with open(port_file) as f:
-            port = json.load(f)["ports"][0]
-        gcs = mavutil.mavlink_connection(
-            f"udpout:127.0.0.1:{port}", source_system=255, source_component=190, dialect="ardupilotmega"
-        )
-        gcs.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
-
-        def beat() -> None:
-            while not stop.is_set():
-                gcs.mav.heartbeat_send(6, 8, 0, 0, 4)
-                stop.wait(1.0)
-
-        threading.Thread(target=beat, daemon=True).start()
-        gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=20)
+        gcs = _heartbeating_gcs(port, stop)
         before = _window(gcs, window_s, speedup, []) | {"rss_kb": _rss_kb(proc.pid)}
         hb = mavutil.mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(
             mavutil.mavlink.MAVLink(None, srcSystem=200, srcComponent=190)
@@ -345,6 +313,26 @@ def peer_flood(
         proc.wait(10)
         for s in sources:
             s.close()
+
+
+def _heartbeating_gcs(port: int, stop):
+    """A pymavlink ground station on the SITL's port, heartbeating at 1 Hz until ``stop``; after its first HEARTBEAT."""
+    import socket
+    import threading
+
+    gcs = mavutil.mavlink_connection(
+        f"udpout:127.0.0.1:{port}", source_system=255, source_component=190, dialect="ardupilotmega"
+    )
+    gcs.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
+
+    def beat() -> None:
+        while not stop.is_set():
+            gcs.mav.heartbeat_send(6, 8, 0, 0, 4)
+            stop.wait(1.0)
+
+    threading.Thread(target=beat, daemon=True).start()
+    gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=20)
+    return gcs
 
 
 def _start_udpin_sitl(tree: str | None, speedup: float, work: str) -> tuple[subprocess.Popen, int]:
@@ -383,18 +371,7 @@ def packed_flood(kind: str, tree: str | None = None, speedup: float = 1.0, windo
     proc, port = _start_udpin_sitl(tree, speedup, work)
     stop = threading.Event()
     try:
-        gcs = mavutil.mavlink_connection(
-            f"udpout:127.0.0.1:{port}", source_system=255, source_component=190, dialect="ardupilotmega"
-        )
-        gcs.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
-
-        def beat() -> None:
-            while not stop.is_set():
-                gcs.mav.heartbeat_send(6, 8, 0, 0, 4)
-                stop.wait(1.0)
-
-        threading.Thread(target=beat, daemon=True).start()
-        gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=20)
+        gcs = _heartbeating_gcs(port, stop)
         before = _measure(gcs, window_s, speedup)
         rng = np.random.default_rng(0)
         datagrams = [packed_frames(kind, int(rng.integers(2000, 2901)), rng) for _ in range(175)]

@@ -96,23 +96,6 @@ DO_COMMANDS = (
     | ROI_COMMANDS
     | EVENT_COMMANDS
 )
-LOCATION_COMMANDS = frozenset(
-    {
-        CMD_NAV_WAYPOINT,
-        CMD_NAV_LOITER_TO_ALT,
-        CMD_NAV_ARC_WAYPOINT,
-        CMD_NAV_LOITER_UNLIM,
-        CMD_NAV_LOITER_TURNS,
-        CMD_NAV_LOITER_TIME,
-        CMD_NAV_LAND,
-        CMD_NAV_TAKEOFF,
-        CMD_NAV_SPLINE_WAYPOINT,
-        CMD_DO_SET_HOME,
-        CMD_DO_LAND_START,
-    }
-    | ROI_COMMANDS
-)
-"""Commands whose x/y/z are a position (lat = lon = 0: here / none)."""
 FENCED_COMMANDS = frozenset(
     {
         CMD_NAV_WAYPOINT,
@@ -128,5 +111,7 @@ FENCED_COMMANDS = frozenset(
 )
 """Commands whose location the vehicle flies to: the ones a fence check applies to (an ROI is a place to look
 at, DO_LAND_START's location a marker, DO_SET_HOME's a point on the ground)."""
+LOCATION_COMMANDS = FENCED_COMMANDS | {CMD_DO_SET_HOME, CMD_DO_LAND_START} | ROI_COMMANDS
+"""Commands whose x/y/z are a position (lat = lon = 0: here / none)."""
 SUPPORTED_COMMANDS = NAV_COMMANDS | CONDITION_COMMANDS | DO_COMMANDS
 """ArduCopter's mission command set, as far as a vehicle without a payload can fly it (docs/vehicle_sim.md)."""
