@@ -123,7 +123,7 @@ def test_a_two_lap_mission_with_heading_and_a_vertical_leg_in_wind(vehicle):
 
 
 def test_the_circular_fence_counts_north_too(vehicle):
-    v = vehicle(model="quad3d", params={"FENCE_RADIUS": 30.0})
+    v = vehicle(model="quad3d", params={"FENCE_RADIUS": 30.0, "FENCE_ENABLE": 1})
     items = (
         home_item(DEFAULT_HOME),
         plain(1, M.MAV_CMD_NAV_TAKEOFF, z=10.0),
