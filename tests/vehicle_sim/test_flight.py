@@ -187,7 +187,12 @@ def test_mission_with_inverted_item_reaches_every_item(sitl):
         elif t == "MISSION_CURRENT" and msg.mission_state == M.MISSION_STATE_COMPLETE:
             break
     assert progress.done() == {1, 2, 3, 4, 5, 6}
-    assert progress.reached == sorted(progress.reached)  # whatever arrived of MISSION_ITEM_REACHED came in order
+    # navigation items are reported in order; the DO item after item 3 runs while 3 flies (AP_Mission's do
+    # command), so it is reported before 3 completes
+    assert [k for k in progress.reached if k != 4] == sorted(k for k in progress.reached if k != 4)
+    assert (
+        4 not in progress.reached or 3 not in progress.reached or progress.reached.index(4) < progress.reached.index(3)
+    )
     assert inverted_seen and min_z_inverted > 1.0
     # a hover-able roll (180 deg) holds the entry waypoint: back at (1, 2) inverted by the end of the hold
     assert last_inverted_pos is not None

@@ -66,7 +66,7 @@ def test_clear_leaves_only_home_and_a_new_upload_follows(sitl) -> None:  # noqa:
 def test_refused_mission_keeps_the_previous_one(sitl) -> None:  # noqa: ANN001
     good = flip_mission()
     bad_items = list(good.items)
-    bad_items[4] = MissionItem(4, 2, 183, 0, 1, 5, 1500, 0, 0, 0, 0, 0.0)  # DO_SET_SERVO: not supported
+    bad_items[4] = MissionItem(4, 2, 3000, 0, 1, 3, 0, 0, 0, 0, 0, 0.0)  # DO_VTOL_TRANSITION: not a copter's
     with Link.connect(sitl.url, timeout_s=20) as link:
         mc.upload(link, good)
         with pytest.raises(mc.MissionRejectedByVehicle) as info:

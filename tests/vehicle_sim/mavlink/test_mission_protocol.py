@@ -100,7 +100,7 @@ def test_refusals_leave_the_old_mission_untouched(sitl):
     cases = [
         (item(2, 31000, 2), M.MAV_MISSION_UNSUPPORTED),  # unknown command
         (wp(2, 1.0, 1.0, frame=1), M.MAV_MISSION_UNSUPPORTED_FRAME),  # MAV_FRAME_LOCAL_NED
-        (wp(2, 1.0, 1.0, frame=11), M.MAV_MISSION_UNSUPPORTED_FRAME),  # terrain
+        (wp(2, 1.0, 1.0, frame=8), M.MAV_MISSION_UNSUPPORTED_FRAME),  # MAV_FRAME_BODY_NED
         (item(2, 16, 6, x=int((HOME_LAT + 0.01) * 1e7), y=int(HOME_LON * 1e7), z=1.0), M.MAV_MISSION_INVALID_PARAM5_X),
         (item(2, 42703, 2, p1=1.0, p2=270.0), M.MAV_MISSION_INVALID_PARAM2),
         (item(2, 177, 2, p1=9.0, p2=1.0), M.MAV_MISSION_INVALID_PARAM1),
@@ -110,12 +110,16 @@ def test_refusals_leave_the_old_mission_untouched(sitl):
         ack = upload(m, items)
         assert ack.type == code, (bad.command, bad.frame)
         assert_same(download(m), old)
-    # Fence and rally: honestly nothing stored; items refused, empty accepted.
+    # Fence and rally: none stored yet; a rally upload is requested in its own type, and a mission command
+    # offered as a rally point is refused, the mission untouched.
     drain(m)
     m.mav.mission_request_list_send(1, 1, M.MAV_MISSION_TYPE_FENCE)
     cnt = recv(m, "MISSION_COUNT")
     assert cnt.count == 0 and cnt.mission_type == M.MAV_MISSION_TYPE_FENCE
     m.mav.mission_count_send(1, 1, 3, M.MAV_MISSION_TYPE_RALLY)
+    req = recv(m, "MISSION_REQUEST_INT")
+    assert (req.seq, req.mission_type) == (0, M.MAV_MISSION_TYPE_RALLY)
+    m.mav.mission_item_int_send(1, 1, 0, 6, 16, 0, 1, 0, 0, 0, 0, int(HOME_LAT * 1e7), int(HOME_LON * 1e7), 2.0, 2)
     ack = recv(m, "MISSION_ACK")
     assert ack.type == M.MAV_MISSION_UNSUPPORTED and ack.mission_type == M.MAV_MISSION_TYPE_RALLY
     m.mav.mission_clear_all_send(1, 1, M.MAV_MISSION_TYPE_FENCE)
