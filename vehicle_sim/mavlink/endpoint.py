@@ -44,7 +44,8 @@ MAX_FRAMES_PER_DATAGRAM = 256
 """Frames parsed from one datagram at most (a 64 kB datagram can pack 5,000 heartbeats; no real sender packs more
 than a handful)."""
 PARSE_BUDGET_S = 0.004
-"""Wall time one poll may spend parsing; what is left of a poll's datagrams then is dropped, counted (each
+"""CPU time one poll may spend parsing (the thread's own time, so a process the machine keeps waiting is not
+charged for the wait); what is left of a poll's datagrams then is dropped, counted (each
 source's first datagram of the poll excepted). Stream peers are served lightest first (a ground station that
 sends a few packets a poll before a flood), so the budget falls on the heaviest sender; with the per-source and strangers' frame rates it keeps the physics, the autopilot and the
 ground stations' telemetry on time whatever arrives (ArduPilot bounds its MAVLink processing per loop by time)."""
@@ -226,10 +227,10 @@ class Endpoint:
                     break  # e.g. ICMP port unreachable reported on a udpout socket
                 self.stats.datagrams += 1
                 batch.setdefault((i, addr), []).append(data)
-        t0 = time.perf_counter()
+        t0 = time.thread_time()  # CPU time: the work done, not the time a busy machine kept the process waiting
         for link in sorted(batch, key=self._service_order(batch)):
             for k, data in enumerate(batch[link]):
-                if k > 0 and time.perf_counter() - t0 > self.parse_budget_s:
+                if k > 0 and time.thread_time() - t0 > self.parse_budget_s:
                     self.stats.dropped += 1
                     self.stats.over_time += 1
                     continue
