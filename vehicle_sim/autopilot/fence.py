@@ -28,10 +28,9 @@ FENCE_TYPE_ALT_MIN = 8
 """FENCE_TYPE bit: minimum altitude (ArduPilot's bit 3)."""
 GIVE_UP_DISTANCE_M = 100.0
 """Beyond this far outside the fence ArduCopter lands instead of returning (``AC_FENCE_GIVE_UP_DISTANCE``)."""
-RTL_ACTIONS = frozenset({1, 3})
-"""FENCE_ACTION values that return (1 RTL or LAND; 3 SmartRTL or RTL or LAND: there is no SmartRTL path here)."""
 LAND_ACTIONS = frozenset({2, 4, 5})
-"""FENCE_ACTION values that land (2 LAND; 4 BRAKE or LAND and 5 SmartRTL or LAND: no BRAKE mode, no SmartRTL)."""
+"""FENCE_ACTION values that land (2 LAND; 4 BRAKE or LAND and 5 SmartRTL or LAND: no BRAKE mode, no SmartRTL);
+1 (RTL or LAND) and 3 (SmartRTL or RTL or LAND: there is no SmartRTL path here) return."""
 
 
 @dataclass(frozen=True)
@@ -96,11 +95,10 @@ def breach_action(params: ParamStore, kind: str, where: Where, home_ne: tuple[fl
 
 
 def rtl_return_alt_m(params: ParamStore, current_alt_m: float) -> float:
-    """RTL's return altitude above home, as ``ModeRTL::compute_return_target``: RTL_ALT (0: the current
-    altitude), capped at FENCE_ALT_MAX - FENCE_MARGIN when the altitude fence is enabled, never below the
-    current altitude (RTL does not descend before it is home)."""
-    rtl_alt = params["RTL_ALT"] / 100.0
-    target = rtl_alt if rtl_alt > 0 else current_alt_m
+    """RTL's return altitude above home, as ``ModeRTL::compute_return_target``: RTL_ALT (at least 30 cm, as
+    ArduCopter's RTL_ALT_MIN), capped at FENCE_ALT_MAX - FENCE_MARGIN when the altitude fence is enabled, never
+    below the current altitude (RTL does not descend before it is home)."""
+    target = params["RTL_ALT"] / 100.0
     if enabled_types(params) & FENCE_TYPE_ALT_MAX:
         target = min(target, params["FENCE_ALT_MAX"] - params["FENCE_MARGIN"])
     return max(target, current_alt_m)

@@ -131,8 +131,14 @@ def test_the_floor_is_inclusive_and_breach_distances_are_exact():
     assert fn.breach_action(deep, fn.FLOOR, fn.Where(0, 0, 0.0), (0, 0)) == "RTL"
 
 
-def test_rtl_alt_zero_returns_at_the_current_altitude():
+def test_rtl_at_the_lowest_rtl_alt_and_the_fence_centre_offsets():
     p = ParamStore({"RTL_ALT": 30, "FENCE_ALT_MAX": 100.0})
     assert fn.rtl_return_alt_m(p, 7.0) == 7.0 and fn.rtl_return_alt_m(p, 0.1) == 0.3  # RTL_ALT 0.3 m (its minimum)
+    q = ParamStore({"FENCE_RADIUS": 10.0, "FENCE_TYPE": 10, "FENCE_ALT_MIN": 3.0})
+    assert fn.fence_breach(q, fn.Where(4.0, 11.0, 5.0), home_ne=(-2.0, 3.0)) == ""  # (6, 8) from home: 10 m
+    assert fn.fence_breach(q, fn.Where(4.0, 11.0, 5.0), home_ne=(2.0, -3.0)) == fn.CIRCLE
+    assert fn.breach_distance_m(q, fn.CIRCLE, fn.Where(14.0, 0.0, 1), (-2.0, 0.0)) == 6.0
+    assert fn.breach_distance_m(q, fn.CIRCLE, fn.Where(0.0, 14.0, 1), (0.0, -2.0)) == 6.0
+    assert fn.fence_breach(q, fn.Where(0, 0, 1.0)) == ""  # the floor is not armed unless said (the default)
     assert fn.enabled_types(ParamStore({"FENCE_TYPE": 5})) == 5
     assert fn.enabled_types(ParamStore({"FENCE_TYPE": 5, "FENCE_ENABLE": 0})) == 0
