@@ -137,3 +137,87 @@ def test_a_limit_the_vehicle_reports_as_zero_is_the_fallback():
     fallback = ArenaLimits(fence_radius_m=10.0, alt_max_m=6.0)
     limits = ArenaLimits.from_params({"FENCE_RADIUS": 0.0, "FENCE_ALT_MAX": 0.5}, fallback)
     assert (limits.fence_radius_m, limits.alt_max_m) == (10.0, 0.5)  # an indoor 0.5 m ceiling is kept
+
+
+def test_a_vehicle_reporting_only_fence_enable_is_known():
+    fallback = ArenaLimits(fence_radius_m=10.0, alt_max_m=6.0)
+    off = ArenaLimits.from_params({"FENCE_ENABLE": 0}, fallback)
+    assert (off.fence_radius_m, off.alt_max_m, off.zones_enforced) == (None, None, False)
+    on = ArenaLimits.from_params({"FENCE_ENABLE": 1}, fallback)  # no radius reported: the fallback's
+    assert (on.fence_radius_m, on.alt_max_m) == (10.0, 6.0)
+    assert ArenaLimits.from_params({}, fallback) == fallback
+
+
+def test_a_cap_equal_to_the_vehicles_limit_keeps_the_vehicles_name():
+    vehicle = ArenaLimits(fence_radius_m=50.0, alt_max_m=30.0)
+    same = vehicle.capped(radius_m=50.0, alt_max_m=30.0)
+    assert (same.radius_param, same.alt_max_param) == ("FENCE_RADIUS", "FENCE_ALT_MAX")
+    lower = vehicle.capped(alt_max_m=math.nextafter(30.0, 0.0))
+    assert lower.alt_max_param == "--fence-alt-max"
+    assert ArenaLimits(alt_max_m=None).capped(alt_max_m=5.0).alt_max_m == 5.0
+
+
+def test_px4_off_still_knows_the_plans_zones_and_names_its_parameters():
+    zones = Fence(circles=(Circle(47.0, 8.0, 5.0, True),))
+    off = ArenaLimits.from_params({"GF_ACTION": 0}, ArenaLimits(zones=zones, alt_min_m=0.5))
+    assert (off.zones, off.zones_enforced, off.alt_min_m) == (zones, False, 0.5)
+    on = ArenaLimits.from_params({"GF_MAX_VER_DIST": 20})
+    assert (on.alt_max_m, on.alt_max_param, on.zones_enforced) == (20.0, "GF_MAX_VER_DIST", True)
+    assert mission_problems(HIGH, on, home=HOME)[0].endswith("(GF_MAX_VER_DIST)")
+
+
+def test_a_mission_frame_location_is_an_absolute_altitude():
+    m = mission((WP, 10.0, 0.0, 20.0))
+    items = list(m.items)
+    it = items[2]
+    items[2] = MissionItem(2, 2, WP, 0, 1, 0, 0, 0, math.nan, it.x, it.y, HOME.alt_m + 31.0)
+    (problem,) = mission_problems(Mission(tuple(items)), ArenaLimits(alt_max_m=30.0), home=HOME)
+    assert "altitude 31.000 m above the fence ceiling 30.000 m" in problem
+
+
+def test_longitude_range_is_exact():
+    m = mission((WP, 10.0, 0.0, 20.0))
+    items = list(m.items)
+    it = items[2]
+    edge = MissionItem(2, 3, WP, 0, 1, 0, 0, 0, math.nan, it.x, 1_800_000_000, 20.0)
+    past = MissionItem(2, 3, WP, 0, 1, 0, 0, 0, math.nan, it.x, 1_800_000_001, 20.0)
+    assert not any("out of range" in p for p in mission_problems(Mission((*items[:2], edge)), ArenaLimits(), home=HOME))
+    assert any("out of range" in p for p in mission_problems(Mission((*items[:2], past)), ArenaLimits(), home=HOME))
+
+
+def _with(command: int, p1: float = 0.0, p2: float = 0.0, frame: int = 2, x: int = 0, y: int = 0, z: float = 0.0):
+    base = list(mission((WP, 10.0, 0.0, 20.0)).items)
+    return Mission((*base, MissionItem(3, frame, command, 0, 1, p1, p2, 0, 0, x, y, z)))
+
+
+def test_parameter_limits_exactly_on_their_bounds():
+    ok = ArenaLimits()
+    assert mission_problems(_with(42703, 0.0, 0.0), ok, home=HOME) == []
+    assert mission_problems(_with(42703, 65535.0, 180.0), ok, home=HOME) == []
+    assert "hold time -0.001 s outside [0, 65535]" in mission_problems(_with(42703, -0.001), ok, home=HOME)[0]
+    assert "hold time 65535.5 s outside" in mission_problems(_with(42703, 65535.5), ok, home=HOME)[0]
+    assert mission_problems(_with(177, 2.0, -1.0), ok, home=HOME) == []  # repeat forever
+    (problem,) = mission_problems(_with(177, 2.0, -2.0), ok, home=HOME)
+    assert problem.endswith("is not a jump to another item 1..3, repeated -1 (forever) or more times")
+    wp0 = list(mission((WP, 10.0, 0.0, 20.0)).items)
+    radius0 = MissionItem(2, 3, WP, 0, 1, 0, 0.0, 0, math.nan, wp0[2].x, wp0[2].y, 20.0)
+    assert mission_problems(Mission((*wp0[:2], radius0)), ok, home=HOME) == []  # acceptance radius 0: default
+    negative = MissionItem(2, 3, WP, 0, 1, 0, -0.001, 0, math.nan, wp0[2].x, wp0[2].y, 20.0)
+    assert (
+        "acceptance radius -0.001 m must be >= 0" in mission_problems(Mission((*wp0[:2], negative)), ok, home=HOME)[0]
+    )
+
+
+def test_here_is_not_fenced_and_a_nan_altitude_is_named():
+    tiny = ArenaLimits(fence_radius_m=1.0)
+    here = _with(WP, frame=3, x=0, y=0, z=5.0)  # lat = lon = 0: where the vehicle is
+    problems = mission_problems(here, tiny, home=HOME)
+    assert [p for p in problems if p.startswith("item 3")] == []
+    one = _with(WP, frame=3, x=1, y=0, z=5.0)  # 1e-7 deg from the equator: a real place, far away
+    assert any(
+        p.startswith("item 3") and "outside the fence radius" in p for p in mission_problems(one, tiny, home=HOME)
+    )
+    nan = _with(WP, frame=3, x=470000000, y=80000000, z=math.nan)
+    assert "item 3 (MAV_CMD_NAV_WAYPOINT): altitude nan is not finite" in mission_problems(
+        nan, ArenaLimits(), home=HOME
+    )
