@@ -221,3 +221,10 @@ def test_here_is_not_fenced_and_a_nan_altitude_is_named():
     assert "item 3 (MAV_CMD_NAV_WAYPOINT): altitude nan is not finite" in mission_problems(
         nan, ArenaLimits(), home=HOME
     )
+
+
+@pytest.mark.parametrize("field", ["fence_radius_m", "alt_max_m"])
+def test_a_limit_must_be_above_zero(field: str):
+    with pytest.raises(ValueError, match=f"^{field} must be > 0, got 0.0$"):
+        ArenaLimits(**{field: 0.0})
+    assert getattr(ArenaLimits(**{field: 5e-324}), field) == 5e-324
