@@ -43,7 +43,7 @@ from groundstation.cli.options import (
     add_learn_options,
     add_mission_options,
     learn_settings,
-    offline_limits,
+    vehicle_limits,
 )
 from groundstation.cli.report_text import format_fly_report
 from groundstation.cli.session import (
@@ -223,7 +223,7 @@ def _fly(session: VehicleSession, args: argparse.Namespace, plan: Plan, options:
             result.events.append(f"the vehicle's mission differs from {args.input}; followed the vehicle's")
         return result
     home = vehicle_home(link)
-    limits = F.read_limits(link, offline_limits(args, plan.profile))
+    limits = vehicle_limits(link, args, plan.profile.offline_arena)
     mission = plan.mission
     if mission is None:
         assert plan.learned is not None

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+from typing import TYPE_CHECKING
 
 from groundstation.cli.common import UsageError, positive_float, positive_int
 from groundstation.frames import FRAME_3D, PLANAR, Frame
@@ -15,6 +16,9 @@ from groundstation.mission.items import MissionOptions
 from groundstation.mission.validate import ArenaLimits
 from groundstation.profiles import PROFILES, FrameProfile, profile_for
 from vehicle_sim.protocol.geodesy import parse_home
+
+if TYPE_CHECKING:
+    from groundstation.mavlink.link import Link
 
 P3 = PROFILES[FRAME_3D.name]
 D2, D3 = LearnSettings.for_frame(PLANAR), LearnSettings.for_frame(FRAME_3D)
@@ -123,11 +127,17 @@ def mission_options(args: argparse.Namespace, profile: FrameProfile) -> MissionO
 
 
 def offline_limits(args: argparse.Namespace, profile: FrameProfile) -> ArenaLimits:
-    """Arena limits from the options, with the bundled vehicle's of the profile's frame by default."""
-    return ArenaLimits(
-        fence_radius_m=args.fence_radius or profile.offline_arena.fence_radius_m,
-        alt_max_m=args.fence_alt_max or profile.offline_arena.alt_max_m,
-    )
+    """Arena limits without a vehicle: the bundled vehicle's of the profile's frame, capped by the user's
+    ``--fence-radius`` / ``--fence-alt-max`` (the smaller wins)."""
+    return profile.offline_arena.capped(args.fence_radius, args.fence_alt_max)
+
+
+def vehicle_limits(link: Link, args: argparse.Namespace, fallback: ArenaLimits) -> ArenaLimits:
+    """The vehicle's fence (ArduPilot FENCE_*, PX4 GF_*; ``fallback`` for what it does not report), capped by the
+    user's ``--fence-radius`` / ``--fence-alt-max``."""
+    from groundstation.mavlink.mission_client import read_vehicle_limits
+
+    return read_vehicle_limits(link, fallback).capped(args.fence_radius, args.fence_alt_max)
 
 
 def add_learn_options(p: argparse.ArgumentParser) -> None:

@@ -49,7 +49,7 @@ from groundstation.cli.options import (
     add_learn_options,
     add_mission_options,
     learn_settings,
-    offline_limits,
+    vehicle_limits,
 )
 from groundstation.cli.report_text import format_fly_report, format_learn_table
 from groundstation.cli.session import SessionConfig, add_connection_options, interrupts_raised, vehicle_session
@@ -397,7 +397,7 @@ def run(args: argparse.Namespace) -> int:
                 marks["learned"] = time.perf_counter()
                 profile = profile_for(learned.frame)
                 home = vehicle_home(link)
-                limits = F.read_limits(link, offline_limits(args, profile))
+                limits = vehicle_limits(link, args, profile.offline_arena)
                 mission = learned_mission(learned, profile, args, home, limits)
             except (UsageError, MissionRejected) as exc:  # the demonstration is kept: not a refused command
                 raise RuntimeFailure(f"{exc} (the demonstration is in {paths.demo})") from None

@@ -138,17 +138,6 @@ def request_streams(link: Link, *, timeout_s: float = 1.5, retries: int = 5) -> 
             pass
 
 
-def read_limits(link: Link, fallback: ArenaLimits) -> ArenaLimits:
-    """The vehicle's arena from its FENCE_* parameters, the fallback where it has none."""
-    params: dict[str, float] = {}
-    for name in ("FENCE_RADIUS", "FENCE_ALT_MAX"):
-        try:
-            params[name] = link.param_read(name)
-        except LinkError:
-            pass
-    return ArenaLimits.from_params(params, fallback)
-
-
 MISSION_MODES = frozenset({"AUTO", "MISSION"})
 """Mode names (:func:`groundstation.wire.telemetry.mode_name`) in which a vehicle flies its mission."""
 REBOOT_BACK_S = 1.0

@@ -46,11 +46,31 @@ PARAM_DEFS: tuple[ParamDef, ...] = (
         "bit 0: arming allowed in AUTO; bit 1: AUTO takes off without throttle raise",
     ),
     ParamDef("DISARM_DELAY", 10, 0, 127, INT8, "s", "auto-disarm after this long landed and armed (0 = never)"),
-    ParamDef("FENCE_ACTION", 1, 0, 2, INT8, "enum", "on breach: 0 report only, 1 RTL (LAND if at home), 2 LAND"),
+    ParamDef(
+        "FENCE_ACTION",
+        1,
+        0,
+        5,
+        INT8,
+        "enum",
+        "on breach: 0 report only, 1 RTL, 2 LAND, 3 RTL (no SmartRTL), 4 LAND (no BRAKE), 5 LAND (no SmartRTL)",
+    ),
     ParamDef("FENCE_ALT_MAX", 6.0, 0.5, 1000.0, REAL32, "m", "maximum height above home"),
+    ParamDef("FENCE_ALT_MIN", -10.0, -100.0, 100.0, REAL32, "m", "minimum height above home (FENCE_TYPE bit 3)"),
     ParamDef("FENCE_ENABLE", 1, 0, 1, INT8, "bool", "geofence enforced"),
+    ParamDef(
+        "FENCE_MARGIN", 0.5, 0.0, 10.0, REAL32, "m", "distance kept from the fence: RTL returns this far under it"
+    ),
     ParamDef("FENCE_RADIUS", 10.0, 1.0, 10000.0, REAL32, "m", "maximum horizontal distance from home"),
-    ParamDef("FENCE_TYPE", 3, 0, 3, INT8, "bitmask", "bit 0: altitude maximum; bit 1: circle around home"),
+    ParamDef(
+        "FENCE_TYPE",
+        7,
+        0,
+        15,
+        INT8,
+        "bitmask",
+        "bit 0 altitude maximum; bit 1 circle around home; bit 2 uploaded polygons/circles; bit 3 altitude minimum",
+    ),
     ParamDef(
         "FS_GCS_ENABLE",
         0,
@@ -82,6 +102,8 @@ PARAM_DEFS: tuple[ParamDef, ...] = (
         "LAND descends at WPNAV_SPEED_DN above this height, LAND_SPEED below",
     ),
     ParamDef("LAND_SPEED", 50, 20, 200, INT16, "cm/s", "descent rate of the final landing"),
+    ParamDef("RALLY_INCL_HOME", 1, 0, 1, INT8, "bool", "RTL may choose home when it is nearer than every rally point"),
+    ParamDef("RALLY_LIMIT_KM", 0.3, 0.0, 1000.0, REAL32, "km", "a rally point farther than this is not used"),
     ParamDef("RTL_ALT", 150, 30, 30000, INT16, "cm", "minimum height for the return leg of RTL"),
     ParamDef("SIM_NOISE_ATT", 0.1, 0.0, 10.0, REAL32, "deg", "std. dev. of the noise on the reported roll"),
     ParamDef("SIM_NOISE_POS", 0.002, 0.0, 1.0, REAL32, "m", "std. dev. of the noise on the reported position"),
@@ -107,6 +129,8 @@ PARAM_DEFS: tuple[ParamDef, ...] = (
 QUAD3D_DEFAULTS: dict[str, float] = {
     "FENCE_ALT_MAX": 100.0,
     "FENCE_RADIUS": 300.0,
+    "FENCE_MARGIN": 2.0,
+    "FENCE_ENABLE": 0,
     "RTL_ALT": 1500,
     "WPNAV_RADIUS": 200,
     "WPNAV_SPEED": 500,
@@ -114,8 +138,8 @@ QUAD3D_DEFAULTS: dict[str, float] = {
     "WPNAV_SPEED_DN": 150,
     "SIM_NOISE_POS": 0.05,
 }
-"""Boot values of the 3-D vehicle (``--model quad3d``): ArduCopter's own defaults for an outdoor multirotor
-(the planar defaults suit a 6 m x 10 m arena)."""
+"""Boot values of the 3-D vehicle (``--model quad3d``): ArduCopter's own defaults for an outdoor multirotor,
+the fence off as a stock ArduCopter ships (the planar defaults suit a 6 m x 10 m arena, fenced)."""
 
 
 class ParamStore:

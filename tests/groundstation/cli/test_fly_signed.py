@@ -60,7 +60,11 @@ def test_fly_without_the_vehicles_key_fails_and_the_vehicle_stays_disarmed(sitl_
         timeout_s=120,
     )
     assert proc.returncode == 1, (proc.returncode, proc.stderr)
-    assert proc.stdout == ""  # nothing half-reported
+    # nothing half-reported: the only stdout is the one --json failure object
+    assert json.loads(proc.stdout) == {
+        "error": proc.stderr.strip().splitlines()[-1].removeprefix("gcs: error: "),
+        "exit_status": 1,
+    }
     hint = "do the keys match?" if key_args else "does it need --signing-key?"
     assert hint in proc.stderr.strip().splitlines()[-1], proc.stderr
     # a correctly signed observer on the second link sees a vehicle that never armed

@@ -100,7 +100,7 @@ def test_flight_chooses_one_flight_and_a_missing_one_is_refused(logs):
     out = json.loads(proc.stdout)
     assert out["flight"] == 2 and out["frame"] == "3d" and out["file"] == log
     missing = gcs("learn", log, "--flight", "3", "--json")
-    assert missing.returncode == 2 and missing.stdout == ""
+    assert missing.returncode == 2 and json.loads(missing.stdout)["exit_status"] == 2  # the one --json object
     assert missing.stderr.strip().splitlines() == [f"gcs: error: {log}: there is no flight 3 (the log has 2)"]
     several = gcs("learn", log, "--json")
     assert several.returncode == 2 and "2 flights" in several.stderr and "--jsonl" in several.stderr
@@ -133,7 +133,8 @@ def test_a_refused_file_does_not_stop_the_batch(logs, tmp_path):
 
 def test_json_takes_one_file(tmp_path):
     proc = gcs("learn", str(MISSIONS / "square.csv"), str(MISSIONS / "flip.csv"), "--json")
-    assert proc.returncode == 2 and proc.stdout == "" and proc.stderr.count("\n") == 1
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1
+    assert json.loads(proc.stdout) == {"error": proc.stderr.strip().removeprefix("gcs: error: "), "exit_status": 2}
     one = tmp_path / "one"
     one.mkdir()
     shutil.copy(MISSIONS / "square.csv", one / "square.csv")

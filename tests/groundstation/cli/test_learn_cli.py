@@ -79,7 +79,7 @@ def test_one_chain_still_recovers_the_square_and_zero_chains_is_a_usage_error():
     assert proc.returncode == 0, proc.stderr
     check_recovered(json.loads(proc.stdout), json.loads((MISSIONS / "square.truth.json").read_text()), "square")
     bad = gcs("learn", str(MISSIONS / "square.csv"), "--json", "--chains", "0")
-    assert bad.returncode == 2 and bad.stdout == ""
+    assert bad.returncode == 2 and json.loads(bad.stdout)["exit_status"] == 2
     assert "--chains" in bad.stderr.strip().splitlines()[-1]
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
@@ -98,7 +99,8 @@ def test_cli_exit_status_2_and_one_line(tmp_path):
         timeout=60,
     )
     assert proc.returncode == 2
-    assert proc.stdout == ""
+    failure = json.loads(proc.stdout)  # --json: the failure as one object, nothing else
+    assert failure["exit_status"] == 2 and f"{path}:14:" in failure["error"]
     assert proc.stderr.count("\n") == 1
     assert f"{path}:14: non-numeric value 'abc'" in proc.stderr
 
