@@ -1,5 +1,10 @@
-"""Every collected real Copter mission file (tests/data/missions) uploaded with ``gcs upload`` to a bundled
-``vehicle-sim --model quad3d`` started at the file's home, and flown in AUTO to the end. Prints one JSON object.
+"""Every collected real Copter mission file (tests/data/missions) flown two ways; prints one JSON object.
+
+1. As a user flies it: ``gcs fly FILE --speedup K --json`` (the bundled SITL started by ``gcs`` at the file's home,
+   the vehicle model chosen by the file, the fence and rally points of a .plan uploaded with it); recorded: exit
+   status, ``completed`` and ``all_reached`` of its report, the items not reached, wall seconds.
+2. Uploaded with ``gcs upload`` to a hand-started ``vehicle-sim --model quad3d`` at the file's home, and flown in
+   AUTO to the end by a MAVProxy-like driver (below).
 
 Per file: whether it was read (and its notes), uploaded and verified by read-back, whether the flight completed
 (MISSION_CURRENT COMPLETE and disarmed, or parked at a final LOITER_UNLIM with everything before it reached), the
@@ -101,6 +106,34 @@ def fly(path: Path, speedup: float) -> dict:
     return out
 
 
+def gcs_fly(path: Path, speedup: float) -> dict:
+    """``gcs fly FILE`` as a user runs it: its exit status and what its JSON report says."""
+    work = Path(tempfile.mkdtemp(prefix="real-missions-fly-"))
+    t0 = time.monotonic()
+    proc = subprocess.run(
+        [sys.executable, "-m", "groundstation.cli.main", "fly", str(path), "--speedup", str(speedup), "--json"]
+        + ["--tlog", str(work / "flight.tlog"), "--quiet"],
+        capture_output=True,
+        text=True,
+        timeout=900,
+        cwd=work,
+    )
+    out: dict = {"status": proc.returncode, "wall_s": round(time.monotonic() - t0, 1)}
+    try:
+        report = json.loads(proc.stdout)
+    except ValueError:
+        return out | {"error": proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else "no report"}
+    if "error" in report:
+        return out | {"error": report["error"]}
+    items = report.get("waypoints", [])
+    return out | {
+        "completed": bool(report.get("completed")),
+        "all_reached": bool(report.get("all_reached")),
+        "not_reached": [w["seq"] for w in items if not w.get("reached")],
+        "vehicle_flight_s": report.get("vehicle_flight_s"),
+    }
+
+
 def _follow(url: str, mission, budget: float, stop: threading.Event) -> dict:
     gcs = mavutil.mavlink_connection(url, source_system=255, source_component=190, dialect="ardupilotmega")
 
@@ -167,8 +200,9 @@ def main() -> None:
         speedup = float(args[i + 1])
         del args[i : i + 2]
     chosen = [Path(a).resolve() for a in args] or files()
-    results = [fly(p, speedup) for p in chosen]
+    results = [fly(p, speedup) | {"gcs_fly": gcs_fly(p, speedup)} for p in chosen]
     flown = [r for r in results if r.get("vehicle") in (None, "copter")]
+    by_gcs_fly = [r["gcs_fly"] for r in flown]
     print(
         json.dumps(
             {
@@ -176,6 +210,10 @@ def main() -> None:
                 "files": len(results),
                 "uploaded_verified": sum(bool(r.get("verified")) for r in results),
                 "completed_every_item_reached": sum(bool(r.get("completed")) for r in flown),
+                "gcs_fly_copter_files": len(flown),
+                "gcs_fly_completed_every_item_reached": sum(
+                    r.get("status") == 0 and bool(r.get("completed")) and bool(r.get("all_reached")) for r in by_gcs_fly
+                ),
                 "results": results,
             }
         )

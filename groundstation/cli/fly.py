@@ -38,10 +38,12 @@ from groundstation.cli.common import (
     writable_outputs,
 )
 from groundstation.cli.learn import learned_mission
+from groundstation.cli.mission import is_plan_file, upload_fence_and_rally
 from groundstation.cli.options import (
     acceptance_radius_m,
     add_learn_options,
     add_mission_options,
+    home_argument,
     learn_settings,
     vehicle_limits,
 )
@@ -61,12 +63,17 @@ from groundstation.ingest.frame import choose_frame
 from groundstation.learning.pipeline import LearnResult, learn_file
 from groundstation.mavlink.mission_client import storage_model, vehicle_home
 from groundstation.mission import provenance
-from groundstation.mission.files import MissionFileError, read_mission
+from groundstation.mission.files import MissionFile, MissionFileError, read_mission_file
 from groundstation.mission.items import Mission, mission_differences
 from groundstation.profiles import FrameProfile, mission_profile, profile_for
 from groundstation.wire.tlog import write_note
+from vehicle_sim.protocol.geodesy import Home, horizontal_distance_m
 
-MISSION_SUFFIXES = (".waypoints", ".txt", ".plan")
+MISSION_SUFFIXES = (".waypoints", ".txt", ".plan", ".mission")
+PLANNED_HOME_TOLERANCE_M = 1000.0
+"""How far a mission file's planned home (item 0, plannedHomePosition) may be from the vehicle's home."""
+NOT_MULTIROTOR = ("plane", "rover")
+"""Vehicle kinds of a .plan that ``gcs fly`` does not fly (the bundled vehicles and the follower are multirotor)."""
 PROVENANCE_TEXT_ID = 0xB1
 """STATUSTEXT id of the provenance note in the tlog."""
 
@@ -79,7 +86,16 @@ def configure(name: str, p: argparse.ArgumentParser) -> None:
         metavar="DEMO|MISSION",
         nargs="?",
         default=None,
-        help="demonstration (.csv, .tlog) or mission (.waypoints, .txt, .plan); optional with --resume",
+        help="demonstration (.csv, .tlog, .bin, .ulg) or mission (.waypoints, .txt, .plan, .mission); optional "
+        "with --resume",
+    )
+    p.add_argument(
+        "--home",
+        type=home_argument,
+        default=None,
+        metavar="LAT,LON,ALT",
+        help="where the bundled SITL starts (deg, deg, m AMSL; default: a mission file's home, item 0 or "
+        "plannedHomePosition, else 42.3601,-71.0942,10)",
     )
     add_connection_options(p, bundled=True)
     p.add_argument("--tlog", type=Path, metavar="FILE", help="telemetry log (default <input>-<time>.tlog here)")
@@ -149,6 +165,8 @@ class Plan:
     learned: LearnResult | None = None
     record: dict | None = None
     """Provenance to note in the tlog."""
+    file: MissionFile | None = None
+    """The mission file flown (its fence and rally points go up with it; its home places the bundled SITL)."""
 
 
 def _learn(args: argparse.Namespace, path: Path, progress: Progress) -> LearnResult:
@@ -197,13 +215,20 @@ def _plan(args: argparse.Namespace, progress: Progress) -> Plan:
         return Plan()
     if args.input.suffix.lower() in MISSION_SUFFIXES:
         try:
-            mission = read_mission(args.input)
+            file = read_mission_file(args.input)
         except MissionFileError as exc:
             raise UsageError(str(exc)) from None
         if args.flight is not None:
             raise UsageError(f"{args.input}: --flight chooses a flight of a 3-D log; a mission file has none")
-        profile = mission_profile(mission) if args.frame == "auto" else profile_for(args.frame)
-        return Plan(profile=profile, mission=mission, record=mission.provenance)
+        if file.vehicle in NOT_MULTIROTOR:
+            raise UsageError(
+                f"{args.input}: a {file.vehicle} mission (its vehicleType): gcs fly flies multirotor missions; "
+                f"gcs upload sends it to a {file.vehicle}"
+            )
+        for note in file.notes:
+            print(f"gcs fly: {note}", file=sys.stderr)
+        profile = profile_for(args.frame) if args.frame != "auto" else mission_file_profile(file)
+        return Plan(profile=profile, mission=file.mission, record=file.mission.provenance, file=file)
     if args.resume:
         raise UsageError("gcs fly --resume: give a mission file (or nothing), not a demonstration")
     learned = _learn(args, args.input, progress)
@@ -212,6 +237,47 @@ def _plan(args: argparse.Namespace, progress: Progress) -> Plan:
         learned=learned,
         record=provenance.provenance_record(learned.settings, args.input),
     )
+
+
+def mission_file_profile(file: MissionFile) -> FrameProfile:
+    """The bundled vehicle of a mission file: the 3-D multirotor for a file planned for a multirotor (a .plan's
+    vehicleType) or one whose items leave the planar vehicle's axis; the planar vehicle for the rest (our planar
+    missions, hand-written ones on its axis)."""
+    if file.vehicle == "copter" and not _learned_planar(file.mission):
+        return profile_for(FRAME_3D)
+    return mission_profile(file.mission)
+
+
+def _learned_planar(mission: Mission) -> bool:
+    """The mission was learned here from a planar demonstration (its provenance says so)."""
+    record = mission.provenance
+    return record is not None and record.get("settings", {}).get("frame", PLANAR.name) == PLANAR.name
+
+
+def sitl_home(args: argparse.Namespace, plan: Plan) -> tuple[str, ...]:
+    """``--home`` of the bundled SITL: the user's, else a mission file's home (when it has one: lat, lon not 0)."""
+    home = args.home
+    if home is None and plan.file is not None:
+        item = plan.file.mission.items[0]
+        home = plan.file.home if item.has_position else None
+    if home is None:
+        return ()
+    return (f"--home={home.lat_deg!r},{home.lon_deg!r},{home.alt_m!r}",)  # "=": a southern latitude starts "-"
+
+
+def check_planned_home(path: Path, file: MissionFile, home: Home) -> None:
+    """UsageError when the file was planned for a home more than PLANNED_HOME_TOLERANCE_M from the vehicle's (its
+    items, in absolute coordinates, would be flown from somewhere else: ArduPilot replaces item 0 on upload)."""
+    item = file.mission.items[0]
+    if not item.has_position:
+        return
+    away_m = horizontal_distance_m(item.lat_deg, item.lon_deg, home)
+    if away_m > PLANNED_HOME_TOLERANCE_M:
+        raise UsageError(
+            f"{path}: planned for a home {away_m / 1000:,.1f} km from the vehicle's "
+            f"({home.lat_deg:.6f}, {home.lon_deg:.6f}); fly it where it was planned (without --connect and "
+            "--home the bundled SITL starts at the file's home)"
+        )
 
 
 def _fly(session: VehicleSession, args: argparse.Namespace, plan: Plan, options: F.FollowOptions) -> F.FlightResult:
@@ -228,6 +294,12 @@ def _fly(session: VehicleSession, args: argparse.Namespace, plan: Plan, options:
     if mission is None:
         assert plan.learned is not None
         mission = learned_mission(plan.learned, plan.profile, args, home, limits)
+    elif plan.file is not None:
+        check_planned_home(args.input, plan.file, home)
+        limits = limits.with_zones(plan.file.fence)
+        if is_plan_file(args.input):  # a plan's fence and rally points go up with it, as QGroundControl sends them
+            parts = upload_fence_and_rally(link, plan.file, verify=True)
+            options.progress(f"uploaded {parts.get('fence', 0)} fence items, {parts.get('rally', 0)} rally points")
     return F.fly_mission(link, mission, home=home, limits=limits, options=options)
 
 
@@ -244,6 +316,8 @@ def run(args: argparse.Namespace) -> int:
     """``gcs fly``."""
     if args.resume and args.connect is None:
         raise UsageError("gcs fly --resume needs --connect (a bundled SITL starts on the ground)")
+    if args.home is not None and args.connect is not None:
+        raise UsageError("gcs fly --home places the bundled SITL; a connected vehicle flies from its own home")
     t_start = time.perf_counter()
     progress = Progress(enabled=not args.quiet, after_s=0.0)
     _disturbances(args)
@@ -260,7 +334,8 @@ def run(args: argparse.Namespace) -> int:
         options = F.FollowOptions(
             progress=progress, timeout_s=args.timeout, link_timeout_s=args.link_timeout, on_interrupt=args.on_interrupt
         )
-        config = SessionConfig.from_args(args, sitl_args=_sitl_args(args, profile), tlog_path=tlog_path)
+        sitl_args = _sitl_args(args, profile) + sitl_home(args, plan)
+        config = SessionConfig.from_args(args, sitl_args=sitl_args, tlog_path=tlog_path)
         with vehicle_session(config, progress=progress) as session:
             if plan.record is not None and session.tlog is not None:
                 write_note(

@@ -89,7 +89,7 @@ def run_upload(args: argparse.Namespace) -> int:
         except MissionRejected as exc:
             raise UsageError(f"{args.mission}: {exc}") from None
         result = upload(link, plan.mission, verify=not args.no_verify)
-        parts = _upload_fence_and_rally(link, plan, args) if mission_format_for_read(args.mission) else {}
+        parts = upload_fence_and_rally(link, plan, verify=not args.no_verify) if is_plan_file(args.mission) else {}
     out = {
         "items": result.items,
         "upload_s": result.upload_s,
@@ -112,13 +112,13 @@ def run_upload(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def mission_format_for_read(path: Path) -> bool:
+def is_plan_file(path: Path) -> bool:
     """Whether the file is a JSON plan (its fence and rally points go up with it, empty ones clearing the
     vehicle's, as QGroundControl uploads a plan)."""
     return path.suffix.lower() in (".plan", ".mission")
 
 
-def _upload_fence_and_rally(link: Link, plan: MissionFile, args: argparse.Namespace) -> dict[str, int]:
+def upload_fence_and_rally(link: Link, plan: MissionFile, *, verify: bool = True) -> dict[str, int]:
     """MISSION_TYPE_FENCE and _RALLY of a plan; a vehicle without them may refuse empty ones (nothing to clear)."""
     done: dict[str, int] = {}
     for name, items_of, send in (
@@ -127,7 +127,7 @@ def _upload_fence_and_rally(link: Link, plan: MissionFile, args: argparse.Namesp
     ):
         empty = items_of.empty if isinstance(items_of, Fence) else not items_of
         try:
-            done[name] = send(link, items_of, verify=not args.no_verify).items
+            done[name] = send(link, items_of, verify=verify).items
         except MissionRejectedByVehicle as exc:
             if empty and exc.result == UNSUPPORTED:
                 done[name] = 0

@@ -3,8 +3,9 @@
 Per mission item: ``reached`` is the vehicle's own MISSION_ITEM_REACHED; the
 closest approach is the smallest distance from the flown positions to the
 item's position while that item was current (MISSION_CURRENT), or over the
-whole flight if the log has no MISSION_CURRENT. For NAV_ATTITUDE_TIME items,
-the smallest roll error while current.
+whole flight if the log has no MISSION_CURRENT (a 3-D take-off: the height error
+only, as ArduCopter climbs where it is). For NAV_ATTITUDE_TIME items, the
+smallest roll error while current.
 
 Per subgoal: the closest approach of the whole flight (metres); reached when
 it is within the acceptance radius. For a subgoal that is not level the pose
@@ -37,7 +38,14 @@ from groundstation.learning.pipeline import LearnResult
 from groundstation.learning.subgoals import Subgoal
 from groundstation.mission.items import Mission, mission_to_planar
 from vehicle_sim.protocol.angles import wrap_angle
-from vehicle_sim.protocol.mission_item import CMD_NAV_ATTITUDE_TIME, CMD_NAV_LAND, CMD_NAV_WAYPOINT, command_name
+from vehicle_sim.protocol.mission_item import (
+    CMD_NAV_ATTITUDE_TIME,
+    CMD_NAV_LAND,
+    CMD_NAV_LOITER_UNLIM,
+    CMD_NAV_TAKEOFF,
+    CMD_NAV_WAYPOINT,
+    command_name,
+)
 
 
 def point_to_polyline_m(points: np.ndarray, line: np.ndarray, chunk: int = 2048) -> np.ndarray:
@@ -148,8 +156,11 @@ def item_reports(flight: FlightLog, mission: Mission, frame: Frame = PLANAR) -> 
             if not sel.any():
                 sel = np.ones(pos.shape[0], dtype=bool)
             z_target = 0.0 if item.command == CMD_NAV_LAND else p.z_m
-            north_err = north[sel] - p.north_m
-            d = np.sqrt(north_err**2 + (pos[sel, 2] - p.y_m) ** 2 + (pos[sel, 3] - z_target) ** 2)
+            if three_d and item.command == CMD_NAV_TAKEOFF:  # ArduCopter climbs where it is: lat/lon are ignored
+                d = np.abs(pos[sel, 3] - z_target)
+            else:
+                north_err = north[sel] - p.north_m
+                d = np.sqrt(north_err**2 + (pos[sel, 2] - p.y_m) ** 2 + (pos[sel, 3] - z_target) ** 2)
             closest = float(np.min(d))
         out.append(
             ItemReport(
@@ -261,8 +272,12 @@ class FlightReport:
 
     @property
     def all_reached(self) -> bool:
-        """Every item after home was reported reached."""
-        return all(r.reached for r in self.items)
+        """Every item after home was reported reached; a last LOITER_UNLIM, which never completes (ArduPilot sends
+        no MISSION_ITEM_REACHED for it), counts as reached when the flight completed there."""
+        items = list(self.items)
+        if items and self.result.completed and items[-1].command == command_name(CMD_NAV_LOITER_UNLIM):
+            items = items[:-1]
+        return all(r.reached for r in items)
 
     def as_json(self) -> dict:
         """The JSON object of ``gcs fly --json``."""

@@ -606,7 +606,9 @@ class Autopilot(DoCommands):
                 return self._mission_goal()
             return self._pos(run.n_m, run.y_m, run.z_m, run.yaw_rad)
         if cmd == CMD_NAV_TAKEOFF:
-            if z >= run.z_m - self.wp_radius_m:
+            # within WPNAV_RADIUS of the altitude, but having climbed at least half of a take-off lower than it
+            # (ArduCopter's take-off ends when the climb reaches its altitude, never on the ground)
+            if z >= run.z_m - min(self.wp_radius_m, 0.5 * max(run.z_m - run.start_z_m, 0.0)):
                 self._complete_item()
                 return self._mission_goal()
             return self._pos(run.start_n_m, run.start_y_m, run.z_m)
