@@ -36,7 +36,9 @@ from groundstation.wire.dialect import mavlink
 from groundstation.wire.telemetry import MissionCurrent, Status, StatusText, VehicleState
 from groundstation.wire.tlog import TlogWriter
 from vehicle_sim.protocol.geodesy import Home
+from vehicle_sim.protocol.mission_commands import NAV_COMMANDS
 from vehicle_sim.protocol.mission_item import (
+    CMD_DO_JUMP,
     CMD_NAV_ATTITUDE_TIME,
     CMD_NAV_LAND,
     CMD_NAV_LOITER_TIME,
@@ -177,7 +179,14 @@ class FlightMonitor:
     ) -> None:
         self.mission = mission
         self.last_seq = len(mission) - 1
-        self.end = mission.items[-1].command
+        navigation = [seq for seq, item in enumerate(mission.items) if seq > 0 and item.command in NAV_COMMANDS]
+        self.last_nav_seq = navigation[-1] if navigation else self.last_seq
+        """The last navigation item: the DO and CONDITION items after it run (and are reported reached) while it
+        flies, so the flight is over when it is, not when they are."""
+        self.end = mission.items[self.last_nav_seq].command
+        self._loops_back = any(item.command == CMD_DO_JUMP for item in mission.items[self.last_nav_seq + 1 :])
+        """A DO_JUMP after the last navigation item sends the vehicle round again: only MISSION_CURRENT's
+        COMPLETE ends such a mission."""
         self.state = VehicleState(armed=True)
         self.link_timeout_s = link_timeout_s
         self.timeout_s = timeout_s
@@ -230,7 +239,8 @@ class FlightMonitor:
         where = f"at item {self.current}/{self.last_seq}"
         if isinstance(value, Status):
             if value.mode in MISSION_MODES:
-                self._seen_mission_mode = True
+                # armed only: a vehicle left disarmed in AUTO by an earlier mission has not started ours
+                self._seen_mission_mode = self._seen_mission_mode or bool(value.armed)
             elif self._seen_mission_mode and value.armed:
                 self.failure = (
                     f"the vehicle left {' / '.join(sorted(MISSION_MODES))} for {value.mode} {where}: "
@@ -254,13 +264,16 @@ class FlightMonitor:
 
     def done(self) -> bool:
         """The mission is finished (and, for a landing, the vehicle disarmed)."""
-        finished_items = self.last_seq in self.state.reached or self.state.mission_complete
+        reached = self.state.reached
+        finished_items = self.state.mission_complete or (
+            not self._loops_back and self.last_nav_seq in reached and self.last_seq in reached
+        )
         if self.end in (CMD_NAV_LAND, CMD_NAV_RETURN_TO_LAUNCH):
             return finished_items and not self.state.armed
         if self.end == CMD_NAV_LOITER_UNLIM:
             return (
-                self.current == self.last_seq
-                and self.last_seq - 1 in self.state.reached
+                self.current == self.last_nav_seq
+                and self.last_nav_seq - 1 in reached
                 and self.distance_to_current_m() is not None
                 and self.distance_to_current_m() <= self._radius(self.current)
             )

@@ -37,8 +37,10 @@ DEFAULT_TIMEOUT_S = 1.5
 """MAVLink mission/command protocol default timeout."""
 DEFAULT_RETRIES = 5
 """MAVLink protocol default maximum retries."""
-FORCE_MAGIC = 21196
-"""COMPONENT_ARM_DISARM param2 that forces arming/disarming (MAVLink spec)."""
+FORCE_ARM_MAGIC = 2989
+"""COMPONENT_ARM_DISARM param2 that arms without the pre-arm checks (ArduPilot's magic number for arming)."""
+FORCE_DISARM_MAGIC = 21196
+"""COMPONENT_ARM_DISARM param2 that disarms even in the air (MAVLink spec; ArduPilot takes it for disarming only)."""
 
 _STREAMED_URL_PREFIXES = ("udpin:", "udpout:", "udp:", "udpbcast:", "tcp:", "tcpin:")
 _LOG_SUFFIXES = (".tlog", ".log", ".bin", ".mavlink", ".raw", ".csv")
@@ -687,7 +689,7 @@ class Link:
 
     def arm(self, *, force: bool = False, confirm_timeout_s: float | None = 5.0) -> None:
         """Arm the motors (MAV_CMD_COMPONENT_ARM_DISARM) and wait for the armed flag in the HEARTBEAT."""
-        self.command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1, FORCE_MAGIC if force else 0))
+        self.command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1, FORCE_ARM_MAGIC if force else 0))
         if confirm_timeout_s is not None:
             self.wait_heartbeat(
                 lambda hb: bool(hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED), confirm_timeout_s, "armed"
@@ -695,7 +697,7 @@ class Link:
 
     def disarm(self, *, force: bool = False, confirm_timeout_s: float | None = 5.0) -> None:
         """Disarm the motors and wait for the HEARTBEAT to show it."""
-        self.command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (0, FORCE_MAGIC if force else 0))
+        self.command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (0, FORCE_DISARM_MAGIC if force else 0))
         if confirm_timeout_s is not None:
             self.wait_heartbeat(
                 lambda hb: not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED, confirm_timeout_s, "disarmed"

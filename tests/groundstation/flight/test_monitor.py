@@ -178,3 +178,61 @@ def test_report_of_a_flight_that_did_not_complete(mission) -> None:  # noqa: ANN
     assert text.startswith("flight NOT completed")
     assert "why: link lost" in text and "event: link back after 2.0 s" in text
     assert text.count(" NO ") == len(mission) - 1
+
+
+def with_trailing(mission, *commands: int):  # noqa: ANN001, ANN201
+    """The mission with DO items appended after its last navigation item (a servo, a jump...)."""
+    from groundstation.mission.items import Mission
+    from vehicle_sim.protocol.mission_item import MissionItem
+
+    last = mission.items[-1]
+    extra = [
+        MissionItem(len(mission) + i, last.frame, command, 0, 1, 1.0, 1.0, 0.0, 0.0, 0, 0, 0.0)
+        for i, command in enumerate(commands)
+    ]
+    return Mission.from_items([*mission.items, *extra])
+
+
+def test_a_do_item_after_the_landing_does_not_end_the_flight_when_it_runs(mission) -> None:  # noqa: ANN001
+    ended = with_trailing(mission, mavlink.MAV_CMD_DO_SET_SERVO)
+    monitor = FlightMonitor(ended, now=0.0)
+    land_seq = len(mission) - 1
+    assert monitor.end == mavlink.MAV_CMD_NAV_LAND and monitor.last_nav_seq == land_seq
+    for seq in range(1, land_seq):
+        monitor.handle(reached(seq), 1.0)
+    monitor.handle(reached(land_seq + 1), 1.1)  # the servo runs as the landing starts, and is reported reached
+    monitor.handle(heartbeat(armed=True), 1.2)
+    assert not monitor.check(1.2)
+    monitor.handle(heartbeat(armed=False), 1.3)  # disarmed on touchdown, but the landing's reached not yet in
+    assert not monitor.check(1.3)
+    monitor.handle(reached(land_seq), 1.4)
+    assert monitor.check(1.4)
+
+
+def test_a_jump_after_the_last_waypoint_ends_only_on_mission_complete(mission) -> None:  # noqa: ANN001
+    hold = [item for item in mission.items if item.command != mavlink.MAV_CMD_NAV_LAND]
+    from groundstation.mission.items import Mission
+
+    looping = with_trailing(Mission.from_items(hold), mavlink.MAV_CMD_DO_JUMP)
+    monitor = FlightMonitor(looping, now=0.0)
+    monitor.handle(heartbeat(armed=True), 0.1)
+    for seq in range(1, len(looping)):
+        monitor.handle(reached(seq), 1.0)
+    assert not monitor.check(1.0)  # round again
+    complete = mavlink.MAVLink_mission_current_message(
+        len(looping) - 1, len(looping) - 1, mavlink.MISSION_STATE_COMPLETE, 1
+    )
+    monitor.handle(from_vehicle(complete), 2.0)
+    assert monitor.check(2.0)
+
+
+def test_a_vehicle_left_disarmed_in_auto_by_an_earlier_mission_may_be_put_in_guided_to_start(mission) -> None:  # noqa: ANN001
+    monitor = FlightMonitor(mission, now=0.0)
+    monitor.handle(heartbeat(armed=False), 0.0)  # the last mission ended in AUTO, disarmed on the ground
+    monitor.handle(heartbeat(armed=False, mode=4), 0.1)  # gcs fly: GUIDED ...
+    monitor.handle(heartbeat(armed=True, mode=4), 0.2)  # ... armed ...
+    assert not monitor.check(0.2)
+    monitor.handle(heartbeat(armed=True), 0.3)  # ... AUTO: ours from here
+    monitor.handle(heartbeat(armed=True, mode=4), 0.4)
+    with pytest.raises(FlightFailed, match=r"left AUTO / MISSION for GUIDED"):
+        monitor.check(0.4)
