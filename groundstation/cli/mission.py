@@ -9,7 +9,7 @@ import json
 import sys
 from pathlib import Path
 
-from groundstation.cli.common import EXIT_OK, RuntimeFailure, UsageError, positive_float
+from groundstation.cli.common import EXIT_OK, RuntimeFailure, UsageError, positive_float, writable_outputs
 from groundstation.cli.options import vehicle_limits
 from groundstation.cli.session import SessionConfig, add_connection_options, vehicle_session
 from groundstation.mavlink.link import Link
@@ -142,6 +142,7 @@ def run_download(args: argparse.Namespace) -> int:
         mission_format_for(args.out)
     except MissionFileError as exc:
         raise UsageError(str(exc)) from None
+    writable_outputs(args.out)  # before the vehicle is asked anything
     notes: list[str] = []
     with vehicle_session(SessionConfig.from_args(args)) as session:
         link = session.link

@@ -73,6 +73,9 @@ REOPEN_AFTER_S = 3.0
 DEFAULT_LINK_TIMEOUT_S = 30.0
 """Silence (wall seconds) after which a flight counts as failed."""
 DISARM_GRACE_S = 2.0
+REACHED_GRACE_S = 1.0
+"""How long after MISSION_CURRENT says COMPLETE the last item's MISSION_ITEM_REACHED is waited for (so the report
+has it), before the flight counts as done without it."""
 INTERRUPT_ACTIONS = ("loiter", "land", "rtl", "continue")
 
 
@@ -201,6 +204,10 @@ class FlightMonitor:
         self._disarmed_since: float | None = None
         self._latest_boot_s = -math.inf
         """The latest vehicle boot time seen (a reboot starts it again)."""
+        self._now = now
+        """The latest time given (handle, check)."""
+        self._complete_since: float | None = None
+        """When MISSION_CURRENT first said COMPLETE (the last item's MISSION_ITEM_REACHED may trail it)."""
         self._seen_mission_mode = False
         """The vehicle has reported its mission mode since the start (only then can it leave it)."""
         self.north_m = 0.0
@@ -212,7 +219,7 @@ class FlightMonitor:
         if now - self.last_rx > GAP_S:
             gap = LinkGap(self.last_rx - self.t0, now - self.last_rx, self.state.t_boot_s)
             self.gaps.append(gap)
-        self.last_rx = now
+        self.last_rx = self._now = now
         if msg.get_type() == "LOCAL_POSITION_NED":
             self.north_m = float(msg.x)
         value = self.state.update(msg)
@@ -265,8 +272,9 @@ class FlightMonitor:
     def done(self) -> bool:
         """The mission is finished (and, for a landing, the vehicle disarmed)."""
         reached = self.state.reached
-        finished_items = self.state.mission_complete or (
-            not self._loops_back and self.last_nav_seq in reached and self.last_seq in reached
+        reported = self.last_nav_seq in reached
+        finished_items = (self.state.mission_complete and (reported or self._complete_for_s() > REACHED_GRACE_S)) or (
+            not self._loops_back and reported and self.last_seq in reached
         )
         if self.end in (CMD_NAV_LAND, CMD_NAV_RETURN_TO_LAUNCH):
             return finished_items and not self.state.armed
@@ -278,6 +286,15 @@ class FlightMonitor:
                 and self.distance_to_current_m() <= self._radius(self.current)
             )
         return finished_items
+
+    def _complete_for_s(self) -> float:
+        """How long (monotonic seconds, as ``now`` is given) the vehicle has reported its mission complete."""
+        if not self.state.mission_complete:
+            self._complete_since = None
+            return 0.0
+        if self._complete_since is None:
+            self._complete_since = self._now
+        return self._now - self._complete_since
 
     def _radius(self, seq: int) -> float:
         item = self.mission.items[seq]
@@ -306,6 +323,7 @@ class FlightMonitor:
 
     def check(self, now: float) -> bool:
         """True when the flight is over; FlightFailed (the reason) when it cannot be."""
+        self._now = max(self._now, now)
         if self.done():
             return True
         where = f"item {self.current}/{self.last_seq}"

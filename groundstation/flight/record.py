@@ -11,11 +11,13 @@ after ``duration_s`` of vehicle time, or on Ctrl-C.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 from collections.abc import Callable
 from pathlib import Path
 
+from groundstation.atomic_file import OutputError
 from groundstation.mavlink.link import Link, LinkError, LinkTimeout
 from groundstation.wire.dialect import mavlink
 from groundstation.wire.telemetry import PoseAssembler, statustext_of
@@ -25,6 +27,16 @@ HEADER = "t,y,z,theta,vy,vz,omega\n"
 HEADER_POSE_ONLY = "t,y,z,theta\n"
 """Header of a recording from a source without rates (ATT_POS_MOCAP): the reader estimates them."""
 POSE_RATE_HZ = 50.0
+
+
+class _Fd:
+    """A file descriptor that ``contextlib.closing`` closes."""
+
+    def __init__(self, fd: int) -> None:
+        self.fd = fd
+
+    def close(self) -> None:
+        os.close(self.fd)
 
 
 def record_demonstration(
@@ -46,8 +58,23 @@ def record_demonstration(
     last_rx = time.monotonic()
     stopped_by = "interrupt"
     with_rates: bool | None = None
+    try:
+        fd = os.open(part, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    except OSError as exc:
+        raise OutputError(part, exc.strerror or str(exc)) from None
+
+    def write(text: str) -> None:
+        """One unbuffered write (on disk as it comes); a disk that cannot take it is an OutputError naming the
+        file that keeps what came before."""
+        data = text.encode()
+        try:
+            while data:
+                data = data[os.write(fd, data) :]
+        except OSError as exc:
+            raise OutputError(part, f"{exc.strerror or exc} (what was recorded before is kept in it)") from None
+
     with (
-        open(part, "w", encoding="utf-8") as fh,
+        contextlib.closing(_Fd(fd)) as fh,
         link.subscribe({"LOCAL_POSITION_NED", "ATTITUDE", "ATT_POS_MOCAP", "STATUSTEXT"}) as sub,
     ):
         for msg_id in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE):
@@ -76,15 +103,14 @@ def record_demonstration(
                     continue
                 if t0 is None:
                     with_rates = sample.has_rates
-                    fh.write(HEADER if with_rates else HEADER_POSE_ONLY)
+                    write(HEADER if with_rates else HEADER_POSE_ONLY)
                     t0 = sample.t_s
                 t = sample.t_s - t0
                 if t <= last_t:
                     continue
                 last_t = t
                 rates = f",{sample.vy_m_s:.5f},{sample.vz_m_s:.5f},{sample.omega_rad_s:.5f}" if with_rates else ""
-                fh.write(f"{t:.4f},{sample.y_m:.5f},{sample.z_m:.5f},{sample.theta_rad:.5f}{rates}\n")
-                fh.flush()
+                write(f"{t:.4f},{sample.y_m:.5f},{sample.z_m:.5f},{sample.theta_rad:.5f}{rates}\n")
                 samples += 1
                 if samples % 100 == 0:
                     progress(f"recording: {samples} samples, {t:.1f} s")
@@ -93,6 +119,12 @@ def record_demonstration(
                     break
         except KeyboardInterrupt:
             stopped_by = "interrupt"
-        os.fsync(fh.fileno())
-    os.replace(part, out)
+        try:
+            os.fsync(fh.fd)
+        except OSError as exc:
+            raise OutputError(part, exc.strerror or str(exc)) from None
+    try:
+        os.replace(part, out)
+    except OSError as exc:
+        raise OutputError(out, f"{exc.strerror or exc} (the recording is kept in {part})") from None
     return {"path": str(out), "samples": samples, "duration_s": max(last_t, 0.0), "stopped_by": stopped_by}

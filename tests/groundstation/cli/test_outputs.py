@@ -42,6 +42,10 @@ def output_commands(tmp_path: Path) -> dict[str, callable]:
         "fly --tlog": lambda place: ["fly", SQUARE, "--tlog", str(place), "--quiet"],
         "fly --rrd": lambda place: ["fly", SQUARE, "--rrd", str(place), "--tlog", str(tmp_path / "t.tlog"), "--quiet"],
         "record --out": lambda place: ["record", "--connect", "udpout:127.0.0.1:9", "--out", str(place)],
+        "download --out": lambda place: ["download", "--connect", "udpout:127.0.0.1:9", "--out", str(place)],
+        "teach --out": lambda place: ["teach", "--demo", SQUARE, "--yes", "--out", str(place)],
+        "teach --tlog": lambda place: ["teach", "--demo", SQUARE, "--yes", "--tlog", str(place), "--quiet"],
+        "teach --rrd": lambda place: ["teach", "--demo", SQUARE, "--yes", "--rrd", str(place), "--quiet"],
         "signing-key --out": lambda place: ["signing-key", "words", "--out", str(place)],
     }
 
@@ -76,11 +80,11 @@ def warm_caches() -> None:
         subprocess.run([*GCS, "learn", source, "--json"], capture_output=True, timeout=600, check=True)
 
 
-def limited(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
-    """``gcs ARGS`` in a process whose files cannot grow past :data:`FSIZE_LIMIT` (a full disk)."""
+def limited(*args: str, cwd: Path, limit_bytes: int = FSIZE_LIMIT) -> subprocess.CompletedProcess[str]:
+    """``gcs ARGS`` in a process whose files cannot grow past ``limit_bytes`` (a full disk)."""
 
     def limit() -> None:
-        resource.setrlimit(resource.RLIMIT_FSIZE, (FSIZE_LIMIT, FSIZE_LIMIT))
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit then fails with EFBIG
 
     return subprocess.run([*GCS, *args], capture_output=True, text=True, timeout=240, cwd=cwd, preexec_fn=limit)
@@ -199,3 +203,16 @@ def test_a_file_without_mavlink_is_refused_with_one_line(tmp_path, capsys):
         _, err = capsys.readouterr()
         assert err.strip() == f"gcs: error: {path}: no MAVLink messages in this file: not a telemetry log"
     assert not (tmp_path / "r.rrd").exists()
+
+
+def test_a_recording_the_disk_cannot_take_is_one_line_naming_the_file_that_keeps_it(sitl_factory, tmp_path):
+    sitl = sitl_factory("--carry", SQUARE, speedup="10")
+    out = tmp_path / "recorded.csv"
+    proc = limited("record", "--connect", sitl.url, "--out", str(out), cwd=tmp_path, limit_bytes=20_000)
+    assert proc.returncode == 1, proc.stderr[-2000:]
+    last = proc.stderr.strip().splitlines()[-1]
+    part = tmp_path / "recorded.csv.part"
+    assert last == f"gcs: error: {part}: cannot write: File too large (what was recorded before is kept in it)"
+    assert "Traceback" not in proc.stderr and not out.exists()
+    kept = part.read_text().splitlines()  # every whole line written before the disk filled is there
+    assert kept[0].startswith("t,y,z,theta") and len(kept) > 100

@@ -236,3 +236,24 @@ def test_a_vehicle_left_disarmed_in_auto_by_an_earlier_mission_may_be_put_in_gui
     monitor.handle(heartbeat(armed=True, mode=4), 0.4)
     with pytest.raises(FlightFailed, match=r"left AUTO / MISSION for GUIDED"):
         monitor.check(0.4)
+
+
+def test_mission_complete_waits_briefly_for_the_last_items_reached_so_the_report_has_it(mission) -> None:  # noqa: ANN001
+    hold = [item for item in mission.items if item.command != mavlink.MAV_CMD_NAV_LAND]
+    from groundstation.mission.items import Mission
+
+    hovering = Mission.from_items(hold)
+    last = len(hovering) - 1
+    complete = from_vehicle(mavlink.MAVLink_mission_current_message(last, last, mavlink.MISSION_STATE_COMPLETE, 1))
+    monitor = FlightMonitor(hovering, now=0.0)
+    for seq in range(1, last):
+        monitor.handle(reached(seq), 1.0)
+    monitor.handle(complete, 2.0)  # COMPLETE overtakes the last MISSION_ITEM_REACHED
+    assert not monitor.check(2.0) and not monitor.check(2.5)
+    monitor.handle(reached(last), 2.6)
+    assert monitor.check(2.6) and last in monitor.state.reached
+    # a vehicle that never sends it: done a moment later all the same
+    silent = FlightMonitor(hovering, now=0.0)
+    silent.handle(complete, 1.0)
+    assert not silent.check(1.5)
+    assert silent.check(2.1)
