@@ -128,7 +128,7 @@ def field_value(rng: np.random.Generator, ftype: str):
 def random_message(rng: np.random.Generator, cls):
     """An instance of message class ``cls`` with hostile field values (arrays and strings at random lengths)."""
     args = []
-    for name, ftype in zip(cls.fieldnames, cls.fieldtypes):
+    for name, ftype in zip(cls.fieldnames, cls.fieldtypes, strict=True):
         length = cls.array_lengths[cls.ordered_fieldnames.index(name)]
         if ftype == "char":
             n = max(1, length)

@@ -49,7 +49,7 @@ def budget_s(mission) -> float:
     """Generous sim-time budget: the path at 1.5 m/s, holds and delays, ten minutes more."""
     home = mission.home
     pts = [(it.lat_deg, it.lon_deg) for it in mission.items[1:] if it.has_location and it.has_position]
-    path = sum(horizontal_distance_m(b[0], b[1], type(home)(a[0], a[1], 0)) for a, b in zip(pts, pts[1:]))
+    path = sum(horizontal_distance_m(b[0], b[1], type(home)(a[0], a[1], 0)) for a, b in zip(pts, pts[1:], strict=False))
     holds = sum(max(0.0, it.param1) for it in mission.items[1:] if it.command in (16, 19, 82, NAV_DELAY))
     return 600.0 + path / 1.5 + holds + 200.0 * sum(it.command == 18 for it in mission.items)
 

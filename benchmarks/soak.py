@@ -363,7 +363,7 @@ def soak(n_missions: int, seed: int, speedup: float) -> dict:
         relay = Relay(vehicle.port, random.Random(rng.random()))
         obs = Observer(vehicle.port)
         time.sleep(1.0)
-        for k in range(n_missions // 2):
+        for _ in range(n_missions // 2):
             fault = rng.choice(FAULTS)
             result = fly_one(len(runs), fault, rng, vehicle, relay, obs, mission, work) | {"model": model}
             obs.attitude_times.clear()

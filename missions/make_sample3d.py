@@ -56,7 +56,7 @@ def main() -> None:
         "seed": args.seed,
         "waypoints": [
             {"x": float(n), "y": float(e), "z": float(u), "lat": float(la), "lon": float(lo)}
-            for (n, e, u), la, lo in zip(WAYPOINTS_NEU_M, np.atleast_1d(lat), np.atleast_1d(lon))
+            for (n, e, u), la, lo in zip(WAYPOINTS_NEU_M, np.atleast_1d(lat), np.atleast_1d(lon), strict=True)
         ],
     }
     fd, tmp = tempfile.mkstemp(dir=args.out, prefix=".survey3d.", suffix=".json")

@@ -210,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
     ports = vehicle.endpoint.local_ports()
     if args.port_file:
         _write_port_file(args.port_file, {"ports": ports, "connect": urls, "pid": os.getpid()})
-    desc = ", ".join(f"{u} (local port {p})" for u, p in zip(urls, ports))
+    desc = ", ".join(f"{u} (local port {p})" for u, p in zip(urls, ports, strict=True))
     speed = "max" if math.isinf(args.speedup) else f"{args.speedup:g}"
     signed = ", signed" if key is not None else ""
     model = "" if args.model == "planar" else f" model {args.model}"

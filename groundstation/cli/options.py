@@ -147,8 +147,9 @@ def add_learn_options(p: argparse.ArgumentParser) -> None:
         "--alpha",
         type=positive_float,
         default=None,
-        help="likelihood confidence (default: per controller, %s)"
-        % ", ".join(f"{name} {LearnSettings.for_frame(PLANAR, name).effective_alpha:g}" for name in CONTROLLERS),
+        help="likelihood confidence (default: per controller, "
+        + ", ".join(f"{name} {LearnSettings.for_frame(PLANAR, name).effective_alpha:g}" for name in CONTROLLERS)
+        + ")",
     )
     g.add_argument(
         "--eta",

@@ -88,7 +88,7 @@ class Mission:
         return Home(item.lat_deg, item.lon_deg, item.z)
 
 
-class EndAction(str, enum.Enum):
+class EndAction(str, enum.Enum):  # noqa: UP042 - str() and format() of its members as they were
     """What the vehicle does after the last subgoal."""
 
     LAND = "land"
@@ -312,7 +312,7 @@ def mission_differences(
     if len(sent) != len(got):
         return [f"item count {len(sent)} != {len(got)}"]
     out = []
-    for a, b in zip(sent.items[from_seq:], got.items[from_seq:]):
+    for a, b in zip(sent.items[from_seq:], got.items[from_seq:], strict=True):
         for diff in item_differences(a, b, ardupilot=ardupilot, fixed_wing=fixed_wing):
             out.append(f"seq {a.seq} ({command_name(a.command)}): {diff}")
     return out
@@ -322,7 +322,7 @@ def stored_changes(sent: Mission, got: Mission, from_seq: int = 1) -> list[str]:
     """Params and altitudes the vehicle gave back changed though the read-back check accepted them (what
     ArduPilot does not keep, or keeps rounded): worth telling the user, e.g. a hold time of 0.5 s kept as 0 s."""
     out = []
-    for a, b in zip(sent.items[from_seq:], got.items[from_seq:]):
+    for a, b in zip(sent.items[from_seq:], got.items[from_seq:], strict=False):
         if a.command != b.command:
             continue
         changed = [

@@ -225,7 +225,9 @@ class MissionProgress:
             self.complete = self.complete or msg.mission_state == mavlink.MISSION_STATE_COMPLETE
 
     def done(self) -> set[int]:
-        passed = {a for a, b in zip(self.currents, self.currents[1:]) if b == a + 1 and a >= 1}  # 0 is home
+        passed = {
+            a for a, b in zip(self.currents, self.currents[1:], strict=False) if b == a + 1 and a >= 1
+        }  # 0 is home
         if self.complete and self.currents:
             passed.add(self.currents[-1])
         return set(self.reached) | passed

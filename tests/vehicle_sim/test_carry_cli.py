@@ -25,7 +25,7 @@ def write_demo(path, n=41, dur=2.0):
     theta = np.linspace(0.0, 1.2 * math.pi, n)  # beyond pi: wrapped in the file, unwrapped by the reader
     with open(path, "w") as f:
         f.write("t,y,z,theta,extra\n")
-        for row in zip(t, y, z, theta):
+        for row in zip(t, y, z, theta, strict=True):
             f.write(f"{row[0]:.4f},{row[1]:.6f},{row[2]:.6f},{math.remainder(row[3], 2 * math.pi):.6f},x\n")
     return t, y, z, theta
 

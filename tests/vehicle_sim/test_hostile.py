@@ -384,7 +384,7 @@ def test_legacy_request_gets_mission_item_and_system_time_is_streamed_and_reques
     assert modern.get_type() == "MISSION_ITEM_INT" and (modern.x, modern.y) == (items[2].x, items[2].y)
     # SYSTEM_TIME: streamed at 1 Hz of sim time, and on request; Unix time from the wall clock at boot.
     stamps = [recv(m, "SYSTEM_TIME").time_boot_ms for _ in range(4)]
-    gaps = [b - a for a, b in zip(stamps, stamps[1:])]
+    gaps = [b - a for a, b in zip(stamps, stamps[1:], strict=False)]
     assert all(g > 0 and g % 1000 == 0 for g in gaps) and 1000 in gaps, gaps  # a lost packet skips a whole second
     assert command(m, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_SYSTEM_TIME).result == OK
     st = recv(m, "SYSTEM_TIME")

@@ -36,8 +36,8 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
-from typing import Callable, Hashable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 

@@ -181,7 +181,7 @@ CORNERS = [(0.0, 1.0), (1.0, 1.0), (1.0, 2.0), (0.0, 2.0)]
 def _bridge_path(rate_hz: float) -> list[tuple[float, float, float]]:
     """(t, east, up): lifted off the floor, a dwell at each corner in turn, then set down and left still."""
     points, t = [], 0.0
-    legs = [((0.0, 0.0), CORNERS[0])] + list(zip(CORNERS, CORNERS[1:])) + [(CORNERS[-1], (0.0, 0.0))]
+    legs = [((0.0, 0.0), CORNERS[0])] + list(zip(CORNERS, CORNERS[1:], strict=False)) + [(CORNERS[-1], (0.0, 0.0))]
     for k, (a, b) in enumerate(legs):
         for s in np.linspace(0.0, 1.0, int(1.2 * rate_hz), endpoint=False):
             w = s * s * (3 - 2 * s)

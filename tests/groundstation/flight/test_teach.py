@@ -31,7 +31,9 @@ def _settings(frame):
 
 def _poses_of(path: Path) -> list[WorldPose]:
     raw = read_csv(path)
-    return [WorldPose(float(t), 0.0, float(p[0]), float(p[1]), float(p[2])) for t, p in zip(raw.t_s, raw.pose)]
+    return [
+        WorldPose(float(t), 0.0, float(p[0]), float(p[1]), float(p[2])) for t, p in zip(raw.t_s, raw.pose, strict=True)
+    ]
 
 
 def _decoded(msg) -> object:
@@ -224,7 +226,9 @@ def test_demonstrate_learns_a_3d_track_in_3d(tmp_path):
     t = np.arange(0, 60, 0.1)
     north = np.interp(t, [0, 20, 40, 60], [0, 40, 40, 0])
     east = np.interp(t, [0, 20, 40, 60], [0, 0, 40, 40])
-    items = _queue([("pose", WorldPose(float(a), float(n), float(e), 15.0)) for a, n, e in zip(t, north, east)])
+    items = _queue(
+        [("pose", WorldPose(float(a), float(n), float(e), 15.0)) for a, n, e in zip(t, north, east, strict=True)]
+    )
     items.put(("end", "end of input"))
     shown = demonstrate(items, settings_for=_settings, demo_path=tmp_path / "d.csv", raw_path=tmp_path / "d.raw")
     assert shown.frame is FRAME_3D and shown.end_reason == "end of input"

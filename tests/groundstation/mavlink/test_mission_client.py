@@ -41,7 +41,9 @@ def test_upload_is_verified_and_downloads_exactly(sitl) -> None:  # noqa: ANN001
         got = mc.download(link).mission
         home = link.request_home()
     assert mission_differences(mission, got) == []
-    for sent, back in zip(mission.items[1:], got.items[1:]):  # the vehicle stores what we sent, bit for bit
+    for sent, back in zip(
+        mission.items[1:], got.items[1:], strict=True
+    ):  # the vehicle stores what we sent, bit for bit
         assert (back.x, back.y, back.frame, back.command) == (sent.x, sent.y, sent.frame, sent.command)
         assert (back.param1, back.param2, back.z) == (float32(sent.param1), float32(sent.param2), float32(sent.z))
     assert (got.items[0].lat_deg, got.items[0].lon_deg) == (home.lat_deg, home.lon_deg)  # seq 0: vehicle's home

@@ -173,7 +173,7 @@ def test_reads_a_file_written_by_pymavlink_the_way_mavproxy_wp_save_does(tmp_pat
     assert path.read_text().splitlines()[1] == "# saved by MAVProxy"
     got = read_mission(path)
     assert len(got) == len(mission)
-    for a, b in zip(mission.items, got.items):
+    for a, b in zip(mission.items, got.items, strict=True):
         assert (a.seq, a.frame, a.command, a.current, a.autocontinue) == (
             b.seq,
             b.frame,
@@ -181,7 +181,7 @@ def test_reads_a_file_written_by_pymavlink_the_way_mavproxy_wp_save_does(tmp_pat
             b.current,
             b.autocontinue,
         )
-        for pa, pb in zip((*a.params, a.z), (*b.params, b.z)):
+        for pa, pb in zip((*a.params, a.z), (*b.params, b.z), strict=True):
             assert pb == pytest.approx(pa, abs=5e-7)  # %f keeps 6 decimals
         assert abs(a.x - b.x) <= 5 and abs(a.y - b.y) <= 5
 

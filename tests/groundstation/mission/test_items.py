@@ -62,7 +62,7 @@ def test_square_mission_layout() -> None:
     assert all(item.frame == FRAME_GLOBAL_RELATIVE_ALT_INT for item in mission.items[1:])
     takeoff = mission.items[1]
     assert (takeoff.x, takeoff.y, takeoff.z) == (home.x, home.y, 1.0)  # first waypoint's altitude
-    for item, index in zip(mission.items[2:7], [0, 1, 2, 3, 0]):
+    for item, index in zip(mission.items[2:7], [0, 1, 2, 3, 0], strict=True):
         goal = SQUARE[index]
         assert item.x == 423601000
         assert item.y == deg_to_e7(east_to_lon_deg(goal.east_m, DEFAULT_HOME))
@@ -192,7 +192,7 @@ def test_planar_report_recovers_the_subgoals(goals: list[Subgoal], data: st.Data
     planar = [p for p in mission_to_planar(mission) if p.command == CMD_NAV_WAYPOINT]
     assert len(planar) == len(sequence)
     half_quantum = lon_quantum_m(home) / 2 * (1 + 1e-6)
-    for point, index in zip(planar, sequence):
+    for point, index in zip(planar, sequence, strict=True):
         goal = goals[index]
         assert abs(point.y_m - goal.east_m) <= half_quantum + 1e-9
         assert point.z_m == goal.up_m

@@ -31,9 +31,9 @@ def assert_same_at_mavproxy_precision(ours: Mission, saved: Mission) -> None:
     """The vehicle keeps params as float32, and MAVProxy's writer is '%f': 6 decimals for params, altitudes and
     lat/lon degrees (x/y within 5 units of 1e-7 degree)."""
     assert len(saved) == len(ours)
-    for a, b in zip(ours.items[1:], saved.items[1:]):
+    for a, b in zip(ours.items[1:], saved.items[1:], strict=True):
         assert (a.seq, a.frame, a.command, a.autocontinue) == (b.seq, b.frame, b.command, b.autocontinue)
-        for pa, pb in zip((*a.params, a.z), (*b.params, b.z)):
+        for pa, pb in zip((*a.params, a.z), (*b.params, b.z), strict=True):
             assert pb == pytest.approx(float32(pa), abs=5.01e-7)
         assert abs(a.x - b.x) <= 5 and abs(a.y - b.y) <= 5
 

@@ -115,7 +115,7 @@ def _attitude_period_ms(m, n=6):
     while len(ts) < n:
         a = recv(m, "ATTITUDE")
         ts.append(a.time_boot_ms)
-    d = [b - a for a, b in zip(ts, ts[1:])]
+    d = [b - a for a, b in zip(ts, ts[1:], strict=False)]
     return sorted(d)[len(d) // 2]
 
 

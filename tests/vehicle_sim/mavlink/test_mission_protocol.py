@@ -55,7 +55,7 @@ FIELDS = ("seq", "frame", "command", "autocontinue", "param1", "param2", "param3
 
 def assert_same(downloaded, uploaded):
     assert len(downloaded) == len(uploaded)
-    for d, u in zip(downloaded[1:], uploaded[1:]):
+    for d, u in zip(downloaded[1:], uploaded[1:], strict=True):
         for f in FIELDS:
             assert f32(getattr(d, f)) == f32(getattr(u, f)), (d.seq, f)  # float fields travel as float32
 
