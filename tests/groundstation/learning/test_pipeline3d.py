@@ -64,7 +64,7 @@ def test_the_json_is_the_output_contract(tmp_path):
         assert float(north) == pytest.approx(sg["x"], abs=1e-6) and float(east) == pytest.approx(sg["y"], abs=1e-6)
         assert sg["alt_m"] == sg["z"] and -np.pi < sg["yaw"] <= np.pi
     assert all(0 <= i < len(out["subgoals"]) for i in out["sequence"])
-    assert all(a != b for a, b in zip(out["sequence"], out["sequence"][1:], strict=True))
+    assert all(a != b for a, b in zip(out["sequence"], out["sequence"][1:], strict=False))
     # reproducible for a seed
     again = learn_file(path, S3, flight=2)[0].as_json()
     assert again["subgoals"] == out["subgoals"] and again["sequence"] == out["sequence"]
