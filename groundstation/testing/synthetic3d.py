@@ -49,6 +49,12 @@ class CopterLimits:
     yaw_rate_rad_s: float = math.radians(90.0)
     velocity_gain_1_s: float = 2.0
     """Bandwidth of the velocity loop that rejects gusts."""
+    position_gain_1_s: float = 1.0
+    """POS_XY_P: the position loop of a hold (LOITER, a waypoint's hold time)."""
+    cross_track_gain_1_s: float = 0.0
+    """Correction toward the leg's line per metre off it (ArduCopter's position controller following a target that
+    moves along the track, so wind does not push the vehicle off its line); 0: pure pursuit of the waypoint (the
+    earlier generator)."""
 
 
 @dataclass(frozen=True)
@@ -60,6 +66,8 @@ class FlightPlan:
     takeoff_alt_m: float = 10.0
     laps: int = 2
     flights: int = 1
+    reach_radius_m: float = 0.0
+    """A waypoint is also reached within this distance (WPNAV_RADIUS); 0: only at the corner cut."""
     ground_s: tuple[float, float] = (3.0, 8.0)
     """Range of the time armed on the ground before take-off and after landing."""
     between_flights_s: tuple[float, float] = (20.0, 40.0)
@@ -72,6 +80,19 @@ class FlightPlan:
     (barometer-aided, so smaller)."""
     gust_m_s2: float = 0.8
     """Standard deviation of the gusts' acceleration."""
+    end_hover_s: float = 0.0
+    """Seconds held at the last waypoint before the end (a NAV_LOITER_TIME, or a pilot pausing in LOITER); 0: none."""
+    end: str = "rtl"
+    """After the last waypoint: ``"rtl"`` (climb to at least RTL_ALT, fly home, descend, land) or ``"land"`` (LAND
+    where it is)."""
+    rtl_loiter_s: float = 0.0
+    """RTL_LOIT_TIME: seconds held above home before the descent (ArduCopter's default is 5; 0 here by default)."""
+    acceptance_m: float = 2.0
+    """Acceptance radius written into the mission's waypoints (NAV_WAYPOINT param2)."""
+
+    def __post_init__(self) -> None:
+        if self.end not in ("rtl", "land"):
+            raise ValueError(f"end must be 'rtl' or 'land', got {self.end!r}")
 
 
 @dataclass(frozen=True)
@@ -95,6 +116,11 @@ class LogRows:
     """(W, 3) the mission (the truth the learner should recover)."""
     reached_s: tuple[tuple[float, int], ...]
     """(time, waypoint index) of every "waypoint reached" (the corner-cut switch)."""
+    holds: tuple[tuple[float, float, int], ...] = ()
+    """(start, end, waypoint index or -1) of every hold in place: the hover at the last waypoint, RTL's loiter above
+    home."""
+    plan: FlightPlan | None = None
+    """The plan flown (its mission is what the writers put into the logs)."""
 
 
 def _ou(rng: np.random.Generator, n: int, dt: float, tau_s: float, sigma: float) -> np.ndarray:
@@ -139,11 +165,17 @@ class _Copter:
         self.speed = 0.0
 
     def desired_velocity(
-        self, target: tuple[float, float, float], cut_m: float, corner_m_s: float, dt: float
+        self,
+        target: tuple[float, float, float],
+        cut_m: float,
+        corner_m_s: float,
+        dt: float,
+        start: list[float] | None = None,
     ) -> list[float]:
         """Straight toward ``target`` at the path speed: within the horizontal and vertical limits (scaled, so
         the line stays straight), slowed at 60 % of the acceleration limit to reach the corner-cut point at
-        ``corner_m_s`` (0: stop), and changed at most at the acceleration limit along the line."""
+        ``corner_m_s`` (0: stop), and changed at most at the acceleration limit along the line; with a cross-track
+        gain, along the leg from ``start`` and pulled back onto its line."""
         lim = self.lim
         d = [target[k] - self.p[k] for k in range(3)]
         dh = math.hypot(d[0], d[1])
@@ -163,7 +195,29 @@ class _Copter:
         self.speed = (
             min(wanted, self.speed + accel * dt) if wanted > self.speed else max(wanted, self.speed - accel * dt)
         )
+        if lim.cross_track_gain_1_s > 0 and start is not None:
+            return self._along_track(target, start, u, max(3.0, 2.0 * cut_m))
         return [c * self.speed for c in u]
+
+    def _along_track(self, target, start, u: list[float], near_m: float) -> list[float]:
+        """The path speed along the leg's line, plus a correction toward it (at most half the path speed); within
+        ``near_m`` of the waypoint along the leg, straight at it."""
+        leg = [target[k] - start[k] for k in range(3)]
+        span = math.sqrt(sum(c * c for c in leg))
+        if span < 1e-6:
+            return [c * self.speed for c in u]
+        ul = [c / span for c in leg]
+        rel = [self.p[k] - start[k] for k in range(3)]
+        along = sum(rel[k] * ul[k] for k in range(3))
+        if span - along < near_m:
+            return [c * self.speed for c in u]
+        off = [rel[k] - along * ul[k] for k in range(3)]
+        pull = [-self.lim.cross_track_gain_1_s * c for c in off]
+        norm = math.sqrt(sum(c * c for c in pull))
+        cap = 0.5 * max(self.speed, 0.5)
+        if norm > cap:
+            pull = [c * cap / norm for c in pull]
+        return [ul[k] * self.speed + pull[k] for k in range(3)]
 
     def step(self, v_des: list[float], gust: tuple[float, float, float], yaw_target: float | None, dt: float) -> None:
         """Velocity loop (acceleration-limited), gusts, heading toward ``yaw_target`` at a limited rate."""
@@ -198,8 +252,9 @@ def _corner_speed(lim: CopterLimits, before: np.ndarray, at: np.ndarray, after: 
     return min(lim.speed_m_s, math.sqrt(lim.accel_m_s2 * cut_m / max(math.tan(half), 1e-3)))
 
 
-Leg = tuple[tuple[float, float, float], float, float, int]
-"""(target, corner-cut distance (0: stop there), speed through the corner, waypoint index or -1)."""
+Leg = tuple[tuple[float, float, float], float, float, int, float]
+"""(target, corner-cut distance (0: stop there), speed through the corner, waypoint index or -1, seconds held there
+after stopping)."""
 
 
 def _legs(plan: FlightPlan, rng: np.random.Generator) -> list[Leg]:
@@ -215,13 +270,17 @@ def _legs(plan: FlightPlan, rng: np.random.Generator) -> list[Leg]:
             after = wps[(w + 1) % len(wps)]
             if min(np.hypot(*(wp[:2] - before[:2])), np.hypot(*(after[:2] - wp[:2]))) < 1.0:
                 cut = min(cut, lim.wp_radius_m)  # a vertical leg's corner is not blended: reached at WPNAV_RADIUS
-            legs.append((tuple(float(c) for c in wp), cut, _corner_speed(lim, before, wp, after, cut), w))
+            legs.append((tuple(float(c) for c in wp), cut, _corner_speed(lim, before, wp, after, cut), w, 0.0))
     last = legs[-1][0]
+    legs[-1] = (last, 0.0, 0.0, legs[-1][3], plan.end_hover_s)  # the last waypoint is reached (and held) first
+    if plan.end == "land":  # LAND where it is: down at WPNAV_SPEED_DN to LAND_ALT_LOW, then at LAND_SPEED
+        if last[2] > lim.land_alt_low_m:
+            legs.append(((last[0], last[1], lim.land_alt_low_m), 0.0, 0.0, -1, 0.0))
+        return legs
     rtl_alt = max(lim.rtl_alt_m, last[2])
-    legs[-1] = (last, 0.0, 0.0, legs[-1][3])  # the last waypoint is reached before RTL turns home
-    legs.append(((last[0], last[1], rtl_alt), 0.0, 0.0, -1))
-    legs.append(((0.0, 0.0, rtl_alt), 0.0, 0.0, -1))
-    legs.append(((0.0, 0.0, lim.land_alt_low_m), 0.0, 0.0, -1))
+    legs.append(((last[0], last[1], rtl_alt), 0.0, 0.0, -1, 0.0))
+    legs.append(((0.0, 0.0, rtl_alt), 0.0, 0.0, -1, plan.rtl_loiter_s))
+    legs.append(((0.0, 0.0, lim.land_alt_low_m), 0.0, 0.0, -1, 0.0))
     return legs
 
 
@@ -248,8 +307,8 @@ def _fly(plan: FlightPlan, rng: np.random.Generator, gust: np.ndarray, t0: float
     for _ in range(int(rng.uniform(*plan.ground_s) * SIM_RATE_HZ)):
         record(True)
     # take-off straight up, then the legs; each leg ends at its corner-cut distance (or at the target)
-    legs = [((0.0, 0.0, plan.takeoff_alt_m), 0.0, 0.0, -1)] + _legs(plan, rng)
-    for target, cut, corner_m_s, wp in legs:
+    legs = [((0.0, 0.0, plan.takeoff_alt_m), 0.0, 0.0, -1, 0.0)] + _legs(plan, rng)
+    for target, cut, corner_m_s, wp, hold_s in legs:
         stop = cut <= 0.0
         done_at = max(cut, 0.3)
         start = list(cop.p)
@@ -260,7 +319,7 @@ def _fly(plan: FlightPlan, rng: np.random.Generator, gust: np.ndarray, t0: float
                 break
             # a waypoint counts as reached within the cut distance, or once passed along the leg (as ArduCopter)
             along = sum((target[c] - start[c]) * (target[c] - cop.p[c]) for c in range(3)) / max(span, 1e-9)
-            if not stop and (d < done_at or along < cut):
+            if not stop and (d < max(done_at, plan.reach_radius_m) or along < cut):
                 break
             yaw_target = (
                 math.atan2(target[1] - cop.p[1], target[0] - cop.p[0])
@@ -268,10 +327,20 @@ def _fly(plan: FlightPlan, rng: np.random.Generator, gust: np.ndarray, t0: float
                 else None
             )
             g = gust[k % gust.shape[0]]
-            cop.step(cop.desired_velocity(target, cut, corner_m_s, dt), (g[0], g[1], 0.2 * g[2]), yaw_target, dt)
+            v_des = cop.desired_velocity(target, cut, corner_m_s, dt, start)
+            cop.step(v_des, (g[0], g[1], 0.2 * g[2]), yaw_target, dt)
             record(True)
         if wp >= 0:
             out["reached"].append((t, wp))
+        if hold_s > 0.0:  # position hold (LOITER): the position loop's P gain toward the target, gusts rejected
+            start_s = t
+            for _ in range(int(round(hold_s * SIM_RATE_HZ))):
+                err = [target[c] - cop.p[c] for c in range(3)]
+                g = gust[k % gust.shape[0]]
+                hold_v = [plan.limits.position_gain_1_s * e for e in err]
+                cop.step(hold_v, (g[0], g[1], 0.2 * g[2]), None, dt)
+                record(True)
+            out["holds"].append((start_s, t, wp))
     # final descent at LAND_SPEED to the ground
     while cop.p[2] > 0.0 or cop.v[2] < -0.05:
         g = gust[k % gust.shape[0]]
@@ -291,7 +360,7 @@ def simulate_log(
     dt = 1.0 / SIM_RATE_HZ
     gust_n = int(3600 * SIM_RATE_HZ)
     gust = np.column_stack([_ou(rng, gust_n, dt, 4.0, plan.gust_m_s2) for _ in range(3)])
-    out: dict[str, list] = {k: [] for k in ("t", "armed", "p", "v", "a", "yaw", "flight", "reached")}
+    out: dict[str, list] = {k: [] for k in ("t", "armed", "p", "v", "a", "yaw", "flight", "reached", "holds")}
 
     def idle(t: float, seconds: float) -> float:
         for _ in range(int(seconds * SIM_RATE_HZ)):
@@ -343,4 +412,6 @@ def _as_log_rows(out: dict, plan: FlightPlan, rng: np.random.Generator, home: Ho
         home=home,
         waypoints=np.array(plan.waypoints, dtype=float),
         reached_s=tuple(out["reached"]),
+        holds=tuple(out["holds"]),
+        plan=plan,
     )
