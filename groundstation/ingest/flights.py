@@ -1,8 +1,8 @@
 """Read any demonstration file into its flights at the learning rate: the ingest entry point of the learner.
 
 The format is recognised by the file's first bytes (``ULog`` magic, DataFlash ``A3 95`` records, a MAVLink
-frame after an 8-byte timestamp), else by its suffix (``.ulg``, ``.bin``, ``.tlog``); anything else is read as
-a CSV. In the planar frame a file is one demonstration (:mod:`~groundstation.ingest.planar`: a CSV ``t,y,z,
+frame after an 8-byte timestamp, text DataFlash records ``NAME, v1, v2, ...``), else by its suffix (``.ulg``,
+``.bin``, ``.tlog``, ``.log``); anything else is read as a CSV. In the planar frame a file is one demonstration (:mod:`~groundstation.ingest.planar`: a CSV ``t,y,z,
 theta`` or a planar vehicle's tlog). In 3-D a CSV (:mod:`~groundstation.ingest.csv3d`) is one flight, and a log
 goes through :func:`~groundstation.ingest.logstreams.split_flights` (one flight per armed interval, ground
 parts dropped, home from the log). Every flight is resampled by :func:`~groundstation.ingest.track.resample`.
@@ -42,11 +42,27 @@ class IngestSettings:
         }
 
 
+TEXT_DATAFLASH_NAMES = frozenset({b"FMT", b"PARM", b"MSG", b"GPS", b"ATT", b"IMU", b"MODE", b"POS", b"CTUN", b"CMD"})
+"""Message names that make lines ``NAME, ...`` a text DataFlash log (Mission Planner's ``.log``)."""
+
+
+def is_text_dataflash(head: bytes) -> bool:
+    """Whether the first bytes of a file are text DataFlash records: a majority of their first lines are
+    ``NAME, ...`` with an upper-case name, among them one of :data:`TEXT_DATAFLASH_NAMES`."""
+    lines = [ln.strip() for ln in head.splitlines()[:40] if ln.strip()]
+    if not lines:
+        return False
+    names = [ln.split(b",", 1)[0].strip() for ln in lines if b"," in ln]
+    records = [n for n in names if n.isupper() and n.isalnum() and 2 <= len(n) <= 4]
+    return 2 * len(records) > len(lines) and any(n in TEXT_DATAFLASH_NAMES for n in records)
+
+
 def log_kind(path: Path) -> str:
-    """``"ulog"``, ``"dataflash"``, ``"tlog"`` or ``"csv"``, by content first, suffix second."""
+    """``"ulog"``, ``"dataflash"``, ``"dataflash_text"``, ``"tlog"`` or ``"csv"``, by content first, suffix
+    second."""
     try:
         with open(path, "rb") as f:
-            head = f.read(16)
+            head = f.read(4096)
     except OSError as exc:
         raise DemoFormatError(path, None, f"cannot read file: {exc.strerror or exc}") from exc
     if head.startswith(ULOG_MAGIC):
@@ -55,7 +71,10 @@ def log_kind(path: Path) -> str:
         return "dataflash"
     if len(head) > 8 and head[8] in (0xFD, 0xFE):
         return "tlog"
-    return {".ulg": "ulog", ".bin": "dataflash", ".tlog": "tlog"}.get(path.suffix.lower(), "csv")
+    if is_text_dataflash(head):
+        return "dataflash_text"
+    suffixes = {".ulg": "ulog", ".bin": "dataflash", ".tlog": "tlog", ".log": "dataflash_text"}
+    return suffixes.get(path.suffix.lower(), "csv")
 
 
 def read_log_streams(path: Path, kind: str) -> LogStreams:
@@ -64,21 +83,22 @@ def read_log_streams(path: Path, kind: str) -> LogStreams:
         from groundstation.ingest.ulog import read_ulog
 
         return read_ulog(path)
-    if kind == "dataflash":
+    if kind in ("dataflash", "dataflash_text"):
         from groundstation.ingest.dataflash import read_dataflash
 
-        return read_dataflash(path)
+        return read_dataflash(path, text=kind == "dataflash_text")
     from groundstation.ingest.tlog_streams import read_tlog_streams
 
     return read_tlog_streams(path)
 
 
 def read_flight_log(path: str | Path, settings: FlightSettings = FlightSettings()) -> FlightLog:
-    """The flights of a ``.tlog``, ``.bin`` or ``.ulg`` (a CSV is not a flight log: use :func:`load_flights`)."""
+    """The flights of a ``.tlog``, ``.bin``, ``.log`` or ``.ulg`` (a CSV is not a flight log: use
+    :func:`load_flights`)."""
     path = Path(path)
     kind = log_kind(path)
     if kind == "csv":
-        raise DemoFormatError(path, None, "not a flight log (.tlog, .bin or .ulg)")
+        raise DemoFormatError(path, None, "not a flight log (.tlog, .bin, .log or .ulg)")
     return split_flights(read_log_streams(path, kind), settings)
 
 
@@ -130,6 +150,13 @@ def flights_from_streams(
             )
         raise DemoFormatError(path, None, log.refusal())
     return [
-        resample(f.track, flight=f.index, home=f.home, home_source=f.home_source, **settings.resample_options())
+        resample(
+            f.track,
+            flight=f.index,
+            home=f.home,
+            home_source=f.home_source,
+            mission=f.mission,
+            **settings.resample_options(),
+        )
         for f in chosen
     ]

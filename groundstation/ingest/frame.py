@@ -4,7 +4,7 @@ Without a choice (``gcs learn`` without ``--frame``):
 
 * a CSV is 3-D when its header names ``x`` and ``yaw`` (``t,x,y,z,yaw``), else planar (``t,y,z,theta``, the
   planar format, learned exactly as before);
-* a DataFlash ``.bin`` or a PX4 ``.ulg`` is 3-D (the planar learner reads only CSV and ``.tlog``);
+* a DataFlash ``.bin`` (or text ``.log``) or a PX4 ``.ulg`` is 3-D (the planar learner reads only CSV and ``.tlog``);
 * a ``.tlog`` is planar when its horizontal track stays on the east axis, as a planar vehicle's does (north
   always 0): the RMS spread of its north coordinate is at most :data:`LINE_RATIO` of the east one, or at most
   the wander of its position source about a line (:data:`ACROSS_MIN_M` for GPS, :data:`LOCAL_ACROSS_MIN_M`
@@ -36,7 +36,7 @@ ACROSS_MIN_M = 2.5
 """... or a north RMS spread under this for a GPS track (a GPS track wanders about a metre)."""
 LOCAL_ACROSS_MIN_M = 0.25
 """... and under this for a track in a local frame (motion capture and odometry wander centimetres)."""
-KIND_NAMES = {"dataflash": "a DataFlash log", "ulog": "a PX4 ULog"}
+KIND_NAMES = {"dataflash": "a DataFlash log", "dataflash_text": "a text DataFlash log", "ulog": "a PX4 ULog"}
 
 
 @dataclass(frozen=True)

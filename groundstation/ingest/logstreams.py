@@ -29,6 +29,7 @@ import numpy as np
 
 from groundstation.frames import FRAME_3D
 from groundstation.ingest.errors import DemoFormatError
+from groundstation.ingest.log_mission import FlightMission, MissionLog
 from groundstation.ingest.track import RawTrack
 from vehicle_sim.protocol.angles import wrap_angle
 from vehicle_sim.protocol.geodesy import Home, offsets_from_home_m
@@ -110,6 +111,8 @@ class LogStreams:
     homes: tuple[HomeFix, ...] = ()
     notes: tuple[str, ...] = ()
     """What the reader dropped or noticed, one short sentence each."""
+    mission: MissionLog | None = None
+    """The missions and progress reports the log holds, if any."""
 
 
 @dataclass(frozen=True)
@@ -137,6 +140,8 @@ class RawFlight:
     boot: int
     armed_s: tuple[float, float]
     """Boot times of arming and disarming (+inf when the log ends armed)."""
+    mission: FlightMission | None = None
+    """The mission the log holds for this flight, with the items reported reached during it."""
 
 
 @dataclass(frozen=True)
@@ -206,7 +211,13 @@ def streams_from_samples(samples: list[Sample], kinds: tuple[str, ...]) -> dict[
 
 
 def assemble_streams(
-    source: str, samples: list[Sample], notes: list[str], position_names: str, attitude_names: str, no_fix_reason: str
+    source: str,
+    samples: list[Sample],
+    notes: list[str],
+    position_names: str,
+    attitude_names: str,
+    no_fix_reason: str,
+    mission: MissionLog | None = None,
 ) -> LogStreams:
     """:class:`LogStreams` from a reader's samples: global positions when there are any, else local ones.
 
@@ -245,6 +256,7 @@ def assemble_streams(
         armed=streams["armed"] if streams["armed"].n else None,
         homes=homes,
         notes=tuple(notes),
+        mission=mission,
     )
 
 
@@ -403,7 +415,10 @@ def _one_flight(
     track = _flight_track(streams, boot, t, pos)
     if isinstance(track, str):
         return SkippedFlight(index, track)
-    return RawFlight(index=index, track=track, home=home, home_source=home_source, boot=boot, armed_s=interval)
+    mission = streams.mission.for_flight(boot, float(t_pos[sel][0]), float(t_pos[sel][-1])) if streams.mission else None
+    return RawFlight(
+        index=index, track=track, home=home, home_source=home_source, boot=boot, armed_s=interval, mission=mission
+    )
 
 
 def split_flights(streams: LogStreams, settings: FlightSettings = FlightSettings()) -> FlightLog:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -20,6 +21,9 @@ from groundstation.frames import Frame, frame_of_width
 from groundstation.ingest.errors import MIN_SAMPLES, DemoFormatError
 from groundstation.ingest.savgol import savgol
 from vehicle_sim.protocol.geodesy import Home
+
+if TYPE_CHECKING:
+    from groundstation.ingest.log_mission import FlightMission
 
 MAX_GRID_SAMPLES = 20_000_000
 """Resampling grid size past which the time column cannot be seconds of one demonstration."""
@@ -83,6 +87,8 @@ class Demonstration:
     """Where ``home`` came from: ``"log"`` (a home message) or ``"arming position"``."""
     t0_s: float = 0.0
     """Source time of the first sample (the autopilot's boot time for a log), to line the flight up with it."""
+    mission: FlightMission | None = None
+    """The mission the log holds for this flight (items and those reported reached), when it holds one."""
 
     def __post_init__(self) -> None:
         if self.frame is None:
@@ -172,7 +178,7 @@ def resample(
     **meta,
 ) -> Demonstration:
     """Smooth, differentiate where needed and resample a raw track (module docstring; None: the frame's
-    default); ``meta`` (``flight``, ``home``, ``home_source``) goes to the :class:`Demonstration`.
+    default); ``meta`` (``flight``, ``home``, ``home_source``, ``mission``) goes to the :class:`Demonstration`.
     DemoFormatError when fewer than ``MIN_SAMPLES`` samples survive."""
     frame = raw.frame
     rate_hz = frame.rate_hz if rate_hz is None else rate_hz

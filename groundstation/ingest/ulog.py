@@ -1,7 +1,11 @@
 """3-D flight logs from PX4 ULog files (``.ulg``), read with pyulog.
 
-Topics read: ``vehicle_local_position`` (``x, y, z`` NED metres of the EKF origin with ``vx, vy, vz``; samples
-whose ``xy_valid`` or ``z_valid`` is false, i.e. without a position fix, are dropped), ``vehicle_attitude``
+Topics read: ``vehicle_global_position`` (latitude, longitude, altitude above mean sea level; published only while
+the estimator has a global position) and ``vehicle_local_position`` (``x, y, z`` NED metres of the EKF origin with
+``vx, vy, vz``; samples whose ``xy_valid`` or ``z_valid`` is false, i.e. without a position fix, are dropped). The
+global position is preferred (its home is a latitude and longitude, as the missions' are), with the local
+topic's velocities (the same north, east, down in both); without it the local position is used,
+``vehicle_attitude``
 (quaternion ``q``, body FRD to NED), ``vehicle_status`` (``arming_state`` = ``ARMED``, 2, splits flights) and
 ``home_position`` (latitude, longitude, altitude and its local ``x, y, z``, when ``valid_hpos``). Times are the
 topics' ``timestamp``, microseconds since boot; samples stamped 0 (a topic's initial, never-published value)
@@ -19,7 +23,7 @@ from groundstation.ingest.errors import DemoFormatError
 from groundstation.ingest.logstreams import LogStreams, Sample, assemble_streams, require_file
 from vehicle_sim.model.rotation import euler_from_quaternion
 
-TOPICS = ("vehicle_local_position", "vehicle_attitude", "vehicle_status", "home_position")
+TOPICS = ("vehicle_global_position", "vehicle_local_position", "vehicle_attitude", "vehicle_status", "home_position")
 ARMING_STATE_ARMED = 2
 """``vehicle_status.arming_state`` when armed (PX4 msg/VehicleStatus.msg)."""
 
@@ -54,7 +58,14 @@ def samples_from_ulog(ulog) -> tuple[list[Sample], list[str]]:
         nan = np.full(t.shape[0], math.nan)
         samples += _samples("local", t, [lpos["x"], lpos["y"], -lpos["z"], nan])
         samples += _samples("velocity_local", t, [lpos["vx"], lpos["vy"], -lpos["vz"]])
+        samples += _samples("velocity_global", t, [lpos["vx"], lpos["vy"], -lpos["vz"]])
         samples += [Sample("no_fix", float(ts) * 1e-6, ()) for ts in lpos["timestamp"][~valid]]
+    gpos = _topic(ulog, "vehicle_global_position")
+    if gpos is not None:
+        t = gpos["timestamp"].astype(np.int64)
+        fixed = (gpos["lat"] != 0) | (gpos["lon"] != 0)
+        nan = np.full(t.shape[0], math.nan)
+        samples += _samples("global", np.where(fixed, t, 0), [gpos["lat"], gpos["lon"], gpos["alt"], nan])
     att = _topic(ulog, "vehicle_attitude")
     if att is not None:
         roll, pitch, yaw = euler_from_quaternion(np.column_stack([att[f"q[{k}]"] for k in range(4)]))
@@ -92,7 +103,7 @@ def read_ulog(path: str | Path) -> LogStreams:
         str(path),
         samples,
         notes,
-        "vehicle_local_position samples",
+        "vehicle_global_position or vehicle_local_position samples",
         "vehicle_attitude samples",
         "xy_valid or z_valid never set: no GPS or other position fix",
     )

@@ -2,7 +2,7 @@
 cluster, one JSON object per flight.
 
 * :func:`expand_inputs` turns the files and directories given into the files to learn (a directory gives every
-  ``.csv``, ``.tlog``, ``.bin`` and ``.ulg`` directly in it, sorted) and the ones refused up front;
+  ``.csv``, ``.tlog``, ``.bin``, ``.log`` and ``.ulg`` directly in it, sorted) and the ones refused up front;
 * :func:`learn_any` learns one file in the frame :func:`~groundstation.ingest.frame.choose_frame` picks, with
   that frame's settings (:func:`~groundstation.learning.pipeline.learn_file`), every flight or one;
 * :func:`learn_job` is the same as a plain picklable function of a :class:`LearnJob` returning a
@@ -31,7 +31,7 @@ from groundstation.ingest.flights import load_flights
 from groundstation.ingest.frame import choose_frame
 from groundstation.learning.pipeline import LearnResult, LearnSettings, learn_demonstration
 
-LOG_SUFFIXES = (".csv", ".tlog", ".bin", ".ulg")
+LOG_SUFFIXES = (".csv", ".tlog", ".bin", ".log", ".ulg")
 """Files a directory given to ``gcs learn`` contributes."""
 
 ProgressFn = Callable[[int, int, float], None]

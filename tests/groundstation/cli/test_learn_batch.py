@@ -155,7 +155,7 @@ def test_expand_inputs(logs, tmp_path):
     files, refused = expand_inputs([logs["dir"], empty, tmp_path / "nothing.tlog"])
     assert [f.name for f in files] == ["a_two_flights.tlog", "b_one_flight.bin", "c_square.csv"]
     assert refused == [
-        f"{empty}: no .csv, .tlog, .bin, .ulg files in this directory",
+        f"{empty}: no .csv, .tlog, .bin, .log, .ulg files in this directory",
         f"{tmp_path / 'nothing.tlog'}: no such file or directory",
     ]
     # a file named twice, or named and inside a directory named, is learned once (first mention kept)

@@ -10,7 +10,7 @@ import pytest
 
 from groundstation.frames import FRAME_3D
 from groundstation.ingest.errors import DemoFormatError
-from groundstation.ingest.flights import load_flights, log_kind, read_flight_log
+from groundstation.ingest.flights import load_flights, log_kind, read_flight_log, read_log_streams
 from groundstation.ingest.logstreams import armed_intervals, boot_numbers
 from groundstation.testing import synthetic3d as s3
 from groundstation.testing import synthetic3d_files as f3
@@ -176,12 +176,13 @@ def test_the_real_px4_logs_are_read_and_refused_with_the_reason():
     with pytest.raises(DemoFormatError) as err:
         load_flights(small, FRAME_3D)
     assert str(err.value) == (
-        f"{small}: no vehicle_local_position samples with a position in this log "
+        f"{small}: no vehicle_global_position or vehicle_local_position samples with a position in this log "
         "(xy_valid or z_valid never set: no GPS or other position fix)"
     )
     events = PX4 / "sample_px4_events.ulg"
-    log = read_flight_log(events)  # read: one armed interval, the home_position topic, a valid local position
+    log = read_flight_log(events)  # read: one armed interval, the home_position topic, the global position
     assert not log.flights and [s.index for s in log.skipped] == [1]
+    assert read_log_streams(events, "ulog").position_frame == "global"  # vehicle_global_position preferred
     assert any("without a valid position" in n for n in log.notes)
     with pytest.raises(DemoFormatError) as err:
         load_flights(events, FRAME_3D)
