@@ -26,7 +26,10 @@ from groundstation.learning.candidates import Candidates, near_matrix, reduce_ca
 from groundstation.learning.controller import Controller, action_sq_distances, controller_for
 from groundstation.learning.controller3d import Gains3D, Proportional3D
 from groundstation.learning.controller_planar import PlanarProportional
-from groundstation.learning.subgoals import Subgoal, SubgoalSettings, postprocess
+from groundstation.learning.kinds import KindSettings, subgoal_kinds
+from groundstation.learning.locate import locate_subgoals
+from groundstation.learning.mission_match import log_mission_json
+from groundstation.learning.subgoals import Subgoal, SubgoalResult, SubgoalSettings, merge_located, postprocess
 from groundstation.learning.turning import turning_points
 
 DEFAULT_SWEEPS = 50
@@ -95,6 +98,11 @@ class LearnSettings:
     """An observation's log-likelihood under any subgoal is at least this far below a perfect match
     (:func:`bnirl.likelihood.with_outliers`); 0: no floor; None: the controller's default."""
     subgoals: SubgoalSettings = field(default_factory=SubgoalSettings)
+    locate: Controller | None = None
+    """After post-processing, each subgoal is located again by this controller's likelihood of its own
+    observations (:mod:`~groundstation.learning.locate`); None: the sampled candidate stays. Not in the raw mode."""
+    kinds: KindSettings | None = None
+    """Label each subgoal take-off, waypoint, hover or land (:mod:`~groundstation.learning.kinds`); None: no labels."""
     backend: str = "auto"
     """Controller evaluation back end: auto, compiled or vm."""
 
@@ -144,14 +152,20 @@ class LearnSettings:
         return replace(base, **changes)
 
 
+LOCATE_ARRIVAL_M = 2.0
+"""The locating controller's arrival radius (ArduCopter's WPNAV_RADIUS: within it a waypoint counts as reached)."""
+
 DEFAULTS: dict[str, LearnSettings] = {
     PLANAR.name: LearnSettings(),
     FRAME_3D.name: LearnSettings(
+        alpha=30.0,
         partition_moves=2,
-        controller=Proportional3D(gains=Gains3D(yaw_weight=0.1, arrival_m=9.0)),
+        controller=Proportional3D(gains=Gains3D(yaw_weight=0.1, arrival_m=9.0, floor=0.4)),
         turning_candidates=True,
         locality_per_m=0.02,
         subgoals=SubgoalSettings(min_support=0.01, min_support_s=0.0, visit_radius_m=None, min_visit_s=2.0),
+        locate=Proportional3D(gains=Gains3D(yaw_weight=0.1, arrival_m=LOCATE_ARRIVAL_M)),
+        kinds=KindSettings(),
     ),
 }
 """Each frame's defaults: planar tuned on the hand-held tuning seeds (docs/learning.md), 3-D on generated mission
@@ -219,6 +233,7 @@ class LearnResult:
     def json_fields(self) -> dict[str, Any]:
         """Every field the JSON objects may hold (:meth:`as_json` picks the frame's)."""
         home = self.demo.home
+        mission = self.demo.mission
         return {
             "frame": self.frame.name,
             "file": self.demo.source,
@@ -232,15 +247,18 @@ class LearnResult:
             "subgoals": [s.as_json() for s in self.subgoals],
             "sequence": list(self.sequence),
             "timing_s": self.timing_s,
+            "log_mission": None if mission is None else log_mission_json(mission, home, self.subgoals),
         }
 
     def as_json(self) -> dict[str, Any]:
         """The ``gcs learn --json`` object: planar, the design brief's (``observations, candidates, subgoals
         [y, z, theta, support], sequence, raw_partitions, timing_s``, ``raw_partitions`` being the partitions of
         the posterior mode as sampled); 3-D, the same with ``frame, file, flight, home`` and subgoals ``x, y, z,
-        yaw, support`` (and ``lat, lon, alt_m`` when the log holds a home)."""
+        yaw, support`` (and ``lat, lon, alt_m`` when the log holds a home; ``kind`` and ``hold_s``), and
+        ``log_mission`` when the log holds a mission (:func:`~groundstation.learning.mission_match.log_mission_json`)."""
         fields = self.json_fields()
-        return {k: fields[k] for k in LEARN_JSON_KEYS[self.frame.name]}
+        keys = LEARN_JSON_KEYS[self.frame.name] + (("log_mission",) if fields["log_mission"] is not None else ())
+        return {k: fields[k] for k in keys}
 
     def as_json_line(self) -> dict[str, Any]:
         """The ``--jsonl`` object of one flight: :meth:`as_json` naming ``frame``, ``file`` and ``flight`` first
@@ -345,6 +363,7 @@ def learn_from_distances(
         home=demo.home,
         turning=dist.turning,
     )
+    result = finished_subgoals(demo, result, settings, dist.scales)
     t2 = time.perf_counter()
     timing = {
         "ingest": ingest_s,
@@ -364,6 +383,41 @@ def learn_from_distances(
         timing_s=timing,
         settings=settings,
     )
+
+
+def finished_subgoals(
+    demo: Demonstration, result: SubgoalResult, settings: LearnSettings, scales: Any
+) -> SubgoalResult:
+    """The post-processed subgoals located again (``settings.locate``, not in the raw mode) and labelled
+    (``settings.kinds``)."""
+    subgoals = result.subgoals
+    if not subgoals or (settings.locate is None and settings.kinds is None):
+        return result
+    poses = np.array([s.pose() for s in subgoals])
+    if settings.locate is not None and not settings.subgoals.is_raw:
+        poses = locate_subgoals(
+            demo,
+            result.observation_subgoal,
+            poses,
+            settings.locate,
+            scales,
+            settings.effective_alpha,
+            settings.locality_per_m,
+            settings.effective_outlier_nats,
+            backend=settings.backend,
+        )
+        subgoals = tuple(
+            Subgoal.from_pose(demo.frame, p, s.support, demo.home) for p, s in zip(poses, subgoals, strict=True)
+        )
+        tolerance = (
+            demo.frame.per_axis(settings.subgoals.merge_tolerance, "merge tolerance") or demo.frame.merge_tolerance
+        )
+        result, poses = merge_located(replace(result, subgoals=subgoals), poses, demo.frame, tolerance, demo.home)
+        subgoals = result.subgoals
+    if settings.kinds is not None:
+        kinds, holds = subgoal_kinds(demo, poses, result.sequence, settings.kinds)
+        subgoals = tuple(replace(s, kind=k, hold_s=h) for s, k, h in zip(subgoals, kinds, holds, strict=True))
+    return replace(result, subgoals=subgoals)
 
 
 def learn_demonstration(

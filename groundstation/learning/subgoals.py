@@ -56,6 +56,11 @@ class Subgoal:
     frame: Frame = field(default=PLANAR)
     lat_deg: float | None = None
     lon_deg: float | None = None
+    kind: str | None = None
+    """What the subgoal is to the flight (:mod:`~groundstation.learning.kinds`: ``takeoff``, ``waypoint``,
+    ``hover``, ``land``), when the frame's settings label subgoals (3-D); None otherwise."""
+    hold_s: float = 0.0
+    """The longest time the vehicle held at the subgoal in one stretch (with ``kind``)."""
 
     @classmethod
     def from_pose(cls, frame: Frame, pose: np.ndarray, support: float, home: Home | None = None) -> Subgoal:
@@ -90,13 +95,16 @@ class Subgoal:
         }
         return tuple(world[name] for name in self.frame.world)
 
-    def as_json(self) -> dict[str, float]:
+    def as_json(self) -> dict[str, float | str]:
         """The ``gcs learn --json`` form: the frame's pose names (planar ``y, z, theta``; 3-D ``x, y, z, yaw``),
-        ``support``, and ``lat, lon, alt_m`` (degrees, metres above home) when the home is known."""
-        out: dict[str, float] = dict(zip(self.frame.pose_names, self.pose(), strict=True))
+        ``support``, ``lat, lon, alt_m`` (degrees, metres above home) when the home is known, and ``kind`` and
+        ``hold_s`` when the subgoal is labelled."""
+        out: dict[str, float | str] = dict(zip(self.frame.pose_names, self.pose(), strict=True))
         out["support"] = self.support
         if self.lat_deg is not None and self.lon_deg is not None:
             out.update(lat=self.lat_deg, lon=self.lon_deg, alt_m=self.up_m)
+        if self.kind is not None:
+            out.update(kind=self.kind, hold_s=round(self.hold_s, 2))
         return out
 
 
@@ -293,4 +301,43 @@ def postprocess(
         sequence=tuple(index_of[g] for g in seq_groups),
         observation_subgoal=remap[labels] if k else np.full(n, -1, dtype=np.int64),
         partition_subgoal=remap[:k_mode],
+    )
+
+
+def merge_located(
+    result: SubgoalResult, poses: np.ndarray, frame: Frame, tolerance: tuple[float, ...], home: Home | None = None
+) -> tuple[SubgoalResult, np.ndarray]:
+    """Subgoals whose new poses ``(K, D)`` (located after post-processing) came within ``tolerance`` of each other
+    merged as in step 1 (the best-supported member's pose, supports added); renumbered by first visit, the
+    sequence mapped and collapsed. Returns the result and its poses."""
+    k = len(result.subgoals)
+    group = merge_groups(poses, frame, tolerance)
+    if np.unique(group).shape[0] == k:
+        return result, poses
+    support = np.array([s.support for s in result.subgoals])
+    mapped = [int(group[j]) for j in result.sequence]
+    sequence_groups = [g for i, g in enumerate(mapped) if i == 0 or g != mapped[i - 1]]
+    order = list(dict.fromkeys(sequence_groups)) + [int(g) for g in dict.fromkeys(group.tolist()) if g not in mapped]
+    new_index = {g: i for i, g in enumerate(order)}
+    merged, merged_poses = [], []
+    for g in order:
+        members = np.flatnonzero(group == g)
+        best = members[np.argmax(support[members])]
+        merged_poses.append(poses[best])
+        merged.append(
+            dataclasses.replace(
+                Subgoal.from_pose(frame, poses[best], float(support[members].sum()), home),
+                kind=result.subgoals[best].kind,
+                hold_s=result.subgoals[best].hold_s,
+            )
+        )
+    remap = np.array([new_index[int(group[j])] for j in range(k)] + [-1], dtype=np.int64)
+    return (
+        SubgoalResult(
+            subgoals=tuple(merged),
+            sequence=tuple(new_index[g] for g in sequence_groups),
+            observation_subgoal=remap[result.observation_subgoal],
+            partition_subgoal=remap[result.partition_subgoal],
+        ),
+        np.array(merged_poses).reshape(-1, frame.dim),
     )

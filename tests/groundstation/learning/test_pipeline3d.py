@@ -92,7 +92,9 @@ def test_the_model_based_controller_learns_too(tmp_path):
 def test_the_real_px4_logs_give_a_clear_refusal():
     for name in ("sample_log_small.ulg", "sample_px4_events.ulg"):
         path = Path("/work/shared/data/px4") / name
-        with pytest.raises(DemoFormatError, match=f"^{path}: (no vehicle_local_position|nothing to learn)"):
+        with pytest.raises(
+            DemoFormatError, match=f"^{path}: (no vehicle_global_position or vehicle_local_position|nothing to learn)"
+        ):
             learn_file(path, S3)
 
 
