@@ -15,6 +15,15 @@ with ``frame: "planar"``, ``file``, ``flight: 1``). Without either, a table per 
 tcp://HOST:PORT``, on that Dask cluster; each finished file is reported on stderr. A file that cannot be
 learned gives one line on stderr naming it and the reason; the batch goes on, and the exit status is then 2.
 ``--out`` and ``--rrd`` take one flight. A mission (``--out``) is written from planar results.
+
+``--joint``: every flight of the files given (or ``--flight N`` of each) is one flight of one route, learned
+together (:mod:`groundstation.learning.joint`): one set of subgoals, one visit order, one mission (``--out``), one
+recording (``--rrd``). ``--json`` prints the 3-D object of the route (``subgoals``, ``sequence`` the one visit
+order, ...) with ``joint: true``, ``files``, ``flights`` (per flight: ``file``, ``flight``, ``observations``, its own
+``sequence``, ``edits`` from the route's, ``shared`` share of it the route explains, ``fits``, ``reason``, and
+``log_mission`` when its log holds a mission) and ``misfits`` (one line per flight that does not fit, also on
+stderr). A file that cannot be read is named on stderr and left out (exit status 2); fewer than two flights, or
+flights of two frames, are refused.
 """
 
 from __future__ import annotations
@@ -23,6 +32,7 @@ import argparse
 import json
 import os
 import sys
+import time
 from pathlib import Path
 
 from groundstation.cli.common import (
@@ -45,7 +55,16 @@ from groundstation.cli.options import (
 from groundstation.cli.report_text import format_learn_table
 from groundstation.frames import FRAME_3D, FRAME_NAMES, PLANAR
 from groundstation.ingest.errors import DemoFormatError
-from groundstation.learning.batch import FileOutcome, Learned, LearnJob, expand_inputs, learn_any, run_jobs
+from groundstation.learning.batch import (
+    FileOutcome,
+    Learned,
+    LearnJob,
+    expand_inputs,
+    learn_any,
+    load_job,
+    run_jobs,
+)
+from groundstation.learning.joint import learn_joint
 from groundstation.learning.pipeline import LearnResult
 from groundstation.mission.build import NoMission, build_mission
 from groundstation.mission.files import MissionFileError, write_mission
@@ -91,6 +110,12 @@ def configure(name: str, p: argparse.ArgumentParser) -> None:
     out.add_argument("--json", action="store_true", help="print one JSON object on stdout (one flight)")
     out.add_argument("--jsonl", action="store_true", help="print one JSON object per flight, one a line")
     p.add_argument(
+        "--joint",
+        action="store_true",
+        help="learn every flight given (of every file, or --flight N of each) as flights of one route: one set "
+        "of subgoals, one visit order, one mission; the flights that do not fit are named",
+    )
+    p.add_argument(
         "--workers",
         type=positive_int,
         default=None,
@@ -122,6 +147,8 @@ def learned_mission(
 def run(args: argparse.Namespace) -> int:
     """``gcs learn``: one file in this process (with --out, --rrd), or a batch of jobs (module docstring)."""
     files, refused = expand_inputs(args.demo)
+    if args.joint:
+        return run_joint(args, files, refused)
     several = len(files) + len(refused) > 1  # a directory holding one file is that file
     if several and (args.json or args.out is not None or args.rrd is not None):
         raise UsageError("--json, --out and --rrd take one file; use --jsonl for several")
@@ -132,6 +159,57 @@ def run(args: argparse.Namespace) -> int:
     if refused:
         raise UsageError(refused[0])
     return run_one(args, files[0])
+
+
+def run_joint(args: argparse.Namespace, files: list[Path], refused: list[str]) -> int:
+    """``--joint``: every flight of every file learned as one route (:mod:`groundstation.learning.joint`); a file
+    that cannot be read is named on stderr, the others are learned, and the exit status is then 2."""
+    if args.jsonl or args.scheduler is not None:
+        raise UsageError("--joint learns one route and prints one object: leave out --jsonl and --scheduler")
+    t0 = time.perf_counter()
+    for line in refused:
+        print(f"gcs: error: {line}", file=sys.stderr, flush=True)
+    bad = len(refused)
+    frames, demos = [], []
+    for path in files:
+        try:
+            frame, flights, _ = load_job(job_of(args, path))
+        except DemoFormatError as exc:
+            print(f"gcs: error: {exc}", file=sys.stderr, flush=True)
+            bad += 1
+            continue
+        frames.append((path, frame))
+        demos += flights
+    if len({f.name for _, f in frames}) > 1:
+        named = ", ".join(f"{p} ({f.name})" for p, f in frames)
+        raise UsageError(f"--joint needs flights of one frame; these files are not: {named} (choose one with --frame)")
+    if len(demos) < 2:
+        raise UsageError(f"--joint needs two flights or more; {len(demos)} could be read")
+    ingest_s = time.perf_counter() - t0
+    frame = frames[0][1]
+    joint = learn_joint(demos, learn_settings(args, frame))
+    out = joint.as_json()
+    out["timing_s"] = out["timing_s"] | {"ingest": ingest_s, "total": time.perf_counter() - t0}
+    profile = profile_for(frame)
+    result = joint.result
+    mission = None
+    if args.out is not None:
+        home = result.demo.home or args.home or DEFAULT_HOME
+        mission = learned_mission(result, profile, args, home, offline_limits(args, profile))
+    if args.rrd is not None:
+        profile.write_learn_recording(args.rrd, result)
+        out["rrd"] = str(args.rrd)
+    if mission is not None:
+        out["mission"] = write_out(args, mission)
+    for line in out["misfits"]:
+        print(f"learn: does not fit the route: {line}", file=sys.stderr, flush=True)
+    table = format_learn_table(result) + "".join(
+        f"\n{f['file']} flight {f['flight']}: visits {' -> '.join(map(str, f['sequence'])) or '(none)'}"
+        + ("" if f["fits"] else f" (does not fit: {f['reason']})")
+        for f in out["flights"]
+    )
+    report(args, out, table)
+    return EXIT_USAGE if bad else EXIT_OK
 
 
 def job_of(args: argparse.Namespace, path: Path) -> LearnJob:

@@ -29,6 +29,7 @@ from groundstation.frames import FRAME_3D, PLANAR, Frame
 from groundstation.ingest.errors import DemoFormatError
 from groundstation.ingest.flights import load_flights
 from groundstation.ingest.frame import choose_frame
+from groundstation.ingest.track import Demonstration
 from groundstation.learning.pipeline import LearnResult, LearnSettings, learn_demonstration
 
 LOG_SUFFIXES = (".csv", ".tlog", ".bin", ".log", ".ulg")
@@ -103,9 +104,9 @@ def expand_inputs(paths: Iterable[str | Path]) -> tuple[list[Path], list[str]]:
     return unique, refused
 
 
-def learn_any(job: LearnJob, progress: ProgressFn | None = None) -> Learned:
-    """Learn one file in its frame (module docstring); :class:`DemoFormatError` when it cannot be learned. The
-    ingest time of each flight includes its share of the frame choice (which may read the whole log)."""
+def load_job(job: LearnJob) -> tuple[Frame, list[Demonstration], float]:
+    """The frame and flights of one file (every flight or ``job.flight``) and the seconds it took to read them;
+    :class:`DemoFormatError` when it cannot be learned."""
     path = Path(job.path)
     t0 = time.perf_counter()
     choice = choose_frame(path, job.frame)
@@ -119,10 +120,16 @@ def learn_any(job: LearnJob, progress: ProgressFn | None = None) -> Learned:
         raise DemoFormatError(
             path, exc.line, f"{exc.problem} (read as a 3-D log: {choice.refusal_3d.problem})"
         ) from None
-    ingest_s = (time.perf_counter() - t0) / len(demos)
-    return Learned(
-        choice.frame, tuple(learn_demonstration(d, settings, progress=progress, ingest_s=ingest_s) for d in demos)
-    )
+    return choice.frame, demos, time.perf_counter() - t0
+
+
+def learn_any(job: LearnJob, progress: ProgressFn | None = None) -> Learned:
+    """Learn one file in its frame (module docstring); :class:`DemoFormatError` when it cannot be learned. The
+    ingest time of each flight includes its share of the frame choice (which may read the whole log)."""
+    frame, demos, read_s = load_job(job)
+    settings = job.settings_for(frame)
+    ingest_s = read_s / len(demos)
+    return Learned(frame, tuple(learn_demonstration(d, settings, progress=progress, ingest_s=ingest_s) for d in demos))
 
 
 def learn_job(job: LearnJob) -> FileOutcome:

@@ -1,0 +1,251 @@
+"""One mission from several flights of one route: the flights learned together, one set of subgoals shared by
+all, one visit order, and the flights that do not fit named.
+
+* The flights are joined into one demonstration (:func:`join_flights`): every flight in metres of the first
+  flight's home (a flight with another home is shifted by the offset between the homes; flights without a home,
+  a CSV, are taken to share the first one's origin), each flight its own segments, so nothing is interpolated
+  across flights.
+* The joined demonstration is learned once with the frame's settings: the candidates come from every flight,
+  each subgoal explains observations of any flight, and the post-processing merges what several flights
+  visited.
+* Each flight's own visits are read from its observations' subgoals (the visit rule of the post-processing); the
+  one visit order is the flights' medoid sequence (least total edit distance to the others).
+* A flight **fits** when its visits differ from the one order by at most ``max_edits`` (a quarter of the order's
+  length, at least 1) and at least ``min_shared`` of its observations are explained by subgoals in the one order.
+  When some flights do not fit and at least two do, the route is learned again from the fitting flights only,
+  and the others are named with the reason.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from groundstation.frames import Frame
+from groundstation.ingest.track import Demonstration
+from groundstation.learning.mission_match import log_mission_json
+from groundstation.learning.pipeline import LearnResult, LearnSettings, learn_demonstration
+from groundstation.learning.subgoals import visit_sequence
+from vehicle_sim.protocol.geodesy import Home, offsets_from_home_m
+
+MIN_SHARED = 0.8
+"""Share of a flight's observations that subgoals of the one visit order must explain for the flight to fit."""
+
+
+def edit_distance(a: Sequence[int], b: Sequence[int]) -> int:
+    """Levenshtein distance (insertions, deletions, substitutions) between two sequences."""
+    row = list(range(len(b) + 1))
+    for i, x in enumerate(a, start=1):
+        diagonal, row[0] = row[0], i
+        for j, y in enumerate(b, start=1):
+            diagonal, row[j] = row[j], min(row[j] + 1, row[j - 1] + 1, diagonal + (x != y))
+    return row[-1]
+
+
+def medoid_sequence(sequences: Sequence[Sequence[int]]) -> tuple[int, ...]:
+    """The sequence with the least total edit distance to the others (the first of equals)."""
+    if not sequences:
+        return ()
+    totals = [sum(edit_distance(s, t) for t in sequences) for s in sequences]
+    return tuple(sequences[int(np.argmin(totals))])
+
+
+def home_offset_neu_m(home: Home | None, reference: Home | None) -> np.ndarray:
+    """(3,) metres north, east, up of ``home`` from ``reference`` (zero when either is unknown)."""
+    if home is None or reference is None:
+        return np.zeros(3)
+    north, east = offsets_from_home_m(home.lat_deg, home.lon_deg, reference)
+    return np.array([float(north), float(east), home.alt_m - reference.alt_m])
+
+
+def join_flights(demos: Sequence[Demonstration]) -> tuple[Demonstration, np.ndarray]:
+    """One demonstration of all ``demos`` (module docstring) and ``(N,)`` the index of the flight of each sample.
+
+    Each flight's times follow the previous flight's after a pause longer than the frame's gap (so no smoothing,
+    hold or visit runs across two flights) and its segments are numbered after the previous flight's."""
+    first = demos[0]
+    frame = first.frame
+    if any(d.frame is not frame for d in demos):
+        raise ValueError("the flights of a joint learning must all be in one frame")
+    if any(d.n == 0 for d in demos):
+        raise ValueError("a flight of a joint learning has no samples")
+    cols = list(frame.position_columns())
+    pause_s = 2.0 * frame.max_gap_s + 1.0 if math.isfinite(frame.max_gap_s) else 1.0
+    poses, segments, times, which = [], [], [], []
+    t_next_s, seg_next = 0.0, 0
+    for k, d in enumerate(demos):
+        pose = d.pose.copy()
+        pose[:, cols] += frame_offset_m(frame, d.home, first.home)[None, :]
+        poses.append(pose)
+        segments.append(d.segment + seg_next)
+        times.append(d.t_s - d.t_s[0] + t_next_s)
+        which.append(np.full(d.n, k, dtype=np.int64))
+        seg_next += int(d.segment.max()) + 1
+        t_next_s += d.duration_s + pause_s
+    attitudes = [d.roll_pitch for d in demos]
+    joined = Demonstration(
+        t_s=np.concatenate(times),
+        pose=np.vstack(poses),
+        vel=np.vstack([d.vel for d in demos]),
+        rate_hz=first.rate_hz,
+        source=" + ".join(flight_name(d) for d in demos),
+        frame=frame,
+        segment=np.concatenate(segments),
+        roll_pitch=None if any(a is None for a in attitudes) else np.vstack(attitudes),
+        home=first.home,
+        home_source=first.home_source,
+    )
+    return joined, np.concatenate(which)
+
+
+def flight_name(demo: Demonstration) -> str:
+    """``FILE`` for a one-flight file, ``FILE flight N`` for a flight of a log."""
+    return demo.source if demo.flight is None else f"{demo.source} flight {demo.flight}"
+
+
+def frame_offset_m(frame: Frame, home: Home | None, reference: Home | None) -> np.ndarray:
+    """The offset of ``home`` from ``reference`` in the frame's position columns, metres."""
+    neu = home_offset_neu_m(home, reference)
+    return np.array([neu[("north", "east", "up").index(frame.world[c])] for c in frame.position_columns()])
+
+
+@dataclass(frozen=True)
+class FlightFit:
+    """How one flight fits the route learned from all."""
+
+    source: str
+    flight: int
+    observations: int
+    sequence: tuple[int, ...]
+    edits: int
+    """Edit distance of its visits to the one visit order."""
+    shared: float
+    """Share of its observations explained by subgoals of the one visit order."""
+    fits: bool
+    reason: str
+    log_mission: list[dict[str, Any]] | None = None
+    """The flight's own mission beside the route's subgoals (:func:`~groundstation.learning.mission_match.log_mission_json`),
+    when its log holds one."""
+
+    def as_json(self) -> dict[str, Any]:
+        """The ``flights`` entry of the joint JSON object."""
+        return {
+            "file": self.source,
+            "flight": self.flight,
+            "observations": self.observations,
+            "sequence": list(self.sequence),
+            "edits": self.edits,
+            "shared": round(self.shared, 4),
+            "fits": self.fits,
+            "reason": self.reason,
+        } | ({} if self.log_mission is None else {"log_mission": self.log_mission})
+
+
+@dataclass(frozen=True)
+class JointResult:
+    """The route learned from several flights: the joint learning run (its ``sequence`` is the one visit order)
+    and how each flight fits."""
+
+    result: LearnResult
+    flights: tuple[FlightFit, ...]
+    """Every flight given, the ones left out included (``fits`` False)."""
+    timing_s: dict[str, float]
+
+    def as_json(self) -> dict[str, Any]:
+        """``gcs learn --joint --json``: the learning run's 3-D object (one visit order) with ``joint: true``,
+        ``files``, ``flights`` (per flight: file, flight, observations, its own visits, edits, shared, fits,
+        reason, and ``log_mission`` when its log holds a mission) and ``misfits`` (the flights left out, one line each)."""
+        out = self.result.as_json()
+        out.pop("file", None)
+        out.pop("flight", None)
+        out.pop("log_mission", None)
+        files = list(dict.fromkeys(f.source for f in self.flights))
+        head = {"frame": out.pop("frame", self.result.frame.name), "joint": True, "files": files}
+        misfits = [f"{f.source} flight {f.flight}: {f.reason}" for f in self.flights if not f.fits]
+        return (
+            head
+            | out
+            | {"flights": [f.as_json() for f in self.flights], "misfits": misfits}
+            | {"timing_s": self.timing_s}
+        )
+
+
+def flight_sequences(result: LearnResult, which: np.ndarray, count: int) -> list[tuple[int, ...]]:
+    """Each flight's own visits (the post-processing's visit rule on its observations)."""
+    poses = {k: np.array(s.pose()) for k, s in enumerate(result.subgoals)}
+    out = []
+    for k in range(count):
+        rows = which == k
+        seq = visit_sequence(
+            result.observation_subgoal[rows],
+            result.demo.pose[rows],
+            poses,
+            result.frame.position_columns(),
+            result.demo.rate_hz,
+            result.settings.subgoals,
+        )
+        out.append(tuple(seq))
+    return out
+
+
+def judge_flights(
+    demos: Sequence[Demonstration], result: LearnResult, which: np.ndarray, max_edits: int | None = None
+) -> tuple[tuple[int, ...], list[FlightFit]]:
+    """The one visit order and how each flight fits it (module docstring)."""
+    sequences = flight_sequences(result, which, len(demos))
+    order = medoid_sequence(sequences)
+    allowed = max_edits if max_edits is not None else max(1, len(order) // 4)
+    in_order = set(order)
+    fits = []
+    for k, (demo, seq) in enumerate(zip(demos, sequences, strict=True)):
+        labels = result.observation_subgoal[which == k]
+        shared = float(np.mean([int(g) in in_order for g in labels])) if labels.size else 0.0
+        edits = edit_distance(seq, order)
+        if edits > allowed:
+            reason = f"its visits differ from the route's by {edits} (at most {allowed})"
+        elif shared < MIN_SHARED:
+            reason = f"only {shared:.0%} of it is explained by the route's subgoals (at least {MIN_SHARED:.0%})"
+        else:
+            reason = ""
+        fits.append(FlightFit(demo.source, demo.flight or 1, demo.n, seq, edits, shared, not reason, reason))
+    return order, fits
+
+
+def with_log_missions(
+    demos: Sequence[Demonstration], fits: Sequence[FlightFit], result: LearnResult
+) -> list[FlightFit]:
+    """Each flight's fit with its log's mission placed in the route's frame (the home of the joined flights)."""
+    return [
+        f
+        if d.mission is None
+        else replace(f, log_mission=log_mission_json(d.mission, result.demo.home, result.subgoals))
+        for d, f in zip(demos, fits, strict=True)
+    ]
+
+
+def learn_joint(demos: Sequence[Demonstration], settings: LearnSettings | None = None) -> JointResult:
+    """Learn one route from several flights (module docstring); ValueError when fewer than two flights are
+    given."""
+    if len(demos) < 2:
+        raise ValueError(f"a joint learning needs two flights or more, got {len(demos)}")
+    t0 = time.perf_counter()
+    settings = settings if settings is not None else LearnSettings.for_frame(demos[0].frame)
+    joined, which = join_flights(demos)
+    result = learn_demonstration(joined, settings)
+    order, fits = judge_flights(demos, result, which)
+    kept = [d for d, f in zip(demos, fits, strict=True) if f.fits]
+    if len(kept) < len(demos) and len(kept) >= 2:
+        joined, which = join_flights(kept)
+        result = learn_demonstration(joined, settings)
+        order, refit = judge_flights(kept, result, which)
+        again = iter(refit)
+        fits = [next(again) if f.fits else f for f in fits]
+    result = replace(result, sequence=order)
+    fits = with_log_missions(demos, fits, result)
+    timing = dict(result.timing_s) | {"total": time.perf_counter() - t0}
+    return JointResult(result, tuple(fits), timing)
