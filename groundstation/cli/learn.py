@@ -61,7 +61,7 @@ from groundstation.learning.batch import (
     LearnJob,
     expand_inputs,
     learn_any,
-    load_job,
+    load_files,
     run_jobs,
 )
 from groundstation.learning.joint import learn_joint
@@ -169,17 +169,17 @@ def run_joint(args: argparse.Namespace, files: list[Path], refused: list[str]) -
     t0 = time.perf_counter()
     for line in refused:
         print(f"gcs: error: {line}", file=sys.stderr, flush=True)
+    jobs = [job_of(args, path) for path in files]
+    loaded = load_files(jobs, workers=args.workers or max(1, min(len(jobs), os.cpu_count() or 1)))
     bad = len(refused)
     frames, demos = [], []
-    for path in files:
-        try:
-            frame, flights, _ = load_job(job_of(args, path))
-        except DemoFormatError as exc:
-            print(f"gcs: error: {exc}", file=sys.stderr, flush=True)
+    for one in loaded:
+        if one.refusal is not None:
+            print(f"gcs: error: {one.refusal}", file=sys.stderr, flush=True)
             bad += 1
             continue
-        frames.append((path, frame))
-        demos += flights
+        frames.append((one.path, one.frame))
+        demos += one.demos
     if len({f.name for _, f in frames}) > 1:
         named = ", ".join(f"{p} ({f.name})" for p, f in frames)
         raise UsageError(f"--joint needs flights of one frame; these files are not: {named} (choose one with --frame)")

@@ -132,6 +132,35 @@ def learn_any(job: LearnJob, progress: ProgressFn | None = None) -> Learned:
     return Learned(frame, tuple(learn_demonstration(d, settings, progress=progress, ingest_s=ingest_s) for d in demos))
 
 
+@dataclass(frozen=True)
+class LoadedFile:
+    """One file read (not learned): its frame and flights, or its one-line refusal."""
+
+    path: str
+    frame: Frame | None = None
+    demos: tuple[Demonstration, ...] = ()
+    refusal: str | None = None
+
+
+def load_file(job: LearnJob) -> LoadedFile:
+    """:func:`load_job` with a refusal caught as the outcome's one line (what workers run for ``--joint``)."""
+    try:
+        frame, demos, _ = load_job(job)
+    except DemoFormatError as exc:
+        return LoadedFile(job.path, refusal=str(exc))
+    return LoadedFile(job.path, frame, tuple(demos))
+
+
+def load_files(jobs: Sequence[LearnJob], workers: int = 1) -> list[LoadedFile]:
+    """Read ``jobs`` (serially, or on ``workers`` local processes), in the order of ``jobs``."""
+    if workers <= 1 or len(jobs) <= 1:
+        return [load_file(job) for job in jobs]
+    with ProcessPoolExecutor(
+        max_workers=min(workers, len(jobs)), mp_context=get_context("spawn"), initializer=_single_threaded_worker
+    ) as pool:
+        return list(pool.map(load_file, jobs))
+
+
 def learn_job(job: LearnJob) -> FileOutcome:
     """:func:`learn_any` as JSON lines, a refusal caught as the outcome's one line (what workers run)."""
     t0 = time.perf_counter()

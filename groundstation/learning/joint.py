@@ -5,6 +5,9 @@ all, one visit order, and the flights that do not fit named.
   flight's home (a flight with another home is shifted by the offset between the homes; flights without a home,
   a CSV, are taken to share the first one's origin), each flight its own segments, so nothing is interpolated
   across flights.
+* When the flights hold more than ``MAX_OBSERVATIONS`` observations together, each keeps one sample in ``stride``
+  (the least stride that fits), flight ``k`` starting at sample ``k mod stride`` of each segment, so the flights
+  together still sample the route at the learning rate (:func:`thin_flights`).
 * The joined demonstration is learned once with the frame's settings: the candidates come from every flight,
   each subgoal explains observations of any flight, and the post-processing merges what several flights
   visited.
@@ -33,6 +36,9 @@ from groundstation.learning.pipeline import LearnResult, LearnSettings, learn_de
 from groundstation.learning.subgoals import visit_sequence
 from vehicle_sim.protocol.geodesy import Home, offsets_from_home_m
 
+MAX_OBSERVATIONS = 20_000
+"""More observations than this over all flights and each flight is thinned (:func:`thin_flights`): many flights of
+one route say the same thing again, and the learner's time grows with the observations."""
 MIN_SHARED = 0.8
 """Share of a flight's observations that subgoals of the one visit order must explain for the flight to fit."""
 
@@ -114,6 +120,38 @@ def frame_offset_m(frame: Frame, home: Home | None, reference: Home | None) -> n
     return np.array([neu[("north", "east", "up").index(frame.world[c])] for c in frame.position_columns()])
 
 
+def thinning_stride(demos: Sequence[Demonstration], max_observations: int) -> int:
+    """The least stride (1: none) that brings the flights' observations to at most ``max_observations``."""
+    total = sum(d.n for d in demos)
+    return max(1, math.ceil(total / max(1, max_observations)))
+
+
+def thin_demo(demo: Demonstration, stride: int, phase: int) -> Demonstration:
+    """Every ``stride``-th sample of each segment of ``demo`` from sample ``phase mod stride`` (uniform again, at
+    ``rate_hz / stride``); a segment shorter than the phase keeps its first sample."""
+    if stride <= 1:
+        return demo
+    starts = np.concatenate([[0], np.flatnonzero(np.diff(demo.segment)) + 1])
+    index_in_segment = np.arange(demo.n) - np.repeat(starts, np.diff(np.concatenate([starts, [demo.n]])))
+    keep = index_in_segment % stride == phase % stride
+    keep[starts] |= ~np.array([keep[a:b].any() for a, b in zip(starts, [*starts[1:], demo.n], strict=True)])
+    return replace(
+        demo,
+        t_s=demo.t_s[keep],
+        pose=demo.pose[keep],
+        vel=demo.vel[keep],
+        rate_hz=demo.rate_hz / stride,
+        segment=demo.segment[keep],
+        roll_pitch=None if demo.roll_pitch is None else demo.roll_pitch[keep],
+    )
+
+
+def thin_flights(demos: Sequence[Demonstration], max_observations: int) -> tuple[list[Demonstration], int]:
+    """The flights thinned to at most about ``max_observations`` together (module docstring), and the stride."""
+    stride = thinning_stride(demos, max_observations)
+    return [thin_demo(d, stride, k) for k, d in enumerate(demos)], stride
+
+
 @dataclass(frozen=True)
 class FlightFit:
     """How one flight fits the route learned from all."""
@@ -155,17 +193,21 @@ class JointResult:
     flights: tuple[FlightFit, ...]
     """Every flight given, the ones left out included (``fits`` False)."""
     timing_s: dict[str, float]
+    stride: int = 1
+    """Each flight kept one sample in ``stride`` (1: all; :func:`thin_flights`)."""
 
     def as_json(self) -> dict[str, Any]:
         """``gcs learn --joint --json``: the learning run's 3-D object (one visit order) with ``joint: true``,
         ``files``, ``flights`` (per flight: file, flight, observations, its own visits, edits, shared, fits,
-        reason, and ``log_mission`` when its log holds a mission) and ``misfits`` (the flights left out, one line each)."""
+        reason, and ``log_mission`` when its log holds a mission), ``misfits`` (the flights left out, one line each) and ``observation_stride`` (1: every observation learned from;
+        ``k``: one in ``k`` of each flight, the flights holding more than ``MAX_OBSERVATIONS`` together)."""
         out = self.result.as_json()
         out.pop("file", None)
         out.pop("flight", None)
         out.pop("log_mission", None)
         files = list(dict.fromkeys(f.source for f in self.flights))
         head = {"frame": out.pop("frame", self.result.frame.name), "joint": True, "files": files}
+        head["observation_stride"] = self.stride
         misfits = [f"{f.source} flight {f.flight}: {f.reason}" for f in self.flights if not f.fits]
         return (
             head
@@ -228,12 +270,15 @@ def with_log_missions(
     ]
 
 
-def learn_joint(demos: Sequence[Demonstration], settings: LearnSettings | None = None) -> JointResult:
+def learn_joint(
+    demos: Sequence[Demonstration], settings: LearnSettings | None = None, max_observations: int = MAX_OBSERVATIONS
+) -> JointResult:
     """Learn one route from several flights (module docstring); ValueError when fewer than two flights are
     given."""
     if len(demos) < 2:
         raise ValueError(f"a joint learning needs two flights or more, got {len(demos)}")
     t0 = time.perf_counter()
+    demos, stride = thin_flights(demos, max_observations)
     settings = settings if settings is not None else LearnSettings.for_frame(demos[0].frame)
     joined, which = join_flights(demos)
     result = learn_demonstration(joined, settings)
@@ -248,4 +293,4 @@ def learn_joint(demos: Sequence[Demonstration], settings: LearnSettings | None =
     result = replace(result, sequence=order)
     fits = with_log_missions(demos, fits, result)
     timing = dict(result.timing_s) | {"total": time.perf_counter() - t0}
-    return JointResult(result, tuple(fits), timing)
+    return JointResult(result, tuple(fits), timing, stride)
