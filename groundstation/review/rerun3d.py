@@ -12,6 +12,11 @@ metres of the flight's home, which is drawn at the origin. Per flight ``k`` (1-b
   heading, and roll and pitch where the log has them), with a static drawing beneath it in the body frame
   (front-left-up): an X of two arms and an arrow forward, at :data:`DRAWN_ARM_M`, large enough to see at
   outdoor scale;
+* ``/world/flight{k}/log_mission``: the mission the log itself holds (when it holds one), beside what was learned:
+  its located items in violet labelled ``#seq NAME`` (with ``(not reached)`` where the log reports progress
+  and the item was not reached), the route between them, a thin line from each item to its nearest learned
+  subgoal and, as ``.../detail``, each item's distance to that subgoal
+  (:func:`~groundstation.learning.mission_match.log_mission_json`);
 * ``/world/home``: the home, labelled with its latitude, longitude and altitude when known;
 * ``/flight{k}/altitude_m``: the height above home as a series.
 
@@ -28,6 +33,7 @@ import numpy as np
 import rerun as rr
 from scipy.spatial.transform import Rotation
 
+from groundstation.learning.mission_match import log_mission_json
 from groundstation.review import style
 from groundstation.review.rerun_log import Clock, log_series
 from vehicle_sim.protocol.geodesy import offsets_from_home_m
@@ -103,6 +109,7 @@ def subgoal_texts(subgoals: Sequence, prefix: str = "") -> tuple[list[str], list
         detail.append(
             f"{name}: north {s.north_m:.1f} m, east {s.east_m:.1f} m, up {s.up_m:.1f} m, "
             f"heading {np.degrees(s.yaw_rad) % 360:.0f} deg, {s.support:.0%} of the flight{where}"
+            + (f", {s.kind}" if getattr(s, "kind", None) else "")
         )
     return short, detail
 
@@ -140,8 +147,63 @@ def log_flight_3d(rec: rr.RecordingStream, entity: str, result, clock: Clock, pr
             static=True,
         )
         rec.log(f"/world/{entity}/subgoals/detail", rr.TextDocument("\n".join(detail)), static=True)
+    log_log_mission(rec, entity, result)
     log_vehicle_pose(rec, f"/world/{entity}/vehicle", clock, demo.pose, demo.roll_pitch)
     log_series(rec, f"/{entity}/altitude_m", clock, demo.pose[:, 2], f"{prefix}height above home", style.FLIGHT)
+
+
+LOG_MISSION_RADIUS_M = 1.5
+"""Radius of a drawn item of the log's own mission."""
+
+
+def log_mission_texts(entries: Sequence[dict]) -> tuple[list[str], list[str]]:
+    """Labels (``#2 WAYPOINT``) and detail lines of the located items of a ``log_mission``."""
+    labels, detail = [], []
+    for e in entries:
+        reached = "" if e["reached"] is None else ("" if e["reached"] else " (not reached)")
+        labels.append(f"#{e['seq']} {e['name']}{reached}")
+        near = (
+            f"nearest subgoal g{e['nearest_subgoal']}: {e['horizontal_m']:.1f} m horizontally, "
+            f"{e['vertical_m']:.1f} m vertically"
+            if e["nearest_subgoal"] is not None
+            else "no subgoal learned"
+        )
+        detail.append(f"#{e['seq']} {e['name']} at {e['alt_m']:.1f} m{reached}: {near}")
+    return labels, detail
+
+
+def log_log_mission(rec: rr.RecordingStream, entity: str, result) -> None:
+    """The mission the flight's log holds beside the learned subgoals (module docstring); nothing when it holds
+    none or none of its items has a position."""
+    mission = result.demo.mission
+    if mission is None:
+        return
+    entries = log_mission_json(mission, result.demo.home, result.subgoals)
+    located = [e for e in entries if e["lat"] is not None and e["alt_m"] is not None and e["seq"] > 0]
+    if not located or result.demo.home is None:
+        return
+    home = result.demo.home
+    neu = np.array(
+        [[*offsets_from_home_m(e["lat"], e["lon"], home), e["alt_m"]] for e in located], dtype=np.float64
+    ).reshape(-1, 3)
+    pts = enu_points(neu)
+    labels, detail = log_mission_texts(located)
+    base = f"/world/{entity}/log_mission"
+    rec.log(
+        base,
+        rr.Points3D(pts, radii=LOG_MISSION_RADIUS_M, colors=[style.MISSION], labels=labels, show_labels=True),
+        static=True,
+    )
+    rec.log(f"{base}/route", rr.LineStrips3D([pts], radii=0.15, colors=[style.MISSION]), static=True)
+    sg = np.array([[s.north_m, s.east_m, s.up_m] for s in result.subgoals]).reshape(-1, 3)
+    pairs = [
+        [pts[k], enu_points(sg[e["nearest_subgoal"]][None, :])[0]]
+        for k, e in enumerate(located)
+        if e["nearest_subgoal"] is not None
+    ]
+    if pairs:
+        rec.log(f"{base}/nearest", rr.LineStrips3D(pairs, radii=0.08, colors=[style.MISSION]), static=True)
+    rec.log(f"{base}/detail", rr.TextDocument("\n".join(detail)), static=True)
 
 
 def log_vehicle_pose(

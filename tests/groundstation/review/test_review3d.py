@@ -145,3 +145,41 @@ def test_flights_from_another_take_off_spot_are_drawn_where_they_flew(tmp_path, 
     assert "Transform3D:translation" not in rec.get("/world/flight1", {})
     (((east, north, up),),) = rec["/world/flight2"]["Transform3D:translation"]
     assert (east, north, up) == pytest.approx((100.0, 0.0, 2.0), abs=0.05)
+
+
+@pytest.mark.parametrize("log", ["onboard", "telemetry"])
+def test_review_draws_the_logs_own_mission_beside_what_was_learned(tmp_path, log):
+    from groundstation.testing import box_flights as bf
+
+    case = bf.draw_case(1004)
+    path = bf.write_case(case, tmp_path)[log]
+    rrd = tmp_path / "review.rrd"
+    proc = gcs("review", str(path), "--rrd", str(rrd), "--json")
+    assert proc.returncode == 0, proc.stderr
+    (flight,) = json.loads(proc.stdout)["flights"]
+    located = [m for m in flight["log_mission"] if m["seq"] > 0 and m["lat"] is not None]
+    # the box's corners (take-off, RTL and LAND are "here": no position of their own)
+    assert [m["name"] for m in located] == ["NAV_WAYPOINT"] * len(case.plan.waypoints)
+    rec = read_recording(rrd)
+    drawn = rec["/world/flight1/log_mission"]
+    points = np.array(drawn["Points3D:positions"][0])
+    wps = case.plan.waypoints
+    # the corners where the mission puts them (east, north, up), not where the vehicle flew
+    np.testing.assert_allclose(points, wps[:, [1, 0, 2]], atol=0.05)
+    assert drawn["Points3D:labels"][0] == [f"#{m['seq']} NAV_WAYPOINT" for m in located]  # all reached
+    route = rec["/world/flight1/log_mission/route"]["LineStrips3D:strips"][0]
+    assert len(route) == 1 and len(route[0]) == len(located)
+    # one line from each item to its nearest subgoal, ending on that subgoal
+    nearest = rec["/world/flight1/log_mission/nearest"]["LineStrips3D:strips"][0]
+    subgoals = np.array(rec["/world/flight1/subgoals"]["Points3D:positions"][0])
+    assert len(nearest) == len(located)
+    for line, m in zip(nearest, located, strict=True):
+        np.testing.assert_allclose(line[1], subgoals[m["nearest_subgoal"]], atol=1e-4)
+    (detail,) = rec["/world/flight1/log_mission/detail"]["TextDocument:text"][0]
+    assert f"#{located[1]['seq']} NAV_WAYPOINT at " in detail and detail.count("nearest subgoal g") == len(located)
+
+
+def test_a_log_without_a_mission_draws_none(tmp_path):
+    rrd = tmp_path / "sample.rrd"
+    assert gcs("review", str(SAMPLE), "--rrd", str(rrd)).returncode == 0
+    assert not any("log_mission" in entity for entity in read_recording(rrd))
