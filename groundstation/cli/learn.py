@@ -20,7 +20,8 @@ learned gives one line on stderr naming it and the reason; the batch goes on, an
 together (:mod:`groundstation.learning.joint`): one set of subgoals, one visit order, one mission (``--out``), one
 recording (``--rrd``). ``--json`` prints the 3-D object of the route (``subgoals``, ``sequence`` the one visit
 order, ...) with ``joint: true``, ``files``, ``flights`` (per flight: ``file``, ``flight``, ``observations``, its own
-``sequence``, ``edits`` from the route's, ``shared`` share of it the route explains, ``fits``, ``reason``, and
+``sequence``, ``edits`` from the route's, ``shared`` share of it assigned to the route's subgoals, ``explained``
+share of its motion they explain above the outlier floor, ``fits``, ``reason``, and
 ``log_mission`` when its log holds a mission) and ``misfits`` (one line per flight that does not fit, also on
 stderr). A file that cannot be read is named on stderr and left out (exit status 2); fewer than two flights, or
 flights of two frames, are refused.

@@ -24,8 +24,13 @@ lines: one without them is refused saying so.
 
 from __future__ import annotations
 
+import io
 import math
+import os
 import re
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager, redirect_stderr, redirect_stdout
 from pathlib import Path
 from typing import Any
 
@@ -151,6 +156,27 @@ class _MissionReader:
             self.recorder.reached(int(found.group(1)), t, boot)
 
 
+@contextmanager
+def fd_stderr_captured() -> Iterator[io.StringIO]:
+    """What is written to file descriptor 2 inside the block (pymavlink's compiled indexer writes there, past
+    ``sys.stderr``), given back in the yielded buffer once the block ends."""
+    buffer = io.StringIO()
+    try:
+        saved = os.dup(2)
+    except OSError:  # no stderr to capture
+        yield buffer
+        return
+    with tempfile.TemporaryFile() as sink:
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield buffer
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            buffer.write(sink.read().decode("utf-8", "replace"))
+
+
 def _open(path: Path, text: bool):
     from pymavlink import DFReader
 
@@ -199,19 +225,24 @@ def read_dataflash(path: str | Path, text: bool = False) -> LogStreams:
     usable poses or cannot be read."""
     path = Path(path)
     require_file(path)
-    try:
-        log = _open(path, text)
-    except DemoFormatError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - DFReader raises bare Exceptions on malformed formats
-        raise DemoFormatError(path, None, f"cannot read DataFlash log: {exc}") from exc
-    try:
-        samples, mission = _read_records(log)
-    except Exception as exc:  # noqa: BLE001 - a truncated record surfaces as struct, index or attribute errors
-        raise DemoFormatError(path, None, f"corrupt DataFlash log ({type(exc).__name__}: {exc})") from exc
-    finally:
-        log.close()
+    chatter = io.StringIO()  # DFReader prints every stretch of bad bytes: a refusal must stay one line
+    with redirect_stdout(chatter), redirect_stderr(chatter), fd_stderr_captured() as native:
+        try:
+            log = _open(path, text)
+        except DemoFormatError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - DFReader raises bare Exceptions on malformed formats
+            raise DemoFormatError(path, None, f"cannot read DataFlash log: {exc}") from exc
+        try:
+            samples, mission = _read_records(log)
+        except Exception as exc:  # noqa: BLE001 - a truncated record surfaces as struct, index or attribute errors
+            raise DemoFormatError(path, None, f"corrupt DataFlash log ({type(exc).__name__}: {exc})") from exc
+        finally:
+            log.close()
     samples, notes = preferred_sources(samples)
+    skipped = chatter.getvalue().count("Skipped ") + native.getvalue().count("Skipped ")
+    if skipped:
+        notes.append(f"{skipped} stretch(es) of bytes that are no DataFlash record skipped")
     no_fix = sum(1 for s in samples if s.kind == "no_fix")
     if no_fix:
         notes.append(f"{no_fix} position message(s) before a fix (Lat = Lng = 0, or no 3-D GPS fix) dropped")

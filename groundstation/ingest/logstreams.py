@@ -124,8 +124,9 @@ class FlightSettings:
     min_airborne_s: float = 10.0
     """Shorter flights are refused."""
     min_extent_m: float = 5.0
-    """Flights whose airborne track spans less than this (diagonal of its bounding box) are refused: a take-off,
-    hover and landing in place holds nothing beyond take-off and landing."""
+    """A flight shorter than ``min_airborne_s`` whose airborne track spans less than this (diagonal of its bounding
+    box) is refused as a take-off, hover and landing in place; a longer one is learned (a hover of 10 s or more in
+    place is a subgoal: a pilot holding LOITER is demonstrating that point)."""
 
 
 @dataclass(frozen=True)
@@ -404,7 +405,7 @@ def _one_flight(
     horizontal = float(math.hypot(np.ptp(pos[:, 0]), np.ptp(pos[:, 1])))
     vertical = float(np.ptp(pos[:, 2]))
     rise = float(pos[:, 2].max() - ground)
-    if math.hypot(horizontal, vertical) < settings.min_extent_m:
+    if math.hypot(horizontal, vertical) < settings.min_extent_m and airborne_s < settings.min_airborne_s:
         return SkippedFlight(
             index,
             f"moved only {horizontal:.2f} m horizontally and rose {rise:.1f} m in "

@@ -14,9 +14,13 @@ all, one visit order, and the flights that do not fit named.
 * Each flight's own visits are read from its observations' subgoals (the visit rule of the post-processing); the
   one visit order is the flights' medoid sequence (least total edit distance to the others).
 * A flight **fits** when its visits differ from the one order by at most ``max_edits`` (a quarter of the order's
-  length, at least 1) and at least ``min_shared`` of its observations are explained by subgoals in the one order.
+  length, at least 1), at least ``MIN_SHARED`` of its observations are assigned to subgoals in the one order, and
+  the action of at least ``MIN_EXPLAINED`` of them is explained by one of those subgoals better than by the
+  likelihood's outlier floor (a posterior that lumps unrelated flights into a few subgoals assigns everything to
+  them, but explains little).
   When some flights do not fit and at least two do, the route is learned again from the fitting flights only,
-  and the others are named with the reason.
+  and the others are named with the reason; when fewer than two fit, the route learned from all is given and every
+  flight that does not fit is named (there is no shared route to speak of).
 """
 
 from __future__ import annotations
@@ -31,8 +35,9 @@ import numpy as np
 
 from groundstation.frames import Frame
 from groundstation.ingest.track import Demonstration
+from groundstation.learning.controller import action_sq_distances
 from groundstation.learning.mission_match import log_mission_json
-from groundstation.learning.pipeline import LearnResult, LearnSettings, learn_demonstration
+from groundstation.learning.pipeline import LearnResult, LearnSettings, learn_demonstration, subgoal_distances_m
 from groundstation.learning.subgoals import visit_sequence
 from vehicle_sim.protocol.geodesy import Home, offsets_from_home_m
 
@@ -41,6 +46,10 @@ MAX_OBSERVATIONS = 20_000
 one route say the same thing again, and the learner's time grows with the observations."""
 MIN_SHARED = 0.8
 """Share of a flight's observations that subgoals of the one visit order must explain for the flight to fit."""
+MIN_EXPLAINED = 0.8
+"""Share of a flight's observations whose action the route's subgoals must explain better than the outlier floor
+(:func:`explained_by_route`) for the flight to fit. Flights of one generated route: 0.99 each; a flight of another
+route joined to them: 0.51; five real flights of different routes joined (dronekit's replay log): 0.25-0.49."""
 
 
 def edit_distance(a: Sequence[int], b: Sequence[int]) -> int:
@@ -163,7 +172,9 @@ class FlightFit:
     edits: int
     """Edit distance of its visits to the one visit order."""
     shared: float
-    """Share of its observations explained by subgoals of the one visit order."""
+    """Share of its observations assigned to subgoals of the one visit order."""
+    explained: float
+    """Share of its observations whose action a subgoal of the one visit order explains above the outlier floor."""
     fits: bool
     reason: str
     log_mission: list[dict[str, Any]] | None = None
@@ -179,6 +190,7 @@ class FlightFit:
             "sequence": list(self.sequence),
             "edits": self.edits,
             "shared": round(self.shared, 4),
+            "explained": round(self.explained, 4),
             "fits": self.fits,
             "reason": self.reason,
         } | ({} if self.log_mission is None else {"log_mission": self.log_mission})
@@ -198,7 +210,7 @@ class JointResult:
 
     def as_json(self) -> dict[str, Any]:
         """``gcs learn --joint --json``: the learning run's 3-D object (one visit order) with ``joint: true``,
-        ``files``, ``flights`` (per flight: file, flight, observations, its own visits, edits, shared, fits,
+        ``files``, ``flights`` (per flight: file, flight, observations, its own visits, edits, shared, explained, fits,
         reason, and ``log_mission`` when its log holds a mission), ``misfits`` (the flights left out, one line each) and ``observation_stride`` (1: every observation learned from;
         ``k``: one in ``k`` of each flight, the flights holding more than ``MAX_OBSERVATIONS`` together)."""
         out = self.result.as_json()
@@ -235,6 +247,20 @@ def flight_sequences(result: LearnResult, which: np.ndarray, count: int) -> list
     return out
 
 
+def explained_by_route(result: LearnResult, order: Sequence[int]) -> np.ndarray:
+    """``(N,)`` whether the action of each observation of the learning run is explained by a subgoal of ``order``
+    better than by the outlier floor (the sampler's log-likelihood: action comparison and locality)."""
+    settings, demo = result.settings, result.demo
+    route = sorted(set(order))
+    if not route:
+        return np.zeros(demo.n, dtype=bool)
+    poses = np.array([result.subgoals[k].pose() for k in route])
+    d2 = action_sq_distances(settings.controller, demo.pose, demo.vel, poses, result.scales, backend=settings.backend)
+    loglik = -settings.effective_alpha * d2 - settings.locality_per_m * subgoal_distances_m(demo, poses)
+    floor = settings.effective_outlier_nats
+    return loglik.max(axis=1) > -floor if floor and floor > 0 else np.ones(demo.n, dtype=bool)
+
+
 def judge_flights(
     demos: Sequence[Demonstration], result: LearnResult, which: np.ndarray, max_edits: int | None = None
 ) -> tuple[tuple[int, ...], list[FlightFit]]:
@@ -243,18 +269,26 @@ def judge_flights(
     order = medoid_sequence(sequences)
     allowed = max_edits if max_edits is not None else max(1, len(order) // 4)
     in_order = set(order)
+    explained = explained_by_route(result, order)
     fits = []
     for k, (demo, seq) in enumerate(zip(demos, sequences, strict=True)):
         labels = result.observation_subgoal[which == k]
         shared = float(np.mean([int(g) in in_order for g in labels])) if labels.size else 0.0
+        explained_share = float(np.mean(explained[which == k])) if labels.size else 0.0
         edits = edit_distance(seq, order)
         if edits > allowed:
             reason = f"its visits differ from the route's by {edits} (at most {allowed})"
         elif shared < MIN_SHARED:
-            reason = f"only {shared:.0%} of it is explained by the route's subgoals (at least {MIN_SHARED:.0%})"
+            reason = f"only {shared:.0%} of it is assigned to the route's subgoals (at least {MIN_SHARED:.0%})"
+        elif explained_share < MIN_EXPLAINED:
+            reason = (
+                f"the route's subgoals explain only {explained_share:.0%} of its motion (at least {MIN_EXPLAINED:.0%})"
+            )
         else:
             reason = ""
-        fits.append(FlightFit(demo.source, demo.flight or 1, demo.n, seq, edits, shared, not reason, reason))
+        fits.append(
+            FlightFit(demo.source, demo.flight or 1, demo.n, seq, edits, shared, explained_share, not reason, reason)
+        )
     return order, fits
 
 
