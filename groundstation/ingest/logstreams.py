@@ -29,6 +29,7 @@ import numpy as np
 
 from groundstation.frames import FRAME_3D
 from groundstation.ingest.errors import DemoFormatError
+from groundstation.ingest.log_mission import FlightMission, MissionLog
 from groundstation.ingest.track import RawTrack
 from vehicle_sim.protocol.angles import wrap_angle
 from vehicle_sim.protocol.geodesy import Home, offsets_from_home_m
@@ -110,6 +111,8 @@ class LogStreams:
     homes: tuple[HomeFix, ...] = ()
     notes: tuple[str, ...] = ()
     """What the reader dropped or noticed, one short sentence each."""
+    mission: MissionLog | None = None
+    """The missions and progress reports the log holds, if any."""
 
 
 @dataclass(frozen=True)
@@ -121,8 +124,9 @@ class FlightSettings:
     min_airborne_s: float = 10.0
     """Shorter flights are refused."""
     min_extent_m: float = 5.0
-    """Flights whose airborne track spans less than this (diagonal of its bounding box) are refused: a take-off,
-    hover and landing in place holds nothing beyond take-off and landing."""
+    """A flight shorter than ``min_airborne_s`` whose airborne track spans less than this (diagonal of its bounding
+    box) is refused as a take-off, hover and landing in place; a longer one is learned (a hover of 10 s or more in
+    place is a subgoal: a pilot holding LOITER is demonstrating that point)."""
 
 
 @dataclass(frozen=True)
@@ -137,6 +141,8 @@ class RawFlight:
     boot: int
     armed_s: tuple[float, float]
     """Boot times of arming and disarming (+inf when the log ends armed)."""
+    mission: FlightMission | None = None
+    """The mission the log holds for this flight, with the items reported reached during it."""
 
 
 @dataclass(frozen=True)
@@ -206,7 +212,13 @@ def streams_from_samples(samples: list[Sample], kinds: tuple[str, ...]) -> dict[
 
 
 def assemble_streams(
-    source: str, samples: list[Sample], notes: list[str], position_names: str, attitude_names: str, no_fix_reason: str
+    source: str,
+    samples: list[Sample],
+    notes: list[str],
+    position_names: str,
+    attitude_names: str,
+    no_fix_reason: str,
+    mission: MissionLog | None = None,
 ) -> LogStreams:
     """:class:`LogStreams` from a reader's samples: global positions when there are any, else local ones.
 
@@ -245,6 +257,7 @@ def assemble_streams(
         armed=streams["armed"] if streams["armed"].n else None,
         homes=homes,
         notes=tuple(notes),
+        mission=mission,
     )
 
 
@@ -392,7 +405,7 @@ def _one_flight(
     horizontal = float(math.hypot(np.ptp(pos[:, 0]), np.ptp(pos[:, 1])))
     vertical = float(np.ptp(pos[:, 2]))
     rise = float(pos[:, 2].max() - ground)
-    if math.hypot(horizontal, vertical) < settings.min_extent_m:
+    if math.hypot(horizontal, vertical) < settings.min_extent_m and airborne_s < settings.min_airborne_s:
         return SkippedFlight(
             index,
             f"moved only {horizontal:.2f} m horizontally and rose {rise:.1f} m in "
@@ -403,7 +416,10 @@ def _one_flight(
     track = _flight_track(streams, boot, t, pos)
     if isinstance(track, str):
         return SkippedFlight(index, track)
-    return RawFlight(index=index, track=track, home=home, home_source=home_source, boot=boot, armed_s=interval)
+    mission = streams.mission.for_flight(boot, float(t_pos[sel][0]), float(t_pos[sel][-1])) if streams.mission else None
+    return RawFlight(
+        index=index, track=track, home=home, home_source=home_source, boot=boot, armed_s=interval, mission=mission
+    )
 
 
 def split_flights(streams: LogStreams, settings: FlightSettings = FlightSettings()) -> FlightLog:

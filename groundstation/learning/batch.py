@@ -2,7 +2,7 @@
 cluster, one JSON object per flight.
 
 * :func:`expand_inputs` turns the files and directories given into the files to learn (a directory gives every
-  ``.csv``, ``.tlog``, ``.bin`` and ``.ulg`` directly in it, sorted) and the ones refused up front;
+  ``.csv``, ``.tlog``, ``.bin``, ``.log`` and ``.ulg`` directly in it, sorted) and the ones refused up front;
 * :func:`learn_any` learns one file in the frame :func:`~groundstation.ingest.frame.choose_frame` picks, with
   that frame's settings (:func:`~groundstation.learning.pipeline.learn_file`), every flight or one;
 * :func:`learn_job` is the same as a plain picklable function of a :class:`LearnJob` returning a
@@ -29,9 +29,10 @@ from groundstation.frames import FRAME_3D, PLANAR, Frame
 from groundstation.ingest.errors import DemoFormatError
 from groundstation.ingest.flights import load_flights
 from groundstation.ingest.frame import choose_frame
+from groundstation.ingest.track import Demonstration
 from groundstation.learning.pipeline import LearnResult, LearnSettings, learn_demonstration
 
-LOG_SUFFIXES = (".csv", ".tlog", ".bin", ".ulg")
+LOG_SUFFIXES = (".csv", ".tlog", ".bin", ".log", ".ulg")
 """Files a directory given to ``gcs learn`` contributes."""
 
 ProgressFn = Callable[[int, int, float], None]
@@ -103,9 +104,9 @@ def expand_inputs(paths: Iterable[str | Path]) -> tuple[list[Path], list[str]]:
     return unique, refused
 
 
-def learn_any(job: LearnJob, progress: ProgressFn | None = None) -> Learned:
-    """Learn one file in its frame (module docstring); :class:`DemoFormatError` when it cannot be learned. The
-    ingest time of each flight includes its share of the frame choice (which may read the whole log)."""
+def load_job(job: LearnJob) -> tuple[Frame, list[Demonstration], float]:
+    """The frame and flights of one file (every flight or ``job.flight``) and the seconds it took to read them;
+    :class:`DemoFormatError` when it cannot be learned."""
     path = Path(job.path)
     t0 = time.perf_counter()
     choice = choose_frame(path, job.frame)
@@ -119,10 +120,45 @@ def learn_any(job: LearnJob, progress: ProgressFn | None = None) -> Learned:
         raise DemoFormatError(
             path, exc.line, f"{exc.problem} (read as a 3-D log: {choice.refusal_3d.problem})"
         ) from None
-    ingest_s = (time.perf_counter() - t0) / len(demos)
-    return Learned(
-        choice.frame, tuple(learn_demonstration(d, settings, progress=progress, ingest_s=ingest_s) for d in demos)
-    )
+    return choice.frame, demos, time.perf_counter() - t0
+
+
+def learn_any(job: LearnJob, progress: ProgressFn | None = None) -> Learned:
+    """Learn one file in its frame (module docstring); :class:`DemoFormatError` when it cannot be learned. The
+    ingest time of each flight includes its share of the frame choice (which may read the whole log)."""
+    frame, demos, read_s = load_job(job)
+    settings = job.settings_for(frame)
+    ingest_s = read_s / len(demos)
+    return Learned(frame, tuple(learn_demonstration(d, settings, progress=progress, ingest_s=ingest_s) for d in demos))
+
+
+@dataclass(frozen=True)
+class LoadedFile:
+    """One file read (not learned): its frame and flights, or its one-line refusal."""
+
+    path: str
+    frame: Frame | None = None
+    demos: tuple[Demonstration, ...] = ()
+    refusal: str | None = None
+
+
+def load_file(job: LearnJob) -> LoadedFile:
+    """:func:`load_job` with a refusal caught as the outcome's one line (what workers run for ``--joint``)."""
+    try:
+        frame, demos, _ = load_job(job)
+    except DemoFormatError as exc:
+        return LoadedFile(job.path, refusal=str(exc))
+    return LoadedFile(job.path, frame, tuple(demos))
+
+
+def load_files(jobs: Sequence[LearnJob], workers: int = 1) -> list[LoadedFile]:
+    """Read ``jobs`` (serially, or on ``workers`` local processes), in the order of ``jobs``."""
+    if workers <= 1 or len(jobs) <= 1:
+        return [load_file(job) for job in jobs]
+    with ProcessPoolExecutor(
+        max_workers=min(workers, len(jobs)), mp_context=get_context("spawn"), initializer=_single_threaded_worker
+    ) as pool:
+        return list(pool.map(load_file, jobs))
 
 
 def learn_job(job: LearnJob) -> FileOutcome:
