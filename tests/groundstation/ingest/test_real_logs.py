@@ -71,7 +71,7 @@ def test_a_damaged_real_dataflash_log_is_refused_in_one_line(tmp_path, make, rea
     damaged = tmp_path / "damaged.bin"
     damaged.write_bytes(make(HOVER_BIN.read_bytes()))
     proc = run_gcs("learn", str(damaged), "--json")
-    assert proc.returncode == 2 and proc.stdout == ""
+    assert proc.returncode == 2 and json.loads(proc.stdout)["exit_status"] == 2  # --json: the one failure object
     assert proc.stderr.strip().splitlines() == errors(proc.stderr)  # nothing else: pymavlink's chatter held back
     (line,) = errors(proc.stderr)
     assert line.startswith(f"gcs: error: {damaged}: ") and reason in line
