@@ -5,7 +5,11 @@ Each mutant changes one operator or constant of the module's source (mutmut's op
 ``>`` and ``>=``, ``==`` and ``!=``, ``in`` and ``not in``, ``is`` and ``is not``, ``+`` and ``-``, ``*`` and ``/``,
 ``//`` to ``/``, ``%`` to ``*``, ``and`` and ``or``, ``not x`` to ``x``, ``+=`` and ``-=``, an integer ``n`` to
 ``n + 1``, a float ``x`` to ``x + 1.0``, ``True`` and ``False``, a string ``s`` to ``"XX" + s + "XX"``; docstrings
-are left alone). The module's tests (the selection in :data:`MODULES`, non-slow ones) run against each mutant in
+are left alone). Two kinds of site are left out as provably equivalent, not judged one by one: the strings of
+``__all__`` (it names what ``from module import *`` takes; no code here or in the tests star-imports, and a wrong
+name there would fail at that import, not change behaviour) and a change that leaves the code as it was (a float
+too large for ``+ 1.0`` to change it, e.g. float32's largest value ``3.4028234663852886e+38``: the mutant's source
+is the original's). The module's tests (the selection in :data:`MODULES`, non-slow ones) run against each mutant in
 a forked child of a process that has already imported the heavy libraries, in a copy of the tree; a mutant is
 *killed* when a test fails (or the run exceeds its timeout), *survives* otherwise. The score is killed over
 mutants run; survivors are listed (line, change) so each can be judged equivalent or turned into a test.
@@ -52,6 +56,7 @@ MODULES: dict[str, list[str]] = {
     "groundstation/mission/items.py": [
         "tests/groundstation/mission/test_items.py",
         "tests/groundstation/mission/test_files.py",
+        "tests/groundstation/mission/test_items_mutants.py",
     ],
     "bnirl/likelihood.py": ["tests/bnirl/test_likelihood.py", "tests/bnirl/test_likelihood_mutants.py"],
     "bnirl/exact.py": ["tests/bnirl/test_sampler.py", "tests/bnirl/test_exact_mutants.py"],
@@ -95,6 +100,18 @@ def _docstring_nodes(tree: ast.AST) -> set[int]:
         ):
             if isinstance(node, ast.Expr):
                 out.add(id(node.value))  # an attribute docstring (a bare string after an assignment)
+    return out
+
+
+def _dunder_all_strings(tree: ast.AST) -> set[int]:
+    """The string constants listed in a module-level ``__all__`` (mutating them changes no behaviour)."""
+    out = set()
+    for node in getattr(tree, "body", []):
+        targets = (
+            node.targets if isinstance(node, ast.Assign) else [node.target] if isinstance(node, ast.AnnAssign) else []
+        )
+        if any(isinstance(t, ast.Name) and t.id == "__all__" for t in targets) and node.value is not None:
+            out |= {id(c) for c in ast.walk(node.value) if isinstance(c, ast.Constant) and isinstance(c.value, str)}
     return out
 
 
@@ -159,12 +176,15 @@ class _NotRemover(ast.NodeTransformer):
 def mutants(source: str) -> list[Mutant]:
     """Every mutation site of ``source``, in walk order."""
     tree = ast.parse(source)
-    skip = _docstring_nodes(tree) | _formatted_parts(tree)
+    skip = _docstring_nodes(tree) | _formatted_parts(tree) | _dunder_all_strings(tree)
+    unchanged = ast.unparse(tree)
     out = []
     for k, node in enumerate(ast.walk(tree)):
         change = mutation_of(node, skip)
         if change is not None:
-            out.append(Mutant(k, getattr(node, "lineno", 0), change))
+            mutant = Mutant(k, getattr(node, "lineno", 0), change)
+            if mutated_source(source, mutant) != unchanged:  # else the same program: nothing to notice
+                out.append(mutant)
     return out
 
 
