@@ -44,6 +44,7 @@ MODULES: dict[str, list[str]] = {
     "groundstation/mavlink/mission_client.py": [
         "tests/groundstation/mavlink/test_transfer.py",
         "tests/groundstation/mavlink/test_transfer_branches.py",
+        "tests/groundstation/mavlink/test_mission_client_mutants.py",
     ],
     "vehicle_sim/autopilot/failsafe.py": [
         "tests/vehicle_sim/autopilot/test_gcs_failsafe.py",
