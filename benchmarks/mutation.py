@@ -9,14 +9,17 @@ are left alone). Two kinds of site are left out as provably equivalent, not judg
 ``__all__`` (it names what ``from module import *`` takes; no code here or in the tests star-imports, and a wrong
 name there would fail at that import, not change behaviour) and a change that leaves the code as it was (a float
 too large for ``+ 1.0`` to change it, e.g. float32's largest value ``3.4028234663852886e+38``: the mutant's source
-is the original's). The module's tests (the selection in :data:`MODULES`, non-slow ones) run against each mutant in
+is the original's). Mutants judged equivalent one by one are listed in :data:`EQUIVALENT` (the line's code, the
+change, and why no test can tell), reported with their reason and not run; the score is killed over the rest. The
+module's tests (the selection in :data:`MODULES`, non-slow ones) run against each mutant in
 a forked child of a process that has already imported the heavy libraries, in a copy of the tree; a mutant is
 *killed* when a test fails (or the run exceeds its timeout), *survives* otherwise. The score is killed over
 mutants run; survivors are listed (line, change) so each can be judged equivalent or turned into a test.
 
     python benchmarks/mutation.py [--module NAME]... [--sample N] [--seed S] [--timeout S]
 
-``--sample N`` runs N mutants drawn at random (seeded) from all of a module's; 0 runs all.
+``--sample N`` runs N mutants drawn at random (seeded) from all of a module's; 0 runs all. Each mutant's outcome is
+printed to stderr as it comes (``module:line change: outcome``).
 """
 
 from __future__ import annotations
@@ -42,27 +45,49 @@ MODULES: dict[str, list[str]] = {
         "tests/groundstation/mission/test_items3d.py",
     ],
     "groundstation/mavlink/mission_client.py": [
-        "tests/groundstation/mavlink/test_transfer.py",
         "tests/groundstation/mavlink/test_transfer_branches.py",
         "tests/groundstation/mavlink/test_mission_client_mutants.py",
+        "tests/groundstation/mavlink/test_transfer.py",
     ],
     "vehicle_sim/autopilot/failsafe.py": [
         "tests/vehicle_sim/autopilot/test_gcs_failsafe.py",
         "tests/vehicle_sim/autopilot/test_failsafe_timer.py",
     ],
     "vehicle_sim/autopilot/fence.py": [
+        "tests/vehicle_sim/autopilot/test_fence_mutants.py",
         "tests/vehicle_sim/autopilot/test_fence_zones.py",
         "tests/vehicle_sim/autopilot/test_autopilot.py",
     ],
     "groundstation/mission/items.py": [
+        "tests/groundstation/mission/test_items_mutants.py",
         "tests/groundstation/mission/test_items.py",
         "tests/groundstation/mission/test_files.py",
-        "tests/groundstation/mission/test_items_mutants.py",
     ],
     "bnirl/likelihood.py": ["tests/bnirl/test_likelihood.py", "tests/bnirl/test_likelihood_mutants.py"],
     "bnirl/exact.py": ["tests/bnirl/test_sampler.py", "tests/bnirl/test_exact_mutants.py"],
 }
-"""Each module and the tests that import it (what a mutant of it is run against)."""
+"""Each module and the tests that import it (what a mutant of it is run against), the quick targeted ones first
+(the run stops at the first failure, so a killed mutant costs only the tests before it)."""
+
+EQUIVALENT: dict[str, dict[tuple[str, str], str]] = {
+    "vehicle_sim/autopilot/failsafe.py": {
+        ('LOST, REGAINED = "lost", "regained"', "'lost' -> 'XX...XX'"): (
+            "an event token: returned by check() and compared only with the constant itself (vehicle_sim/sim.py), "
+            "never shown or sent"
+        ),
+        ('LOST, REGAINED = "lost", "regained"', "'regained' -> 'XX...XX'"): (
+            "an event token: returned by check() and compared only with the constant itself (vehicle_sim/sim.py), "
+            "never shown or sent"
+        ),
+    },
+    "bnirl/exact.py": {
+        ("return dict(zip(keys, probs.tolist(), strict=True))", "True -> False"): (
+            "keys and values are appended together, one each per state, so the two always have the same length "
+            "and zip's strict check cannot fire"
+        ),
+    },
+}
+"""Mutants judged equivalent, by module: (the stripped source line, the change) -> why no test can notice it."""
 
 SWAP_COMPARE = {
     ast.Lt: ast.LtE,
@@ -233,7 +258,15 @@ def run_module(module: str, tests: list[str], sample: int, seed: int, timeout_s:
     """Mutation score of one module against its tests (a copy of the tree, the module replaced per mutant)."""
     source = (ROOT / module).read_text()
     every = mutants(source)
-    chosen = every if sample <= 0 or sample >= len(every) else random.Random(seed).sample(every, sample)
+    lines = source.splitlines()
+    judged = EQUIVALENT.get(module, {})
+    equivalent = [
+        {"line": m.line, "change": m.change, "why": judged[(lines[m.line - 1].strip(), m.change)]}
+        for m in every
+        if (lines[m.line - 1].strip(), m.change) in judged
+    ]
+    candidates = [m for m in every if (lines[m.line - 1].strip(), m.change) not in judged]
+    chosen = candidates if sample <= 0 or sample >= len(candidates) else random.Random(seed).sample(candidates, sample)
     work = Path(tempfile.mkdtemp(prefix="mutation-"))
     try:
         for name in ("bnirl", "groundstation", "vehicle_sim", "tests", "missions", "pyproject.toml"):
@@ -246,6 +279,7 @@ def run_module(module: str, tests: list[str], sample: int, seed: int, timeout_s:
             target.write_text(mutated_source(source, m))
             outcome = _run_tests(work, tests, timeout_s)
             results[outcome].append({"line": m.line, "change": m.change})
+            print(f"{module}:{m.line} {m.change}: {outcome}", file=sys.stderr, flush=True)
         target.write_text(source)
     finally:
         shutil.rmtree(work, ignore_errors=True)
@@ -255,6 +289,7 @@ def run_module(module: str, tests: list[str], sample: int, seed: int, timeout_s:
         "tests": tests,
         "baseline": baseline,
         "mutants_total": len(every),
+        "equivalent": equivalent,
         "mutants_run": len(chosen),
         "killed": len(results["killed"]),
         "timeouts": len(results["timeout"]),

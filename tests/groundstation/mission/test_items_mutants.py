@@ -381,17 +381,13 @@ def test_ardupilot_storage_accepts_what_it_keeps_and_refuses_anything_else():
 
 
 def test_a_read_back_altitude_within_the_centimetre_tolerance_matches_just_outside_not():
-    sent = wp(1, param1=1.0, param2=0.0, z=1.25)
-    stored_z = 1.25  # whole centimetres already
-    inside = dataclasses.replace(sent, z=stored_z + ALT_STORED_TOL_M * 0.99)
-    outside = dataclasses.replace(sent, z=stored_z + ALT_STORED_TOL_M * 1.5)
-    assert item_differences(sent, inside, ardupilot=True) == []
-    assert item_differences(sent, outside, ardupilot=True) == [f"z 1.25 != {outside.z!r}"]
-    below = dataclasses.replace(sent, z=stored_z - ALT_STORED_TOL_M * 0.99)
-    assert item_differences(sent, below, ardupilot=True) == []
-    assert item_differences(sent, dataclasses.replace(sent, z=math.nan), ardupilot=True) == ["z 1.25 != nan"]
+    sent = wp(1, param1=1.0, param2=0.0, z=1.25)  # whole centimetres already: stored as 1.25
+    for z, same in ((1.25009, True), (1.24991, True), (1.2502, False), (1.2498, False), (math.nan, False)):
+        diffs = item_differences(sent, dataclasses.replace(sent, z=z), ardupilot=True)
+        assert diffs == ([] if same else [f"z 1.25 != {z!r}"])
     nan_sent = dataclasses.replace(sent, z=math.nan)
     assert item_differences(nan_sent, nan_sent, ardupilot=True) == []
+    assert item_differences(nan_sent, sent, ardupilot=True) == ["z nan != 1.25"]
 
 
 def test_a_command_the_storage_model_does_not_cover_compares_only_its_altitude():
