@@ -40,6 +40,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 MODULES: dict[str, list[str]] = {
     "groundstation/mission/validate.py": [
+        "tests/groundstation/mission/test_validate_mutants.py",
         "tests/groundstation/mission/test_validate.py",
         "tests/groundstation/mission/test_validate_fence.py",
         "tests/groundstation/mission/test_items3d.py",

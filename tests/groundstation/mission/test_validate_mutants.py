@@ -1,0 +1,42 @@
+"""Lat = lon = 0 on a located item means "where the vehicle is" (ArduPilot), so it is not fenced, except when
+home itself is at 0/0, where it is the place: one 1e-7 degree quantum from null island, either way, is enough
+for 0/0 to mean "here" again."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from groundstation.mission.items import Mission
+from groundstation.mission.validate import ArenaLimits, mission_problems
+from vehicle_sim.protocol.geodesy import Home
+from vehicle_sim.protocol.mission_item import MissionItem, home_item
+
+WP, TAKEOFF = 16, 22
+TINY = ArenaLimits(fence_radius_m=0.001)  # 1 mm: 1e-7 degree (about 1.1 cm) is outside it
+
+
+def at_zero_zero(home: Home) -> Mission:
+    return Mission.from_items(
+        [
+            home_item(home),
+            MissionItem(0, 3, TAKEOFF, 0, 1, 0, 0, 0, math.nan, 0, 0, 2.0),
+            MissionItem(0, 3, WP, 0, 1, 0, 0, 0, math.nan, 0, 0, 2.0),
+        ]
+    )
+
+
+@pytest.mark.parametrize("home", [Home(1e-7, 0.0, 0.0), Home(0.0, 1e-7, 0.0), Home(-1e-7, 0.0, 0.0)])
+def test_zero_zero_near_null_island_is_here_and_not_fenced(home: Home):
+    assert mission_problems(at_zero_zero(home), TINY, home=home) == []
+
+
+def test_zero_zero_with_home_at_null_island_is_the_place_and_is_fenced():
+    home = Home(0.0, 0.0, 0.0)
+    assert mission_problems(at_zero_zero(home), TINY, home=home) == []  # 0 m from home: inside
+    items = list(at_zero_zero(home).items)
+    items[2] = MissionItem(2, 3, WP, 0, 1, 0, 0, 0, math.nan, 1, 0, 2.0)  # one quantum north of home
+    problems = mission_problems(Mission(tuple(items)), TINY, home=home)
+    assert [p.split(":")[0] for p in problems] == ["item 2 (MAV_CMD_NAV_WAYPOINT)"]
+    assert "outside the fence radius 0.001 m (FENCE_RADIUS)" in problems[0]
