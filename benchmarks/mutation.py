@@ -71,6 +71,32 @@ MODULES: dict[str, list[str]] = {
 (the run stops at the first failure, so a killed mutant costs only the tests before it)."""
 
 EQUIVALENT: dict[str, dict[tuple[str, str], str]] = {
+    "groundstation/mavlink/mission_client.py": {
+        ("if self.state is TransferState.STARTING or self.last_sent is None:", "Or -> And"): (
+            "an unfinished upload is STARTING exactly while last_sent is None (on_message sets both together, "
+            "nothing else sets either), so the two tests always agree"
+        ),
+        (
+            "elif self.count is not None and msg.seq == len(self.received) and msg.seq < self.count:",
+            "Lt -> LtE",
+        ): (
+            "seq == len(received) == count would need every item received, and then the download is DONE and "
+            "on_message returns before this line"
+        ),
+        ("patience = Patience(retries, retries + 1)", "Add -> Sub"): (
+            "Patience raises max_attempts to at least retries + 1, so retries - 1 gives the same budget"
+        ),
+        ("if not patience.timed_out(link.rx_from_vehicle != mark):", "NotEq -> Eq"): (
+            "with max_attempts = retries + 1 (the line above) the attempts bound ends the wait at the same send as "
+            "the silent-timeouts bound, heard from or not: the flag cannot change the outcome"
+        ),
+        ("same_float32(p, q) for p, q in zip((*a.params, a.z), (*b.params, b.z), strict=True)", "True -> False"): (
+            "both tuples are four params and z: always five long"
+        ),
+        ("for a, b in zip(wire, got, strict=True):", "True -> False"): (
+            "the line before raises unless len(got) == len(wire)"
+        ),
+    },
     "vehicle_sim/autopilot/failsafe.py": {
         ('LOST, REGAINED = "lost", "regained"', "'lost' -> 'XX...XX'"): (
             "an event token: returned by check() and compared only with the constant itself (vehicle_sim/sim.py), "
@@ -317,7 +343,8 @@ def main() -> None:
     import pytest  # noqa: F401
 
     out = [run_module(m, MODULES[m], sample, seed, timeout_s) for m in chosen]
-    print(json.dumps({"sample": sample, "seed": seed, "modules": out}))
+    command = " ".join(["python", "benchmarks/mutation.py", *args])
+    print(json.dumps({"command": command, "sample": sample, "seed": seed, "modules": out}))
 
 
 if __name__ == "__main__":

@@ -206,9 +206,9 @@ def vehicle() -> Iterator[Callable[..., tuple[Peer, Link]]]:
         peer.close()
 
 
-def mission(hold_s: float = 1.0) -> Mission:
+def mission(hold_s: float = 1.0, takeoff_alt_m: float | None = None) -> Mission:
     goals = [Subgoal(-1.0, 1.0, 0.0, 0.3), Subgoal(1.0, 1.5, 0.0, 0.3), Subgoal(0.5, 2.0, 0.0, 0.3)]
-    return subgoals_to_mission(goals, [0, 1, 2], options=MissionOptions(hold_s=hold_s))
+    return subgoals_to_mission(goals, [0, 1, 2], options=MissionOptions(hold_s=hold_s, takeoff_alt_m=takeoff_alt_m))
 
 
 def on_wire(items: Any) -> tuple[MissionItem, ...]:
@@ -269,9 +269,10 @@ def test_a_mission_without_home_is_refused_before_anything_is_sent(vehicle):
 
 def test_what_ardupilot_keeps_rounded_is_accepted_and_reported(vehicle):
     peer, link = vehicle(outgoing=lambda msg: mission_items_out(msg, ardupilot_stored))
-    result = mc.upload(link, mission(hold_s=0.5))
+    result = mc.upload(link, mission(hold_s=0.5, takeoff_alt_m=1.234))
     assert result.verified
     assert result.vehicle_changes == (
+        "seq 1 (MAV_CMD_NAV_TAKEOFF): z 1.234 -> 1.23",  # whole centimetres
         "seq 2 (MAV_CMD_NAV_WAYPOINT): param1 0.5 -> 0, param2 0.15 -> 0",
         "seq 3 (MAV_CMD_NAV_WAYPOINT): param1 0.5 -> 0, param2 0.15 -> 0",
         "seq 4 (MAV_CMD_NAV_WAYPOINT): param1 0.5 -> 0, param2 0.15 -> 0",
@@ -355,6 +356,8 @@ def test_a_vehicle_without_home_in_its_mission_gets_it_renumbered_and_the_jump_s
     assert [i.seq for i in peer.items] == list(range(len(m) - 1))
     assert [i.current for i in peer.items] == [1] + [0] * (len(m) - 2)
     assert [(i.command, i.x, i.y) for i in peer.items] == [(i.command, i.x, i.y) for i in m.items[1:]]
+    others = [i.params for i in peer.items if i.command != M.MAV_CMD_DO_JUMP]
+    assert others == [i.params for i in on_wire(m.items[1:]) if i.command != M.MAV_CMD_DO_JUMP]  # only jumps move
     jump = next(i for i in peer.items if i.command == M.MAV_CMD_DO_JUMP)
     assert jump.param1 == 1.0  # mission seq 2 is the vehicle's seq 1
     got = mc.download(link).mission  # home from HOME_POSITION, the jump shifted back
@@ -762,6 +765,16 @@ def test_re_requesting_an_earlier_item_is_progress_repeating_the_last_is_not():
     assert not t.finished and t.resends == 2
     assert t.on_timeout(2.0 + 2 * limit, vehicle_alive=True)[0].type == M.MAV_MISSION_OPERATION_CANCELLED
     assert str(t.error) == "mission upload made no progress for 18 s (item 0 of 6)"
+
+
+def test_exactly_at_the_progress_deadline_is_not_late():
+    t = mc.UploadTransfer(mc._wire_items(mission(), True), VEH, GCS, config=CFG)
+    t.start(0.0)
+    limit = CFG.timeout_s * (CFG.retries + 1) * 2
+    assert t.on_message(M.MAVLink_mission_request_int_message(*GCS, 0, 0), limit) != [] and not t.finished
+    t = mc.UploadTransfer(mc._wire_items(mission(), True), VEH, GCS, config=CFG)
+    t.start(0.0)
+    assert t.on_timeout(limit, vehicle_alive=True)[0].get_type() == "MISSION_COUNT" and not t.finished
 
 
 def test_final_ack_lost_ends_at_the_last_timeout():
