@@ -13,7 +13,6 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from groundstation.learning.subgoals import Subgoal
 from groundstation.mission.items import (
-    ALT_STORED_TOL_M,
     MIN_TAKEOFF_ALT_M,
     ON_FLOOR_M,
     EndAction,
@@ -427,3 +426,30 @@ def test_stored_changes_name_each_changed_field_and_skip_other_commands():
     f32 = Mission((sent.items[0], wp(1, param1=float32(0.5), param2=float32(0.15))))
     assert stored_changes(Mission(sent.items[:2]), f32) == []  # float32 rounding is no change
     assert stored_changes(sent, got, from_seq=0)[0].startswith("seq 0 (MAV_CMD_NAV_WAYPOINT): z ")
+
+
+def test_by_default_the_comparison_is_exact_and_the_storage_model_a_copters():
+    sent = Mission.from_items([home_item(DEFAULT_HOME), wp(0, param1=1.7)])
+    copter_kept = Mission.from_items([home_item(DEFAULT_HOME), wp(0, param1=1.0, param2=0.0)])
+    assert mission_differences(sent, copter_kept) == [
+        "seq 1 (MAV_CMD_NAV_WAYPOINT): param1 1.7 != 1.0",
+        "seq 1 (MAV_CMD_NAV_WAYPOINT): param2 0.15 != 0.0",
+    ]
+    assert mission_differences(sent, copter_kept, ardupilot=True) == []  # a Copter unless told otherwise
+    assert mission_differences(sent, copter_kept, ardupilot=True, fixed_wing=True) == [
+        "seq 1 (MAV_CMD_NAV_WAYPOINT): param1 1.7 != 1.0"
+    ]
+
+
+@pytest.mark.parametrize(
+    "value, field",
+    [
+        (Mission((home_item(DEFAULT_HOME),)), "items"),
+        (MissionOptions(), "hold_s"),
+        (PlanarItem(1, CMD_NAV_WAYPOINT, 0.0, 1.0, 0.0, None), "z_m"),
+    ],
+)
+def test_the_models_are_values_that_cannot_be_changed(value: object, field: str):
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        setattr(value, field, 0)
+    assert hash(value) == hash(dataclasses.replace(value))
