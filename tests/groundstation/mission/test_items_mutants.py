@@ -384,6 +384,10 @@ def test_a_read_back_altitude_within_the_centimetre_tolerance_matches_just_outsi
     for z, same in ((1.25009, True), (1.24991, True), (1.2502, False), (1.2498, False), (math.nan, False)):
         diffs = item_differences(sent, dataclasses.replace(sent, z=z), ardupilot=True)
         assert diffs == ([] if same else [f"z 1.25 != {z!r}"])
+    ground = wp(1, param1=1.0, param2=0.0, z=0.0)  # stored as 0.0: the tolerance itself is exactly representable
+    for z in (1e-4, -1e-4):
+        assert item_differences(ground, dataclasses.replace(ground, z=z), ardupilot=True) == []  # inclusive
+    assert item_differences(ground, dataclasses.replace(ground, z=1.0001e-4), ardupilot=True) != []
     nan_sent = dataclasses.replace(sent, z=math.nan)
     assert item_differences(nan_sent, nan_sent, ardupilot=True) == []
     assert item_differences(nan_sent, sent, ardupilot=True) == ["z nan != 1.25"]
