@@ -809,6 +809,19 @@ def test_a_download_item_past_the_count_is_ignored_and_a_finished_download_ignor
     assert t.on_timeout(5.0, False) == [] and t.download_s == pytest.approx(0.2)
 
 
+def test_download_and_upload_times_are_from_their_start():
+    t = mc.DownloadTransfer(VEH, GCS, config=CFG)
+    t.start(5.0)
+    t.on_message(M.MAVLink_mission_count_message(*GCS, 1, 0), 5.2)
+    t.on_message(home_item(DEFAULT_HOME).to_message(*GCS), 5.5)
+    assert t.download_s == pytest.approx(0.5)
+    u = mc.UploadTransfer([home_item(DEFAULT_HOME)], VEH, GCS, config=CFG)
+    u.start(7.0)
+    u.on_message(M.MAVLink_mission_request_int_message(*GCS, 0, 0), 7.1)
+    u.on_message(M.MAVLink_mission_ack_message(*GCS, M.MAV_MISSION_ACCEPTED, 0), 7.25)
+    assert u.upload_s == pytest.approx(0.25)
+
+
 def test_a_download_nack_then_the_count_carries_on():
     t = mc.DownloadTransfer(VEH, GCS, config=CFG)
     t.start(0.0)
