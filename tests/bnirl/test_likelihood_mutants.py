@@ -8,7 +8,7 @@ import re
 import numpy as np
 import pytest
 
-from bnirl.likelihood import action_comparison_loglik, q_value_loglik
+from bnirl.likelihood import action_comparison_loglik, q_value_loglik, with_outliers
 
 
 @pytest.mark.parametrize(
@@ -48,3 +48,18 @@ def test_action_comparison_writes_into_out_and_scales_by_alpha():
     res = action_comparison_loglik(d2, 4.0, out=out)
     assert res is out and out.tolist() == [[-8.0, -2.0]] and d2.tolist() == [[2.0, 0.5]]
     assert action_comparison_loglik(d2, 1e-300).tolist() == [[-2e-300, -5e-301]]  # any positive alpha
+
+
+@pytest.mark.parametrize("floor", [0.0, -1.0, float("nan")])
+def test_the_outlier_floor_must_be_positive(floor: float):
+    with pytest.raises(ValueError, match=f"^the outlier floor must be positive, got {floor}$"):
+        with_outliers(np.zeros((1, 1)), floor)
+
+
+def test_the_outlier_floor_adds_its_probability_in_place():
+    ll = np.array([[0.0, -3.0], [-50.0, np.log(0.5)]])
+    expect = np.log(np.exp(ll) + np.exp(-2.0))
+    assert np.allclose(with_outliers(ll, 2.0), expect, rtol=0, atol=1e-12)
+    assert with_outliers(ll, 5e-324)[0, 0] == pytest.approx(np.log(2.0))  # the smallest positive floor is kept
+    out = with_outliers(ll, 2.0, out=ll)
+    assert out is ll and np.allclose(ll, expect, rtol=0, atol=1e-12)
