@@ -338,9 +338,13 @@ def main() -> None:
         int(option("--seed", "0")),
         float(option("--timeout", "60")),
     )
-    import numpy  # noqa: F401 - the heavy imports are done once, before the forks
+    import hypothesis.strategies  # noqa: F401 - the heavy third-party imports are done once, before the forks
+    import numpy  # noqa: F401
     import pymavlink.dialects.v20.ardupilotmega  # noqa: F401
+    import pymavlink.mavutil  # noqa: F401
+    import pymavlink.mavwp  # noqa: F401
     import pytest  # noqa: F401
+    import scipy.special  # noqa: F401
 
     out = [run_module(m, MODULES[m], sample, seed, timeout_s) for m in chosen]
     command = " ".join(["python", "benchmarks/mutation.py", *args])

@@ -457,3 +457,12 @@ def test_the_models_are_values_that_cannot_be_changed(value: object, field: str)
     with pytest.raises(dataclasses.FrozenInstanceError):
         setattr(value, field, 0)
     assert hash(value) == hash(dataclasses.replace(value))
+
+
+def test_the_centimetre_tolerance_is_for_the_altitude_only():
+    speed = mission_frame_item(CMD_DO_CHANGE_SPEED, (1, 1.5, -1, 0))
+    close = dataclasses.replace(speed, param2=1.50005)  # within 1e-4 of the speed, but not at float32
+    assert item_differences(speed, close, ardupilot=True) == ["param2 1.5 != 1.50005"]
+    waypoint = wp(1, param1=1.0, param2=0.0, param3=0.0)
+    near = dataclasses.replace(waypoint, param1=1.00005)
+    assert item_differences(waypoint, near, ardupilot=True) == ["param1 1.0 != 1.00005"]
