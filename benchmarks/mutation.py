@@ -70,8 +70,18 @@ MODULES: dict[str, list[str]] = {
 """Each module and the tests that import it (what a mutant of it is run against), the quick targeted ones first
 (the run stops at the first failure, so a killed mutant costs only the tests before it)."""
 
+TRANSFER_STATE_VALUE = (
+    "a TransferState member's value: the states are compared by identity, their values never read or shown"
+)
 EQUIVALENT: dict[str, dict[tuple[str, str], str]] = {
     "groundstation/mavlink/mission_client.py": {
+        (
+            'STARTING = "waiting for the vehicle\'s first answer"',
+            "'waiting for the vehi' -> 'XX...XX'",
+        ): TRANSFER_STATE_VALUE,
+        ('TRANSFERRING = "transferring items"', "'transferring items' -> 'XX...XX'"): TRANSFER_STATE_VALUE,
+        ('DONE = "done"', "'done' -> 'XX...XX'"): TRANSFER_STATE_VALUE,
+        ('FAILED = "failed"', "'failed' -> 'XX...XX'"): TRANSFER_STATE_VALUE,
         ("if self.state is TransferState.STARTING or self.last_sent is None:", "Or -> And"): (
             "an unfinished upload is STARTING exactly while last_sent is None (on_message sets both together, "
             "nothing else sets either), so the two tests always agree"

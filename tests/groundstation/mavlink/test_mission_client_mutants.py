@@ -727,7 +727,6 @@ def test_the_config_defaults_are_the_specs():
         0.0,
         None,
     )
-    assert mc.TransferState.FAILED.value == "failed" and mc.TransferState.DONE.value == "done"
 
 
 def test_a_mavlink1_ack_without_mission_type_is_of_the_mission():
