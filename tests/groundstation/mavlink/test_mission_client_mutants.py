@@ -553,6 +553,30 @@ def test_plan_items_are_renumbered_and_typed_before_they_go(vehicle):
     loose = [dataclasses.replace(it, seq=9, mission_type=0) for it in rally_items(RALLY)]
     mc.upload_plan_items(link, loose, MISSION_TYPE_RALLY, verify=False)
     assert peer.plans[MISSION_TYPE_RALLY] == on_wire(rally_items(RALLY))
+    assert mc.upload_plan_items(link, loose, MISSION_TYPE_RALLY).verified  # read back unless told not to
+
+
+def test_an_amsl_rally_point_is_above_home_by_the_home_altitude_given(vehicle):
+    peer, link = vehicle()
+    lat, lon = ll(0.0, 2.0)
+    amsl = MissionItem(
+        0,
+        M.MAV_FRAME_GLOBAL_INT,
+        M.MAV_CMD_NAV_RALLY_POINT,
+        0,
+        1,
+        0,
+        0,
+        0,
+        0,
+        deg_to_e7(lat),
+        deg_to_e7(lon),
+        12.0,
+        MISSION_TYPE_RALLY,
+    )
+    peer.plans[MISSION_TYPE_RALLY] = (amsl,)
+    assert mc.download_rally(link) == (RallyPoint(lat, lon, 12.0),)  # no home altitude: 0
+    assert mc.download_rally(link, home_alt_m=10.0) == (RallyPoint(lat, lon, 2.0),)
 
 
 def test_no_fence_clears_the_vehicles(vehicle):
