@@ -872,3 +872,17 @@ def test_an_upload_cancel_is_addressed_to_the_vehicle_with_the_mission_type():
     assert (cancel.target_system, cancel.target_component, cancel.mission_type) == (1, 1, MISSION_TYPE_RALLY)
     (count,) = mc.UploadTransfer(list(rally_items(RALLY)), VEH, GCS, mission_type=2, config=CFG).start(0.0)
     assert (count.count, count.mission_type, count.target_system) == (2, 2, 1)
+
+
+@pytest.mark.parametrize(
+    "value, field",
+    [
+        (mc.TransferConfig(), "retries"),  # shared as the transfers' default argument: must not be changeable
+        (mc.UploadResult(1, 0.5, True, 0), "verified"),
+        (mc.DownloadResult(Mission((home_item(DEFAULT_HOME),)), 0.5), "download_s"),
+    ],
+)
+def test_the_config_and_results_are_immutable_values(value: object, field: str):
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        setattr(value, field, 0)
+    assert hash(value) == hash(dataclasses.replace(value))
