@@ -74,7 +74,16 @@ TRANSFER_STATE_VALUE = (
     "a TransferState member's value: the states are compared by identity, their values never read or shown"
 )
 EQUIVALENT: dict[str, dict[tuple[str, str], str]] = {
+    "groundstation/mission/validate.py": {
+        ('if params.get("GF_ACTION", 1) == 0:', "1 -> 2"): (
+            "the default only has to differ from 0 (GF_ACTION absent: the fence acts); 1 and 2 both do"
+        ),
+    },
     "groundstation/mavlink/mission_client.py": {
+        ("self._last_progress_s = 0.0", "0.0 -> 1.0"): (
+            "overwritten by start(), the transfer's beginning, which run_transfer (and every test) calls before any "
+            "message or timeout"
+        ),
         (
             'STARTING = "waiting for the vehicle\'s first answer"',
             "'waiting for the vehi' -> 'XX...XX'",

@@ -886,3 +886,11 @@ def test_the_config_and_results_are_immutable_values(value: object, field: str):
     with pytest.raises(dataclasses.FrozenInstanceError):
         setattr(value, field, 0)
     assert hash(value) == hash(dataclasses.replace(value))
+
+
+def test_an_upload_does_not_tolerate_invalid_sequence_unless_told():
+    t = mc.UploadTransfer(mc._wire_items(mission(), True), VEH, GCS, config=CFG)
+    t.start(0.0)
+    t.on_message(M.MAVLink_mission_request_int_message(*GCS, 0, 0), 0.1)
+    t.on_message(M.MAVLink_mission_ack_message(*GCS, M.MAV_MISSION_INVALID_SEQUENCE, 0), 0.2)
+    assert t.state is mc.TransferState.FAILED and t.error.result == M.MAV_MISSION_INVALID_SEQUENCE

@@ -4,6 +4,7 @@ for 0/0 to mean "here" again."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -40,3 +41,29 @@ def test_zero_zero_with_home_at_null_island_is_the_place_and_is_fenced():
     problems = mission_problems(Mission(tuple(items)), TINY, home=home)
     assert [p.split(":")[0] for p in problems] == ["item 2 (MAV_CMD_NAV_WAYPOINT)"]
     assert "outside the fence radius 0.001 m (FENCE_RADIUS)" in problems[0]
+
+
+def test_any_one_px4_geofence_parameter_makes_it_a_px4_fence():
+    radius_only = ArenaLimits.from_params({"GF_MAX_HOR_DIST": 30.0})
+    assert (radius_only.fence_radius_m, radius_only.alt_max_m, radius_only.radius_param) == (
+        30.0,
+        None,
+        "GF_MAX_HOR_DIST",
+    )
+    alt_only = ArenaLimits.from_params({"GF_MAX_VER_DIST": 8.0})
+    assert (alt_only.fence_radius_m, alt_only.alt_max_m, alt_only.alt_max_param) == (None, 8.0, "GF_MAX_VER_DIST")
+    action_only = ArenaLimits.from_params({"GF_ACTION": 1.0}, ArenaLimits(fence_radius_m=5.0, alt_max_m=3.0))
+    assert (action_only.fence_radius_m, action_only.alt_max_m) == (None, None)  # no distance given: no limit
+
+
+def test_the_ceiling_must_be_above_the_floor_not_on_it():
+    with pytest.raises(ValueError, match="^alt_max_m 2.0 must exceed alt_min_m 2.0$"):
+        ArenaLimits(alt_max_m=2.0, alt_min_m=2.0)
+    assert ArenaLimits(alt_max_m=2.0, alt_min_m=1.999).alt_max_m == 2.0
+
+
+def test_the_limits_are_an_immutable_value():
+    limits = ArenaLimits(fence_radius_m=5.0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        limits.fence_radius_m = 1.0  # type: ignore[misc]
+    assert hash(limits) == hash(ArenaLimits(fence_radius_m=5.0))
