@@ -75,6 +75,9 @@ TRANSFER_STATE_VALUE = (
 )
 EQUIVALENT: dict[str, dict[tuple[str, str], str]] = {
     "groundstation/mission/validate.py": {
+        ('enabled = params.get("FENCE_ENABLE", 1) != 0', "1 -> 2"): (
+            "the default only has to differ from 0 (FENCE_ENABLE absent: taken as on); 1 and 2 both do"
+        ),
         ('if params.get("GF_ACTION", 1) == 0:', "1 -> 2"): (
             "the default only has to differ from 0 (GF_ACTION absent: the fence acts); 1 and 2 both do"
         ),
