@@ -16,10 +16,11 @@ a forked child of a process that has already imported the heavy libraries, in a 
 *killed* when a test fails (or the run exceeds its timeout), *survives* otherwise. The score is killed over
 mutants run; survivors are listed (line, change) so each can be judged equivalent or turned into a test.
 
-    python benchmarks/mutation.py [--module NAME]... [--sample N] [--seed S] [--timeout S]
+    python benchmarks/mutation.py [--module NAME]... [--sample N] [--seed S] [--timeout S] [--survivors-of JSON]
 
 ``--sample N`` runs N mutants drawn at random (seeded) from all of a module's; 0 runs all. Each mutant's outcome is
-printed to stderr as it comes (``module:line change: outcome``).
+printed to stderr as it comes (``module:line change: outcome``). ``--survivors-of JSON`` runs only the mutants an
+earlier run's output lists as survivors (by line and change), against the tests as they are now.
 """
 
 from __future__ import annotations
@@ -303,7 +304,9 @@ def _run_tests(tree: Path, tests: list[str], timeout_s: float) -> str:
     return "timeout"
 
 
-def run_module(module: str, tests: list[str], sample: int, seed: int, timeout_s: float) -> dict:
+def run_module(
+    module: str, tests: list[str], sample: int, seed: int, timeout_s: float, only: set[tuple[int, str]] | None = None
+) -> dict:
     """Mutation score of one module against its tests (a copy of the tree, the module replaced per mutant)."""
     source = (ROOT / module).read_text()
     every = mutants(source)
@@ -315,6 +318,8 @@ def run_module(module: str, tests: list[str], sample: int, seed: int, timeout_s:
         if (lines[m.line - 1].strip(), m.change) in judged
     ]
     candidates = [m for m in every if (lines[m.line - 1].strip(), m.change) not in judged]
+    if only is not None:  # the survivors of an earlier run (every mutant at such a line with such a change)
+        candidates = [m for m in candidates if (m.line, m.change) in only]
     chosen = candidates if sample <= 0 or sample >= len(candidates) else random.Random(seed).sample(candidates, sample)
     work = Path(tempfile.mkdtemp(prefix="mutation-"))
     try:
@@ -368,7 +373,12 @@ def main() -> None:
     import pytest  # noqa: F401
     import scipy.special  # noqa: F401
 
-    out = [run_module(m, MODULES[m], sample, seed, timeout_s) for m in chosen]
+    previous = option("--survivors-of", "")
+    only: dict[str, set[tuple[int, str]]] = {}
+    if previous:
+        for result in json.loads(Path(previous).read_text())["modules"]:
+            only[result["module"]] = {(s["line"], s["change"]) for s in result["survivors"]}
+    out = [run_module(m, MODULES[m], sample, seed, timeout_s, only.get(m, set()) if previous else None) for m in chosen]
     command = " ".join(["python", "benchmarks/mutation.py", *args])
     print(json.dumps({"command": command, "sample": sample, "seed": seed, "modules": out}))
 
