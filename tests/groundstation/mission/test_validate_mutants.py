@@ -12,7 +12,7 @@ import pytest
 from groundstation.mission.items import Mission
 from groundstation.mission.validate import ArenaLimits, mission_problems
 from vehicle_sim.protocol.geodesy import Home
-from vehicle_sim.protocol.mission_item import MissionItem, home_item
+from vehicle_sim.protocol.mission_item import CMD_NAV_ATTITUDE_TIME, MissionItem, home_item
 
 WP, TAKEOFF = 16, 22
 TINY = ArenaLimits(fence_radius_m=0.001)  # 1 mm: 1e-7 degree (about 1.1 cm) is outside it
@@ -67,3 +67,34 @@ def test_the_limits_are_an_immutable_value():
     with pytest.raises(dataclasses.FrozenInstanceError):
         limits.fence_radius_m = 1.0  # type: ignore[misc]
     assert hash(limits) == hash(ArenaLimits(fence_radius_m=5.0))
+
+
+HOME_HERE = Home(47.0, 8.0, 500.0)
+
+
+def with_item(item: MissionItem) -> Mission:
+    takeoff = MissionItem(0, 3, TAKEOFF, 0, 1, 0, 0, 0, math.nan, 0, 0, 2.0)
+    wp = MissionItem(0, 3, WP, 0, 1, 0, 0, 0, math.nan, 470000000, 80000000, 2.0)
+    return Mission.from_items([home_item(HOME_HERE), takeoff, wp, item])
+
+
+@pytest.mark.parametrize("x, y", [(-900_000_000, -1_800_000_000), (900_000_000, 1_800_000_000)])
+def test_the_poles_and_the_antimeridian_are_in_range(x: int, y: int):
+    far = MissionItem(0, 3, WP, 0, 1, 0, 0, 0, math.nan, x, y, 2.0)
+    assert not [p for p in mission_problems(with_item(far), ArenaLimits(), home=HOME_HERE) if "out of range" in p]
+    beyond = MissionItem(0, 3, WP, 0, 1, 0, 0, 0, math.nan, x + (1 if x > 0 else -1), y, 2.0)
+    assert any("out of range" in p for p in mission_problems(with_item(beyond), ArenaLimits(), home=HOME_HERE))
+
+
+@pytest.mark.parametrize("roll, ok", [(180.0, True), (-180.0, True), (180.5, False), (-180.001, False)])
+def test_an_attitude_roll_of_exactly_180_degrees_is_kept(roll: float, ok: bool):
+    attitude = MissionItem(0, 2, CMD_NAV_ATTITUDE_TIME, 0, 1, 2.0, roll, 0, 0, 0, 0, 0.0)
+    problems = mission_problems(with_item(attitude), ArenaLimits(), home=HOME_HERE)
+    assert problems == ([] if ok else [f"item 3 (MAV_CMD_NAV_ATTITUDE_TIME): roll {roll} deg outside [-180, 180]"])
+
+
+def test_a_jump_to_the_first_item_after_home_is_kept():
+    jump = MissionItem(0, 2, 177, 0, 1, 1.0, -1.0, 0, 0, 0, 0, 0.0)
+    assert mission_problems(with_item(jump), ArenaLimits(), home=HOME_HERE) == []
+    to_home = MissionItem(0, 2, 177, 0, 1, 0.0, -1.0, 0, 0, 0, 0, 0.0)
+    assert mission_problems(with_item(to_home), ArenaLimits(), home=HOME_HERE) != []
