@@ -98,3 +98,15 @@ def test_a_jump_to_the_first_item_after_home_is_kept():
     assert mission_problems(with_item(jump), ArenaLimits(), home=HOME_HERE) == []
     to_home = MissionItem(0, 2, 177, 0, 1, 0.0, -1.0, 0, 0, 0, 0, 0.0)
     assert mission_problems(with_item(to_home), ArenaLimits(), home=HOME_HERE) != []
+
+
+@pytest.mark.parametrize("speed, ok", [(0.0, False), (1e-9, True), (-1.0, True), (-2.0, True), (-3.0, False)])
+def test_a_speed_change_is_positive_or_minus_one_or_two(speed: float, ok: bool):
+    change = MissionItem(0, 2, 178, 0, 1, 1.0, speed, -1.0, 0, 0, 0, 0.0)
+    problems = mission_problems(with_item(change), ArenaLimits(), home=HOME_HERE)
+    assert problems == ([] if ok else [f"item 3 (MAV_CMD_DO_CHANGE_SPEED): speed {speed} m/s must be > 0 (or -1/-2)"])
+
+
+def test_a_px4_distance_under_a_metre_is_a_limit():
+    small = ArenaLimits.from_params({"GF_ACTION": 1.0, "GF_MAX_HOR_DIST": 0.5, "GF_MAX_VER_DIST": 0.5})
+    assert (small.fence_radius_m, small.alt_max_m) == (0.5, 0.5)
