@@ -10,7 +10,7 @@ import math
 import pytest
 
 from groundstation.mission.items import Mission
-from groundstation.mission.validate import ArenaLimits, mission_problems
+from groundstation.mission.validate import ArenaLimits, MissionRejected, mission_problems, validate_mission
 from vehicle_sim.protocol.geodesy import Home
 from vehicle_sim.protocol.mission_item import CMD_NAV_ATTITUDE_TIME, MissionItem, home_item
 
@@ -82,8 +82,11 @@ def with_item(item: MissionItem) -> Mission:
 def test_the_poles_and_the_antimeridian_are_in_range(x: int, y: int):
     far = MissionItem(0, 3, WP, 0, 1, 0, 0, 0, math.nan, x, y, 2.0)
     assert not [p for p in mission_problems(with_item(far), ArenaLimits(), home=HOME_HERE) if "out of range" in p]
-    beyond = MissionItem(0, 3, WP, 0, 1, 0, 0, 0, math.nan, x + (1 if x > 0 else -1), y, 2.0)
-    assert any("out of range" in p for p in mission_problems(with_item(beyond), ArenaLimits(), home=HOME_HERE))
+    step = 1 if x > 0 else -1
+    for bx, by in ((x + step, y), (x, y + step)):
+        beyond = MissionItem(0, 3, WP, 0, 1, 0, 0, 0, math.nan, bx, by, 2.0)
+        problems = mission_problems(with_item(beyond), ArenaLimits(), home=HOME_HERE)
+        assert f"item 3 (MAV_CMD_NAV_WAYPOINT): lat/lon {bx}, {by} (1e-7 deg) out of range" in problems
 
 
 @pytest.mark.parametrize("roll, ok", [(180.0, True), (-180.0, True), (180.5, False), (-180.001, False)])
@@ -110,3 +113,16 @@ def test_a_speed_change_is_positive_or_minus_one_or_two(speed: float, ok: bool):
 def test_a_px4_distance_under_a_metre_is_a_limit():
     small = ArenaLimits.from_params({"GF_ACTION": 1.0, "GF_MAX_HOR_DIST": 0.5, "GF_MAX_VER_DIST": 0.5})
     assert (small.fence_radius_m, small.alt_max_m) == (0.5, 0.5)
+
+
+def test_a_rejection_names_every_reason_in_one_line():
+    bad = MissionItem(0, 2, 178, 0, 1, 1.0, 0.0, -1.0, 0, 0, 0, 0.0)
+    worse = MissionItem(0, 2, 178, 0, 1, 1.0, -3.0, -1.0, 0, 0, 0, 0.0)
+    m = Mission.from_items([*with_item(bad).items, worse])
+    with pytest.raises(MissionRejected) as info:
+        validate_mission(m, ArenaLimits(), home=HOME_HERE)
+    assert str(info.value) == (
+        "mission rejected: item 3 (MAV_CMD_DO_CHANGE_SPEED): speed 0.0 m/s must be > 0 (or -1/-2); "
+        "item 4 (MAV_CMD_DO_CHANGE_SPEED): speed -3.0 m/s must be > 0 (or -1/-2)"
+    )
+    assert len(info.value.reasons) == 2
