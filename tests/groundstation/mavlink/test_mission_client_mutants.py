@@ -410,6 +410,17 @@ def test_ardupilot_invalid_sequence_is_carried_on_other_vehicles_fail(vehicle):
     )
 
 
+def test_a_vehicle_asking_with_the_legacy_mission_request_is_served(vehicle):
+    def legacy(msg: Any) -> list[Any]:
+        if msg.get_type() == "MISSION_REQUEST_INT":
+            return [M.MAVLink_mission_request_message(msg.target_system, msg.target_component, msg.seq, 0)]
+        return [msg]
+
+    peer, link = vehicle(outgoing=legacy)
+    m = mission()
+    assert mc.upload(link, m, verify=False).items == len(m) and peer.items == on_wire(m.items)
+
+
 def test_upload_items_reports_time_and_resends(vehicle):
     peer, link = vehicle()
     upload_s, resends = mc.upload_items(link, list(mission().items))

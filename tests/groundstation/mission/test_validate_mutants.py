@@ -126,3 +126,12 @@ def test_a_rejection_names_every_reason_in_one_line():
         "item 4 (MAV_CMD_DO_CHANGE_SPEED): speed -3.0 m/s must be > 0 (or -1/-2)"
     )
     assert len(info.value.reasons) == 2
+
+
+def test_float32s_largest_value_fits_the_next_double_does_not():
+    biggest = 3.4028234663852886e38
+    fits = MissionItem(0, 3, WP, 0, 1, 0, 0, biggest, math.nan, 470000000, 80000000, 2.0)
+    assert mission_problems(with_item(fits), ArenaLimits(), home=HOME_HERE) == []
+    over = MissionItem(0, 3, WP, 0, 1, 0, 0, math.nextafter(biggest, math.inf), math.nan, 470000000, 80000000, 2.0)
+    (problem,) = mission_problems(with_item(over), ArenaLimits(), home=HOME_HERE)
+    assert problem.startswith("item 3 (MAV_CMD_NAV_WAYPOINT): params and altitude must fit a float32")
