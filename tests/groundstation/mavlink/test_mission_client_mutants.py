@@ -463,6 +463,32 @@ def test_a_download_from_a_vehicle_without_home_uses_the_home_given(vehicle):
     assert peer.of_type("COMMAND_LONG") == []  # the home given: none asked for
 
 
+def test_a_download_answered_with_legacy_float_items_is_read(vehicle):
+    def legacy(msg: Any) -> list[Any]:
+        if msg.get_type() == "MISSION_ITEM_INT":
+            return [MissionItem.from_message(msg).to_float_message(msg.target_system, msg.target_component)]
+        return [msg]
+
+    m = mission()
+    peer, link = vehicle(stored=m.items, outgoing=legacy)
+    got = mc.download(link).mission
+    assert [i.command for i in got.items] == [i.command for i in m.items]
+    assert all(abs(a.x - b.x) < 100 and abs(a.y - b.y) < 100 for a, b in zip(got.items, m.items))  # float32 degrees
+
+
+def test_a_vehicle_refusing_every_download_is_a_rejection_not_a_timeout(vehicle):
+    def busy(msg: Any) -> list[Any]:
+        if msg.get_type() == "MISSION_COUNT":
+            return [M.MAVLink_mission_ack_message(255, 190, M.MAV_MISSION_DENIED, msg.mission_type)]
+        return [msg]
+
+    peer, link = vehicle(outgoing=busy)
+    with pytest.raises(mc.MissionRejectedByVehicle) as info:
+        mc.download(link, **FAST)
+    assert str(info.value) == "mission download refused by the vehicle: MAV_MISSION_DENIED"
+    assert len(peer.of_type("MISSION_REQUEST_LIST")) == FAST["retries"] + 1
+
+
 def test_download_items_of_another_mission_type(vehicle):
     peer, link = vehicle()
     peer.plans[MISSION_TYPE_RALLY] = rally_items(RALLY)
