@@ -385,6 +385,14 @@ def test_a_home_only_mission_to_a_vehicle_without_home_is_an_empty_upload(vehicl
     assert (count.count, count.mission_type) == (0, 0)
 
 
+def test_a_home_only_mission_to_ardupilot_is_one_item(vehicle):
+    peer, link = vehicle()
+    result = mc.upload(link, Mission((home_item(DEFAULT_HOME),)))
+    assert (result.items, result.verified) == (1, True)
+    (count,) = peer.of_type("MISSION_COUNT")
+    assert (count.count, count.mission_type) == (1, 0)
+
+
 def invalid_sequence_once() -> Callable[[Any], list[Any]]:
     """Before its request for item 2, the vehicle NACKs INVALID_SEQUENCE once (ArduPilot on a noisy link)."""
     done = [False]
@@ -839,13 +847,13 @@ def test_exactly_at_the_progress_deadline_is_not_late():
 
 def test_final_ack_lost_ends_at_the_last_timeout():
     t = mc.UploadTransfer(mc._wire_items(mission(), True)[:2], VEH, GCS, config=CFG)
-    t.start(0.0)
-    t.on_message(M.MAVLink_mission_request_int_message(*GCS, 0, 0), 0.5)
-    t.on_message(M.MAVLink_mission_request_int_message(*GCS, 1, 0), 1.0)
+    t.start(10.0)
+    t.on_message(M.MAVLink_mission_request_int_message(*GCS, 0, 0), 10.5)
+    t.on_message(M.MAVLink_mission_request_int_message(*GCS, 1, 0), 11.0)
     while not t.finished:
         now = t.deadline_s
         t.on_timeout(now, vehicle_alive=False)
-    assert t.finished_s == now and t.upload_s == now
+    assert t.finished_s == now and t.upload_s == pytest.approx(now - 10.0) == t.error.elapsed_s
     assert str(t.error) == "mission upload: no MISSION_ACK after the last of 2 items"
 
 
