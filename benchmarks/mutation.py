@@ -84,6 +84,14 @@ EQUIVALENT: dict[str, dict[tuple[str, str], str]] = {
         ),
     },
     "groundstation/mavlink/mission_client.py": {
+        ('target_system = getattr(msg, "target_system", 0)', "0 -> 1"): (
+            "every message a transfer subscribes to (MESSAGE_TYPES) has target_system, in MAVLink 1 and 2: the "
+            "default is never used"
+        ),
+        ('target_component = getattr(msg, "target_component", 0)', "0 -> 1"): (
+            "every message a transfer subscribes to (MESSAGE_TYPES) has target_component, in MAVLink 1 and 2: the "
+            "default is never used"
+        ),
         ("self._last_progress_s = 0.0", "0.0 -> 1.0"): (
             "overwritten by start(), the transfer's beginning, which run_transfer (and every test) calls before any "
             "message or timeout"

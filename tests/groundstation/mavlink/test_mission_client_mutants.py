@@ -310,6 +310,17 @@ def test_exactly_three_differences_have_no_tail(vehicle):
     assert str(info.value).count("seq ") == 3 and "more" not in str(info.value)
 
 
+def test_four_differences_name_three_and_one_more(vehicle):
+    peer, link = vehicle(
+        outgoing=lambda msg: mission_items_out(
+            msg, lambda it: dataclasses.replace(it, z=it.z + 1) if it.command != M.MAV_CMD_NAV_LAND else it
+        )
+    )
+    with pytest.raises(mc.MissionVerifyError) as info:
+        mc.upload(link, mission())
+    assert str(info.value).count("seq ") == 3 and str(info.value).endswith("; and 1 more")
+
+
 def drop_final_ack(times: int) -> Callable[[Any], list[Any]]:
     """The vehicle's ACCEPTED to an upload lost ``times`` times."""
     left = [times]
