@@ -75,6 +75,12 @@ TRANSFER_STATE_VALUE = (
     "a TransferState member's value: the states are compared by identity, their values never read or shown"
 )
 EQUIVALENT: dict[str, dict[tuple[str, str], str]] = {
+    "groundstation/mission/items.py": {
+        ("for a, b in zip(sent.items[from_seq:], got.items[from_seq:], strict=True):", "True -> False"): (
+            "mission_differences returns before this line unless both missions have the same length (this line "
+            "as main has it, once merged)"
+        ),
+    },
     "groundstation/mission/validate.py": {
         ('enabled = params.get("FENCE_ENABLE", 1) != 0', "1 -> 2"): (
             "the default only has to differ from 0 (FENCE_ENABLE absent: taken as on); 1 and 2 both do"

@@ -466,3 +466,10 @@ def test_the_centimetre_tolerance_is_for_the_altitude_only():
     waypoint = wp(1, param1=1.0, param2=0.0, param3=0.0)
     near = dataclasses.replace(waypoint, param1=1.00005)
     assert item_differences(waypoint, near, ardupilot=True) == ["param1 1.0 != 1.00005"]
+
+
+def test_stored_changes_compare_as_far_as_both_missions_go():
+    sent = Mission.from_items([home_item(DEFAULT_HOME), wp(0, param1=0.5), wp(0, param1=0.5)])
+    got = Mission.from_items([home_item(DEFAULT_HOME), wp(0, param1=0.0)])
+    assert stored_changes(sent, got) == ["seq 1 (MAV_CMD_NAV_WAYPOINT): param1 0.5 -> 0"]
+    assert stored_changes(got, sent) == ["seq 1 (MAV_CMD_NAV_WAYPOINT): param1 0 -> 0.5"]
