@@ -492,7 +492,7 @@ def test_a_download_answered_with_legacy_float_items_is_read(vehicle):
     peer, link = vehicle(stored=m.items, outgoing=legacy)
     got = mc.download(link).mission
     assert [i.command for i in got.items] == [i.command for i in m.items]
-    assert all(abs(a.x - b.x) < 100 and abs(a.y - b.y) < 100 for a, b in zip(got.items, m.items))  # float32 degrees
+    assert all(abs(a.x - b.x) < 100 and abs(a.y - b.y) < 100 for a, b in zip(got.items, m.items, strict=True))  # float32 degrees
 
 
 def test_a_vehicle_refusing_every_download_is_a_rejection_not_a_timeout(vehicle):
