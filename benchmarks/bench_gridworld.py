@@ -65,12 +65,13 @@ from pathlib import Path
 
 import numpy as np
 
-from bnirl.gridworld.benchmark import METHODS, demonstration_for
+from bnirl.gridworld.benchmark import demonstration_for
 from bnirl.gridworld.diagnostics import oracle_loss
 from bnirl.gridworld.fig3 import UsageError, grid_shape, main
 from bnirl.gridworld.files import write_atomic
 from bnirl.gridworld.learn import candidate_states
 from bnirl.gridworld.merge import merge_parts
+from bnirl.gridworld.methods import METHODS
 from bnirl.gridworld.parallel import PLANNERS, WorldSpec, world_for
 from bnirl.gridworld.planners.rtdp import RTDPConfig, rtdp_subgoal_q
 from bnirl.gridworld.plots import write_fig3

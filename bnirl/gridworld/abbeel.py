@@ -60,7 +60,7 @@ import numba
 import numpy as np
 
 from bnirl.gridworld.demos import GridDemonstration
-from bnirl.gridworld.mdp import GridWorld
+from bnirl.gridworld.mdp import STAY, GridWorld
 from bnirl.gridworld.metrics import DEFAULT_TIE_TOL, policy_loss, policy_mismatches
 from bnirl.gridworld.planners.farfield import far_field
 from bnirl.gridworld.planners.rewards import linear_indicator_reward
@@ -122,11 +122,12 @@ class AbbeelResult:
     output_component: int
     """Index ``i`` (1..n) of the output policy: ``argmin_i ||mu_E - mu_i||``."""
     policy_loss: float
-    """0-1 loss (fraction) of the output policy."""
+    """Planner fidelity: 0-1 loss (fraction) of the output policy, greedy in the planner's Q (the
+    paper's loss, from exact Q* of ``output_weights``, is :mod:`bnirl.gridworld.evaluation`)."""
     policy_loss_count: int
-    """0-1 loss (the paper's count) of the output policy."""
+    """The same as a count."""
     policy_loss_mixture: float
-    """Expected 0-1 loss (fraction) of the mixture, ``sum_i lambda_i loss_i``."""
+    """Expected planner-fidelity 0-1 loss (fraction) of the mixture, ``sum_i lambda_i loss_i``."""
     policy_loss_count_mixture: float
     """Expected 0-1 loss (count) of the mixture."""
     iterations: int
@@ -140,6 +141,16 @@ class AbbeelResult:
     planner_stats: np.ndarray
     """(iterations, 2) per component: sample-set size (VI: S), rounds (VI: 1)."""
     timing_s: dict[str, float]
+
+    @property
+    def output_weights(self) -> np.ndarray:
+        """(m,) the output policy's reward weights ``w`` (its learned reward is ``w . phi``)."""
+        return self.weights[self.output_component - 1]
+
+    @property
+    def output_subgoal(self) -> int:
+        """The feature state the output reward peaks at (the nearest thing to a learned subgoal)."""
+        return int(self.features[int(np.argmax(self.output_weights))])
 
 
 class PropagationArrays(NamedTuple):
@@ -171,6 +182,9 @@ class GreedyValues(NamedTuple):
     table: np.ndarray
     window: np.ndarray
     prefactor: np.ndarray
+    stay_put: bool = False
+    """The paper RTDP's stay-put boundary: at a sample-set state an outside cell is worth that
+    state's own value (a move there keeps the agent in place), and ties go to stay."""
 
 
 class PropagationWorkspace:
@@ -299,7 +313,9 @@ def _component(prob: _Problem, w: np.ndarray, iteration: int) -> _Component:
                           time.perf_counter() - t1)
     res = _plan_rtdp(prob, w, iteration)
     t1 = time.perf_counter()
-    mu, dropped = _propagate_policy(prob, prob.propagation.arrays.pol, _greedy_values(world, res))
+    stay_put = opts.planner == "rtdp" and opts.rtdp.boundary == "stay-put"
+    mu, dropped = _propagate_policy(prob, prob.propagation.arrays.pol,
+                                    _greedy_values(world, res, stay_put))
     return _Component(res.q, mu, dropped, int(res.states.size), res.rounds, t1 - t0,
                       time.perf_counter() - t1)
 
@@ -344,13 +360,14 @@ def _no_targets() -> Targets:
     return make_targets(np.empty(0, dtype=np.int64), np.empty(0), 0.0, 1, 1)
 
 
-def _greedy_values(world: GridWorld, res: RTDPResult) -> GreedyValues:
-    """The values RTDP's greedy policy reads, with its outside rule."""
+def _greedy_values(world: GridWorld, res: RTDPResult, stay_put: bool = False) -> GreedyValues:
+    """The values RTDP's greedy policy reads, with its outside rule (the paper's: ``stay_put``
+    or 0 outside)."""
     loc = np.full(world.n_states, -1, dtype=np.int32)
     loc[res.states] = np.arange(res.states.size, dtype=np.int32)
-    if not isinstance(res, FarFieldResult):  # the paper's rule: 0 outside
+    if not isinstance(res, FarFieldResult):
         empty = _given_policy()
-        return empty._replace(loc=loc, values=res.values)
+        return empty._replace(loc=loc, values=res.values, stay_put=stay_put)
     ff = far_field(world.p_success, world.gamma)
     pos = res.outside_states
     posw = res.outside_weights
@@ -467,9 +484,31 @@ def _grow_i(arr, need):
 
 
 @numba.njit(cache=True)
+def _stay_put_greedy(s, here, nxt, greedy):
+    """Greedy action at sample-set slot ``here`` (state ``s``) on the stay-put sample set: an
+    outside cell is worth ``s``'s own value; ties to stay, then the lowest index."""
+    v_here = greedy.values[here]
+    best_a = STAY
+    best_v = v_here
+    for k in range(nxt.shape[1]):
+        j = greedy.loc[nxt[s, k]]
+        v = greedy.values[j] if j >= 0 else v_here
+        if v > best_v:
+            best_v = v
+            best_a = k
+    return best_a
+
+
+@numba.njit(cache=True)
 def _lazy_greedy(s, model, greedy, arrays, touched, n_touched):
-    """Greedy action at ``s`` in the RTDP values (``UNIFORM`` if all successors tie); count."""
+    """Greedy action at ``s`` in the RTDP values (``UNIFORM`` if all successors tie); count.
+
+    Stay-put (paper RTDP): at a sample-set state :func:`_stay_put_greedy`; off the set the
+    planner has no values and the zero rule below applies.
+    """
     nxt = model.next_state
+    if greedy.stay_put and greedy.loc[s] >= 0:
+        return _stay_put_greedy(s, greedy.loc[s], nxt, greedy), n_touched
     best_v = -np.inf
     low_v = np.inf
     best_a = 0

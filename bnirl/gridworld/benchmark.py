@@ -20,56 +20,30 @@ size (``world_seconds``), not charged to any method.
 
 from __future__ import annotations
 
-import hashlib
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from bnirl.gridworld.abbeel import AbbeelOptions, learn_abbeel
+from bnirl.gridworld.cells import Cell, RunRecord
 from bnirl.gridworld.demos import GridDemonstration, random_demonstration
+from bnirl.gridworld.evaluation import bnirl_paper_loss, linear_paper_loss, target_agreement
 from bnirl.gridworld.learn import learn_bnirl
 from bnirl.gridworld.mdp import GridWorld
 from bnirl.gridworld.memory import peak_mb, process_tree, reset_peak
+from bnirl.gridworld.methods import METHODS, Method
 from bnirl.gridworld.metrics import DEFAULT_TIE_TOL
 from bnirl.gridworld.parallel import CandidatePlanner, DaskPlanner, LocalPlanner, WorldSpec, world_for
 from bnirl.gridworld.planners.rtdp import RTDPConfig
 from bnirl.gridworld.planners.value_iteration import ARRAYS_PER_COLUMN, DEFAULT_CHUNK_MB, chunk_columns
-from bnirl.gridworld.stats import summarize
 from bnirl.gridworld.warmup import compile_kernels, far_field_setup
+
+__all__ = ["METHODS", "BenchConfig", "SweepOutcome", "demonstration_for", "run_benchmark"]
 
 VI_NS_PER_UPDATE = 4.0
 """Assumed cost of one state x reward backup before any run has calibrated it."""
-
-
-@dataclass(frozen=True)
-class Method:
-    """One curve of Fig. 3: a learner with a planner, serial or parallel."""
-
-    name: str
-    label: str
-    learner: str
-    """``"bnirl"`` or ``"abbeel"``."""
-    planner: str
-    """``"vi"``, ``"rtdp"`` (the paper's) or ``"rtdp-farfield"`` (ours)."""
-    parallel: bool = False
-
-    @property
-    def uses_rtdp(self) -> bool:
-        """True for the RTDP planners (they report rounds and sample-set sizes)."""
-        return self.planner != "vi"
-
-
-METHODS: dict[str, Method] = {m.name: m for m in (
-    Method("bnirl-vi", "BNIRL, value iteration", "bnirl", "vi"),
-    Method("abbeel-vi", "Abbeel IRL, value iteration", "abbeel", "vi"),
-    Method("bnirl-rtdp", "BNIRL, RTDP (paper)", "bnirl", "rtdp"),
-    Method("abbeel-rtdp", "Abbeel IRL, RTDP (paper)", "abbeel", "rtdp"),
-    Method("bnirl-rtdp-parallel", "BNIRL, parallel RTDP (paper)", "bnirl", "rtdp", parallel=True),
-    Method("bnirl-rtdp-farfield", "BNIRL, far-field RTDP (ours)", "bnirl", "rtdp-farfield"),
-    Method("abbeel-rtdp-farfield", "Abbeel IRL, far-field RTDP (ours)", "abbeel", "rtdp-farfield"),
-)}
 
 
 @dataclass(frozen=True)
@@ -99,120 +73,6 @@ class BenchConfig:
     max_memory_mb: float = 2000.0
     vi_chunk_mb: float = DEFAULT_CHUNK_MB
     tie_tol: float = DEFAULT_TIE_TOL
-
-
-@dataclass(frozen=True)
-class RunRecord:
-    """One method on one demonstration."""
-
-    seconds: float
-    """Wall time of the run, set-up excluded."""
-    loss: float
-    """0-1 loss of the output policy, as a fraction of the observations."""
-    loss_count: float
-    """The same as a count of mismatched observations (the paper's form)."""
-    candidates: int
-    observations: int
-    peak_mb: float
-    rounds: float | None = None
-    """RTDP: mean rounds per planner run (candidates / projection iterations)."""
-    sample_states: float | None = None
-    """RTDP: mean final sample-set size per planner run."""
-    grew: float | None = None
-    """RTDP: fraction of planner runs with more than one round."""
-    loss_mixture: float | None = None
-    """Abbeel: the mixture's expected loss (fraction)."""
-    loss_count_mixture: float | None = None
-    subgoals: np.ndarray | None = None
-    """BNIRL: subgoal state of each observation (serial vs parallel check)."""
-
-
-@dataclass
-class Cell:
-    """Accumulated runs of one method at one size."""
-
-    method: Method
-    states: int
-    grid: str
-    first_repeat: int = 0
-    """Index of the demonstration of ``runs[0]`` (the others follow in order)."""
-    setup_seconds: float = 0.0
-    runs: list[RunRecord] = field(default_factory=list)
-    extra: dict[str, object] = field(default_factory=dict)
-    skipped: str | None = None
-
-    def as_json(self) -> dict[str, object]:
-        """The result object of this cell (field meanings: module docstring, ``docs/gridworld.md``)."""
-        base: dict[str, object] = {"method": self.method.name, "states": self.states,
-                                   "grid": self.grid}
-        if not self.runs:
-            base.update({"skipped": True, "reason": self.skipped or "not run", "repeats": 0})
-            return base
-        base.update(_time_fields(self))
-        base.update(_loss_fields("policy_loss", [r.loss for r in self.runs],
-                                 [r.loss_count for r in self.runs]))
-        base["peak_mb"] = max(r.peak_mb for r in self.runs)
-        base["candidates_mean"] = float(np.mean([r.candidates for r in self.runs]))
-        base["observations_mean"] = float(np.mean([r.observations for r in self.runs]))
-        if self.method.uses_rtdp:
-            base["rounds_mean"] = float(np.mean([r.rounds for r in self.runs]))
-            base["sample_states_mean"] = float(np.mean([r.sample_states for r in self.runs]))
-            base["grew_fraction"] = float(np.mean([r.grew for r in self.runs]))
-        if self.method.learner == "abbeel":
-            mix = _loss_fields("policy_loss_mixture", [r.loss_mixture for r in self.runs],
-                               [r.loss_count_mixture for r in self.runs])
-            base.update({k: v for k, v in mix.items() if not k.endswith(("_median", "_min", "_max"))})
-        if self.skipped is not None:
-            base["note"] = self.skipped
-        base["first_repeat"] = self.first_repeat
-        base["per_run"] = per_run_fields(self.method, self.runs)
-        base.update(self.extra)
-        return base
-
-
-def per_run_fields(method: Method, runs: list[RunRecord]) -> dict[str, list]:
-    """Every run's own figures (``per_run`` of a result), enough to pool cells run in parts."""
-    cols: dict[str, list] = {
-        "run_seconds": [r.seconds for r in runs], "policy_loss": [r.loss for r in runs],
-        "policy_loss_count": [r.loss_count for r in runs],
-        "candidates": [r.candidates for r in runs], "observations": [r.observations for r in runs],
-        "peak_mb": [r.peak_mb for r in runs]}
-    if method.uses_rtdp:
-        cols.update({"rounds": [r.rounds for r in runs],
-                     "sample_states": [r.sample_states for r in runs],
-                     "grew": [r.grew for r in runs]})
-    if method.learner == "abbeel":
-        cols.update({"policy_loss_mixture": [r.loss_mixture for r in runs],
-                     "policy_loss_count_mixture": [r.loss_count_mixture for r in runs]})
-    if all(r.subgoals is not None for r in runs):
-        cols["subgoals_sha1"] = [subgoals_digest(r.subgoals) for r in runs]
-    return cols
-
-
-def subgoals_digest(subgoals: np.ndarray) -> str:
-    """SHA-1 of a run's subgoal assignment (compares serial and parallel runs across files)."""
-    return hashlib.sha1(np.ascontiguousarray(subgoals, dtype=np.int64).tobytes()).hexdigest()
-
-
-def _time_fields(cell: Cell) -> dict[str, object]:
-    run = summarize([r.seconds for r in cell.runs], lower=0.0)
-    t = run.shifted(cell.setup_seconds)
-    return {"repeats": t.n, "seconds": t.mean, "seconds_ci95": _ci(t.ci95),
-            "seconds_median": t.median, "seconds_min": t.min, "seconds_max": t.max,
-            "run_seconds": run.mean, "setup_seconds": cell.setup_seconds}
-
-
-def _loss_fields(name: str, fractions: list, counts: list) -> dict[str, object]:
-    frac = summarize(fractions, lower=0.0, upper=1.0)
-    cnt = summarize(counts, lower=0.0)
-    count_name = name.replace("policy_loss", "policy_loss_count")
-    return {name: frac.mean, f"{name}_ci95": _ci(frac.ci95), f"{name}_median": frac.median,
-            f"{name}_min": frac.min, f"{name}_max": frac.max,
-            count_name: cnt.mean, f"{count_name}_ci95": _ci(cnt.ci95)}
-
-
-def _ci(ci: tuple[float, float] | None) -> list[float] | None:
-    return None if ci is None else [ci[0], ci[1]]
 
 
 @dataclass
@@ -290,29 +150,41 @@ def vi_skip_reason(method: Method, world: GridWorld, g_max: int, cfg: BenchConfi
 
 def run_once(method: Method, world: GridWorld, demo: GridDemonstration, cfg: BenchConfig,
              repeat: int, pool: CandidatePlanner | None) -> RunRecord:
-    """One learning run of ``method`` on ``demo``, timed and with its peak memory."""
+    """One learning run of ``method`` on ``demo``, timed and with its peak memory, then scored
+    with the paper's loss (exact Q*, timed apart as ``eval_seconds``)."""
     pids = process_tree()
     reset_peak(pids)
+    rtdp = RTDPConfig(boundary=method.boundary)
     t0 = time.perf_counter()
     if method.learner == "bnirl":
         rng = np.random.default_rng([cfg.seed, world.n_states, repeat, 1])
         res = learn_bnirl(world, demo, rng, planner=method.planner, alpha=cfg.alpha, eta=cfg.eta,
                           sweeps=cfg.sweeps, executor=pool if method.parallel else None,
-                          tie_tol=cfg.tie_tol)
+                          tie_tol=cfg.tie_tol, rtdp=rtdp)
         seconds = time.perf_counter() - t0
-        return RunRecord(seconds, res.policy_loss, float(res.policy_loss_count),
-                         int(res.candidates.size), demo.n_observations, peak_mb(pids),
-                         subgoals=res.subgoal_of_observation,
-                         **_planner_fields(method, res.planner_stats))
-    sim_seed = int(np.random.SeedSequence([cfg.seed, world.n_states, repeat, 2]).generate_state(1)[0])
-    ab = learn_abbeel(world, demo, options=AbbeelOptions(
-        planner=method.planner, max_iter=cfg.abbeel_iters, tie_tol=cfg.tie_tol,
-        rtdp=RTDPConfig(seed=sim_seed)))
-    seconds = time.perf_counter() - t0
-    return RunRecord(seconds, ab.policy_loss, float(ab.policy_loss_count), int(ab.features.size),
-                     demo.n_observations, peak_mb(pids), loss_mixture=ab.policy_loss_mixture,
-                     loss_count_mixture=ab.policy_loss_count_mixture,
-                     **_planner_fields(method, ab.planner_stats))
+        mem = peak_mb(pids)
+        subgoals = res.subgoal_of_observation
+        paper = bnirl_paper_loss(world, demo, subgoals, tie_tol=cfg.tie_tol)
+        extra = {"planner_loss": res.policy_loss, "planner_loss_count": float(res.policy_loss_count),
+                 "partitions": float(res.posterior.n_partitions), "candidates": int(res.candidates.size),
+                 **_planner_fields(method, res.planner_stats)}
+    else:
+        sim_seed = int(np.random.SeedSequence([cfg.seed, world.n_states, repeat, 2]).generate_state(1)[0])
+        ab = learn_abbeel(world, demo, options=AbbeelOptions(
+            planner=method.planner, max_iter=cfg.abbeel_iters, tie_tol=cfg.tie_tol,
+            rtdp=RTDPConfig(seed=sim_seed, boundary=method.boundary)))
+        seconds = time.perf_counter() - t0
+        mem = peak_mb(pids)
+        subgoals = np.full(demo.n_observations, ab.output_subgoal, dtype=np.int64)
+        paper = linear_paper_loss(world, demo, ab.features, ab.output_weights, tie_tol=cfg.tie_tol)
+        extra = {"planner_loss": ab.policy_loss, "planner_loss_count": float(ab.policy_loss_count),
+                 "loss_mixture": ab.policy_loss_mixture,
+                 "loss_count_mixture": ab.policy_loss_count_mixture, "candidates": int(ab.features.size),
+                 **_planner_fields(method, ab.planner_stats)}
+    agree, dist = target_agreement(world, demo, subgoals)
+    return RunRecord(seconds=seconds, loss=paper.fraction, loss_count=float(paper.count),
+                     observations=demo.n_observations, peak_mb=mem, eval_seconds=paper.seconds,
+                     target_agreement=agree, target_distance=dist, subgoals=subgoals, **extra)
 
 
 def _planner_fields(method: Method, stats: np.ndarray) -> dict[str, float]:
@@ -372,14 +244,6 @@ def _stop_note(cell: Cell, cfg: BenchConfig, done: int) -> str | None:
     return None
 
 
-def _identical(par: Cell, serial: Cell | None) -> bool | None:
-    """Whether the parallel runs learned exactly the serial runs' subgoals (None: no serial)."""
-    if serial is None or not serial.runs:
-        return None
-    pairs = list(zip(serial.runs, par.runs, strict=False))
-    return all(np.array_equal(a.subgoals, b.subgoals) for a, b in pairs)
-
-
 def run_size(shape: tuple[int, int], cfg: BenchConfig, cals: dict[str, Calibration],
              farfield_s: float | None, log: Callable[[str], None],
              cells: list[Cell] | None = None,
@@ -407,12 +271,6 @@ def run_size(shape: tuple[int, int], cfg: BenchConfig, cals: dict[str, Calibrati
         if method.planner == "rtdp-farfield":
             cell.setup_seconds = float(farfield_s or 0.0)
         _run_method(cell, world, demos, cfg, spec, log, checkpoint)
-        if method.parallel:
-            serial = next((c for c in cells if c.method.name == "bnirl-rtdp"
-                           and c.states == cell.states), None)
-            same = _identical(cell, serial)
-            if same is not None:
-                cell.extra["identical_to_serial"] = same
         if method.planner == "vi" and cell.runs:
             _calibrate(cals[name], method, world, cell, cfg.abbeel_iters)
     return cells, world_s

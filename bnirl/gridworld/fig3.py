@@ -41,32 +41,44 @@ import math
 import os
 import sys
 
-from bnirl.gridworld.benchmark import METHODS, BenchConfig, SweepOutcome, run_benchmark
+from bnirl.gridworld.agreement import annotate
+from bnirl.gridworld.benchmark import BenchConfig, SweepOutcome, run_benchmark
 from bnirl.gridworld.figure1 import figure1_data
 from bnirl.gridworld.files import write_json_atomic
 from bnirl.gridworld.learn import DEFAULT_ALPHA, DEFAULT_ETA, DEFAULT_SWEEPS
+from bnirl.gridworld.methods import METHODS
 from bnirl.gridworld.metrics import DEFAULT_TIE_TOL
 from bnirl.gridworld.planners.value_iteration import DEFAULT_CHUNK_MB
 from bnirl.gridworld.plots import write_fig3, write_figure1
 
-DEFAULT_METHODS = ("bnirl-vi", "abbeel-vi", "bnirl-rtdp", "abbeel-rtdp", "bnirl-rtdp-parallel",
-                   "bnirl-rtdp-farfield", "abbeel-rtdp-farfield")
+DEFAULT_METHODS = tuple(METHODS)
 DEFAULT_REPEATS = 30
 """The paper's "averaged over 30 samples"."""
 MAX_ASPECT = 16
 PROTOCOL = {
-    "loss": "0-1 loss over the demonstration's observed state-action pairs: count of pairs whose "
-            "action the learned policy does not take (policy_loss_count) and that count over the "
-            "number of pairs (policy_loss)",
+    "loss": "the paper's 0-1 loss: over the demonstration's observed state-action pairs, the count of "
+            "pairs whose action is not optimal for the learned reward (policy_loss_count), from exact "
+            "Q* (value iteration on the whole grid; for BNIRL each observation's partition subgoal, "
+            "for Abbeel the output component's w.phi), and that count over the number of pairs "
+            "(policy_loss); the exact solves are timed apart (eval_seconds)",
+    "planner_loss": "planner fidelity: the same 0-1 loss of the policy greedy in the planner's own Q "
+                    "(RTDP's approximate values; equal to policy_loss for value iteration)",
     "tie_tol": "an action counts as the learned policy's if its Q is within tie_tol of the "
                "state's Q range from the best",
+    "agreement": "target_agreement: fraction of observations whose learned subgoal is the true "
+                 "target (Abbeel: the state its output reward peaks at); vi_agreement: fraction equal "
+                 "to BNIRL-VI's subgoal on the same demonstration",
     "abbeel_policy": "policy_loss: the component pi_i with the smallest ||mu_E - mu_i|| (one "
-                     "policy, as a user takes it); policy_loss_mixture: the mixture's expected loss",
-    "rtdp": "paper RTDP: seed = demonstration states + one-step successors, 0 outside the sample "
-            "set, one greedy simulation per round from a random demonstration state with "
-            "outcomes sampled from the 0.7/0.3 model, stop when a simulation adds no state",
+                     "policy, as a user takes it); planner_loss_mixture: the mixture's expected "
+                     "planner-fidelity loss",
+    "rtdp": "paper RTDP: seed = demonstration states + one-step successors, solved once; one greedy "
+            "trial per round from a random demonstration state with outcomes sampled from the 0.7/0.3 "
+            "model, Barto's backups of the new states and the trial (two backward passes), stop when a "
+            "trial adds no state, then one solve to tol; boundary stay-put (the sample set as its own "
+            "MDP) unless the method says zero-outside",
     "seconds": "per demonstration, mean with Student-t 95% CI; includes setup_seconds (far-field "
-               "table, worker-pool start); kernel warm-up is separate (jit_warmup_seconds)",
+               "table, worker-pool start); kernel warm-up is separate (jit_warmup_seconds); the "
+               "exact evaluation is not included (eval_seconds)",
 }
 
 
@@ -217,21 +229,21 @@ def _fmt_ci(mean: float, ci: list[float] | None, digits: int) -> str:
 
 def format_table(results: list[dict]) -> str:
     """Human-readable results table (means +- half the 95 % CI)."""
-    head = (f"{'method':<22}{'states':>9}{'n':>4}{'seconds':>17}{'setup':>8}{'loss':>15}"
-            f"{'count':>15}{'rounds':>8}{'states~':>9}{'MB':>6}")
+    head = (f"{'method':<24}{'states':>9}{'n':>4}{'seconds':>17}{'setup':>8}{'loss':>15}"
+            f"{'planner loss':>15}{'target':>8}{'rounds':>8}{'states~':>9}{'MB':>6}")
     lines = [head]
     for r in results:
         if r.get("skipped"):
-            lines.append(f"{r['method']:<22}{r['states']:>9}   skipped: {r['reason']}")
+            lines.append(f"{r['method']:<24}{r['states']:>9}   skipped: {r['reason']}")
             continue
         rounds = f"{r['rounds_mean']:.1f}" if "rounds_mean" in r else "-"
         sample = f"{r['sample_states_mean']:.0f}" if "sample_states_mean" in r else "-"
         lines.append(
-            f"{r['method']:<22}{r['states']:>9}{r['repeats']:>4}"
+            f"{r['method']:<24}{r['states']:>9}{r['repeats']:>4}"
             f"{_fmt_ci(r['seconds'], r['seconds_ci95'], 3):>17}{r['setup_seconds']:>8.2f}"
             f"{_fmt_ci(r['policy_loss'], r['policy_loss_ci95'], 3):>15}"
-            f"{_fmt_ci(r['policy_loss_count'], r['policy_loss_count_ci95'], 1):>15}"
-            f"{rounds:>8}{sample:>9}{r['peak_mb']:>6.0f}")
+            f"{_fmt_ci(r['planner_loss'], r['planner_loss_ci95'], 3):>15}"
+            f"{r['target_agreement']:>8.3f}{rounds:>8}{sample:>9}{r['peak_mb']:>6.0f}")
     return "\n".join(lines)
 
 
@@ -255,6 +267,13 @@ def sweep_config(args: argparse.Namespace, outcome: SweepOutcome,
     }
 
 
+def results_of(outcome: SweepOutcome) -> list[dict]:
+    """The result objects of a sweep, with the agreement figures across its cells."""
+    results = [c.as_json() for c in outcome.cells]
+    annotate(results)
+    return results
+
+
 def _run(args: argparse.Namespace, log) -> dict[str, object]:
     if args.figure1:
         data = figure1_data(seed=args.seed, subgoals=args.subgoals)
@@ -262,11 +281,11 @@ def _run(args: argparse.Namespace, log) -> dict[str, object]:
         log(f"wrote {args.figure1}: {data.result.rounds} rounds, sizes {data.result.sizes.tolist()}")
         return {"figure1": {**data.as_json(), "png": args.figure1}}
     def save(partial: SweepOutcome) -> None:
-        write_json_atomic({"results": [c.as_json() for c in partial.cells],
+        write_json_atomic({"results": results_of(partial),
                            "config": sweep_config(args, partial, complete=False)}, args.out)
 
     outcome = run_benchmark(bench_config(args), log, progress=save if args.out else None)
-    results = [c.as_json() for c in outcome.cells]
+    results = results_of(outcome)
     if args.plot:
         labels = {m: METHODS[m].label for m in args.method_list}
         write_fig3(results, labels, args.plot,

@@ -10,10 +10,14 @@
    the generator passed in (unless ``options`` carries its own seed).
 3. ``loglik = q_value_loglik(q, actions, alpha)`` (eq. 8) and the Gibbs sampler
    (:func:`bnirl.sampler.gibbs_sample`) give the posterior mode.
-4. The learned policy at observation ``i`` is greedy in the Q of the subgoal of
-   ``i``'s partition in the mode; the 0-1 policy loss (:mod:`bnirl.gridworld.metrics`)
-   compares it with the demonstrated action on the demonstration itself, as the
-   paper evaluates it (BNIRL's partitions are defined on the observations only).
+4. The learned reward of observation ``i`` is the subgoal reward of ``i``'s
+   partition in the mode. ``policy_loss`` here is the *planner fidelity* loss:
+   the 0-1 loss (:mod:`bnirl.gridworld.metrics`) of the policy greedy in the
+   planner's Q of that reward, on the demonstration itself (BNIRL's partitions
+   are defined on the observations only). The paper's loss, the learned
+   reward's optimal actions from exact Q*, is
+   :func:`bnirl.gridworld.evaluation.bnirl_paper_loss`; with ``planner="vi"``
+   the two agree.
 
 Defaults: ``c = 1``, ``alpha = 10`` (per unit of ``c``: a step of distance
 near a subgoal is worth ~0.9 in Q and far from it a few hundredths, so
@@ -41,7 +45,7 @@ far-field RTDP planner.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -72,9 +76,10 @@ class BNIRLGridResult:
     learned_q: np.ndarray
     """(N, A) Q-values of each observation's subgoal at its state."""
     policy_loss: float
-    """0-1 loss as a fraction of the observations."""
+    """Planner fidelity: the 0-1 loss (fraction) of the policy greedy in the *planner's* Q of each
+    observation's subgoal (the paper's loss, from exact Q*, is :mod:`bnirl.gridworld.evaluation`)."""
     policy_loss_count: int
-    """0-1 loss as the paper counts it: observations whose action the learned policy does not take."""
+    """The same as a count of observations whose action that policy does not take."""
     timing_s: dict[str, float]
     planner_stats: np.ndarray
     """(G, 3) per candidate: sample-set size (VI: S), rounds (VI: 1), sweeps."""
@@ -98,15 +103,20 @@ def learn_bnirl(
     executor: CandidatePlanner | None = None,
     options: PlanOptions | None = None,
     tie_tol: float = DEFAULT_TIE_TOL,
+    rtdp: RTDPConfig | None = None,
 ) -> BNIRLGridResult:
-    """Learn subgoals from a grid demonstration with BNIRL (module docstring)."""
+    """Learn subgoals from a grid demonstration with BNIRL (module docstring).
+
+    ``rtdp`` sets the paper RTDP's options (boundary, updates); its seed is replaced
+    by the run's draw. ``options`` (all planner options, seed included) wins over both.
+    """
     if demo.n_observations < 1:
         raise ValueError("the demonstration has no state-action pairs")
     if alpha <= 0:
         raise ValueError(f"alpha must be positive, got {alpha}")
     sim_seed = int(rng.integers(2**32))  # drawn whatever the planner: same Gibbs stream for all
     opts = options if options is not None else PlanOptions(
-        planner=planner, c=c, rtdp=RTDPConfig(seed=sim_seed))
+        planner=planner, c=c, rtdp=replace(rtdp or RTDPConfig(), seed=sim_seed))
     runner = executor if executor is not None else SerialPlanner()
     t0 = time.perf_counter()
     cands = candidate_states(demo)

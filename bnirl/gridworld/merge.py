@@ -12,24 +12,21 @@ every run (``per_run``). Pooled ranges must join up into one range
 (prefixed with its demonstrations) unless the pooled cell has the sweep's
 repeats.
 
-Pooling needs each run's figures. Files written before ``per_run`` held all of
-them carry only the cell's means for the RTDP growth, candidate and
-observation counts; those runs take their cell's means, which keeps every
-pooled mean exact (only means of those figures are reported). The Abbeel
-mixture loss has a confidence interval, so it is never filled in that way.
-The set-up of a pooled cell is the parts' set-up weighted by their repeats.
+Pooling needs each run's figures (``per_run``, :func:`bnirl.gridworld.cells.runs_from_result`);
+a part written by an earlier version without the paper's loss per run is a
+one-line error. The set-up of a pooled cell is the parts' set-up weighted by
+their repeats. Agreement figures across cells (``vi_agreement``,
+``identical_to_serial``) are recomputed on the merged cells
+(:func:`bnirl.gridworld.agreement.annotate`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from bnirl.gridworld.benchmark import METHODS, Cell, RunRecord
-
-_RUN_FALLBACKS = {"candidates": "candidates_mean", "observations": "observations_mean",
-                  "peak_mb": "peak_mb", "rounds": "rounds_mean",
-                  "sample_states": "sample_states_mean", "grew": "grew_fraction"}
-"""per_run column -> the cell figure its runs take where an older file lacks the column."""
+from bnirl.gridworld.agreement import annotate
+from bnirl.gridworld.cells import Cell, RunRecord, runs_from_result
+from bnirl.gridworld.methods import METHODS
 
 _CELL_EXTRAS = ("workers", "engine")
 """Figures of a cell that describe how it ran, kept from its first part."""
@@ -72,8 +69,8 @@ def merge_parts(parts: list[dict]) -> dict:
         pooled.append({"method": key[0], "states": key[1],
                        "parts": [{"part": s.part, "first_repeat": s.first,
                                   "repeats": s.stop - s.first} for s in held]})
-    _compare_parallel(cells)
     results = sorted(cells.values(), key=lambda r: (r["states"], order.index(r["method"])))
+    annotate(results)
     configs = [p["config"] for p in parts]
     config = dict(configs[0])
     config["sizes"] = sorted({n for c in configs for n in c["sizes"]})
@@ -109,11 +106,8 @@ def pool_results(segments: list[_Segment]) -> dict:
                              f"{a.first}-{a.stop - 1} and {b.first}-{b.stop - 1}, with a gap")
     method = METHODS[head["method"]]
     runs: list[RunRecord] = []
-    digests: list[str | None] = []
     for s in held:
-        runs.extend(_runs(s.result, name))
-        n = s.stop - s.first
-        digests.extend(s.result["per_run"].get("subgoals_sha1", [None] * n))
+        runs.extend(runs_from_result(s.result, name))
     setup_s = sum(s.result["setup_seconds"] * (s.stop - s.first) for s in held) / len(runs)
     notes = [f"demonstrations {s.first}-{s.stop - 1}: {s.result['note']}"
              for s in held if s.result.get("note")]
@@ -121,55 +115,4 @@ def pool_results(segments: list[_Segment]) -> dict:
                 setup_seconds=setup_s, runs=runs,
                 extra={k: head[k] for k in _CELL_EXTRAS if k in head},
                 skipped="; ".join(notes) if notes else None)
-    out = cell.as_json()
-    if any(d is not None for d in digests):
-        out["per_run"]["subgoals_sha1"] = digests
-    return out
-
-
-def _runs(result: dict, name: str) -> list[RunRecord]:
-    """The run records of one part's cell, from its ``per_run`` columns (module docstring)."""
-    per = result["per_run"]
-    n = len(per["run_seconds"])
-    cols = {}
-    for col, fallback in _RUN_FALLBACKS.items():
-        if col in per:
-            cols[col] = per[col]
-        elif fallback in result:
-            cols[col] = [result[fallback]] * n
-        else:
-            cols[col] = [None] * n
-    mixture = [None] * n, [None] * n
-    if result["method"].startswith("abbeel"):
-        if "policy_loss_mixture" not in per:
-            raise ValueError(f"cannot pool {name}: a part has no per-run mixture loss "
-                             "(written before per_run held it); re-run that part")
-        mixture = per["policy_loss_mixture"], per["policy_loss_count_mixture"]
-    return [RunRecord(seconds=per["run_seconds"][i], loss=per["policy_loss"][i],
-                      loss_count=per["policy_loss_count"][i],
-                      candidates=cols["candidates"][i], observations=cols["observations"][i],
-                      peak_mb=cols["peak_mb"][i], rounds=cols["rounds"][i],
-                      sample_states=cols["sample_states"][i], grew=cols["grew"][i],
-                      loss_mixture=mixture[0][i], loss_count_mixture=mixture[1][i])
-            for i in range(n)]
-
-
-def _compare_parallel(cells: dict[tuple[str, int], dict]) -> None:
-    """``identical_to_serial`` of each parallel cell, from the subgoal digests of the runs that
-    both it and the serial cell hold (``identical_compared``: how many); kept as the part had it
-    where no digests are there to compare."""
-    for (name, states), par in cells.items():
-        serial = cells.get(("bnirl-rtdp", states))
-        if not METHODS[name].parallel or serial is None or par.get("skipped") or serial.get("skipped"):
-            continue
-        a, b = (_digests_by_demo(c) for c in (serial, par))
-        both = [k for k in a if k in b]
-        if both:
-            par["identical_to_serial"] = all(a[k] == b[k] for k in both)
-            par["identical_compared"] = len(both)
-
-
-def _digests_by_demo(result: dict) -> dict[int, str]:
-    first = int(result.get("first_repeat", 0))
-    digests = result.get("per_run", {}).get("subgoals_sha1", [])
-    return {first + i: d for i, d in enumerate(digests) if d is not None}
+    return cell.as_json()

@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from bnirl.gridworld.benchmark import METHODS
+from bnirl.gridworld.methods import METHODS
 
 
 def _num(x: float) -> str:
@@ -36,28 +36,34 @@ def _ordered(results: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return sorted(results, key=lambda r: (r["states"], order.index(r["method"])))
 
 
+def _opt(r: dict[str, Any], key: str, fmt: str = "{:.3f}") -> str:
+    return fmt.format(r[key]) if key in r else "-"
+
+
 def detail_table(results: Sequence[dict[str, Any]]) -> str:
     """One Markdown row per (size, method) with the protocol's figures (module docstring)."""
-    head = ("| states | method | n | seconds (95 % CI) | of which set-up | loss count (95 % CI) "
-            "| loss fraction (95 % CI) | rounds | sample set | peak MB |")
-    lines = [head, "|" + "---|" * 10]
+    head = ("| states | method | n | seconds (95 % CI) | of which set-up | paper loss (95 % CI) "
+            "| paper loss count | planner loss (95 % CI) | eval s | subgoal = target | = BNIRL-VI "
+            "| partitions | rounds | sample set | peak MB |")
+    lines = [head, "|" + "---|" * 15]
     for r in _ordered(results):
         label = METHODS[r["method"]].name
         if r.get("skipped"):
             lines.append(f"| {_states(r['states'])} | `{label}` | 0 | skipped: {r['reason']} "
-                         "| | | | | | |")
+                         "|" + " |" * 11)
             continue
-        rounds = _num(r["rounds_mean"]) if "rounds_mean" in r else "-"
         sample = f"{r['sample_states_mean']:.0f}" if "sample_states_mean" in r else "-"
         lines.append(
             f"| {_states(r['states'])} | `{label}` | {r['repeats']} | {_ci(r, 'seconds')} "
-            f"| {_num(r['setup_seconds'])} | {_ci(r, 'policy_loss_count')} | {_ci(r, 'policy_loss')} "
-            f"| {rounds} | {sample} | {r['peak_mb']:.0f} |")
+            f"| {_num(r['setup_seconds'])} | {_ci(r, 'policy_loss')} | {_num(r['policy_loss_count'])} "
+            f"| {_ci(r, 'planner_loss')} | {_num(r['eval_seconds'])} | {_opt(r, 'target_agreement')} "
+            f"| {_opt(r, 'vi_agreement')} | {_opt(r, 'partitions_mean', '{:.2f}')} "
+            f"| {_opt(r, 'rounds_mean', '{:.3g}')} | {sample} | {r['peak_mb']:.0f} |")
     return "\n".join(lines)
 
 
 def grid_table(results: Sequence[dict[str, Any]]) -> str:
-    """Method x size grid: ``seconds / loss fraction`` (means; ``n=`` where fewer repeats)."""
+    """Method x size grid: ``seconds / paper loss (planner loss)`` (means; ``n=`` where fewer repeats)."""
     sizes = sorted({r["states"] for r in results})
     most = max((r.get("repeats", 0) for r in results), default=0)
     cell = {(r["method"], r["states"]): r for r in results}
@@ -73,6 +79,6 @@ def grid_table(results: Sequence[dict[str, Any]]) -> str:
                 row.append("-")
                 continue
             few = f" (n={r['repeats']})" if r["repeats"] < most else ""
-            row.append(f"{_num(r['seconds'])} s / {r['policy_loss']:.3f}{few}")
+            row.append(f"{_num(r['seconds'])} s / {r['policy_loss']:.3f} ({r['planner_loss']:.3f}){few}")
         lines.append(f"| {method.label} | " + " | ".join(row) + " |")
     return "\n".join(lines)

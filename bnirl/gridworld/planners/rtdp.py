@@ -5,44 +5,49 @@ demonstration's states ``s_0 .. s_T`` (*starts*):
 
 1. **Seed.** The sample set ``S~`` is the demonstration's states and every
    state reachable from them in one transition (the nine outcomes of any
-   action).
-2. **Solve.** Value iteration on ``S~`` only. A state outside ``S~`` is worth
-   **0** (:data:`OUTSIDE_VALUE`): the paper's implicit choice, a stand-in for
-   "not yet sampled", not an estimate of its true value (which is positive for
-   a subgoal reward). Solved to within ``tol`` of the sample-set fixed point,
-   warm-started from the previous round (new states start at 0), by
-   Gauss-Seidel sweeps in order of king-move distance to the rewarded states
-   with extrapolation of the slow mode a subgoal creates
-   (:func:`bnirl.gridworld.planners.sample_set.accelerated_gauss_seidel`).
-3. **Grow.** Pick a demonstration state uniformly at random (the list
+   action). It is the same for every reward of a demonstration, so
+   :func:`rtdp_subgoal_q` admits it once for all candidates.
+2. **Solve the seed set** by value iteration on ``S~`` only, to within ``tol``
+   of its fixed point (Gauss-Seidel sweeps in order of king-move distance to
+   the rewarded states, extrapolating the slow mode a subgoal creates:
+   :func:`bnirl.gridworld.planners.sample_set.accelerated_gauss_seidel`).
+3. **Trial.** Pick a demonstration state uniformly at random (the list
    ``s_0 .. s_T`` as recorded, so a state visited twice is twice as likely) and
-   simulate the greedy policy on the current values from it. Transitions are
-   **sampled from the 0.7 / 0.3 slip model** (the chosen move with 0.7, each
-   other outcome with 0.0375), as in RTDP's trials (Barto, Bradtke & Singh
-   1995), not the chosen move deterministically. The greedy action is
-   ``argmax_a Q(s, a)``, which for slip noise is ``argmax_a V(intended cell of
-   a)``; exact ties go to "stay", then the lowest action index. A simulation
-   ends when the greedy action is "stay" (the agent rests: at a subgoal, or
-   where every successor is worth the same, e.g. all outside) or after
-   ``max_sim_steps`` steps. Every visited state and its one-step successors
-   join ``S~``.
-4. **Stop** when a simulation adds no state; otherwise re-solve (step 2) and
-   simulate again. One simulation per round.
+   simulate the greedy policy on the current values from it, transitions
+   **sampled from the 0.7 / 0.3 slip model** (RTDP's trials, Barto, Bradtke &
+   Singh 1995). The greedy action is ``argmax_a V(intended cell of a)`` (slip
+   noise); exact ties go to "stay", then the lowest action index. A trial ends
+   when the greedy action is "stay" or after ``max_sim_steps`` steps. Every
+   visited state and its one-step successors join ``S~``.
+4. **Update** (``updates``). ``"trial"`` (default, Barto's RTDP): back up only
+   the states that joined and the trial's states, from its end to its start,
+   ``trial_passes`` times (two backward passes carry the values found at the
+   trial's end back to its start). ``"full"`` (the earlier reading, kept for
+   comparison): solve the whole ``S~`` to ``tol`` again.
+5. **Stop** when a trial adds no state (the paper's rule as far as its text
+   goes: the first greedy trial that adds nothing, often a short one from a
+   state near the subgoal, so ``S~`` is not converged in RTDP's sense);
+   otherwise run another trial. With ``"trial"`` updates the final ``S~`` is
+   then solved to ``tol`` once, so the returned values are within ``tol`` of its
+   fixed point whichever updates ran.
+
+What a state outside ``S~`` is worth (``boundary``; the paper does not say):
+
+* ``"stay-put"`` (default): ``S~`` is an MDP of its own, a move that would
+  leave it keeps the agent in place (like a wall). Trials run on that MDP too.
+* ``"zero-outside"``: every outside state is worth 0 (:data:`OUTSIDE_VALUE`),
+  a pessimistic stand-in for "not sampled" (Barto starts unvisited states at an
+  optimistic heuristic instead). Trials run on the whole grid. A candidate's
+  value then depends on how thick ``S~`` is around it, which moves the
+  learned subgoals (``docs/gridworld.md`` has the measurements that chose the
+  default).
 
 Randomness comes only from the generator passed in (per reward:
 ``default_rng([seed, key])`` in :func:`rtdp_subgoal_q`), so runs are
 reproducible and independent of how candidates are split over workers. The
-growth is recorded: ``sizes[r]`` is the size of the sample set solved in round
-``r`` (the set of round ``r`` is the first ``sizes[r]`` states of
+growth is recorded: ``sizes[r]`` is the size of the sample set when trial ``r``
+ran (the set of round ``r`` is the first ``sizes[r]`` states of
 ``RTDPResult.states``, which are kept in insertion order).
-
-Where this loses accuracy against exact value iteration: states near the edge
-of ``S~`` see 0 beyond it, so their values are too low by an amount that grows
-with the distance to the subgoal; a greedy action that leads along the middle
-of the sample set beats the demonstrator's when the demonstrator's intended
-cell lies at the edge (after a slip the demonstration runs off-centre). Growth
-thickens ``S~`` only where simulations go. ``docs/gridworld.md`` reports the
-measured gap.
 """
 
 from __future__ import annotations
@@ -50,35 +55,35 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
-import numba
 import numpy as np
 
-from bnirl.gridworld.mdp import STAY
+from bnirl.gridworld.planners import rtdp_kernels as kern
+from bnirl.gridworld.planners.rtdp_kernels import OUTSIDE_VALUE
 from bnirl.gridworld.planners.sample_set import (
+    Inputs,
     RunStats,
     Workspace,
-    accelerated_gauss_seidel,
-    admit,
     checked_goal_inputs,
     checked_inputs,
-    distance_order,
-    load_rewards,
-    local_problem,
-    make_targets,
     per_goal,
-    positive_states,
-    q_from_successors,
     release,
 )
 
+__all__ = ["BOUNDARIES", "OUTSIDE_VALUE", "UPDATES", "RTDPConfig", "RTDPResult", "rtdp",
+           "rtdp_subgoal_q", "solve_sample_set"]
+
+BOUNDARIES = ("stay-put", "zero-outside")
+"""Readings of the paper's sample-set boundary (module docstring); the first is the default."""
+UPDATES = ("trial", "full")
+"""Per-round updates: Barto's backups along the trial, or a full re-solve of the sample set."""
 DEFAULT_RTDP_TOL = 1e-5
 """Default bound on the distance of the values from the sample-set fixed point."""
 DEFAULT_MAX_ROUNDS = 100_000
 """Rounds (simulations) after which RTDP stops unconverged."""
 DEFAULT_MAX_SIM_STEPS = 10_000
 """Steps after which one simulation is cut off."""
-OUTSIDE_VALUE = 0.0
-"""Value of every state outside the sample set (see the module docstring)."""
+DEFAULT_TRIAL_PASSES = 2
+"""Backward passes over the new states and the trial after each trial (``updates="trial"``)."""
 
 
 @dataclass(frozen=True)
@@ -91,16 +96,26 @@ class RTDPConfig:
     max_sim_steps: int = DEFAULT_MAX_SIM_STEPS
     seed: int = 0
     """Base seed of the simulations (:func:`rtdp_subgoal_q` adds the goal state)."""
+    boundary: str = BOUNDARIES[0]
+    """What a state outside the sample set is worth: ``"stay-put"`` or ``"zero-outside"``."""
+    updates: str = UPDATES[0]
+    """``"trial"`` (Barto's backups along each trial) or ``"full"`` (re-solve every round)."""
+    trial_passes: int = DEFAULT_TRIAL_PASSES
 
     def __post_init__(self) -> None:
         if self.tol <= 0:
             raise ValueError(f"tol must be positive, got {self.tol}")
-        if self.max_rounds < 1 or self.max_sim_steps < 1:
-            raise ValueError("max_rounds and max_sim_steps must be >= 1")
+        if self.max_rounds < 1 or self.max_sim_steps < 1 or self.trial_passes < 1:
+            raise ValueError("max_rounds, max_sim_steps and trial_passes must be >= 1")
+        if self.boundary not in BOUNDARIES:
+            raise ValueError(f"boundary must be one of {BOUNDARIES}, got {self.boundary!r}")
+        if self.updates not in UPDATES:
+            raise ValueError(f"updates must be one of {UPDATES}, got {self.updates!r}")
 
     def limits(self) -> Limits:
         """The kernel's view of these options."""
-        return Limits(float(self.tol), int(self.max_rounds), int(self.max_sim_steps))
+        return Limits(float(self.tol), int(self.max_rounds), int(self.max_sim_steps),
+                      self.boundary == "stay-put", self.updates == "full", int(self.trial_passes))
 
 
 class Limits(NamedTuple):
@@ -109,18 +124,9 @@ class Limits(NamedTuple):
     tol: float
     max_rounds: int
     max_sim_steps: int
-
-
-class RunOutput(NamedTuple):
-    """What one kernel run returns (see :class:`RTDPResult`)."""
-
-    states: np.ndarray
-    values: np.ndarray
-    q: np.ndarray
-    sizes: np.ndarray
-    rounds: int
-    sweeps: int
-    converged: bool
+    stay_put: bool
+    full_solve: bool
+    passes: int
 
 
 @dataclass(frozen=True)
@@ -134,12 +140,15 @@ class RTDPResult:
     q: np.ndarray
     """(len(query), A) Q-values at the query states."""
     rounds: int
-    """Rounds run (value-iteration solves, each followed by one simulation)."""
+    """Rounds run (trials; each followed by its update unless it added nothing)."""
     sweeps: int
+    """Gauss-Seidel sweeps of the solves (seed, final, and every round with ``"full"``)."""
     converged: bool
-    """True when a simulation added nothing (False: ``max_rounds`` stopped it)."""
+    """True when a trial added nothing (False: ``max_rounds`` stopped it)."""
     sizes: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
-    """(rounds,) sample-set size solved in each round."""
+    """(rounds,) sample-set size when each round's trial ran."""
+    backups: int = 0
+    """Single-state backups along the trials (``updates="trial"``)."""
 
 
 def rtdp(
@@ -164,10 +173,12 @@ def rtdp(
     inp = checked_inputs(next_state, outcome_prob, gamma, width, reward_states, reward_values,
                          starts, query, workspace)
     gen = rng if rng is not None else np.random.default_rng(config.seed)
-    out = _run(inp.model, inp.workspace.arrays, inp.reward_states, inp.reward_values, inp.starts,
-               inp.query, gen, config.limits())
+    with _seeded(inp) as n0:
+        out = kern.run(inp.model, inp.workspace.arrays, n0, inp.reward_states, inp.reward_values,
+                       inp.starts, inp.query, gen, config.limits())
     return RTDPResult(states=out.states, values=out.values, q=out.q, rounds=int(out.rounds),
-                      sweeps=int(out.sweeps), converged=bool(out.converged), sizes=out.sizes)
+                      sweeps=int(out.sweeps), converged=bool(out.converged), sizes=out.sizes,
+                      backups=int(out.backups))
 
 
 def rtdp_subgoal_q(
@@ -185,22 +196,40 @@ def rtdp_subgoal_q(
 ) -> tuple[np.ndarray, np.ndarray]:
     """(G, len(query), A) Q-values of each goal's eq.-4 reward, and (G, 3) statistics.
 
-    Statistics per goal: final sample-set size, rounds, sweeps. Goal ``g``'s
-    simulations draw from ``default_rng([config.seed, g])``, so any split of
-    ``goals`` over workers gives identical results.
+    Statistics per goal: final sample-set size, rounds, sweeps. The seed set is
+    admitted once for all goals. Goal ``g``'s simulations draw from
+    ``default_rng([config.seed, g])``, so any split of ``goals`` over workers
+    gives identical results.
     """
     inp = checked_goal_inputs(next_state, outcome_prob, gamma, width, goals, c, starts, query,
                               workspace)
     limits = config.limits()
+    with _seeded(inp) as n0:
 
-    def run(i: int) -> RunStats:
-        g = inp.reward_states[i:i + 1]
-        rng = np.random.default_rng([config.seed, int(g[0])])
-        out = _run(inp.model, inp.workspace.arrays, g, inp.reward_values[i:i + 1], inp.starts,
-                   inp.query, rng, limits)
-        return RunStats(out.states, out.q, out.rounds, out.sweeps)
+        def one(i: int) -> RunStats:
+            g = inp.reward_states[i:i + 1]
+            rng = np.random.default_rng([config.seed, int(g[0])])
+            out = kern.run(inp.model, inp.workspace.arrays, n0, g, inp.reward_values[i:i + 1],
+                           inp.starts, inp.query, rng, limits)
+            return RunStats(out.states, out.q, out.rounds, out.sweeps)
 
-    return per_goal(inp, run)
+        return per_goal(inp, one)
+
+
+class _seeded:
+    """The demonstration's seed set admitted to the workspace for the ``with`` block (its size),
+    and the workspace left clean afterwards."""
+
+    def __init__(self, inp: Inputs) -> None:
+        self._inp = inp
+        self._n0 = 0
+
+    def __enter__(self) -> int:
+        self._n0 = int(kern.seed_set(self._inp.model, self._inp.workspace.arrays, self._inp.starts))
+        return self._n0
+
+    def __exit__(self, *exc: object) -> None:
+        release(self._inp.workspace.arrays, self._n0, np.empty(0, dtype=np.int64))
 
 
 def solve_sample_set(
@@ -213,173 +242,19 @@ def solve_sample_set(
     states: np.ndarray,
     *,
     tol: float = DEFAULT_RTDP_TOL,
+    boundary: str = BOUNDARIES[0],
     workspace: Workspace | None = None,
 ) -> np.ndarray:
-    """Values of the solve step on a given sample set (outside worth 0), in the order of ``states``.
+    """Values of the solve step on a given sample set under ``boundary``, in the order of ``states``.
 
     Re-solves a round recorded by :attr:`RTDPResult.sizes` (Fig. 1), or the
-    whole grid (where it is exact value iteration).
+    whole grid (where it is exact value iteration under either boundary).
     """
+    if boundary not in BOUNDARIES:
+        raise ValueError(f"boundary must be one of {BOUNDARIES}, got {boundary!r}")
     inp = checked_inputs(next_state, outcome_prob, gamma, width, reward_states, reward_values,
                          states, None, workspace)
     st = np.unique(inp.starts)
-    vals = _solve_given(inp.model, inp.workspace.arrays, inp.reward_states, inp.reward_values, st,
-                        tol)
+    vals = kern.solve_given(inp.model, inp.workspace.arrays, inp.reward_states, inp.reward_values,
+                            st, tol, boundary == "stay-put")
     return vals[np.searchsorted(st, inp.starts)]
-
-
-# --------------------------------------------------------------------------- kernels
-
-
-@numba.njit(cache=True, inline="always")
-def _value(loc, values, t):
-    """Current value of state ``t``: its slot's value, or ``OUTSIDE_VALUE`` (0) outside the set."""
-    j = loc[t]
-    return values[j] if j >= 0 else OUTSIDE_VALUE
-
-
-@numba.njit(cache=True)
-def greedy_action(model, arrays, s):
-    """``argmax_a V(intended cell of a)`` on the current values; ties to stay, then lowest index."""
-    nxt = model.next_state
-    loc, values = arrays.loc, arrays.values  # arrays, not the tuple, per call: numba counts references
-    best = STAY
-    best_v = _value(loc, values, nxt[s, STAY])
-    for a in range(nxt.shape[1]):
-        if a == STAY:
-            continue
-        v = _value(loc, values, nxt[s, a])
-        if v > best_v:
-            best = a
-            best_v = v
-    return best
-
-
-@numba.njit(cache=True)
-def sample_outcome(a, u, p, q, k_count):
-    """Outcome of action ``a`` for a uniform draw ``u``: ``a`` below ``p``, else one of the others."""
-    if u < p or q == 0.0:
-        return a
-    k = min(int((u - p) / q), k_count - 2)
-    return k if k < a else k + 1
-
-
-@numba.njit(cache=True)
-def _seed(model, arrays, starts):
-    """Sample set of the start states and their one-step successors (value 0); its size."""
-    nxt = model.next_state
-    n = 0
-    for j in range(starts.shape[0]):
-        s = starts[j]
-        n = admit(s, n, arrays, OUTSIDE_VALUE)
-        for k in range(nxt.shape[1]):
-            n = admit(nxt[s, k], n, arrays, OUTSIDE_VALUE)
-    return n
-
-
-@numba.njit(cache=True)
-def _solve(model, arrays, n, targets, tol):
-    """Value iteration on the first ``n`` slots, outside worth 0; returns the sweeps."""
-    succ, outv, rew = local_problem(model, arrays, n)
-    order = distance_order(arrays, n, targets, model.width)
-    return accelerated_gauss_seidel(order, succ, outv, arrays.values, rew, model, tol, arrays.delta)
-
-
-@numba.njit(cache=True)
-def _simulate(model, arrays, start, rng, max_steps, path):
-    """Greedy simulation from ``start`` with sampled outcomes; visited states into ``path``, count."""
-    nxt = model.next_state
-    s = start
-    path[0] = s
-    m = 1
-    for _ in range(max_steps):
-        a = greedy_action(model, arrays, s)
-        if a == STAY:
-            break
-        s = nxt[s, sample_outcome(a, rng.random(), model.p, model.q, nxt.shape[1])]
-        path[m] = s
-        m += 1
-    return m
-
-
-@numba.njit(cache=True)
-def _admit_path(model, arrays, n, path, m):
-    """Add the visited states and their one-step successors (value 0); new size."""
-    nxt = model.next_state
-    for r in range(m):
-        s = path[r]
-        n = admit(s, n, arrays, OUTSIDE_VALUE)
-        for k in range(nxt.shape[1]):
-            n = admit(nxt[s, k], n, arrays, OUTSIDE_VALUE)
-    return n
-
-
-@numba.njit(cache=True)
-def _query(model, arrays, query):
-    """(len(query), A) Q-values at the query states from the current values."""
-    nxt = model.next_state
-    k_count = nxt.shape[1]
-    qv = np.empty((query.shape[0], k_count))
-    xs = np.empty(k_count)
-    for r in range(query.shape[0]):
-        s = query[r]
-        for k in range(k_count):
-            xs[k] = _value(arrays.loc, arrays.values, nxt[s, k])
-        q_from_successors(arrays.reward[s], xs, model, qv[r])
-    return qv
-
-
-@numba.njit(cache=True)
-def _targets(model, arrays, rs):
-    """Positive-reward states of the loaded reward (they order the sweeps)."""
-    pos, w = positive_states(arrays, rs)
-    return make_targets(pos, w, 0.0, model.width, model.next_state.shape[0] // model.width)
-
-
-@numba.njit(cache=True)
-def _run(model, arrays, rs, rv, starts, query, rng, limits):
-    """Seed, then solve / simulate / grow until a simulation adds nothing; query; clean up."""
-    load_rewards(arrays, rs, rv)
-    targets = _targets(model, arrays, rs)
-    n = _seed(model, arrays, starts)
-    sizes = np.empty(16, dtype=np.int64)
-    path = np.empty(limits.max_sim_steps + 1, dtype=np.int64)
-    rounds = 0
-    sweeps = 0
-    converged = False
-    while rounds < limits.max_rounds:
-        sweeps += _solve(model, arrays, n, targets, limits.tol)
-        if rounds == sizes.shape[0]:
-            bigger = np.empty(2 * rounds, dtype=np.int64)
-            bigger[:rounds] = sizes
-            sizes = bigger
-        sizes[rounds] = n
-        rounds += 1
-        start = starts[rng.integers(0, starts.shape[0])]
-        m = _simulate(model, arrays, start, rng, limits.max_sim_steps, path)
-        n_before = n
-        n = _admit_path(model, arrays, n, path, m)
-        if n == n_before:
-            converged = True
-            break
-    if not converged:  # the last simulation's states still need their values
-        sweeps += _solve(model, arrays, n, targets, limits.tol)
-    qv = _query(model, arrays, query)
-    out = RunOutput(arrays.states[:n].copy(), arrays.values[:n].copy(), qv,
-                    sizes[:rounds].copy(), rounds, sweeps, converged)
-    release(arrays, n, rs)
-    return out
-
-
-@numba.njit(cache=True)
-def _solve_given(model, arrays, rs, rv, states, tol):
-    """Values of the solve step on exactly ``states`` (sorted, unique), in that order."""
-    load_rewards(arrays, rs, rv)
-    targets = _targets(model, arrays, rs)
-    n = 0
-    for j in range(states.shape[0]):
-        n = admit(states[j], n, arrays, OUTSIDE_VALUE)
-    _solve(model, arrays, n, targets, tol)
-    vals = arrays.values[:n].copy()
-    release(arrays, n, rs)
-    return vals

@@ -275,8 +275,13 @@ def admit(t, n, arrays, value):
 
 
 @numba.njit(cache=True)
-def local_problem(model, arrays, n):
-    """Successor slots (-1 outside), zero outside values and rewards of the sample set."""
+def local_problem(model, arrays, n, stay_put=False):
+    """Successor slots, zero outside values and rewards of the sample set.
+
+    A successor outside the set is ``-1`` (worth 0, the zero-outside rule) or,
+    with ``stay_put``, the state's own slot (the sample set as its own MDP: a
+    move that would leave it keeps the agent in place).
+    """
     nxt = model.next_state
     k_count = nxt.shape[1]
     succ = np.empty((n, k_count), dtype=np.int32)
@@ -285,8 +290,47 @@ def local_problem(model, arrays, n):
         s = arrays.states[i]
         rew[i] = arrays.reward[s]
         for k in range(k_count):
-            succ[i, k] = arrays.loc[nxt[s, k]]
+            j = arrays.loc[nxt[s, k]]
+            succ[i, k] = i if (j < 0 and stay_put) else j
     return succ, np.zeros((n, k_count)), rew
+
+
+@numba.njit(cache=True, inline="always")
+def closed_form(rew_i, s_o, m_o, n_self, gamma, a_coef, q):
+    """A state's backed-up value with its ``n_self`` self-transitions solved in closed form.
+
+    ``S_o`` the sum and ``M_o`` the max of the other successors' values (``-inf``
+    when every outcome stays): a stay-like action gives ``(R + g q S_o) / (1 - g
+    (p - q) - g q K)``, the best move ``(R + g (p - q) M_o + g q S_o) / (1 - g q
+    K)``; the value is the larger.
+    """
+    stay = (rew_i + gamma * q * s_o) / (1.0 - gamma * a_coef - gamma * q * n_self)
+    if m_o == -np.inf:
+        return stay
+    move = (rew_i + gamma * a_coef * m_o + gamma * q * s_o) / (1.0 - gamma * q * n_self)
+    return max(stay, move)
+
+
+@numba.njit(cache=True, inline="always")
+def backup_slot(model, loc, states, values, reward, i, stay_put):
+    """:func:`backup` of slot ``i`` read straight from the sample set (no local problem built).
+
+    Outside successors are worth 0, or with ``stay_put`` keep the agent in slot ``i``.
+    """
+    nxt = model.next_state
+    s = states[i]
+    n_self = 0
+    s_o = 0.0
+    m_o = -np.inf
+    for k in range(nxt.shape[1]):
+        j = loc[nxt[s, k]]
+        if j == i or (j < 0 and stay_put):
+            n_self += 1
+            continue
+        x = values[j] if j >= 0 else 0.0
+        s_o += x
+        m_o = max(m_o, x)
+    return closed_form(reward[s], s_o, m_o, n_self, model.gamma, model.p - model.q, model.q)
 
 
 @numba.njit(cache=True, inline="always")
@@ -295,10 +339,7 @@ def backup(i, succ, outv, val, rew_i, gamma, a_coef, q):
 
     ``succ[i, k]``: the successor's slot, -1 for an outside state of fixed value
     ``outv[i, k]``, or ``-2 - j`` for an outside state worth ``outv[i, k]`` times
-    the value of slot ``j``. With ``K`` outcomes staying in place, ``S_o`` the sum
-    and ``M_o`` the max of the other successors' values: a stay-like action gives
-    ``(R + g q S_o) / (1 - g (p - q) - g q K)``, the best move
-    ``(R + g (p - q) M_o + g q S_o) / (1 - g q K)``; the state's value is the larger.
+    the value of slot ``j``; the value is :func:`closed_form` of the others.
     """
     n_self = 0
     s_o = 0.0
@@ -317,11 +358,7 @@ def backup(i, succ, outv, val, rew_i, gamma, a_coef, q):
             s_o += x
             if x > m_o:
                 m_o = x
-    stay = (rew_i + gamma * q * s_o) / (1.0 - gamma * a_coef - gamma * q * n_self)
-    if m_o == -np.inf:
-        return stay
-    move = (rew_i + gamma * a_coef * m_o + gamma * q * s_o) / (1.0 - gamma * q * n_self)
-    return max(stay, move)
+    return closed_form(rew_i, s_o, m_o, n_self, gamma, a_coef, q)
 
 
 @numba.njit(cache=True)
@@ -351,6 +388,9 @@ def gauss_seidel(order, succ, outv, val, rew, model, tol):
 EXTRAPOLATE_STABLE = 0.05
 """Ratio settling of :func:`accelerated_gauss_seidel`: successive ratios within this fraction of
 ``1 - r`` of each other, twice in a row, before an extrapolation."""
+EXTRAPOLATE_PROGRESS = 0.5
+"""An extrapolation waits until the sweep change is below this fraction of the change at the
+previous one, so there are finitely many and the plain sweeps (a contraction) finish the solve."""
 
 
 @numba.njit(cache=True)
@@ -366,7 +406,11 @@ def accelerated_gauss_seidel(order, succ, outv, val, rew, model, tol, delta):
     added at once (Lyusternik's extrapolation). The stopping rule is the plain
     sweep's, ``max |V_{k+1} - V_k| < tol (1 - gamma) / gamma``, checked on
     sweeps only, so the ``tol`` bound holds whatever the extrapolations did.
-    Returns the number of sweeps.
+    An extrapolation can overshoot (with rewards of both signs on a sample set
+    that keeps the agent in, it did, and the solve never ended), so each waits
+    until the change has halved since the last (:data:`EXTRAPOLATE_PROGRESS`):
+    there are finitely many, and plain sweeps end the solve. Returns the number
+    of sweeps.
     """
     gamma = model.gamma
     a_coef = model.p - model.q
@@ -376,6 +420,7 @@ def accelerated_gauss_seidel(order, succ, outv, val, rew, model, tol, delta):
     prev_m = 0.0
     prev_r = -1.0
     streak = 0
+    last_extrapolated = np.inf
     while True:
         diff = 0.0
         lo = np.inf
@@ -395,12 +440,13 @@ def accelerated_gauss_seidel(order, succ, outv, val, rew, model, tol, delta):
         m = hi if lo >= 0.0 else (lo if hi <= 0.0 else 0.0)  # 0: changes of both signs
         r = m / prev_m if prev_m != 0.0 else -1.0
         streak = streak + 1 if 0.0 < r < 1.0 and abs(r - prev_r) < EXTRAPOLATE_STABLE * (1.0 - r) else 0
-        if streak >= 2:
+        if streak >= 2 and diff < EXTRAPOLATE_PROGRESS * last_extrapolated:
             f = r / (1.0 - r)
             for i in range(n):
                 val[i] += delta[i] * f
             streak = 0
             m = 0.0
+            last_extrapolated = diff
         prev_m = m
         prev_r = r
 

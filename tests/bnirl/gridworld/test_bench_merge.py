@@ -35,7 +35,9 @@ def test_parts_merge_in_order_a_rerun_replaces_and_the_tables_are_written(tmp_pa
                     ("bnirl-vi", 900), ("bnirl-rtdp", 900)]
     assert merged["replaced"] == [{"method": "bnirl-rtdp", "states": 100, "by_part": 2}]
     rerun = json.loads(parts[2].read_text())["results"][0]
-    assert merged["results"][1] == rerun  # the later part's cell, not the first one's
+    # the later part's cell, not the first one's (with its agreement with the first part's BNIRL-VI)
+    assert {k: v for k, v in merged["results"][1].items() if not k.startswith("vi_")} == rerun
+    assert merged["results"][1]["vi_agreement_compared"] == 2
     assert merged["config"]["sizes"] == [100, 400, 900] and merged["config"]["complete"] is True
     text = md.read_text()
     assert text.count("| 10^2 | `bnirl-rtdp` | 2 |") == 1 and "| BNIRL, RTDP (paper) |" in text
@@ -83,11 +85,12 @@ def test_a_cell_run_in_parts_pools_to_the_statistics_of_one_run(tmp_path: Path):
         assert r["repeats"] == 4 and r["first_repeat"] == 0
         # the same demonstrations in the same order: every figure but the wall times agrees
         for key in ("policy_loss", "policy_loss_ci95", "policy_loss_median", "policy_loss_count",
-                    "policy_loss_count_ci95", "candidates_mean", "rounds_mean",
+                    "policy_loss_count_ci95", "planner_loss", "planner_loss_ci95", "target_agreement",
+                    "target_distance_mean", "candidates_mean", "rounds_mean",
                     "sample_states_mean", "grew_fraction"):
             assert r[key] == pytest.approx(ref[key]), key
         if r["method"].startswith("abbeel"):
-            assert r["policy_loss_mixture"] == pytest.approx(ref["policy_loss_mixture"])
+            assert r["planner_loss_mixture"] == pytest.approx(ref["planner_loss_mixture"])
         else:
             assert r["per_run"]["subgoals_sha1"] == ref["per_run"]["subgoals_sha1"]
         runs = r["per_run"]["run_seconds"]
@@ -122,8 +125,13 @@ def test_parts_that_leave_a_gap_or_lack_per_run_figures_are_one_line_errors(tmp_
                        "--first-repeat", "1")
     data = json.loads(second.read_text())
     for r in data["results"]:
-        del r["per_run"]["policy_loss_mixture"]
+        del r["per_run"]["planner_loss_mixture"]
     second.write_text(json.dumps(data))
     proc = _bench("--merge", str(first), str(second))
     assert proc.returncode == 2 and "mixture" in proc.stderr
+    for r in data["results"]:  # a part of an earlier version: no per-run paper loss
+        del r["per_run"]["planner_loss"]
+    second.write_text(json.dumps(data))
+    proc = _bench("--merge", str(first), str(second))
+    assert proc.returncode == 2 and "planner_loss" in proc.stderr and "re-run" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1

@@ -9,8 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from bnirl.gridworld.benchmark import METHODS, BenchConfig, run_benchmark
+from bnirl.gridworld.benchmark import BenchConfig, run_benchmark
 from bnirl.gridworld.fig3 import grid_shape, main
+from bnirl.gridworld.methods import METHODS
 
 ALL = ",".join(METHODS)
 

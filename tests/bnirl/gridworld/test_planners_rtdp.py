@@ -12,9 +12,9 @@ from bnirl.gridworld.planners.rtdp import (
     RTDPConfig,
     rtdp,
     rtdp_subgoal_q,
-    sample_outcome,
     solve_sample_set,
 )
+from bnirl.gridworld.planners.rtdp_kernels import sample_outcome
 from bnirl.gridworld.planners.sample_set import Workspace
 from bnirl.gridworld.planners.value_iteration import q_values, value_iteration
 
@@ -63,14 +63,14 @@ def test_zero_outside_makes_sample_set_values_lower_bounds_of_v_star():
     d = random_demonstration(w, np.random.default_rng(4))
     g = int(d.states[-1])
     res = rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, [g], [1.0], d.states,
-               config=RTDPConfig(tol=1e-8))
+               config=RTDPConfig(tol=1e-8, boundary="zero-outside"))
     exact = value_iteration(w.next_state, w.outcome_prob, w.gamma, subgoal_rewards([g], w.n_states),
                             tol=1e-9).values[res.states, 0]
     assert np.all(res.values <= exact + 1e-7)
     assert np.any(res.values < exact - 1e-3)  # and below V* somewhere: 0 is not an estimate
     # the warm-started rounds end at the fixed point of the final sample set
     again = solve_sample_set(w.next_state, w.outcome_prob, w.gamma, w.width, [g], [1.0], res.states,
-                             tol=1e-9)
+                             tol=1e-9, boundary="zero-outside")
     assert np.max(np.abs(again - res.values)) <= 2e-8
 
 
@@ -134,27 +134,104 @@ def test_outcome_sampling_follows_the_slip_model():
         assert np.allclose(freq, expect, atol=2e-4)
 
 
-def test_linear_reward_with_negative_weights_runs_and_bounds_hold():
+def _restricted_q(w: GridWorld, states: np.ndarray, values: np.ndarray, reward: np.ndarray,
+                  query: np.ndarray, stay_put: bool) -> np.ndarray:
+    """Q on the sample set by the boundary rule's definition: an outside successor is worth 0,
+    or (stay-put) the outcome keeps the agent where it is."""
+    v = dict(zip(states.tolist(), values.tolist(), strict=True))
+    q = np.empty((query.size, 9))
+    for r, s in enumerate(query.tolist()):
+        succ = [v.get(int(t), v[s] if stay_put else 0.0) for t in w.next_state[s]]
+        q[r] = reward[s] + w.gamma * w.outcome_prob @ np.array(succ)
+    return q
+
+
+@pytest.mark.parametrize("boundary", ["stay-put", "zero-outside"])
+def test_linear_reward_with_negative_weights_runs_and_its_q_follows_the_boundary_rule(boundary):
     w = GridWorld(20, 20)
     d = random_demonstration(w, np.random.default_rng(21))
     feats = np.unique(d.states)
     weights = np.random.default_rng(0).random(feats.size) - 0.3
     res = rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, feats, weights, d.states,
-               d.observed_states)
+               d.observed_states, config=RTDPConfig(boundary=boundary))
     assert res.converged and res.q.shape == (d.n_observations, 9)
-    rewards = linear_indicator_reward(feats, weights, w.n_states)
+    reward = linear_indicator_reward(feats, weights, w.n_states).dense()[:, 0]
     again = solve_sample_set(w.next_state, w.outcome_prob, w.gamma, w.width, feats, weights,
-                             res.states)
-    expect = q_values(w.next_state, w.outcome_prob, w.gamma, rewards,
-                      _on_grid(w, res.states, again), d.observed_states)[0]
+                             res.states, boundary=boundary)
+    expect = _restricted_q(w, res.states, again, reward, d.observed_states, boundary == "stay-put")
     assert np.max(np.abs(res.q - expect)) <= 1e-4
 
 
-def _on_grid(w: GridWorld, states: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """(S, 1) values with 0 off the sample set (the outside rule)."""
-    full = np.zeros((w.n_states, 1))
-    full[states, 0] = values
-    return full
+def _dense_sample_set_values(w: GridWorld, states: np.ndarray, reward: np.ndarray,
+                             stay_put: bool) -> np.ndarray:
+    """Value iteration on the sample set as an explicit MDP (dense, plain synchronous sweeps)."""
+    slot = {s: i for i, s in enumerate(states.tolist())}
+    n = states.size
+    p = np.zeros((9, n, n))  # p[a, i, j]; missing mass (zero-outside) leads to value 0
+    for i, s in enumerate(states.tolist()):
+        for k, t in enumerate(w.next_state[s].tolist()):
+            j = slot.get(t, i if stay_put else None)
+            if j is not None:
+                p[:, i, j] += w.outcome_prob[:, k]
+    v = np.zeros(n)
+    for _ in range(20_000):
+        new = (reward[states][None, :] + w.gamma * p @ v).max(axis=0)
+        if np.max(np.abs(new - v)) < 1e-13:
+            break
+        v = new
+    return new
+
+
+@pytest.mark.parametrize("boundary", ["stay-put", "zero-outside"])
+def test_the_solve_is_value_iteration_of_the_sample_set_under_its_boundary(boundary):
+    w = GridWorld(9, 8)
+    rng = np.random.default_rng(5)
+    states = np.sort(rng.choice(w.n_states, 40, replace=False))
+    goal, bad = int(states[7]), int(states[20])
+    rewards, values = [goal, bad], [1.0, -0.5]
+    got = solve_sample_set(w.next_state, w.outcome_prob, w.gamma, w.width, rewards, values, states,
+                           tol=1e-11, boundary=boundary)
+    reward = np.zeros(w.n_states)
+    reward[rewards] = values
+    expect = _dense_sample_set_values(w, states, reward, boundary == "stay-put")
+    assert np.max(np.abs(got - expect)) <= 1e-9
+
+
+def test_stay_put_values_are_at_least_the_zero_outside_ones():
+    """A move off the set keeps the agent in place (worth V(s) >= 0) instead of ending at 0."""
+    w = GridWorld(25, 25)
+    d = random_demonstration(w, np.random.default_rng(2))
+    g = int(d.states[-1])
+    args = (w.next_state, w.outcome_prob, w.gamma, w.width, [g], [1.0], np.unique(d.states))
+    zero = solve_sample_set(*args, boundary="zero-outside")
+    stay = solve_sample_set(*args, boundary="stay-put")
+    assert np.all(stay >= zero - 1e-6) and np.any(stay > zero + 1e-2)
+
+
+@pytest.mark.parametrize("boundary", ["stay-put", "zero-outside"])
+def test_barto_updates_end_at_the_fixed_point_of_the_final_sample_set(boundary):
+    w = GridWorld(40, 40)
+    d = random_demonstration(w, np.random.default_rng(8))
+    goals = np.unique(d.states)[::7]
+    for g in goals.tolist():
+        res = rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, [g], [1.0], d.states,
+                   config=RTDPConfig(tol=1e-9, boundary=boundary, seed=3))
+        again = solve_sample_set(w.next_state, w.outcome_prob, w.gamma, w.width, [g], [1.0],
+                                 res.states, tol=1e-11, boundary=boundary)
+        assert res.converged and np.max(np.abs(res.values - again)) <= 2e-8
+        assert (res.backups > 0) == (res.rounds > 1)  # one backup pass per growing trial
+
+
+def test_trial_and_full_updates_share_the_seed_and_the_stop_rule():
+    w = GridWorld(40, 40)
+    d = random_demonstration(w, np.random.default_rng(8))
+    g = int(np.unique(d.states)[3])
+    runs = {u: rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, [g], [1.0], d.states,
+                    config=RTDPConfig(updates=u, seed=4)) for u in ("trial", "full")}
+    assert runs["trial"].sizes[0] == runs["full"].sizes[0] == len(_initial_set(w, d.states))
+    assert all(r.converged and r.sizes.size == r.rounds for r in runs.values())
+    assert runs["full"].backups == 0
+    assert runs["trial"].sweeps < runs["full"].sweeps  # one seed and one final solve, not one per round
 
 
 def test_bad_input():

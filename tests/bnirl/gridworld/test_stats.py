@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bnirl.gridworld.benchmark import METHODS, Cell, RunRecord
+from bnirl.gridworld.cells import Cell, RunRecord
+from bnirl.gridworld.methods import METHODS
 from bnirl.gridworld.stats import summarize
 
 
