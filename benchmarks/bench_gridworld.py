@@ -37,15 +37,18 @@ Where the planners lose accuracy, on the same demonstrations
 prints ``{"gap": [{"states", "planner", "repeats", "oracle_loss", "oracle_loss_ci95",
 "mismatches", "geometric_tie_fraction"}, ...]}``.
 
-The paper's RTDP where a whole demonstration is too slow to run (10^6 states):
-its cost per candidate on one Fig. 3 demonstration, from a random sample of the
-candidates, each planned alone as BNIRL plans it::
+The paper's RTDP per candidate on one Fig. 3 demonstration, from a random sample
+of its candidates (``default_rng(11)``), each planned alone as BNIRL plans it,
+under several configurations side by side in one process (Barto's per-trial
+updates against the full re-solve every round, each boundary)::
 
-    python benchmarks/bench_gridworld.py --probe --sizes 1000000 --repeat 0 --candidates 6
+    python benchmarks/bench_gridworld.py --probe --sizes 1000000 --repeat 9 --candidates 16 \\
+        [--configs trial:stay-put,full:stay-put,trial:zero-outside,full:zero-outside]
 
-prints ``{"probe": {"states", "repeat", "candidates", "observations",
-"mean_s_per_candidate", "extrapolated_planning_s", "runs": [{"seconds",
-"sample_states", "rounds"}], "load_average"}}``. Bad input: one line on stderr,
+prints ``{"probe": {"states", "repeat", "candidates", "observations", "sampled",
+"configs": [{"updates", "boundary", "mean_s_per_candidate", "extrapolated_planning_s",
+"rounds_mean", "sample_states_mean", "sweeps_mean", "time_ratio_to_first", "runs":
+[{"seconds", "sample_states", "rounds", "sweeps"}]}], "load_average"}}``. Bad input: one line on stderr,
 exit status 2.
 """
 
@@ -72,8 +75,9 @@ from bnirl.gridworld.files import write_atomic
 from bnirl.gridworld.learn import candidate_states
 from bnirl.gridworld.merge import merge_parts
 from bnirl.gridworld.methods import METHODS
-from bnirl.gridworld.parallel import PLANNERS, WorldSpec, world_for
+from bnirl.gridworld.parallel import WorldSpec, world_for
 from bnirl.gridworld.planners.rtdp import RTDPConfig, rtdp_subgoal_q
+from bnirl.gridworld.planners.sample_set import Workspace
 from bnirl.gridworld.plots import write_fig3
 from bnirl.gridworld.report import detail_table, grid_table
 from bnirl.gridworld.stats import summarize
@@ -115,23 +119,28 @@ def _title(results: list[dict]) -> str:
     return title
 
 
+GAP_PLANNERS = (("vi", "stay-put"), ("rtdp", "stay-put"), ("rtdp", "zero-outside"),
+                ("rtdp-farfield", "stay-put"))
+"""Planners of ``--gap`` (the boundary is the paper RTDP's; the others ignore it)."""
+
+
 def gap(sizes: list[int], repeats: int, seed: int) -> list[dict]:
     """Oracle loss of every planner on the Fig. 3 demonstrations of each size."""
     rows = []
     for n in sizes:
         world = world_for(WorldSpec(*grid_shape(n)))
         demos = [demonstration_for(world, seed, r, 1, None) for r in range(repeats)]
-        for planner in PLANNERS:
-            recs = [oracle_loss(world, d, planner, seed=r) for r, d in enumerate(demos)]
+        for planner, boundary in GAP_PLANNERS:
+            recs = [oracle_loss(world, d, planner, seed=r, boundary=boundary) for r, d in enumerate(demos)]
             loss = summarize([r.loss for r in recs], lower=0.0, upper=1.0)
             wrong = sum(r.mismatches for r in recs)
-            rows.append({"states": n, "planner": planner, "repeats": repeats,
+            rows.append({"states": n, "planner": recs[0].planner, "repeats": repeats,
                          "oracle_loss": loss.mean,
                          "oracle_loss_ci95": None if loss.ci95 is None else list(loss.ci95),
                          "mismatches": wrong, "observations": sum(r.observations for r in recs),
                          "geometric_tie_fraction": (sum(r.geometric_ties for r in recs) / wrong
                                                     if wrong else None)})
-            print(f"gap: {n} states, {planner}: oracle loss {loss.mean:.3f}", file=sys.stderr)
+            print(f"gap: {n} states, {recs[0].planner}: oracle loss {loss.mean:.3f}", file=sys.stderr)
     return rows
 
 
@@ -155,27 +164,58 @@ def _gap_main(argv: list[str]) -> int:
     return 0
 
 
-def probe(states: int, repeat: int, n_sample: int, seed: int) -> dict:
-    """Per-candidate cost of the paper's RTDP on one Fig. 3 demonstration (module docstring)."""
+PROBE_CONFIGS = "trial:stay-put,full:stay-put,trial:zero-outside,full:zero-outside"
+"""Default ``--configs`` of ``--probe``: the paper RTDP's updates x boundaries."""
+
+
+def probe_configs(text: str) -> list[RTDPConfig]:
+    """``UPDATES:BOUNDARY,...`` as RTDP configurations (raises UsageError on a bad entry)."""
+    out = []
+    for item in (x.strip() for x in text.split(",") if x.strip()):
+        updates, _, boundary = item.partition(":")
+        try:
+            out.append(RTDPConfig(seed=1, updates=updates, boundary=boundary))
+        except ValueError as exc:
+            raise UsageError(f"--configs: {item!r}: {exc}") from exc
+    if not out:
+        raise UsageError("--configs: no configuration given")
+    return out
+
+
+def probe(states: int, repeat: int, n_sample: int, seed: int, configs: list[RTDPConfig]) -> dict:
+    """Per-candidate cost of the paper's RTDP on one Fig. 3 demonstration (module docstring): each
+    sampled candidate planned alone under every configuration in turn, side by side in this process."""
     world = world_for(WorldSpec(*grid_shape(states)))
     demo = demonstration_for(world, seed, repeat, 1, None)
     cands = candidate_states(demo)
-    pick = np.random.default_rng(7).choice(cands.size, size=min(n_sample, cands.size), replace=False)
+    pick = np.random.default_rng(11).choice(cands.size, size=min(n_sample, cands.size), replace=False)
     compile_kernels(farfield=False)
-    runs = []
-    for i in pick:
-        t0 = time.perf_counter()
-        _, st = rtdp_subgoal_q(world.next_state, world.outcome_prob, world.gamma, world.width,
-                               cands[i:i + 1], demo.states, demo.observed_states,
-                               config=RTDPConfig(seed=1))
-        runs.append({"seconds": time.perf_counter() - t0, "sample_states": int(st[0, 0]),
-                     "rounds": int(st[0, 1])})
-        print(f"probe: candidate {len(runs)}/{pick.size}: {runs[-1]}", file=sys.stderr, flush=True)
-    mean_s = float(np.mean([r["seconds"] for r in runs]))
+    work = Workspace(world.n_states)
+    runs: list[list[dict]] = [[] for _ in configs]
+    for n, i in enumerate(pick):
+        for c, config in enumerate(configs):  # interleaved: the machine's drift hits every one alike
+            t0 = time.perf_counter()
+            _, st = rtdp_subgoal_q(world.next_state, world.outcome_prob, world.gamma, world.width,
+                                   cands[i:i + 1], demo.states, demo.observed_states, config=config,
+                                   workspace=work)
+            runs[c].append({"seconds": time.perf_counter() - t0, "sample_states": int(st[0, 0]),
+                            "rounds": int(st[0, 1]), "sweeps": int(st[0, 2])})
+        print(f"probe: candidate {n + 1}/{pick.size}: " + ", ".join(
+            f"{cf.updates}/{cf.boundary} {r[-1]['seconds'] * 1e3:.1f} ms" for cf, r in zip(configs, runs, strict=True)),
+            file=sys.stderr, flush=True)
+    rows = []
+    for config, rs in zip(configs, runs, strict=True):
+        mean_s = float(np.mean([r["seconds"] for r in rs]))
+        rows.append({"updates": config.updates, "boundary": config.boundary,
+                     "mean_s_per_candidate": mean_s, "extrapolated_planning_s": mean_s * cands.size,
+                     "rounds_mean": float(np.mean([r["rounds"] for r in rs])),
+                     "sample_states_mean": float(np.mean([r["sample_states"] for r in rs])),
+                     "sweeps_mean": float(np.mean([r["sweeps"] for r in rs])), "runs": rs})
+    for row in rows:
+        row["time_ratio_to_first"] = row["mean_s_per_candidate"] / rows[0]["mean_s_per_candidate"]
     return {"states": states, "repeat": repeat, "candidates": int(cands.size),
-            "observations": demo.n_observations, "sampled": len(runs),
-            "mean_s_per_candidate": mean_s, "extrapolated_planning_s": mean_s * cands.size,
-            "runs": runs, "load_average": list(os.getloadavg())}
+            "observations": demo.n_observations, "sampled": int(pick.size), "configs": rows,
+            "load_average": list(os.getloadavg())}
 
 
 def _probe_main(argv: list[str]) -> int:
@@ -184,16 +224,19 @@ def _probe_main(argv: list[str]) -> int:
     ap.add_argument("--sizes", type=int, default=1_000_000, help="states (one size)")
     ap.add_argument("--repeat", type=int, default=0, help="which Fig. 3 demonstration")
     ap.add_argument("--candidates", type=int, default=6, help="candidates to plan")
+    ap.add_argument("--configs", default=PROBE_CONFIGS,
+                    help="comma-separated UPDATES:BOUNDARY pairs (default %(default)s)")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     try:
         if args.repeat < 0 or args.candidates < 1:
             raise UsageError("--repeat must be >= 0 and --candidates >= 1")
         grid_shape(args.sizes)
+        configs = probe_configs(args.configs)
     except ValueError as exc:
         print(f"bench_gridworld.py: error: {exc}", file=sys.stderr)
         return 2
-    print(json.dumps({"probe": probe(args.sizes, args.repeat, args.candidates, args.seed)}))
+    print(json.dumps({"probe": probe(args.sizes, args.repeat, args.candidates, args.seed, configs)}))
     return 0
 
 

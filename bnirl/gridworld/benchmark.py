@@ -20,6 +20,7 @@ size (``world_seconds``), not charged to any method.
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -184,7 +185,8 @@ def run_once(method: Method, world: GridWorld, demo: GridDemonstration, cfg: Ben
     agree, dist = target_agreement(world, demo, subgoals)
     return RunRecord(seconds=seconds, loss=paper.fraction, loss_count=float(paper.count),
                      observations=demo.n_observations, peak_mb=mem, eval_seconds=paper.seconds,
-                     target_agreement=agree, target_distance=dist, subgoals=subgoals, **extra)
+                     target_agreement=agree, target_distance=dist, subgoals=subgoals,
+                     load_1min=os.getloadavg()[0], **extra)
 
 
 def _planner_fields(method: Method, stats: np.ndarray) -> dict[str, float]:

@@ -43,6 +43,8 @@ class RunRecord:
     """Mean king-move distance of the learned subgoal from the true target."""
     partitions: float | None = None
     """BNIRL: partitions in the posterior mode."""
+    load_1min: float | None = None
+    """The machine's 1-minute load average when the run ended (the machine is shared)."""
     rounds: float | None = None
     """RTDP: mean rounds per planner run (candidates / projection iterations)."""
     sample_states: float | None = None
@@ -61,7 +63,8 @@ COLUMNS: dict[str, str] = {
     "candidates": "candidates", "observations": "observations", "peak_mb": "peak_mb",
     "planner_loss": "planner_loss", "planner_loss_count": "planner_loss_count",
     "eval_seconds": "eval_seconds", "target_agreement": "target_agreement",
-    "target_distance": "target_distance", "partitions": "partitions", "rounds": "rounds",
+    "target_distance": "target_distance", "partitions": "partitions", "load_1min": "load_1min",
+    "rounds": "rounds",
     "sample_states": "sample_states", "grew": "grew", "planner_loss_mixture": "loss_mixture",
     "planner_loss_count_mixture": "loss_count_mixture"}
 """``per_run`` column -> :class:`RunRecord` field (every field but ``subgoals``, which goes as
@@ -106,6 +109,9 @@ class Cell:
             base["target_distance_mean"] = float(np.mean([r.target_distance for r in runs]))
         if _have(runs, "partitions"):
             base["partitions_mean"] = float(np.mean([r.partitions for r in runs]))
+        if _have(runs, "load_1min"):
+            base["load_average_mean"] = float(np.mean([r.load_1min for r in runs]))
+            base["load_average_max"] = float(max(r.load_1min for r in runs))
         base["peak_mb"] = max(r.peak_mb for r in runs)
         base["candidates_mean"] = float(np.mean([r.candidates for r in runs]))
         base["observations_mean"] = float(np.mean([r.observations for r in runs]))

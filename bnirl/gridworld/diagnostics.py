@@ -22,7 +22,7 @@ from bnirl.gridworld.demos import GridDemonstration
 from bnirl.gridworld.mdp import GridWorld
 from bnirl.gridworld.metrics import DEFAULT_TIE_TOL, greedy_sets
 from bnirl.gridworld.parallel import PlanOptions, SerialPlanner, WorldSpec
-from bnirl.gridworld.planners.rtdp import RTDPConfig
+from bnirl.gridworld.planners.rtdp import BOUNDARIES, RTDPConfig
 
 
 @dataclass(frozen=True)
@@ -30,6 +30,7 @@ class OracleLoss:
     """One planner on one demonstration with the true targets."""
 
     planner: str
+    """The planner, with the paper RTDP's boundary (``rtdp/stay-put``)."""
     observations: int
     mismatches: int
     """Observations whose demonstrated action is not in the greedy set of its target's Q."""
@@ -43,11 +44,11 @@ class OracleLoss:
 
 
 def oracle_loss(world: GridWorld, demo: GridDemonstration, planner: str, *, seed: int = 0,
-                tie_tol: float = DEFAULT_TIE_TOL) -> OracleLoss:
-    """The planner's oracle 0-1 loss on ``demo`` (module docstring)."""
+                tie_tol: float = DEFAULT_TIE_TOL, boundary: str = BOUNDARIES[0]) -> OracleLoss:
+    """The planner's oracle 0-1 loss on ``demo`` (module docstring); ``boundary``: the paper RTDP's."""
     targets = demo.targets
     obs = demo.observed_states
-    opts = PlanOptions(planner, rtdp=RTDPConfig(seed=seed))
+    opts = PlanOptions(planner, rtdp=RTDPConfig(seed=seed, boundary=boundary))
     plan = SerialPlanner().plan(WorldSpec.of(world), opts, targets, demo.states, obs)
     q = plan.q[demo.target_of_step, np.arange(obs.size)]  # (N, A): each step's own target
     ok = greedy_sets(q, tie_tol)[np.arange(obs.size), demo.actions]
@@ -56,4 +57,5 @@ def oracle_loss(world: GridWorld, demo: GridDemonstration, planner: str, *, seed
     chosen = world.next_state[obs[wrong], np.argmax(q[wrong], axis=1)]
     shown = world.next_state[obs[wrong], demo.actions[wrong]]
     ties = int(np.count_nonzero(world.chebyshev(chosen, goal) == world.chebyshev(shown, goal)))
-    return OracleLoss(planner, int(obs.size), int(wrong.size), ties)
+    name = f"{planner}/{boundary}" if planner == "rtdp" else planner
+    return OracleLoss(name, int(obs.size), int(wrong.size), ties)

@@ -14,9 +14,8 @@ component's ``w . phi``. These solves are evaluation, not learning: they are
 timed on their own (``eval_seconds``). Solved subgoal rewards are cached per
 process (several methods often learn the same subgoals of a demonstration).
 
-Subgoal agreement (what each method learned, against the truth and against
-BNIRL with value iteration) is in :func:`target_agreement` and
-:func:`bnirl.gridworld.agreement`.
+Subgoal agreement with the true target is :func:`target_agreement`; with
+BNIRL-VI's subgoals, across results, :func:`bnirl.gridworld.agreement.annotate`.
 """
 
 from __future__ import annotations

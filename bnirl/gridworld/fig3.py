@@ -39,6 +39,7 @@ import argparse
 import json
 import math
 import os
+import subprocess
 import sys
 
 from bnirl.gridworld.agreement import annotate
@@ -263,8 +264,19 @@ def sweep_config(args: argparse.Namespace, outcome: SweepOutcome,
         "farfield_table_seconds": outcome.farfield_table_seconds,
         "world_seconds": {str(k): v for k, v in outcome.world_seconds.items()},
         "wall_seconds": outcome.wall_seconds, "load_average": list(os.getloadavg()),
-        "protocol": PROTOCOL,
+        "code": code_version(), "protocol": PROTOCOL,
     }
+
+
+def code_version() -> str | None:
+    """``git describe --always --dirty`` of the checkout this module runs from (None outside one)."""
+    try:
+        out = subprocess.run(["git", "describe", "--always", "--dirty", "--abbrev=12"],
+                             cwd=os.path.dirname(os.path.abspath(__file__)), capture_output=True,
+                             text=True, timeout=10, check=True)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None
 
 
 def results_of(outcome: SweepOutcome) -> list[dict]:

@@ -6,12 +6,14 @@ shows growth over rounds, so it takes the first demonstration seed from
 ``seed`` on whose run has at least ``min_rounds`` rounds (three distinct
 rounds to show) and says how many seeds it tried (``tried``); how often the
 sample set grows at all is the benchmark's ``grew_fraction``.
-The run records the sample-set size solved in each round; the values shown
-for a round are the solve step's values on that round's sample set (the
-first ``sizes[r]`` states, re-solved by
-:func:`bnirl.gridworld.planners.rtdp.solve_sample_set`, equal to the run's to
-within the tolerance). Panels (a)-(c): the first round, a middle one and the
-last; (d): the size per round.
+The run records the sample-set size of each round; the values shown for a
+round are that round's sample set (the first ``sizes[r]`` states) solved to
+the tolerance under the run's boundary
+(:func:`bnirl.gridworld.planners.rtdp.solve_sample_set`): the seed solve's
+values in the first round, the run's own final values in the last, and in
+between the fixed point that Barto's per-trial backups move toward (the run
+itself solves only the seed and the final set). Panels (a)-(c): the first
+round, a middle one and the last; (d): the size per round.
 """
 
 from __future__ import annotations
@@ -42,6 +44,8 @@ class Figure1Data:
     """``(round index, sample-set states, their values)`` for the rounds shown."""
     seed: int
     """The demonstration seed shown."""
+    boundary: str
+    """The paper RTDP's sample-set boundary of the run."""
     tried: int
     """Seeds tried to find one with ``min_rounds`` rounds."""
 
@@ -52,7 +56,7 @@ class Figure1Data:
                 "rounds": self.result.rounds, "converged": self.result.converged,
                 "sizes": self.result.sizes.tolist(),
                 "snapshot_rounds": [r + 1 for r, _, _ in self.snapshots], "seed": self.seed,
-                "seeds_tried": self.tried}
+                "seeds_tried": self.tried, "boundary": self.boundary}
 
 
 def shown_rounds(rounds: int) -> list[int]:
@@ -77,6 +81,6 @@ def figure1_data(*, seed: int = 0, subgoals: int = 1, side: int = FIGURE1_SIDE,
     for r in shown_rounds(res.rounds):
         states = res.states[: res.sizes[r]]
         values = solve_sample_set(world.next_state, world.outcome_prob, world.gamma, world.width,
-                                  [goal], [1.0], states, tol=config.tol)
+                                  [goal], [1.0], states, tol=config.tol, boundary=config.boundary)
         snaps.append((r, states, values))
-    return Figure1Data(world, demo, goal, res, snaps, s, tried)
+    return Figure1Data(world, demo, goal, res, snaps, s, tried, config.boundary)

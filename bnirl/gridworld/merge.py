@@ -82,6 +82,8 @@ def merge_parts(parts: list[dict]) -> dict:
             cell.pop("note", None)
     config.pop("first_repeat", None)  # per cell now (each result's first_repeat)
     config["wall_seconds"] = sum(c["wall_seconds"] for c in configs)
+    codes = sorted({str(c.get("code")) for c in configs})
+    config["code"] = codes[0] if len(codes) == 1 else codes  # a list: the parts ran different code
     config["complete"] = all(c.get("complete", True) for c in configs)
     flat = [c for p in parts for c in p.get("parts", [p["config"]])]  # a merged part lists its own parts
     return {"results": results, "config": config, "parts": flat, "replaced": replaced, "pooled": pooled}

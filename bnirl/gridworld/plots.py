@@ -21,6 +21,7 @@ STYLES: dict[str, tuple[str, str]] = {
     "bnirl-rtdp": ("^", "--"),
     "abbeel-rtdp": ("v", "--"),
     "bnirl-rtdp-parallel": ("D", ":"),
+    "bnirl-rtdp-zero-outside": ("<", "--"),
     "bnirl-rtdp-farfield": ("P", "-."),
     "abbeel-rtdp-farfield": ("X", "-."),
 }
@@ -53,9 +54,10 @@ def _errors(y: np.ndarray, ci: list, floor: float) -> np.ndarray:
 
 def write_fig3(results: Sequence[dict[str, Any]], labels: dict[str, str], path: str,
                title: str) -> None:
-    """Fig. 3a (seconds incl. set-up) and 3b (0-1 loss fraction) vs states, means with 95 % CIs."""
+    """Fig. 3a (seconds incl. set-up), 3b (the paper's 0-1 loss, exact Q*) and the planner-fidelity
+    loss (greedy in the planner's own Q) vs states, means with 95 % CIs."""
     plt = _pyplot()
-    fig, (ax_t, ax_l) = plt.subplots(1, 2, figsize=(12, 4.6))
+    fig, (ax_t, ax_l, ax_p) = plt.subplots(1, 3, figsize=(17, 4.8))
     for method, label in labels.items():
         pts = sorted((r for r in results if r["method"] == method and not r.get("skipped")),
                      key=lambda r: r["states"])
@@ -69,18 +71,20 @@ def write_fig3(results: Sequence[dict[str, Any]], labels: dict[str, str], path: 
         if any(r["setup_seconds"] > 0 for r in pts):  # the same runs without the one-off set-up
             ax_t.plot(x, [r["run_seconds"] for r in pts], marker=marker, linestyle=":",
                       linewidth=0.8, markerfacecolor="none", color=line_t.lines[0].get_color())
-        loss = np.array([r["policy_loss"] for r in pts])
-        ax_l.errorbar(x, np.maximum(loss, LOSS_FLOOR),
-                      yerr=_errors(loss, [r["policy_loss_ci95"] for r in pts], LOSS_FLOOR), **kw)
+        for ax, key in ((ax_l, "policy_loss"), (ax_p, "planner_loss")):
+            loss = np.array([r[key] for r in pts])
+            ax.errorbar(x, np.maximum(loss, LOSS_FLOOR),
+                        yerr=_errors(loss, [r[f"{key}_ci95"] for r in pts], LOSS_FLOOR), **kw)
+    floor = f"loss fraction (mean; 0 drawn at {LOSS_FLOOR:g})"
     for ax, sub, ylab in ((ax_t, "(a) time per demonstration, set-up included (hollow: without)",
                            "seconds (mean)"),
-                          (ax_l, "(b) 0-1 policy loss", f"loss fraction (mean; 0 drawn at "
-                                                        f"{LOSS_FLOOR:g})")):
+                          (ax_l, "(b) 0-1 policy loss: the learned reward's optimal actions", floor),
+                          (ax_p, "planner fidelity: greedy in the planner's own Q", floor)):
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("number of states")
         ax.set_ylabel(ylab)
-        ax.set_title(sub)
+        ax.set_title(sub, fontsize=10)
         ax.grid(True, which="both", alpha=0.3)
     ax_t.legend(fontsize=7)
     fig.suptitle(title)
@@ -114,7 +118,8 @@ def write_figure1(data: Figure1Data, path: str) -> None:
         ax.set_xticks([])
         ax.set_yticks([])
     if image is not None:
-        fig.colorbar(image, ax=list(axes[:3]), shrink=0.8, label="value (0 outside the set)")
+        fig.colorbar(image, ax=list(axes[:3]), shrink=0.8,
+                     label=f"value on the sample set ({data.boundary} boundary)")
     rounds = np.arange(1, data.result.sizes.size + 1)
     axes[3].step(rounds, data.result.sizes, where="post")
     axes[3].axhline(data.result.states.size, color="grey", linestyle=":", linewidth=0.8)
@@ -122,7 +127,7 @@ def write_figure1(data: Figure1Data, path: str) -> None:
     axes[3].set_ylabel("sample-set size")
     axes[3].set_title(f"growth ({data.result.rounds} rounds)")
     axes[3].grid(True, alpha=0.3)
-    fig.suptitle(f"Paper RTDP on a {world.width} x {world.height} demonstration "
+    fig.suptitle(f"Paper RTDP ({data.boundary}) on a {world.width} x {world.height} demonstration "
                  f"({data.demo.n_observations} steps, seed {data.seed}), candidate = its final state")
     try:
         save_atomic(fig, path)

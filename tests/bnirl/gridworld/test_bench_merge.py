@@ -50,14 +50,22 @@ def test_a_missing_part_is_one_line_and_status_2(tmp_path: Path):
     assert "nope.json" in proc.stderr
 
 
-def test_probe_plans_a_sample_of_one_demonstrations_candidates():
-    proc = _bench("--probe", "--sizes", "400", "--repeat", "1", "--candidates", "3")
+def test_probe_plans_a_sample_of_one_demonstrations_candidates_under_each_configuration():
+    proc = _bench("--probe", "--sizes", "400", "--repeat", "1", "--candidates", "3",
+                  "--configs", "trial:stay-put,full:zero-outside")
     assert proc.returncode == 0, proc.stderr
     p = json.loads(proc.stdout)["probe"]
-    assert p["sampled"] == len(p["runs"]) == min(3, p["candidates"])
-    assert all(r["rounds"] >= 1 and 0 < r["sample_states"] <= 400 for r in p["runs"])
-    mean_s = sum(r["seconds"] for r in p["runs"]) / len(p["runs"])
-    assert p["extrapolated_planning_s"] == pytest.approx(mean_s * p["candidates"])
+    assert [(c["updates"], c["boundary"]) for c in p["configs"]] == [("trial", "stay-put"),
+                                                                     ("full", "zero-outside")]
+    for c in p["configs"]:
+        assert p["sampled"] == len(c["runs"]) == min(3, p["candidates"])
+        assert all(r["rounds"] >= 1 and 0 < r["sample_states"] <= 400 for r in c["runs"])
+        mean_s = sum(r["seconds"] for r in c["runs"]) / len(c["runs"])
+        assert c["extrapolated_planning_s"] == pytest.approx(mean_s * p["candidates"])
+        assert c["time_ratio_to_first"] == pytest.approx(c["mean_s_per_candidate"]
+                                                         / p["configs"][0]["mean_s_per_candidate"])
+    bad = _bench("--probe", "--sizes", "400", "--configs", "trial:walls")
+    assert bad.returncode == 2 and "walls" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
 
 
 POOL_METHODS = "bnirl-rtdp,abbeel-rtdp"

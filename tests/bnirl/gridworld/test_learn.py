@@ -6,10 +6,12 @@ import numpy as np
 import pytest
 
 from bnirl.gridworld.demos import demonstrate, random_demonstration
+from bnirl.gridworld.evaluation import bnirl_paper_loss
 from bnirl.gridworld.learn import candidate_states, learn_bnirl
 from bnirl.gridworld.mdp import GridWorld
 from bnirl.gridworld.metrics import policy_loss, policy_mismatches
 from bnirl.gridworld.planners.rewards import subgoal_rewards
+from bnirl.gridworld.planners.rtdp import RTDPConfig
 from bnirl.gridworld.planners.value_iteration import q_values, value_iteration
 from bnirl.likelihood import q_value_loglik
 
@@ -102,3 +104,23 @@ def test_bad_arguments():
         learn_bnirl(w, d, np.random.default_rng(0), alpha=0.0)
     with pytest.raises(ValueError):
         learn_bnirl(w, d, np.random.default_rng(0), planner="magic")
+
+
+@pytest.mark.parametrize("boundary", ["stay-put", "zero-outside"])
+def test_paper_rtdp_on_its_own_sample_set_finds_the_demonstrators_target(boundary):
+    """With the stay-put boundary BNIRL's subgoal is the true target on these demonstrations; with
+    zero outside it moves off it on some (to where the sample set is thick; docs/gridworld.md)."""
+    w = GridWorld(100, 80)
+    on_target = total = 0
+    for seed in range(5):
+        d = random_demonstration(w, np.random.default_rng(40 + seed))
+        res = learn_bnirl(w, d, np.random.default_rng(seed), planner="rtdp",
+                          rtdp=RTDPConfig(boundary=boundary))
+        on_target += int(np.sum(res.subgoal_of_observation == d.states[-1]))
+        total += d.n_observations
+        if boundary == "stay-put":
+            assert bnirl_paper_loss(w, d, res.subgoal_of_observation).fraction <= 0.01
+    if boundary == "stay-put":
+        assert on_target == total
+    else:
+        assert on_target < 0.9 * total
