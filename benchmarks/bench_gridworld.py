@@ -88,8 +88,12 @@ def _merge_main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(prog="bench_gridworld.py --merge")
     ap.add_argument("--merge", nargs="+", required=True, metavar="JSON")
     ap.add_argument("--plot", default=None)
-    ap.add_argument("--markdown", default=None, metavar="OUT.md",
-                    help="also write the detailed and the compact results tables (Markdown)")
+    ap.add_argument(
+        "--markdown",
+        default=None,
+        metavar="OUT.md",
+        help="also write the detailed and the compact results tables (Markdown)",
+    )
     args = ap.parse_args(argv)
     try:
         parts = []
@@ -101,8 +105,9 @@ def _merge_main(argv: list[str]) -> int:
         print(f"bench_gridworld.py: error: {exc}", file=sys.stderr)
         return 2
     if args.plot:
-        write_fig3(out["results"], {m: METHODS[m].label for m in out["config"]["methods"]},
-                   args.plot, _title(out["results"]))
+        write_fig3(
+            out["results"], {m: METHODS[m].label for m in out["config"]["methods"]}, args.plot, _title(out["results"])
+        )
     if args.markdown:
         text = detail_table(out["results"]) + "\n\n" + grid_table(out["results"]) + "\n"
         write_atomic(args.markdown, lambda tmp: Path(tmp).write_text(text), suffix=".md")
@@ -119,8 +124,7 @@ def _title(results: list[dict]) -> str:
     return title
 
 
-GAP_PLANNERS = (("vi", "stay-put"), ("rtdp", "stay-put"), ("rtdp", "zero-outside"),
-                ("rtdp-farfield", "stay-put"))
+GAP_PLANNERS = (("vi", "stay-put"), ("rtdp", "stay-put"), ("rtdp", "zero-outside"), ("rtdp-farfield", "stay-put"))
 """Planners of ``--gap`` (the boundary is the paper RTDP's; the others ignore it)."""
 
 
@@ -134,12 +138,18 @@ def gap(sizes: list[int], repeats: int, seed: int) -> list[dict]:
             recs = [oracle_loss(world, d, planner, seed=r, boundary=boundary) for r, d in enumerate(demos)]
             loss = summarize([r.loss for r in recs], lower=0.0, upper=1.0)
             wrong = sum(r.mismatches for r in recs)
-            rows.append({"states": n, "planner": recs[0].planner, "repeats": repeats,
-                         "oracle_loss": loss.mean,
-                         "oracle_loss_ci95": None if loss.ci95 is None else list(loss.ci95),
-                         "mismatches": wrong, "observations": sum(r.observations for r in recs),
-                         "geometric_tie_fraction": (sum(r.geometric_ties for r in recs) / wrong
-                                                    if wrong else None)})
+            rows.append(
+                {
+                    "states": n,
+                    "planner": recs[0].planner,
+                    "repeats": repeats,
+                    "oracle_loss": loss.mean,
+                    "oracle_loss_ci95": None if loss.ci95 is None else list(loss.ci95),
+                    "mismatches": wrong,
+                    "observations": sum(r.observations for r in recs),
+                    "geometric_tie_fraction": (sum(r.geometric_ties for r in recs) / wrong if wrong else None),
+                }
+            )
             print(f"gap: {n} states, {recs[0].planner}: oracle loss {loss.mean:.3f}", file=sys.stderr)
     return rows
 
@@ -195,27 +205,60 @@ def probe(states: int, repeat: int, n_sample: int, seed: int, configs: list[RTDP
     for n, i in enumerate(pick):
         for c, config in enumerate(configs):  # interleaved: the machine's drift hits every one alike
             t0 = time.perf_counter()
-            _, st = rtdp_subgoal_q(world.next_state, world.outcome_prob, world.gamma, world.width,
-                                   cands[i:i + 1], demo.states, demo.observed_states, config=config,
-                                   workspace=work)
-            runs[c].append({"seconds": time.perf_counter() - t0, "sample_states": int(st[0, 0]),
-                            "rounds": int(st[0, 1]), "sweeps": int(st[0, 2])})
-        print(f"probe: candidate {n + 1}/{pick.size}: " + ", ".join(
-            f"{cf.updates}/{cf.boundary} {r[-1]['seconds'] * 1e3:.1f} ms" for cf, r in zip(configs, runs, strict=True)),
-            file=sys.stderr, flush=True)
+            _, st = rtdp_subgoal_q(
+                world.next_state,
+                world.outcome_prob,
+                world.gamma,
+                world.width,
+                cands[i : i + 1],
+                demo.states,
+                demo.observed_states,
+                config=config,
+                workspace=work,
+            )
+            runs[c].append(
+                {
+                    "seconds": time.perf_counter() - t0,
+                    "sample_states": int(st[0, 0]),
+                    "rounds": int(st[0, 1]),
+                    "sweeps": int(st[0, 2]),
+                }
+            )
+        print(
+            f"probe: candidate {n + 1}/{pick.size}: "
+            + ", ".join(
+                f"{cf.updates}/{cf.boundary} {r[-1]['seconds'] * 1e3:.1f} ms"
+                for cf, r in zip(configs, runs, strict=True)
+            ),
+            file=sys.stderr,
+            flush=True,
+        )
     rows = []
     for config, rs in zip(configs, runs, strict=True):
         mean_s = float(np.mean([r["seconds"] for r in rs]))
-        rows.append({"updates": config.updates, "boundary": config.boundary,
-                     "mean_s_per_candidate": mean_s, "extrapolated_planning_s": mean_s * cands.size,
-                     "rounds_mean": float(np.mean([r["rounds"] for r in rs])),
-                     "sample_states_mean": float(np.mean([r["sample_states"] for r in rs])),
-                     "sweeps_mean": float(np.mean([r["sweeps"] for r in rs])), "runs": rs})
+        rows.append(
+            {
+                "updates": config.updates,
+                "boundary": config.boundary,
+                "mean_s_per_candidate": mean_s,
+                "extrapolated_planning_s": mean_s * cands.size,
+                "rounds_mean": float(np.mean([r["rounds"] for r in rs])),
+                "sample_states_mean": float(np.mean([r["sample_states"] for r in rs])),
+                "sweeps_mean": float(np.mean([r["sweeps"] for r in rs])),
+                "runs": rs,
+            }
+        )
     for row in rows:
         row["time_ratio_to_first"] = row["mean_s_per_candidate"] / rows[0]["mean_s_per_candidate"]
-    return {"states": states, "repeat": repeat, "candidates": int(cands.size),
-            "observations": demo.n_observations, "sampled": int(pick.size), "configs": rows,
-            "load_average": list(os.getloadavg())}
+    return {
+        "states": states,
+        "repeat": repeat,
+        "candidates": int(cands.size),
+        "observations": demo.n_observations,
+        "sampled": int(pick.size),
+        "configs": rows,
+        "load_average": list(os.getloadavg()),
+    }
 
 
 def _probe_main(argv: list[str]) -> int:
@@ -224,8 +267,9 @@ def _probe_main(argv: list[str]) -> int:
     ap.add_argument("--sizes", type=int, default=1_000_000, help="states (one size)")
     ap.add_argument("--repeat", type=int, default=0, help="which Fig. 3 demonstration")
     ap.add_argument("--candidates", type=int, default=6, help="candidates to plan")
-    ap.add_argument("--configs", default=PROBE_CONFIGS,
-                    help="comma-separated UPDATES:BOUNDARY pairs (default %(default)s)")
+    ap.add_argument(
+        "--configs", default=PROBE_CONFIGS, help="comma-separated UPDATES:BOUNDARY pairs (default %(default)s)"
+    )
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     try:

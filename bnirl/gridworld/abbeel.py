@@ -192,7 +192,8 @@ class PropagationWorkspace:
 
     def __init__(self, n_states: int) -> None:
         self.arrays = PropagationArrays(
-            d=np.zeros(n_states), nd=np.zeros(n_states),
+            d=np.zeros(n_states),
+            nd=np.zeros(n_states),
             flag=np.zeros(n_states, dtype=np.bool_),
             feat_of=np.full(n_states, -1, dtype=np.int64),
             pol=np.full(n_states, UNKNOWN, dtype=np.int8),
@@ -225,8 +226,7 @@ class _Component(NamedTuple):
     propagate_s: float
 
 
-def expert_feature_expectations(demo: GridDemonstration, features: np.ndarray,
-                                gamma: float) -> np.ndarray:
+def expert_feature_expectations(demo: GridDemonstration, features: np.ndarray, gamma: float) -> np.ndarray:
     """``mu_E = sum_t gamma^t phi(s_t)`` over the demonstration's states ``s_0 .. s_T``."""
     idx = np.searchsorted(features, demo.states)
     if np.any(features[np.minimum(idx, features.size - 1)] != demo.states):
@@ -275,18 +275,22 @@ def learn_abbeel(
         lam = [x * (1.0 - b) for x in lam] + [b]
     if not weights:
         raise RuntimeError("the uniform policy already matches the demonstration's features")
-    timing = {"planning": sum(c.plan_s for c in comps),
-              "propagation": t_prop + sum(c.propagate_s for c in comps),
-              "total": time.perf_counter() - t_start}
-    return _result(prob, np.array(weights), comps, np.array(lam), np.array(margins), worst_drop,
-                   timing)
+    timing = {
+        "planning": sum(c.plan_s for c in comps),
+        "propagation": t_prop + sum(c.propagate_s for c in comps),
+        "total": time.perf_counter() - t_start,
+    }
+    return _result(prob, np.array(weights), comps, np.array(lam), np.array(margins), worst_drop, timing)
 
 
 def _problem(world: GridWorld, demo: GridDemonstration, opts: AbbeelOptions) -> _Problem:
     feats = np.unique(demo.states)
     return _Problem(
-        world=world, demo=demo, features=feats,
-        mu_expert=expert_feature_expectations(demo, feats, world.gamma), options=opts,
+        world=world,
+        demo=demo,
+        features=feats,
+        mu_expert=expert_feature_expectations(demo, feats, world.gamma),
+        options=opts,
         propagation=PropagationWorkspace(world.n_states),
         rtdp_work=Workspace(world.n_states) if opts.planner != "vi" else None,
     )
@@ -309,23 +313,18 @@ def _component(prob: _Problem, w: np.ndarray, iteration: int) -> _Component:
         q_obs, policy = _plan_vi(world, prob.features, w, obs)
         t1 = time.perf_counter()
         mu, dropped = _propagate_policy(prob, policy, _given_policy())
-        return _Component(q_obs, mu, dropped, world.n_states, 1, t1 - t0,
-                          time.perf_counter() - t1)
+        return _Component(q_obs, mu, dropped, world.n_states, 1, t1 - t0, time.perf_counter() - t1)
     res = _plan_rtdp(prob, w, iteration)
     t1 = time.perf_counter()
     stay_put = opts.planner == "rtdp" and opts.rtdp.boundary == "stay-put"
-    mu, dropped = _propagate_policy(prob, prob.propagation.arrays.pol,
-                                    _greedy_values(world, res, stay_put))
-    return _Component(res.q, mu, dropped, int(res.states.size), res.rounds, t1 - t0,
-                      time.perf_counter() - t1)
+    mu, dropped = _propagate_policy(prob, prob.propagation.arrays.pol, _greedy_values(world, res, stay_put))
+    return _Component(res.q, mu, dropped, int(res.states.size), res.rounds, t1 - t0, time.perf_counter() - t1)
 
 
-def _plan_vi(world: GridWorld, feats: np.ndarray, w: np.ndarray, obs: np.ndarray
-             ) -> tuple[np.ndarray, np.ndarray]:
+def _plan_vi(world: GridWorld, feats: np.ndarray, w: np.ndarray, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Exact VI for ``R = w . phi``: Q at the observations and the greedy policy everywhere."""
     rewards = linear_indicator_reward(feats, w, world.n_states)
-    vi = value_iteration(world.next_state, world.outcome_prob, world.gamma, rewards,
-                         tol=DEFAULT_TOL)
+    vi = value_iteration(world.next_state, world.outcome_prob, world.gamma, rewards, tol=DEFAULT_TOL)
     if not vi.converged:
         raise RuntimeError("value iteration did not converge in Abbeel's inner loop")
     q = q_values(world.next_state, world.outcome_prob, world.gamma, rewards, vi.values, obs)[0]
@@ -338,11 +337,20 @@ def _plan_vi(world: GridWorld, feats: np.ndarray, w: np.ndarray, obs: np.ndarray
 def _plan_rtdp(prob: _Problem, w: np.ndarray, iteration: int) -> RTDPResult:
     """RTDP (the paper's or far-field) for ``R = w . phi`` from the demonstration's states."""
     world, demo, opts = prob.world, prob.demo, prob.options
-    args = (world.next_state, world.outcome_prob, world.gamma, world.width, prob.features, w,
-            demo.states, demo.observed_states)
+    args = (
+        world.next_state,
+        world.outcome_prob,
+        world.gamma,
+        world.width,
+        prob.features,
+        w,
+        demo.states,
+        demo.observed_states,
+    )
     if opts.planner == "rtdp":
-        res: RTDPResult = rtdp(*args, config=opts.rtdp, workspace=prob.rtdp_work,
-                               rng=np.random.default_rng([opts.rtdp.seed, iteration]))
+        res: RTDPResult = rtdp(
+            *args, config=opts.rtdp, workspace=prob.rtdp_work, rng=np.random.default_rng([opts.rtdp.seed, iteration])
+        )
     else:
         res = farfield_rtdp(*args, config=opts.farfield, workspace=prob.rtdp_work)
     if not res.converged:
@@ -352,8 +360,9 @@ def _plan_rtdp(prob: _Problem, w: np.ndarray, iteration: int) -> RTDPResult:
 
 def _given_policy() -> GreedyValues:
     """No lazy values: the policy array is given at every state."""
-    return GreedyValues(np.empty(0, dtype=np.int32), np.empty(0), _no_targets(), np.zeros(1),
-                        np.zeros((1, 1)), np.zeros((2, 2)))
+    return GreedyValues(
+        np.empty(0, dtype=np.int32), np.empty(0), _no_targets(), np.zeros(1), np.zeros((1, 1)), np.zeros((2, 2))
+    )
 
 
 def _no_targets() -> Targets:
@@ -399,42 +408,61 @@ def feature_expectations(
     feats = np.asarray(features, dtype=np.int64)
     arrays.feat_of[feats] = np.arange(feats.size)
     try:
-        mu, dropped = _propagate(model, int(start), int(horizon), feats.size, policy, mass_tol,
-                                 greedy, arrays)
+        mu, dropped = _propagate(model, int(start), int(horizon), feats.size, policy, mass_tol, greedy, arrays)
     finally:
         arrays.feat_of[feats] = -1
     return mu, float(dropped)
 
 
-def _propagate_policy(prob: _Problem, policy: np.ndarray,
-                      greedy: GreedyValues) -> tuple[np.ndarray, float]:
+def _propagate_policy(prob: _Problem, policy: np.ndarray, greedy: GreedyValues) -> tuple[np.ndarray, float]:
     """:func:`feature_expectations` of a policy over the demonstration's start and horizon."""
-    return feature_expectations(prob.world, int(prob.demo.states[0]), int(prob.demo.states.size),
-                                prob.features, policy, greedy=greedy,
-                                mass_tol=prob.options.mass_tol, workspace=prob.propagation)
+    return feature_expectations(
+        prob.world,
+        int(prob.demo.states[0]),
+        int(prob.demo.states.size),
+        prob.features,
+        policy,
+        greedy=greedy,
+        mass_tol=prob.options.mass_tol,
+        workspace=prob.propagation,
+    )
 
 
-def _result(prob: _Problem, weights: np.ndarray, comps: list[_Component], mixture: np.ndarray,
-            margins: np.ndarray, dropped: float, timing: dict[str, float]) -> AbbeelResult:
+def _result(
+    prob: _Problem,
+    weights: np.ndarray,
+    comps: list[_Component],
+    mixture: np.ndarray,
+    margins: np.ndarray,
+    dropped: float,
+    timing: dict[str, float],
+) -> AbbeelResult:
     demo, tie_tol = prob.demo, prob.options.tie_tol
     n_obs = demo.n_observations
     k_count = prob.world.outcome_prob.shape[0]
     losses = [1.0 - 1.0 / k_count] + [policy_loss(c.q, demo.actions, tie_tol) for c in comps]
-    counts = [n_obs * (1.0 - 1.0 / k_count)] + [
-        float(policy_mismatches(c.q, demo.actions, tie_tol)) for c in comps]
+    counts = [n_obs * (1.0 - 1.0 / k_count)] + [float(policy_mismatches(c.q, demo.actions, tie_tol)) for c in comps]
     distances = np.array([float(np.linalg.norm(prob.mu_expert - c.mu)) for c in comps])
     out = int(np.argmin(distances)) + 1
     comp_losses = np.array(losses)
     comp_counts = np.array(counts)
     return AbbeelResult(
-        features=prob.features, weights=weights, mixture=mixture,
-        component_losses=comp_losses, component_counts=comp_counts,
-        learned_q=np.array([c.q for c in comps]), output_component=out,
-        policy_loss=float(comp_losses[out]), policy_loss_count=int(comp_counts[out]),
+        features=prob.features,
+        weights=weights,
+        mixture=mixture,
+        component_losses=comp_losses,
+        component_counts=comp_counts,
+        learned_q=np.array([c.q for c in comps]),
+        output_component=out,
+        policy_loss=float(comp_losses[out]),
+        policy_loss_count=int(comp_counts[out]),
         policy_loss_mixture=float(mixture @ comp_losses),
         policy_loss_count_mixture=float(mixture @ comp_counts),
-        iterations=len(comps), margins=margins, distances=distances,
-        mu_expert=prob.mu_expert, dropped_mass=dropped,
+        iterations=len(comps),
+        margins=margins,
+        distances=distances,
+        mu_expert=prob.mu_expert,
+        dropped_mass=dropped,
         planner_stats=np.array([(c.sample_states, c.rounds) for c in comps], dtype=np.int64),
         timing_s=timing,
     )
@@ -450,10 +478,21 @@ def _outside_estimate(t, greedy, width):
     if tg.pos.shape[0] == 0:
         return 0.0
     if tg.pos.shape[0] <= BRUTE_MAX:
-        return brute_best_estimate(t, tg.pos, tg.posw, width, greedy.table, greedy.window,
-                                   greedy.prefactor)[0]
-    return best_estimate(t, tg.pos, tg.posw, tg.w_max, width, tg.ptr, tg.order, tg.n_bx, tg.n_by,
-                         greedy.table, greedy.window, greedy.prefactor)[0]
+        return brute_best_estimate(t, tg.pos, tg.posw, width, greedy.table, greedy.window, greedy.prefactor)[0]
+    return best_estimate(
+        t,
+        tg.pos,
+        tg.posw,
+        tg.w_max,
+        width,
+        tg.ptr,
+        tg.order,
+        tg.n_bx,
+        tg.n_by,
+        greedy.table,
+        greedy.window,
+        greedy.prefactor,
+    )[0]
 
 
 @numba.njit(cache=True)
@@ -544,7 +583,7 @@ def _propagate(model, start, horizon, n_feat, policy, mass_tol, greedy, arrays):
     d[start] = 1.0
     dropped = 0.0
     for t in range(horizon):
-        g_t = model.gamma ** t
+        g_t = model.gamma**t
         big = 0.0
         for r in range(n_act):
             s = active[r]

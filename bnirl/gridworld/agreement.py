@@ -55,5 +55,11 @@ def _vi_agreement(result: dict, ref: dict) -> None:
         return
     frac = [float(np.mean(rle_decode(mine[k]) == rle_decode(theirs[k]))) for k in both]
     s = summarize(frac, lower=0.0, upper=1.0)
-    result.update({"vi_agreement": s.mean, "vi_agreement_ci95": ci_list(s.ci95),
-                   "vi_agreement_min": s.min, "vi_agreement_compared": len(both)})
+    result.update(
+        {
+            "vi_agreement": s.mean,
+            "vi_agreement_ci95": ci_list(s.ci95),
+            "vi_agreement_min": s.min,
+            "vi_agreement_compared": len(both),
+        }
+    )

@@ -98,8 +98,9 @@ class SweepOutcome:
 # ----------------------------------------------------------------------------- runs
 
 
-def demonstration_for(world: GridWorld, seed: int, repeat: int, subgoals: int,
-                      distance: int | None) -> GridDemonstration:
+def demonstration_for(
+    world: GridWorld, seed: int, repeat: int, subgoals: int, distance: int | None
+) -> GridDemonstration:
     """The demonstration every method sees for this size and repeat.
 
     Seeded by the number of states (not the size's position on the command line),
@@ -109,8 +110,7 @@ def demonstration_for(world: GridWorld, seed: int, repeat: int, subgoals: int,
     return random_demonstration(world, rng, n_subgoals=subgoals, distance=distance)
 
 
-def predicted_vi_seconds(method: Method, world: GridWorld, n_candidates: int, iters: int,
-                         cal: Calibration) -> float:
+def predicted_vi_seconds(method: Method, world: GridWorld, n_candidates: int, iters: int, cal: Calibration) -> float:
     """Rough run time of a value-iteration method.
 
     Sweeps to the default tolerance grow with the grid's side (measured: 232 for
@@ -134,23 +134,31 @@ def vi_memory_mb(method: Method, world: GridWorld, n_candidates: int, chunk_mb: 
     return (tables + world.next_state.nbytes) / 2**20
 
 
-def vi_skip_reason(method: Method, world: GridWorld, g_max: int, cfg: BenchConfig,
-                   cal: Calibration) -> str | None:
+def vi_skip_reason(method: Method, world: GridWorld, g_max: int, cfg: BenchConfig, cal: Calibration) -> str | None:
     """Why a value-iteration method cannot run at this size (memory or predicted time), or None."""
     need_mb = vi_memory_mb(method, world, g_max, cfg.vi_chunk_mb)
     if need_mb > cfg.max_memory_mb:
-        return (f"too large: value tables and neighbour table need {need_mb:.3g} MB "
-                f"> --max-memory-mb {cfg.max_memory_mb:g}")
+        return (
+            f"too large: value tables and neighbour table need {need_mb:.3g} MB > --max-memory-mb {cfg.max_memory_mb:g}"
+        )
     est = predicted_vi_seconds(method, world, g_max, cfg.abbeel_iters, cal)
     if est > cfg.budget_s:
-        return (f"too slow: predicted {est:.0f} s per run "
-                f"({'calibrated' if cal.measured else 'assumed'} {cal.ns_per_update:.1f} ns per "
-                f"state-reward backup) > --budget-s {cfg.budget_s:g}")
+        return (
+            f"too slow: predicted {est:.0f} s per run "
+            f"({'calibrated' if cal.measured else 'assumed'} {cal.ns_per_update:.1f} ns per "
+            f"state-reward backup) > --budget-s {cfg.budget_s:g}"
+        )
     return None
 
 
-def run_once(method: Method, world: GridWorld, demo: GridDemonstration, cfg: BenchConfig,
-             repeat: int, pool: CandidatePlanner | None) -> RunRecord:
+def run_once(
+    method: Method,
+    world: GridWorld,
+    demo: GridDemonstration,
+    cfg: BenchConfig,
+    repeat: int,
+    pool: CandidatePlanner | None,
+) -> RunRecord:
     """One learning run of ``method`` on ``demo``, timed and with its peak memory, then scored
     with the paper's loss (exact Q*, timed apart as ``eval_seconds``)."""
     pids = process_tree()
@@ -159,42 +167,78 @@ def run_once(method: Method, world: GridWorld, demo: GridDemonstration, cfg: Ben
     t0 = time.perf_counter()
     if method.learner == "bnirl":
         rng = np.random.default_rng([cfg.seed, world.n_states, repeat, 1])
-        res = learn_bnirl(world, demo, rng, planner=method.planner, alpha=cfg.alpha, eta=cfg.eta,
-                          sweeps=cfg.sweeps, executor=pool if method.parallel else None,
-                          tie_tol=cfg.tie_tol, rtdp=rtdp)
+        res = learn_bnirl(
+            world,
+            demo,
+            rng,
+            planner=method.planner,
+            alpha=cfg.alpha,
+            eta=cfg.eta,
+            sweeps=cfg.sweeps,
+            executor=pool if method.parallel else None,
+            tie_tol=cfg.tie_tol,
+            rtdp=rtdp,
+        )
         seconds = time.perf_counter() - t0
         mem = peak_mb(pids)
         subgoals = res.subgoal_of_observation
         paper = bnirl_paper_loss(world, demo, subgoals, tie_tol=cfg.tie_tol)
-        extra = {"planner_loss": res.policy_loss, "planner_loss_count": float(res.policy_loss_count),
-                 "partitions": float(res.posterior.n_partitions), "candidates": int(res.candidates.size),
-                 **_planner_fields(method, res.planner_stats)}
+        extra = {
+            "planner_loss": res.policy_loss,
+            "planner_loss_count": float(res.policy_loss_count),
+            "partitions": float(res.posterior.n_partitions),
+            "candidates": int(res.candidates.size),
+            **_planner_fields(method, res.planner_stats),
+        }
     else:
         sim_seed = int(np.random.SeedSequence([cfg.seed, world.n_states, repeat, 2]).generate_state(1)[0])
-        ab = learn_abbeel(world, demo, options=AbbeelOptions(
-            planner=method.planner, max_iter=cfg.abbeel_iters, tie_tol=cfg.tie_tol,
-            rtdp=RTDPConfig(seed=sim_seed, boundary=method.boundary)))
+        ab = learn_abbeel(
+            world,
+            demo,
+            options=AbbeelOptions(
+                planner=method.planner,
+                max_iter=cfg.abbeel_iters,
+                tie_tol=cfg.tie_tol,
+                rtdp=RTDPConfig(seed=sim_seed, boundary=method.boundary),
+            ),
+        )
         seconds = time.perf_counter() - t0
         mem = peak_mb(pids)
         subgoals = np.full(demo.n_observations, ab.output_subgoal, dtype=np.int64)
         paper = linear_paper_loss(world, demo, ab.features, ab.output_weights, tie_tol=cfg.tie_tol)
-        extra = {"planner_loss": ab.policy_loss, "planner_loss_count": float(ab.policy_loss_count),
-                 "loss_mixture": ab.policy_loss_mixture,
-                 "loss_count_mixture": ab.policy_loss_count_mixture, "candidates": int(ab.features.size),
-                 **_planner_fields(method, ab.planner_stats)}
+        extra = {
+            "planner_loss": ab.policy_loss,
+            "planner_loss_count": float(ab.policy_loss_count),
+            "loss_mixture": ab.policy_loss_mixture,
+            "loss_count_mixture": ab.policy_loss_count_mixture,
+            "candidates": int(ab.features.size),
+            **_planner_fields(method, ab.planner_stats),
+        }
     agree, dist = target_agreement(world, demo, subgoals)
-    return RunRecord(seconds=seconds, loss=paper.fraction, loss_count=float(paper.count),
-                     observations=demo.n_observations, peak_mb=mem, eval_seconds=paper.seconds,
-                     target_agreement=agree, target_distance=dist, subgoals=subgoals,
-                     load_1min=os.getloadavg()[0], **extra)
+    return RunRecord(
+        seconds=seconds,
+        loss=paper.fraction,
+        loss_count=float(paper.count),
+        observations=demo.n_observations,
+        peak_mb=mem,
+        eval_seconds=paper.seconds,
+        target_agreement=agree,
+        target_distance=dist,
+        subgoals=subgoals,
+        load_1min=os.getloadavg()[0],
+        **extra,
+    )
 
 
 def _planner_fields(method: Method, stats: np.ndarray) -> dict[str, float]:
     """Rounds, sample-set size and growth of an RTDP method's planner runs."""
     if not method.uses_rtdp:
         return {}
-    return {"rounds": float(np.mean(stats[:, 1])), "sample_states": float(np.mean(stats[:, 0])),
-            "grew": float(np.mean(stats[:, 1] > 1))}
+    return {
+        "rounds": float(np.mean(stats[:, 1])),
+        "sample_states": float(np.mean(stats[:, 0])),
+        "grew": float(np.mean(stats[:, 1] > 1)),
+    }
 
 
 def start_pool(cfg: BenchConfig, spec: WorldSpec) -> tuple[CandidatePlanner, dict[str, object]]:
@@ -215,18 +259,26 @@ def _no_checkpoint() -> None:
     return None
 
 
-def run_cell(cell: Cell, world: GridWorld, demos: list[GridDemonstration], cfg: BenchConfig,
-             pool: CandidatePlanner | None, log: Callable[[str], None],
-             checkpoint: Checkpoint = _no_checkpoint) -> None:
+def run_cell(
+    cell: Cell,
+    world: GridWorld,
+    demos: list[GridDemonstration],
+    cfg: BenchConfig,
+    pool: CandidatePlanner | None,
+    log: Callable[[str], None],
+    checkpoint: Checkpoint = _no_checkpoint,
+) -> None:
     """Run ``cell``'s method on every demonstration (stopping early past the time budget)."""
     for r, demo in enumerate(demos):
         rec = run_once(cell.method, world, demo, cfg, cfg.first_repeat + r, pool)
         cell.runs.append(rec)
         checkpoint()
-        log(f"[{cell.method.name}] states={cell.states} repeat {r + 1}/{len(demos)} "
+        log(
+            f"[{cell.method.name}] states={cell.states} repeat {r + 1}/{len(demos)} "
             f"(demonstration {cfg.first_repeat + r}): "
             f"{rec.seconds:.3f} s, loss {rec.loss:.3f} ({rec.loss_count:g} of "
-            f"{rec.observations}), {rec.candidates} candidates")
+            f"{rec.observations}), {rec.candidates} candidates"
+        )
         if r + 1 < len(demos) and (note := _stop_note(cell, cfg, r + 1)):
             cell.skipped = note
             log(f"[{cell.method.name}] states={cell.states}: {cell.skipped}")
@@ -241,23 +293,32 @@ def _stop_note(cell: Cell, cfg: BenchConfig, done: int) -> str | None:
         return f"stopped after {done} repeat(s): {last_s:.0f} s per run > --budget-s {cfg.budget_s:g}"
     total_s = sum(r.seconds for r in cell.runs)
     if cfg.cell_budget_s is not None and total_s > cfg.cell_budget_s:
-        return (f"stopped after {done} of {cfg.repeats} repeats: {total_s:.0f} s of runs "
-                f"> --cell-budget-s {cfg.cell_budget_s:g}")
+        return (
+            f"stopped after {done} of {cfg.repeats} repeats: {total_s:.0f} s of runs "
+            f"> --cell-budget-s {cfg.cell_budget_s:g}"
+        )
     return None
 
 
-def run_size(shape: tuple[int, int], cfg: BenchConfig, cals: dict[str, Calibration],
-             farfield_s: float | None, log: Callable[[str], None],
-             cells: list[Cell] | None = None,
-             checkpoint: Checkpoint = _no_checkpoint) -> tuple[list[Cell], float]:
+def run_size(
+    shape: tuple[int, int],
+    cfg: BenchConfig,
+    cals: dict[str, Calibration],
+    farfield_s: float | None,
+    log: Callable[[str], None],
+    cells: list[Cell] | None = None,
+    checkpoint: Checkpoint = _no_checkpoint,
+) -> tuple[list[Cell], float]:
     """Every method at one size, appended to ``cells``; returns them and the world's build time."""
     width, height = shape
     t0 = time.perf_counter()
     spec = WorldSpec(width, height)
     world = world_for(spec)
     world_s = time.perf_counter() - t0
-    demos = [demonstration_for(world, cfg.seed, r, cfg.subgoals, cfg.demo_length)
-             for r in range(cfg.first_repeat, cfg.first_repeat + cfg.repeats)]
+    demos = [
+        demonstration_for(world, cfg.seed, r, cfg.subgoals, cfg.demo_length)
+        for r in range(cfg.first_repeat, cfg.first_repeat + cfg.repeats)
+    ]
     g_max = max(int(np.unique(d.states).size) for d in demos)
     log(f"{width} x {height} grid ({world.n_states} states, built in {world_s:.2f} s)")
     cells = [] if cells is None else cells
@@ -278,8 +339,15 @@ def run_size(shape: tuple[int, int], cfg: BenchConfig, cals: dict[str, Calibrati
     return cells, world_s
 
 
-def _run_method(cell: Cell, world: GridWorld, demos: list[GridDemonstration], cfg: BenchConfig,
-                spec: WorldSpec, log: Callable[[str], None], checkpoint: Checkpoint) -> None:
+def _run_method(
+    cell: Cell,
+    world: GridWorld,
+    demos: list[GridDemonstration],
+    cfg: BenchConfig,
+    spec: WorldSpec,
+    log: Callable[[str], None],
+    checkpoint: Checkpoint,
+) -> None:
     """Run a cell, starting (and timing) the parallel method's pool as its set-up."""
     if not cell.method.parallel:
         run_cell(cell, world, demos, cfg, None, log, checkpoint)
@@ -297,15 +365,17 @@ def _run_method(cell: Cell, world: GridWorld, demos: list[GridDemonstration], cf
 def _calibrate(cal: Calibration, method: Method, world: GridWorld, cell: Cell, iters: int) -> None:
     """Throughput from the runs at the latest (largest) size, where the sweeps dominate."""
     unit = Calibration(ns_per_update=1.0)
-    rates = [r.seconds / p for r in cell.runs
-             if (p := predicted_vi_seconds(method, world, r.candidates, iters, unit)) > 0]
+    rates = [
+        r.seconds / p for r in cell.runs if (p := predicted_vi_seconds(method, world, r.candidates, iters, unit)) > 0
+    ]
     if rates:
         cal.ns_per_update = float(np.median(rates))
         cal.measured = True
 
 
-def run_benchmark(cfg: BenchConfig, log: Callable[[str], None],
-                  progress: Callable[[SweepOutcome], None] | None = None) -> SweepOutcome:
+def run_benchmark(
+    cfg: BenchConfig, log: Callable[[str], None], progress: Callable[[SweepOutcome], None] | None = None
+) -> SweepOutcome:
     """Warm up, then every method at every size (module docstring).
 
     ``progress``, if given, receives the outcome so far after every repeat (the
@@ -316,15 +386,13 @@ def run_benchmark(cfg: BenchConfig, log: Callable[[str], None],
     farfield = any(METHODS[m].planner == "rtdp-farfield" for m in cfg.methods)
     jit_s = compile_kernels(farfield=farfield)
     farfield_s = far_field_setup().build_seconds if farfield else None
-    log(f"kernels ready in {jit_s:.2f} s" + (f"; far-field table {farfield_s:.2f} s"
-                                              if farfield_s is not None else ""))
+    log(f"kernels ready in {jit_s:.2f} s" + (f"; far-field table {farfield_s:.2f} s" if farfield_s is not None else ""))
     cals = {m: Calibration() for m in cfg.methods if METHODS[m].planner == "vi"}
     cells: list[Cell] = []
     world_s: dict[int, float] = {}
 
     def outcome() -> SweepOutcome:
-        return SweepOutcome(list(cells), jit_s, farfield_s, dict(world_s),
-                            time.perf_counter() - t_begin)
+        return SweepOutcome(list(cells), jit_s, farfield_s, dict(world_s), time.perf_counter() - t_begin)
 
     def checkpoint() -> None:
         if progress is not None:

@@ -59,14 +59,25 @@ class RunRecord:
 
 
 COLUMNS: dict[str, str] = {
-    "run_seconds": "seconds", "policy_loss": "loss", "policy_loss_count": "loss_count",
-    "candidates": "candidates", "observations": "observations", "peak_mb": "peak_mb",
-    "planner_loss": "planner_loss", "planner_loss_count": "planner_loss_count",
-    "eval_seconds": "eval_seconds", "target_agreement": "target_agreement",
-    "target_distance": "target_distance", "partitions": "partitions", "load_1min": "load_1min",
+    "run_seconds": "seconds",
+    "policy_loss": "loss",
+    "policy_loss_count": "loss_count",
+    "candidates": "candidates",
+    "observations": "observations",
+    "peak_mb": "peak_mb",
+    "planner_loss": "planner_loss",
+    "planner_loss_count": "planner_loss_count",
+    "eval_seconds": "eval_seconds",
+    "target_agreement": "target_agreement",
+    "target_distance": "target_distance",
+    "partitions": "partitions",
+    "load_1min": "load_1min",
     "rounds": "rounds",
-    "sample_states": "sample_states", "grew": "grew", "planner_loss_mixture": "loss_mixture",
-    "planner_loss_count_mixture": "loss_count_mixture"}
+    "sample_states": "sample_states",
+    "grew": "grew",
+    "planner_loss_mixture": "loss_mixture",
+    "planner_loss_count_mixture": "loss_count_mixture",
+}
 """``per_run`` column -> :class:`RunRecord` field (every field but ``subgoals``, which goes as
 ``subgoals_rle``)."""
 
@@ -87,18 +98,24 @@ class Cell:
 
     def as_json(self) -> dict[str, object]:
         """The result object of this cell (field meanings: ``docs/gridworld.md``)."""
-        base: dict[str, object] = {"method": self.method.name, "states": self.states,
-                                   "grid": self.grid}
+        base: dict[str, object] = {"method": self.method.name, "states": self.states, "grid": self.grid}
         if not self.runs:
             base.update({"skipped": True, "reason": self.skipped or "not run", "repeats": 0})
             return base
         runs = self.runs
         base.update(_time_fields(self))
-        base.update(loss_fields("policy_loss", "policy_loss_count", [r.loss for r in runs],
-                                [r.loss_count for r in runs]))
+        base.update(
+            loss_fields("policy_loss", "policy_loss_count", [r.loss for r in runs], [r.loss_count for r in runs])
+        )
         if _have(runs, "planner_loss"):
-            base.update(loss_fields("planner_loss", "planner_loss_count",
-                                    [r.planner_loss for r in runs], [r.planner_loss_count for r in runs]))
+            base.update(
+                loss_fields(
+                    "planner_loss",
+                    "planner_loss_count",
+                    [r.planner_loss for r in runs],
+                    [r.planner_loss_count for r in runs],
+                )
+            )
         base["eval_seconds"] = float(np.mean([r.eval_seconds for r in runs]))
         base["eval_seconds_max"] = float(max(r.eval_seconds for r in runs))
         if _have(runs, "target_agreement"):
@@ -120,8 +137,12 @@ class Cell:
             base["sample_states_mean"] = float(np.mean([r.sample_states for r in runs]))
             base["grew_fraction"] = float(np.mean([r.grew for r in runs]))
         if self.method.learner == "abbeel":
-            mix = loss_fields("planner_loss_mixture", "planner_loss_count_mixture",
-                              [r.loss_mixture for r in runs], [r.loss_count_mixture for r in runs])
+            mix = loss_fields(
+                "planner_loss_mixture",
+                "planner_loss_count_mixture",
+                [r.loss_mixture for r in runs],
+                [r.loss_count_mixture for r in runs],
+            )
             base.update({k: v for k, v in mix.items() if not k.endswith(("_median", "_min", "_max"))})
         if self.skipped is not None:
             base["note"] = self.skipped
@@ -155,12 +176,13 @@ def runs_from_result(result: dict, name: str) -> list[RunRecord]:
         need.append("planner_loss_mixture")
     missing = [c for c in need if c not in per]
     if missing:
-        raise ValueError(f"cannot pool {name}: a part has no per-run {', '.join(missing)} "
-                         "(written by an earlier version); re-run that part")
+        raise ValueError(
+            f"cannot pool {name}: a part has no per-run {', '.join(missing)} "
+            "(written by an earlier version); re-run that part"
+        )
     values = {attr: per[col] for col, attr in COLUMNS.items() if col in per}
     subgoals = [rle_decode(x) for x in per["subgoals_rle"]] if "subgoals_rle" in per else [None] * n
-    return [RunRecord(**{attr: col[i] for attr, col in values.items()}, subgoals=subgoals[i])
-            for i in range(n)]
+    return [RunRecord(**{attr: col[i] for attr, col in values.items()}, subgoals=subgoals[i]) for i in range(n)]
 
 
 def subgoals_digest(subgoals: np.ndarray) -> str:
@@ -189,18 +211,31 @@ def rle_decode(pairs: list[list[int]]) -> np.ndarray:
 def _time_fields(cell: Cell) -> dict[str, object]:
     run = summarize([r.seconds for r in cell.runs], lower=0.0)
     t = run.shifted(cell.setup_seconds)
-    return {"repeats": t.n, "seconds": t.mean, "seconds_ci95": ci_list(t.ci95),
-            "seconds_median": t.median, "seconds_min": t.min, "seconds_max": t.max,
-            "run_seconds": run.mean, "setup_seconds": cell.setup_seconds}
+    return {
+        "repeats": t.n,
+        "seconds": t.mean,
+        "seconds_ci95": ci_list(t.ci95),
+        "seconds_median": t.median,
+        "seconds_min": t.min,
+        "seconds_max": t.max,
+        "run_seconds": run.mean,
+        "setup_seconds": cell.setup_seconds,
+    }
 
 
 def loss_fields(name: str, count_name: str, fractions: list, counts: list) -> dict[str, object]:
     """Summary of a loss as fractions (mean, CI, median, range) and as counts (mean, CI)."""
     frac = summarize(fractions, lower=0.0, upper=1.0)
     cnt = summarize(counts, lower=0.0)
-    return {name: frac.mean, f"{name}_ci95": ci_list(frac.ci95), f"{name}_median": frac.median,
-            f"{name}_min": frac.min, f"{name}_max": frac.max,
-            count_name: cnt.mean, f"{count_name}_ci95": ci_list(cnt.ci95)}
+    return {
+        name: frac.mean,
+        f"{name}_ci95": ci_list(frac.ci95),
+        f"{name}_median": frac.median,
+        f"{name}_min": frac.min,
+        f"{name}_max": frac.max,
+        count_name: cnt.mean,
+        f"{count_name}_ci95": ci_list(cnt.ci95),
+    }
 
 
 def ci_list(ci: tuple[float, float] | None) -> list[float] | None:

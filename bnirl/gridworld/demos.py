@@ -111,8 +111,7 @@ def demonstrate(
     )
 
 
-def random_target(world: GridWorld, origin: int, rng: np.random.Generator,
-                  distance: int | None = None) -> int:
+def random_target(world: GridWorld, origin: int, rng: np.random.Generator, distance: int | None = None) -> int:
     """A uniformly random cell other than ``origin``, or one at exactly ``distance`` king moves."""
     n = world.n_states
     if n < 2:
@@ -130,8 +129,7 @@ def random_target(world: GridWorld, origin: int, rng: np.random.Generator,
     cy = oy + ring[:, 1]
     ok = (cx >= 0) & (cx < world.width) & (cy >= 0) & (cy < world.height)
     if not np.any(ok):
-        raise ValueError(f"no cell at distance {distance} from ({ox}, {oy}) in a "
-                         f"{world.width} x {world.height} grid")
+        raise ValueError(f"no cell at distance {distance} from ({ox}, {oy}) in a {world.width} x {world.height} grid")
     i = int(rng.choice(np.flatnonzero(ok)))
     return int(world.state(cx[i], cy[i]))
 
@@ -176,4 +174,3 @@ def _ring(d: int) -> np.ndarray:
     left = np.stack([np.full_like(side, -d), side], axis=1)
     right = np.stack([np.full_like(side, d), side], axis=1)
     return np.concatenate([top, bottom, left, right])
-

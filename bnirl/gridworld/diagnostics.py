@@ -43,8 +43,15 @@ class OracleLoss:
         return self.mismatches / self.observations if self.observations else 0.0
 
 
-def oracle_loss(world: GridWorld, demo: GridDemonstration, planner: str, *, seed: int = 0,
-                tie_tol: float = DEFAULT_TIE_TOL, boundary: str = BOUNDARIES[0]) -> OracleLoss:
+def oracle_loss(
+    world: GridWorld,
+    demo: GridDemonstration,
+    planner: str,
+    *,
+    seed: int = 0,
+    tie_tol: float = DEFAULT_TIE_TOL,
+    boundary: str = BOUNDARIES[0],
+) -> OracleLoss:
     """The planner's oracle 0-1 loss on ``demo`` (module docstring); ``boundary``: the paper RTDP's."""
     targets = demo.targets
     obs = demo.observed_states

@@ -52,8 +52,7 @@ class PaperLoss:
 
 def exact_q(world: GridWorld, rewards: SparseRewards, query: np.ndarray) -> np.ndarray:
     """(len(query), A) exact Q* of one state reward at ``query``, by value iteration on the grid."""
-    vi = value_iteration_single(world.next_state, world.outcome_prob, world.gamma, rewards,
-                                tol=DEFAULT_TOL)
+    vi = value_iteration_single(world.next_state, world.outcome_prob, world.gamma, rewards, tol=DEFAULT_TOL)
     if not vi.converged:
         raise RuntimeError("exact value iteration did not converge")
     return q_values(world.next_state, world.outcome_prob, world.gamma, rewards, vi.values, query)[0]
@@ -68,8 +67,7 @@ class SubgoalQCache:
 
     def get(self, world: GridWorld, goal: int, c: float, query: np.ndarray) -> tuple[np.ndarray, bool]:
         """Q* of goal's eq.-4 reward at ``query``; True when it had to be solved now."""
-        key = (world.width, world.height, world.p_success, world.gamma, int(goal), float(c),
-               query.tobytes())
+        key = (world.width, world.height, world.p_success, world.gamma, int(goal), float(c), query.tobytes())
         hit = self._store.get(key)
         if hit is not None:
             self._store.move_to_end(key)
@@ -84,9 +82,15 @@ class SubgoalQCache:
 _CACHE = SubgoalQCache()
 
 
-def bnirl_paper_loss(world: GridWorld, demo: GridDemonstration, subgoal_of_observation: np.ndarray,
-                     *, c: float = 1.0, tie_tol: float = DEFAULT_TIE_TOL,
-                     cache: SubgoalQCache | None = None) -> PaperLoss:
+def bnirl_paper_loss(
+    world: GridWorld,
+    demo: GridDemonstration,
+    subgoal_of_observation: np.ndarray,
+    *,
+    c: float = 1.0,
+    tie_tol: float = DEFAULT_TIE_TOL,
+    cache: SubgoalQCache | None = None,
+) -> PaperLoss:
     """0-1 loss of BNIRL's learned policy: at ``s_i``, the optimal actions of ``i``'s subgoal reward."""
     store = cache if cache is not None else _CACHE
     obs = demo.observed_states
@@ -105,12 +109,17 @@ def bnirl_paper_loss(world: GridWorld, demo: GridDemonstration, subgoal_of_obser
     return PaperLoss(count, count / obs.size, time.perf_counter() - t0, solves)
 
 
-def linear_paper_loss(world: GridWorld, demo: GridDemonstration, feature_states: np.ndarray,
-                      weights: np.ndarray, *, tie_tol: float = DEFAULT_TIE_TOL) -> PaperLoss:
+def linear_paper_loss(
+    world: GridWorld,
+    demo: GridDemonstration,
+    feature_states: np.ndarray,
+    weights: np.ndarray,
+    *,
+    tie_tol: float = DEFAULT_TIE_TOL,
+) -> PaperLoss:
     """0-1 loss of the optimal policy of the linear reward ``w . phi`` (Abbeel's output)."""
     t0 = time.perf_counter()
-    q = exact_q(world, linear_indicator_reward(feature_states, weights, world.n_states),
-                demo.observed_states)
+    q = exact_q(world, linear_indicator_reward(feature_states, weights, world.n_states), demo.observed_states)
     count = policy_mismatches(q, demo.actions, tie_tol)
     return PaperLoss(count, count / demo.n_observations, time.perf_counter() - t0, 1)
 
@@ -120,8 +129,9 @@ def true_subgoals(demo: GridDemonstration) -> np.ndarray:
     return demo.targets[demo.target_of_step]
 
 
-def target_agreement(world: GridWorld, demo: GridDemonstration,
-                     subgoal_of_observation: np.ndarray) -> tuple[float, float]:
+def target_agreement(
+    world: GridWorld, demo: GridDemonstration, subgoal_of_observation: np.ndarray
+) -> tuple[float, float]:
     """Fraction of observations whose learned subgoal is the true target, and the mean king-move
     distance between them."""
     truth = true_subgoals(demo)

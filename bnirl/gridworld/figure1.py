@@ -51,12 +51,18 @@ class Figure1Data:
 
     def as_json(self) -> dict[str, object]:
         """What the figure shows, as numbers."""
-        return {"grid": f"{self.world.width}x{self.world.height}",
-                "observations": self.demo.n_observations, "goal": self.goal,
-                "rounds": self.result.rounds, "converged": self.result.converged,
-                "sizes": self.result.sizes.tolist(),
-                "snapshot_rounds": [r + 1 for r, _, _ in self.snapshots], "seed": self.seed,
-                "seeds_tried": self.tried, "boundary": self.boundary}
+        return {
+            "grid": f"{self.world.width}x{self.world.height}",
+            "observations": self.demo.n_observations,
+            "goal": self.goal,
+            "rounds": self.result.rounds,
+            "converged": self.result.converged,
+            "sizes": self.result.sizes.tolist(),
+            "snapshot_rounds": [r + 1 for r, _, _ in self.snapshots],
+            "seed": self.seed,
+            "seeds_tried": self.tried,
+            "boundary": self.boundary,
+        }
 
 
 def shown_rounds(rounds: int) -> list[int]:
@@ -64,8 +70,9 @@ def shown_rounds(rounds: int) -> list[int]:
     return sorted({0, (rounds - 1) // 2, rounds - 1})
 
 
-def figure1_data(*, seed: int = 0, subgoals: int = 1, side: int = FIGURE1_SIDE,
-                 min_rounds: int = MIN_ROUNDS) -> Figure1Data:
+def figure1_data(
+    *, seed: int = 0, subgoals: int = 1, side: int = FIGURE1_SIDE, min_rounds: int = MIN_ROUNDS
+) -> Figure1Data:
     """Run the paper's RTDP on a seeded ``side`` x ``side`` demonstration and snapshot it."""
     world = GridWorld(side, side)
     for tried in range(1, MAX_TRIES + 1):
@@ -73,14 +80,32 @@ def figure1_data(*, seed: int = 0, subgoals: int = 1, side: int = FIGURE1_SIDE,
         demo = random_demonstration(world, np.random.default_rng([s, 1]), n_subgoals=subgoals)
         goal = int(demo.states[-1])
         config = RTDPConfig(seed=s)
-        res = rtdp(world.next_state, world.outcome_prob, world.gamma, world.width, [goal], [1.0],
-                   demo.states, demo.observed_states, config=config)
+        res = rtdp(
+            world.next_state,
+            world.outcome_prob,
+            world.gamma,
+            world.width,
+            [goal],
+            [1.0],
+            demo.states,
+            demo.observed_states,
+            config=config,
+        )
         if res.rounds >= min_rounds:
             break
     snaps = []
     for r in shown_rounds(res.rounds):
         states = res.states[: res.sizes[r]]
-        values = solve_sample_set(world.next_state, world.outcome_prob, world.gamma, world.width,
-                                  [goal], [1.0], states, tol=config.tol, boundary=config.boundary)
+        values = solve_sample_set(
+            world.next_state,
+            world.outcome_prob,
+            world.gamma,
+            world.width,
+            [goal],
+            [1.0],
+            states,
+            tol=config.tol,
+            boundary=config.boundary,
+        )
         snaps.append((r, states, values))
     return Figure1Data(world, demo, goal, res, snaps, s, tried, config.boundary)

@@ -28,8 +28,10 @@ def write_atomic(path: str, write: Callable[[str], None], suffix: str = "") -> N
 
 def write_json_atomic(obj: object, path: str) -> None:
     """Write ``obj`` as one JSON object to ``path`` atomically."""
+
     def write(tmp: str) -> None:
         with open(tmp, "w") as fh:
             json.dump(obj, fh)
             fh.write("\n")
+
     write_atomic(path, write, suffix=".json")

@@ -115,8 +115,11 @@ def learn_bnirl(
     if alpha <= 0:
         raise ValueError(f"alpha must be positive, got {alpha}")
     sim_seed = int(rng.integers(2**32))  # drawn whatever the planner: same Gibbs stream for all
-    opts = options if options is not None else PlanOptions(
-        planner=planner, c=c, rtdp=replace(rtdp or RTDPConfig(), seed=sim_seed))
+    opts = (
+        options
+        if options is not None
+        else PlanOptions(planner=planner, c=c, rtdp=replace(rtdp or RTDPConfig(), seed=sim_seed))
+    )
     runner = executor if executor is not None else SerialPlanner()
     t0 = time.perf_counter()
     cands = candidate_states(demo)
@@ -127,8 +130,9 @@ def learn_bnirl(
     t2 = time.perf_counter()
     # two chains, from a sequential seating and from one partition; the better mode is kept
     # (single-site Gibbs merges large partitions slowly, see bnirl.sampler.gibbs_sample)
-    post = best_of([gibbs_sample(loglik, rng=rng, eta=eta, sweeps=sweeps, init=init)
-                    for init in ("sequential", "single")])
+    post = best_of(
+        [gibbs_sample(loglik, rng=rng, eta=eta, sweeps=sweeps, init=init) for init in ("sequential", "single")]
+    )
     t3 = time.perf_counter()
     goal_idx = post.subgoals[post.labels]
     learned_q = plan.q[goal_idx, np.arange(obs.shape[0]), :]
@@ -140,7 +144,6 @@ def learn_bnirl(
         learned_q=learned_q,
         policy_loss=policy_loss(learned_q, demo.actions, tie_tol),
         policy_loss_count=policy_mismatches(learned_q, demo.actions, tie_tol),
-        timing_s={"planning": t1 - t0, "likelihood": t2 - t1, "sampling": t3 - t2,
-                  "total": t3 - t0},
+        timing_s={"planning": t1 - t0, "likelihood": t2 - t1, "sampling": t3 - t2, "total": t3 - t0},
         planner_stats=plan.stats,
     )

@@ -35,9 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-DISPLACEMENTS: np.ndarray = np.array(
-    [(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)], dtype=np.int64
-)
+DISPLACEMENTS: np.ndarray = np.array([(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)], dtype=np.int64)
 """(9, 2) displacement ``(dx, dy)`` of each action / outcome; index 4 is stay."""
 DISPLACEMENTS.setflags(write=False)
 STAY: int = 4

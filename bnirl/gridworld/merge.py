@@ -66,9 +66,13 @@ def merge_parts(parts: list[dict]) -> dict:
             cells[key] = held[0].result
             continue
         cells[key] = pool_results(held)
-        pooled.append({"method": key[0], "states": key[1],
-                       "parts": [{"part": s.part, "first_repeat": s.first,
-                                  "repeats": s.stop - s.first} for s in held]})
+        pooled.append(
+            {
+                "method": key[0],
+                "states": key[1],
+                "parts": [{"part": s.part, "first_repeat": s.first, "repeats": s.stop - s.first} for s in held],
+            }
+        )
     results = sorted(cells.values(), key=lambda r: (r["states"], order.index(r["method"])))
     annotate(results)
     configs = [p["config"] for p in parts]
@@ -104,17 +108,24 @@ def pool_results(segments: list[_Segment]) -> dict:
     name = f"{head['method']} at {head['states']} states"
     for a, b in zip(held, held[1:], strict=False):
         if b.first != a.stop:
-            raise ValueError(f"cannot pool {name}: parts {a.part} and {b.part} hold demonstrations "
-                             f"{a.first}-{a.stop - 1} and {b.first}-{b.stop - 1}, with a gap")
+            raise ValueError(
+                f"cannot pool {name}: parts {a.part} and {b.part} hold demonstrations "
+                f"{a.first}-{a.stop - 1} and {b.first}-{b.stop - 1}, with a gap"
+            )
     method = METHODS[head["method"]]
     runs: list[RunRecord] = []
     for s in held:
         runs.extend(runs_from_result(s.result, name))
     setup_s = sum(s.result["setup_seconds"] * (s.stop - s.first) for s in held) / len(runs)
-    notes = [f"demonstrations {s.first}-{s.stop - 1}: {s.result['note']}"
-             for s in held if s.result.get("note")]
-    cell = Cell(method, head["states"], head["grid"], first_repeat=held[0].first,
-                setup_seconds=setup_s, runs=runs,
-                extra={k: head[k] for k in _CELL_EXTRAS if k in head},
-                skipped="; ".join(notes) if notes else None)
+    notes = [f"demonstrations {s.first}-{s.stop - 1}: {s.result['note']}" for s in held if s.result.get("note")]
+    cell = Cell(
+        method,
+        head["states"],
+        head["grid"],
+        first_repeat=held[0].first,
+        setup_seconds=setup_s,
+        runs=runs,
+        extra={k: head[k] for k in _CELL_EXTRAS if k in head},
+        skipped="; ".join(notes) if notes else None,
+    )
     return cell.as_json()

@@ -52,8 +52,7 @@ def greedy_sets(q: np.ndarray, tie_tol: float = DEFAULT_TIE_TOL) -> np.ndarray:
     return np.where(flat, first, sets)
 
 
-def policy_matches(q: np.ndarray, actions: np.ndarray,
-                   tie_tol: float = DEFAULT_TIE_TOL) -> np.ndarray:
+def policy_matches(q: np.ndarray, actions: np.ndarray, tie_tol: float = DEFAULT_TIE_TOL) -> np.ndarray:
     """(N,) True where the demonstrated action is among the learned policy's actions."""
     actions = np.asarray(actions, dtype=np.int64)
     sets = greedy_sets(q, tie_tol)
@@ -70,7 +69,6 @@ def policy_loss(q: np.ndarray, actions: np.ndarray, tie_tol: float = DEFAULT_TIE
     return float(1.0 - m.mean()) if m.size else 0.0
 
 
-def policy_mismatches(q: np.ndarray, actions: np.ndarray,
-                      tie_tol: float = DEFAULT_TIE_TOL) -> int:
+def policy_mismatches(q: np.ndarray, actions: np.ndarray, tie_tol: float = DEFAULT_TIE_TOL) -> int:
     """0-1 policy loss as the paper counts it: observations whose demonstrated action is not greedy."""
     return int(np.count_nonzero(~policy_matches(q, actions, tie_tol)))

@@ -118,35 +118,52 @@ def plan_chunk(task: PlanTask) -> PlanResult:
     if goals.size == 0:
         return PlanResult(np.empty((0, task.query.shape[0], 9)), stats)
     if opt.planner == "vi":
-        q, sweeps = subgoal_q_streamed(world.next_state, world.outcome_prob, world.gamma, goals,
-                                       task.query, c=opt.c, tol=opt.vi_tol,
-                                       chunk_mb=opt.vi_chunk_mb)
+        q, sweeps = subgoal_q_streamed(
+            world.next_state,
+            world.outcome_prob,
+            world.gamma,
+            goals,
+            task.query,
+            c=opt.c,
+            tol=opt.vi_tol,
+            chunk_mb=opt.vi_chunk_mb,
+        )
         stats[:, 0] = world.n_states
         stats[:, 1] = 1
         stats[:, 2] = sweeps
         return PlanResult(q, stats)
     plan = rtdp_subgoal_q if opt.planner == "rtdp" else farfield_subgoal_q
     config = opt.rtdp if opt.planner == "rtdp" else opt.farfield
-    q, stats = plan(world.next_state, world.outcome_prob, world.gamma, world.width, goals,
-                    task.starts, task.query, c=opt.c, config=config,
-                    workspace=_workspace(task.spec))
+    q, stats = plan(
+        world.next_state,
+        world.outcome_prob,
+        world.gamma,
+        world.width,
+        goals,
+        task.starts,
+        task.query,
+        c=opt.c,
+        config=config,
+        workspace=_workspace(task.spec),
+    )
     return PlanResult(q, stats)
 
 
-def split_tasks(spec: WorldSpec, options: PlanOptions, goals: np.ndarray, starts: np.ndarray,
-                query: np.ndarray, n_chunks: int) -> list[PlanTask]:
+def split_tasks(
+    spec: WorldSpec, options: PlanOptions, goals: np.ndarray, starts: np.ndarray, query: np.ndarray, n_chunks: int
+) -> list[PlanTask]:
     """Contiguous, near-equal chunks of the candidate list."""
     goals = np.asarray(goals, dtype=np.int64)
     n_chunks = max(1, min(n_chunks, goals.size))
     bounds = np.linspace(0, goals.size, n_chunks + 1).round().astype(int)
-    return [PlanTask(spec, options, goals[lo:hi], starts, query)
-            for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]
+    return [
+        PlanTask(spec, options, goals[lo:hi], starts, query) for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)
+    ]
 
 
 def join_results(results: Sequence[PlanResult]) -> PlanResult:
     """Concatenate chunk results in order."""
-    return PlanResult(np.concatenate([r.q for r in results]),
-                      np.concatenate([r.stats for r in results]))
+    return PlanResult(np.concatenate([r.q for r in results]), np.concatenate([r.stats for r in results]))
 
 
 class CandidatePlanner(Protocol):
@@ -154,8 +171,9 @@ class CandidatePlanner(Protocol):
 
     n_workers: int
 
-    def plan(self, spec: WorldSpec, options: PlanOptions, goals: np.ndarray, starts: np.ndarray,
-             query: np.ndarray) -> PlanResult: ...
+    def plan(
+        self, spec: WorldSpec, options: PlanOptions, goals: np.ndarray, starts: np.ndarray, query: np.ndarray
+    ) -> PlanResult: ...
 
     def close(self) -> None: ...
 
@@ -165,8 +183,9 @@ class SerialPlanner:
 
     n_workers = 1
 
-    def plan(self, spec: WorldSpec, options: PlanOptions, goals: np.ndarray, starts: np.ndarray,
-             query: np.ndarray) -> PlanResult:
+    def plan(
+        self, spec: WorldSpec, options: PlanOptions, goals: np.ndarray, starts: np.ndarray, query: np.ndarray
+    ) -> PlanResult:
         """Plan every candidate here."""
         return plan_chunk(PlanTask(spec, options, np.asarray(goals, dtype=np.int64), starts, query))
 
@@ -196,22 +215,29 @@ class LocalPlanner:
     set-up cost.
     """
 
-    def __init__(self, n_workers: int | None = None, spec: WorldSpec | None = None,
-                 chunks_per_worker: int = 4, planner: str = "rtdp") -> None:
+    def __init__(
+        self,
+        n_workers: int | None = None,
+        spec: WorldSpec | None = None,
+        chunks_per_worker: int = 4,
+        planner: str = "rtdp",
+    ) -> None:
         self.n_workers = max(1, n_workers or os.cpu_count() or 1)
         self.chunks_per_worker = chunks_per_worker
         self._pool = ProcessPoolExecutor(
-            max_workers=self.n_workers, mp_context=multiprocessing.get_context("spawn"),
-            initializer=_init_worker, initargs=(spec, planner),
+            max_workers=self.n_workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_init_worker,
+            initargs=(spec, planner),
         )
         if spec is not None:  # make every worker start (and warm up) now
             list(self._pool.map(_noop, range(self.n_workers)))
 
-    def plan(self, spec: WorldSpec, options: PlanOptions, goals: np.ndarray, starts: np.ndarray,
-             query: np.ndarray) -> PlanResult:
+    def plan(
+        self, spec: WorldSpec, options: PlanOptions, goals: np.ndarray, starts: np.ndarray, query: np.ndarray
+    ) -> PlanResult:
         """Plan the candidates in chunks across the worker processes."""
-        tasks = split_tasks(spec, options, goals, starts, query,
-                            self.n_workers * self.chunks_per_worker)
+        tasks = split_tasks(spec, options, goals, starts, query, self.n_workers * self.chunks_per_worker)
         return join_results(list(self._pool.map(plan_chunk, tasks)))
 
     def close(self) -> None:
@@ -245,11 +271,11 @@ class DaskPlanner:
         """Build the world and load the kernels (and tables) on every worker."""
         self._client.run(warm_up, spec, planner)
 
-    def plan(self, spec: WorldSpec, options: PlanOptions, goals: np.ndarray, starts: np.ndarray,
-             query: np.ndarray) -> PlanResult:
+    def plan(
+        self, spec: WorldSpec, options: PlanOptions, goals: np.ndarray, starts: np.ndarray, query: np.ndarray
+    ) -> PlanResult:
         """Plan the candidates in chunks on the cluster."""
-        tasks = split_tasks(spec, options, goals, starts, query,
-                            self.n_workers * self.chunks_per_worker)
+        tasks = split_tasks(spec, options, goals, starts, query, self.n_workers * self.chunks_per_worker)
         futures = self._client.map(plan_chunk, tasks, pure=False)
         return join_results(self._client.gather(futures))
 
@@ -262,4 +288,3 @@ class DaskPlanner:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-

@@ -42,15 +42,16 @@ def _opt(r: dict[str, Any], key: str, fmt: str = "{:.3f}") -> str:
 
 def detail_table(results: Sequence[dict[str, Any]]) -> str:
     """One Markdown row per (size, method) with the protocol's figures (module docstring)."""
-    head = ("| states | method | n | seconds (95 % CI) | of which set-up | paper loss (95 % CI) "
-            "| paper loss count | planner loss (95 % CI) | eval s | subgoal = target | = BNIRL-VI "
-            "| partitions | rounds | sample set | peak MB |")
+    head = (
+        "| states | method | n | seconds (95 % CI) | of which set-up | paper loss (95 % CI) "
+        "| paper loss count | planner loss (95 % CI) | eval s | subgoal = target | = BNIRL-VI "
+        "| partitions | rounds | sample set | peak MB |"
+    )
     lines = [head, "|" + "---|" * 15]
     for r in _ordered(results):
         label = METHODS[r["method"]].name
         if r.get("skipped"):
-            lines.append(f"| {_states(r['states'])} | `{label}` | 0 | skipped: {r['reason']} "
-                         "|" + " |" * 11)
+            lines.append(f"| {_states(r['states'])} | `{label}` | 0 | skipped: {r['reason']} |" + " |" * 11)
             continue
         sample = f"{r['sample_states_mean']:.0f}" if "sample_states_mean" in r else "-"
         lines.append(
@@ -58,7 +59,8 @@ def detail_table(results: Sequence[dict[str, Any]]) -> str:
             f"| {_num(r['setup_seconds'])} | {_ci(r, 'policy_loss')} | {_num(r['policy_loss_count'])} "
             f"| {_ci(r, 'planner_loss')} | {_num(r['eval_seconds'])} | {_opt(r, 'target_agreement')} "
             f"| {_opt(r, 'vi_agreement')} | {_opt(r, 'partitions_mean', '{:.2f}')} "
-            f"| {_opt(r, 'rounds_mean', '{:.3g}')} | {sample} | {r['peak_mb']:.0f} |")
+            f"| {_opt(r, 'rounds_mean', '{:.3g}')} | {sample} | {r['peak_mb']:.0f} |"
+        )
     return "\n".join(lines)
 
 
@@ -67,8 +69,7 @@ def grid_table(results: Sequence[dict[str, Any]]) -> str:
     sizes = sorted({r["states"] for r in results})
     most = max((r.get("repeats", 0) for r in results), default=0)
     cell = {(r["method"], r["states"]): r for r in results}
-    lines = ["| method | " + " | ".join(_states(n) for n in sizes) + " |",
-             "|---|" + "---|" * len(sizes)]
+    lines = ["| method | " + " | ".join(_states(n) for n in sizes) + " |", "|---|" + "---|" * len(sizes)]
     for name, method in METHODS.items():
         if not any((name, n) in cell for n in sizes):
             continue

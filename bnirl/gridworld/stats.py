@@ -32,12 +32,10 @@ class Summary:
     def shifted(self, offset: float) -> Summary:
         """The summary of the values plus a constant (a one-off cost added to every run)."""
         ci = None if self.ci95 is None else (self.ci95[0] + offset, self.ci95[1] + offset)
-        return Summary(self.n, self.mean + offset, ci, self.median + offset, self.min + offset,
-                       self.max + offset)
+        return Summary(self.n, self.mean + offset, ci, self.median + offset, self.min + offset, self.max + offset)
 
 
-def summarize(values: Sequence[float], *, lower: float = -math.inf,
-              upper: float = math.inf) -> Summary:
+def summarize(values: Sequence[float], *, lower: float = -math.inf, upper: float = math.inf) -> Summary:
     """Summary of ``values``; the CI is clipped to ``[lower, upper]``."""
     x = np.asarray(values, dtype=np.float64)
     if x.ndim != 1 or x.size == 0:

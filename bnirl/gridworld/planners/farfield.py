@@ -122,8 +122,7 @@ class FarField:
         """
         dx, dy = np.broadcast_arrays(np.asarray(dx, dtype=np.int64), np.asarray(dy, dtype=np.int64))
         out = np.empty(dx.shape)
-        _estimate_many(dx.ravel(), dy.ravel(), self.ratio_table, self.window, self.prefactor,
-                       out.reshape(-1))
+        _estimate_many(dx.ravel(), dy.ravel(), self.ratio_table, self.window, self.prefactor, out.reshape(-1))
         return c * out
 
 
@@ -184,8 +183,9 @@ def compile_table_kernels() -> None:
     from bnirl.gridworld.planners.value_iteration import value_iteration_single
 
     tiny = GridWorld(3, 3)
-    value_iteration_single(tiny.next_state, tiny.outcome_prob, tiny.gamma,
-                           subgoal_rewards([0], tiny.n_states), tol=1e-3)
+    value_iteration_single(
+        tiny.next_state, tiny.outcome_prob, tiny.gamma, subgoal_rewards([0], tiny.n_states), tol=1e-3
+    )
 
 
 _DX = DISPLACEMENTS[:, 0].astype(np.float64)
@@ -227,8 +227,7 @@ def build_far_field(p_success: float, gamma: float, solve: Solver) -> FarField:
     side = 2 * SOLVE_RADIUS + 1
     world = GridWorld(side, side, p_success=p_success, gamma=gamma)
     centre = int(world.state(SOLVE_RADIUS, SOLVE_RADIUS))
-    vi = solve(world.next_state, world.outcome_prob, gamma,
-               subgoal_rewards([centre], world.n_states), tol=1e-9)
+    vi = solve(world.next_state, world.outcome_prob, gamma, subgoal_rewards([centre], world.n_states), tol=1e-9)
     v = vi.values[:, 0].reshape(side, side)
     lo_i, hi_i = SOLVE_RADIUS - WINDOW_RADIUS, SOLVE_RADIUS + WINDOW_RADIUS + 1
     window = np.ascontiguousarray(v[lo_i:hi_i, lo_i:hi_i])
@@ -237,9 +236,16 @@ def build_far_field(p_success: float, gamma: float, solve: Solver) -> FarField:
     for arr in (table, window, walls, pref):
         arr.setflags(write=False)
     excess = _axis_excess(table, window, pref)
-    return FarField(p_success=p_success, gamma=gamma, ratio_table=table, window=window,
-                    prefactor=pref, axis_excess=excess, wall_factor=walls,
-                    build_seconds=time.perf_counter() - t_start)
+    return FarField(
+        p_success=p_success,
+        gamma=gamma,
+        ratio_table=table,
+        window=window,
+        prefactor=pref,
+        axis_excess=excess,
+        wall_factor=walls,
+        build_seconds=time.perf_counter() - t_start,
+    )
 
 
 def _ratio_table(p: float, q: float, gamma: float) -> np.ndarray:
@@ -258,8 +264,12 @@ def _ratio_table(p: float, q: float, gamma: float) -> np.ndarray:
         hi = np.where(inside, hi, mid)
     boundary = lo[:, None] * dirs  # (N_DIRECTIONS, 2) points of H(k) = 1
     table = np.empty(N_RATIO)
-    _support(np.ascontiguousarray(boundary[:, 0]), np.ascontiguousarray(boundary[:, 1]),
-             np.linspace(0.0, 1.0, N_RATIO), table)
+    _support(
+        np.ascontiguousarray(boundary[:, 0]),
+        np.ascontiguousarray(boundary[:, 1]),
+        np.linspace(0.0, 1.0, N_RATIO),
+        table,
+    )
     return table
 
 
@@ -284,11 +294,9 @@ def _wall_factors(p_success: float, gamma: float, v_open: float, solve: Solver) 
                 continue  # the open grid: exactly the window
             ax = a if a < WALL_RADIUS else WALL_MARGIN
             by = b if b < WALL_RADIUS else WALL_MARGIN
-            box = GridWorld(ax + 1 + WALL_MARGIN, by + 1 + WALL_MARGIN, p_success=p_success,
-                            gamma=gamma)
+            box = GridWorld(ax + 1 + WALL_MARGIN, by + 1 + WALL_MARGIN, p_success=p_success, gamma=gamma)
             g = int(box.state(ax, by))
-            vb = solve(box.next_state, box.outcome_prob, gamma,
-                       subgoal_rewards([g], box.n_states), tol=1e-9)
+            vb = solve(box.next_state, box.outcome_prob, gamma, subgoal_rewards([g], box.n_states), tol=1e-9)
             walls[a, b] = walls[b, a] = float(vb.values[g, 0]) / v_open
     return walls
 
@@ -315,10 +323,9 @@ def _fit_prefactor(v: np.ndarray, table: np.ndarray) -> np.ndarray:
     c = (v.shape[0] - 1) // 2
     radii = np.arange(FIT_RADII[0], FIT_RADII[1] + 1, dtype=np.float64)
     design = np.stack([np.ones_like(radii), np.sqrt(radii)], axis=1)
-    ys_all, xs_all = np.mgrid[0:v.shape[0], 0:v.shape[1]]
+    ys_all, xs_all = np.mgrid[0 : v.shape[0], 0 : v.shape[1]]
     phi = np.empty(v.size)
-    _phi_many((xs_all - c).ravel().astype(np.int64), (ys_all - c).ravel().astype(np.int64), table,
-              phi)
+    _phi_many((xs_all - c).ravel().astype(np.int64), (ys_all - c).ravel().astype(np.int64), table, phi)
     log_pref = np.log(v) + phi.reshape(v.shape)
     out = np.empty((2, N_FIT))
     for j, t in enumerate(np.linspace(0.0, 1.0, N_FIT)):

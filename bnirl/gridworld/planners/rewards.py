@@ -72,8 +72,7 @@ def subgoal_rewards(goals: np.ndarray, n_states: int, c: float = 1.0) -> SparseR
     return SparseRewards(goals, np.full(goals.shape, float(c)), n_states)
 
 
-def linear_indicator_reward(feature_states: np.ndarray, weights: np.ndarray,
-                            n_states: int) -> SparseRewards:
+def linear_indicator_reward(feature_states: np.ndarray, weights: np.ndarray, n_states: int) -> SparseRewards:
     """One reward ``w . phi(s)`` with indicator features ``phi_j(s) = [s == feature_states[j]]``."""
     fs = np.asarray(feature_states, dtype=np.int64).reshape(1, -1)
     w = np.asarray(weights, dtype=np.float64).reshape(1, -1)

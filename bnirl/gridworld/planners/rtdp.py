@@ -69,8 +69,16 @@ from bnirl.gridworld.planners.sample_set import (
     release,
 )
 
-__all__ = ["BOUNDARIES", "OUTSIDE_VALUE", "UPDATES", "RTDPConfig", "RTDPResult", "rtdp",
-           "rtdp_subgoal_q", "solve_sample_set"]
+__all__ = [
+    "BOUNDARIES",
+    "OUTSIDE_VALUE",
+    "UPDATES",
+    "RTDPConfig",
+    "RTDPResult",
+    "rtdp",
+    "rtdp_subgoal_q",
+    "solve_sample_set",
+]
 
 BOUNDARIES = ("stay-put", "zero-outside")
 """Readings of the paper's sample-set boundary (module docstring); the first is the default."""
@@ -114,8 +122,14 @@ class RTDPConfig:
 
     def limits(self) -> Limits:
         """The kernel's view of these options."""
-        return Limits(float(self.tol), int(self.max_rounds), int(self.max_sim_steps),
-                      self.boundary == "stay-put", self.updates == "full", int(self.trial_passes))
+        return Limits(
+            float(self.tol),
+            int(self.max_rounds),
+            int(self.max_sim_steps),
+            self.boundary == "stay-put",
+            self.updates == "full",
+            int(self.trial_passes),
+        )
 
 
 class Limits(NamedTuple):
@@ -170,15 +184,30 @@ def rtdp(
     Q-values at ``query`` (default: the starts); ``rng`` defaults to
     ``default_rng(config.seed)``.
     """
-    inp = checked_inputs(next_state, outcome_prob, gamma, width, reward_states, reward_values,
-                         starts, query, workspace)
+    inp = checked_inputs(next_state, outcome_prob, gamma, width, reward_states, reward_values, starts, query, workspace)
     gen = rng if rng is not None else np.random.default_rng(config.seed)
     with _seeded(inp) as n0:
-        out = kern.run(inp.model, inp.workspace.arrays, n0, inp.reward_states, inp.reward_values,
-                       inp.starts, inp.query, gen, config.limits())
-    return RTDPResult(states=out.states, values=out.values, q=out.q, rounds=int(out.rounds),
-                      sweeps=int(out.sweeps), converged=bool(out.converged), sizes=out.sizes,
-                      backups=int(out.backups))
+        out = kern.run(
+            inp.model,
+            inp.workspace.arrays,
+            n0,
+            inp.reward_states,
+            inp.reward_values,
+            inp.starts,
+            inp.query,
+            gen,
+            config.limits(),
+        )
+    return RTDPResult(
+        states=out.states,
+        values=out.values,
+        q=out.q,
+        rounds=int(out.rounds),
+        sweeps=int(out.sweeps),
+        converged=bool(out.converged),
+        sizes=out.sizes,
+        backups=int(out.backups),
+    )
 
 
 def rtdp_subgoal_q(
@@ -201,16 +230,16 @@ def rtdp_subgoal_q(
     ``default_rng([config.seed, g])``, so any split of ``goals`` over workers
     gives identical results.
     """
-    inp = checked_goal_inputs(next_state, outcome_prob, gamma, width, goals, c, starts, query,
-                              workspace)
+    inp = checked_goal_inputs(next_state, outcome_prob, gamma, width, goals, c, starts, query, workspace)
     limits = config.limits()
     with _seeded(inp) as n0:
 
         def one(i: int) -> RunStats:
-            g = inp.reward_states[i:i + 1]
+            g = inp.reward_states[i : i + 1]
             rng = np.random.default_rng([config.seed, int(g[0])])
-            out = kern.run(inp.model, inp.workspace.arrays, n0, g, inp.reward_values[i:i + 1],
-                           inp.starts, inp.query, rng, limits)
+            out = kern.run(
+                inp.model, inp.workspace.arrays, n0, g, inp.reward_values[i : i + 1], inp.starts, inp.query, rng, limits
+            )
             return RunStats(out.states, out.q, out.rounds, out.sweeps)
 
         return per_goal(inp, one)
@@ -252,9 +281,9 @@ def solve_sample_set(
     """
     if boundary not in BOUNDARIES:
         raise ValueError(f"boundary must be one of {BOUNDARIES}, got {boundary!r}")
-    inp = checked_inputs(next_state, outcome_prob, gamma, width, reward_states, reward_values,
-                         states, None, workspace)
+    inp = checked_inputs(next_state, outcome_prob, gamma, width, reward_states, reward_values, states, None, workspace)
     st = np.unique(inp.starts)
-    vals = kern.solve_given(inp.model, inp.workspace.arrays, inp.reward_states, inp.reward_values,
-                            st, tol, boundary == "stay-put")
+    vals = kern.solve_given(
+        inp.model, inp.workspace.arrays, inp.reward_states, inp.reward_values, st, tol, boundary == "stay-put"
+    )
     return vals[np.searchsorted(st, inp.starts)]

@@ -140,9 +140,16 @@ class FarFieldConfig:
     def limits(self, n_states: int) -> Limits:
         """The kernel's view of these options for a world of ``n_states``."""
         round_tol = self.tol if self.round_tol is None else max(self.tol, self.round_tol)
-        return Limits(float(self.tol), float(round_tol), float(self.sim_tie), int(self.max_rounds),
-                      n_states if self.max_states is None else int(self.max_states),
-                      int(self.max_sim_steps), int(self.seed_radius), bool(self.bounds))
+        return Limits(
+            float(self.tol),
+            float(round_tol),
+            float(self.sim_tie),
+            int(self.max_rounds),
+            n_states if self.max_states is None else int(self.max_states),
+            int(self.max_sim_steps),
+            int(self.seed_radius),
+            bool(self.bounds),
+        )
 
 
 class Limits(NamedTuple):
@@ -235,19 +242,31 @@ def farfield_rtdp(
     workspace: Workspace | None = None,
 ) -> FarFieldResult:
     """Run far-field RTDP for one reward from the given start states; Q at ``query`` (default: starts)."""
-    inp = checked_inputs(next_state, outcome_prob, gamma, width, reward_states, reward_values,
-                         starts, query, workspace)
+    inp = checked_inputs(next_state, outcome_prob, gamma, width, reward_states, reward_values, starts, query, workspace)
     model, rs, rv = inp.model, inp.reward_states, inp.reward_values
     ff = far_field(model.p, gamma)
-    out = _run(model, inp.workspace.arrays, _reward_spec(ff, model, rs, rv), inp.starts, inp.query,
-               _outside_rule(ff, model, config.outside, rs, rv),
-               config.limits(model.next_state.shape[0]))
+    out = _run(
+        model,
+        inp.workspace.arrays,
+        _reward_spec(ff, model, rs, rv),
+        inp.starts,
+        inp.query,
+        _outside_rule(ff, model, config.outside, rs, rv),
+        config.limits(model.next_state.shape[0]),
+    )
     bounded = config.bounds and bool(out.converged)
-    return FarFieldResult(states=out.states, values=out.values, q=out.q, rounds=int(out.rounds),
-                          sweeps=int(out.sweeps), converged=bool(out.converged),
-                          upper=out.upper if bounded else None,
-                          lower=out.lower if bounded else None,
-                          outside_states=out.pos, outside_weights=out.posw)
+    return FarFieldResult(
+        states=out.states,
+        values=out.values,
+        q=out.q,
+        rounds=int(out.rounds),
+        sweeps=int(out.sweeps),
+        converged=bool(out.converged),
+        upper=out.upper if bounded else None,
+        lower=out.lower if bounded else None,
+        outside_states=out.pos,
+        outside_weights=out.posw,
+    )
 
 
 def farfield_subgoal_q(
@@ -268,16 +287,22 @@ def farfield_subgoal_q(
     Stats per goal: sample-set size, rounds, sweeps. Candidates are independent,
     so chunks of ``goals`` can run on different workers with identical results.
     """
-    inp = checked_goal_inputs(next_state, outcome_prob, gamma, width, goals, c, starts, query,
-                              workspace)
+    inp = checked_goal_inputs(next_state, outcome_prob, gamma, width, goals, c, starts, query, workspace)
     model = inp.model
     ff = far_field(model.p, gamma)
     limits = config.limits(model.next_state.shape[0])
 
     def run(i: int) -> RunStats:
-        rs, rv = inp.reward_states[i:i + 1], inp.reward_values[i:i + 1]
-        out = _run(model, inp.workspace.arrays, _reward_spec(ff, model, rs, rv), inp.starts,
-                   inp.query, _outside_rule(ff, model, config.outside, rs, rv), limits)
+        rs, rv = inp.reward_states[i : i + 1], inp.reward_values[i : i + 1]
+        out = _run(
+            model,
+            inp.workspace.arrays,
+            _reward_spec(ff, model, rs, rv),
+            inp.starts,
+            inp.query,
+            _outside_rule(ff, model, config.outside, rs, rv),
+            limits,
+        )
         if not out.converged:
             raise RuntimeError(f"far-field RTDP did not converge for goal state {int(rs[0])}")
         return RunStats(out.states, out.q, out.rounds, out.sweeps)
@@ -290,15 +315,16 @@ def _reward_spec(ff: FarField, model: Model, rs: np.ndarray, rv: np.ndarray) -> 
     return RewardSpec(rs, rv, ff.wall_factors(rs, model.width, height), float(ff.axis_excess))
 
 
-def _outside_rule(ff: FarField, model: Model, outside: str, rs: np.ndarray,
-                  rv: np.ndarray) -> Outside:
+def _outside_rule(ff: FarField, model: Model, outside: str, rs: np.ndarray, rv: np.ndarray) -> Outside:
     hscale, beta = heuristic_params(model.next_state, model.p, model.q, model.gamma, rs, rv)
-    return Outside(OUTSIDE_MODES.index(outside), ff.ratio_table, ff.window, ff.prefactor,
-                   float(hscale), float(beta), model.width)
+    return Outside(
+        OUTSIDE_MODES.index(outside), ff.ratio_table, ff.window, ff.prefactor, float(hscale), float(beta), model.width
+    )
 
 
-def heuristic_params(next_state: np.ndarray, p: float, q: float, gamma: float,
-                     reward_states: np.ndarray, reward_values: np.ndarray) -> tuple[float, float]:
+def heuristic_params(
+    next_state: np.ndarray, p: float, q: float, gamma: float, reward_states: np.ndarray, reward_values: np.ndarray
+) -> tuple[float, float]:
     """``(scale, beta)`` of the admissible heuristic ``h(s) = scale * beta^d(s)``.
 
     ``d(s)`` is the king-move distance to the nearest positive-reward state.
@@ -340,11 +366,23 @@ def heuristic_params(next_state: np.ndarray, p: float, q: float, gamma: float,
 def _best(t, targets, outside):
     """``(value, j)`` of the best positive-reward state's open-grid estimate at ``t``."""
     if targets.pos.shape[0] <= BRUTE_MAX:
-        return brute_best_estimate(t, targets.pos, targets.posw, outside.width, outside.table,
-                                   outside.window, outside.prefactor)
-    return best_estimate(t, targets.pos, targets.posw, targets.w_max, outside.width,
-                         targets.ptr, targets.order, targets.n_bx, targets.n_by, outside.table,
-                         outside.window, outside.prefactor)
+        return brute_best_estimate(
+            t, targets.pos, targets.posw, outside.width, outside.table, outside.window, outside.prefactor
+        )
+    return best_estimate(
+        t,
+        targets.pos,
+        targets.posw,
+        targets.w_max,
+        outside.width,
+        targets.ptr,
+        targets.order,
+        targets.n_bx,
+        targets.n_by,
+        outside.table,
+        outside.window,
+        outside.prefactor,
+    )
 
 
 @numba.njit(cache=True)
@@ -482,8 +520,7 @@ def _relink(arrays, targets, v_open0, excess):
         change = max(change, abs(nw - targets.posw[j]) / max(nw, 1e-300))
         targets.posw[j] = nw
         w_max = max(w_max, nw * excess)
-    new = Targets(targets.pos, targets.posw, w_max, targets.ptr, targets.order, targets.n_bx,
-                  targets.n_by)
+    new = Targets(targets.pos, targets.posw, w_max, targets.ptr, targets.order, targets.n_bx, targets.n_by)
     return new, change
 
 
@@ -583,8 +620,7 @@ def _query(model, arrays, query, targets, outside):
 @numba.njit(cache=True)
 def _certify(model, arrays, n, reward, targets, outside, tol, query):
     """Certified ``(upper, lower)`` bounds of V* on the sample set (bounded RTDP)."""
-    bound = Outside(1, outside.table, outside.window, outside.prefactor, outside.hscale,
-                    outside.beta, outside.width)
+    bound = Outside(1, outside.table, outside.window, outside.prefactor, outside.hscale, outside.beta, outside.width)
     succ, outv, rew, order = _local_problem(model, arrays, n, targets, bound)
     _reset_cache(arrays, n, query, model.next_state)
     low_out = 0.0
@@ -633,16 +669,27 @@ def _run(model, arrays, reward, starts, query, outside, limits):
     load_rewards(arrays, reward.states, reward.values)
     targets = _targets(model, arrays, reward, outside.mode)
     n = _seed(model, arrays, reward, starts, targets, outside, limits.seed_radius)
-    n, rounds, sweeps, converged, targets = _rounds(model, arrays, n, starts, query, targets,
-                                                    outside, limits, reward.excess)
+    n, rounds, sweeps, converged, targets = _rounds(
+        model, arrays, n, starts, query, targets, outside, limits, reward.excess
+    )
     qv = _query(model, arrays, query, targets, outside)
     _reset_cache(arrays, n, query, model.next_state)
     upper = np.empty(0)
     lower = np.empty(0)
     if limits.bounds and converged:
         upper, lower = _certify(model, arrays, n, reward, targets, outside, limits.tol, query)
-    out = FarFieldOutput(arrays.states[:n].copy(), arrays.values[:n].copy(), upper, lower, qv,
-                         rounds, sweeps, converged, targets.pos, targets.posw.copy())
+    out = FarFieldOutput(
+        arrays.states[:n].copy(),
+        arrays.values[:n].copy(),
+        upper,
+        lower,
+        qv,
+        rounds,
+        sweeps,
+        converged,
+        targets.pos,
+        targets.posw.copy(),
+    )
     for i in range(n):
         arrays.core[i] = False
         arrays.stamp[i] = 0

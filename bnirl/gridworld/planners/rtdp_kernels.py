@@ -234,14 +234,21 @@ def run(model, arrays, n0, rs, rv, starts, query, rng, limits):
         if limits.full_solve:
             sweeps += solve(model, arrays, n, targets, limits.tol, limits.stay_put)
         else:
-            backups += trial_backups(model, arrays, n_old, n, path, m, limits.passes,
-                                     limits.stay_put)
+            backups += trial_backups(model, arrays, n_old, n, path, m, limits.passes, limits.stay_put)
             solved = False
     if not solved:  # Barto's updates: one solve of the final set to tol
         sweeps += solve(model, arrays, n, targets, limits.tol, limits.stay_put)
     qv = query_q(model, arrays, query, limits.stay_put)
-    out = RunOutput(arrays.states[:n].copy(), arrays.values[:n].copy(), qv,
-                    sizes[:rounds].copy(), rounds, sweeps, converged, backups)
+    out = RunOutput(
+        arrays.states[:n].copy(),
+        arrays.values[:n].copy(),
+        qv,
+        sizes[:rounds].copy(),
+        rounds,
+        sweeps,
+        converged,
+        backups,
+    )
     release_growth(arrays, n0, n, rs)
     return out
 

@@ -110,8 +110,7 @@ class Workspace:
         return bool(np.all(a.loc == -1) and not a.reward.any() and np.all(np.isnan(a.cache)))
 
 
-def slip_model(next_state: np.ndarray, outcome_prob: np.ndarray, gamma: float,
-               width: int) -> Model:
+def slip_model(next_state: np.ndarray, outcome_prob: np.ndarray, gamma: float, width: int) -> Model:
     """The kernels' view of a grid MDP; raises if the outcome model is not slip noise."""
     slip = is_slip_matrix(outcome_prob)
     if slip is None:
@@ -144,9 +143,17 @@ class Inputs(NamedTuple):
     workspace: Workspace
 
 
-def checked_inputs(next_state: np.ndarray, outcome_prob: np.ndarray, gamma: float, width: int,
-                   reward_states: np.ndarray, reward_values: np.ndarray, starts: np.ndarray,
-                   query: np.ndarray | None, workspace: Workspace | None) -> Inputs:
+def checked_inputs(
+    next_state: np.ndarray,
+    outcome_prob: np.ndarray,
+    gamma: float,
+    width: int,
+    reward_states: np.ndarray,
+    reward_values: np.ndarray,
+    starts: np.ndarray,
+    query: np.ndarray | None,
+    workspace: Workspace | None,
+) -> Inputs:
     """Validate a planner call: slip model, states in range, at least one start (query: starts)."""
     model = slip_model(next_state, outcome_prob, gamma, width)
     s_count = model.next_state.shape[0]
@@ -162,13 +169,22 @@ def checked_inputs(next_state: np.ndarray, outcome_prob: np.ndarray, gamma: floa
     return Inputs(model, rs, rv, st, qs, work)
 
 
-def checked_goal_inputs(next_state: np.ndarray, outcome_prob: np.ndarray, gamma: float, width: int,
-                        goals: np.ndarray, c: float, starts: np.ndarray, query: np.ndarray,
-                        workspace: Workspace | None) -> Inputs:
+def checked_goal_inputs(
+    next_state: np.ndarray,
+    outcome_prob: np.ndarray,
+    gamma: float,
+    width: int,
+    goals: np.ndarray,
+    c: float,
+    starts: np.ndarray,
+    query: np.ndarray,
+    workspace: Workspace | None,
+) -> Inputs:
     """:func:`checked_inputs` for per-goal calls: one eq.-4 reward ``c`` per goal state."""
     goals = np.asarray(goals).ravel()
-    return checked_inputs(next_state, outcome_prob, gamma, width, goals,
-                          np.full(goals.shape, float(c)), starts, query, workspace)
+    return checked_inputs(
+        next_state, outcome_prob, gamma, width, goals, np.full(goals.shape, float(c)), starts, query, workspace
+    )
 
 
 class RunStats(NamedTuple):
@@ -258,8 +274,7 @@ def distance_order(arrays, n, targets, width):
             dist[i] = brute_nearest(arrays.states[i], pos, width)[0]
     elif pos.shape[0] > 0:
         for i in range(n):
-            dist[i] = nearest(arrays.states[i], pos, width, targets.ptr, targets.order, targets.n_bx,
-                              targets.n_by)[0]
+            dist[i] = nearest(arrays.states[i], pos, width, targets.ptr, targets.order, targets.n_bx, targets.n_by)[0]
     return np.argsort(dist, kind="mergesort")
 
 

@@ -113,8 +113,7 @@ def best_estimate(t, pos, posw, w_max, width, ptr, order, n_bx, n_by, table, win
                     for q in range(ptr[b], ptr[b + 1]):
                         j = order[q]
                         g = pos[j]
-                        v = posw[j] * estimate_offset(tx - g % width, ty - g // width, table,
-                                                      window, pref)
+                        v = posw[j] * estimate_offset(tx - g % width, ty - g // width, table, window, pref)
                         if v > best:
                             best = v
                             arg = j
@@ -145,8 +144,7 @@ def brute_best_estimate(t, pos, posw, width, table, window, pref):
     arg = -1
     for j in range(pos.shape[0]):
         g = pos[j]
-        v = posw[j] * estimate_offset(t % width - g % width, t // width - g // width, table,
-                                      window, pref)
+        v = posw[j] * estimate_offset(t % width - g % width, t // width - g // width, table, window, pref)
         if v > best:
             best = v
             arg = j

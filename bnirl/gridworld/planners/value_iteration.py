@@ -108,8 +108,7 @@ def value_iteration(
         dmin = np.empty(cols.active.size)
         dmax = np.empty(cols.active.size)
         if slip is not None:
-            _sweep_slip(v, w, nxt, cols.ptr, cols.col, cols.val, gamma, slip[0] - slip[1], slip[1],
-                        dmin, dmax)
+            _sweep_slip(v, w, nxt, cols.ptr, cols.col, cols.val, gamma, slip[0] - slip[1], slip[1], dmin, dmax)
         else:
             _sweep_general(v, w, nxt, m, cols.ptr, cols.col, cols.val, gamma, dmin, dmax)
         sweeps += 1
@@ -147,10 +146,17 @@ def value_iteration_single(
         raise ValueError("value_iteration_single needs slip noise and exactly one reward")
     factor = gamma / (1.0 - gamma)
     values, sweeps, resid, bound = _solve_slip_single(
-        nxt, rewards.ptr, rewards.val, gamma, slip[0] - slip[1], slip[1], factor, tol, max_sweeps)
-    return VIResult(values=values[:, None], sweeps=sweeps, residual=resid,
-                    converged=bool(bound <= tol), tol=tol, error_bound=bound,
-                    column_sweeps=np.array([sweeps], dtype=np.int64))
+        nxt, rewards.ptr, rewards.val, gamma, slip[0] - slip[1], slip[1], factor, tol, max_sweeps
+    )
+    return VIResult(
+        values=values[:, None],
+        sweeps=sweeps,
+        residual=resid,
+        converged=bool(bound <= tol),
+        tol=tol,
+        error_bound=bound,
+        column_sweeps=np.array([sweeps], dtype=np.int64),
+    )
 
 
 @numba.njit(cache=True)
@@ -190,8 +196,9 @@ def _solve_slip_single(nxt, ptr, val, gamma, a_coef, b_coef, factor, tol, max_sw
     return v, max_sweeps, resid, bound
 
 
-def _checked_mdp(next_state: np.ndarray, outcome_prob: np.ndarray, gamma: float,
-                 rewards: SparseRewards, tol: float) -> tuple[np.ndarray, np.ndarray]:
+def _checked_mdp(
+    next_state: np.ndarray, outcome_prob: np.ndarray, gamma: float, rewards: SparseRewards, tol: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Contiguous ``(next_state, outcome_prob)``, raising on inconsistent shapes or parameters."""
     nxt = np.ascontiguousarray(next_state, dtype=np.int32)
     s_count, k_count = nxt.shape
@@ -230,8 +237,7 @@ class _Columns:
         self.resid[self.active] = resid
         return bound <= tol
 
-    def retire(self, done: np.ndarray, w: np.ndarray,
-               shift: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+    def retire(self, done: np.ndarray, w: np.ndarray, shift: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         """Store the finished columns (``w`` plus ``shift``); sweep buffers for the rest."""
         self.out[:, self.active[done]] = w[:, done] + shift
         keep = ~done
@@ -247,10 +253,15 @@ class _Columns:
         """The values (unfinished columns as they stand) and the stopping record."""
         if self.active.size:
             self.out[:, self.active] = v
-        return VIResult(values=self.out, sweeps=int(self.sweeps.max(initial=0)),
-                        residual=float(self.resid.max(initial=0.0)),
-                        converged=bool(np.all(self.bound <= tol)), tol=tol,
-                        error_bound=float(self.bound.max(initial=0.0)), column_sweeps=self.sweeps)
+        return VIResult(
+            values=self.out,
+            sweeps=int(self.sweeps.max(initial=0)),
+            residual=float(self.resid.max(initial=0.0)),
+            converged=bool(np.all(self.bound <= tol)),
+            tol=tol,
+            error_bound=float(self.bound.max(initial=0.0)),
+            column_sweeps=self.sweeps,
+        )
 
 
 def chunk_columns(n_states: int, chunk_mb: float = DEFAULT_CHUNK_MB) -> int:
@@ -297,8 +308,7 @@ def subgoal_q_streamed(
     return q, sweeps
 
 
-def _reward_subset(rewards: SparseRewards,
-                   keep: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _reward_subset(rewards: SparseRewards, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-state CSR of the rewards in ``keep``, columns renumbered in that order."""
     sub = SparseRewards(rewards.states[keep], rewards.values[keep], rewards.n_states)
     return sub.ptr, sub.col, sub.val
@@ -321,16 +331,16 @@ def q_values(
     return q
 
 
-def greedy_policy(next_state: np.ndarray, outcome_prob: np.ndarray, gamma: float,
-                  rewards: SparseRewards, values: np.ndarray) -> np.ndarray:
+def greedy_policy(
+    next_state: np.ndarray, outcome_prob: np.ndarray, gamma: float, rewards: SparseRewards, values: np.ndarray
+) -> np.ndarray:
     """(S, G) greedy action (lowest index among ties) of every state for every reward."""
     s_count = np.asarray(next_state).shape[0]
     out = np.empty((s_count, values.shape[1]), dtype=np.int64)
     step = 65536
     for lo in range(0, s_count, step):
         idx = np.arange(lo, min(lo + step, s_count))
-        out[idx] = np.argmax(q_values(next_state, outcome_prob, gamma, rewards, values, idx),
-                             axis=2).T
+        out[idx] = np.argmax(q_values(next_state, outcome_prob, gamma, rewards, values, idx), axis=2).T
     return out
 
 
@@ -439,8 +449,7 @@ def dense_value_iteration(
     return v, np.argmax(q, axis=1), sweep
 
 
-def dense_policy_values(transitions: np.ndarray, reward: np.ndarray, gamma: float,
-                        policy: np.ndarray) -> np.ndarray:
+def dense_policy_values(transitions: np.ndarray, reward: np.ndarray, gamma: float, policy: np.ndarray) -> np.ndarray:
     """Exact values of a fixed policy: solve ``(I - gamma P_pi) V = R_pi``."""
     p = np.asarray(transitions, dtype=np.float64)
     s_count = p.shape[1]

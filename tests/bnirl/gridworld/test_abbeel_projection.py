@@ -23,7 +23,7 @@ def test_expert_feature_expectations_are_discounted_visit_counts():
     feats = np.unique(d.states)
     mu = expert_feature_expectations(d, feats, 0.9)
     for j, s in enumerate(feats):
-        assert mu[j] == pytest.approx(sum(0.9 ** t for t, x in enumerate(d.states) if x == s))
+        assert mu[j] == pytest.approx(sum(0.9**t for t, x in enumerate(d.states) if x == s))
 
 
 def test_propagated_feature_expectations_match_a_dense_forward_pass():
@@ -40,18 +40,17 @@ def test_propagated_feature_expectations_match_a_dense_forward_pass():
     expect = np.zeros(feats.size)
     p_pi = p[policy.astype(int), np.arange(w.n_states), :]
     for t in range(horizon):
-        expect += w.gamma ** t * d[feats]
+        expect += w.gamma**t * d[feats]
         d = d @ p_pi
     assert np.allclose(mu, expect, atol=1e-8 + dropped)
     # uniformly random policy: average of the nine actions
-    mu_u, _ = feature_expectations(w, start, horizon, feats, np.full(w.n_states, UNIFORM, np.int8),
-                                   workspace=pw)
+    mu_u, _ = feature_expectations(w, start, horizon, feats, np.full(w.n_states, UNIFORM, np.int8), workspace=pw)
     d = np.zeros(w.n_states)
     d[start] = 1.0
     p_u = p.mean(axis=0)
     expect = np.zeros(feats.size)
     for t in range(horizon):
-        expect += w.gamma ** t * d[feats]
+        expect += w.gamma**t * d[feats]
         d = d @ p_u
     assert np.allclose(mu_u, expect, atol=1e-8)
     a = pw.arrays
@@ -75,4 +74,3 @@ def test_projection_invariants_and_the_output_policy(planner):
     assert res.policy_loss == pytest.approx(res.policy_loss_count / d.n_observations)
     assert res.learned_q.shape == (res.iterations, d.n_observations, 9)
     assert np.all(res.planner_stats[:, 0] <= w.n_states) and np.all(res.planner_stats[:, 1] >= 1)
-

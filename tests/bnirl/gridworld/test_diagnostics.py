@@ -28,8 +28,10 @@ def test_paper_rtdp_agrees_with_value_iteration_where_the_demonstration_covers_t
 
 def test_paper_rtdp_mismatches_are_counted_with_their_geometric_ties():
     w = GridWorld(60, 60)
-    recs = [oracle_loss(w, random_demonstration(w, np.random.default_rng(s)), "rtdp", seed=s,
-                        boundary="zero-outside") for s in range(4)]
+    recs = [
+        oracle_loss(w, random_demonstration(w, np.random.default_rng(s)), "rtdp", seed=s, boundary="zero-outside")
+        for s in range(4)
+    ]
     assert sum(r.mismatches for r in recs) > 0  # zero outside the sample set costs accuracy
     for r in recs:
         assert 0 <= r.geometric_ties <= r.mismatches <= r.observations

@@ -81,9 +81,13 @@ def test_subgoals_round_trip_as_runs():
 
 
 def _result(method: str, first: int, runs: list[list[int]]) -> dict:
-    return {"method": method, "states": 100, "first_repeat": first, "repeats": len(runs),
-            "per_run": {"subgoals_rle": [rle_encode(np.array(r)) for r in runs],
-                        "subgoals_sha1": [str(r) for r in runs]}}
+    return {
+        "method": method,
+        "states": 100,
+        "first_repeat": first,
+        "repeats": len(runs),
+        "per_run": {"subgoals_rle": [rle_encode(np.array(r)) for r in runs], "subgoals_sha1": [str(r) for r in runs]},
+    }
 
 
 def test_agreement_pairs_runs_by_demonstration_across_results():

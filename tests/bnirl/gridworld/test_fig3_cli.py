@@ -17,17 +17,32 @@ ALL = ",".join(METHODS)
 
 
 def _run(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "bnirl.gridworld.fig3", *args],
-                          capture_output=True, text=True, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "bnirl.gridworld.fig3", *args], capture_output=True, text=True, timeout=600
+    )
 
 
 @pytest.fixture(scope="module")
 def sweep(tmp_path_factory) -> tuple[dict, str, Path]:
     """One fresh-process sweep of every method, with a plot."""
     plot = tmp_path_factory.mktemp("fig3") / "fig3.png"
-    proc = _run("--sizes", "100,400", "--methods", ALL, "--repeats", "2", "--seed", "3",
-                "--workers", "2", "--plot", str(plot), "--out", str(plot.with_suffix(".json")),
-                "--json")
+    proc = _run(
+        "--sizes",
+        "100,400",
+        "--methods",
+        ALL,
+        "--repeats",
+        "2",
+        "--seed",
+        "3",
+        "--workers",
+        "2",
+        "--plot",
+        str(plot),
+        "--out",
+        str(plot.with_suffix(".json")),
+        "--json",
+    )
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout), proc.stderr, plot  # exactly one JSON object
 
@@ -46,8 +61,9 @@ def test_out_file_holds_the_stdout_object_and_per_run_records(sweep):
 def test_progress_is_reported_after_every_repeat_with_the_repeats_so_far():
     cfg = BenchConfig(shapes=[(10, 10), (20, 10)], methods=["bnirl-vi", "bnirl-rtdp"], repeats=2)
     seen = []
-    final = run_benchmark(cfg, lambda msg: None,
-                          progress=lambda o: seen.append([(c.states, len(c.runs)) for c in o.cells]))
+    final = run_benchmark(
+        cfg, lambda msg: None, progress=lambda o: seen.append([(c.states, len(c.runs)) for c in o.cells])
+    )
     assert len(seen) == 8  # 2 sizes x 2 methods x 2 repeats
     assert seen[0] == [(100, 1)] and seen[1] == [(100, 2)] and seen[2] == [(100, 2), (100, 1)]
     assert seen[-1] == [(c.states, 2) for c in final.cells] == [(100, 2), (100, 2), (200, 2), (200, 2)]
@@ -110,32 +126,48 @@ def test_figure1_shows_the_sample_set_growing(tmp_path: Path, capsys):
 
 
 def test_methods_that_cannot_run_are_reported_as_skipped(capsys):
-    assert main(["--sizes", "2500", "--methods", "bnirl-vi,abbeel-vi,bnirl-rtdp", "--repeats", "1",
-                 "--max-memory-mb", "0.01", "--json"]) == 0
+    assert (
+        main(
+            [
+                "--sizes",
+                "2500",
+                "--methods",
+                "bnirl-vi,abbeel-vi,bnirl-rtdp",
+                "--repeats",
+                "1",
+                "--max-memory-mb",
+                "0.01",
+                "--json",
+            ]
+        )
+        == 0
+    )
     res = {r["method"]: r for r in json.loads(capsys.readouterr().out)["results"]}
     for m in ("bnirl-vi", "abbeel-vi"):
         assert res[m]["skipped"] is True and "too large" in res[m]["reason"]
     assert "skipped" not in res["bnirl-rtdp"]
-    assert main(["--sizes", "2500", "--methods", "bnirl-vi", "--repeats", "1", "--budget-s", "1e-6",
-                 "--json"]) == 0
+    assert main(["--sizes", "2500", "--methods", "bnirl-vi", "--repeats", "1", "--budget-s", "1e-6", "--json"]) == 0
     r = json.loads(capsys.readouterr().out)["results"][0]
     assert r["skipped"] is True and "too slow" in r["reason"]
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--sizes", "100,abc"], "--sizes"),
-    (["--methods", "bnirl-vi,magic"], "magic"),
-    (["--repeats", "0"], "--repeats"),
-    (["--sizes", "97"], "aspect"),
-    (["--plot", "out.svg"], "png"),
-    (["--figure1", "/nonexistent-dir/f.png"], "does not exist"),
-    (["--tie-tol", "1.5"], "--tie-tol"),
-    (["--sizes", "100", "--demo-length", "50"], "--demo-length"),
-    (["--out", "results.txt"], "JSON"),
-    (["--cell-budget-s", "0"], "--cell-budget-s"),
-    (["--first-repeat", "-1"], "--first-repeat"),
-    (["--out", "/nonexistent-dir/r.json"], "does not exist"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--sizes", "100,abc"], "--sizes"),
+        (["--methods", "bnirl-vi,magic"], "magic"),
+        (["--repeats", "0"], "--repeats"),
+        (["--sizes", "97"], "aspect"),
+        (["--plot", "out.svg"], "png"),
+        (["--figure1", "/nonexistent-dir/f.png"], "does not exist"),
+        (["--tie-tol", "1.5"], "--tie-tol"),
+        (["--sizes", "100", "--demo-length", "50"], "--demo-length"),
+        (["--out", "results.txt"], "JSON"),
+        (["--cell-budget-s", "0"], "--cell-budget-s"),
+        (["--first-repeat", "-1"], "--first-repeat"),
+        (["--out", "/nonexistent-dir/r.json"], "does not exist"),
+    ],
+)
 def test_bad_usage_exits_2_with_one_line(args, message, capsys):
     assert main(args) == 2
     err = capsys.readouterr().err.strip()
@@ -149,9 +181,25 @@ def test_unknown_option_is_bad_usage(capsys):
 
 
 def test_gcs_bench_gridworld_runs_the_driver():
-    proc = subprocess.run([sys.executable, "-m", "groundstation.cli.main", "bench", "gridworld",
-                           "--sizes", "100", "--methods", "bnirl-rtdp", "--repeats", "1", "--json"],
-                          capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "groundstation.cli.main",
+            "bench",
+            "gridworld",
+            "--sizes",
+            "100",
+            "--methods",
+            "bnirl-rtdp",
+            "--repeats",
+            "1",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["results"][0]["method"] == "bnirl-rtdp"
 
@@ -164,11 +212,22 @@ def test_grid_shapes_have_exactly_the_requested_states():
 
 def test_parallel_method_on_a_dask_scheduler(capsys):
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", scheduler_port=0,
-                                  dashboard_address=None) as cluster:
-        rc = main(["--sizes", "400", "--methods", "bnirl-rtdp,bnirl-rtdp-parallel", "--repeats", "2",
-                   "--scheduler", cluster.scheduler_address, "--json"])
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", scheduler_port=0, dashboard_address=None
+    ) as cluster:
+        rc = main(
+            [
+                "--sizes",
+                "400",
+                "--methods",
+                "bnirl-rtdp,bnirl-rtdp-parallel",
+                "--repeats",
+                "2",
+                "--scheduler",
+                cluster.scheduler_address,
+                "--json",
+            ]
+        )
     assert rc == 0
     res = {r["method"]: r for r in json.loads(capsys.readouterr().out)["results"]}
     par = res["bnirl-rtdp-parallel"]
@@ -178,8 +237,22 @@ def test_parallel_method_on_a_dask_scheduler(capsys):
 
 
 def test_cell_budget_stops_a_method_after_the_repeat_that_spends_it(capsys):
-    assert main(["--sizes", "100", "--methods", "bnirl-vi,bnirl-rtdp", "--repeats", "3",
-                 "--cell-budget-s", "1e-9", "--json"]) == 0
+    assert (
+        main(
+            [
+                "--sizes",
+                "100",
+                "--methods",
+                "bnirl-vi,bnirl-rtdp",
+                "--repeats",
+                "3",
+                "--cell-budget-s",
+                "1e-9",
+                "--json",
+            ]
+        )
+        == 0
+    )
     for r in json.loads(capsys.readouterr().out)["results"]:
         assert r["repeats"] == 1 and len(r["per_run"]["policy_loss"]) == 1
         assert "stopped after 1 of 3 repeats" in r["note"] and "--cell-budget-s" in r["note"]

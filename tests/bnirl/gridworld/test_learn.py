@@ -114,8 +114,7 @@ def test_paper_rtdp_on_its_own_sample_set_finds_the_demonstrators_target(boundar
     on_target = total = 0
     for seed in range(5):
         d = random_demonstration(w, np.random.default_rng(40 + seed))
-        res = learn_bnirl(w, d, np.random.default_rng(seed), planner="rtdp",
-                          rtdp=RTDPConfig(boundary=boundary))
+        res = learn_bnirl(w, d, np.random.default_rng(seed), planner="rtdp", rtdp=RTDPConfig(boundary=boundary))
         on_target += int(np.sum(res.subgoal_of_observation == d.states[-1]))
         total += d.n_observations
         if boundary == "stay-put":

@@ -9,11 +9,13 @@ from bnirl.gridworld.metrics import greedy_sets, policy_loss, policy_matches, po
 
 
 def test_loss_counts_demonstrated_actions_outside_the_greedy_set():
-    q = np.array([
-        [1.0, 2.0, 0.0],   # best is 1
-        [5.0, 1.0, 4.999],  # 0 and 2 tie within 1 % of the range (4)
-        [0.0, 0.0, 3.0],
-    ])
+    q = np.array(
+        [
+            [1.0, 2.0, 0.0],  # best is 1
+            [5.0, 1.0, 4.999],  # 0 and 2 tie within 1 % of the range (4)
+            [0.0, 0.0, 3.0],
+        ]
+    )
     actions = np.array([1, 2, 0])
     assert policy_matches(q, actions).tolist() == [True, True, False]
     assert policy_loss(q, actions) == pytest.approx(1 / 3)
@@ -21,13 +23,15 @@ def test_loss_counts_demonstrated_actions_outside_the_greedy_set():
 
 def test_count_form_on_a_hand_checked_demonstration():
     """Five observations, checked by hand: mismatches at 1 (worse action) and 3 (flat Q, not action 0)."""
-    q = np.array([
-        [0.0, 3.0, 1.0],   # a=1 best: match
-        [2.0, 1.0, 0.0],   # a=2, best 0 with range 2: mismatch
-        [1.0, 1.0, 0.0],   # a=0 ties exactly with 1: match
-        [4.0, 4.0, 4.0],   # flat: the learned policy is action 0, a=2: mismatch
-        [0.0, 10.0, 9.95],  # a=2 within 1 % of the range (10): match
-    ])
+    q = np.array(
+        [
+            [0.0, 3.0, 1.0],  # a=1 best: match
+            [2.0, 1.0, 0.0],  # a=2, best 0 with range 2: mismatch
+            [1.0, 1.0, 0.0],  # a=0 ties exactly with 1: match
+            [4.0, 4.0, 4.0],  # flat: the learned policy is action 0, a=2: mismatch
+            [0.0, 10.0, 9.95],  # a=2 within 1 % of the range (10): match
+        ]
+    )
     actions = np.array([1, 2, 0, 2, 2])
     assert policy_mismatches(q, actions) == 2
     assert policy_loss(q, actions) == pytest.approx(2 / 5)

@@ -19,8 +19,9 @@ from bnirl.gridworld.planners.value_iteration import value_iteration
 def _exact_open(n: int, p: float = 0.7, gamma: float = 0.99):
     w = GridWorld(n, n, p_success=p, gamma=gamma)
     c = n // 2
-    vi = value_iteration(w.next_state, w.outcome_prob, gamma, subgoal_rewards([int(w.state(c, c))], w.n_states),
-                         tol=1e-9)
+    vi = value_iteration(
+        w.next_state, w.outcome_prob, gamma, subgoal_rewards([int(w.state(c, c))], w.n_states), tol=1e-9
+    )
     xs = np.arange(n) - c
     x, y = np.meshgrid(xs, xs)
     return vi.values[:, 0].reshape(n, n), x, y
@@ -44,7 +45,7 @@ def test_without_noise_phi_is_log_inverse_gamma_times_king_distance():
     dy = np.array([0, 1, 10, -3, 39, -700])
     cheb = np.maximum(np.abs(dx), np.abs(dy))
     assert np.allclose(ff.phi(dx, dy), np.log(1 / 0.95) * cheb, rtol=1e-9, atol=1e-9)
-    assert np.allclose(ff.value(dx, dy), 0.95 ** cheb / 0.05, rtol=1e-8)
+    assert np.allclose(ff.value(dx, dy), 0.95**cheb / 0.05, rtol=1e-8)
 
 
 def test_wall_factor_matches_exact_subgoals_on_walls_and_corners():
@@ -52,8 +53,7 @@ def test_wall_factor_matches_exact_subgoals_on_walls_and_corners():
     w = GridWorld(60, 50)
     for gx, gy in [(0, 0), (20, 0), (1, 2), (30, 25)]:
         g = int(w.state(gx, gy))
-        vi = value_iteration(w.next_state, w.outcome_prob, w.gamma, subgoal_rewards([g], w.n_states),
-                             tol=1e-9)
+        vi = value_iteration(w.next_state, w.outcome_prob, w.gamma, subgoal_rewards([g], w.n_states), tol=1e-9)
         kappa = float(ff.wall_factors(np.array([g]), w.width, w.height)[0])
         xs, ys = w.coords(np.arange(w.n_states))
         est = kappa * ff.value(xs - gx, ys - gy)

@@ -30,8 +30,16 @@ def test_without_noise_rtdp_values_are_the_closed_form(outside):
     w = GridWorld(40, 30, p_success=1.0)
     d = random_demonstration(w, np.random.default_rng(2))
     g = int(d.states[-1])
-    res = farfield_rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, [g], [1.0], d.states,
-                        config=FarFieldConfig(outside=outside, tol=1e-9, seed_radius=1))
+    res = farfield_rtdp(
+        w.next_state,
+        w.outcome_prob,
+        w.gamma,
+        w.width,
+        [g],
+        [1.0],
+        d.states,
+        config=FarFieldConfig(outside=outside, tol=1e-9, seed_radius=1),
+    )
     assert res.converged
     closed = w.gamma ** w.chebyshev(res.states, g) / (1 - w.gamma)
     assert np.max(np.abs(res.values - closed)) <= 1e-8
@@ -40,8 +48,7 @@ def test_without_noise_rtdp_values_are_the_closed_form(outside):
 def test_sample_set_contains_the_demonstration_and_its_neighbours():
     w = GridWorld(50, 50)
     d = random_demonstration(w, np.random.default_rng(4))
-    res = farfield_rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, [int(d.states[5])], [1.0],
-                        d.states)
+    res = farfield_rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, [int(d.states[5])], [1.0], d.states)
     need = np.unique(np.concatenate([d.states, w.next_state[d.states].ravel()]))
     assert np.isin(need, res.states).all()
     assert res.states.size < w.n_states  # it does not solve the whole grid
@@ -56,8 +63,9 @@ def test_admissible_heuristic_is_a_super_solution(goal_xy):
     _, v = _exact(w, [g])
     assert np.all(h >= v[:, 0] - 1e-9)
     # T h <= h: one Bellman backup cannot raise the heuristic (which is why h >= V*)
-    th = q_values(w.next_state, w.outcome_prob, w.gamma, subgoal_rewards([g], w.n_states),
-                  h[:, None], np.arange(w.n_states))[0].max(axis=1)
+    th = q_values(
+        w.next_state, w.outcome_prob, w.gamma, subgoal_rewards([g], w.n_states), h[:, None], np.arange(w.n_states)
+    )[0].max(axis=1)
     assert np.all(th <= h + 1e-9)
 
 
@@ -65,8 +73,16 @@ def test_certified_bounds_contain_the_exact_values_and_solved_states_agree():
     w = GridWorld(30, 30)
     d = random_demonstration(w, np.random.default_rng(7))
     g = int(d.states[-1])
-    res = farfield_rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, [g], [1.0], d.states,
-                        config=FarFieldConfig(bounds=True, seed_radius=8))
+    res = farfield_rtdp(
+        w.next_state,
+        w.outcome_prob,
+        w.gamma,
+        w.width,
+        [g],
+        [1.0],
+        d.states,
+        config=FarFieldConfig(bounds=True, seed_radius=8),
+    )
     _, v = _exact(w, [g])
     exact = v[res.states, 0]
     assert np.all(res.lower <= exact + 1e-9) and np.all(exact <= res.upper + 1e-9)
@@ -87,8 +103,9 @@ def test_rtdp_q_agrees_with_exact_value_iteration_on_the_demonstration():
         obs = d.observed_states
         rewards, v = _exact(w, goals, tol=1e-7)
         qe = q_values(w.next_state, w.outcome_prob, w.gamma, rewards, v, obs)
-        qr, stats = farfield_subgoal_q(w.next_state, w.outcome_prob, w.gamma, w.width, goals,
-                                       d.states, obs, workspace=work)
+        qr, stats = farfield_subgoal_q(
+            w.next_state, w.outcome_prob, w.gamma, w.width, goals, d.states, obs, workspace=work
+        )
         assert np.all(stats[:, 0] < w.n_states)
         a = qe.shape[2]
         se = greedy_sets(qe.reshape(-1, a))
@@ -107,8 +124,16 @@ def test_whole_grid_sample_set_reproduces_value_iteration():
     obs = d.observed_states
     rewards, v = _exact(w, goals, tol=1e-9)
     qe = q_values(w.next_state, w.outcome_prob, w.gamma, rewards, v, obs)
-    qr, stats = farfield_subgoal_q(w.next_state, w.outcome_prob, w.gamma, w.width, goals, d.states,
-                                   obs, config=FarFieldConfig(tol=1e-9, seed_radius=8))
+    qr, stats = farfield_subgoal_q(
+        w.next_state,
+        w.outcome_prob,
+        w.gamma,
+        w.width,
+        goals,
+        d.states,
+        obs,
+        config=FarFieldConfig(tol=1e-9, seed_radius=8),
+    )
     assert np.all(stats[:, 0] == w.n_states)
     assert np.max(np.abs(qr - qe)) <= 1e-7
 
@@ -136,8 +161,7 @@ def test_linear_reward_over_many_states_agrees_with_exact_value_iteration():
     vi = value_iteration(w.next_state, w.outcome_prob, w.gamma, rewards, tol=1e-7)
     obs = d.observed_states
     qe = q_values(w.next_state, w.outcome_prob, w.gamma, rewards, vi.values, obs)[0]
-    res = farfield_rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, feats, weights, d.states,
-                        obs)
+    res = farfield_rtdp(w.next_state, w.outcome_prob, w.gamma, w.width, feats, weights, d.states, obs)
     assert res.converged and res.states.size < w.n_states
     se = greedy_sets(qe)
     assert se[np.arange(obs.size), res.q.argmax(axis=1)].mean() >= 0.98

@@ -26,11 +26,11 @@ def test_index_queries_equal_brute_force():
         for t in rng.choice(width * height, 300):
             assert nearest(int(t), pos, width, ptr, order, nbx, nby) == brute_nearest(int(t), pos, width)
             w_bound = float(posw.max()) * ff.axis_excess
-            a = best_estimate(int(t), pos, posw, w_bound, width, ptr, order, nbx, nby,
-                              ff.ratio_table, ff.window, ff.prefactor)
+            a = best_estimate(
+                int(t), pos, posw, w_bound, width, ptr, order, nbx, nby, ff.ratio_table, ff.window, ff.prefactor
+            )
             b = brute_best_estimate(int(t), pos, posw, width, ff.ratio_table, ff.window, ff.prefactor)
             assert a[0] == b[0]
             if b[1] >= 0:
                 g = pos[a[1]]
-                assert a[0] == posw[a[1]] * ff.value(int(t) % width - g % width,
-                                                     int(t) // width - g // width)
+                assert a[0] == posw[a[1]] * ff.value(int(t) % width - g % width, int(t) // width - g // width)

@@ -42,19 +42,17 @@ def test_pymdptoolbox_small_example_converged_values_are_the_policy_solve():
 def test_corridor_without_noise_is_c_gamma_to_the_distance():
     width, goal, c = 25, 7, 2.5
     w = GridWorld(width, 1, p_success=1.0, gamma=0.95)
-    vi = value_iteration(w.next_state, w.outcome_prob, w.gamma, subgoal_rewards([goal], w.n_states, c),
-                         tol=1e-9)
+    vi = value_iteration(w.next_state, w.outcome_prob, w.gamma, subgoal_rewards([goal], w.n_states, c), tol=1e-9)
     d = np.abs(np.arange(width) - goal)
-    assert np.max(np.abs(vi.values[:, 0] - c * w.gamma ** d / (1 - w.gamma))) <= 1e-9
+    assert np.max(np.abs(vi.values[:, 0] - c * w.gamma**d / (1 - w.gamma))) <= 1e-9
 
 
 def test_single_goal_without_noise_in_2d_is_c_gamma_to_the_king_distance():
     w = GridWorld(13, 9, p_success=1.0)
     goal = int(w.state(4, 6))
-    vi = value_iteration(w.next_state, w.outcome_prob, w.gamma, subgoal_rewards([goal], w.n_states),
-                         tol=1e-8)
+    vi = value_iteration(w.next_state, w.outcome_prob, w.gamma, subgoal_rewards([goal], w.n_states), tol=1e-8)
     d = w.chebyshev(np.arange(w.n_states), goal)
-    assert np.max(np.abs(vi.values[:, 0] - w.gamma ** d / (1 - w.gamma))) <= 1e-8
+    assert np.max(np.abs(vi.values[:, 0] - w.gamma**d / (1 - w.gamma))) <= 1e-8
 
 
 @pytest.mark.parametrize("extrapolate", [True, False])
@@ -63,8 +61,7 @@ def test_stated_tolerance_holds_against_the_exact_linear_solve(tol, extrapolate)
     w = GridWorld(6, 5)
     goals = np.array([0, 13, 29])
     rewards = subgoal_rewards(goals, w.n_states, 1.0)
-    vi = value_iteration(w.next_state, w.outcome_prob, w.gamma, rewards, tol=tol,
-                         extrapolate=extrapolate)
+    vi = value_iteration(w.next_state, w.outcome_prob, w.gamma, rewards, tol=tol, extrapolate=extrapolate)
     assert vi.converged and vi.error_bound <= tol
     p = w.dense_transitions()
     policy = greedy_policy(w.next_state, w.outcome_prob, w.gamma, rewards, vi.values)
@@ -135,15 +132,17 @@ def test_the_compiled_single_reward_solver_is_bit_identical_to_value_iteration(g
     single = value_iteration_single(w.next_state, w.outcome_prob, w.gamma, rewards, tol=tol)
     assert np.array_equal(single.values, general.values)
     assert (single.sweeps, single.residual, single.error_bound) == (
-        general.sweeps, general.residual, general.error_bound)
+        general.sweeps,
+        general.residual,
+        general.error_bound,
+    )
     assert single.converged and single.error_bound <= tol
 
 
 def test_the_single_reward_solver_refuses_what_it_does_not_solve():
     w = GridWorld(5, 4)
     with pytest.raises(ValueError, match="exactly one reward"):
-        value_iteration_single(w.next_state, w.outcome_prob, w.gamma,
-                               subgoal_rewards([1, 2], w.n_states))
+        value_iteration_single(w.next_state, w.outcome_prob, w.gamma, subgoal_rewards([1, 2], w.n_states))
     skewed = np.full((9, 9), 0.1)
     np.fill_diagonal(skewed, 0.2)
     skewed[0, 1] = 0.0
@@ -158,8 +157,7 @@ def test_slip_matrix_detection_and_linear_rewards():
     with pytest.raises(ValueError):
         SparseRewards(np.array([[7]]), np.array([[1.0]]), 5)
     with pytest.raises(ValueError):
-        value_iteration(np.zeros((4, 9), np.int32), slip_outcome_matrix(0.7), 1.0,
-                        subgoal_rewards([0], 4))
+        value_iteration(np.zeros((4, 9), np.int32), slip_outcome_matrix(0.7), 1.0, subgoal_rewards([0], 4))
 
 
 def test_streamed_columns_give_the_one_shot_q_values_within_their_memory():
@@ -171,8 +169,7 @@ def test_streamed_columns_give_the_one_shot_q_values_within_their_memory():
     expect = q_values(w.next_state, w.outcome_prob, w.gamma, rewards, whole.values, query)
     tiny_mb = 2.5 * 5 * w.n_states * 8 / 2**20  # room for two columns per chunk
     assert chunk_columns(w.n_states, tiny_mb) == 2
-    q, sweeps = subgoal_q_streamed(w.next_state, w.outcome_prob, w.gamma, goals, query,
-                                   chunk_mb=tiny_mb)
+    q, sweeps = subgoal_q_streamed(w.next_state, w.outcome_prob, w.gamma, goals, query, chunk_mb=tiny_mb)
     assert np.array_equal(q, expect)  # columns stop on their own: chunking changes nothing
     assert np.array_equal(sweeps, whole.column_sweeps)
     assert chunk_columns(10**6, 512.0) * 5 * 10**6 * 8 <= 512 * 2**20

@@ -29,8 +29,7 @@ def test_interval_is_clipped_to_the_range_and_absent_for_one_value():
 def test_setup_is_added_to_every_run_of_a_cell():
     cell = Cell(METHODS["bnirl-rtdp-farfield"], 100, "10x10", setup_seconds=2.0)
     for sec, loss, count, obs in ((1.0, 0.0, 0, 10), (2.0, 0.25, 2, 8), (3.0, 0.5, 3, 6)):
-        cell.runs.append(RunRecord(sec, loss, count, 5, obs, 100.0, rounds=2.0, sample_states=40.0,
-                                   grew=1.0))
+        cell.runs.append(RunRecord(sec, loss, count, 5, obs, 100.0, rounds=2.0, sample_states=40.0, grew=1.0))
     j = cell.as_json()
     assert j["setup_seconds"] == 2.0 and j["run_seconds"] == 2.0
     assert j["seconds"] == 4.0 and j["seconds_min"] == 3.0 and j["seconds_max"] == 5.0
@@ -42,5 +41,11 @@ def test_setup_is_added_to_every_run_of_a_cell():
 
 def test_a_cell_without_runs_is_skipped_with_its_reason():
     cell = Cell(METHODS["bnirl-vi"], 10**6, "1000x1000", skipped="too slow")
-    assert cell.as_json() == {"method": "bnirl-vi", "states": 10**6, "grid": "1000x1000",
-                              "skipped": True, "reason": "too slow", "repeats": 0}
+    assert cell.as_json() == {
+        "method": "bnirl-vi",
+        "states": 10**6,
+        "grid": "1000x1000",
+        "skipped": True,
+        "reason": "too slow",
+        "repeats": 0,
+    }
