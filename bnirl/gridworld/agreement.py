@@ -9,6 +9,9 @@ seeded by size and index:
   equals BNIRL-VI's on the same demonstration (``bnirl-vi`` is the reference:
   exact Q-values, so its subgoals are what BNIRL learns without planner error);
   mean, CI and ``vi_agreement_compared`` (runs paired).
+* ``loss_minus_vi``: per paired run, this method's paper loss (``policy_loss``)
+  minus BNIRL-VI's on the same demonstration; mean, CI, the largest, and
+  ``loss_minus_vi_compared`` (the issue's "within 0.01 of BNIRL-VI" on paired runs).
 * ``identical_to_serial`` of a parallel method: every paired run learned
   exactly the serial ``bnirl-rtdp``'s subgoals (by digest); ``identical_compared``.
 """
@@ -49,6 +52,7 @@ def annotate(results: list[dict]) -> None:
 
 
 def _vi_agreement(result: dict, ref: dict) -> None:
+    _loss_minus_vi(result, ref)
     mine, theirs = (by_demonstration(c, "subgoals_rle") for c in (result, ref))
     both = sorted(k for k in mine if k in theirs)
     if not both:
@@ -61,5 +65,22 @@ def _vi_agreement(result: dict, ref: dict) -> None:
             "vi_agreement_ci95": ci_list(s.ci95),
             "vi_agreement_min": s.min,
             "vi_agreement_compared": len(both),
+        }
+    )
+
+
+def _loss_minus_vi(result: dict, ref: dict) -> None:
+    mine, theirs = (by_demonstration(c, "policy_loss") for c in (result, ref))
+    both = sorted(k for k in mine if k in theirs)
+    if not both:
+        return
+    diff = [float(mine[k]) - float(theirs[k]) for k in both]
+    s = summarize(diff)
+    result.update(
+        {
+            "loss_minus_vi": s.mean,
+            "loss_minus_vi_ci95": ci_list(s.ci95),
+            "loss_minus_vi_max": s.max,
+            "loss_minus_vi_compared": len(both),
         }
     )

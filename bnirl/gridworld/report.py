@@ -40,25 +40,42 @@ def _opt(r: dict[str, Any], key: str, fmt: str = "{:.3f}") -> str:
     return fmt.format(r[key]) if key in r else "-"
 
 
+def _paired(r: dict[str, Any]) -> str:
+    """Mean paired loss difference to BNIRL-VI with its CI and the number of pairs, or "-"."""
+    if "loss_minus_vi" not in r:
+        return "-"
+    ci = r.get("loss_minus_vi_ci95")
+    span = f" ({ci[0]:+.3f} to {ci[1]:+.3f})" if ci else ""
+    return f"{r['loss_minus_vi']:+.4f}{span}, n={r['loss_minus_vi_compared']}"
+
+
+def _serial(r: dict[str, Any]) -> str:
+    """Whether a parallel method learned exactly the serial subgoals (and on how many runs), or "-"."""
+    if "identical_to_serial" not in r:
+        return "-"
+    return f"{'yes' if r['identical_to_serial'] else 'NO'} ({r['identical_compared']})"
+
+
 def detail_table(results: Sequence[dict[str, Any]]) -> str:
     """One Markdown row per (size, method) with the protocol's figures (module docstring)."""
     head = (
         "| states | method | n | seconds (95 % CI) | of which set-up | paper loss (95 % CI) "
-        "| paper loss count | planner loss (95 % CI) | eval s | subgoal = target | = BNIRL-VI "
-        "| partitions | rounds | sample set | peak MB |"
+        "| paper loss count | loss - BNIRL-VI (paired) | planner loss (95 % CI) | eval s | subgoal = target "
+        "| = BNIRL-VI | = serial | partitions | rounds | sample set | peak MB |"
     )
-    lines = [head, "|" + "---|" * 15]
+    lines = [head, "|" + "---|" * 17]
     for r in _ordered(results):
         label = METHODS[r["method"]].name
         if r.get("skipped"):
-            lines.append(f"| {_states(r['states'])} | `{label}` | 0 | skipped: {r['reason']} |" + " |" * 11)
+            lines.append(f"| {_states(r['states'])} | `{label}` | 0 | skipped: {r['reason']} |" + " |" * 13)
             continue
         sample = f"{r['sample_states_mean']:.0f}" if "sample_states_mean" in r else "-"
         lines.append(
             f"| {_states(r['states'])} | `{label}` | {r['repeats']} | {_ci(r, 'seconds')} "
             f"| {_num(r['setup_seconds'])} | {_ci(r, 'policy_loss')} | {_num(r['policy_loss_count'])} "
-            f"| {_ci(r, 'planner_loss')} | {_num(r['eval_seconds'])} | {_opt(r, 'target_agreement')} "
-            f"| {_opt(r, 'vi_agreement')} | {_opt(r, 'partitions_mean', '{:.2f}')} "
+            f"| {_paired(r)} | {_ci(r, 'planner_loss')} | {_num(r['eval_seconds'])} "
+            f"| {_opt(r, 'target_agreement')} | {_opt(r, 'vi_agreement')} | {_serial(r)} "
+            f"| {_opt(r, 'partitions_mean', '{:.2f}')} "
             f"| {_opt(r, 'rounds_mean', '{:.3g}')} | {sample} | {r['peak_mb']:.0f} |"
         )
     return "\n".join(lines)

@@ -43,7 +43,7 @@ def test_parts_merge_in_order_a_rerun_replaces_and_the_tables_are_written(tmp_pa
     assert merged["replaced"] == [{"method": "bnirl-rtdp", "states": 100, "by_part": 2}]
     rerun = json.loads(parts[2].read_text())["results"][0]
     # the later part's cell, not the first one's (with its agreement with the first part's BNIRL-VI)
-    assert {k: v for k, v in merged["results"][1].items() if not k.startswith("vi_")} == rerun
+    assert {k: v for k, v in merged["results"][1].items() if not k.startswith(("vi_", "loss_minus_vi"))} == rerun
     assert merged["results"][1]["vi_agreement_compared"] == 2
     assert merged["config"]["sizes"] == [100, 400, 900] and merged["config"]["complete"] is True
     text = md.read_text()

@@ -104,3 +104,15 @@ def test_agreement_pairs_runs_by_demonstration_across_results():
     par["per_run"]["subgoals_sha1"][0] = "other"
     annotate(results)
     assert par["identical_to_serial"] is False
+
+
+def test_loss_difference_to_vi_is_paired_by_demonstration():
+    vi = _result("bnirl-vi", 0, [[1], [2], [3]])
+    rtdp = _result("bnirl-rtdp", 1, [[2], [3], [4]])  # demonstrations 1-3
+    vi["per_run"]["policy_loss"] = [0.5, 0.0, 0.1]
+    rtdp["per_run"]["policy_loss"] = [0.02, 0.1, 0.9]
+    annotate([vi, rtdp])
+    assert rtdp["loss_minus_vi_compared"] == 2
+    assert rtdp["loss_minus_vi"] == pytest.approx((0.02 - 0.0 + 0.1 - 0.1) / 2)
+    assert rtdp["loss_minus_vi_max"] == pytest.approx(0.02)
+    assert "loss_minus_vi" not in vi
