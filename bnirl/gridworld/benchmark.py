@@ -20,56 +20,31 @@ size (``world_seconds``), not charged to any method.
 
 from __future__ import annotations
 
-import hashlib
+import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from bnirl.gridworld.abbeel import AbbeelOptions, learn_abbeel
+from bnirl.gridworld.cells import Cell, RunRecord
 from bnirl.gridworld.demos import GridDemonstration, random_demonstration
+from bnirl.gridworld.evaluation import bnirl_paper_loss, linear_paper_loss, target_agreement
 from bnirl.gridworld.learn import learn_bnirl
 from bnirl.gridworld.mdp import GridWorld
 from bnirl.gridworld.memory import peak_mb, process_tree, reset_peak
+from bnirl.gridworld.methods import METHODS, Method
 from bnirl.gridworld.metrics import DEFAULT_TIE_TOL
 from bnirl.gridworld.parallel import CandidatePlanner, DaskPlanner, LocalPlanner, WorldSpec, world_for
 from bnirl.gridworld.planners.rtdp import RTDPConfig
 from bnirl.gridworld.planners.value_iteration import ARRAYS_PER_COLUMN, DEFAULT_CHUNK_MB, chunk_columns
-from bnirl.gridworld.stats import summarize
 from bnirl.gridworld.warmup import compile_kernels, far_field_setup
+
+__all__ = ["METHODS", "BenchConfig", "SweepOutcome", "demonstration_for", "run_benchmark"]
 
 VI_NS_PER_UPDATE = 4.0
 """Assumed cost of one state x reward backup before any run has calibrated it."""
-
-
-@dataclass(frozen=True)
-class Method:
-    """One curve of Fig. 3: a learner with a planner, serial or parallel."""
-
-    name: str
-    label: str
-    learner: str
-    """``"bnirl"`` or ``"abbeel"``."""
-    planner: str
-    """``"vi"``, ``"rtdp"`` (the paper's) or ``"rtdp-farfield"`` (ours)."""
-    parallel: bool = False
-
-    @property
-    def uses_rtdp(self) -> bool:
-        """True for the RTDP planners (they report rounds and sample-set sizes)."""
-        return self.planner != "vi"
-
-
-METHODS: dict[str, Method] = {m.name: m for m in (
-    Method("bnirl-vi", "BNIRL, value iteration", "bnirl", "vi"),
-    Method("abbeel-vi", "Abbeel IRL, value iteration", "abbeel", "vi"),
-    Method("bnirl-rtdp", "BNIRL, RTDP (paper)", "bnirl", "rtdp"),
-    Method("abbeel-rtdp", "Abbeel IRL, RTDP (paper)", "abbeel", "rtdp"),
-    Method("bnirl-rtdp-parallel", "BNIRL, parallel RTDP (paper)", "bnirl", "rtdp", parallel=True),
-    Method("bnirl-rtdp-farfield", "BNIRL, far-field RTDP (ours)", "bnirl", "rtdp-farfield"),
-    Method("abbeel-rtdp-farfield", "Abbeel IRL, far-field RTDP (ours)", "abbeel", "rtdp-farfield"),
-)}
 
 
 @dataclass(frozen=True)
@@ -101,120 +76,6 @@ class BenchConfig:
     tie_tol: float = DEFAULT_TIE_TOL
 
 
-@dataclass(frozen=True)
-class RunRecord:
-    """One method on one demonstration."""
-
-    seconds: float
-    """Wall time of the run, set-up excluded."""
-    loss: float
-    """0-1 loss of the output policy, as a fraction of the observations."""
-    loss_count: float
-    """The same as a count of mismatched observations (the paper's form)."""
-    candidates: int
-    observations: int
-    peak_mb: float
-    rounds: float | None = None
-    """RTDP: mean rounds per planner run (candidates / projection iterations)."""
-    sample_states: float | None = None
-    """RTDP: mean final sample-set size per planner run."""
-    grew: float | None = None
-    """RTDP: fraction of planner runs with more than one round."""
-    loss_mixture: float | None = None
-    """Abbeel: the mixture's expected loss (fraction)."""
-    loss_count_mixture: float | None = None
-    subgoals: np.ndarray | None = None
-    """BNIRL: subgoal state of each observation (serial vs parallel check)."""
-
-
-@dataclass
-class Cell:
-    """Accumulated runs of one method at one size."""
-
-    method: Method
-    states: int
-    grid: str
-    first_repeat: int = 0
-    """Index of the demonstration of ``runs[0]`` (the others follow in order)."""
-    setup_seconds: float = 0.0
-    runs: list[RunRecord] = field(default_factory=list)
-    extra: dict[str, object] = field(default_factory=dict)
-    skipped: str | None = None
-
-    def as_json(self) -> dict[str, object]:
-        """The result object of this cell (field meanings: module docstring, ``docs/gridworld.md``)."""
-        base: dict[str, object] = {"method": self.method.name, "states": self.states,
-                                   "grid": self.grid}
-        if not self.runs:
-            base.update({"skipped": True, "reason": self.skipped or "not run", "repeats": 0})
-            return base
-        base.update(_time_fields(self))
-        base.update(_loss_fields("policy_loss", [r.loss for r in self.runs],
-                                 [r.loss_count for r in self.runs]))
-        base["peak_mb"] = max(r.peak_mb for r in self.runs)
-        base["candidates_mean"] = float(np.mean([r.candidates for r in self.runs]))
-        base["observations_mean"] = float(np.mean([r.observations for r in self.runs]))
-        if self.method.uses_rtdp:
-            base["rounds_mean"] = float(np.mean([r.rounds for r in self.runs]))
-            base["sample_states_mean"] = float(np.mean([r.sample_states for r in self.runs]))
-            base["grew_fraction"] = float(np.mean([r.grew for r in self.runs]))
-        if self.method.learner == "abbeel":
-            mix = _loss_fields("policy_loss_mixture", [r.loss_mixture for r in self.runs],
-                               [r.loss_count_mixture for r in self.runs])
-            base.update({k: v for k, v in mix.items() if not k.endswith(("_median", "_min", "_max"))})
-        if self.skipped is not None:
-            base["note"] = self.skipped
-        base["first_repeat"] = self.first_repeat
-        base["per_run"] = per_run_fields(self.method, self.runs)
-        base.update(self.extra)
-        return base
-
-
-def per_run_fields(method: Method, runs: list[RunRecord]) -> dict[str, list]:
-    """Every run's own figures (``per_run`` of a result), enough to pool cells run in parts."""
-    cols: dict[str, list] = {
-        "run_seconds": [r.seconds for r in runs], "policy_loss": [r.loss for r in runs],
-        "policy_loss_count": [r.loss_count for r in runs],
-        "candidates": [r.candidates for r in runs], "observations": [r.observations for r in runs],
-        "peak_mb": [r.peak_mb for r in runs]}
-    if method.uses_rtdp:
-        cols.update({"rounds": [r.rounds for r in runs],
-                     "sample_states": [r.sample_states for r in runs],
-                     "grew": [r.grew for r in runs]})
-    if method.learner == "abbeel":
-        cols.update({"policy_loss_mixture": [r.loss_mixture for r in runs],
-                     "policy_loss_count_mixture": [r.loss_count_mixture for r in runs]})
-    if all(r.subgoals is not None for r in runs):
-        cols["subgoals_sha1"] = [subgoals_digest(r.subgoals) for r in runs]
-    return cols
-
-
-def subgoals_digest(subgoals: np.ndarray) -> str:
-    """SHA-1 of a run's subgoal assignment (compares serial and parallel runs across files)."""
-    return hashlib.sha1(np.ascontiguousarray(subgoals, dtype=np.int64).tobytes()).hexdigest()
-
-
-def _time_fields(cell: Cell) -> dict[str, object]:
-    run = summarize([r.seconds for r in cell.runs], lower=0.0)
-    t = run.shifted(cell.setup_seconds)
-    return {"repeats": t.n, "seconds": t.mean, "seconds_ci95": _ci(t.ci95),
-            "seconds_median": t.median, "seconds_min": t.min, "seconds_max": t.max,
-            "run_seconds": run.mean, "setup_seconds": cell.setup_seconds}
-
-
-def _loss_fields(name: str, fractions: list, counts: list) -> dict[str, object]:
-    frac = summarize(fractions, lower=0.0, upper=1.0)
-    cnt = summarize(counts, lower=0.0)
-    count_name = name.replace("policy_loss", "policy_loss_count")
-    return {name: frac.mean, f"{name}_ci95": _ci(frac.ci95), f"{name}_median": frac.median,
-            f"{name}_min": frac.min, f"{name}_max": frac.max,
-            count_name: cnt.mean, f"{count_name}_ci95": _ci(cnt.ci95)}
-
-
-def _ci(ci: tuple[float, float] | None) -> list[float] | None:
-    return None if ci is None else [ci[0], ci[1]]
-
-
 @dataclass
 class Calibration:
     """Measured VI throughput, used to predict whether bigger runs fit the budget."""
@@ -237,8 +98,9 @@ class SweepOutcome:
 # ----------------------------------------------------------------------------- runs
 
 
-def demonstration_for(world: GridWorld, seed: int, repeat: int, subgoals: int,
-                      distance: int | None) -> GridDemonstration:
+def demonstration_for(
+    world: GridWorld, seed: int, repeat: int, subgoals: int, distance: int | None
+) -> GridDemonstration:
     """The demonstration every method sees for this size and repeat.
 
     Seeded by the number of states (not the size's position on the command line),
@@ -248,8 +110,7 @@ def demonstration_for(world: GridWorld, seed: int, repeat: int, subgoals: int,
     return random_demonstration(world, rng, n_subgoals=subgoals, distance=distance)
 
 
-def predicted_vi_seconds(method: Method, world: GridWorld, n_candidates: int, iters: int,
-                         cal: Calibration) -> float:
+def predicted_vi_seconds(method: Method, world: GridWorld, n_candidates: int, iters: int, cal: Calibration) -> float:
     """Rough run time of a value-iteration method.
 
     Sweeps to the default tolerance grow with the grid's side (measured: 232 for
@@ -273,54 +134,111 @@ def vi_memory_mb(method: Method, world: GridWorld, n_candidates: int, chunk_mb: 
     return (tables + world.next_state.nbytes) / 2**20
 
 
-def vi_skip_reason(method: Method, world: GridWorld, g_max: int, cfg: BenchConfig,
-                   cal: Calibration) -> str | None:
+def vi_skip_reason(method: Method, world: GridWorld, g_max: int, cfg: BenchConfig, cal: Calibration) -> str | None:
     """Why a value-iteration method cannot run at this size (memory or predicted time), or None."""
     need_mb = vi_memory_mb(method, world, g_max, cfg.vi_chunk_mb)
     if need_mb > cfg.max_memory_mb:
-        return (f"too large: value tables and neighbour table need {need_mb:.3g} MB "
-                f"> --max-memory-mb {cfg.max_memory_mb:g}")
+        return (
+            f"too large: value tables and neighbour table need {need_mb:.3g} MB > --max-memory-mb {cfg.max_memory_mb:g}"
+        )
     est = predicted_vi_seconds(method, world, g_max, cfg.abbeel_iters, cal)
     if est > cfg.budget_s:
-        return (f"too slow: predicted {est:.0f} s per run "
-                f"({'calibrated' if cal.measured else 'assumed'} {cal.ns_per_update:.1f} ns per "
-                f"state-reward backup) > --budget-s {cfg.budget_s:g}")
+        return (
+            f"too slow: predicted {est:.0f} s per run "
+            f"({'calibrated' if cal.measured else 'assumed'} {cal.ns_per_update:.1f} ns per "
+            f"state-reward backup) > --budget-s {cfg.budget_s:g}"
+        )
     return None
 
 
-def run_once(method: Method, world: GridWorld, demo: GridDemonstration, cfg: BenchConfig,
-             repeat: int, pool: CandidatePlanner | None) -> RunRecord:
-    """One learning run of ``method`` on ``demo``, timed and with its peak memory."""
+def run_once(
+    method: Method,
+    world: GridWorld,
+    demo: GridDemonstration,
+    cfg: BenchConfig,
+    repeat: int,
+    pool: CandidatePlanner | None,
+) -> RunRecord:
+    """One learning run of ``method`` on ``demo``, timed and with its peak memory, then scored
+    with the paper's loss (exact Q*, timed apart as ``eval_seconds``)."""
     pids = process_tree()
     reset_peak(pids)
+    rtdp = RTDPConfig(boundary=method.boundary)
     t0 = time.perf_counter()
     if method.learner == "bnirl":
         rng = np.random.default_rng([cfg.seed, world.n_states, repeat, 1])
-        res = learn_bnirl(world, demo, rng, planner=method.planner, alpha=cfg.alpha, eta=cfg.eta,
-                          sweeps=cfg.sweeps, executor=pool if method.parallel else None,
-                          tie_tol=cfg.tie_tol)
+        res = learn_bnirl(
+            world,
+            demo,
+            rng,
+            planner=method.planner,
+            alpha=cfg.alpha,
+            eta=cfg.eta,
+            sweeps=cfg.sweeps,
+            executor=pool if method.parallel else None,
+            tie_tol=cfg.tie_tol,
+            rtdp=rtdp,
+        )
         seconds = time.perf_counter() - t0
-        return RunRecord(seconds, res.policy_loss, float(res.policy_loss_count),
-                         int(res.candidates.size), demo.n_observations, peak_mb(pids),
-                         subgoals=res.subgoal_of_observation,
-                         **_planner_fields(method, res.planner_stats))
-    sim_seed = int(np.random.SeedSequence([cfg.seed, world.n_states, repeat, 2]).generate_state(1)[0])
-    ab = learn_abbeel(world, demo, options=AbbeelOptions(
-        planner=method.planner, max_iter=cfg.abbeel_iters, tie_tol=cfg.tie_tol,
-        rtdp=RTDPConfig(seed=sim_seed)))
-    seconds = time.perf_counter() - t0
-    return RunRecord(seconds, ab.policy_loss, float(ab.policy_loss_count), int(ab.features.size),
-                     demo.n_observations, peak_mb(pids), loss_mixture=ab.policy_loss_mixture,
-                     loss_count_mixture=ab.policy_loss_count_mixture,
-                     **_planner_fields(method, ab.planner_stats))
+        mem = peak_mb(pids)
+        subgoals = res.subgoal_of_observation
+        paper = bnirl_paper_loss(world, demo, subgoals, tie_tol=cfg.tie_tol)
+        extra = {
+            "planner_loss": res.policy_loss,
+            "planner_loss_count": float(res.policy_loss_count),
+            "partitions": float(res.posterior.n_partitions),
+            "candidates": int(res.candidates.size),
+            **_planner_fields(method, res.planner_stats),
+        }
+    else:
+        sim_seed = int(np.random.SeedSequence([cfg.seed, world.n_states, repeat, 2]).generate_state(1)[0])
+        ab = learn_abbeel(
+            world,
+            demo,
+            options=AbbeelOptions(
+                planner=method.planner,
+                max_iter=cfg.abbeel_iters,
+                tie_tol=cfg.tie_tol,
+                rtdp=RTDPConfig(seed=sim_seed, boundary=method.boundary),
+            ),
+        )
+        seconds = time.perf_counter() - t0
+        mem = peak_mb(pids)
+        subgoals = np.full(demo.n_observations, ab.output_subgoal, dtype=np.int64)
+        paper = linear_paper_loss(world, demo, ab.features, ab.output_weights, tie_tol=cfg.tie_tol)
+        extra = {
+            "planner_loss": ab.policy_loss,
+            "planner_loss_count": float(ab.policy_loss_count),
+            "loss_mixture": ab.policy_loss_mixture,
+            "loss_count_mixture": ab.policy_loss_count_mixture,
+            "candidates": int(ab.features.size),
+            **_planner_fields(method, ab.planner_stats),
+        }
+    agree, dist = target_agreement(world, demo, subgoals)
+    return RunRecord(
+        seconds=seconds,
+        loss=paper.fraction,
+        loss_count=float(paper.count),
+        observations=demo.n_observations,
+        peak_mb=mem,
+        eval_seconds=paper.seconds,
+        target_agreement=agree,
+        target_distance=dist,
+        subgoals=subgoals,
+        load_1min=os.getloadavg()[0],
+        **extra,
+    )
 
 
 def _planner_fields(method: Method, stats: np.ndarray) -> dict[str, float]:
     """Rounds, sample-set size and growth of an RTDP method's planner runs."""
     if not method.uses_rtdp:
         return {}
-    return {"rounds": float(np.mean(stats[:, 1])), "sample_states": float(np.mean(stats[:, 0])),
-            "grew": float(np.mean(stats[:, 1] > 1))}
+    return {
+        "rounds": float(np.mean(stats[:, 1])),
+        "sample_states": float(np.mean(stats[:, 0])),
+        "grew": float(np.mean(stats[:, 1] > 1)),
+    }
 
 
 def start_pool(cfg: BenchConfig, spec: WorldSpec) -> tuple[CandidatePlanner, dict[str, object]]:
@@ -341,18 +259,26 @@ def _no_checkpoint() -> None:
     return None
 
 
-def run_cell(cell: Cell, world: GridWorld, demos: list[GridDemonstration], cfg: BenchConfig,
-             pool: CandidatePlanner | None, log: Callable[[str], None],
-             checkpoint: Checkpoint = _no_checkpoint) -> None:
+def run_cell(
+    cell: Cell,
+    world: GridWorld,
+    demos: list[GridDemonstration],
+    cfg: BenchConfig,
+    pool: CandidatePlanner | None,
+    log: Callable[[str], None],
+    checkpoint: Checkpoint = _no_checkpoint,
+) -> None:
     """Run ``cell``'s method on every demonstration (stopping early past the time budget)."""
     for r, demo in enumerate(demos):
         rec = run_once(cell.method, world, demo, cfg, cfg.first_repeat + r, pool)
         cell.runs.append(rec)
         checkpoint()
-        log(f"[{cell.method.name}] states={cell.states} repeat {r + 1}/{len(demos)} "
+        log(
+            f"[{cell.method.name}] states={cell.states} repeat {r + 1}/{len(demos)} "
             f"(demonstration {cfg.first_repeat + r}): "
             f"{rec.seconds:.3f} s, loss {rec.loss:.3f} ({rec.loss_count:g} of "
-            f"{rec.observations}), {rec.candidates} candidates")
+            f"{rec.observations}), {rec.candidates} candidates"
+        )
         if r + 1 < len(demos) and (note := _stop_note(cell, cfg, r + 1)):
             cell.skipped = note
             log(f"[{cell.method.name}] states={cell.states}: {cell.skipped}")
@@ -367,31 +293,32 @@ def _stop_note(cell: Cell, cfg: BenchConfig, done: int) -> str | None:
         return f"stopped after {done} repeat(s): {last_s:.0f} s per run > --budget-s {cfg.budget_s:g}"
     total_s = sum(r.seconds for r in cell.runs)
     if cfg.cell_budget_s is not None and total_s > cfg.cell_budget_s:
-        return (f"stopped after {done} of {cfg.repeats} repeats: {total_s:.0f} s of runs "
-                f"> --cell-budget-s {cfg.cell_budget_s:g}")
+        return (
+            f"stopped after {done} of {cfg.repeats} repeats: {total_s:.0f} s of runs "
+            f"> --cell-budget-s {cfg.cell_budget_s:g}"
+        )
     return None
 
 
-def _identical(par: Cell, serial: Cell | None) -> bool | None:
-    """Whether the parallel runs learned exactly the serial runs' subgoals (None: no serial)."""
-    if serial is None or not serial.runs:
-        return None
-    pairs = list(zip(serial.runs, par.runs, strict=False))
-    return all(np.array_equal(a.subgoals, b.subgoals) for a, b in pairs)
-
-
-def run_size(shape: tuple[int, int], cfg: BenchConfig, cals: dict[str, Calibration],
-             farfield_s: float | None, log: Callable[[str], None],
-             cells: list[Cell] | None = None,
-             checkpoint: Checkpoint = _no_checkpoint) -> tuple[list[Cell], float]:
+def run_size(
+    shape: tuple[int, int],
+    cfg: BenchConfig,
+    cals: dict[str, Calibration],
+    farfield_s: float | None,
+    log: Callable[[str], None],
+    cells: list[Cell] | None = None,
+    checkpoint: Checkpoint = _no_checkpoint,
+) -> tuple[list[Cell], float]:
     """Every method at one size, appended to ``cells``; returns them and the world's build time."""
     width, height = shape
     t0 = time.perf_counter()
     spec = WorldSpec(width, height)
     world = world_for(spec)
     world_s = time.perf_counter() - t0
-    demos = [demonstration_for(world, cfg.seed, r, cfg.subgoals, cfg.demo_length)
-             for r in range(cfg.first_repeat, cfg.first_repeat + cfg.repeats)]
+    demos = [
+        demonstration_for(world, cfg.seed, r, cfg.subgoals, cfg.demo_length)
+        for r in range(cfg.first_repeat, cfg.first_repeat + cfg.repeats)
+    ]
     g_max = max(int(np.unique(d.states).size) for d in demos)
     log(f"{width} x {height} grid ({world.n_states} states, built in {world_s:.2f} s)")
     cells = [] if cells is None else cells
@@ -407,19 +334,20 @@ def run_size(shape: tuple[int, int], cfg: BenchConfig, cals: dict[str, Calibrati
         if method.planner == "rtdp-farfield":
             cell.setup_seconds = float(farfield_s or 0.0)
         _run_method(cell, world, demos, cfg, spec, log, checkpoint)
-        if method.parallel:
-            serial = next((c for c in cells if c.method.name == "bnirl-rtdp"
-                           and c.states == cell.states), None)
-            same = _identical(cell, serial)
-            if same is not None:
-                cell.extra["identical_to_serial"] = same
         if method.planner == "vi" and cell.runs:
             _calibrate(cals[name], method, world, cell, cfg.abbeel_iters)
     return cells, world_s
 
 
-def _run_method(cell: Cell, world: GridWorld, demos: list[GridDemonstration], cfg: BenchConfig,
-                spec: WorldSpec, log: Callable[[str], None], checkpoint: Checkpoint) -> None:
+def _run_method(
+    cell: Cell,
+    world: GridWorld,
+    demos: list[GridDemonstration],
+    cfg: BenchConfig,
+    spec: WorldSpec,
+    log: Callable[[str], None],
+    checkpoint: Checkpoint,
+) -> None:
     """Run a cell, starting (and timing) the parallel method's pool as its set-up."""
     if not cell.method.parallel:
         run_cell(cell, world, demos, cfg, None, log, checkpoint)
@@ -437,15 +365,17 @@ def _run_method(cell: Cell, world: GridWorld, demos: list[GridDemonstration], cf
 def _calibrate(cal: Calibration, method: Method, world: GridWorld, cell: Cell, iters: int) -> None:
     """Throughput from the runs at the latest (largest) size, where the sweeps dominate."""
     unit = Calibration(ns_per_update=1.0)
-    rates = [r.seconds / p for r in cell.runs
-             if (p := predicted_vi_seconds(method, world, r.candidates, iters, unit)) > 0]
+    rates = [
+        r.seconds / p for r in cell.runs if (p := predicted_vi_seconds(method, world, r.candidates, iters, unit)) > 0
+    ]
     if rates:
         cal.ns_per_update = float(np.median(rates))
         cal.measured = True
 
 
-def run_benchmark(cfg: BenchConfig, log: Callable[[str], None],
-                  progress: Callable[[SweepOutcome], None] | None = None) -> SweepOutcome:
+def run_benchmark(
+    cfg: BenchConfig, log: Callable[[str], None], progress: Callable[[SweepOutcome], None] | None = None
+) -> SweepOutcome:
     """Warm up, then every method at every size (module docstring).
 
     ``progress``, if given, receives the outcome so far after every repeat (the
@@ -456,15 +386,13 @@ def run_benchmark(cfg: BenchConfig, log: Callable[[str], None],
     farfield = any(METHODS[m].planner == "rtdp-farfield" for m in cfg.methods)
     jit_s = compile_kernels(farfield=farfield)
     farfield_s = far_field_setup().build_seconds if farfield else None
-    log(f"kernels ready in {jit_s:.2f} s" + (f"; far-field table {farfield_s:.2f} s"
-                                              if farfield_s is not None else ""))
+    log(f"kernels ready in {jit_s:.2f} s" + (f"; far-field table {farfield_s:.2f} s" if farfield_s is not None else ""))
     cals = {m: Calibration() for m in cfg.methods if METHODS[m].planner == "vi"}
     cells: list[Cell] = []
     world_s: dict[int, float] = {}
 
     def outcome() -> SweepOutcome:
-        return SweepOutcome(list(cells), jit_s, farfield_s, dict(world_s),
-                            time.perf_counter() - t_begin)
+        return SweepOutcome(list(cells), jit_s, farfield_s, dict(world_s), time.perf_counter() - t_begin)
 
     def checkpoint() -> None:
         if progress is not None:

@@ -6,12 +6,14 @@ shows growth over rounds, so it takes the first demonstration seed from
 ``seed`` on whose run has at least ``min_rounds`` rounds (three distinct
 rounds to show) and says how many seeds it tried (``tried``); how often the
 sample set grows at all is the benchmark's ``grew_fraction``.
-The run records the sample-set size solved in each round; the values shown
-for a round are the solve step's values on that round's sample set (the
-first ``sizes[r]`` states, re-solved by
-:func:`bnirl.gridworld.planners.rtdp.solve_sample_set`, equal to the run's to
-within the tolerance). Panels (a)-(c): the first round, a middle one and the
-last; (d): the size per round.
+The run records the sample-set size of each round; the values shown for a
+round are that round's sample set (the first ``sizes[r]`` states) solved to
+the tolerance under the run's boundary
+(:func:`bnirl.gridworld.planners.rtdp.solve_sample_set`): the seed solve's
+values in the first round, the run's own final values in the last, and in
+between the fixed point that Barto's per-trial backups move toward (the run
+itself solves only the seed and the final set). Panels (a)-(c): the first
+round, a middle one and the last; (d): the size per round.
 """
 
 from __future__ import annotations
@@ -42,17 +44,25 @@ class Figure1Data:
     """``(round index, sample-set states, their values)`` for the rounds shown."""
     seed: int
     """The demonstration seed shown."""
+    boundary: str
+    """The paper RTDP's sample-set boundary of the run."""
     tried: int
     """Seeds tried to find one with ``min_rounds`` rounds."""
 
     def as_json(self) -> dict[str, object]:
         """What the figure shows, as numbers."""
-        return {"grid": f"{self.world.width}x{self.world.height}",
-                "observations": self.demo.n_observations, "goal": self.goal,
-                "rounds": self.result.rounds, "converged": self.result.converged,
-                "sizes": self.result.sizes.tolist(),
-                "snapshot_rounds": [r + 1 for r, _, _ in self.snapshots], "seed": self.seed,
-                "seeds_tried": self.tried}
+        return {
+            "grid": f"{self.world.width}x{self.world.height}",
+            "observations": self.demo.n_observations,
+            "goal": self.goal,
+            "rounds": self.result.rounds,
+            "converged": self.result.converged,
+            "sizes": self.result.sizes.tolist(),
+            "snapshot_rounds": [r + 1 for r, _, _ in self.snapshots],
+            "seed": self.seed,
+            "seeds_tried": self.tried,
+            "boundary": self.boundary,
+        }
 
 
 def shown_rounds(rounds: int) -> list[int]:
@@ -60,8 +70,9 @@ def shown_rounds(rounds: int) -> list[int]:
     return sorted({0, (rounds - 1) // 2, rounds - 1})
 
 
-def figure1_data(*, seed: int = 0, subgoals: int = 1, side: int = FIGURE1_SIDE,
-                 min_rounds: int = MIN_ROUNDS) -> Figure1Data:
+def figure1_data(
+    *, seed: int = 0, subgoals: int = 1, side: int = FIGURE1_SIDE, min_rounds: int = MIN_ROUNDS
+) -> Figure1Data:
     """Run the paper's RTDP on a seeded ``side`` x ``side`` demonstration and snapshot it."""
     world = GridWorld(side, side)
     for tried in range(1, MAX_TRIES + 1):
@@ -69,14 +80,32 @@ def figure1_data(*, seed: int = 0, subgoals: int = 1, side: int = FIGURE1_SIDE,
         demo = random_demonstration(world, np.random.default_rng([s, 1]), n_subgoals=subgoals)
         goal = int(demo.states[-1])
         config = RTDPConfig(seed=s)
-        res = rtdp(world.next_state, world.outcome_prob, world.gamma, world.width, [goal], [1.0],
-                   demo.states, demo.observed_states, config=config)
+        res = rtdp(
+            world.next_state,
+            world.outcome_prob,
+            world.gamma,
+            world.width,
+            [goal],
+            [1.0],
+            demo.states,
+            demo.observed_states,
+            config=config,
+        )
         if res.rounds >= min_rounds:
             break
     snaps = []
     for r in shown_rounds(res.rounds):
         states = res.states[: res.sizes[r]]
-        values = solve_sample_set(world.next_state, world.outcome_prob, world.gamma, world.width,
-                                  [goal], [1.0], states, tol=config.tol)
+        values = solve_sample_set(
+            world.next_state,
+            world.outcome_prob,
+            world.gamma,
+            world.width,
+            [goal],
+            [1.0],
+            states,
+            tol=config.tol,
+            boundary=config.boundary,
+        )
         snaps.append((r, states, values))
-    return Figure1Data(world, demo, goal, res, snaps, s, tried)
+    return Figure1Data(world, demo, goal, res, snaps, s, tried, config.boundary)

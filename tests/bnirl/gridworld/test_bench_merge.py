@@ -42,7 +42,9 @@ def test_parts_merge_in_order_a_rerun_replaces_and_the_tables_are_written(tmp_pa
     ]
     assert merged["replaced"] == [{"method": "bnirl-rtdp", "states": 100, "by_part": 2}]
     rerun = json.loads(parts[2].read_text())["results"][0]
-    assert merged["results"][1] == rerun  # the later part's cell, not the first one's
+    # the later part's cell, not the first one's (with its agreement with the first part's BNIRL-VI)
+    assert {k: v for k, v in merged["results"][1].items() if not k.startswith(("vi_", "loss_minus_vi"))} == rerun
+    assert merged["results"][1]["vi_agreement_compared"] == 2
     assert merged["config"]["sizes"] == [100, 400, 900] and merged["config"]["complete"] is True
     text = md.read_text()
     assert text.count("| 10^2 | `bnirl-rtdp` | 2 |") == 1 and "| BNIRL, RTDP (paper) |" in text
@@ -55,14 +57,31 @@ def test_a_missing_part_is_one_line_and_status_2(tmp_path: Path):
     assert "nope.json" in proc.stderr
 
 
-def test_probe_plans_a_sample_of_one_demonstrations_candidates():
-    proc = _bench("--probe", "--sizes", "400", "--repeat", "1", "--candidates", "3")
+def test_probe_plans_a_sample_of_one_demonstrations_candidates_under_each_configuration():
+    proc = _bench(
+        "--probe",
+        "--sizes",
+        "400",
+        "--repeat",
+        "1",
+        "--candidates",
+        "3",
+        "--configs",
+        "trial:stay-put,full:zero-outside",
+    )
     assert proc.returncode == 0, proc.stderr
     p = json.loads(proc.stdout)["probe"]
-    assert p["sampled"] == len(p["runs"]) == min(3, p["candidates"])
-    assert all(r["rounds"] >= 1 and 0 < r["sample_states"] <= 400 for r in p["runs"])
-    mean_s = sum(r["seconds"] for r in p["runs"]) / len(p["runs"])
-    assert p["extrapolated_planning_s"] == pytest.approx(mean_s * p["candidates"])
+    assert [(c["updates"], c["boundary"]) for c in p["configs"]] == [("trial", "stay-put"), ("full", "zero-outside")]
+    for c in p["configs"]:
+        assert p["sampled"] == len(c["runs"]) == min(3, p["candidates"])
+        assert all(r["rounds"] >= 1 and 0 < r["sample_states"] <= 400 for r in c["runs"])
+        mean_s = sum(r["seconds"] for r in c["runs"]) / len(c["runs"])
+        assert c["extrapolated_planning_s"] == pytest.approx(mean_s * p["candidates"])
+        assert c["time_ratio_to_first"] == pytest.approx(
+            c["mean_s_per_candidate"] / p["configs"][0]["mean_s_per_candidate"]
+        )
+    bad = _bench("--probe", "--sizes", "400", "--configs", "trial:walls")
+    assert bad.returncode == 2 and "walls" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
 
 
 POOL_METHODS = "bnirl-rtdp,abbeel-rtdp"
@@ -94,6 +113,10 @@ def test_a_cell_run_in_parts_pools_to_the_statistics_of_one_run(tmp_path: Path):
             "policy_loss_median",
             "policy_loss_count",
             "policy_loss_count_ci95",
+            "planner_loss",
+            "planner_loss_ci95",
+            "target_agreement",
+            "target_distance_mean",
             "candidates_mean",
             "rounds_mean",
             "sample_states_mean",
@@ -101,7 +124,7 @@ def test_a_cell_run_in_parts_pools_to_the_statistics_of_one_run(tmp_path: Path):
         ):
             assert r[key] == pytest.approx(ref[key]), key
         if r["method"].startswith("abbeel"):
-            assert r["policy_loss_mixture"] == pytest.approx(ref["policy_loss_mixture"])
+            assert r["planner_loss_mixture"] == pytest.approx(ref["planner_loss_mixture"])
         else:
             assert r["per_run"]["subgoals_sha1"] == ref["per_run"]["subgoals_sha1"]
         runs = r["per_run"]["run_seconds"]
@@ -138,8 +161,13 @@ def test_parts_that_leave_a_gap_or_lack_per_run_figures_are_one_line_errors(tmp_
     second = _run_part(tmp_path, "second", "--methods", "abbeel-rtdp", "--repeats", "1", "--first-repeat", "1")
     data = json.loads(second.read_text())
     for r in data["results"]:
-        del r["per_run"]["policy_loss_mixture"]
+        del r["per_run"]["planner_loss_mixture"]
     second.write_text(json.dumps(data))
     proc = _bench("--merge", str(first), str(second))
     assert proc.returncode == 2 and "mixture" in proc.stderr
+    for r in data["results"]:  # a part of an earlier version: no per-run paper loss
+        del r["per_run"]["planner_loss"]
+    second.write_text(json.dumps(data))
+    proc = _bench("--merge", str(first), str(second))
+    assert proc.returncode == 2 and "planner_loss" in proc.stderr and "re-run" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1

@@ -9,8 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from bnirl.gridworld.benchmark import METHODS, BenchConfig, run_benchmark
+from bnirl.gridworld.benchmark import BenchConfig, run_benchmark
 from bnirl.gridworld.fig3 import grid_shape, main
+from bnirl.gridworld.methods import METHODS
 
 ALL = ",".join(METHODS)
 
@@ -120,7 +121,7 @@ def test_figure1_shows_the_sample_set_growing(tmp_path: Path, capsys):
     fig = json.loads(capsys.readouterr().out)["figure1"]
     assert fig["grid"] == "40x40" and fig["converged"]
     sizes = fig["sizes"]
-    assert len(sizes) == fig["rounds"] and all(b > a for a, b in zip(sizes, sizes[1:]))
+    assert len(sizes) == fig["rounds"] and all(b > a for a, b in zip(sizes, sizes[1:], strict=False))
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
