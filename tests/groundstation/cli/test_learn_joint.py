@@ -93,7 +93,7 @@ def test_unreadable_files_are_named_and_too_few_flights_refused(route, tmp_path)
     assert json.loads(proc.stdout)["files"] == [str(onboard)]
     assert f"gcs: error: {missing}: no such file or directory" in proc.stderr.splitlines()
     one = run_gcs("learn", str(route["other"]), "--joint", "--json")
-    assert one.returncode == 2 and one.stdout == ""
+    assert one.returncode == 2 and json.loads(one.stdout)["exit_status"] == 2  # the one --json failure object
     assert one.stderr.strip().splitlines() == ["gcs: error: --joint needs two flights or more; 1 could be read"]
     jsonl = run_gcs("learn", str(onboard), "--joint", "--jsonl")
     assert jsonl.returncode == 2 and jsonl.stderr.count("\n") == 1 and "--joint" in jsonl.stderr
