@@ -11,7 +11,6 @@ after ``duration_s`` of vehicle time, or on Ctrl-C.
 
 from __future__ import annotations
 
-import contextlib
 import os
 import time
 from collections.abc import Callable
@@ -27,16 +26,6 @@ HEADER = "t,y,z,theta,vy,vz,omega\n"
 HEADER_POSE_ONLY = "t,y,z,theta\n"
 """Header of a recording from a source without rates (ATT_POS_MOCAP): the reader estimates them."""
 POSE_RATE_HZ = 50.0
-
-
-class _Fd:
-    """A file descriptor that ``contextlib.closing`` closes."""
-
-    def __init__(self, fd: int) -> None:
-        self.fd = fd
-
-    def close(self) -> None:
-        os.close(self.fd)
 
 
 def record_demonstration(
@@ -59,22 +48,20 @@ def record_demonstration(
     stopped_by = "interrupt"
     with_rates: bool | None = None
     try:
-        fd = os.open(part, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        fh = open(part, "wb", buffering=0)  # noqa: SIM115 - unbuffered: closing it has nothing left to write
     except OSError as exc:
         raise OutputError(part, exc.strerror or str(exc)) from None
 
     def write(text: str) -> None:
         """One unbuffered write (on disk as it comes); a disk that cannot take it is an OutputError naming the
         file that keeps what came before."""
-        data = text.encode()
         try:
-            while data:
-                data = data[os.write(fd, data) :]
+            fh.write(text.encode())
         except OSError as exc:
             raise OutputError(part, f"{exc.strerror or exc} (what was recorded before is kept in it)") from None
 
     with (
-        contextlib.closing(_Fd(fd)) as fh,
+        fh,
         link.subscribe({"LOCAL_POSITION_NED", "ATTITUDE", "ATT_POS_MOCAP", "STATUSTEXT"}) as sub,
     ):
         for msg_id in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE):
@@ -120,7 +107,7 @@ def record_demonstration(
         except KeyboardInterrupt:
             stopped_by = "interrupt"
         try:
-            os.fsync(fh.fd)
+            os.fsync(fh.fileno())
         except OSError as exc:
             raise OutputError(part, exc.strerror or str(exc)) from None
     try:
