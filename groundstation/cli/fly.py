@@ -250,8 +250,12 @@ def mission_file_profile(file: MissionFile) -> FrameProfile:
 
 def _learned_planar(mission: Mission) -> bool:
     """The mission was learned here from a planar demonstration (its provenance says so)."""
-    record = mission.provenance
-    return record is not None and record.get("settings", {}).get("frame", PLANAR.name) == PLANAR.name
+    if mission.provenance is None:
+        return False
+    try:
+        return provenance.settings_from_record(mission.provenance).frame is PLANAR
+    except provenance.ProvenanceError:  # a record we cannot read says nothing of the frame
+        return False
 
 
 def sitl_home(args: argparse.Namespace, plan: Plan) -> tuple[str, ...]:
