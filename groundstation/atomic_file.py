@@ -1,6 +1,7 @@
 """Outputs a reader never sees half of, and the one-line error when an output cannot be written.
 
-* :func:`atomic_write_text`: a temporary file beside the target, fsync, rename: a reader sees the old file or the
+* :func:`atomic_write_bytes` and :func:`atomic_write_text`: a temporary file beside the target, fsync, rename:
+  a reader sees the old file or the
   whole new one, whatever happens to the writer (kill -9 included).
 * :func:`check_writable`: before any work, whether a file can be created at a path (not a directory, its folder
   exists and takes a new file: a read-only or pseudo file system such as ``/proc`` does not), by creating and
@@ -49,11 +50,27 @@ def check_writable(path: str | os.PathLike[str]) -> None:
     os.unlink(probe)
 
 
+def _new_file_mode(target: Path) -> int:
+    """The permissions a plainly written file would get: the replaced file's, else 0o666 less the umask (a
+    temporary file is created 0o600)."""
+    try:
+        return target.stat().st_mode & 0o7777
+    except OSError:
+        umask = os.umask(0o022)
+        os.umask(umask)
+        return 0o666 & ~umask
+
+
 def atomic_write_text(
     path: str | os.PathLike[str], text: str, *, mode: int | None = None, encoding: str = "utf-8"
 ) -> None:
-    """Write ``text`` to ``path`` atomically; ``mode`` sets the permissions before any byte is written (e.g.
-    0o600 for a secret). The temporary file is removed if anything fails; OutputError names path and reason."""
+    """Write ``text`` to ``path`` atomically (:func:`atomic_write_bytes`), lines ending in ``\\n``."""
+    atomic_write_bytes(path, text.encode(encoding), mode=mode)
+
+
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes, *, mode: int | None = None) -> None:
+    """Write ``data`` to ``path`` atomically; ``mode`` sets the permissions before any byte is written (e.g.
+    0o600 for a secret; by default those of a plainly written file). The temporary file is removed if anything fails; OutputError names path and reason."""
     target = Path(path)
     if target.is_dir():
         raise OutputError(target, "it is a directory")
@@ -63,10 +80,9 @@ def atomic_write_text(
     except OSError as exc:
         raise OutputError(target, _reason(exc)) from None
     try:
-        if mode is not None:
-            os.fchmod(fd, mode)
-        with os.fdopen(fd, "w", encoding=encoding, newline="\n") as fh:
-            fh.write(text)
+        os.fchmod(fd, _new_file_mode(target) if mode is None else mode)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp_name, target)

@@ -353,9 +353,10 @@ def run(args: argparse.Namespace) -> int:
             result = _fly(session, args, plan, options)
             link = link_facts(session, result, args)
             result = F.finish_log(result, session.tlog)
+            tlog_error = session.take_tlog_error()
             bundled, url = session.bundled, session.url
     files = {"tlog": str(tlog_path)}
-    output_errors = []
+    output_errors = [] if tlog_error is None else [tlog_error]
     if args.rrd is not None:
         try:
             profile.write_flight_recording(args.rrd, result.log, result.mission, plan.learned)  # imports rerun

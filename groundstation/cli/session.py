@@ -101,6 +101,14 @@ class VehicleSession:
     sitl: BundledSitl | None
     tlog: TlogWriter | None
 
+    tlog_error_taken: bool = False
+
+    def take_tlog_error(self) -> str | None:
+        """The tlog's write failure (a full disk), for a command that reports it beside its own result; one that
+        does not take it gets it from :func:`vehicle_session` as a RuntimeFailure once the session is over."""
+        self.tlog_error_taken = True
+        return None if self.tlog is None or self.tlog.error is None else str(self.tlog.error)
+
     @property
     def bundled(self) -> bool:
         """The vehicle is the bundled SITL (it stops when the command ends)."""
@@ -124,7 +132,8 @@ def vehicle_session(
     """Start the bundled SITL if ``config.connect`` is None, open the tlog (if a path is given) and the link;
     close them all however the block ends. Link, flight and SITL errors leave it as RuntimeFailure (exit 1, the
     tlog named), a mission the vehicle's arena refuses as UsageError (exit 2); a command refused that way leaves
-    no tlog behind (unless the file was there before)."""
+    no tlog behind (unless the file was there before). A tlog the disk could not take never stops the session:
+    it is a RuntimeFailure naming the file once the block is over (:meth:`VehicleSession.take_tlog_error`)."""
     signing = signing_config(config.signing_key)
     tlog_path = config.tlog_path
     suffix = f" (telemetry log: {tlog_path})" if tlog_path is not None else ""
@@ -133,6 +142,7 @@ def vehicle_session(
     sitl: BundledSitl | None = None
     tlog: TlogWriter | None = None
     link: Link | None = None
+    session: VehicleSession | None = None
     try:
         url = config.connect
         if url is None:
@@ -143,7 +153,8 @@ def vehicle_session(
         if tlog_path is not None:
             tlog = TlogWriter(tlog_path)
         link = _open_link(url, tlog, signing, connect_timeout_s)
-        yield VehicleSession(link, url, sitl, tlog)
+        session = VehicleSession(link, url, sitl, tlog)
+        yield session
     except MissionRejected as exc:
         refused = True
         raise UsageError(str(exc)) from None
@@ -161,6 +172,8 @@ def vehicle_session(
                 tlog_path.unlink(missing_ok=True)
         if sitl is not None:
             sitl.stop()
+    if session is not None and not session.tlog_error_taken and tlog is not None and tlog.error is not None:
+        raise RuntimeFailure(str(tlog.error))
 
 
 @contextlib.contextmanager

@@ -370,7 +370,18 @@ def _sitl_args(args: argparse.Namespace) -> tuple[str, ...]:
 
 
 def run(args: argparse.Namespace) -> int:
-    """``gcs teach``."""
+    """``gcs teach``; a command that fails leaves no part of its recording behind, an interrupted one keeps what
+    was recorded so far."""
+    views: list[LiveView] = []
+    try:
+        return _run(args, views)
+    except BaseException as exc:
+        for view in views:
+            view.abandon(keep=isinstance(exc, KeyboardInterrupt))
+        raise
+
+
+def _run(args: argparse.Namespace, views: list[LiveView]) -> int:
     _check(args)
     paths = Paths.of(args)
     writable_outputs(paths.demo, paths.poses, paths.tlog, args.rrd)
@@ -381,6 +392,7 @@ def run(args: argparse.Namespace) -> int:
 
         warm_up(learn_settings(args, PLANAR if args.frame == "auto" else frame_named(args.frame)))  # before it starts
         view = _live_view(args)
+        views.extend([view] if view is not None else [])
         taught: Session | None = None
         config = SessionConfig.from_args(args, sitl_args=_sitl_args(args), tlog_path=paths.tlog)
         if args.connect is None and args.pose_stdin:  # the bundled SITL of the frame the poses turn out to be in
@@ -430,9 +442,10 @@ def run(args: argparse.Namespace) -> int:
             result = F.fly_mission(link, mission, home=home, limits=limits, options=options)
             facts = link_facts(session, result, args)
             result = F.finish_log(result, session.tlog)
+            tlog_error = session.take_tlog_error()
             bundled, url = session.bundled, session.url
     files = paths.as_json()
-    output_errors = []
+    output_errors = [e for e in (shown.raw_error, tlog_error) if e is not None]
     if view is not None:
         try:
             view.flight(result.log)

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from groundstation.flight.log import FlightLog, flightlog_from_tlog
+from groundstation.flight.log import FlightLog, flightlog_recorded
 from groundstation.mavlink.link import Link, LinkError
 from groundstation.mavlink.mission_client import UploadResult, download, upload
 from groundstation.mission.items import Mission, mission_to_planar
@@ -502,9 +502,10 @@ def resume_mission(link: Link, *, options: FollowOptions | None = None) -> Fligh
 
 
 def finish_log(result: FlightResult, tlog: TlogWriter) -> FlightResult:
-    """Close the tlog and parse it back into the result (the report is built from the recorded log)."""
+    """Close the tlog and parse it back into the result (the report is built from the recorded log, with the
+    records a full disk left in memory: ``tlog.error``)."""
     tlog.close()
-    return dataclasses.replace(result, log=flightlog_from_tlog(str(tlog.path)))
+    return dataclasses.replace(result, log=flightlog_recorded(tlog))
 
 
 def default_tlog_path(stem: str) -> Path:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -36,6 +36,9 @@ from groundstation.wire.telemetry import (
 )
 from vehicle_sim.protocol.geodesy import Home
 from vehicle_sim.protocol.mission_item import MissionItem
+
+if TYPE_CHECKING:
+    from groundstation.wire.tlog import TlogWriter
 
 
 @dataclass(frozen=True)
@@ -195,3 +198,11 @@ def flightlog_from_tlog(path: str) -> FlightLog:
     from groundstation.wire.tlog import read_tlog
 
     return flightlog_from_messages(read_tlog(path))
+
+
+def flightlog_recorded(tlog: TlogWriter) -> FlightLog:
+    """The :class:`FlightLog` of everything a tlog writer was given (its file and what it kept in memory after
+    the file could not take more)."""
+    from groundstation.wire.tlog import recorded_messages
+
+    return flightlog_from_messages(recorded_messages(tlog))

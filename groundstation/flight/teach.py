@@ -13,8 +13,10 @@ to the end (:meth:`StreamingLearner.finish`), so the mission is what ``gcs learn
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
+import os
 import queue
 import threading
 import time
@@ -22,6 +24,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
@@ -201,6 +204,8 @@ class Demonstrated:
     """Times the demonstration started again because another source took over."""
     problem: str | None = None
     """Why there is nothing learned (``finished`` None) although samples arrived: too short, say."""
+    raw_error: str | None = None
+    """The raw pose file could not be written whole (a full disk): its one-line error; the demonstration went on."""
 
 
 class _Stream:
@@ -315,19 +320,15 @@ def demonstrate(
     (a vehicle resting on the floor is not yet demonstrating) to the set-down. When the poses' source changes (a
     motion-capture bridge heard after the vehicle's own estimate) it starts again from the new source's first
     sample (``on_restart(source)``; the raw file keeps every sample with its source). OutputError when the raw
-    file cannot be written; Ctrl-C writes the demonstration so far, then goes on."""
+    file cannot be created (one the disk stops taking is ``raw_error``: the demonstration goes on); Ctrl-C writes the demonstration so far, then goes on."""
     stop = stop or threading.Event()
     stream = _Stream(settings_for, rules, frame, str(demo_path))
     restarts = 0
     reason = "stopped"
     next_update = time.perf_counter() + update_every_s
-    try:
-        raw = open(raw_path, "w", encoding="utf-8")  # noqa: SIM115 - closed below, flushed per sample
-    except OSError as exc:
-        raise OutputError(raw_path, exc.strerror or str(exc)) from None
+    raw = _RawPoses(raw_path)
     interrupted: KeyboardInterrupt | None = None
     with raw:
-        raw.write(",".join(RAW_COLUMNS) + "\n")
         try:
             while not stop.is_set():
                 try:
@@ -341,11 +342,7 @@ def demonstrate(
                     ended = stream.detector.text(value)
                 elif kind == "pose":
                     p: WorldPose = value
-                    try:
-                        raw.write(_raw_line(p))
-                        raw.flush()
-                    except OSError as exc:
-                        raise OutputError(raw_path, exc.strerror or str(exc)) from None
+                    raw.write(_raw_line(p))
                     if stream.poses and p.source != stream.poses[-1].source:  # a capture system took over
                         stream, restarts = _Stream(settings_for, rules, frame, str(demo_path)), restarts + 1
                         if on_restart is not None:
@@ -388,7 +385,44 @@ def demonstrate(
         stream.lags,
         restarts,
         problem,
+        raw.error,
     )
+
+
+class _RawPoses:
+    """The raw pose file, a line per sample handed to the file as it comes (unbuffered). A disk that refuses a
+    line cuts the file at its last whole line and ends the writing, not the demonstration (:attr:`error`)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        try:
+            self._file: BinaryIO = open(path, "wb", buffering=0)  # noqa: SIM115 - closed in __exit__
+        except OSError as exc:
+            raise OutputError(path, exc.strerror or str(exc)) from None
+        self._whole_bytes = 0
+        self.error: str | None = None
+        self.write(",".join(RAW_COLUMNS) + "\n")
+
+    def write(self, line: str) -> None:
+        if self.error is not None:
+            return
+        data = memoryview(line.encode())
+        try:
+            while data:
+                data = data[self._file.write(data) :]
+        except OSError as exc:
+            self.error = str(OutputError(self.path, exc.strerror or str(exc)))
+            with contextlib.suppress(OSError):
+                os.ftruncate(self._file.fileno(), self._whole_bytes)
+            return
+        self._whole_bytes += len(data.obj)
+
+    def __enter__(self) -> _RawPoses:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        with contextlib.suppress(OSError):
+            self._file.close()
 
 
 def _track_of(path: Path, frame: Frame):

@@ -16,7 +16,7 @@ default) and is laid out again in 3-D if the demonstration turns out to be 3-D.
 
 from __future__ import annotations
 
-import os
+import contextlib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -25,12 +25,12 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from groundstation.atomic_file import OutputError, check_writable
+from groundstation.atomic_file import OutputError, atomic_write_bytes, check_writable
 from groundstation.frames import PLANAR, Frame
 from groundstation.review import style
 from groundstation.review.layout import plot
 from groundstation.review.rerun3d import enu_points
-from groundstation.review.rerun_log import APPLICATION_ID, flush, plane_points
+from groundstation.review.rerun_log import APPLICATION_ID, FLUSH_TIMEOUT_S, flush, plane_points
 
 if TYPE_CHECKING:
     from groundstation.flight.log import FlightLog
@@ -64,32 +64,61 @@ def live_blueprint(frame: Frame) -> rrb.Blueprint:
     )
 
 
+class _Tee:
+    """The few RecordingStream calls the live view makes, made on each of its recordings."""
+
+    def __init__(self, recordings: Sequence[rr.RecordingStream]) -> None:
+        self.recordings = list(recordings)
+
+    def log(self, entity: str, *args, **kwargs) -> None:
+        for rec in self.recordings:
+            rec.log(entity, *args, **kwargs)
+
+    def set_time(self, timeline: str, **kwargs) -> None:
+        for rec in self.recordings:
+            rec.set_time(timeline, **kwargs)
+
+    def send_blueprint(self, blueprint: rrb.Blueprint) -> None:
+        for rec in self.recordings:
+            rec.send_blueprint(blueprint, make_active=True, make_default=True)
+
+
 class LiveView:
-    """A live recording of a teach session (module docstring). ``rrd``: the file it is also saved to (written
-    beside it and renamed whole at :meth:`close`); ``spawn``/``web``: the viewers it is shown in."""
+    """A live recording of a teach session (module docstring). ``rrd``: the file it is also saved to (encoded in
+    memory and written whole at :meth:`close`, as every recording is: :func:`~groundstation.review.rerun_log.
+    atomic_recording`); ``spawn``/``web``: the viewers it is shown in (a recording of their own, so a viewer
+    that goes away and a disk that fills never touch each other)."""
 
     def __init__(self, frame: Frame, *, rrd: Path | None = None, spawn: bool = False, web: bool = False) -> None:
         self.frame = frame
         self.rrd = rrd
-        self._tmp = None if rrd is None else rrd.with_name(f".{rrd.name}.{os.getpid()}.part")
         if rrd is not None:
             check_writable(rrd)
-        self.rec = rr.RecordingStream(APPLICATION_ID, send_properties=False)
-        sinks: list = []
-        if self._tmp is not None:
-            sinks.append(rr.FileSink(str(self._tmp)))
-        if spawn:
-            self.rec.spawn(connect=False)
-            sinks.append(rr.GrpcSink())
-        if web:
-            server = rr.GrpcServerSink()
-            sinks.append(server)
-            rr.serve_web_viewer(open_browser=False, connect_to=server.uri())
-        if sinks:
-            self.rec.set_sinks(*sinks, default_blueprint=live_blueprint(frame))
-        self.rec.send_recording_name("teach")
+        recordings: list[rr.RecordingStream] = []
+        self._file: rr.BinaryStream | None = None
+        if rrd is not None:
+            to_file = rr.RecordingStream(APPLICATION_ID, send_properties=False)
+            self._file = rr.binary_stream(recording=to_file)
+            recordings.append(to_file)
+        if spawn or web:
+            to_viewer = rr.RecordingStream(APPLICATION_ID, send_properties=False)
+            sinks: list = []
+            if spawn:
+                to_viewer.spawn(connect=False)
+                sinks.append(rr.GrpcSink())
+            if web:
+                server = rr.GrpcServerSink()
+                sinks.append(server)
+                rr.serve_web_viewer(open_browser=False, connect_to=server.uri())
+            to_viewer.set_sinks(*sinks)
+            recordings.append(to_viewer)
+        self.rec = _Tee(recordings)
+        self.rec.send_blueprint(live_blueprint(frame))
+        for rec in recordings:
+            rec.send_recording_name("teach")
         self._path: list[np.ndarray] = []
         self._t0: float | None = None
+        self.closed = False
 
     def restart(self) -> None:
         """The demonstration starts again (another pose source took over): the path so far is dropped."""
@@ -152,17 +181,36 @@ class LiveView:
         else:
             self.rec.log("/live/flown", rr.LineStrips3D([flown], colors=[style.FLIGHT], radii=0.4), static=True)
 
+    def abandon(self, *, keep: bool) -> None:
+        """The command ends early: ``keep`` the recording so far (an interrupt), or write nothing (a failure);
+        never raises."""
+        if self.closed:
+            return
+        if keep:
+            with contextlib.suppress(OutputError):
+                self.close()
+            return
+        self.closed = True
+        self._disconnect()
+
+    def _disconnect(self) -> None:
+        for rec in self.rec.recordings:
+            with contextlib.suppress(RuntimeError):
+                rec.disconnect()
+
     def close(self) -> None:
         """Finish the recording: the file whole under its name (OutputError if it cannot be), viewers left open."""
+        self.closed = True
+        data = b""
         try:
-            flush(self.rec)
-            self.rec.disconnect()
+            for rec in self.rec.recordings:
+                flush(rec)
+            if self._file is not None:
+                data = self._file.read(flush=True, flush_timeout_sec=FLUSH_TIMEOUT_S) or b""
         except RuntimeError as exc:
             if self.rrd is not None:
                 raise OutputError(self.rrd, str(exc).splitlines()[0]) from None
-            return
-        if self.rrd is not None and self._tmp is not None:
-            try:
-                os.replace(self._tmp, self.rrd)
-            except OSError as exc:
-                raise OutputError(self.rrd, exc.strerror or str(exc)) from None
+        finally:
+            self._disconnect()
+        if self.rrd is not None:
+            atomic_write_bytes(self.rrd, data)

@@ -14,8 +14,6 @@ flight's subgoal arrivals (:mod:`groundstation.review.retime`).
 from __future__ import annotations
 
 import contextlib
-import os
-import warnings
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +23,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from groundstation.atomic_file import OutputError, check_writable
+from groundstation.atomic_file import atomic_write_bytes, check_writable
 from groundstation.flight.log import Event
 from groundstation.learning.subgoals import Subgoal
 from groundstation.review import style
@@ -96,78 +94,35 @@ def flight_clock(t_boot_s: np.ndarray, t_unix_s: np.ndarray) -> Clock:
 
 
 FLUSH_TIMEOUT_S = 20.0
-"""Longest wait for the SDK to hand what was logged to the file: seconds on any disk, and a bound on the wait
-when its writer thread died (a full disk); the SDK's own default waits forever."""
+"""Longest wait for the SDK to encode what was logged (its own default waits forever)."""
 
 
 def flush(rec: rr.RecordingStream) -> None:
-    """Flush what was logged to the recording's file (RuntimeError if the writer cannot take it in time)."""
+    """Hand what was logged so far to the recording's sink, in logging order (RuntimeError if not in time)."""
     rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
-
-
-def _is_sink_failure(exc: RuntimeError) -> bool:
-    """Whether the SDK's RuntimeError is its file sink failing (creating or writing the file)."""
-    text = str(exc)
-    return "Failed to create file" in text or "File-writer" in text or "Failed to write" in text
-
-
-def _complete(rrd: Path) -> bool:
-    """Whether a recording file is whole: its footer and every chunk it lists are there (a few ms)."""
-    from rerun.chunk import RrdReader
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # a truncated file has no footer: the reader warns, then refuses
-        try:
-            RrdReader(rrd).store()
-        except (OSError, RuntimeError, ValueError):
-            return False
-    return True
-
-
-def _sink_reason(exc: RuntimeError, tmp: Path) -> str:
-    """The reason of a sink failure in the file system's words where it can be told (appending one byte to the
-    partial file meets the same full disk or size limit), else the SDK's."""
-    try:
-        with open(tmp, "ab") as fh:
-            fh.write(b"\0")
-            fh.flush()
-            os.fsync(fh.fileno())
-    except OSError as os_exc:
-        return os_exc.strerror or str(os_exc)
-    return str(exc).splitlines()[0]
 
 
 @contextlib.contextmanager
 def atomic_recording(path: str | Path, blueprint: rrb.Blueprint, recording_name: str) -> Iterator[rr.RecordingStream]:
-    """A recording written to a temporary file and renamed to ``path`` only when complete; an output that cannot
-    be written is an :class:`~groundstation.atomic_file.OutputError` naming it (checked before anything is drawn,
-    and again on every write: a disk may fill), never the SDK's own exception."""
+    """A recording encoded in memory and written to ``path`` whole (:func:`~groundstation.atomic_file.
+    atomic_write_bytes`) once everything is logged; an output that cannot be written is an
+    :class:`~groundstation.atomic_file.OutputError` naming it, checked before anything is drawn.
+
+    The bytes go through our own file write, not the SDK's file sink: when that sink's writer dies (a disk that
+    fills, a size limit) the SDK logs the error and then waits for it forever on disconnect (rerun-sdk 0.41).
+    """
     path = Path(path)
     check_writable(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
     rec = rr.RecordingStream(APPLICATION_ID, send_properties=False)
+    stream = rr.binary_stream(recording=rec)
     try:
-        try:
-            rec.save(str(tmp), default_blueprint=blueprint)
-            rec.send_recording_name(recording_name)
-            yield rec
-            flush(rec)
-            rec.disconnect()
-            if not _complete(tmp):  # the SDK reports a write that failed at the end only in its log
-                raise OutputError(path, _sink_reason(RuntimeError("the recording was not written whole"), tmp))
-            os.replace(tmp, path)
-        except OutputError:
-            raise
-        except OSError as exc:
-            raise OutputError(path, exc.strerror or str(exc)) from None
-        except RuntimeError as exc:
-            if not _is_sink_failure(exc):
-                raise
-            raise OutputError(path, _sink_reason(exc, tmp)) from None
+        rec.send_blueprint(blueprint, make_active=True, make_default=True)
+        rec.send_recording_name(recording_name)
+        yield rec
+        data = stream.read(flush=True, flush_timeout_sec=FLUSH_TIMEOUT_S) or b""
     finally:
-        if tmp.exists():
-            rec.disconnect()
-            tmp.unlink()
+        rec.disconnect()
+    atomic_write_bytes(path, data)
 
 
 # ---------------------------------------------------------------- series

@@ -1,11 +1,13 @@
 """MAVLink telemetry logs (.tlog): 8-byte big-endian microseconds since the Unix epoch + raw packet, per record.
 
 This is the format MAVProxy, QGroundControl and pymavlink write and read. The writer records both directions,
-is safe to call from several threads and flushes every record, so a log survives a crash of the ground station.
+is safe to call from several threads and hands every record to the file as it comes, so a log survives a crash of
+the ground station; a disk that fills cuts the log at its last whole record and never stops the flight.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import struct
 import threading
@@ -14,6 +16,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from types import TracebackType
 from typing import Any
+
+from groundstation.atomic_file import OutputError
 
 _TIMESTAMP = struct.Struct(">Q")
 
@@ -25,34 +29,65 @@ def tlog_record(packet: bytes, t_s: float) -> bytes:
 
 
 class TlogWriter:
-    """Append MAVLink packets to a .tlog, one flushed record per packet, from any thread."""
+    """Append MAVLink packets to a .tlog, one record per packet written straight to the file, from any thread.
+
+    A write that fails (a disk that fills, a size limit) never reaches the caller, which is flying a vehicle:
+    the file is cut back to its last whole record, later records are kept in memory (so the flight's report
+    still reads the whole flight: :func:`recorded_messages`), and :attr:`error` names the file and the reason
+    for the command to report once the flight is over.
+    """
 
     def __init__(self, path: str | os.PathLike[str], append: bool = False) -> None:
         self.path = Path(path)
         self._lock = threading.Lock()
-        self._file = open(self.path, "ab" if append else "wb")  # noqa: SIM115 - closed in close()
+        self._file = open(self.path, "ab" if append else "wb", buffering=0)  # noqa: SIM115 - closed in close()
+        self._whole_bytes = self._file.seek(0, os.SEEK_END)
         self.records = 0
+        self.error: OutputError | None = None
+        self.unwritten: list[tuple[float, bytes]] = []
+        """``(t_s, packet)`` of the records after a failed write, in order."""
         self._last_s = 0.0
 
     def write(self, packet: bytes, t_s: float | None = None) -> None:
         """Record one raw MAVLink packet (sent or received) stamped with t_s (default: now, taken under the lock
         and never before the last record's, so records from two threads stay in time order)."""
         with self._lock:
-            if self._file.closed:
-                return
             if t_s is None:
                 t_s = max(time.time(), self._last_s)
             self._last_s = max(self._last_s, t_s)
-            self._file.write(tlog_record(packet, t_s))
-            self._file.flush()
+            if self.error is not None:
+                self.unwritten.append((t_s, bytes(packet)))
+                return
+            if self._file.closed:
+                return
+            record = memoryview(tlog_record(packet, t_s))
+            try:
+                while record:
+                    record = record[self._file.write(record) :]
+            except OSError as exc:
+                self._fail(exc)
+                self.unwritten.append((t_s, bytes(packet)))
+                return
+            self._whole_bytes += len(record.obj)
             self.records += 1
 
+    def _fail(self, exc: OSError) -> None:
+        """Keep the whole records written so far, drop the rest (under the lock)."""
+        self.error = OutputError(self.path, exc.strerror or str(exc))
+        with contextlib.suppress(OSError):
+            os.ftruncate(self._file.fileno(), self._whole_bytes)
+        with contextlib.suppress(OSError):
+            self._file.close()
+
     def close(self) -> None:
-        """Flush and close the log (further writes are ignored)."""
+        """Sync and close the log (further writes are ignored); a sync that fails is kept in :attr:`error`."""
         with self._lock:
             if not self._file.closed:
-                self._file.flush()
-                os.fsync(self._file.fileno())
+                try:
+                    os.fsync(self._file.fileno())
+                except OSError as exc:
+                    self._fail(exc)
+                    return
                 self._file.close()
 
     def __enter__(self) -> TlogWriter:
@@ -103,6 +138,21 @@ def read_tlog(path: str | os.PathLike[str]) -> Iterator[tuple[float, Any]]:
             yield last_s, msg
     finally:
         log.close()
+
+
+def recorded_messages(tlog: TlogWriter) -> Iterator[tuple[float, Any]]:
+    """Every message a writer was given, as :func:`read_tlog` yields them: those in its file, then those kept in
+    memory after its file could not take them."""
+    yield from read_tlog(tlog.path)
+    if tlog.unwritten:
+        from groundstation.wire.dialect import mavlink
+
+        parser = mavlink.MAVLink(None)
+        parser.robust_parsing = True
+        for t_s, packet in tlog.unwritten:
+            for msg in parser.parse_buffer(packet) or ():
+                if msg.get_type() != "BAD_DATA":
+                    yield t_s, msg
 
 
 def write_note(tlog: TlogWriter, text: str, *, system: int, component: int, text_id: int) -> int:

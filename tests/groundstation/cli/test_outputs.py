@@ -104,10 +104,6 @@ def test_a_full_disk_is_one_line_and_leaves_no_partial_recording(tmp_path, comma
     assert list(rrd.parent.iterdir()) == []  # no recording, no temporary part of one
 
 
-@pytest.mark.skip(
-    reason="known defect, open: with rerun-sdk 0.41.0 a recording that meets a full disk mid-write leaves gcs fly "
-    "--rrd waiting in RecordingStream.disconnect (the SDK's writer thread is gone); see the closing note"
-)
 @pytest.mark.slow
 def test_a_flight_that_flew_keeps_its_report_when_its_recording_cannot_be_written(tmp_path, warm_caches):
     rrd, tlog = tmp_path / "out" / "flight.rrd", tmp_path / "flight.tlog"
@@ -120,6 +116,54 @@ def test_a_flight_that_flew_keeps_its_report_when_its_recording_cannot_be_writte
     assert report["output_errors"] == [f"{rrd}: cannot write: File too large"]
     assert proc.stderr.strip().splitlines()[-1] == f"gcs: error: {rrd}: cannot write: File too large"
     assert tlog.stat().st_size > 1000 and list(rrd.parent.iterdir()) == []
+
+
+def whole_records(tlog: Path) -> int:
+    """Records in a tlog, asserting it ends at a record boundary (every record's packet is a whole MAVLink 2
+    frame: the STX, its length and the signature flag give its size)."""
+    data, at, count = tlog.read_bytes(), 0, 0
+    while at < len(data):
+        stx, length, incompat = data[at + 8], data[at + 9], data[at + 10]
+        assert stx == 0xFD, f"record {count} at byte {at} is not a MAVLink 2 frame"
+        at += 8 + 12 + length + (13 if incompat & 0x01 else 0)
+        count += 1
+    assert at == len(data), f"{tlog} ends inside a record"
+    return count
+
+
+@pytest.mark.slow
+def test_a_flight_whose_tlog_fills_the_disk_flies_on_and_reports_the_whole_flight(tmp_path, warm_caches):
+    tlog = tmp_path / "flight.tlog"
+    limit = 40_000  # a few seconds of telemetry: the disk is full long before the flight ends
+    proc = limited("fly", SQUARE, "--speedup", "20", "--json", "--tlog", str(tlog), cwd=tmp_path, limit_bytes=limit)
+    assert proc.returncode == 1, proc.stderr[-2000:]
+    (report,) = [json.loads(line) for line in proc.stdout.splitlines()]
+    assert report["completed"] and report["all_reached"]  # read from what was kept in memory, not the cut file
+    assert report["output_errors"] == [f"{tlog}: cannot write: File too large"]
+    assert proc.stderr.strip().splitlines()[-1] == f"gcs: error: {tlog}: cannot write: File too large"
+    assert "Traceback" not in proc.stderr
+    assert limit - 300 < tlog.stat().st_size <= limit and whole_records(tlog) > 100
+
+
+@pytest.mark.slow
+def test_a_teach_session_on_a_full_disk_flies_and_names_every_output_it_could_not_write(tmp_path, warm_caches):
+    out = tmp_path / "out"
+    out.mkdir()
+    demo, tlog, rrd = out / "demo.csv", out / "teach.tlog", out / "teach.rrd"
+    args = ("--out", str(demo), "--tlog", str(tlog), "--rrd", str(rrd))
+    proc = limited(
+        "teach", "--demo", SQUARE, "--speedup", "20", "--yes", "--json", *args, cwd=tmp_path, limit_bytes=60_000
+    )
+    assert proc.returncode == 1, proc.stderr[-2000:]
+    (report,) = [json.loads(line) for line in proc.stdout.splitlines()]
+    assert report["completed"] and report["all_reached"]
+    poses = out / "demo.poses.csv"
+    assert report["output_errors"] == [f"{p}: cannot write: File too large" for p in (poses, tlog, rrd)]
+    assert "Traceback" not in proc.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["demo.csv", "demo.poses.csv", "teach.tlog"]  # no part file
+    assert poses.read_text().endswith("\n") and whole_records(tlog) > 100
+    lines = poses.read_text().splitlines()
+    assert len({len(line.split(",")) for line in lines}) == 1  # every line whole
 
 
 def test_json_failures_print_one_object_with_the_error(tmp_path, capsys):
