@@ -11,6 +11,9 @@ import os
 import signal
 import sys
 import tempfile
+import threading
+import time
+from collections.abc import Callable
 
 from vehicle_sim.carry import CarryFileError, load_track
 from vehicle_sim.mavlink.endpoint import LinkSpec
@@ -79,6 +82,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--port-file", metavar="PATH", help="write the bound local ports as JSON here (atomically)")
     p.add_argument(
+        "--exit-with-parent",
+        type=int,
+        default=None,
+        metavar="PID",
+        help="stop when process PID (the ground station that started this SITL) is gone, however it ended",
+    )
+    p.add_argument(
         "--max-peers",
         type=int,
         default=DEFAULT_MAX_PEERS,
@@ -126,6 +136,24 @@ def _check_disturbances(args: argparse.Namespace) -> None:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {value}")
         if value > 0.0 and args.model != "quad3d":
             raise ValueError(f"--{name.replace('_', '-')} needs --model quad3d")
+
+
+PARENT_POLL_S = 0.5
+"""How often a SITL started with ``--exit-with-parent`` looks for its parent."""
+
+
+def watch_parent(pid: int, on_gone: Callable[[], None], poll_s: float = PARENT_POLL_S) -> threading.Thread:
+    """Call ``on_gone`` once process ``pid`` is no longer this process's parent (it exited, was killed -9, or
+    crashed: the orphan is re-parented), from a daemon thread; a bundled SITL never outlives its ground station."""
+
+    def watch() -> None:
+        while os.getppid() == pid:
+            time.sleep(poll_s)
+        on_gone()
+
+    thread = threading.Thread(target=watch, name="parent-watch", daemon=True)
+    thread.start()
+    return thread
 
 
 def _write_port_file(path: str, data: dict) -> None:
@@ -207,6 +235,8 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
+    if args.exit_with_parent is not None:
+        watch_parent(args.exit_with_parent, lambda: setattr(vehicle, "running", False))
     ports = vehicle.endpoint.local_ports()
     if args.port_file:
         _write_port_file(args.port_file, {"ports": ports, "connect": urls, "pid": os.getpid()})

@@ -164,14 +164,18 @@ def vehicle_session(
     except RUNTIME_ERRORS as exc:
         raise RuntimeFailure(f"{exc}{suffix}") from None
     finally:
-        if link is not None:
-            link.close()
-        if tlog is not None:
-            tlog.close()
-            if refused and new_tlog and tlog_path is not None:  # refused before anything flew: nothing to keep
-                tlog_path.unlink(missing_ok=True)
-        if sitl is not None:
-            sitl.stop()
+        try:
+            if link is not None:
+                link.close()
+        finally:
+            try:
+                if tlog is not None:
+                    tlog.close()
+                    if refused and new_tlog and tlog_path is not None:  # refused before anything flew
+                        tlog_path.unlink(missing_ok=True)
+            finally:
+                if sitl is not None:  # stopped whatever failed before it
+                    sitl.stop()
     if session is not None and not session.tlog_error_taken and tlog is not None and tlog.error is not None:
         raise RuntimeFailure(str(tlog.error))
 

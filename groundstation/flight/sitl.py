@@ -8,6 +8,7 @@ SITL writes atomically, and talks to it over MAVLink like any other vehicle.
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -60,6 +61,8 @@ class BundledSitl:
             str(self.seed),
             "--port-file",
             str(port_file),
+            "--exit-with-parent",
+            str(os.getpid()),
             *self.extra_args,
         ]
         if self.home:

@@ -204,3 +204,48 @@ def test_kill_9_mid_flight_leaves_a_readable_tlog_and_no_half_written_files(sitl
         assert msg.get_type() != "BAD_DATA"
         parsed += 1
     assert parsed == records
+
+
+def children_of(pid: int) -> list[int]:
+    """Live processes whose parent is ``pid`` (from /proc)."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid and fields[0] not in ("Z", "X"):
+                out.append(int(entry.name))
+    return out
+
+
+def alive(pid: int) -> bool:
+    """Running (not gone, not a zombie nobody reaped)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state not in ("Z", "X")
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process table from /proc")
+def test_a_gcs_killed_outright_takes_its_bundled_sitl_with_it(tmp_path: Path) -> None:
+    fly = start_fly(str(MISSIONS / "square.csv"), "--speedup", "1", "--tlog", str(tmp_path / "f.tlog"), cwd=tmp_path)
+    try:
+        deadline, sitl = time.monotonic() + 120, []
+        while not sitl and time.monotonic() < deadline and fly.poll() is None:
+            sitl = children_of(fly.pid)
+            time.sleep(0.1)
+        assert sitl, "gcs fly started no bundled SITL"
+        time.sleep(1.0)  # the SITL is up and watching its parent
+        os.kill(fly.pid, signal.SIGKILL)
+        fly.communicate(timeout=30)
+        deadline = time.monotonic() + 10.0
+        while alive(sitl[0]) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not alive(sitl[0]), "the bundled SITL outlived the ground station that started it"
+    finally:
+        fly.kill()
+        for pid in children_of(fly.pid) + [p for p in sitl if alive(p)]:
+            os.kill(pid, signal.SIGKILL)
