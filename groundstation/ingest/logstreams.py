@@ -21,6 +21,7 @@ goes back by more than ``REBOOT_BACKSTEP_S`` starts a new boot (the autopilot re
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -197,16 +198,23 @@ def boot_numbers(t_file_order_s: np.ndarray, backstep_s: float = REBOOT_BACKSTEP
 
 def streams_from_samples(samples: list[Sample], kinds: tuple[str, ...]) -> dict[str, Stream]:
     """One :class:`Stream` per kind; boots numbered over all ``samples`` in file order (so that a reboot numbers
-    every stream alike)."""
+    every stream alike). One pass over the samples (a 30-minute log holds about 60,000)."""
     boots = boot_numbers(np.array([s.t_s for s in samples]))
+    picks: dict[str, list[int]] = {kind: [] for kind in kinds}
+    for i, s in enumerate(samples):
+        pick = picks.get(s.kind)
+        if pick is not None:
+            pick.append(i)
     out: dict[str, Stream] = {}
-    for kind in kinds:
-        pick = [i for i, s in enumerate(samples) if s.kind == kind]
-        width = len(samples[pick[0]].values) if pick else 1
+    for kind, pick in picks.items():
+        chosen = [samples[i] for i in pick]
+        width = len(chosen[0].values) if chosen else 1
         out[kind] = Stream(
-            t_s=np.array([samples[i].t_s for i in pick]),
-            values=np.array([samples[i].values for i in pick], dtype=np.float64).reshape(-1, width),
-            boot=boots[pick] if pick else np.empty(0, dtype=np.int64),
+            t_s=np.fromiter((s.t_s for s in chosen), dtype=np.float64, count=len(chosen)),
+            values=np.fromiter(
+                itertools.chain.from_iterable(s.values for s in chosen), dtype=np.float64, count=len(chosen) * width
+            ).reshape(-1, width),
+            boot=boots[np.asarray(pick, dtype=np.int64)] if pick else np.empty(0, dtype=np.int64),
         )
     return out
 
