@@ -813,7 +813,8 @@ def write_mission(
     path: str | os.PathLike[str], mission: Mission, fence: Fence = Fence(), rally: tuple[RallyPoint, ...] = ()
 ) -> list[str]:
     """Write a mission atomically, QGC WPL 110 for .waypoints/.txt, QGroundControl JSON for .plan (with
-    ``fence`` and ``rally``). Returns notes (a fence or rally points a .waypoints file cannot hold)."""
+    ``fence`` and ``rally``). Returns notes (a fence or rally points a .waypoints file cannot hold); OutputError
+    when the file cannot be written."""
     target = Path(path)
     fmt = mission_format_for(target)
     if len(mission) == 0:
@@ -825,10 +826,7 @@ def write_mission(
         raise MissionFileError(target, None, str(exc)) from None
     if fmt == "wpl" and (not fence.empty or rally):
         notes.append(f"{target}: note: a QGC WPL file holds the mission only; the fence and rally points need .plan")
-    try:
-        atomic_write_text(target, text)
-    except OSError as exc:
-        raise MissionFileError(target, None, f"cannot write: {exc.strerror or exc}") from None
+    atomic_write_text(target, text)  # OutputError (PATH: cannot write: REASON) when the disk refuses it
     return notes
 
 

@@ -90,6 +90,18 @@ def limited(*args: str, cwd: Path, limit_bytes: int = FSIZE_LIMIT) -> subprocess
     return subprocess.run([*GCS, *args], capture_output=True, text=True, timeout=240, cwd=cwd, preexec_fn=limit)
 
 
+@pytest.mark.parametrize("suffix", [".plan", ".waypoints"])
+def test_a_mission_file_on_a_full_disk_is_one_line_and_leaves_nothing(tmp_path, suffix, warm_caches):
+    out = tmp_path / "out" / f"square{suffix}"
+    out.parent.mkdir()
+    proc = limited("learn", SQUARE, "--out", str(out), "--json", cwd=tmp_path, limit_bytes=200)
+    errors = [line for line in proc.stderr.splitlines() if line.startswith("gcs: error:")]
+    assert proc.returncode == 1, proc.stderr[-2000:]
+    assert errors == [f"gcs: error: {out}: cannot write: File too large"], proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr
+    assert list(out.parent.iterdir()) == []
+
+
 @pytest.mark.parametrize("command", ["learn", "review"])
 def test_a_full_disk_is_one_line_and_leaves_no_partial_recording(tmp_path, command, warm_caches):
     rrd = tmp_path / "out" / "r.rrd"

@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from pymavlink import mavwp
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from groundstation.atomic_file import OutputError
 from groundstation.learning.subgoals import Subgoal
 from groundstation.mission.files import MissionFileError, as_qgc_writes, format_wpl, read_mission, write_mission
 from groundstation.mission.items import Mission, MissionOptions, subgoals_to_mission
@@ -424,7 +425,7 @@ def test_failed_write_leaves_the_previous_file_untouched(tmp_path: Path) -> None
         write_mission(path, Mission(tuple(items)))
     assert path.read_bytes() == before
     assert sorted(os.listdir(tmp_path)) == ["keep.plan"]
-    with pytest.raises(MissionFileError, match="cannot write"):
+    with pytest.raises(OutputError, match=r"dir.waypoints: cannot write: No such file or directory$"):
         write_mission(tmp_path / "no" / "such" / "dir.waypoints", learned_mission())
 
 
