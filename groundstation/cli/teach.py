@@ -208,11 +208,14 @@ def _stdin_poses(items: queue.Queue) -> None:
     def run() -> None:
         reader = CsvPoses("<stdin>")
         for line in sys.stdin:
+            declared = reader.frame
             try:
                 pose = reader.add(line)
             except ValueError as exc:
                 items.put(("end", f"bad input: {exc}"))
                 return
+            if declared is None and reader.frame is not None:  # the header: the frame its columns are in
+                items.put(("frame", reader.frame))
             if pose is not None:
                 items.put(("pose", pose))
         items.put(("end", "end of input"))

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from groundstation.frames import Frame
+from groundstation.frames import FRAME_3D, PLANAR, Frame
 from groundstation.ingest.csvtable import split_fields
 
 NAN = math.nan
@@ -146,6 +146,13 @@ class CsvPoses:
         self.source = source
         self._names: list[str] | None = None
         self._line = 0
+
+    @property
+    def frame(self) -> Frame | None:
+        """The frame the header's columns are written in (as ``gcs learn`` reads such a CSV); None before it."""
+        if self._names is None:
+            return None
+        return FRAME_3D if {"x", "yaw"} <= set(self._names) else PLANAR
 
     def add(self, line: str) -> WorldPose | None:
         """Take one line; return its sample (None for the header, blank lines and comments)."""

@@ -314,8 +314,9 @@ def demonstrate(
     update_every_s: float = UPDATE_EVERY_S,
 ) -> Demonstrated:
     """Record and learn until the demonstration ends (module docstring). ``items`` holds ``("pose", WorldPose)``,
-    ``("text", str)`` and ``("end", reason)`` in arrival order (a link's or a pipe's reader thread puts them);
-    ``frame`` fixes the frame (None: by the data); ``on_update(state, lag_s)`` gets each published mode and how
+    ``("text", str)``, ``("frame", Frame)`` and ``("end", reason)`` in arrival order (a link's or a pipe's reader
+    thread puts them); ``frame`` fixes the frame (None: a frame the source declares before its poses, as a CSV
+    header does, else by the data); ``on_update(state, lag_s)`` gets each published mode and how
     long after its arrival the oldest sample new to it was published. The demonstration runs from the pick-up
     (a vehicle resting on the floor is not yet demonstrating) to the set-down. When the poses' source changes (a
     motion-capture bridge heard after the vehicle's own estimate) it starts again from the new source's first
@@ -340,6 +341,10 @@ def demonstrate(
                     ended = value
                 elif kind == "text":
                     ended = stream.detector.text(value)
+                elif kind == "frame":  # the source declared its frame (a CSV header): "auto" follows it
+                    if frame is None and not stream.poses:
+                        frame = value
+                        stream = _Stream(settings_for, rules, frame, str(demo_path))
                 elif kind == "pose":
                     p: WorldPose = value
                     raw.write(_raw_line(p))

@@ -83,8 +83,11 @@ def test_csv_poses_planar_and_3d():
     assert planar.add("# a comment\n") is None
     p = planar.add("0.5, 1.0, 2.0, 0.1\n")
     assert p is not None and (p.t_s, p.north_m, p.east_m, p.up_m, p.roll_rad) == (0.5, 0.0, 1.0, 2.0, 0.1)
+    assert planar.frame is PLANAR
     world = CsvPoses()
+    assert world.frame is None
     world.add("t,x,y,z,yaw,roll,pitch")
+    assert world.frame is FRAME_3D
     q = world.add("1,10,20,30,0.5,0.1,0.2")
     assert q is not None and (q.north_m, q.east_m, q.up_m, q.yaw_rad, q.roll_rad, q.pitch_rad) == (
         10,
@@ -235,6 +238,21 @@ def test_demonstrate_learns_a_3d_track_in_3d(tmp_path):
     assert read_csv3d(tmp_path / "d.csv").t_s.shape[0] == t.shape[0]
     offline = learn_file(tmp_path / "d.csv", _settings(FRAME_3D))[0]
     assert shown.finished is not None and same_subgoals(shown.finished.result, offline)
+
+
+def test_a_declared_frame_holds_from_the_first_pose_though_the_track_stays_in_a_plane(tmp_path):
+    t = np.arange(0, 40, 0.1)
+    east = np.interp(t, [0, 20, 40], [0, 30, 30])
+    up = np.interp(t, [0, 20, 40], [10, 10, 25])
+    poses = [("pose", WorldPose(float(a), 0.0, float(e), float(u))) for a, e, u in zip(t, east, up, strict=True)]
+    for declared, expected in ((None, PLANAR), (FRAME_3D, FRAME_3D)):
+        head = [("frame", declared)] if declared else []
+        items = _paced_queue([*head, *poses, ("end", "end of input")], per_s=500.0)
+        shown = demonstrate(
+            items, settings_for=_settings, demo_path=tmp_path / "d.csv", raw_path=tmp_path / "d.raw", update_every_s=0.1
+        )
+        assert shown.frame is expected  # a CSV header's 3-D columns make a 3-D demonstration, as for gcs learn
+        assert shown.updates and all(u.result.frame is expected for u in shown.updates)
 
 
 def test_an_interrupt_keeps_what_was_shown(tmp_path):
