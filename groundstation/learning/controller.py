@@ -65,6 +65,10 @@ class Controller(Protocol):
     """The likelihood's outlier floor tuned for this controller (:func:`bnirl.likelihood.with_outliers`; 0:
     none)."""
 
+    if TYPE_CHECKING:  # frozen dataclasses: hashable, as the lru_cache on _evaluator needs
+
+        def __hash__(self) -> int: ...
+
     def action_scales(self, vel: np.ndarray) -> Any:
         """The demonstration's speed scales (normalisation and saturation) from its actions ``(N, D)``."""
         ...

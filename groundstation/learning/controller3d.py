@@ -154,7 +154,7 @@ def _limits(a: ca.SX, p: dict[str, ca.SX]) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
 
 
 def _saturated_direction(
-    d: ca.SX, limit_h: ca.SX, limit_up: ca.SX, limit_down: ca.SX, gain: ca.SX, per_axis: ca.SX | float = 1.0
+    d: ca.SX, limit_h: ca.SX, limit_up: ca.SX, limit_down: ca.SX, gain: ca.SX | float, per_axis: ca.SX | float = 1.0
 ) -> ca.SX:
     """``d`` scaled by ``min(gain, limit_h/|d_h|, limit_v/|d_u|)``: each limit saturates, the direction is kept.
 

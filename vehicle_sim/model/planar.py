@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import TypeVar
 
 import casadi as ca
 import numpy as np
@@ -30,6 +31,8 @@ N_INPUT = len(INPUT_NAMES)
 
 # Indices into the state vector, so callers never use magic numbers.
 IY, IZ, ITHETA, IVY, IVZ, IOMEGA, IT1, IT2 = range(N_STATE)
+
+_Sym = TypeVar("_Sym", ca.SX, ca.MX)
 
 
 @dataclass(frozen=True)
@@ -89,7 +92,7 @@ class VehicleParams:
 DEFAULT_PARAMS = VehicleParams()
 
 
-def dynamics_expr(x: ca.SX | ca.MX, u: ca.SX | ca.MX, p: VehicleParams) -> ca.SX | ca.MX:
+def dynamics_expr(x: _Sym, u: _Sym, p: VehicleParams) -> _Sym:
     """Symbolic state derivative ``xdot = f(x, u)`` of the airborne vehicle.
 
     Thrust commands are clipped to the rotor bounds here, so every user of the

@@ -203,7 +203,7 @@ def linearize(x_eq: np.ndarray, u_eq: np.ndarray, p: Quad3DParams = DEFAULT_PARA
     return np.asarray(a), np.asarray(b)
 
 
-def attitude_error_expr(q: ca.SX, q_ref: ca.SX) -> ca.SX:
+def attitude_error_expr(q: ca.SX, q_ref: ca.SX | ca.DM) -> ca.SX:
     """Attitude error 3-vector ``2 vec(e) / w(e)`` of ``e = q_ref* (x) q`` (body frame of ``q_ref``).
 
     Twice the Gibbs vector: equal to the rotation vector to first order, exactly inverted by
@@ -214,12 +214,12 @@ def attitude_error_expr(q: ca.SX, q_ref: ca.SX) -> ca.SX:
     return 2.0 * e[1:4] / e[0]
 
 
-def tangent_error_expr(x: ca.SX, x_ref: ca.SX) -> ca.SX:
+def tangent_error_expr(x: ca.SX, x_ref: ca.SX | ca.DM) -> ca.SX:
     """Tangent (16,) error of state ``x`` from ``x_ref``: differences, with :func:`attitude_error_expr`."""
     return ca.vertcat(x[0:6] - x_ref[0:6], attitude_error_expr(x[QUAT], x_ref[QUAT]), x[10:] - x_ref[10:])
 
 
-def retract_expr(x_ref: ca.SX, delta: ca.SX) -> ca.SX:
+def retract_expr(x_ref: ca.SX | ca.DM, delta: ca.SX) -> ca.SX:
     """State at tangent error ``delta`` from ``x_ref``: the exact inverse of :func:`tangent_error_expr`."""
     half = delta[T_ATT] / 2.0
     e = ca.vertcat(1.0, half) / ca.sqrt(1.0 + ca.sumsqr(half))

@@ -56,13 +56,13 @@ def dcm_from_quaternion_sx(q: ca.SX) -> ca.SX:
     )
 
 
-def quaternion_product_sx(a: ca.SX, b: ca.SX) -> ca.SX:
+def quaternion_product_sx(a: ca.SX | ca.DM, b: ca.SX) -> ca.SX:
     """Hamilton product ``a * b`` of two quaternions ``(w, x, y, z)``, as a CasADi expression."""
     aw, av = a[0], a[1:4]
     bw, bv = b[0], b[1:4]
     return ca.vertcat(aw * bw - ca.dot(av, bv), aw * bv + bw * av + ca.cross(av, bv))
 
 
-def quaternion_conjugate_sx(q: ca.SX) -> ca.SX:
+def quaternion_conjugate_sx(q: ca.SX | ca.DM) -> ca.SX | ca.DM:
     """Conjugate (the inverse of a unit quaternion), as a CasADi expression."""
     return ca.vertcat(q[0], -q[1], -q[2], -q[3])
