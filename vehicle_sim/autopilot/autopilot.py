@@ -666,6 +666,7 @@ class Autopilot(DoCommands):
             run.phase, run.reached_t_s = "circle", self.t_s
         total = 2 * math.pi * max(0.0, item.param1)
         if self.kin.planar:
+            assert run.reached_t_s is not None  # set with the phase just above
             run.circle_rad = (self.t_s - run.reached_t_s) * h / r
         else:
             run.circle_rad += h / r * 0.02

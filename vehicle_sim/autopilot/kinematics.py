@@ -21,8 +21,10 @@ from vehicle_sim.protocol.angles import wrap_angle
 class Kinematics(Protocol):
     """Reads a model's state vector for the autopilot."""
 
-    planar: bool
-    """True for a vehicle confined to the east axis (missions must lie on it)."""
+    @property
+    def planar(self) -> bool:
+        """True for a vehicle confined to the east axis (missions must lie on it)."""
+        ...
 
     def position(self, x: np.ndarray) -> tuple[float, float, float]:
         """(north_m, east_m, up_m) of home."""

@@ -14,6 +14,7 @@ autopilot's state (speeds, home, region of interest, fence switch) and queues it
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -36,6 +37,13 @@ from vehicle_sim.protocol.mission_commands import (
 )
 from vehicle_sim.protocol.mission_item import CMD_DO_CHANGE_SPEED, CMD_DO_JUMP, FRAMES_AMSL, MissionItem, command_name
 
+if TYPE_CHECKING:
+    import numpy as np
+
+    from vehicle_sim.autopilot.kinematics import Kinematics
+    from vehicle_sim.autopilot.params import ParamStore
+    from vehicle_sim.protocol.geodesy import Home
+
 YAW_DONE_RAD = math.radians(5.0)
 """CONDITION_YAW is met within this of its heading (ArduCopter: 2 degrees; the 3-D model's heading loop has
 no integrator, so a little more)."""
@@ -51,6 +59,27 @@ class DoCommands:
 
     roi_ne: tuple[float, float] | None = None
     """Region of interest (metres north, east of the origin) the 3-D vehicle faces in AUTO, or None."""
+
+    if TYPE_CHECKING:  # what this mixin uses of the Autopilot it is mixed into
+        params: ParamStore
+        home: Home
+        home_location: Home
+        kin: Kinematics
+        mode: int
+        mission: mx.Mission
+        events: list[object]
+        t_s: float
+        x: np.ndarray
+        n: float
+        y: float
+        z: float
+        run: mx.ItemRun | None
+
+        def say(self, text: str, severity: int = ...) -> None: ...
+        def _horizontal_m(self, n: float, y: float) -> float: ...
+        def set_home(self, lat_deg: float, lon_deg: float, alt_amsl_m: float) -> str: ...
+        def set_home_here(self) -> str: ...
+        def change_speed(self, speed_type: float, speed_m_s: float) -> int: ...
 
     def _start_chain(self, first: int) -> None:
         """The items from ``first`` on run while the current navigation item flies."""

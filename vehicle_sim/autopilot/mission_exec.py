@@ -186,7 +186,7 @@ def start_item(
         if tgt.y_m is not None:
             run.n_m, run.y_m = tgt.n_m, tgt.y_m
         keep_alt = tgt.z_m is None or (item.z == 0.0 and item.command != CMD_NAV_LAND)
-        run.z_m = z_m if keep_alt else tgt.z_m
+        run.z_m = z_m if keep_alt or tgt.z_m is None else tgt.z_m  # keep_alt covers None; said again for mypy
     elif item.command == CMD_NAV_TAKEOFF:
         tgt = item_target(item, home, home_up_m)
         run.z_m = z_m if tgt.z_m is None else tgt.z_m

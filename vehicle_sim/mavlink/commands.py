@@ -16,7 +16,7 @@ from typing import Protocol
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from vehicle_sim.autopilot.autopilot import FORCE_ARM_MAGIC, FORCE_DISARM_MAGIC
+from vehicle_sim.autopilot.autopilot import FORCE_ARM_MAGIC, FORCE_DISARM_MAGIC, Autopilot
 from vehicle_sim.autopilot.modes import LAND, RTL
 from vehicle_sim.mavlink import guided
 from vehicle_sim.mavlink import telemetry as tm
@@ -89,10 +89,14 @@ class Reply:
 class CommandContext(Protocol):
     """What the handlers may use of the vehicle."""
 
-    ap: object
+    ap: Autopilot
     frame: guided.PlanarFrame
     schedule: tm.Schedule
-    t_s: float
+
+    @property
+    def t_s(self) -> float:
+        """Simulated time, seconds."""
+        ...
 
     def build(self, msg_id: int) -> object | None:
         """Message ``msg_id`` from the current state (for a follow-up reply)."""
@@ -187,7 +191,7 @@ def _get_home(ctx: CommandContext, a: CommandArgs) -> Reply:
 
 def _request_message(ctx: CommandContext, a: CommandArgs) -> Reply:
     mid = a.whole(1, 0, 2**24 - 1)
-    if mid not in REQUESTABLE:
+    if mid is None or mid not in REQUESTABLE:
         return Reply(DENIED)
     return Reply(ACCEPTED, ctx.build(mid))
 
@@ -199,7 +203,13 @@ def _capabilities(ctx: CommandContext, a: CommandArgs) -> Reply:
 def _set_message_interval(ctx: CommandContext, a: CommandArgs) -> Reply:
     mid = a.whole(1, 0, 2**24 - 1)
     interval_us = a.p[1]
-    if mid not in REQUESTABLE or mid in NOT_STREAMABLE or not math.isfinite(interval_us) or interval_us < -1:
+    if (
+        mid is None
+        or mid not in REQUESTABLE
+        or mid in NOT_STREAMABLE
+        or not math.isfinite(interval_us)
+        or interval_us < -1
+    ):
         return Reply(DENIED)
     ctx.schedule.set_interval(mid, interval_us, ctx.t_s)
     return Reply(ACCEPTED)
@@ -207,7 +217,7 @@ def _set_message_interval(ctx: CommandContext, a: CommandArgs) -> Reply:
 
 def _get_message_interval(ctx: CommandContext, a: CommandArgs) -> Reply:
     mid = a.whole(1, 0, 2**24 - 1)
-    if mid not in REQUESTABLE:
+    if mid is None or mid not in REQUESTABLE:
         return Reply(DENIED)
     return Reply(ACCEPTED, M.MAVLink_message_interval_message(mid, ctx.schedule.interval_us(mid)))
 

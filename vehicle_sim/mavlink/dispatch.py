@@ -14,7 +14,7 @@ from typing import Protocol
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from vehicle_sim.autopilot.autopilot import DENIED
+from vehicle_sim.autopilot.autopilot import DENIED, Autopilot
 from vehicle_sim.autopilot.failsafe import GcsFailsafe
 from vehicle_sim.autopilot.params import ParamStore
 from vehicle_sim.mavlink import commands, guided
@@ -32,7 +32,7 @@ SYSID, COMPID = 1, 1
 class VehicleServices(Protocol):
     """What the dispatcher needs of the vehicle (implemented by :class:`vehicle_sim.sim.Vehicle`)."""
 
-    ap: object
+    ap: Autopilot
     params: ParamStore
     endpoint: Endpoint
     mission: MissionServer
@@ -40,7 +40,11 @@ class VehicleServices(Protocol):
     reporter: Reporter
     frame: guided.PlanarFrame
     failsafe: GcsFailsafe
-    t_s: float
+
+    @property
+    def t_s(self) -> float:
+        """Simulated time, seconds."""
+        ...
 
     def build(self, msg_id: int) -> object | None:
         """Message ``msg_id`` from the current state."""

@@ -128,7 +128,7 @@ def _open_socket(spec: LinkSpec) -> tuple[socket.socket, tuple | None]:
         s.bind((spec.host, spec.port))
     else:
         dest = socket.getaddrinfo(spec.host, spec.port, socket.AF_INET, socket.SOCK_DGRAM)[0][4]
-        s.bind(("127.0.0.1" if dest[0].startswith("127.") else "0.0.0.0", 0))
+        s.bind(("127.0.0.1" if str(dest[0]).startswith("127.") else "0.0.0.0", 0))  # AF_INET: a str host
     s.setblocking(False)
     return s, dest
 
@@ -154,7 +154,7 @@ class Endpoint:
         self.specs = specs
         self.sockets: list[socket.socket] = []
         self.fixed: list[Link] = []
-        self.peers = PeerTable(max_peers, peer_timeout_s, now)
+        self.peers: PeerTable[Link] = PeerTable(max_peers, peer_timeout_s, now)
         self.limiter = limiter if limiter is not None else RateLimiter(now=now)
         self.strangers = TokenBucket(STRANGER_RATE_HZ, STRANGER_RATE_HZ)
         self.signing = signing if signing is not None else Signing()
@@ -210,11 +210,11 @@ class Endpoint:
         except (OSError, ValueError):
             time.sleep(timeout_s)
 
-    def receive(self, max_packets: int = MAX_DATAGRAMS_PER_POLL) -> list[tuple[object, Link]]:
+    def receive(self, max_packets: int = MAX_DATAGRAMS_PER_POLL) -> list[tuple[mavlink.MAVLink_message, Link]]:
         """Drain readable sockets; (message, reply link) for every valid message within the budgets: frames per
         second per source and shared by strangers, and PARSE_BUDGET_S of parsing per poll, lightest sources
         first."""
-        out: list[tuple[object, Link]] = []
+        out: list[tuple[mavlink.MAVLink_message, Link]] = []
         self.signing.keep_time()
         batch: dict[Link, list[bytes]] = {}
         for i, s in enumerate(self.sockets):
@@ -248,7 +248,7 @@ class Endpoint:
 
         return key
 
-    def _take(self, data: bytes, link: Link, out: list[tuple[object, Link]]) -> None:
+    def _take(self, data: bytes, link: Link, out: list[tuple[mavlink.MAVLink_message, Link]]) -> None:
         """Parse as many of the datagram's frames as its sender may have: its own frame rate and, for a stranger,
         the strangers' shared one (the rest of the datagram is dropped, counted)."""
         known = link in self.peers or link in self.fixed
@@ -274,7 +274,7 @@ class Endpoint:
             self.stats.frames_dropped += scan_frames(data[end:], 1)[0]
         self._parse(data[:end], link, out)
 
-    def _parse(self, data: bytes, link: Link, out: list[tuple[object, Link]]) -> None:
+    def _parse(self, data: bytes, link: Link, out: list[tuple[mavlink.MAVLink_message, Link]]) -> None:
         try:
             msgs = self._parser.parse_datagram(data)
         except Exception:  # noqa: BLE001 - a malformed packet must never stop the vehicle

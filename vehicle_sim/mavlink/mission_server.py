@@ -38,6 +38,7 @@ import dataclasses
 import time
 from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
+from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -83,7 +84,7 @@ class MissionServer:
 
     def __init__(
         self,
-        send: Callable[[object, object], None],
+        send: Callable[[object, Any], None],  # (message, the link it came from: opaque here)
         home: Callable[[], Home],
         current_items: Callable[[], tuple[MissionItem, ...]],
         current_plan_id: Callable[[], int],
@@ -179,9 +180,9 @@ class MissionServer:
         if up is None:
             done = self._last_done
             same = done is not None and done[0] == link and done[1] == src
-            if same and int(msg.seq) == done[2]:
+            if same and done is not None and int(msg.seq) == done[2]:
                 self._ack(link, src, mavlink.MAV_MISSION_ACCEPTED, mt, done[3])  # our final ACK was lost
-            elif same and int(msg.seq) < done[2]:
+            elif same and done is not None and int(msg.seq) < done[2]:
                 return  # a late duplicate of the upload just completed (a lossy link): ignored, as PX4 does
             elif int(getattr(msg, "current", 0)) in GUIDED_ITEM_CURRENT:
                 return  # ArduPilot's guided-goto item: handled by the vehicle, not the protocol

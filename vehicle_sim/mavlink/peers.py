@@ -27,6 +27,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
+from typing import Generic, TypeVar
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -47,6 +48,9 @@ time and its ground stations keep being served; beyond it, strangers' frames are
 SCAN_INTERVAL_S = 0.1
 """A full rate-limiter table is searched for idle sources at most this often (newcomers share a bucket meanwhile)."""
 
+L = TypeVar("L", bound=Hashable)
+"""A peer's link (the endpoint's ``(socket index, address)``)."""
+
 
 def is_gcs_heartbeat(msg) -> bool:
     """A HEARTBEAT from a ground station (type GCS, or autopilot INVALID), the only thing that admits a peer."""
@@ -55,7 +59,7 @@ def is_gcs_heartbeat(msg) -> bool:
     )
 
 
-class PeerTable:
+class PeerTable(Generic[L]):
     """Stream peers admitted by a GCS heartbeat, at most ``max_peers``, each expiring ``timeout_s`` after its last."""
 
     def __init__(
@@ -69,7 +73,7 @@ class PeerTable:
         self.max_peers = max_peers
         self.timeout_s = timeout_s
         self._now = now
-        self._heard: dict[Hashable, float] = {}  # link -> wall time of its last GCS heartbeat
+        self._heard: dict[L, float] = {}  # link -> wall time of its last GCS heartbeat
         self.refused = 0
         """GCS heartbeats from newcomers not admitted because the table was full."""
         self.version = 0
@@ -78,10 +82,10 @@ class PeerTable:
     def __len__(self) -> int:
         return len(self._heard)
 
-    def __contains__(self, link: Hashable) -> bool:
+    def __contains__(self, link: L) -> bool:
         return link in self._heard
 
-    def heartbeat(self, link: Hashable) -> bool:
+    def heartbeat(self, link: L) -> bool:
         """A GCS heartbeat from ``link``: refresh or admit it; False if the table is full of live peers."""
         now = self._now()
         if link in self._heard:
@@ -104,7 +108,7 @@ class PeerTable:
         if stale:
             self.version += 1
 
-    def active(self) -> list[Hashable]:
+    def active(self) -> list[L]:
         """The live peers (expired ones dropped first)."""
         self.expire()
         return list(self._heard)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -17,6 +18,9 @@ from vehicle_sim.mavlink import telemetry as tm
 from vehicle_sim.model.planar import DEFAULT_PARAMS
 from vehicle_sim.plant.physics import BlockPlant
 from vehicle_sim.protocol.geodesy import Home
+
+if TYPE_CHECKING:
+    from vehicle_sim.mavlink.telemetry3d import Pose3D
 
 M = mavlink
 POSE_MESSAGES = frozenset(
@@ -71,7 +75,7 @@ class Reporter:
         mode = MISSION_MODE_IN_AUTO if self.ap.mode == AUTO else MISSION_MODE_SUSPENDED
         return M.MAVLink_mission_current_message(m.current, m.total, m.state, mode)
 
-    def _pose(self) -> tm.Pose:
+    def _pose(self) -> tm.Pose | Pose3D:
         pos_sigma = self.params["SIM_NOISE_POS"]
         att_sigma = math.radians(self.params["SIM_NOISE_ATT"])
         return tm.reported_pose(self.plant.state, self.noise.sample(pos_sigma, att_sigma))
@@ -124,7 +128,7 @@ class Reporter:
         """One rotor's maximum thrust."""
         return DEFAULT_PARAMS.thrust_max_n
 
-    def build(self, msg_id: int, pose: tm.Pose | None = None):
+    def build(self, msg_id: int, pose: tm.Pose | Pose3D | None = None):
         """Message ``msg_id`` from the current state (None if this vehicle cannot produce it)."""
         if msg_id in POSE_MESSAGES:
             return self._pose_message(msg_id, self._t_s(), pose or self._pose())

@@ -57,10 +57,10 @@ class BlockPlant:
         self._trigger = None
         try:
             buf, trigger = self._fn.buffer()
-            buf.set_arg(0, memoryview(self._x_in))
-            buf.set_arg(1, memoryview(self._c_in))
-            buf.set_res(0, memoryview(self._x_out))
-            buf.set_res(1, memoryview(self._thrust_out))
+            buf.set_arg(0, memoryview(self._x_in))  # type: ignore[arg-type]  # numpy types __buffer__ for 3.12+ only
+            buf.set_arg(1, memoryview(self._c_in))  # type: ignore[arg-type]  # numpy types __buffer__ for 3.12+ only
+            buf.set_res(0, memoryview(self._x_out))  # type: ignore[arg-type]  # numpy types __buffer__ for 3.12+ only
+            buf.set_res(1, memoryview(self._thrust_out))  # type: ignore[arg-type]  # numpy types __buffer__ for 3.12+ only
             self._buf, self._trigger = buf, trigger
         except (AttributeError, TypeError, RuntimeError):  # older CasADi: plain calls
             self._buf = None

@@ -13,6 +13,6 @@ def wrap_angle(theta_rad: np.ndarray | float) -> np.ndarray | float:
     if isinstance(theta_rad, (float, int)) and not isinstance(theta_rad, bool):
         a = float(theta_rad)
         return a if -math.pi < a <= math.pi else math.pi - (math.pi - a) % (2.0 * math.pi)
-    a = np.asarray(theta_rad, dtype=np.float64)
-    inside = (a > -np.pi) & (a <= np.pi)
-    return np.where(inside, a, np.pi - np.mod(np.pi - a, 2.0 * np.pi))
+    arr = np.asarray(theta_rad, dtype=np.float64)
+    inside = (arr > -np.pi) & (arr <= np.pi)
+    return np.where(inside, arr, np.pi - np.mod(np.pi - arr, 2.0 * np.pi))
