@@ -380,6 +380,7 @@ def _greedy_values(world: GridWorld, res: RTDPResult, stay_put: bool = False) ->
     ff = far_field(world.p_success, world.gamma)
     pos = res.outside_states
     posw = res.outside_weights
+    assert pos is not None and posw is not None  # the far-field RTDP always records its outside rule
     w_max = float(posw.max()) * ff.axis_excess if posw.size else 0.0
     targets = make_targets(pos, posw, w_max, world.width, world.height)
     return GreedyValues(loc, res.values, targets, ff.ratio_table, ff.window, ff.prefactor)

@@ -18,6 +18,8 @@ seeded by size and index:
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from bnirl.gridworld.cells import ci_list, rle_decode
@@ -28,7 +30,7 @@ REFERENCE = "bnirl-vi"
 SERIAL = "bnirl-rtdp"
 
 
-def by_demonstration(result: dict, column: str) -> dict[int, object]:
+def by_demonstration(result: dict, column: str) -> dict[int, Any]:
     """A ``per_run`` column keyed by demonstration index (empty where the result has none)."""
     first = int(result.get("first_repeat", 0))
     values = result.get("per_run", {}).get(column, [])

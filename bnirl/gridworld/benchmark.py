@@ -24,6 +24,7 @@ import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -183,7 +184,7 @@ def run_once(
         mem = peak_mb(pids)
         subgoals = res.subgoal_of_observation
         paper = bnirl_paper_loss(world, demo, subgoals, tie_tol=cfg.tie_tol)
-        extra = {
+        extra: dict[str, Any] = {
             "planner_loss": res.policy_loss,
             "planner_loss_count": float(res.policy_loss_count),
             "partitions": float(res.posterior.n_partitions),

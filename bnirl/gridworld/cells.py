@@ -11,7 +11,9 @@ run's own figures, enough to pool cells run in parts: :func:`runs_from_result`).
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import TypeVar, cast
 
 import numpy as np
 
@@ -119,23 +121,23 @@ class Cell:
         base["eval_seconds"] = float(np.mean([r.eval_seconds for r in runs]))
         base["eval_seconds_max"] = float(max(r.eval_seconds for r in runs))
         if _have(runs, "target_agreement"):
-            agree = summarize([r.target_agreement for r in runs], lower=0.0, upper=1.0)
+            agree = summarize(_present(r.target_agreement for r in runs), lower=0.0, upper=1.0)
             base["target_agreement"] = agree.mean
             base["target_agreement_ci95"] = ci_list(agree.ci95)
             base["target_agreement_min"] = agree.min
-            base["target_distance_mean"] = float(np.mean([r.target_distance for r in runs]))
+            base["target_distance_mean"] = float(np.mean(_present(r.target_distance for r in runs)))
         if _have(runs, "partitions"):
-            base["partitions_mean"] = float(np.mean([r.partitions for r in runs]))
+            base["partitions_mean"] = float(np.mean(_present(r.partitions for r in runs)))
         if _have(runs, "load_1min"):
-            base["load_average_mean"] = float(np.mean([r.load_1min for r in runs]))
-            base["load_average_max"] = float(max(r.load_1min for r in runs))
+            base["load_average_mean"] = float(np.mean(_present(r.load_1min for r in runs)))
+            base["load_average_max"] = float(max(_present(r.load_1min for r in runs)))
         base["peak_mb"] = max(r.peak_mb for r in runs)
         base["candidates_mean"] = float(np.mean([r.candidates for r in runs]))
         base["observations_mean"] = float(np.mean([r.observations for r in runs]))
         if self.method.uses_rtdp:
-            base["rounds_mean"] = float(np.mean([r.rounds for r in runs]))
-            base["sample_states_mean"] = float(np.mean([r.sample_states for r in runs]))
-            base["grew_fraction"] = float(np.mean([r.grew for r in runs]))
+            base["rounds_mean"] = float(np.mean(_present(r.rounds for r in runs)))
+            base["sample_states_mean"] = float(np.mean(_present(r.sample_states for r in runs)))
+            base["grew_fraction"] = float(np.mean(_present(r.grew for r in runs)))
         if self.method.learner == "abbeel":
             mix = loss_fields(
                 "planner_loss_mixture",
@@ -156,13 +158,23 @@ def _have(runs: list[RunRecord], name: str) -> bool:
     return all(getattr(r, name) is not None for r in runs)
 
 
+_T = TypeVar("_T")
+
+
+def _present(values: Iterable[_T | None]) -> list[_T]:
+    """``values`` as a list, every one present (as :func:`_have` or the method checked before): typed without None."""
+    out = list(values)
+    assert all(v is not None for v in out), "a run lacks a figure its method records"
+    return cast("list[_T]", out)
+
+
 def per_run_fields(runs: list[RunRecord]) -> dict[str, list]:
     """Every run's own figures (``per_run`` of a result): the :data:`COLUMNS` every run has,
     and the subgoals run-length encoded (``subgoals_rle``) with their digest."""
     cols = {col: [getattr(r, attr) for r in runs] for col, attr in COLUMNS.items() if _have(runs, attr)}
     if _have(runs, "subgoals"):
-        cols["subgoals_rle"] = [rle_encode(r.subgoals) for r in runs]
-        cols["subgoals_sha1"] = [subgoals_digest(r.subgoals) for r in runs]
+        cols["subgoals_rle"] = [rle_encode(s) for s in _present(r.subgoals for r in runs)]
+        cols["subgoals_sha1"] = [subgoals_digest(s) for s in _present(r.subgoals for r in runs)]
     return cols
 
 

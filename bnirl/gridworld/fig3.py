@@ -41,6 +41,7 @@ import math
 import os
 import subprocess
 import sys
+from typing import Any
 
 from bnirl.gridworld.agreement import annotate
 from bnirl.gridworld.benchmark import BenchConfig, SweepOutcome, run_benchmark
@@ -360,7 +361,7 @@ def results_of(outcome: SweepOutcome) -> list[dict]:
     return results
 
 
-def _run(args: argparse.Namespace, log) -> dict[str, object]:
+def _run(args: argparse.Namespace, log) -> dict[str, Any]:
     if args.figure1:
         data = figure1_data(seed=args.seed, subgoals=args.subgoals)
         write_figure1(data, args.figure1)
@@ -378,7 +379,7 @@ def _run(args: argparse.Namespace, log) -> dict[str, object]:
         labels = {m: METHODS[m].label for m in args.method_list}
         write_fig3(results, labels, args.plot, f"Grid World, {args.repeats} random demonstrations per size")
         log(f"wrote {args.plot}")
-    out = {"results": results, "config": sweep_config(args, outcome)}
+    out: dict[str, Any] = {"results": results, "config": sweep_config(args, outcome)}
     if args.out:
         write_json_atomic(out, args.out)
         log(f"wrote {args.out}")

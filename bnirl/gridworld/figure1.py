@@ -108,4 +108,4 @@ def figure1_data(
             boundary=config.boundary,
         )
         snaps.append((r, states, values))
-    return Figure1Data(world, demo, goal, res, snaps, s, tried, config.boundary)
+    return Figure1Data(world, demo, goal, res, snaps, s, boundary=config.boundary, tried=tried)

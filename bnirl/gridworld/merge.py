@@ -60,7 +60,8 @@ def merge_parts(parts: list[dict]) -> dict:
                 replaced.append({"method": key[0], "states": key[1], "by_part": i})
                 held.clear()
             held.append(new)
-    cells, pooled = {}, []
+    cells: dict[tuple[str, int], dict] = {}
+    pooled: list[dict] = []
     for key, held in segments.items():
         if len(held) == 1:
             cells[key] = held[0].result

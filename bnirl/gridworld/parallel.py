@@ -132,20 +132,12 @@ def plan_chunk(task: PlanTask) -> PlanResult:
         stats[:, 1] = 1
         stats[:, 2] = sweeps
         return PlanResult(q, stats)
-    plan = rtdp_subgoal_q if opt.planner == "rtdp" else farfield_subgoal_q
-    config = opt.rtdp if opt.planner == "rtdp" else opt.farfield
-    q, stats = plan(
-        world.next_state,
-        world.outcome_prob,
-        world.gamma,
-        world.width,
-        goals,
-        task.starts,
-        task.query,
-        c=opt.c,
-        config=config,
-        workspace=_workspace(task.spec),
-    )
+    args = (world.next_state, world.outcome_prob, world.gamma, world.width, goals, task.starts, task.query)
+    workspace = _workspace(task.spec)
+    if opt.planner == "rtdp":  # one call per planner, so each gets its own config type
+        q, stats = rtdp_subgoal_q(*args, c=opt.c, config=opt.rtdp, workspace=workspace)
+    else:
+        q, stats = farfield_subgoal_q(*args, c=opt.c, config=opt.farfield, workspace=workspace)
     return PlanResult(q, stats)
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
 @dataclass(frozen=True)
@@ -66,7 +67,7 @@ class SparseRewards:
         return self.at(np.arange(self.n_states))
 
 
-def subgoal_rewards(goals: np.ndarray, n_states: int, c: float = 1.0) -> SparseRewards:
+def subgoal_rewards(goals: ArrayLike, n_states: int, c: float = 1.0) -> SparseRewards:
     """One eq.-4 reward per goal state: ``c`` at the goal, 0 elsewhere."""
     goals = np.asarray(goals, dtype=np.int64).reshape(-1, 1)
     return SparseRewards(goals, np.full(goals.shape, float(c)), n_states)

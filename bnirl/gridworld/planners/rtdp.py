@@ -56,6 +56,7 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from bnirl.gridworld.planners import rtdp_kernels as kern
 from bnirl.gridworld.planners.rtdp_kernels import OUTSIDE_VALUE
@@ -170,8 +171,8 @@ def rtdp(
     outcome_prob: np.ndarray,
     gamma: float,
     width: int,
-    reward_states: np.ndarray,
-    reward_values: np.ndarray,
+    reward_states: ArrayLike,
+    reward_values: ArrayLike,
     starts: np.ndarray,
     query: np.ndarray | None = None,
     *,
@@ -266,8 +267,8 @@ def solve_sample_set(
     outcome_prob: np.ndarray,
     gamma: float,
     width: int,
-    reward_states: np.ndarray,
-    reward_values: np.ndarray,
+    reward_states: ArrayLike,
+    reward_values: ArrayLike,
     states: np.ndarray,
     *,
     tol: float = DEFAULT_RTDP_TOL,

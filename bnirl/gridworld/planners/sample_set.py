@@ -29,6 +29,7 @@ from typing import NamedTuple
 
 import numba
 import numpy as np
+from numpy.typing import ArrayLike
 
 from bnirl.gridworld.planners.targets import BRUTE_MAX, brute_nearest, build_index, nearest
 from bnirl.gridworld.planners.value_iteration import is_slip_matrix
@@ -123,7 +124,7 @@ def slip_model(next_state: np.ndarray, outcome_prob: np.ndarray, gamma: float, w
     return Model(nxt, float(slip[0]), float(slip[1]), float(gamma), int(width))
 
 
-def check_states(arr: np.ndarray, n: int, name: str) -> np.ndarray:
+def check_states(arr: ArrayLike, n: int, name: str) -> np.ndarray:
     """``arr`` as contiguous int64 states, raising unless every entry is in ``[0, n)``."""
     out = np.ascontiguousarray(arr, dtype=np.int64).ravel()
     if out.size and (out.min() < 0 or out.max() >= n):
@@ -148,8 +149,8 @@ def checked_inputs(
     outcome_prob: np.ndarray,
     gamma: float,
     width: int,
-    reward_states: np.ndarray,
-    reward_values: np.ndarray,
+    reward_states: ArrayLike,
+    reward_values: ArrayLike,
     starts: np.ndarray,
     query: np.ndarray | None,
     workspace: Workspace | None,

@@ -303,6 +303,7 @@ def subgoal_q_streamed(
         if not vi.converged:
             raise RuntimeError("value iteration did not converge")
         q[lo:hi] = q_values(next_state, outcome_prob, gamma, rewards, vi.values, query)
+        assert vi.column_sweeps is not None  # value_iteration always counts them
         sweeps[lo:hi] = vi.column_sweeps
         del vi  # the chunk's value tables go before the next chunk's are made
     return q, sweeps
