@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import overload
 
 import numpy as np
 
@@ -97,6 +98,10 @@ class Frame:
                 out[:, k] = pose[:, c]
         return out
 
+    @overload
+    def per_axis(self, values: tuple[float, ...], what: str) -> tuple[float, ...]: ...
+    @overload
+    def per_axis(self, values: None, what: str) -> None: ...
     def per_axis(self, values: tuple[float, ...] | None, what: str) -> tuple[float, ...] | None:
         """``values`` checked to hold one number per axis (None stays None)."""
         if values is None:

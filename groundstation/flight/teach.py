@@ -24,7 +24,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import BinaryIO
+from typing import BinaryIO, cast
 
 import numpy as np
 
@@ -415,7 +415,7 @@ class _RawPoses:
             with contextlib.suppress(OSError):
                 os.ftruncate(self._file.fileno(), self._whole_bytes)
             return
-        self._whole_bytes += len(data.obj)
+        self._whole_bytes += len(cast(bytes, data.obj))  # the view's own bytes (typeshed: any Buffer)
 
     def __enter__(self) -> _RawPoses:
         return self

@@ -444,7 +444,10 @@ def split_flights(streams: LogStreams, settings: FlightSettings = FlightSettings
         for interval in intervals:
             index += 1
             result = _one_flight(streams, int(boot), index, interval, t_pos, pos_values, settings)
-            (flights if isinstance(result, RawFlight) else skipped).append(result)
+            if isinstance(result, RawFlight):
+                flights.append(result)
+            else:
+                skipped.append(result)
     if duplicates:
         notes.append(f"{duplicates} repeated position sample(s) dropped (the same message over two links)")
     return FlightLog(source=streams.source, flights=tuple(flights), skipped=tuple(skipped), notes=tuple(notes))

@@ -74,12 +74,19 @@ def _check_time_steps(t: np.ndarray, dt: np.ndarray, line_numbers: list[int], so
 def read_tlog(path: str | Path) -> RawTrack:
     """Poses of the vehicle in a telemetry log; raise :class:`DemoFormatError` if there are none."""
     from groundstation.wire import tlog
-    from groundstation.wire.telemetry import POSE_MESSAGES, PoseAssembler, is_vehicle_heartbeat, samples_to_arrays
+    from groundstation.wire.telemetry import (
+        POSE_MESSAGES,
+        PoseAssembler,
+        PoseSample,
+        is_vehicle_heartbeat,
+        samples_to_arrays,
+    )
 
     path = Path(path)
     vehicle: int | None = None
     local, mocap = PoseAssembler(), PoseAssembler()
-    local_samples, mocap_samples = [], []
+    local_samples: list[PoseSample] = []
+    mocap_samples: list[PoseSample] = []
     try:
         for _, msg in tlog.read_tlog(path):
             kind = msg.get_type()
@@ -88,7 +95,9 @@ def read_tlog(path: str | Path) -> RawTrack:
             if kind not in POSE_MESSAGES:
                 continue
             if kind == "ATT_POS_MOCAP":
-                mocap_samples.append(mocap.add(msg))
+                sample = mocap.add(msg)
+                if sample is not None:  # (a message its decoder refuses gives none)
+                    mocap_samples.append(sample)
             elif vehicle is None or msg.get_srcSystem() == vehicle:
                 sample = local.add(msg)
                 if sample is not None:

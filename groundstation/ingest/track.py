@@ -75,7 +75,7 @@ class Demonstration:
     """Where it came from (file path), for messages and reports."""
     frame: Frame = field(default=None)  # type: ignore[assignment]
     """The frame of ``pose``; by default the one whose poses have D columns."""
-    segment: np.ndarray = field(default=None)  # type: ignore[assignment]
+    segment: np.ndarray = field(default=None)  # type: ignore[arg-type]  # None: filled in __post_init__
     """(N,) index of the continuous segment each sample belongs to (all 0 without gaps)."""
     roll_pitch: np.ndarray | None = None
     """(N, 2) roll and pitch, radians, when a 3-D source has them."""

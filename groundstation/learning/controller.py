@@ -65,7 +65,8 @@ class Controller(Protocol):
     """The likelihood's outlier floor tuned for this controller (:func:`bnirl.likelihood.with_outliers`; 0:
     none)."""
 
-    if TYPE_CHECKING:  # frozen dataclasses: hashable, as the lru_cache on _evaluator needs
+    if TYPE_CHECKING:  # frozen dataclasses: hashable (the lru_cache on _evaluator), fields() and replace() apply
+        __dataclass_fields__: ClassVar[dict[str, Any]]
 
         def __hash__(self) -> int: ...
 

@@ -111,7 +111,7 @@ def join_flights(demos: Sequence[Demonstration]) -> tuple[Demonstration, np.ndar
         source=" + ".join(flight_name(d) for d in demos),
         frame=frame,
         segment=np.concatenate(segments),
-        roll_pitch=None if any(a is None for a in attitudes) else np.vstack(attitudes),
+        roll_pitch=None if any(a is None for a in attitudes) else np.vstack([a for a in attitudes if a is not None]),
         home=first.home,
         home_source=first.home_source,
     )

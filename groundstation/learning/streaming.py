@@ -193,6 +193,7 @@ class StreamingLearner:
         rows = np.arange(n)
         cols = np.arange(g)
         if reuse:
+            assert old is not None and self._d2 is not None and self._cand_pose is not None  # reuse says so
             m = min(old.n, n)
             same_obs = np.zeros(n, dtype=bool)
             same_obs[:m] = np.all(old.pose[:m] == demo.pose[:m], axis=1) & np.all(old.vel[:m] == demo.vel[:m], axis=1)
@@ -282,7 +283,7 @@ class StreamingLearner:
         offline = learn_from_distances(demo, dist, self.settings)
         streamed = state.result if state is not None else None
         agreed = streamed is not None and same_subgoals(streamed, offline)
-        return Finished(streamed if agreed else offline, streamed, agreed)
+        return Finished(streamed if agreed and streamed is not None else offline, streamed, agreed)
 
 
 def warm_up(settings: LearnSettings) -> float:

@@ -19,7 +19,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from groundstation.mavlink.link import (
     DEFAULT_RETRIES,
@@ -199,6 +199,12 @@ class Transfer:
         self.started_s = 0.0
         self.finished_s = 0.0
         self.error: MissionTransferError | None = None
+
+    if TYPE_CHECKING:  # what each transfer defines (UploadTransfer, DownloadTransfer)
+
+        def start(self, now: float) -> list[Any]: ...
+        def on_message(self, msg: Any, now: float) -> list[Any]: ...
+        def on_timeout(self, now: float, vehicle_alive: bool) -> list[Any]: ...
 
     @property
     def finished(self) -> bool:

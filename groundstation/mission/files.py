@@ -290,7 +290,10 @@ def parse_wpl(text: str, path: Path, notes: list[str] | None = None) -> Mission:
         if seq == 0 and command == 0:
             command = CMD_NAV_WAYPOINT  # Mission Planner writes the home row with command 0
         x, y = _xy_to_int(path, line_no, frame, command, x_value, y_value, "wpl", notes, seq)
-        items.append(MissionItem(seq, frame, command, current, autocontinue, *params, x, y, z, MISSION_TYPE_MISSION))
+        p1, p2, p3, p4 = params  # always four
+        items.append(
+            MissionItem(seq, frame, command, current, autocontinue, p1, p2, p3, p4, x, y, z, MISSION_TYPE_MISSION)
+        )
     if not items:
         raise MissionFileError(path, len(lines), "no mission items after the header")
     if renumbered:
@@ -389,7 +392,7 @@ def command_label(command: int) -> str:
 # ---------------------------------------------------------------------------------------------- QGC .plan
 
 
-class _LineDict(dict):  # type: ignore[type-arg]
+class _LineDict(dict):
     """A JSON object that remembers the line it started on (for error messages)."""
 
     line: int | None = None
@@ -402,13 +405,15 @@ def _loads_with_lines(text: str) -> Any:
 
     def parse_object(s_and_end, strict, scan_once, object_hook, object_pairs_hook, memo=None):  # noqa: ANN001
         _, start = s_and_end
-        obj, end = json.decoder.JSONObject(s_and_end, strict, scan_once, object_hook, object_pairs_hook, memo)
+        obj, end = json.decoder.JSONObject(  # type: ignore[attr-defined]  # private json API, not in typeshed
+            s_and_end, strict, scan_once, object_hook, object_pairs_hook, memo
+        )
         wrapped = _LineDict(obj)
         wrapped.line = bisect.bisect_left(newlines, start) + 1
         return wrapped, end
 
-    decoder.parse_object = parse_object  # type: ignore[assignment]
-    decoder.scan_once = json.scanner.py_make_scanner(decoder)  # type: ignore[assignment]
+    decoder.parse_object = parse_object  # type: ignore[attr-defined]  # private json API, not in typeshed
+    decoder.scan_once = json.scanner.py_make_scanner(decoder)  # type: ignore[attr-defined]  # private json API, not in typeshed
     return decoder.decode(text)
 
 
@@ -767,6 +772,7 @@ def _parse_fence(path: Path, raw: Any) -> Fence:
             isinstance(radius, (int, float)) and not isinstance(radius, bool) and math.isfinite(radius) and radius > 0
         ):
             raise MissionFileError(path, cl, f"{where}: circle.radius must be a number > 0 (metres)")
+        assert isinstance(circle, dict)  # the radius was read from it
         lat, lon = _latlon(path, cl, where, circle.get("center"))
         inclusion = entry.get("inclusion", True)
         if not isinstance(inclusion, bool):

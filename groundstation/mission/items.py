@@ -148,12 +148,14 @@ class MissionOptions:
 
 def position_item(command: int, params: tuple[float, float, float, float], x: int, y: int, z: float) -> MissionItem:
     """A located item in MAV_FRAME_GLOBAL_RELATIVE_ALT_INT (x, y: degrees x 1e7; z: metres above home)."""
-    return MissionItem(0, FRAME_GLOBAL_RELATIVE_ALT_INT, command, 0, 1, *(float(p) for p in params), x, y, float(z))
+    return MissionItem(
+        0, FRAME_GLOBAL_RELATIVE_ALT_INT, command, 0, 1, *params, x, y, float(z)
+    )  # params made float there
 
 
 def mission_frame_item(command: int, params: tuple[float, float, float, float]) -> MissionItem:
     """An item without a location (MAV_FRAME_MISSION)."""
-    return MissionItem(0, FRAME_MISSION, command, 0, 1, *(float(p) for p in params), 0, 0, 0.0)
+    return MissionItem(0, FRAME_MISSION, command, 0, 1, *params, 0, 0, 0.0)  # params made float there
 
 
 def checked_visits(sequence: Sequence[int], n_subgoals: int, home: Home) -> Home:

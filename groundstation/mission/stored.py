@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -85,7 +86,7 @@ def ardupilot_stored(item: MissionItem, *, fixed_wing: bool = False) -> MissionI
     params = _stored_params(item.command, (item.param1, item.param2, item.param3, item.param4), fixed_wing)
     if params is None:
         return None
-    fields = dict(zip(("param1", "param2", "param3", "param4"), params, strict=True))
+    fields: dict[str, Any] = dict(zip(("param1", "param2", "param3", "param4"), params, strict=True))  # floats
     if command_has_location(item.command):
         fields["z"] = _stored_z(item)
     return dataclasses.replace(item, **fields)

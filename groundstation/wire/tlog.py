@@ -15,7 +15,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Any, cast
 
 from groundstation.atomic_file import OutputError
 
@@ -68,7 +68,7 @@ class TlogWriter:
                 self._fail(exc)
                 self.unwritten.append((t_s, bytes(packet)))
                 return
-            self._whole_bytes += len(record.obj)
+            self._whole_bytes += len(cast(bytes, record.obj))  # the view's own bytes (typeshed: any Buffer)
             self.records += 1
 
     def _fail(self, exc: OSError) -> None:
