@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 ARM_HALF_SPAN_M = 0.2
 """Half the drawn arm length (motor to motor), a little under the real vehicle's to keep corners apart."""
@@ -22,7 +23,7 @@ THRUST_ARROW_M = 0.3
 """Length of the drawn thrust axis (body up)."""
 
 
-def plane_points(y_m: np.ndarray, z_m: np.ndarray) -> np.ndarray:
+def plane_points(y_m: ArrayLike, z_m: ArrayLike) -> np.ndarray:
     """Planar ``(y, z)`` to Rerun 2D positions ``(y, -z)`` (up is up on screen)."""
     return np.column_stack([np.asarray(y_m, dtype=np.float64), -np.asarray(z_m, dtype=np.float64)])
 

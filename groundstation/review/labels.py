@@ -23,11 +23,16 @@ COMMAND_NAMES = {16: "waypoint", 22: "takeoff", 21: "land", 20: "return to launc
 class PlanarItemLike(Protocol):
     """What the labels need of a mission item in the plane (``groundstation.mission.items.PlanarItem``)."""
 
-    seq: int
-    command: int
-    y_m: float
-    z_m: float
-    roll_rad: float | None
+    @property
+    def seq(self) -> int: ...
+    @property
+    def command(self) -> int: ...
+    @property
+    def y_m(self) -> float: ...
+    @property
+    def z_m(self) -> float: ...
+    @property
+    def roll_rad(self) -> float | None: ...
 
 
 @dataclass(frozen=True)

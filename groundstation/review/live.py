@@ -109,7 +109,7 @@ class LiveView:
             if web:
                 server = rr.GrpcServerSink()
                 sinks.append(server)
-                rr.serve_web_viewer(open_browser=False, connect_to=server.uri())
+                rr.serve_web_viewer(open_browser=False, connect_to=server.uri)  # a property (rerun-sdk 0.41)
             to_viewer.set_sinks(*sinks)
             recordings.append(to_viewer)
         self.rec = _Tee(recordings)

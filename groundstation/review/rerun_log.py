@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
+from numpy.typing import ArrayLike
 
 from groundstation.atomic_file import atomic_write_bytes, check_writable
 from groundstation.flight.log import Event
@@ -203,7 +204,7 @@ def log_body(
     )
 
 
-def log_static_bodies(rec: rr.RecordingStream, entity: str, pose: np.ndarray, rgba: Sequence) -> None:
+def log_static_bodies(rec: rr.RecordingStream, entity: str, pose: np.ndarray, rgba: ArrayLike) -> None:
     """Vehicle drawings of several poses at once (subgoal poses, snapshots), one colour per pose."""
     if pose.shape[0] == 0:
         return

@@ -210,7 +210,7 @@ def _write_row(w: DataFlashWriter, rows: LogRows, i: int, us: int, fix: bool, ge
     fields = _row_fields(rows, i, us, geo)
     gps = fields["GPS"]
     if i % 2 == 0:
-        status = {"Status": 3 if fix else 1, "NSats": 14 if fix else 0}
+        status: dict[str, float] = {"Status": 3 if fix else 1, "NSats": 14 if fix else 0}
         if not fix:
             status |= {"Lat": 0.0, "Lng": 0.0}
         week_ms = {"TimeMS": gps["GMS"], "T": us // 1000}  # 3.2: TimeMS is the GPS time of week, T the boot time

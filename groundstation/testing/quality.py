@@ -91,6 +91,10 @@ def summarise(runs: Sequence[dict]) -> dict:
     def q(x: np.ndarray, p: float) -> float | None:
         return float(np.quantile(x, p)) if x.size else None
 
+    def q_deg(x: np.ndarray, p: float) -> float | None:
+        v = q(x, p)
+        return None if v is None else math.degrees(v)
+
     n = max(len(runs), 1)
     return {
         "demonstrations": len(runs),
@@ -98,9 +102,9 @@ def summarise(runs: Sequence[dict]) -> dict:
         "raw_count_rate": sum(r["raw_count_ok"] for r in runs) / n,
         "position_err_m": {"median": q(pos, 0.5), "p95": q(pos, 0.95), "max": q(pos, 1.0)},
         "roll_err_deg": {
-            "median": None if not roll.size else math.degrees(q(roll, 0.5)),
-            "p95": None if not roll.size else math.degrees(q(roll, 0.95)),
-            "max": None if not roll.size else math.degrees(q(roll, 1.0)),
+            "median": q_deg(roll, 0.5),
+            "p95": q_deg(roll, 0.95),
+            "max": q_deg(roll, 1.0),
         },
         "sequence_exact_rate": sum(r["sequence_exact"] for r in runs) / n,
         "sequence_similarity_mean": float(np.mean([r["sequence_similarity"] for r in runs])) if runs else None,

@@ -270,7 +270,8 @@ def _legs(plan: FlightPlan, rng: np.random.Generator) -> list[Leg]:
             after = wps[(w + 1) % len(wps)]
             if min(np.hypot(*(wp[:2] - before[:2])), np.hypot(*(after[:2] - wp[:2]))) < 1.0:
                 cut = min(cut, lim.wp_radius_m)  # a vertical leg's corner is not blended: reached at WPNAV_RADIUS
-            legs.append((tuple(float(c) for c in wp), cut, _corner_speed(lim, before, wp, after, cut), w, 0.0))
+            north, east, up = (float(c) for c in wp)  # (W, 3) waypoints
+            legs.append(((north, east, up), cut, _corner_speed(lim, before, wp, after, cut), w, 0.0))
     last = legs[-1][0]
     legs[-1] = (last, 0.0, 0.0, legs[-1][3], plan.end_hover_s)  # the last waypoint is reached (and held) first
     if plan.end == "land":  # LAND where it is: down at WPNAV_SPEED_DN to LAND_ALT_LOW, then at LAND_SPEED

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -129,7 +130,7 @@ def _home_message(rows: LogRows, tb: int, mav) -> object:
 
 def _tlog_messages(
     rows: LogRows, faults: LogFaults, mav, mission: str | None, float_items: bool
-) -> Iterator[tuple[float, object, int]]:
+) -> Iterator[tuple[float, Any, int]]:
     """``(t_since_power_up_s, message, source system)`` in sending order."""
     from groundstation.testing.tlog_mission import MissionTraffic
 
