@@ -352,6 +352,7 @@ def run(args: argparse.Namespace) -> int:
             t_connected = time.perf_counter()
             result = _fly(session, args, plan, options)
             link = link_facts(session, result, args)
+            assert session.tlog is not None  # gcs fly always records one (tlog_path above)
             result = F.finish_log(result, session.tlog)
             tlog_error = session.take_tlog_error()
             bundled, url = session.bundled, session.url
@@ -359,6 +360,7 @@ def run(args: argparse.Namespace) -> int:
     output_errors = [] if tlog_error is None else [tlog_error]
     if args.rrd is not None:
         try:
+            assert result.log is not None  # finish_log read it back
             profile.write_flight_recording(args.rrd, result.log, result.mission, plan.learned)  # imports rerun
             files["rrd"] = str(args.rrd)
         except OutputError as exc:  # the flight flew: its report is still printed, the failure after it

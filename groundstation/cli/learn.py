@@ -35,6 +35,7 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from groundstation.cli.common import (
     EXIT_OK,
@@ -74,6 +75,10 @@ from groundstation.mission.items import Mission
 from groundstation.mission.validate import MissionRejected
 from groundstation.profiles import FrameProfile, profile_for
 from vehicle_sim.protocol.geodesy import DEFAULT_HOME, Home
+
+if TYPE_CHECKING:
+    from groundstation.frames import Frame
+    from groundstation.ingest.track import Demonstration
 
 
 def configure(name: str, p: argparse.ArgumentParser) -> None:
@@ -174,12 +179,14 @@ def run_joint(args: argparse.Namespace, files: list[Path], refused: list[str]) -
     jobs = [job_of(args, path) for path in files]
     loaded = load_files(jobs, workers=args.workers or max(1, min(len(jobs), os.cpu_count() or 1)))
     bad = len(refused)
-    frames, demos = [], []
+    frames: list[tuple[str, Frame]] = []
+    demos: list[Demonstration] = []
     for one in loaded:
         if one.refusal is not None:
             print(f"gcs: error: {one.refusal}", file=sys.stderr, flush=True)
             bad += 1
             continue
+        assert one.frame is not None  # a file read without refusal has its frame
         frames.append((one.path, one.frame))
         demos += one.demos
     if len({f.name for _, f in frames}) > 1:

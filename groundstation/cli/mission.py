@@ -7,7 +7,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from groundstation.cli.common import EXIT_OK, RuntimeFailure, UsageError, positive_float, writable_outputs
 from groundstation.cli.options import vehicle_limits
@@ -32,7 +34,7 @@ from groundstation.mission.files import (
     write_mission,
 )
 from groundstation.mission.validate import ArenaLimits, MissionRejected, validate_mission
-from vehicle_sim.protocol.geofence import Fence
+from vehicle_sim.protocol.geofence import Fence, RallyPoint
 
 UNSUPPORTED = 3
 """MAV_MISSION_UNSUPPORTED: a vehicle without fence or rally storage answers an upload of them so."""
@@ -121,10 +123,11 @@ def is_plan_file(path: Path) -> bool:
 def upload_fence_and_rally(link: Link, plan: MissionFile, *, verify: bool = True) -> dict[str, int]:
     """MISSION_TYPE_FENCE and _RALLY of a plan; a vehicle without them may refuse empty ones (nothing to clear)."""
     done: dict[str, int] = {}
-    for name, items_of, send in (
+    kinds: tuple[tuple[str, Fence | tuple[RallyPoint, ...], Callable[..., Any]], ...] = (
         ("fence", plan.fence, upload_fence),
         ("rally", plan.rally, upload_rally),
-    ):
+    )
+    for name, items_of, send in kinds:
         empty = items_of.empty if isinstance(items_of, Fence) else not items_of
         try:
             done[name] = send(link, items_of, verify=verify).items
@@ -147,7 +150,8 @@ def run_download(args: argparse.Namespace) -> int:
     with vehicle_session(SessionConfig.from_args(args)) as session:
         link = session.link
         result = download(link)
-        fence, rally = Fence(), ()
+        fence = Fence()
+        rally: tuple[RallyPoint, ...] = ()
         try:
             fence = download_fence(link)
             rally = download_rally(link, result.mission.home.alt_m)

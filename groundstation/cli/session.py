@@ -146,7 +146,8 @@ def vehicle_session(
     try:
         url = config.connect
         if url is None:
-            extra = ("--signing-key", config.signing_key) if signing is not None else ()
+            # (signing is set exactly when the key is)
+            extra = ("--signing-key", config.signing_key) if config.signing_key is not None else ()
             sitl = BundledSitl(speedup=config.speedup, seed=config.seed, extra_args=extra + config.sitl_args)
             url = sitl.start()
             progress(f"bundled SITL started (speedup {config.speedup:g}) on {url}")

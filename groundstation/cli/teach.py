@@ -303,6 +303,11 @@ def _demonstrate(args: argparse.Namespace, link: Link | None, paths: Paths, view
         subgoals = len(state.result.subgoals)
         progress(f"{state.samples} poses, {subgoals} subgoal{'s' * (subgoals != 1)} (lag {lag_s:.2f} s)")
 
+    def on_restart(source: str) -> None:
+        progress(f"poses from {source} now: the demonstration starts again")
+        if view is not None:
+            view.restart()
+
     shown = demonstrate(
         items,
         settings_for=lambda f: learn_settings(args, f),
@@ -312,10 +317,7 @@ def _demonstrate(args: argparse.Namespace, link: Link | None, paths: Paths, view
         frame=frame,
         on_sample=view.sample if view is not None else None,
         on_update=on_update,
-        on_restart=lambda source: (
-            progress(f"poses from {source} now: the demonstration starts again"),
-            view.restart() if view is not None else None,
-        ),
+        on_restart=on_restart,
     )
     if terminal is not None:
         terminal.demonstrating.clear()
@@ -441,6 +443,7 @@ def _run(args: argparse.Namespace, views: list[LiveView]) -> int:
             )
             result = F.fly_mission(link, mission, home=home, limits=limits, options=options)
             facts = link_facts(session, result, args)
+            assert session.tlog is not None  # a teach session always records one (paths.tlog)
             result = F.finish_log(result, session.tlog)
             tlog_error = session.take_tlog_error()
             bundled, url = session.bundled, session.url
@@ -448,6 +451,7 @@ def _run(args: argparse.Namespace, views: list[LiveView]) -> int:
     output_errors = [e for e in (shown.raw_error, tlog_error) if e is not None]
     if view is not None:
         try:
+            assert result.log is not None  # finish_log read it back
             view.flight(result.log)
             view.close()
             if args.rrd is not None:

@@ -282,8 +282,8 @@ class FlightMonitor:
             return (
                 self.current == self.last_nav_seq
                 and self.last_nav_seq - 1 in reached
-                and self.distance_to_current_m() is not None
-                and self.distance_to_current_m() <= self._radius(self.current)
+                and (distance_m := self.distance_to_current_m()) is not None
+                and distance_m <= self._radius(self.current)
             )
         return finished_items
 
@@ -363,7 +363,7 @@ class FollowOptions:
     link_timeout_s: float = DEFAULT_LINK_TIMEOUT_S
     on_interrupt: str = "loiter"
     clock: Callable[[], float] = time.monotonic
-    milestone: Callable[[str], None] = lambda name: None
+    milestone: Callable[[str], object] = lambda name: None  # (what it returns is ignored)
     """Called at ``"uploaded"`` (the mission on the vehicle, verified) and ``"started"`` (armed, mission started)."""
     confirm_by_heartbeat: bool = True
     """Wait for the vehicle's next HEARTBEAT to show the mode and the arming (up to a second each at ArduPilot's
