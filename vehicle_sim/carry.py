@@ -94,7 +94,7 @@ def load_track(path: str) -> CarryTrack:
                 raise CarryFileError(f"{path}:{lineno}: non-finite value")
             if rows and vals[0] <= rows[-1][0]:
                 raise CarryFileError(f"{path}:{lineno}: time {vals[0]} does not increase")
-            rows.append(vals)  # type: ignore[arg-type]
+            rows.append(vals)  # type: ignore[arg-type]  # four values, one per REQUIRED column
     if len(rows) < 2:
         raise CarryFileError(f"{path}: needs at least two samples")
     a = np.array(rows)

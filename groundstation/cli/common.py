@@ -8,6 +8,7 @@ import math
 import sys
 import time
 from pathlib import Path
+from typing import NoReturn
 
 EXIT_OK = 0
 EXIT_FAILURE = 1
@@ -32,7 +33,7 @@ class RuntimeFailure(Exception):
 class Parser(argparse.ArgumentParser):
     """argparse with one-line errors and exit status 2."""
 
-    def error(self, message: str) -> None:  # type: ignore[override]
+    def error(self, message: str) -> NoReturn:
         raise UsageError(f"{self.prog}: {message}")
 
 

@@ -515,7 +515,7 @@ class Link:
         """Queue of received messages of these types; source 'vehicle' (default), (sysid, compid) or None: any."""
         if source == "vehicle":
             source = self._vehicle_address()
-        sub = Subscription(self, frozenset(types), source, predicate)  # type: ignore[arg-type]
+        sub = Subscription(self, frozenset(types), source, predicate)  # type: ignore[arg-type]  # no longer "vehicle"
         with self._subs_lock:
             self._subs.append(sub)
         return sub

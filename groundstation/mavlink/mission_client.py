@@ -552,7 +552,7 @@ def vehicle_home(link: Link, **request: float) -> Home:
     ``request``'s timeouts), else, on ArduPilot (which keeps home as mission item 0), item 0 of its mission.
     HomeUnavailable naming every way tried when none answers."""
     try:
-        return link.request_home(**request)  # type: ignore[arg-type]
+        return link.request_home(**request)  # type: ignore[arg-type]  # retries: an int passed through **request
     except HomeUnavailable as exc:
         reason = str(exc)
     if link.vehicle is None or not link.vehicle.is_ardupilot:
