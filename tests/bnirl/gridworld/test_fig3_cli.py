@@ -120,6 +120,7 @@ def test_figure1_shows_the_sample_set_growing(tmp_path: Path, capsys):
     assert main(["--figure1", str(png), "--json"]) == 0
     fig = json.loads(capsys.readouterr().out)["figure1"]
     assert fig["grid"] == "40x40" and fig["converged"]
+    assert fig["boundary"] in ("stay-put", "zero-outside") and isinstance(fig["seeds_tried"], int)
     sizes = fig["sizes"]
     assert len(sizes) == fig["rounds"] and all(b > a for a, b in zip(sizes, sizes[1:], strict=False))
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
