@@ -65,6 +65,11 @@ class Controller(Protocol):
     """The likelihood's outlier floor tuned for this controller (:func:`bnirl.likelihood.with_outliers`; 0:
     none)."""
 
+    if TYPE_CHECKING:  # frozen dataclasses: hashable (the lru_cache on _evaluator), fields() and replace() apply
+        __dataclass_fields__: ClassVar[dict[str, Any]]
+
+        def __hash__(self) -> int: ...
+
     def action_scales(self, vel: np.ndarray) -> Any:
         """The demonstration's speed scales (normalisation and saturation) from its actions ``(N, D)``."""
         ...

@@ -19,7 +19,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from groundstation.mavlink.link import (
     DEFAULT_RETRIES,
@@ -199,6 +199,12 @@ class Transfer:
         self.started_s = 0.0
         self.finished_s = 0.0
         self.error: MissionTransferError | None = None
+
+    if TYPE_CHECKING:  # what each transfer defines (UploadTransfer, DownloadTransfer)
+
+        def start(self, now: float) -> list[Any]: ...
+        def on_message(self, msg: Any, now: float) -> list[Any]: ...
+        def on_timeout(self, now: float, vehicle_alive: bool) -> list[Any]: ...
 
     @property
     def finished(self) -> bool:
@@ -546,7 +552,7 @@ def vehicle_home(link: Link, **request: float) -> Home:
     ``request``'s timeouts), else, on ArduPilot (which keeps home as mission item 0), item 0 of its mission.
     HomeUnavailable naming every way tried when none answers."""
     try:
-        return link.request_home(**request)  # type: ignore[arg-type]
+        return link.request_home(**request)  # type: ignore[arg-type]  # retries: an int passed through **request
     except HomeUnavailable as exc:
         reason = str(exc)
     if link.vehicle is None or not link.vehicle.is_ardupilot:
