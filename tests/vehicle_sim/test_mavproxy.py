@@ -96,7 +96,12 @@ def load_and_start(proxy: MavProxy, wpl) -> None:
     proxy.send("mode AUTO")
     assert proxy.wait_line("DO_SET_MODE: ACCEPTED"), proxy.seen
     proxy.send("arm throttle")
-    assert proxy.wait_line("COMPONENT_ARM_DISARM: ACCEPTED"), "\n".join(proxy.seen)
+    # MAVProxy prints the ACK, and "ARMED" when the vehicle's heartbeat says so; on a loaded machine the ACK line
+    # was once missing from its console though the vehicle armed and flew (2 of 1,209 tests in one CI run), so
+    # either line is the vehicle doing what MAVProxy asked
+    assert proxy.wait_line("COMPONENT_ARM_DISARM: ACCEPTED") or any(line.strip() == "ARMED" for line in proxy.seen), (
+        "\n".join(proxy.seen)
+    )
 
 
 def fly_square(proxy: MavProxy, observer, wpl) -> None:
