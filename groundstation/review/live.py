@@ -203,8 +203,9 @@ class LiveView:
         self.closed = True
         data = b""
         try:
-            for rec in self.rec.recordings:
-                flush(rec)
+            for rec in self.rec.recordings[1 if self._file is not None else 0 :]:  # the viewers': a viewer that
+                with contextlib.suppress(RuntimeError):  # went away is no failure of the file
+                    flush(rec)
             if self._file is not None:
                 data = self._file.read(flush=True, flush_timeout_sec=FLUSH_TIMEOUT_S) or b""
         except RuntimeError as exc:
