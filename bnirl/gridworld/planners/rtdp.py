@@ -72,6 +72,8 @@ from bnirl.gridworld.planners.sample_set import (
 __all__ = [
     "BOUNDARIES",
     "OUTSIDE_VALUE",
+    "SEED_SOLVES",
+    "SOLVE_KERNELS",
     "UPDATES",
     "RTDPConfig",
     "RTDPResult",
@@ -84,6 +86,14 @@ BOUNDARIES = ("stay-put", "zero-outside")
 """Readings of the paper's sample-set boundary (module docstring); the first is the default."""
 UPDATES = ("trial", "full")
 """Per-round updates: Barto's backups along the trial, or a full re-solve of the sample set."""
+SEED_SOLVES = ("batched", "per-candidate")
+"""How :func:`rtdp_subgoal_q` solves the shared seed set: all candidates of a block together, or
+one candidate at a time (the earlier path, kept for comparison)."""
+SOLVE_KERNELS = ("streamlined", "original")
+"""Kernel of the per-candidate solves: the same sweeps with the closed form's denominators inverted
+once per solve, or the earlier kernel (kept for comparison)."""
+DEFAULT_SEED_BLOCK = 32
+"""Candidates per block of the batched seed solve (neighbours along the demonstration)."""
 DEFAULT_RTDP_TOL = 1e-5
 """Default bound on the distance of the values from the sample-set fixed point."""
 DEFAULT_MAX_ROUNDS = 100_000
@@ -109,6 +119,15 @@ class RTDPConfig:
     updates: str = UPDATES[0]
     """``"trial"`` (Barto's backups along each trial) or ``"full"`` (re-solve every round)."""
     trial_passes: int = DEFAULT_TRIAL_PASSES
+    seed_solve: str = SEED_SOLVES[0]
+    """:func:`rtdp_subgoal_q`'s seed solve: ``"batched"`` (blocks of candidates together) or
+    ``"per-candidate"``; the same fixed points, each within ``tol``."""
+    seed_block: int = DEFAULT_SEED_BLOCK
+    """Candidates per block of the batched seed solve."""
+    solve_kernel: str = SOLVE_KERNELS[0]
+    """Kernel of the per-candidate solves (final, every round with ``"full"``, the seed with
+    ``seed_solve="per-candidate"``): ``"streamlined"`` (denominators inverted once per solve) or
+    ``"original"`` (the earlier kernel)."""
 
     def __post_init__(self) -> None:
         if self.tol <= 0:
@@ -119,6 +138,12 @@ class RTDPConfig:
             raise ValueError(f"boundary must be one of {BOUNDARIES}, got {self.boundary!r}")
         if self.updates not in UPDATES:
             raise ValueError(f"updates must be one of {UPDATES}, got {self.updates!r}")
+        if self.seed_solve not in SEED_SOLVES:
+            raise ValueError(f"seed_solve must be one of {SEED_SOLVES}, got {self.seed_solve!r}")
+        if self.solve_kernel not in SOLVE_KERNELS:
+            raise ValueError(f"solve_kernel must be one of {SOLVE_KERNELS}, got {self.solve_kernel!r}")
+        if self.seed_block < 1:
+            raise ValueError(f"seed_block must be >= 1, got {self.seed_block}")
 
     def limits(self) -> Limits:
         """The kernel's view of these options."""
@@ -129,6 +154,7 @@ class RTDPConfig:
             self.boundary == "stay-put",
             self.updates == "full",
             int(self.trial_passes),
+            self.solve_kernel == "streamlined",
         )
 
 
@@ -141,6 +167,7 @@ class Limits(NamedTuple):
     stay_put: bool
     full_solve: bool
     passes: int
+    streamlined: bool
 
 
 @dataclass(frozen=True)
@@ -229,20 +256,99 @@ def rtdp_subgoal_q(
     admitted once for all goals. Goal ``g``'s simulations draw from
     ``default_rng([config.seed, g])``, so any split of ``goals`` over workers
     gives identical results.
+
+    With ``config.seed_solve == "batched"`` the seed set is solved for blocks of
+    candidates at once (:func:`seed_blocks`, :func:`~bnirl.gridworld.planners.rtdp_kernels.batched_seed_solve`).
+    The blocks are cut from *all* the demonstration's candidates (its unique
+    states, from ``starts``), not from ``goals``, and a block is solved whole
+    wherever one of its goals is asked for, so a goal's seed values (and hence
+    its run) do not depend on how the goals are split over workers.
     """
     inp = checked_goal_inputs(next_state, outcome_prob, gamma, width, goals, c, starts, query, workspace)
     limits = config.limits()
     with _seeded(inp) as n0:
+        seed_values, seed_sweeps = _batched_seed(inp, n0, config) if config.seed_solve == "batched" else (None, None)
 
         def one(i: int) -> RunStats:
             g = inp.reward_states[i : i + 1]
             rng = np.random.default_rng([config.seed, int(g[0])])
-            out = kern.run(
-                inp.model, inp.workspace.arrays, n0, g, inp.reward_values[i : i + 1], inp.starts, inp.query, rng, limits
-            )
+            if seed_values is None:
+                out = kern.run(
+                    inp.model,
+                    inp.workspace.arrays,
+                    n0,
+                    g,
+                    inp.reward_values[i : i + 1],
+                    inp.starts,
+                    inp.query,
+                    rng,
+                    limits,
+                )
+            else:
+                out = kern.run_seeded(
+                    inp.model,
+                    inp.workspace.arrays,
+                    n0,
+                    g,
+                    inp.reward_values[i : i + 1],
+                    inp.starts,
+                    inp.query,
+                    rng,
+                    limits,
+                    seed_values[:, i],
+                    int(seed_sweeps[i]),
+                )
             return RunStats(out.states, out.q, out.rounds, out.sweeps)
 
         return per_goal(inp, one)
+
+
+def seed_blocks(starts: np.ndarray, block: int) -> list[np.ndarray]:
+    """The demonstration's candidates (unique states of ``starts``) in blocks of ``block``, in the
+    order of their first visit: neighbours along the demonstration share a block."""
+    states, first = np.unique(np.asarray(starts, dtype=np.int64), return_index=True)
+    by_visit = states[np.argsort(first, kind="stable")]
+    return [by_visit[i : i + block] for i in range(0, by_visit.size, block)]
+
+
+def _goal_blocks(inp: Inputs, block: int) -> tuple[list[np.ndarray], dict[int, list[int]]]:
+    """The blocks (:func:`seed_blocks`, plus a block of its own for a goal that is not a
+    demonstration state) holding at least one of the call's goals, and each goal's indices."""
+    todo: dict[int, list[int]] = {}
+    for i, g in enumerate(inp.reward_states):
+        todo.setdefault(int(g), []).append(i)
+    blocks = seed_blocks(inp.starts, block)
+    candidates = {int(g) for blk in blocks for g in blk}
+    blocks += [np.array([g], dtype=np.int64) for g in todo if g not in candidates]
+    return [blk for blk in blocks if any(int(g) in todo for g in blk)], todo
+
+
+def _block_seed(inp: Inputs, n0: int, config: RTDPConfig, problem: tuple, blk: np.ndarray) -> tuple:
+    """(n0, b) seed-set values of a block's goals (each with the call's reward ``c``) and their sweeps."""
+    succ, n_self = problem
+    c = float(inp.reward_values[0])
+    rv = np.full(blk.size, c)
+    v = np.zeros((n0, blk.size))
+    sw = kern.batched_seed_solve(
+        inp.model, inp.workspace.arrays, n0, succ, n_self, np.ascontiguousarray(blk), rv, float(config.tol), v
+    )
+    return v, sw, rv
+
+
+def _batched_seed(inp: Inputs, n0: int, config: RTDPConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(n0, G) seed-set values of every goal and (G,) their sweeps, block by block (the blocks
+    holding at least one goal, each solved whole)."""
+    problem = kern.seed_problem(inp.model, inp.workspace.arrays, n0, config.boundary == "stay-put")
+    values = np.empty((n0, inp.reward_states.size), order="F")  # a goal's column is contiguous
+    sweeps = np.zeros(inp.reward_states.size, dtype=np.int64)
+    blocks, todo = _goal_blocks(inp, config.seed_block)
+    for blk in blocks:
+        v, sw, _ = _block_seed(inp, n0, config, problem, blk)
+        for col, g in enumerate(blk):
+            for i in todo.get(int(g), ()):
+                values[:, i] = v[:, col]
+                sweeps[i] = sw[col]
+    return values, sweeps
 
 
 class _seeded:
