@@ -70,9 +70,10 @@ import numpy as np
 
 from bnirl.gridworld.benchmark import demonstration_for
 from bnirl.gridworld.diagnostics import oracle_loss
+from bnirl.gridworld.evaluation import bnirl_paper_loss
 from bnirl.gridworld.fig3 import UsageError, grid_shape, main
 from bnirl.gridworld.files import write_atomic
-from bnirl.gridworld.learn import candidate_states
+from bnirl.gridworld.learn import candidate_states, learn_bnirl
 from bnirl.gridworld.merge import merge_parts
 from bnirl.gridworld.methods import METHODS
 from bnirl.gridworld.parallel import WorldSpec, world_for
@@ -284,8 +285,90 @@ def _probe_main(argv: list[str]) -> int:
     return 0
 
 
+SOLVES = {
+    "per-candidate": RTDPConfig(seed_solve="per-candidate", solve_kernel="original"),
+    "batched": RTDPConfig(),
+}
+"""``--solves``: the earlier path (each candidate's seed solved alone, the earlier kernel) and the
+default (the batched seed solve, the streamlined kernel for the final solves)."""
+
+
+def solves(states: int, repeats: list[int], seed: int, out: str | None) -> dict:
+    """BNIRL with the paper's RTDP on Fig. 3 demonstrations, both paths side by side in this process
+    (per demonstration: the earlier path, then the default): times, learned subgoals, losses."""
+    world = world_for(WorldSpec(*grid_shape(states)))
+    compile_kernels(farfield=False)
+    rows: list[dict] = []
+    for r in repeats:
+        demo = demonstration_for(world, seed, r, 1, None)
+        row: dict = {"repeat": r, "candidates": int(candidate_states(demo).size), "load_before": os.getloadavg()[0]}
+        res = {}
+        for name, config in SOLVES.items():
+            rng = np.random.default_rng([seed, world.n_states, r, 1])  # the benchmark's BNIRL stream
+            t0 = time.perf_counter()
+            res[name] = learn_bnirl(world, demo, rng, planner="rtdp", rtdp=config)
+            row[f"{name}_s"] = time.perf_counter() - t0
+            row[f"{name}_planning_s"] = res[name].timing_s["planning"]
+            row[f"{name}_ms_per_candidate"] = 1e3 * res[name].timing_s["planning"] / row["candidates"]
+            row[f"{name}_paper_loss_count"] = bnirl_paper_loss(world, demo, res[name].subgoal_of_observation).count
+        old, new = res["per-candidate"], res["batched"]
+        row["ratio"] = row["batched_s"] / row["per-candidate_s"]
+        row["identical_subgoals"] = bool(np.array_equal(old.subgoal_of_observation, new.subgoal_of_observation))
+        row["planner_loss_count"] = [old.policy_loss_count, new.policy_loss_count]
+        row["max_abs_dq_learned"] = float(np.abs(old.learned_q - new.learned_q).max())
+        row["runs_with_other_growth"] = int((old.planner_stats[:, :2] != new.planner_stats[:, :2]).any(axis=1).sum())
+        row["load_after"] = os.getloadavg()[0]
+        rows.append(row)
+        print(f"solves: {states} states, demonstration {r}: ratio {row['ratio']:.3f}", file=sys.stderr, flush=True)
+        result = {"states": states, "rows": rows, "summary": _solves_summary(rows)}
+        if out:
+            write_atomic(out, lambda tmp, res=result: Path(tmp).write_text(json.dumps(res)), suffix=".json")
+    return {"states": states, "rows": rows, "summary": _solves_summary(rows)}
+
+
+def _solves_summary(rows: list[dict]) -> dict:
+    old = sum(r["per-candidate_s"] for r in rows)
+    new = sum(r["batched_s"] for r in rows)
+    return {
+        "demonstrations": len(rows),
+        "per-candidate_s_mean": old / len(rows),
+        "batched_s_mean": new / len(rows),
+        "ratio_of_sums": new / old,
+        "ratio_median": float(np.median([r["ratio"] for r in rows])),
+        "identical_subgoals": sum(r["identical_subgoals"] for r in rows),
+        "identical_paper_loss": sum(r["per-candidate_paper_loss_count"] == r["batched_paper_loss_count"] for r in rows),
+        "load_mean": float(np.mean([r["load_before"] for r in rows] + [r["load_after"] for r in rows])),
+    }
+
+
+def _solves_main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog="bench_gridworld.py --solves")
+    ap.add_argument("--solves", action="store_true", required=True)
+    ap.add_argument("--sizes", type=int, default=100_000, help="states (one size)")
+    ap.add_argument("--repeats", default="0", help="demonstrations: a count N (0..N-1) or a comma-separated list")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default=None, help="also write the JSON here, atomically after every demonstration")
+    args = ap.parse_args(argv)
+    try:
+        grid_shape(args.sizes)
+        reps = (
+            [int(x) for x in args.repeats.split(",") if x.strip()]
+            if "," in args.repeats
+            else list(range(int(args.repeats)))
+        )
+        if not reps or min(reps) < 0:
+            raise UsageError("--repeats must name demonstrations >= 0")
+    except ValueError as exc:
+        print(f"bench_gridworld.py: error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps({"solves": solves(args.sizes, reps, args.seed, args.out)}))
+    return 0
+
+
 if __name__ == "__main__":
     argv = sys.argv[1:]
+    if "--solves" in argv:
+        sys.exit(_solves_main(argv))
     if "--probe" in argv:
         sys.exit(_probe_main(argv))
     if "--merge" in argv:
