@@ -32,7 +32,7 @@ from typing import Protocol
 import numpy as np
 
 from bnirl.gridworld.mdp import GridWorld
-from bnirl.gridworld.planners.rtdp import RTDPConfig, rtdp_subgoal_q
+from bnirl.gridworld.planners.rtdp import RTDPConfig, rtdp_subgoal_q, seed_blocks
 from bnirl.gridworld.planners.rtdp_farfield import FarFieldConfig, farfield_subgoal_q
 from bnirl.gridworld.planners.sample_set import Workspace
 from bnirl.gridworld.planners.value_iteration import DEFAULT_CHUNK_MB, DEFAULT_TOL, subgoal_q_streamed
@@ -161,6 +161,50 @@ def split_tasks(
     ]
 
 
+def ordered_tasks(
+    spec: WorldSpec, options: PlanOptions, goals: np.ndarray, starts: np.ndarray, query: np.ndarray, n_chunks: int
+) -> tuple[list[PlanTask], np.ndarray]:
+    """Chunks of the candidate list for workers, and the order of the goals they hold (``perm``: the
+    chunks' goals, concatenated, are ``goals[perm]``).
+
+    With the paper's RTDP and its batched seed solve, the goals go in blocks
+    (:func:`~bnirl.gridworld.planners.rtdp.seed_blocks`) and chunks are cut at
+    block boundaries, so no block is solved by two workers; otherwise
+    :func:`split_tasks` (contiguous chunks, ``perm`` the identity).
+    """
+    goals = np.asarray(goals, dtype=np.int64)
+    if options.planner != "rtdp" or options.rtdp.seed_solve != "batched" or goals.size == 0:
+        return split_tasks(spec, options, goals, starts, query, n_chunks), np.arange(goals.size)
+    blocks = seed_blocks(starts, options.rtdp.seed_block)
+    where = {int(g): (b, i) for b, blk in enumerate(blocks) for i, g in enumerate(blk)}
+    key = [where.get(int(g), (len(blocks), 0)) for g in goals]
+    perm = np.array(sorted(range(goals.size), key=lambda i: (key[i], i)), dtype=np.int64)
+    block_of = np.array([key[i][0] for i in perm])
+    cuts = np.flatnonzero(np.diff(block_of)) + 1  # where a new block starts
+    n_chunks = max(1, min(n_chunks, goals.size))
+    bounds = [0]
+    for ideal in np.linspace(0, goals.size, n_chunks + 1)[1:-1]:
+        if cuts.size:
+            cut = int(cuts[np.argmin(np.abs(cuts - ideal))])
+            if cut > bounds[-1]:
+                bounds.append(cut)
+    bounds.append(goals.size)
+    ordered = goals[perm]
+    tasks = [
+        PlanTask(spec, options, ordered[lo:hi], starts, query) for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)
+    ]
+    return tasks, perm
+
+
+def restore_order(result: PlanResult, perm: np.ndarray) -> PlanResult:
+    """The joined result of :func:`ordered_tasks`' chunks back in the order of the goals given."""
+    q = np.empty_like(result.q)
+    stats = np.empty_like(result.stats)
+    q[perm] = result.q
+    stats[perm] = result.stats
+    return PlanResult(q, stats)
+
+
 def join_results(results: Sequence[PlanResult]) -> PlanResult:
     """Concatenate chunk results in order."""
     return PlanResult(np.concatenate([r.q for r in results]), np.concatenate([r.stats for r in results]))
@@ -237,8 +281,8 @@ class LocalPlanner:
         self, spec: WorldSpec, options: PlanOptions, goals: np.ndarray, starts: np.ndarray, query: np.ndarray
     ) -> PlanResult:
         """Plan the candidates in chunks across the worker processes."""
-        tasks = split_tasks(spec, options, goals, starts, query, self.n_workers * self.chunks_per_worker)
-        return join_results(list(self._pool.map(plan_chunk, tasks)))
+        tasks, perm = ordered_tasks(spec, options, goals, starts, query, self.n_workers * self.chunks_per_worker)
+        return restore_order(join_results(list(self._pool.map(plan_chunk, tasks))), perm)
 
     def close(self) -> None:
         """Stop the worker processes."""
@@ -275,9 +319,9 @@ class DaskPlanner:
         self, spec: WorldSpec, options: PlanOptions, goals: np.ndarray, starts: np.ndarray, query: np.ndarray
     ) -> PlanResult:
         """Plan the candidates in chunks on the cluster."""
-        tasks = split_tasks(spec, options, goals, starts, query, self.n_workers * self.chunks_per_worker)
+        tasks, perm = ordered_tasks(spec, options, goals, starts, query, self.n_workers * self.chunks_per_worker)
         futures = self._client.map(plan_chunk, tasks, pure=False)
-        return join_results(self._client.gather(futures))
+        return restore_order(join_results(self._client.gather(futures)), perm)
 
     def close(self) -> None:
         """Disconnect from the scheduler (the cluster keeps running)."""

@@ -10,7 +10,12 @@ demonstration's states ``s_0 .. s_T`` (*starts*):
 2. **Solve the seed set** by value iteration on ``S~`` only, to within ``tol``
    of its fixed point (Gauss-Seidel sweeps in order of king-move distance to
    the rewarded states, extrapolating the slow mode a subgoal creates:
-   :func:`bnirl.gridworld.planners.sample_set.accelerated_gauss_seidel`).
+   :func:`bnirl.gridworld.planners.sample_set.accelerated_gauss_seidel`). In
+   :func:`rtdp_subgoal_q` the candidates share ``S~``, so by default they are
+   solved together, a block of candidates neighbouring on the demonstration at
+   a time (``seed_solve="batched"``,
+   :func:`~bnirl.gridworld.planners.rtdp_kernels.batched_seed_solve`); the same
+   fixed points, each column within ``tol``.
 3. **Trial.** Pick a demonstration state uniformly at random (the list
    ``s_0 .. s_T`` as recorded, so a state visited twice is twice as likely) and
    simulate the greedy policy on the current values from it, transitions

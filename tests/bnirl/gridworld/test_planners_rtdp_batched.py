@@ -118,3 +118,33 @@ def test_bad_options():
         RTDPConfig(solve_kernel="fast")
     with pytest.raises(ValueError, match="seed_block"):
         RTDPConfig(seed_block=0)
+
+
+def test_worker_chunks_are_cut_at_block_boundaries_and_put_back_in_order():
+    from bnirl.gridworld.parallel import (
+        PlanOptions,
+        WorldSpec,
+        join_results,
+        ordered_tasks,
+        plan_chunk,
+        restore_order,
+    )
+
+    spec = WorldSpec(30, 30)
+    w = GridWorld(30, 30)
+    demo = _demo(w, 2)
+    goals = candidate_states(demo)
+    opts = PlanOptions("rtdp", rtdp=RTDPConfig(seed=3, seed_block=4))
+    tasks, perm = ordered_tasks(spec, opts, goals, demo.states, demo.observed_states, 5)
+    assert 1 < len(tasks) <= 5
+    np.testing.assert_array_equal(np.concatenate([t.goals for t in tasks]), goals[perm])
+    block_of = {int(g): b for b, blk in enumerate(seed_blocks(demo.states, 4)) for g in blk}
+    seen = [{block_of[int(g)] for g in t.goals} for t in tasks]
+    assert all(not (a & b) for i, a in enumerate(seen) for b in seen[i + 1 :])
+    whole = plan_chunk(tasks[0].__class__(spec, opts, goals, demo.states, demo.observed_states))
+    back = restore_order(join_results([plan_chunk(t) for t in tasks]), perm)
+    np.testing.assert_array_equal(back.q, whole.q)
+    np.testing.assert_array_equal(back.stats, whole.stats)
+    # other planners keep the contiguous split
+    _, ident = ordered_tasks(spec, PlanOptions("vi"), goals, demo.states, demo.observed_states, 5)
+    np.testing.assert_array_equal(ident, np.arange(goals.size))
