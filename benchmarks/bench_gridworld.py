@@ -185,7 +185,8 @@ def probe_configs(text: str) -> list[RTDPConfig]:
     for item in (x.strip() for x in text.split(",") if x.strip()):
         updates, _, boundary = item.partition(":")
         try:
-            out.append(RTDPConfig(seed=1, updates=updates, boundary=boundary))
+            # each candidate planned alone: its seed solved alone too (a batched solve would solve its whole block)
+            out.append(RTDPConfig(seed=1, updates=updates, boundary=boundary, seed_solve="per-candidate"))
         except ValueError as exc:
             raise UsageError(f"--configs: {item!r}: {exc}") from exc
     if not out:
