@@ -84,6 +84,7 @@ __all__ = [
     "RTDPResult",
     "rtdp",
     "rtdp_subgoal_q",
+    "seed_blocks",
     "solve_sample_set",
 ]
 
