@@ -279,7 +279,7 @@ def rtdp_subgoal_q(
         def one(i: int) -> RunStats:
             g = inp.reward_states[i : i + 1]
             rng = np.random.default_rng([config.seed, int(g[0])])
-            if seed_values is None:
+            if seed_values is None or seed_sweeps is None:
                 out = kern.run(
                     inp.model,
                     inp.workspace.arrays,
