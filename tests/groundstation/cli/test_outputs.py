@@ -102,6 +102,15 @@ def test_a_mission_file_on_a_full_disk_is_one_line_and_leaves_nothing(tmp_path, 
     assert list(out.parent.iterdir()) == []
 
 
+def test_a_key_file_on_a_full_disk_is_one_line_and_leaves_nothing(tmp_path):
+    out = tmp_path / "out" / "gcs.key"
+    out.parent.mkdir()
+    proc = limited("signing-key", "words", "--out", str(out), cwd=tmp_path, limit_bytes=32)  # a key file is 65 B
+    assert proc.returncode == 1, proc.stderr
+    assert proc.stderr.strip().splitlines() == [f"gcs: error: {out}: cannot write: File too large"]
+    assert list(out.parent.iterdir()) == []
+
+
 @pytest.mark.parametrize("command", ["learn", "review"])
 def test_a_full_disk_is_one_line_and_leaves_no_partial_recording(tmp_path, command, warm_caches):
     rrd = tmp_path / "out" / "r.rrd"
