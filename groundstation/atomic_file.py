@@ -6,15 +6,19 @@
 * :func:`check_writable`: before any work, whether a file can be created at a path (not a directory, its folder
   exists and takes a new file: a read-only or pseudo file system such as ``/proc`` does not), by creating and
   removing a temporary file there; so a command refuses an unusable output up front instead of after a flight.
+* :class:`RecordFile`: a log appended one record at a time straight to the file (a crash loses nothing handed
+  over); a record the disk refuses cuts the file back to its last whole record and ends the writing.
 * :class:`OutputError`: ``PATH: cannot write: REASON``, what every writer raises.
 """
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import tempfile
 from pathlib import Path
+from typing import cast
 
 
 class OutputError(OSError):
@@ -94,3 +98,47 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes, *, mode: int |
         if isinstance(exc, OSError):
             raise OutputError(target, _reason(exc)) from None
         raise
+
+
+class RecordFile:
+    """A file appended one record at a time, unbuffered (module docstring). :meth:`write` never raises: when the
+    disk refuses a record the file is cut back to the records before it, closed, and :attr:`error` says why;
+    later records are refused. Not thread-safe: a writer shared by threads holds its own lock."""
+
+    def __init__(self, path: str | os.PathLike[str], append: bool = False) -> None:
+        self.path = Path(path)
+        self._file = open(self.path, "ab" if append else "wb", buffering=0)  # noqa: SIM115 - closed in close()
+        self._whole_bytes = self._file.seek(0, os.SEEK_END)
+        self.error: OutputError | None = None
+
+    def write(self, record: bytes) -> bool:
+        """Hand ``record`` to the file whole; False when it is not written (refused now or before, or closed)."""
+        if self.error is not None or self._file.closed:
+            return False
+        view = memoryview(record)
+        try:
+            while view:
+                view = view[self._file.write(view) :]
+        except OSError as exc:
+            self._fail(exc)
+            return False
+        self._whole_bytes += len(cast(bytes, view.obj))  # the view's own bytes (typeshed: any Buffer)
+        return True
+
+    def _fail(self, exc: OSError) -> None:
+        self.error = OutputError(self.path, exc.strerror or str(exc))
+        with contextlib.suppress(OSError):
+            os.ftruncate(self._file.fileno(), self._whole_bytes)
+        with contextlib.suppress(OSError):
+            self._file.close()
+
+    def close(self) -> None:
+        """Sync and close (further records are refused); a sync that fails is kept in :attr:`error`."""
+        if self._file.closed:
+            return
+        try:
+            os.fsync(self._file.fileno())
+        except OSError as exc:
+            self._fail(exc)
+            return
+        self._file.close()

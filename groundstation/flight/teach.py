@@ -13,10 +13,8 @@ to the end (:meth:`StreamingLearner.finish`), so the mission is what ``gcs learn
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import math
-import os
 import queue
 import threading
 import time
@@ -24,11 +22,10 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import BinaryIO, cast
 
 import numpy as np
 
-from groundstation.atomic_file import OutputError, atomic_write_text
+from groundstation.atomic_file import OutputError, RecordFile, atomic_write_text
 from groundstation.flight.poses import WorldPose, frame_sample
 from groundstation.frames import FRAME_3D, PLANAR, Frame
 from groundstation.ingest.errors import DemoFormatError
@@ -395,39 +392,29 @@ def demonstrate(
 
 
 class _RawPoses:
-    """The raw pose file, a line per sample handed to the file as it comes (unbuffered). A disk that refuses a
-    line cuts the file at its last whole line and ends the writing, not the demonstration (:attr:`error`)."""
+    """The raw pose file, a line per sample handed to the file as it comes (:class:`RecordFile`). A disk that
+    refuses a line cuts the file at its last whole line and ends the writing, not the demonstration
+    (:attr:`error`)."""
 
     def __init__(self, path: Path) -> None:
-        self.path = path
         try:
-            self._file: BinaryIO = open(path, "wb", buffering=0)  # noqa: SIM115 - closed in __exit__
+            self._file = RecordFile(path)
         except OSError as exc:
             raise OutputError(path, exc.strerror or str(exc)) from None
-        self._whole_bytes = 0
-        self.error: str | None = None
         self.write(",".join(RAW_COLUMNS) + "\n")
 
+    @property
+    def error(self) -> str | None:
+        return None if self._file.error is None else str(self._file.error)
+
     def write(self, line: str) -> None:
-        if self.error is not None:
-            return
-        data = memoryview(line.encode())
-        try:
-            while data:
-                data = data[self._file.write(data) :]
-        except OSError as exc:
-            self.error = str(OutputError(self.path, exc.strerror or str(exc)))
-            with contextlib.suppress(OSError):
-                os.ftruncate(self._file.fileno(), self._whole_bytes)
-            return
-        self._whole_bytes += len(cast(bytes, data.obj))  # the view's own bytes (typeshed: any Buffer)
+        self._file.write(line.encode())
 
     def __enter__(self) -> _RawPoses:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        with contextlib.suppress(OSError):
-            self._file.close()
+        self._file.close()
 
 
 def _track_of(path: Path, frame: Frame):

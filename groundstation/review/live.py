@@ -94,12 +94,13 @@ class LiveView:
         self.rrd = rrd
         if rrd is not None:
             check_writable(rrd)
-        recordings: list[rr.RecordingStream] = []
         self._file: rr.BinaryStream | None = None
+        file_recordings: list[rr.RecordingStream] = []
+        self._viewers: list[rr.RecordingStream] = []
         if rrd is not None:
             to_file = rr.RecordingStream(APPLICATION_ID, send_properties=False)
             self._file = rr.binary_stream(recording=to_file)
-            recordings.append(to_file)
+            file_recordings.append(to_file)
         if spawn or web:
             to_viewer = rr.RecordingStream(APPLICATION_ID, send_properties=False)
             sinks: list = []
@@ -111,10 +112,10 @@ class LiveView:
                 sinks.append(server)
                 rr.serve_web_viewer(open_browser=False, connect_to=server.uri)  # a property (rerun-sdk 0.41)
             to_viewer.set_sinks(*sinks)
-            recordings.append(to_viewer)
-        self.rec = _Tee(recordings)
+            self._viewers.append(to_viewer)
+        self.rec = _Tee(file_recordings + self._viewers)
         self.rec.send_blueprint(live_blueprint(frame))
-        for rec in recordings:
+        for rec in self.rec.recordings:
             rec.send_recording_name("teach")
         self._path: list[np.ndarray] = []
         self._t0: float | None = None
@@ -203,8 +204,8 @@ class LiveView:
         self.closed = True
         data = b""
         try:
-            for rec in self.rec.recordings[1 if self._file is not None else 0 :]:  # the viewers': a viewer that
-                with contextlib.suppress(RuntimeError):  # went away is no failure of the file
+            for rec in self._viewers:  # a viewer that went away is no failure of the file
+                with contextlib.suppress(RuntimeError):
                     flush(rec)
             if self._file is not None:
                 data = self._file.read(flush=True, flush_timeout_sec=FLUSH_TIMEOUT_S) or b""

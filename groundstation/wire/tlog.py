@@ -7,7 +7,6 @@ the ground station; a disk that fills cuts the log at its last whole record and 
 
 from __future__ import annotations
 
-import contextlib
 import os
 import struct
 import threading
@@ -15,9 +14,9 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 from types import TracebackType
-from typing import Any, cast
+from typing import Any
 
-from groundstation.atomic_file import OutputError
+from groundstation.atomic_file import OutputError, RecordFile
 
 _TIMESTAMP = struct.Struct(">Q")
 
@@ -40,13 +39,16 @@ class TlogWriter:
     def __init__(self, path: str | os.PathLike[str], append: bool = False) -> None:
         self.path = Path(path)
         self._lock = threading.Lock()
-        self._file = open(self.path, "ab" if append else "wb", buffering=0)  # noqa: SIM115 - closed in close()
-        self._whole_bytes = self._file.seek(0, os.SEEK_END)
+        self._file = RecordFile(self.path, append)
         self.records = 0
-        self.error: OutputError | None = None
         self.unwritten: list[tuple[float, bytes]] = []
         """``(t_s, packet)`` of the records after a failed write, in order."""
         self._last_s = 0.0
+
+    @property
+    def error(self) -> OutputError | None:
+        """Why the file stopped taking records (a full disk), or None."""
+        return self._file.error
 
     def write(self, packet: bytes, t_s: float | None = None) -> None:
         """Record one raw MAVLink packet (sent or received) stamped with t_s (default: now, taken under the lock
@@ -55,40 +57,15 @@ class TlogWriter:
             if t_s is None:
                 t_s = max(time.time(), self._last_s)
             self._last_s = max(self._last_s, t_s)
-            if self.error is not None:
+            if self._file.write(tlog_record(packet, t_s)):
+                self.records += 1
+            elif self.error is not None:
                 self.unwritten.append((t_s, bytes(packet)))
-                return
-            if self._file.closed:
-                return
-            record = memoryview(tlog_record(packet, t_s))
-            try:
-                while record:
-                    record = record[self._file.write(record) :]
-            except OSError as exc:
-                self._fail(exc)
-                self.unwritten.append((t_s, bytes(packet)))
-                return
-            self._whole_bytes += len(cast(bytes, record.obj))  # the view's own bytes (typeshed: any Buffer)
-            self.records += 1
-
-    def _fail(self, exc: OSError) -> None:
-        """Keep the whole records written so far, drop the rest (under the lock)."""
-        self.error = OutputError(self.path, exc.strerror or str(exc))
-        with contextlib.suppress(OSError):
-            os.ftruncate(self._file.fileno(), self._whole_bytes)
-        with contextlib.suppress(OSError):
-            self._file.close()
 
     def close(self) -> None:
         """Sync and close the log (further writes are ignored); a sync that fails is kept in :attr:`error`."""
         with self._lock:
-            if not self._file.closed:
-                try:
-                    os.fsync(self._file.fileno())
-                except OSError as exc:
-                    self._fail(exc)
-                    return
-                self._file.close()
+            self._file.close()
 
     def __enter__(self) -> TlogWriter:
         return self

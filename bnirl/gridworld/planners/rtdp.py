@@ -279,32 +279,21 @@ def rtdp_subgoal_q(
         def one(i: int) -> RunStats:
             g = inp.reward_states[i : i + 1]
             rng = np.random.default_rng([config.seed, int(g[0])])
+            args = (
+                inp.model,
+                inp.workspace.arrays,
+                n0,
+                g,
+                inp.reward_values[i : i + 1],
+                inp.starts,
+                inp.query,
+                rng,
+                limits,
+            )
             if seed_values is None or seed_sweeps is None:
-                out = kern.run(
-                    inp.model,
-                    inp.workspace.arrays,
-                    n0,
-                    g,
-                    inp.reward_values[i : i + 1],
-                    inp.starts,
-                    inp.query,
-                    rng,
-                    limits,
-                )
+                out = kern.run(*args)
             else:
-                out = kern.run_seeded(
-                    inp.model,
-                    inp.workspace.arrays,
-                    n0,
-                    g,
-                    inp.reward_values[i : i + 1],
-                    inp.starts,
-                    inp.query,
-                    rng,
-                    limits,
-                    seed_values[:, i],
-                    int(seed_sweeps[i]),
-                )
+                out = kern.run_seeded(*args, seed_values[:, i], int(seed_sweeps[i]))
             return RunStats(out.states, out.q, out.rounds, out.sweeps)
 
         return per_goal(inp, one)
